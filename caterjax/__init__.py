@@ -1,0 +1,35 @@
+"""caterjax: a differentiable simulator of a caterpillar-inspired SMA soft robot."""
+
+from .crawl import CrawlModel
+from .errors import InputError
+from .gait import Gait, wave_gait
+from .integrator import DEFAULT_DT, simulate
+from .lift import LiftModel
+from .params import CrawlParams, LiftParams, lift_params
+from .state import State
+from .trajectory import (
+    Trajectory,
+    displacement,
+    mean_speed,
+    peak_angle,
+    time_to_angle,
+)
+
+__all__ = [
+    "DEFAULT_DT",
+    "CrawlModel",
+    "CrawlParams",
+    "Gait",
+    "InputError",
+    "LiftModel",
+    "LiftParams",
+    "State",
+    "Trajectory",
+    "displacement",
+    "lift_params",
+    "mean_speed",
+    "peak_angle",
+    "simulate",
+    "time_to_angle",
+    "wave_gait",
+]

@@ -1,0 +1,176 @@
+"""The crawl chain of n >= 2 segments (MODEL_SPEC section 2; paper eqs 1-6, corrected).
+
+Link l joins segments l and l+1 with extension e_l = x_l - x_{l+1}. Its expander E and
+contractor C each push the segments apart with f_J = -k_J(a) (e_l - a delta_J); the
+link force F_l = f_E + f_C - b (v_l - v_{l+1}) acts forward on segment l and backward on
+l+1 (Newton's third law; the paper's eqs 1-2 apply it with one sign to both masses).
+Friction R_i = mu_i(t) m_i g tanh(v_i / v_s) opposes each segment's own velocity (the
+paper uses a fixed sign). m_i v_i' = F_i - F_{i-1} - R_i.
+
+For the integrator the friction is the stiff part (slope mu_on g / v_s ~ 1e4 1/s) and
+is solved implicitly per segment; springs, damping and heating are the explicit part.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import jax
+import jax.numpy as jnp
+
+from . import thermal
+from .errors import InputError, closest
+from .gait import Gait, check_n_segments, wave_gait
+from .params import G_GRAVITY, CrawlParams
+from .state import State
+
+ACTIVATIONS = ("instant", "thermal")
+
+# Newton iterations for the friction solve u + K tanh(u) = u*: from the lower bound
+# max(u*/(1+K), u*-K) Newton is monotone (g is concave for u > 0), and 6 iterations
+# reach machine precision for K <= 100 (K = step * mu g / v_s ~ 3 at the default step).
+_NEWTON_ITERATIONS = 6
+
+
+def check_activation(activation: str) -> str:
+    """Return activation; raise `InputError` unless it is one of ACTIVATIONS."""
+    if activation not in ACTIVATIONS:
+        raise InputError(
+            f"activation = {activation!r} is not allowed: choose one of"
+            f" {', '.join(ACTIVATIONS)}{closest(str(activation), ACTIVATIONS)}"
+        )
+    return activation
+
+
+def solve_friction(v_hat, h, mu, v_s):
+    """Solve v = v_hat - h mu g tanh(v / v_s) per segment (backward-Euler friction).
+
+    Shapes broadcast; h in s. Iterations run on the magnitude with a monotone Newton
+    from a lower bound; the last step is re-taken with the solution held constant so
+    the derivative is the implicit-function one, exact at convergence.
+    """
+    K = h * mu * G_GRAVITY / v_s
+    u_star = v_hat / v_s
+    a = jnp.abs(u_star)
+
+    def g(u):
+        return u + K * jnp.tanh(u) - a
+
+    def dg(u):
+        th = jnp.tanh(u)
+        return 1 + K * (1 - th * th)
+
+    u = jax.lax.stop_gradient(jnp.maximum(a / (1 + K), a - K))
+    for _ in range(_NEWTON_ITERATIONS):
+        u = u - g(u) / dg(u)
+    u = jax.lax.stop_gradient(u)
+    u = u - g(u) / jax.lax.stop_gradient(dg(u))
+    return jnp.sign(u_star) * u * v_s
+
+
+@dataclasses.dataclass(frozen=True)
+class CrawlModel:
+    """Static configuration of a crawl simulation (hashable; fixes the compiled program).
+
+    n_segments: number of segments n >= 2 (segment 1 is the front).
+    activation: "instant" (heater signal = activation, the paper's model) or "thermal".
+    gait: the phase table; default the wave gait for n_segments.
+    """
+
+    n_segments: int = 2
+    activation: str = "instant"
+    gait: Gait | None = None
+
+    def __post_init__(self):
+        n = check_n_segments(self.n_segments)
+        object.__setattr__(self, "n_segments", n)
+        check_activation(self.activation)
+        if self.gait is None:
+            object.__setattr__(self, "gait", wave_gait(n))
+        elif self.gait.n_segments != n:
+            raise InputError(
+                f"gait is for {self.gait.n_segments} segments; allowed: a gait for"
+                f" n_segments = {n}"
+            )
+
+    kind = "crawl"
+    params_type = CrawlParams
+
+    @property
+    def n_T(self) -> int:
+        return 2 * (self.n_segments - 1) if self.activation == "thermal" else 0
+
+    def columns(self) -> dict[str, list[str]]:
+        n = self.n_segments
+        return {
+            "q": [f"x{i}" for i in range(1, n + 1)],
+            "v": [f"v{i}" for i in range(1, n + 1)],
+            "T": [f"T_E{i}" for i in range(1, n)] + [f"T_C{i}" for i in range(1, n)]
+            if self.n_T
+            else [],
+        }
+
+    def initial_state(self, params, dtype) -> State:
+        zeros = jnp.zeros(self.n_segments, dtype)
+        return State(zeros, zeros, thermal.initial_temperature(params, self.n_T, dtype))
+
+    def _elements(self, t, T, params):
+        """Activations and stiffnesses of expanders and contractors, shape (n-1,)."""
+        magnets, heat_E, heat_C = self.gait.signals(t, params.t_phase, params.w)
+        if self.activation == "instant":
+            a_E, a_C = heat_E, heat_C
+            k_E = params.k_E_cold + a_E * (params.k_E_hot - params.k_E_cold)
+            k_C = params.k_C_cold + a_C * (params.k_C_hot - params.k_C_cold)
+        else:
+            T_E, T_C = jnp.split(T, 2)
+            a_E = thermal.activation(params, "E_", T_E)
+            a_C = thermal.activation(params, "C_", T_C)
+            k_E = thermal.stiffness(params, "E_", a_E)
+            k_C = thermal.stiffness(params, "C_", a_C)
+        return magnets, heat_E, heat_C, a_E, a_C, k_E, k_C
+
+    def explicit_rates(self, t, state: State, params):
+        """Non-stiff part: (link-force acceleration (n,) in m/s^2, dT/dt (n_T,))."""
+        _, heat_E, heat_C, a_E, a_C, k_E, k_C = self._elements(t, state.T, params)
+        e = state.q[:-1] - state.q[1:]
+        de = state.v[:-1] - state.v[1:]
+        force = (
+            -k_E * (e - a_E * params.delta_E)
+            - k_C * (e - a_C * params.delta_C)
+            - params.b * de
+        )
+        net = jnp.pad(force, (0, 1)) - jnp.pad(force, (1, 0))
+        if self.n_T:
+            T_E, T_C = jnp.split(state.T, 2)
+            T_rate = jnp.concatenate(
+                [
+                    thermal.temperature_rate(params, "E_", T_E, heat_E),
+                    thermal.temperature_rate(params, "C_", T_C, heat_C),
+                ]
+            )
+        else:
+            T_rate = state.T
+        return net / params.m, T_rate
+
+    def _mu(self, t, params):
+        magnets = self.gait.signals(t, params.t_phase, params.w)[0]
+        return params.mu_off + (params.mu_on - params.mu_off) * magnets
+
+    def implicit_accel(self, t, q, v, params):
+        """Stiff part: friction deceleration -mu_i(t) g tanh(v_i/v_s), shape (n,)."""
+        return -self._mu(t, params) * G_GRAVITY * jnp.tanh(v / params.v_s)
+
+    def implicit_solve(self, t, q, v_hat, h, params):
+        """v with v = v_hat + h * implicit_accel(t, q, v)."""
+        return solve_friction(v_hat, h, self._mu(t, params), params.v_s)
+
+    def observe(self, t, state: State, params) -> dict:
+        """Switching signals and activations at one time (for the trajectory)."""
+        magnets, heat_E, heat_C, a_E, a_C, _, _ = self._elements(t, state.T, params)
+        return {
+            "magnets": magnets,
+            "heat_E": heat_E,
+            "heat_C": heat_C,
+            "a_E": a_E,
+            "a_C": a_C,
+        }

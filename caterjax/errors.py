@@ -1,0 +1,32 @@
+"""The one exception type caterjax raises for bad input.
+
+Errors come in two tiers (see README): plain Python checks raise `InputError` before
+anything is traced or compiled; inside jit, problems are reported as flags in the result
+(for example `Trajectory.ok`), never as silent NaN.
+"""
+
+from __future__ import annotations
+
+import difflib
+import math
+
+
+class InputError(ValueError):
+    """Bad user input: names the field, the value and what is allowed."""
+
+
+def closest(name: str, choices) -> str:
+    """A ' (did you mean X?)' hint for a misspelt name, or ''."""
+    match = difflib.get_close_matches(name, list(choices), n=1, cutoff=0.5)
+    return f" (did you mean {match[0]!r}?)" if match else ""
+
+
+def require_finite(field: str, value: float) -> float:
+    """Return `value` as a float; raise `InputError` if it is not a finite number."""
+    try:
+        x = float(value)
+    except (TypeError, ValueError):
+        raise InputError(f"{field} = {value!r} is not a number") from None
+    if not math.isfinite(x):
+        raise InputError(f"{field} = {x} is not allowed: it must be a finite number")
+    return x

@@ -1,0 +1,129 @@
+"""Gait tables and the smoothed magnet and heater signals they produce (MODEL_SPEC 2).
+
+A gait is a table of phases repeated with period P = sum of durations. Each phase lists
+which segments are anchored (magnet on) and which links have their expander and their
+contractor heated. Each on/off channel is the sum of the `box` windows of the phases in
+which it is on: adjacent on-phases merge exactly because the sigmoid edges telescope.
+
+Tables are static (they fix the compiled program); phase lengths scale with the traced
+parameter `t_phase`, so gait timing can be fitted and swept.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import jax.numpy as jnp
+import numpy as np
+
+from .errors import InputError
+from .smoothing import box
+
+
+def _table(name: str, rows, n_phases: int, width: int) -> tuple:
+    arr = np.asarray(rows, dtype=float)
+    if arr.shape != (n_phases, width):
+        raise InputError(
+            f"gait {name} has shape {arr.shape}; allowed: (n_phases, {width}) = "
+            f"({n_phases}, {width}), one row per phase of 0/1 entries"
+        )
+    if not np.all((arr == 0) | (arr == 1)):
+        raise InputError(f"gait {name} has entries {np.unique(arr)}; allowed: 0 or 1")
+    return tuple(tuple(int(v) for v in row) for row in arr)
+
+
+@dataclasses.dataclass(frozen=True)
+class Gait:
+    """A static gait table for a chain of `n_segments`.
+
+    durations:   (n_phases,) relative phase lengths; phase k lasts t_phase*durations[k] s
+                 (with the default t_phase = 1 s these are seconds).
+    magnets:     (n_phases, n_segments) 1 where the segment is anchored in that phase.
+    expanders:   (n_phases, n_segments-1) 1 where the link's expander is heated.
+    contractors: (n_phases, n_segments-1) 1 where the link's contractor is heated.
+    """
+
+    durations: tuple
+    magnets: tuple
+    expanders: tuple
+    contractors: tuple
+
+    @staticmethod
+    def from_tables(durations, magnets, expanders, contractors) -> Gait:
+        """Validate the tables (shapes, 0/1 entries, positive durations) and build."""
+        dur = np.atleast_1d(np.asarray(durations, dtype=float))
+        if dur.ndim != 1 or dur.size == 0:
+            raise InputError(
+                f"gait durations has shape {dur.shape}; allowed: a non-empty list"
+            )
+        if not np.all(np.isfinite(dur) & (dur > 0)):
+            raise InputError(
+                f"gait durations = {dur.tolist()} is not allowed: each must be > 0"
+            )
+        mag = np.asarray(magnets, dtype=float)
+        if mag.ndim != 2 or mag.shape[1] < 2:
+            raise InputError(
+                f"gait magnets has shape {mag.shape}; allowed: (n_phases, n_segments)"
+                " with n_segments >= 2"
+            )
+        n_phases, n = len(dur), mag.shape[1]
+        return Gait(
+            durations=tuple(float(d) for d in dur),
+            magnets=_table("magnets", mag, n_phases, n),
+            expanders=_table("expanders", expanders, n_phases, n - 1),
+            contractors=_table("contractors", contractors, n_phases, n - 1),
+        )
+
+    @property
+    def n_segments(self) -> int:
+        return len(self.magnets[0])
+
+    @property
+    def n_phases(self) -> int:
+        return len(self.durations)
+
+    def signals(self, t, t_phase, w):
+        """Smoothed signals at time(s) t (s).
+
+        Returns (magnets, expanders, contractors) with shapes t.shape + (n,),
+        t.shape + (n-1,), t.shape + (n-1,), each in [0, 1].
+        """
+        t = jnp.asarray(t)
+        dur = jnp.asarray(self.durations, jnp.result_type(t_phase)) * t_phase
+        edges = jnp.concatenate([jnp.zeros(1, dur.dtype), jnp.cumsum(dur)])
+        period = edges[-1]
+        # (..., n_phases): the window of each phase, then weighted by the 0/1 tables.
+        windows = box(t[..., None], edges[:-1], edges[1:], period, w)
+        out = []
+        for table in (self.magnets, self.expanders, self.contractors):
+            out.append(windows @ jnp.asarray(table, dtype=windows.dtype))
+        return tuple(out)
+
+
+def check_n_segments(n_segments) -> int:
+    """Return n_segments as an int; raise `InputError` unless it is an integer >= 2."""
+    if isinstance(n_segments, bool) or not float(n_segments).is_integer() or n_segments < 2:
+        raise InputError(
+            f"n_segments = {n_segments!r} is not allowed: it must be an integer >= 2"
+        )
+    return int(n_segments)
+
+
+def wave_gait(n_segments: int) -> Gait:
+    """The default wave gait (MODEL_SPEC 2): n phases of one t_phase each.
+
+    In phase k exactly segment k is free, link k-1's contractor and link k's expander
+    are heated. For n = 2 it is the paper's cycle (Section 4): phase A anchors segment 2
+    and heats the expander (segment 1 moves forward); phase B anchors segment 1 and
+    heats the contractor (segment 2 follows).
+    """
+    n = check_n_segments(n_segments)
+    magnets = 1 - np.eye(n)
+    expanders = np.zeros((n, n - 1))
+    contractors = np.zeros((n, n - 1))
+    for k in range(n):
+        if k < n - 1:
+            expanders[k, k] = 1
+        if k >= 1:
+            contractors[k, k - 1] = 1
+    return Gait.from_tables(np.ones(n), magnets, expanders, contractors)

@@ -1,0 +1,122 @@
+"""The one integrator entry point: `simulate`.
+
+Scheme: the IMEX Runge-Kutta method ARS(2,2,2) of Ascher, Ruuth & Spiteri (1997), a
+second-order pair whose implicit half is L-stable and stiffly accurate. The stiff,
+velocity-only part of each model (crawl: the regularised friction, slope mu_on g / v_s
+~ 1e4 1/s; lift: rolling and floor damping) is implicit and solved per coordinate
+(a scalar monotone Newton, or closed form); springs, moments, coordinates and
+temperatures are explicit. L-stability makes an anchored segment settle on the correct
+quasi-static slip however large the step, which operator splitting does not; see
+README "Numerics" for the measured accuracy and why the default step is what it is.
+
+One step from (t, y) with h, gamma = 1 - 1/sqrt(2), delta = 1 - 1/(2 gamma):
+  stage 2 at t + gamma h:  q2 = q + gamma h v,      v2 = v + gamma h (a_E(y) + a_I(Y2))
+  stage 3 at t + h:        q3 = q + h (delta v + (1-delta) v2)
+                           v3 = v + h (delta a_E(y) + (1-delta) a_E(Y2))
+                                  + h ((1-gamma) a_I(Y2) + gamma a_I(Y3))
+  y_{n+1} = Y3, temperatures with the explicit weights (delta, 1-delta).
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+
+import jax
+import jax.numpy as jnp
+
+from .errors import InputError, require_finite
+from .state import State
+from .trajectory import Trajectory
+
+GAMMA = 1.0 - 1.0 / math.sqrt(2.0)
+DELTA = 1.0 - 1.0 / (2.0 * GAMMA)
+
+DEFAULT_DT = 5e-3  # s; see README "Numerics" for the accuracy measured at this step
+
+
+def step(model, params, t, y: State, h) -> State:
+    """One ARS(2,2,2) step of size h (s) from state y at time t (s)."""
+    a1, r1 = model.explicit_rates(t, y, params)
+    t2 = t + GAMMA * h
+    q2 = y.q + GAMMA * h * y.v
+    v2 = model.implicit_solve(t2, q2, y.v + GAMMA * h * a1, GAMMA * h, params)
+    y2 = State(q2, v2, y.T + GAMMA * h * r1)
+    g2 = model.implicit_accel(t2, q2, v2, params)
+    a2, r2 = model.explicit_rates(t2, y2, params)
+    t3 = t + h
+    q3 = y.q + h * (DELTA * y.v + (1 - DELTA) * v2)
+    v_hat = y.v + h * (DELTA * a1 + (1 - DELTA) * a2 + (1 - GAMMA) * g2)
+    v3 = model.implicit_solve(t3, q3, v_hat, GAMMA * h, params)
+    return State(q3, v3, y.T + h * (DELTA * r1 + (1 - DELTA) * r2))
+
+
+@functools.partial(jax.jit, static_argnames=("model", "n_saves", "save_every"))
+def _integrate(model, params, y0: State, h, n_saves: int, save_every: int):
+    def one(y, k):
+        return step(model, params, k * h, y, h), None
+
+    def block(y, j):
+        ks = (j * save_every + jnp.arange(save_every)).astype(h.dtype)
+        y, _ = jax.lax.scan(one, y, ks)
+        return y, y
+
+    _, ys = jax.lax.scan(block, y0, jnp.arange(n_saves))
+    states = jax.tree.map(lambda a, b: jnp.concatenate([a[None], b]), y0, ys)
+    t = jnp.arange(n_saves + 1).astype(h.dtype) * (h * save_every)
+    signals = jax.vmap(lambda ti, yi: model.observe(ti, yi, params))(t, states)
+    ok = jnp.all(jnp.array([jnp.all(jnp.isfinite(a)) for a in states]))
+    return Trajectory(t=t, q=states.q, v=states.v, T=states.T, signals=signals, ok=ok)
+
+
+def _check_run(t_end, dt, save_every) -> tuple[float, float, int]:
+    t_end = require_finite("t_end", t_end)
+    dt = require_finite("dt", dt)
+    if t_end <= 0:
+        raise InputError(f"t_end = {t_end!r} s is not allowed: it must be > 0")
+    if dt <= 0:
+        raise InputError(f"dt = {dt!r} s is not allowed: it must be > 0")
+    if dt > t_end:
+        raise InputError(f"dt = {dt!r} s is not allowed: it must be <= t_end = {t_end} s")
+    if isinstance(save_every, bool) or int(save_every) != save_every or save_every < 1:
+        raise InputError(
+            f"save_every = {save_every!r} is not allowed: it must be an integer >= 1"
+        )
+    return t_end, dt, int(save_every)
+
+
+def simulate(
+    model,
+    params,
+    t_end: float,
+    dt: float = DEFAULT_DT,
+    *,
+    save_every: int = 1,
+    initial: State | None = None,
+    dtype=None,
+) -> Trajectory:
+    """Integrate `model` (CrawlModel or LiftModel) with `params` from 0 to t_end (s).
+
+    dt is the largest step allowed (s); the step used is t_end / N with N the smallest
+    multiple of save_every giving a step <= dt, so t_end is hit exactly. States are
+    saved every `save_every` steps. `initial` overrides the rest state. `dtype`
+    (float32 or float64) sets the precision; default: JAX's default float.
+    Differentiable in `params` and `initial` in forward and reverse mode; vmap over them.
+    t_end, dt and save_every are static (they fix the number of steps).
+    """
+    t_end, dt, save_every = _check_run(t_end, dt, save_every)
+    if not isinstance(params, model.params_type):
+        raise InputError(
+            f"params is a {type(params).__name__}; allowed: {model.params_type.__name__}"
+            f" for the {model.kind} model"
+        )
+    params.check(model.n_segments)
+    dtype = jnp.dtype(dtype or jnp.result_type(float))
+    params = jax.tree.map(lambda x: jnp.asarray(x, dtype), params)
+    if initial is None:
+        initial = model.initial_state(params, dtype)
+    else:
+        initial = State(*(jnp.asarray(a, dtype) for a in initial))
+    n_saves = math.ceil(t_end / (dt * save_every) * (1 - 1e-12))
+    h = jnp.asarray(t_end / (n_saves * save_every), dtype)
+    return _integrate(model, params, initial, h, n_saves, save_every)

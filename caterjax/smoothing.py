@@ -1,0 +1,34 @@
+"""Smooth switching functions (MODEL_SPEC section 1).
+
+All are differentiable in every argument, so switching times and widths can be fitted.
+"""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+
+# jax.nn versions are the numerically safe forms: no overflow for large |z|.
+sigmoid = jax.nn.sigmoid
+softplus = jax.nn.softplus
+
+
+def box(t, t_on, t_off, period, w):
+    """Smoothed on/off window, on for t_on <= (t mod period) < t_off.
+
+    box = sum_{k in -1,0,1} [sigmoid((tau + k P - t_on)/w) - sigmoid((tau + k P - t_off)/w)]
+    with tau = t mod P. The three images make the window periodic and smooth across the
+    wrap at tau = 0. As w -> 0 it tends to the paper's hard 1/0 magnet signal (Fig. 9.A).
+    All arguments in seconds; broadcasts.
+    """
+    tau = jnp.mod(t, period)
+    total = 0.0
+    for k in (-1.0, 0.0, 1.0):
+        shifted = tau + k * period
+        total = total + sigmoid((shifted - t_on) / w) - sigmoid((shifted - t_off) / w)
+    return total
+
+
+def smooth_sign(v, v_s):
+    """Smoothed Coulomb sign tanh(v / v_s); v and v_s in m/s."""
+    return jnp.tanh(v / v_s)

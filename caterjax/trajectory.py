@@ -1,0 +1,97 @@
+"""The result of a simulation and the metrics derived from it.
+
+Data flows one way: params -> model -> integrator -> Trajectory -> metrics. Every metric
+is a pure, differentiable function of the trajectory.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import jax
+import jax.numpy as jnp
+
+
+@jax.tree_util.register_dataclass
+@dataclasses.dataclass(frozen=True)
+class Trajectory:
+    """Saved samples of one simulation (add a leading batch axis under vmap).
+
+    t:       (N+1,) times in s, from 0 to t_end.
+    q, v:    (N+1, n_q) coordinates and rates (m, m/s for crawl; rad, rad/s for lift).
+    T:       (N+1, n_T) element temperatures in degC (n_T = 0 with instant activation).
+    signals: name -> (N+1, k) switching signals and activations in [0, 1]
+             (crawl: magnets, heat_E, heat_C, a_E, a_C; lift: heater, magnet, a_L).
+    ok:      () bool, False if any state went non-finite (NaN or inf): the run diverged.
+    """
+
+    t: jax.Array
+    q: jax.Array
+    v: jax.Array
+    T: jax.Array
+    signals: dict
+    ok: jax.Array
+
+
+def displacement(traj: Trajectory):
+    """Final displacement of each segment, (n,) in m (crawl)."""
+    return traj.q[..., -1, :] - traj.q[..., 0, :]
+
+
+def mean_speed(traj: Trajectory):
+    """Mean speed of each segment over the run, (n,) in m/s (crawl)."""
+    duration = traj.t[..., -1] - traj.t[..., 0]
+    return displacement(traj) / duration[..., None]
+
+
+def peak_angle(traj: Trajectory):
+    """Largest angle reached, rad (lift)."""
+    return jnp.max(traj.q[..., 0], axis=-1)
+
+
+def first_crossing(t, y, dy, level):
+    """First upward crossing of `level` by a sampled smooth signal.
+
+    t, y, dy: (N+1,) sample times (s), values and time derivatives. Between the two
+    bracketing samples the signal is the cubic Hermite interpolant of (y, dy), whose
+    root is refined by Newton from the linear estimate, so the error is O(dt^4) and
+    the result is differentiable in everything that y depends on.
+    Returns (time, found): time is +inf where the level is never reached.
+    """
+    below = y[:-1] < level
+    above = y[1:] >= level
+    crossing = below & above
+    found = jnp.any(crossing)
+    k = jnp.argmax(crossing)
+    h = t[k + 1] - t[k]
+    y0, y1 = y[k], y[k + 1]
+    m0, m1 = dy[k] * h, dy[k + 1] * h
+    span = jnp.where(found, y1 - y0, 1.0)
+    s = jnp.clip((level - y0) / span, 0.0, 1.0)
+
+    def hermite(s):
+        s2, s3 = s * s, s * s * s
+        value = (
+            (2 * s3 - 3 * s2 + 1) * y0
+            + (s3 - 2 * s2 + s) * m0
+            + (-2 * s3 + 3 * s2) * y1
+            + (s3 - s2) * m1
+        )
+        slope = (6 * s2 - 6 * s) * y0 + (3 * s2 - 4 * s + 1) * m0
+        slope = slope + (-6 * s2 + 6 * s) * y1 + (3 * s2 - 2 * s) * m1
+        return value - level, slope
+
+    for _ in range(3):
+        value, slope = hermite(s)
+        safe = jnp.where(found & (slope > 0), slope, 1.0)
+        s = jnp.clip(s - jnp.where(found & (slope > 0), value / safe, 0.0), 0.0, 1.0)
+    return jnp.where(found, t[k] + s * h, jnp.inf), found
+
+
+def time_to_angle(traj: Trajectory, theta=math.pi / 2):
+    """First time (s) the angle crosses theta (rad) upwards; (+inf, False) if never.
+
+    Returns (time, found). Batched trajectories: use jax.vmap.
+    """
+    return first_crossing(traj.t, traj.q[:, 0], traj.v[:, 0], theta)

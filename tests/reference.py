@@ -1,0 +1,92 @@
+"""Independent numpy/scipy implementation of MODEL_SPEC sections 1-3 (instant mode).
+
+Written from the spec's equations, not from caterjax's code, and integrated with scipy's
+Radau at tight tolerance; the tests compare caterjax against it.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.integrate import solve_ivp
+from scipy.special import expit
+
+G = 9.81
+
+
+def box(t, t_on, t_off, period, w):
+    tau = np.mod(t, period)
+    return sum(
+        expit((tau + k * period - t_on) / w) - expit((tau + k * period - t_off) / w)
+        for k in (-1, 0, 1)
+    )
+
+
+def crawl_rhs(p: dict, n: int):
+    """Right-hand side of the n-segment wave-gait crawl, state (x_1..x_n, v_1..v_n)."""
+    T = p["t_phase"]
+    period = n * T
+
+    def rhs(t, y):
+        x, v = y[:n], y[n:]
+        # wave gait: in phase k segment k is free, link k's expander and link k-1's
+        # contractor are heated
+        win = np.array([box(t, k * T, (k + 1) * T, period, p["w"]) for k in range(n)])
+        s = 1.0 - win  # magnet on except in its own phase (sum of windows ~ 1)
+        s = np.array([sum(win[j] for j in range(n) if j != i) for i in range(n)])
+        a_E = win[: n - 1]
+        a_C = win[1:n]
+        k_E = p["k_E_cold"] + a_E * (p["k_E_hot"] - p["k_E_cold"])
+        k_C = p["k_C_cold"] + a_C * (p["k_C_hot"] - p["k_C_cold"])
+        e = x[:-1] - x[1:]
+        F = (
+            -k_E * (e - a_E * p["delta_E"])
+            - k_C * (e - a_C * p["delta_C"])
+            - p["b"] * (v[:-1] - v[1:])
+        )
+        mu = p["mu_off"] + (p["mu_on"] - p["mu_off"]) * s
+        R = mu * p["m"] * G * np.tanh(v / p["v_s"])
+        net = np.append(F, 0.0) - np.insert(F, 0, 0.0)
+        return np.concatenate([v, (net - R) / p["m"]])
+
+    return rhs
+
+
+def lift_rhs(p: dict):
+    """Right-hand side of the instant lift model, state (phi, omega)."""
+
+    def sp(z):
+        return np.logaddexp(0.0, z)
+
+    def rhs(t, y):
+        phi, om = y
+        h = expit(t / p["w"]) - expit((t - p["t_heat"]) / p["w"])
+        s = expit((t - p["t_heat"]) / p["w"])
+        fs = p["phi_s"]
+        floor = p["k_f"] * fs * (sp(-phi / fs) - sp((phi - np.pi) / fs)) - p["c_f"] * om * (
+            expit(-phi / fs) + expit((phi - np.pi) / fs)
+        )
+        M = (
+            p["M_max"] * h
+            - p["b_r"] * om
+            - p["m"] * G * p["R"] * np.cos(phi)
+            + floor
+            - p["M_mag"] * s
+        )
+        return [om, M / p["I"]]
+
+    return rhs
+
+
+def radau(rhs, y0, t_end, t_eval=None, rtol=1e-10, atol=1e-12):
+    sol = solve_ivp(
+        rhs,
+        (0.0, t_end),
+        y0,
+        method="Radau",
+        rtol=rtol,
+        atol=atol,
+        t_eval=t_eval,
+        dense_output=True,
+    )
+    assert sol.success, sol.message
+    return sol
