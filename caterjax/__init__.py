@@ -5,7 +5,7 @@ from .errors import InputError
 from .gait import Gait, wave_gait
 from .integrator import DEFAULT_DT, simulate
 from .lift import LiftModel
-from .params import CrawlParams, LiftParams, lift_params
+from .params import PRESETS, CrawlParams, LiftParams, lift_params, preset
 from .state import State
 from .trajectory import (
     Trajectory,
@@ -23,12 +23,14 @@ __all__ = [
     "InputError",
     "LiftModel",
     "LiftParams",
+    "PRESETS",
     "State",
     "Trajectory",
     "displacement",
     "lift_params",
     "mean_speed",
     "peak_angle",
+    "preset",
     "simulate",
     "time_to_angle",
     "wave_gait",

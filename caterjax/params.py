@@ -65,12 +65,11 @@ class _Params:
                 continue
             arr = np.asarray(value, dtype=float)
             allowed = self.info(name)["allowed"]
-            if name == "m" and n_segments is not None:
-                if arr.shape not in ((), (n_segments,)):
-                    raise InputError(
-                        f"m has shape {arr.shape}; allowed: a scalar or one mass per "
-                        f"segment, shape ({n_segments},)"
-                    )
+            if name == "m" and n_segments and arr.shape not in ((), (n_segments,)):
+                raise InputError(
+                    f"m has shape {arr.shape}; allowed: a scalar or one mass per "
+                    f"segment, shape ({n_segments},)"
+                )
             bad = ~np.isfinite(arr)
             if allowed == POSITIVE:
                 bad |= ~(arr > 0)
@@ -87,13 +86,13 @@ class _Params:
                 )
         for prefix in self._element_prefixes:
             d, d_o = getattr(self, prefix + "d"), getattr(self, prefix + "D_o")
-            if not isinstance(d_o, jax.core.Tracer) and not isinstance(d, jax.core.Tracer):
-                if np.any(np.asarray(d_o) <= np.asarray(d)):
-                    raise InputError(
-                        f"{prefix}D_o = {float(np.max(d_o))!r} m is not allowed: the outer"
-                        f" coil diameter must exceed the wire diameter {prefix}d ="
-                        f" {float(np.max(d))!r} m"
-                    )
+            traced = isinstance(d_o, jax.core.Tracer) or isinstance(d, jax.core.Tracer)
+            if not traced and np.any(np.asarray(d_o) <= np.asarray(d)):
+                raise InputError(
+                    f"{prefix}D_o = {float(np.max(d_o))!r} m is not allowed: the outer"
+                    f" coil diameter must exceed the wire diameter {prefix}d ="
+                    f" {float(np.max(d))!r} m"
+                )
 
 
 def _register(cls):
@@ -201,3 +200,29 @@ def lift_params(**values) -> LiftParams:
     if "I" not in values and ("m" in values or "R" in values):
         params = params.replace(I=params.m * params.R**2)
     return params
+
+
+PRESETS = ("paper", "prototype")
+
+
+def preset(kind: str, name: str = "paper"):
+    """(params, activation) of a named preset for the "crawl" or "lift" model.
+
+    paper:     Table 2 values and the spec's starting values, instant activation.
+    prototype: thermal activation with Table 1 geometry; crawl strokes from Table 1,
+               delta_E = +0.010 m (the NiTi spring's 10 mm) and delta_C = -0.010 m
+               (assumed symmetric) (MODEL_SPEC section 4).
+    """
+    if kind not in ("crawl", "lift"):
+        raise InputError(f"model = {kind!r} is not allowed: choose crawl or lift")
+    if name not in PRESETS:
+        raise InputError(
+            f"preset = {name!r} is not allowed: choose one of {', '.join(PRESETS)}"
+            f"{closest(name, PRESETS)}"
+        )
+    params = CrawlParams() if kind == "crawl" else LiftParams()
+    if name == "paper":
+        return params, "instant"
+    if kind == "crawl":
+        params = params.replace(delta_E=0.010, delta_C=-0.010)
+    return params, "thermal"
