@@ -120,3 +120,17 @@ def simulate(
     n_saves = math.ceil(t_end / (dt * save_every) * (1 - 1e-12))
     h = jnp.asarray(t_end / (n_saves * save_every), dtype)
     return _integrate(model, params, initial, h, n_saves, save_every)
+
+
+def accelerations(model, params, traj: Trajectory):
+    """Accelerations (N+1, n_q) at the saved samples (m/s^2 or rad/s^2), from the model.
+
+    The sum of the explicit and implicit parts of the right-hand side, evaluated at each
+    saved state: exact for the model, unlike differencing the saved velocities.
+    """
+
+    def one(t, q, v, T):
+        a_expl, _ = model.explicit_rates(t, State(q, v, T), params)
+        return a_expl + model.implicit_accel(t, q, v, params)
+
+    return jax.vmap(one)(traj.t, traj.q, traj.v, traj.T)

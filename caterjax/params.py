@@ -194,9 +194,10 @@ LiftParams = _make(
 )
 
 
-def lift_params(**values) -> LiftParams:
-    """LiftParams with I = m R^2 unless I is given (MODEL_SPEC section 3)."""
-    params = LiftParams().replace(**values)
+def lift_params(base: LiftParams | None = None, **values) -> LiftParams:
+    """`base` (default LiftParams()) with `values` changed, keeping I = m R^2 when m or R
+    changes and I is not given (MODEL_SPEC section 3)."""
+    params = (base or LiftParams()).replace(**values)
     if "I" not in values and ("m" in values or "R" in values):
         params = params.replace(I=params.m * params.R**2)
     return params

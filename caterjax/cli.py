@@ -1,0 +1,169 @@
+"""The `caterjax` command line (MODEL_SPEC section 6).
+
+    caterjax simulate crawl|lift [--preset paper|prototype] [--activation instant|thermal]
+                     [--set NAME=VALUE ...] [--t-end S] [--dt S] [--plot] --out DIR
+    caterjax fit RECIPE.toml --out DIR
+
+Bad input prints one line naming the field, the value and what is allowed, and exits
+with status 2 before anything is compiled or written.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from .errors import InputError, closest, require_finite
+
+STATIC_NAMES = ("n_segments",)
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message):  # one line, status 2, no usage dump
+        raise InputError(message)
+
+
+def parse_assignments(items, params_type) -> tuple[dict, dict]:
+    """`NAME=VALUE` strings -> (parameter values, static settings such as n_segments).
+
+    VALUE is a number, or for m a comma-separated list (one mass per segment).
+    """
+    values, static = {}, {}
+    names = params_type.names()
+    for item in items or []:
+        name, sep, text = item.partition("=")
+        name = name.strip()
+        if not sep or not name:
+            raise InputError(f"--set {item!r} is not allowed: write NAME=VALUE")
+        if name in STATIC_NAMES:
+            static[name] = require_finite(name, text)
+            continue
+        if name not in names:
+            raise InputError(
+                f"unknown parameter {name!r} in --set{closest(name, names + STATIC_NAMES)}"
+            )
+        parts = [require_finite(name, p) for p in text.split(",")]
+        values[name] = parts[0] if len(parts) == 1 else parts
+    return values, static
+
+
+def _simulate_setup(args):
+    """Validate everything and build (model, params) before any tracing."""
+    from .crawl import CrawlModel
+    from .lift import LiftModel
+    from .params import lift_params, preset
+
+    params, activation = preset(args.model, args.preset)
+    activation = args.activation or activation
+    values, static = parse_assignments(args.set, type(params))
+    if args.model == "crawl":
+        model = CrawlModel(n_segments=static.get("n_segments", 2), activation=activation)
+        params = params.replace(**values)
+    else:
+        if static:
+            raise InputError("n_segments is not allowed for lift: it has one segment")
+        model = LiftModel(activation=activation)
+        params = lift_params(params, **values)
+    params.check(model.n_segments)
+    return model, params
+
+
+def cmd_simulate(args) -> int:
+    from .integrator import DEFAULT_DT, _check_run, accelerations, simulate
+    from .io import trajectory_columns, write_json, write_table
+    from .trajectory import displacement, mean_speed, peak_angle, time_to_angle
+
+    model, params = _simulate_setup(args)
+    dt = DEFAULT_DT if args.dt is None else args.dt
+    _check_run(args.t_end, dt, 1)
+    out = Path(args.out)
+    traj = simulate(model, params, args.t_end, dt)
+    summary = {
+        "model": model.kind,
+        "activation": model.activation,
+        "preset": args.preset,
+        "n_segments": model.n_segments,
+        "t_end": args.t_end,
+        "dt": float(traj.t[1] - traj.t[0]),
+        "ok": bool(traj.ok),
+        "params": params.as_dict(),
+    }
+    if model.kind == "crawl":
+        summary["displacement"] = displacement(traj)
+        summary["mean_speed"] = mean_speed(traj)
+    else:
+        t90, _ = time_to_angle(traj)
+        summary["t_90"] = float(t90)
+        summary["peak_angle"] = float(peak_angle(traj))
+    write_table(out / "trajectory.csv", trajectory_columns(model, traj))
+    write_json(out / "summary.json", summary)
+    written = [out / "trajectory.csv", out / "summary.json"]
+    if args.plot:
+        from .plotting import plot_crawl, plot_lift
+
+        figure = out / f"{model.kind}.png"
+        if model.kind == "crawl":
+            plot_crawl(model, traj, accelerations(model, params, traj), figure)
+        else:
+            plot_lift(model, traj, figure)
+        written.append(figure)
+    _report(model, summary, written)
+    return 0
+
+
+def _report(model, summary, written) -> None:
+    if model.kind == "crawl":
+        disp = ", ".join(f"{x:.4f}" for x in summary["displacement"].tolist())
+        print(f"crawl, {model.activation}: displacement per segment (m): {disp}")
+    else:
+        t90 = summary["t_90"]
+        shown = f"{t90:.4f} s" if t90 != float("inf") else "never reached"
+        print(f"lift, {model.activation}: time to 90 deg: {shown}")
+    if not summary["ok"]:
+        print("warning: the run diverged (non-finite state); try a smaller --dt")
+    for path in written:
+        print(f"wrote {path}")
+
+
+def cmd_fit(args) -> int:
+    from .recipe import run_recipe
+
+    return run_recipe(args.recipe, args.out)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = _Parser(prog="caterjax", description=__doc__.split("\n\n")[0])
+    sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
+    sim = sub.add_parser("simulate", help="simulate the crawl or lift model")
+    sim.add_argument("model", choices=("crawl", "lift"))
+    sim.add_argument("--preset", default="paper", help="paper (default) or prototype")
+    sim.add_argument("--activation", help="instant or thermal (default: the preset's)")
+    sim.add_argument("--set", action="append", metavar="NAME=VALUE", help="a parameter")
+    sim.add_argument("--t-end", type=float, default=6.0, help="duration in s (6)")
+    sim.add_argument("--dt", type=float, default=None, help="largest step in s")
+    sim.add_argument("--plot", action="store_true", help="also write a PNG figure")
+    sim.add_argument("--out", required=True, help="output folder")
+    sim.set_defaults(func=cmd_simulate)
+    fit = sub.add_parser("fit", help="fit parameters to measurements (a TOML recipe)")
+    fit.add_argument("recipe")
+    fit.add_argument("--out", required=True, help="output folder")
+    fit.set_defaults(func=cmd_fit)
+    return parser
+
+
+def main(argv=None) -> int:
+    import jax
+
+    # The command line computes in float64: files are for people, accuracy first.
+    jax.config.update("jax_enable_x64", True)
+    try:
+        args = build_parser().parse_args(argv)
+        return args.func(args)
+    except InputError as err:
+        print(f"caterjax: error: {err}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,75 @@
+"""Files that outside tools read (MODEL_SPEC section 6), written atomically.
+
+Every file is written to a temporary name in its destination folder and renamed into
+place, so a failed run never leaves a half-written or corrupted output.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import math
+import os
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+
+@contextlib.contextmanager
+def atomic_path(path):
+    """Yield a temporary path beside `path`; rename it onto `path` only on success."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    os.close(fd)
+    try:
+        yield Path(tmp)
+        os.replace(tmp, path)
+    finally:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+
+
+def _plain(obj):
+    """JSON-ready copy: arrays to lists, non-finite floats to null."""
+    if isinstance(obj, dict):
+        return {str(k): _plain(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_plain(v) for v in obj]
+    if hasattr(obj, "shape"):
+        return _plain(np.asarray(obj).tolist())
+    if isinstance(obj, (bool, np.bool_)):
+        return bool(obj)
+    if isinstance(obj, (int, np.integer)):
+        return int(obj)
+    if isinstance(obj, (float, np.floating)):
+        return float(obj) if math.isfinite(obj) else None
+    return obj
+
+
+def write_json(path, obj) -> None:
+    """Write `obj` as indented JSON (NaN/inf become null)."""
+    with atomic_path(path) as tmp:
+        tmp.write_text(json.dumps(_plain(obj), indent=2) + "\n")
+
+
+def write_table(path, columns: dict) -> None:
+    """Write equal-length 1-D columns (name -> array) as CSV with a header row."""
+    names = list(columns)
+    data = np.column_stack([np.asarray(columns[n], dtype=float) for n in names])
+    with atomic_path(path) as tmp:
+        np.savetxt(
+            tmp, data, delimiter=",", header=",".join(names), comments="", fmt="%.10g"
+        )
+
+
+def trajectory_columns(model, traj) -> dict:
+    """Trajectory as CSV columns: t, coordinates, rates, temperatures (SI, rad, degC)."""
+    names = model.columns()
+    columns = {"t": np.asarray(traj.t)}
+    for field in ("q", "v", "T"):
+        values = np.asarray(getattr(traj, field))
+        for i, name in enumerate(names[field]):
+            columns[name] = values[:, i]
+    return columns
