@@ -37,7 +37,7 @@ def plot_crawl(model, traj, accel, path) -> None:
     for link in range(n - 1):
         lanes.append((f"heater E{link + 1}", sig["heat_E"][:, link]))
         lanes.append((f"heater C{link + 1}", sig["heat_C"][:, link]))
-    for lane, (name, values) in enumerate(lanes):
+    for lane, (_, values) in enumerate(lanes):
         ax.plot(t, 0.8 * values + lane, color=f"C{lane}")
     # one lane per channel, 0 at the lane's line and 1 at 0.8 above it
     ax.set_yticks(np.arange(len(lanes)) + 0.4, [name for name, _ in lanes], fontsize=8)
