@@ -127,7 +127,7 @@ def _report(model, summary, written) -> None:
 
 
 def cmd_fit(args) -> int:
-    from .recipe import run_recipe
+    from .report import run_recipe
 
     return run_recipe(args.recipe, args.out)
 

@@ -1,0 +1,142 @@
+"""Figures of a fit: data against the fitted model, residuals, correlation matrix."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from .measurements import EventTime, PointValue, TraceMeasurement, column
+from .plotting import _save, plt
+
+_UNITS = {"x": ("m", 1.0), "v": ("m/s", 1.0), "T": ("°C", 1.0)}
+
+
+def _axis(name: str):
+    """(label, factor) for a trajectory column; angles are shown in degrees."""
+    if name == "phi":
+        return "angle φ (deg)", 180 / math.pi
+    if name == "omega":
+        return "angular rate ω (deg/s)", 180 / math.pi
+    unit, factor = _UNITS[name[0]]
+    return f"{name} ({unit})", factor
+
+
+def plot_fit(problem, result, path) -> None:
+    """One panel per (experiment, column) measured: model curve, data and targets."""
+    by_name = {e.name: e for e in problem.experiments}
+    panels = []
+    for m in problem.measurements:
+        key = (m.experiment, m.column)
+        if key not in panels:
+            panels.append(key)
+    fig, axes = plt.subplots(len(panels), 1, figsize=(8, 3.2 * len(panels)), squeeze=False)
+    for ax, (exp_name, col) in zip(axes[:, 0], panels, strict=True):
+        exp, traj = by_name[exp_name], result.trajectories[exp_name]
+        label, factor = _axis(col)
+        y, _ = column(exp.model, traj, col)
+        ax.plot(np.asarray(traj.t), factor * np.asarray(y), "C0", label="fitted model")
+        for m in problem.measurements:
+            if (m.experiment, m.column) != (exp_name, col):
+                continue
+            if isinstance(m, TraceMeasurement):
+                ax.errorbar(
+                    m.times,
+                    factor * m.values,
+                    yerr=factor * m.sigma,
+                    fmt=".",
+                    color="C1",
+                    ms=3,
+                    lw=0.6,
+                    label="data ± 1σ",
+                )
+            elif isinstance(m, PointValue):
+                ax.errorbar(
+                    [m.time],
+                    [factor * m.value],
+                    yerr=[factor * m.sigma],
+                    fmt="s",
+                    color="C3",
+                    ms=6,
+                    capsize=3,
+                    label=f"target {m.label[:40]}",
+                )
+            elif isinstance(m, EventTime):
+                ax.axhline(factor * m.level, color="k", ls="--", lw=0.8)
+                ax.axvspan(m.value - m.sigma, m.value + m.sigma, color="C3", alpha=0.2)
+                ax.axvline(
+                    m.value,
+                    color="C3",
+                    lw=1,
+                    label=f"target time {m.value:g} ± {m.sigma:g} s",
+                )
+                t_model, found = (float(x) for x in m.crossing(exp, traj))
+                if found:
+                    ax.plot(
+                        [t_model],
+                        [factor * m.level],
+                        "o",
+                        color="C0",
+                        label=f"model crossing {t_model:.3f} s",
+                    )
+        ax.set_title(f"experiment {exp_name} ({exp.model.kind}, {exp.model.activation})")
+        ax.set_xlabel("time t (s)")
+        ax.set_ylabel(label)
+        ax.grid(alpha=0.3)
+        ax.legend(loc="best", fontsize=7)
+    _save(fig, path)
+
+
+def plot_residuals(result, path) -> None:
+    """Normalised residuals (model - data)/sigma: traces against time, others as bars."""
+    traces = [r for r in result.residuals if len(r["normalized"]) > 1]
+    scalars = [r for r in result.residuals if len(r["normalized"]) == 1]
+    rows = int(bool(traces)) + int(bool(scalars))
+    fig, axes = plt.subplots(rows, 1, figsize=(8, 3.2 * rows), squeeze=False)
+    axes = list(axes[:, 0])
+    if traces:
+        ax = axes.pop(0)
+        for r in traces:
+            n = len(r["normalized"])
+            times = np.linspace(0, 1, n) if "times" not in r else r["times"]
+            ax.plot(times, r["normalized"], ".", ms=3, label=r["label"][:50])
+        ax.set_xlabel("time t (s)")
+        ax.set_ylabel("(model − data)/σ")
+        ax.set_title("Trace residuals")
+    if scalars:
+        ax = axes.pop(0)
+        z = [r["normalized"][0] for r in scalars]
+        ax.barh(range(len(z)), z, color="C0")
+        ax.set_yticks(range(len(z)), [r["label"][:45] for r in scalars], fontsize=7)
+        ax.set_xlabel("(model − data)/σ")
+        ax.set_title("Event and point residuals")
+    for ax in fig.axes:
+        horizontal = ax.get_title().startswith("Event")
+        line = ax.axvline if horizontal else ax.axhline
+        span = ax.axvspan if horizontal else ax.axhspan
+        line(0, color="k", lw=0.8)
+        span(-1, 1, color="g", alpha=0.12, label="±1σ")
+        span(-2, 2, color="g", alpha=0.06, label="±2σ")
+        ax.grid(alpha=0.3)
+        ax.legend(loc="best", fontsize=7)
+    _save(fig, path)
+
+
+def plot_correlation(result, path) -> None:
+    """Correlation matrix of the fitted parameters (grey: not identifiable)."""
+    names = list(result.names)
+    corr = np.asarray(result.identifiability.correlation, dtype=float)
+    size = 2.5 + 0.7 * len(names)
+    fig, ax = plt.subplots(figsize=(size + 1, size))
+    cmap = plt.get_cmap("RdBu_r").copy()
+    cmap.set_bad("lightgrey")
+    image = ax.imshow(np.ma.masked_invalid(corr), cmap=cmap, vmin=-1, vmax=1)
+    for i in range(len(names)):
+        for j in range(len(names)):
+            text = "n/a" if not np.isfinite(corr[i, j]) else f"{corr[i, j]:+.2f}"
+            ax.text(j, i, text, ha="center", va="center", fontsize=9)
+    ax.set_xticks(range(len(names)), names, rotation=45, ha="right")
+    ax.set_yticks(range(len(names)), names)
+    ax.set_title("Parameter correlations (Gauss–Newton)")
+    fig.colorbar(image, ax=ax, label="correlation")
+    _save(fig, path)

@@ -1,0 +1,194 @@
+"""Experiments and the closed family of measurements a fit compares them with.
+
+An `Experiment` is one simulated run (model, fixed parameters, horizon, step). A
+measurement belongs to one experiment and turns its trajectory into residuals already
+divided by their standard deviations:
+
+- `TraceMeasurement`: a time series of one trajectory column at given times;
+- `EventTime`: the first time a coordinate (phi, x_i) crosses a level upwards
+  (MODEL_SPEC section 3: "time to 90 deg");
+- `PointValue`: one column's value at one time (e.g. x1 at 6 s, v1 at 1 s).
+
+Data flow: free values -> experiment params -> simulate -> Trajectory -> residuals.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import jax.numpy as jnp
+import numpy as np
+
+from .errors import InputError, closest
+from .integrator import DEFAULT_DT, simulate
+from .trajectory import Trajectory, first_crossing
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class Experiment:
+    """One simulated run: model (static), params (fixed values), t_end and dt in s."""
+
+    name: str
+    model: object
+    params: object
+    t_end: float
+    dt: float = DEFAULT_DT
+
+    def with_values(self, values: dict):
+        """This experiment's params with the free values that belong to its model."""
+        own = {k: v for k, v in values.items() if k in self.params.names()}
+        return self.params.replace(**own)
+
+    def run(self, values: dict) -> Trajectory:
+        return simulate(self.model, self.with_values(values), self.t_end, self.dt)
+
+
+def column(model, traj: Trajectory, name: str):
+    """(values, time derivative or None) of one trajectory column, each (N+1,)."""
+    cols = model.columns()
+    if name in cols["q"]:
+        i = cols["q"].index(name)
+        return traj.q[:, i], traj.v[:, i]
+    if name in cols["v"]:
+        return traj.v[:, cols["v"].index(name)], None
+    if name in cols["T"]:
+        return traj.T[:, cols["T"].index(name)], None
+    allowed = cols["q"] + cols["v"] + cols["T"]
+    raise InputError(
+        f"column = {name!r} is not a column of this {model.kind} model"
+        f"{closest(name, allowed)}; allowed: {', '.join(allowed)}"
+    )
+
+
+def _check_times(label, times, t_end):
+    times = np.asarray(times, dtype=float)
+    if np.any(times < 0) or np.any(times > t_end * (1 + 1e-12)):
+        raise InputError(
+            f"{label}: time {float(times[(times < 0) | (times > t_end)][0])!r} s is outside"
+            f" the experiment's run; allowed: 0 to t_end = {t_end} s"
+        )
+
+
+def _check_sigma(label, sigma):
+    sigma = np.asarray(sigma, dtype=float)
+    if not np.all(np.isfinite(sigma) & (sigma > 0)):
+        raise InputError(
+            f"{label}: sigma = {sigma.ravel()[0]!r} is not allowed: it must be > 0"
+        )
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class TraceMeasurement:
+    """Column `column` of experiment `experiment` sampled at `times` (K,) s."""
+
+    experiment: str
+    column: str
+    times: np.ndarray
+    values: np.ndarray
+    sigma: np.ndarray
+    label: str = ""
+
+    kind = "trace"
+
+    def validate(self, exp: Experiment) -> None:
+        column(exp.model, _empty(exp.model), self.column)
+        _check_times(self.label, self.times, exp.t_end)
+        _check_sigma(self.label, self.sigma)
+
+    def predict(self, exp: Experiment, traj: Trajectory):
+        y, _ = column(exp.model, traj, self.column)
+        return jnp.interp(jnp.asarray(self.times), traj.t, y)
+
+    def residuals(self, exp, traj):
+        return (self.predict(exp, traj) - self.values) / self.sigma
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class EventTime:
+    """First time (s) coordinate `column` crosses `level` upwards; data `value` +- sigma.
+
+    If the level is never reached the model value is a finite surrogate beyond t_end,
+    t_end * (1 + (level - peak) / |level|), so a fit is pushed toward reaching it; the
+    fit reports such a measurement as not reached.
+    """
+
+    experiment: str
+    column: str
+    level: float
+    value: float
+    sigma: float
+    label: str = ""
+
+    kind = "event"
+
+    def validate(self, exp: Experiment) -> None:
+        cols = exp.model.columns()["q"]
+        if self.column not in cols:
+            raise InputError(
+                f"{self.label}: column = {self.column!r} is not allowed for an event time;"
+                f" allowed: {', '.join(cols)} (coordinates)"
+            )
+        _check_sigma(self.label, self.sigma)
+
+    def crossing(self, exp, traj):
+        y, dy = column(exp.model, traj, self.column)
+        t_cross, found = first_crossing(traj.t, y, dy, self.level)
+        scale = max(abs(self.level), 1e-12)
+        surrogate = traj.t[-1] * (1 + (self.level - jnp.max(y)) / scale)
+        return jnp.where(found, t_cross, surrogate), found
+
+    def predict(self, exp, traj):
+        return self.crossing(exp, traj)[0][None]
+
+    def residuals(self, exp, traj):
+        return (self.predict(exp, traj) - self.value) / self.sigma
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class PointValue:
+    """Column `column` at time `time` (s); data `value` +- sigma (SI units)."""
+
+    experiment: str
+    column: str
+    time: float
+    value: float
+    sigma: float
+    label: str = ""
+
+    kind = "point"
+
+    def validate(self, exp: Experiment) -> None:
+        column(exp.model, _empty(exp.model), self.column)
+        _check_times(self.label, [self.time], exp.t_end)
+        _check_sigma(self.label, self.sigma)
+
+    def predict(self, exp, traj):
+        y, _ = column(exp.model, traj, self.column)
+        return jnp.interp(self.time, traj.t, y)[None]
+
+    def residuals(self, exp, traj):
+        return (self.predict(exp, traj) - self.value) / self.sigma
+
+
+MEASUREMENT_TYPES = {"trace": TraceMeasurement, "event": EventTime, "point": PointValue}
+
+
+def _empty(model) -> Trajectory:
+    """A one-sample stand-in trajectory, to validate column names without simulating."""
+    n, n_T = len(model.columns()["q"]), len(model.columns()["T"])
+    z = np.zeros((1, n))
+    return Trajectory(t=np.zeros(1), q=z, v=z, T=np.zeros((1, n_T)), signals={}, ok=True)
+
+
+def data_values(meas) -> np.ndarray:
+    """The measured values of a measurement, (K,)."""
+    if isinstance(meas, TraceMeasurement):
+        return np.asarray(meas.values, dtype=float)
+    return np.array([meas.value], dtype=float)
+
+
+def data_sigma(meas) -> np.ndarray:
+    """The standard deviations of a measurement, (K,)."""
+    if isinstance(meas, TraceMeasurement):
+        return np.asarray(meas.sigma, dtype=float)
+    return np.array([meas.sigma], dtype=float)

@@ -1,0 +1,192 @@
+"""Uncertainty and identifiability at the optimum of a fit.
+
+Gauss-Newton: with weighted residuals r (already divided by sigma) and J = dr/dp,
+cov(p) ~ (J^T J)^-1. Identifiability is read off the singular values of the relative
+sensitivity matrix J_s = J diag(|p|) (columns: dr/d ln p): a singular value s means that
+an e-fold change along its direction changes chi^2 by s^2. Directions with
+s <= NULL_RATIO * s_max (or beyond the number of residuals) are not determined at all;
+directions with s < 1 are weak (their one-sigma range exceeds a factor e). Profile
+likelihood intervals re-optimise the other parameters along a grid of each one.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from .fitting import Settings, Transform, minimize
+
+NULL_RATIO = 1e-8
+LOADING = 0.05  # a parameter takes part in a direction when |loading| exceeds this
+CHI2_95 = 3.841458820694124  # chi^2 quantile, 1 degree of freedom, 95 %
+
+
+@dataclasses.dataclass(frozen=True)
+class Identifiability:
+    names: tuple
+    values: np.ndarray  # (p,)
+    stderr: np.ndarray  # (p,), NaN where not identifiable
+    correlation: np.ndarray  # (p, p), NaN rows/columns where not identifiable
+    singular_values: np.ndarray  # (p,), descending, zeros past the residual count
+    directions: list  # dicts: singular_value, loadings, status, text
+    verdicts: dict  # name -> plain-language verdict
+
+
+def _direction_text(names, v, s, status) -> str:
+    terms = [(n, x) for n, x in zip(names, v, strict=True) if abs(x) > LOADING]
+    listing = ", ".join(f"{x:+.2f} ln {n}" for n, x in terms)
+    cost = (
+        "leaves the residuals unchanged"
+        if status == "null"
+        else (f"changes chi^2 by only {s * s:.3g} per unit step")
+    )
+    if len(terms) == 1:
+        head = f"{terms[0][0]} alone"
+    else:
+        mags = [abs(x) for _, x in terms]
+        same_sign = len({np.sign(x) for _, x in terms}) == 1
+        head = ", ".join(n for n, _ in terms)
+        if same_sign and max(mags) / min(mags) < 1.1:
+            head += " scaled by one common factor: only their ratios are determined"
+        else:
+            head += " together: only the combinations across this direction are determined"
+    what = "not determined" if status == "null" else "weakly determined"
+    return f"{what}: {head}; moving along ({listing}) {cost}"
+
+
+def analyse(problem, p_hat) -> Identifiability:
+    """Standard errors, correlations, singular values and verdicts at p_hat (p,)."""
+    names = problem.names
+    p_hat = np.asarray(p_hat, dtype=float)
+    _, J = problem.jacobian(jnp.asarray(p_hat))
+    J = np.asarray(J, dtype=float)
+    n_res, n_par = J.shape
+    scale = np.where(np.abs(p_hat) > 0, np.abs(p_hat), 1.0)
+    Js = J * scale
+    _, s, vt = np.linalg.svd(Js, full_matrices=True)
+    s = np.concatenate([s, np.zeros(n_par - len(s))])
+    s_max = s.max() if s.size and s.max() > 0 else 1.0
+    null = s <= NULL_RATIO * s_max
+    weak = (s < 1.0) & ~null
+    V = vt.T
+    keep = ~null
+    cov_s = (V[:, keep] / s[keep] ** 2) @ V[:, keep].T
+    cov = cov_s * np.outer(scale, scale)
+    stderr = np.sqrt(np.clip(np.diag(cov), 0, None))
+    unidentified = (
+        np.any(np.abs(V[:, null]) > LOADING, axis=1)
+        if null.any()
+        else (np.zeros(n_par, bool))
+    )
+    stderr = np.where(unidentified, np.nan, stderr)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        corr = cov / np.outer(stderr, stderr)
+    corr[unidentified, :] = np.nan
+    corr[:, unidentified] = np.nan
+    directions = []
+    for i in np.flatnonzero(null | weak):
+        status = "null" if null[i] else "weak"
+        directions.append(
+            {
+                "singular_value": float(s[i]),
+                "status": status,
+                "loadings": {n: float(x) for n, x in zip(names, V[:, i], strict=True)},
+                "text": _direction_text(names, V[:, i], s[i], status),
+            }
+        )
+    verdicts = {}
+    for j, name in enumerate(names):
+        if unidentified[j]:
+            partners = sorted(
+                {
+                    names[k]
+                    for i in np.flatnonzero(null)
+                    for k in range(n_par)
+                    if k != j and abs(V[k, i]) > LOADING and abs(V[j, i]) > LOADING
+                }
+            )
+            with_whom = f" together with {', '.join(partners)}" if partners else ""
+            verdicts[name] = (
+                f"not identifiable from these data: it can change{with_whom} without"
+                f" changing any residual ({n_res} residual(s) for {n_par} parameter(s))"
+            )
+            continue
+        rel = stderr[j] / abs(p_hat[j]) if p_hat[j] != 0 else math.inf
+        if rel < 0.1:
+            verdicts[name] = f"well determined: +-{rel:.2%} (1 s.e.)"
+        elif rel < 1.0:
+            verdicts[name] = f"weakly determined: +-{rel:.0%} (1 s.e.)"
+        else:
+            verdicts[name] = f"poorly determined: the 1 s.e. range (+-{rel:.0%}) exceeds it"
+    return Identifiability(names, p_hat, stderr, corr, s, directions, verdicts)
+
+
+def _crossing(offsets, delta, side):
+    """Offset on one side (side = -1 or +1) where chi^2 first rises by CHI2_95."""
+    mine = np.sign(offsets) == side
+    order = np.argsort(np.abs(offsets[mine]))
+    xs = np.concatenate([[0.0], offsets[mine][order]])
+    ys = np.concatenate([[0.0], delta[mine][order]])
+    for k in range(1, len(xs)):
+        if not np.isfinite(ys[k]):
+            return None
+        if ys[k] >= CHI2_95:
+            frac = (CHI2_95 - ys[k - 1]) / (ys[k] - ys[k - 1])
+            return xs[k - 1] + frac * (xs[k] - xs[k - 1])
+    return None
+
+
+def _held_residuals(problem, j, others, tr):
+    """Residuals as a function of (z of the other parameters, (1,) held value of j)."""
+    index = jnp.asarray(others, dtype=int)
+
+    def residuals(z_others, held):
+        p = jnp.zeros(len(problem.free), dtype=held.dtype).at[j].set(held[0])
+        return problem.residuals(p.at[index].set(tr.to_physical(z_others)))
+
+    return residuals
+
+
+def profile(problem, p_hat, ident: Identifiability, settings: Settings) -> dict:
+    """95 % profile-likelihood interval per free parameter: name -> (lo, hi) or None.
+
+    Each identifiable parameter is held at p_hat +- k s.e. (k up to 5, inside its
+    bounds) while the others are re-optimised (one vmapped call per parameter); the
+    interval ends where chi^2 has risen by 3.84. An end beyond the grid or a bound is
+    None (open).
+    """
+    p_hat = np.asarray(p_hat, dtype=float)
+    chi2_hat = float(np.sum(np.asarray(problem.residuals(jnp.asarray(p_hat))) ** 2))
+    ks = np.array([-5, -4, -3, -2, -1.5, -1, -0.5, 0.5, 1, 1.5, 2, 3, 4, 5], dtype=float)
+    out = {}
+    quiet = dataclasses.replace(settings, progress=False, starts=1)
+    for j, f in enumerate(problem.free):
+        se = ident.stderr[j]
+        if not np.isfinite(se) or se == 0:
+            out[f.name] = None
+            continue
+        values = p_hat[j] + ks * se
+        inside = (values > f.lower) & (values < f.upper)
+        values, offsets = values[inside], ks[inside] * se
+        others = [i for i in range(len(problem.free)) if i != j]
+        if others:
+            tr = Transform(tuple(problem.free[i] for i in others))
+            z0 = np.tile(tr.to_unconstrained(p_hat[others]), (len(values), 1))
+            results = minimize(
+                _held_residuals(problem, j, others, tr), z0, quiet, aux=values[:, None]
+            )
+            chi2 = np.array([2 * r.loss for r in results])
+        else:
+            res = jax.vmap(lambda v: jnp.sum(problem.residuals(v[None]) ** 2))
+            chi2 = np.asarray(res(jnp.asarray(values)))
+        delta = chi2 - chi2_hat
+        lo, hi = _crossing(offsets, delta, -1), _crossing(offsets, delta, +1)
+        out[f.name] = (
+            None if lo is None else float(p_hat[j] + lo),
+            None if hi is None else float(p_hat[j] + hi),
+        )
+    return out
