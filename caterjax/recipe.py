@@ -116,12 +116,11 @@ def _experiment(recipe, index, table) -> Experiment:
     activation = r.get("activation", str, activation)
     values = {}
     sets = r.get("set", dict, {})
-    for key, value in sets.items():
-        if key not in params.names():
-            r.fail(
-                f"unknown parameter {key!r} in {r.path('set')}{closest(key, params.names())}"
-            )
-        values[key] = _Reader(recipe, r.path("set"), sets, params.names()).get(key, float)
+    names = params.names()
+    for key in sets:
+        if key not in names:
+            r.fail(f"unknown parameter {key!r} in {r.path('set')}{closest(key, names)}")
+        values[key] = _Reader(recipe, r.path("set"), sets, names).get(key, float)
     if kind == "crawl":
         model = CrawlModel(n_segments=r.get("n_segments", int, 2), activation=activation)
         params = params.replace(**values)

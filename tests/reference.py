@@ -90,3 +90,42 @@ def radau(rhs, y0, t_end, t_eval=None, rtol=1e-10, atol=1e-12):
     )
     assert sol.success, sol.message
     return sol
+
+
+def coil(p: dict, prefix: str) -> dict:
+    """MODEL_SPEC section 4: derived properties of one coil spring, from its geometry."""
+    d, D_o, n_c = p[prefix + "d"], p[prefix + "D_o"], p[prefix + "n_c"]
+    D = D_o - d
+    L_w = np.pi * D * n_c
+    A = np.pi * d**2 / 4
+    m_w = p["rho"] * A * L_w
+    R_w = p["rho_e"] * L_w / A
+    shape = d**4 / (8 * D**3 * n_c)
+    return {
+        "m_w": m_w,
+        "C": m_w * p["c_p"],
+        "G": p["h_c"] * np.pi * d * L_w,
+        "R_w": R_w,
+        "P_el": p["V"] ** 2 * R_w / (R_w + p["R_s"]) ** 2,
+        "k_cold": p["G_M"] * shape,
+        "k_hot": p["G_A"] * shape,
+    }
+
+
+def lift_thermal_rhs(p: dict):
+    """Right-hand side of the thermal lift model (spec 3 and 4), state (phi, omega, T)."""
+    c = coil(p, "L_")
+    mechanics = lift_rhs(p)
+
+    def rhs(t, y):
+        phi, om, T = y
+        h = expit(t / p["w"]) - expit((t - p["t_heat"]) / p["w"])
+        a = expit((T - p["L_T_tr"]) / p["w_T"])
+        da_dT = a * (1 - a) / p["w_T"]
+        dT = (c["P_el"] * h - c["G"] * (T - p["T_amb"])) / (c["C"] + c["m_w"] * p["L_lat"] * da_dT)
+        # the instant model's moment M_max h(t) is replaced by M_max a(T)
+        _, dom = mechanics(t, [phi, om])
+        dom += p["M_max"] * (a - h) / p["I"]
+        return [om, dom, dT]
+
+    return rhs
