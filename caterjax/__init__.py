@@ -3,7 +3,7 @@
 from .crawl import CrawlModel
 from .errors import InputError
 from .gait import Gait, wave_gait
-from .integrator import DEFAULT_DT, simulate
+from .integrator import simulate
 from .lift import LiftModel
 from .params import PRESETS, CrawlParams, LiftParams, lift_params, preset
 from .state import State
@@ -16,7 +16,6 @@ from .trajectory import (
 )
 
 __all__ = [
-    "DEFAULT_DT",
     "CrawlModel",
     "CrawlParams",
     "Gait",

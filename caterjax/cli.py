@@ -70,12 +70,12 @@ def _simulate_setup(args):
 
 
 def cmd_simulate(args) -> int:
-    from .integrator import DEFAULT_DT, _check_run, accelerations, simulate
+    from .integrator import _check_run, accelerations, simulate
     from .io import trajectory_columns, write_json, write_table
     from .trajectory import displacement, mean_speed, peak_angle, time_to_angle
 
     model, params = _simulate_setup(args)
-    dt = DEFAULT_DT if args.dt is None else args.dt
+    dt = model.default_dt if args.dt is None else args.dt
     _check_run(args.t_end, dt, 1)
     out = Path(args.out)
     traj = simulate(model, params, args.t_end, dt)

@@ -94,6 +94,10 @@ class CrawlModel:
             )
 
     kind = "crawl"
+    # Largest default step, s. 1e-2 s already keeps the 6 s crawl's final positions
+    # within 7e-5 m of Radau, but only steps that resolve the stick-slip transitions
+    # keep fit losses smooth in the parameters (README "Numerics").
+    default_dt = 1e-3
     params_type = CrawlParams
 
     @property

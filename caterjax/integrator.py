@@ -32,8 +32,6 @@ from .trajectory import Trajectory
 GAMMA = 1.0 - 1.0 / math.sqrt(2.0)
 DELTA = 1.0 - 1.0 / (2.0 * GAMMA)
 
-DEFAULT_DT = 5e-3  # s; see README "Numerics" for the accuracy measured at this step
-
 
 def step(model, params, t, y: State, h) -> State:
     """One ARS(2,2,2) step of size h (s) from state y at time t (s)."""
@@ -89,7 +87,7 @@ def simulate(
     model,
     params,
     t_end: float,
-    dt: float = DEFAULT_DT,
+    dt: float | None = None,
     *,
     save_every: int = 1,
     initial: State | None = None,
@@ -97,13 +95,14 @@ def simulate(
 ) -> Trajectory:
     """Integrate `model` (CrawlModel or LiftModel) with `params` from 0 to t_end (s).
 
-    dt is the largest step allowed (s); the step used is t_end / N with N the smallest
+    dt is the largest step allowed (s), default `model.default_dt`; the step used is t_end / N with N the smallest
     multiple of save_every giving a step <= dt, so t_end is hit exactly. States are
     saved every `save_every` steps. `initial` overrides the rest state. `dtype`
     (float32 or float64) sets the precision; default: JAX's default float.
     Differentiable in `params` and `initial` in forward and reverse mode; vmap over them.
     t_end, dt and save_every are static (they fix the number of steps).
     """
+    dt = model.default_dt if dt is None else dt
     t_end, dt, save_every = _check_run(t_end, dt, save_every)
     if not isinstance(params, model.params_type):
         raise InputError(

@@ -48,6 +48,7 @@ class LiftModel:
         check_activation(self.activation)
 
     kind = "lift"
+    default_dt = 5e-3  # s; time to 90 deg within 6e-5 s of Radau (README "Numerics")
     params_type = LiftParams
     n_segments = 1
 

@@ -20,7 +20,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from .errors import InputError, closest
-from .integrator import DEFAULT_DT, simulate
+from .integrator import simulate
 from .trajectory import Trajectory, first_crossing
 
 
@@ -32,7 +32,7 @@ class Experiment:
     model: object
     params: object
     t_end: float
-    dt: float = DEFAULT_DT
+    dt: float | None = None  # None: the model's default step
 
     def with_values(self, values: dict):
         """This experiment's params with the free values that belong to its model."""

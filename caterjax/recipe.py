@@ -15,7 +15,7 @@ import numpy as np
 from .crawl import CrawlModel
 from .errors import InputError, closest
 from .fitting import FreeParameter, Problem, Settings, default_bounds
-from .integrator import DEFAULT_DT, _check_run
+from .integrator import _check_run
 from .lift import LiftModel
 from .measurements import EventTime, Experiment, PointValue, TraceMeasurement
 from .params import lift_params, preset
@@ -131,7 +131,8 @@ def _experiment(recipe, index, table) -> Experiment:
         params = lift_params(params, **values)
     try:
         params.check(model.n_segments)
-        t_end, dt, _ = _check_run(r.get("t_end", float), r.get("dt", float, DEFAULT_DT), 1)
+        dt = r.get("dt", float, model.default_dt)
+        t_end, dt, _ = _check_run(r.get("t_end", float), dt, 1)
     except InputError as err:
         r.fail(f"{r.where}: {err}")
     return Experiment(name, model, params, t_end, dt)
@@ -155,7 +156,7 @@ def _measurement(recipe, index, table, experiments: dict):
         )
     label = r.get("label", str, f"{where} ({kind})")
     source = r.get("source", str, "")
-    if source:
+    if source and kind != "trace":  # a trace's provenance is its file
         label = f"{label} [{source}]"
     if kind == "event":
         if ("level" in table) == ("level_deg" in table):
@@ -204,7 +205,7 @@ def _measurement(recipe, index, table, experiments: dict):
                     trace.t,
                     trace.values[col],
                     s,
-                    f"{label}: {col} ({len(trace.t)} points)",
+                    f"{label}: {col}, {len(trace.t)} points",
                 )
             )
     for item in items:

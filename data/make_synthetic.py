@@ -1,7 +1,7 @@
 """Generate the synthetic traces in data/traces/ (the paper publishes no time series).
 
 Run from the repository root:  python data/make_synthetic.py [OUT_DIR]
-(default OUT_DIR: data/traces). Deterministic: float64, caterjax.DEFAULT_DT, fixed
+(default OUT_DIR: data/traces). Deterministic: float64, the model's default step, fixed
 numpy default_rng seeds. Each trace is a CSV in the schema of caterjax.traces (header
 `name [unit]`, first column `t [s]`, `sigma_<name>` columns) with '#' provenance lines,
 plus a JSON sidecar with the true parameters, noise, seed and sampling.
@@ -73,7 +73,7 @@ def make_trace(name: str, out_dir) -> tuple[Path, Path]:
 
     spec = TRACES[name]
     model, params = _model_and_params(spec)
-    dt, step, t_end = cj.DEFAULT_DT, spec["sample_step"], spec["t_end"]
+    dt, step, t_end = model.default_dt, spec["sample_step"], spec["t_end"]
     save_every = round(step / dt)
     if abs(save_every * dt - step) > 1e-12 or save_every < 1:
         raise ValueError(f"sample step {step} s is not a multiple of dt = {dt} s")

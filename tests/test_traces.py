@@ -71,7 +71,7 @@ def test_sidecars_describe_their_csv():
         assert side["synthetic"] is True and side["generator"] == "data/make_synthetic.py"
         for key in ("model", "activation", "true_params", "noise_sigma", "seed", "t_end"):
             assert key in side
-        assert side["dt"] == cj.DEFAULT_DT and "caterjax_version" in side
+        assert side["dt"] > 0 and "caterjax_version" in side
         trace = load_trace(csv_path)
         assert side["n_samples"] == trace.t.size
         assert side["columns"] == ["t", *trace.values, *("sigma_" + c for c in trace.sigma)]
