@@ -95,8 +95,9 @@ def simulate(
 ) -> Trajectory:
     """Integrate `model` (CrawlModel or LiftModel) with `params` from 0 to t_end (s).
 
-    dt is the largest step allowed (s), default `model.default_dt`; the step used is t_end / N with N the smallest
-    multiple of save_every giving a step <= dt, so t_end is hit exactly. States are
+    dt is the largest step allowed (s), default `model.default_dt`; the step used is
+    t_end / N with N the smallest multiple of save_every giving a step <= dt, so t_end
+    is hit exactly. States are
     saved every `save_every` steps. `initial` overrides the rest state. `dtype`
     (float32 or float64) sets the precision; default: JAX's default float.
     Differentiable in `params` and `initial` in forward and reverse mode; vmap over them.
