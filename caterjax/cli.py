@@ -37,7 +37,8 @@ def parse_assignments(items, params_type) -> tuple[dict, dict]:
         if not sep or not name:
             raise InputError(f"--set {item!r} is not allowed: write NAME=VALUE")
         if name in STATIC_NAMES:
-            static[name] = require_finite(name, text)
+            number = require_finite(name, text)
+            static[name] = int(number) if number.is_integer() else number
             continue
         if name not in names:
             raise InputError(

@@ -23,6 +23,7 @@ from .fitting import Settings, Transform, minimize
 NULL_RATIO = 1e-8
 LOADING = 0.05  # a parameter takes part in a direction when |loading| exceeds this
 CHI2_95 = 3.841458820694124  # chi^2 quantile, 1 degree of freedom, 95 %
+PROFILE_ITER = 60  # iterations per profile point at most
 
 
 @dataclasses.dataclass(frozen=True)
@@ -155,15 +156,19 @@ def profile(problem, p_hat, ident: Identifiability, settings: Settings) -> dict:
     """95 % profile-likelihood interval per free parameter: name -> (lo, hi) or None.
 
     Each identifiable parameter is held at p_hat +- k s.e. (k up to 5, inside its
-    bounds) while the others are re-optimised (one vmapped call per parameter); the
+    bounds) while the others are re-optimised (warm start, at most PROFILE_ITER
+    iterations) (one vmapped call per parameter); the
     interval ends where chi^2 has risen by 3.84. An end beyond the grid or a bound is
     None (open).
     """
     p_hat = np.asarray(p_hat, dtype=float)
     chi2_hat = float(np.sum(np.asarray(problem.residuals(jnp.asarray(p_hat))) ** 2))
-    ks = np.array([-5, -4, -3, -2, -1.5, -1, -0.5, 0.5, 1, 1.5, 2, 3, 4, 5], dtype=float)
+    ks = np.array([-5, -3, -2, -1.5, -1, -0.5, 0.5, 1, 1.5, 2, 3, 5], dtype=float)
     out = {}
-    quiet = dataclasses.replace(settings, progress=False, starts=1)
+    # warm-started from the optimum, the re-optimisations need few iterations
+    quiet = dataclasses.replace(
+        settings, progress=False, starts=1, max_iter=min(settings.max_iter, PROFILE_ITER)
+    )
     for j, f in enumerate(problem.free):
         se = ident.stderr[j]
         if not np.isfinite(se) or se == 0:

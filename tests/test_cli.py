@@ -1,0 +1,89 @@
+"""The command line: MODEL_SPEC section 6 files, figures, and one-line errors."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from caterjax.cli import main
+
+
+def _header(path):
+    return path.read_text().splitlines()[0].split(",")
+
+
+def test_simulate_crawl_writes_spec_files_and_figure(tmp_path, capsys):
+    out = tmp_path / "crawl"
+    args = ["simulate", "crawl", "--set", "n_segments=3", "--t-end", "3", "--plot"]
+    assert main([*args, "--out", str(out)]) == 0
+    assert _header(out / "trajectory.csv") == ["t", "x1", "x2", "x3", "v1", "v2", "v3"]
+    data = np.loadtxt(out / "trajectory.csv", delimiter=",", skiprows=1)
+    assert data[0, 0] == 0 and data[-1, 0] == pytest.approx(3.0, abs=1e-12)
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["params"]["k_E_hot"] == 10.0 and summary["n_segments"] == 3
+    np.testing.assert_allclose(summary["displacement"], data[-1, 1:4], rtol=1e-9)
+    np.testing.assert_allclose(summary["mean_speed"], data[-1, 1:4] / 3.0, rtol=1e-9)
+    assert (out / "crawl.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert "displacement" in capsys.readouterr().out
+
+
+def test_simulate_thermal_lift_columns_and_t90(tmp_path):
+    out = tmp_path / "lift"
+    assert main(["simulate", "lift", "--preset", "prototype", "--out", str(out)]) == 0
+    assert _header(out / "trajectory.csv") == ["t", "phi", "omega", "T_L"]
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["activation"] == "thermal"
+    assert summary["t_90"] == pytest.approx(4.24, abs=0.01)  # MODEL_SPEC section 4
+
+
+def test_t90_is_null_when_never_reached(tmp_path):
+    out = tmp_path / "lift"
+    assert main(["simulate", "lift", "--set", "M_max=1.0", "--out", str(out)]) == 0
+    assert json.loads((out / "summary.json").read_text())["t_90"] is None
+
+
+@pytest.mark.parametrize(
+    ("args", "expected"),
+    [
+        (["crawl", "--set", "m=-1"], "m = -1.0 is not allowed"),
+        (["crawl", "--set", "mu_of=1"], "did you mean 'mu_off'"),
+        (["crawl", "--set", "n_segments=1"], "n_segments = 1 is not allowed"),
+        (["crawl", "--set", "w=0"], "w = 0.0 is not allowed"),
+        (["crawl", "--set", "b=nan"], "b = nan is not allowed"),
+        (["crawl", "--set", "k_E_hot=inf"], "k_E_hot = inf is not allowed"),
+        (["crawl", "--dt", "0"], "dt = 0.0 s is not allowed"),
+        (["crawl", "--t-end", "-1"], "t_end = -1.0 s is not allowed"),
+        (["crawl", "--activation", "hot"], "activation = 'hot' is not allowed"),
+        (["crawl", "--preset", "protoype"], "did you mean 'prototype'"),
+        (["crawl", "--set", "m=0.2,0.3,0.4"], "m has shape (3,)"),
+        (["lift", "--set", "I=0"], "I = 0.0 is not allowed"),
+        (["lift", "--set", "phi_s=-1"], "phi_s = -1.0 is not allowed"),
+        (["lift", "--set", "n_segments=3"], "n_segments is not allowed for lift"),
+        (["lift", "--set", "L_D_o=0.0005"], "L_D_o = 0.0005 m is not allowed"),
+        (["lift", "--set", "M_max"], "write NAME=VALUE"),
+        (["walk"], "invalid choice"),
+    ],
+)
+def test_bad_input_exits_2_with_one_line_and_no_output(tmp_path, capsys, args, expected):
+    out = tmp_path / "out"
+    assert main(["simulate", *args, "--out", str(out)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and expected in err, err
+    assert not out.exists()
+
+
+def test_console_script_has_no_traceback(tmp_path):
+    """The installed entry point: status 2, one line on stderr, nothing on stdout."""
+    cmd = [sys.executable, "-m", "caterjax.cli", "simulate", "crawl", "--set", "m=0"]
+    proc = subprocess.run(
+        [*cmd, "--out", str(tmp_path / "o")], capture_output=True, text=True
+    )
+    assert proc.returncode == 2
+    assert proc.stderr.strip().splitlines() == [
+        "caterjax: error: m = 0.0 is not allowed: it must be > 0 (finite) in kg"
+    ]
+    assert proc.stdout == ""

@@ -1,0 +1,145 @@
+"""The fitting engine: transforms, forward-mode loss gradient, multi-start, recovery."""
+
+from __future__ import annotations
+
+import math
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import caterjax as cj
+from caterjax.fitting import (
+    FreeParameter,
+    Problem,
+    Settings,
+    Transform,
+    best_start,
+    least_squares_loss,
+    minimize,
+)
+from caterjax.identification import identify
+from caterjax.measurements import EventTime, Experiment, PointValue, TraceMeasurement
+
+QUIET = Settings(progress=False, profile=False)
+
+
+@pytest.mark.parametrize(
+    "free",
+    [
+        FreeParameter("a", 1.5, 0.0, 10.0),  # two bounds: scaled logistic
+        FreeParameter("a", 0.02, 0.0),  # lower bound: log
+        FreeParameter("a", -0.3, upper=0.0),  # upper bound: log of the distance
+        FreeParameter("a", -2.0),  # unbounded: scaled identity
+    ],
+)
+def test_transform_round_trip_and_bounds(free):
+    tr = Transform((free,))
+    z = tr.to_unconstrained([free.init])
+    assert float(tr.to_physical(jnp.asarray(z))[0]) == pytest.approx(free.init, rel=1e-12)
+    # any z maps inside the bounds
+    for zz in (-30.0, -3.0, 0.0, 3.0, 30.0):
+        p = float(tr.to_physical(jnp.asarray([zz]))[0])
+        assert free.lower <= p <= free.upper
+
+
+def test_bad_free_parameters_are_rejected():
+    with pytest.raises(cj.InputError, match="reversed"):
+        FreeParameter("R_s", 1.0, 5.0, 1.0).check()
+    with pytest.raises(cj.InputError, match="strictly between"):
+        FreeParameter("R_s", 6.0, 0.0, 5.0).check()
+
+
+def _lift_problem(free):
+    exp = Experiment("lift", cj.LiftModel(), cj.LiftParams(), 1.5)
+    meas = (
+        PointValue("lift", "phi", 0.8, 1.2, 0.01, "phi at 0.8 s"),
+        EventTime("lift", "phi", math.radians(60), 0.75, 0.01, "time to 60 deg"),
+    )
+    return Problem((exp,), meas, free)
+
+
+def test_loss_gradient_matches_central_differences():
+    """The custom-VJP gradient J^T r (forward-mode J) equals central differences.
+
+    Step: h = 1e-6 in the unconstrained coordinates (z is O(1)); the truncation error
+    O(h^2 |loss'''|) and the rounding error O(eps |loss| / h) are both < 1e-8 relative.
+    """
+    free = (FreeParameter("M_max", 2.0, 1.6, 5.0), FreeParameter("b_r", 0.04, 0.0))
+    problem = _lift_problem(free)
+    tr = Transform(free)
+    loss = least_squares_loss(lambda z, aux: problem.residuals(tr.to_physical(z)))
+    z = jnp.asarray(tr.to_unconstrained([2.0, 0.04]))
+    aux = jnp.zeros(0)
+    grad = np.asarray(jax.grad(loss)(z, aux))
+    f = jax.jit(lambda x: loss(x, aux))
+    h = 1e-6
+    fd = np.array([(f(z.at[i].add(h)) - f(z.at[i].add(-h))) / (2 * h) for i in range(2)])
+    assert np.all(np.abs(grad) > 1.0)  # a real, non-trivial gradient
+    np.testing.assert_allclose(grad, fd, rtol=1e-6)
+
+
+def test_failed_start_is_reported_and_dropped():
+    """A start whose residuals go NaN is marked failed; the others still converge."""
+
+    def residuals(z, aux):
+        return jnp.where(z[0] > 3.0, jnp.nan, z - 1.0)
+
+    starts = np.array([[5.0, 0.0], [0.0, 0.0], [2.0, -1.0]])
+    results = minimize(residuals, starts, QUIET)
+    assert results[0].status.startswith("failed")
+    assert all(r.status == "converged" for r in results[1:])
+    best = best_start(results)
+    np.testing.assert_allclose(best.z, [1.0, 1.0], atol=1e-6)
+    assert all(math.isfinite(r.loss) or r.status.startswith("failed") for r in results)
+
+
+def test_adam_option_converges_on_a_quadratic():
+    settings = Settings(optimizer="adam", learning_rate=0.1, max_iter=600, progress=False)
+    results = minimize(lambda z, aux: 3.0 * (z - 2.0), np.zeros((2, 3)), settings)
+    np.testing.assert_allclose(best_start(results).z, 2.0, atol=1e-3)
+
+
+@pytest.fixture(scope="module")
+def synthetic_lift_fit():
+    """Noisy synthetic instant-lift trace from stated truth; fit M_max and b_r."""
+    truth = {"M_max": 2.1, "b_r": 0.05}
+    model = cj.LiftModel()
+    traj = cj.simulate(model, cj.LiftParams(**truth), 1.5, save_every=10)
+    rng = np.random.default_rng(3)
+    sigma = 0.01  # rad
+    times = np.asarray(traj.t)
+    data = np.asarray(traj.q[:, 0]) + sigma * rng.normal(size=times.size)
+    exp = Experiment("syn", model, cj.LiftParams(), 1.5)
+    meas = (TraceMeasurement("syn", "phi", times, data, np.full(times.size, sigma), "phi"),)
+    free = (FreeParameter("M_max", 1.9, 1.6, 5.0), FreeParameter("b_r", 0.033, 0.0))
+    problem = Problem((exp,), meas, free)
+    return truth, problem, identify(problem, Settings(starts=2, progress=False))
+
+
+def test_recovers_synthetic_truth_within_two_standard_errors(synthetic_lift_fit):
+    truth, _, result = synthetic_lift_fit
+    assert result.converged
+    for name, value in truth.items():
+        se = result.stderr[name]
+        assert se is not None and 0 < se < 0.2 * value
+        assert abs(result.params[name] - value) < 2 * se, (name, result.params[name], se)
+    # chi^2 of a correct model with correct sigma: dof +- a few sqrt(2 dof)
+    assert abs(result.chi2 - result.dof) < 4 * math.sqrt(2 * result.dof)
+
+
+def test_profile_intervals_bracket_the_estimate(synthetic_lift_fit):
+    _, _, result = synthetic_lift_fit
+    for name in result.names:
+        lo, hi = result.profile[name]
+        se = result.stderr[name]
+        assert lo < result.params[name] < hi
+        # nearly linear here: the 95 % interval is close to +-1.96 s.e.
+        assert (hi - lo) / (2 * 1.96 * se) == pytest.approx(1.0, rel=0.15)
+
+
+def test_fit_is_deterministic_for_a_seed(synthetic_lift_fit):
+    _, problem, result = synthetic_lift_fit
+    again = identify(problem, Settings(starts=2, progress=False, profile=False))
+    assert again.params == result.params

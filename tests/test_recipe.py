@@ -1,0 +1,142 @@
+"""Recipes: the shipped ones load and match the paper's numbers; every recipe or trace
+error gives exit status 2, one line naming the problem, and no output."""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+import pytest
+
+from caterjax.cli import main
+from caterjax.measurements import EventTime, PointValue, TraceMeasurement
+from caterjax.recipe import load_recipe
+
+ROOT = Path(__file__).resolve().parents[1]
+RECIPES = sorted((ROOT / "fit").glob("*.toml"))
+
+LIFT_RECIPE = """
+title = "test"
+[free.M_max]
+init = 1.9
+lower = 1.6
+upper = 5.0
+[[experiment]]
+name = "e"
+model = "lift"
+t_end = 2.0
+[[measurement]]
+type = "trace"
+file = "trace.csv"
+columns = ["phi"]
+"""
+
+GOOD_TRACE = "t [s],phi [rad],sigma_phi [rad]\n0.0,0.0,0.01\n0.5,0.3,0.01\n1.0,1.2,0.01\n"
+
+
+def test_every_shipped_recipe_loads():
+    assert len(RECIPES) >= 6
+    for path in RECIPES:
+        problem, settings, _ = load_recipe(path)
+        assert problem.free and problem.measurements, path
+
+
+def test_recipe_targets_are_the_papers_numbers():
+    """The recipes' targets equal data/paper_results.json (spec section 5)."""
+    results = {r["id"]: r["value"] for r in _paper_results()}
+    expected = {
+        ("paper_crawl", "x1"): results["crawl_x1_6s"],
+        ("paper_crawl", "x2"): results["crawl_x2_6s"],
+        ("paper_crawl", "v1"): results["crawl_v1_1s"],
+        ("paper_crawl", "v2"): results["crawl_v2_1s"],
+        ("paper_lift", "phi"): results["lift_t90_simulation"],
+        ("prototype_lift", "phi"): results["lift_t90_prototype"],
+    }
+    for (recipe, column), value in expected.items():
+        problem, _, _ = load_recipe(ROOT / "fit" / f"{recipe}.toml")
+        (meas,) = [m for m in problem.measurements if m.column == column]
+        assert meas.value == value
+        if isinstance(meas, EventTime):
+            assert meas.level == pytest.approx(math.pi / 2, rel=1e-15)
+    joint, _, _ = load_recipe(ROOT / "fit" / "joint_lift.toml")
+    assert sorted(m.value for m in joint.measurements) == sorted(
+        [results["lift_t90_simulation"], results["lift_t90_prototype"]]
+    )
+
+
+def _paper_results():
+    doc = json.loads((ROOT / "data" / "paper_results.json").read_text())
+    return doc["results"] if isinstance(doc, dict) else doc
+
+
+def test_measurement_kinds_are_built(tmp_path):
+    (tmp_path / "trace.csv").write_text(GOOD_TRACE)
+    recipe = tmp_path / "r.toml"
+    recipe.write_text(
+        LIFT_RECIPE
+        + '[[measurement]]\ntype = "point"\ncolumn = "omega"\ntime = 1.0\nvalue = 1.0\n'
+        + "sigma = 0.1\n"
+    )
+    problem, _, _ = load_recipe(recipe)
+    kinds = [type(m) for m in problem.measurements]
+    assert kinds == [TraceMeasurement, PointValue]
+
+
+def _run(tmp_path, capsys, recipe_text, trace_text=GOOD_TRACE):
+    (tmp_path / "trace.csv").write_text(trace_text)
+    recipe = tmp_path / "r.toml"
+    recipe.write_text(recipe_text)
+    out = tmp_path / "out"
+    status = main(["fit", str(recipe), "--out", str(out)])
+    err = capsys.readouterr().err.strip()
+    assert status == 2
+    assert len(err.splitlines()) == 1, err
+    assert "Traceback" not in err
+    assert not out.exists()  # nothing written
+    return err
+
+
+@pytest.mark.parametrize(
+    ("change", "expected"),
+    [
+        (("[free.M_max]", "[free.M_maxx]"), ["M_maxx", "did you mean 'M_max'"]),
+        (("lower = 1.6\nupper = 5.0", "lower = 5.0\nupper = 1.6"), ["reversed", "lower"]),
+        (("init = 1.9", "init = 9.0"), ["init", "strictly between"]),
+        (('columns = ["phi"]', 'columns = ["omega"]'), ["omega", "missing"]),
+        (('model = "lift"', 'model = "lifts"'), ["model", "crawl or lift"]),
+        (('type = "trace"', 'type = "curve"'), ["type", "curve"]),
+        (("t_end = 2.0", "t_end = -2.0"), ["t_end", "> 0"]),
+        (('name = "e"', 'name = "e"\nset = { m = -1.0 }'), ["m = -1.0", "> 0"]),
+        (("title", "titel"), ["titel", "did you mean 'title'"]),
+    ],
+)
+def test_recipe_errors(tmp_path, capsys, change, expected):
+    err = _run(tmp_path, capsys, LIFT_RECIPE.replace(*change))
+    for word in expected:
+        assert word in err, err
+
+
+@pytest.mark.parametrize(
+    ("trace", "expected"),
+    [
+        ("", ["empty"]),
+        ("t [s],phi [rad]\n0.0,0.0\n0.5,0.3\n0.4,0.5\n", ["increasing", "row"]),
+        ("t [s],phi [rad]\n0.0,0.0\n0.5,nan\n1.0,0.5\n", ["phi", "NaN"]),
+        ("t [s],phi [deg]\n0.0,0.0\n0.5,10\n1.0,50\n", ["deg", "rad"]),
+        ("t [s],phii [rad]\n0.0,0.0\n0.5,0.3\n", ["phii", "phi"]),
+    ],
+)
+def test_trace_errors_through_the_cli(tmp_path, capsys, trace, expected):
+    err = _run(tmp_path, capsys, LIFT_RECIPE, trace)
+    for word in expected:
+        assert word.lower() in err.lower(), err
+
+
+def test_missing_recipe_and_invalid_toml(tmp_path, capsys):
+    assert main(["fit", str(tmp_path / "none.toml"), "--out", str(tmp_path / "o")]) == 2
+    assert "does not exist" in capsys.readouterr().err
+    bad = tmp_path / "bad.toml"
+    bad.write_text("[fit\n")
+    assert main(["fit", str(bad), "--out", str(tmp_path / "o")]) == 2
+    assert "not valid TOML" in capsys.readouterr().err

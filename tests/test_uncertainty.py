@@ -1,0 +1,119 @@
+"""Gauss-Newton uncertainty, identifiability verdicts and profile intervals."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import jax.numpy as jnp
+import numpy as np
+
+import caterjax as cj
+from caterjax.fitting import FreeParameter, Problem, Settings
+from caterjax.measurements import EventTime, Experiment, TraceMeasurement
+from caterjax.uncertainty import CHI2_95, analyse, profile
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class LinearProblem:
+    """r = (A p - y) / sigma: the Gauss-Newton covariance is exact, (A^T A)^-1 sigma^2."""
+
+    A: np.ndarray
+    y: np.ndarray
+    sigma: float
+    free: tuple
+
+    @property
+    def names(self):
+        return tuple(f.name for f in self.free)
+
+    def residuals(self, p):
+        return (jnp.asarray(self.A) @ p - self.y) / self.sigma
+
+    def jacobian(self, p):
+        return self.residuals(p), jnp.asarray(self.A) / self.sigma
+
+
+def _linear(A, y, sigma=0.1):
+    A = np.asarray(A, float)
+    free = tuple(FreeParameter(f"p{i}", 1.0) for i in range(A.shape[1]))
+    return LinearProblem(np.asarray(A, float), np.asarray(y, float), sigma, free)
+
+
+def test_standard_errors_and_correlations_of_a_linear_model():
+    rng = np.random.default_rng(0)
+    A = rng.normal(size=(20, 3))
+    problem = _linear(A, A @ [1.0, 2.0, 3.0])
+    ident = analyse(problem, [1.0, 2.0, 3.0])
+    cov = np.linalg.inv(A.T @ A) * 0.1**2
+    np.testing.assert_allclose(ident.stderr, np.sqrt(np.diag(cov)), rtol=1e-10)
+    corr = cov / np.outer(np.sqrt(np.diag(cov)), np.sqrt(np.diag(cov)))
+    np.testing.assert_allclose(ident.correlation, corr, rtol=1e-9, atol=1e-12)
+    assert all(v.startswith("well determined") for v in ident.verdicts.values())
+
+
+def test_one_residual_two_parameters_is_flagged():
+    problem = _linear([[1.0, 2.0]], [3.0])
+    ident = analyse(problem, [1.0, 1.0])
+    assert np.all(np.isnan(ident.stderr))
+    assert all(v.startswith("not identifiable") for v in ident.verdicts.values())
+    assert [d["status"] for d in ident.directions] == ["null"]
+
+
+def test_profile_of_a_linear_model_is_estimate_plus_minus_1_96_se():
+    rng = np.random.default_rng(1)
+    A = rng.normal(size=(15, 2))
+    problem = _linear(A, A @ [1.0, -0.5] + 0.1 * rng.normal(size=15))
+    p_hat = np.linalg.lstsq(A, problem.y, rcond=None)[0]
+    ident = analyse(problem, p_hat)
+    intervals = profile(problem, p_hat, ident, Settings(progress=False))
+    half = math.sqrt(CHI2_95) * ident.stderr
+    for j, name in enumerate(problem.names):
+        lo, hi = intervals[name]
+        # the grid (steps of 0.5 s.e. near the ends) interpolates a parabola linearly
+        np.testing.assert_allclose(
+            [lo, hi], [p_hat[j] - half[j], p_hat[j] + half[j]], atol=0.02 * ident.stderr[j]
+        )
+
+
+def _lift_trace_problem(free_names):
+    """A noise-free instant lift angle trace and the named free parameters."""
+    model = cj.LiftModel()
+    params = cj.LiftParams()
+    traj = cj.simulate(model, params, 1.5, save_every=20)
+    times, phi = np.asarray(traj.t), np.asarray(traj.q[:, 0])
+    exp = Experiment("lift", model, params, 1.5)
+    meas = (TraceMeasurement("lift", "phi", times, phi, np.full(times.size, 0.01), "phi"),)
+    free = tuple(FreeParameter(n, float(getattr(params, n)), 0.0) for n in free_names)
+    return Problem((exp,), meas, free), np.array([getattr(params, n) for n in free_names])
+
+
+def test_a_single_time_to_90_degrees_determines_one_combination():
+    exp = Experiment("proto", cj.LiftModel("thermal"), cj.LiftParams(R_s=1.62), 6.0)
+    meas = (EventTime("proto", "phi", math.pi / 2, 4.64, 0.05, "t90"),)
+    free = (FreeParameter("R_s", 1.62, 0.0), FreeParameter("M_max", 1.9, 0.0))
+    ident = analyse(Problem((exp,), meas, free), [1.62, 1.9])
+    assert all(v.startswith("not identifiable") for v in ident.verdicts.values())
+    assert len(ident.directions) == 1 and ident.directions[0]["status"] == "null"
+
+
+def test_scaling_every_moment_and_the_inertia_together_is_a_null_direction():
+    """I w' = M_max a - b_r w - m g R cos(phi) + floor: scaling I, M_max, b_r, m, k_f and
+    c_f by one factor leaves the motion unchanged, so only ratios to I are determined."""
+    names = ("I", "M_max", "b_r", "m", "k_f", "c_f")
+    problem, p = _lift_trace_problem(names)
+    ident = analyse(problem, p)
+    null = [d for d in ident.directions if d["status"] == "null"]
+    assert len(null) == 1
+    loadings = np.abs(list(null[0]["loadings"].values()))
+    np.testing.assert_allclose(loadings, 1 / math.sqrt(len(names)), rtol=1e-6)
+    assert "only their ratios are determined" in null[0]["text"]
+    assert all(v.startswith("not identifiable") for v in ident.verdicts.values())
+
+
+def test_a_whole_trace_determines_moment_and_damping():
+    problem, p = _lift_trace_problem(("M_max", "b_r"))
+    ident = analyse(problem, p)
+    assert np.all(np.isfinite(ident.stderr))
+    assert not [d for d in ident.directions if d["status"] == "null"]
+    assert ident.verdicts["M_max"].startswith("well determined")
