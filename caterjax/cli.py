@@ -3,6 +3,7 @@
     caterjax simulate crawl|lift [--preset paper|prototype] [--activation instant|thermal]
                      [--set NAME=VALUE ...] [--t-end S] [--dt S] [--plot] --out DIR
     caterjax fit RECIPE.toml --out DIR
+    caterjax check-grad [--model all|crawl|lift] [--activation all|instant|thermal]
 
 Bad input prints one line naming the field, the value and what is allowed, and exits
 with status 2 before anything is compiled or written.
@@ -133,6 +134,25 @@ def cmd_fit(args) -> int:
     return run_recipe(args.recipe, args.out)
 
 
+def cmd_check_grad(args) -> int:
+    from .gradcheck import cases, check, table
+    from .io import write_json
+
+    chosen = [c for c in cases() if args.model in ("all", c.model.kind)]
+    chosen = [c for c in chosen if args.activation in ("all", c.model.activation)]
+    report, bad = {}, 0
+    for case in chosen:
+        rows = check(case)
+        report[case.name] = rows
+        bad += sum(not r["ok"] for r in rows)
+        print("\n".join(table(case.name, rows)) + "\n")
+    if args.out:
+        write_json(Path(args.out) / "check_grad.json", report)
+    n = sum(len(rows) for rows in report.values())
+    print(f"{n - bad} of {n} derivatives agree (reverse, forward, central differences)")
+    return 1 if bad else 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = _Parser(prog="caterjax", description=__doc__.split("\n\n")[0])
     sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
@@ -150,6 +170,13 @@ def build_parser() -> argparse.ArgumentParser:
     fit.add_argument("recipe")
     fit.add_argument("--out", required=True, help="output folder")
     fit.set_defaults(func=cmd_fit)
+    grad = sub.add_parser(
+        "check-grad", help="reverse vs forward mode vs central differences, per parameter"
+    )
+    grad.add_argument("--model", choices=("all", "crawl", "lift"), default="all")
+    grad.add_argument("--activation", choices=("all", "instant", "thermal"), default="all")
+    grad.add_argument("--out", help="also write DIR/check_grad.json")
+    grad.set_defaults(func=cmd_check_grad)
     return parser
 
 
