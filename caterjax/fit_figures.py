@@ -99,7 +99,9 @@ def plot_residuals(result, path) -> None:
         for r in traces:
             n = len(r["normalized"])
             times = np.linspace(0, 1, n) if "times" not in r else r["times"]
-            ax.plot(times, r["normalized"], ".", ms=3, label=r["label"][:50])
+            ax.plot(
+                times, r["normalized"], ".", ms=3, label=f"{r['column']}: {r['label']}"[:50]
+            )
         ax.set_xlabel("time t (s)")
         ax.set_ylabel("(model − data)/σ")
         ax.set_title("Trace residuals")

@@ -122,7 +122,9 @@ def lift_thermal_rhs(p: dict):
         h = expit(t / p["w"]) - expit((t - p["t_heat"]) / p["w"])
         a = expit((T - p["L_T_tr"]) / p["w_T"])
         da_dT = a * (1 - a) / p["w_T"]
-        dT = (c["P_el"] * h - c["G"] * (T - p["T_amb"])) / (c["C"] + c["m_w"] * p["L_lat"] * da_dT)
+        dT = (c["P_el"] * h - c["G"] * (T - p["T_amb"])) / (
+            c["C"] + c["m_w"] * p["L_lat"] * da_dT
+        )
         # the instant model's moment M_max h(t) is replaced by M_max a(T)
         _, dom = mechanics(t, [phi, om])
         dom += p["M_max"] * (a - h) / p["I"]
