@@ -13,6 +13,7 @@ run are vmapped into one compiled program, advanced in chunks so progress is sho
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 import sys
 import time
@@ -23,6 +24,7 @@ import numpy as np
 import optax
 
 from .errors import InputError
+from .measurements import EventTime
 from .params import NONNEG, NONPOS, POSITIVE
 
 # A residual that is not finite (a diverged run) is replaced by this many sigmas, with
@@ -145,8 +147,18 @@ class Problem:
         values = dict(zip(self.names, p, strict=True))
         return {e.name: e.run(values) for e in self.experiments}
 
-    def residuals(self, p):
-        """Weighted residual vector (M,) at physical free values p (p,)."""
+    @property
+    def events(self) -> tuple:
+        """The EventTime measurements, in order (their `reached` flags follow it)."""
+        return tuple(m for m in self.measurements if isinstance(m, EventTime))
+
+    def _predictions(self, trajs):
+        by_name = {e.name: e for e in self.experiments}
+        return [
+            m.predict(by_name[m.experiment], trajs[m.experiment]) for m in self.measurements
+        ]
+
+    def _residuals_and_reached(self, p):
         trajs = self.trajectories(p)
         by_name = {e.name: e for e in self.experiments}
         parts = [
@@ -154,11 +166,43 @@ class Problem:
             for m in self.measurements
         ]
         r = jnp.concatenate([jnp.atleast_1d(x) for x in parts])
-        return jnp.where(jnp.isfinite(r), r, NONFINITE_RESIDUAL)
+        reached = [
+            m.crossing(by_name[m.experiment], trajs[m.experiment])[1] for m in self.events
+        ]
+        return (
+            jnp.where(jnp.isfinite(r), r, NONFINITE_RESIDUAL),
+            jnp.asarray(reached, dtype=bool).reshape(len(reached)),
+        )
+
+    def residuals(self, p):
+        """Weighted residual vector (M,) at physical free values p (p,)."""
+        return self._residuals_and_reached(p)[0]
+
+    @functools.cached_property
+    def evaluate(self):
+        """Jitted p (p,) -> (residuals (M,), Jacobian (M, p), reached (n_events,),
+        {experiment: Trajectory}, [model prediction of each measurement]).
+
+        One compiled forward-mode program serves the analysis after a fit (stall check,
+        Gauss-Newton, one-parameter profiles, residual table), instead of one each.
+        """
+
+        def both(y):
+            r, reached = self._residuals_and_reached(y)
+            return r, (r, reached)
+
+        def run(p):
+            J, (r, reached) = jax.jacfwd(both, has_aux=True)(p)
+            trajs = self.trajectories(p)
+            J = jnp.where(jnp.isfinite(J), J, 0.0)
+            return r, J, reached, trajs, self._predictions(trajs)
+
+        return jax.jit(run)
 
     def jacobian(self, p):
         """(residuals (M,), d residuals / d p (M, p)) by forward mode."""
-        return _value_and_jacobian(self.residuals, p)
+        r, J, *_ = self.evaluate(jnp.asarray(p))
+        return r, J
 
 
 def _value_and_jacobian(fn, x):
@@ -283,7 +327,13 @@ def _chunk_runner(loss_with_aux, opt, settings: Settings):
     def run(z, state, frozen, aux):
         steps = jnp.broadcast_to(aux, (settings.chunk, *aux.shape))
         (z, state, _), _ = jax.lax.scan(iterate, (z, state, frozen), steps)
-        value, grad = jax.value_and_grad(loss_with_aux)(z, aux)
+        if lbfgs:
+            # the line search keeps value and gradient at the accepted point: reusing
+            # them keeps one copy fewer of the simulation in the compiled program
+            value = optax.tree_utils.tree_get(state, "value")
+            grad = optax.tree_utils.tree_get(state, "grad")
+        else:
+            value, grad = jax.value_and_grad(loss_with_aux)(z, aux)
         return z, state, value, jnp.linalg.norm(grad)
 
     return jax.jit(jax.vmap(run)), jax.jit(jax.vmap(opt.init))

@@ -34,12 +34,11 @@ class FitResult:
 
 def residual_table(problem: Problem, p_hat) -> tuple[list, dict]:
     """Per-measurement model values against data at p_hat, and the trajectories."""
-    trajs = problem.trajectories(jnp.asarray(p_hat))
-    by_name = {e.name: e for e in problem.experiments}
+    _, _, reached, trajs, predictions = problem.evaluate(jnp.asarray(p_hat))
+    found = dict(zip(problem.events, np.asarray(reached), strict=True))
     rows = []
-    for m in problem.measurements:
-        exp, traj = by_name[m.experiment], trajs[m.experiment]
-        model = np.asarray(m.predict(exp, traj), dtype=float)
+    for m, prediction in zip(problem.measurements, predictions, strict=True):
+        model = np.asarray(prediction, dtype=float)
         data, sigma = data_values(m), data_sigma(m)
         row = {
             "label": m.label,
@@ -54,7 +53,7 @@ def residual_table(problem: Problem, p_hat) -> tuple[list, dict]:
         if isinstance(m, TraceMeasurement):
             row["times"] = np.asarray(m.times, dtype=float)
         if isinstance(m, EventTime):
-            row["reached"] = bool(m.crossing(exp, traj)[1])
+            row["reached"] = bool(found[m])
         rows.append(row)
     return rows, trajs
 
@@ -63,14 +62,10 @@ def _mark_stalled(problem, transform, result):
     """A start that ends with an event time never reached has not fitted it: say so."""
     if result.status.startswith("failed"):
         return result
-    p = transform.to_physical(jnp.asarray(result.z))
-    trajs = problem.trajectories(p)
-    by_name = {e.name: e for e in problem.experiments}
-    for m in problem.measurements:
-        if isinstance(m, EventTime):
-            exp = by_name[m.experiment]
-            if not bool(m.crossing(exp, trajs[m.experiment])[1]):
-                return dataclasses.replace(result, status=f"stalled: {m.label} not reached")
+    _, _, reached, *_ = problem.evaluate(transform.to_physical(jnp.asarray(result.z)))
+    for m, ok in zip(problem.events, np.asarray(reached), strict=True):
+        if not ok:
+            return dataclasses.replace(result, status=f"stalled: {m.label} not reached")
     return result
 
 

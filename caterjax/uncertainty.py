@@ -14,7 +14,6 @@ from __future__ import annotations
 import dataclasses
 import math
 
-import jax
 import jax.numpy as jnp
 import numpy as np
 
@@ -162,7 +161,7 @@ def profile(problem, p_hat, ident: Identifiability, settings: Settings) -> dict:
     None (open).
     """
     p_hat = np.asarray(p_hat, dtype=float)
-    chi2_hat = float(np.sum(np.asarray(problem.residuals(jnp.asarray(p_hat))) ** 2))
+    chi2_hat = float(np.sum(np.asarray(problem.jacobian(p_hat)[0]) ** 2))
     ks = np.array([-5, -3, -2, -1.5, -1, -0.5, 0.5, 1, 1.5, 2, 3, 5], dtype=float)
     out = {}
     # warm-started from the optimum, the re-optimisations need few iterations
@@ -186,8 +185,12 @@ def profile(problem, p_hat, ident: Identifiability, settings: Settings) -> dict:
             )
             chi2 = np.array([2 * r.loss for r in results])
         else:
-            res = jax.vmap(lambda v: jnp.sum(problem.residuals(v[None]) ** 2))
-            chi2 = np.asarray(res(jnp.asarray(values)))
+            chi2 = np.array(
+                [
+                    np.sum(np.asarray(problem.evaluate(jnp.array([v]))[0]) ** 2)
+                    for v in values
+                ]
+            )
         delta = chi2 - chi2_hat
         lo, hi = _crossing(offsets, delta, -1), _crossing(offsets, delta, +1)
         out[f.name] = (
