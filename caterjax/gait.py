@@ -12,6 +12,7 @@ parameter `t_phase`, so gait timing can be fitted and swept.
 from __future__ import annotations
 
 import dataclasses
+import math
 
 import jax.numpy as jnp
 import numpy as np
@@ -102,11 +103,15 @@ class Gait:
 
 def check_n_segments(n_segments) -> int:
     """Return n_segments as an int; raise `InputError` unless it is an integer >= 2."""
-    if isinstance(n_segments, bool) or not float(n_segments).is_integer() or n_segments < 2:
+    try:
+        number = float(n_segments)
+    except (TypeError, ValueError):
+        number = math.nan
+    if isinstance(n_segments, (bool, str)) or not number.is_integer() or number < 2:
         raise InputError(
             f"n_segments = {n_segments!r} is not allowed: it must be an integer >= 2"
         )
-    return int(n_segments)
+    return int(number)
 
 
 def wave_gait(n_segments: int) -> Gait:

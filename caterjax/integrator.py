@@ -50,7 +50,7 @@ def step(model, params, t, y: State, h) -> State:
 
 
 @functools.partial(jax.jit, static_argnames=("model", "n_saves", "save_every"))
-def _integrate(model, params, y0: State, h, n_saves: int, save_every: int):
+def _integrate(model, params, y0: State, h, t_end, n_saves: int, save_every: int):
     def one(y, k):
         return step(model, params, k * h, y, h), None
 
@@ -61,7 +61,8 @@ def _integrate(model, params, y0: State, h, n_saves: int, save_every: int):
 
     _, ys = jax.lax.scan(block, y0, jnp.arange(n_saves))
     states = jax.tree.map(lambda a, b: jnp.concatenate([a[None], b]), y0, ys)
-    t = jnp.arange(n_saves + 1).astype(h.dtype) * (h * save_every)
+    # fractions of t_end, so the last sample is t_end exactly
+    t = (jnp.arange(n_saves + 1) / n_saves).astype(h.dtype) * t_end
     signals = jax.vmap(lambda ti, yi: model.observe(ti, yi, params))(t, states)
     ok = jnp.all(jnp.array([jnp.all(jnp.isfinite(a)) for a in states]))
     return Trajectory(t=t, q=states.q, v=states.v, T=states.T, signals=signals, ok=ok)
@@ -119,7 +120,9 @@ def simulate(
         initial = State(*(jnp.asarray(a, dtype) for a in initial))
     n_saves = math.ceil(t_end / (dt * save_every) * (1 - 1e-12))
     h = jnp.asarray(t_end / (n_saves * save_every), dtype)
-    return _integrate(model, params, initial, h, n_saves, save_every)
+    return _integrate(
+        model, params, initial, h, jnp.asarray(t_end, dtype), n_saves, save_every
+    )
 
 
 def accelerations(model, params, traj: Trajectory):

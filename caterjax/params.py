@@ -63,7 +63,12 @@ class _Params:
             value = getattr(self, name)
             if isinstance(value, jax.core.Tracer):
                 continue
-            arr = np.asarray(value, dtype=float)
+            try:
+                arr = np.asarray(value, dtype=float)
+            except (TypeError, ValueError):
+                raise InputError(
+                    f"{name} = {value!r} is not allowed: it must be a number"
+                ) from None
             allowed = self.info(name)["allowed"]
             if name == "m" and n_segments and arr.shape not in ((), (n_segments,)):
                 raise InputError(

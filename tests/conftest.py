@@ -1,0 +1,49 @@
+"""Shared set-up for the caterjax test suite.
+
+Float64 is enabled for the whole session (before any caterjax array is made), so the
+default dtype of `simulate` is float64; tests that check float32 ask for it explicitly.
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+import pathlib
+import sys
+
+import jax
+import numpy as np
+import pytest
+
+jax.config.update("jax_enable_x64", True)
+
+# tests/reference.py (the independent scipy implementation) is imported as `reference`.
+sys.path.insert(0, str(pathlib.Path(__file__).parent))
+
+G = 9.81  # m/s^2, MODEL_SPEC preamble
+
+
+def _as_floats(params) -> dict:
+    """Parameters by name as floats (numpy arrays for per-segment values)."""
+    out = {}
+    for name, value in params.as_dict().items():
+        arr = np.asarray(value, dtype=float)
+        out[name] = float(arr) if arr.ndim == 0 else arr
+    return out
+
+
+def _observed_order(errors, ratio: float = 2.0) -> list[float]:
+    """Observed convergence orders log(e_k / e_{k+1}) / log(ratio) of a step ladder."""
+    return [math.log(a / b) / math.log(ratio) for a, b in itertools.pairwise(errors)]
+
+
+@pytest.fixture(scope="session")
+def as_floats():
+    """Function: caterjax params -> dict of floats, the input of tests/reference.py."""
+    return _as_floats
+
+
+@pytest.fixture(scope="session")
+def observed_order():
+    """Function: errors at dt, dt/2, dt/4, ... -> list of observed orders."""
+    return _observed_order

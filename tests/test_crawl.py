@@ -1,0 +1,246 @@
+"""The crawl chain (MODEL_SPEC section 2) against analytic solutions and scipy Radau."""
+
+from __future__ import annotations
+
+import math
+
+import jax.numpy as jnp
+import numpy as np
+import pytest
+import reference
+
+import caterjax
+from caterjax import CrawlModel, CrawlParams, State
+from caterjax.crawl import solve_friction
+
+G = 9.81
+DT = 5e-3  # s, the base of the step ladders below (the lift's default step)
+
+
+def radau_crawl(as_floats, params, n, t_end):
+    return reference.radau(
+        reference.crawl_rhs(as_floats(params), n), np.zeros(2 * n), t_end
+    )
+
+
+@pytest.fixture(scope="module")
+def ref_default(as_floats):
+    """The default 6 s two-segment crawl by scipy Radau, rtol 1e-10 (about 5 s)."""
+    return radau_crawl(as_floats, CrawlParams(), 2, 6.0)
+
+
+THREE = CrawlParams(m=np.array([0.2, 0.3, 0.15]), delta_C=-0.03)
+
+
+@pytest.fixture(scope="module")
+def ref_three(as_floats):
+    """One period (3 s) of a three-segment chain with unequal masses, by Radau."""
+    return radau_crawl(as_floats, THREE, 3, 3.0)
+
+
+RESOLVED = CrawlParams(v_s=1e-2)
+
+
+@pytest.fixture(scope="module")
+def ref_resolved(as_floats):
+    """2 s crawl with v_s = 1e-2 m/s (friction resolved by the default step), by Radau."""
+    return radau_crawl(as_floats, RESOLVED, 2, 2.0)
+
+
+def errors_against(sol, traj, n):
+    """(max |x - x_ref| at the final time, max over all samples), in m."""
+    t = np.asarray(traj.t, dtype=float)
+    q = np.asarray(traj.q, dtype=float)
+    ref_q = sol.sol(t)[:n].T
+    return float(np.max(np.abs(q[-1] - ref_q[-1]))), float(np.max(np.abs(q - ref_q)))
+
+
+# --- (a) analytic check: free damped oscillator of the relative coordinate -----------
+
+M1, M2, K_EACH, B = 0.2, 0.3, 10.0, 0.5
+OSCILLATOR = CrawlParams(
+    m=np.array([M1, M2]), mu_off=0.0, mu_on=0.0, delta_E=0.0, delta_C=0.0,
+    k_E_cold=K_EACH, k_E_hot=K_EACH, k_C_cold=K_EACH, k_C_hot=K_EACH, b=B,
+)  # fmt: skip
+Q0, V0 = np.array([0.01, -0.02]), np.array([0.1, 0.3])
+OSC_INITIAL = State(jnp.asarray(Q0), jnp.asarray(V0), jnp.zeros(0))
+
+
+def exact_extension(t):
+    """e(t) of mu_red e'' + b e' + (k_E + k_C) e = 0 (underdamped), from (Q0, V0)."""
+    mu_red = M1 * M2 / (M1 + M2)
+    k = 2 * K_EACH
+    w0 = math.sqrt(k / mu_red)
+    zeta = B / (2 * math.sqrt(k * mu_red))
+    wd = w0 * math.sqrt(1 - zeta**2)
+    e0, de0 = Q0[0] - Q0[1], V0[0] - V0[1]
+    decay = np.exp(-zeta * w0 * t)
+    return decay * (e0 * np.cos(wd * t) + (de0 + zeta * w0 * e0) / wd * np.sin(wd * t))
+
+
+def oscillator_error(dt, t_end=2.0):
+    traj = caterjax.simulate(CrawlModel(), OSCILLATOR, t_end, dt, initial=OSC_INITIAL)
+    t, q = np.asarray(traj.t), np.asarray(traj.q)
+    return traj, float(np.max(np.abs(q[:, 0] - q[:, 1] - exact_extension(t))))
+
+
+def test_relative_coordinate_is_the_analytic_damped_oscillator():
+    # w0 = 12.9 rad/s, zeta = 0.16: 4 oscillations in 2 s, amplitude 0.03 m.
+    traj, error = oscillator_error(1e-4)
+    # Second order with error ~ 2.0 m/s^2 * dt^2 (measured 2.0e-8 m at dt = 1e-4):
+    # tolerance 5e-8 m, 1.7e-6 of the amplitude.
+    assert error <= 5e-8
+    # The centre of mass moves uniformly: total momentum and no external force.
+    masses = np.array([M1, M2])
+    t, q = np.asarray(traj.t), np.asarray(traj.q)
+    centre = q @ masses / masses.sum()
+    velocity = V0 @ masses / masses.sum()
+    np.testing.assert_allclose(centre, centre[0] + velocity * t, rtol=0, atol=1e-13)
+
+
+def test_analytic_oscillator_converges_at_second_order(observed_order):
+    errors = [oscillator_error(dt)[1] for dt in (1e-3, 5e-4, 2.5e-4)]
+    # Measured 2.002 and 2.001: ARS(2,2,2) is second order on the smooth problem.
+    for order in observed_order(errors):
+        assert 1.95 <= order <= 2.05, errors
+
+
+# --- (b) momentum conservation with friction off ------------------------------------
+
+
+@pytest.mark.parametrize(
+    ("n", "m"),
+    [(2, 0.2), (2, [0.2, 0.35]), (3, [0.2, 0.3, 0.15]), (4, 0.2)],
+    ids=["n2", "n2-masses", "n3-masses", "n4"],
+)
+def test_momentum_is_conserved_without_friction(n, m):
+    params = CrawlParams(m=np.asarray(m), mu_off=0.0, mu_on=0.0, delta_C=-0.05)
+    v0 = np.linspace(0.1, -0.05, n)  # nonzero initial momentum
+    initial = State(jnp.zeros(n), jnp.asarray(v0), jnp.zeros(0))
+    traj = caterjax.simulate(CrawlModel(n_segments=n), params, 6.0, initial=initial)
+    masses = np.broadcast_to(np.asarray(m, dtype=float), (n,))
+    momentum = np.asarray(traj.v) @ masses
+    # Link forces cancel in pairs: only rounding remains (measured <= 1.6e-15 kg m/s
+    # over 1200 steps with velocities up to 11 m/s).
+    np.testing.assert_allclose(momentum, v0 @ masses, rtol=0, atol=1e-12)
+    # Not trivial: every actuator switched fully on and off and the segments moved.
+    for name in ("heat_E", "heat_C"):
+        s = np.asarray(traj.signals[name])
+        assert s.max() > 0.99 and s.min() < 0.01
+    assert np.max(np.abs(np.asarray(traj.q) - np.asarray(traj.q)[0])) > 0.05
+
+
+# --- (c) against the independent Radau reference ------------------------------------
+
+
+# dt -> (final, whole-run) error bounds in m. Measured, float64 and float32 alike:
+# default 1e-3 s: 1.4e-6 final, 2.1e-5 whole run; 5e-3: 3.2e-5 and 1.75e-4; 1e-2: 6.9e-5
+# and 3.2e-4. The whole-run error peaks at the phase switches, where friction is stiff
+# (K = dt mu g / v_s ~ 50 at 5e-3).
+DEFAULT_CRAWL_BOUNDS = {None: (1e-5, 1e-4), 5e-3: (1e-4, 3e-4), 1e-2: (1e-4, 1e-3)}
+
+
+@pytest.mark.parametrize("dtype", [jnp.float64, jnp.float32])
+@pytest.mark.parametrize("dt", list(DEFAULT_CRAWL_BOUNDS), ids=["default", "5e-3", "1e-2"])
+def test_default_crawl_matches_radau(ref_default, dt, dtype):
+    traj = caterjax.simulate(CrawlModel(), CrawlParams(), 6.0, dt, dtype=dtype)
+    assert traj.q.dtype == dtype
+    final, whole = errors_against(ref_default, traj, 2)
+    final_bound, whole_bound = DEFAULT_CRAWL_BOUNDS[dt]
+    # The project's target is 1e-4 m on the final positions (MODEL_SPEC numerics).
+    assert final <= final_bound
+    assert whole <= whole_bound
+    # The chain crawls forward by ~0.24 m.
+    assert np.all(np.asarray(caterjax.displacement(traj)) > 0.2)
+
+
+@pytest.mark.parametrize("dtype", [jnp.float64, jnp.float32])
+def test_three_segment_chain_with_unequal_masses_matches_radau(ref_three, dtype):
+    traj = caterjax.simulate(CrawlModel(n_segments=3), THREE, 3.0, dtype=dtype)
+    final, whole = errors_against(ref_three, traj, 3)
+    # At the default dt = 1e-3 s: measured 2.5e-5 m final and 5.2e-5 m over the run
+    # (both dtypes); second order below (1.1e-6 m at 2e-4 s, 6.5e-8 m at 5e-5 s).
+    assert final <= 1e-4
+    assert whole <= 2e-4
+
+
+def test_displacement_and_mean_speed_are_taken_from_the_trajectory(ref_default):
+    traj = caterjax.simulate(CrawlModel(), CrawlParams(), 6.0, save_every=10)
+    q = np.asarray(traj.q)
+    np.testing.assert_array_equal(np.asarray(caterjax.displacement(traj)), q[-1] - q[0])
+    np.testing.assert_allclose(caterjax.mean_speed(traj), (q[-1] - q[0]) / 6.0, rtol=1e-15)
+
+
+# --- (d) convergence order ----------------------------------------------------------
+
+
+def test_convergence_order_with_resolved_friction(ref_resolved, observed_order):
+    # v_s = 1e-2 m/s: the friction boundary layer (v_s / (mu_on g) = 1 ms) is resolved
+    # from the default step on, and ARS(2,2,2) shows its order from dt = 5e-3 down.
+    errors = []
+    for dt in (DT, DT / 2, DT / 4):
+        traj = caterjax.simulate(CrawlModel(), RESOLVED, 2.0, dt)
+        errors.append(errors_against(ref_resolved, traj, 2))
+    # Measured orders: final 1.90-1.93, whole run 1.96-1.97.
+    for which in (0, 1):
+        for order in observed_order([e[which] for e in errors]):
+            assert 1.8 <= order <= 2.2, errors
+
+
+def test_convergence_order_at_default_friction(ref_default, observed_order):
+    # At the default v_s = 1e-3 m/s the friction solve is stiff (K = dt mu g / v_s = 49
+    # at dt = 5e-3) and the error is pre-asymptotic for dt >= 6e-4 (orders measured
+    # between 0.65 and 3.7 there). Second order is reached once dt mu g / v_s ~ 3:
+    # dt = 5e-3/16, /32, /64 give orders 1.97 and 1.99 over the run, 1.88 and 1.93 at
+    # the final time (errors 8.8e-7 -> 5.7e-8 m).
+    errors = []
+    for dt in (DT / 16, DT / 32, DT / 64):
+        traj = caterjax.simulate(CrawlModel(), CrawlParams(), 2.0, dt, save_every=8)
+        errors.append(errors_against(ref_default, traj, 2))
+    for which in (0, 1):
+        for order in observed_order([e[which] for e in errors]):
+            assert 1.7 <= order <= 2.3, errors
+
+
+# --- (e) towards hard Coulomb switching ----------------------------------------------
+
+
+def test_anchored_segment_slip_vanishes_as_v_s_goes_to_zero():
+    # Phase A (0-1 s): segment 2 is anchored (mu_on) while the hot expander pushes it
+    # back with at most k_E_hot delta_E = 1 N < mu_on m g = 1.96 N, so hard Coulomb
+    # friction holds it still. Regularised friction lets it creep at the quasi-static
+    # speed v_s atanh(F / (mu_on m g)) <= v_s atanh(0.51) = 0.56 v_s.
+    p = CrawlParams()
+    creep = math.atanh(p.k_E_hot * p.delta_E / (p.mu_on * p.m * G))
+    slips, fronts = [], []
+    for v_s in (1e-2, 1e-3, 1e-4):
+        # dt = 1e-3 keeps K = gamma dt mu g / v_s <= 29, inside the Newton's range.
+        traj = caterjax.simulate(CrawlModel(), p.replace(v_s=v_s), 1.0, 1e-3)
+        t, q = np.asarray(traj.t), np.asarray(traj.q)
+        i0, i1 = np.searchsorted(t, 0.1), np.searchsorted(t, 0.9)
+        slip = abs(q[i1, 1] - q[i0, 1])
+        assert slip <= 0.8 * v_s * creep  # the creep bound over the 0.8 s window
+        slips.append(slip)
+        fronts.append(q[-1, 0])
+    # Slip is proportional to v_s (measured 2.85e-4, 2.85e-5, 2.83e-6 m).
+    assert slips[0] / slips[1] > 5 and slips[1] / slips[2] > 5
+    # while the free front segment's stroke converges (differences shrink).
+    assert abs(fronts[1] - fronts[2]) < abs(fronts[0] - fronts[1])
+    assert fronts[2] > 0.05
+
+
+@pytest.mark.parametrize("K", [0.1, 1.0, 10.0, 100.0])
+def test_friction_solve_is_exact_and_never_reverses_motion(K):
+    # v + h mu g tanh(v / v_s) = v_hat, in the Newton's documented range K <= 100.
+    v_s, mu = 1e-3, 1.0
+    h = K * v_s / (mu * G)
+    v_hat = jnp.asarray(
+        np.concatenate([-np.logspace(-8, 2, 300), [0.0], np.logspace(-8, 2, 300)])
+    )
+    v = solve_friction(v_hat, h, mu, v_s)
+    residual = np.abs(np.asarray(v + h * mu * G * jnp.tanh(v / v_s) - v_hat))
+    # Converged to rounding: measured <= 4e-16 relative to max(|v_hat|, v_s).
+    assert np.all(residual <= 1e-13 * np.maximum(np.abs(np.asarray(v_hat)), v_s))
+    # Friction only brakes: same sign as v_hat, never faster.
+    assert np.all(np.asarray(v) * np.asarray(v_hat) >= 0)
+    assert np.all(np.abs(np.asarray(v)) <= np.abs(np.asarray(v_hat)))

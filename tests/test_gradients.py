@@ -1,0 +1,194 @@
+"""Derivatives in EVERY parameter, both models, both activations (float64).
+
+For each case a scalar metric of a short run is differentiated with jax.grad (reverse)
+and jax.jacfwd (forward) with respect to the whole parameter pytree, and compared with
+central finite differences.
+
+Finite differences: step h = 1e-5 * max(|p|, scale_p), scale_p a natural scale for the
+few parameters whose value is 0 or tiny next to their effect (b, delta_C, M_mag);
+Richardson-extrapolated central differences D = (4 D(h) - D(2h)) / 3, error O(h^4).
+(Plain central differences at h = 1e-6 |p| leave up to 7e-7 relative truncation error
+in t_phase: the stick-slip dynamics are strongly curved in the switching times.)
+Their rounding error is at most noise * |f| / h, where the metric's relative rounding
+noise after ~1000 steps was measured at 30-100 eps; FLOOR_ULPS = 1e3 covers it.
+The comparison is |AD - FD| <= RTOL * (|FD| + 1e3 eps |f| / h) with RTOL = 1e-5;
+measured worst: 2.7e-6 (b, thermal crawl), 8.7e-7 (v_s, instant crawl), 1e-8 (lift).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import caterjax
+from caterjax import CrawlModel, CrawlParams, LiftModel, LiftParams
+
+REL_STEP = 1e-5
+SCALE = {"b": 0.1, "delta_C": 0.01, "M_mag": 0.1}  # N s/m, m, N m
+FLOOR_ULPS = 1e3
+RTOL = 1e-5
+EPS = float(np.finfo(np.float64).eps)
+
+CRAWL_MECHANICS = {
+    "m", "mu_off", "mu_on", "k_E_cold", "k_C_cold", "k_E_hot", "k_C_hot",
+    "delta_E", "delta_C", "b", "t_phase", "w", "v_s",
+}  # fmt: skip
+LIFT_MECHANICS = {
+    "m", "R", "b_r", "I", "M_max", "k_f", "phi_s", "c_f", "M_mag", "t_heat", "w",
+}  # fmt: skip
+
+
+def crawl_metric(traj):
+    """A weighted sum of the final state: positions (m), velocities, temperatures."""
+    return (
+        jnp.sum(traj.q[-1] * jnp.array([1.0, 2.0]))
+        + 0.1 * jnp.sum(traj.v[-1] * jnp.array([1.0, -1.0]))
+        + 1e-4 * jnp.sum(traj.T[-1])
+    )
+
+
+def lift_metric(traj):
+    """Time to 90 deg, s."""
+    return caterjax.time_to_angle(traj)[0]
+
+
+@dataclasses.dataclass(frozen=True)
+class Case:
+    model: object
+    params: object
+    metric: object
+    t_end: float
+    dt: float | None
+    unused: frozenset  # parameters the metric cannot depend on in this mode
+
+
+CASES = {
+    # Default crawl, 1.5 s (phase A and half of phase B) at the default step 1e-3 s.
+    "crawl-instant": Case(
+        model=CrawlModel(),
+        params=CrawlParams(),
+        metric=crawl_metric,
+        t_end=1.5,
+        dt=None,
+        unused=frozenset(CrawlParams.names()) - CRAWL_MECHANICS,
+    ),
+    # Thermal crawl: R_s = 0.1 Ohm and V = 8 V heat both springs through their
+    # transitions within 1.6 s (a_E up to 0.69 by 1 s, a_C to 1 by 1.6 s); Table 1 strokes.
+    # The k_* fields are replaced by the coil geometry in this mode.
+    "crawl-thermal": Case(
+        model=CrawlModel(activation="thermal"),
+        params=CrawlParams(V=8.0, R_s=0.1, delta_E=0.01, delta_C=-0.01),
+        metric=crawl_metric,
+        t_end=1.6,
+        dt=None,
+        unused=frozenset({"k_E_cold", "k_C_cold", "k_E_hot", "k_C_hot"}),
+    ),
+    # Instant lift: t_90 = 0.960 s; the heater stops at 0.9 s and a return magnet of
+    # 0.3 N m acts from then on, so t_heat and M_mag influence the crossing.
+    "lift-instant": Case(
+        model=LiftModel(),
+        params=LiftParams(t_heat=0.9, M_mag=0.3),
+        metric=lift_metric,
+        t_end=1.2,
+        dt=None,
+        unused=frozenset(LiftParams.names()) - LIFT_MECHANICS,
+    ),
+    # Thermal lift at 18 V: t_90 = 1.725 s; heater off at 1.6 s, magnet 0.3 N m.
+    # The lift moment is M_max a_L: the shear moduli G_M, G_A play no part.
+    "lift-thermal": Case(
+        model=LiftModel("thermal"),
+        params=LiftParams(V=18.0, t_heat=1.6, M_mag=0.3),
+        metric=lift_metric,
+        t_end=2.0,
+        dt=None,
+        unused=frozenset({"G_M", "G_A"}),
+    ),
+}
+
+
+@pytest.fixture(scope="module", params=list(CASES))
+def derivatives(request):
+    case = CASES[request.param]
+    params = jax.tree.map(lambda x: jnp.asarray(x, jnp.float64), case.params)
+
+    def f(p):
+        return case.metric(caterjax.simulate(case.model, p, case.t_end, case.dt))
+
+    value = float(jax.jit(f)(params))
+    reverse = jax.jit(jax.grad(f))(params)
+    forward = jax.jit(jax.jacfwd(f))(params)
+    names = params.names()
+    steps = {
+        n: REL_STEP * max(abs(float(getattr(params, n))), SCALE.get(n, 0.0)) for n in names
+    }
+    shifted = [
+        params.replace(**{n: getattr(params, n) + k * steps[n]})
+        for n in names
+        for k in (1, -1, 2, -2)
+    ]
+    batch = jax.tree.map(lambda *leaves: jnp.stack(leaves), *shifted)
+    values = np.asarray(jax.jit(jax.vmap(f))(batch)).reshape(len(names), 4)
+    rows = {}
+    for i, n in enumerate(names):
+        h = steps[n]
+        d1 = (values[i, 0] - values[i, 1]) / (2 * h)
+        d2 = (values[i, 2] - values[i, 3]) / (4 * h)
+        rows[n] = dict(
+            reverse=float(getattr(reverse, n)),
+            forward=float(getattr(forward, n)),
+            fd=(4 * d1 - d2) / 3,
+            floor=FLOOR_ULPS * EPS * np.max(np.abs(values[i])) / h,
+            values=values[i],
+        )
+    return request.param, case, value, rows
+
+
+def test_value_and_all_derivatives_are_finite(derivatives):
+    _, _, value, rows = derivatives
+    assert np.isfinite(value)
+    for n, r in rows.items():
+        assert np.isfinite(r["reverse"]) and np.isfinite(r["forward"]), n
+        assert np.all(np.isfinite(r["values"])), n
+
+
+def test_forward_and_reverse_mode_agree(derivatives):
+    _, _, _, rows = derivatives
+    for n, r in rows.items():
+        # The same derivative by two association orders: rounding (measured <= 6e-13).
+        assert abs(r["forward"] - r["reverse"]) <= 1e-9 * abs(r["reverse"]), n
+
+
+def test_gradients_match_finite_differences(derivatives):
+    name, case, _, rows = derivatives
+    worst, worst_name = 0.0, None
+    for n, r in rows.items():
+        if n in case.unused:
+            continue
+        error = abs(r["reverse"] - r["fd"]) / (abs(r["fd"]) + r["floor"])
+        assert error <= RTOL, (name, n, r["reverse"], r["fd"], error)
+        if error >= worst:
+            worst, worst_name = error, n
+    print(f"{name}: worst relative difference AD vs FD {worst:.2e} ({worst_name})")
+
+
+def test_every_used_parameter_has_a_resolved_derivative(derivatives):
+    # The metrics are chosen so no derivative is trivially zero: each one stands clear
+    # of the finite differences' rounding floor, so the comparison above means something.
+    name, case, _, rows = derivatives
+    for n, r in rows.items():
+        if n not in case.unused:
+            assert abs(r["fd"]) > 100 * r["floor"], (name, n, r["fd"], r["floor"])
+
+
+def test_unused_parameters_have_exactly_zero_derivative(derivatives):
+    name, case, _, rows = derivatives
+    assert case.unused, name
+    for n in case.unused:
+        r = rows[n]
+        assert r["reverse"] == 0.0 and r["forward"] == 0.0, (name, n)
+        # The metric does not change at all when they do.
+        assert np.all(r["values"] == r["values"][0]), (name, n)

@@ -1,0 +1,228 @@
+"""The integrator entry point `simulate`: batching, precision, sampling, step, flags."""
+
+from __future__ import annotations
+
+import functools
+import math
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import caterjax
+from caterjax import CrawlModel, CrawlParams, LiftModel, LiftParams, State
+from caterjax.integrator import accelerations
+
+THERMAL_CRAWL = CrawlParams(V=8.0, R_s=0.1, delta_E=0.01, delta_C=-0.01)
+
+
+def test_default_steps_are_per_model():
+    assert CrawlModel().default_dt == 1e-3 and LiftModel().default_dt == 5e-3
+    assert len(caterjax.simulate(CrawlModel(), CrawlParams(), 1.0).t) == 1001
+    assert len(caterjax.simulate(LiftModel(), LiftParams(), 1.0).t) == 201
+
+
+def test_vmap_over_a_crawl_parameter_equals_a_loop():
+    values = jnp.array([5.0, 10.0, 20.0])
+    p = CrawlParams()
+    batch = jax.vmap(lambda k: caterjax.simulate(CrawlModel(), p.replace(k_E_hot=k), 2.0))(
+        values
+    )
+    assert batch.q.shape == (3, 2001, 2) and batch.ok.shape == (3,)
+    for i, k in enumerate(values):
+        one = caterjax.simulate(CrawlModel(), p.replace(k_E_hot=float(k)), 2.0)
+        # Same arithmetic in a batched layout: rounding only (measured <= 2e-18).
+        np.testing.assert_allclose(batch.q[i], one.q, rtol=0, atol=1e-14)
+        np.testing.assert_allclose(batch.v[i], one.v, rtol=0, atol=1e-13)
+        np.testing.assert_allclose(
+            caterjax.displacement(batch)[i], caterjax.displacement(one), rtol=0, atol=1e-14
+        )
+
+
+@pytest.mark.parametrize("activation", ["instant", "thermal"])
+def test_vmap_over_a_lift_parameter_equals_a_loop(activation):
+    model = LiftModel(activation)
+    if activation == "instant":
+        name, values, t_end = "M_max", jnp.array([1.8, 1.9, 2.5]), 1.2
+    else:
+        name, values, t_end = "V", jnp.array([12.0, 15.0, 18.0]), 3.0
+    batch = jax.vmap(
+        lambda x: caterjax.simulate(model, LiftParams().replace(**{name: x}), t_end)
+    )(values)
+    times, found = jax.vmap(caterjax.time_to_angle)(batch)
+    assert bool(jnp.all(found))
+    for i, x in enumerate(values):
+        one = caterjax.simulate(model, LiftParams().replace(**{name: float(x)}), t_end)
+        np.testing.assert_allclose(batch.q[i], one.q, rtol=0, atol=1e-13)
+        np.testing.assert_allclose(batch.T[i], one.T, rtol=0, atol=1e-11)
+        # Time to 90 deg: rounding only, relative to ~1 s.
+        assert abs(float(times[i]) - float(caterjax.time_to_angle(one)[0])) <= 1e-12
+
+
+CASES = {
+    "crawl": (CrawlModel(), CrawlParams(), 6.0, None),
+    "crawl-thermal": (CrawlModel(activation="thermal"), THERMAL_CRAWL, 2.0, 2e-3),
+    "lift": (LiftModel(), LiftParams(), 1.2, None),
+    # to 4.3 s: past the time to 90 deg (4.24 s), before the landing at pi (4.47 s),
+    # where a float32 shift of the impact time by ~1e-6 s changes omega by 1e-2 rad/s.
+    "lift-thermal": (LiftModel("thermal"), LiftParams(), 4.3, None),
+}
+# Float32 vs float64, measured max differences: crawl (6000 steps) q 1.3e-6 m, v 5.5e-6
+# m/s; thermal crawl q 1.7e-7 m, v 2.5e-6 m/s, T 2.3e-4 K (T ~ 100 C, 1.2e-7 relative
+# per operation); lift phi 6.9e-6 rad, omega 2.5e-4 rad/s; thermal lift phi 1.1e-5 rad,
+# omega 3.8e-5 rad/s, T 5.1e-5 K. Tolerances are 4-10x those.
+FLOAT32_TOL = {
+    "crawl": dict(q=5e-6, v=3e-5, T=0.0),
+    "crawl-thermal": dict(q=1e-6, v=2e-5, T=2e-3),
+    "lift": dict(q=5e-5, v=1e-3, T=0.0),
+    "lift-thermal": dict(q=1e-4, v=4e-4, T=5e-4),
+}
+
+
+@pytest.mark.parametrize("case", list(CASES))
+def test_float32_agrees_with_float64(case):
+    model, params, t_end, dt = CASES[case]
+    low = caterjax.simulate(model, params, t_end, dt, dtype=jnp.float32)
+    high = caterjax.simulate(model, params, t_end, dt, dtype=jnp.float64)
+    for field in ("t", "q", "v", "T"):
+        assert getattr(low, field).dtype == jnp.float32
+        assert getattr(high, field).dtype == jnp.float64
+    # Normal runs are flagged ok (finite) in both precisions.
+    assert low.ok.shape == () and bool(low.ok) and bool(high.ok)
+    tol = FLOAT32_TOL[case]
+    for field in ("q", "v", "T"):
+        a = np.asarray(getattr(low, field), dtype=float)
+        b = np.asarray(getattr(high, field))
+        np.testing.assert_allclose(a, b, rtol=0, atol=tol[field] or 1e-30, err_msg=field)
+
+
+@pytest.mark.parametrize("case", list(CASES))
+def test_save_every_gives_the_same_samples_as_every_step(case):
+    model, params, t_end, dt = CASES[case]
+    t_end = min(t_end, 2.0)
+    dt = dt or model.default_dt
+    sparse = caterjax.simulate(model, params, t_end, dt, save_every=10)
+    dense = caterjax.simulate(model, params, t_end, dt)
+    assert len(dense.t) == 10 * (len(sparse.t) - 1) + 1
+    # The same steps are taken: states agree to rounding (measured: bit-identical).
+    for field in ("q", "v", "T"):
+        np.testing.assert_allclose(
+            getattr(sparse, field), getattr(dense, field)[::10], rtol=0, atol=1e-14
+        )
+    # Sample times are computed as k * (10 h) instead of k * h: one ulp.
+    np.testing.assert_allclose(sparse.t, dense.t[::10], rtol=1e-15, atol=0)
+    for name in dense.signals:
+        np.testing.assert_allclose(
+            sparse.signals[name], dense.signals[name][::10], rtol=0, atol=1e-12
+        )
+
+
+RUNS = [
+    (1.0, 3e-3, 1),
+    (6.0, 5e-3, 1),
+    (0.7, 1e-3, 7),
+    (2.3, 5e-3, 10),
+    (1.1, 5e-3, 3),
+    (0.3, 7e-3, 1),
+    (4.8, 5e-3, 1),
+    (1.2, 5e-3, 1),
+]
+
+
+@functools.cache
+def sample_times(t_end, dt, save_every, dtype):
+    """The saved times of a lift run (computed once per setting for both tests)."""
+    traj = caterjax.simulate(
+        LiftModel(), LiftParams(), t_end, dt, save_every=save_every, dtype=dtype
+    )
+    return np.asarray(traj.t)
+
+
+@pytest.mark.parametrize("dtype", [jnp.float64, jnp.float32])
+@pytest.mark.parametrize(("t_end", "dt", "save_every"), RUNS)
+def test_step_is_uniform_and_at_most_dt(t_end, dt, save_every, dtype):
+    t = sample_times(t_end, dt, save_every, dtype).astype(float)
+    n_steps = save_every * math.ceil(t_end / (dt * save_every) - 1e-9)
+    assert len(t) == n_steps // save_every + 1  # the smallest N, a multiple of save_every
+    h = t_end / n_steps
+    assert h <= dt * (1 + 1e-12)
+    eps = float(jnp.finfo(dtype).eps)
+    np.testing.assert_allclose(np.diff(t), h * save_every, rtol=4 * eps * len(t))
+    assert abs(t[-1] - t_end) <= 2 * eps * t_end  # within an ulp or two ...
+
+
+@pytest.mark.parametrize("dtype", [jnp.float64, jnp.float32])
+@pytest.mark.parametrize(("t_end", "dt", "save_every"), RUNS)
+def test_t_end_is_hit_exactly(t_end, dt, save_every, dtype):
+    # ... and exactly, as simulate's docstring promises ("so t_end is hit exactly").
+    t = sample_times(t_end, dt, save_every, dtype)
+    assert t[0] == 0
+    assert t[-1] == np.asarray(t_end, dtype), float(t[-1]) - t_end
+
+
+@pytest.mark.parametrize("dtype", [jnp.float64, jnp.float32])
+def test_ok_is_false_when_the_run_diverges(dtype):
+    # k_E_hot = 1e9 N/m with dt = 0.1 s: omega dt ~ 1e4 for the explicit springs; the
+    # state overflows to inf/NaN within ~60 steps.
+    params = CrawlParams(k_E_hot=1e9)
+    traj = caterjax.simulate(CrawlModel(), params, 10.0, 0.1, dtype=dtype)
+    assert not bool(traj.ok)
+    assert not np.all(np.isfinite(np.asarray(traj.q)))
+
+
+def test_ok_is_false_for_a_non_finite_initial_state():
+    initial = State(jnp.array([jnp.nan, 0.0]), jnp.zeros(2), jnp.zeros(0))
+    traj = caterjax.simulate(CrawlModel(), CrawlParams(), 1.0, initial=initial)
+    assert not bool(traj.ok)
+
+
+def test_initial_state_overrides_rest_and_is_the_first_sample():
+    q0, v0 = jnp.array([0.01, -0.02]), jnp.array([0.1, 0.3])
+    T0 = jnp.array([30.0, 40.0])
+    model = CrawlModel(activation="thermal")
+    traj = caterjax.simulate(model, THERMAL_CRAWL, 0.1, initial=State(q0, v0, T0))
+    np.testing.assert_array_equal(traj.q[0], q0)
+    np.testing.assert_array_equal(traj.v[0], v0)
+    np.testing.assert_array_equal(traj.T[0], T0)
+    rest = caterjax.simulate(model, THERMAL_CRAWL, 0.1)
+    np.testing.assert_array_equal(rest.q[0], jnp.zeros(2))
+    np.testing.assert_array_equal(rest.T[0], jnp.full(2, THERMAL_CRAWL.T_amb))
+
+
+def test_trajectory_shapes_and_signals():
+    n = 3
+    traj = caterjax.simulate(
+        CrawlModel(n_segments=n, activation="thermal"), CrawlParams(), 0.5
+    )
+    N = len(traj.t)
+    assert traj.q.shape == traj.v.shape == (N, n) and traj.T.shape == (N, 2 * (n - 1))
+    assert set(traj.signals) == {"magnets", "heat_E", "heat_C", "a_E", "a_C"}
+    assert traj.signals["magnets"].shape == (N, n)
+    for name, s in traj.signals.items():
+        # In [0, 1] up to the rounding of a sum of windows (measured 1 + 2.7e-15).
+        s = np.asarray(s)
+        assert s.shape[0] == N and np.all((s >= -1e-12) & (s <= 1 + 1e-12)), name
+    lift = caterjax.simulate(LiftModel(), LiftParams(), 0.5)
+    assert lift.T.shape == (len(lift.t), 0)
+    assert set(lift.signals) == {"heater", "magnet", "a_L"}
+
+
+def test_accelerations_are_the_models_right_hand_side():
+    # Friction off, constant stiffness: m_i x_i'' = +-(-(k_E + k_C) e - b e') exactly.
+    k, b = 10.0, 0.5
+    params = CrawlParams(
+        m=np.array([0.2, 0.3]), mu_off=0.0, mu_on=0.0, delta_E=0.0, delta_C=0.0,
+        k_E_cold=k, k_E_hot=k, k_C_cold=k, k_C_hot=k, b=b,
+    )  # fmt: skip
+    initial = State(jnp.array([0.01, -0.02]), jnp.array([0.1, 0.3]), jnp.zeros(0))
+    traj = caterjax.simulate(CrawlModel(), params, 1.0, initial=initial)
+    acc = np.asarray(accelerations(CrawlModel(), params, traj))
+    q, v = np.asarray(traj.q), np.asarray(traj.v)
+    force = -2 * k * (q[:, 0] - q[:, 1]) - b * (v[:, 0] - v[:, 1])
+    np.testing.assert_allclose(acc[:, 0], force / 0.2, rtol=1e-12, atol=1e-12)
+    np.testing.assert_allclose(acc[:, 1], -force / 0.3, rtol=1e-12, atol=1e-12)
+    # and they are the derivative of the saved velocities (central differences, O(h^2)).
+    h = float(traj.t[1] - traj.t[0])
+    central = (v[2:] - v[:-2]) / (2 * h)
+    np.testing.assert_allclose(central, acc[1:-1], rtol=0, atol=1e-3 * np.abs(acc).max())
