@@ -3,7 +3,7 @@
 from .crawl import CrawlModel
 from .errors import InputError
 from .gait import Gait, wave_gait
-from .integrator import simulate
+from .integrator import simulate, simulate_batch
 from .lift import LiftModel
 from .params import PRESETS, CrawlParams, LiftParams, lift_params, preset
 from .state import State
@@ -31,6 +31,7 @@ __all__ = [
     "peak_angle",
     "preset",
     "simulate",
+    "simulate_batch",
     "time_to_angle",
     "wave_gait",
 ]

@@ -22,7 +22,7 @@ from . import thermal
 from .errors import InputError, closest
 from .gait import Gait, check_n_segments, wave_gait
 from .params import G_GRAVITY, CrawlParams
-from .state import State
+from .state import State, like
 
 ACTIVATIONS = ("instant", "thermal")
 
@@ -114,13 +114,16 @@ class CrawlModel:
             else [],
         }
 
-    def initial_state(self, params, dtype) -> State:
-        zeros = jnp.zeros(self.n_segments, dtype)
-        return State(zeros, zeros, thermal.initial_temperature(params, self.n_T, dtype))
+    def initial_state(self, params, dtype, batch: tuple = ()) -> State:
+        zeros = jnp.zeros((self.n_segments, *batch), dtype)
+        T = thermal.initial_temperature(params, self.n_T, batch, dtype)
+        return State(zeros, zeros, T)
 
-    def _elements(self, t, T, params):
-        """Activations and stiffnesses of expanders and contractors, shape (n-1,)."""
-        magnets, heat_E, heat_C = self.gait.signals(t, params.t_phase, params.w)
+    def _elements(self, t, T, params, ref):
+        """Signals, activations and stiffnesses of the elements, shape (n-1, ...)."""
+        magnets, heat_E, heat_C = (
+            like(c, ref) for c in self.gait.channels(t, params.t_phase, params.w)
+        )
         if self.activation == "instant":
             a_E, a_C = heat_E, heat_C
             k_E = params.k_E_cold + a_E * (params.k_E_hot - params.k_E_cold)
@@ -135,7 +138,7 @@ class CrawlModel:
 
     def explicit_rates(self, t, state: State, params):
         """Non-stiff part: (link-force acceleration (n,) in m/s^2, dT/dt (n_T,))."""
-        _, heat_E, heat_C, a_E, a_C, k_E, k_C = self._elements(t, state.T, params)
+        _, heat_E, heat_C, a_E, a_C, k_E, k_C = self._elements(t, state.T, params, state.q)
         e = state.q[:-1] - state.q[1:]
         de = state.v[:-1] - state.v[1:]
         force = (
@@ -143,7 +146,8 @@ class CrawlModel:
             - k_C * (e - a_C * params.delta_C)
             - params.b * de
         )
-        net = jnp.pad(force, (0, 1)) - jnp.pad(force, (1, 0))
+        none = jnp.zeros_like(force[:1])  # F_0 = F_n = 0
+        net = jnp.concatenate([force, none]) - jnp.concatenate([none, force])
         if self.n_T:
             T_E, T_C = jnp.split(state.T, 2)
             T_rate = jnp.concatenate(
@@ -156,21 +160,23 @@ class CrawlModel:
             T_rate = state.T
         return net / params.m, T_rate
 
-    def _mu(self, t, params):
-        magnets = self.gait.signals(t, params.t_phase, params.w)[0]
+    def _mu(self, t, params, ref):
+        magnets = like(self.gait.channels(t, params.t_phase, params.w)[0], ref)
         return params.mu_off + (params.mu_on - params.mu_off) * magnets
 
     def implicit_accel(self, t, q, v, params):
         """Stiff part: friction deceleration -mu_i(t) g tanh(v_i/v_s), shape (n,)."""
-        return -self._mu(t, params) * G_GRAVITY * jnp.tanh(v / params.v_s)
+        return -self._mu(t, params, v) * G_GRAVITY * jnp.tanh(v / params.v_s)
 
     def implicit_solve(self, t, q, v_hat, h, params):
         """v with v = v_hat + h * implicit_accel(t, q, v)."""
-        return solve_friction(v_hat, h, self._mu(t, params), params.v_s)
+        return solve_friction(v_hat, h, self._mu(t, params, v_hat), params.v_s)
 
     def observe(self, t, state: State, params) -> dict:
         """Switching signals and activations at one time (for the trajectory)."""
-        magnets, heat_E, heat_C, a_E, a_C, _, _ = self._elements(t, state.T, params)
+        magnets, heat_E, heat_C, a_E, a_C, _, _ = self._elements(
+            t, state.T, params, state.q
+        )
         return {
             "magnets": magnets,
             "heat_E": heat_E,

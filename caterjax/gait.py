@@ -83,22 +83,32 @@ class Gait:
     def n_phases(self) -> int:
         return len(self.durations)
 
+    def channels(self, t, t_phase, w):
+        """Smoothed signals, channel axis first: (magnets (n, *b), expanders (n-1, *b),
+        contractors (n-1, *b)), b the broadcast shape of t, t_phase and w (s).
+
+        The batched simulation keeps channels first and designs last, so arrays are
+        contiguous over designs.
+        """
+        t, t_phase = jnp.asarray(t), jnp.asarray(t_phase)
+        batch = jnp.broadcast_shapes(t.shape, t_phase.shape, jnp.shape(w))
+        lead = (slice(None),) + (None,) * len(batch)
+        dur = jnp.asarray(self.durations, jnp.result_type(t_phase))[lead] * t_phase
+        edges = jnp.concatenate([jnp.zeros_like(dur[:1]), jnp.cumsum(dur, axis=0)])
+        # (n_phases, *b): the window of each phase, then weighted by the 0/1 tables
+        windows = box(t, edges[:-1], edges[1:], edges[-1], w)
+        return tuple(
+            jnp.tensordot(jnp.asarray(table, windows.dtype).T, windows, axes=1)
+            for table in (self.magnets, self.expanders, self.contractors)
+        )
+
     def signals(self, t, t_phase, w):
         """Smoothed signals at time(s) t (s).
 
         Returns (magnets, expanders, contractors) with shapes t.shape + (n,),
         t.shape + (n-1,), t.shape + (n-1,), each in [0, 1].
         """
-        t = jnp.asarray(t)
-        dur = jnp.asarray(self.durations, jnp.result_type(t_phase)) * t_phase
-        edges = jnp.concatenate([jnp.zeros(1, dur.dtype), jnp.cumsum(dur)])
-        period = edges[-1]
-        # (..., n_phases): the window of each phase, then weighted by the 0/1 tables.
-        windows = box(t[..., None], edges[:-1], edges[1:], period, w)
-        out = []
-        for table in (self.magnets, self.expanders, self.contractors):
-            out.append(windows @ jnp.asarray(table, dtype=windows.dtype))
-        return tuple(out)
+        return tuple(jnp.moveaxis(c, 0, -1) for c in self.channels(t, t_phase, w))
 
 
 def check_n_segments(n_segments) -> int:

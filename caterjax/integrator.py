@@ -49,8 +49,10 @@ def step(model, params, t, y: State, h) -> State:
     return State(q3, v3, y.T + h * (DELTA * r1 + (1 - DELTA) * r2))
 
 
-@functools.partial(jax.jit, static_argnames=("model", "n_saves", "save_every"))
-def _integrate(model, params, y0: State, h, t_end, n_saves: int, save_every: int):
+@functools.partial(jax.jit, static_argnames=("model", "n_saves", "save_every", "batched"))
+def _integrate(
+    model, params, y0: State, h, t_end, n_saves: int, save_every: int, batched: bool = False
+):
     def one(y, k):
         return step(model, params, k * h, y, h), None
 
@@ -64,8 +66,27 @@ def _integrate(model, params, y0: State, h, t_end, n_saves: int, save_every: int
     # fractions of t_end, so the last sample is t_end exactly
     t = (jnp.arange(n_saves + 1) / n_saves).astype(h.dtype) * t_end
     signals = jax.vmap(lambda ti, yi: model.observe(ti, yi, params))(t, states)
-    ok = jnp.all(jnp.array([jnp.all(jnp.isfinite(a)) for a in states]))
-    return Trajectory(t=t, q=states.q, v=states.v, T=states.T, signals=signals, ok=ok)
+    if not batched:
+        ok = jnp.all(jnp.array([jnp.all(jnp.isfinite(a)) for a in states]))
+        return Trajectory(t=t, q=states.q, v=states.v, T=states.T, signals=signals, ok=ok)
+    # (N+1, k, B) -> (B, N+1, k): the layout jax.vmap(simulate) returns
+    n_designs = states.q.shape[-1]
+
+    def designs_first(a):
+        a = jnp.broadcast_to(a, a.shape[:2] + (n_designs,))
+        return jnp.moveaxis(a, -1, 0)
+
+    q, v, T = (designs_first(a) for a in states)
+    ok = jnp.all(jnp.isfinite(q), axis=(1, 2)) & jnp.all(jnp.isfinite(v), axis=(1, 2))
+    ok = ok & jnp.all(jnp.isfinite(T), axis=(1, 2))
+    return Trajectory(
+        t=jnp.broadcast_to(t, (n_designs, t.size)),
+        q=q,
+        v=v,
+        T=T,
+        signals={k: designs_first(s) for k, s in signals.items()},
+        ok=ok,
+    )
 
 
 def _check_run(t_end, dt, save_every) -> tuple[float, float, int]:
@@ -122,6 +143,61 @@ def simulate(
     h = jnp.asarray(t_end / (n_saves * save_every), dtype)
     return _integrate(
         model, params, initial, h, jnp.asarray(t_end, dtype), n_saves, save_every
+    )
+
+
+def simulate_batch(
+    model, params, t_end: float, dt: float | None = None, *, save_every: int = 1, dtype=None
+) -> Trajectory:
+    """Many designs in one run, laid out for speed.
+
+    Each leaf of `params` is a scalar (shared by all designs) or a 1-D array with one
+    value per design (B of them). Returns the same Trajectory as
+    `jax.vmap(simulate)` over those designs (a leading design axis on every field,
+    `ok` per design), but integrates the state as (channels, designs) arrays, so the
+    arithmetic runs contiguously over designs: about twice as fast as vmap on a CPU
+    (README "Speed"). Work that depends only on shared parameters (the gait signals
+    when t_phase and w are shared) is done once per step, not once per design.
+    Differentiable and jit-able like `simulate`; per-segment masses are not supported
+    here (use vmap).
+    """
+    dt = model.default_dt if dt is None else dt
+    t_end, dt, save_every = _check_run(t_end, dt, save_every)
+    if not isinstance(params, model.params_type):
+        raise InputError(
+            f"params is a {type(params).__name__}; allowed: {model.params_type.__name__}"
+            f" for the {model.kind} model"
+        )
+    sizes = set()
+    for name, leaf in params.as_dict().items():
+        shape = jnp.shape(leaf)
+        if len(shape) > 1 or (len(shape) == 1 and shape[0] == 0):
+            raise InputError(
+                f"{name} has shape {shape}; allowed in a batched run: a scalar or one"
+                " value per design (a non-empty 1-D array)"
+            )
+        sizes.update(shape)
+    if len(sizes) > 1:
+        raise InputError(
+            f"parameters have {len(sizes)} different design counts {sorted(sizes)};"
+            " allowed: one value per design for all varied parameters, the same count"
+        )
+    params.check()
+    n_designs = sizes.pop() if sizes else 1
+    dtype = jnp.dtype(dtype or jnp.result_type(float))
+    params = jax.tree.map(lambda x: jnp.asarray(x, dtype), params)
+    initial = model.initial_state(params, dtype, (n_designs,))
+    n_saves = math.ceil(t_end / (dt * save_every) * (1 - 1e-12))
+    h = jnp.asarray(t_end / (n_saves * save_every), dtype)
+    return _integrate(
+        model,
+        params,
+        initial,
+        h,
+        jnp.asarray(t_end, dtype),
+        n_saves,
+        save_every,
+        batched=True,
     )
 
 

@@ -20,7 +20,7 @@ from . import thermal
 from .crawl import check_activation
 from .params import G_GRAVITY, LiftParams
 from .smoothing import sigmoid, softplus
-from .state import State
+from .state import State, like
 
 
 def heater_signal(t, params):
@@ -59,20 +59,23 @@ class LiftModel:
     def columns(self) -> dict[str, list[str]]:
         return {"q": ["phi"], "v": ["omega"], "T": ["T_L"] if self.n_T else []}
 
-    def initial_state(self, params, dtype) -> State:
-        zero = jnp.zeros(1, dtype)
-        return State(zero, zero, thermal.initial_temperature(params, self.n_T, dtype))
+    def initial_state(self, params, dtype, batch: tuple = ()) -> State:
+        zero = jnp.zeros((1, *batch), dtype)
+        return State(
+            zero, zero, thermal.initial_temperature(params, self.n_T, batch, dtype)
+        )
 
-    def _activation(self, t, T, params):
-        heat = heater_signal(t, params)
+    def _activation(self, t, T, params, ref):
+        """(heater signal, activation), each (1, ...) like the state ref."""
+        heat = like(heater_signal(t, params)[None], ref)
         if self.activation == "instant":
-            return heat, jnp.reshape(heat, (1,))
+            return heat, heat
         return heat, thermal.activation(params, "L_", T)
 
     def explicit_rates(self, t, state: State, params):
         """(angular acceleration (1,) in rad/s^2 without damping, dT/dt (n_T,))."""
         phi = state.q
-        heat, a_L = self._activation(t, state.T, params)
+        heat, a_L = self._activation(t, state.T, params, phi)
         floor = (
             params.k_f
             * params.phi_s
@@ -82,7 +85,7 @@ class LiftModel:
             params.M_max * a_L
             - params.m * G_GRAVITY * params.R * jnp.cos(phi)
             + floor
-            - params.M_mag * magnet_signal(t, params)
+            - params.M_mag * like(magnet_signal(t, params)[None], phi)
         )
         if self.n_T:
             T_rate = thermal.temperature_rate(params, "L_", state.T, heat)
@@ -102,9 +105,9 @@ class LiftModel:
         return v_hat / (1 + h * self._damping(q, params))
 
     def observe(self, t, state: State, params) -> dict:
-        heat, a_L = self._activation(t, state.T, params)
+        heat, a_L = self._activation(t, state.T, params, state.q)
         return {
-            "heater": jnp.reshape(heat, (1,)),
-            "magnet": jnp.reshape(magnet_signal(t, params), (1,)),
+            "heater": heat,
+            "magnet": like(magnet_signal(t, params)[None], state.q),
             "a_L": a_L,
         }

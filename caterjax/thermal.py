@@ -73,6 +73,6 @@ def stiffness(params, prefix: str, a):
     return c.k_cold + a * (c.k_hot - c.k_cold)
 
 
-def initial_temperature(params, shape, dtype):
-    """All elements start at ambient temperature."""
-    return jnp.full(shape, params.T_amb, dtype=dtype)
+def initial_temperature(params, n_T: int, batch: tuple, dtype):
+    """All elements start at ambient temperature: shape (n_T, *batch), degC."""
+    return jnp.zeros((n_T, *batch), dtype) + jnp.asarray(params.T_amb, dtype)

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import functools
 import math
+import re
 
 import jax
 import jax.numpy as jnp
@@ -11,6 +12,7 @@ import numpy as np
 import pytest
 
 import caterjax
+import caterjax as cj
 from caterjax import CrawlModel, CrawlParams, LiftModel, LiftParams, State
 from caterjax.integrator import accelerations
 
@@ -226,3 +228,65 @@ def test_accelerations_are_the_models_right_hand_side():
     h = float(traj.t[1] - traj.t[0])
     central = (v[2:] - v[:-2]) / (2 * h)
     np.testing.assert_allclose(central, acc[1:-1], rtol=0, atol=1e-3 * np.abs(acc).max())
+
+
+# --- simulate_batch: the (channels, designs) layout ---------------------------------
+
+
+@pytest.mark.parametrize(
+    ("model", "base", "varied"),
+    [
+        (
+            cj.CrawlModel(),
+            cj.CrawlParams(),
+            {"k_E_hot": (5.0, 20.0), "delta_E": (0.05, 0.15)},
+        ),
+        (
+            cj.CrawlModel(n_segments=3, activation="thermal"),
+            cj.CrawlParams(V=30.0),
+            {"V": (20.0, 40.0), "t_phase": (0.8, 1.2)},
+        ),
+        (cj.LiftModel(), cj.LiftParams(), {"M_max": (1.7, 2.5)}),
+        (cj.LiftModel("thermal"), cj.LiftParams(), {"R_s": (1.0, 2.0), "w": (0.01, 0.03)}),
+    ],
+    ids=["crawl", "crawl-thermal-3", "lift", "lift-thermal"],
+)
+def test_simulate_batch_equals_vmap(model, base, varied):
+    """Same arithmetic, other layout: equal to vmap(simulate) to rounding (1e-12)."""
+    values = {k: np.linspace(lo, hi, 5) for k, (lo, hi) in varied.items()}
+    batch = cj.simulate_batch(model, base.replace(**values), 2.0, save_every=10)
+
+    def one(*xs):
+        return cj.simulate(
+            model, base.replace(**dict(zip(values, xs, strict=True))), 2.0, save_every=10
+        )
+
+    ref = jax.vmap(one)(*(jnp.asarray(v) for v in values.values()))
+    assert jax.tree.structure(batch) == jax.tree.structure(ref)
+    for a, b in zip(jax.tree.leaves(batch), jax.tree.leaves(ref), strict=True):
+        assert a.shape == b.shape
+        np.testing.assert_allclose(
+            np.asarray(a, float), np.asarray(b, float), rtol=0, atol=1e-12
+        )
+
+
+def test_simulate_batch_flags_each_diverging_design():
+    """A design that blows up is flagged in its own `ok` entry; the others are fine."""
+    params = cj.CrawlParams()
+    k = np.array([10.0, 1e9, 10.0])  # 1e9 N/m with dt = 1e-2 s is far past stability
+    traj = cj.simulate_batch(cj.CrawlModel(), params.replace(k_E_hot=k), 1.0, 1e-2)
+    assert np.asarray(traj.ok).tolist() == [True, False, True]
+
+
+@pytest.mark.parametrize(
+    ("values", "message"),
+    [
+        ({"k_E_hot": np.ones((2, 2))}, "k_E_hot has shape (2, 2)"),
+        ({"k_E_hot": np.ones(3), "delta_E": np.full(4, 0.1)}, "different design counts"),
+        ({"k_E_hot": np.array([1.0, -1.0])}, "k_E_hot = -1.0 is not allowed"),
+        ({"m": np.array([0.2, np.nan])}, "m = nan is not allowed"),
+    ],
+)
+def test_simulate_batch_rejects_bad_batches(values, message):
+    with pytest.raises(cj.InputError, match=re.escape(message)):
+        cj.simulate_batch(cj.CrawlModel(), cj.CrawlParams().replace(**values), 1.0)
