@@ -72,12 +72,18 @@ def radau_positions(ds) -> np.ndarray:
 # --- caterjax -----------------------------------------------------------------------
 
 
-def caterjax_sweep(dt, dtype, chunk):
+def caterjax_sweep(dt, dtype, chunk, batched=True):
+    """caterjax on chunks of designs: simulate_batch, or jax.vmap(simulate)."""
     model, base = cj.CrawlModel(), cj.CrawlParams()
     n_steps = round(T_END / dt)
 
     @jax.jit
     def run(k, delta):
+        if batched:
+            p = base.replace(k_E_hot=k, delta_E=delta)
+            traj = cj.simulate_batch(model, p, T_END, dt, save_every=n_steps, dtype=dtype)
+            return cj.displacement(traj)
+
         def one(k, delta):
             p = base.replace(k_E_hot=k, delta_E=delta)
             traj = cj.simulate(model, p, T_END, dt, save_every=n_steps, dtype=dtype)
@@ -170,15 +176,24 @@ def scipy_sweep(method, rtol):
     return sweep
 
 
+def loosest(label, make, settings, ref_designs, ref_positions):
+    """The first (loosest) setting whose sweep meets TOL on the reference designs."""
+    for setting in settings:
+        sweep = make(setting)
+        err = float(np.max(np.abs(np.asarray(sweep(ref_designs)) - ref_positions)))
+        print(f"  {label} at {setting:g}: error {err:.1e} m", flush=True)
+        if err <= TOL:
+            return setting, sweep
+    return setting, sweep
+
+
 def measure(name, sweep, n_designs, ref_designs, ref_positions, rows, repeats=REPEATS):
-    t0 = time.perf_counter()
     err = float(np.max(np.abs(np.asarray(sweep(ref_designs)) - ref_positions)))
-    first = time.perf_counter() - t0  # includes compilation for the JAX tools
     ds = designs(n_designs, seed=1)
     if n_designs > len(ref_designs):
         jax.block_until_ready(sweep(ds))  # compile the batch shape
     seconds = median_time(lambda: sweep(ds), repeats)
-    rows.append((name, n_designs, err, n_designs / seconds, seconds, first))
+    rows.append((name, n_designs, err, n_designs / seconds))
     print(
         f"  {name}: {n_designs} designs in {seconds:.3f} s, error {err:.1e} m", flush=True
     )
@@ -241,27 +256,28 @@ def compile_times():
 
 
 def fit_wall_times():
+    """Wall time of `caterjax fit fit/prototype_lift.toml` in a fresh process."""
     recipe = ROOT / "fit" / "prototype_lift.toml"
+    cmd = [
+        sys.executable,
+        "-m",
+        "caterjax.cli",
+        "fit",
+        str(recipe),
+        "--out",
+        "/tmp/caterjax-bench",
+    ]
     cache = ROOT / "benchmarks" / ".xla-cache"
     out = {}
     for label, env in (
         ("cold (no cache)", {"CATERJAX_CACHE_DIR": ""}),
         ("warm (cache filled)", {"CATERJAX_CACHE_DIR": str(cache)}),
     ):
+        env = {**os.environ, **env}
         if label.startswith("warm"):  # fill the cache first
-            subprocess.run(
-                ["caterjax", "fit", str(recipe), "--out", "/tmp/caterjax-bench"],
-                env={**os.environ, **env},
-                capture_output=True,
-                check=True,
-            )
+            subprocess.run(cmd, env=env, capture_output=True, check=True)
         t0 = time.perf_counter()
-        subprocess.run(
-            ["caterjax", "fit", str(recipe), "--out", "/tmp/caterjax-bench"],
-            env={**os.environ, **env},
-            capture_output=True,
-            check=True,
-        )
+        subprocess.run(cmd, env=env, capture_output=True, check=True)
         out[label] = time.perf_counter() - t0
     return out
 
@@ -276,33 +292,50 @@ def main():
     ref_designs = designs(ACCURACY_DESIGNS)
     print("reference: scipy Radau rtol 1e-10 ...", flush=True)
     ref = radau_positions(ref_designs)
+    print("loosest setting of each tool that keeps the error within 1e-4 m:")
     rows = []
+    chunk = min(20_000, n_big)
+    steps = (1e-2, 5e-3, 4e-3, 2.5e-3, 2e-3, 1e-3)
+    dt, _ = loosest(
+        "caterjax dt", lambda d: caterjax_sweep(d, jnp.float32, 4), steps, ref_designs, ref
+    )
     for dtype, label in ((jnp.float32, "float32"), (jnp.float64, "float64")):
-        sweep = caterjax_sweep(1e-2, dtype, chunk=min(20_000, n_big))
-        measure(
-            f"caterjax ARS(2,2,2) dt=1e-2 {label}", sweep, n_big, ref_designs, ref, rows
-        )
+        for batched, how in ((True, "simulate_batch"), (False, "vmap")):
+            sweep = caterjax_sweep(dt, dtype, chunk, batched)
+            measure(
+                f"caterjax {how} dt={dt:g} {label}", sweep, n_big, ref_designs, ref, rows
+            )
     n_diffrax = 64 if args.quick else 256
-    for solver, rtol in ((diffrax.Tsit5(), 1e-6), (diffrax.Kvaerno5(), 1e-6)):
-        name = f"diffrax {type(solver).__name__} PID rtol {rtol:g} (vmapped)"
-        measure(name, diffrax_sweep(solver, rtol), n_diffrax, ref_designs, ref, rows, 1)
-    for method, rtol in (("LSODA", 1e-7), ("Radau", 1e-6)):
-        name = f"scipy solve_ivp {method} rtol {rtol:g} (loop)"
+    rtols = (1e-3, 1e-4, 1e-5, 1e-6, 1e-7)
+    for solver in (diffrax.Tsit5(), diffrax.Kvaerno5()):
+        label = f"diffrax {type(solver).__name__} rtol"
+        rtol, sweep = loosest(
+            label, lambda r, s=solver: diffrax_sweep(s, r), rtols, ref_designs, ref
+        )
         measure(
-            name, scipy_sweep(method, rtol), ACCURACY_DESIGNS, ref_designs, ref, rows, 1
+            f"{label} {rtol:g}, PID, vmapped", sweep, n_diffrax, ref_designs, ref, rows, 1
+        )
+    for method in ("LSODA", "Radau"):
+        label = f"scipy {method} rtol"
+        rtol, sweep = loosest(
+            label, lambda r, m=method: scipy_sweep(m, r), rtols, ref_designs, ref
+        )
+        measure(
+            f"{label} {rtol:g}, loop", sweep, ACCURACY_DESIGNS, ref_designs, ref, rows, 1
         )
 
     best = rows[0][3]
     print("\nSweep of the default 6 s crawl; error = max |final position - Radau| (m)")
     head = f"{'tool':52s} {'designs':>8s} {'error':>8s} {'designs/s':>11s}"
-    print(f"{head} {'caterjax f32 / tool':>20s}")
-    for name, n, err, rate, _, _ in rows:
+    print(f"{head} {'caterjax f32 batch / tool':>26s}")
+    for name, n, err, rate in rows:
         flag = "" if err <= TOL else "  (misses 1e-4 m)"
-        print(f"{name:52s} {n:8d} {err:8.1e} {rate:11.1f} {best / rate:20.1f}{flag}")
-    t100k = 100_000 / best
+        print(f"{name:52s} {n:8d} {err:8.1e} {rate:11.1f} {best / rate:26.1f}{flag}")
+    diffrax_best = max(rate for name, _, _, rate in rows if name.startswith("diffrax"))
     print(
-        f"\ncaterjax float32: 100,000 designs in {t100k:.2f} s after compilation"
-        f" (target <= 10 s)"
+        f"\ncaterjax float32: 100,000 designs in {100_000 / best:.2f} s after compilation"
+        f" (target <= 10 s); {best / diffrax_best:.0f}x the fastest diffrax"
+        " (target >= 50x)"
     )
     n, t_f, t_g, t_r = gradient_cost()
     print(
@@ -318,7 +351,7 @@ def main():
     for label, seconds in fit_wall_times().items():
         print(
             f"caterjax fit fit/prototype_lift.toml, {label}: {seconds:.1f} s wall"
-            f" (target <= 15 s)"
+            " (target <= 15 s)"
         )
 
 
