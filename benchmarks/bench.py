@@ -306,7 +306,7 @@ def main():
                 f"caterjax {how} dt={dt:g} {label}", sweep, n_big, ref_designs, ref, rows
             )
     n_diffrax = 64 if args.quick else 256
-    rtols = (1e-3, 1e-4, 1e-5, 1e-6, 1e-7)
+    rtols = (1e-2, 1e-3, 1e-4, 1e-5, 1e-6, 1e-7)
     for solver in (diffrax.Tsit5(), diffrax.Kvaerno5()):
         label = f"diffrax {type(solver).__name__} rtol"
         rtol, sweep = loosest(

@@ -3,6 +3,8 @@
     caterjax simulate crawl|lift [--preset paper|prototype] [--activation instant|thermal]
                      [--set NAME=VALUE ...] [--t-end S] [--dt S] [--plot] --out DIR
     caterjax fit RECIPE.toml --out DIR
+    caterjax sweep SPEC.toml --out DIR [--resume] [--memory-mb MB] [--distributed]
+    caterjax optimize SPEC.toml --out DIR
     caterjax check-grad [--model all|crawl|lift] [--activation all|instant|thermal]
 
 Bad input prints one line naming the field, the value and what is allowed, and exits
@@ -12,6 +14,7 @@ with status 2 before anything is compiled or written.
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 from pathlib import Path
 
@@ -153,6 +156,27 @@ def cmd_check_grad(args) -> int:
     return 1 if bad else 0
 
 
+def cmd_sweep(args) -> int:
+    from .sweep import sweep_command
+
+    if args.distributed:
+        import jax
+
+        try:  # multi-host: see caterjax/sweep.py and sweeps/README.md
+            jax.distributed.initialize()
+        except (RuntimeError, ValueError) as err:
+            raise InputError(
+                f"--distributed: jax.distributed.initialize() failed: {err}"
+            ) from None
+    return sweep_command(args.spec, args.out, resume=args.resume, memory_mb=args.memory_mb)
+
+
+def cmd_optimize(args) -> int:
+    from .design_opt import optimize_command
+
+    return optimize_command(args.spec, args.out)
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = _Parser(prog="caterjax", description=__doc__.split("\n\n")[0])
     sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
@@ -170,6 +194,21 @@ def build_parser() -> argparse.ArgumentParser:
     fit.add_argument("recipe")
     fit.add_argument("--out", required=True, help="output folder")
     fit.set_defaults(func=cmd_fit)
+    sweep = sub.add_parser("sweep", help="run a design sweep (a TOML spec)")
+    sweep.add_argument("spec")
+    sweep.add_argument("--out", required=True, help="output folder")
+    sweep.add_argument("--resume", action="store_true", help="skip chunks already written")
+    sweep.add_argument("--memory-mb", type=float, help="memory budget per chunk (MB)")
+    sweep.add_argument(
+        "--distributed",
+        action="store_true",
+        help="multi-host: jax.distributed.initialize()",
+    )
+    sweep.set_defaults(func=cmd_sweep)
+    opt = sub.add_parser("optimize", help="gradient-based design optimisation (TOML spec)")
+    opt.add_argument("spec")
+    opt.add_argument("--out", required=True, help="output folder")
+    opt.set_defaults(func=cmd_optimize)
     grad = sub.add_parser(
         "check-grad", help="reverse vs forward mode vs central differences, per parameter"
     )
@@ -185,6 +224,12 @@ def main(argv=None) -> int:
 
     # The command line computes in float64: files are for people, accuracy first.
     jax.config.update("jax_enable_x64", True)
+    # Compiled programs are cached on disk, so a rerun of a recipe or sweep skips most
+    # of its compilation; CATERJAX_CACHE_DIR="" turns this off.
+    cache = os.environ.get("CATERJAX_CACHE_DIR", str(Path.home() / ".cache/caterjax/xla"))
+    if cache:
+        jax.config.update("jax_compilation_cache_dir", cache)
+        jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.5)
     try:
         args = build_parser().parse_args(argv)
         return args.func(args)
