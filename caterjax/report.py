@@ -110,6 +110,9 @@ def run_recipe(recipe, out) -> int:
     plot_correlation(result, out / "correlation.png")
     for line in parameter_lines(result) + [""] + residual_lines(result):
         print(line)
+    kinds = [s["status"].split(":")[0] for s in result.starts]
+    counts = ", ".join(f"{kinds.count(k)} {k}" for k in dict.fromkeys(kinds))
+    print(f"{len(kinds)} starts: {counts} (result.json lists each)")
     status = "converged" if result.converged else "NOT converged"
     print(
         f"{status}; wrote {out}/result.json, fit.png, residuals.png, correlation.png"
