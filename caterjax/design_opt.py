@@ -1,0 +1,329 @@
+"""Gradient-based design optimisation: the design parameters that maximise a metric.
+
+    caterjax optimize SPEC.toml --out DIR
+
+Maximises (or minimises) one metric of `caterjax.sweep_metrics` (mean_speed, t_90,
+cost_of_transport, ...) of the spec's [sweep] run over the [design.NAME] parameters,
+within their bounds, from several starts (format in sweeps/README.md). The bounds are
+the fitting engine's transforms (`caterjax.fitting.Transform`): optax L-BFGS (or Adam)
+works in unconstrained coordinates z. The objective's gradient comes from forward mode
+(jacfwd over a handful of parameters, cheaper than reverse mode through a long scan:
+PERFORMANCE_NOTES), and all starts run vmapped in one compiled program. The objective
+is divided by its value at the starting design, so the tolerances are relative.
+
+A design whose objective is not finite or whose run is flagged not ok (diverged, ran
+away, a t_90 never reached) costs a penalty with zero gradient, so a line search backs
+off; a start that ends there is reported as failed and never chosen.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import sys
+import time
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from . import sweep_metrics
+from .designs import (
+    SETUP_KEYS,
+    Setup,
+    SpecReader,
+    check_metric,
+    check_name,
+    read_document,
+    read_setup,
+)
+from .errors import InputError
+from .fitting import (
+    FreeParameter,
+    Settings,
+    Transform,
+    _chunk_runner,
+    _optimizer,
+    default_bounds,
+    start_points,
+)
+from .io import write_json
+
+OPTIMIZE_KEYS = (
+    "objective",
+    "maximize",
+    "optimizer",
+    "learning_rate",
+    "starts",
+    "seed",
+    "max_iter",
+    "gtol",
+    "ftol",
+)
+PENALTY = 1e6  # scaled loss of a design whose objective is not finite
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class OptimizeSpec:
+    """A validated optimisation: the run, the objective metric, the design parameters
+    (initial value and bounds, in their units) and the optimiser settings."""
+
+    setup: Setup
+    objective: str
+    maximize: bool
+    free: tuple[FreeParameter, ...]
+    settings: Settings
+    document: dict
+    source: str
+
+    @property
+    def names(self) -> tuple[str, ...]:
+        return tuple(f.name for f in self.free)
+
+    def named(self, values) -> dict:
+        """Design values (p,) -> {name: float}."""
+        return dict(zip(self.names, np.asarray(values).tolist(), strict=True))
+
+
+def parse_optimize_spec(doc: dict, source: str = "<dict>") -> OptimizeSpec:
+    """Validate an optimisation spec given as a nested dict (the parsed TOML)."""
+    top = SpecReader(source, "", doc, ("title", "sweep", "optimize", "design"))
+    r = SpecReader(source, "sweep", top.get("sweep", dict), (*SETUP_KEYS, "set"))
+    setup = read_setup(r)
+    if len(setup.n_segments) != 1:
+        r.fail(f"sweep.n_segments = {list(setup.n_segments)}: optimize takes one value")
+    o = SpecReader(source, "optimize", top.get("optimize", dict, {}), OPTIMIZE_KEYS)
+    objective = o.get("objective", str, "mean_speed" if setup.kind == "crawl" else "t_90")
+    check_metric(o, "optimize.objective", objective, setup)
+    base = setup.base_params()
+    free = []
+    designs = top.get("design", dict, {})
+    if not designs:
+        top.fail("no [design.NAME] parameter given; allowed: at least one")
+    for name, table in designs.items():
+        d = SpecReader(source, f"design.{name}", table, ("init", "lower", "upper"))
+        check_name(d, f"design.{name}", name, setup)
+        lo, hi = default_bounds(setup.params_type, name)
+        param = FreeParameter(
+            name,
+            d.get("init", float, float(np.asarray(getattr(base, name)))),
+            d.get("lower", float, lo),
+            d.get("upper", float, hi),
+        )
+        try:
+            param.check("design")
+        except InputError as err:
+            d.fail(str(err))
+        ends = [x for x in (param.lower, param.upper) if math.isfinite(x)]
+        setup.check_values(d, f"design.{name}", {name: np.array([param.init, *ends])})
+        free.append(param)
+    defaults = Settings()
+    optimizer = o.get("optimizer", str, "lbfgs")
+    if optimizer not in ("lbfgs", "adam"):
+        o.fail(f"optimize.optimizer = {optimizer!r} is not allowed: choose lbfgs or adam")
+    settings = Settings(
+        optimizer=optimizer,
+        learning_rate=o.get("learning_rate", float, defaults.learning_rate),
+        starts=o.get("starts", int, defaults.starts),
+        seed=o.seed(),
+        max_iter=o.get("max_iter", int, 50),
+        gtol=o.get("gtol", float, defaults.gtol),
+        ftol=o.get("ftol", float, 1e-9),
+        profile=False,
+    )
+    maximize = o.get("maximize", bool, sweep_metrics.maximize_default(objective))
+    return OptimizeSpec(setup, objective, maximize, tuple(free), settings, doc, source)
+
+
+def load_optimize_spec(path) -> OptimizeSpec:
+    return parse_optimize_spec(read_document(path), str(path))
+
+
+def _evaluator(spec: OptimizeSpec):
+    """Physical design values (p,) -> (metrics, flags) of the run."""
+    setup = spec.setup
+    model, base = setup.model(setup.n_segments[0]), setup.base_params()
+
+    def evaluate(p):
+        params = setup.with_values(base, dict(zip(spec.names, p, strict=True)))
+        return sweep_metrics.evaluate(model, params, setup.t_end, setup.dt, setup.metric_dt)
+
+    return evaluate
+
+
+def _loss(spec: OptimizeSpec, transform: Transform, scale: float):
+    """loss(z, aux) = -+objective / scale (PENALTY if not finite), gradient by jacfwd."""
+    evaluate = _evaluator(spec)
+    sign = -1.0 if spec.maximize else 1.0
+
+    def scaled(z):
+        metrics, flags = evaluate(transform.to_physical(z))
+        value = jnp.where(flags["ok"], sign * metrics[spec.objective] / scale, jnp.nan)
+        return value, value
+
+    @jax.custom_vjp
+    def loss(z, aux):
+        value = scaled(z)[0]
+        return jnp.where(jnp.isfinite(value), value, PENALTY)
+
+    def fwd(z, aux):
+        grad, value = jax.jacfwd(scaled, has_aux=True)(z)
+        bad = ~jnp.isfinite(value)
+        grad = jnp.where(bad | ~jnp.isfinite(grad), 0.0, grad)
+        return jnp.where(bad, PENALTY, value), (grad, aux)
+
+    def bwd(res, g):
+        grad, aux = res
+        return g * grad, jnp.zeros_like(aux)
+
+    loss.defvjp(fwd, bwd)
+    return loss, sign
+
+
+def _iterate(loss, z0: np.ndarray, settings: Settings, label: str) -> list[dict]:
+    """Run every start to convergence or max_iter; status, iterations, z, loss each."""
+    run, init = _chunk_runner(loss, _optimizer(settings), settings)
+    z, aux = jnp.asarray(z0), jnp.zeros((len(z0), 0))
+    state = init(z)
+    n = len(z0)
+    status, last, iterations = [""] * n, np.full(n, np.inf), np.zeros(n, dtype=int)
+    t0 = time.perf_counter()
+    for done in range(settings.chunk, settings.max_iter + settings.chunk, settings.chunk):
+        z, state, value, gnorm = run(z, state, jnp.asarray([s != "" for s in status]), aux)
+        value, gnorm = np.asarray(value), np.asarray(gnorm)
+        for s in range(n):
+            if status[s]:
+                continue
+            iterations[s] = done
+            if not np.isfinite(value[s]) or value[s] >= PENALTY:
+                status[s] = "failed: objective not finite"
+            elif gnorm[s] < settings.gtol or abs(last[s] - value[s]) <= settings.ftol * max(
+                abs(value[s]), 1e-300
+            ):
+                status[s] = "converged"
+            last[s] = value[s]
+        if settings.progress:
+            running = sum(s == "" for s in status)
+            print(
+                f"  {label}: iter {done:4d}  best scaled loss {np.min(value):.6g}"
+                f"  running {running}/{n}  ({time.perf_counter() - t0:.1f} s)",
+                file=sys.stderr,
+            )
+        if all(status):
+            break
+    z = np.asarray(z)
+    return [
+        {
+            "z": z[s],
+            "loss": float(value[s]),
+            "status": status[s] or "max_iter",
+            "iterations": int(iterations[s]),
+        }
+        for s in range(n)
+    ]
+
+
+@dataclasses.dataclass
+class OptimizeResult:
+    """Start and best design (values by name), their objective values and metrics, the
+    improvement best - start (start - best when minimising; objective units) and per
+    start: init, final, objective, status, iterations."""
+
+    objective: str
+    maximize: bool
+    start: dict
+    start_value: float
+    start_metrics: dict
+    best: dict
+    best_value: float
+    best_metrics: dict
+    improvement: float
+    relative_improvement: float | None
+    starts: list
+
+
+def optimize(spec: OptimizeSpec) -> OptimizeResult:
+    """Run the multi-start optimisation of `spec`."""
+    transform = Transform(spec.free)
+    evaluate = jax.jit(_evaluator(spec))
+    init = np.array([f.init for f in spec.free])
+    start_metrics, start_flags = jax.tree.map(float, evaluate(jnp.asarray(init)))
+    f0 = start_metrics[spec.objective]
+    if not (math.isfinite(f0) and start_flags["ok"]):
+        raise InputError(
+            f"{spec.objective} = {f0!r} at the starting design {spec.named(init)} is not"
+            " finite or the run is not ok (diverged, ran away, never reached); allowed: a"
+            " starting design where it is defined"
+        )
+    scale = abs(f0) or 1.0
+    loss, sign = _loss(spec, transform, scale)
+    z0 = start_points(transform, spec.settings)
+    starts = [
+        {
+            "init": spec.named(transform.to_physical(z)),
+            "final": spec.named(transform.to_physical(r["z"])),
+            "objective": sign * r["loss"] * scale if r["loss"] < PENALTY else math.nan,
+            "status": r["status"],
+            "iterations": r["iterations"],
+        }
+        for z, r in zip(z0, _iterate(loss, z0, spec.settings, "optimize"), strict=True)
+    ]
+    good = [s for s in starts if not s["status"].startswith("failed")]
+    if not good:
+        raise InputError("every start of the optimisation failed (objective not finite)")
+    best = max(good, key=lambda s: -sign * s["objective"])
+    best_metrics, _ = jax.tree.map(float, evaluate(jnp.array(list(best["final"].values()))))
+    improvement = -sign * (best_metrics[spec.objective] - f0)
+    return OptimizeResult(
+        spec.objective,
+        spec.maximize,
+        spec.named(init),
+        f0,
+        start_metrics,
+        best["final"],
+        best_metrics[spec.objective],
+        best_metrics,
+        improvement,
+        improvement / abs(f0) if f0 else None,
+        starts,
+    )
+
+
+def optimize_command(path, out) -> int:
+    """`caterjax optimize SPEC.toml --out DIR`: optimise, print, write DIR/optimize.json."""
+    from .sweep import _version
+
+    t0 = time.perf_counter()
+    spec = load_optimize_spec(path)
+    unit = sweep_metrics.unit(spec.objective)
+    goal = "maximise" if spec.maximize else "minimise"
+    print(f"optimize {path}: {goal} {spec.objective} over {', '.join(spec.names)}")
+    result = optimize(spec)
+    seconds = time.perf_counter() - t0
+    document = dict(
+        dataclasses.asdict(result),
+        spec_file=str(path),
+        spec=spec.document,
+        caterjax_version=_version(),
+        jax_version=jax.__version__,
+        dtype=jnp.dtype(jnp.result_type(float)).name,
+        seconds=seconds,
+    )
+    write_json(f"{out}/optimize.json", document)
+    print(f"{'parameter':>12s} {'start':>12s} {'best':>12s}")
+    for name in spec.names:
+        print(f"{name:>12s} {result.start[name]:12.6g} {result.best[name]:12.6g}")
+    rel = result.relative_improvement
+    shown = f" ({100 * rel:+.1f} %)" if rel is not None else ""
+    print(
+        f"{spec.objective}: start {result.start_value:.6g} {unit}, best"
+        f" {result.best_value:.6g} {unit}; improvement {result.improvement:+.6g} {unit}"
+        f"{shown}"
+    )
+    for i, s in enumerate(result.starts):
+        print(
+            f"  start {i}: {spec.objective} = {s['objective']:.6g}, {s['status']},"
+            f" {s['iterations']} iterations"
+        )
+    print(f"wrote {out}/optimize.json ({seconds:.1f} s)")
+    return 0

@@ -1,0 +1,328 @@
+"""Design specs: what a sweep or a design optimisation simulates, and its design points.
+
+A spec is a TOML document (format field by field in sweeps/README.md) or the same nested
+dict from Python. `[sweep]` fixes the run (model, activation, preset, horizon, step, the
+list of n_segments, fixed values in `[sweep.set]`); `[vary.NAME]` names the parameters a
+sweep varies and how. Grid designs are the Cartesian product of each parameter's values
+(the first [vary] table varies slowest); random and Latin-hypercube designs draw `n`
+points from numpy's default_rng(seed), so a spec always gives the same designs.
+
+Every problem is reported as one `InputError` naming the spec, the field, the value and
+what is allowed, before anything is compiled.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import tomllib
+from pathlib import Path
+
+import numpy as np
+
+from . import sweep_metrics
+from .crawl import CrawlModel, check_activation
+from .errors import InputError, closest
+from .gait import check_n_segments
+from .integrator import _check_run
+from .lift import LiftModel
+from .params import _THERMAL_SHARED, lift_params, preset
+from .recipe import _Reader
+
+METHODS = ("grid", "random", "lhs")
+SETUP_KEYS = ("model", "preset", "activation", "n_segments", "t_end", "dt", "metric_dt")
+SWEEP_KEYS = (*SETUP_KEYS, "set", "method", "n", "seed", "memory_mb", "metric", "maximize")
+AXIS_KEYS = ("values", "lower", "upper", "num", "log")
+METRIC_DT = 5e-3  # s, default spacing of the samples the metrics integrate (see README)
+
+
+class SpecReader(_Reader):
+    """The recipe reader, with errors that name the spec."""
+
+    def fail(self, message):
+        raise InputError(f"spec {self.recipe}: {message}")
+
+    def seed(self) -> int:
+        seed = self.table.get("seed", 0)
+        if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
+            self.fail(f"{self.path('seed')} = {seed!r} is not allowed: an integer >= 0")
+        return seed
+
+
+def read_document(path) -> dict:
+    """Parse a TOML spec file; InputError if it is missing or malformed."""
+    try:
+        return tomllib.loads(Path(path).read_text())
+    except FileNotFoundError:
+        raise InputError(f"spec {path} does not exist") from None
+    except (OSError, UnicodeDecodeError) as err:
+        raise InputError(f"spec {path} cannot be read: {err}") from None
+    except tomllib.TOMLDecodeError as err:
+        raise InputError(f"spec {path} is not valid TOML: {err}") from None
+
+
+def inert_parameters(params_type, activation: str) -> set[str]:
+    """Parameters that do not affect a run with this activation (MODEL_SPEC section 4):
+    the thermal ones in instant mode, the k_*_cold/hot stiffnesses in thermal mode."""
+    names = params_type.names()
+    if activation == "instant":
+        return {n for n in names if n in _THERMAL_SHARED or n[:2] in ("E_", "C_", "L_")}
+    return {n for n in names if n.startswith("k_") and n.endswith(("_cold", "_hot"))}
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class Setup:
+    """The run every design shares: model kind, activation, preset, fixed values
+    (`fixed`, by name), horizon `t_end` (s), largest step `dt` (s), metric sample
+    spacing `metric_dt` (s) and the n_segments values (crawl; (1,) for lift)."""
+
+    kind: str
+    activation: str
+    preset: str
+    n_segments: tuple[int, ...]
+    t_end: float
+    dt: float
+    metric_dt: float
+    fixed: dict
+
+    def model(self, n_segments: int):
+        if self.kind == "crawl":
+            return CrawlModel(n_segments=n_segments, activation=self.activation)
+        return LiftModel(activation=self.activation)
+
+    def base_params(self):
+        """The preset with the fixed values applied."""
+        return self.with_values(preset(self.kind, self.preset)[0], self.fixed)
+
+    def with_values(self, params, values: dict):
+        """`params` with `values` changed (lift: keeps I = m R^2 unless I is given).
+        Values may be traced (inside jit/vmap)."""
+        if self.kind == "lift":
+            return lift_params(params, **values)
+        return params.replace(**values)
+
+    @property
+    def params_type(self):
+        return type(preset(self.kind)[0])
+
+    def check_values(self, r: SpecReader, field: str, values: dict) -> None:
+        """Check design values (name -> (N,) array) against the allowed ranges."""
+        params = self.base_params()
+        for name in values:
+            check_name(r, f"{field}.{name}", name, self)
+        try:
+            self.with_values(params, {k: np.asarray(v) for k, v in values.items()}).check()
+        except InputError as err:
+            r.fail(f"{field}: {err}")
+
+
+def check_name(r: SpecReader, field: str, name: str, setup: Setup) -> None:
+    names = setup.params_type.names()
+    if name not in names:
+        r.fail(f"{field}: unknown parameter {name!r}{closest(name, names)}")
+    if name in inert_parameters(setup.params_type, setup.activation):
+        r.fail(
+            f"{field}: {name!r} has no effect with activation = {setup.activation!r};"
+            " allowed: a parameter the model uses (MODEL_SPEC section 4)"
+        )
+
+
+def read_setup(r: SpecReader) -> Setup:
+    """The shared run of a [sweep] table (keys in SETUP_KEYS and `set`)."""
+    kind = r.get("model", str)
+    if kind not in ("crawl", "lift"):
+        r.fail(f"sweep.model = {kind!r} is not allowed: choose crawl or lift")
+    preset_name = r.get("preset", str, "paper")
+    try:
+        activation = check_activation(
+            r.get("activation", str, preset(kind, preset_name)[1])
+        )
+    except InputError as err:
+        r.fail(f"sweep: {err}")
+    ns = r.table.get("n_segments", 2)
+    if kind == "lift":
+        if "n_segments" in r.table:
+            r.fail("sweep.n_segments is not allowed for lift: it has one segment")
+        ns = [1]
+    ns = ns if isinstance(ns, list) else [ns]
+    if not ns:
+        r.fail("sweep.n_segments = [] gives zero designs; allowed: a non-empty list")
+    try:
+        ns = [n if kind == "lift" else check_n_segments(n) for n in ns]
+    except (InputError, TypeError, ValueError):
+        r.fail(
+            f"sweep.n_segments = {r.table['n_segments']!r} is not allowed: integers >= 2"
+        )
+    if len(set(ns)) != len(ns):
+        r.fail(f"sweep.n_segments = {ns} repeats a value; allowed: distinct integers")
+    model_dt = (CrawlModel if kind == "crawl" else LiftModel).default_dt
+    try:
+        t_end, dt, _ = _check_run(r.get("t_end", float), r.get("dt", float, model_dt), 1)
+    except InputError as err:
+        r.fail(f"sweep: {err}")
+    metric_dt = r.get("metric_dt", float, METRIC_DT)
+    if not metric_dt > 0:
+        r.fail(f"sweep.metric_dt = {metric_dt!r} s is not allowed: it must be > 0")
+    sets = r.get("set", dict, {})
+    setup = Setup(kind, activation, preset_name, tuple(ns), t_end, dt, metric_dt, {})
+    names = setup.params_type.names()
+    fixed = {k: SpecReader(r.recipe, "sweep.set", sets, names).get(k, float) for k in sets}
+    setup = dataclasses.replace(setup, fixed=fixed)
+    setup.check_values(r, "sweep.set", fixed)
+    return setup
+
+
+@dataclasses.dataclass(frozen=True)
+class Axis:
+    """One varied parameter: explicit `values`, or `lower`..`upper` (with `num` points
+    for a grid), linear or `log`-spaced; in the parameter's unit."""
+
+    name: str
+    values: tuple | None = None
+    lower: float | None = None
+    upper: float | None = None
+    num: int | None = None
+    log: bool = False
+
+    def grid(self) -> np.ndarray:
+        if self.values is not None:
+            return np.asarray(self.values, dtype=float)
+        space = np.geomspace if self.log else np.linspace
+        return space(self.lower, self.upper, self.num)
+
+    def scale(self, u) -> np.ndarray:
+        """Map u in [0, 1) to the range (log-uniformly with log = true)."""
+        if self.log:
+            return np.exp(np.log(self.lower) + u * np.log(self.upper / self.lower))
+        return self.lower + u * (self.upper - self.lower)
+
+
+def _axis(recipe, name: str, table, method: str) -> Axis:
+    where = f"vary.{name}"
+    r = SpecReader(recipe, where, table, AXIS_KEYS)
+    log = r.get("log", bool, False)
+    if "values" in table:
+        if method != "grid" or any(k in table for k in ("lower", "upper", "num", "log")):
+            r.fail(f"{where}.values is allowed only alone and with method = 'grid'")
+        values = r.get("values", list)
+        if not values:
+            r.fail(f"{where}.values = [] is an empty range; allowed: a non-empty list")
+        for i, v in enumerate(values):
+            SpecReader(recipe, f"{where}.values", {str(i): v}, [str(i)]).get(str(i), float)
+        return Axis(name, values=tuple(float(v) for v in values))
+    lower, upper = r.get("lower", float), r.get("upper", float)
+    if not lower < upper:
+        r.fail(
+            f"{where}: lower = {lower!r} and upper = {upper!r} are reversed or equal"
+            " (an empty range); allowed: lower < upper"
+        )
+    if log and not lower > 0:
+        r.fail(f"{where}.lower = {lower!r} is not allowed with log = true: it must be > 0")
+    if method == "grid":
+        return Axis(name, lower=lower, upper=upper, num=r.get("num", int), log=log)
+    if "num" in table:
+        r.fail(f"{where}.num is allowed only with method = 'grid'; use sweep.n")
+    return Axis(name, lower=lower, upper=upper, log=log)
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class SweepSpec:
+    """A validated sweep: the shared run, the design method and the varied axes.
+
+    metric/maximize rank the designs (best design, plots); memory_mb is the budget a
+    chunk of designs may use. `document` is the spec as given, `source` its file.
+    """
+
+    setup: Setup
+    method: str
+    axes: tuple[Axis, ...]
+    n: int | None
+    seed: int
+    metric: str
+    maximize: bool
+    memory_mb: float
+    document: dict
+    source: str
+
+    @property
+    def names(self) -> tuple[str, ...]:
+        return tuple(a.name for a in self.axes)
+
+    def points(self) -> dict[str, np.ndarray]:
+        """The design points, name -> (N,) values, the same for every n_segments."""
+        if self.method == "grid":
+            grids = np.meshgrid(*[a.grid() for a in self.axes], indexing="ij")
+            return {a.name: g.ravel() for a, g in zip(self.axes, grids, strict=True)}
+        rng = np.random.default_rng(self.seed)
+        u = rng.random((self.n, len(self.axes)))
+        if self.method == "lhs":  # one point per stratum of width 1/n in every axis
+            strata = np.stack([rng.permutation(self.n) for _ in self.axes], axis=1)
+            u = (strata + u) / self.n
+        return {a.name: a.scale(u[:, j]) for j, a in enumerate(self.axes)}
+
+    @property
+    def n_points(self) -> int:
+        if self.method == "grid":
+            return math.prod(len(a.grid()) for a in self.axes)
+        return self.n
+
+
+def parse_spec(doc: dict, source: str = "<dict>") -> SweepSpec:
+    """Validate a sweep spec given as a nested dict (the parsed TOML)."""
+    top = SpecReader(source, "", doc, ("title", "sweep", "vary"))
+    r = SpecReader(source, "sweep", top.get("sweep", dict), SWEEP_KEYS)
+    setup = read_setup(r)
+    method = r.get("method", str, "grid")
+    if method not in METHODS:
+        r.fail(
+            f"sweep.method = {method!r} is not allowed: choose one of {', '.join(METHODS)}"
+            f"{closest(method, METHODS)}"
+        )
+    vary = top.get("vary", dict, {})
+    axes = tuple(_axis(source, name, table, method) for name, table in vary.items())
+    for a in axes:
+        if a.name in setup.fixed:
+            r.fail(f"vary.{a.name} is also fixed in sweep.set; allowed: one of the two")
+    if method == "grid":
+        if "n" in r.table:
+            r.fail("sweep.n is allowed only with method = 'random' or 'lhs'")
+        n = None
+    else:
+        if not axes:
+            r.fail(f"method = {method!r} needs at least one [vary.NAME] with lower, upper")
+        n = r.get("n", int)
+    metric = r.get("metric", str, "mean_speed" if setup.kind == "crawl" else "t_90")
+    check_metric(r, "sweep.metric", metric, setup)
+    spec = SweepSpec(
+        setup,
+        method,
+        axes,
+        n,
+        r.seed(),
+        metric,
+        r.get("maximize", bool, sweep_metrics.maximize_default(metric)),
+        r.get("memory_mb", float, 512.0),
+        doc,
+        source,
+    )
+    if not spec.memory_mb > 0:
+        r.fail(f"sweep.memory_mb = {spec.memory_mb!r} is not allowed: it must be > 0")
+    points = spec.points()
+    if points:
+        setup.check_values(r, "vary", points)
+    return spec
+
+
+def check_metric(r: SpecReader, field: str, metric: str, setup: Setup) -> None:
+    """The metric must be a column for every n_segments of the setup."""
+    allowed = sweep_metrics.names(setup.model(min(setup.n_segments)))
+    if metric not in allowed:
+        r.fail(
+            f"{field} = {metric!r} is not a metric of this run{closest(metric, allowed)};"
+            f" allowed: {', '.join(allowed)}"
+        )
+
+
+def load_spec(path) -> SweepSpec:
+    """Read and validate a sweep spec file."""
+    return parse_spec(read_document(path), str(path))

@@ -1,0 +1,389 @@
+"""Design sweeps: batched, chunked, sharded over devices, streamed to disk, resumable.
+
+    result = run_sweep(load_spec("sweeps/crawl_stroke_stiffness.toml"), "results/s")
+
+Execution. Each n_segments value compiles one program that simulates a chunk of
+designs with `caterjax.simulate_batch` (states laid out (channels, designs)) and
+returns only the metrics of `caterjax.sweep_metrics`, vmapped over the designs. Varied
+parameters carry the design axis; all others are passed once, unbatched, so work that
+depends on them only (the gait signals, when t_phase and w are fixed) is done once per
+step. Designs run in chunks of a fixed size, estimated from a memory budget and rounded
+to a multiple of the device count (the last chunk is padded, so each program compiles
+once). Every chunk's batched inputs are placed with NamedSharding(Mesh(local devices,
+('d',)), P('d')), and XLA partitions the program over the devices; with one device this
+is plain jit.
+
+Output (out = DIR): DIR/parts/chunk_00000.csv, ... written atomically as each chunk
+finishes, then DIR/results.csv (all parts, in design order), DIR/sweep.json (the spec,
+provenance, chunking, devices, timing, best design) and DIR/sweep.png. `resume=True`
+skips chunks whose part is already written; the parts of a chunk do not depend on when
+it ran, so the merged table equals an uninterrupted run's. Floats are written with
+Python's repr (17 significant digits at most, exact float64 round trip).
+
+Multi-host: call jax.distributed.initialize() before the first JAX computation (the CLI
+does with --distributed) and start the same command on every host with DIR on a shared
+filesystem. Each process runs the chunks whose index is congruent to its process index
+modulo the process count on its own local devices and writes their parts; after a
+barrier process 0 merges the table and writes sweep.json and the figure.
+"""
+
+from __future__ import annotations
+
+import csv
+import dataclasses
+import hashlib
+import importlib.metadata
+import io
+import json
+import math
+import platform
+import sys
+import time
+from pathlib import Path
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+from jax.sharding import Mesh, NamedSharding, PartitionSpec
+
+from . import sweep_metrics
+from .designs import SweepSpec, load_spec
+from .errors import InputError
+from .io import atomic_path, write_json
+
+OVERHEAD = 1  # measured: a design adds 0.5-1x its saved samples to the peak memory
+
+
+def bytes_per_design(spec: SweepSpec, model) -> int:
+    """Estimated memory of one design in a chunk, bytes: its saved samples x OVERHEAD."""
+    k = sweep_metrics.save_every(spec.setup.dt, spec.setup.metric_dt)
+    samples = math.ceil(spec.setup.t_end / (spec.setup.dt * k) * (1 - 1e-12)) + 1
+    n = model.n_segments
+    signals = 3 if model.kind == "lift" else n + 4 * (n - 1)
+    width = 2 * (1 if model.kind == "lift" else n) + model.n_T + signals
+    return samples * width * jnp.dtype(jnp.result_type(float)).itemsize * OVERHEAD
+
+
+def chunk_size(spec: SweepSpec, n_devices: int, memory_mb: float | None = None) -> int:
+    """Designs per chunk: the memory budget (MB) over the largest model's bytes per
+    design, a multiple of n_devices, no larger than the design count needs."""
+    budget = (memory_mb or spec.memory_mb) * 2**20
+    per = bytes_per_design(spec, spec.setup.model(max(spec.setup.n_segments)))
+    size = max(1, int(budget // per) // n_devices) * n_devices
+    return min(size, math.ceil(spec.n_points / n_devices) * n_devices)
+
+
+@dataclasses.dataclass(frozen=True)
+class Chunk:
+    """Rows start..stop-1 of the design points, run with n_segments."""
+
+    index: int
+    n_segments: int
+    start: int
+    stop: int
+
+    @property
+    def path(self) -> str:
+        return f"parts/chunk_{self.index:05d}.csv"
+
+
+def plan(spec: SweepSpec, chunk: int) -> list[Chunk]:
+    """The chunks in design order: n_segments values outermost."""
+    n, out = spec.n_points, []
+    for n_seg in spec.setup.n_segments:
+        for start in range(0, n, chunk):
+            out.append(Chunk(len(out), n_seg, start, min(start + chunk, n)))
+    return out
+
+
+def columns(spec: SweepSpec) -> list[str]:
+    """Table header: design, varied parameters, n_segments, metrics, ok, status."""
+    metrics = sweep_metrics.names(spec.setup.model(max(spec.setup.n_segments)))
+    return ["design", *spec.names, "n_segments", *metrics, "ok", "status"]
+
+
+def _program(spec: SweepSpec, model, devices):
+    """(varied (C,) arrays by name) -> (metrics, flags) as numpy (C,), sharded over
+    the devices; the fixed parameters are placed once, replicated."""
+    setup = spec.setup
+
+    def chunk(varied, base):
+        params = setup.with_values(base, varied)
+        return sweep_metrics.evaluate_batch(
+            model, params, setup.t_end, setup.dt, setup.metric_dt
+        )
+
+    mesh = Mesh(np.array(devices), ("d",))
+    batch = NamedSharding(mesh, PartitionSpec("d"))
+    whole = NamedSharding(mesh, PartitionSpec())
+    base = jax.device_put(setup.base_params(), whole)
+    fn = jax.jit(chunk, in_shardings=(batch, whole))
+    return lambda varied: jax.tree.map(np.asarray, fn(jax.device_put(varied, batch), base))
+
+
+def _chunk_rows(spec, chunk: Chunk, points, values, flags) -> list[list]:
+    """The table rows of one chunk; floats as repr (exact), '' where not applicable."""
+    rows = slice(0, chunk.stop - chunk.start)
+    design = slice(chunk.start, chunk.stop)
+    offset = spec.setup.n_segments.index(chunk.n_segments) * spec.n_points
+    n = rows.stop
+    cells = [range(offset + design.start, offset + design.stop)]
+    cells += [map(repr, points[name][design].tolist()) for name in spec.names]
+    cells.append([chunk.n_segments] * n)
+    for name in columns(spec)[len(spec.names) + 2 : -2]:
+        cells.append(map(repr, values[name][rows].tolist()) if name in values else [""] * n)
+    cells.append(flags["ok"][rows].astype(int).tolist())
+    cells.append(sweep_metrics.status({k: v[rows] for k, v in flags.items()}))
+    return list(zip(*cells, strict=True))
+
+
+def _csv(rows) -> str:
+    buffer = io.StringIO()
+    csv.writer(buffer, lineterminator="\n").writerows(rows)
+    return buffer.getvalue()
+
+
+def read_table(path) -> dict:
+    """A results CSV -> columns by name: numpy float arrays ('' -> NaN), int arrays for
+    design, n_segments and ok, a list of str for status."""
+    return _parse(Path(path).read_text())
+
+
+def _parse(text: str) -> dict:
+    header, *rows = list(csv.reader(io.StringIO(text)))
+    table = {}
+    for j, name in enumerate(header):
+        cells = [row[j] for row in rows]
+        if name == "status":
+            table[name] = cells
+        elif name in ("design", "n_segments", "ok"):
+            table[name] = np.array(cells, dtype=int)
+        else:
+            table[name] = np.array([float(c) if c else math.nan for c in cells])
+    return table
+
+
+def best_design(spec: SweepSpec, table: dict) -> dict | None:
+    """The ok design with the best spec.metric (first on ties), or None."""
+    score = np.where(table["ok"] == 1, table[spec.metric], np.nan)
+    score = score if spec.maximize else -score
+    if not np.any(np.isfinite(score)):
+        return None
+    i = int(np.nanargmax(np.where(np.isfinite(score), score, np.nan)))
+    row = {k: (v[i] if isinstance(v, list) else v[i].item()) for k, v in table.items()}
+    return dict(row, metric=spec.metric, maximize=spec.maximize, row=i)
+
+
+def _fingerprint(spec: SweepSpec, dtype: str) -> str:
+    """Hash of what fixes the numbers: the spec (less its memory budget) and dtype."""
+    doc = json.loads(json.dumps(spec.document, default=str))
+    doc.get("sweep", {}).pop("memory_mb", None)
+    text = json.dumps({"spec": doc, "dtype": dtype, "version": _version()}, sort_keys=True)
+    return hashlib.sha256(text.encode()).hexdigest()
+
+
+def _version() -> str:
+    return importlib.metadata.version("caterjax")
+
+
+@dataclasses.dataclass
+class SweepResult:
+    """table: columns by name (as read_table); best: best_design; info: sweep.json."""
+
+    table: dict
+    best: dict | None
+    info: dict
+
+
+def _previous(out: Path, fingerprint: str) -> tuple[int, list] | None:
+    """(chunk size, runs) recorded by the sweep in DIR, None if there is none; refuses
+    a sweep of another spec (resume)."""
+    path = out / "sweep.json"
+    if not path.exists():
+        return None
+    info = json.loads(path.read_text())
+    if info.get("fingerprint") != fingerprint:
+        raise InputError(
+            f"--resume: {path} was written for a different spec, dtype or caterjax"
+            " version; allowed: the same spec (or run without --resume)"
+        )
+    return int(info["chunk_size"]), info.get("runs", [])
+
+
+def _barrier(name: str) -> None:
+    if jax.process_count() > 1:
+        from jax.experimental import multihost_utils
+
+        multihost_utils.sync_global_devices(name)
+
+
+def run_sweep(
+    spec: SweepSpec, out=None, *, resume=False, memory_mb=None, progress=True
+) -> SweepResult:
+    """Run every design of `spec`; with `out`, stream it to disk (module doc).
+
+    memory_mb overrides the spec's budget per chunk. Progress goes to stderr, one line
+    per chunk with the designs per second. A diverged design is flagged in its row.
+    """
+    devices = jax.local_devices()
+    dtype = jnp.dtype(jnp.result_type(float)).name
+    fingerprint = _fingerprint(spec, dtype)
+    chunk = chunk_size(spec, len(devices), memory_mb)
+    out = None if out is None else Path(out)
+    if out is None and jax.process_count() > 1:
+        raise InputError("a multi-process sweep needs an output folder (out)")
+    previous = _previous(out, fingerprint) if out is not None and resume else None
+    chunk, runs = previous or (chunk, [])
+    if out is not None and previous is None and jax.process_index() == 0:
+        for old in [*out.glob("parts/chunk_*.csv"), out / "results.csv", out / "sweep.png"]:
+            old.unlink(missing_ok=True)  # a previous sweep's outputs
+    _barrier("caterjax sweep: start")
+    chunks = plan(spec, chunk)
+    padded = math.ceil(chunk / len(devices)) * len(devices)
+    info = {
+        "spec_file": spec.source,
+        "spec": spec.document,
+        "fingerprint": fingerprint,
+        "caterjax_version": _version(),
+        "jax_version": jax.__version__,
+        "numpy_version": np.__version__,
+        "python": sys.version.split()[0],
+        "platform": platform.platform(),
+        "dtype": dtype,
+        "method": spec.method,
+        "seed": spec.seed,
+        "n_points": spec.n_points,
+        "n_segments": list(spec.setup.n_segments),
+        "n_designs": spec.n_points * len(spec.setup.n_segments),
+        "chunk_size": chunk,
+        "chunks": len(chunks),
+        "save_every": sweep_metrics.save_every(spec.setup.dt, spec.setup.metric_dt),
+        "columns": [
+            {"name": c, "unit": _unit(spec, c)} for c in columns(spec) if c != "status"
+        ],
+        "complete": False,
+        "runs": runs,
+    }
+    if out is not None and jax.process_index() == 0:
+        write_json(out / "sweep.json", info)
+    run, texts = _run_chunks(spec, out, chunks, padded, devices, progress)
+    _barrier("caterjax sweep: done")
+    if out is not None:
+        texts = [(out / c.path).read_text().partition("\n")[2] for c in chunks]
+    text = _csv([columns(spec)]) + "".join(texts)
+    table = _parse(text)
+    best = best_design(spec, table)
+    info.update(complete=True, best=best, runs=[*runs, run])
+    if out is not None and jax.process_index() == 0:
+        from .sweep_plots import plot_sweep
+
+        with atomic_path(out / "results.csv") as tmp:
+            tmp.write_text(text)
+        plot_sweep(spec, table, best, out / "sweep.png")
+        write_json(out / "sweep.json", info)
+    return SweepResult(table, best, info)
+
+
+def _done(path: Path, header: str, chunk: Chunk) -> bool:
+    """Whether a chunk's part is already written in full (on resume)."""
+    if not path.exists():
+        return False
+    text = path.read_text()
+    return text.startswith(header) and text.count("\n") == 1 + chunk.stop - chunk.start
+
+
+def _run_chunks(spec, out, chunks, padded, devices, progress) -> tuple[dict, list]:
+    """Run this process's chunks not yet written; (run record, CSV rows per chunk)."""
+    points = spec.points()
+    header = _csv([columns(spec)])
+    mine = [c for c in chunks if c.index % jax.process_count() == jax.process_index()]
+    programs, texts = {}, []
+    started, t0 = time.strftime("%Y-%m-%dT%H:%M:%S%z"), time.perf_counter()
+    computed = skipped = steady = 0
+    steady_s = 0.0
+    for k, c in enumerate(mine, 1):
+        if out is not None and _done(out / c.path, header, c):
+            skipped += 1
+            continue
+        tc = time.perf_counter()
+        first = c.n_segments not in programs
+        if first:
+            programs[c.n_segments] = _program(spec, spec.setup.model(c.n_segments), devices)
+        rows = np.minimum(np.arange(c.start, c.start + padded), c.stop - 1)
+        values, flags = programs[c.n_segments]({n: points[n][rows] for n in spec.names})
+        text = _csv(_chunk_rows(spec, c, points, values, flags))
+        if out is None:
+            texts.append(text)
+        else:
+            with atomic_path(out / c.path) as tmp:
+                tmp.write_text(header + text)
+        n, seconds = c.stop - c.start, time.perf_counter() - tc
+        computed += n
+        if not first:
+            steady, steady_s = steady + n, steady_s + seconds
+        if progress:
+            note = " (includes compiling)" if first else ""
+            print(
+                f"sweep: chunk {k}/{len(mine)} (n_segments {c.n_segments}): {n:,} designs"
+                f" in {seconds:.2f} s, {n / seconds:,.0f} designs/s{note}",
+                file=sys.stderr,
+            )
+    if progress and skipped:
+        print(f"sweep: {skipped} chunk(s) already written, not recomputed", file=sys.stderr)
+    seconds = time.perf_counter() - t0
+    run = {
+        "started": started,
+        "seconds": seconds,
+        "chunks_computed": len(mine) - skipped,
+        "chunks_skipped": skipped,
+        "designs_computed": computed,
+        "designs_per_s": computed / seconds if computed else None,
+        "designs_per_s_without_compiling": steady / steady_s if steady else None,
+        "devices": [str(d) for d in devices],
+        "process": [jax.process_index(), jax.process_count()],
+    }
+    return run, texts
+
+
+def _unit(spec, name) -> str:
+    if name in spec.names:
+        return spec.setup.params_type.info(name)["unit"]
+    if name in ("design", "n_segments", "ok"):
+        return ""
+    return sweep_metrics.unit(name)
+
+
+def sweep_command(path, out, *, resume=False, memory_mb=None) -> int:
+    """`caterjax sweep SPEC.toml --out DIR`: run, write, and print a summary."""
+    if memory_mb is not None and not (math.isfinite(memory_mb) and memory_mb > 0):
+        raise InputError(f"--memory-mb = {memory_mb!r} is not allowed: it must be > 0")
+    spec = load_spec(path)
+    n_designs = spec.n_points * len(spec.setup.n_segments)
+    main = jax.process_index() == 0
+    if main:
+        varied = ", ".join(spec.names) or "nothing (n_segments only)"
+        print(f"sweep {path}: {n_designs:,} {spec.method} designs over {varied}")
+    result = run_sweep(spec, out, resume=resume, memory_mb=memory_mb)
+    if not main:
+        return 0
+    table, run = result.table, result.info["runs"][-1]
+    failed = int(np.sum(table["ok"] == 0))
+    rate = run["designs_per_s"]
+    shown = f", {rate:,.0f} designs/s" if rate else ""
+    print(
+        f"{n_designs - failed:,} ok, {failed:,} not ok (diverged or ran away); chunks of"
+        f" {result.info['chunk_size']:,} on {len(run['devices'])} device(s),"
+        f" {run['seconds']:.1f} s{shown}"
+    )
+    best = result.best
+    if best is None:
+        print("no design ran without diverging")
+    else:
+        values = ", ".join(f"{n} = {best[n]:.6g}" for n in (*spec.names, "n_segments"))
+        print(
+            f"best ({'max' if spec.maximize else 'min'} {spec.metric}): design"
+            f" {best['design']}: {values}: {spec.metric} = {best[spec.metric]:.6g}"
+            f" {sweep_metrics.unit(spec.metric)}"
+        )
+    print(f"wrote {out}/results.csv, sweep.json, sweep.png")
+    return 0

@@ -1,0 +1,193 @@
+"""The figure of a sweep: line plots for 1-D sweeps, heatmaps for 2-D slices.
+
+One varied parameter (or none: then against n_segments): one panel per key metric
+against it, one line per n_segments. Two or more: a heatmap of the ranking metric over
+the first two varied parameters per n_segments (a grid is sliced through the best
+design's values of the others; random and Latin-hypercube designs are drawn as points).
+The best design is marked with a star and its values are written in the legend or title.
+Diverged designs are left out (grey cells in a heatmap).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from matplotlib.ticker import MaxNLocator
+
+from . import sweep_metrics
+from .plotting import _save, plt
+
+
+def _axis_label(spec, name: str) -> str:
+    if name == "n_segments":
+        return "number of segments n"
+    unit = spec.setup.params_type.info(name)["unit"]
+    return f"{name} ({unit})" if unit else f"{name} (-)"
+
+
+def _value(spec, table: dict, name: str) -> np.ndarray:
+    """A metric column (or the summed slip) with diverged designs as NaN."""
+    if name == "slip":
+        cols = [table[c] for c in table if c.startswith("slip_")]
+        values = np.sum(np.nan_to_num(cols), axis=0)
+    else:
+        values = np.asarray(table[name], dtype=float)
+    return np.where((table["ok"] == 1) & np.isfinite(values), values, np.nan)
+
+
+def _panels(spec) -> list[tuple[str, str]]:
+    """(column, axis label) of the panels of a 1-D figure, the ranking metric first."""
+    names = sweep_metrics.names(spec.setup.model(max(spec.setup.n_segments)))
+    if spec.setup.kind == "crawl":
+        wanted = [spec.metric, "mean_speed", "mean_speed_1", "slip"]
+    else:
+        wanted = [spec.metric, "t_90", "peak_angle"]
+    wanted += ["heat_input", "cost_of_transport"]
+    panels = []
+    for name in dict.fromkeys(wanted):
+        if name == "slip":
+            panels.append((name, "slip while anchored, all segments (m)"))
+        elif name in names:
+            panels.append((name, sweep_metrics.label(name)))
+    return panels
+
+
+def _best_text(spec, best) -> str:
+    if best is None:
+        return "no design ran without diverging"
+    parts = [f"{n} = {best[n]:.4g}" for n in spec.names]
+    if spec.setup.kind == "crawl":
+        parts.append(f"n = {best['n_segments']}")
+    unit = sweep_metrics.unit(spec.metric)
+    return f"best: {', '.join(parts)}: {spec.metric} = {best[spec.metric]:.4g} {unit}"
+
+
+def _plot_lines(spec, table, best, path) -> None:
+    panels = _panels(spec)
+    x_name = spec.names[0] if spec.names else "n_segments"
+    fig, axes = plt.subplots(len(panels), 1, figsize=(7.5, 2.5 * len(panels) + 0.8))
+    axes = np.atleast_1d(axes)
+    groups = [None] if not spec.names else spec.setup.n_segments
+    for ax, (name, ylabel) in zip(axes, panels, strict=True):
+        y_all = _value(spec, table, name)
+        for n in groups:
+            mask = np.ones(len(y_all), bool) if n is None else table["n_segments"] == n
+            x, y = table[x_name][mask], y_all[mask]
+            order = np.argsort(x, kind="stable")
+            style = "o-" if spec.method == "grid" else "o"
+            label = (
+                f"n_segments = {n}"
+                if n is not None and spec.setup.kind == "crawl"
+                else None
+            )
+            ax.plot(x[order], y[order], style, ms=3, lw=1.2, label=label)
+        if best is not None:
+            ax.axvline(best[x_name], color="0.5", ls=":", lw=1)
+            if name == spec.metric:
+                ax.plot(
+                    [best[x_name]],
+                    [best[name]],
+                    "*",
+                    color="crimson",
+                    ms=14,
+                    label=_best_text(spec, best),
+                )
+        if spec.axes and spec.axes[0].log:
+            ax.set_xscale("log")
+        if not spec.axes:
+            ax.xaxis.set_major_locator(MaxNLocator(integer=True))
+        ax.set_ylabel(ylabel, fontsize=9)
+        ax.grid(alpha=0.3)
+        if ax.get_legend_handles_labels()[0]:
+            ax.legend(fontsize=8, loc="best")
+    axes[-1].set_xlabel(_axis_label(spec, x_name))
+    axes[0].set_title(_title(spec, table))
+    _save(fig, path)
+
+
+def _title(spec, table) -> str:
+    failed = int(np.sum(table["ok"] == 0))
+    note = f", {failed} diverged (left out)" if failed else ""
+    return (
+        f"{spec.setup.kind} sweep ({spec.setup.activation}, {spec.method}):"
+        f" {len(table['ok']):,} designs{note}"
+    )
+
+
+def _edges(values: np.ndarray, log: bool) -> np.ndarray:
+    """Cell edges around sorted centres (midpoints; in log space for a log axis)."""
+    v = np.log(values) if log else values
+    if len(v) == 1:
+        mid = (
+            np.array([v[0] - 0.5, v[0] + 0.5]) if not log else v[0] + np.array([-0.1, 0.1])
+        )
+    else:
+        inner = (v[1:] + v[:-1]) / 2
+        mid = np.concatenate([[2 * v[0] - inner[0]], inner, [2 * v[-1] - inner[-1]]])
+    return np.exp(mid) if log else mid
+
+
+def _plot_map(spec, table, best, path) -> None:
+    x_axis, y_axis = spec.axes[0], spec.axes[1]
+    groups = spec.setup.n_segments
+    fig, axes = plt.subplots(
+        1, len(groups), figsize=(5.6 * len(groups) + 0.6, 4.8), squeeze=False
+    )
+    z_all = _value(spec, table, spec.metric)
+    finite = z_all[np.isfinite(z_all)]
+    limits = (finite.min(), finite.max()) if finite.size else (0.0, 1.0)
+    cmap = plt.get_cmap("viridis" if spec.maximize else "viridis_r").with_extremes(
+        bad="0.85"
+    )
+    rest = {a.name: (best or {}).get(a.name, table[a.name][0]) for a in spec.axes[2:]}
+    for ax, n in zip(axes[0], groups, strict=True):
+        mask = table["n_segments"] == n
+        for name, value in rest.items():
+            mask &= table[name] == value
+        x, y, z = table[x_axis.name][mask], table[y_axis.name][mask], z_all[mask]
+        if spec.method == "grid":
+            xs, ix = np.unique(x, return_inverse=True)
+            ys, iy = np.unique(y, return_inverse=True)
+            grid = np.full((len(ys), len(xs)), np.nan)
+            grid[iy, ix] = z
+            image = ax.pcolormesh(
+                _edges(xs, x_axis.log),
+                _edges(ys, y_axis.log),
+                np.ma.masked_invalid(grid),
+                cmap=cmap,
+                vmin=limits[0],
+                vmax=limits[1],
+                shading="flat",
+            )
+        else:
+            image = ax.scatter(x, y, c=z, s=12, cmap=cmap, vmin=limits[0], vmax=limits[1])
+        if best is not None and best["n_segments"] == n:
+            ax.plot(
+                [best[x_axis.name]],
+                [best[y_axis.name]],
+                "*",
+                color="crimson",
+                ms=16,
+                mec="white",
+                label="best design",
+            )
+            ax.legend(fontsize=8, loc="upper right")
+        ax.set_xscale("log" if x_axis.log else "linear")
+        ax.set_yscale("log" if y_axis.log else "linear")
+        ax.set_xlabel(_axis_label(spec, x_axis.name))
+        ax.set_ylabel(_axis_label(spec, y_axis.name))
+        sliced = ", ".join(f"{k} = {v:.4g}" for k, v in rest.items())
+        where = f"n_segments = {n}" if spec.setup.kind == "crawl" else ""
+        ax.set_title(
+            ", ".join(s for s in (where, sliced) if s) or spec.setup.kind, fontsize=9
+        )
+        fig.colorbar(image, ax=ax, label=sweep_metrics.label(spec.metric))
+    fig.suptitle(f"{_title(spec, table)}\n{_best_text(spec, best)}", fontsize=10)
+    _save(fig, path)
+
+
+def plot_sweep(spec, table: dict, best: dict | None, path) -> None:
+    """Draw the sweep figure to `path` (PNG, written atomically)."""
+    if len(spec.axes) >= 2:
+        _plot_map(spec, table, best, path)
+    else:
+        _plot_lines(spec, table, best, path)

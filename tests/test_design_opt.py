@@ -1,0 +1,116 @@
+"""Design optimisation: it improves on the starting design, does at least as well as a
+dense sweep of the same run, reports what it found, and rejects bad specs with exit 2."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from caterjax.cli import main
+from caterjax.design_opt import load_optimize_spec, optimize, parse_optimize_spec
+from caterjax.designs import parse_spec
+from caterjax.errors import InputError
+from caterjax.sweep import run_sweep
+
+ROOT = Path(__file__).resolve().parents[1]
+RUN = {"model": "crawl", "t_end": 3.0, "dt": 1e-2}
+
+
+def test_optimum_beats_its_start_and_a_dense_sweep_of_the_same_run():
+    """Crawl speed against t_phase peaks near 0.39 s (the gait pumps the link's
+    oscillation, about 0.63 s period); the landscape has ripples, so several starts."""
+    spec = parse_optimize_spec(
+        {
+            "sweep": RUN,
+            "optimize": {"objective": "mean_speed", "starts": 3, "max_iter": 20},
+            "design": {"t_phase": {"init": 0.5, "lower": 0.25, "upper": 0.7}},
+        }
+    )
+    result = optimize(spec)
+    grid = run_sweep(
+        parse_spec(
+            {"sweep": RUN, "vary": {"t_phase": {"lower": 0.25, "upper": 0.7, "num": 46}}}
+        ),
+        progress=False,
+    ).table
+    inits = [s["init"]["t_phase"] for s in result.starts]
+    points = [0.5, result.best["t_phase"], *inits]
+    check = run_sweep(
+        parse_spec({"sweep": RUN, "vary": {"t_phase": {"values": points}}}), progress=False
+    ).table["mean_speed"]
+    np.testing.assert_allclose(result.start_value, check[0], rtol=1e-10)
+    np.testing.assert_allclose(result.best_value, check[1], rtol=1e-10)
+    assert result.best_value >= np.max(grid["mean_speed"]) - 1e-3  # m/s, 0.25 % of the peak
+    assert result.improvement == pytest.approx(result.best_value - result.start_value)
+    assert result.improvement > 0.15  # m/s: 0.235 at the start, about 0.43 at the peak
+    for s, began in zip(result.starts, check[2:], strict=True):
+        assert s["status"] in ("converged", "max_iter")
+        assert s["objective"] >= began - 1e-12  # L-BFGS never ends below its start
+        assert 0.25 < s["final"]["t_phase"] < 0.7
+
+
+def test_minimising_t90_drives_the_moment_to_its_bound(tmp_path, capsys):
+    spec = tmp_path / "opt.toml"
+    spec.write_text(
+        """
+        [sweep]
+        model = "lift"
+        t_end = 3.0
+        [optimize]
+        objective = "t_90"
+        starts = 1
+        max_iter = 10
+        [design.M_max]
+        init = 1.9
+        lower = 1.6
+        upper = 2.5
+        """
+    )
+    assert main(["optimize", str(spec), "--out", str(tmp_path / "out")]) == 0
+    doc = json.loads((tmp_path / "out" / "optimize.json").read_text())
+    assert doc["maximize"] is False and doc["objective"] == "t_90"
+    assert doc["best"]["M_max"] == pytest.approx(2.5, abs=1e-3)  # t_90 falls with M_max
+    assert doc["start_value"] == pytest.approx(0.9508, abs=1e-3)  # s, at M_max = 1.9 N m
+    assert doc["improvement"] == pytest.approx(doc["start_value"] - doc["best_value"])
+    assert doc["improvement"] > 0.3  # s
+    assert "improvement" in capsys.readouterr().out
+
+
+BAD = [
+    (
+        "[design.k_E_hot]\ninit = 10.0\nlower = 20.0\nupper = 5.0",
+        "lower = 20.0 and upper = 5.0",
+    ),
+    (
+        "[design.k_E_hot]\ninit = 60.0\nlower = 1.0\nupper = 50.0",
+        "init = 60.0 is not allowed",
+    ),
+    ("[design.k_E_hto]\ninit = 1.0", "unknown parameter 'k_E_hto'"),
+    ("[design.k_E_hot]\nlower = -5.0", "k_E_hot = -5.0 is not allowed"),
+    (
+        '[optimize]\nobjective = "t_90"\n[design.b]\nupper = 1.0',
+        "optimize.objective = 't_90'",
+    ),
+    ("", "no [design.NAME] parameter given"),
+]
+
+
+@pytest.mark.parametrize(("tables", "expected"), BAD)
+def test_bad_optimize_specs_exit_2_with_one_line(tmp_path, capsys, tables, expected):
+    spec = tmp_path / "opt.toml"
+    spec.write_text(f'[sweep]\nmodel = "crawl"\nt_end = 1.0\n{tables}\n')
+    assert main(["optimize", str(spec), "--out", str(tmp_path / "out")]) == 2
+    err = capsys.readouterr().err.strip()
+    assert expected in err and len(err.splitlines()) == 1, err
+    assert not (tmp_path / "out").exists()
+
+
+def test_two_segment_counts_are_refused_and_the_shipped_spec_loads():
+    doc = {"sweep": {**RUN, "n_segments": [2, 3]}, "design": {"b": {"upper": 1.0}}}
+    with pytest.raises(InputError, match="optimize takes one value"):
+        parse_optimize_spec(doc)
+    spec = load_optimize_spec(ROOT / "sweeps" / "optimize_crawl.toml")
+    assert spec.names == ("delta_E", "k_E_hot", "k_C_hot", "t_phase") and spec.maximize

@@ -1,0 +1,327 @@
+"""Design sweeps: the table equals a loop of single simulations, sharding and resuming do
+not change it, diverged designs are flagged, bad specs exit 2 with one line."""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import subprocess
+import sys
+import tomllib
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import caterjax as cj
+from caterjax import sweep as sweep_module
+from caterjax import sweep_metrics, thermal
+from caterjax.cli import main
+from caterjax.designs import load_spec, parse_spec
+from caterjax.sweep import bytes_per_design, chunk_size, read_table, run_sweep
+
+ROOT = Path(__file__).resolve().parents[1]
+G = 9.81
+
+SMALL_CRAWL = """
+[sweep]
+model = "crawl"
+t_end = 1.0
+dt = 1e-2
+n_segments = [2, 3]
+memory_mb = 0.03
+[vary.k_E_hot]
+values = [5.0, 12.0, 30.0]
+[vary.delta_E]
+lower = 0.05
+upper = 0.15
+num = 2
+"""
+
+
+def _write(tmp_path, text, name="spec.toml"):
+    path = tmp_path / name
+    path.write_text(text)
+    return path
+
+
+def _trapezoid(y, t):
+    return np.sum((y[1:] + y[:-1]) / 2 * np.diff(t)[:, None], axis=0)
+
+
+def _reference_row(spec, row: dict) -> dict:
+    """Metrics of one design from one plain simulate call, computed here in numpy."""
+    setup = spec.setup
+    model = setup.model(int(row["n_segments"]))
+    params = setup.with_values(setup.base_params(), {n: row[n] for n in spec.names})
+    every = max(1, int(setup.metric_dt / setup.dt * (1 + 1e-9)))
+    traj = cj.simulate(model, params, setup.t_end, setup.dt, save_every=every)
+    t = np.asarray(traj.t)
+    sig = {k: np.asarray(v) for k, v in traj.signals.items()}
+    if model.kind == "lift":
+        t90, _ = cj.time_to_angle(traj)
+        out = {"t_90": float(t90), "peak_angle": float(np.max(np.asarray(traj.q)[:, 0]))}
+        if model.activation == "thermal":
+            power = float(thermal.coil(params, "L_").P_el)
+            out["heat_input"] = power * _trapezoid(sig["heater"], t)[0]
+        return out
+    q, v, n = np.asarray(traj.q), np.asarray(traj.v), model.n_segments
+    disp = q[-1] - q[0]
+    slip = _trapezoid(sig["magnets"] * np.abs(v), t)
+    out = {}
+    for i in range(n):
+        out[f"displacement_{i + 1}"] = disp[i]
+        out[f"mean_speed_{i + 1}"] = disp[i] / setup.t_end
+        out[f"slip_{i + 1}"] = slip[i]
+    out["mean_speed"] = np.mean(disp) / setup.t_end  # equal masses
+    if model.activation == "thermal":
+        heat = float(thermal.coil(params, "E_").P_el) * _trapezoid(sig["heat_E"], t).sum()
+        heat += float(thermal.coil(params, "C_").P_el) * _trapezoid(sig["heat_C"], t).sum()
+        out["heat_input"] = heat
+        travel = np.mean(disp)
+        out["cost_of_transport"] = (
+            heat / (n * params.m * G * travel) if travel > 0 else math.nan
+        )
+    return out
+
+
+@pytest.mark.parametrize(
+    "text",
+    [
+        SMALL_CRAWL,
+        """
+        [sweep]
+        model = "crawl"
+        preset = "prototype"
+        t_end = 0.5
+        [vary.V]
+        values = [6.0, 12.0]
+        """,
+        """
+        [sweep]
+        model = "lift"
+        preset = "prototype"
+        t_end = 6.0
+        [vary.V]
+        values = [4.0, 9.0, 12.0]
+        """,
+    ],
+    ids=["crawl-instant", "crawl-thermal", "lift-thermal"],
+)
+def test_sweep_equals_a_loop_of_single_simulations(text):
+    spec = parse_spec(tomllib.loads(text))
+    table = run_sweep(spec, progress=False).table
+    n_rows = spec.n_points * len(spec.setup.n_segments)
+    assert list(table["design"]) == list(range(n_rows))
+    for r in range(n_rows):
+        row = {k: v[r] for k, v in table.items()}
+        expected = _reference_row(spec, row)
+        for name, value in expected.items():
+            np.testing.assert_allclose(
+                row[name], value, rtol=1e-10, atol=1e-15, err_msg=name
+            )
+        assert row["ok"] == 1
+    if spec.setup.kind == "lift":  # 4 V never lifts within 6 s: +inf, noted, still ok
+        assert table["t_90"][0] == math.inf and "not reached" in table["status"][0]
+        assert table["status"][1:] == ["ok", "ok"]
+    if spec.setup.kind == "crawl" and max(spec.setup.n_segments) == 3:
+        two = table["n_segments"] == 2  # no third segment: empty cells, read as NaN
+        assert np.all(np.isnan(table["displacement_3"][two]))
+
+
+def test_grid_random_and_lhs_designs_are_deterministic_and_in_range():
+    def spec(method, **extra):
+        vary = {
+            "k_E_hot": {"lower": 2.0, "upper": 50.0, "log": True},
+            "b": {"lower": 0.0, "upper": 0.01},
+        }
+        if method == "grid":
+            vary["k_E_hot"]["num"], vary["b"]["num"] = 3, 2
+        doc = {
+            "sweep": {"model": "crawl", "t_end": 1.0, "method": method, **extra},
+            "vary": vary,
+        }
+        return parse_spec(doc)
+
+    grid = spec("grid").points()  # first axis slowest, log spacing on k_E_hot
+    np.testing.assert_allclose(grid["k_E_hot"], [2, 2, 10, 10, 50, 50], rtol=1e-12)
+    np.testing.assert_allclose(grid["b"], [0, 0.01] * 3, rtol=1e-12)
+    for method in ("random", "lhs"):
+        a, b = spec(method, n=50, seed=3).points(), spec(method, n=50, seed=3).points()
+        np.testing.assert_array_equal(a["k_E_hot"], b["k_E_hot"])
+        assert np.all((a["k_E_hot"] >= 2) & (a["k_E_hot"] < 50))
+        assert not np.array_equal(a["b"], spec(method, n=50, seed=4).points()["b"])
+    lhs = spec("lhs", n=50, seed=3).points()  # one point in each of the 50 strata
+    assert sorted(np.floor(lhs["b"] / 0.01 * 50).astype(int)) == list(range(50))
+    u = np.log(lhs["k_E_hot"] / 2) / np.log(25)
+    assert sorted(np.floor(u * 50).astype(int)) == list(range(50))
+
+
+def test_chunk_size_fits_the_memory_budget_and_the_device_count():
+    spec = load_spec(ROOT / "sweeps" / "crawl_stroke_stiffness.toml")
+    per = bytes_per_design(spec, spec.setup.model(2))
+    for devices in (1, 3, 4):
+        size = chunk_size(spec, devices, memory_mb=20)
+        assert size % devices == 0 and size * per <= 20 * 2**20 < (size + devices) * per
+    assert chunk_size(spec, 4, memory_mb=1e6) == 228  # 225 designs, rounded up to 4s
+
+
+def test_metric_samples_every_5ms_integrate_slip_to_the_documented_accuracy():
+    """sweep_metrics' doc: 5 ms samples change slip_i by < 1e-6 m against 1 ms samples."""
+    model, params = cj.CrawlModel(), cj.CrawlParams()
+    fine = cj.simulate(model, params, 6.0, 1e-3)
+    values, _ = sweep_metrics.evaluate(model, params, 6.0, 1e-3, 5e-3)
+    t, v = np.asarray(fine.t), np.abs(np.asarray(fine.v))
+    slip = _trapezoid(np.asarray(fine.signals["magnets"]) * v, t)
+    for i in range(2):
+        assert abs(float(values[f"slip_{i + 1}"]) - slip[i]) < 1e-6
+        assert slip[i] > 1e-3  # the anchored segments do creep, about 1.2 mm each
+
+
+def test_a_diverged_design_is_flagged_and_the_sweep_goes_on(tmp_path):
+    spec = _write(
+        tmp_path,
+        """
+        [sweep]
+        model = "crawl"
+        t_end = 1.0
+        dt = 1e-2
+        [vary.k_E_hot]
+        values = [10.0, 1e6]
+        """,
+    )
+    assert main(["sweep", str(spec), "--out", str(tmp_path / "out")]) == 0
+    table = read_table(tmp_path / "out" / "results.csv")
+    assert list(table["ok"]) == [1, 0]
+    assert table["status"][0] == "ok" and table["status"][1].startswith("diverged")
+    info = json.loads((tmp_path / "out" / "sweep.json").read_text())
+    assert info["best"]["design"] == 0 and info["complete"]
+
+
+def _interrupt_at(monkeypatch, call: int):
+    """Make the compiled chunk function raise KeyboardInterrupt on its `call`-th use."""
+    real, calls = sweep_module._program, {"n": 0}
+
+    def counting(*args):
+        fn = real(*args)
+
+        def wrapped(varied):
+            calls["n"] += 1
+            if calls["n"] == call:
+                raise KeyboardInterrupt
+            return fn(varied)
+
+        return wrapped
+
+    monkeypatch.setattr(sweep_module, "_program", counting)
+    return calls
+
+
+def test_resume_after_an_interruption_gives_the_same_table(tmp_path, monkeypatch):
+    spec = _write(tmp_path, SMALL_CRAWL)
+    whole, part = tmp_path / "whole", tmp_path / "part"
+    assert main(["sweep", str(spec), "--out", str(whole)]) == 0
+    info = json.loads((whole / "sweep.json").read_text())
+    assert info["chunk_size"] == 2 and info["chunks"] == 6  # 6 designs per n_segments
+    _interrupt_at(monkeypatch, 4)
+    with pytest.raises(KeyboardInterrupt):
+        main(["sweep", str(spec), "--out", str(part)])
+    assert len(list((part / "parts").glob("chunk_*.csv"))) == 3
+    assert not (part / "results.csv").exists()
+    calls = _interrupt_at(monkeypatch, 0)
+    assert main(["sweep", str(spec), "--out", str(part), "--resume"]) == 0
+    assert calls["n"] == 3  # only the three chunks not written before
+    assert (part / "results.csv").read_bytes() == (whole / "results.csv").read_bytes()
+    assert main(["sweep", str(spec), "--out", str(whole)]) == 0  # a rerun: same numbers
+    assert (part / "results.csv").read_bytes() == (whole / "results.csv").read_bytes()
+    assert (whole / "sweep.png").read_bytes()[:4] == b"\x89PNG"
+    spec.write_text(SMALL_CRAWL.replace("num = 2", "num = 3"))
+    assert main(["sweep", str(spec), "--out", str(part), "--resume"]) == 2
+
+
+def test_a_sharded_run_equals_the_unsharded_one(tmp_path):
+    text = SMALL_CRAWL.replace("memory_mb = 0.03", "memory_mb = 512")
+    spec = _write(tmp_path, text)
+    assert main(["sweep", str(spec), "--out", str(tmp_path / "one")]) == 0
+    env = dict(os.environ, XLA_FLAGS="--xla_force_host_platform_device_count=4")
+    cmd = [sys.executable, "-m", "caterjax.cli", "sweep", str(spec), "--out"]
+    done = subprocess.run(
+        [*cmd, str(tmp_path / "four")], env=env, capture_output=True, text=True, timeout=120
+    )
+    assert done.returncode == 0, done.stderr
+    info = json.loads((tmp_path / "four" / "sweep.json").read_text())
+    assert len(info["runs"][-1]["devices"]) == 4 and info["chunk_size"] == 8  # 6 padded
+    one, four = (read_table(tmp_path / d / "results.csv") for d in ("one", "four"))
+    assert one.keys() == four.keys() and one["status"] == four["status"]
+    for name in one:
+        if name != "status":
+            np.testing.assert_allclose(
+                four[name], one[name], rtol=1e-12, atol=0, err_msg=name
+            )
+
+
+BAD_SPECS = [
+    (
+        "[vary.k_E_hto]\nvalues = [1.0]",
+        "unknown parameter 'k_E_hto' (did you mean 'k_E_hot'?)",
+    ),
+    ("[vary.k_E_hot]\nvalues = []", "vary.k_E_hot.values = [] is an empty range"),
+    ("[vary.k_E_hot]\nlower = 5.0\nupper = 5.0\nnum = 3", "are reversed or equal"),
+    ("[vary.k_E_hot]\nlower = 9.0\nupper = 5.0\nnum = 3", "lower = 9.0 and upper = 5.0"),
+    ("[vary.k_E_hot]\nlower = 1.0\nupper = 5.0\nnum = 0", "vary.k_E_hot.num = 0 is not"),
+    ("[vary.k_E_hot]\nlower = -1.0\nupper = 5.0\nnum = 3", "k_E_hot = -1.0 is not allowed"),
+    ("[vary.V]\nvalues = [9.0]", "'V' has no effect with activation = 'instant'"),
+    ("[vary.b]\nvalues = [0.1, 'x']", "vary.b.values.1 = 'x' is not allowed"),
+]
+
+
+@pytest.mark.parametrize(("vary", "expected"), BAD_SPECS)
+def test_bad_specs_exit_2_with_one_clear_line(tmp_path, capsys, vary, expected):
+    spec = _write(tmp_path, f'[sweep]\nmodel = "crawl"\nt_end = 1.0\n{vary}\n')
+    out = tmp_path / "out"
+    assert main(["sweep", str(spec), "--out", str(out)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert expected in err and len(err.splitlines()) == 1, err
+    assert not out.exists()  # nothing written
+
+
+@pytest.mark.parametrize(
+    ("sweep", "expected"),
+    [
+        (
+            'model = "crawl"\nt_end = 1.0\nmethod = "random"\nn = 0',
+            "sweep.n = 0 is not allowed",
+        ),
+        ('model = "crawl"\nt_end = 1.0\nn_segments = []', "zero designs"),
+        ('model = "crawl"\nt_end = 1.0\nmethod = "sobol"', "sweep.method = 'sobol'"),
+        ('model = "crawl"\nt_end = 1.0\nmetric = "t_90"', "sweep.metric = 't_90' is not"),
+        ('model = "lift"\nt_end = 1.0\nn_segments = 2', "not allowed for lift"),
+        ('model = "crawl"\nt_end = 0.0', "t_end = 0.0 s is not allowed"),
+        ('model = "crawl"\nt_end = 1.0\nmemory = 5', "unknown field 'sweep.memory'"),
+    ],
+)
+def test_bad_sweep_tables_exit_2(tmp_path, capsys, sweep, expected):
+    num = "" if "random" in sweep else "num = 2"
+    spec = _write(
+        tmp_path, f"[sweep]\n{sweep}\n[vary.b]\nlower = 0.0\nupper = 0.01\n{num}\n"
+    )
+    assert main(["sweep", str(spec), "--out", str(tmp_path / "out")]) == 2
+    err = capsys.readouterr().err.strip()
+    assert expected in err and len(err.splitlines()) == 1, err
+
+
+def test_shipped_sweep_specs_load():
+    specs = sorted((ROOT / "sweeps").glob("*.toml"))
+    sweeps = [p for p in specs if not p.name.startswith("optimize")]
+    assert len(sweeps) >= 3
+    for path in sweeps:
+        assert load_spec(path).n_points >= 1
+
+
+def test_a_bad_memory_budget_exits_2(tmp_path, capsys):
+    spec = _write(tmp_path, SMALL_CRAWL)
+    args = ["sweep", str(spec), "--out", str(tmp_path / "out"), "--memory-mb", "0"]
+    assert main(args) == 2
+    assert "--memory-mb = 0.0 is not allowed" in capsys.readouterr().err
+    assert not (tmp_path / "out").exists()
