@@ -38,16 +38,9 @@ from .designs import (
     read_setup,
 )
 from .errors import InputError
-from .fitting import (
-    FreeParameter,
-    Settings,
-    Transform,
-    _chunk_runner,
-    _optimizer,
-    default_bounds,
-    start_points,
-)
+from .fitting import FreeParameter, Transform, default_bounds
 from .io import write_json
+from .optimizer import Settings, chunk_runner, make_optimizer, start_points
 
 OPTIMIZE_KEYS = (
     "objective",
@@ -182,7 +175,7 @@ def _loss(spec: OptimizeSpec, transform: Transform, scale: float):
 
 def _iterate(loss, z0: np.ndarray, settings: Settings, label: str) -> list[dict]:
     """Run every start to convergence or max_iter; status, iterations, z, loss each."""
-    run, init = _chunk_runner(loss, _optimizer(settings), settings)
+    run, init = chunk_runner(loss, make_optimizer(settings), settings)
     z, aux = jnp.asarray(z0), jnp.zeros((len(z0), 0))
     state = init(z)
     n = len(z0)

@@ -10,8 +10,9 @@ import dataclasses
 import jax.numpy as jnp
 import numpy as np
 
-from .fitting import Problem, Settings, Transform, best_start, minimize, start_points
+from .fitting import Problem, Transform
 from .measurements import EventTime, TraceMeasurement, data_sigma, data_values
+from .optimizer import Settings, best_start, minimize, start_points
 from .uncertainty import Identifiability, analyse, profile
 
 

@@ -14,10 +14,11 @@ import numpy as np
 
 from .crawl import CrawlModel
 from .errors import InputError, closest
-from .fitting import FreeParameter, Problem, Settings, default_bounds
+from .fitting import FreeParameter, Problem, default_bounds
 from .integrator import _check_run
 from .lift import LiftModel
 from .measurements import EventTime, Experiment, PointValue, TraceMeasurement
+from .optimizer import Settings
 from .params import lift_params, preset
 from .traces import load_trace
 

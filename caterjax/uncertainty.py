@@ -17,7 +17,8 @@ import math
 import jax.numpy as jnp
 import numpy as np
 
-from .fitting import Settings, Transform, minimize
+from .fitting import Transform
+from .optimizer import Settings, minimize
 
 NULL_RATIO = 1e-8
 LOADING = 0.05  # a parameter takes part in a direction when |loading| exceeds this

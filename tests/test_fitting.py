@@ -1,4 +1,4 @@
-"""The fitting engine: transforms, forward-mode loss gradient, multi-start, recovery."""
+"""Fitting: transforms, bounds, the forward-mode loss gradient, recovery of a truth."""
 
 from __future__ import annotations
 
@@ -10,17 +10,10 @@ import numpy as np
 import pytest
 
 import caterjax as cj
-from caterjax.fitting import (
-    FreeParameter,
-    Problem,
-    Settings,
-    Transform,
-    best_start,
-    least_squares_loss,
-    minimize,
-)
+from caterjax.fitting import FreeParameter, Problem, Transform
 from caterjax.identification import identify
 from caterjax.measurements import EventTime, Experiment, PointValue, TraceMeasurement
+from caterjax.optimizer import Settings, least_squares_loss
 
 QUIET = Settings(progress=False, profile=False)
 
@@ -78,27 +71,6 @@ def test_loss_gradient_matches_central_differences():
     fd = np.array([(f(z.at[i].add(h)) - f(z.at[i].add(-h))) / (2 * h) for i in range(2)])
     assert np.all(np.abs(grad) > 1.0)  # a real, non-trivial gradient
     np.testing.assert_allclose(grad, fd, rtol=1e-6)
-
-
-def test_failed_start_is_reported_and_dropped():
-    """A start whose residuals go NaN is marked failed; the others still converge."""
-
-    def residuals(z, aux):
-        return jnp.where(z[0] > 3.0, jnp.nan, z - 1.0)
-
-    starts = np.array([[5.0, 0.0], [0.0, 0.0], [2.0, -1.0]])
-    results = minimize(residuals, starts, QUIET)
-    assert results[0].status.startswith("failed")
-    assert all(r.status == "converged" for r in results[1:])
-    best = best_start(results)
-    np.testing.assert_allclose(best.z, [1.0, 1.0], atol=1e-6)
-    assert all(math.isfinite(r.loss) or r.status.startswith("failed") for r in results)
-
-
-def test_adam_option_converges_on_a_quadratic():
-    settings = Settings(optimizer="adam", learning_rate=0.1, max_iter=600, progress=False)
-    results = minimize(lambda z, aux: 3.0 * (z - 2.0), np.zeros((2, 3)), settings)
-    np.testing.assert_allclose(best_start(results).z, 2.0, atol=1e-3)
 
 
 @pytest.fixture(scope="module")

@@ -9,8 +9,9 @@ import jax.numpy as jnp
 import numpy as np
 
 import caterjax as cj
-from caterjax.fitting import FreeParameter, Problem, Settings
+from caterjax.fitting import FreeParameter, Problem
 from caterjax.measurements import EventTime, Experiment, TraceMeasurement
+from caterjax.optimizer import Settings
 from caterjax.uncertainty import CHI2_95, analyse, profile
 
 

@@ -1,0 +1,239 @@
+"""The optimiser loop shared by fitting and design optimisation.
+
+Minimises 1/2 |r(z, aux)|^2 over unconstrained z with optax (L-BFGS by default, Adam as
+an option). The gradient J^T r comes from forward-mode sensitivities (jacfwd of the
+residual vector: few parameters), wired in through a custom VJP. All starts run vmapped
+in one compiled program, advanced a chunk of iterations per call so progress is shown;
+stopping rules are checked between chunks; a start that goes non-finite is frozen and
+reported, never allowed to poison the others.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import sys
+import time
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import optax
+
+from .errors import InputError
+from .fitting import Transform
+
+
+def _value_and_jacobian(fn, x):
+    """(fn(x), jacfwd(fn)(x)) in one forward-mode pass; non-finite entries -> 0."""
+
+    def both(y):
+        r = fn(y)
+        return r, r
+
+    J, r = jax.jacfwd(both, has_aux=True)(x)
+    return r, jnp.where(jnp.isfinite(J), J, 0.0)
+
+
+def least_squares_loss(residual_fn):
+    """loss(z, aux) = 1/2 |r(z, aux)|^2, its z-gradient J^T r from forward mode.
+
+    aux carries per-start constants (for example a profiled parameter's fixed value);
+    it is not differentiated.
+    """
+
+    @jax.custom_vjp
+    def loss(z, aux):
+        r = residual_fn(z, aux)
+        return 0.5 * jnp.sum(r * r)
+
+    def fwd(z, aux):
+        r, J = _value_and_jacobian(lambda x: residual_fn(x, aux), z)
+        return 0.5 * jnp.sum(r * r), (J, r, aux)
+
+    def bwd(res, g):
+        J, r, aux = res
+        return (g * (J.T @ r), jnp.zeros_like(aux))
+
+    loss.defvjp(fwd, bwd)
+    return loss
+
+
+@dataclasses.dataclass(frozen=True)
+class Settings:
+    """Optimiser settings (recipe section [fit])."""
+
+    optimizer: str = "lbfgs"  # or "adam"
+    learning_rate: float = 0.05  # Adam only, in z units
+    starts: int = 4
+    seed: int = 0
+    max_iter: int = 200
+    chunk: int = 10  # iterations per compiled call (progress granularity)
+    gtol: float = 1e-6  # stop when |grad loss| in z < gtol
+    ftol: float = 1e-10  # ... or when the loss changed by < ftol (relative) over a chunk
+    progress: bool = True
+    profile: bool = True  # profile-likelihood intervals after the fit
+
+
+@dataclasses.dataclass(frozen=True)
+class StartResult:
+    z_init: np.ndarray  # (p,) unconstrained starting values
+    z: np.ndarray  # (p,) final unconstrained values
+    loss: float
+    grad_norm: float
+    status: str  # "converged", "max_iter" or "failed: ..."
+    iterations: int
+
+
+def start_points(transform: Transform, settings: Settings) -> np.ndarray:
+    """(S, p) unconstrained starts: the given init first, then seeded random draws.
+
+    Two-sided bounds: uniform between them; one-sided: log-uniform within a factor 4 of
+    init; unbounded: init +- 2 |init|. Deterministic for a given seed.
+    """
+    rng = np.random.default_rng(settings.seed)
+    z0 = transform.to_unconstrained([f.init for f in transform.free])
+    rows = [z0]
+    for _ in range(settings.starts - 1):
+        z = np.where(
+            transform.has_lo & transform.has_hi,
+            rng.uniform(-2.5, 2.5, z0.shape),
+            np.where(
+                transform.has_lo | transform.has_hi,
+                z0 + rng.uniform(-math.log(4), math.log(4), z0.shape),
+                z0 + rng.uniform(-2, 2, z0.shape),
+            ),
+        )
+        rows.append(z)
+    return np.stack(rows)
+
+
+def make_optimizer(settings: Settings):
+    if settings.optimizer == "lbfgs":
+        return optax.lbfgs()
+    if settings.optimizer == "adam":
+        return optax.adam(settings.learning_rate)
+    raise InputError(
+        f"fit.optimizer = {settings.optimizer!r} is not allowed: choose lbfgs or adam"
+    )
+
+
+def chunk_runner(loss_with_aux, opt, settings: Settings):
+    """A jitted, vmapped function advancing every start by `settings.chunk` iterations."""
+    lbfgs = settings.optimizer == "lbfgs"
+
+    def iterate(carry, aux):
+        z, state, frozen = carry
+
+        def loss(x):
+            return loss_with_aux(x, aux)
+
+        if lbfgs:
+            value_and_grad = optax.value_and_grad_from_state(loss)
+            value, grad = value_and_grad(z, state=state)
+            updates, new_state = opt.update(
+                grad, state, z, value=value, grad=grad, value_fn=loss
+            )
+        else:
+            value, grad = jax.value_and_grad(loss)(z)
+            updates, new_state = opt.update(grad, state, z)
+        new_z = optax.apply_updates(z, updates)
+        stay = frozen | ~jnp.all(jnp.isfinite(new_z))
+        z = jnp.where(stay, z, new_z)
+        state = jax.tree.map(lambda a, b: jnp.where(stay, a, b), state, new_state)
+        return (z, state, frozen), None
+
+    def run(z, state, frozen, aux):
+        steps = jnp.broadcast_to(aux, (settings.chunk, *aux.shape))
+        (z, state, _), _ = jax.lax.scan(iterate, (z, state, frozen), steps)
+        if lbfgs:
+            # the line search keeps value and gradient at the accepted point: reusing
+            # them keeps one copy fewer of the simulation in the compiled program
+            value = optax.tree_utils.tree_get(state, "value")
+            grad = optax.tree_utils.tree_get(state, "grad")
+        else:
+            value, grad = jax.value_and_grad(loss_with_aux)(z, aux)
+        return z, state, value, jnp.linalg.norm(grad)
+
+    return jax.jit(jax.vmap(run)), jax.jit(jax.vmap(opt.init))
+
+
+def minimize(residual_fn, z_starts, settings: Settings, aux=None, label="fit"):
+    """Minimise 1/2 |residual_fn(z, aux)|^2 from each row of z_starts (S, p).
+
+    aux: (S, k) per-start constants (default none). Returns one StartResult per start.
+    A start whose loss becomes non-finite is marked failed and frozen; it never stops
+    the others.
+    """
+    loss = least_squares_loss(residual_fn)
+    opt = make_optimizer(settings)
+    run, init = chunk_runner(loss, opt, settings)
+    z = jnp.asarray(z_starts)
+    aux = jnp.zeros((len(z), 0)) if aux is None else jnp.asarray(aux)
+    state = init(z)
+    n = len(z_starts)
+    status = np.array([""] * n, dtype=object)
+    last = np.full(n, np.inf)
+    iterations = np.zeros(n, dtype=int)
+    t0 = time.perf_counter()
+    value, gnorm = np.full(n, np.nan), np.full(n, np.nan)
+    for done_iter in range(
+        settings.chunk, settings.max_iter + settings.chunk, settings.chunk
+    ):
+        frozen = jnp.asarray(status != "")
+        z, state, value, gnorm = run(z, state, frozen, aux)
+        value, gnorm = np.asarray(value), np.asarray(gnorm)
+        for s in range(n):
+            if status[s]:
+                continue
+            iterations[s] = done_iter
+            if not (np.isfinite(value[s]) and np.all(np.isfinite(np.asarray(z[s])))):
+                status[s] = "failed: non-finite loss"
+            elif (
+                gnorm[s] < settings.gtol
+                or value[s] < 1e-24
+                or abs(last[s] - value[s]) <= settings.ftol * max(abs(value[s]), 1e-300)
+            ):
+                status[s] = "converged"
+            last[s] = value[s]
+        if settings.progress:
+            alive = [
+                v for v, st in zip(value, status, strict=True) if not st.startswith("f")
+            ]
+            best = min(alive) if alive else float("nan")
+            running = int(np.sum(status == ""))
+            print(
+                f"  {label}: iter {done_iter:4d}  best loss {best:.6g}"
+                f"  running {running}/{n}  ({time.perf_counter() - t0:.1f} s)",
+                file=sys.stderr,
+            )
+        if np.all(status != ""):
+            break
+    status[status == ""] = "max_iter"
+    z0 = np.asarray(z_starts)
+    return [
+        StartResult(
+            z0[s],
+            np.asarray(z[s]),
+            float(value[s]),
+            float(gnorm[s]),
+            status[s],
+            int(iterations[s]),
+        )
+        for s in range(n)
+    ]
+
+
+def best_start(results):
+    """The lowest finite loss, preferring starts that did not stall; InputError if every
+    start failed."""
+    good = [
+        r for r in results if not r.status.startswith("failed") and math.isfinite(r.loss)
+    ]
+    fitted = [r for r in good if not r.status.startswith("stalled")]
+    good = fitted or good
+    if not good:
+        raise InputError(
+            "every start of the fit failed (non-finite loss); check the recipe"
+        )
+    return min(good, key=lambda r: r.loss)

@@ -1,0 +1,40 @@
+"""The optimiser loop: failed starts are dropped, Adam works, stopping rules."""
+
+from __future__ import annotations
+
+import math
+
+import jax.numpy as jnp
+import numpy as np
+
+from caterjax.optimizer import Settings, best_start, minimize
+
+QUIET = Settings(progress=False, profile=False)
+
+
+def test_failed_start_is_reported_and_dropped():
+    """A start whose residuals go NaN is marked failed; the others still converge."""
+
+    def residuals(z, aux):
+        return jnp.where(z[0] > 3.0, jnp.nan, z - 1.0)
+
+    starts = np.array([[5.0, 0.0], [0.0, 0.0], [2.0, -1.0]])
+    results = minimize(residuals, starts, QUIET)
+    assert results[0].status.startswith("failed")
+    assert all(r.status == "converged" for r in results[1:])
+    best = best_start(results)
+    np.testing.assert_allclose(best.z, [1.0, 1.0], atol=1e-6)
+    assert all(math.isfinite(r.loss) or r.status.startswith("failed") for r in results)
+
+
+def test_adam_option_converges_on_a_quadratic():
+    settings = Settings(optimizer="adam", learning_rate=0.1, max_iter=600, progress=False)
+    results = minimize(lambda z, aux: 3.0 * (z - 2.0), np.zeros((2, 3)), settings)
+    np.testing.assert_allclose(best_start(results).z, 2.0, atol=1e-3)
+
+
+def test_max_iter_is_reported_when_not_converged():
+    """A slow Adam run that hits max_iter says so instead of claiming convergence."""
+    settings = Settings(optimizer="adam", learning_rate=1e-4, max_iter=20, progress=False)
+    results = minimize(lambda z, aux: z - 5.0, np.zeros((1, 1)), settings)
+    assert results[0].status == "max_iter" and results[0].iterations == 20
