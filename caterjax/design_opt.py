@@ -34,25 +34,21 @@ from .designs import (
     SpecReader,
     check_metric,
     check_name,
-    read_document,
     read_setup,
 )
 from .errors import InputError
 from .fitting import FreeParameter, Transform, default_bounds
 from .io import write_json
-from .optimizer import Settings, chunk_runner, make_optimizer, start_points
-
-OPTIMIZE_KEYS = (
-    "objective",
-    "maximize",
-    "optimizer",
-    "learning_rate",
-    "starts",
-    "seed",
-    "max_iter",
-    "gtol",
-    "ftol",
+from .optimizer import (
+    OPTIMIZER_KEYS,
+    Settings,
+    chunk_runner,
+    make_optimizer,
+    start_points,
 )
+from .recipe import read_toml
+
+OPTIMIZE_KEYS = ("objective", "maximize", *OPTIMIZER_KEYS)
 PENALTY = 1e6  # scaled loss of a design whose objective is not finite
 
 
@@ -129,7 +125,7 @@ def parse_optimize_spec(doc: dict, source: str = "<dict>") -> OptimizeSpec:
 
 
 def load_optimize_spec(path) -> OptimizeSpec:
-    return parse_optimize_spec(read_document(path), str(path))
+    return parse_optimize_spec(read_toml(path, "spec"), str(path))
 
 
 def _evaluator(spec: OptimizeSpec):

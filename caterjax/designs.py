@@ -15,8 +15,6 @@ from __future__ import annotations
 
 import dataclasses
 import math
-import tomllib
-from pathlib import Path
 
 import numpy as np
 
@@ -27,7 +25,7 @@ from .gait import check_n_segments
 from .integrator import _check_run
 from .lift import LiftModel
 from .params import _THERMAL_SHARED, lift_params, preset
-from .recipe import _Reader
+from .recipe import _Reader, read_toml
 
 METHODS = ("grid", "random", "lhs")
 SETUP_KEYS = ("model", "preset", "activation", "n_segments", "t_end", "dt", "metric_dt")
@@ -47,18 +45,6 @@ class SpecReader(_Reader):
         if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
             self.fail(f"{self.path('seed')} = {seed!r} is not allowed: an integer >= 0")
         return seed
-
-
-def read_document(path) -> dict:
-    """Parse a TOML spec file; InputError if it is missing or malformed."""
-    try:
-        return tomllib.loads(Path(path).read_text())
-    except FileNotFoundError:
-        raise InputError(f"spec {path} does not exist") from None
-    except (OSError, UnicodeDecodeError) as err:
-        raise InputError(f"spec {path} cannot be read: {err}") from None
-    except tomllib.TOMLDecodeError as err:
-        raise InputError(f"spec {path} is not valid TOML: {err}") from None
 
 
 def inert_parameters(params_type, activation: str) -> set[str]:
@@ -325,4 +311,4 @@ def check_metric(r: SpecReader, field: str, metric: str, setup: Setup) -> None:
 
 def load_spec(path) -> SweepSpec:
     """Read and validate a sweep spec file."""
-    return parse_spec(read_document(path), str(path))
+    return parse_spec(read_toml(path, "spec"), str(path))

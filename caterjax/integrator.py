@@ -105,6 +105,18 @@ def _check_run(t_end, dt, save_every) -> tuple[float, float, int]:
     return t_end, dt, int(save_every)
 
 
+def _check_call(model, params, t_end, dt, save_every):
+    """Checks shared by simulate and simulate_batch; returns (t_end, dt, save_every)."""
+    dt = model.default_dt if dt is None else dt
+    t_end, dt, save_every = _check_run(t_end, dt, save_every)
+    if not isinstance(params, model.params_type):
+        raise InputError(
+            f"params is a {type(params).__name__}; allowed: {model.params_type.__name__}"
+            f" for the {model.kind} model"
+        )
+    return t_end, dt, save_every
+
+
 def simulate(
     model,
     params,
@@ -125,13 +137,7 @@ def simulate(
     Differentiable in `params` and `initial` in forward and reverse mode; vmap over them.
     t_end, dt and save_every are static (they fix the number of steps).
     """
-    dt = model.default_dt if dt is None else dt
-    t_end, dt, save_every = _check_run(t_end, dt, save_every)
-    if not isinstance(params, model.params_type):
-        raise InputError(
-            f"params is a {type(params).__name__}; allowed: {model.params_type.__name__}"
-            f" for the {model.kind} model"
-        )
+    t_end, dt, save_every = _check_call(model, params, t_end, dt, save_every)
     params.check(model.n_segments)
     dtype = jnp.dtype(dtype or jnp.result_type(float))
     params = jax.tree.map(lambda x: jnp.asarray(x, dtype), params)
@@ -161,13 +167,7 @@ def simulate_batch(
     Differentiable and jit-able like `simulate`; per-segment masses are not supported
     here (use vmap).
     """
-    dt = model.default_dt if dt is None else dt
-    t_end, dt, save_every = _check_run(t_end, dt, save_every)
-    if not isinstance(params, model.params_type):
-        raise InputError(
-            f"params is a {type(params).__name__}; allowed: {model.params_type.__name__}"
-            f" for the {model.kind} model"
-        )
+    t_end, dt, save_every = _check_call(model, params, t_end, dt, save_every)
     sizes = set()
     for name, leaf in params.as_dict().items():
         shape = jnp.shape(leaf)

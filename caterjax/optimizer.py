@@ -59,6 +59,18 @@ def least_squares_loss(residual_fn):
     return loss
 
 
+# recipe and spec fields that set the optimiser (Settings below)
+OPTIMIZER_KEYS = (
+    "optimizer",
+    "learning_rate",
+    "starts",
+    "seed",
+    "max_iter",
+    "gtol",
+    "ftol",
+)
+
+
 @dataclasses.dataclass(frozen=True)
 class Settings:
     """Optimiser settings (recipe section [fit])."""

@@ -18,21 +18,12 @@ from .fitting import FreeParameter, Problem, default_bounds
 from .integrator import _check_run
 from .lift import LiftModel
 from .measurements import EventTime, Experiment, PointValue, TraceMeasurement
-from .optimizer import Settings
+from .optimizer import OPTIMIZER_KEYS, Settings
 from .params import lift_params, preset
 from .traces import load_trace
 
 TOP = ("title", "fit", "free", "experiment", "measurement")
-FIT_KEYS = (
-    "optimizer",
-    "learning_rate",
-    "starts",
-    "seed",
-    "max_iter",
-    "gtol",
-    "ftol",
-    "profile",
-)
+FIT_KEYS = (*OPTIMIZER_KEYS, "profile")
 FREE_KEYS = ("init", "lower", "upper")
 EXPERIMENT_KEYS = (
     "name",
@@ -217,6 +208,18 @@ def _measurement(recipe, index, table, experiments: dict):
     return items
 
 
+def read_toml(path, what: str) -> dict:
+    """Parse a TOML file (a recipe or a spec); InputError if missing or malformed."""
+    try:
+        return tomllib.loads(Path(path).read_text())
+    except FileNotFoundError:
+        raise InputError(f"{what} {path} does not exist") from None
+    except (OSError, UnicodeDecodeError) as err:
+        raise InputError(f"{what} {path} cannot be read: {err}") from None
+    except tomllib.TOMLDecodeError as err:
+        raise InputError(f"{what} {path} is not valid TOML: {err}") from None
+
+
 def _seed(r: _Reader) -> int:
     seed = r.table.get("seed", 0)
     if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
@@ -227,14 +230,7 @@ def _seed(r: _Reader) -> int:
 def load_recipe(path) -> tuple[Problem, Settings, dict]:
     """Read and validate a recipe: (problem, settings, the raw TOML document)."""
     recipe = Path(path)
-    try:
-        doc = tomllib.loads(recipe.read_text())
-    except FileNotFoundError:
-        raise InputError(f"recipe {recipe} does not exist") from None
-    except (OSError, UnicodeDecodeError) as err:
-        raise InputError(f"recipe {recipe} cannot be read: {err}") from None
-    except tomllib.TOMLDecodeError as err:
-        raise InputError(f"recipe {recipe} is not valid TOML: {err}") from None
+    doc = read_toml(recipe, "recipe")
     top = _Reader(recipe, "", doc, TOP)
     exps = top.get("experiment", list)
     if not exps:

@@ -34,6 +34,7 @@ import dataclasses
 import hashlib
 import importlib.metadata
 import io
+import itertools
 import json
 import math
 import platform
@@ -155,7 +156,7 @@ def _parse(text: str) -> dict:
     for j, name in enumerate(header):
         cells = [row[j] for row in rows]
         if name == "status":
-            table[name] = cells
+            table[name] = [sys.intern(c) for c in cells]  # a few distinct texts
         elif name in ("design", "n_segments", "ok"):
             table[name] = np.array(cells, dtype=int)
         else:
@@ -268,20 +269,44 @@ def run_sweep(
         write_json(out / "sweep.json", info)
     run, texts = _run_chunks(spec, out, chunks, padded, devices, progress)
     _barrier("caterjax sweep: done")
-    if out is not None:
-        texts = [(out / c.path).read_text().partition("\n")[2] for c in chunks]
-    text = _csv([columns(spec)]) + "".join(texts)
-    table = _parse(text)
+    header = _csv([columns(spec)])
+    # part by part, so a million-design table never exists as one text or row list
+    table = _concat(_parse(header + body) for body in _bodies(out, chunks, texts))
     best = best_design(spec, table)
     info.update(complete=True, best=best, runs=[*runs, run])
     if out is not None and jax.process_index() == 0:
         from .sweep_plots import plot_sweep
 
-        with atomic_path(out / "results.csv") as tmp:
-            tmp.write_text(text)
+        with atomic_path(out / "results.csv") as tmp, tmp.open("w") as f:
+            f.write(header)
+            for body in _bodies(out, chunks, texts):
+                f.write(body)
         plot_sweep(spec, table, best, out / "sweep.png")
         write_json(out / "sweep.json", info)
     return SweepResult(table, best, info)
+
+
+def _bodies(out, chunks, texts):
+    """The rows (CSV text without header) of each chunk in design order, one at a time."""
+    if out is None:
+        yield from texts
+        return
+    for c in chunks:
+        yield (out / c.path).read_text().partition("\n")[2]
+
+
+def _concat(tables) -> dict:
+    """Tables of consecutive chunks -> one table (same columns)."""
+    parts = {}
+    for table in tables:
+        for name, column in table.items():
+            parts.setdefault(name, []).append(column)
+    return {
+        name: list(itertools.chain.from_iterable(cols))
+        if name == "status"
+        else np.concatenate(cols)
+        for name, cols in parts.items()
+    }
 
 
 def _done(path: Path, header: str, chunk: Chunk) -> bool:

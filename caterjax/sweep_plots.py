@@ -170,7 +170,10 @@ def _plot_map(spec, table, best, path) -> None:
                 mec="white",
                 label="best design",
             )
-            ax.legend(fontsize=8, loc="upper right")
+            # outside the axes: a best design in a corner must not hide behind it
+            ax.legend(
+                fontsize=8, loc="lower left", bbox_to_anchor=(0.0, 1.0), frameon=False
+            )
         ax.set_xscale("log" if x_axis.log else "linear")
         ax.set_yscale("log" if y_axis.log else "linear")
         ax.set_xlabel(_axis_label(spec, x_axis.name))
