@@ -19,6 +19,7 @@ import os
 import statistics
 import subprocess
 import sys
+import tempfile
 import time
 from pathlib import Path
 
@@ -268,7 +269,7 @@ def fit_wall_times():
         "--out",
         "/tmp/caterjax-bench",
     ]
-    cache = ROOT / "benchmarks" / ".xla-cache"
+    cache = tempfile.mkdtemp(prefix="caterjax-bench-xla-")
     out = {}
     for label, env in (
         ("cold (no cache)", {"CATERJAX_CACHE_DIR": ""}),
