@@ -2,7 +2,8 @@
 
 Gauss-Newton: with weighted residuals r (already divided by sigma) and J = dr/dp,
 cov(p) ~ (J^T J)^-1. Identifiability is read off the singular values of the relative
-sensitivity matrix J_s = J diag(|p|) (columns: dr/d ln p): a singular value s means that
+sensitivity matrix J_s = J diag(|p|) (columns: dr/d ln p; a value near 0 is scaled by
+1e-3 of its starting value instead): a singular value s means that
 an e-fold change along its direction changes chi^2 by s^2. Directions with
 s <= NULL_RATIO * s_max (or beyond the number of residuals) are not determined at all;
 directions with s < 1 are weak (their one-sigma range exceeds a factor e). Profile
@@ -66,7 +67,11 @@ def analyse(problem, p_hat) -> Identifiability:
     _, J = problem.jacobian(jnp.asarray(p_hat))
     J = np.asarray(J, dtype=float)
     n_res, n_par = J.shape
-    scale = np.where(np.abs(p_hat) > 0, np.abs(p_hat), 1.0)
+    # relative sensitivities; a value fitted to (nearly) 0 is scaled by its start
+    # instead, so "relative to 0" does not make it look unidentifiable
+    starts = np.array([abs(f.init) for f in problem.free])
+    scale = np.maximum(np.abs(p_hat), 1e-3 * starts)
+    scale = np.where(scale > 0, scale, 1.0)
     Js = J * scale
     _, s, vt = np.linalg.svd(Js, full_matrices=True)
     s = np.concatenate([s, np.zeros(n_par - len(s))])

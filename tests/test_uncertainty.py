@@ -118,3 +118,16 @@ def test_a_whole_trace_determines_moment_and_damping():
     assert np.all(np.isfinite(ident.stderr))
     assert not [d for d in ident.directions if d["status"] == "null"]
     assert ident.verdicts["M_max"].startswith("well determined")
+
+
+def test_a_value_fitted_to_zero_is_not_called_unidentifiable():
+    """Relative scaling at p = 0 would zero its column; the start's scale is used."""
+    A = np.array([[1.0, 0.0], [0.0, 1.0], [1.0, 1.0]])
+    problem = dataclasses.replace(
+        _linear(A, [0.0, 1.0, 1.0]),
+        free=(FreeParameter("p0", -0.01), FreeParameter("p1", 1.0)),
+    )
+    ident = analyse(problem, [1e-14, 1.0])
+    assert np.all(np.isfinite(ident.stderr))
+    np.testing.assert_allclose(ident.stderr, np.sqrt(np.diag(np.linalg.inv(A.T @ A))) * 0.1)
+    assert not ident.verdicts["p0"].startswith("not identifiable")
