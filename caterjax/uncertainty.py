@@ -128,6 +128,15 @@ def analyse(problem, p_hat) -> Identifiability:
             verdicts[name] = f"weakly determined: +-{rel:.0%} (1 s.e.)"
         else:
             verdicts[name] = f"poorly determined: the 1 s.e. range (+-{rel:.0%}) exceeds it"
+    for f, value in zip(problem.free, p_hat, strict=True):
+        for side, bound in (("lower", f.lower), ("upper", f.upper)):
+            if math.isfinite(bound) and abs(value - bound) <= 1e-6 * max(
+                abs(f.init), 1e-12
+            ):
+                verdicts[f.name] += (
+                    f"; at its {side} bound {bound:g}: the data push it past the allowed"
+                    " range, so its uncertainty is not a two-sided interval"
+                )
     return Identifiability(names, p_hat, stderr, corr, s, directions, verdicts)
 
 

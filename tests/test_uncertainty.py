@@ -131,3 +131,12 @@ def test_a_value_fitted_to_zero_is_not_called_unidentifiable():
     assert np.all(np.isfinite(ident.stderr))
     np.testing.assert_allclose(ident.stderr, np.sqrt(np.diag(np.linalg.inv(A.T @ A))) * 0.1)
     assert not ident.verdicts["p0"].startswith("not identifiable")
+
+
+def test_a_value_at_its_bound_says_so():
+    A = np.eye(2)
+    free = (FreeParameter("p0", -0.5, upper=0.0), FreeParameter("p1", 1.0))
+    problem = dataclasses.replace(_linear(A, [1.0, 1.0]), free=free)
+    ident = analyse(problem, [0.0, 1.0])
+    assert "at its upper bound 0" in ident.verdicts["p0"]
+    assert "bound" not in ident.verdicts["p1"]
