@@ -109,6 +109,7 @@ def plot_residuals(result, path) -> None:
         ax = axes.pop(0)
         z = [r["normalized"][0] for r in scalars]
         ax.barh(range(len(z)), z, color="C0")
+        ax.plot(z, range(len(z)), "o", color="C0", ms=4)  # visible even when z ~ 0
         ax.set_yticks(range(len(z)), [r["label"][:45] for r in scalars], fontsize=7)
         ax.set_xlabel("(model − data)/σ")
         ax.set_title("Event and point residuals")
