@@ -29,12 +29,9 @@ barrier process 0 merges the table and writes sweep.json and the figure.
 
 from __future__ import annotations
 
-import csv
 import dataclasses
 import hashlib
 import importlib.metadata
-import io
-import itertools
 import json
 import math
 import platform
@@ -51,6 +48,7 @@ from . import sweep_metrics
 from .designs import SweepSpec, load_spec
 from .errors import InputError
 from .io import atomic_path, write_json
+from .sweep_table import best_design, concat_tables, parse_table, to_csv
 
 OVERHEAD = 1  # measured: a design adds 0.5-1x its saved samples to the peak memory
 
@@ -136,43 +134,6 @@ def _chunk_rows(spec, chunk: Chunk, points, values, flags) -> list[list]:
     cells.append(flags["ok"][rows].astype(int).tolist())
     cells.append(sweep_metrics.status({k: v[rows] for k, v in flags.items()}))
     return list(zip(*cells, strict=True))
-
-
-def _csv(rows) -> str:
-    buffer = io.StringIO()
-    csv.writer(buffer, lineterminator="\n").writerows(rows)
-    return buffer.getvalue()
-
-
-def read_table(path) -> dict:
-    """A results CSV -> columns by name: numpy float arrays ('' -> NaN), int arrays for
-    design, n_segments and ok, a list of str for status."""
-    return _parse(Path(path).read_text())
-
-
-def _parse(text: str) -> dict:
-    header, *rows = list(csv.reader(io.StringIO(text)))
-    table = {}
-    for j, name in enumerate(header):
-        cells = [row[j] for row in rows]
-        if name == "status":
-            table[name] = [sys.intern(c) for c in cells]  # a few distinct texts
-        elif name in ("design", "n_segments", "ok"):
-            table[name] = np.array(cells, dtype=int)
-        else:
-            table[name] = np.array([float(c) if c else math.nan for c in cells])
-    return table
-
-
-def best_design(spec: SweepSpec, table: dict) -> dict | None:
-    """The ok design with the best spec.metric (first on ties), or None."""
-    score = np.where(table["ok"] == 1, table[spec.metric], np.nan)
-    score = score if spec.maximize else -score
-    if not np.any(np.isfinite(score)):
-        return None
-    i = int(np.nanargmax(np.where(np.isfinite(score), score, np.nan)))
-    row = {k: (v[i] if isinstance(v, list) else v[i].item()) for k, v in table.items()}
-    return dict(row, metric=spec.metric, maximize=spec.maximize, row=i)
 
 
 def _fingerprint(spec: SweepSpec, dtype: str) -> str:
@@ -269,9 +230,11 @@ def run_sweep(
         write_json(out / "sweep.json", info)
     run, texts = _run_chunks(spec, out, chunks, padded, devices, progress)
     _barrier("caterjax sweep: done")
-    header = _csv([columns(spec)])
+    header = to_csv([columns(spec)])
     # part by part, so a million-design table never exists as one text or row list
-    table = _concat(_parse(header + body) for body in _bodies(out, chunks, texts))
+    table = concat_tables(
+        parse_table(header + body) for body in _bodies(out, chunks, texts)
+    )
     best = best_design(spec, table)
     info.update(complete=True, best=best, runs=[*runs, run])
     if out is not None and jax.process_index() == 0:
@@ -295,20 +258,6 @@ def _bodies(out, chunks, texts):
         yield (out / c.path).read_text().partition("\n")[2]
 
 
-def _concat(tables) -> dict:
-    """Tables of consecutive chunks -> one table (same columns)."""
-    parts = {}
-    for table in tables:
-        for name, column in table.items():
-            parts.setdefault(name, []).append(column)
-    return {
-        name: list(itertools.chain.from_iterable(cols))
-        if name == "status"
-        else np.concatenate(cols)
-        for name, cols in parts.items()
-    }
-
-
 def _done(path: Path, header: str, chunk: Chunk) -> bool:
     """Whether a chunk's part is already written in full (on resume)."""
     if not path.exists():
@@ -320,7 +269,7 @@ def _done(path: Path, header: str, chunk: Chunk) -> bool:
 def _run_chunks(spec, out, chunks, padded, devices, progress) -> tuple[dict, list]:
     """Run this process's chunks not yet written; (run record, CSV rows per chunk)."""
     points = spec.points()
-    header = _csv([columns(spec)])
+    header = to_csv([columns(spec)])
     mine = [c for c in chunks if c.index % jax.process_count() == jax.process_index()]
     programs, texts = {}, []
     started, t0 = time.strftime("%Y-%m-%dT%H:%M:%S%z"), time.perf_counter()
@@ -336,7 +285,7 @@ def _run_chunks(spec, out, chunks, padded, devices, progress) -> tuple[dict, lis
             programs[c.n_segments] = _program(spec, spec.setup.model(c.n_segments), devices)
         rows = np.minimum(np.arange(c.start, c.start + padded), c.stop - 1)
         values, flags = programs[c.n_segments]({n: points[n][rows] for n in spec.names})
-        text = _csv(_chunk_rows(spec, c, points, values, flags))
+        text = to_csv(_chunk_rows(spec, c, points, values, flags))
         if out is None:
             texts.append(text)
         else:

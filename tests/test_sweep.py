@@ -19,7 +19,8 @@ from caterjax import sweep as sweep_module
 from caterjax import sweep_metrics, thermal
 from caterjax.cli import main
 from caterjax.designs import load_spec, parse_spec
-from caterjax.sweep import bytes_per_design, chunk_size, read_table, run_sweep
+from caterjax.sweep import bytes_per_design, chunk_size, run_sweep
+from caterjax.sweep_table import read_table
 
 ROOT = Path(__file__).resolve().parents[1]
 G = 9.81

@@ -1,0 +1,67 @@
+"""The results table of a sweep: CSV text <-> columns, merging chunks, the best row.
+
+Columns by name: numpy float arrays ('' -> NaN), int arrays for design, n_segments and
+ok, a list of str for status.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import itertools
+import math
+import sys
+from pathlib import Path
+
+import numpy as np
+
+
+def to_csv(rows) -> str:
+    buffer = io.StringIO()
+    csv.writer(buffer, lineterminator="\n").writerows(rows)
+    return buffer.getvalue()
+
+
+def read_table(path) -> dict:
+    """A results CSV -> columns by name: numpy float arrays ('' -> NaN), int arrays for
+    design, n_segments and ok, a list of str for status."""
+    return parse_table(Path(path).read_text())
+
+
+def parse_table(text: str) -> dict:
+    header, *rows = list(csv.reader(io.StringIO(text)))
+    table = {}
+    for j, name in enumerate(header):
+        cells = [row[j] for row in rows]
+        if name == "status":
+            table[name] = [sys.intern(c) for c in cells]  # a few distinct texts
+        elif name in ("design", "n_segments", "ok"):
+            table[name] = np.array(cells, dtype=int)
+        else:
+            table[name] = np.array([float(c) if c else math.nan for c in cells])
+    return table
+
+
+def best_design(spec, table: dict) -> dict | None:
+    """The ok design with the best spec.metric (first on ties), or None."""
+    score = np.where(table["ok"] == 1, table[spec.metric], np.nan)
+    score = score if spec.maximize else -score
+    if not np.any(np.isfinite(score)):
+        return None
+    i = int(np.nanargmax(np.where(np.isfinite(score), score, np.nan)))
+    row = {k: (v[i] if isinstance(v, list) else v[i].item()) for k, v in table.items()}
+    return dict(row, metric=spec.metric, maximize=spec.maximize, row=i)
+
+
+def concat_tables(tables) -> dict:
+    """Tables of consecutive chunks -> one table (same columns)."""
+    parts = {}
+    for table in tables:
+        for name, column in table.items():
+            parts.setdefault(name, []).append(column)
+    return {
+        name: list(itertools.chain.from_iterable(cols))
+        if name == "status"
+        else np.concatenate(cols)
+        for name, cols in parts.items()
+    }
