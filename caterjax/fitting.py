@@ -167,6 +167,7 @@ class Problem:
         return (
             jnp.where(jnp.isfinite(r), r, NONFINITE_RESIDUAL),
             jnp.asarray(reached, dtype=bool).reshape(len(reached)),
+            trajs,
         )
 
     def residuals(self, p):
@@ -183,12 +184,12 @@ class Problem:
         """
 
         def both(y):
-            r, reached = self._residuals_and_reached(y)
-            return r, (r, reached)
+            r, reached, trajs = self._residuals_and_reached(y)
+            return r, (r, reached, trajs)
 
         def run(p):
-            J, (r, reached) = jax.jacfwd(both, has_aux=True)(p)
-            trajs = self.trajectories(p)
+            # the trajectories come out of the same forward-mode pass, not a second run
+            J, (r, reached, trajs) = jax.jacfwd(both, has_aux=True)(p)
             J = jnp.where(jnp.isfinite(J), J, 0.0)
             return r, J, reached, trajs, self._predictions(trajs)
 
