@@ -202,9 +202,9 @@ def measure(name, sweep, n_designs, ref_designs, ref_positions, rows, repeats=RE
 
 def gradient_cost(n_params=10):
     """Fit-loss gradient (forward-mode, custom VJP) against one forward simulation."""
-    from caterjax.fitting import FreeParameter, Problem, Transform
-    from caterjax.measurements import Experiment, PointValue
-    from caterjax.optimizer import least_squares_loss
+    from caterjax.inference.measurements import Experiment, PointValue
+    from caterjax.inference.problem import FreeParameter, Problem, Transform
+    from caterjax.optim.engine import least_squares_loss
 
     names = [
         "k_E_hot",

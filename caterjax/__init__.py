@@ -1,22 +1,22 @@
 """caterjax: a differentiable simulator of a caterpillar-inspired SMA soft robot."""
 
-from .crawl import CrawlModel
-from .design_opt import load_optimize_spec, optimize
-from .designs import load_spec
+from .design.optimize import load_optimize_spec, optimize
+from .design.spec import load_spec
+from .design.sweep import run_sweep
 from .errors import InputError
-from .fitting import FreeParameter, Problem
-from .gait import Gait, wave_gait
-from .identification import FitResult, identify
-from .integrator import simulate, simulate_batch
-from .lift import LiftModel
-from .measurements import EventTime, Experiment, PointValue, TraceMeasurement
-from .optimizer import Settings
-from .params import PRESETS, CrawlParams, LiftParams, lift_params, preset
-from .recipe import load_recipe
-from .state import State
-from .sweep import run_sweep
-from .traces import MeasuredTrace, load_trace
-from .trajectory import (
+from .inference.identify import FitResult, identify
+from .inference.measurements import EventTime, Experiment, PointValue, TraceMeasurement
+from .inference.problem import FreeParameter, Problem
+from .io.recipe import load_recipe
+from .io.traces import MeasuredTrace, load_trace
+from .models.crawl import CrawlModel
+from .models.gait import Gait, wave_gait
+from .models.lift import LiftModel
+from .models.parameters import PRESETS, CrawlParams, LiftParams, lift_params, preset
+from .models.state import State
+from .optim.engine import Settings
+from .solvers.integrate import simulate, simulate_batch
+from .solvers.trajectory import (
     Trajectory,
     displacement,
     mean_speed,

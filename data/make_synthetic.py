@@ -18,8 +18,8 @@ import jax
 import numpy as np
 
 import caterjax as cj
-from caterjax.io import atomic_path, trajectory_columns
-from caterjax.traces import trace_unit
+from caterjax.io.files import atomic_path, trajectory_columns
+from caterjax.io.traces import trace_unit
 
 GENERATOR = "data/make_synthetic.py"
 

@@ -9,7 +9,7 @@ import sys
 import numpy as np
 import pytest
 
-from caterjax.cli import main
+from caterjax.cli.main import main
 
 
 def _header(path):

@@ -11,7 +11,7 @@ import reference
 
 import caterjax
 from caterjax import CrawlModel, CrawlParams, State
-from caterjax.crawl import solve_friction
+from caterjax.models.crawl import solve_friction
 
 G = 9.81
 DT = 5e-3  # s, the base of the step ladders below (the lift's default step)

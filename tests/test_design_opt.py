@@ -9,11 +9,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from caterjax.cli import main
-from caterjax.design_opt import load_optimize_spec, optimize, parse_optimize_spec
-from caterjax.designs import parse_spec
+from caterjax.cli.main import main
+from caterjax.design.optimize import load_optimize_spec, optimize, parse_optimize_spec
+from caterjax.design.spec import parse_spec
+from caterjax.design.sweep import run_sweep
 from caterjax.errors import InputError
-from caterjax.sweep import run_sweep
 
 ROOT = Path(__file__).resolve().parents[1]
 RUN = {"model": "crawl", "t_end": 3.0, "dt": 1e-2}

@@ -10,10 +10,15 @@ import numpy as np
 import pytest
 
 import caterjax as cj
-from caterjax.fitting import FreeParameter, Problem, Transform
-from caterjax.identification import identify
-from caterjax.measurements import EventTime, Experiment, PointValue, TraceMeasurement
-from caterjax.optimizer import Settings, least_squares_loss
+from caterjax.inference.identify import identify
+from caterjax.inference.measurements import (
+    EventTime,
+    Experiment,
+    PointValue,
+    TraceMeasurement,
+)
+from caterjax.inference.problem import FreeParameter, Problem, Transform
+from caterjax.optim.engine import Settings, least_squares_loss
 
 QUIET = Settings(progress=False, profile=False)
 

@@ -8,7 +8,7 @@ import pytest
 
 import caterjax
 from caterjax import Gait, InputError, wave_gait
-from caterjax.smoothing import box
+from caterjax.models.smoothing import box
 
 
 def spec_wave_tables(n):

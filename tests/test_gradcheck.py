@@ -8,8 +8,8 @@ import dataclasses
 import jax
 import pytest
 
-from caterjax import gradcheck
-from caterjax.cli import main
+from caterjax.cli.main import main
+from caterjax.inference import gradcheck
 
 
 @pytest.mark.parametrize("case", gradcheck.cases(), ids=lambda c: c.name)

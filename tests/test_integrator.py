@@ -14,7 +14,7 @@ import pytest
 import caterjax
 import caterjax as cj
 from caterjax import CrawlModel, CrawlParams, LiftModel, LiftParams, State
-from caterjax.integrator import accelerations
+from caterjax.solvers.integrate import accelerations
 
 THERMAL_CRAWL = CrawlParams(V=8.0, R_s=0.1, delta_E=0.01, delta_C=-0.01)
 

@@ -7,7 +7,7 @@ import math
 import jax.numpy as jnp
 import numpy as np
 
-from caterjax.optimizer import Settings, best_start, minimize
+from caterjax.optim.engine import Settings, best_start, minimize
 
 QUIET = Settings(progress=False, profile=False)
 

@@ -10,7 +10,7 @@ import pytest
 
 import caterjax
 from caterjax import CrawlModel, CrawlParams, InputError, LiftModel, LiftParams
-from caterjax import integrator as integrator_module
+from caterjax.solvers import integrate as integrator_module
 
 NAN, INF = float("nan"), float("inf")
 

@@ -9,9 +9,9 @@ from pathlib import Path
 
 import pytest
 
-from caterjax.cli import main
-from caterjax.measurements import EventTime, PointValue, TraceMeasurement
-from caterjax.recipe import load_recipe
+from caterjax.cli.main import main
+from caterjax.inference.measurements import EventTime, PointValue, TraceMeasurement
+from caterjax.io.recipe import load_recipe
 
 ROOT = Path(__file__).resolve().parents[1]
 RECIPES = sorted((ROOT / "fit").glob("*.toml"))

@@ -9,7 +9,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from caterjax.smoothing import box, sigmoid, smooth_sign, softplus
+from caterjax.models.smoothing import box, sigmoid, smooth_sign, softplus
 
 # (t_on, t_off, period): windows inside, at the start and at the end of the period.
 WINDOWS = [(0.0, 1.0, 3.0), (1.0, 2.0, 2.0), (0.25, 0.75, 1.0), (2.0, 5.5, 6.0)]

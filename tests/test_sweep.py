@@ -15,12 +15,13 @@ import numpy as np
 import pytest
 
 import caterjax as cj
-from caterjax import sweep as sweep_module
-from caterjax import sweep_metrics, thermal
-from caterjax.cli import main
-from caterjax.designs import load_spec, parse_spec
-from caterjax.sweep import bytes_per_design, chunk_size, run_sweep
-from caterjax.sweep_table import read_table
+from caterjax.cli.main import main
+from caterjax.design import metrics as sweep_metrics
+from caterjax.design import sweep as sweep_module
+from caterjax.design.spec import load_spec, parse_spec
+from caterjax.design.sweep import bytes_per_design, chunk_size, run_sweep
+from caterjax.design.table import read_table
+from caterjax.models import thermal
 
 ROOT = Path(__file__).resolve().parents[1]
 G = 9.81

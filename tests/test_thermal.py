@@ -11,7 +11,8 @@ from scipy.integrate import quad
 from scipy.special import expit
 
 import caterjax
-from caterjax import CrawlParams, LiftModel, LiftParams, thermal
+from caterjax import CrawlParams, LiftModel, LiftParams
+from caterjax.models import thermal
 
 # Hand-computed from the Table 1 geometry and the section 4 constants. With
 # D = D_o - d, L_w = pi D n_c, A = pi d^2/4 the formulas simplify to

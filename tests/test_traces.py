@@ -17,7 +17,7 @@ import pytest  # noqa: E402
 
 import caterjax as cj  # noqa: E402
 from caterjax.errors import InputError  # noqa: E402
-from caterjax.traces import TRACE_UNITS, MeasuredTrace, load_trace, trace_unit  # noqa: E402
+from caterjax.io.traces import TRACE_UNITS, MeasuredTrace, load_trace, trace_unit  # noqa: E402
 
 DATA = Path(__file__).resolve().parent.parent / "data"
 TRACES = DATA / "traces"

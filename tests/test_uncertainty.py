@@ -9,10 +9,10 @@ import jax.numpy as jnp
 import numpy as np
 
 import caterjax as cj
-from caterjax.fitting import FreeParameter, Problem
-from caterjax.measurements import EventTime, Experiment, TraceMeasurement
-from caterjax.optimizer import Settings
-from caterjax.uncertainty import CHI2_95, analyse, profile
+from caterjax.inference.measurements import EventTime, Experiment, TraceMeasurement
+from caterjax.inference.problem import FreeParameter, Problem
+from caterjax.inference.uncertainty import CHI2_95, analyse, profile
+from caterjax.optim.engine import Settings
 
 
 @dataclasses.dataclass(frozen=True, eq=False)

@@ -25,8 +25,8 @@ import math
 import jax
 import jax.numpy as jnp
 
-from .errors import InputError, require_finite
-from .state import State
+from ..errors import InputError, require_finite
+from ..models.state import State
 from .trajectory import Trajectory
 
 GAMMA = 1.0 - 1.0 / math.sqrt(2.0)

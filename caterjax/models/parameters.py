@@ -13,7 +13,7 @@ import dataclasses
 import jax
 import numpy as np
 
-from .errors import InputError, closest
+from ..errors import InputError, closest
 
 G_GRAVITY = 9.81  # m/s^2, MODEL_SPEC preamble
 

@@ -19,9 +19,9 @@ import dataclasses
 import jax.numpy as jnp
 import numpy as np
 
-from .errors import InputError, closest
-from .integrator import simulate
-from .trajectory import Trajectory, first_crossing
+from ..errors import InputError, closest
+from ..solvers.integrate import simulate
+from ..solvers.trajectory import Trajectory, first_crossing
 
 
 @dataclasses.dataclass(frozen=True, eq=False)

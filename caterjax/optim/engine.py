@@ -20,8 +20,8 @@ import jax.numpy as jnp
 import numpy as np
 import optax
 
-from .errors import InputError
-from .fitting import Transform
+from ..errors import InputError
+from ..inference.problem import Transform
 
 
 def _value_and_jacobian(fn, x):

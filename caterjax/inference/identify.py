@@ -10,9 +10,9 @@ import dataclasses
 import jax.numpy as jnp
 import numpy as np
 
-from .fitting import Problem, Transform
+from ..optim.engine import Settings, best_start, minimize, start_points
 from .measurements import EventTime, TraceMeasurement, data_sigma, data_values
-from .optimizer import Settings, best_start, minimize, start_points
+from .problem import Problem, Transform
 from .uncertainty import Identifiability, analyse, profile
 
 

@@ -13,8 +13,7 @@ from __future__ import annotations
 import numpy as np
 from matplotlib.ticker import MaxNLocator
 
-from . import sweep_metrics
-from .plotting import _save, plt
+from .figures import _save, plt
 
 
 def _axis_label(spec, name: str) -> str:

@@ -40,10 +40,10 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from . import thermal
-from .integrator import simulate, simulate_batch
-from .params import G_GRAVITY
-from .trajectory import displacement, peak_angle, time_to_angle
+from ..models import thermal
+from ..models.parameters import G_GRAVITY
+from ..solvers.integrate import simulate, simulate_batch
+from ..solvers.trajectory import displacement, peak_angle, time_to_angle
 
 DIVERGED_LIMIT = 1e6
 RUNAWAY_FACTOR, RUNAWAY_FLOOR = 10.0, 0.01  # -, m

@@ -6,8 +6,8 @@ import math
 
 import numpy as np
 
-from .measurements import EventTime, PointValue, TraceMeasurement, column
-from .plotting import _save, plt
+from ..inference.measurements import EventTime, PointValue, TraceMeasurement, column
+from .figures import _save, plt
 
 _UNITS = {"x": ("m", 1.0), "v": ("m/s", 1.0), "T": ("°C", 1.0)}
 

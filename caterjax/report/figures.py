@@ -10,8 +10,8 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from .io import atomic_path  # noqa: E402
-from .trajectory import time_to_angle  # noqa: E402
+from ..io.files import atomic_path  # noqa: E402
+from ..solvers.trajectory import time_to_angle  # noqa: E402
 
 
 def _save(fig, path) -> None:

@@ -12,14 +12,14 @@ from pathlib import Path
 
 import numpy as np
 
-from .crawl import CrawlModel
-from .errors import InputError, closest
-from .fitting import FreeParameter, Problem, default_bounds
-from .integrator import _check_run
-from .lift import LiftModel
-from .measurements import EventTime, Experiment, PointValue, TraceMeasurement
-from .optimizer import OPTIMIZER_KEYS, Settings
-from .params import lift_params, preset
+from ..errors import InputError, closest
+from ..inference.measurements import EventTime, Experiment, PointValue, TraceMeasurement
+from ..inference.problem import FreeParameter, Problem, default_bounds
+from ..models.crawl import CrawlModel
+from ..models.lift import LiftModel
+from ..models.parameters import lift_params, preset
+from ..optim.engine import OPTIMIZER_KEYS, Settings
+from ..solvers.integrate import _check_run
 from .traces import load_trace
 
 TOP = ("title", "fit", "free", "experiment", "measurement")

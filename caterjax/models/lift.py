@@ -18,7 +18,7 @@ import jax.numpy as jnp
 
 from . import thermal
 from .crawl import check_activation
-from .params import G_GRAVITY, LiftParams
+from .parameters import G_GRAVITY, LiftParams
 from .smoothing import sigmoid, softplus
 from .state import State, like
 

@@ -18,9 +18,9 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from .errors import InputError
+from ..errors import InputError
+from ..models.parameters import NONNEG, NONPOS, POSITIVE
 from .measurements import EventTime
-from .params import NONNEG, NONPOS, POSITIVE
 
 # A residual that is not finite (a diverged run) is replaced by this many sigmas, with
 # zero sensitivity, so a line search backs off instead of propagating NaN.

@@ -24,11 +24,11 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from .crawl import CrawlModel
-from .integrator import simulate
-from .lift import LiftModel
-from .params import CrawlParams, LiftParams
-from .trajectory import first_crossing
+from ..models.crawl import CrawlModel
+from ..models.lift import LiftModel
+from ..models.parameters import CrawlParams, LiftParams
+from ..solvers.integrate import simulate
+from ..solvers.trajectory import first_crossing
 
 FD_STEP = 1e-6  # relative central-difference step: truncation ~1e-12, rounding ~1e-10
 FD_RTOL = 1e-5  # AD against central differences: relative tolerance ...

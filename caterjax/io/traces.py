@@ -25,7 +25,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .errors import InputError, closest
+from ..errors import InputError, closest
 
 # Required unit of each column pattern; <i> is a 1-based index (segment or link).
 TRACE_UNITS: dict[str, str] = {

@@ -18,10 +18,10 @@ import dataclasses
 import jax
 import jax.numpy as jnp
 
+from ..errors import InputError, closest
 from . import thermal
-from .errors import InputError, closest
 from .gait import Gait, check_n_segments, wave_gait
-from .params import G_GRAVITY, CrawlParams
+from .parameters import G_GRAVITY, CrawlParams
 from .state import State, like
 
 ACTIVATIONS = ("instant", "thermal")

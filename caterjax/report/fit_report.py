@@ -13,9 +13,9 @@ from pathlib import Path
 
 import numpy as np
 
-from .identification import FitResult, identify
-from .io import write_json
-from .recipe import load_recipe
+from ..inference.identify import FitResult, identify
+from ..io.files import write_json
+from ..io.recipe import load_recipe
 
 
 def result_document(recipe, title, problem, settings, result: FitResult) -> dict:

@@ -18,14 +18,13 @@ import math
 
 import numpy as np
 
-from . import sweep_metrics
-from .crawl import CrawlModel, check_activation
-from .errors import InputError, closest
-from .gait import check_n_segments
-from .integrator import _check_run
-from .lift import LiftModel
-from .params import _THERMAL_SHARED, lift_params, preset
-from .recipe import _Reader, read_toml
+from ..errors import InputError, closest
+from ..io.recipe import _Reader, read_toml
+from ..models.crawl import CrawlModel, check_activation
+from ..models.gait import check_n_segments
+from ..models.lift import LiftModel
+from ..models.parameters import _THERMAL_SHARED, lift_params, preset
+from ..solvers.integrate import _check_run
 
 METHODS = ("grid", "random", "lhs")
 SETUP_KEYS = ("model", "preset", "activation", "n_segments", "t_end", "dt", "metric_dt")

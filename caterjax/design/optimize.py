@@ -27,8 +27,18 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from . import sweep_metrics
-from .designs import (
+from ..errors import InputError
+from ..inference.problem import FreeParameter, Transform, default_bounds
+from ..io.files import write_json
+from ..io.recipe import read_toml
+from ..optim.engine import (
+    OPTIMIZER_KEYS,
+    Settings,
+    chunk_runner,
+    make_optimizer,
+    start_points,
+)
+from .spec import (
     SETUP_KEYS,
     Setup,
     SpecReader,
@@ -36,17 +46,6 @@ from .designs import (
     check_name,
     read_setup,
 )
-from .errors import InputError
-from .fitting import FreeParameter, Transform, default_bounds
-from .io import write_json
-from .optimizer import (
-    OPTIMIZER_KEYS,
-    Settings,
-    chunk_runner,
-    make_optimizer,
-    start_points,
-)
-from .recipe import read_toml
 
 OPTIMIZE_KEYS = ("objective", "maximize", *OPTIMIZER_KEYS)
 PENALTY = 1e6  # scaled loss of a design whose objective is not finite

@@ -44,11 +44,10 @@ import jax.numpy as jnp
 import numpy as np
 from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
-from . import sweep_metrics
-from .designs import SweepSpec, load_spec
-from .errors import InputError
-from .io import atomic_path, write_json
-from .sweep_table import best_design, concat_tables, parse_table, to_csv
+from ..errors import InputError
+from ..io.files import atomic_path, write_json
+from .spec import SweepSpec, load_spec
+from .table import best_design, concat_tables, parse_table, to_csv
 
 OVERHEAD = 1  # measured: a design adds 0.5-1x its saved samples to the peak memory
 
@@ -238,7 +237,7 @@ def run_sweep(
     best = best_design(spec, table)
     info.update(complete=True, best=best, runs=[*runs, run])
     if out is not None and jax.process_index() == 0:
-        from .sweep_plots import plot_sweep
+        from ..report.sweep_figures import plot_sweep
 
         with atomic_path(out / "results.csv") as tmp, tmp.open("w") as f:
             f.write(header)

@@ -18,7 +18,7 @@ import os
 import sys
 from pathlib import Path
 
-from .errors import InputError, closest, require_finite
+from ..errors import InputError, closest, require_finite
 
 STATIC_NAMES = ("n_segments",)
 
@@ -55,9 +55,9 @@ def parse_assignments(items, params_type) -> tuple[dict, dict]:
 
 def _simulate_setup(args):
     """Validate everything and build (model, params) before any tracing."""
-    from .crawl import CrawlModel
-    from .lift import LiftModel
-    from .params import lift_params, preset
+    from ..models.crawl import CrawlModel
+    from ..models.lift import LiftModel
+    from ..models.parameters import lift_params, preset
 
     params, activation = preset(args.model, args.preset)
     activation = args.activation or activation
@@ -75,9 +75,9 @@ def _simulate_setup(args):
 
 
 def cmd_simulate(args) -> int:
-    from .integrator import _check_run, accelerations, simulate
-    from .io import trajectory_columns, write_json, write_table
-    from .trajectory import displacement, mean_speed, peak_angle, time_to_angle
+    from ..io.files import trajectory_columns, write_json, write_table
+    from ..solvers.integrate import _check_run, accelerations, simulate
+    from ..solvers.trajectory import displacement, mean_speed, peak_angle, time_to_angle
 
     model, params = _simulate_setup(args)
     dt = model.default_dt if args.dt is None else args.dt
@@ -105,7 +105,7 @@ def cmd_simulate(args) -> int:
     write_json(out / "summary.json", summary)
     written = [out / "trajectory.csv", out / "summary.json"]
     if args.plot:
-        from .plotting import plot_crawl, plot_lift
+        from ..report.figures import plot_crawl, plot_lift
 
         figure = out / f"{model.kind}.png"
         if model.kind == "crawl":
@@ -132,14 +132,14 @@ def _report(model, summary, written) -> None:
 
 
 def cmd_fit(args) -> int:
-    from .report import run_recipe
+    from ..report.fit_report import run_recipe
 
     return run_recipe(args.recipe, args.out)
 
 
 def cmd_check_grad(args) -> int:
-    from .gradcheck import cases, check, table
-    from .io import write_json
+    from ..inference.gradcheck import cases, check, table
+    from ..io.files import write_json
 
     chosen = [c for c in cases() if args.model in ("all", c.model.kind)]
     chosen = [c for c in chosen if args.activation in ("all", c.model.activation)]
@@ -157,7 +157,7 @@ def cmd_check_grad(args) -> int:
 
 
 def cmd_sweep(args) -> int:
-    from .sweep import sweep_command
+    from ..design.sweep import sweep_command
 
     if args.distributed:
         import jax
@@ -172,7 +172,7 @@ def cmd_sweep(args) -> int:
 
 
 def cmd_optimize(args) -> int:
-    from .design_opt import optimize_command
+    from ..design.optimize import optimize_command
 
     return optimize_command(args.spec, args.out)
 
