@@ -119,7 +119,7 @@ def parse_optimize_spec(doc: dict, source: str = "<dict>") -> OptimizeSpec:
         ftol=o.get("ftol", float, 1e-9),
         profile=False,
     )
-    maximize = o.get("maximize", bool, sweep_metrics.maximize_default(objective))
+    maximize = o.get("maximize", bool, metrics.maximize_default(objective))
     return OptimizeSpec(setup, objective, maximize, tuple(free), settings, doc, source)
 
 
@@ -134,7 +134,7 @@ def _evaluator(spec: OptimizeSpec):
 
     def evaluate(p):
         params = setup.with_values(base, dict(zip(spec.names, p, strict=True)))
-        return sweep_metrics.evaluate(model, params, setup.t_end, setup.dt, setup.metric_dt)
+        return metrics.evaluate(model, params, setup.t_end, setup.dt, setup.metric_dt)
 
     return evaluate
 
@@ -283,7 +283,7 @@ def optimize_command(path, out) -> int:
 
     t0 = time.perf_counter()
     spec = load_optimize_spec(path)
-    unit = sweep_metrics.unit(spec.objective)
+    unit = metrics.unit(spec.objective)
     goal = "maximise" if spec.maximize else "minimise"
     print(f"optimize {path}: {goal} {spec.objective} over {', '.join(spec.names)}")
     result = optimize(spec)

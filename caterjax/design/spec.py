@@ -285,7 +285,7 @@ def parse_spec(doc: dict, source: str = "<dict>") -> SweepSpec:
         n,
         r.seed(),
         metric,
-        r.get("maximize", bool, sweep_metrics.maximize_default(metric)),
+        r.get("maximize", bool, metrics.maximize_default(metric)),
         r.get("memory_mb", float, 512.0),
         doc,
         source,
@@ -300,7 +300,7 @@ def parse_spec(doc: dict, source: str = "<dict>") -> SweepSpec:
 
 def check_metric(r: SpecReader, field: str, metric: str, setup: Setup) -> None:
     """The metric must be a column for every n_segments of the setup."""
-    allowed = sweep_metrics.names(setup.model(min(setup.n_segments)))
+    allowed = metrics.names(setup.model(min(setup.n_segments)))
     if metric not in allowed:
         r.fail(
             f"{field} = {metric!r} is not a metric of this run{closest(metric, allowed)};"

@@ -54,7 +54,7 @@ OVERHEAD = 1  # measured: a design adds 0.5-1x its saved samples to the peak mem
 
 def bytes_per_design(spec: SweepSpec, model) -> int:
     """Estimated memory of one design in a chunk, bytes: its saved samples x OVERHEAD."""
-    k = sweep_metrics.save_every(spec.setup.dt, spec.setup.metric_dt)
+    k = metrics.save_every(spec.setup.dt, spec.setup.metric_dt)
     samples = math.ceil(spec.setup.t_end / (spec.setup.dt * k) * (1 - 1e-12)) + 1
     n = model.n_segments
     signals = 3 if model.kind == "lift" else n + 4 * (n - 1)
@@ -96,7 +96,7 @@ def plan(spec: SweepSpec, chunk: int) -> list[Chunk]:
 
 def columns(spec: SweepSpec) -> list[str]:
     """Table header: design, varied parameters, n_segments, metrics, ok, status."""
-    metrics = sweep_metrics.names(spec.setup.model(max(spec.setup.n_segments)))
+    metrics = metrics.names(spec.setup.model(max(spec.setup.n_segments)))
     return ["design", *spec.names, "n_segments", *metrics, "ok", "status"]
 
 
@@ -107,7 +107,7 @@ def _program(spec: SweepSpec, model, devices):
 
     def chunk(varied, base):
         params = setup.with_values(base, varied)
-        return sweep_metrics.evaluate_batch(
+        return metrics.evaluate_batch(
             model, params, setup.t_end, setup.dt, setup.metric_dt
         )
 
@@ -131,7 +131,7 @@ def _chunk_rows(spec, chunk: Chunk, points, values, flags) -> list[list]:
     for name in columns(spec)[len(spec.names) + 2 : -2]:
         cells.append(map(repr, values[name][rows].tolist()) if name in values else [""] * n)
     cells.append(flags["ok"][rows].astype(int).tolist())
-    cells.append(sweep_metrics.status({k: v[rows] for k, v in flags.items()}))
+    cells.append(metrics.status({k: v[rows] for k, v in flags.items()}))
     return list(zip(*cells, strict=True))
 
 
@@ -218,7 +218,7 @@ def run_sweep(
         "n_designs": spec.n_points * len(spec.setup.n_segments),
         "chunk_size": chunk,
         "chunks": len(chunks),
-        "save_every": sweep_metrics.save_every(spec.setup.dt, spec.setup.metric_dt),
+        "save_every": metrics.save_every(spec.setup.dt, spec.setup.metric_dt),
         "columns": [
             {"name": c, "unit": _unit(spec, c)} for c in columns(spec) if c != "status"
         ],
@@ -323,7 +323,7 @@ def _unit(spec, name) -> str:
         return spec.setup.params_type.info(name)["unit"]
     if name in ("design", "n_segments", "ok"):
         return ""
-    return sweep_metrics.unit(name)
+    return metrics.unit(name)
 
 
 def sweep_command(path, out, *, resume=False, memory_mb=None) -> int:
@@ -356,7 +356,7 @@ def sweep_command(path, out, *, resume=False, memory_mb=None) -> int:
         print(
             f"best ({'max' if spec.maximize else 'min'} {spec.metric}): design"
             f" {best['design']}: {values}: {spec.metric} = {best[spec.metric]:.6g}"
-            f" {sweep_metrics.unit(spec.metric)}"
+            f" {metrics.unit(spec.metric)}"
         )
     print(f"wrote {out}/results.csv, sweep.json, sweep.png")
     return 0

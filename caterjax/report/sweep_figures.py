@@ -35,7 +35,7 @@ def _value(spec, table: dict, name: str) -> np.ndarray:
 
 def _panels(spec) -> list[tuple[str, str]]:
     """(column, axis label) of the panels of a 1-D figure, the ranking metric first."""
-    names = sweep_metrics.names(spec.setup.model(max(spec.setup.n_segments)))
+    names = metrics.names(spec.setup.model(max(spec.setup.n_segments)))
     if spec.setup.kind == "crawl":
         wanted = [spec.metric, "mean_speed", "mean_speed_1", "slip"]
     else:
@@ -46,7 +46,7 @@ def _panels(spec) -> list[tuple[str, str]]:
         if name == "slip":
             panels.append((name, "slip while anchored, all segments (m)"))
         elif name in names:
-            panels.append((name, sweep_metrics.label(name)))
+            panels.append((name, metrics.label(name)))
     return panels
 
 
@@ -56,7 +56,7 @@ def _best_text(spec, best) -> str:
     parts = [f"{n} = {best[n]:.4g}" for n in spec.names]
     if spec.setup.kind == "crawl":
         parts.append(f"n = {best['n_segments']}")
-    unit = sweep_metrics.unit(spec.metric)
+    unit = metrics.unit(spec.metric)
     return f"best: {', '.join(parts)}: {spec.metric} = {best[spec.metric]:.4g} {unit}"
 
 
@@ -182,7 +182,7 @@ def _plot_map(spec, table, best, path) -> None:
         ax.set_title(
             ", ".join(s for s in (where, sliced) if s) or spec.setup.kind, fontsize=9
         )
-        fig.colorbar(image, ax=ax, label=sweep_metrics.label(spec.metric))
+        fig.colorbar(image, ax=ax, label=metrics.label(spec.metric))
     fig.suptitle(f"{_title(spec, table)}\n{_best_text(spec, best)}", fontsize=10)
     _save(fig, path)
 
