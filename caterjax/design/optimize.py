@@ -38,6 +38,7 @@ from ..optim.engine import (
     make_optimizer,
     start_points,
 )
+from . import metrics
 from .spec import (
     SETUP_KEYS,
     Setup,

@@ -25,6 +25,7 @@ from ..models.gait import check_n_segments
 from ..models.lift import LiftModel
 from ..models.parameters import _THERMAL_SHARED, lift_params, preset
 from ..solvers.integrate import _check_run
+from . import metrics
 
 METHODS = ("grid", "random", "lhs")
 SETUP_KEYS = ("model", "preset", "activation", "n_segments", "t_end", "dt", "metric_dt")

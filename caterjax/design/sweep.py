@@ -46,6 +46,7 @@ from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
 from ..errors import InputError
 from ..io.files import atomic_path, write_json
+from . import metrics
 from .spec import SweepSpec, load_spec
 from .table import best_design, concat_tables, parse_table, to_csv
 
@@ -96,8 +97,8 @@ def plan(spec: SweepSpec, chunk: int) -> list[Chunk]:
 
 def columns(spec: SweepSpec) -> list[str]:
     """Table header: design, varied parameters, n_segments, metrics, ok, status."""
-    metrics = metrics.names(spec.setup.model(max(spec.setup.n_segments)))
-    return ["design", *spec.names, "n_segments", *metrics, "ok", "status"]
+    names = metrics.names(spec.setup.model(max(spec.setup.n_segments)))
+    return ["design", *spec.names, "n_segments", *names, "ok", "status"]
 
 
 def _program(spec: SweepSpec, model, devices):
@@ -107,9 +108,7 @@ def _program(spec: SweepSpec, model, devices):
 
     def chunk(varied, base):
         params = setup.with_values(base, varied)
-        return metrics.evaluate_batch(
-            model, params, setup.t_end, setup.dt, setup.metric_dt
-        )
+        return metrics.evaluate_batch(model, params, setup.t_end, setup.dt, setup.metric_dt)
 
     mesh = Mesh(np.array(devices), ("d",))
     batch = NamedSharding(mesh, PartitionSpec("d"))

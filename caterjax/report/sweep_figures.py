@@ -13,6 +13,7 @@ from __future__ import annotations
 import numpy as np
 from matplotlib.ticker import MaxNLocator
 
+from ..design import metrics
 from .figures import _save, plt
 
 
