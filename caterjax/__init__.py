@@ -1,4 +1,8 @@
-"""caterjax: a differentiable simulator of a caterpillar-inspired SMA soft robot."""
+"""caterjax: a differentiable simulator of a caterpillar-inspired SMA soft robot.
+
+The public API, re-exported from the layers (models -> solvers -> optim -> inference,
+design -> io, report -> cli; docs/architecture.md).
+"""
 
 from .design.optimize import load_optimize_spec, optimize
 from .design.spec import load_spec
@@ -6,25 +10,36 @@ from .design.sweep import run_sweep
 from .errors import InputError
 from .inference.identify import FitResult, identify
 from .inference.measurements import EventTime, Experiment, PointValue, TraceMeasurement
-from .inference.problem import FreeParameter, Problem
+from .inference.problem import Problem
 from .io.recipe import load_recipe
 from .io.traces import MeasuredTrace, load_trace
-from .models.crawl import CrawlModel
-from .models.gait import Gait, wave_gait
-from .models.lift import LiftModel
-from .models.parameters import PRESETS, CrawlParams, LiftParams, lift_params, preset
-from .models.state import State
-from .optim.engine import Settings
-from .solvers.integrate import simulate, simulate_batch
-from .solvers.trajectory import (
+from .models import (
+    CrawlModel,
+    CrawlParams,
+    Gait,
+    LiftModel,
+    LiftParams,
+    MetricInfo,
+    Model,
+    Panel,
+    State,
     Trajectory,
-    displacement,
-    mean_speed,
-    peak_angle,
-    time_to_angle,
+    lift_params,
+    register,
+    wave_gait,
 )
+from .models import registry as models
+from .models.registry import preset
+from .models.trajectory import displacement, mean_speed, peak_angle, time_to_angle
+from .optim.bounds import FreeParameter
+from .optim.engine import Settings
+from .solvers import ARS222, IMEXEuler, simulate, simulate_batch
+from .version import version
+
+__version__ = version()
 
 __all__ = [
+    "ARS222",
     "CrawlModel",
     "CrawlParams",
     "EventTime",
@@ -32,11 +47,14 @@ __all__ = [
     "FitResult",
     "FreeParameter",
     "Gait",
+    "IMEXEuler",
     "InputError",
     "LiftModel",
     "LiftParams",
     "MeasuredTrace",
-    "PRESETS",
+    "MetricInfo",
+    "Model",
+    "Panel",
     "PointValue",
     "Problem",
     "Settings",
@@ -51,9 +69,11 @@ __all__ = [
     "load_spec",
     "load_trace",
     "mean_speed",
+    "models",
     "optimize",
     "peak_angle",
     "preset",
+    "register",
     "run_sweep",
     "simulate",
     "simulate_batch",

@@ -8,14 +8,20 @@ from __future__ import annotations
 
 import itertools
 import math
+import os
 import pathlib
 import sys
+import tempfile
 
 import jax
 import numpy as np
 import pytest
 
 jax.config.update("jax_enable_x64", True)
+
+# The command line caches compiled programs on disk (default ~/.cache/caterjax): the
+# suite keeps its cache in a temporary folder of its own, never in the user's home.
+os.environ["CATERJAX_CACHE_DIR"] = tempfile.mkdtemp(prefix="caterjax-test-cache-")
 
 # tests/reference.py (the independent scipy implementation) is imported as `reference`.
 sys.path.insert(0, str(pathlib.Path(__file__).parent))

@@ -17,7 +17,8 @@ from caterjax.inference.measurements import (
     PointValue,
     TraceMeasurement,
 )
-from caterjax.inference.problem import FreeParameter, Problem, Transform
+from caterjax.inference.problem import Problem
+from caterjax.optim.bounds import FreeParameter, Transform
 from caterjax.optim.engine import Settings, least_squares_loss
 
 QUIET = Settings(progress=False, profile=False)

@@ -14,7 +14,6 @@ import pytest
 import caterjax
 import caterjax as cj
 from caterjax import CrawlModel, CrawlParams, LiftModel, LiftParams, State
-from caterjax.solvers.integrate import accelerations
 
 THERMAL_CRAWL = CrawlParams(V=8.0, R_s=0.1, delta_E=0.01, delta_C=-0.01)
 
@@ -219,7 +218,7 @@ def test_accelerations_are_the_models_right_hand_side():
     )  # fmt: skip
     initial = State(jnp.array([0.01, -0.02]), jnp.array([0.1, 0.3]), jnp.zeros(0))
     traj = caterjax.simulate(CrawlModel(), params, 1.0, initial=initial)
-    acc = np.asarray(accelerations(CrawlModel(), params, traj))
+    acc = np.asarray(CrawlModel().accelerations(params, traj))
     q, v = np.asarray(traj.q), np.asarray(traj.v)
     force = -2 * k * (q[:, 0] - q[:, 1]) - b * (v[:, 0] - v[:, 1])
     np.testing.assert_allclose(acc[:, 0], force / 0.2, rtol=1e-12, atol=1e-12)

@@ -104,7 +104,7 @@ def _run(tmp_path, capsys, recipe_text, trace_text=GOOD_TRACE):
         (("lower = 1.6\nupper = 5.0", "lower = 5.0\nupper = 1.6"), ["reversed", "lower"]),
         (("init = 1.9", "init = 9.0"), ["init", "strictly between"]),
         (('columns = ["phi"]', 'columns = ["omega"]'), ["omega", "missing"]),
-        (('model = "lift"', 'model = "lifts"'), ["model", "crawl or lift"]),
+        (('model = "lift"', 'model = "lifts"'), ["model", "crawl, lift"]),
         (('type = "trace"', 'type = "curve"'), ["type", "curve"]),
         (("t_end = 2.0", "t_end = -2.0"), ["t_end", "> 0"]),
         (('name = "e"', 'name = "e"\nset = { m = -1.0 }'), ["m = -1.0", "> 0"]),

@@ -61,7 +61,7 @@ def _reference_row(spec, row: dict) -> dict:
     traj = cj.simulate(model, params, setup.t_end, setup.dt, save_every=every)
     t = np.asarray(traj.t)
     sig = {k: np.asarray(v) for k, v in traj.signals.items()}
-    if model.kind == "lift":
+    if model.name == "lift":
         t90, _ = cj.time_to_angle(traj)
         out = {"t_90": float(t90), "peak_angle": float(np.max(np.asarray(traj.q)[:, 0]))}
         if model.activation == "thermal":
@@ -124,10 +124,10 @@ def test_sweep_equals_a_loop_of_single_simulations(text):
                 row[name], value, rtol=1e-10, atol=1e-15, err_msg=name
             )
         assert row["ok"] == 1
-    if spec.setup.kind == "lift":  # 4 V never lifts within 6 s: +inf, noted, still ok
+    if spec.setup.model_name == "lift":  # 4 V never lifts within 6 s: +inf, noted, still ok
         assert table["t_90"][0] == math.inf and "not reached" in table["status"][0]
         assert table["status"][1:] == ["ok", "ok"]
-    if spec.setup.kind == "crawl" and max(spec.setup.n_segments) == 3:
+    if spec.setup.model_name == "crawl" and max(spec.setup.n_segments) == 3:
         two = table["n_segments"] == 2  # no third segment: empty cells, read as NaN
         assert np.all(np.isnan(table["displacement_3"][two]))
 

@@ -17,7 +17,7 @@ import pytest  # noqa: E402
 
 import caterjax as cj  # noqa: E402
 from caterjax.errors import InputError  # noqa: E402
-from caterjax.io.traces import TRACE_UNITS, MeasuredTrace, load_trace, trace_unit  # noqa: E402
+from caterjax.io.traces import MeasuredTrace, load_trace, trace_unit, trace_units  # noqa: E402
 
 DATA = Path(__file__).resolve().parent.parent / "data"
 TRACES = DATA / "traces"
@@ -120,7 +120,7 @@ def test_crawl_columns_and_temperatures(tmp_path):
 
 
 def test_trace_units():
-    assert TRACE_UNITS["t"] == "s" and TRACE_UNITS["phi"] == "rad"
+    assert trace_units()["t"] == "s" and trace_units()["phi"] == "rad"
     cases = {
         "t": "s",
         "x12": "m",

@@ -10,8 +10,9 @@ import numpy as np
 
 import caterjax as cj
 from caterjax.inference.measurements import EventTime, Experiment, TraceMeasurement
-from caterjax.inference.problem import FreeParameter, Problem
+from caterjax.inference.problem import Problem
 from caterjax.inference.uncertainty import CHI2_95, analyse, profile
+from caterjax.optim.bounds import FreeParameter
 from caterjax.optim.engine import Settings
 
 

@@ -20,24 +20,15 @@ from __future__ import annotations
 
 import dataclasses
 import math
-import sys
-import time
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 
 from ..errors import InputError
-from ..inference.problem import FreeParameter, Transform, default_bounds
-from ..io.files import write_json
-from ..io.recipe import read_toml
-from ..optim.engine import (
-    OPTIMIZER_KEYS,
-    Settings,
-    chunk_runner,
-    make_optimizer,
-    start_points,
-)
+from ..io.toml import read_toml
+from ..optim.bounds import FreeParameter, Transform, default_bounds
+from ..optim.engine import OPTIMIZER_KEYS, Settings, minimize_loss, start_points
 from . import metrics
 from .spec import (
     SETUP_KEYS,
@@ -82,7 +73,7 @@ def parse_optimize_spec(doc: dict, source: str = "<dict>") -> OptimizeSpec:
     if len(setup.n_segments) != 1:
         r.fail(f"sweep.n_segments = {list(setup.n_segments)}: optimize takes one value")
     o = SpecReader(source, "optimize", top.get("optimize", dict, {}), OPTIMIZE_KEYS)
-    objective = o.get("objective", str, "mean_speed" if setup.kind == "crawl" else "t_90")
+    objective = o.get("objective", str, setup.model_type.default_objective)
     check_metric(o, "optimize.objective", objective, setup)
     base = setup.base_params()
     free = []
@@ -106,21 +97,9 @@ def parse_optimize_spec(doc: dict, source: str = "<dict>") -> OptimizeSpec:
         ends = [x for x in (param.lower, param.upper) if math.isfinite(x)]
         setup.check_values(d, f"design.{name}", {name: np.array([param.init, *ends])})
         free.append(param)
-    defaults = Settings()
-    optimizer = o.get("optimizer", str, "lbfgs")
-    if optimizer not in ("lbfgs", "adam"):
-        o.fail(f"optimize.optimizer = {optimizer!r} is not allowed: choose lbfgs or adam")
-    settings = Settings(
-        optimizer=optimizer,
-        learning_rate=o.get("learning_rate", float, defaults.learning_rate),
-        starts=o.get("starts", int, defaults.starts),
-        seed=o.seed(),
-        max_iter=o.get("max_iter", int, 50),
-        gtol=o.get("gtol", float, defaults.gtol),
-        ftol=o.get("ftol", float, 1e-9),
-        profile=False,
-    )
-    maximize = o.get("maximize", bool, metrics.maximize_default(objective))
+    settings = o.settings(max_iter=50, ftol=1e-9, profile=False)
+    model = setup.model(setup.n_segments[0])
+    maximize = o.get("maximize", bool, metrics.maximize_default(model, objective))
     return OptimizeSpec(setup, objective, maximize, tuple(free), settings, doc, source)
 
 
@@ -169,46 +148,12 @@ def _loss(spec: OptimizeSpec, transform: Transform, scale: float):
     return loss, sign
 
 
-def _iterate(loss, z0: np.ndarray, settings: Settings, label: str) -> list[dict]:
-    """Run every start to convergence or max_iter; status, iterations, z, loss each."""
-    run, init = chunk_runner(loss, make_optimizer(settings), settings)
-    z, aux = jnp.asarray(z0), jnp.zeros((len(z0), 0))
-    state = init(z)
-    n = len(z0)
-    status, last, iterations = [""] * n, np.full(n, np.inf), np.zeros(n, dtype=int)
-    t0 = time.perf_counter()
-    for done in range(settings.chunk, settings.max_iter + settings.chunk, settings.chunk):
-        z, state, value, gnorm = run(z, state, jnp.asarray([s != "" for s in status]), aux)
-        value, gnorm = np.asarray(value), np.asarray(gnorm)
-        for s in range(n):
-            if status[s]:
-                continue
-            iterations[s] = done
-            if not np.isfinite(value[s]) or value[s] >= PENALTY:
-                status[s] = "failed: objective not finite"
-            elif gnorm[s] < settings.gtol or abs(last[s] - value[s]) <= settings.ftol * max(
-                abs(value[s]), 1e-300
-            ):
-                status[s] = "converged"
-            last[s] = value[s]
-        if settings.progress:
-            running = sum(s == "" for s in status)
-            print(
-                f"  {label}: iter {done:4d}  best scaled loss {np.min(value):.6g}"
-                f"  running {running}/{n}  ({time.perf_counter() - t0:.1f} s)",
-                file=sys.stderr,
-            )
-        if all(status):
-            break
-    z = np.asarray(z)
+def _run(loss, z0: np.ndarray, settings: Settings) -> list[dict]:
+    """Every start through the shared engine; status, iterations, z, loss each."""
+    results = minimize_loss(loss, z0, settings, label="optimize", penalty=PENALTY)
     return [
-        {
-            "z": z[s],
-            "loss": float(value[s]),
-            "status": status[s] or "max_iter",
-            "iterations": int(iterations[s]),
-        }
-        for s in range(n)
+        {"z": r.z, "loss": r.loss, "status": r.status, "iterations": r.iterations}
+        for r in results
     ]
 
 
@@ -255,7 +200,7 @@ def optimize(spec: OptimizeSpec) -> OptimizeResult:
             "status": r["status"],
             "iterations": r["iterations"],
         }
-        for z, r in zip(z0, _iterate(loss, z0, spec.settings, "optimize"), strict=True)
+        for z, r in zip(z0, _run(loss, z0, spec.settings), strict=True)
     ]
     good = [s for s in starts if not s["status"].startswith("failed")]
     if not good:
@@ -276,43 +221,3 @@ def optimize(spec: OptimizeSpec) -> OptimizeResult:
         improvement / abs(f0) if f0 else None,
         starts,
     )
-
-
-def optimize_command(path, out) -> int:
-    """`caterjax optimize SPEC.toml --out DIR`: optimise, print, write DIR/optimize.json."""
-    from .sweep import _version
-
-    t0 = time.perf_counter()
-    spec = load_optimize_spec(path)
-    unit = metrics.unit(spec.objective)
-    goal = "maximise" if spec.maximize else "minimise"
-    print(f"optimize {path}: {goal} {spec.objective} over {', '.join(spec.names)}")
-    result = optimize(spec)
-    seconds = time.perf_counter() - t0
-    document = dict(
-        dataclasses.asdict(result),
-        spec_file=str(path),
-        spec=spec.document,
-        caterjax_version=_version(),
-        jax_version=jax.__version__,
-        dtype=jnp.dtype(jnp.result_type(float)).name,
-        seconds=seconds,
-    )
-    write_json(f"{out}/optimize.json", document)
-    print(f"{'parameter':>12s} {'start':>12s} {'best':>12s}")
-    for name in spec.names:
-        print(f"{name:>12s} {result.start[name]:12.6g} {result.best[name]:12.6g}")
-    rel = result.relative_improvement
-    shown = f" ({100 * rel:+.1f} %)" if rel is not None else ""
-    print(
-        f"{spec.objective}: start {result.start_value:.6g} {unit}, best"
-        f" {result.best_value:.6g} {unit}; improvement {result.improvement:+.6g} {unit}"
-        f"{shown}"
-    )
-    for i, s in enumerate(result.starts):
-        print(
-            f"  start {i}: {spec.objective} = {s['objective']:.6g}, {s['status']},"
-            f" {s['iterations']} iterations"
-        )
-    print(f"wrote {out}/optimize.json ({seconds:.1f} s)")
-    return 0

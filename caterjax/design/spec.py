@@ -19,12 +19,11 @@ import math
 import numpy as np
 
 from ..errors import InputError, closest
-from ..io.recipe import _Reader, read_toml
-from ..models.crawl import CrawlModel, check_activation
+from ..io.toml import TableReader, read_toml
+from ..models import registry
 from ..models.gait import check_n_segments
-from ..models.lift import LiftModel
-from ..models.parameters import _THERMAL_SHARED, lift_params, preset
-from ..solvers.integrate import _check_run
+from ..models.protocol import check_activation
+from ..solvers.integrate import check_run
 from . import metrics
 
 METHODS = ("grid", "random", "lhs")
@@ -34,35 +33,20 @@ AXIS_KEYS = ("values", "lower", "upper", "num", "log")
 METRIC_DT = 5e-3  # s, default spacing of the samples the metrics integrate (see README)
 
 
-class SpecReader(_Reader):
-    """The recipe reader, with errors that name the spec."""
+class SpecReader(TableReader):
+    """The table reader, with errors that name the spec."""
 
-    def fail(self, message):
-        raise InputError(f"spec {self.recipe}: {message}")
-
-    def seed(self) -> int:
-        seed = self.table.get("seed", 0)
-        if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
-            self.fail(f"{self.path('seed')} = {seed!r} is not allowed: an integer >= 0")
-        return seed
-
-
-def inert_parameters(params_type, activation: str) -> set[str]:
-    """Parameters that do not affect a run with this activation (MODEL_SPEC section 4):
-    the thermal ones in instant mode, the k_*_cold/hot stiffnesses in thermal mode."""
-    names = params_type.names()
-    if activation == "instant":
-        return {n for n in names if n in _THERMAL_SHARED or n[:2] in ("E_", "C_", "L_")}
-    return {n for n in names if n.startswith("k_") and n.endswith(("_cold", "_hot"))}
+    what = "spec"
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
 class Setup:
-    """The run every design shares: model kind, activation, preset, fixed values
+    """The run every design shares: model name, activation, preset, fixed values
     (`fixed`, by name), horizon `t_end` (s), largest step `dt` (s), metric sample
-    spacing `metric_dt` (s) and the n_segments values (crawl; (1,) for lift)."""
+    spacing `metric_dt` (s) and the n_segments values (one value for models without
+    that option)."""
 
-    kind: str
+    model_name: str
     activation: str
     preset: str
     n_segments: tuple[int, ...]
@@ -71,25 +55,29 @@ class Setup:
     metric_dt: float
     fixed: dict
 
+    @property
+    def model_type(self):
+        return registry.get(self.model_name)
+
     def model(self, n_segments: int):
-        if self.kind == "crawl":
-            return CrawlModel(n_segments=n_segments, activation=self.activation)
-        return LiftModel(activation=self.activation)
+        cls = self.model_type
+        if "n_segments" in cls.options:
+            return cls.from_options(self.activation, n_segments=n_segments)
+        return cls.from_options(self.activation)
 
     def base_params(self):
         """The preset with the fixed values applied."""
-        return self.with_values(preset(self.kind, self.preset)[0], self.fixed)
+        params = registry.preset(self.model_type, self.preset)[0]
+        return self.with_values(params, self.fixed)
 
     def with_values(self, params, values: dict):
-        """`params` with `values` changed (lift: keeps I = m R^2 unless I is given).
+        """`params` with `values` changed (the model's rule, e.g. the lift's I = m R^2).
         Values may be traced (inside jit/vmap)."""
-        if self.kind == "lift":
-            return lift_params(params, **values)
-        return params.replace(**values)
+        return self.model_type.with_values(params, values)
 
     @property
     def params_type(self):
-        return type(preset(self.kind)[0])
+        return self.model_type.params_type
 
     def check_values(self, r: SpecReader, field: str, values: dict) -> None:
         """Check design values (name -> (N,) array) against the allowed ranges."""
@@ -105,53 +93,61 @@ class Setup:
 def check_name(r: SpecReader, field: str, name: str, setup: Setup) -> None:
     names = setup.params_type.names()
     if name not in names:
-        r.fail(f"{field}: unknown parameter {name!r}{closest(name, names)}")
-    if name in inert_parameters(setup.params_type, setup.activation):
+        hint = registry.parameter_hint(name, setup.model_type)
+        r.fail(f"{field}: unknown parameter {name!r}{hint}")
+    if name in setup.model_type.inert_parameters(setup.activation):
         r.fail(
             f"{field}: {name!r} has no effect with activation = {setup.activation!r};"
-            " allowed: a parameter the model uses (MODEL_SPEC section 4)"
+            " allowed: a parameter the model uses (docs/model.md)"
         )
 
 
 def read_setup(r: SpecReader) -> Setup:
     """The shared run of a [sweep] table (keys in SETUP_KEYS and `set`)."""
-    kind = r.get("model", str)
-    if kind not in ("crawl", "lift"):
-        r.fail(f"sweep.model = {kind!r} is not allowed: choose crawl or lift")
-    preset_name = r.get("preset", str, "paper")
+    name = r.get("model", str)
+    preset_name = r.get("preset", str, None)
     try:
-        activation = check_activation(
-            r.get("activation", str, preset(kind, preset_name)[1])
-        )
+        cls = registry.get(name, "sweep.model")
+        preset_name = preset_name or next(iter(cls.presets()))
+        preset_activation = registry.preset(cls, preset_name)[1]
+    except InputError as err:
+        r.fail(str(err))
+    try:
+        activation = check_activation(r.get("activation", str, preset_activation))
     except InputError as err:
         r.fail(f"sweep: {err}")
-    ns = r.table.get("n_segments", 2)
-    if kind == "lift":
+    if "n_segments" in cls.options:
+        ns = r.table.get("n_segments", 2)
+        ns = ns if isinstance(ns, list) else [ns]
+        if not ns:
+            r.fail("sweep.n_segments = [] gives zero designs; allowed: a non-empty list")
+        try:
+            ns = [check_n_segments(n) for n in ns]
+        except (InputError, TypeError, ValueError):
+            r.fail(
+                f"sweep.n_segments = {r.table['n_segments']!r} is not allowed:"
+                " integers >= 2"
+            )
+        if len(set(ns)) != len(ns):
+            r.fail(f"sweep.n_segments = {ns} repeats a value; allowed: distinct integers")
+    else:
         if "n_segments" in r.table:
-            r.fail("sweep.n_segments is not allowed for lift: it has one segment")
-        ns = [1]
-    ns = ns if isinstance(ns, list) else [ns]
-    if not ns:
-        r.fail("sweep.n_segments = [] gives zero designs; allowed: a non-empty list")
+            r.fail(f"sweep.n_segments is not allowed for {cls.name}: it has one segment")
+        ns = [cls.from_options(activation).n_segments]
     try:
-        ns = [n if kind == "lift" else check_n_segments(n) for n in ns]
-    except (InputError, TypeError, ValueError):
-        r.fail(
-            f"sweep.n_segments = {r.table['n_segments']!r} is not allowed: integers >= 2"
-        )
-    if len(set(ns)) != len(ns):
-        r.fail(f"sweep.n_segments = {ns} repeats a value; allowed: distinct integers")
-    model_dt = (CrawlModel if kind == "crawl" else LiftModel).default_dt
-    try:
-        t_end, dt, _ = _check_run(r.get("t_end", float), r.get("dt", float, model_dt), 1)
+        dt = r.get("dt", float, cls.default_dt)
+        t_end, dt, _ = check_run(r.get("t_end", float), dt, 1)
     except InputError as err:
         r.fail(f"sweep: {err}")
     metric_dt = r.get("metric_dt", float, METRIC_DT)
     if not metric_dt > 0:
         r.fail(f"sweep.metric_dt = {metric_dt!r} s is not allowed: it must be > 0")
     sets = r.get("set", dict, {})
-    setup = Setup(kind, activation, preset_name, tuple(ns), t_end, dt, metric_dt, {})
+    setup = Setup(cls.name, activation, preset_name, tuple(ns), t_end, dt, metric_dt, {})
     names = setup.params_type.names()
+    for key in sets:
+        if key not in names:
+            r.fail(f"{registry.unknown_parameter(key, cls, 'sweep.set')}")
     fixed = {k: SpecReader(r.recipe, "sweep.set", sets, names).get(k, float) for k in sets}
     setup = dataclasses.replace(setup, fixed=fixed)
     setup.check_values(r, "sweep.set", fixed)
@@ -277,8 +273,9 @@ def parse_spec(doc: dict, source: str = "<dict>") -> SweepSpec:
         if not axes:
             r.fail(f"method = {method!r} needs at least one [vary.NAME] with lower, upper")
         n = r.get("n", int)
-    metric = r.get("metric", str, "mean_speed" if setup.kind == "crawl" else "t_90")
+    metric = r.get("metric", str, setup.model_type.default_objective)
     check_metric(r, "sweep.metric", metric, setup)
+    model = setup.model(min(setup.n_segments))
     spec = SweepSpec(
         setup,
         method,
@@ -286,7 +283,7 @@ def parse_spec(doc: dict, source: str = "<dict>") -> SweepSpec:
         n,
         r.seed(),
         metric,
-        r.get("maximize", bool, metrics.maximize_default(metric)),
+        r.get("maximize", bool, metrics.maximize_default(model, metric)),
         r.get("memory_mb", float, 512.0),
         doc,
         source,

@@ -4,7 +4,7 @@
 
 Execution. Each n_segments value compiles one program that simulates a chunk of
 designs with `caterjax.simulate_batch` (states laid out (channels, designs)) and
-returns only the metrics of `caterjax.sweep_metrics`, vmapped over the designs. Varied
+returns only the model's metrics (`design.metrics`), vmapped over the designs. Varied
 parameters carry the design axis; all others are passed once, unbatched, so work that
 depends on them only (the gait signals, when t_phase and w are fixed) is done once per
 step. Designs run in chunks of a fixed size, estimated from a memory budget and rounded
@@ -15,7 +15,8 @@ is plain jit.
 
 Output (out = DIR): DIR/parts/chunk_00000.csv, ... written atomically as each chunk
 finishes, then DIR/results.csv (all parts, in design order), DIR/sweep.json (the spec,
-provenance, chunking, devices, timing, best design) and DIR/sweep.png. `resume=True`
+provenance, chunking, devices, timing, best design); the command line adds
+DIR/sweep.png. `resume=True`
 skips chunks whose part is already written; the parts of a chunk do not depend on when
 it ran, so the merged table equals an uninterrupted run's. Floats are written with
 Python's repr (17 significant digits at most, exact float64 round trip).
@@ -24,14 +25,13 @@ Multi-host: call jax.distributed.initialize() before the first JAX computation (
 does with --distributed) and start the same command on every host with DIR on a shared
 filesystem. Each process runs the chunks whose index is congruent to its process index
 modulo the process count on its own local devices and writes their parts; after a
-barrier process 0 merges the table and writes sweep.json and the figure.
+barrier process 0 merges the table and writes sweep.json.
 """
 
 from __future__ import annotations
 
 import dataclasses
 import hashlib
-import importlib.metadata
 import json
 import math
 import platform
@@ -46,8 +46,9 @@ from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
 from ..errors import InputError
 from ..io.files import atomic_path, write_json
+from ..version import version
 from . import metrics
-from .spec import SweepSpec, load_spec
+from .spec import SweepSpec
 from .table import best_design, concat_tables, parse_table, to_csv
 
 OVERHEAD = 1  # measured: a design adds 0.5-1x its saved samples to the peak memory
@@ -57,9 +58,11 @@ def bytes_per_design(spec: SweepSpec, model) -> int:
     """Estimated memory of one design in a chunk, bytes: its saved samples x OVERHEAD."""
     k = metrics.save_every(spec.setup.dt, spec.setup.metric_dt)
     samples = math.ceil(spec.setup.t_end / (spec.setup.dt * k) * (1 - 1e-12)) + 1
-    n = model.n_segments
-    signals = 3 if model.kind == "lift" else n + 4 * (n - 1)
-    width = 2 * (1 if model.kind == "lift" else n) + model.n_T + signals
+    params = spec.setup.base_params()
+    state = model.initial_state(params, jnp.float32)
+    signals = jax.eval_shape(lambda s: model.observe(0.0, s, params), state)
+    width = sum(len(c) for c in model.columns().values())
+    width += sum(math.prod(s.shape) for s in jax.tree.leaves(signals))
     return samples * width * jnp.dtype(jnp.result_type(float)).itemsize * OVERHEAD
 
 
@@ -118,7 +121,7 @@ def _program(spec: SweepSpec, model, devices):
     return lambda varied: jax.tree.map(np.asarray, fn(jax.device_put(varied, batch), base))
 
 
-def _chunk_rows(spec, chunk: Chunk, points, values, flags) -> list[list]:
+def _chunk_rows(spec, model, chunk: Chunk, points, values, flags) -> list[list]:
     """The table rows of one chunk; floats as repr (exact), '' where not applicable."""
     rows = slice(0, chunk.stop - chunk.start)
     design = slice(chunk.start, chunk.stop)
@@ -130,7 +133,7 @@ def _chunk_rows(spec, chunk: Chunk, points, values, flags) -> list[list]:
     for name in columns(spec)[len(spec.names) + 2 : -2]:
         cells.append(map(repr, values[name][rows].tolist()) if name in values else [""] * n)
     cells.append(flags["ok"][rows].astype(int).tolist())
-    cells.append(metrics.status({k: v[rows] for k, v in flags.items()}))
+    cells.append(metrics.status(model, {k: v[rows] for k, v in flags.items()}))
     return list(zip(*cells, strict=True))
 
 
@@ -138,12 +141,8 @@ def _fingerprint(spec: SweepSpec, dtype: str) -> str:
     """Hash of what fixes the numbers: the spec (less its memory budget) and dtype."""
     doc = json.loads(json.dumps(spec.document, default=str))
     doc.get("sweep", {}).pop("memory_mb", None)
-    text = json.dumps({"spec": doc, "dtype": dtype, "version": _version()}, sort_keys=True)
+    text = json.dumps({"spec": doc, "dtype": dtype, "version": version()}, sort_keys=True)
     return hashlib.sha256(text.encode()).hexdigest()
-
-
-def _version() -> str:
-    return importlib.metadata.version("caterjax")
 
 
 @dataclasses.dataclass
@@ -177,13 +176,44 @@ def _barrier(name: str) -> None:
         multihost_utils.sync_global_devices(name)
 
 
+@dataclasses.dataclass(frozen=True)
+class ChunkDone:
+    """Progress event: one chunk of designs computed (str() is a one-line report)."""
+
+    index: int  # 1-based, of this process's chunks
+    of: int
+    n_segments: int
+    designs: int
+    seconds: float
+    compiling: bool  # the time includes compiling the chunk's program
+
+    def __str__(self) -> str:
+        note = " (includes compiling)" if self.compiling else ""
+        return (
+            f"sweep: chunk {self.index}/{self.of} (n_segments {self.n_segments}):"
+            f" {self.designs:,} designs in {self.seconds:.2f} s,"
+            f" {self.designs / self.seconds:,.0f} designs/s{note}"
+        )
+
+
+@dataclasses.dataclass(frozen=True)
+class ChunksSkipped:
+    """Progress event: chunks already written by an earlier run (on resume)."""
+
+    count: int
+
+    def __str__(self) -> str:
+        return f"sweep: {self.count} chunk(s) already written, not recomputed"
+
+
 def run_sweep(
-    spec: SweepSpec, out=None, *, resume=False, memory_mb=None, progress=True
+    spec: SweepSpec, out=None, *, resume=False, memory_mb=None, progress=None
 ) -> SweepResult:
     """Run every design of `spec`; with `out`, stream it to disk (module doc).
 
-    memory_mb overrides the spec's budget per chunk. Progress goes to stderr, one line
-    per chunk with the designs per second. A diverged design is flagged in its row.
+    memory_mb overrides the spec's budget per chunk. `progress`, if given, is called
+    with a `ChunkDone` per chunk (and `ChunksSkipped` on resume). A diverged design is
+    flagged in its row. The figure is drawn by the caller (`report.plot_sweep`).
     """
     devices = jax.local_devices()
     dtype = jnp.dtype(jnp.result_type(float)).name
@@ -204,7 +234,7 @@ def run_sweep(
         "spec_file": spec.source,
         "spec": spec.document,
         "fingerprint": fingerprint,
-        "caterjax_version": _version(),
+        "caterjax_version": version(),
         "jax_version": jax.__version__,
         "numpy_version": np.__version__,
         "python": sys.version.split()[0],
@@ -219,7 +249,7 @@ def run_sweep(
         "chunks": len(chunks),
         "save_every": metrics.save_every(spec.setup.dt, spec.setup.metric_dt),
         "columns": [
-            {"name": c, "unit": _unit(spec, c)} for c in columns(spec) if c != "status"
+            {"name": c, "unit": unit(spec, c)} for c in columns(spec) if c != "status"
         ],
         "complete": False,
         "runs": runs,
@@ -236,13 +266,10 @@ def run_sweep(
     best = best_design(spec, table)
     info.update(complete=True, best=best, runs=[*runs, run])
     if out is not None and jax.process_index() == 0:
-        from ..report.sweep_figures import plot_sweep
-
         with atomic_path(out / "results.csv") as tmp, tmp.open("w") as f:
             f.write(header)
             for body in _bodies(out, chunks, texts):
                 f.write(body)
-        plot_sweep(spec, table, best, out / "sweep.png")
         write_json(out / "sweep.json", info)
     return SweepResult(table, best, info)
 
@@ -283,7 +310,8 @@ def _run_chunks(spec, out, chunks, padded, devices, progress) -> tuple[dict, lis
             programs[c.n_segments] = _program(spec, spec.setup.model(c.n_segments), devices)
         rows = np.minimum(np.arange(c.start, c.start + padded), c.stop - 1)
         values, flags = programs[c.n_segments]({n: points[n][rows] for n in spec.names})
-        text = to_csv(_chunk_rows(spec, c, points, values, flags))
+        model = spec.setup.model(c.n_segments)
+        text = to_csv(_chunk_rows(spec, model, c, points, values, flags))
         if out is None:
             texts.append(text)
         else:
@@ -294,14 +322,9 @@ def _run_chunks(spec, out, chunks, padded, devices, progress) -> tuple[dict, lis
         if not first:
             steady, steady_s = steady + n, steady_s + seconds
         if progress:
-            note = " (includes compiling)" if first else ""
-            print(
-                f"sweep: chunk {k}/{len(mine)} (n_segments {c.n_segments}): {n:,} designs"
-                f" in {seconds:.2f} s, {n / seconds:,.0f} designs/s{note}",
-                file=sys.stderr,
-            )
+            progress(ChunkDone(k, len(mine), c.n_segments, n, seconds, first))
     if progress and skipped:
-        print(f"sweep: {skipped} chunk(s) already written, not recomputed", file=sys.stderr)
+        progress(ChunksSkipped(skipped))
     seconds = time.perf_counter() - t0
     run = {
         "started": started,
@@ -317,45 +340,11 @@ def _run_chunks(spec, out, chunks, padded, devices, progress) -> tuple[dict, lis
     return run, texts
 
 
-def _unit(spec, name) -> str:
+def unit(spec: SweepSpec, name: str) -> str:
+    """Unit of a results column: a varied parameter's, a metric's, or '' (design,
+    n_segments, ok)."""
     if name in spec.names:
         return spec.setup.params_type.info(name)["unit"]
     if name in ("design", "n_segments", "ok"):
         return ""
-    return metrics.unit(name)
-
-
-def sweep_command(path, out, *, resume=False, memory_mb=None) -> int:
-    """`caterjax sweep SPEC.toml --out DIR`: run, write, and print a summary."""
-    if memory_mb is not None and not (math.isfinite(memory_mb) and memory_mb > 0):
-        raise InputError(f"--memory-mb = {memory_mb!r} is not allowed: it must be > 0")
-    spec = load_spec(path)
-    n_designs = spec.n_points * len(spec.setup.n_segments)
-    main = jax.process_index() == 0
-    if main:
-        varied = ", ".join(spec.names) or "nothing (n_segments only)"
-        print(f"sweep {path}: {n_designs:,} {spec.method} designs over {varied}")
-    result = run_sweep(spec, out, resume=resume, memory_mb=memory_mb)
-    if not main:
-        return 0
-    table, run = result.table, result.info["runs"][-1]
-    failed = int(np.sum(table["ok"] == 0))
-    rate = run["designs_per_s"]
-    shown = f", {rate:,.0f} designs/s" if rate else ""
-    print(
-        f"{n_designs - failed:,} ok, {failed:,} not ok (diverged or ran away); chunks of"
-        f" {result.info['chunk_size']:,} on {len(run['devices'])} device(s),"
-        f" {run['seconds']:.1f} s{shown}"
-    )
-    best = result.best
-    if best is None:
-        print("no design ran without diverging")
-    else:
-        values = ", ".join(f"{n} = {best[n]:.6g}" for n in (*spec.names, "n_segments"))
-        print(
-            f"best ({'max' if spec.maximize else 'min'} {spec.metric}): design"
-            f" {best['design']}: {values}: {spec.metric} = {best[spec.metric]:.6g}"
-            f" {metrics.unit(spec.metric)}"
-        )
-    print(f"wrote {out}/results.csv, sweep.json, sweep.png")
-    return 0
+    return metrics.unit(spec.setup.model(max(spec.setup.n_segments)), name)

@@ -1,7 +1,7 @@
-"""`caterjax check-grad`: reverse mode, forward mode and central differences, per parameter.
+"""Gradient checks (`caterjax check-grad`): reverse, forward mode, central differences.
 
-For each model and activation, a scalar metric of a short run is differentiated with
-respect to every parameter three ways, in float64:
+For each registered model's cases (`Model.gradcheck_cases`), a scalar metric of a short
+run is differentiated with respect to every parameter three ways, in float64:
 
 - reverse mode (jax.grad through the scan),
 - forward mode (jax.jacfwd: one tangent per parameter),
@@ -17,18 +17,13 @@ allowed range (delta_C = 0 + h) is not refused.
 
 from __future__ import annotations
 
-import dataclasses
-import math
-
 import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ..models.crawl import CrawlModel
-from ..models.lift import LiftModel
-from ..models.parameters import CrawlParams, LiftParams
+from ..models import registry
+from ..models.protocol import GradCase
 from ..solvers.integrate import simulate
-from ..solvers.trajectory import first_crossing
 
 FD_STEP = 1e-6  # relative central-difference step: truncation ~1e-12, rounding ~1e-10
 FD_RTOL = 1e-5  # AD against central differences: relative tolerance ...
@@ -36,46 +31,10 @@ FD_ATOL = 1e-7  # ... plus this fraction of |metric| per unit relative change (F
 AD_RTOL = 1e-9  # reverse against forward mode
 
 
-def crawl_metric(traj):
-    """Weighted final state: sum x_i (m) + 1 s * sum v_i + 1e-3 m/K * sum (T - T(0))."""
-    warm = jnp.sum(traj.T[-1] - traj.T[0]) * 1e-3
-    return jnp.sum(traj.q[-1]) + jnp.sum(traj.v[-1]) + warm
-
-
-def lift_metric(traj):
-    """Angle at the end (rad) + time to 60 deg (s) + 1e-3 * temperature rise (K)."""
-    t60, _ = first_crossing(traj.t, traj.q[:, 0], traj.v[:, 0], math.radians(60))
-    warm = jnp.sum(traj.T[-1] - traj.T[0]) * 1e-3
-    return traj.q[-1, 0] + t60 + warm
-
-
-@dataclasses.dataclass(frozen=True)
-class Case:
-    """One model configuration to check: model, params, horizon (s) and metric."""
-
-    name: str
-    model: object
-    params: object
-    t_end: float
-    metric: object
-
-
-def cases() -> list[Case]:
-    """Both models in both activations, on runs short enough to check quickly."""
+def cases() -> list[GradCase]:
+    """Every registered model's check-grad cases (both activations each)."""
     return [
-        Case("crawl instant", CrawlModel(), CrawlParams(delta_C=-0.02), 1.5, crawl_metric),
-        # a stronger supply so the thermal springs move within a short run
-        Case(
-            "crawl thermal",
-            CrawlModel(activation="thermal"),
-            CrawlParams(V=30.0, delta_E=0.01, delta_C=-0.01),
-            1.5,
-            crawl_metric,
-        ),
-        Case(
-            "lift instant", LiftModel(), LiftParams(M_mag=0.1, t_heat=1.0), 1.5, lift_metric
-        ),
-        Case("lift thermal", LiftModel("thermal"), LiftParams(), 5.0, lift_metric),
+        case for name in registry.names() for case in registry.get(name).gradcheck_cases()
     ]
 
 
@@ -83,7 +42,7 @@ def _stack(trees):
     return jax.tree.map(lambda *xs: jnp.stack(xs), *trees)
 
 
-def check(case: Case) -> list[dict]:
+def check(case: GradCase) -> list[dict]:
     """One row per parameter: value, reverse, forward, fd, relative errors and a flag.
 
     A derivative passes when |a - b| s_j <= rtol |b| s_j + FD_ATOL |metric|, with

@@ -10,9 +10,10 @@ import dataclasses
 import jax.numpy as jnp
 import numpy as np
 
+from ..optim.bounds import Transform
 from ..optim.engine import Settings, best_start, minimize, start_points
 from .measurements import EventTime, TraceMeasurement, data_sigma, data_values
-from .problem import Problem, Transform
+from .problem import Problem
 from .uncertainty import Identifiability, analyse, profile
 
 

@@ -20,8 +20,8 @@ import jax.numpy as jnp
 import numpy as np
 
 from ..errors import InputError, closest
+from ..models.trajectory import Trajectory, first_crossing
 from ..solvers.integrate import simulate
-from ..solvers.trajectory import Trajectory, first_crossing
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
@@ -55,7 +55,7 @@ def column(model, traj: Trajectory, name: str):
         return traj.T[:, cols["T"].index(name)], None
     allowed = cols["q"] + cols["v"] + cols["T"]
     raise InputError(
-        f"column = {name!r} is not a column of this {model.kind} model"
+        f"column = {name!r} is not a column of this {model.name} model"
         f"{closest(name, allowed)}; allowed: {', '.join(allowed)}"
     )
 

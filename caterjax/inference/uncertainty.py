@@ -18,8 +18,8 @@ import math
 import jax.numpy as jnp
 import numpy as np
 
+from ..optim.bounds import Transform
 from ..optim.engine import Settings, minimize
-from .problem import Transform
 
 NULL_RATIO = 1e-8
 LOADING = 0.05  # a parameter takes part in a direction when |loading| exceeds this

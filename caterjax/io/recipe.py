@@ -6,20 +6,20 @@ field, the value and what is allowed, and is raised before anything is compiled.
 
 from __future__ import annotations
 
+import dataclasses
 import math
-import tomllib
 from pathlib import Path
 
 import numpy as np
 
 from ..errors import InputError, closest
 from ..inference.measurements import EventTime, Experiment, PointValue, TraceMeasurement
-from ..inference.problem import FreeParameter, Problem, default_bounds
-from ..models.crawl import CrawlModel
-from ..models.lift import LiftModel
-from ..models.parameters import lift_params, preset
+from ..inference.problem import Problem
+from ..models import registry
+from ..optim.bounds import FreeParameter, default_bounds
 from ..optim.engine import OPTIMIZER_KEYS, Settings
-from ..solvers.integrate import _check_run
+from ..solvers.integrate import check_run
+from .toml import TableReader, read_toml
 from .traces import load_trace
 
 TOP = ("title", "fit", "free", "experiment", "measurement")
@@ -52,79 +52,38 @@ MEASUREMENT_KEYS = {
 }
 
 
-class _Reader:
-    """Typed access to one TOML table, with errors that name the recipe and field."""
-
-    def __init__(self, recipe: Path, where: str, table, allowed):
-        self.recipe, self.where = recipe, where
-        if not isinstance(table, dict):
-            self.fail(f"{where} must be a table, not {type(table).__name__}")
-        for key in table:
-            if key not in allowed:
-                self.fail(
-                    f"unknown field {self.path(key)!r}{closest(key, allowed)}; allowed:"
-                    f" {', '.join(allowed)}"
-                )
-        self.table = table
-
-    def path(self, key):
-        return f"{self.where}.{key}" if self.where else key
-
-    def fail(self, message):
-        raise InputError(f"recipe {self.recipe}: {message}")
-
-    def get(self, key, kind, default=...):
-        if key not in self.table:
-            if default is ...:
-                self.fail(f"missing field {self.path(key)!r}")
-            return default
-        value = self.table[key]
-        if kind is float:
-            if isinstance(value, bool) or not isinstance(value, (int, float)):
-                self.fail(
-                    f"{self.path(key)} = {value!r} is not allowed: it must be a number"
-                )
-            if not math.isfinite(value):
-                self.fail(f"{self.path(key)} = {value!r} is not allowed: it must be finite")
-            return float(value)
-        if kind is int:
-            if isinstance(value, bool) or not isinstance(value, int) or value < 1:
-                self.fail(f"{self.path(key)} = {value!r} is not allowed: an integer >= 1")
-            return value
-        if not isinstance(value, kind):
-            self.fail(
-                f"{self.path(key)} = {value!r} is not allowed: it must be a {kind.__name__}"
-            )
-        return value
-
-
 def _experiment(recipe, index, table) -> Experiment:
-    r = _Reader(recipe, f"experiment[{index}]", table, EXPERIMENT_KEYS)
+    r = TableReader(recipe, f"experiment[{index}]", table, EXPERIMENT_KEYS)
     name = r.get("name", str)
-    kind = r.get("model", str)
-    if kind not in ("crawl", "lift"):
-        r.fail(f"{r.path('model')} = {kind!r} is not allowed: choose crawl or lift")
-    params, activation = preset(kind, r.get("preset", str, "paper"))
-    activation = r.get("activation", str, activation)
-    values = {}
+    try:
+        cls = registry.get(r.get("model", str), r.path("model"))
+    except InputError as err:
+        r.fail(str(err))
     sets = r.get("set", dict, {})
-    names = params.names()
+    names = cls.params_type.names()
+    values = {}
     for key in sets:
         if key not in names:
-            r.fail(f"unknown parameter {key!r} in {r.path('set')}{closest(key, names)}")
-        values[key] = _Reader(recipe, r.path("set"), sets, names).get(key, float)
-    if kind == "crawl":
-        model = CrawlModel(n_segments=r.get("n_segments", int, 2), activation=activation)
-        params = params.replace(**values)
-    else:
-        if "n_segments" in table:
-            r.fail(f"{r.path('n_segments')} is not allowed for lift: it has one segment")
-        model = LiftModel(activation=activation)
-        params = lift_params(params, **values)
+            r.fail(str(registry.unknown_parameter(key, cls, r.path("set"))))
+        values[key] = TableReader(recipe, r.path("set"), sets, names).get(key, float)
+    options = {}
+    if "n_segments" in table:
+        if "n_segments" not in cls.options:
+            r.fail(
+                f"{r.path('n_segments')} is not allowed for {cls.name}: it has one segment"
+            )
+        options["n_segments"] = r.get("n_segments", int)
     try:
-        params.check(model.n_segments)
+        model, params = registry.build(
+            cls.name,
+            preset_name=r.get("preset", str, None),
+            activation=r.get("activation", str, None),
+            options=options,
+            values=values,
+            where=r.path("set"),
+        )
         dt = r.get("dt", float, model.default_dt)
-        t_end, dt, _ = _check_run(r.get("t_end", float), dt, 1)
+        t_end, dt, _ = check_run(r.get("t_end", float), dt, 1)
     except InputError as err:
         r.fail(f"{r.where}: {err}")
     return Experiment(name, model, params, t_end, dt)
@@ -138,7 +97,7 @@ def _measurement(recipe, index, table, experiments: dict):
             f"recipe {recipe}: {where}.type = {kind!r} is not allowed: choose one of"
             f" {', '.join(MEASUREMENT_KEYS)}"
         )
-    r = _Reader(recipe, where, table, MEASUREMENT_KEYS[kind])
+    r = TableReader(recipe, where, table, MEASUREMENT_KEYS[kind])
     default_exp = next(iter(experiments)) if len(experiments) == 1 else ...
     exp_name = r.get("experiment", str, default_exp)
     if exp_name not in experiments:
@@ -208,30 +167,11 @@ def _measurement(recipe, index, table, experiments: dict):
     return items
 
 
-def read_toml(path, what: str) -> dict:
-    """Parse a TOML file (a recipe or a spec); InputError if missing or malformed."""
-    try:
-        return tomllib.loads(Path(path).read_text())
-    except FileNotFoundError:
-        raise InputError(f"{what} {path} does not exist") from None
-    except (OSError, UnicodeDecodeError) as err:
-        raise InputError(f"{what} {path} cannot be read: {err}") from None
-    except tomllib.TOMLDecodeError as err:
-        raise InputError(f"{what} {path} is not valid TOML: {err}") from None
-
-
-def _seed(r: _Reader) -> int:
-    seed = r.table.get("seed", 0)
-    if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
-        r.fail(f"fit.seed = {seed!r} is not allowed: an integer >= 0")
-    return seed
-
-
 def load_recipe(path) -> tuple[Problem, Settings, dict]:
     """Read and validate a recipe: (problem, settings, the raw TOML document)."""
     recipe = Path(path)
     doc = read_toml(recipe, "recipe")
-    top = _Reader(recipe, "", doc, TOP)
+    top = TableReader(recipe, "", doc, TOP)
     exps = top.get("experiment", list)
     if not exps:
         top.fail("no [[experiment]] given")
@@ -251,7 +191,7 @@ def load_recipe(path) -> tuple[Problem, Settings, dict]:
     if not free_doc:
         top.fail("no [free.NAME] parameter given")
     for name, table in free_doc.items():
-        r = _Reader(recipe, f"free.{name}", table, FREE_KEYS)
+        r = TableReader(recipe, f"free.{name}", table, FREE_KEYS)
         owners = [e for e in experiments.values() if name in e.params.names()]
         if not owners:
             names = sorted({n for e in experiments.values() for n in e.params.names()})
@@ -272,21 +212,10 @@ def load_recipe(path) -> tuple[Problem, Settings, dict]:
         except InputError as err:
             r.fail(str(err))
         free.append(param)
-    fit = top.get("fit", dict, {})
-    f = _Reader(recipe, "fit", fit, FIT_KEYS)
-    optimizer = f.get("optimizer", str, "lbfgs")
-    if optimizer not in ("lbfgs", "adam"):
-        f.fail(f"fit.optimizer = {optimizer!r} is not allowed: choose lbfgs or adam")
-    defaults = Settings()
-    settings = Settings(
-        optimizer=optimizer,
-        learning_rate=f.get("learning_rate", float, defaults.learning_rate),
-        starts=f.get("starts", int, defaults.starts),
-        seed=_seed(f),
-        max_iter=f.get("max_iter", int, defaults.max_iter),
-        gtol=f.get("gtol", float, defaults.gtol),
-        ftol=f.get("ftol", float, defaults.ftol),
-        profile=f.get("profile", bool, defaults.profile),
+    f = TableReader(recipe, "fit", top.get("fit", dict, {}), FIT_KEYS)
+    settings = f.settings()
+    settings = dataclasses.replace(
+        settings, profile=f.get("profile", bool, settings.profile)
     )
     problem = Problem(tuple(experiments.values()), tuple(measurements), tuple(free))
     problem.validate()

@@ -8,10 +8,11 @@ A trace file is comma-separated text:
     0.1,0.004,0.02
 
 Every header cell is `name [unit]`. The first column is `t [s]`; the others are any of
-the trajectory columns of MODEL_SPEC section 6 (crawl `x1..xn [m]`, `v1..vn [m/s]`,
-`T_E1.., T_C1.. [degC]`; lift `phi [rad]`, `omega [rad/s]`, `T_L [degC]`), each at most
-once, plus optional standard deviations `sigma_<name>` in the unit of <name>. SI units,
-angles in rad, temperatures in degC. One trace holds crawl or lift columns, not both.
+the trajectory columns of a registered model (`Model.column_units`: crawl
+`x1..xn [m]`, `v1..vn [m/s]`, `T_E1.., T_C1.. [degC]`; lift `phi [rad]`,
+`omega [rad/s]`, `T_L [degC]`), each at most once, plus optional standard deviations
+`sigma_<name>` in the unit of <name>. SI units, angles in rad, temperatures in degC.
+One trace holds the columns of one model.
 Cells are plain decimal numbers; NaN and inf are refused. Nothing is evaluated.
 """
 
@@ -26,52 +27,61 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import InputError, closest
+from ..models import registry
 
-# Required unit of each column pattern; <i> is a 1-based index (segment or link).
-TRACE_UNITS: dict[str, str] = {
-    "t": "s",
-    "x<i>": "m",
-    "v<i>": "m/s",
-    "T_E<i>": "degC",
-    "T_C<i>": "degC",
-    "phi": "rad",
-    "omega": "rad/s",
-    "T_L": "degC",
-}
 SIGMA_PREFIX = "sigma_"
-_CRAWL, _LIFT = ("x", "v", "T_E", "T_C"), ("phi", "omega", "T_L")
-_INDEXED = re.compile(r"^(x|v|T_E|T_C)([1-9][0-9]*)$")
 _CELL = re.compile(r"^\s*([^\[\]\s]+)\s*\[\s*([^\[\]]*?)\s*\]\s*$")
 _NUMBER = re.compile(r"^[+-]?(\d+\.?\d*|\.\d+)([eE][+-]?\d+)?$")
 
 
-def _family(name: str) -> str | None:
-    """Column pattern family ('x', 'phi', ...) of a value column name, or None."""
-    match = _INDEXED.match(name)
-    if match:
-        return match.group(1)
-    return name if name in _LIFT or name == "t" else None
+def _patterns() -> list[tuple[str, str, re.Pattern, str]]:
+    """(model, pattern, regex, unit) of every registered model's trajectory columns;
+    '<i>' in a pattern is a 1-based index."""
+    out = []
+    for name in registry.names():
+        for pattern, unit in registry.get(name).column_units().items():
+            regex = re.escape(pattern).replace(re.escape("<i>"), "[1-9][0-9]*")
+            out.append((name, pattern, re.compile(f"^{regex}$"), unit))
+    return out
 
 
-def _kind(name: str) -> str:
-    """'lift' or 'crawl' for a valid value or sigma column name other than t."""
-    return "lift" if _family(name.removeprefix(SIGMA_PREFIX)) in _LIFT else "crawl"
+def trace_units() -> dict[str, str]:
+    """Required unit of each column pattern: 't' and every registered model's columns."""
+    units = {"t": "s"}
+    for _, pattern, _, unit in _patterns():
+        units.setdefault(pattern, unit)
+    return units
+
+
+def _models_of(name: str) -> set[str]:
+    """Models having a value column `name` (sigma_ prefix removed)."""
+    base = name.removeprefix(SIGMA_PREFIX)
+    return {model for model, _, regex, _ in _patterns() if regex.match(base)}
 
 
 def trace_unit(name: str) -> str | None:
     """Required unit of a column name (`sigma_<name>` included), None if unknown."""
     base = name.removeprefix(SIGMA_PREFIX)
-    family = _family(base)
-    if family is None or (base == "t" and name != "t"):
-        return None
-    return TRACE_UNITS[family + "<i>" if family in _CRAWL else family]
+    if base == "t":
+        return "s" if name == "t" else None
+    for _, _, regex, unit in _patterns():
+        if regex.match(base):
+            return unit
+    return None
+
+
+def _allowed_text() -> str:
+    return ", ".join(["t", *dict.fromkeys(p for _, p, _, _ in _patterns())])
 
 
 def _examples() -> list[str]:
     """Valid column names for 'did you mean' hints."""
-    values = ["phi", "omega", "T_L"] + [
-        f"{p}{i}" for p in ("x", "v", "T_E", "T_C") for i in range(1, 10)
-    ]
+    values = []
+    for _, pattern, _, _ in _patterns():
+        if "<i>" in pattern:
+            values += [pattern.replace("<i>", str(i)) for i in range(1, 10)]
+        else:
+            values.append(pattern)
     return ["t", *values, *(SIGMA_PREFIX + v for v in values)]
 
 
@@ -81,7 +91,7 @@ class MeasuredTrace:
 
     path:     the file it was read from.
     t:        (N,) sample times in s, strictly increasing, >= 0, N >= 2.
-    values:   column name -> (N,) values in the column's unit (TRACE_UNITS), file order.
+    values:   column name -> (N,) values in the column's unit (`trace_units`), file order.
     sigma:    column name -> (N,) standard deviations > 0, same unit; only for the
               columns that have a `sigma_<name>` column.
     comments: the `#` lines before the header, without the `#` and one leading space.
@@ -94,9 +104,15 @@ class MeasuredTrace:
     comments: list[str]
 
     @property
+    def models(self) -> tuple[str, ...]:
+        """The registered models whose trajectory has every value column."""
+        common = set.intersection(*(_models_of(n) for n in self.values))
+        return tuple(m for m in registry.names() if m in common)
+
+    @property
     def kind(self) -> str:
-        """'crawl' or 'lift', from the value columns."""
-        return _kind(next(iter(self.values)))
+        """The model the columns belong to (the first, if several have them all)."""
+        return self.models[0]
 
 
 def _header(path: str, cells: list[str], line: int) -> list[str]:
@@ -134,8 +150,8 @@ def _header(path: str, cells: list[str], line: int) -> list[str]:
         if allowed is None:
             raise InputError(
                 f"{path}: header column {j} has unknown column name {name!r}"
-                f"{closest(name, _examples())}; allowed: t, x<i>, v<i>, T_E<i>, T_C<i>,"
-                f" phi, omega, T_L and sigma_<name> (i = 1, 2, ...)"
+                f"{closest(name, _examples())}; allowed: {_allowed_text()} and"
+                " sigma_<name> (i = 1, 2, ...)"
             )
         if unit != allowed:
             raise InputError(
@@ -155,12 +171,12 @@ def _header(path: str, cells: list[str], line: int) -> list[str]:
                 f"{path}: sigma column {name!r} has no value column"
                 f" {name[len(SIGMA_PREFIX) :]!r}; a sigma_<name> column needs <name>"
             )
-    kinds = {_kind(n) for n in names[1:]}
-    if len(kinds) > 1:
-        raise InputError(
-            f"{path}: the header mixes crawl columns (x, v, T_E, T_C) and lift columns"
-            f" (phi, omega, T_L): {', '.join(names[1:])}; one trace is of one model"
-        )
+    if not set.intersection(*(_models_of(n) for n in names[1:])):
+        groups: dict[str, list[str]] = {}
+        for n in names[1:]:
+            groups.setdefault(" or ".join(sorted(_models_of(n))), []).append(n)
+        parts = " and ".join(f"{m} columns ({', '.join(c)})" for m, c in groups.items())
+        raise InputError(f"{path}: the header mixes {parts}; one trace is of one model")
     return names
 
 

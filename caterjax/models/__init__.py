@@ -1,0 +1,35 @@
+"""The models: physics as pure functions behind one protocol, and their registry.
+
+Adding a model: one module (or subpackage) implementing `Model`, and one `register`
+line below (docs/architecture.md).
+"""
+
+from .crawl import CrawlModel, CrawlParams
+from .gait import Gait, wave_gait
+from .lift import LiftModel, LiftParams, lift_params
+from .protocol import ACTIVATIONS, GradCase, Line, MetricInfo, Model, Panel
+from .registry import register
+from .state import State
+from .trajectory import Trajectory
+
+register(CrawlModel)
+register(LiftModel)
+
+__all__ = [
+    "ACTIVATIONS",
+    "CrawlModel",
+    "CrawlParams",
+    "Gait",
+    "GradCase",
+    "LiftModel",
+    "LiftParams",
+    "Line",
+    "MetricInfo",
+    "Model",
+    "Panel",
+    "State",
+    "Trajectory",
+    "lift_params",
+    "register",
+    "wave_gait",
+]

@@ -1,4 +1,4 @@
-"""The lift (rolling) model: paper eqs 7-8 with a smooth floor (MODEL_SPEC section 3).
+"""The lift (rolling) model: the paper's eqs 7-8 with a smooth floor (docs/model.md 4).
 
     I w' = M_max a_L(t) - b_r w - m g R cos(phi) + M_floor(phi, w) - M_mag s_L(t)
 
@@ -15,12 +15,69 @@ import dataclasses
 import math
 
 import jax.numpy as jnp
+import numpy as np
 
 from . import thermal
-from .crawl import check_activation
-from .parameters import G_GRAVITY, LiftParams
+from .parameters import (
+    G_GRAVITY,
+    NITICU,
+    NONNEG,
+    POSITIVE,
+    ThermalParams,
+    coil_field,
+    param,
+    parameters,
+    thermal_only,
+)
+from .protocol import GradCase, Line, MetricInfo, Model, Panel, check_activation
 from .smoothing import sigmoid, softplus
 from .state import State, like
+from .trajectory import bounded, first_crossing, integral, peak_angle, time_to_angle
+
+_M, _R = 0.2, 0.77  # kg, m (Table 2)
+
+
+@parameters
+class LiftParams(ThermalParams):
+    """Lift (rolling) parameters (SI units; temperatures in degC).
+
+    I defaults to m R^2 (a point mass at R); `lift_params` keeps that relation when m or
+    R is changed and I is not.
+    """
+
+    element_prefixes = ("L_",)
+
+    m: float = param(_M, "kg", POSITIVE, "segment mass (Table 2)", per_segment=True)
+    R: float = param(_R, "m", POSITIVE, "radius of curvature (Table 2)")
+    b_r: float = param(0.033, "N m s/rad", NONNEG, "rolling damping (Table 2, b_rolling)")
+    I: float = param(_M * _R**2, "kg m^2", POSITIVE, "moment of inertia, m R^2")  # noqa: E741
+    M_max: float = param(1.9, "N m", NONNEG, "lift moment when fully hot; to identify")
+    k_f: float = param(1e3, "N m/rad", NONNEG, "floor stiffness (smoothing)")
+    phi_s: float = param(1e-3, "rad", POSITIVE, "floor smoothing angle")
+    c_f: float = param(20.0, "N m s/rad", NONNEG, "floor damping (smoothing)")
+    M_mag: float = param(0.0, "N m", NONNEG, "return magnet moment, on after the heater")
+    t_heat: float = param(10.0, "s", POSITIVE, "heater on from 0 to t_heat")
+    w: float = param(0.02, "s", POSITIVE, "width of the smoothed on/off signals")
+    L_d: float = coil_field(NITICU, "d", "lift spring (NiTiCu)")
+    L_D_o: float = coil_field(NITICU, "D_o", "lift spring (NiTiCu)")
+    L_n_c: float = coil_field(NITICU, "n_c", "lift spring (NiTiCu)")
+    L_T_tr: float = coil_field(NITICU, "T_tr", "lift spring (NiTiCu)")
+
+
+def lift_params(base: LiftParams | None = None, **values) -> LiftParams:
+    """`base` (default LiftParams()) with `values` changed, keeping I = m R^2 when m or R
+    changes and I is not given."""
+    params = (base or LiftParams()).replace(**values)
+    if "I" not in values and ("m" in values or "R" in values):
+        params = params.replace(I=params.m * params.R**2)
+    return params
+
+
+def lift_metric(traj):
+    """check-grad's metric: final angle (rad) + time to 60 deg (s) + 1e-3 * warming (K)."""
+    t60, _ = first_crossing(traj.t, traj.q[:, 0], traj.v[:, 0], math.radians(60))
+    warm = jnp.sum(traj.T[-1] - traj.T[0]) * 1e-3
+    return traj.q[-1, 0] + t60 + warm
 
 
 def heater_signal(t, params):
@@ -39,7 +96,7 @@ def _contact(phi, params):
 
 
 @dataclasses.dataclass(frozen=True)
-class LiftModel:
+class LiftModel(Model):
     """Static configuration of a lift simulation: activation "instant" or "thermal"."""
 
     activation: str = "instant"
@@ -47,10 +104,31 @@ class LiftModel:
     def __post_init__(self):
         check_activation(self.activation)
 
-    kind = "lift"
-    default_dt = 5e-3  # s; time to 90 deg within 6e-5 s of Radau (README "Numerics")
+    name = "lift"
+    description = "one segment lifting about its pivot, past 90 deg and over (eqs 7-8)"
+    default_dt = 5e-3  # s; time to 90 deg within 6e-5 s of Radau (docs/model.md)
     params_type = LiftParams
     n_segments = 1
+    default_objective = "t_90"
+
+    @classmethod
+    def presets(cls):
+        """paper: instant activation; prototype: thermal, Table 1 NiTiCu spring."""
+        return {"paper": (LiftParams(), "instant"), "prototype": (LiftParams(), "thermal")}
+
+    @classmethod
+    def with_values(cls, params, values: dict):
+        return lift_params(params, **values)
+
+    @classmethod
+    def inert_parameters(cls, activation: str) -> set[str]:
+        if activation == "instant":
+            return thermal_only(cls.params_type.names(), LiftParams.element_prefixes)
+        return set()
+
+    @classmethod
+    def column_units(cls) -> dict[str, str]:
+        return {"phi": "rad", "omega": "rad/s", "T_L": "degC"}
 
     @property
     def n_T(self) -> int:
@@ -111,3 +189,78 @@ class LiftModel:
             "magnet": like(magnet_signal(t, params)[None], state.q),
             "a_L": a_L,
         }
+
+    # -- outputs ------------------------------------------------------------------------
+    def metric_info(self) -> dict[str, MetricInfo]:
+        info = {
+            "t_90": MetricInfo("s", "time to 90°"),
+            "peak_angle": MetricInfo("rad", "peak angle", True),
+        }
+        if self.n_T:
+            info["heat_input"] = MetricInfo("J", "heat input")
+        return info
+
+    def sweep_overview(self) -> tuple[str, ...]:
+        return ("t_90", "peak_angle", "heat_input")
+
+    def flag_notes(self) -> dict[str, str]:
+        return {"reached": "90 deg not reached (t_90 = inf)"}
+
+    def metrics(self, params, traj):
+        """t_90 (s, +inf if never reached), peak_angle (rad), heat_input (J, thermal)."""
+        t90, reached = time_to_angle(traj)
+        values = {"t_90": t90, "peak_angle": peak_angle(traj)}
+        if self.n_T:
+            power = thermal.coil(params, "L_").P_el
+            values["heat_input"] = power * integral(traj.signals["heater"][:, 0], traj.t)
+        finite = [v for k, v in values.items() if k != "t_90"]
+        ok = bounded(traj) & ~jnp.isnan(t90) & jnp.all(jnp.isfinite(jnp.array(finite)))
+        return values, {"finite": ok, "ok": ok, "reached": reached}
+
+    def summary(self, params, traj) -> dict:
+        t90, _ = time_to_angle(traj)
+        return {"t_90": float(t90), "peak_angle": float(peak_angle(traj))}
+
+    def headline(self, summary: dict) -> str:
+        t90 = summary["t_90"]
+        shown = (
+            f"{t90:.4f} s" if t90 is not None and math.isfinite(t90) else "never reached"
+        )
+        return f"lift, {self.activation}: time to 90 deg: {shown}"
+
+    def panels(self, params, traj) -> list[Panel]:
+        """The paper's Figure 10: angle with 90 deg and t_90 marked; signals; T_L."""
+        t90, found = (float(x) for x in time_to_angle(traj, math.pi / 2))
+        title = "Lift: angle of the segment" + ("" if found else " (90° not reached)")
+        panels = [
+            Panel(
+                title,
+                "angle φ (deg)",
+                (Line("angle φ", np.degrees(np.asarray(traj.q[:, 0]))),),
+                hlines=((90.0, "90°"),),
+                points=((t90, 90.0, f"t_90 = {t90:.3f} s"),) if found else (),
+                yticks=tuple(range(0, 181, 30)),
+            ),
+            Panel(
+                "Heater, return magnet and activation",
+                "signal (0–1)",
+                (
+                    Line("heater h_L", np.asarray(traj.signals["heater"])[:, 0]),
+                    Line("return magnet s_L", np.asarray(traj.signals["magnet"])[:, 0]),
+                    Line("activation a_L", np.asarray(traj.signals["a_L"])[:, 0], "--"),
+                ),
+            ),
+        ]
+        if self.n_T:
+            temps = (Line("T_L", np.asarray(traj.T)[:, 0]),)
+            panels.append(Panel("Lift spring temperature", "temperature (°C)", temps))
+        return panels
+
+    @classmethod
+    def gradcheck_cases(cls) -> list[GradCase]:
+        return [
+            GradCase(
+                "lift instant", cls(), LiftParams(M_mag=0.1, t_heat=1.0), 1.5, lift_metric
+            ),
+            GradCase("lift thermal", cls("thermal"), LiftParams(), 5.0, lift_metric),
+        ]

@@ -1,9 +1,12 @@
-"""Parameters of both models: names, units, defaults and allowed ranges in one place.
+"""Parameter pytrees: names, units, defaults and allowed ranges declared in one place.
 
-MODEL_SPEC sections 2-4. Every field is a pytree leaf (a float or an array), so any
-parameter can be traced, differentiated, vmapped or fitted. Static configuration (number
-of segments, activation mode, gait table, step) lives in the model and the integrator
-call, never here.
+Every model's parameters are a frozen dataclass whose fields are declared statically
+(an IDE and a type checker see them) with `param(default, unit, allowed, doc)`, and
+registered as a JAX pytree by `parameters`: every field is a leaf (a float or an
+array), so any parameter can be traced, differentiated, vmapped or fitted. Static
+configuration (number of segments, activation, gait, step) lives in the model, never
+here. The thermal constants shared by every SMA element are declared once, in
+`ThermalParams`, which a model's parameters inherit.
 """
 
 from __future__ import annotations
@@ -15,29 +18,47 @@ import numpy as np
 
 from ..errors import InputError, closest
 
-G_GRAVITY = 9.81  # m/s^2, MODEL_SPEC preamble
+G_GRAVITY = 9.81  # m/s^2
 
 # Allowed ranges, checked before tracing.
-POSITIVE, NONNEG, NONPOS, ANY = "> 0", ">= 0", "<= 0", "finite"
+POSITIVE, NONNEG, NONPOS, NEGATIVE, ANY = "> 0", ">= 0", "<= 0", "< 0", "finite"
+_BAD = {
+    POSITIVE: lambda a: ~(a > 0),
+    NONNEG: lambda a: ~(a >= 0),
+    NONPOS: lambda a: ~(a <= 0),
+    NEGATIVE: lambda a: ~(a < 0),
+    ANY: lambda a: np.zeros(a.shape, bool),
+}
 
 
-def _f(default: float, unit: str, allowed: str, doc: str):
-    return dataclasses.field(
-        default=default, metadata={"unit": unit, "allowed": allowed, "doc": doc}
-    )
+def param(default: float, unit: str, allowed: str, doc: str, per_segment: bool = False):
+    """A parameter field: default (SI units, degC), unit text, allowed range (one of
+    POSITIVE, NONNEG, NONPOS, NEGATIVE, ANY; always finite), one-line meaning.
+    per_segment: a scalar or one value per segment is allowed."""
+    meta = {"unit": unit, "allowed": allowed, "doc": doc, "per_segment": per_segment}
+    return dataclasses.field(default=default, metadata=meta)
 
 
-class _Params:
-    """Shared behaviour of the parameter pytrees."""
+class ParamSet:
+    """Behaviour shared by every model's parameter pytree."""
+
+    # coil-element prefixes ("E_", ...) whose D_o must exceed d; set by subclasses
+    element_prefixes: tuple[str, ...] = ()
 
     @classmethod
     def names(cls) -> tuple[str, ...]:
-        return tuple(f.name for f in dataclasses.fields(cls))
+        """Parameter names, the model's own first, the shared thermal ones last."""
+        fields = [f.name for f in dataclasses.fields(cls)]
+        shared = set(THERMAL_NAMES)
+        return tuple(n for n in fields if n not in shared) + tuple(
+            n for n in fields if n in shared
+        )
 
     @classmethod
     def info(cls, name: str) -> dict:
-        """Unit, allowed range and description of one parameter."""
-        return dict(cls.__dataclass_fields__[name].metadata)
+        """Unit, allowed range, meaning and default of one parameter."""
+        field = cls.__dataclass_fields__[name]
+        return dict(field.metadata, default=field.default)
 
     def replace(self, **changes):
         """A copy with some parameters changed; unknown names raise `InputError`."""
@@ -57,7 +78,7 @@ class _Params:
         """Raise `InputError` naming the first parameter that is out of range.
 
         Only concrete values are checked; traced values (inside jit/grad) pass through.
-        `m` may be a scalar or one mass per segment (shape (n_segments,)).
+        A per-segment parameter may be a scalar or have shape (n_segments,).
         """
         for name in self.names():
             value = getattr(self, name)
@@ -69,27 +90,21 @@ class _Params:
                 raise InputError(
                     f"{name} = {value!r} is not allowed: it must be a number"
                 ) from None
-            allowed = self.info(name)["allowed"]
-            if name == "m" and n_segments and arr.shape not in ((), (n_segments,)):
+            info = self.info(name)
+            if info["per_segment"] and n_segments and arr.shape not in ((), (n_segments,)):
                 raise InputError(
-                    f"m has shape {arr.shape}; allowed: a scalar or one mass per "
-                    f"segment, shape ({n_segments},)"
+                    f"{name} has shape {arr.shape}; allowed: a scalar or one value per"
+                    f" segment, shape ({n_segments},)"
                 )
-            bad = ~np.isfinite(arr)
-            if allowed == POSITIVE:
-                bad |= ~(arr > 0)
-            elif allowed == NONNEG:
-                bad |= ~(arr >= 0)
-            elif allowed == NONPOS:
-                bad |= ~(arr <= 0)
+            bad = ~np.isfinite(arr) | _BAD[info["allowed"]](np.nan_to_num(arr))
             if np.any(bad):
                 shown = arr if arr.ndim == 0 else arr[bad][0]
-                unit = self.info(name)["unit"]
+                unit = info["unit"]
                 raise InputError(
-                    f"{name} = {float(shown)!r} is not allowed: it must be {allowed}"
-                    f" (finite){' in ' + unit if unit else ''}"
+                    f"{name} = {float(shown)!r} is not allowed: it must be"
+                    f" {info['allowed']} (finite){' in ' + unit if unit else ''}"
                 )
-        for prefix in self._element_prefixes:
+        for prefix in self.element_prefixes:
             d, d_o = getattr(self, prefix + "d"), getattr(self, prefix + "D_o")
             traced = isinstance(d_o, jax.core.Tracer) or isinstance(d, jax.core.Tracer)
             if not traced and np.any(np.asarray(d_o) <= np.asarray(d)):
@@ -98,137 +113,54 @@ class _Params:
                     f" coil diameter must exceed the wire diameter {prefix}d ="
                     f" {float(np.max(d))!r} m"
                 )
+        self.check_relations()
+
+    def check_relations(self) -> None:
+        """Constraints between parameters (subclasses override); InputError if broken."""
 
 
-def _register(cls):
+def parameters(cls):
+    """Class decorator: a frozen dataclass registered as a pytree (all fields leaves)."""
     cls = dataclasses.dataclass(frozen=True)(cls)
     names = [f.name for f in dataclasses.fields(cls)]
     return jax.tree_util.register_dataclass(cls, data_fields=names, meta_fields=[])
 
 
-# Thermal constants shared by all elements (MODEL_SPEC section 4).
-_THERMAL_SHARED = dict(
-    V=_f(9.0, "V", NONNEG, "supply voltage (Section 5)"),
-    R_s=_f(1.5, "Ohm", NONNEG, "supply internal resistance, to be identified"),
-    rho=_f(6450.0, "kg/m^3", POSITIVE, "NiTi density"),
-    c_p=_f(460.0, "J/(kg K)", POSITIVE, "NiTi specific heat"),
-    L_lat=_f(12e3, "J/kg", NONNEG, "latent heat of the transformation"),
-    rho_e=_f(0.8e-6, "Ohm m", POSITIVE, "NiTi electrical resistivity"),
-    h_c=_f(20.0, "W/(m^2 K)", POSITIVE, "convection coefficient, still air"),
-    T_amb=_f(20.0, "degC", ANY, "ambient and initial temperature"),
-    w_T=_f(2.5, "K", POSITIVE, "width of the transformation"),
-    G_M=_f(7.5e9, "Pa", POSITIVE, "effective shear modulus, cold (martensite)"),
-    G_A=_f(20e9, "Pa", POSITIVE, "effective shear modulus, hot (austenite)"),
-)
+@dataclasses.dataclass(frozen=True)
+class ThermalParams(ParamSet):
+    """Thermal constants shared by every SMA element (lumped Joule-heated coil)."""
 
-# Table 1 springs: NiTiCu (contractor, lift) and NiTi (expander).
-_NITICU = dict(d=0.75e-3, D_o=6.5e-3, n_c=21.0, T_tr=65.0)
-_NITI = dict(d=2e-3, D_o=11.5e-3, n_c=5.0, T_tr=90.0)
+    V: float = param(9.0, "V", NONNEG, "supply voltage")
+    R_s: float = param(1.5, "Ohm", NONNEG, "supply internal resistance; to be identified")
+    rho: float = param(6450.0, "kg/m^3", POSITIVE, "NiTi density")
+    c_p: float = param(460.0, "J/(kg K)", POSITIVE, "NiTi specific heat")
+    L_lat: float = param(12e3, "J/kg", NONNEG, "latent heat of the transformation")
+    rho_e: float = param(0.8e-6, "Ohm m", POSITIVE, "NiTi electrical resistivity")
+    h_c: float = param(20.0, "W/(m^2 K)", POSITIVE, "convection coefficient, still air")
+    T_amb: float = param(20.0, "degC", ANY, "ambient and initial temperature")
+    w_T: float = param(2.5, "K", POSITIVE, "width of the transformation")
+    G_M: float = param(7.5e9, "Pa", POSITIVE, "effective shear modulus, cold (martensite)")
+    G_A: float = param(20e9, "Pa", POSITIVE, "effective shear modulus, hot (austenite)")
 
 
-def _element(prefix: str, spring: dict, what: str) -> dict:
-    return {
-        prefix + "d": _f(spring["d"], "m", POSITIVE, f"{what}: wire diameter"),
-        prefix + "D_o": _f(spring["D_o"], "m", POSITIVE, f"{what}: outer coil diameter"),
-        prefix + "n_c": _f(spring["n_c"], "", POSITIVE, f"{what}: active coils"),
-        prefix + "T_tr": _f(spring["T_tr"], "degC", ANY, f"{what}: transition temperature"),
-    }
+THERMAL_NAMES = tuple(ThermalParams.__annotations__)
+
+# The paper's Table 1 springs: NiTiCu (contractor, lift) and NiTi (expander).
+NITICU = dict(d=0.75e-3, D_o=6.5e-3, n_c=21.0, T_tr=65.0)
+NITI = dict(d=2e-3, D_o=11.5e-3, n_c=5.0, T_tr=90.0)
 
 
-def _make(name: str, doc: str, fields: dict, prefixes: tuple[str, ...]):
-    ns = {"__annotations__": {k: float for k in fields}, "__doc__": doc}
-    ns.update(fields)
-    ns["_element_prefixes"] = prefixes
-    return _register(type(name, (_Params,), ns))
+def coil_field(spring: dict, key: str, what: str):
+    """One coil-geometry field of an element (key: d, D_o, n_c or T_tr)."""
+    unit, allowed, doc = {
+        "d": ("m", POSITIVE, "wire diameter"),
+        "D_o": ("m", POSITIVE, "outer coil diameter"),
+        "n_c": ("", POSITIVE, "active coils"),
+        "T_tr": ("degC", ANY, "transition temperature"),
+    }[key]
+    return param(spring[key], unit, allowed, f"{what}: {doc}")
 
 
-CrawlParams = _make(
-    "CrawlParams",
-    """Crawl chain parameters (MODEL_SPEC section 2, thermal ones section 4).
-
-    Defaults are the paper's Table 2 where it gives a value. In `thermal` activation the
-    stiffnesses come from the coil geometry (E_*, C_*) and G_M, G_A, and the k_* fields
-    are unused.
-    """,
-    dict(
-        m=_f(0.2, "kg", POSITIVE, "segment mass (Table 2); scalar or one per segment"),
-        mu_off=_f(0.1, "", NONNEG, "friction coefficient, magnet off (Table 2, mu1)"),
-        mu_on=_f(1.0, "", NONNEG, "friction coefficient, magnet on (Table 2, mu2)"),
-        k_E_cold=_f(0.1, "N/m", NONNEG, "expander stiffness, cold (Table 2, k2)"),
-        k_C_cold=_f(0.1, "N/m", NONNEG, "contractor stiffness, cold (Table 2, k1)"),
-        k_E_hot=_f(10.0, "N/m", NONNEG, "expander stiffness, hot; to be identified"),
-        k_C_hot=_f(10.0, "N/m", NONNEG, "contractor stiffness, hot; to be identified"),
-        delta_E=_f(0.10, "m", NONNEG, "expander free stroke (pushes apart)"),
-        delta_C=_f(0.0, "m", NONPOS, "contractor free stroke (pulls together)"),
-        b=_f(0.001, "N s/m", NONNEG, "link damping (Table 2, b_crawling)"),
-        t_phase=_f(1.0, "s", POSITIVE, "gait time unit: duration of one default phase"),
-        w=_f(0.02, "s", POSITIVE, "width of the smoothed on/off signals"),
-        v_s=_f(1e-3, "m/s", POSITIVE, "velocity scale of the smoothed Coulomb sign"),
-        **_THERMAL_SHARED,
-        **_element("E_", _NITI, "expander (NiTi)"),
-        **_element("C_", _NITICU, "contractor (NiTiCu)"),
-    ),
-    ("E_", "C_"),
-)
-
-_M_LIFT, _R_LIFT = 0.2, 0.77
-
-LiftParams = _make(
-    "LiftParams",
-    """Lift (rolling) parameters (MODEL_SPEC section 3, thermal ones section 4).
-
-    I defaults to m R^2 (a point mass at R); `lift_params` keeps that relation when m or
-    R is changed and I is not.
-    """,
-    dict(
-        m=_f(_M_LIFT, "kg", POSITIVE, "segment mass (Table 2)"),
-        R=_f(_R_LIFT, "m", POSITIVE, "radius of curvature (Table 2)"),
-        b_r=_f(0.033, "N m s/rad", NONNEG, "rolling damping (Table 2, b_rolling)"),
-        I=_f(_M_LIFT * _R_LIFT**2, "kg m^2", POSITIVE, "moment of inertia, m R^2"),
-        M_max=_f(1.9, "N m", NONNEG, "lift moment when fully hot; to be identified"),
-        k_f=_f(1e3, "N m/rad", NONNEG, "floor stiffness (smoothing)"),
-        phi_s=_f(1e-3, "rad", POSITIVE, "floor smoothing angle"),
-        c_f=_f(20.0, "N m s/rad", NONNEG, "floor damping (smoothing)"),
-        M_mag=_f(0.0, "N m", NONNEG, "return magnet moment, on after the heater"),
-        t_heat=_f(10.0, "s", POSITIVE, "heater on from 0 to t_heat"),
-        w=_f(0.02, "s", POSITIVE, "width of the smoothed on/off signals"),
-        **_THERMAL_SHARED,
-        **_element("L_", _NITICU, "lift spring (NiTiCu)"),
-    ),
-    ("L_",),
-)
-
-
-def lift_params(base: LiftParams | None = None, **values) -> LiftParams:
-    """`base` (default LiftParams()) with `values` changed, keeping I = m R^2 when m or R
-    changes and I is not given (MODEL_SPEC section 3)."""
-    params = (base or LiftParams()).replace(**values)
-    if "I" not in values and ("m" in values or "R" in values):
-        params = params.replace(I=params.m * params.R**2)
-    return params
-
-
-PRESETS = ("paper", "prototype")
-
-
-def preset(kind: str, name: str = "paper"):
-    """(params, activation) of a named preset for the "crawl" or "lift" model.
-
-    paper:     Table 2 values and the spec's starting values, instant activation.
-    prototype: thermal activation with Table 1 geometry; crawl strokes from Table 1,
-               delta_E = +0.010 m (the NiTi spring's 10 mm) and delta_C = -0.010 m
-               (assumed symmetric) (MODEL_SPEC section 4).
-    """
-    if kind not in ("crawl", "lift"):
-        raise InputError(f"model = {kind!r} is not allowed: choose crawl or lift")
-    if name not in PRESETS:
-        raise InputError(
-            f"preset = {name!r} is not allowed: choose one of {', '.join(PRESETS)}"
-            f"{closest(name, PRESETS)}"
-        )
-    params = CrawlParams() if kind == "crawl" else LiftParams()
-    if name == "paper":
-        return params, "instant"
-    if kind == "crawl":
-        params = params.replace(delta_E=0.010, delta_C=-0.010)
-    return params, "thermal"
+def thermal_only(names, prefixes: tuple[str, ...]) -> set[str]:
+    """Names that matter only with thermal activation: shared constants, coil fields."""
+    return {n for n in names if n in THERMAL_NAMES or n.startswith(prefixes)}

@@ -12,8 +12,8 @@ from __future__ import annotations
 
 import dataclasses
 import math
-import sys
 import time
+from collections.abc import Callable
 
 import jax
 import jax.numpy as jnp
@@ -21,7 +21,7 @@ import numpy as np
 import optax
 
 from ..errors import InputError
-from ..inference.problem import Transform
+from .bounds import Transform
 
 
 def _value_and_jacobian(fn, x):
@@ -83,7 +83,7 @@ class Settings:
     chunk: int = 10  # iterations per compiled call (progress granularity)
     gtol: float = 1e-6  # stop when |grad loss| in z < gtol
     ftol: float = 1e-10  # ... or when the loss changed by < ftol (relative) over a chunk
-    progress: bool = True
+    progress: Callable | None = None  # called with an `Iteration` after each chunk
     profile: bool = True  # profile-likelihood intervals after the fit
 
 
@@ -120,13 +120,17 @@ def start_points(transform: Transform, settings: Settings) -> np.ndarray:
     return np.stack(rows)
 
 
+OPTIMIZERS = ("lbfgs", "adam")
+
+
 def make_optimizer(settings: Settings):
     if settings.optimizer == "lbfgs":
         return optax.lbfgs()
     if settings.optimizer == "adam":
         return optax.adam(settings.learning_rate)
     raise InputError(
-        f"fit.optimizer = {settings.optimizer!r} is not allowed: choose lbfgs or adam"
+        f"optimizer = {settings.optimizer!r} is not allowed: choose one of"
+        f" {', '.join(OPTIMIZERS)}"
     )
 
 
@@ -170,16 +174,54 @@ def chunk_runner(loss_with_aux, opt, settings: Settings):
     return jax.jit(jax.vmap(run)), jax.jit(jax.vmap(opt.init))
 
 
+@dataclasses.dataclass(frozen=True)
+class Iteration:
+    """Progress event: every start advanced by one chunk (str() is a one-line report)."""
+
+    label: str
+    iteration: int
+    best: float  # lowest loss among the starts that have not failed
+    running: int  # starts neither converged nor failed
+    starts: int
+    seconds: float
+
+    def __str__(self) -> str:
+        return (
+            f"  {self.label}: iter {self.iteration:4d}  best loss {self.best:.6g}"
+            f"  running {self.running}/{self.starts}  ({self.seconds:.1f} s)"
+        )
+
+
 def minimize(residual_fn, z_starts, settings: Settings, aux=None, label="fit"):
     """Minimise 1/2 |residual_fn(z, aux)|^2 from each row of z_starts (S, p).
 
-    aux: (S, k) per-start constants (default none). Returns one StartResult per start.
-    A start whose loss becomes non-finite is marked failed and frozen; it never stops
-    the others.
+    aux: (S, k) per-start constants (default none). Returns one StartResult per start;
+    a start whose loss becomes non-finite is marked failed and frozen.
     """
     loss = least_squares_loss(residual_fn)
-    opt = make_optimizer(settings)
-    run, init = chunk_runner(loss, opt, settings)
+    return minimize_loss(loss, z_starts, settings, aux, label, perfect=1e-24)
+
+
+def minimize_loss(
+    loss,
+    z_starts,
+    settings: Settings,
+    aux=None,
+    label="fit",
+    perfect=-math.inf,
+    penalty=math.inf,
+):
+    """The multi-start loop every optimisation uses: minimise a scalar loss(z, aux)
+    (differentiable in z, e.g. with a forward-mode custom VJP) from each row of
+    z_starts (S, p), all starts vmapped in one compiled program.
+
+    Stopping rules per start, checked every `settings.chunk` iterations: converged when
+    |grad| < gtol, the loss changed by <= ftol (relative) over a chunk, or the loss is
+    below `perfect`; failed when the loss or z is not finite or the loss >= `penalty`
+    (then frozen, never poisoning the others); "max_iter" when the budget ran out.
+    `settings.progress`, if set, is called with an `Iteration` after each chunk.
+    """
+    run, init = chunk_runner(loss, make_optimizer(settings), settings)
     z = jnp.asarray(z_starts)
     aux = jnp.zeros((len(z), 0)) if aux is None else jnp.asarray(aux)
     state = init(z)
@@ -199,25 +241,27 @@ def minimize(residual_fn, z_starts, settings: Settings, aux=None, label="fit"):
             if status[s]:
                 continue
             iterations[s] = done_iter
-            if not (np.isfinite(value[s]) and np.all(np.isfinite(np.asarray(z[s])))):
+            finite = np.isfinite(value[s]) and np.all(np.isfinite(np.asarray(z[s])))
+            if not finite or value[s] >= penalty:
                 status[s] = "failed: non-finite loss"
             elif (
                 gnorm[s] < settings.gtol
-                or value[s] < 1e-24
+                or value[s] < perfect
                 or abs(last[s] - value[s]) <= settings.ftol * max(abs(value[s]), 1e-300)
             ):
                 status[s] = "converged"
             last[s] = value[s]
         if settings.progress:
-            alive = [
-                v for v, st in zip(value, status, strict=True) if not st.startswith("f")
-            ]
-            best = min(alive) if alive else float("nan")
-            running = int(np.sum(status == ""))
-            print(
-                f"  {label}: iter {done_iter:4d}  best loss {best:.6g}"
-                f"  running {running}/{n}  ({time.perf_counter() - t0:.1f} s)",
-                file=sys.stderr,
+            alive = [v for v, st in zip(value, status, strict=True) if st[:1] != "f"]
+            settings.progress(
+                Iteration(
+                    label,
+                    done_iter,
+                    min(alive) if alive else float("nan"),
+                    int(np.sum(status == "")),
+                    n,
+                    time.perf_counter() - t0,
+                )
             )
         if np.all(status != ""):
             break

@@ -7,7 +7,7 @@ import math
 import numpy as np
 
 from ..inference.measurements import EventTime, PointValue, TraceMeasurement, column
-from .figures import _save, plt
+from .figures import plt, save
 
 _UNITS = {"x": ("m", 1.0), "v": ("m/s", 1.0), "T": ("°C", 1.0)}
 
@@ -79,12 +79,12 @@ def plot_fit(problem, result, path) -> None:
                         color="C0",
                         label=f"model crossing {t_model:.3f} s",
                     )
-        ax.set_title(f"experiment {exp_name} ({exp.model.kind}, {exp.model.activation})")
+        ax.set_title(f"experiment {exp_name} ({exp.model.name}, {exp.model.activation})")
         ax.set_xlabel("time t (s)")
         ax.set_ylabel(label)
         ax.grid(alpha=0.3)
         ax.legend(loc="best", fontsize=7)
-    _save(fig, path)
+    save(fig, path)
 
 
 def plot_residuals(result, path) -> None:
@@ -122,7 +122,7 @@ def plot_residuals(result, path) -> None:
         span(-2, 2, color="g", alpha=0.06, label="±2σ")
         ax.grid(alpha=0.3)
         ax.legend(loc="best", fontsize=7)
-    _save(fig, path)
+    save(fig, path)
 
 
 def plot_correlation(result, path) -> None:
@@ -142,4 +142,4 @@ def plot_correlation(result, path) -> None:
     ax.set_yticks(range(len(names)), names)
     ax.set_title("Parameter correlations (Gauss–Newton)")
     fig.colorbar(image, ax=ax, label="correlation")
-    _save(fig, path)
+    save(fig, path)

@@ -1,21 +1,12 @@
-"""`caterjax fit RECIPE.toml --out DIR`: run a recipe and write what it found.
-
-Writes DIR/result.json (MODEL_SPEC section 6: params, stderr, residuals, converged, and
-uncertainty, identifiability and profile intervals), prints a residual table, and draws
-DIR/fit.png (data against the fitted model), DIR/residuals.png and DIR/correlation.png.
-"""
+"""The report of a fit: its result.json document and the terminal's text tables."""
 
 from __future__ import annotations
 
 import dataclasses
-import time
-from pathlib import Path
 
 import numpy as np
 
-from ..inference.identify import FitResult, identify
-from ..io.files import write_json
-from ..io.recipe import load_recipe
+from ..inference.identify import FitResult
 
 
 def result_document(recipe, title, problem, settings, result: FitResult) -> dict:
@@ -43,7 +34,7 @@ def result_document(recipe, title, problem, settings, result: FitResult) -> dict
         ],
         "experiments": {
             e.name: {
-                "model": e.model.kind,
+                "model": e.model.name,
                 "activation": e.model.activation,
                 "n_segments": e.model.n_segments,
                 "t_end": e.t_end,
@@ -90,32 +81,3 @@ def parameter_lines(result: FitResult) -> list[str]:
     for d in result.identifiability.directions:
         lines.append(f"  direction (s = {d['singular_value']:.3g}): {d['text']}")
     return lines
-
-
-def run_recipe(recipe, out) -> int:
-    """Load, fit, report. Returns the exit status (0)."""
-    from .fit_figures import plot_correlation, plot_fit, plot_residuals
-
-    start = time.perf_counter()
-    problem, settings, doc = load_recipe(recipe)
-    title = doc.get("title", Path(recipe).stem)
-    print(f"fitting {', '.join(problem.names)}: {title}")
-    result = identify(problem, settings)
-    out = Path(out)
-    write_json(
-        out / "result.json", result_document(recipe, title, problem, settings, result)
-    )
-    plot_fit(problem, result, out / "fit.png")
-    plot_residuals(result, out / "residuals.png")
-    plot_correlation(result, out / "correlation.png")
-    for line in parameter_lines(result) + [""] + residual_lines(result):
-        print(line)
-    kinds = [s["status"].split(":")[0] for s in result.starts]
-    counts = ", ".join(f"{kinds.count(k)} {k}" for k in dict.fromkeys(kinds))
-    print(f"{len(kinds)} starts: {counts} (result.json lists each)")
-    status = "converged" if result.converged else "NOT converged"
-    print(
-        f"{status}; wrote {out}/result.json, fit.png, residuals.png, correlation.png"
-        f" ({time.perf_counter() - start:.1f} s)"
-    )
-    return 0

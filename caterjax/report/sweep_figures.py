@@ -14,7 +14,11 @@ import numpy as np
 from matplotlib.ticker import MaxNLocator
 
 from ..design import metrics
-from .figures import _save, plt
+from .figures import plt, save
+
+
+def _has_segments_option(spec) -> bool:
+    return "n_segments" in spec.setup.model_type.options
 
 
 def _axis_label(spec, name: str) -> str:
@@ -25,9 +29,11 @@ def _axis_label(spec, name: str) -> str:
 
 
 def _value(spec, table: dict, name: str) -> np.ndarray:
-    """A metric column (or the summed slip) with diverged designs as NaN."""
-    if name == "slip":
-        cols = [table[c] for c in table if c.startswith("slip_")]
+    """A metric column (or a per-segment family summed: "slip" = sum of slip_<i>) with
+    diverged designs as NaN."""
+    if name not in table:
+        family = [c for c in table if c.rpartition("_")[0] == name]
+        cols = [table[c] for c in family if c.rpartition("_")[2].isdigit()]
         values = np.sum(np.nan_to_num(cols), axis=0)
     else:
         values = np.asarray(table[name], dtype=float)
@@ -36,18 +42,15 @@ def _value(spec, table: dict, name: str) -> np.ndarray:
 
 def _panels(spec) -> list[tuple[str, str]]:
     """(column, axis label) of the panels of a 1-D figure, the ranking metric first."""
-    names = metrics.names(spec.setup.model(max(spec.setup.n_segments)))
-    if spec.setup.kind == "crawl":
-        wanted = [spec.metric, "mean_speed", "mean_speed_1", "slip"]
-    else:
-        wanted = [spec.metric, "t_90", "peak_angle"]
-    wanted += ["heat_input", "cost_of_transport"]
+    model = spec.setup.model(max(spec.setup.n_segments))
+    names = metrics.names(model)
     panels = []
-    for name in dict.fromkeys(wanted):
-        if name == "slip":
-            panels.append((name, "slip while anchored, all segments (m)"))
-        elif name in names:
-            panels.append((name, metrics.label(name)))
+    for name in dict.fromkeys([spec.metric, *model.sweep_overview()]):
+        if name in names:
+            panels.append((name, metrics.label(model, name)))
+        elif f"{name}_1" in names:  # a per-segment family, summed
+            info = model.metric_info()[f"{name}_1"]
+            panels.append((name, f"{name}, all segments summed ({info.unit})"))
     return panels
 
 
@@ -55,9 +58,9 @@ def _best_text(spec, best) -> str:
     if best is None:
         return "no design ran without diverging"
     parts = [f"{n} = {best[n]:.4g}" for n in spec.names]
-    if spec.setup.kind == "crawl":
+    if _has_segments_option(spec):
         parts.append(f"n = {best['n_segments']}")
-    unit = metrics.unit(spec.metric)
+    unit = metrics.unit(spec.setup.model(max(spec.setup.n_segments)), spec.metric)
     return f"best: {', '.join(parts)}: {spec.metric} = {best[spec.metric]:.4g} {unit}"
 
 
@@ -76,7 +79,7 @@ def _plot_lines(spec, table, best, path) -> None:
             style = "o-" if spec.method == "grid" else "o"
             label = (
                 f"n_segments = {n}"
-                if n is not None and spec.setup.kind == "crawl"
+                if n is not None and _has_segments_option(spec)
                 else None
             )
             ax.plot(x[order], y[order], style, ms=3, lw=1.2, label=label)
@@ -101,14 +104,14 @@ def _plot_lines(spec, table, best, path) -> None:
             ax.legend(fontsize=8, loc="best")
     axes[-1].set_xlabel(_axis_label(spec, x_name))
     axes[0].set_title(_title(spec, table))
-    _save(fig, path)
+    save(fig, path)
 
 
 def _title(spec, table) -> str:
     failed = int(np.sum(table["ok"] == 0))
     note = f", {failed} diverged (left out)" if failed else ""
     return (
-        f"{spec.setup.kind} sweep ({spec.setup.activation}, {spec.method}):"
+        f"{spec.setup.model_name} sweep ({spec.setup.activation}, {spec.method}):"
         f" {len(table['ok']):,} designs{note}"
     )
 
@@ -127,6 +130,7 @@ def _edges(values: np.ndarray, log: bool) -> np.ndarray:
 
 
 def _plot_map(spec, table, best, path) -> None:
+    model = spec.setup.model(max(spec.setup.n_segments))
     x_axis, y_axis = spec.axes[0], spec.axes[1]
     groups = spec.setup.n_segments
     fig, axes = plt.subplots(
@@ -179,13 +183,14 @@ def _plot_map(spec, table, best, path) -> None:
         ax.set_xlabel(_axis_label(spec, x_axis.name))
         ax.set_ylabel(_axis_label(spec, y_axis.name))
         sliced = ", ".join(f"{k} = {v:.4g}" for k, v in rest.items())
-        where = f"n_segments = {n}" if spec.setup.kind == "crawl" else ""
+        where = f"n_segments = {n}" if _has_segments_option(spec) else ""
         ax.set_title(
-            ", ".join(s for s in (where, sliced) if s) or spec.setup.kind, fontsize=9
+            ", ".join(s for s in (where, sliced) if s) or spec.setup.model_name,
+            fontsize=9,
         )
-        fig.colorbar(image, ax=ax, label=metrics.label(spec.metric))
+        fig.colorbar(image, ax=ax, label=metrics.label(model, spec.metric))
     fig.suptitle(f"{_title(spec, table)}\n{_best_text(spec, best)}", fontsize=10)
-    _save(fig, path)
+    save(fig, path)
 
 
 def plot_sweep(spec, table: dict, best: dict | None, path) -> None:

@@ -1,0 +1,7 @@
+"""Fixed-step IMEX integrators over any model of the protocol."""
+
+from .ars222 import ARS222
+from .imex_euler import IMEXEuler
+from .integrate import SCHEMES, check_run, simulate, simulate_batch
+
+__all__ = ["ARS222", "IMEXEuler", "SCHEMES", "check_run", "simulate", "simulate_batch"]

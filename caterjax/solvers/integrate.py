@@ -1,20 +1,10 @@
-"""The one integrator entry point: `simulate`.
+"""The integrator entry points: `simulate` and `simulate_batch`.
 
-Scheme: the IMEX Runge-Kutta method ARS(2,2,2) of Ascher, Ruuth & Spiteri (1997), a
-second-order pair whose implicit half is L-stable and stiffly accurate. The stiff,
-velocity-only part of each model (crawl: the regularised friction, slope mu_on g / v_s
-~ 1e4 1/s; lift: rolling and floor damping) is implicit and solved per coordinate
-(a scalar monotone Newton, or closed form); springs, moments, coordinates and
-temperatures are explicit. L-stability makes an anchored segment settle on the correct
-quasi-static slip however large the step, which operator splitting does not; see
-README "Numerics" for the measured accuracy and why the default step is what it is.
-
-One step from (t, y) with h, gamma = 1 - 1/sqrt(2), delta = 1 - 1/(2 gamma):
-  stage 2 at t + gamma h:  q2 = q + gamma h v,      v2 = v + gamma h (a_E(y) + a_I(Y2))
-  stage 3 at t + h:        q3 = q + h (delta v + (1-delta) v2)
-                           v3 = v + h (delta a_E(y) + (1-delta) a_E(Y2))
-                                  + h ((1-gamma) a_I(Y2) + gamma a_I(Y3))
-  y_{n+1} = Y3, temperatures with the explicit weights (delta, 1-delta).
+Both run a fixed-step scheme (a static argument: `ARS222()`, the default, or
+`IMEXEuler()`; another scheme is one module with `step` and `order`) as one `lax.scan`
+over the model's state arrays, saving every `save_every` steps and hitting t_end
+exactly. The measured accuracy and why the default steps are what they are:
+docs/model.md "Numerics".
 """
 
 from __future__ import annotations
@@ -27,34 +17,31 @@ import jax.numpy as jnp
 
 from ..errors import InputError, require_finite
 from ..models.state import State
-from .trajectory import Trajectory
+from ..models.trajectory import Trajectory
+from .ars222 import ARS222
+from .imex_euler import IMEXEuler
 
-GAMMA = 1.0 - 1.0 / math.sqrt(2.0)
-DELTA = 1.0 - 1.0 / (2.0 * GAMMA)
-
-
-def step(model, params, t, y: State, h) -> State:
-    """One ARS(2,2,2) step of size h (s) from state y at time t (s)."""
-    a1, r1 = model.explicit_rates(t, y, params)
-    t2 = t + GAMMA * h
-    q2 = y.q + GAMMA * h * y.v
-    v2 = model.implicit_solve(t2, q2, y.v + GAMMA * h * a1, GAMMA * h, params)
-    y2 = State(q2, v2, y.T + GAMMA * h * r1)
-    g2 = model.implicit_accel(t2, q2, v2, params)
-    a2, r2 = model.explicit_rates(t2, y2, params)
-    t3 = t + h
-    q3 = y.q + h * (DELTA * y.v + (1 - DELTA) * v2)
-    v_hat = y.v + h * (DELTA * a1 + (1 - DELTA) * a2 + (1 - GAMMA) * g2)
-    v3 = model.implicit_solve(t3, q3, v_hat, GAMMA * h, params)
-    return State(q3, v3, y.T + h * (DELTA * r1 + (1 - DELTA) * r2))
+# schemes by name, for recipes and specs; the default
+SCHEMES = {"ars222": ARS222(), "imex_euler": IMEXEuler()}
+DEFAULT_SCHEME = SCHEMES["ars222"]
 
 
-@functools.partial(jax.jit, static_argnames=("model", "n_saves", "save_every", "batched"))
+@functools.partial(
+    jax.jit, static_argnames=("model", "n_saves", "save_every", "batched", "scheme")
+)
 def _integrate(
-    model, params, y0: State, h, t_end, n_saves: int, save_every: int, batched: bool = False
+    model,
+    params,
+    y0: State,
+    h,
+    t_end,
+    n_saves: int,
+    save_every: int,
+    batched: bool = False,
+    scheme=DEFAULT_SCHEME,
 ):
     def one(y, k):
-        return step(model, params, k * h, y, h), None
+        return scheme.step(model, params, k * h, y, h), None
 
     def block(y, j):
         ks = (j * save_every + jnp.arange(save_every)).astype(h.dtype)
@@ -89,7 +76,7 @@ def _integrate(
     )
 
 
-def _check_run(t_end, dt, save_every) -> tuple[float, float, int]:
+def check_run(t_end, dt, save_every) -> tuple[float, float, int]:
     t_end = require_finite("t_end", t_end)
     dt = require_finite("dt", dt)
     if t_end <= 0:
@@ -108,11 +95,11 @@ def _check_run(t_end, dt, save_every) -> tuple[float, float, int]:
 def _check_call(model, params, t_end, dt, save_every):
     """Checks shared by simulate and simulate_batch; returns (t_end, dt, save_every)."""
     dt = model.default_dt if dt is None else dt
-    t_end, dt, save_every = _check_run(t_end, dt, save_every)
+    t_end, dt, save_every = check_run(t_end, dt, save_every)
     if not isinstance(params, model.params_type):
         raise InputError(
             f"params is a {type(params).__name__}; allowed: {model.params_type.__name__}"
-            f" for the {model.kind} model"
+            f" for the {model.name} model"
         )
     return t_end, dt, save_every
 
@@ -126,8 +113,9 @@ def simulate(
     save_every: int = 1,
     initial: State | None = None,
     dtype=None,
+    scheme=None,
 ) -> Trajectory:
-    """Integrate `model` (CrawlModel or LiftModel) with `params` from 0 to t_end (s).
+    """Integrate `model` (any registered model) with `params` from 0 to t_end (s).
 
     dt is the largest step allowed (s), default `model.default_dt`; the step used is
     t_end / N with N the smallest multiple of save_every giving a step <= dt, so t_end
@@ -135,7 +123,8 @@ def simulate(
     saved every `save_every` steps. `initial` overrides the rest state. `dtype`
     (float32 or float64) sets the precision; default: JAX's default float.
     Differentiable in `params` and `initial` in forward and reverse mode; vmap over them.
-    t_end, dt and save_every are static (they fix the number of steps).
+    t_end, dt and save_every are static (they fix the number of steps); so is
+    `scheme` (default `ARS222()`).
     """
     t_end, dt, save_every = _check_call(model, params, t_end, dt, save_every)
     params.check(model.n_segments)
@@ -148,12 +137,26 @@ def simulate(
     n_saves = math.ceil(t_end / (dt * save_every) * (1 - 1e-12))
     h = jnp.asarray(t_end / (n_saves * save_every), dtype)
     return _integrate(
-        model, params, initial, h, jnp.asarray(t_end, dtype), n_saves, save_every
+        model,
+        params,
+        initial,
+        h,
+        jnp.asarray(t_end, dtype),
+        n_saves,
+        save_every,
+        scheme=scheme or DEFAULT_SCHEME,
     )
 
 
 def simulate_batch(
-    model, params, t_end: float, dt: float | None = None, *, save_every: int = 1, dtype=None
+    model,
+    params,
+    t_end: float,
+    dt: float | None = None,
+    *,
+    save_every: int = 1,
+    dtype=None,
+    scheme=None,
 ) -> Trajectory:
     """Many designs in one run, laid out for speed.
 
@@ -198,18 +201,5 @@ def simulate_batch(
         n_saves,
         save_every,
         batched=True,
+        scheme=scheme or DEFAULT_SCHEME,
     )
-
-
-def accelerations(model, params, traj: Trajectory):
-    """Accelerations (N+1, n_q) at the saved samples (m/s^2 or rad/s^2), from the model.
-
-    The sum of the explicit and implicit parts of the right-hand side, evaluated at each
-    saved state: exact for the model, unlike differencing the saved velocities.
-    """
-
-    def one(t, q, v, T):
-        a_expl, _ = model.explicit_rates(t, State(q, v, T), params)
-        return a_expl + model.implicit_accel(t, q, v, params)
-
-    return jax.vmap(one)(traj.t, traj.q, traj.v, traj.T)

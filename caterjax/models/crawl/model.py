@@ -1,4 +1,5 @@
-"""The crawl chain of n >= 2 segments (MODEL_SPEC section 2; paper eqs 1-6, corrected).
+"""The crawl chain of n >= 2 segments (docs/model.md section 3; the paper's
+eqs 1-6, corrected).
 
 Link l joins segments l and l+1 with extension e_l = x_l - x_{l+1}. Its expander E and
 contractor C each push the segments apart with f_J = -k_J(a) (e_l - a delta_J); the
@@ -18,28 +19,19 @@ import dataclasses
 import jax
 import jax.numpy as jnp
 
-from ..errors import InputError, closest
-from . import thermal
-from .gait import Gait, check_n_segments, wave_gait
-from .parameters import G_GRAVITY, CrawlParams
-from .state import State, like
-
-ACTIVATIONS = ("instant", "thermal")
+from ...errors import InputError
+from .. import thermal
+from ..gait import Gait, check_n_segments, wave_gait
+from ..parameters import G_GRAVITY, thermal_only
+from ..protocol import Model, check_activation
+from ..state import State, like
+from .outputs import CrawlOutputs
+from .params import CrawlParams
 
 # Newton iterations for the friction solve u + K tanh(u) = u*: from the lower bound
 # max(u*/(1+K), u*-K) Newton is monotone (g is concave for u > 0), and 6 iterations
 # reach machine precision for K <= 100 (K = step * mu g / v_s ~ 3 at the default step).
 _NEWTON_ITERATIONS = 6
-
-
-def check_activation(activation: str) -> str:
-    """Return activation; raise `InputError` unless it is one of ACTIVATIONS."""
-    if activation not in ACTIVATIONS:
-        raise InputError(
-            f"activation = {activation!r} is not allowed: choose one of"
-            f" {', '.join(ACTIVATIONS)}{closest(str(activation), ACTIVATIONS)}"
-        )
-    return activation
 
 
 def solve_friction(v_hat, h, mu, v_s):
@@ -69,7 +61,7 @@ def solve_friction(v_hat, h, mu, v_s):
 
 
 @dataclasses.dataclass(frozen=True)
-class CrawlModel:
+class CrawlModel(CrawlOutputs, Model):
     """Static configuration of a crawl simulation (hashable; fixes the compiled program).
 
     n_segments: number of segments n >= 2 (segment 1 is the front).
@@ -93,12 +85,36 @@ class CrawlModel:
                 f" n_segments = {n}"
             )
 
-    kind = "crawl"
+    name = "crawl"
+    description = "the 1-D chain of n >= 2 segments that crawls (paper eqs 1-6)"
     # Largest default step, s. 1e-2 s already keeps the 6 s crawl's final positions
     # within 7e-5 m of Radau, but only steps that resolve the stick-slip transitions
-    # keep fit losses smooth in the parameters (README "Numerics").
+    # keep fit losses smooth in the parameters (docs/model.md "Numerics").
     default_dt = 1e-3
     params_type = CrawlParams
+    options = ("n_segments",)
+    default_objective = "mean_speed"
+
+    @classmethod
+    def presets(cls):
+        """paper: Table 2 values, instant activation. prototype: thermal activation
+        with Table 1 geometry and strokes delta_E = +0.010 m (the NiTi spring's 10 mm),
+        delta_C = -0.010 m (assumed symmetric)."""
+        return {
+            "paper": (CrawlParams(), "instant"),
+            "prototype": (CrawlParams(delta_E=0.010, delta_C=-0.010), "thermal"),
+        }
+
+    @classmethod
+    def inert_parameters(cls, activation: str) -> set[str]:
+        names = cls.params_type.names()
+        if activation == "instant":
+            return thermal_only(names, CrawlParams.element_prefixes)
+        return {n for n in names if n.startswith("k_") and n.endswith(("_cold", "_hot"))}
+
+    @classmethod
+    def column_units(cls) -> dict[str, str]:
+        return {"x<i>": "m", "v<i>": "m/s", "T_E<i>": "degC", "T_C<i>": "degC"}
 
     @property
     def n_T(self) -> int:

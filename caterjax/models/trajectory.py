@@ -95,3 +95,19 @@ def time_to_angle(traj: Trajectory, theta=math.pi / 2):
     Returns (time, found). Batched trajectories: use jax.vmap.
     """
     return first_crossing(traj.t, traj.q[:, 0], traj.v[:, 0], theta)
+
+
+# A saved state beyond this, in SI units (|x|, |v|, |phi|, |omega|, |T|), has diverged.
+DIVERGED_LIMIT = 1e6
+
+
+def bounded(traj: Trajectory):
+    """() bool: every saved state finite and within DIVERGED_LIMIT."""
+    return jnp.all(
+        jnp.array([jnp.all(jnp.abs(a) < DIVERGED_LIMIT) for a in (traj.q, traj.v, traj.T)])
+    )
+
+
+def integral(y, t):
+    """Trapezoidal integral over the samples (axis 0) of y (N+1, ...), t (N+1,) in s."""
+    return jnp.trapezoid(y, t, axis=0)

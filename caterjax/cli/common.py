@@ -1,0 +1,52 @@
+"""What every command shares: the one-line error parser, --set parsing, progress."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+import numpy as np
+
+from ..errors import InputError, require_finite
+from ..models import registry
+
+
+class Parser(argparse.ArgumentParser):
+    """argparse with errors as InputError: one line, status 2, no usage dump."""
+
+    def error(self, message):
+        raise InputError(message)
+
+
+def parse_assignments(items, model_type) -> tuple[dict, dict]:
+    """`NAME=VALUE` strings -> (parameter values, static options such as n_segments).
+
+    VALUE is a number; for a per-segment parameter (the crawl's m) also a comma list,
+    one value per segment.
+    """
+    values, options = {}, {}
+    names = model_type.params_type.names()
+    for item in items or []:
+        name, sep, text = item.partition("=")
+        name = name.strip()
+        if not sep or not name:
+            raise InputError(f"--set {item!r} is not allowed: write NAME=VALUE")
+        if name in model_type.options:
+            number = require_finite(name, text)
+            options[name] = int(number) if number.is_integer() else number
+            continue
+        if name not in names:
+            raise registry.unknown_parameter(name, model_type, "--set")
+        parts = [require_finite(name, p) for p in text.split(",")]
+        if len(parts) > 1 and not model_type.params_type.info(name)["per_segment"]:
+            raise InputError(
+                f"--set {name}={text} is not allowed: {name} takes one number (only"
+                " per-segment parameters take a comma list)"
+            )
+        values[name] = parts[0] if len(parts) == 1 else np.asarray(parts)
+    return values, options
+
+
+def report_progress(event) -> None:
+    """Progress callback of the library's long runs: one line on stderr."""
+    print(event, file=sys.stderr)

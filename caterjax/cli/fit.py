@@ -1,0 +1,52 @@
+"""`caterjax fit RECIPE.toml --out DIR`: fit a recipe, write and print what it found.
+
+Writes DIR/result.json (params, stderr, residuals, converged, and uncertainty,
+identifiability and profile intervals), prints a residual table, and draws DIR/fit.png
+(data against the fitted model), DIR/residuals.png and DIR/correlation.png.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+from pathlib import Path
+
+from .common import report_progress
+
+
+def add_parser(sub) -> None:
+    fit = sub.add_parser("fit", help="fit parameters to measurements (a TOML recipe)")
+    fit.add_argument("recipe")
+    fit.add_argument("--out", required=True, help="output folder")
+    fit.set_defaults(func=run)
+
+
+def run(args) -> int:
+    from ..inference.identify import identify
+    from ..io.files import write_json
+    from ..io.recipe import load_recipe
+    from ..report.fit_figures import plot_correlation, plot_fit, plot_residuals
+    from ..report.fit_report import parameter_lines, residual_lines, result_document
+
+    start = time.perf_counter()
+    problem, settings, doc = load_recipe(args.recipe)
+    title = doc.get("title", Path(args.recipe).stem)
+    print(f"fitting {', '.join(problem.names)}: {title}")
+    result = identify(problem, dataclasses.replace(settings, progress=report_progress))
+    out = Path(args.out)
+    document = result_document(args.recipe, title, problem, settings, result)
+    write_json(out / "result.json", document)
+    plot_fit(problem, result, out / "fit.png")
+    plot_residuals(result, out / "residuals.png")
+    plot_correlation(result, out / "correlation.png")
+    for line in parameter_lines(result) + [""] + residual_lines(result):
+        print(line)
+    kinds = [s["status"].split(":")[0] for s in result.starts]
+    counts = ", ".join(f"{kinds.count(k)} {k}" for k in dict.fromkeys(kinds))
+    print(f"{len(kinds)} starts: {counts} (result.json lists each)")
+    status = "converged" if result.converged else "NOT converged"
+    print(
+        f"{status}; wrote {out}/result.json, fit.png, residuals.png, correlation.png"
+        f" ({time.perf_counter() - start:.1f} s)"
+    )
+    return 0

@@ -1,0 +1,66 @@
+"""`caterjax optimize SPEC.toml --out DIR`: improve a design by gradient, report it."""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+from pathlib import Path
+
+from .common import report_progress
+
+
+def add_parser(sub) -> None:
+    opt = sub.add_parser("optimize", help="gradient-based design optimisation (TOML spec)")
+    opt.add_argument("spec")
+    opt.add_argument("--out", required=True, help="output folder")
+    opt.set_defaults(func=run)
+
+
+def run(args) -> int:
+    import jax
+    import jax.numpy as jnp
+
+    from ..design import metrics
+    from ..design.optimize import load_optimize_spec, optimize
+    from ..io.files import write_json
+    from ..version import version
+
+    t0 = time.perf_counter()
+    spec = load_optimize_spec(args.spec)
+    model = spec.setup.model(spec.setup.n_segments[0])
+    unit = metrics.unit(model, spec.objective)
+    goal = "maximise" if spec.maximize else "minimise"
+    print(f"optimize {args.spec}: {goal} {spec.objective} over {', '.join(spec.names)}")
+    spec = dataclasses.replace(
+        spec, settings=dataclasses.replace(spec.settings, progress=report_progress)
+    )
+    result = optimize(spec)
+    seconds = time.perf_counter() - t0
+    document = dict(
+        dataclasses.asdict(result),
+        spec_file=str(args.spec),
+        spec=spec.document,
+        caterjax_version=version(),
+        jax_version=jax.__version__,
+        dtype=jnp.dtype(jnp.result_type(float)).name,
+        seconds=seconds,
+    )
+    out = Path(args.out)
+    write_json(out / "optimize.json", document)
+    print(f"{'parameter':>12s} {'start':>12s} {'best':>12s}")
+    for name in spec.names:
+        print(f"{name:>12s} {result.start[name]:12.6g} {result.best[name]:12.6g}")
+    rel = result.relative_improvement
+    shown = f" ({100 * rel:+.1f} %)" if rel is not None else ""
+    print(
+        f"{spec.objective}: start {result.start_value:.6g} {unit}, best"
+        f" {result.best_value:.6g} {unit}; improvement {result.improvement:+.6g} {unit}"
+        f"{shown}"
+    )
+    for i, s in enumerate(result.starts):
+        print(
+            f"  start {i}: {spec.objective} = {s['objective']:.6g}, {s['status']},"
+            f" {s['iterations']} iterations"
+        )
+    print(f"wrote {out}/optimize.json ({seconds:.1f} s)")
+    return 0

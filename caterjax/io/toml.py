@@ -1,0 +1,100 @@
+"""TOML files: reading them, and typed access to their tables with errors that name
+the file, the field, the value and what is allowed (for recipes and specs)."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import tomllib
+from pathlib import Path
+
+from ..errors import InputError, closest
+from ..optim.engine import OPTIMIZERS, Settings
+
+
+def read_toml(path, what: str) -> dict:
+    """Parse a TOML file (a recipe or a spec); InputError if missing or malformed."""
+    try:
+        return tomllib.loads(Path(path).read_text())
+    except FileNotFoundError:
+        raise InputError(f"{what} {path} does not exist") from None
+    except (OSError, UnicodeDecodeError) as err:
+        raise InputError(f"{what} {path} cannot be read: {err}") from None
+    except tomllib.TOMLDecodeError as err:
+        raise InputError(f"{what} {path} is not valid TOML: {err}") from None
+
+
+class TableReader:
+    """Typed access to one TOML table, with errors that name the recipe and field."""
+
+    what = "recipe"  # the kind of file, in messages: "recipe" or "spec"
+
+    def __init__(self, recipe, where: str, table, allowed):
+        self.recipe, self.where = recipe, where
+        if not isinstance(table, dict):
+            self.fail(f"{where} must be a table, not {type(table).__name__}")
+        for key in table:
+            if key not in allowed:
+                self.fail(
+                    f"unknown field {self.path(key)!r}{closest(key, allowed)}; allowed:"
+                    f" {', '.join(allowed)}"
+                )
+        self.table = table
+
+    def path(self, key):
+        return f"{self.where}.{key}" if self.where else key
+
+    def fail(self, message):
+        raise InputError(f"{self.what} {self.recipe}: {message}")
+
+    def get(self, key, kind, default=...):
+        if key not in self.table:
+            if default is ...:
+                self.fail(f"missing field {self.path(key)!r}")
+            return default
+        value = self.table[key]
+        if kind is float:
+            if isinstance(value, bool) or not isinstance(value, (int, float)):
+                self.fail(
+                    f"{self.path(key)} = {value!r} is not allowed: it must be a number"
+                )
+            if not math.isfinite(value):
+                self.fail(f"{self.path(key)} = {value!r} is not allowed: it must be finite")
+            return float(value)
+        if kind is int:
+            if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+                self.fail(f"{self.path(key)} = {value!r} is not allowed: an integer >= 1")
+            return value
+        if not isinstance(value, kind):
+            self.fail(
+                f"{self.path(key)} = {value!r} is not allowed: it must be a {kind.__name__}"
+            )
+        return value
+
+    def seed(self) -> int:
+        """The `seed` field: an integer >= 0, default 0."""
+        seed = self.table.get("seed", 0)
+        if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
+            self.fail(f"{self.path('seed')} = {seed!r} is not allowed: an integer >= 0")
+        return seed
+
+    def settings(self, **defaults) -> Settings:
+        """Optimiser settings from this table's OPTIMIZER_KEYS (Settings' defaults,
+        overridden by `defaults`)."""
+        base = dataclasses.replace(Settings(), **defaults)
+        optimizer = self.get("optimizer", str, base.optimizer)
+        if optimizer not in OPTIMIZERS:
+            self.fail(
+                f"{self.path('optimizer')} = {optimizer!r} is not allowed: choose one of"
+                f" {', '.join(OPTIMIZERS)}"
+            )
+        return dataclasses.replace(
+            base,
+            optimizer=optimizer,
+            learning_rate=self.get("learning_rate", float, base.learning_rate),
+            starts=self.get("starts", int, base.starts),
+            seed=self.seed(),
+            max_iter=self.get("max_iter", int, base.max_iter),
+            gtol=self.get("gtol", float, base.gtol),
+            ftol=self.get("ftol", float, base.ftol),
+        )

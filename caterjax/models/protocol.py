@@ -1,0 +1,205 @@
+"""The interface every model implements, and the plain data its outputs are made of.
+
+A model is static configuration (a frozen, hashable dataclass: activation, number of
+segments, gait or programme) plus class-level facts (its name, parameter type, presets,
+default step). The integrator needs only the dynamics part of the interface; the
+command line, recipes, sweeps, design optimisation, trace loading and check-grad use
+the rest, always through the registry (`caterjax.models.registry`) and never by a
+model's name. docs/architecture.md lists the steps to add a model.
+
+Shapes: a state is `State(q, v, T)` with q, v of shape (n_q, *batch) and T of shape
+(n_T, *batch); a trailing batch axis (designs) appears in batched runs, so every rate
+must broadcast over it (`state.like`).
+"""
+
+from __future__ import annotations
+
+import abc
+import dataclasses
+from collections.abc import Callable
+from typing import Any, ClassVar
+
+import jax
+
+from ..errors import InputError, closest
+from .state import State
+
+ACTIVATIONS = ("instant", "thermal")
+
+
+def check_activation(activation: str) -> str:
+    """Return activation; raise `InputError` unless it is one of ACTIVATIONS."""
+    if activation not in ACTIVATIONS:
+        raise InputError(
+            f"activation = {activation!r} is not allowed: choose one of"
+            f" {', '.join(ACTIVATIONS)}{closest(str(activation), ACTIVATIONS)}"
+        )
+    return activation
+
+
+@dataclasses.dataclass(frozen=True)
+class MetricInfo:
+    """One scalar metric of a run: its unit, an axis label (without unit) and whether
+    larger is better by default (for sweeps' "best" and design optimisation)."""
+
+    unit: str
+    label: str
+    maximize: bool = False
+
+
+@dataclasses.dataclass(frozen=True)
+class Line:
+    """One curve of a figure panel: (N+1,) values against the trajectory's time."""
+
+    label: str
+    values: Any
+    style: str = "-"
+
+
+@dataclasses.dataclass(frozen=True)
+class Panel:
+    """One panel of a model's figure, as data (the report layer draws it).
+
+    lanes: draw each line in its own lane (on/off signals in [0, 1]);
+    hlines: (value, label) reference levels; points: (t, value, label) markers;
+    yticks: explicit ticks or None.
+    """
+
+    title: str
+    ylabel: str
+    lines: tuple[Line, ...]
+    lanes: bool = False
+    hlines: tuple[tuple[float, str], ...] = ()
+    points: tuple[tuple[float, float, str], ...] = ()
+    yticks: tuple[float, ...] | None = None
+
+
+@dataclasses.dataclass(frozen=True)
+class GradCase:
+    """A short run whose scalar metric check-grad differentiates in every parameter."""
+
+    name: str
+    model: Model
+    params: Any
+    t_end: float
+    metric: Callable
+
+
+class Model(abc.ABC):
+    """The model protocol. Subclasses are frozen dataclasses (static configuration)."""
+
+    # -- class-level facts ------------------------------------------------------------
+    name: ClassVar[str]  # registry key, e.g. "crawl"
+    params_type: ClassVar[type]  # frozen dataclass pytree with units and ranges
+    default_dt: ClassVar[float]  # largest default step, s
+    options: ClassVar[tuple[str, ...]] = ()  # static options a user may set by name
+    default_objective: ClassVar[str]  # metric a sweep ranks and optimize targets
+    description: ClassVar[str] = ""  # one line for `caterjax params`
+
+    activation: str
+    n_segments: int
+
+    @classmethod
+    @abc.abstractmethod
+    def presets(cls) -> dict[str, tuple[Any, str]]:
+        """Preset name -> (params, activation); the first one is the default."""
+
+    @classmethod
+    def from_options(cls, activation: str, **options) -> Model:
+        """The model for an activation and static options (names in `options`)."""
+        return cls(activation=activation, **options)
+
+    @classmethod
+    def with_values(cls, params, values: dict):
+        """`params` with `values` changed (values may be traced). Models with derived
+        defaults (the lift's I = m R^2) override this."""
+        return params.replace(**values)
+
+    @classmethod
+    def inert_parameters(cls, activation: str) -> set[str]:
+        """Parameters that do not affect a run with this activation."""
+        return set()
+
+    @classmethod
+    @abc.abstractmethod
+    def column_units(cls) -> dict[str, str]:
+        """Trajectory column patterns -> unit; '<i>' stands for a 1-based index."""
+
+    # -- dynamics: the integrator contract ----------------------------------------------
+    @property
+    @abc.abstractmethod
+    def n_T(self) -> int:
+        """Number of temperature states (0 with instant activation)."""
+
+    @abc.abstractmethod
+    def columns(self) -> dict[str, list[str]]:
+        """Column names of q, v and T, in state order."""
+
+    @abc.abstractmethod
+    def initial_state(self, params, dtype, batch: tuple = ()) -> State:
+        """The rest state, arrays of shape (n, *batch)."""
+
+    @abc.abstractmethod
+    def explicit_rates(self, t, state: State, params):
+        """Non-stiff part: (acceleration like state.v, dT/dt like state.T)."""
+
+    @abc.abstractmethod
+    def implicit_accel(self, t, q, v, params):
+        """Stiff, velocity-only part of the acceleration, like v."""
+
+    @abc.abstractmethod
+    def implicit_solve(self, t, q, v_hat, h, params):
+        """v with v = v_hat + h * implicit_accel(t, q, v, params); differentiable."""
+
+    @abc.abstractmethod
+    def observe(self, t, state: State, params) -> dict:
+        """Switching signals and activations at one time: name -> (k, *batch)."""
+
+    def accelerations(self, params, traj):
+        """Accelerations (N+1, n_q) at the saved samples: explicit + implicit parts of
+        the right-hand side at each saved state (exact, unlike differencing v)."""
+
+        def one(t, q, v, T):
+            a_expl, _ = self.explicit_rates(t, State(q, v, T), params)
+            return a_expl + self.implicit_accel(t, q, v, params)
+
+        return jax.vmap(one)(traj.t, traj.q, traj.v, traj.T)
+
+    # -- outputs ------------------------------------------------------------------------
+    @abc.abstractmethod
+    def metric_info(self) -> dict[str, MetricInfo]:
+        """The metrics `metrics` returns, in table order."""
+
+    @abc.abstractmethod
+    def metrics(self, params, traj) -> tuple[dict, dict]:
+        """(values, flags) of one trajectory, each name -> scalar (traceable).
+
+        flags holds at least "finite" (no divergence) and "ok" (finite and physical);
+        other flags are explained by `flag_notes`.
+        """
+
+    def sweep_overview(self) -> tuple[str, ...]:
+        """Metrics a sweep's figure shows beside the ranked one; a per-segment family
+        name ("slip" for slip_1..slip_n) is shown summed."""
+        return ()
+
+    def flag_notes(self) -> dict[str, str]:
+        """Flag name -> the note a sweep row gets when that flag is False."""
+        return {}
+
+    @abc.abstractmethod
+    def summary(self, params, traj) -> dict:
+        """Metrics of one run for summary.json (plain floats, lists, None)."""
+
+    @abc.abstractmethod
+    def headline(self, summary: dict) -> str:
+        """One line describing a run's result for the terminal."""
+
+    @abc.abstractmethod
+    def panels(self, params, traj) -> list[Panel]:
+        """The figure `simulate --plot` draws, as panels sharing the time axis."""
+
+    @classmethod
+    def gradcheck_cases(cls) -> list[GradCase]:
+        """Runs that check-grad uses for this model (default: none)."""
+        return []

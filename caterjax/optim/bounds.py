@@ -1,0 +1,96 @@
+"""Free parameters with bounds, and the transform to an unconstrained space.
+
+Optimisers work on unconstrained z: a two-sided bound is a scaled logistic, a
+one-sided bound a log (scaled by the start value), no bound a linear scale. Shared by
+fitting (`inference`) and design optimisation (`design`).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from ..errors import InputError
+from ..models.parameters import NONNEG, NONPOS, POSITIVE
+
+
+@dataclasses.dataclass(frozen=True)
+class FreeParameter:
+    """A fitted parameter: its name, starting value and bounds (same units)."""
+
+    name: str
+    init: float
+    lower: float = -math.inf
+    upper: float = math.inf
+
+    def check(self, where: str = "free") -> None:
+        lo, hi, x0 = self.lower, self.upper, self.init
+        if not math.isfinite(x0):
+            raise InputError(
+                f"{where}.{self.name}.init = {x0!r} is not allowed: finite only"
+            )
+        if not lo < hi:
+            raise InputError(
+                f"{where}.{self.name}: lower = {lo!r} and upper = {hi!r} are reversed or"
+                " equal; allowed: lower < upper"
+            )
+        if not lo < x0 < hi:
+            raise InputError(
+                f"{where}.{self.name}.init = {x0!r} is not allowed: it must lie strictly"
+                f" between lower = {lo!r} and upper = {hi!r}"
+            )
+
+
+def default_bounds(params_type, name: str) -> tuple[float, float]:
+    """Bounds implied by a parameter's allowed range: > 0 or >= 0 -> (0, inf), etc."""
+    allowed = params_type.info(name)["allowed"]
+    if allowed in (POSITIVE, NONNEG):
+        return 0.0, math.inf
+    if allowed == NONPOS:
+        return -math.inf, 0.0
+    return -math.inf, math.inf
+
+
+class Transform:
+    """Maps unconstrained z (p,) to physical values (p,) and back, per parameter."""
+
+    def __init__(self, free: tuple[FreeParameter, ...]):
+        self.free = free
+        self.lower = np.array([f.lower for f in free])
+        self.upper = np.array([f.upper for f in free])
+        self.scale = np.array([max(abs(f.init), 1e-12) for f in free])
+        self.has_lo = np.isfinite(self.lower)
+        self.has_hi = np.isfinite(self.upper)
+
+    def to_physical(self, z):
+        lo = np.where(self.has_lo, self.lower, 0.0)
+        hi = np.where(self.has_hi, self.upper, 0.0)
+        both = lo + (hi - lo) * jax.nn.sigmoid(z)
+        above = lo + self.scale * jnp.exp(z)
+        below = hi - self.scale * jnp.exp(z)
+        free = self.scale * z
+        return jnp.where(
+            self.has_lo & self.has_hi,
+            both,
+            jnp.where(self.has_lo, above, jnp.where(self.has_hi, below, free)),
+        )
+
+    def to_unconstrained(self, p) -> np.ndarray:
+        p = np.asarray(p, dtype=float)
+        lo = np.where(self.has_lo, self.lower, 0.0)
+        hi = np.where(self.has_hi, self.upper, 1.0)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            u = (p - lo) / (hi - lo)
+            both = np.log(u) - np.log1p(-u)
+            above = np.log((p - lo) / self.scale)
+            below = np.log((hi - p) / self.scale)
+        free = p / self.scale
+        return np.where(
+            self.has_lo & self.has_hi,
+            both,
+            np.where(self.has_lo, above, np.where(self.has_hi, below, free)),
+        )

@@ -1,0 +1,29 @@
+"""IMEX Euler: semi-implicit (symplectic) Euler with the stiff part implicit.
+
+    v_{n+1} = v_n + h (a_E(t_n, y_n) + a_I(t_{n+1}, q_n, v_{n+1}))
+    q_{n+1} = q_n + h v_{n+1},   T_{n+1} = T_n + h dT/dt(t_n, y_n)
+
+First order and stable at any step in the stiff friction (the model's implicit solve),
+cheaper per step than ARS(2,2,2) but far less accurate: a reference scheme for the
+convergence-order tests and for quick, rough runs.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+from ..models.state import State
+
+
+@dataclasses.dataclass(frozen=True)
+class IMEXEuler:
+    """First-order IMEX scheme (one implicit solve per step)."""
+
+    name = "imex_euler"
+    order = 1
+
+    def step(self, model, params, t, y: State, h) -> State:
+        """One step of size h (s) from state y at time t (s)."""
+        a, r = model.explicit_rates(t, y, params)
+        v = model.implicit_solve(t + h, y.q, y.v + h * a, h, params)
+        return State(y.q + h * v, v, y.T + h * r)
