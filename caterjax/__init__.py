@@ -5,7 +5,7 @@ design -> io, report -> cli; docs/architecture.md).
 """
 
 from .design.optimize import load_optimize_spec, optimize
-from .design.spec import load_spec
+from .design.spec import load_spec, parse_spec
 from .design.sweep import run_sweep
 from .errors import InputError
 from .inference.identify import FitResult, identify
@@ -71,6 +71,7 @@ __all__ = [
     "mean_speed",
     "models",
     "optimize",
+    "parse_spec",
     "peak_angle",
     "preset",
     "register",

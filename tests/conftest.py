@@ -26,7 +26,7 @@ os.environ["CATERJAX_CACHE_DIR"] = tempfile.mkdtemp(prefix="caterjax-test-cache-
 # tests/reference.py (the independent scipy implementation) is imported as `reference`.
 sys.path.insert(0, str(pathlib.Path(__file__).parent))
 
-G = 9.81  # m/s^2, MODEL_SPEC preamble
+G = 9.81  # m/s^2, docs/model.md
 
 
 def _as_floats(params) -> dict:

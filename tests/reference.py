@@ -1,4 +1,4 @@
-"""Independent numpy/scipy implementation of MODEL_SPEC sections 1-3 (instant mode).
+"""Independent numpy/scipy implementation of docs/model.md (instant mode).
 
 Written from the spec's equations, not from caterjax's code, and integrated with scipy's
 Radau at tight tolerance; the tests compare caterjax against it.
@@ -93,7 +93,7 @@ def radau(rhs, y0, t_end, t_eval=None, rtol=1e-10, atol=1e-12):
 
 
 def coil(p: dict, prefix: str) -> dict:
-    """MODEL_SPEC section 4: derived properties of one coil spring, from its geometry."""
+    """docs/model.md: derived properties of one coil spring, from its geometry."""
     d, D_o, n_c = p[prefix + "d"], p[prefix + "D_o"], p[prefix + "n_c"]
     D = D_o - d
     L_w = np.pi * D * n_c

@@ -1,4 +1,4 @@
-"""The command line: MODEL_SPEC section 6 files, figures, and one-line errors."""
+"""The command line: docs/model.md files, figures, and one-line errors."""
 
 from __future__ import annotations
 
@@ -9,6 +9,7 @@ import sys
 import numpy as np
 import pytest
 
+import caterjax
 from caterjax.cli.main import main
 
 
@@ -37,7 +38,7 @@ def test_simulate_thermal_lift_columns_and_t90(tmp_path):
     assert _header(out / "trajectory.csv") == ["t", "phi", "omega", "T_L"]
     summary = json.loads((out / "summary.json").read_text())
     assert summary["activation"] == "thermal"
-    assert summary["t_90"] == pytest.approx(4.24, abs=0.01)  # MODEL_SPEC section 4
+    assert summary["t_90"] == pytest.approx(4.24, abs=0.01)  # docs/model.md
 
 
 def test_t90_is_null_when_never_reached(tmp_path):
@@ -87,3 +88,31 @@ def test_console_script_has_no_traceback(tmp_path):
         "caterjax: error: m = 0.0 is not allowed: it must be > 0 (finite) in kg"
     ]
     assert proc.stdout == ""
+
+
+@pytest.mark.parametrize("model", ["crawl", "lift"])
+def test_params_lists_every_parameter_with_unit_and_range(capsys, model):
+    assert main(["params", model]) == 0
+    out = capsys.readouterr().out
+    cls = caterjax.models.get(model)
+    rows = {line.split()[0]: line for line in out.splitlines()[3:] if line.strip()}
+    for name in cls.params_type.names():
+        info = cls.params_type.info(name)
+        assert name in rows, name
+        assert info["allowed"] in rows[name] and (info["unit"] or "-") in rows[name]
+
+
+def test_a_parameter_of_another_model_says_whose_it_is(tmp_path, capsys):
+    out = tmp_path / "o"
+    assert main(["simulate", "lift", "--set", "k_E_hot=5", "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert "k_E_hot is a parameter of the crawl model, not of lift" in err
+    assert not out.exists()
+
+
+def test_version_is_printed():
+    proc = subprocess.run(
+        [sys.executable, "-m", "caterjax.cli", "--version"], capture_output=True, text=True
+    )
+    assert proc.returncode == 0
+    assert proc.stdout.strip() == f"caterjax {caterjax.__version__}"

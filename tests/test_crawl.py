@@ -1,4 +1,4 @@
-"""The crawl chain (MODEL_SPEC section 2) against analytic solutions and scipy Radau."""
+"""The crawl chain (docs/model.md) against analytic solutions and scipy Radau."""
 
 from __future__ import annotations
 
@@ -12,6 +12,7 @@ import reference
 import caterjax
 from caterjax import CrawlModel, CrawlParams, State
 from caterjax.models.crawl import solve_friction
+from caterjax.solvers import SCHEMES
 
 G = 9.81
 DT = 5e-3  # s, the base of the step ladders below (the lift's default step)
@@ -78,8 +79,10 @@ def exact_extension(t):
     return decay * (e0 * np.cos(wd * t) + (de0 + zeta * w0 * e0) / wd * np.sin(wd * t))
 
 
-def oscillator_error(dt, t_end=2.0):
-    traj = caterjax.simulate(CrawlModel(), OSCILLATOR, t_end, dt, initial=OSC_INITIAL)
+def oscillator_error(dt, t_end=2.0, scheme=None):
+    traj = caterjax.simulate(
+        CrawlModel(), OSCILLATOR, t_end, dt, initial=OSC_INITIAL, scheme=scheme
+    )
     t, q = np.asarray(traj.t), np.asarray(traj.q)
     return traj, float(np.max(np.abs(q[:, 0] - q[:, 1] - exact_extension(t))))
 
@@ -98,11 +101,12 @@ def test_relative_coordinate_is_the_analytic_damped_oscillator():
     np.testing.assert_allclose(centre, centre[0] + velocity * t, rtol=0, atol=1e-13)
 
 
-def test_analytic_oscillator_converges_at_second_order(observed_order):
-    errors = [oscillator_error(dt)[1] for dt in (1e-3, 5e-4, 2.5e-4)]
-    # Measured 2.002 and 2.001: ARS(2,2,2) is second order on the smooth problem.
+@pytest.mark.parametrize("scheme", list(SCHEMES.values()), ids=list(SCHEMES))
+def test_analytic_oscillator_converges_at_each_schemes_order(scheme, observed_order):
+    errors = [oscillator_error(dt, scheme=scheme)[1] for dt in (1e-3, 5e-4, 2.5e-4)]
+    # Measured: ARS(2,2,2) 2.001 and 2.000; IMEX Euler 1.003 and 1.001.
     for order in observed_order(errors):
-        assert 1.95 <= order <= 2.05, errors
+        assert abs(order - scheme.order) <= 0.05, errors
 
 
 # --- (b) momentum conservation with friction off ------------------------------------
@@ -147,7 +151,7 @@ def test_default_crawl_matches_radau(ref_default, dt, dtype):
     assert traj.q.dtype == dtype
     final, whole = errors_against(ref_default, traj, 2)
     final_bound, whole_bound = DEFAULT_CRAWL_BOUNDS[dt]
-    # The project's target is 1e-4 m on the final positions (MODEL_SPEC numerics).
+    # The project's target is 1e-4 m on the final positions (docs/model.md).
     assert final <= final_bound
     assert whole <= whole_bound
     # The chain crawls forward by ~0.24 m.

@@ -1,4 +1,4 @@
-"""Gait tables and their smoothed signals (MODEL_SPEC section 2, "Gait")."""
+"""Gait tables and their smoothed signals (docs/model.md, "Gait")."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""The lift (rolling) model (MODEL_SPEC sections 3-4) against Radau and energy balance."""
+"""The lift (rolling) model (docs/model.md) against Radau and energy balance."""
 
 from __future__ import annotations
 
@@ -80,7 +80,7 @@ def test_thermal_time_to_90_matches_radau(ref_thermal_t90, R_s, dtype):
 
 @pytest.mark.parametrize(("R_s", "spec"), [(1.5, 4.24), (1.62, 4.64)])
 def test_thermal_time_to_90_is_the_spec_value(ref_thermal_t90, R_s, spec):
-    # MODEL_SPEC section 4: "about 4.24 s"; R_s = 1.62 Ohm gives the prototype's 4.64 s.
+    # docs/model.md: "about 4.24 s"; R_s = 1.62 Ohm gives the prototype's 4.64 s.
     # Both quoted to 3 digits, so within half a unit of the last digit (5e-3 s).
     traj = caterjax.simulate(LiftModel("thermal"), LiftParams(R_s=R_s), 4.8)
     assert abs(t90(traj) - spec) <= 5e-3  # caterjax: 4.2427 and 4.6360 s

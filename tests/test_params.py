@@ -197,7 +197,7 @@ def test_activation_name_is_checked_with_a_suggestion():
         LiftModel(activation="instnt")
 
 
-# MODEL_SPEC sections 2-4, tables of defaults.
+# docs/model.md, tables of defaults.
 SPEC_CRAWL = dict(
     m=0.2, mu_off=0.1, mu_on=1.0, k_E_cold=0.1, k_C_cold=0.1, b=0.001, t_phase=1.0,
     w=0.02, v_s=1e-3, k_E_hot=10.0, k_C_hot=10.0, delta_E=0.10, delta_C=0.0,

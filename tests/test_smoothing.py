@@ -1,4 +1,4 @@
-"""Smooth switching functions (MODEL_SPEC section 1): box window and smoothed sign."""
+"""Smooth switching functions (docs/model.md): box window and smoothed sign."""
 
 from __future__ import annotations
 

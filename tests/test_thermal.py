@@ -1,4 +1,4 @@
-"""Thermal SMA activation (MODEL_SPEC section 4): coil formulas and heat balance."""
+"""Thermal SMA activation (docs/model.md): coil formulas and heat balance."""
 
 from __future__ import annotations
 

@@ -157,7 +157,7 @@ def _run(loss, z0: np.ndarray, settings: Settings) -> list[dict]:
     ]
 
 
-@dataclasses.dataclass
+@dataclasses.dataclass(frozen=True)
 class OptimizeResult:
     """Start and best design (values by name), their objective values and metrics, the
     improvement best - start (start - best when minimising; objective units) and per

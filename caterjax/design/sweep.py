@@ -145,7 +145,7 @@ def _fingerprint(spec: SweepSpec, dtype: str) -> str:
     return hashlib.sha256(text.encode()).hexdigest()
 
 
-@dataclasses.dataclass
+@dataclasses.dataclass(frozen=True)
 class SweepResult:
     """table: columns by name (as read_table); best: best_design; info: sweep.json."""
 

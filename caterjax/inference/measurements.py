@@ -6,7 +6,7 @@ divided by their standard deviations:
 
 - `TraceMeasurement`: a time series of one trajectory column at given times;
 - `EventTime`: the first time a coordinate (phi, x_i) crosses a level upwards
-  (MODEL_SPEC section 3: "time to 90 deg");
+  (docs/model.md: "time to 90 deg");
 - `PointValue`: one column's value at one time (e.g. x1 at 6 s, v1 at 1 s).
 
 Data flow: free values -> experiment params -> simulate -> Trajectory -> residuals.
@@ -20,6 +20,8 @@ import jax.numpy as jnp
 import numpy as np
 
 from ..errors import InputError, closest
+from ..models.parameters import ParamSet
+from ..models.protocol import Model
 from ..models.trajectory import Trajectory, first_crossing
 from ..solvers.integrate import simulate
 
@@ -29,8 +31,8 @@ class Experiment:
     """One simulated run: model (static), params (fixed values), t_end and dt in s."""
 
     name: str
-    model: object
-    params: object
+    model: Model
+    params: ParamSet
     t_end: float
     dt: float | None = None  # None: the model's default step
 

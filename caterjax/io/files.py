@@ -1,4 +1,4 @@
-"""Files that outside tools read (MODEL_SPEC section 6), written atomically.
+"""Files that outside tools read (docs/model.md), written atomically.
 
 Every file is written to a temporary name in its destination folder and renamed into
 place, so a failed run never leaves a half-written or corrupted output.

@@ -1,4 +1,4 @@
-"""Gait tables and the smoothed magnet and heater signals they produce (MODEL_SPEC 2).
+"""Gait tables and the smoothed magnet and heater signals they produce (docs/model.md).
 
 A gait is a table of phases repeated with period P = sum of durations. Each phase lists
 which segments are anchored (magnet on) and which links have their expander and their
@@ -125,7 +125,7 @@ def check_n_segments(n_segments) -> int:
 
 
 def wave_gait(n_segments: int) -> Gait:
-    """The default wave gait (MODEL_SPEC 2): n phases of one t_phase each.
+    """The default wave gait (docs/model.md): n phases of one t_phase each.
 
     In phase k exactly segment k is free, link k-1's contractor and link k's expander
     are heated. For n = 2 it is the paper's cycle (Section 4): phase A anchors segment 2

@@ -111,3 +111,8 @@ def build(
     params = cls.with_values(params, values)
     params.check(model.n_segments)
     return model, params
+
+
+def unregister(name: str) -> None:
+    """Remove a registered model (for tests that register a temporary one)."""
+    _MODELS.pop(name, None)

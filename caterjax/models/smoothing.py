@@ -1,4 +1,4 @@
-"""Smooth switching functions (MODEL_SPEC section 1).
+"""Smooth switching functions (docs/model.md).
 
 All are differentiable in every argument, so switching times and widths can be fitted.
 """

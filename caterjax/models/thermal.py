@@ -1,4 +1,4 @@
-"""Thermal SMA activation: a lumped Joule-heated coil per element (MODEL_SPEC 4).
+"""Thermal SMA activation: a lumped Joule-heated coil per element (docs/model.md).
 
 Beyond the paper, whose model switches force on instantly: this is what makes the
 prototype's lift take 4.64 s where the instant model takes 0.93 s. One temperature state

@@ -134,18 +134,7 @@ def simulate(
         initial = model.initial_state(params, dtype)
     else:
         initial = State(*(jnp.asarray(a, dtype) for a in initial))
-    n_saves = math.ceil(t_end / (dt * save_every) * (1 - 1e-12))
-    h = jnp.asarray(t_end / (n_saves * save_every), dtype)
-    return _integrate(
-        model,
-        params,
-        initial,
-        h,
-        jnp.asarray(t_end, dtype),
-        n_saves,
-        save_every,
-        scheme=scheme or DEFAULT_SCHEME,
-    )
+    return _run(model, params, initial, t_end, dt, save_every, dtype, scheme, False)
 
 
 def simulate_batch(
@@ -190,6 +179,11 @@ def simulate_batch(
     dtype = jnp.dtype(dtype or jnp.result_type(float))
     params = jax.tree.map(lambda x: jnp.asarray(x, dtype), params)
     initial = model.initial_state(params, dtype, (n_designs,))
+    return _run(model, params, initial, t_end, dt, save_every, dtype, scheme, True)
+
+
+def _run(model, params, initial, t_end, dt, save_every, dtype, scheme, batched):
+    """N = the smallest multiple of save_every giving a step <= dt; integrate."""
     n_saves = math.ceil(t_end / (dt * save_every) * (1 - 1e-12))
     h = jnp.asarray(t_end / (n_saves * save_every), dtype)
     return _integrate(
@@ -200,6 +194,6 @@ def simulate_batch(
         jnp.asarray(t_end, dtype),
         n_saves,
         save_every,
-        batched=True,
+        batched=batched,
         scheme=scheme or DEFAULT_SCHEME,
     )
