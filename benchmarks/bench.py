@@ -203,7 +203,8 @@ def measure(name, sweep, n_designs, ref_designs, ref_positions, rows, repeats=RE
 def gradient_cost(n_params=10):
     """Fit-loss gradient (forward-mode, custom VJP) against one forward simulation."""
     from caterjax.inference.measurements import Experiment, PointValue
-    from caterjax.inference.problem import FreeParameter, Problem, Transform
+    from caterjax.inference.problem import Problem
+    from caterjax.optim.bounds import FreeParameter, Transform
     from caterjax.optim.engine import least_squares_loss
 
     names = [
