@@ -21,6 +21,18 @@ def box(t, t_on, t_off, period, w):
     )
 
 
+def sp(z):
+    """Softplus ln(1 + e^z), overflow-free."""
+    return np.logaddexp(0.0, z)
+
+
+def stops(p: dict, e, de):
+    """Stroke stops of the links (docs/model.md, "Link force and stroke limits")."""
+    s = p["s_s"]
+    lo, hi = (p["e_min"] - e) / s, (e - p["e_max"]) / s
+    return p["k_s"] * s * (sp(lo) - sp(hi)) - p["c_s"] * de * (expit(lo) + expit(hi))
+
+
 def crawl_rhs(p: dict, n: int):
     """Right-hand side of the n-segment wave-gait crawl, state (x_1..x_n, v_1..v_n)."""
     T = p["t_phase"]
@@ -38,10 +50,12 @@ def crawl_rhs(p: dict, n: int):
         k_E = p["k_E_cold"] + a_E * (p["k_E_hot"] - p["k_E_cold"])
         k_C = p["k_C_cold"] + a_C * (p["k_C_hot"] - p["k_C_cold"])
         e = x[:-1] - x[1:]
+        de = v[:-1] - v[1:]
         F = (
             -k_E * (e - a_E * p["delta_E"])
             - k_C * (e - a_C * p["delta_C"])
-            - p["b"] * (v[:-1] - v[1:])
+            - p["b"] * de
+            + stops(p, e, de)
         )
         mu = p["mu_off"] + (p["mu_on"] - p["mu_off"]) * s
         R = mu * p["m"] * G * np.tanh(v / p["v_s"])
@@ -53,9 +67,6 @@ def crawl_rhs(p: dict, n: int):
 
 def lift_rhs(p: dict):
     """Right-hand side of the instant lift model, state (phi, omega)."""
-
-    def sp(z):
-        return np.logaddexp(0.0, z)
 
     def rhs(t, y):
         phi, om = y

@@ -63,7 +63,8 @@ def test_vmap_over_a_lift_parameter_equals_a_loop(activation):
 
 CASES = {
     "crawl": (CrawlModel(), CrawlParams(), 6.0, None),
-    "crawl-thermal": (CrawlModel(activation="thermal"), THERMAL_CRAWL, 2.0, 2e-3),
+    # dt 1e-3 s: at 2e-3 s the hot Table 1 expander (9.3e3 N/m) fails the step check
+    "crawl-thermal": (CrawlModel(activation="thermal"), THERMAL_CRAWL, 2.0, None),
     "lift": (LiftModel(), LiftParams(), 1.2, None),
     # to 4.3 s: past the time to 90 deg (4.24 s), before the landing at pi (4.47 s),
     # where a float32 shift of the impact time by ~1e-6 s changes omega by 1e-2 rad/s.

@@ -14,7 +14,8 @@ from scipy.integrate import cumulative_trapezoid
 from scipy.optimize import brentq
 
 import caterjax
-from caterjax import LiftModel, LiftParams, State
+import caterjax as cj
+from caterjax import LiftModel, LiftParams, State, lift_params
 
 G = 9.81
 HALF_PI = math.pi / 2
@@ -186,3 +187,15 @@ def test_the_whole_roll_stays_between_the_two_floors():
     # remaining error is the scheme's at rest (zero) plus rounding: tolerance 1e-9 rad.
     assert abs(phi[-1] - rest) <= 1e-9
     assert abs(float(traj.v[-1, 0])) <= 1e-9
+
+
+def test_a_featherweight_segment_is_not_ok_and_reports_no_metrics(tmp_path):
+    # m = 1e-4 kg (I = m R^2): the floor is far too stiff for the step and the angle
+    # runs away (22.9 rad "peak angle" before the envelope existed)
+    traj = cj.simulate(LiftModel(), lift_params(m=1e-4), 6.0)
+    assert not bool(traj.ok)
+    assert not bool(traj.checks["angle"]) and not bool(traj.checks["step"])
+    assert LiftModel().summary(lift_params(m=1e-4), traj) == {
+        "t_90": None,
+        "peak_angle": None,
+    }

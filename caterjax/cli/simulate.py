@@ -5,6 +5,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from ..models import registry
+from ..models.protocol import failed_checks
 from ..solvers.integrate import check_run, simulate
 from .common import parse_assignments
 
@@ -51,6 +52,7 @@ def run(args) -> int:
         "t_end": args.t_end,
         "dt": float(traj.t[1] - traj.t[0]),
         "ok": bool(traj.ok),
+        "not_ok": failed_checks(model, traj),
         "params": params.as_dict(),
         **model.summary(params, traj),
     }
@@ -65,7 +67,7 @@ def run(args) -> int:
         written.append(figure)
     print(model.headline(summary))
     if not summary["ok"]:
-        print("warning: the run diverged (non-finite state); try a smaller --dt")
+        print(f"warning: the run is not ok: {'; '.join(summary['not_ok'])}")
     for path in written:
         print(f"wrote {path}")
     return 0

@@ -19,9 +19,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from ..models.protocol import DIVERGED_NOTE
 from ..solvers.integrate import simulate, simulate_batch
-
-DIVERGED_NOTE = "diverged (non-finite or |state| > 1e6)"
 
 
 def names(model) -> tuple[str, ...]:
@@ -51,9 +50,18 @@ def save_every(dt: float, metric_dt: float) -> int:
 
 
 def evaluate(model, params, t_end: float, dt: float, metric_dt: float):
-    """Simulate one design and return (metrics, flags), each name -> scalar."""
+    """Simulate one design and return (metrics, flags), each name -> scalar.
+
+    flags: the run's checks (Trajectory.checks: "finite" and the model's envelope), the
+    model's metric flags, and "ok": the run is trustworthy and its metrics defined.
+    """
     traj = simulate(model, params, t_end, dt, save_every=save_every(dt, metric_dt))
-    return model.metrics(params, traj)
+    return _with_checks(model, params, traj)
+
+
+def _with_checks(model, params, traj):
+    values, flags = model.metrics(params, traj)
+    return values, {**traj.checks, **flags, "ok": flags["ok"] & traj.ok}
 
 
 def evaluate_batch(model, params, t_end: float, dt: float, metric_dt: float):
@@ -61,23 +69,23 @@ def evaluate_batch(model, params, t_end: float, dt: float, metric_dt: float):
     by all, or one value per design, shape (B,)); (metrics, flags), name -> (B,)."""
     traj = simulate_batch(model, params, t_end, dt, save_every=save_every(dt, metric_dt))
     axes = jax.tree.map(lambda x: 0 if jnp.ndim(x) else None, params)
-    return jax.vmap(model.metrics, in_axes=(axes, 0))(params, traj)
+    return jax.vmap(lambda p, tr: _with_checks(model, p, tr), in_axes=(axes, 0))(
+        params, traj
+    )
 
 
 def status(model, flags: dict) -> list[str]:
     """One status text per design from the flags (name -> (B,) arrays): 'ok', or the
     notes that apply joined by '; '."""
-    explain = model.flag_notes()
-    unphysical = explain.get("ok", "not ok")
-    notes = [
-        [] if ok else [DIVERGED_NOTE] if not finite else [unphysical]
-        for ok, finite in zip(
-            np.asarray(flags["ok"]), np.asarray(flags["finite"]), strict=True
-        )
-    ]
+    explain = {"finite": DIVERGED_NOTE, **model.check_notes(), **model.flag_notes()}
+    n = len(np.asarray(flags["ok"]))
+    notes = [[] for _ in range(n)]
     for flag, note in explain.items():
-        if flag in flags and flag not in ("ok", "finite"):
+        if flag in flags:
             for row, value in zip(notes, np.asarray(flags[flag]), strict=True):
                 if not value:
                     row.append(note)
+    for row, ok in zip(notes, np.asarray(flags["ok"]), strict=True):
+        if not ok and not row:
+            row.append("a metric is not finite")
     return ["; ".join(row) or "ok" for row in notes]

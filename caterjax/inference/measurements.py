@@ -179,7 +179,7 @@ def _empty(model) -> Trajectory:
     """A one-sample stand-in trajectory, to validate column names without simulating."""
     n, n_T = len(model.columns()["q"]), len(model.columns()["T"])
     z = np.zeros((1, n))
-    return Trajectory(t=np.zeros(1), q=z, v=z, T=np.zeros((1, n_T)), signals={}, ok=True)
+    return Trajectory(np.zeros(1), z, z, np.zeros((1, n_T)), {}, True, {}, 0.0)
 
 
 def data_values(meas) -> np.ndarray:

@@ -32,9 +32,19 @@ from .parameters import (
 from .protocol import GradCase, Line, MetricInfo, Model, Panel, check_activation
 from .smoothing import sigmoid, softplus
 from .state import State, like
-from .trajectory import bounded, first_crossing, integral, peak_angle, time_to_angle
+from .trajectory import first_crossing, integral, peak_angle, time_to_angle
 
 _M, _R = 0.2, 0.77  # kg, m (Table 2)
+
+# The physical envelope of a lift run (Model.envelope).
+# rad beyond the floor at 0 or pi: the smooth floor is soft, a default landing at
+# 9.5 rad/s overshoots pi by 0.052 rad
+ANGLE_TOLERANCE = 0.25
+RATE_LIMIT = 100.0  # rad/s
+# sqrt(k_f / I) h: the floor spring is explicit, its damping c_f implicit (damping
+# ratio ~0.9 at the defaults); the default step gives 0.46 and is accurate to 6e-5 s.
+FLOOR_STEP_LIMIT = 1.0
+TEMPERATURE_LIMIT = 400.0  # degC
 
 
 @parameters
@@ -214,10 +224,37 @@ class LiftModel(Model):
             power = thermal.coil(params, "L_").P_el
             values["heat_input"] = power * integral(traj.signals["heater"][:, 0], traj.t)
         finite = [v for k, v in values.items() if k != "t_90"]
-        ok = bounded(traj) & ~jnp.isnan(t90) & jnp.all(jnp.isfinite(jnp.array(finite)))
-        return values, {"finite": ok, "ok": ok, "reached": reached}
+        ok = ~jnp.isnan(t90) & jnp.all(jnp.isfinite(jnp.array(finite)))
+        return values, {"ok": ok, "reached": reached}
+
+    def envelope(self, params, traj) -> dict:
+        phi, omega = traj.q[:, 0], traj.v[:, 0]
+        floor_rate = jnp.sqrt(params.k_f / params.I)
+        checks = {
+            "angle": jnp.all(
+                (phi >= -ANGLE_TOLERANCE) & (phi <= math.pi + ANGLE_TOLERANCE)
+            ),
+            "rate": jnp.all(jnp.abs(omega) <= RATE_LIMIT),
+            "step": floor_rate * traj.h <= FLOOR_STEP_LIMIT,
+        }
+        if self.n_T:
+            checks["temperature"] = jnp.all(traj.T <= TEMPERATURE_LIMIT)
+        return checks
+
+    def check_notes(self) -> dict[str, str]:
+        return {
+            "angle": f"phi left [0, pi] by more than {ANGLE_TOLERANCE} rad",
+            "rate": f"|omega| exceeded {RATE_LIMIT:.0f} rad/s",
+            "step": "step too large for the floor (sqrt(k_f / I) dt >"
+            f" {FLOOR_STEP_LIMIT}); use a smaller dt",
+            "temperature": f"the lift spring exceeded {TEMPERATURE_LIMIT:.0f} degC",
+        }
 
     def summary(self, params, traj) -> dict:
+        """t_90 (s; null when never reached) and peak_angle (rad); both null when the
+        run is not ok (its numbers would mislead)."""
+        if not bool(traj.ok):
+            return {"t_90": None, "peak_angle": None}
         t90, _ = time_to_angle(traj)
         return {"t_90": float(t90), "peak_angle": float(peak_angle(traj))}
 

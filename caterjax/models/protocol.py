@@ -37,6 +37,15 @@ def check_activation(activation: str) -> str:
     return activation
 
 
+DIVERGED_NOTE = "diverged (non-finite or |state| > 1e6)"
+
+
+def failed_checks(model, traj) -> list[str]:
+    """The notes of the checks a (single) run failed: [] when it is ok."""
+    notes = {"finite": DIVERGED_NOTE, **model.check_notes()}
+    return [notes.get(k, k) for k, passed in traj.checks.items() if not bool(passed)]
+
+
 @dataclasses.dataclass(frozen=True)
 class MetricInfo:
     """One scalar metric of a run: its unit, an axis label (without unit) and whether
@@ -177,6 +186,17 @@ class Model(abc.ABC):
         flags holds at least "finite" (no divergence) and "ok" (finite and physical);
         other flags are explained by `flag_notes`.
         """
+
+    def envelope(self, params, traj) -> dict:
+        """Checks that a run stayed physical and its step resolved the stiffest
+        explicit term (traj.h is the step, s): name -> () bool, True when passed.
+        The integrator adds "finite" and sets Trajectory.ok = every check passed."""
+        return {}
+
+    def check_notes(self) -> dict[str, str]:
+        """Check name -> what it means when it fails (one line, for warnings and
+        sweep rows)."""
+        return {}
 
     def sweep_overview(self) -> tuple[str, ...]:
         """Metrics a sweep's figure shows beside the ranked one; a per-segment family

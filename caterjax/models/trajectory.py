@@ -7,6 +7,7 @@ is a pure, differentiable function of the trajectory.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 
 import jax
@@ -23,7 +24,11 @@ class Trajectory:
     T:       (N+1, n_T) element temperatures in degC (n_T = 0 with instant activation).
     signals: name -> (N+1, k) switching signals and activations in [0, 1]
              (crawl: magnets, heat_E, heat_C, a_E, a_C; lift: heater, magnet, a_L).
-    ok:      () bool, False if any state went non-finite (NaN or inf): the run diverged.
+    ok:      () bool, True when the run is trustworthy: every check passed.
+    checks:  name -> () bool, True when passed: "finite" (no state non-finite or beyond
+             DIVERGED_LIMIT) and the model's physical-envelope and step checks
+             (`Model.envelope`; `Model.check_notes` says what each means).
+    h:       () the step used, s.
     """
 
     t: jax.Array
@@ -32,6 +37,8 @@ class Trajectory:
     T: jax.Array
     signals: dict
     ok: jax.Array
+    checks: dict = dataclasses.field(default_factory=dict)
+    h: jax.Array = 0.0
 
 
 def displacement(traj: Trajectory):
@@ -103,9 +110,13 @@ DIVERGED_LIMIT = 1e6
 
 def bounded(traj: Trajectory):
     """() bool: every saved state finite and within DIVERGED_LIMIT."""
-    return jnp.all(
-        jnp.array([jnp.all(jnp.abs(a) < DIVERGED_LIMIT) for a in (traj.q, traj.v, traj.T)])
-    )
+    return bounded_states(traj.q, traj.v, traj.T)
+
+
+def bounded_states(*arrays, axis=None):
+    """All entries finite and within DIVERGED_LIMIT (over `axis`, default all)."""
+    ok = [jnp.all(jnp.abs(a) < DIVERGED_LIMIT, axis=axis) for a in arrays]
+    return functools.reduce(jnp.logical_and, ok)
 
 
 def integral(y, t):

@@ -9,6 +9,7 @@ docs/model.md "Numerics".
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 import math
 
@@ -17,7 +18,7 @@ import jax.numpy as jnp
 
 from ..errors import InputError, require_finite
 from ..models.state import State
-from ..models.trajectory import Trajectory
+from ..models.trajectory import Trajectory, bounded_states
 from .ars222 import ARS222
 from .imex_euler import IMEXEuler
 
@@ -54,8 +55,9 @@ def _integrate(
     t = (jnp.arange(n_saves + 1) / n_saves).astype(h.dtype) * t_end
     signals = jax.vmap(lambda ti, yi: model.observe(ti, yi, params))(t, states)
     if not batched:
-        ok = jnp.all(jnp.array([jnp.all(jnp.isfinite(a)) for a in states]))
-        return Trajectory(t=t, q=states.q, v=states.v, T=states.T, signals=signals, ok=ok)
+        finite = bounded_states(*states)
+        traj = Trajectory(t, states.q, states.v, states.T, signals, finite, {}, h)
+        return _checked(model, params, traj, finite)
     # (N+1, k, B) -> (B, N+1, k): the layout jax.vmap(simulate) returns
     n_designs = states.q.shape[-1]
 
@@ -64,16 +66,28 @@ def _integrate(
         return jnp.moveaxis(a, -1, 0)
 
     q, v, T = (designs_first(a) for a in states)
-    ok = jnp.all(jnp.isfinite(q), axis=(1, 2)) & jnp.all(jnp.isfinite(v), axis=(1, 2))
-    ok = ok & jnp.all(jnp.isfinite(T), axis=(1, 2))
-    return Trajectory(
+    finite = bounded_states(q, v, T, axis=(1, 2))
+    traj = Trajectory(
         t=jnp.broadcast_to(t, (n_designs, t.size)),
         q=q,
         v=v,
         T=T,
         signals={k: designs_first(s) for k, s in signals.items()},
-        ok=ok,
+        ok=finite,
+        checks={},
+        h=jnp.broadcast_to(h, (n_designs,)),
     )
+    axes = jax.tree.map(lambda x: 0 if jnp.ndim(x) else None, params)
+    return jax.vmap(lambda p, tr, f: _checked(model, p, tr, f), in_axes=(axes, 0, 0))(
+        params, traj, finite
+    )
+
+
+def _checked(model, params, traj: Trajectory, finite) -> Trajectory:
+    """traj with its checks ("finite" and the model's envelope) and ok = all passed."""
+    checks = {"finite": finite, **model.envelope(params, traj)}
+    ok = functools.reduce(jnp.logical_and, checks.values())
+    return dataclasses.replace(traj, ok=ok, checks=checks)
 
 
 def check_run(t_end, dt, save_every) -> tuple[float, float, int]:

@@ -27,6 +27,7 @@ from ..protocol import Model, check_activation
 from ..state import State, like
 from .outputs import CrawlOutputs
 from .params import CrawlParams
+from .stops import stop_force
 
 # Newton iterations for the friction solve u + K tanh(u) = u*: from the lower bound
 # max(u*/(1+K), u*-K) Newton is monotone (g is concave for u > 0), and 6 iterations
@@ -135,6 +136,14 @@ class CrawlModel(CrawlOutputs, Model):
         T = thermal.initial_temperature(params, self.n_T, batch, dtype)
         return State(zeros, zeros, T)
 
+    def stiffness(self, params, a_E, a_C):
+        """(k_E, k_C) in N/m of elements with activations a_E, a_C (same shapes)."""
+        if self.activation == "instant":
+            k_E = params.k_E_cold + a_E * (params.k_E_hot - params.k_E_cold)
+            k_C = params.k_C_cold + a_C * (params.k_C_hot - params.k_C_cold)
+            return k_E, k_C
+        return thermal.stiffness(params, "E_", a_E), thermal.stiffness(params, "C_", a_C)
+
     def _elements(self, t, T, params, ref):
         """Signals, activations and stiffnesses of the elements, shape (n-1, ...)."""
         magnets, heat_E, heat_C = (
@@ -142,14 +151,11 @@ class CrawlModel(CrawlOutputs, Model):
         )
         if self.activation == "instant":
             a_E, a_C = heat_E, heat_C
-            k_E = params.k_E_cold + a_E * (params.k_E_hot - params.k_E_cold)
-            k_C = params.k_C_cold + a_C * (params.k_C_hot - params.k_C_cold)
         else:
             T_E, T_C = jnp.split(T, 2)
             a_E = thermal.activation(params, "E_", T_E)
             a_C = thermal.activation(params, "C_", T_C)
-            k_E = thermal.stiffness(params, "E_", a_E)
-            k_C = thermal.stiffness(params, "C_", a_C)
+        k_E, k_C = self.stiffness(params, a_E, a_C)
         return magnets, heat_E, heat_C, a_E, a_C, k_E, k_C
 
     def explicit_rates(self, t, state: State, params):
@@ -161,6 +167,7 @@ class CrawlModel(CrawlOutputs, Model):
             -k_E * (e - a_E * params.delta_E)
             - k_C * (e - a_C * params.delta_C)
             - params.b * de
+            + stop_force(e, de, params)
         )
         none = jnp.zeros_like(force[:1])  # F_0 = F_n = 0
         net = jnp.concatenate([force, none]) - jnp.concatenate([none, force])

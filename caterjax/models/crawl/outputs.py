@@ -10,11 +10,21 @@ Metrics (one sweep column each; integrals by the trapezoidal rule on the saved s
     cost_of_transport (-)    thermal only: heat_input / (M g centre-of-mass travel),
                              NaN (and flagged) when that travel is <= 0
 
-A run is not ok when it diverged (`trajectory.bounded`) or ran away: a link stretched or
-compressed by more than RUNAWAY_FACTOR times the larger stroke (at least RUNAWAY_FLOOR).
+A run is not ok (`envelope`) when it diverged, when a link went further than
+STOP_TOLERANCE beyond a stroke stop, when a temperature exceeded TEMPERATURE_LIMIT, or
+when the step was too large for the stiffest explicit term. The springs are explicit,
+and the explicit half of ARS(2,2,2) has the stability function 1 + z + z^2/2, so an
+undamped oscillation at omega grows by |R(i omega h)| = sqrt(1 + (omega h)^4 / 4) per
+step: by exp(N (omega h)^4 / 8) over N steps. The check asks N (omega h)^4 / 8 <=
+STEP_GROWTH, with omega^2 = c max_t,l (k_E + k_C + engaged stop stiffness) / min m
+(c = 2 for two segments, 4, the chain's bound, for more). Measured on the default 6 s
+crawl with a stiff expander (k_E_hot 1e2..1e4 N/m) against a 16x finer step: exponents
+up to 2.4 agree to mm (stick-slip limits them there); 7.5 and above are wrong by
+decimetres to 1e10 m. Friction damps such modes, so the check is conservative.
+
 The SMA elements do work when their stiffness switches, so some stiff, long-stroke
-gaits pump energy into the link's oscillation (parametric resonance): a property of the
-equations, not of the numerics, and no robot.
+gaits pump energy into the link's oscillation (parametric resonance): a property of
+the equations, which the stops bound and design constraints (anchored slip) exclude.
 """
 
 from __future__ import annotations
@@ -25,9 +35,14 @@ import numpy as np
 from .. import thermal
 from ..parameters import G_GRAVITY
 from ..protocol import GradCase, Line, MetricInfo, Panel
-from ..trajectory import bounded, displacement, integral, mean_speed
+from ..trajectory import displacement, integral, mean_speed
+from .stops import stop_contact
 
-RUNAWAY_FACTOR, RUNAWAY_FLOOR = 10.0, 0.01  # -, m
+STOP_TOLERANCE = 0.02  # m: a link further than this beyond a stop is not physical
+# Largest growth exponent N (omega h)^4 / 8 an undamped mode of the stiffest explicit
+# spring may have over the run's N steps (see the module doc).
+STEP_GROWTH = 3.0
+TEMPERATURE_LIMIT = 400.0  # degC: above it a NiTi spring loses its shape setting
 
 
 def crawl_metric(traj):
@@ -58,10 +73,7 @@ class CrawlOutputs:
         return ("mean_speed", "mean_speed_1", "slip", "heat_input", "cost_of_transport")
 
     def flag_notes(self) -> dict[str, str]:
-        return {
-            "ok": "runaway (a link beyond 10x the stroke)",
-            "moved": "no forward travel (cost_of_transport undefined)",
-        }
+        return {"moved": "no forward travel (cost_of_transport undefined)"}
 
     def metrics(self, params, traj):
         n = self.n_segments
@@ -88,11 +100,32 @@ class CrawlOutputs:
             values["cost_of_transport"] = jnp.where(moved, heat / weight, jnp.nan)
             flags["moved"] = moved
         finite = [v for k, v in values.items() if k != "cost_of_transport"]
-        flags["finite"] = bounded(traj) & jnp.all(jnp.isfinite(jnp.array(finite)))
-        stroke = jnp.maximum(jnp.maximum(params.delta_E, -params.delta_C), RUNAWAY_FLOOR)
-        extension = jnp.abs(traj.q[:, :-1] - traj.q[:, 1:])
-        flags["ok"] = flags["finite"] & jnp.all(extension <= RUNAWAY_FACTOR * stroke)
+        flags["ok"] = jnp.all(jnp.isfinite(jnp.array(finite)))
         return values, flags
+
+    def envelope(self, params, traj) -> dict:
+        n = self.n_segments
+        e = traj.q[:, :-1] - traj.q[:, 1:]
+        tol = STOP_TOLERANCE
+        within = jnp.all((e >= params.e_min - tol) & (e <= params.e_max + tol))
+        k_E, k_C = self.stiffness(params, traj.signals["a_E"], traj.signals["a_C"])
+        low, high = stop_contact(e, params)
+        k = k_E + k_C + params.k_s * (low + high)
+        m_min = jnp.min(jnp.broadcast_to(jnp.asarray(params.m), (n,)))
+        omega = jnp.sqrt((2.0 if n == 2 else 4.0) * jnp.max(k) / m_min)
+        growth = traj.t[-1] / traj.h * (omega * traj.h) ** 4 / 8
+        checks = {"stops": within, "step": growth <= STEP_GROWTH}
+        if self.n_T:
+            checks["temperature"] = jnp.all(traj.T <= TEMPERATURE_LIMIT)
+        return checks
+
+    def check_notes(self) -> dict[str, str]:
+        return {
+            "stops": f"a link went more than {STOP_TOLERANCE} m beyond a stroke stop",
+            "step": "step too large for the stiffest spring (an undamped mode could"
+            f" grow by more than e^{STEP_GROWTH:.0f}); use a smaller dt",
+            "temperature": f"an element exceeded {TEMPERATURE_LIMIT:.0f} degC",
+        }
 
     def summary(self, params, traj) -> dict:
         return {"displacement": displacement(traj), "mean_speed": mean_speed(traj)}

@@ -8,6 +8,7 @@ unused.
 from __future__ import annotations
 
 from ..parameters import (
+    NEGATIVE,
     NITI,
     NITICU,
     NONNEG,
@@ -39,6 +40,11 @@ class CrawlParams(ThermalParams):
     t_phase: float = param(1.0, "s", POSITIVE, "gait time unit: one default phase")
     w: float = param(0.02, "s", POSITIVE, "width of the smoothed on/off signals")
     v_s: float = param(1e-3, "m/s", POSITIVE, "velocity scale of the smoothed Coulomb sign")
+    e_max: float = param(0.50, "m", POSITIVE, "largest link extension (stroke stop)")
+    e_min: float = param(-0.20, "m", NEGATIVE, "largest link compression (segments touch)")
+    k_s: float = param(1e3, "N/m", POSITIVE, "stroke stop stiffness")
+    s_s: float = param(1e-3, "m", POSITIVE, "stroke stop smoothing length")
+    c_s: float = param(20.0, "N s/m", POSITIVE, "stroke stop damping")
     E_d: float = coil_field(NITI, "d", "expander (NiTi)")
     E_D_o: float = coil_field(NITI, "D_o", "expander (NiTi)")
     E_n_c: float = coil_field(NITI, "n_c", "expander (NiTi)")

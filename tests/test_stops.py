@@ -1,0 +1,80 @@
+"""The links' stroke limits (docs/model.md 3.3) and the crawl's physical envelope."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import reference
+
+import caterjax as cj
+from caterjax.models.crawl.stops import stop_force
+
+NO_STOPS = {"e_max": 1e3, "e_min": -1e3}
+
+
+@pytest.mark.parametrize("n", [2, 3])
+def test_default_stops_do_not_change_the_default_crawl(n):
+    model = cj.CrawlModel(n_segments=n)
+    with_stops = cj.simulate(model, cj.CrawlParams(), 6.0)
+    without = cj.simulate(model, cj.CrawlParams(**NO_STOPS), 6.0)
+    assert float(np.max(np.abs(with_stops.q - without.q))) <= 1e-9
+    e = np.asarray(with_stops.q[:, :-1] - with_stops.q[:, 1:])
+    # the link ranges of docs/model.md: [-0.040, 0.158] m (n = 2), [-0.078, 0.193] (3)
+    low, high = {2: (-0.040, 0.158), 3: (-0.078, 0.193)}[n]
+    assert e.min() == pytest.approx(low, abs=1e-3) and e.max() == pytest.approx(
+        high, abs=1e-3
+    )
+
+
+def test_stop_force_is_zero_inside_and_a_stiff_spring_beyond():
+    p = cj.CrawlParams()
+    inside = stop_force(np.array([0.0, 0.3, -0.1]), np.zeros(3), p)
+    # 10 cm (100 smoothing lengths) from a stop: k_s s_s e^-100 = 4e-44 N
+    assert np.all(np.abs(np.asarray(inside)) < 1e-40)
+    # 1 cm (10 s_s) beyond a stop: k_s (e - e_max) to within k_s s_s e^-10 = 4.5e-5 N
+    beyond = float(stop_force(np.array(p.e_max + 0.01), np.array(0.0), p))
+    assert beyond == pytest.approx(-p.k_s * 0.01, abs=1e-4)
+    below = float(stop_force(np.array(p.e_min - 0.01), np.array(0.1), p))
+    # plus the damping at a contact weight 1 - e^-10
+    assert below == pytest.approx(p.k_s * 0.01 - p.c_s * 0.1, abs=2e-4)
+
+
+def test_engaged_stops_match_the_scipy_reference(as_floats):
+    # stops at +-3 cm bind every phase: the expander pushes to 0.1 m, the chain hits e_max
+    params = cj.CrawlParams(e_max=0.03, e_min=-0.03)
+    traj = cj.simulate(cj.CrawlModel(), params, 3.0, 2.5e-4)
+    sol = reference.radau(reference.crawl_rhs(as_floats(params), 2), np.zeros(4), 3.0)
+    e = np.asarray(traj.q[:, 0] - traj.q[:, 1])
+    assert e.max() > 0.03  # engaged
+    np.testing.assert_allclose(np.asarray(traj.q[-1]), sol.y[:2, -1], rtol=0, atol=1e-4)
+    assert bool(traj.ok)
+
+
+def test_resonant_gait_is_bounded_by_the_stops():
+    # docs/model.md: at t_phase = 0.38 s the default stops bound the link to
+    # [-0.203, 0.314] m, x(6 s) = 2.988, 3.144 m (converged step); unlimited
+    # [-0.25, 0.35] m, x(6 s) = 3.094, 3.288 m
+    traj = cj.simulate(cj.CrawlModel(), cj.CrawlParams(t_phase=0.38), 6.0, 2.5e-4)
+    e = np.asarray(traj.q[:, 0] - traj.q[:, 1])
+    assert e.min() == pytest.approx(-0.203, abs=1e-3)
+    assert e.max() == pytest.approx(0.314, abs=1e-3)
+    np.testing.assert_allclose(np.asarray(traj.q[-1]), [2.988, 3.144], atol=2e-3)
+    free = cj.simulate(
+        cj.CrawlModel(), cj.CrawlParams(t_phase=0.38, **NO_STOPS), 6.0, 2.5e-4
+    )
+    np.testing.assert_allclose(np.asarray(free.q[-1]), [3.094, 3.288], atol=2e-3)
+
+
+def test_a_stiff_expander_at_the_default_step_is_not_ok():
+    # k_E_hot = 1e4 N/m: omega h = 0.32, growth exponent 7.5 > 3; the default step gives
+    # a wrong answer (the converged one is [-0.063, -0.110] m)
+    traj = cj.simulate(cj.CrawlModel(), cj.CrawlParams(k_E_hot=1e4), 6.0)
+    assert not bool(traj.ok) and not bool(traj.checks["step"])
+    fine = cj.simulate(cj.CrawlModel(), cj.CrawlParams(k_E_hot=1e4), 6.0, 1.25e-4)
+    assert bool(fine.checks["step"])
+
+
+def test_a_link_far_beyond_its_stop_is_not_ok():
+    # stops too soft for the spring: k_s = 1 N/m cannot stop a 10 N/m expander
+    traj = cj.simulate(cj.CrawlModel(), cj.CrawlParams(e_max=0.02, k_s=1.0), 6.0)
+    assert not bool(traj.checks["stops"]) and not bool(traj.ok)
