@@ -22,9 +22,12 @@ RUN = {"model": "crawl", "t_end": 3.0, "dt": 1e-2}
 def test_optimum_beats_its_start_and_a_dense_sweep_of_the_same_run():
     """Crawl speed against t_phase peaks near 0.39 s (the gait pumps the link's
     oscillation, about 0.63 s period); the landscape has ripples, so several starts."""
+    # dt 2.5e-3 s: near the peak the links touch their stroke stops (k_s = 1e3 N/m), which
+    # dt = 1e-2 s does not resolve (the step check flags those runs as not ok)
+    run = dict(RUN, dt=2.5e-3)
     spec = parse_optimize_spec(
         {
-            "sweep": RUN,
+            "sweep": run,
             "optimize": {"objective": "mean_speed", "starts": 3, "max_iter": 20},
             "design": {"t_phase": {"init": 0.5, "lower": 0.25, "upper": 0.7}},
         }
@@ -32,14 +35,14 @@ def test_optimum_beats_its_start_and_a_dense_sweep_of_the_same_run():
     result = optimize(spec)
     grid = run_sweep(
         parse_spec(
-            {"sweep": RUN, "vary": {"t_phase": {"lower": 0.25, "upper": 0.7, "num": 46}}}
+            {"sweep": run, "vary": {"t_phase": {"lower": 0.25, "upper": 0.7, "num": 46}}}
         ),
         progress=False,
     ).table
     inits = [s["init"]["t_phase"] for s in result.starts]
     points = [0.5, result.best["t_phase"], *inits]
     check = run_sweep(
-        parse_spec({"sweep": RUN, "vary": {"t_phase": {"values": points}}}), progress=False
+        parse_spec({"sweep": run, "vary": {"t_phase": {"values": points}}}), progress=False
     ).table["mean_speed"]
     np.testing.assert_allclose(result.start_value, check[0], rtol=1e-10)
     np.testing.assert_allclose(result.best_value, check[1], rtol=1e-10)
@@ -114,3 +117,26 @@ def test_two_segment_counts_are_refused_and_the_shipped_spec_loads():
         parse_optimize_spec(doc)
     spec = load_optimize_spec(ROOT / "sweeps" / "optimize_crawl.toml")
     assert spec.names == ("delta_E", "k_E_hot", "k_C_hot", "t_phase") and spec.maximize
+
+
+def test_constraints_are_read_enforced_and_reported():
+    from caterjax.design.constraints import Constraint, feasible, penalty
+
+    c = Constraint("slip_1", upper=0.01)
+    assert float(penalty((c,), {"slip_1": 0.011})) == pytest.approx(100 * 0.1**2)
+    assert float(penalty((c,), {"slip_1": 0.005})) == 0.0
+    assert bool(feasible((c,), {"slip_1": 0.005})) and not bool(c.holds(float("nan")))
+    doc = {
+        "sweep": RUN,
+        "optimize": {"objective": "mean_speed", "starts": 1, "max_iter": 10},
+        "design": {"t_phase": {"init": 1.0, "lower": 0.3, "upper": 3.0}},
+        "constraint": {"slip_2": {"upper": 0.02}},
+    }
+    spec = parse_optimize_spec(doc)
+    assert spec.constraints == (Constraint("slip_2", upper=0.02),)
+    result = optimize(spec)
+    assert result.constraints[0]["holds"] == (result.best_metrics["slip_2"] <= 0.02)
+    with pytest.raises(InputError, match="constraint.slip_9: 'slip_9' is not a metric"):
+        parse_optimize_spec(dict(doc, constraint={"slip_9": {"upper": 1.0}}))
+    with pytest.raises(InputError, match="lower = 1.0 > upper = 0.0"):
+        parse_optimize_spec(dict(doc, constraint={"slip_1": {"lower": 1.0, "upper": 0.0}}))

@@ -61,6 +61,12 @@ def run(args) -> int:
         print(
             f"  start {i}: {spec.objective} = {s['objective']:.6g}, {s['status']},"
             f" {s['iterations']} iterations"
+            f"{'' if s['feasible'] else ', violates a constraint'}"
         )
+    for h in result.constraints:
+        state = "holds" if h["holds"] else "VIOLATED"
+        print(f"  constraint {h['constraint']}: {h['value']:.6g} ({state})")
+    for note in result.notes:
+        print(f"note: {note}")
     print(f"wrote {out}/optimize.json ({seconds:.1f} s)")
     return 0

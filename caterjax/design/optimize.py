@@ -30,6 +30,7 @@ from ..io.toml import read_toml
 from ..optim.bounds import FreeParameter, Transform, default_bounds
 from ..optim.engine import OPTIMIZER_KEYS, Settings, minimize_loss, start_points
 from . import metrics
+from .constraints import Constraint, feasible, penalty, read_constraints
 from .spec import (
     SETUP_KEYS,
     Setup,
@@ -55,6 +56,7 @@ class OptimizeSpec:
     settings: Settings
     document: dict
     source: str
+    constraints: tuple[Constraint, ...] = ()
 
     @property
     def names(self) -> tuple[str, ...]:
@@ -67,7 +69,9 @@ class OptimizeSpec:
 
 def parse_optimize_spec(doc: dict, source: str = "<dict>") -> OptimizeSpec:
     """Validate an optimisation spec given as a nested dict (the parsed TOML)."""
-    top = SpecReader(source, "", doc, ("title", "sweep", "optimize", "design"))
+    top = SpecReader(
+        source, "", doc, ("title", "sweep", "optimize", "design", "constraint")
+    )
     r = SpecReader(source, "sweep", top.get("sweep", dict), (*SETUP_KEYS, "set"))
     setup = read_setup(r)
     if len(setup.n_segments) != 1:
@@ -100,7 +104,12 @@ def parse_optimize_spec(doc: dict, source: str = "<dict>") -> OptimizeSpec:
     settings = o.settings(max_iter=50, ftol=1e-9, profile=False)
     model = setup.model(setup.n_segments[0])
     maximize = o.get("maximize", bool, metrics.maximize_default(model, objective))
-    return OptimizeSpec(setup, objective, maximize, tuple(free), settings, doc, source)
+    constraints = read_constraints(
+        SpecReader, source, top.get("constraint", dict, {}), metrics.names(model)
+    )
+    return OptimizeSpec(
+        setup, objective, maximize, tuple(free), settings, doc, source, constraints
+    )
 
 
 def load_optimize_spec(path) -> OptimizeSpec:
@@ -120,13 +129,15 @@ def _evaluator(spec: OptimizeSpec):
 
 
 def _loss(spec: OptimizeSpec, transform: Transform, scale: float):
-    """loss(z, aux) = -+objective / scale (PENALTY if not finite), gradient by jacfwd."""
+    """loss(z, aux) = -+objective / scale + constraint penalty (design.constraints;
+    PENALTY if not finite or the run is not ok), gradient by jacfwd."""
     evaluate = _evaluator(spec)
     sign = -1.0 if spec.maximize else 1.0
 
     def scaled(z):
-        metrics, flags = evaluate(transform.to_physical(z))
-        value = jnp.where(flags["ok"], sign * metrics[spec.objective] / scale, jnp.nan)
+        values, flags = evaluate(transform.to_physical(z))
+        value = sign * values[spec.objective] / scale + penalty(spec.constraints, values)
+        value = jnp.where(flags["ok"], value, jnp.nan)
         return value, value
 
     @jax.custom_vjp
@@ -174,6 +185,8 @@ class OptimizeResult:
     improvement: float
     relative_improvement: float | None
     starts: list
+    constraints: list = dataclasses.field(default_factory=list)  # at the best design
+    notes: list = dataclasses.field(default_factory=list)  # what the user must know
 
 
 def optimize(spec: OptimizeSpec) -> OptimizeResult:
@@ -192,22 +205,36 @@ def optimize(spec: OptimizeSpec) -> OptimizeResult:
     scale = abs(f0) or 1.0
     loss, sign = _loss(spec, transform, scale)
     z0 = start_points(transform, spec.settings)
-    starts = [
-        {
-            "init": spec.named(transform.to_physical(z)),
-            "final": spec.named(transform.to_physical(r["z"])),
-            "objective": sign * r["loss"] * scale if r["loss"] < PENALTY else math.nan,
-            "status": r["status"],
-            "iterations": r["iterations"],
-        }
-        for z, r in zip(z0, _run(loss, z0, spec.settings), strict=True)
-    ]
-    good = [s for s in starts if not s["status"].startswith("failed")]
+    starts = []
+    for z, r in zip(z0, _run(loss, z0, spec.settings), strict=True):
+        final = transform.to_physical(r["z"])
+        values, flags = jax.tree.map(float, evaluate(jnp.asarray(final)))
+        starts.append(
+            {
+                "init": spec.named(transform.to_physical(z)),
+                "final": spec.named(final),
+                "objective": values[spec.objective] if flags["ok"] else math.nan,
+                "feasible": bool(feasible(spec.constraints, values)) and bool(flags["ok"]),
+                "status": r["status"],
+                "iterations": r["iterations"],
+            }
+        )
+    good = [s for s in starts if math.isfinite(s["objective"])]
     if not good:
-        raise InputError("every start of the optimisation failed (objective not finite)")
-    best = max(good, key=lambda s: -sign * s["objective"])
+        raise InputError(
+            "every start of the optimisation failed (objective not finite or run not ok)"
+        )
+    best = max(good, key=lambda s: (s["feasible"], -sign * s["objective"]))
     best_metrics, _ = jax.tree.map(float, evaluate(jnp.array(list(best["final"].values()))))
     improvement = -sign * (best_metrics[spec.objective] - f0)
+    held = [
+        {
+            "constraint": c.text(),
+            "value": best_metrics[c.metric],
+            "holds": bool(c.holds(best_metrics[c.metric])),
+        }
+        for c in spec.constraints
+    ]
     return OptimizeResult(
         spec.objective,
         spec.maximize,
@@ -220,4 +247,32 @@ def optimize(spec: OptimizeSpec) -> OptimizeResult:
         improvement,
         improvement / abs(f0) if f0 else None,
         starts,
+        held,
+        _notes(spec, best, starts, held),
     )
+
+
+def _notes(spec: OptimizeSpec, best: dict, starts: list, held: list) -> list[str]:
+    """What a user must know about a result: bounds reached, starts that ran out of
+    iterations, constraints violated."""
+    notes = []
+    for f in spec.free:
+        value = best["final"][f.name]
+        for side, bound in (("lower", f.lower), ("upper", f.upper)):
+            if math.isfinite(bound) and abs(value - bound) <= 1e-3 * max(abs(bound), 1e-9):
+                notes.append(
+                    f"{f.name} = {value:.6g} sits at its {side} bound {bound:g}: the"
+                    " optimum may lie beyond it"
+                )
+    stopped = sum(s["status"] == "max_iter" for s in starts)
+    if stopped:
+        notes.append(
+            f"{stopped} of {len(starts)} starts stopped at max_iter ="
+            f" {spec.settings.max_iter} before converging"
+        )
+    for h in held:
+        if not h["holds"]:
+            notes.append(f"constraint {h['constraint']} does not hold at the best design")
+    if not best["feasible"] and spec.constraints:
+        notes.append("no start found a design that meets every constraint")
+    return notes
