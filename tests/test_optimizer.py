@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import jax.numpy as jnp
@@ -38,3 +39,17 @@ def test_max_iter_is_reported_when_not_converged():
     settings = Settings(optimizer="adam", learning_rate=1e-4, max_iter=20, progress=False)
     results = minimize(lambda z, aux: z - 5.0, np.zeros((1, 1)), settings)
     assert results[0].status == "max_iter" and results[0].iterations == 20
+
+
+def test_iterations_never_exceed_max_iter():
+    """max_iter = 5 with chunks of 10 runs 5 iterations (not a whole chunk), and 13 runs
+    10 + 3: the same steps as one chunk of exactly that length. Adam with a tiny rate
+    takes a fixed step per iteration, so z counts the iterations."""
+    for max_iter in (5, 13):
+        settings = Settings(
+            optimizer="adam", learning_rate=1e-3, max_iter=max_iter, gtol=0.0, ftol=0.0
+        )
+        settings = dataclasses.replace(settings, progress=False)
+        (r,) = minimize(lambda z, aux: z - 5.0, np.zeros((1, 1)), settings)
+        assert r.status == "max_iter" and r.iterations == max_iter
+        np.testing.assert_allclose(r.z, [max_iter * 1e-3], rtol=1e-3)

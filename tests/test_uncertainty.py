@@ -141,3 +141,28 @@ def test_a_value_at_its_bound_says_so():
     ident = analyse(problem, [0.0, 1.0])
     assert "at its upper bound 0" in ident.verdicts["p0"]
     assert "bound" not in ident.verdicts["p1"]
+
+
+def test_a_million_point_trace_is_analysed_without_an_n_by_n_matrix():
+    """A long trace (10^6 residuals, 2 parameters): the SVD works on the p x p triangle
+    of a QR, never on a 10^6 x 10^6 matrix; the standard errors are the exact ones."""
+    model, params = cj.LiftModel(), cj.LiftParams()
+    times = np.linspace(0.0, 1.5, 1_000_000)
+    phi = np.interp(times, *(np.asarray(a) for a in _lift_phi(model, params)))
+    exp = Experiment("lift", model, params, 1.5)
+    sigma = np.full(times.size, 0.01)
+    meas = (TraceMeasurement("lift", "phi", times, phi, sigma, "phi"),)
+    names = ("M_max", "b_r")
+    free = tuple(FreeParameter(n, float(getattr(params, n)), 0.0) for n in names)
+    problem = Problem((exp,), meas, free)
+    p = np.array([getattr(params, n) for n in names])
+    ident = analyse(problem, p)
+    J = np.asarray(problem.jacobian(jnp.asarray(p))[1])
+    exact = np.sqrt(np.diag(np.linalg.inv(J.T @ J)))
+    np.testing.assert_allclose(ident.stderr, exact, rtol=1e-8)
+    assert ident.verdicts["M_max"].startswith("well determined")
+
+
+def _lift_phi(model, params):
+    traj = cj.simulate(model, params, 1.5)
+    return traj.t, traj.q[:, 0]

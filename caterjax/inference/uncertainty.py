@@ -73,7 +73,11 @@ def analyse(problem, p_hat) -> Identifiability:
     scale = np.maximum(np.abs(p_hat), 1e-3 * starts)
     scale = np.where(scale > 0, scale, 1.0)
     Js = J * scale
-    _, s, vt = np.linalg.svd(Js, full_matrices=True)
+    if n_res > n_par:
+        # the p x p triangle R of Js = QR has Js's singular values and right vectors:
+        # a million-row trace never makes an n x n matrix
+        Js = np.linalg.qr(Js, mode="r")
+    _, s, vt = np.linalg.svd(Js, full_matrices=True)  # vt is (p, p) either way
     s = np.concatenate([s, np.zeros(n_par - len(s))])
     s_max = s.max() if s.size and s.max() > 0 else 1.0
     null = s <= NULL_RATIO * s_max

@@ -135,11 +135,13 @@ def make_optimizer(settings: Settings):
 
 
 def chunk_runner(loss_with_aux, opt, settings: Settings):
-    """A jitted, vmapped function advancing every start by `settings.chunk` iterations."""
+    """A jitted, vmapped function advancing every start by `steps` iterations, at most
+    `settings.chunk` (one compiled length; the iterations past `steps` change nothing)."""
     lbfgs = settings.optimizer == "lbfgs"
 
-    def iterate(carry, aux):
+    def iterate(carry, inputs):
         z, state, frozen = carry
+        aux, active = inputs
 
         def loss(x):
             return loss_with_aux(x, aux)
@@ -154,14 +156,15 @@ def chunk_runner(loss_with_aux, opt, settings: Settings):
             value, grad = jax.value_and_grad(loss)(z)
             updates, new_state = opt.update(grad, state, z)
         new_z = optax.apply_updates(z, updates)
-        stay = frozen | ~jnp.all(jnp.isfinite(new_z))
+        stay = frozen | ~active | ~jnp.all(jnp.isfinite(new_z))
         z = jnp.where(stay, z, new_z)
         state = jax.tree.map(lambda a, b: jnp.where(stay, a, b), state, new_state)
         return (z, state, frozen), None
 
-    def run(z, state, frozen, aux):
-        steps = jnp.broadcast_to(aux, (settings.chunk, *aux.shape))
-        (z, state, _), _ = jax.lax.scan(iterate, (z, state, frozen), steps)
+    def run(z, state, frozen, aux, steps):
+        auxs = jnp.broadcast_to(aux, (settings.chunk, *aux.shape))
+        active = jnp.arange(settings.chunk) < steps
+        (z, state, _), _ = jax.lax.scan(iterate, (z, state, frozen), (auxs, active))
         if lbfgs:
             # the line search keeps value and gradient at the accepted point: reusing
             # them keeps one copy fewer of the simulation in the compiled program
@@ -221,6 +224,7 @@ def minimize_loss(
     (then frozen, never poisoning the others); "max_iter" when the budget ran out.
     `settings.progress`, if set, is called with an `Iteration` after each chunk.
     """
+    settings = dataclasses.replace(settings, chunk=min(settings.chunk, settings.max_iter))
     run, init = chunk_runner(loss, make_optimizer(settings), settings)
     z = jnp.asarray(z_starts)
     aux = jnp.zeros((len(z), 0)) if aux is None else jnp.asarray(aux)
@@ -231,11 +235,12 @@ def minimize_loss(
     iterations = np.zeros(n, dtype=int)
     t0 = time.perf_counter()
     value, gnorm = np.full(n, np.nan), np.full(n, np.nan)
-    for done_iter in range(
-        settings.chunk, settings.max_iter + settings.chunk, settings.chunk
-    ):
+    done_iter = 0
+    while done_iter < settings.max_iter:  # the last chunk may be shorter: never more
+        steps = min(settings.chunk, settings.max_iter - done_iter)
+        done_iter += steps
         frozen = jnp.asarray(status != "")
-        z, state, value, gnorm = run(z, state, frozen, aux)
+        z, state, value, gnorm = run(z, state, frozen, aux, jnp.full(n, steps))
         value, gnorm = np.asarray(value), np.asarray(gnorm)
         for s in range(n):
             if status[s]:
