@@ -220,15 +220,18 @@ def _interrupt_at(monkeypatch, call: int):
     return calls
 
 
-def test_resume_after_an_interruption_gives_the_same_table(tmp_path, monkeypatch):
+def test_resume_after_an_interruption_gives_the_same_table(tmp_path, monkeypatch, capsys):
     spec = _write(tmp_path, SMALL_CRAWL)
     whole, part = tmp_path / "whole", tmp_path / "part"
     assert main(["sweep", str(spec), "--out", str(whole)]) == 0
     info = json.loads((whole / "sweep.json").read_text())
     assert info["chunk_size"] == 2 and info["chunks"] == 6  # 6 designs per n_segments
     _interrupt_at(monkeypatch, 4)
-    with pytest.raises(KeyboardInterrupt):
-        main(["sweep", str(spec), "--out", str(part)])
+    capsys.readouterr()
+    assert main(["sweep", str(spec), "--out", str(part)]) == 130  # Ctrl-C: no traceback
+    lines = capsys.readouterr().err.strip().splitlines()
+    assert lines[-1] == "caterjax: interrupted; resume with --resume"
+    assert not any("Traceback" in line for line in lines)
     assert len(list((part / "parts").glob("chunk_*.csv"))) == 3
     assert not (part / "results.csv").exists()
     calls = _interrupt_at(monkeypatch, 0)

@@ -2,10 +2,9 @@
 
 from __future__ import annotations
 
-from pathlib import Path
-
 from ..models import registry
 from ..models.protocol import ACTIVATIONS
+from .common import prepare_out
 
 
 def add_parser(sub) -> None:
@@ -22,6 +21,7 @@ def run(args) -> int:
     from ..inference.gradcheck import cases, check, table
     from ..io.files import write_json
 
+    out = prepare_out(args.out) if args.out else None
     chosen = [c for c in cases() if args.model in ("all", c.model.name)]
     chosen = [c for c in chosen if args.activation in ("all", c.model.activation)]
     report, bad = {}, 0
@@ -30,8 +30,8 @@ def run(args) -> int:
         report[case.name] = rows
         bad += sum(not r["ok"] for r in rows)
         print("\n".join(table(case.name, rows)) + "\n")
-    if args.out:
-        write_json(Path(args.out) / "check_grad.json", report)
+    if out is not None:
+        write_json(out / "check_grad.json", report)
     n = sum(len(rows) for rows in report.values())
     print(f"{n - bad} of {n} derivatives agree (reverse, forward, central differences)")
     return 1 if bad else 0

@@ -3,7 +3,11 @@
 from __future__ import annotations
 
 import argparse
+import contextlib
+import os
 import sys
+import tempfile
+from pathlib import Path
 
 import numpy as np
 
@@ -45,6 +49,44 @@ def parse_assignments(items, model_type) -> tuple[dict, dict]:
             )
         values[name] = parts[0] if len(parts) == 1 else np.asarray(parts)
     return values, options
+
+
+# folders prepare_out created in this command: removed again (if still empty) when the
+# command fails, so a failed run leaves nothing behind
+CREATED: list[Path] = []
+
+
+def prepare_out(text, field: str = "--out") -> Path:
+    """The output folder, created and proven writable before anything is computed
+    (a probe file is made and removed); InputError naming it otherwise."""
+    out = Path(text)
+    if out.exists() and not out.is_dir():
+        raise InputError(
+            f"{field} = {text!r} is not allowed: it is an existing file; allowed: a"
+            " folder (new or existing)"
+        )
+    missing = [p for p in (out, *out.parents) if not p.exists()]
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+        CREATED.extend(reversed(missing))
+        fd, probe = tempfile.mkstemp(dir=out, prefix=".caterjax-probe-")
+        os.close(fd)
+        os.unlink(probe)
+    except OSError as err:
+        reason = err.strerror or type(err).__name__
+        raise InputError(
+            f"{field} = {text!r} is not allowed: cannot create or write the folder"
+            f" ({reason}); allowed: a folder you can write"
+        ) from None
+    return out
+
+
+def remove_created() -> None:
+    """Remove the folders prepare_out created, newest first, where still empty."""
+    for path in reversed(CREATED):
+        with contextlib.suppress(OSError):
+            path.rmdir()
+    CREATED.clear()
 
 
 def report_progress(event) -> None:

@@ -11,7 +11,7 @@ import dataclasses
 import time
 from pathlib import Path
 
-from .common import report_progress
+from .common import prepare_out, report_progress
 
 
 def add_parser(sub) -> None:
@@ -31,9 +31,9 @@ def run(args) -> int:
     start = time.perf_counter()
     problem, settings, doc = load_recipe(args.recipe)
     title = doc.get("title", Path(args.recipe).stem)
+    out = prepare_out(args.out)
     print(f"fitting {', '.join(problem.names)}: {title}")
     result = identify(problem, dataclasses.replace(settings, progress=report_progress))
-    out = Path(args.out)
     document = result_document(args.recipe, title, problem, settings, result)
     write_json(out / "result.json", document)
     plot_fit(problem, result, out / "fit.png")

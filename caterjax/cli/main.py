@@ -9,7 +9,9 @@
     caterjax check-grad [--model all|MODEL] [--activation all|instant|thermal]
 
 Bad input prints one line naming the field, the value and what is allowed, and exits
-with status 2 before anything is compiled or written. The model equations and every
+with status 2 before anything is compiled or written; so does a file that cannot be read
+or written (the error of the operating system, in one line). Ctrl-C prints one line and
+exits with status 130. The model equations and every
 parameter: docs/model.md ("Smart material actuation of multi-locomotion robot" is the
 source paper).
 """
@@ -23,7 +25,7 @@ from pathlib import Path
 from ..errors import InputError
 from ..version import version
 from . import check_grad, fit, optimize, params, simulate, sweep
-from .common import Parser
+from .common import CREATED, Parser, remove_created
 
 COMMANDS = (simulate, params, fit, sweep, optimize, check_grad)
 
@@ -50,14 +52,42 @@ def configure_jax() -> None:
         jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.5)
 
 
+def _os_error(err: OSError) -> str:
+    """An OSError in one line: what, on which file."""
+    where = f"{err.filename}: " if err.filename else ""
+    return f"{where}{err.strerror or err}".replace("\n", " ")
+
+
 def main(argv=None) -> int:
+    CREATED.clear()
+    command = None
     try:
         args = build_parser().parse_args(argv)
+        command = args.command
         configure_jax()
-        return args.func(args)
+        status = args.func(args)
     except InputError as err:
-        print(f"caterjax: error: {err}", file=sys.stderr)
-        return 2
+        message = f"caterjax: error: {err}"
+        status = 2
+    except OSError as err:  # a last resort: reading and writing files is checked first
+        message = f"caterjax: error: {_os_error(err)}"
+        status = 2
+    except MemoryError:
+        message = (
+            "caterjax: error: out of memory; allowed: a smaller run (fewer segments,"
+            " steps, designs or trace rows)"
+        )
+        status = 2
+    except KeyboardInterrupt:
+        resume = "; resume with --resume" if command == "sweep" else ""
+        message = f"caterjax: interrupted{resume}"
+        status = 130
+    else:
+        CREATED.clear()
+        return status
+    remove_created()
+    print(message.replace("\n", " "), file=sys.stderr)
+    return status
 
 
 if __name__ == "__main__":

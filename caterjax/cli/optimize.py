@@ -4,9 +4,8 @@ from __future__ import annotations
 
 import dataclasses
 import time
-from pathlib import Path
 
-from .common import report_progress
+from .common import prepare_out, report_progress
 
 
 def add_parser(sub) -> None:
@@ -29,6 +28,7 @@ def run(args) -> int:
     spec = load_optimize_spec(args.spec)
     model = spec.setup.model(spec.setup.n_segments[0])
     unit = metrics.unit(model, spec.objective)
+    out = prepare_out(args.out)
     goal = "maximise" if spec.maximize else "minimise"
     print(f"optimize {args.spec}: {goal} {spec.objective} over {', '.join(spec.names)}")
     spec = dataclasses.replace(
@@ -45,7 +45,6 @@ def run(args) -> int:
         dtype=jnp.dtype(jnp.result_type(float)).name,
         seconds=seconds,
     )
-    out = Path(args.out)
     write_json(out / "optimize.json", document)
     print(f"{'parameter':>12s} {'start':>12s} {'best':>12s}")
     for name in spec.names:

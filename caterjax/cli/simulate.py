@@ -2,11 +2,9 @@
 
 from __future__ import annotations
 
-from pathlib import Path
-
 from ..models import registry
 from ..solvers.integrate import check_run, simulate
-from .common import parse_assignments
+from .common import parse_assignments, prepare_out
 
 
 def add_parser(sub) -> None:
@@ -41,7 +39,7 @@ def run(args) -> int:
     )
     dt = model.default_dt if args.dt is None else args.dt
     check_run(args.t_end, dt, 1)
-    out = Path(args.out)
+    out = prepare_out(args.out)
     traj = simulate(model, params, args.t_end, dt)
     summary = {
         "model": model.name,

@@ -2,13 +2,10 @@
 
 from __future__ import annotations
 
-import math
-from pathlib import Path
-
 import numpy as np
 
 from ..errors import InputError
-from .common import report_progress
+from .common import prepare_out, report_progress
 
 
 def add_parser(sub) -> None:
@@ -29,7 +26,7 @@ def run(args) -> int:
     import jax
 
     from ..design import metrics
-    from ..design.spec import load_spec
+    from ..design.spec import check_memory_mb, load_spec
     from ..design.sweep import run_sweep
 
     if args.distributed:
@@ -40,10 +37,11 @@ def run(args) -> int:
                 f"--distributed: jax.distributed.initialize() failed: {err}"
             ) from None
     memory_mb = args.memory_mb
-    if memory_mb is not None and not (math.isfinite(memory_mb) and memory_mb > 0):
-        raise InputError(f"--memory-mb = {memory_mb!r} is not allowed: it must be > 0")
+    problem = None if memory_mb is None else check_memory_mb("--memory-mb", memory_mb)
+    if problem:
+        raise InputError(problem)
     spec = load_spec(args.spec)
-    out = Path(args.out)
+    out = prepare_out(args.out)
     n_designs = spec.n_points * len(spec.setup.n_segments)
     main = jax.process_index() == 0
     if main:

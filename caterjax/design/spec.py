@@ -23,7 +23,7 @@ from ..io.toml import TableReader, read_toml
 from ..models import registry
 from ..models.gait import check_n_segments
 from ..models.protocol import check_activation
-from ..solvers.integrate import check_run
+from ..solvers.integrate import MAX_SAVED_BYTES, check_run, sample_bytes
 from . import metrics
 
 METHODS = ("grid", "random", "lhs")
@@ -31,6 +31,18 @@ SETUP_KEYS = ("model", "preset", "activation", "n_segments", "t_end", "dt", "met
 SWEEP_KEYS = (*SETUP_KEYS, "set", "method", "n", "seed", "memory_mb", "metric", "maximize")
 AXIS_KEYS = ("values", "lower", "upper", "num", "log")
 METRIC_DT = 5e-3  # s, default spacing of the samples the metrics integrate (see README)
+MAX_DESIGNS = 10**7  # designs per sweep (all n_segments together), counted from the axes
+MAX_MEMORY_MB = MAX_SAVED_BYTES / 2**20  # the largest memory budget per chunk, MB
+
+
+def check_memory_mb(field: str, value: float) -> str | None:
+    """The problem with a memory budget per chunk (MB), or None if it is allowed."""
+    if not (math.isfinite(value) and 0 < value <= MAX_MEMORY_MB):
+        return (
+            f"{field} = {value!r} is not allowed: it must be > 0 and <="
+            f" {MAX_MEMORY_MB:.0f} (MB)"
+        )
+    return None
 
 
 class SpecReader(TableReader):
@@ -140,8 +152,11 @@ def read_setup(r: SpecReader) -> Setup:
     except InputError as err:
         r.fail(f"sweep: {err}")
     metric_dt = r.get("metric_dt", float, METRIC_DT)
-    if not metric_dt > 0:
-        r.fail(f"sweep.metric_dt = {metric_dt!r} s is not allowed: it must be > 0")
+    if not 0 < metric_dt <= t_end:
+        r.fail(
+            f"sweep.metric_dt = {metric_dt!r} s is not allowed: it must be > 0 and <="
+            f" t_end = {t_end!r} s"
+        )
     sets = r.get("set", dict, {})
     setup = Setup(cls.name, activation, preset_name, tuple(ns), t_end, dt, metric_dt, {})
     names = setup.params_type.names()
@@ -151,6 +166,12 @@ def read_setup(r: SpecReader) -> Setup:
     fixed = {k: SpecReader(r.recipe, "sweep.set", sets, names).get(k, float) for k in sets}
     setup = dataclasses.replace(setup, fixed=fixed)
     setup.check_values(r, "sweep.set", fixed)
+    k = metrics.save_every(dt, metric_dt)
+    for n in ns:  # one design's saved samples must fit in memory
+        try:
+            check_run(t_end, dt, k, sample_bytes(setup.model(n), setup.base_params()))
+        except InputError as err:
+            r.fail(f"sweep: {err}")
     return setup
 
 
@@ -165,6 +186,11 @@ class Axis:
     upper: float | None = None
     num: int | None = None
     log: bool = False
+
+    @property
+    def count(self) -> int:
+        """Grid points of this axis (without making them)."""
+        return len(self.values) if self.values is not None else self.num
 
     def grid(self) -> np.ndarray:
         if self.values is not None:
@@ -201,7 +227,10 @@ def _axis(recipe, name: str, table, method: str) -> Axis:
     if log and not lower > 0:
         r.fail(f"{where}.lower = {lower!r} is not allowed with log = true: it must be > 0")
     if method == "grid":
-        return Axis(name, lower=lower, upper=upper, num=r.get("num", int), log=log)
+        num = r.get("num", int)
+        if num > MAX_DESIGNS:
+            r.fail(f"{where}.num = {num!r} is not allowed: at most {MAX_DESIGNS:.0e}")
+        return Axis(name, lower=lower, upper=upper, num=num, log=log)
     if "num" in table:
         r.fail(f"{where}.num is allowed only with method = 'grid'; use sweep.n")
     return Axis(name, lower=lower, upper=upper, log=log)
@@ -245,7 +274,7 @@ class SweepSpec:
     @property
     def n_points(self) -> int:
         if self.method == "grid":
-            return math.prod(len(a.grid()) for a in self.axes)
+            return math.prod(a.count for a in self.axes)
         return self.n
 
 
@@ -273,6 +302,15 @@ def parse_spec(doc: dict, source: str = "<dict>") -> SweepSpec:
         if not axes:
             r.fail(f"method = {method!r} needs at least one [vary.NAME] with lower, upper")
         n = r.get("n", int)
+    designs = math.prod(a.count for a in axes) if method == "grid" else n
+    total = designs * len(setup.n_segments)
+    if total > MAX_DESIGNS:
+        shown = " x ".join(str(a.count) for a in axes) if method == "grid" else f"n = {n}"
+        per = f" x {len(setup.n_segments)} n_segments" if len(setup.n_segments) > 1 else ""
+        r.fail(
+            f"{method} of {shown}{per} = {total:.3g} designs is not allowed: at most"
+            f" {MAX_DESIGNS:.0e} designs per sweep"
+        )
     metric = r.get("metric", str, setup.model_type.default_objective)
     check_metric(r, "sweep.metric", metric, setup)
     model = setup.model(min(setup.n_segments))
@@ -288,8 +326,9 @@ def parse_spec(doc: dict, source: str = "<dict>") -> SweepSpec:
         doc,
         source,
     )
-    if not spec.memory_mb > 0:
-        r.fail(f"sweep.memory_mb = {spec.memory_mb!r} is not allowed: it must be > 0")
+    problem = check_memory_mb("sweep.memory_mb", spec.memory_mb)
+    if problem:
+        r.fail(problem)
     points = spec.points()
     if points:
         setup.check_values(r, "vary", points)

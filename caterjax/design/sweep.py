@@ -21,6 +21,15 @@ skips chunks whose part is already written; the parts of a chunk do not depend o
 it ran, so the merged table equals an uninterrupted run's. Floats are written with
 Python's repr (17 significant digits at most, exact float64 round trip).
 
+A previous result is never destroyed before the new one is complete: when DIR already
+holds a complete sweep (results.csv, or a sweep.json marked complete), a new run
+writes into DIR/.next/ and, once it is complete, renames its parts, results.csv and
+sweep.json into DIR (the old ones, and the old sweep.png, are removed only then).
+`resume=True` continues DIR/.next/ if it holds a run of the same spec, else DIR; with
+no sweep.json in either it starts a fresh run (and reports `FreshStart`); a sweep.json
+that is not a sweep record, or one of another spec, is refused (InputError). Temporary
+files a killed run left (`.*.tmp`) are removed when a run starts.
+
 Multi-host: call jax.distributed.initialize() before the first JAX computation (the CLI
 does with --distributed) and start the same command on every host with DIR on a shared
 filesystem. Each process runs the chunks whose index is congruent to its process index
@@ -34,7 +43,9 @@ import dataclasses
 import hashlib
 import json
 import math
+import os
 import platform
+import shutil
 import sys
 import time
 from pathlib import Path
@@ -154,19 +165,92 @@ class SweepResult:
     info: dict
 
 
-def _previous(out: Path, fingerprint: str) -> tuple[int, list] | None:
-    """(chunk size, runs) recorded by the sweep in DIR, None if there is none; refuses
-    a sweep of another spec (resume)."""
-    path = out / "sweep.json"
+STAGE = ".next"  # where a new run writes while DIR holds a previous complete result
+OUTPUTS = ("parts", "results.csv", "sweep.json", "sweep.png")
+
+
+def _record(path: Path) -> dict | None:
+    """A sweep.json, None if there is none; InputError if it is not a sweep record."""
     if not path.exists():
         return None
-    info = json.loads(path.read_text())
-    if info.get("fingerprint") != fingerprint:
+    try:
+        info = json.loads(path.read_text())
+        int(info["chunk_size"]), str(info["fingerprint"]), list(info.get("runs", []))
+    except (OSError, ValueError, KeyError, TypeError, IndexError) as err:
+        reason = type(err).__name__ if isinstance(err, (KeyError, IndexError)) else err
         raise InputError(
-            f"--resume: {path} was written for a different spec, dtype or caterjax"
-            " version; allowed: the same spec (or run without --resume)"
-        )
-    return int(info["chunk_size"]), info.get("runs", [])
+            f"--resume: {path} is not a sweep record ({reason}); allowed: the sweep.json"
+            " a sweep wrote (or run without --resume)"
+        ) from None
+    return info
+
+
+def _complete(out: Path) -> bool:
+    """Whether DIR holds a previous complete result (which a new run must not destroy)."""
+    if (out / "results.csv").exists():
+        return True
+    try:
+        return bool(json.loads((out / "sweep.json").read_text()).get("complete"))
+    except (OSError, ValueError, AttributeError):
+        return False
+
+
+@dataclasses.dataclass(frozen=True)
+class FreshStart:
+    """Progress event: --resume found no sweep to continue; a fresh run starts."""
+
+    out: str
+
+    def __str__(self) -> str:
+        return f"sweep: --resume: no {self.out}/sweep.json to continue; a fresh run starts"
+
+
+def _where(out: Path, fingerprint: str, resume: bool, progress):
+    """(the folder this run writes, (chunk size, runs) of the run it continues or None)."""
+    if resume:
+        seen = None
+        for place in (out / STAGE, out):
+            info = _record(place / "sweep.json")
+            if info is None:
+                continue
+            if info.get("fingerprint") == fingerprint:
+                return place, (int(info["chunk_size"]), list(info.get("runs", [])))
+            seen = seen or place / "sweep.json"
+        if seen is not None:
+            raise InputError(
+                f"--resume: {seen} was written for a different spec, dtype or caterjax"
+                " version; allowed: the same spec (or run without --resume)"
+            )
+        if progress:
+            progress(FreshStart(str(out)))
+    return (out / STAGE if _complete(out) else out), None
+
+
+def _clear(out: Path, stage: Path, fresh: bool) -> None:
+    """Before a run (process 0): remove temporary files a killed run left and, for a
+    fresh run, the outputs of an unfinished one in the folder it writes."""
+    if fresh and stage != out:
+        shutil.rmtree(stage, ignore_errors=True)
+    if fresh and stage == out:
+        shutil.rmtree(out / STAGE, ignore_errors=True)
+        for old in [*out.glob("parts/chunk_*.csv"), out / "results.csv", out / "sweep.png"]:
+            old.unlink(missing_ok=True)
+    for tmp in [*stage.glob(".*.tmp"), *stage.glob("parts/.*.tmp")]:
+        tmp.unlink(missing_ok=True)
+
+
+def _swap(stage: Path, out: Path) -> None:
+    """Put a complete new result from DIR/.next in place of the previous one."""
+    old = out / ".old"
+    shutil.rmtree(old, ignore_errors=True)
+    old.mkdir()
+    for name in OUTPUTS:
+        if (out / name).exists():
+            os.replace(out / name, old / name)
+    for name in OUTPUTS[:3]:
+        os.replace(stage / name, out / name)
+    shutil.rmtree(old)
+    shutil.rmtree(stage)
 
 
 def _barrier(name: str) -> None:
@@ -222,11 +306,14 @@ def run_sweep(
     out = None if out is None else Path(out)
     if out is None and jax.process_count() > 1:
         raise InputError("a multi-process sweep needs an output folder (out)")
-    previous = _previous(out, fingerprint) if out is not None and resume else None
+    stage, previous = (None, None)
+    if out is not None:
+        stage, previous = _where(out, fingerprint, resume, progress)
     chunk, runs = previous or (chunk, [])
-    if out is not None and previous is None and jax.process_index() == 0:
-        for old in [*out.glob("parts/chunk_*.csv"), out / "results.csv", out / "sweep.png"]:
-            old.unlink(missing_ok=True)  # a previous sweep's outputs
+    _barrier("caterjax sweep: decided")  # every process has read DIR as it was
+    if out is not None and jax.process_index() == 0:
+        stage.mkdir(parents=True, exist_ok=True)
+        _clear(out, stage, previous is None)
     _barrier("caterjax sweep: start")
     chunks = plan(spec, chunk)
     padded = math.ceil(chunk / len(devices)) * len(devices)
@@ -255,22 +342,24 @@ def run_sweep(
         "runs": runs,
     }
     if out is not None and jax.process_index() == 0:
-        write_json(out / "sweep.json", info)
-    run, texts = _run_chunks(spec, out, chunks, padded, devices, progress)
+        write_json(stage / "sweep.json", info)
+    run, texts = _run_chunks(spec, stage, chunks, padded, devices, progress)
     _barrier("caterjax sweep: done")
     header = to_csv([columns(spec)])
     # part by part, so a million-design table never exists as one text or row list
     table = concat_tables(
-        parse_table(header + body) for body in _bodies(out, chunks, texts)
+        parse_table(header + body) for body in _bodies(stage, chunks, texts)
     )
     best = best_design(spec, table)
     info.update(complete=True, best=best, runs=[*runs, run])
     if out is not None and jax.process_index() == 0:
-        with atomic_path(out / "results.csv") as tmp, tmp.open("w") as f:
+        with atomic_path(stage / "results.csv") as tmp, tmp.open("w") as f:
             f.write(header)
-            for body in _bodies(out, chunks, texts):
+            for body in _bodies(stage, chunks, texts):
                 f.write(body)
-        write_json(out / "sweep.json", info)
+        write_json(stage / "sweep.json", info)
+        if stage != out:
+            _swap(stage, out)
     return SweepResult(table, best, info)
 
 

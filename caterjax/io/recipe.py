@@ -18,9 +18,9 @@ from ..inference.problem import Problem
 from ..models import registry
 from ..optim.bounds import FreeParameter, default_bounds
 from ..optim.engine import OPTIMIZER_KEYS, Settings
-from ..solvers.integrate import check_run
+from ..solvers.integrate import check_run, sample_bytes
 from .toml import TableReader, read_toml
-from .traces import load_trace
+from .traces import SIGMA_PREFIX, load_trace
 
 TOP = ("title", "fit", "free", "experiment", "measurement")
 FIT_KEYS = (*OPTIMIZER_KEYS, "profile")
@@ -84,9 +84,35 @@ def _experiment(recipe, index, table) -> Experiment:
         )
         dt = r.get("dt", float, model.default_dt)
         t_end, dt, _ = check_run(r.get("t_end", float), dt, 1)
+        check_run(t_end, dt, 1, sample_bytes(model, params))  # fits in memory
     except InputError as err:
         r.fail(f"{r.where}: {err}")
     return Experiment(name, model, params, t_end, dt)
+
+
+def _columns(r: TableReader) -> list[str] | None:
+    """A trace measurement's `columns`: distinct value column names, or None (all)."""
+    columns = r.get("columns", list, None)
+    if columns is None:
+        return None
+    field = r.path("columns")
+    if not columns:
+        r.fail(f"{field} = [] is not allowed: a non-empty list of column names")
+    for name in columns:
+        if not isinstance(name, str):
+            r.fail(
+                f"{field} = {columns!r} is not allowed: a list of column names (text),"
+                " e.g. ['phi']"
+            )
+        if name.startswith(SIGMA_PREFIX):
+            r.fail(
+                f"{field} lists {name!r}, a standard-deviation column; allowed: value"
+                f" columns (sigma_<name> is the sigma of <name>: list"
+                f" {name.removeprefix(SIGMA_PREFIX)!r})"
+            )
+    if len(set(columns)) != len(columns):
+        r.fail(f"{field} = {columns!r} repeats a column; allowed: distinct names")
+    return columns
 
 
 def _measurement(recipe, index, table, experiments: dict):
@@ -140,7 +166,7 @@ def _measurement(recipe, index, table, experiments: dict):
         ]
     else:
         path = (recipe.parent / r.get("file", str)).resolve()
-        columns = r.get("columns", list, None)
+        columns = _columns(r)
         trace = load_trace(path, columns)
         columns = columns or list(trace.values)
         sigma = r.get("sigma", float, None)
@@ -199,7 +225,14 @@ def load_recipe(path) -> tuple[Problem, Settings, dict]:
                 f"free parameter {name!r} is not a parameter of any experiment"
                 f"{closest(name, names)}"
             )
-        lo, hi = default_bounds(type(owners[0].params), name)
+        for i, table in enumerate(exps):
+            if name in (table.get("set") or {}):
+                r.fail(
+                    f"{name} is both fixed (experiment[{i}].set.{name}) and free"
+                    f" (free.{name}); allowed: one of the two"
+                )
+        params_type = type(owners[0].params)
+        lo, hi = default_bounds(params_type, name)
         init = float(np.asarray(getattr(owners[0].params, name)))
         param = FreeParameter(
             name,
@@ -207,6 +240,13 @@ def load_recipe(path) -> tuple[Problem, Settings, dict]:
             r.get("lower", float, lo),
             r.get("upper", float, hi),
         )
+        for side, value in (("lower", param.lower), ("upper", param.upper)):
+            if not lo <= value <= hi:
+                r.fail(
+                    f"free.{name}.{side} = {value!r} is not allowed: {name} must be"
+                    f" {params_type.info(name)['allowed']}, so its bounds must lie"
+                    f" within [{lo:g}, {hi:g}]"
+                )
         try:
             param.check()
         except InputError as err:

@@ -11,6 +11,8 @@ from pathlib import Path
 from ..errors import InputError, closest
 from ..optim.engine import OPTIMIZERS, Settings
 
+MAX_STARTS = 1000  # optimiser starts at most (they run vmapped, all in memory at once)
+
 
 def read_toml(path, what: str) -> dict:
     """Parse a TOML file (a recipe or a spec); InputError if missing or malformed."""
@@ -88,13 +90,32 @@ class TableReader:
                 f"{self.path('optimizer')} = {optimizer!r} is not allowed: choose one of"
                 f" {', '.join(OPTIMIZERS)}"
             )
+        learning_rate = self.get("learning_rate", float, base.learning_rate)
+        if not learning_rate > 0:
+            self.fail(
+                f"{self.path('learning_rate')} = {learning_rate!r} is not allowed: it must"
+                " be > 0"
+            )
+        starts = self.get("starts", int, base.starts)
+        if starts > MAX_STARTS:
+            self.fail(
+                f"{self.path('starts')} = {starts!r} is not allowed: at most {MAX_STARTS}"
+                " (every start runs at once, in memory)"
+            )
+        tolerances = {}
+        for key in ("gtol", "ftol"):
+            tolerances[key] = self.get(key, float, getattr(base, key))
+            if tolerances[key] < 0:
+                self.fail(
+                    f"{self.path(key)} = {tolerances[key]!r} is not allowed: it must be"
+                    " >= 0"
+                )
         return dataclasses.replace(
             base,
             optimizer=optimizer,
-            learning_rate=self.get("learning_rate", float, base.learning_rate),
-            starts=self.get("starts", int, base.starts),
+            learning_rate=learning_rate,
+            starts=starts,
             seed=self.seed(),
             max_iter=self.get("max_iter", int, base.max_iter),
-            gtol=self.get("gtol", float, base.gtol),
-            ftol=self.get("ftol", float, base.ftol),
+            **tolerances,
         )

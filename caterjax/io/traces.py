@@ -213,6 +213,13 @@ def load_trace(path, columns=None) -> MeasuredTrace:
         text = file.read_text(encoding="utf-8-sig")
     except UnicodeDecodeError as err:
         raise InputError(f"{path}: is not UTF-8 text ({err.reason})") from None
+    except OSError as err:
+        raise InputError(
+            f"{path}: trace file cannot be read ({err.strerror or err}); allowed: a"
+            " readable trace CSV file"
+        ) from None
+    if "\0" in text:
+        raise InputError(f"{path}: contains a NUL character; allowed: CSV text")
     if not text.strip():
         raise InputError(
             f"{path}: trace file is empty; allowed: '#' comments, a header row"
@@ -230,6 +237,10 @@ def load_trace(path, columns=None) -> MeasuredTrace:
         raise InputError(f"{path}: has only comment lines, no header row 't [s],...'")
     names = _header(path, next(csv.reader([lines[k]])), k + 1)
     for name in columns or ():
+        if not isinstance(name, str):
+            raise InputError(
+                f"{path}: required column {name!r} is not allowed: a column name (text)"
+            )
         if trace_unit(name) is None:
             raise InputError(
                 f"{path}: required column {name!r} is not a trace column name"

@@ -1,0 +1,545 @@
+"""No traceback, ever, for anything a user can type or point at: one line on stderr
+naming the field, the value and what is allowed, exit status 2 (130 for Ctrl-C),
+nothing written, no previous result destroyed."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+import caterjax as cj
+from caterjax.cli.main import main
+from caterjax.design import sweep as sweep_module
+from caterjax.errors import InputError
+from caterjax.io.traces import load_trace
+from caterjax.models.parameters import NONNEG, NONPOS, POSITIVE
+
+LIFT_RECIPE = """
+title = "test"
+[free.M_max]
+init = 1.9
+lower = 1.6
+upper = 5.0
+[[experiment]]
+name = "e"
+model = "lift"
+t_end = 2.0
+[[measurement]]
+type = "trace"
+file = "trace.csv"
+columns = ["phi"]
+"""
+
+GOOD_TRACE = "t [s],phi [rad],sigma_phi [rad]\n0.0,0.0,0.01\n0.5,0.3,0.01\n1.0,1.2,0.01\n"
+
+SMALL_SWEEP = """
+[sweep]
+model = "lift"
+t_end = 0.5
+dt = 1e-2
+memory_mb = 0.002
+[vary.M_max]
+values = [1.8, 2.0, 2.2, 2.4]
+"""
+
+OPTIMIZE_SPEC = """
+[sweep]
+model = "lift"
+t_end = 2.0
+[optimize]
+objective = "t_90"
+[design.M_max]
+init = 2.0
+lower = 1.7
+upper = 4.0
+"""
+
+
+def _one_line(capsys) -> str:
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1, err
+    assert "Traceback" not in err
+    return err
+
+
+def _refused(capsys, args, out, *expected) -> str:
+    """main(args) exits 2 with one line holding every expected text; out not made."""
+    assert main(args) == 2
+    err = _one_line(capsys)
+    for text in expected:
+        assert text in err, err
+    assert not Path(out).exists() or not any(Path(out).iterdir())
+    return err
+
+
+def _snapshot(folder: Path) -> dict:
+    return {p.relative_to(folder): p.read_bytes() for p in folder.rglob("*") if p.is_file()}
+
+
+# -- --set: per-segment lists --------------------------------------------------------
+
+
+def test_per_segment_masses_from_a_comma_list_run_and_reach_the_summary(tmp_path):
+    out = tmp_path / "o"
+    assert (
+        main(["simulate", "crawl", "--set", "m=0.2,0.3", "--t-end", "1", "--out", str(out)])
+        == 0
+    )
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["params"]["m"] == [0.2, 0.3]
+
+
+@pytest.mark.parametrize("setting", ["crawl b=0.1,0.2", "lift M_max=1,2", "crawl w=1,2"])
+def test_a_comma_list_for_a_scalar_parameter_exits_2(tmp_path, capsys, setting):
+    model, item = setting.split()
+    out = tmp_path / "o"
+    args = ["simulate", model, "--set", item, "--out", str(out)]
+    _refused(capsys, args, out, "takes one number")
+
+
+# -- run sizes -----------------------------------------------------------------------
+
+
+@pytest.mark.parametrize(
+    ("args", "expected"),
+    [
+        (["crawl", "--t-end", "1e7"], "would need 1e+10 steps"),
+        (["crawl", "--dt", "1e-9"], "would need 6e+09 steps"),
+        (["crawl", "--t-end", "1e308"], "steps; allowed: at most 1e+08 steps"),
+        (["crawl", "--dt", "1e-300"], "steps; allowed: at most 1e+08 steps"),
+        (["lift", "--t-end", "1e9"], "would need 2e+11 steps"),
+        (["crawl", "--t-end", "1e5"], "GB for the saved trajectory; allowed: at most 4 GB"),
+    ],
+)
+def test_run_sizes_are_checked_before_anything_runs(tmp_path, capsys, args, expected):
+    out = tmp_path / "o"
+    _refused(capsys, ["simulate", *args, "--out", str(out)], out, expected)
+
+
+def test_a_recipe_run_too_long_is_refused_while_loading(tmp_path, capsys):
+    (tmp_path / "trace.csv").write_text(GOOD_TRACE)
+    recipe = tmp_path / "r.toml"
+    recipe.write_text(LIFT_RECIPE.replace("t_end = 2.0", "t_end = 2.0e9"))
+    out = tmp_path / "o"
+    _refused(capsys, ["fit", str(recipe), "--out", str(out)], out, "steps", "at most 1e+08")
+
+
+@pytest.mark.parametrize(
+    ("vary", "expected"),
+    [
+        (
+            'method = "grid"\n[vary.M_max]\nlower = 1.0\nupper = 3.0\nnum = 100000\n'
+            "[vary.b_r]\nlower = 0.0\nupper = 1.0\nnum = 100000",
+            "grid of 100000 x 100000 = 1e+10 designs is not allowed: at most 1e+07",
+        ),
+        (
+            'method = "lhs"\nn = 1000000000000\n[vary.M_max]\nlower = 1.0\nupper = 3.0',
+            "lhs of n = 1000000000000 = 1e+12 designs is not allowed",
+        ),
+        (
+            'method = "grid"\n[vary.M_max]\nlower = 1.0\nupper = 3.0\nnum = 1000000000000',
+            "vary.M_max.num = 1000000000000 is not allowed: at most 1e+07",
+        ),
+    ],
+)
+def test_a_huge_sweep_is_refused_while_parsing(tmp_path, capsys, vary, expected):
+    spec = tmp_path / "s.toml"
+    spec.write_text(f'[sweep]\nmodel = "lift"\nt_end = 1.0\n{vary}\n')
+    out = tmp_path / "o"
+    _refused(capsys, ["sweep", str(spec), "--out", str(out)], out, expected)
+
+
+def test_a_sweep_metric_step_longer_than_the_run_is_refused(tmp_path, capsys):
+    spec = tmp_path / "s.toml"
+    spec.write_text(SMALL_SWEEP.replace("dt = 1e-2", "dt = 1e-2\nmetric_dt = 2.0"))
+    out = tmp_path / "o"
+    _refused(
+        capsys, ["sweep", str(spec), "--out", str(out)], out, "metric_dt = 2.0 s", "<="
+    )
+
+
+@pytest.mark.parametrize("budget", ["1e9", "inf", "-1"])
+def test_a_memory_budget_beyond_the_limit_is_refused(tmp_path, capsys, budget):
+    spec = tmp_path / "s.toml"
+    spec.write_text(SMALL_SWEEP)
+    out = tmp_path / "o"
+    args = ["sweep", str(spec), "--out", str(out), "--memory-mb", budget]
+    _refused(capsys, args, out, "--memory-mb", "<= 3815")
+
+
+# -- recipes and optimiser settings --------------------------------------------------
+
+
+@pytest.mark.parametrize(
+    ("change", "expected"),
+    [
+        (('columns = ["phi"]', "columns = [1]"), "a list of column names"),
+        (('columns = ["phi"]', "columns = []"), "a non-empty list"),
+        (('columns = ["phi"]', 'columns = ["phi", "phi"]'), "repeats a column"),
+        (
+            ('columns = ["phi"]', 'columns = ["sigma_phi"]\nsigma = 0.1'),
+            "'sigma_phi', a standard-deviation column",
+        ),
+        (("lower = 1.6", "lower = -5.0"), "free.M_max.lower = -5.0 is not allowed"),
+        (
+            ("t_end = 2.0", "t_end = 2.0\nset = { M_max = 2.0 }"),
+            "M_max is both fixed (experiment[0].set.M_max) and free",
+        ),
+        (("title", "fit = { learning_rate = -0.1 }\ntitle"), "learning_rate = -0.1"),
+        (("title", "fit = { gtol = -1e-6 }\ntitle"), "fit.gtol = -1e-06 is not allowed"),
+        (("title", "fit = { ftol = -1.0 }\ntitle"), "fit.ftol = -1.0 is not allowed"),
+        (("title", "fit = { starts = 100000 }\ntitle"), "at most 1000"),
+        (("title", "fit = { max_iter = 0 }\ntitle"), "fit.max_iter = 0"),
+    ],
+)
+def test_recipe_holes_exit_2_with_one_line(tmp_path, capsys, change, expected):
+    (tmp_path / "trace.csv").write_text(GOOD_TRACE)
+    recipe = tmp_path / "r.toml"
+    recipe.write_text(LIFT_RECIPE.replace(*change, 1))
+    out = tmp_path / "o"
+    _refused(capsys, ["fit", str(recipe), "--out", str(out)], out, expected)
+
+
+@pytest.mark.parametrize(
+    ("field", "expected"),
+    [
+        ("learning_rate = -1.0", "optimize.learning_rate = -1.0 is not allowed"),
+        ("gtol = -1.0", "optimize.gtol = -1.0 is not allowed"),
+        ("ftol = -1.0", "optimize.ftol = -1.0 is not allowed"),
+        ("starts = 5000", "optimize.starts = 5000 is not allowed"),
+        ('optimizer = "sgd"', "optimize.optimizer = 'sgd'"),
+    ],
+)
+def test_optimize_spec_optimiser_fields_are_checked(tmp_path, capsys, field, expected):
+    spec = tmp_path / "o.toml"
+    spec.write_text(
+        OPTIMIZE_SPEC.replace('objective = "t_90"', f'objective = "t_90"\n{field}')
+    )
+    out = tmp_path / "o"
+    _refused(capsys, ["optimize", str(spec), "--out", str(out)], out, expected)
+
+
+# -- files the operating system refuses ----------------------------------------------
+
+
+def test_an_unreadable_trace_file_is_one_line(tmp_path, capsys, monkeypatch):
+    (tmp_path / "trace.csv").write_text(GOOD_TRACE)
+    recipe = tmp_path / "r.toml"
+    recipe.write_text(LIFT_RECIPE)
+    real = Path.read_text
+
+    def denied(self, *args, **kwargs):
+        if self.name == "trace.csv":
+            raise PermissionError(13, "Permission denied", str(self))
+        return real(self, *args, **kwargs)
+
+    monkeypatch.setattr(Path, "read_text", denied)
+    out = tmp_path / "o"
+    _refused(
+        capsys,
+        ["fit", str(recipe), "--out", str(out)],
+        out,
+        "cannot be read",
+        "Permission denied",
+    )
+    with pytest.raises(InputError, match="cannot be read"):
+        load_trace(tmp_path / "trace.csv")
+
+
+def test_a_trace_path_that_is_a_folder_is_one_line(tmp_path, capsys):
+    (tmp_path / "trace.csv").mkdir()
+    recipe = tmp_path / "r.toml"
+    recipe.write_text(LIFT_RECIPE)
+    out = tmp_path / "o"
+    _refused(capsys, ["fit", str(recipe), "--out", str(out)], out, "is not a file")
+
+
+def test_out_naming_an_existing_file_is_refused_and_the_file_kept(tmp_path, capsys):
+    out = tmp_path / "taken"
+    out.write_text("keep me")
+    assert main(["simulate", "lift", "--out", str(out)]) == 2
+    assert "is an existing file" in _one_line(capsys)
+    assert out.read_text() == "keep me"
+
+
+@pytest.mark.parametrize("where", ["under_a_file", "proc"])
+def test_out_that_cannot_be_created_is_refused_before_running(tmp_path, capsys, where):
+    if where == "proc":
+        if not Path("/proc/self").exists():
+            pytest.skip("no /proc")
+        out = "/proc/caterjax-test/x"
+    else:
+        (tmp_path / "file").write_text("")
+        out = str(tmp_path / "file" / "sub")
+    assert main(["simulate", "lift", "--out", out]) == 2
+    assert "cannot create or write the folder" in _one_line(capsys)
+
+
+def test_an_unwritable_out_is_refused_before_running(tmp_path, capsys, monkeypatch):
+    import caterjax.cli.common as common
+
+    def denied(*args, **kwargs):
+        raise PermissionError(13, "Permission denied")
+
+    ran = []
+    monkeypatch.setattr(common.tempfile, "mkstemp", denied)
+    monkeypatch.setattr("caterjax.cli.simulate.simulate", lambda *a, **k: ran.append(1))
+    out = tmp_path / "new" / "o"
+    assert main(["simulate", "lift", "--out", str(out)]) == 2
+    assert "Permission denied" in _one_line(capsys)
+    assert not ran  # nothing computed
+    assert not (tmp_path / "new").exists()  # the folders it made are removed again
+
+
+def test_an_os_error_while_writing_is_one_line_and_keeps_the_previous_files(
+    tmp_path, capsys, monkeypatch
+):
+    out = tmp_path / "o"
+    assert main(["simulate", "lift", "--t-end", "1", "--out", str(out)]) == 0
+    before = _snapshot(out)
+
+    def full(*args, **kwargs):
+        raise OSError(28, "No space left on device", str(out / "summary.json"))
+
+    monkeypatch.setattr("caterjax.io.files.write_json", full)
+    capsys.readouterr()
+    assert (
+        main(["simulate", "lift", "--t-end", "1", "--set", "M_max=2.5", "--out", str(out)])
+        == 2
+    )
+    assert "No space left on device" in _one_line(capsys)
+    assert _snapshot(out)[Path("summary.json")] == before[Path("summary.json")]
+
+
+def test_a_failing_rerun_leaves_the_previous_outputs_intact(tmp_path, capsys):
+    out = tmp_path / "o"
+    assert main(["simulate", "lift", "--t-end", "1", "--out", str(out)]) == 0
+    before = _snapshot(out)
+    for bad in (["--set", "M_max=-1"], ["--t-end", "1e9"], ["--dt", "nan"]):
+        assert main(["simulate", "lift", *bad, "--out", str(out)]) == 2
+        assert _snapshot(out) == before
+
+
+# -- Ctrl-C --------------------------------------------------------------------------
+
+
+def test_ctrl_c_is_one_line_and_status_130(tmp_path, capsys, monkeypatch):
+    def interrupted(*args, **kwargs):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr("caterjax.cli.simulate.simulate", interrupted)
+    assert main(["simulate", "lift", "--out", str(tmp_path / "o")]) == 130
+    assert _one_line(capsys) == "caterjax: interrupted"
+
+
+# -- sweep resume edges --------------------------------------------------------------
+
+
+def _sweep(tmp_path, *extra, text=SMALL_SWEEP):
+    spec = tmp_path / "s.toml"
+    spec.write_text(text)
+    return main(["sweep", str(spec), "--out", str(tmp_path / "out"), *extra])
+
+
+def test_resume_with_a_corrupt_sweep_json_is_one_line(tmp_path, capsys):
+    out = tmp_path / "out"
+    out.mkdir()
+    (out / "sweep.json").write_text("{not json")
+    assert _sweep(tmp_path, "--resume") == 2
+    assert "is not a sweep record" in _one_line(capsys)
+    assert (out / "sweep.json").read_text() == "{not json"
+    (out / "sweep.json").write_text('{"fingerprint": "x"}')
+    assert _sweep(tmp_path, "--resume") == 2
+    assert "is not a sweep record (KeyError)" in _one_line(capsys)
+
+
+def test_resume_without_a_sweep_json_says_so_and_runs_afresh(tmp_path, capsys):
+    assert _sweep(tmp_path, "--resume") == 0
+    err = capsys.readouterr().err
+    assert "no " in err and "sweep.json to continue; a fresh run starts" in err
+    assert (tmp_path / "out" / "results.csv").exists()
+
+
+def test_resume_removes_temporary_files_a_kill_left(tmp_path):
+    assert _sweep(tmp_path) == 0
+    out = tmp_path / "out"
+    left = [out / ".results.csv.abc.tmp", out / "parts" / ".chunk_00001.csv.xyz.tmp"]
+    for path in left:
+        path.write_text("half")
+    assert _sweep(tmp_path, "--resume") == 0
+    assert not any(p.exists() for p in left)
+
+
+def test_a_new_run_keeps_the_previous_result_until_its_own_is_complete(
+    tmp_path, capsys, monkeypatch
+):
+    assert _sweep(tmp_path) == 0
+    out = tmp_path / "out"
+    assert json.loads((out / "sweep.json").read_text())["chunks"] == 4
+    before = _snapshot(out)
+    real, calls = sweep_module._program, {"n": 0}
+
+    def interrupting(*args):
+        fn = real(*args)
+
+        def wrapped(varied):
+            calls["n"] += 1
+            if calls["n"] == 2:
+                raise KeyboardInterrupt
+            return fn(varied)
+
+        return wrapped
+
+    monkeypatch.setattr(sweep_module, "_program", interrupting)
+    other = SMALL_SWEEP.replace("2.4]", "2.6]")
+    assert _sweep(tmp_path, text=other) == 130  # interrupted: the old result stays
+    after = {k: v for k, v in _snapshot(out).items() if k.parts[0] != ".next"}
+    assert after == before
+    monkeypatch.setattr(sweep_module, "_program", real)
+    assert _sweep(tmp_path, "--resume", text=other) == 0  # continues .next, swaps
+    assert not (out / ".next").exists() and not (out / ".old").exists()
+    table = (out / "results.csv").read_text()
+    assert "2.6" in table and "2.4" not in table
+    assert json.loads((out / "sweep.json").read_text())["complete"]
+    parts = sorted(p.name for p in (out / "parts").iterdir())
+    assert parts == [f"chunk_{i:05d}.csv" for i in range(4)]
+    capsys.readouterr()
+
+
+# -- property-based: generated bad values ----------------------------------------------
+
+NUMBER_JUNK = st.sampled_from(
+    ["", "abc", "1,,2", "1e", "0x10", "--1", "1 2", "nan", "inf", "-inf", "NaN"]
+)
+
+
+def _bad_for(allowed: str):
+    """Values outside an allowed range (text), or not finite numbers at all."""
+    out = [NUMBER_JUNK]
+    if allowed in (POSITIVE, NONNEG):
+        out.append(st.floats(-1e300, -1e-6).map(repr))
+    if allowed == POSITIVE:
+        out.append(st.just("0"))
+    if allowed == NONPOS:
+        out.append(st.floats(1e-6, 1e300).map(repr))
+    return st.one_of(out)
+
+
+def _bad_setting():
+    models = [cj.models.get(name) for name in cj.models.names()]
+    pairs = [
+        (cls.name, name, cls.params_type.info(name)["allowed"])
+        for cls in models
+        for name in cls.params_type.names()
+    ]
+    return st.sampled_from(pairs).flatmap(
+        lambda p: _bad_for(p[2]).map(lambda v: ["simulate", p[0], "--set", f"{p[1]}={v}"])
+    )
+
+
+def _bad_horizon():
+    model = st.sampled_from(["crawl", "lift"])
+    t_end = st.one_of(
+        NUMBER_JUNK,
+        st.floats(-1e300, 0.0).map(repr),
+        st.floats(1e9, 1e308).map(repr),
+    )
+    dt = st.one_of(
+        NUMBER_JUNK,
+        st.floats(-1e300, 0.0).map(repr),
+        st.floats(1e-300, 5e-8).map(repr),
+        st.floats(7.0, 1e300).map(repr),  # longer than the default 6 s run
+    )
+    return st.one_of(
+        model.flatmap(lambda m: t_end.map(lambda v: ["simulate", m, f"--t-end={v}"])),
+        model.flatmap(lambda m: dt.map(lambda v: ["simulate", m, f"--dt={v}"])),
+    )
+
+
+@settings(
+    max_examples=40,
+    deadline=None,
+    suppress_health_check=[HealthCheck.function_scoped_fixture],
+)
+@given(args=st.one_of(_bad_setting(), _bad_horizon()))
+def test_generated_bad_values_exit_2_with_one_line_and_write_nothing(
+    tmp_path, capsys, args
+):
+    out = tmp_path / "generated"
+    assert main([*args, "--out", str(out)]) == 2, args
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and err.startswith("caterjax: error: "), (args, err)
+    assert not out.exists(), args
+
+
+HEADER = "t [s],phi [rad],sigma_phi [rad]"
+BAD_HEADERS = st.one_of(
+    st.sampled_from(
+        [
+            "t,phi [rad]",
+            "t [s],phi",
+            "t [ms],phi [rad]",
+            "phi [rad],t [s]",
+            "t [s],phii [rad]",
+            "t [s],phi [deg]",
+            "t [s],phi [rad],phi [rad]",
+            "t [s],sigma_phi [rad]",
+            "t [s],phi [rad],",
+            "t [s]",
+            "t [s],phi [rad],x1 [m]",
+            "0.0,0.1",
+        ]
+    ),
+    st.text(
+        st.characters(blacklist_categories=("Cs",), blacklist_characters="#"), min_size=1
+    ).filter(lambda h: h.strip() and "[" not in h),
+)
+BAD_CELLS = st.sampled_from(
+    ["", "x", "nan", "inf", "-inf", "1e999", "1,2", "0x1", "1e", "..", "+-1", "1_0"]
+)
+
+
+def _trace_with_bad_cell(cell, row, col):
+    rows = [[0.0, 0.0, 0.01], [0.5, 0.3, 0.01], [1.0, 1.2, 0.01]]
+    cells = [[repr(x) for x in r] for r in rows]
+    cells[row][col] = cell
+    return HEADER + "\n" + "\n".join(",".join(r) for r in cells) + "\n"
+
+
+BAD_FILES = st.one_of(
+    st.binary(max_size=200).map(lambda b: b"\xff" + b),  # not UTF-8
+    st.text(st.characters(blacklist_categories=("Cs",)), max_size=200).map(str.encode),
+    BAD_HEADERS.map(lambda h: (h + "\n0.0,0.0\n1.0,1.0\n").encode()),
+    st.tuples(BAD_CELLS, st.integers(0, 2), st.integers(0, 2)).map(
+        lambda a: _trace_with_bad_cell(*a).encode()
+    ),
+    st.sampled_from(
+        [
+            HEADER + "\n0.0,0.0,0.01\n",  # one row
+            HEADER + "\n0.0,0.0,0.01\n0.0,0.1,0.01\n",  # time not increasing
+            HEADER + "\n-1.0,0.0,0.01\n0.0,0.1,0.01\n",  # negative time
+            HEADER + "\n0.0,0.0,0.0\n1.0,0.1,0.01\n",  # sigma 0
+            HEADER + "\n0.0,0.0\n1.0,0.1,0.01\n",  # short row
+            HEADER + "\n0.0,0.0,0.01\n# late comment\n1.0,0.1,0.01\n",
+            "t [s],phi [rad]\n0.0,\x000.1\n1.0,0.2\n",  # NUL
+        ]
+    ).map(str.encode),
+)
+
+
+@settings(
+    max_examples=40,
+    deadline=None,
+    suppress_health_check=[HealthCheck.function_scoped_fixture],
+)
+@given(content=BAD_FILES)
+def test_generated_bad_trace_files_raise_one_line_input_errors(tmp_path, content):
+    path = tmp_path / "trace.csv"
+    path.write_bytes(content)
+    with pytest.raises(InputError) as info:
+        load_trace(path)
+    assert len(str(info.value).splitlines()) == 1, str(info.value)
