@@ -28,7 +28,13 @@ import numpy as np
 from ..errors import InputError
 from ..io.toml import read_toml
 from ..optim.bounds import FreeParameter, Transform, default_bounds
-from ..optim.engine import OPTIMIZER_KEYS, Settings, minimize_loss, start_points
+from ..optim.engine import (
+    OPTIMIZER_KEYS,
+    SCALAR_OPTIMIZERS,
+    Settings,
+    minimize_loss,
+    start_points,
+)
 from . import metrics
 from .spec import (
     SETUP_KEYS,
@@ -97,7 +103,9 @@ def parse_optimize_spec(doc: dict, source: str = "<dict>") -> OptimizeSpec:
         ends = [x for x in (param.lower, param.upper) if math.isfinite(x)]
         setup.check_values(d, f"design.{name}", {name: np.array([param.init, *ends])})
         free.append(param)
-    settings = o.settings(max_iter=50, ftol=1e-9, profile=False)
+    settings = o.settings(
+        SCALAR_OPTIMIZERS, optimizer="lbfgs", max_iter=50, ftol=1e-9, profile=False
+    )
     model = setup.model(setup.n_segments[0])
     maximize = o.get("maximize", bool, metrics.maximize_default(model, objective))
     return OptimizeSpec(setup, objective, maximize, tuple(free), settings, doc, source)

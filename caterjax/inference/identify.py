@@ -14,7 +14,7 @@ from ..optim.bounds import Transform
 from ..optim.engine import Settings, best_start, minimize, start_points
 from .measurements import EventTime, TraceMeasurement, data_sigma, data_values
 from .problem import Problem
-from .uncertainty import Identifiability, analyse, profile
+from .uncertainty import Identifiability, analyse, profile, profile_batch
 
 
 @dataclasses.dataclass(frozen=True)
@@ -78,11 +78,13 @@ def identify(problem: Problem, settings: Settings | None = None):
     transform = Transform(problem.free)
     starts = start_points(transform, settings)
 
-    def residuals(z, aux):
-        return problem.residuals(transform.to_physical(z))
-
+    # the fit and the profiles share one residual function and one batch size, so the
+    # Levenberg-Marquardt program is compiled once for both
+    aux = np.zeros((len(starts), 2 * len(problem.free)))
+    batch = profile_batch(problem, settings) if settings.profile else None
     results = [
-        _mark_stalled(problem, transform, r) for r in minimize(residuals, starts, settings)
+        _mark_stalled(problem, transform, r)
+        for r in minimize(problem.fit_residuals, starts, settings, aux, batch=batch)
     ]
     best = best_start(results)
     p_hat = np.asarray(transform.to_physical(jnp.asarray(best.z)), dtype=float)

@@ -16,6 +16,7 @@ import jax
 import jax.numpy as jnp
 
 from ..errors import InputError
+from ..optim.bounds import Transform
 from .measurements import EventTime
 
 # A residual that is not finite (a diverged run) is replaced by this many sigmas, with
@@ -91,6 +92,23 @@ class Problem:
     def residuals(self, p):
         """Weighted residual vector (M,) at physical free values p (p,)."""
         return self._residuals_and_reached(p)[0]
+
+    @functools.cached_property
+    def fit_residuals(self):
+        """residuals(z, aux): the weighted residuals at unconstrained z (p,) (the
+        `optim.bounds.Transform` of the free parameters). aux (2p,) = [hold, held]:
+        parameter j with hold[j] > 0.5 is held at held[j] (physical) instead of z[j], as
+        a profile does; aux = 0 fits all. One function object per problem, so the fit
+        and its profiles share one compiled optimiser program.
+        """
+        tr = Transform(self.free)
+        n = len(self.free)
+
+        def residuals(z, aux):
+            hold = aux[:n] > 0.5
+            return self.residuals(jnp.where(hold, aux[n:], tr.to_physical(z)))
+
+        return residuals
 
     @functools.cached_property
     def evaluate(self):

@@ -155,60 +155,77 @@ def _crossing(offsets, delta, side):
     return None
 
 
-def _held_residuals(problem, j, others, tr):
-    """Residuals as a function of (z of the other parameters, (1,) held value of j)."""
-    index = jnp.asarray(others, dtype=int)
-
-    def residuals(z_others, held):
-        p = jnp.zeros(len(problem.free), dtype=held.dtype).at[j].set(held[0])
-        return problem.residuals(p.at[index].set(tr.to_physical(z_others)))
-
-    return residuals
+def profile_batch(problem, settings: Settings) -> int:
+    """Rows of the fit's optimiser program, shared with the profiles: one per start, and
+    two per free parameter (both sides of a profile advance together)."""
+    return max(settings.starts, 2 * len(problem.free))
 
 
 def profile(problem, p_hat, ident: Identifiability, settings: Settings) -> dict:
     """95 % profile-likelihood interval per free parameter: name -> (lo, hi) or None.
 
-    Each identifiable parameter is held at p_hat +- k s.e. (k up to 5, inside its
-    bounds) while the others are re-optimised (warm start, at most PROFILE_ITER
-    iterations) (one vmapped call per parameter); the
-    interval ends where chi^2 has risen by 3.84. An end beyond the grid or a bound is
-    None (open).
+    Each identifiable parameter is held at p_hat +- k s.e. (k = 0.5, 1, 1.5, 2, 3, 5,
+    inside its bounds) while the others are re-optimised (at most PROFILE_ITER
+    iterations). The grid is walked outwards from the optimum, each point warm-started
+    from its neighbour's solution, every parameter and both sides vmapped in one call
+    per step; a side stops once chi^2 has risen by 3.84, where its interval ends. An
+    end beyond the grid or a bound is None (open).
     """
     p_hat = np.asarray(p_hat, dtype=float)
     chi2_hat = float(np.sum(np.asarray(problem.jacobian(p_hat)[0]) ** 2))
-    ks = np.array([-5, -3, -2, -1.5, -1, -0.5, 0.5, 1, 1.5, 2, 3, 5], dtype=float)
+    ks = np.array([0.5, 1, 1.5, 2, 3, 5], dtype=float)
+    n = len(problem.free)
     out = {}
-    # warm-started from the optimum, the re-optimisations need few iterations
+    # warm-started from the neighbouring point, the re-optimisations need few iterations
     quiet = dataclasses.replace(
         settings, progress=False, starts=1, max_iter=min(settings.max_iter, PROFILE_ITER)
     )
-    for j, f in enumerate(problem.free):
-        se = ident.stderr[j]
-        if not np.isfinite(se) or se == 0:
-            out[f.name] = None
+    names = [f.name for f in problem.free]
+    fit = [j for j, se in enumerate(ident.stderr) if np.isfinite(se) and se != 0 and n > 1]
+    points = {j: ([], []) for j in range(n)}  # j -> (offsets, delta chi^2)
+    profiled = set(fit)
+    if n == 1 and np.isfinite(ident.stderr[0]) and ident.stderr[0] != 0:
+        f, se = problem.free[0], ident.stderr[0]
+        profiled.add(0)
+        offsets = np.concatenate([-ks[::-1], ks]) * se
+        values = p_hat[0] + offsets
+        for off, v in zip(offsets, values, strict=True):
+            if f.lower < v < f.upper:
+                r = np.asarray(problem.evaluate(jnp.array([v]))[0])
+                points[0][0].append(off)
+                points[0][1].append(float(np.sum(r**2)) - chi2_hat)
+    z_hat = Transform(problem.free).to_unconstrained(p_hat)
+    rows = [(j, side) for j in fit for side in (-1.0, 1.0)]
+    warm = {row: z_hat for row in rows}
+    batch = profile_batch(problem, settings)
+    for k in ks:
+        live = []
+        for j, side in rows:
+            f, value = problem.free[j], p_hat[j] + side * k * ident.stderr[j]
+            if f.lower < value < f.upper:
+                live.append((j, side, value))
+        if not live:
+            break
+        aux = np.zeros((len(live), 2 * n))
+        for i, (j, _, value) in enumerate(live):
+            aux[i, j], aux[i, n + j] = 1.0, value
+        z0 = np.stack([warm[(j, side)] for j, side, _ in live])
+        results = minimize(problem.fit_residuals, z0, quiet, aux, batch=batch)
+        rows = []
+        for (j, side, value), r in zip(live, results, strict=True):
+            delta = 2 * r.loss - chi2_hat if not r.status.startswith("failed") else np.nan
+            points[j][0].append(value - p_hat[j])
+            points[j][1].append(delta)
+            if np.isfinite(delta) and delta < CHI2_95:
+                rows.append((j, side))  # not crossed yet: go on outwards
+                warm[(j, side)] = r.z
+    for j, name in enumerate(names):
+        if j not in profiled:
+            out[name] = None
             continue
-        values = p_hat[j] + ks * se
-        inside = (values > f.lower) & (values < f.upper)
-        values, offsets = values[inside], ks[inside] * se
-        others = [i for i in range(len(problem.free)) if i != j]
-        if others:
-            tr = Transform(tuple(problem.free[i] for i in others))
-            z0 = np.tile(tr.to_unconstrained(p_hat[others]), (len(values), 1))
-            results = minimize(
-                _held_residuals(problem, j, others, tr), z0, quiet, aux=values[:, None]
-            )
-            chi2 = np.array([2 * r.loss for r in results])
-        else:
-            chi2 = np.array(
-                [
-                    np.sum(np.asarray(problem.evaluate(jnp.array([v]))[0]) ** 2)
-                    for v in values
-                ]
-            )
-        delta = chi2 - chi2_hat
+        offsets, delta = np.array(points[j][0]), np.array(points[j][1])
         lo, hi = _crossing(offsets, delta, -1), _crossing(offsets, delta, +1)
-        out[f.name] = (
+        out[name] = (
             None if lo is None else float(p_hat[j] + lo),
             None if hi is None else float(p_hat[j] + hi),
         )

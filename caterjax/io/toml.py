@@ -78,15 +78,21 @@ class TableReader:
             self.fail(f"{self.path('seed')} = {seed!r} is not allowed: an integer >= 0")
         return seed
 
-    def settings(self, **defaults) -> Settings:
+    def settings(self, optimizers=OPTIMIZERS, **defaults) -> Settings:
         """Optimiser settings from this table's OPTIMIZER_KEYS (Settings' defaults,
-        overridden by `defaults`)."""
+        overridden by `defaults`); `optimizers`: the allowed choices."""
         base = dataclasses.replace(Settings(), **defaults)
         optimizer = self.get("optimizer", str, base.optimizer)
-        if optimizer not in OPTIMIZERS:
+        if optimizer == "lm" and "lm" not in optimizers:
+            self.fail(
+                f"{self.path('optimizer')} = 'lm' is not allowed: Levenberg-Marquardt"
+                " needs a least-squares residual and this objective is a scalar metric;"
+                f" choose one of {', '.join(optimizers)}"
+            )
+        if optimizer not in optimizers:
             self.fail(
                 f"{self.path('optimizer')} = {optimizer!r} is not allowed: choose one of"
-                f" {', '.join(OPTIMIZERS)}"
+                f" {', '.join(optimizers)}"
             )
         return dataclasses.replace(
             base,

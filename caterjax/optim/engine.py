@@ -1,8 +1,11 @@
 """The optimiser loop shared by fitting and design optimisation.
 
-Minimises 1/2 |r(z, aux)|^2 over unconstrained z with optax (L-BFGS by default, Adam as
-an option). The gradient J^T r comes from forward-mode sensitivities (jacfwd of the
-residual vector: few parameters), wired in through a custom VJP. All starts run vmapped
+Least squares, 1/2 |r(z, aux)|^2 over unconstrained z (`minimize`), runs
+Levenberg–Marquardt by default (`levenberg_marquardt`, on the residuals and their
+forward-mode Jacobian); L-BFGS and Adam (optax) remain selectable and are the only
+choices for a scalar loss (`minimize_loss`, design optimisation). For them the
+gradient J^T r of a least-squares loss comes from forward-mode sensitivities (jacfwd of
+the residual vector: few parameters), wired in through a custom VJP. All starts run vmapped
 in one compiled program, advanced a chunk of iterations per call so progress is shown;
 stopping rules are checked between chunks; a start that goes non-finite is frozen and
 reported, never allowed to poison the others.
@@ -21,18 +24,9 @@ import numpy as np
 import optax
 
 from ..errors import InputError
+from . import levenberg_marquardt
 from .bounds import Transform
-
-
-def _value_and_jacobian(fn, x):
-    """(fn(x), jacfwd(fn)(x)) in one forward-mode pass; non-finite entries -> 0."""
-
-    def both(y):
-        r = fn(y)
-        return r, r
-
-    J, r = jax.jacfwd(both, has_aux=True)(x)
-    return r, jnp.where(jnp.isfinite(J), J, 0.0)
+from .levenberg_marquardt import value_and_jacobian
 
 
 def least_squares_loss(residual_fn):
@@ -48,7 +42,7 @@ def least_squares_loss(residual_fn):
         return 0.5 * jnp.sum(r * r)
 
     def fwd(z, aux):
-        r, J = _value_and_jacobian(lambda x: residual_fn(x, aux), z)
+        r, J = value_and_jacobian(lambda x: residual_fn(x, aux), z)
         return 0.5 * jnp.sum(r * r), (J, r, aux)
 
     def bwd(res, g):
@@ -75,7 +69,7 @@ OPTIMIZER_KEYS = (
 class Settings:
     """Optimiser settings (recipe section [fit])."""
 
-    optimizer: str = "lbfgs"  # or "adam"
+    optimizer: str = "lm"  # Levenberg-Marquardt; or "lbfgs", "adam"
     learning_rate: float = 0.05  # Adam only, in z units
     starts: int = 4
     seed: int = 0
@@ -120,10 +114,17 @@ def start_points(transform: Transform, settings: Settings) -> np.ndarray:
     return np.stack(rows)
 
 
-OPTIMIZERS = ("lbfgs", "adam")
+OPTIMIZERS = ("lm", "lbfgs", "adam")
+SCALAR_OPTIMIZERS = ("lbfgs", "adam")  # those that minimise any scalar loss
 
 
 def make_optimizer(settings: Settings):
+    if settings.optimizer == "lm":
+        raise InputError(
+            'optimizer = "lm" is not allowed here: Levenberg-Marquardt needs a'
+            " least-squares residual vector, this is a scalar objective; choose one of"
+            f" {', '.join(SCALAR_OPTIMIZERS)}"
+        )
     if settings.optimizer == "lbfgs":
         return optax.lbfgs()
     if settings.optimizer == "adam":
@@ -192,12 +193,20 @@ class Iteration:
         )
 
 
-def minimize(residual_fn, z_starts, settings: Settings, aux=None, label="fit"):
-    """Minimise 1/2 |residual_fn(z, aux)|^2 from each row of z_starts (S, p).
+def minimize(residual_fn, z_starts, settings: Settings, aux=None, label="fit", batch=None):
+    """Minimise 1/2 |residual_fn(z, aux)|^2 from each row of z_starts (S, p) with
+    `settings.optimizer` ("lm": Levenberg-Marquardt; "lbfgs", "adam": optax on the
+    loss).
 
     aux: (S, k) per-start constants (default none). Returns one StartResult per start;
-    a start whose loss becomes non-finite is marked failed and frozen.
+    a start whose loss becomes non-finite is marked failed and frozen. `batch` (LM
+    only): pad the starts to this many rows, so that calls with the same residual_fn
+    and different numbers of starts share one compiled program.
     """
+    if settings.optimizer == "lm":
+        return levenberg_marquardt.minimize(
+            residual_fn, z_starts, settings, aux, label, batch
+        )
     loss = least_squares_loss(residual_fn)
     return minimize_loss(loss, z_starts, settings, aux, label, perfect=1e-24)
 
