@@ -48,7 +48,7 @@ def test_rosenbrock_residuals_reach_the_minimum():
     results = minimize(residuals, starts, LM)
     for r in results:
         assert r.status == "converged"
-        assert r.iterations <= 40
+        assert r.iterations <= 50  # accepted and rejected steps together
         np.testing.assert_allclose(r.z, [1.0, 1.0], atol=1e-8)
 
 

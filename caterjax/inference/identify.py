@@ -81,7 +81,7 @@ def identify(problem: Problem, settings: Settings | None = None):
     # the fit and the profiles share one residual function and one batch size, so the
     # Levenberg-Marquardt program is compiled once for both
     aux = np.zeros((len(starts), 2 * len(problem.free)))
-    batch = profile_batch(problem, settings) if settings.profile else None
+    batch = profile_batch(problem, settings)
     results = [
         _mark_stalled(problem, transform, r)
         for r in minimize(problem.fit_residuals, starts, settings, aux, batch=batch)

@@ -24,6 +24,19 @@ from .measurements import EventTime
 NONFINITE_RESIDUAL = 1e6
 
 
+def masked_residuals(residuals_of_p, free):
+    """residuals(z, aux) from residuals_of_p (physical p (n,) -> (M,)) and the free
+    parameters' bounds transform; aux (2n,) = [hold, held] (see Problem.fit_residuals)."""
+    tr = Transform(tuple(free))
+    n = len(free)
+
+    def residuals(z, aux):
+        hold = aux[:n] > 0.5
+        return residuals_of_p(jnp.where(hold, aux[n:], tr.to_physical(z)))
+
+    return residuals
+
+
 @dataclasses.dataclass(frozen=True, eq=False)
 class Problem:
     """Experiments, the measurements on them, and the free parameters."""
@@ -101,14 +114,7 @@ class Problem:
         a profile does; aux = 0 fits all. One function object per problem, so the fit
         and its profiles share one compiled optimiser program.
         """
-        tr = Transform(self.free)
-        n = len(self.free)
-
-        def residuals(z, aux):
-            hold = aux[:n] > 0.5
-            return self.residuals(jnp.where(hold, aux[n:], tr.to_physical(z)))
-
-        return residuals
+        return masked_residuals(self.residuals, self.free)
 
     @functools.cached_property
     def evaluate(self):

@@ -20,6 +20,7 @@ import numpy as np
 
 from ..optim.bounds import Transform
 from ..optim.engine import Settings, minimize
+from .problem import Problem, masked_residuals
 
 NULL_RATIO = 1e-8
 LOADING = 0.05  # a parameter takes part in a direction when |loading| exceeds this
@@ -198,6 +199,11 @@ def profile(problem, p_hat, ident: Identifiability, settings: Settings) -> dict:
     rows = [(j, side) for j in fit for side in (-1.0, 1.0)]
     warm = {row: z_hat for row in rows}
     batch = profile_batch(problem, settings)
+    residuals = (
+        problem.fit_residuals  # the fit's own function: its compiled program is reused
+        if isinstance(problem, Problem)
+        else masked_residuals(problem.residuals, problem.free)
+    )
     for k in ks:
         live = []
         for j, side in rows:
@@ -210,7 +216,7 @@ def profile(problem, p_hat, ident: Identifiability, settings: Settings) -> dict:
         for i, (j, _, value) in enumerate(live):
             aux[i, j], aux[i, n + j] = 1.0, value
         z0 = np.stack([warm[(j, side)] for j, side, _ in live])
-        results = minimize(problem.fit_residuals, z0, quiet, aux, batch=batch)
+        results = minimize(residuals, z0, quiet, aux, batch=batch)
         rows = []
         for (j, side, value), r in zip(live, results, strict=True):
             delta = 2 * r.loss - chi2_hat if not r.status.startswith("failed") else np.nan

@@ -56,7 +56,6 @@ def _init_state(z):
         "f": jnp.full((n,), jnp.inf, z.dtype),
         "g": jnp.zeros((n, p), z.dtype),
         "A": jnp.zeros((n, p, p), z.dtype),
-        "D": jnp.zeros((n, p), z.dtype),
         "lam": jnp.full((n,), LAMBDA0, z.dtype),
         "nu": jnp.full((n,), 2.0, z.dtype),
         "it": jnp.zeros((n,), jnp.int32),
@@ -74,7 +73,7 @@ def _step(residual_fn, s, aux, max_iter, ftol, gtol):
     """One Levenberg–Marquardt iteration of one start (the first call only evaluates)."""
     z, f, g, A, lam, nu = s["z"], s["f"], s["g"], s["A"], s["lam"], s["nu"]
     evaluated = s["evaluated"]
-    d = s["D"]
+    d = jnp.diagonal(A)
     D = jnp.maximum(d, 1e-12 * jnp.max(d))
     D = jnp.where(D > 0, D, 1.0)
     dz = jnp.linalg.solve(A + lam * jnp.diag(D), -g)
@@ -95,7 +94,6 @@ def _step(residual_fn, s, aux, max_iter, ftol, gtol):
         "f": jnp.where(take, ft, f),
         "g": jnp.where(take, gt, g),
         "A": jnp.where(take, At, A),
-        "D": jnp.where(take, jnp.maximum(s["D"], jnp.diagonal(At)), s["D"]),
         "lam": jnp.where(evaluated, new_lam, lam),
         "nu": jnp.where(accept | ~evaluated, 2.0, 2 * nu),
         "it": s["it"] + evaluated.astype(jnp.int32),
