@@ -16,11 +16,25 @@ import jax
 import jax.numpy as jnp
 
 from ..errors import InputError
+from ..optim.bounds import Transform
 from .measurements import EventTime
 
 # A residual that is not finite (a diverged run) is replaced by this many sigmas, with
 # zero sensitivity, so a line search backs off instead of propagating NaN.
 NONFINITE_RESIDUAL = 1e6
+
+
+def masked_residuals(residuals_of_p, free):
+    """residuals(z, aux) from residuals_of_p (physical p (n,) -> (M,)) and the free
+    parameters' bounds transform; aux (2n,) = [hold, held] (see Problem.fit_residuals)."""
+    tr = Transform(tuple(free))
+    n = len(free)
+
+    def residuals(z, aux):
+        hold = aux[:n] > 0.5
+        return residuals_of_p(jnp.where(hold, aux[n:], tr.to_physical(z)))
+
+    return residuals
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
@@ -91,6 +105,16 @@ class Problem:
     def residuals(self, p):
         """Weighted residual vector (M,) at physical free values p (p,)."""
         return self._residuals_and_reached(p)[0]
+
+    @functools.cached_property
+    def fit_residuals(self):
+        """residuals(z, aux): the weighted residuals at unconstrained z (p,) (the
+        `optim.bounds.Transform` of the free parameters). aux (2p,) = [hold, held]:
+        parameter j with hold[j] > 0.5 is held at held[j] (physical) instead of z[j], as
+        a profile does; aux = 0 fits all. One function object per problem, so the fit
+        and its profiles share one compiled optimiser program.
+        """
+        return masked_residuals(self.residuals, self.free)
 
     @functools.cached_property
     def evaluate(self):
