@@ -7,13 +7,15 @@ line below (docs/architecture.md).
 from .crawl import CrawlModel, CrawlParams
 from .gait import Gait, wave_gait
 from .lift import LiftModel, LiftParams, lift_params
-from .protocol import ACTIVATIONS, GradCase, Line, MetricInfo, Model, Panel
+from .planar import PlanarModel, PlanarParams, Programme
+from .protocol import ACTIVATIONS, GradCase, Line, MetricInfo, Model, Panel, Scene, Spring
 from .registry import register
 from .state import State
 from .trajectory import Trajectory
 
 register(CrawlModel)
 register(LiftModel)
+register(PlanarModel)
 
 __all__ = [
     "ACTIVATIONS",
@@ -27,6 +29,11 @@ __all__ = [
     "MetricInfo",
     "Model",
     "Panel",
+    "PlanarModel",
+    "PlanarParams",
+    "Programme",
+    "Scene",
+    "Spring",
     "State",
     "Trajectory",
     "lift_params",

@@ -62,7 +62,8 @@ class Panel:
 
     lanes: draw each line in its own lane (on/off signals in [0, 1]);
     hlines: (value, label) reference levels; points: (t, value, label) markers;
-    yticks: explicit ticks or None.
+    yticks: explicit ticks or None; spans: (t_start, t_end, label) time intervals to
+    shade (e.g. a programme's phases; one colour per distinct label).
     """
 
     title: str
@@ -72,6 +73,38 @@ class Panel:
     hlines: tuple[tuple[float, str], ...] = ()
     points: tuple[tuple[float, float, str], ...] = ()
     yticks: tuple[float, ...] | None = None
+    spans: tuple[tuple[float, float, str], ...] = ()
+
+
+@dataclasses.dataclass(frozen=True)
+class Spring:
+    """One element of an animation: a line between two moving points.
+
+    ends: (F, 2, 2) the two ends' (x, z) in m per frame; heat: (F,) heater signal or
+    activation in [0, 1] (drawn cold blue to hot red); width: line width in points.
+    """
+
+    label: str
+    ends: Any
+    heat: Any
+    width: float = 2.0
+
+
+@dataclasses.dataclass(frozen=True)
+class Scene:
+    """What `simulate --animate` draws, as data (the report layer draws it).
+
+    t: (F,) frame times, s; bodies: (F, n, P, 2) outline of each rigid body, (x, z) in
+    m; anchored: (F, n) magnet signal in [0, 1] (drawn as the body's colour and a bar
+    under it); springs: the elements; floor: the floor's height, m.
+    """
+
+    t: Any
+    bodies: Any
+    anchored: Any
+    springs: tuple[Spring, ...] = ()
+    floor: float = 0.0
+    title: str = ""
 
 
 @dataclasses.dataclass(frozen=True)
@@ -198,6 +231,16 @@ class Model(abc.ABC):
     @abc.abstractmethod
     def panels(self, params, traj) -> list[Panel]:
         """The figure `simulate --plot` draws, as panels sharing the time axis."""
+
+    def scene(self, params, traj, frame_times) -> Scene | None:
+        """The body at `frame_times` (s) for `simulate --animate`; None (the default):
+        this model cannot be animated."""
+        return None
+
+    def run_time(self) -> float | None:
+        """The natural length of a run in s (e.g. a programme played once), which the
+        command line uses when no --t-end is given; None (the default): 6 s."""
+        return None
 
     @classmethod
     def gradcheck_cases(cls) -> list[GradCase]:

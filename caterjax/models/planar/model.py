@@ -1,0 +1,387 @@
+"""Dynamics of the planar body: n rigid segments in the vertical x-z plane.
+
+One model for crawling, lifting and rolling (docs/planar.md has the equations, the
+reductions to the crawl and lift models, and the measured accuracy). In brief:
+
+Segment i (1 = front) has its centre of mass at (x_i, z_i) and angle theta_i
+(counter-clockwise, x forward, z up); q = (x_1..x_n, z_1..z_n, theta_1..theta_n), v
+the matching (vx, vz, omega). Segments are boxes `length` x `height`. Crawl links act
+between the low attachment points of neighbours (section 2's link law with the stroke
+limits). The lift tendon of each link runs over the rounded tops (moment arm R_t at
+every angle), pulls only, and applies a couple pair; rolling damping b_r acts on the
+relative rotation. Only the REAR segment of a link can roll over and land ahead of
+where it stood. The floor acts at the four corners of every segment (smooth unilateral
+normal force, damping, regularised Coulomb friction); magnets pull each centre of mass
+down with F_mag s_i(t), so that mu = 0.1 and F_mag = 9 m g reproduce the crawl's
+mu_off = 0.1, mu_on = 1.0.
+
+IMEX split: friction and floor damping are implicit (per segment, a 3x3 Newton solve
+with the implicit-function derivative); everything else is explicit.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import jax
+import jax.numpy as jnp
+
+from .. import thermal
+from ..gait import check_n_segments
+from ..parameters import G_GRAVITY, thermal_only
+from ..protocol import Model, check_activation
+from ..smoothing import sigmoid, softplus
+from ..state import State, like
+from .outputs import PlanarOutputs
+from .params import PlanarParams
+from .programme import Programme, check_programme, wave_programme
+
+_NEWTON = 4  # Newton iterations of the per-segment 3x3 implicit solve
+_EPS_D = 1e-9  # m, regularises |P - Q| (never near 0 within the stroke limits)
+
+# Corner signs in the body frame: front-bottom, rear-bottom, front-top, rear-top.
+_CX = (1.0, -1.0, 1.0, -1.0)
+_CZ = (-1.0, -1.0, 1.0, 1.0)
+
+
+def inertia(params):
+    """Inertia about each centre of mass, kg m^2 (I_cm, or the box's if I_cm = 0)."""
+    box_I = params.m * (params.length**2 + params.height**2) / 12
+    return jnp.where(params.I_cm > 0, params.I_cm, box_I)
+
+
+def _softplus_inv(y):
+    return y + jnp.log(-jnp.expm1(-y))
+
+
+@dataclasses.dataclass(frozen=True)
+class PlanarModel(PlanarOutputs, Model):
+    """Static configuration of a planar simulation (hashable; fixes the compiled program).
+
+    n_segments: n >= 2 (segment 1 is the front); default the programme's, else 2.
+    activation: "instant" or "thermal".
+    programme: the phase table (a Programme, or a crawl Gait); default the periodic
+    wave gait, lift tendons off.
+    """
+
+    n_segments: int | None = None
+    activation: str = "instant"
+    programme: Programme | None = None
+
+    def __post_init__(self):
+        if self.n_segments is None:
+            n = self.programme.n_segments if self.programme is not None else 2
+        else:
+            n = check_n_segments(self.n_segments)
+        object.__setattr__(self, "n_segments", n)
+        check_activation(self.activation)
+        if self.programme is None:
+            object.__setattr__(self, "programme", wave_programme(n))
+        object.__setattr__(self, "programme", check_programme(self.programme, n))
+
+    name = "planar"
+    description = "n >= 2 rigid segments in the x-z plane that crawl, lift and roll"
+    # s; docs/planar.md "Numerics" (floor omega dt ~ 0.16 / 0.27 for z / theta).
+    default_dt = 5e-4
+    params_type = PlanarParams
+    options = ("n_segments", "programme")
+    default_objective = "displacement"
+
+    @classmethod
+    def presets(cls):
+        """paper: instant activation (Table 2 values, hot stiffnesses to identify);
+        prototype: thermal activation with the Table 1 coils for every element."""
+        return {
+            "paper": (PlanarParams(), "instant"),
+            "prototype": (PlanarParams(delta_E=0.010, delta_C=-0.010), "thermal"),
+        }
+
+    @classmethod
+    def inert_parameters(cls, activation: str) -> set[str]:
+        names = cls.params_type.names()
+        if activation == "instant":
+            return thermal_only(names, PlanarParams.element_prefixes)
+        return {n for n in names if n.startswith("k_") and n.endswith(("_cold", "_hot"))}
+
+    @classmethod
+    def column_units(cls) -> dict[str, str]:
+        units = {"x<i>": "m", "z<i>": "m", "theta<i>": "rad", "vx<i>": "m/s"}
+        units.update({"vz<i>": "m/s", "omega<i>": "rad/s"})
+        units.update({f"T_{k}<i>": "degC" for k in "ECL"})
+        return units
+
+    def run_time(self):
+        """A programme played once has a natural run length: its nominal duration."""
+        return None if self.programme.periodic else self.programme.duration
+
+    @property
+    def n_T(self) -> int:
+        return 3 * (self.n_segments - 1) if self.activation == "thermal" else 0
+
+    def columns(self) -> dict[str, list[str]]:
+        n = self.n_segments
+        r = range(1, n + 1)
+        links = range(1, n)
+        return {
+            "q": [f"x{i}" for i in r] + [f"z{i}" for i in r] + [f"theta{i}" for i in r],
+            "v": [f"vx{i}" for i in r] + [f"vz{i}" for i in r] + [f"omega{i}" for i in r],
+            "T": [f"T_{k}{i}" for k in "ECL" for i in links] if self.n_T else [],
+        }
+
+    # -- signals and elements
+
+    def _signals(self, t, params, ref):
+        return tuple(
+            like(c, ref)
+            for c in self.programme.channels(
+                t, params.t_phase, params.w, params.phase_factors()
+            )
+        )
+
+    def _elements(self, t, T, params, ref):
+        mag, h_E, h_C, h_L = self._signals(t, params, ref)
+        if self.activation == "instant":
+            a_E, a_C, a_L = h_E, h_C, h_L
+            k_E = params.k_E_cold + a_E * (params.k_E_hot - params.k_E_cold)
+            k_C = params.k_C_cold + a_C * (params.k_C_hot - params.k_C_cold)
+            k_L = params.k_L_cold + a_L * (params.k_L_hot - params.k_L_cold)
+        else:
+            T_E, T_C, T_L = jnp.split(T, 3)
+            a_E = thermal.activation(params, "E_", T_E)
+            a_C = thermal.activation(params, "C_", T_C)
+            a_L = thermal.activation(params, "L_", T_L)
+            k_E = thermal.stiffness(params, "E_", a_E)
+            k_C = thermal.stiffness(params, "C_", a_C)
+            k_L = thermal.stiffness(params, "L_", a_L)
+        return (mag, h_E, h_C, h_L), (a_E, a_C, a_L), (k_E, k_C, k_L)
+
+    def _split(self, a):
+        n = self.n_segments
+        return a[:n], a[n : 2 * n], a[2 * n :]
+
+    def _corners(self, th, params):
+        """World offsets (r_x, r_z) of the four corners, each (4, n, ...)."""
+        shape = (4,) + (1,) * jnp.ndim(th)
+        bx = jnp.reshape(jnp.asarray(_CX), shape) * (params.length / 2)
+        bz = jnp.reshape(jnp.asarray(_CZ), shape) * (params.height / 2)
+        c, s = jnp.cos(th), jnp.sin(th)
+        return c * bx - s * bz, s * bx + c * bz
+
+    def _floor(self, q, params):
+        """Corner offsets, elastic normal forces N_c and damping coefficients D_c."""
+        _, z, th = self._split(q)
+        rx, rz = self._corners(th, params)
+        gap = (z + rz) / params.s_n
+        N = params.k_n * params.s_n * softplus(-gap)
+        D = params.c_n * sigmoid(-gap)
+        return rx, rz, N, D
+
+    # -- interface used by the integrator
+
+    def rest_x(self, params, ref=None):
+        """Rest x of the centres of mass, (n, ...) m: 0, -(length + gap), ..."""
+        pitch = params.length + params.gap
+        idx = jnp.arange(self.n_segments, dtype=jnp.result_type(pitch))
+        idx = idx if ref is None else like(idx, ref)
+        return -idx * pitch
+
+    def initial_state(self, params, dtype, batch: tuple = ()) -> State:
+        """At rest on the floor, each bottom corner carrying half of m g + F_mag s_i(0)."""
+        n = self.n_segments
+        zeros = jnp.zeros((n, *batch), dtype)
+        mag = self._signals(jnp.asarray(0.0, dtype), params, zeros)[0]
+        load = (params.m * G_GRAVITY + params.F_mag * mag) / 2
+        gap = -params.s_n * _softplus_inv(load / (params.k_n * params.s_n))
+        x = zeros + self.rest_x(params, zeros)
+        z = zeros + params.height / 2 + gap
+        q = jnp.concatenate([x, z, zeros]).astype(dtype)
+        T = thermal.initial_temperature(params, self.n_T, batch, dtype)
+        return State(q, jnp.zeros_like(q), T)
+
+    def explicit_rates(self, t, state: State, params):
+        """Non-stiff part: ((ax, az, alpha) (3n, ...), dT/dt (n_T, ...))."""
+        x, z, th = self._split(state.q)
+        vx, vz, om = self._split(state.v)
+        signals, acts, ks = self._elements(t, state.T, params, x)
+        mag, h_E, h_C, h_L = signals
+        a_E, a_C, a_L = acts
+        k_E, k_C, k_L = ks
+        m, J = params.m, inertia(params)
+
+        # floor elasticity (4 corners), gravity, magnets
+        rx, rz, N, _ = self._floor(state.q, params)
+        Fx = jnp.zeros_like(x)
+        Fz = jnp.sum(N, axis=0) - m * G_GRAVITY - params.F_mag * mag
+        tau = jnp.sum(rx * N, axis=0)
+
+        # crawl links between low attachment points
+        c, s = jnp.cos(th), jnp.sin(th)
+        bz = -params.height / 2 + params.h_a
+        bx = params.length / 2
+        rPx, rPz = -c[:-1] * bx - s[:-1] * bz, -s[:-1] * bx + c[:-1] * bz
+        rQx, rQz = c[1:] * bx - s[1:] * bz, s[1:] * bx + c[1:] * bz
+        dx = x[:-1] + rPx - x[1:] - rQx
+        dz = z[:-1] + rPz - z[1:] - rQz
+        dist = jnp.sqrt(dx * dx + dz * dz + _EPS_D**2)
+        ux, uz = dx / dist, dz / dist
+        e = dist - params.gap
+        de = ux * ((vx[:-1] - om[:-1] * rPz) - (vx[1:] - om[1:] * rQz)) + uz * (
+            (vz[:-1] + om[:-1] * rPx) - (vz[1:] + om[1:] * rQx)
+        )
+        lo, hi = (params.e_min - e) / params.s_s, (e - params.e_max) / params.s_s
+        f = (
+            -k_E * (e - a_E * params.delta_E)
+            - k_C * (e - a_C * params.delta_C)
+            - params.b * de
+            + params.k_s * params.s_s * (softplus(lo) - softplus(hi))
+            - params.c_s * de * (sigmoid(lo) + sigmoid(hi))
+        )
+        fx, fz = f * ux, f * uz
+        none = jnp.zeros_like(f[:1])
+
+        def on_front(a):  # per link -> per segment l (the link's front segment)
+            return jnp.concatenate([a, none])
+
+        def on_rear(a):  # per link -> per segment l+1
+            return jnp.concatenate([none, a])
+
+        Fx = Fx + on_front(fx) - on_rear(fx)
+        Fz = Fz + on_front(fz) - on_rear(fz)
+        tau = tau + on_front(rPx * fz - rPz * fx) - on_rear(rQx * fz - rQz * fx)
+
+        # lift tendon: a couple pair of arm R_t; rolling damping on relative rotation
+        e_L = params.R_t * (th[1:] - th[:-1])
+        tension = k_L * params.s_t * softplus((e_L - a_L * params.delta_L) / params.s_t)
+        couple = params.R_t * tension + params.b_r * (om[1:] - om[:-1])
+        tau = tau + on_front(couple) - on_rear(couple)
+
+        accel = jnp.concatenate([Fx / m, Fz / m, tau / J])
+        if self.n_T:
+            T_E, T_C, T_L = jnp.split(state.T, 3)
+            T_rate = jnp.concatenate(
+                [
+                    thermal.temperature_rate(params, "E_", T_E, h_E),
+                    thermal.temperature_rate(params, "C_", T_C, h_C),
+                    thermal.temperature_rate(params, "L_", T_L, h_L),
+                ]
+            )
+        else:
+            T_rate = state.T
+        return accel, T_rate
+
+    def _implicit_forces(self, floor, vx, vz, om, params):
+        """Friction and floor damping: generalised force (Fx, Fz, tau), each (n, ...)."""
+        rx, rz, N, D = floor
+        fric = -params.mu * N * jnp.tanh((vx - om * rz) / params.v_s)
+        damp = -D * (vz + om * rx)
+        return (
+            jnp.sum(fric, axis=0),
+            jnp.sum(damp, axis=0),
+            jnp.sum(rx * damp - rz * fric, axis=0),
+        )
+
+    def implicit_accel(self, t, q, v, params):
+        """Stiff part: friction and floor damping accelerations, (3n, ...)."""
+        vx, vz, om = self._split(v)
+        Fx, Fz, tau = self._implicit_forces(self._floor(q, params), vx, vz, om, params)
+        return jnp.concatenate([Fx / params.m, Fz / params.m, tau / inertia(params)])
+
+    def implicit_solve(self, t, q, v_hat, h, params):
+        """v with v = v_hat + h * implicit_accel(t, q, v), per segment (3 unknowns).
+
+        Start: the exact solution of the lumped one-contact problem (all friction at the
+        load-weighted corner height, damping ignored) by crawl's monotone scalar Newton;
+        then Newton on the 3x3 system M (u - u_hat) - h F(u) = 0, whose matrix
+        M + h K is symmetric positive definite (solved by its adjugate). The iterates
+        are held constant and the last step re-taken so that the derivative is the
+        implicit-function one.
+        """
+        sg = jax.lax.stop_gradient
+        floor_true = self._floor(q, params)
+        m_true, I_true = params.m, inertia(params)
+
+        def solver(floor, v_hat, h, m, J, v_s):
+            rx, rz, N, D = floor
+            wx, wz, wo = self._split(v_hat)
+            muN = params.mu * N if v_s is None else sg(params.mu) * N
+            v_s = params.v_s if v_s is None else v_s
+
+            def residual(u):
+                ux, uz, uo = u
+                fric = -muN * jnp.tanh((ux - uo * rz) / v_s)
+                damp = -D * (uz + uo * rx)
+                Fx = jnp.sum(fric, axis=0)
+                Fz = jnp.sum(damp, axis=0)
+                tau = jnp.sum(rx * damp - rz * fric, axis=0)
+                return (
+                    m * (ux - wx) - h * Fx,
+                    m * (uz - wz) - h * Fz,
+                    J * (uo - wo) - h * tau,
+                )
+
+            def jacobian(u):
+                ux, _, uo = u
+                th = jnp.tanh((ux - uo * rz) / v_s)
+                S = muN * (1 - th * th) / v_s
+                a = m + h * jnp.sum(S, axis=0)
+                d = -h * jnp.sum(S * rz, axis=0)
+                b = m + h * jnp.sum(D, axis=0)
+                e = h * jnp.sum(D * rx, axis=0)
+                c = J + h * jnp.sum(D * rx * rx + S * rz * rz, axis=0)
+                return a, d, b, e, c
+
+            def newton_step(u, jac):
+                a, d, b, e, c = jac
+                r1, r2, r3 = residual(u)
+                det = a * (b * c - e * e) - b * d * d
+                d1 = ((b * c - e * e) * r1 + e * d * r2 - b * d * r3) / det
+                d2 = (e * d * r1 + (a * c - d * d) * r2 - a * e * r3) / det
+                d3 = (-b * d * r1 - a * e * r2 + a * b * r3) / det
+                return (u[0] - d1, u[1] - d2, u[2] - d3)
+
+            return wx, wz, wo, muN, rz, v_s, residual, jacobian, newton_step
+
+        # iterations on constant inputs (no derivative flows through them)
+        floor_c = sg(floor_true)
+        wx, wz, wo, muN, rz, v_s, _, jacobian, newton_step = solver(
+            floor_c, sg(v_hat), sg(h), sg(m_true), sg(I_true), sg(params.v_s)
+        )
+        m, J = sg(m_true), sg(I_true)
+        A = jnp.sum(muN, axis=0)
+        rbar = jnp.sum(muN * rz, axis=0) / jnp.maximum(A, 1e-30)
+        # robust start: one contact at height rbar with mass matrix diag(m, I)
+        K = sg(h) * A * (1 / m + rbar * rbar / J) / v_s
+        t_hat = (wx - wo * rbar) / v_s
+        mag_t = jnp.abs(t_hat)
+
+        def scalar(_, ut):
+            th = jnp.tanh(ut)
+            return ut - (ut + K * th - mag_t) / (1 + K * (1 - th * th))
+
+        ut = jax.lax.fori_loop(
+            0, 6, scalar, jnp.maximum(mag_t / (1 + K), mag_t - K), unroll=False
+        )
+        impulse = sg(h) * A * jnp.sign(t_hat) * jnp.tanh(ut)
+        u0 = (wx - impulse / m, wz, wo + impulse * rbar / J)
+        u = jax.lax.fori_loop(
+            0, _NEWTON, lambda _, u: newton_step(u, jacobian(u)), u0, unroll=False
+        )
+        jac = jacobian(u)
+        # last step re-taken with the true inputs: implicit-function derivative
+        *_, newton_true = solver(floor_true, v_hat, h, m_true, I_true, None)
+        u = newton_true(u, jac)
+        return jnp.concatenate(u)
+
+    def observe(self, t, state: State, params) -> dict:
+        signals, acts, _ = self._elements(t, state.T, params, state.q[: self.n_segments])
+        mag, h_E, h_C, h_L = signals
+        a_E, a_C, a_L = acts
+        return {
+            "magnets": mag,
+            "heat_E": h_E,
+            "heat_C": h_C,
+            "heat_L": h_L,
+            "a_E": a_E,
+            "a_C": a_C,
+            "a_L": a_L,
+        }

@@ -1,0 +1,375 @@
+"""What a planar run reports: metrics, summary, figure panels, animation, check-grad.
+
+Metrics (one sweep column each; integrals by the trapezoidal rule on the saved samples):
+
+    displacement (m)         centre of mass: sum m_i (x_i(end) - x_i(0)) / sum m_i
+    mean_speed (m/s)         displacement / run time
+    displacement_i (m)       segment i's centre of mass, x_i(end) - x_i(0)
+    peak_angle_i (rad)       largest |theta_i|
+    t_90_i (s)               first time |theta_i| reaches 90 deg (cubic Hermite between
+                             samples), +inf if never
+    t_roll (s)               the first of the t_90_i: when a segment passed 90 deg
+    contact_losses (-)       corner lift-offs: times a corner's gap above the floor rises
+                             through CONTACT_GAP (1 mm), all corners of all segments
+    airborne (-)             times a whole segment left the floor (its lowest corner
+                             rising through CONTACT_GAP): a hop, not a roll
+    energy_E<l>, energy_C<l>, energy_L<l> (J)   thermal only: Joule energy of each
+                             heater, P_el * integral of its signal dt
+    energy (J)               thermal only: their sum
+    cost_of_transport (-)    thermal only: energy / (M g displacement); NaN (flagged
+                             `moved`) when the centre of mass did not move forward
+
+Flags: finite (no divergence), ok (finite, nothing airborne, no corner more than
+PENETRATION_LIMIT into the floor), moved (thermal), reached (programmes that heat a
+lift tendon: some segment passed 90 deg).
+"""
+
+from __future__ import annotations
+
+import math
+
+import jax.numpy as jnp
+import numpy as np
+
+from .. import thermal
+from ..parameters import G_GRAVITY
+from ..protocol import GradCase, Line, MetricInfo, Panel, Scene, Spring
+from ..trajectory import bounded, first_crossing, integral
+
+CONTACT_GAP = 1e-3  # m: a corner (or segment) this high above the floor is off it
+PENETRATION_LIMIT = 5e-3  # m: deeper into the floor is not physical (5x a magnet's 1 mm)
+_CORNERS = ((1.0, -1.0), (-1.0, -1.0), (1.0, 1.0), (-1.0, 1.0))  # (x, z) body signs
+
+
+def planar_metric(traj):
+    """check-grad's metric: sum q (m, rad) + 0.1 s * sum v + 1e-3 m/K * warming."""
+    warm = jnp.sum(traj.T[-1] - traj.T[0]) * 1e-3
+    return jnp.sum(traj.q[-1]) + 0.1 * jnp.sum(traj.v[-1]) + warm
+
+
+def corner_gaps(params, x, z, th):
+    """Heights of the four corners above the floor, (4, ..., n) m."""
+    out = []
+    for cx, cz in _CORNERS:
+        bx, bz = cx * params.length / 2, cz * params.height / 2
+        out.append(z + jnp.sin(th) * bx + jnp.cos(th) * bz)
+    return jnp.stack(out)
+
+
+def time_to_tilt(traj, n, i, angle=math.pi / 2):
+    """(time in s, found) at which |theta_i| (0-based i) first reaches `angle` (rad)."""
+    th, om = traj.q[:, 2 * n + i], traj.v[:, 2 * n + i]
+    return first_crossing(traj.t, jnp.abs(th), jnp.sign(th) * om, angle)
+
+
+def _rises(y, level):
+    """Number of upward crossings of `level` by the samples y (axis 0)."""
+    return jnp.sum((y[:-1] < level) & (y[1:] >= level), axis=0)
+
+
+class PlanarOutputs:
+    """The output half of the planar model (mixed into PlanarModel)."""
+
+    def _split_q(self, traj):
+        n = self.n_segments
+        return traj.q[:, :n], traj.q[:, n : 2 * n], traj.q[:, 2 * n :]
+
+    @property
+    def lifts_something(self) -> bool:
+        return any(any(p.lifts) for p in self.programme.phases)
+
+    def metric_info(self) -> dict[str, MetricInfo]:
+        n = self.n_segments
+        info = {
+            "displacement": MetricInfo("m", "displacement, centre of mass", True),
+            "mean_speed": MetricInfo("m/s", "mean speed, centre of mass", True),
+            "t_roll": MetricInfo("s", "first time a segment passes 90°"),
+        }
+        for i in range(1, n + 1):
+            info[f"displacement_{i}"] = MetricInfo(
+                "m", f"displacement of segment {i}", True
+            )
+        for i in range(1, n + 1):
+            info[f"peak_angle_{i}"] = MetricInfo(
+                "rad", f"peak |angle| of segment {i}", True
+            )
+        for i in range(1, n + 1):
+            info[f"t_90_{i}"] = MetricInfo("s", f"time segment {i} passes 90°")
+        info["contact_losses"] = MetricInfo("", "corner lift-offs")
+        info["airborne"] = MetricInfo("", "segments leaving the floor")
+        if self.n_T:
+            for k, what in (("E", "expander"), ("C", "contractor"), ("L", "lift tendon")):
+                for link in range(1, n):
+                    info[f"energy_{k}{link}"] = MetricInfo(
+                        "J", f"Joule energy, {what} {link}"
+                    )
+            info["energy"] = MetricInfo("J", "Joule energy, all heaters")
+            info["cost_of_transport"] = MetricInfo("", "cost of transport")
+        return info
+
+    def sweep_overview(self) -> tuple[str, ...]:
+        return ("displacement", "t_roll", "peak_angle", "energy", "cost_of_transport")
+
+    def flag_notes(self) -> dict[str, str]:
+        notes = {
+            "ok": "unphysical (a segment airborne or a corner > 5 mm into the floor)",
+            "moved": "no forward travel (cost_of_transport undefined)",
+        }
+        if self.lifts_something:
+            notes["reached"] = "no segment passed 90 deg (t_roll = inf)"
+        return notes
+
+    def metrics(self, params, traj):
+        n = self.n_segments
+        x, z, th = self._split_q(traj)
+        duration = traj.t[-1] - traj.t[0]
+        mass = jnp.broadcast_to(jnp.asarray(params.m), (n,))
+        disp = x[-1] - x[0]
+        travel = jnp.sum(mass * disp) / jnp.sum(mass)
+        values = {"displacement": travel, "mean_speed": travel / duration}
+        t90 = [time_to_tilt(traj, n, i) for i in range(n)]
+        values["t_roll"] = jnp.min(jnp.array([t for t, _ in t90]))
+        values.update({f"displacement_{i + 1}": disp[i] for i in range(n)})
+        peak = jnp.max(jnp.abs(th), axis=0)
+        values.update({f"peak_angle_{i + 1}": peak[i] for i in range(n)})
+        values.update({f"t_90_{i + 1}": t90[i][0] for i in range(n)})
+        gaps = corner_gaps(params, x, z, th)  # (4, N+1, n)
+        values["contact_losses"] = jnp.sum(_rises(jnp.moveaxis(gaps, 0, -1), CONTACT_GAP))
+        values["airborne"] = jnp.sum(_rises(jnp.min(gaps, axis=0), CONTACT_GAP))
+        flags = {}
+        if self.n_T:
+            total = 0.0
+            for k in "ECL":
+                power = thermal.coil(params, f"{k}_").P_el
+                energy = power * integral(traj.signals[f"heat_{k}"], traj.t)
+                for link in range(n - 1):
+                    values[f"energy_{k}{link + 1}"] = energy[link]
+                total = total + jnp.sum(energy)
+            values["energy"] = total
+            moved = travel > 0
+            weight = jnp.sum(mass) * G_GRAVITY * jnp.where(moved, travel, 1.0)
+            values["cost_of_transport"] = jnp.where(moved, total / weight, jnp.nan)
+            flags["moved"] = moved
+        skip = {"cost_of_transport", "t_roll"} | {f"t_90_{i + 1}" for i in range(n)}
+        finite = [v for k, v in values.items() if k not in skip]
+        flags["finite"] = bounded(traj) & jnp.all(jnp.isfinite(jnp.array(finite)))
+        flags["ok"] = (
+            flags["finite"]
+            & (values["airborne"] == 0)
+            & (jnp.min(gaps) > -PENETRATION_LIMIT)
+        )
+        if self.lifts_something:
+            flags["reached"] = jnp.isfinite(values["t_roll"])
+        return values, flags
+
+    def summary(self, params, traj) -> dict:
+        values, flags = self.metrics(params, traj)
+        n = self.n_segments
+
+        def plain(v):
+            v = float(v)
+            return v if math.isfinite(v) else None
+
+        out = {
+            "displacement": plain(values["displacement"]),
+            "mean_speed": plain(values["mean_speed"]),
+            "t_roll": plain(values["t_roll"]),
+            "displacement_per_segment": [
+                plain(values[f"displacement_{i}"]) for i in range(1, n + 1)
+            ],
+            "peak_angle_per_segment": [
+                plain(values[f"peak_angle_{i}"]) for i in range(1, n + 1)
+            ],
+            "t_90_per_segment": [plain(values[f"t_90_{i}"]) for i in range(1, n + 1)],
+            "contact_losses": int(values["contact_losses"]),
+            "airborne": int(values["airborne"]),
+        }
+        if self.n_T:
+            out["energy"] = plain(values["energy"])
+            out["energy_per_heater"] = {
+                k[len("energy_") :]: plain(v)
+                for k, v in values.items()
+                if k.startswith("energy_")
+            }
+            out["cost_of_transport"] = plain(values["cost_of_transport"])
+        out["flags"] = {k: bool(v) for k, v in flags.items()}
+        out["programme"] = {
+            "title": self.programme.title,
+            "periodic": self.programme.periodic,
+            "phases": [
+                {"name": name, "start": t0, "end": t1}
+                for t0, t1, name in self._spans(params, float(traj.t[-1]))
+            ],
+        }
+        return out
+
+    def headline(self, summary: dict) -> str:
+        moved = summary["displacement"]
+        text = f"planar, {self.activation}: centre of mass moved {moved:.4f} m"
+        rolled = [
+            (i + 1, t) for i, t in enumerate(summary["t_90_per_segment"]) if t is not None
+        ]
+        if rolled:
+            text += "; " + ", ".join(
+                f"segment {i} passed 90° at {t:.3f} s" for i, t in rolled
+            )
+        if summary.get("energy") is not None:
+            text += f"; Joule energy {summary['energy']:.2f} J"
+        return text
+
+    def _spans(self, params, t_end):
+        """Played phases (start, end, name) up to t_end, s (periodic ones repeated)."""
+        spans = self.programme.spans(
+            float(params.t_phase), [float(f) for f in params.phase_factors()]
+        )
+        if not self.programme.periodic:
+            return [s for s in spans if s[0] < t_end]
+        period, out, k = spans[-1][1], [], 0
+        while k * period < t_end:
+            out += [(a + k * period, b + k * period, s) for a, b, s in spans]
+            k += 1
+        return [s for s in out if s[0] < t_end]
+
+    def panels(self, params, traj) -> list[Panel]:
+        """Signals; x, z and theta of every segment, the programme's phases shaded;
+        temperatures in thermal mode."""
+        n = self.n_segments
+        sig = {k: np.asarray(v) for k, v in traj.signals.items()}
+        spans = tuple(self._spans(params, float(traj.t[-1])))
+        lanes = [Line(f"magnet {i + 1}", sig["magnets"][:, i]) for i in range(n)]
+        for link in range(n - 1):
+            for k, what in (("E", "expander"), ("C", "contractor"), ("L", "lift")):
+                if np.any(sig[f"heat_{k}"][:, link] > 1e-3):
+                    lanes.append(Line(f"{what} {link + 1}", sig[f"heat_{k}"][:, link]))
+        x, z, th = (np.asarray(a) for a in self._split_q(traj))
+        seg = range(n)
+        panels = [
+            Panel(
+                "A. Magnet and heater signals (each lane 0 to 1)",
+                "on / off",
+                tuple(lanes),
+                lanes=True,
+            ),
+            Panel(
+                "B. Horizontal position of each segment's centre of mass",
+                "x (m)",
+                tuple(Line(f"segment {i + 1}", x[:, i]) for i in seg),
+                spans=spans,
+            ),
+            Panel(
+                "C. Height of each segment's centre of mass",
+                "z (m)",
+                tuple(Line(f"segment {i + 1}", z[:, i]) for i in seg),
+                spans=spans,
+            ),
+        ]
+        points = []
+        for i in seg:
+            t90, found = (float(v) for v in time_to_tilt(traj, n, i))
+            if found:
+                sign = (
+                    -1.0 if th[np.searchsorted(np.asarray(traj.t), t90) - 1, i] < 0 else 1
+                )
+                points.append((t90, 90.0 * sign, f"segment {i + 1}: 90° at {t90:.3f} s"))
+        panels.append(
+            Panel(
+                "D. Angle of each segment (counter-clockwise)",
+                "θ (deg)",
+                tuple(Line(f"segment {i + 1}", np.degrees(th[:, i])) for i in seg),
+                hlines=((90.0, "±90°"), (-90.0, "")) if points else (),
+                points=tuple(points),
+                spans=spans,
+            )
+        )
+        if self.n_T:
+            temps = np.asarray(traj.T)
+            lines = tuple(
+                Line(name, temps[:, i]) for i, name in enumerate(self.columns()["T"])
+            )
+            panels.append(Panel("E. SMA element temperatures", "temperature (°C)", lines))
+        return panels
+
+    def scene(self, params, traj, frame_times) -> Scene:
+        """Boxes, crawl links (expander below, contractor above), lift tendons."""
+        n = self.n_segments
+        t = np.asarray(traj.t)
+        ft = np.asarray(frame_times, float)
+
+        def at(a):  # (N+1, k) -> (F, k)
+            a = np.asarray(a)
+            return np.stack([np.interp(ft, t, a[:, j]) for j in range(a.shape[1])], 1)
+
+        q = at(traj.q)
+        x, z, th = q[:, :n], q[:, n : 2 * n], q[:, 2 * n :]
+        L, H = float(params.length), float(params.height)
+        c, s = np.cos(th), np.sin(th)
+
+        def point(bx, bz, i):  # body point of segment i -> (F, 2)
+            return np.stack(
+                [
+                    x[:, i] + c[:, i] * bx - s[:, i] * bz,
+                    z[:, i] + s[:, i] * bx + c[:, i] * bz,
+                ],
+                -1,
+            )
+
+        outline = ((L / 2, -H / 2), (L / 2, H / 2), (-L / 2, H / 2), (-L / 2, -H / 2))
+        bodies = np.stack(
+            [np.stack([point(bx, bz, i) for bx, bz in outline], 1) for i in range(n)], 1
+        )
+        sig = {k: at(v) for k, v in traj.signals.items()}
+        springs = []
+        h_a = float(params.h_a)
+        for link in range(n - 1):
+            for k, frac in (("E", 0.3), ("C", 0.7)):
+                bz = -H / 2 + h_a + frac * (H - h_a)
+                ends = np.stack([point(-L / 2, bz, link), point(L / 2, bz, link + 1)], 1)
+                springs.append(
+                    Spring(
+                        f"{'expander' if k == 'E' else 'contractor'} {link + 1}",
+                        ends,
+                        sig[f"a_{k}"][:, link],
+                        2.0,
+                    )
+                )
+            ends = np.stack([point(-L / 2, H / 2, link), point(L / 2, H / 2, link + 1)], 1)
+            springs.append(
+                Spring(f"lift tendon {link + 1}", ends, sig["a_L"][:, link], 1.5)
+            )
+        return Scene(
+            ft, bodies, sig["magnets"], tuple(springs), 0.0, f"planar, {self.activation}"
+        )
+
+    @classmethod
+    def gradcheck_cases(cls) -> list[GradCase]:
+        from .programme import Programme, phase
+
+        # a crawl stroke, then the rear segment lifting (0.4 s: mid-roll)
+        prog = Programme.from_blocks(
+            [
+                (
+                    [
+                        phase("stroke", 0.15, 2, magnets=[2], expanders=[1]),
+                        phase("lift", 1.0, 2, magnets=[1], lifts=[1]),
+                    ],
+                    1,
+                )
+            ]
+        )
+        params = cls.params_type
+        return [
+            GradCase(
+                "planar instant",
+                cls(2, "instant", prog),
+                params(delta_C=-0.02),
+                0.4,
+                planar_metric,
+            ),
+            GradCase(
+                "planar thermal",
+                cls(2, "thermal", prog),
+                params(V=30.0, delta_E=0.01, delta_C=-0.01),
+                0.4,
+                planar_metric,
+            ),
+        ]

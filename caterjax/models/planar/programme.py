@@ -1,0 +1,240 @@
+"""Programmes: what the planar body's magnets and heaters do, phase by phase.
+
+A programme is a table of phases. Each phase has a name, a duration (s, at
+t_phase = 1 and phase factor 1), the segments whose magnets are on, and the links
+whose expander, contractor and lift tendon are heated. Phases come in blocks, each
+played `repeat` times in a row; the whole table is played once (or, `periodic`,
+repeated forever, like the crawl's gait). Phase k of the table (1-based, in the order
+defined, all repeats of a block sharing it) lasts t_phase * phase_k * duration_k, so
+the parameters t_phase and phase_1 ... phase_12 make every duration differentiable
+(phases beyond the twelfth keep factor 1).
+
+Signals. Played once, phase j (start t_j, end t_{j+1}) has the window
+sig((t - t_j)/w) - sig((t - t_{j+1})/w): the first phase is at 1/2 at t = 0, like the
+lift model's heater, and everything is off after the end. Periodic programmes use
+gait.py's box windows. Each channel is the 0/1 table weighted by the windows: smooth in
+every phase boundary. Tables are static (they fix the compiled program); files are read
+by caterjax.io.programme (format: programmes/README.md).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import jax.numpy as jnp
+import numpy as np
+
+from ...errors import InputError
+from ..gait import Gait, check_n_segments, wave_gait
+from ..smoothing import box, sigmoid
+
+CHANNELS = ("magnets", "expanders", "contractors", "lifts")
+
+
+@dataclasses.dataclass(frozen=True)
+class Phase:
+    """One phase: name, duration (s), and 0/1 per segment (magnets) or per link."""
+
+    name: str
+    duration: float
+    magnets: tuple
+    expanders: tuple
+    contractors: tuple
+    lifts: tuple
+
+    @property
+    def n_segments(self) -> int:
+        return len(self.magnets)
+
+
+def phase(name, duration, n_segments, magnets=(), expanders=(), contractors=(), lifts=()):
+    """A Phase from 1-based lists: anchored segments, heated links per element."""
+    n = check_n_segments(n_segments)
+
+    def bits(indices, width):
+        out = [0] * width
+        for i in indices:
+            out[int(i) - 1] = 1
+        return tuple(out)
+
+    return Phase(
+        str(name),
+        float(duration),
+        bits(magnets, n),
+        bits(expanders, n - 1),
+        bits(contractors, n - 1),
+        bits(lifts, n - 1),
+    )
+
+
+@dataclasses.dataclass(frozen=True)
+class Programme:
+    """phases: the defined phases (phase k of the table is phases[k-1]);
+    sequence: the 0-based indices of the phases in the order they are played;
+    periodic: repeat the played sequence forever (else once, then all off)."""
+
+    phases: tuple
+    sequence: tuple
+    periodic: bool = False
+    title: str = ""
+
+    def __post_init__(self):
+        if not self.phases or not self.sequence:
+            raise InputError("a programme needs at least one phase")
+        n = self.phases[0].n_segments
+        for p in self.phases:
+            if p.n_segments != n:
+                raise InputError(f"programme phase {p.name!r} is not for {n} segments")
+            if not p.duration > 0:
+                raise InputError(
+                    f"programme phase {p.name!r}: duration = {p.duration!r} s is not"
+                    " allowed: it must be > 0"
+                )
+
+    @staticmethod
+    def from_blocks(blocks, periodic: bool = False, title: str = "") -> Programme:
+        """blocks: (list of Phase, repeat count) in playing order."""
+        phases, sequence = [], []
+        for block_phases, repeat in blocks:
+            if int(repeat) != repeat or repeat < 1:
+                raise InputError(f"repeat = {repeat!r} is not allowed: an integer >= 1")
+            first = len(phases)
+            phases.extend(block_phases)
+            sequence.extend(list(range(first, len(phases))) * int(repeat))
+        return Programme(tuple(phases), tuple(sequence), bool(periodic), title)
+
+    @staticmethod
+    def from_gait(gait: Gait, periodic: bool = True) -> Programme:
+        """A gait's phases (lift tendons off), repeated forever by default."""
+        n = gait.n_segments
+        phases = tuple(
+            Phase(f"gait {k + 1}", d, m, e, c, (0,) * (n - 1))
+            for k, (d, m, e, c) in enumerate(
+                zip(
+                    gait.durations,
+                    gait.magnets,
+                    gait.expanders,
+                    gait.contractors,
+                    strict=True,
+                )
+            )
+        )
+        return Programme(phases, tuple(range(len(phases))), periodic, "gait")
+
+    @property
+    def n_segments(self) -> int:
+        return self.phases[0].n_segments
+
+    @property
+    def n_phases(self) -> int:
+        """Number of defined phases (each with its duration factor)."""
+        return len(self.phases)
+
+    @property
+    def duration(self) -> float:
+        """Length of the played sequence at the nominal durations, s."""
+        return float(sum(self.phases[k].duration for k in self.sequence))
+
+    def played_durations(self, t_phase, factors):
+        """(n_played, *b) durations in s of the played phases."""
+        out = []
+        for k in self.sequence:
+            factor = factors[k] if k < len(factors) else 1.0
+            out.append(jnp.asarray(factor) * self.phases[k].duration)
+        dur = jnp.stack(jnp.broadcast_arrays(*out))
+        t_phase = jnp.asarray(t_phase)
+        return dur * jnp.reshape(t_phase, (1,) * (dur.ndim - t_phase.ndim) + t_phase.shape)
+
+    def channels(self, t, t_phase, w, factors=()):
+        """(magnets (n, *b), expanders, contractors, lifts (n-1, *b)) at time t (s);
+        b is the broadcast shape of t, t_phase, w and the factors."""
+        t = jnp.asarray(t)
+        dur = self.played_durations(t_phase, factors)
+        batch = jnp.broadcast_shapes(t.shape, dur.shape[1:], jnp.shape(w))
+        dur = jnp.broadcast_to(
+            jnp.reshape(
+                dur, dur.shape[:1] + (1,) * (len(batch) - dur.ndim + 1) + dur.shape[1:]
+            ),
+            dur.shape[:1] + batch,
+        )
+        edges = jnp.concatenate([jnp.zeros_like(dur[:1]), jnp.cumsum(dur, axis=0)])
+        if self.periodic:
+            windows = box(t, edges[:-1], edges[1:], edges[-1], w)
+        else:
+            windows = sigmoid((t - edges[:-1]) / w) - sigmoid((t - edges[1:]) / w)
+        out = []
+        for channel in CHANNELS:
+            table = np.asarray(
+                [getattr(self.phases[k], channel) for k in self.sequence], float
+            )
+            out.append(jnp.tensordot(jnp.asarray(table.T, windows.dtype), windows, axes=1))
+        return tuple(out)
+
+    def spans(self, t_phase=1.0, factors=()) -> list[tuple[float, float, str]]:
+        """(start, end, phase name) of each played phase, s (concrete values)."""
+        dur = np.asarray(self.played_durations(t_phase, factors), float)
+        dur = dur.reshape(dur.shape[0], -1)[:, 0]
+        edges = np.concatenate([[0.0], np.cumsum(dur)])
+        return [
+            (float(edges[j]), float(edges[j + 1]), self.phases[k].name)
+            for j, k in enumerate(self.sequence)
+        ]
+
+
+def wave_programme(n_segments: int, periodic: bool = True) -> Programme:
+    """The crawl's default wave gait (docs/model.md), lift tendons off."""
+    prog = Programme.from_gait(wave_gait(n_segments), periodic)
+    phases = tuple(
+        dataclasses.replace(p, name=f"wave {k + 1}") for k, p in enumerate(prog.phases)
+    )
+    return dataclasses.replace(prog, phases=phases, title="wave gait")
+
+
+def lift_phases(n_segments: int, duration: float = 1.5, settle: float = 0.5):
+    """[lift, settle]: heat the last link's tendon with every magnet on but the rear
+    segment's (the one that rolls over forwards); then all magnets on, nothing heated."""
+    n = check_n_segments(n_segments)
+    held = range(1, n)
+    return [
+        phase("lift rear", duration, n, magnets=held, lifts=[n - 1]),
+        phase("settle", settle, n, magnets=range(1, n + 1)),
+    ]
+
+
+def roll_programme(
+    n_segments: int,
+    cycles_before: int = 3,
+    cycles_after: int = 3,
+    duration: float = 1.5,
+    settle: float = 0.5,
+) -> Programme:
+    """Crawl `cycles_before` wave cycles, roll the rear segment over, crawl on."""
+    wave = list(wave_programme(n_segments).phases)
+    blocks = []
+    if cycles_before:
+        blocks.append(
+            ([dataclasses.replace(p, name=f"crawl {p.name}") for p in wave], cycles_before)
+        )
+    blocks.append((lift_phases(n_segments, duration, settle), 1))
+    if cycles_after:
+        blocks.append(
+            (
+                [dataclasses.replace(p, name=f"crawl on {p.name}") for p in wave],
+                cycles_after,
+            )
+        )
+    return Programme.from_blocks(blocks, title="crawl, lift and roll, crawl")
+
+
+def check_programme(programme, n_segments: int) -> Programme:
+    """programme (a Programme or a Gait) for n_segments; InputError otherwise."""
+    if isinstance(programme, Gait):
+        programme = Programme.from_gait(programme)
+    if not isinstance(programme, Programme):
+        raise InputError(f"programme = {programme!r} is not allowed: a Programme or file")
+    if programme.n_segments != n_segments:
+        raise InputError(
+            f"programme is for {programme.n_segments} segments; allowed: one for"
+            f" n_segments = {n_segments}"
+        )
+    return programme
