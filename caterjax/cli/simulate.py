@@ -5,6 +5,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from ..models import registry
+from ..models.protocol import Model
 from ..solvers.integrate import check_run, simulate
 from .common import parse_assignments
 
@@ -20,18 +21,46 @@ def add_parser(sub) -> None:
         metavar="NAME=VALUE",
         help="a parameter or static option; `caterjax params MODEL` lists them",
     )
-    sim.add_argument("--t-end", type=float, default=6.0, help="duration in s (6)")
+    sim.add_argument(
+        "--programme",
+        metavar="FILE.toml",
+        help="a programme file (models with a programme option: planar);"
+        " programmes/README.md",
+    )
+    sim.add_argument(
+        "--t-end",
+        type=float,
+        default=None,
+        help="duration in s (default: the programme's length if played once, else 6)",
+    )
     sim.add_argument("--dt", type=float, default=None, help="largest step in s")
     sim.add_argument("--plot", action="store_true", help="also write a PNG figure")
+    sim.add_argument(
+        "--animate", action="store_true", help="also write DIR/animation.gif of the body"
+    )
     sim.add_argument("--out", required=True, help="output folder")
     sim.set_defaults(func=run)
 
 
 def run(args) -> int:
+    from ..errors import InputError
     from ..io.files import trajectory_columns, write_json, write_table
 
     cls = registry.get(args.model)
     values, options = parse_assignments(args.set, cls)
+    if args.programme is not None:
+        if "programme" not in cls.options:
+            raise InputError(
+                f"--programme is not allowed for {cls.name}: it has no programme"
+                " (models with one: "
+                + ", ".join(
+                    m for m in registry.names() if "programme" in registry.get(m).options
+                )
+                + ")"
+            )
+        from ..io.programme import load_programme
+
+        options["programme"] = load_programme(args.programme)
     model, params = registry.build(
         args.model,
         preset_name=args.preset,
@@ -39,16 +68,19 @@ def run(args) -> int:
         options=options,
         values=values,
     )
+    t_end = args.t_end if args.t_end is not None else (model.run_time() or 6.0)
     dt = model.default_dt if args.dt is None else args.dt
-    check_run(args.t_end, dt, 1)
+    check_run(t_end, dt, 1)
+    if args.animate and type(model).scene is Model.scene:  # not overridden
+        raise InputError(f"--animate is not allowed for {model.name}: it has no scene")
     out = Path(args.out)
-    traj = simulate(model, params, args.t_end, dt)
+    traj = simulate(model, params, t_end, dt)
     summary = {
         "model": model.name,
         "activation": model.activation,
         "preset": args.preset or next(iter(cls.presets())),
         "n_segments": model.n_segments,
-        "t_end": args.t_end,
+        "t_end": t_end,
         "dt": float(traj.t[1] - traj.t[0]),
         "ok": bool(traj.ok),
         "params": params.as_dict(),
@@ -63,6 +95,12 @@ def run(args) -> int:
         figure = out / f"{model.name}.png"
         plot_run(model, params, traj, figure)
         written.append(figure)
+    if args.animate:
+        from ..report.animation import animate
+
+        movie = out / "animation.gif"
+        animate(model, params, traj, movie)
+        written.append(movie)
     print(model.headline(summary))
     if not summary["ok"]:
         print("warning: the run diverged (non-finite state); try a smaller --dt")

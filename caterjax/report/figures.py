@@ -16,15 +16,30 @@ import numpy as np  # noqa: E402
 from ..io.files import atomic_path  # noqa: E402
 
 
-def save(fig, path) -> None:
-    """Lay out, write as PNG (atomically: temporary file, then rename) and close."""
-    fig.tight_layout()
+def save(fig, path, rect=None) -> None:
+    """Lay out (within rect, figure fractions, if given), write as PNG (atomically:
+    temporary file, then rename) and close."""
+    fig.tight_layout(rect=rect)
     with atomic_path(path) as tmp:
         fig.savefig(tmp, dpi=120, format="png")
     plt.close(fig)
 
 
+SPAN_ALPHA = 0.12
+
+
+def span_colours(spans) -> dict:
+    """Label -> colour of shaded spans, in order of first appearance."""
+    colours = {}
+    for _, _, label in spans:
+        colours.setdefault(label, f"C{len(colours) % 10}")
+    return colours
+
+
 def _draw(ax, t, panel) -> None:
+    colours = span_colours(panel.spans)
+    for t0, t1, label in panel.spans:
+        ax.axvspan(t0, t1, color=colours[label], alpha=SPAN_ALPHA, lw=0)
     if panel.lanes:
         # one lane per channel, 0 at the lane's line and 1 at 0.8 above it
         for lane, line in enumerate(panel.lines):
@@ -60,4 +75,23 @@ def plot_run(model, params, traj, path) -> None:
     for ax, panel in zip(axes[:, 0], panels, strict=True):
         _draw(ax, t, panel)
     axes[-1, 0].set_xlabel("time t (s)")
-    save(fig, path)
+    spans = next((p.spans for p in panels if p.spans), ())
+    if not spans:
+        save(fig, path)
+        return
+    from matplotlib.patches import Patch
+
+    colours = span_colours(spans)
+    handles = [Patch(color=c, alpha=3 * SPAN_ALPHA, label=k) for k, c in colours.items()]
+    rows = -(-len(handles) // 3)
+    bottom = (0.25 + 0.2 * rows) / fig.get_figheight()
+    fig.legend(
+        handles=handles,
+        loc="lower center",
+        ncol=3,
+        fontsize=7,
+        title="shaded: programme phases",
+        title_fontsize=8,
+        frameon=False,
+    )
+    save(fig, path, rect=(0, bottom, 1, 1))

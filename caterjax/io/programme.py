@@ -1,0 +1,90 @@
+"""Programme files: a TOML table of phases for the planar body (programmes/README.md).
+
+    prog = load_programme("programmes/crawl_lift_roll.toml")
+
+Every problem is one `InputError` naming the file, the field, the value and what is
+allowed, raised before anything is compiled.
+"""
+
+from __future__ import annotations
+
+from ..errors import InputError
+from ..models.planar.programme import Programme, phase
+from .toml import TableReader, read_toml
+
+TOP_KEYS = ("title", "n_segments", "periodic", "block")
+BLOCK_KEYS = ("name", "repeat", "phase")
+PHASE_KEYS = ("name", "duration", "magnets", "expanders", "contractors", "lifts")
+
+
+class ProgrammeReader(TableReader):
+    """The table reader, with errors that name the programme file."""
+
+    what = "programme"
+
+
+def _indices(r: ProgrammeReader, key: str, top: int, what: str) -> list[int]:
+    values = r.get(key, list, [])
+    allowed = f"a list of distinct {what} numbers 1..{top}"
+    for v in values:
+        if isinstance(v, bool) or not isinstance(v, int) or not 1 <= v <= top:
+            r.fail(f"{r.path(key)} = {values!r} is not allowed: {allowed}")
+    if len(set(values)) != len(values):
+        r.fail(f"{r.path(key)} = {values!r} repeats a value; allowed: {allowed}")
+    return values
+
+
+def parse_programme(doc: dict, source: str = "<dict>") -> Programme:
+    """Validate a programme given as a nested dict (the parsed TOML)."""
+    top = ProgrammeReader(source, "", doc, TOP_KEYS)
+    title = top.get("title", str, "")
+    n = top.table.get("n_segments")
+    if isinstance(n, bool) or not isinstance(n, int) or n < 2:
+        top.fail(f"n_segments = {n!r} is not allowed: an integer >= 2 (required)")
+    periodic = top.get("periodic", bool, False)
+    blocks_doc = top.get("block", list)
+    if not blocks_doc:
+        top.fail("block = [] is not allowed: give at least one [[block]]")
+    blocks, names = [], set()
+    for b, table in enumerate(blocks_doc):
+        br = ProgrammeReader(source, f"block[{b}]", table, BLOCK_KEYS)
+        block_name = br.get("name", str, f"block {b + 1}")
+        repeat = br.get("repeat", int, 1)
+        phases_doc = br.get("phase", list)
+        if not phases_doc:
+            br.fail(f"{br.path('phase')} = [] is not allowed: give at least one phase")
+        phases = []
+        for k, ptable in enumerate(phases_doc):
+            pr = ProgrammeReader(source, f"block[{b}].phase[{k}]", ptable, PHASE_KEYS)
+            name = pr.get("name", str, f"{block_name} {k + 1}")
+            if name in names:
+                pr.fail(
+                    f"{pr.path('name')} = {name!r} is used twice; allowed: unique names"
+                )
+            names.add(name)
+            duration = pr.get("duration", float)
+            if not duration > 0:
+                pr.fail(
+                    f"{pr.path('duration')} = {duration!r} is not allowed: it must be > 0 s"
+                )
+            phases.append(
+                phase(
+                    name,
+                    duration,
+                    n,
+                    _indices(pr, "magnets", n, "segment"),
+                    _indices(pr, "expanders", n - 1, "link"),
+                    _indices(pr, "contractors", n - 1, "link"),
+                    _indices(pr, "lifts", n - 1, "link"),
+                )
+            )
+        blocks.append((phases, repeat))
+    try:
+        return Programme.from_blocks(blocks, periodic, title)
+    except InputError as err:
+        top.fail(str(err))
+
+
+def load_programme(path) -> Programme:
+    """Read and validate a programme file."""
+    return parse_programme(read_toml(path, "programme"), str(path))
