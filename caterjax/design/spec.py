@@ -19,6 +19,7 @@ import math
 import numpy as np
 
 from ..errors import InputError, closest
+from ..io.programme import read_programme_option
 from ..io.toml import TableReader, read_toml
 from ..models import registry
 from ..models.gait import check_n_segments
@@ -27,7 +28,16 @@ from ..solvers.integrate import check_run
 from . import metrics
 
 METHODS = ("grid", "random", "lhs")
-SETUP_KEYS = ("model", "preset", "activation", "n_segments", "t_end", "dt", "metric_dt")
+SETUP_KEYS = (
+    "model",
+    "preset",
+    "activation",
+    "n_segments",
+    "programme",
+    "t_end",
+    "dt",
+    "metric_dt",
+)
 SWEEP_KEYS = (*SETUP_KEYS, "set", "method", "n", "seed", "memory_mb", "metric", "maximize")
 AXIS_KEYS = ("values", "lower", "upper", "num", "log")
 METRIC_DT = 5e-3  # s, default spacing of the samples the metrics integrate (see README)
@@ -44,7 +54,7 @@ class Setup:
     """The run every design shares: model name, activation, preset, fixed values
     (`fixed`, by name), horizon `t_end` (s), largest step `dt` (s), metric sample
     spacing `metric_dt` (s) and the n_segments values (one value for models without
-    that option)."""
+    that option); `options`: other static options (a planar programme)."""
 
     model_name: str
     activation: str
@@ -54,6 +64,7 @@ class Setup:
     dt: float
     metric_dt: float
     fixed: dict
+    options: dict = dataclasses.field(default_factory=dict)
 
     @property
     def model_type(self):
@@ -62,8 +73,8 @@ class Setup:
     def model(self, n_segments: int):
         cls = self.model_type
         if "n_segments" in cls.options:
-            return cls.from_options(self.activation, n_segments=n_segments)
-        return cls.from_options(self.activation)
+            return cls.from_options(self.activation, n_segments=n_segments, **self.options)
+        return cls.from_options(self.activation, **self.options)
 
     def base_params(self):
         """The preset with the fixed values applied."""
@@ -116,8 +127,10 @@ def read_setup(r: SpecReader) -> Setup:
         activation = check_activation(r.get("activation", str, preset_activation))
     except InputError as err:
         r.fail(f"sweep: {err}")
+    options = read_programme_option(r, cls, "sweep")
     if "n_segments" in cls.options:
-        ns = r.table.get("n_segments", 2)
+        default_n = options["programme"].n_segments if options else 2
+        ns = r.table.get("n_segments", default_n)
         ns = ns if isinstance(ns, list) else [ns]
         if not ns:
             r.fail("sweep.n_segments = [] gives zero designs; allowed: a non-empty list")
@@ -133,7 +146,7 @@ def read_setup(r: SpecReader) -> Setup:
     else:
         if "n_segments" in r.table:
             r.fail(f"sweep.n_segments is not allowed for {cls.name}: it has one segment")
-        ns = [cls.from_options(activation).n_segments]
+        ns = [cls.from_options(activation, **options).n_segments]
     try:
         dt = r.get("dt", float, cls.default_dt)
         t_end, dt, _ = check_run(r.get("t_end", float), dt, 1)
@@ -143,7 +156,15 @@ def read_setup(r: SpecReader) -> Setup:
     if not metric_dt > 0:
         r.fail(f"sweep.metric_dt = {metric_dt!r} s is not allowed: it must be > 0")
     sets = r.get("set", dict, {})
-    setup = Setup(cls.name, activation, preset_name, tuple(ns), t_end, dt, metric_dt, {})
+    try:
+        for n in ns:
+            setup_n = {"n_segments": n} if "n_segments" in cls.options else {}
+            cls.from_options(activation, **setup_n, **options)
+    except InputError as err:
+        r.fail(f"sweep: {err}")
+    setup = Setup(
+        cls.name, activation, preset_name, tuple(ns), t_end, dt, metric_dt, {}, options
+    )
     names = setup.params_type.names()
     for key in sets:
         if key not in names:

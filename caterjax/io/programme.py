@@ -8,6 +8,8 @@ allowed, raised before anything is compiled.
 
 from __future__ import annotations
 
+from pathlib import Path
+
 from ..errors import InputError
 from ..models.planar.programme import Programme, phase
 from .toml import TableReader, read_toml
@@ -88,3 +90,19 @@ def parse_programme(doc: dict, source: str = "<dict>") -> Programme:
 def load_programme(path) -> Programme:
     """Read and validate a programme file."""
     return parse_programme(read_toml(path, "programme"), str(path))
+
+
+def read_programme_option(r: TableReader, cls, where: str) -> dict:
+    """{"programme": Programme} from the table's `programme` field (a file, relative to
+    the spec's or recipe's folder), {} without one; refused for models without that
+    static option."""
+    if "programme" not in r.table:
+        return {}
+    if "programme" not in cls.options:
+        r.fail(
+            f"{where}.programme is not allowed for {cls.name}: it has no programme"
+            " (a static option of the planar model)"
+        )
+    name = r.get("programme", str)
+    base = Path(r.recipe).parent if str(r.recipe) != "<dict>" else Path()
+    return {"programme": load_programme(base / name)}

@@ -19,6 +19,7 @@ from ..models import registry
 from ..optim.bounds import FreeParameter, default_bounds
 from ..optim.engine import OPTIMIZER_KEYS, Settings
 from ..solvers.integrate import check_run
+from .programme import read_programme_option
 from .toml import TableReader, read_toml
 from .traces import load_trace
 
@@ -31,6 +32,7 @@ EXPERIMENT_KEYS = (
     "preset",
     "activation",
     "n_segments",
+    "programme",
     "t_end",
     "dt",
     "set",
@@ -73,6 +75,7 @@ def _experiment(recipe, index, table) -> Experiment:
                 f"{r.path('n_segments')} is not allowed for {cls.name}: it has one segment"
             )
         options["n_segments"] = r.get("n_segments", int)
+    options.update(read_programme_option(r, cls, r.where))
     try:
         model, params = registry.build(
             cls.name,
