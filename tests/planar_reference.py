@@ -1,8 +1,8 @@
-"""Independent right-hand side of the planar model (PLANAR_MODEL.md), for scipy.
+"""Independent right-hand side of the planar model (docs/planar.md), for scipy.
 
-Written from the equations in PLANAR_MODEL.md with explicit loops over segments,
+Written from the equations in docs/planar.md with explicit loops over segments,
 links and corners (instant activation, a programme played once), not from
-caterjax/planar.py. Flat state y = (x_1..x_n, z_1..z_n, th_1..th_n, vx.., vz.., om..).
+caterjax/models/planar/. Flat state y = (x_1..x_n, z_1..z_n, th_1..th_n, vx, vz, om).
 JAX is used only to jit the function and to give Radau an exact Jacobian.
 """
 
@@ -42,7 +42,7 @@ def signals(t, p, table):
 
 def planar_rhs(p: dict, n: int, table):
     m, L, H = p["m"], p["length"], p["height"]
-    I = p["I_cm"] if p["I_cm"] > 0 else m * (L * L + H * H) / 12
+    I = p["I_cm"] if p["I_cm"] > 0 else m * (L * L + H * H) / 12  # noqa: E741
     corners = [(L / 2, -H / 2), (-L / 2, -H / 2), (L / 2, H / 2), (-L / 2, H / 2)]
 
     def world(th, b):

@@ -356,7 +356,13 @@ class PlanarOutputs:
                 )
             ]
         )
-        params = cls.params_type
+        # I_cm given explicitly: its default 0 ("the box's") is not differentiable
+        box = cls.params_type()
+        box_I = box.m * (box.length**2 + box.height**2) / 12
+
+        def params(**values):
+            return cls.params_type(I_cm=box_I, **values)
+
         return [
             GradCase(
                 "planar instant",
@@ -368,7 +374,7 @@ class PlanarOutputs:
             GradCase(
                 "planar thermal",
                 cls(2, "thermal", prog),
-                params(V=30.0, delta_E=0.01, delta_C=-0.01),
+                params(delta_E=0.01, delta_C=-0.01),
                 0.4,
                 planar_metric,
             ),

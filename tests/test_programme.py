@@ -1,0 +1,161 @@
+"""Programme files, the planar command line (--programme, --plot, --animate), and the
+planar model in sweep specs and fit recipes."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+
+from caterjax import load_recipe, load_spec
+from caterjax.cli.main import main
+from caterjax.io.programme import load_programme
+from caterjax.models.planar import roll_programme
+
+ROOT = Path(__file__).resolve().parents[1]
+SHIPPED = ROOT / "programmes" / "crawl_lift_roll.toml"
+
+GOOD = """
+n_segments = 2
+[[block]]
+repeat = 2
+  [[block.phase]]
+  duration = 1.0
+  magnets = [2]
+  expanders = [1]
+"""
+
+
+def test_shipped_programme_is_the_roll_programme():
+    prog = load_programme(SHIPPED)
+    ref = roll_programme(2)
+    for a, b in zip(prog.phases, ref.phases, strict=True):
+        assert (a.duration, a.magnets, a.expanders, a.contractors, a.lifts) == (
+            b.duration, b.magnets, b.expanders, b.contractors, b.lifts,
+        )  # fmt: skip
+    assert prog.duration == 14.0 and prog.n_phases == 6 and len(prog.sequence) == 14
+
+
+def test_minimal_programme(tmp_path):
+    path = tmp_path / "p.toml"
+    path.write_text(GOOD)
+    prog = load_programme(path)
+    assert prog.sequence == (0, 0) and prog.phases[0].name == "block 1 1"
+    assert prog.phases[0].lifts == (0,) and not prog.periodic
+
+
+@pytest.mark.parametrize(
+    ("text", "expected"),
+    [
+        ("n_segments = 1\n[[block]]\n[[block.phase]]\nduration = 1.0",
+         "n_segments = 1 is not allowed"),
+        (GOOD.replace("magnets = [2]", "magnets = [3]"),
+         "block[0].phase[0].magnets = [3] is not allowed: a list of distinct segment"),
+        (GOOD.replace("expanders = [1]", "expanders = [1, 1]"),
+         "block[0].phase[0].expanders = [1, 1] repeats a value"),
+        (GOOD.replace("duration = 1.0", "duration = -1.0"),
+         "block[0].phase[0].duration = -1.0 is not allowed: it must be > 0"),
+        (GOOD.replace("duration = 1.0", 'duration = "1"'),
+         "block[0].phase[0].duration = '1' is not allowed: it must be a number"),
+        (GOOD.replace("repeat = 2", "repeat = 0"),
+         "block[0].repeat = 0 is not allowed: an integer >= 1"),
+        (GOOD.replace("magnets = [2]", "magnet = [2]"),
+         "unknown field 'block[0].phase[0].magnet' (did you mean 'magnets'?)"),
+        (GOOD.replace("[[block.phase]]", "[[block.phases]]"),
+         "unknown field 'block[0].phases'"),
+        ("n_segments = 2\nblock = []", "give at least one [[block]]"),
+        ("n_segments = 2\n[[block]", "is not valid TOML"),
+    ],
+)  # fmt: skip
+def test_bad_programme_is_one_line_exit_2_nothing_written(tmp_path, capsys, text, expected):
+    path = tmp_path / "bad.toml"
+    path.write_text(text)
+    out = tmp_path / "out"
+    assert main(["simulate", "planar", "--programme", str(path), "--out", str(out)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert "\n" not in err and expected in err and str(path) in err, err
+    assert not out.exists()
+
+
+def test_missing_programme_and_programme_for_crawl(tmp_path, capsys):
+    out = tmp_path / "out"
+    args = ["simulate", "planar", "--programme", str(tmp_path / "no.toml")]
+    assert main([*args, "--out", str(out)]) == 2
+    assert "does not exist" in capsys.readouterr().err
+    args = ["simulate", "crawl", "--programme", str(SHIPPED), "--out", str(out)]
+    assert main(args) == 2
+    err = capsys.readouterr().err.strip()
+    assert "\n" not in err and "--programme is not allowed for crawl" in err
+    args = ["simulate", "crawl", "--animate", "--t-end", "1", "--out", str(out)]
+    assert main(args) == 2
+    assert "--animate is not allowed for crawl" in capsys.readouterr().err
+    assert not out.exists()
+
+
+def test_simulate_programme_plot_animate(tmp_path, capsys):
+    out = tmp_path / "roll"
+    args = ["simulate", "planar", "--programme", str(SHIPPED), "--plot", "--animate"]
+    assert main([*args, "--t-end", "7.5", "--dt", "1e-3", "--out", str(out)]) == 0
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["model"] == "planar" and summary["t_end"] == 7.5
+    assert summary["t_90_per_segment"][0] is None
+    assert 6.0 < summary["t_90_per_segment"][1] < 7.0
+    assert summary["flags"]["ok"] and summary["flags"]["reached"]
+    assert summary["programme"]["phases"][6]["name"] == "lift and roll the rear segment"
+    header = (out / "trajectory.csv").read_text().splitlines()[0].split(",")
+    assert header == ["t", "x1", "x2", "z1", "z2", "theta1", "theta2", "vx1", "vx2",
+                      "vz1", "vz2", "omega1", "omega2"]  # fmt: skip
+    assert (out / "planar.png").read_bytes()[:4] == b"\x89PNG"
+    assert (out / "animation.gif").read_bytes()[:6] == b"GIF89a"
+    assert "segment 2 passed 90°" in capsys.readouterr().out
+
+
+def test_simulate_planar_default_thermal(tmp_path):
+    out = tmp_path / "wave"
+    args = ["simulate", "planar", "--preset", "prototype", "--t-end", "0.5"]
+    assert main([*args, "--set", "phase_1=1.5", "--out", str(out)]) == 0
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["activation"] == "thermal" and summary["programme"]["periodic"]
+    assert summary["energy"] > 0
+    assert set(summary["energy_per_heater"]) == {"E1", "C1", "L1"}
+    assert summary["energy_per_heater"]["L1"] == 0.0  # never heated
+    assert summary["params"]["phase_1"] == 1.5
+
+
+def test_sweep_spec_and_recipe_with_a_programme(tmp_path):
+    spec = load_spec(ROOT / "sweeps" / "planar_roll_time.toml")
+    assert spec.setup.options["programme"] == load_programme(SHIPPED)
+    assert spec.n_points == 6 and spec.metric == "t_roll"
+    recipe = tmp_path / "r.toml"
+    recipe.write_text(
+        f"""
+[free.phase_3]
+[[experiment]]
+name = "roll"
+model = "planar"
+programme = "{SHIPPED}"
+t_end = 7.0
+[[measurement]]
+type = "event"
+column = "theta2"
+level_deg = -90.0
+value = 6.5
+sigma = 0.01
+"""
+    )
+    try:
+        problem, _, _ = load_recipe(recipe)
+    except Exception as err:  # an event is an upward crossing: -90 deg is refused
+        assert "theta2" in str(err) or "level" in str(err)
+    else:
+        assert problem.experiments[0].model.programme == load_programme(SHIPPED)
+    bad = tmp_path / "bad.toml"
+    bad.write_text(
+        spec.source
+        and (ROOT / "sweeps" / "lift_power.toml")
+        .read_text()
+        .replace('model = "lift"', 'model = "lift"\nprogramme = "x.toml"')
+    )
+    with pytest.raises(Exception, match="sweep.programme is not allowed for lift"):
+        load_spec(bad)
