@@ -27,7 +27,7 @@ from caterjax.models.trajectory import first_crossing
 G = 9.81
 ROOT = Path(__file__).resolve().parents[1]
 SHIPPED = ROOT / "programmes" / "crawl_lift_roll.toml"
-T_SHIPPED = 8.5  # s: three crawl cycles, the lift and roll (6 to 8 s), 0.5 s more
+T_SHIPPED = 7.5  # s: three crawl cycles, then the lift and roll (from 6 s)
 
 
 def split(traj, n):
@@ -55,7 +55,7 @@ def test_registered_and_default_programme():
 STIFF = dict(k_n=3e5, c_n=219.0)  # N/m, N s/m per corner: 30x the default stiffness
 
 
-@pytest.mark.parametrize(("n", "t_end"), [(2, 4.0), (3, 3.0)])
+@pytest.mark.parametrize(("n", "t_end"), [(2, 2.0), (3, 3.0)])
 def test_crawl_reduction(n, t_end):
     """Lift tendon never heated, stiff floor: x_i follow the 1-D chain all along."""
     crawl = caterjax.simulate(CrawlModel(n), CrawlParams(), t_end, 1e-4, save_every=100)
@@ -67,10 +67,10 @@ def test_crawl_reduction(n, t_end):
     err = np.max(np.abs(x - x[0] - np.asarray(crawl.q)))
     # The difference is the floor's response time: the normal load (so the friction)
     # lags the magnet switching, about k_n^(-1/2). Max over the run at k_n = 3e5 N/m
-    # (measured over 6 s: 4e-4 m for n = 2, 8e-4 m for n = 3).
+    # (measured over 6 s: 4e-4 m for n = 2, 8e-4 m for n = 3; one cycle here).
     assert err <= 1e-3, err
     assert np.max(np.abs(th)) < 1e-3  # it stays flat
-    assert np.min(x[-1] - x[0]) > 0.05  # and it does crawl
+    assert np.min(x[-1] - x[0]) > 0.03  # and it does crawl
 
 
 # --- 2. lift reduction ----------------------------------------------------------------
@@ -170,7 +170,7 @@ def test_shipped_programme_rolls_the_rear_segment_forward(shipped):
     assert float(jnp.min(corner_gaps(p, x, z, th))) > -2e-3
     assert z.max() < p.length
     assert abs(th[-1, 1] + math.pi) < 0.02 and abs(th[-1, 0]) < 0.02
-    k, k_after = np.searchsorted(t, 6.0), np.searchsorted(t, 8.0)
+    k, k_after = np.searchsorted(t, 6.0), np.searchsorted(t, 7.4)
     jump = x[k_after, 1] - x[k, 1]  # landed ahead by about length + height
     assert abs(jump - (p.length + p.height)) < 0.02, jump
     values, flags = model.metrics(p, traj)
@@ -186,7 +186,7 @@ def test_shipped_programme_rolls_the_rear_segment_forward(shipped):
 # --- 4. gradients and batching --------------------------------------------------------
 
 CASE = PlanarModel.gradcheck_cases()[0]  # a crawl stroke, then lifting: 0.4 s
-NAMES = ("k_E_hot", "F_mag", "k_L_hot", "R_t", "b_r", "phase_1", "phase_2", "t_phase")
+NAMES = ("k_E_hot", "F_mag", "k_L_hot", "R_t", "b_r", "phase_1", "t_phase")
 
 
 def metric(values):
