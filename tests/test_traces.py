@@ -132,10 +132,13 @@ def test_trace_units():
         "T_L": "degC",
         "sigma_x2": "m",
         "sigma_omega": "rad/s",
+        "theta2": "rad",  # the planar model's columns
+        "vz1": "m/s",
+        "T_L1": "degC",
     }
     for name, unit in cases.items():
         assert trace_unit(name) == unit
-    for bad in ("x0", "x", "sigma_t", "sigma_sigma_x1", "T_E", "Phi", "x01", "T_L1"):
+    for bad in ("x0", "x", "sigma_t", "sigma_sigma_x1", "T_E", "Phi", "x01", "theta"):
         assert trace_unit(bad) is None
 
 
