@@ -18,6 +18,7 @@ from caterjax.inference.measurements import (
     TraceMeasurement,
 )
 from caterjax.inference.problem import Problem
+from caterjax.inference.uncertainty import analyse
 from caterjax.optim.bounds import FreeParameter, Transform
 from caterjax.optim.engine import Settings, least_squares_loss
 
@@ -121,3 +122,31 @@ def test_fit_is_deterministic_for_a_seed(synthetic_lift_fit):
     _, problem, result = synthetic_lift_fit
     again = identify(problem, Settings(starts=2, progress=False, profile=False))
     assert again.params == result.params
+
+
+def test_a_good_fit_passes_the_chi2_test(synthetic_lift_fit):
+    _, _, result = synthetic_lift_fit
+    assert result.misfit is not None and not result.misfit.misfit
+    assert result.misfit.p_value > 0.01
+    assert not any("does not fit" in v for v in result.identifiability.verdicts.values())
+
+
+def test_a_fit_to_pure_noise_says_the_model_does_not_fit():
+    # a lift trace of noise around 0.5 rad with sigma 1e-3 rad: no M_max fits it
+    model = cj.LiftModel()
+    times = np.linspace(0.0, 1.5, 61)
+    data = 0.5 + 0.3 * np.random.default_rng(0).normal(size=times.size)
+    exp = Experiment("noise", model, cj.LiftParams(), 1.5)
+    meas = (TraceMeasurement("noise", "phi", times, data, np.full(61, 1e-3), "phi"),)
+    problem = Problem((exp,), meas, (FreeParameter("M_max", 1.9, 1.6, 5.0),))
+    plain = identify(problem, QUIET)
+    fit_test = plain.misfit
+    assert fit_test.misfit and fit_test.p_value < 1e-10
+    assert plain.identifiability.verdicts["M_max"].startswith(
+        "the model does not fit these data"
+    )
+    # the standard error is scaled by sqrt(chi2 / dof), and says so
+    assert fit_test.scale == pytest.approx(math.sqrt(plain.chi2 / plain.dof))
+    assert "sqrt(chi^2/dof)" in fit_test.note
+    raw = analyse(problem, np.array([plain.params["M_max"]])).stderr[0]
+    assert plain.stderr["M_max"] == pytest.approx(raw * fit_test.scale, rel=1e-9)

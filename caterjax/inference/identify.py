@@ -14,7 +14,14 @@ from ..optim.bounds import Transform
 from ..optim.engine import Settings, best_start, minimize, start_points
 from .measurements import EventTime, TraceMeasurement, data_sigma, data_values
 from .problem import Problem
-from .uncertainty import Identifiability, analyse, profile, profile_batch
+from .uncertainty import (
+    Identifiability,
+    Misfit,
+    analyse,
+    misfit_test,
+    profile,
+    profile_batch,
+)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -32,6 +39,7 @@ class FitResult:
     converged: bool
     starts: list  # one dict per start: init, final, loss, status, iterations
     trajectories: dict  # experiment name -> Trajectory at the fitted values
+    misfit: Misfit | None = None  # the chi^2 test (stderr already scaled on a misfit)
 
 
 def residual_table(problem: Problem, p_hat) -> tuple[list, dict]:
@@ -94,12 +102,17 @@ def identify(problem: Problem, settings: Settings | None = None):
     chi2 = float(sum(np.sum(r["normalized"] ** 2) for r in rows))
     n_res = sum(len(r["data"]) for r in rows)
     names = problem.names
+    fit_test = misfit_test(chi2, n_res - len(names))
+    stderr = ident.stderr * (fit_test.scale if fit_test.misfit else 1.0)
+    if fit_test.misfit:
+        verdicts = {k: f"{fit_test.note}; {v}" for k, v in ident.verdicts.items()}
+        ident = dataclasses.replace(ident, stderr=stderr, verdicts=verdicts)
     return FitResult(
         names=names,
         params={n: float(v) for n, v in zip(names, p_hat, strict=True)},
         stderr={
             n: (None if not np.isfinite(se) else float(se))
-            for n, se in zip(names, ident.stderr, strict=True)
+            for n, se in zip(names, stderr, strict=True)
         },
         identifiability=ident,
         profile=prof,
@@ -118,4 +131,5 @@ def identify(problem: Problem, settings: Settings | None = None):
             for r in results
         ],
         trajectories=trajs,
+        misfit=fit_test,
     )

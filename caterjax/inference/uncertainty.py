@@ -15,6 +15,7 @@ from __future__ import annotations
 import dataclasses
 import math
 
+import jax
 import jax.numpy as jnp
 import numpy as np
 
@@ -59,6 +60,42 @@ def _direction_text(names, v, s, status) -> str:
             head += " together: only the combinations across this direction are determined"
     what = "not determined" if status == "null" else "weakly determined"
     return f"{what}: {head}; moving along ({listing}) {cost}"
+
+
+MISFIT_LEVEL = 0.01  # a chi^2 test at 1 %: below this p-value the model does not fit
+
+
+@dataclasses.dataclass(frozen=True)
+class Misfit:
+    """The chi^2 goodness-of-fit test of a fit with stated sigmas.
+
+    p_value: P(chi^2_dof >= chi2), the upper tail; misfit: p_value < MISFIT_LEVEL;
+    scale: sqrt(chi2 / dof), the factor by which the standard errors grow when the
+    misfit is read as sigmas stated too small by a common factor; note: the verdict
+    text ('' when the fit is plausible).
+    """
+
+    p_value: float | None
+    misfit: bool
+    scale: float
+    note: str
+
+
+def misfit_test(chi2: float, dof: int) -> Misfit:
+    """Whether chi2 is plausible for dof degrees of freedom at the 1 % level."""
+    if dof <= 0:
+        return Misfit(None, False, 1.0, "")
+    p = float(jax.scipy.special.gammaincc(dof / 2.0, chi2 / 2.0))
+    scale = math.sqrt(chi2 / dof)
+    if p >= MISFIT_LEVEL:
+        return Misfit(p, False, scale, "")
+    note = (
+        f"the model does not fit these data: chi^2 = {chi2:.4g} for {dof} degrees of"
+        f" freedom (p = {p:.2g} < {MISFIT_LEVEL}); standard errors below are scaled by"
+        f" sqrt(chi^2/dof) = {scale:.3g}, which is right only if the sigmas are too small"
+        " by a common factor and the model is otherwise right"
+    )
+    return Misfit(p, True, scale, note)
 
 
 def analyse(problem, p_hat) -> Identifiability:

@@ -21,6 +21,12 @@ def result_document(recipe, title, problem, settings, result: FitResult) -> dict
         "converged": result.converged,
         "chi2": result.chi2,
         "dof": result.dof,
+        "misfit": bool(result.misfit and result.misfit.misfit),
+        "p_value": result.misfit.p_value if result.misfit else None,
+        "stderr_scale": (
+            result.misfit.scale if result.misfit and result.misfit.misfit else 1.0
+        ),
+        "runs_ok": {n: bool(tr.ok) for n, tr in result.trajectories.items()},
         "residuals": result.residuals,
         "correlation": {"names": list(result.names), "matrix": ident.correlation},
         "identifiability": {
@@ -68,6 +74,14 @@ def residual_lines(result: FitResult) -> list[str]:
 
 def parameter_lines(result: FitResult) -> list[str]:
     lines = []
+    if result.misfit and result.misfit.misfit:
+        lines.append(f"WARNING: {result.misfit.note}")
+    for name, traj in result.trajectories.items():
+        if not bool(traj.ok):
+            lines.append(
+                f"WARNING: the run of experiment {name} at the fitted values is not ok"
+                " (see docs/model.md, the physical envelope): do not trust this fit"
+            )
     for name in result.names:
         se = result.stderr[name]
         shown = f"+- {se:.3g}" if se is not None else "(not identifiable)"

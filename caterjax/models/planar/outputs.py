@@ -19,8 +19,9 @@ Metrics (one sweep column each; integrals by the trapezoidal rule on the saved s
     cost_of_transport (-)    thermal only: energy / (M g displacement); NaN (flagged
                              `moved`) when the centre of mass did not move forward
 
-Flags: finite (no divergence), ok (finite, nothing airborne, no corner more than
-PENETRATION_LIMIT into the floor), moved (thermal), reached (programmes that heat a
+Envelope checks (Trajectory.checks, so `ok` for simulate, sweeps and fits): grounded
+(nothing airborne) and floor (no corner more than PENETRATION_LIMIT into the floor).
+Metric flags: ok (the metrics are finite), moved (thermal), reached (programmes that heat a
 lift tendon: some segment passed 90 deg).
 """
 
@@ -34,7 +35,7 @@ import numpy as np
 from .. import thermal
 from ..parameters import G_GRAVITY
 from ..protocol import GradCase, Line, MetricInfo, Panel, Scene, Spring
-from ..trajectory import bounded, first_crossing, integral
+from ..trajectory import first_crossing, integral
 
 CONTACT_GAP = 1e-3  # m: a corner (or segment) this high above the floor is off it
 PENETRATION_LIMIT = 5e-3  # m: deeper into the floor is not physical (5x a magnet's 1 mm)
@@ -110,11 +111,23 @@ class PlanarOutputs:
     def sweep_overview(self) -> tuple[str, ...]:
         return ("displacement", "t_roll", "peak_angle", "energy", "cost_of_transport")
 
-    def flag_notes(self) -> dict[str, str]:
-        notes = {
-            "ok": "unphysical (a segment airborne or a corner > 5 mm into the floor)",
-            "moved": "no forward travel (cost_of_transport undefined)",
+    def envelope(self, params, traj) -> dict:
+        """Physical: no segment airborne, no corner more than PENETRATION_LIMIT into
+        the floor (the run's samples)."""
+        x, z, th = self._split_q(traj)
+        gaps = corner_gaps(params, x, z, th)  # (4, N+1, n)
+        airborne = jnp.sum(_rises(jnp.min(gaps, axis=0), CONTACT_GAP))
+        return {"grounded": airborne == 0, "floor": jnp.min(gaps) > -PENETRATION_LIMIT}
+
+    def check_notes(self) -> dict[str, str]:
+        return {
+            "grounded": "a segment left the floor entirely (airborne)",
+            "floor": f"a corner went more than {PENETRATION_LIMIT * 1e3:.0f} mm into the"
+            " floor",
         }
+
+    def flag_notes(self) -> dict[str, str]:
+        notes = {"moved": "no forward travel (cost_of_transport undefined)"}
         if self.lifts_something:
             notes["reached"] = "no segment passed 90 deg (t_roll = inf)"
         return notes
@@ -152,12 +165,7 @@ class PlanarOutputs:
             flags["moved"] = moved
         skip = {"cost_of_transport", "t_roll"} | {f"t_90_{i + 1}" for i in range(n)}
         finite = [v for k, v in values.items() if k not in skip]
-        flags["finite"] = bounded(traj) & jnp.all(jnp.isfinite(jnp.array(finite)))
-        flags["ok"] = (
-            flags["finite"]
-            & (values["airborne"] == 0)
-            & (jnp.min(gaps) > -PENETRATION_LIMIT)
-        )
+        flags["ok"] = jnp.all(jnp.isfinite(jnp.array(finite)))
         if self.lifts_something:
             flags["reached"] = jnp.isfinite(values["t_roll"])
         return values, flags
