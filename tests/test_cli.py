@@ -106,7 +106,7 @@ def test_a_parameter_of_another_model_says_whose_it_is(tmp_path, capsys):
     out = tmp_path / "o"
     assert main(["simulate", "lift", "--set", "k_E_hot=5", "--out", str(out)]) == 2
     err = capsys.readouterr().err
-    assert "k_E_hot is a parameter of the crawl model, not of lift" in err
+    assert "k_E_hot is a parameter of the crawl and planar models, not of lift" in err
     assert not out.exists()
 
 
