@@ -37,6 +37,9 @@ CRAWL_MECHANICS = {
     "m", "mu_off", "mu_on", "k_E_cold", "k_C_cold", "k_E_hot", "k_C_hot",
     "delta_E", "delta_C", "b", "t_phase", "w", "v_s",
 }  # fmt: skip
+# the stroke stops: used by the crawl, but at the defaults never engaged (their effect is
+# ~1e-68 m), so their derivatives are resolved only in the "crawl-stops" case
+STOPS = {"e_max", "e_min", "k_s", "s_s", "c_s"}
 LIFT_MECHANICS = {
     "m", "R", "b_r", "I", "M_max", "k_f", "phi_s", "c_f", "M_mag", "t_heat", "w",
 }  # fmt: skip
@@ -64,6 +67,7 @@ class Case:
     t_end: float
     dt: float | None
     unused: frozenset  # parameters the metric cannot depend on in this mode
+    negligible: frozenset = frozenset()  # used, but below rounding at these values
 
 
 CASES = {
@@ -74,7 +78,19 @@ CASES = {
         metric=crawl_metric,
         t_end=1.5,
         dt=None,
-        unused=frozenset(CrawlParams.names()) - CRAWL_MECHANICS,
+        unused=frozenset(CrawlParams.names()) - CRAWL_MECHANICS - STOPS,
+        negligible=frozenset(STOPS),
+    ),
+    # Stops at +3 cm and -5 mm, with a contractor stroke of -2 cm: the expander drives
+    # the link into e_max in phase A, the contractor into e_min in phase B (to -5.7 mm):
+    # every stop parameter matters.
+    "crawl-stops": Case(
+        model=CrawlModel(),
+        params=CrawlParams(e_max=0.03, e_min=-0.005, delta_C=-0.02),
+        metric=crawl_metric,
+        t_end=2.0,
+        dt=None,
+        unused=frozenset(CrawlParams.names()) - CRAWL_MECHANICS - STOPS,
     ),
     # Thermal crawl: R_s = 0.1 Ohm and V = 8 V heat both springs through their
     # transitions within 1.6 s (a_E up to 0.69 by 1 s, a_C to 1 by 1.6 s); Table 1 strokes.
@@ -86,6 +102,7 @@ CASES = {
         t_end=1.6,
         dt=None,
         unused=frozenset({"k_E_cold", "k_C_cold", "k_E_hot", "k_C_hot"}),
+        negligible=frozenset(STOPS),
     ),
     # Instant lift: t_90 = 0.960 s; the heater stops at 0.9 s and a return magnet of
     # 0.3 N m acts from then on, so t_heat and M_mag influence the crossing.
@@ -180,7 +197,7 @@ def test_every_used_parameter_has_a_resolved_derivative(derivatives):
     # of the finite differences' rounding floor, so the comparison above means something.
     name, case, _, rows = derivatives
     for n, r in rows.items():
-        if n not in case.unused:
+        if n not in case.unused | case.negligible:
             assert abs(r["fd"]) > 100 * r["floor"], (name, n, r["fd"], r["floor"])
 
 
@@ -192,3 +209,6 @@ def test_unused_parameters_have_exactly_zero_derivative(derivatives):
         assert r["reverse"] == 0.0 and r["forward"] == 0.0, (name, n)
         # The metric does not change at all when they do.
         assert np.all(r["values"] == r["values"][0]), (name, n)
+    for n in case.negligible:  # far below the metric's rounding, in both modes
+        r = rows[n]
+        assert abs(r["reverse"]) <= 1e-12 and abs(r["forward"]) <= 1e-12, (name, n)
