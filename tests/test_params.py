@@ -203,6 +203,7 @@ SPEC_CRAWL = dict(
     w=0.02, v_s=1e-3, k_E_hot=10.0, k_C_hot=10.0, delta_E=0.10, delta_C=0.0,
     E_d=2e-3, E_D_o=11.5e-3, E_n_c=5.0, E_T_tr=90.0,
     C_d=0.75e-3, C_D_o=6.5e-3, C_n_c=21.0, C_T_tr=65.0,
+    e_max=0.50, e_min=-0.20, k_s=1e3, s_s=1e-3, c_s=20.0,
 )  # fmt: skip
 SPEC_LIFT = dict(
     m=0.2, R=0.77, b_r=0.033, I=0.2 * 0.77**2, M_max=1.9, k_f=1e3, phi_s=1e-3, c_f=20.0,
@@ -234,7 +235,7 @@ def test_every_parameter_documents_unit_and_range():
     for cls in (CrawlParams, LiftParams):
         for name in cls.names():
             info = cls.info(name)
-            assert info["allowed"] in ("> 0", ">= 0", "<= 0", "finite"), name
+            assert info["allowed"] in ("> 0", ">= 0", "<= 0", "< 0", "finite"), name
             assert "unit" in info and info["doc"], name
 
 
