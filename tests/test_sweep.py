@@ -330,3 +330,24 @@ def test_a_bad_memory_budget_exits_2(tmp_path, capsys):
     assert main(args) == 2
     assert "--memory-mb = 0.0 is not allowed" in capsys.readouterr().err
     assert not (tmp_path / "out").exists()
+
+
+def test_constraints_mark_rows_and_the_best_design_meets_them():
+    # t_phase from 0.3 to 1.2 s: the resonant gaits (0.35-0.42 s) are fastest and slip
+    # by far more than 2 cm while anchored; the constraint excludes them from "best"
+    doc = {
+        "sweep": {"model": "crawl", "t_end": 3.0, "dt": 2.5e-3},
+        "vary": {"t_phase": {"lower": 0.3, "upper": 1.2, "num": 10}},
+        "constraint": {"slip_2": {"upper": 0.02}},
+    }
+    result = run_sweep(parse_spec(doc))
+    table = result.table
+    feasible = table["slip_2"] <= 0.02
+    np.testing.assert_array_equal(table["feasible"], feasible.astype(int))
+    assert not feasible.all() and feasible.any()
+    assert result.best["slip_2"] <= 0.02
+    free = run_sweep(parse_spec({k: v for k, v in doc.items() if k != "constraint"}))
+    assert "feasible" not in free.table
+    assert free.best["mean_speed"] >= result.best["mean_speed"]
+    for status, ok in zip(table["status"], feasible, strict=True):
+        assert ("violates a constraint" in status) == (not ok)

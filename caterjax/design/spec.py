@@ -26,6 +26,7 @@ from ..models.gait import check_n_segments
 from ..models.protocol import check_activation
 from ..solvers.integrate import MAX_SAVED_BYTES, check_run, sample_bytes
 from . import metrics
+from .constraints import read_constraints
 
 METHODS = ("grid", "random", "lhs")
 SETUP_KEYS = (
@@ -275,6 +276,7 @@ class SweepSpec:
     memory_mb: float
     document: dict
     source: str
+    constraints: tuple = ()  # design.constraints.Constraint: rows get `feasible`
 
     @property
     def names(self) -> tuple[str, ...]:
@@ -301,7 +303,7 @@ class SweepSpec:
 
 def parse_spec(doc: dict, source: str = "<dict>") -> SweepSpec:
     """Validate a sweep spec given as a nested dict (the parsed TOML)."""
-    top = SpecReader(source, "", doc, ("title", "sweep", "vary"))
+    top = SpecReader(source, "", doc, ("title", "sweep", "vary", "constraint"))
     r = SpecReader(source, "sweep", top.get("sweep", dict), SWEEP_KEYS)
     setup = read_setup(r)
     method = r.get("method", str, "grid")
@@ -346,6 +348,9 @@ def parse_spec(doc: dict, source: str = "<dict>") -> SweepSpec:
         r.get("memory_mb", float, 512.0),
         doc,
         source,
+        read_constraints(
+            SpecReader, source, top.get("constraint", dict, {}), metrics.names(model)
+        ),
     )
     problem = check_memory_mb("sweep.memory_mb", spec.memory_mb)
     if problem:

@@ -59,6 +59,7 @@ from ..errors import InputError
 from ..io.files import atomic_path, write_json
 from ..version import version
 from . import metrics
+from .constraints import feasible
 from .spec import SweepSpec
 from .table import best_design, concat_tables, parse_table, to_csv
 
@@ -109,10 +110,17 @@ def plan(spec: SweepSpec, chunk: int) -> list[Chunk]:
     return out
 
 
+def metric_columns(spec: SweepSpec) -> list[str]:
+    """The metric columns (of the largest n_segments: the others leave theirs empty)."""
+    return list(metrics.names(spec.setup.model(max(spec.setup.n_segments))))
+
+
 def columns(spec: SweepSpec) -> list[str]:
-    """Table header: design, varied parameters, n_segments, metrics, ok, status."""
-    names = metrics.names(spec.setup.model(max(spec.setup.n_segments)))
-    return ["design", *spec.names, "n_segments", *names, "ok", "status"]
+    """Table header: design, varied parameters, n_segments, metrics, ok, (feasible with
+    constraints), status."""
+    feasible = ["feasible"] if spec.constraints else []
+    head = ["design", *spec.names, "n_segments"]
+    return [*head, *metric_columns(spec), "ok", *feasible, "status"]
 
 
 def _program(spec: SweepSpec, model, devices):
@@ -141,10 +149,19 @@ def _chunk_rows(spec, model, chunk: Chunk, points, values, flags) -> list[list]:
     cells = [range(offset + design.start, offset + design.stop)]
     cells += [map(repr, points[name][design].tolist()) for name in spec.names]
     cells.append([chunk.n_segments] * n)
-    for name in columns(spec)[len(spec.names) + 2 : -2]:
+    for name in metric_columns(spec):
         cells.append(map(repr, values[name][rows].tolist()) if name in values else [""] * n)
     cells.append(flags["ok"][rows].astype(int).tolist())
-    cells.append(metrics.status(model, {k: v[rows] for k, v in flags.items()}))
+    status = metrics.status(model, {k: v[rows] for k, v in flags.items()})
+    if spec.constraints:
+        here = {k: v[rows] for k, v in values.items()}
+        held = np.asarray(feasible(spec.constraints, here))
+        cells.append(held.astype(int).tolist())
+        status = [
+            s if ok else ("" if s == "ok" else s + "; ") + "violates a constraint"
+            for s, ok in zip(status, held, strict=True)
+        ]
+    cells.append(status)
     return list(zip(*cells, strict=True))
 
 
@@ -434,6 +451,6 @@ def unit(spec: SweepSpec, name: str) -> str:
     n_segments, ok)."""
     if name in spec.names:
         return spec.setup.params_type.info(name)["unit"]
-    if name in ("design", "n_segments", "ok"):
+    if name in ("design", "n_segments", "ok", "feasible"):
         return ""
     return metrics.unit(spec.setup.model(max(spec.setup.n_segments)), name)

@@ -35,7 +35,7 @@ def parse_table(text: str) -> dict:
         cells = [row[j] for row in rows]
         if name == "status":
             table[name] = [sys.intern(c) for c in cells]  # a few distinct texts
-        elif name in ("design", "n_segments", "ok"):
+        elif name in ("design", "n_segments", "ok", "feasible"):
             table[name] = np.array(cells, dtype=int)
         else:
             table[name] = np.array([float(c) if c else math.nan for c in cells])
@@ -43,8 +43,12 @@ def parse_table(text: str) -> dict:
 
 
 def best_design(spec, table: dict) -> dict | None:
-    """The ok design with the best spec.metric (first on ties), or None."""
-    score = np.where(table["ok"] == 1, table[spec.metric], np.nan)
+    """The ok (and, with constraints, feasible) design with the best spec.metric (first
+    on ties), or None."""
+    good = table["ok"] == 1
+    if "feasible" in table:
+        good = good & (table["feasible"] == 1)
+    score = np.where(good, table[spec.metric], np.nan)
     score = score if spec.maximize else -score
     if not np.any(np.isfinite(score)):
         return None
