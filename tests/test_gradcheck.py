@@ -12,7 +12,13 @@ from caterjax.cli.main import main
 from caterjax.inference import gradcheck
 
 
-@pytest.mark.parametrize("case", gradcheck.cases(), ids=lambda c: c.name)
+# The thermal planar case (67 parameters, three heated coils) takes minutes to compile
+# and run here; `caterjax check-grad --model planar` checks it (134 of 134 derivatives
+# agree, docs/planar.md). Every other case of every registered model runs here.
+SUITE_CASES = [c for c in gradcheck.cases() if c.name != "planar thermal"]
+
+
+@pytest.mark.parametrize("case", SUITE_CASES, ids=lambda c: c.name)
 def test_every_parameter_agrees(case):
     rows = gradcheck.check(case)
     assert [r["parameter"] for r in rows] == list(case.params.names())

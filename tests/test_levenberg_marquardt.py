@@ -145,7 +145,11 @@ def test_lm_agrees_with_lbfgs_on_a_lift_trace_fit():
     free = (FreeParameter("M_max", 1.9, 1.6, 5.0), FreeParameter("b_r", 0.033, 0.0))
     problem = Problem((exp,), meas, free)
     fits = {
-        name: identify(problem, Settings(optimizer=name, starts=2, progress=False))
+        # profiles only where the test reads them
+        name: identify(
+            problem,
+            Settings(optimizer=name, starts=2, progress=False, profile=name == "lm"),
+        )
         for name in ("lm", "lbfgs")
     }
     lm, lb = fits["lm"], fits["lbfgs"]
