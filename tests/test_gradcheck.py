@@ -11,7 +11,6 @@ import pytest
 from caterjax.cli.main import main
 from caterjax.inference import gradcheck
 
-
 # The thermal planar case (67 parameters, three heated coils) takes minutes to compile
 # and run here; `caterjax check-grad --model planar` checks it (134 of 134 derivatives
 # agree, docs/planar.md). Every other case of every registered model runs here.
