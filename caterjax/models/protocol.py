@@ -116,6 +116,13 @@ class Scene:
     title: str = ""
 
 
+def temperature_panel(model, traj, title: str) -> Panel:
+    """A panel of every element temperature of a thermal run (degC), by column name."""
+    temps = traj.T
+    lines = tuple(Line(name, temps[:, i]) for i, name in enumerate(model.columns()["T"]))
+    return Panel(title, "temperature (°C)", lines)
+
+
 @dataclasses.dataclass(frozen=True)
 class GradCase:
     """A short run whose scalar metric check-grad differentiates in every parameter."""

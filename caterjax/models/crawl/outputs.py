@@ -34,7 +34,7 @@ import numpy as np
 
 from .. import thermal
 from ..parameters import G_GRAVITY
-from ..protocol import GradCase, Line, MetricInfo, Panel
+from ..protocol import GradCase, Line, MetricInfo, Panel, temperature_panel
 from ..trajectory import displacement, integral, mean_speed
 from .stops import stop_contact
 
@@ -160,11 +160,7 @@ class CrawlOutputs:
             lines = tuple(Line(f"segment {i + 1}", values[:, i]) for i in range(n))
             panels.append(Panel(title, label, lines))
         if self.n_T:
-            temps = np.asarray(traj.T)
-            lines = tuple(
-                Line(name, temps[:, i]) for i, name in enumerate(self.columns()["T"])
-            )
-            panels.append(Panel("E. SMA element temperatures", "temperature (°C)", lines))
+            panels.append(temperature_panel(self, traj, "E. SMA element temperatures"))
         return panels
 
     @classmethod

@@ -34,7 +34,7 @@ import numpy as np
 
 from .. import thermal
 from ..parameters import G_GRAVITY
-from ..protocol import GradCase, Line, MetricInfo, Panel, Scene, Spring
+from ..protocol import GradCase, Line, MetricInfo, Panel, Scene, Spring, temperature_panel
 from ..trajectory import first_crossing, integral
 
 CONTACT_GAP = 1e-3  # m: a corner (or segment) this high above the floor is off it
@@ -290,11 +290,7 @@ class PlanarOutputs:
             )
         )
         if self.n_T:
-            temps = np.asarray(traj.T)
-            lines = tuple(
-                Line(name, temps[:, i]) for i, name in enumerate(self.columns()["T"])
-            )
-            panels.append(Panel("E. SMA element temperatures", "temperature (°C)", lines))
+            panels.append(temperature_panel(self, traj, "E. SMA element temperatures"))
         return panels
 
     def scene(self, params, traj, frame_times) -> Scene:
