@@ -20,6 +20,7 @@ from caterjax.optim.engine import (
     minimize,
     minimize_loss,
 )
+from caterjax.optim.levenberg_marquardt import MAX_STEP
 
 LM = Settings(optimizer="lm", progress=False, profile=False, gtol=1e-14)
 
@@ -32,9 +33,12 @@ def test_linear_least_squares_in_one_or_two_steps():
     exact = np.linalg.lstsq(A, b, rcond=None)[0]
     starts = rng.normal(size=(3, 4)) * 5
     results = minimize(lambda z, aux: jnp.asarray(A) @ z - b, starts, LM)
-    for r in results:
+    for r, start in zip(results, starts, strict=True):
         assert r.status == "converged"
-        assert r.iterations <= 6
+        # steps are capped at MAX_STEP per parameter (a trust bound in z): the walk to
+        # the solution, then a few Gauss-Newton steps
+        walk = int(np.ceil(np.max(np.abs(start - exact)) / MAX_STEP))
+        assert r.iterations <= walk + 6
         np.testing.assert_allclose(r.z, exact, rtol=1e-9, atol=1e-9)
 
 

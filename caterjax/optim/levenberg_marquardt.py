@@ -1,9 +1,9 @@
 """Multi-start Levenberg–Marquardt for least squares, 1/2 |r(z, aux)|^2 over
 unconstrained z.
 
-Each iteration solves (J^T J + lambda D) dz = -J^T r (D: the largest diag(J^T J) seen
-so far, Marquardt's scaling kept monotone as in MINPACK, floored) for the few
-parameters of a fit, with the residual vector and its
+Each iteration solves (J^T J + lambda D) dz = -J^T r (D: diag(J^T J), Marquardt's
+scaling, floored), capped at MAX_STEP per parameter in z, for the few parameters of a
+fit, with the residual vector and its
 forward-mode Jacobian (jacfwd, one pass) at the trial point; the step is accepted when
 the loss fell, and lambda follows Nielsen's update (shrink by max(1/3, 1 - (2 rho - 1)^3)
 on acceptance, grow by nu = 2, 4, 8, ... on rejection). The Jacobian computed at an
@@ -36,6 +36,7 @@ PERFECT = 1e-24  # a loss below this is an exact fit
 XTOL = 1e-10  # step size, relative to |z| (+ XTOL), at which a start has converged
 LAMBDA0 = 1e-3  # initial damping, relative to diag(J^T J)
 LAMBDA_MAX = 1e16  # damping past this: no step reduces the loss, stop
+MAX_STEP = 1.0  # largest step per parameter in z (a logistic z of +-1: 27-73 % of range)
 
 
 def value_and_jacobian(fn, x):
@@ -78,12 +79,16 @@ def _step(residual_fn, s, aux, max_iter, ftol, gtol):
     D = jnp.where(D > 0, D, 1.0)
     dz = jnp.linalg.solve(A + lam * jnp.diag(D), -g)
     dz = jnp.where(evaluated & jnp.all(jnp.isfinite(dz)), dz, 0.0)
+    # a trust bound in z: one near-Gauss-Newton step along a weakly sensitive direction
+    # would otherwise jump deep into a bound's saturated logistic (J ~ 0 there), where
+    # the start stalls (fit/synthetic_lift_thermal.toml: M_max stuck at its bound)
+    dz = dz * jnp.minimum(1.0, MAX_STEP / jnp.maximum(jnp.max(jnp.abs(dz)), 1e-300))
     zt = z + dz
     rt, Jt = value_and_jacobian(lambda x: residual_fn(x, aux), zt)
     ft = 0.5 * jnp.sum(rt * rt)
     finite = jnp.isfinite(ft) & jnp.all(jnp.isfinite(rt))
     gt, At = Jt.T @ rt, Jt.T @ Jt
-    predicted = 0.5 * jnp.dot(dz, lam * D * dz - g)
+    predicted = -jnp.dot(g, dz) - 0.5 * jnp.dot(dz, A @ dz)  # of the quadratic model
     actual = f - ft
     accept = evaluated & finite & (actual > 0) & (predicted > 0)
     rho = actual / jnp.where(predicted > 0, predicted, 1.0)
