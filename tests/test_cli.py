@@ -14,7 +14,8 @@ from caterjax.cli.main import main
 
 
 def _header(path):
-    return path.read_text().splitlines()[0].split(",")
+    """The column names of a trajectory.csv header ('name [unit]' cells)."""
+    return [c.split(" [")[0] for c in path.read_text().splitlines()[0].split(",")]
 
 
 def test_simulate_crawl_writes_spec_files_and_figure(tmp_path, capsys):
@@ -36,6 +37,8 @@ def test_simulate_thermal_lift_columns_and_t90(tmp_path):
     out = tmp_path / "lift"
     assert main(["simulate", "lift", "--preset", "prototype", "--out", str(out)]) == 0
     assert _header(out / "trajectory.csv") == ["t", "phi", "omega", "T_L"]
+    header = (out / "trajectory.csv").read_text().splitlines()[0]
+    assert header == "t [s],phi [rad],omega [rad/s],T_L [degC]"
     summary = json.loads((out / "summary.json").read_text())
     assert summary["activation"] == "thermal"
     assert summary["t_90"] == pytest.approx(4.24, abs=0.01)  # docs/model.md

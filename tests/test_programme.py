@@ -104,6 +104,7 @@ def test_simulate_programme_plot_animate(tmp_path, capsys):
     assert summary["flags"]["ok"] and summary["flags"]["reached"]
     assert summary["programme"]["phases"][6]["name"] == "lift and roll the rear segment"
     header = (out / "trajectory.csv").read_text().splitlines()[0].split(",")
+    header = [cell.split(" [")[0] for cell in header]
     assert header == ["t", "x1", "x2", "z1", "z2", "theta1", "theta2", "vx1", "vx2",
                       "vz1", "vz2", "omega1", "omega2"]  # fmt: skip
     assert (out / "planar.png").read_bytes()[:4] == b"\x89PNG"

@@ -109,6 +109,21 @@ def test_hand_written_trace(tmp_path):
         trace.values["phi"][0] = 1.0
 
 
+def test_empty_cells_are_missing_values_and_jittered_times_are_fine(tmp_path):
+    path = _write(
+        tmp_path,
+        "t [s],phi [rad],omega [rad/s],sigma_phi [rad]\n"
+        "0.0,0.0,,0.01\n"
+        "0.013,,0.5,\n"
+        "0.0305,0.2,0.6,0.01\n"
+        "0.04,0.3,,0.01\n",
+    )
+    trace = load_trace(path)
+    np.testing.assert_array_equal(trace.t, [0.0, 0.013, 0.0305, 0.04])
+    assert np.isnan(trace.values["phi"][1]) and np.isnan(trace.sigma["phi"][1])
+    assert trace.missing("phi") == 1 and trace.missing("omega") == 2
+
+
 def test_crawl_columns_and_temperatures(tmp_path):
     path = _write(
         tmp_path,
@@ -182,7 +197,11 @@ ERRORS = {
         GOOD_HEADER + "0,0,0.1\n1,abc,0.1\n",
         ["row 2 (line 3)", "column 'phi'", "'abc' is not a number"],
     ),
-    "empty cell": (GOOD_HEADER + "0,0,0.1\n1,,0.1\n", ["row 2", "'phi'", "empty cell"]),
+    "empty sigma cell": (
+        GOOD_HEADER + "0,0,0.1\n1,,0.1\n",
+        ["row 2", "'sigma_phi'", "empty exactly where"],
+    ),
+    "empty time cell": (GOOD_HEADER + "0,0,0.1\n,1,0.1\n", ["row 2", "'t'", "empty cell"]),
     "python literal": (GOOD_HEADER + "0,0,0.1\n1,1_0,0.1\n", ["'1_0' is not a number"]),
     "expression": (GOOD_HEADER + "0,0,0.1\n1,2*3,0.1\n", ["'2*3' is not a number"]),
     "nan": (GOOD_HEADER + "0,0,0.1\n1,nan,0.1\n", ["row 2", "'phi'", "NaN", "finite"]),

@@ -36,7 +36,7 @@ def run(args) -> int:
     result = identify(problem, dataclasses.replace(settings, progress=report_progress))
     document = result_document(args.recipe, title, problem, settings, result)
     write_json(out / "result.json", document)
-    plot_fit(problem, result, out / "fit.png")
+    plot_fit(result.problem or problem, result, out / "fit.png")
     plot_residuals(result, out / "residuals.png")
     plot_correlation(result, out / "correlation.png")
     for line in parameter_lines(result) + [""] + residual_lines(result):

@@ -42,7 +42,7 @@ def add_parser(sub) -> None:
 
 def run(args) -> int:
     from ..errors import InputError
-    from ..io.files import trajectory_columns, write_json, write_table
+    from ..io.files import trajectory_table, write_json, write_table
 
     cls = registry.get(args.model)
     values, options = parse_assignments(args.set, cls)
@@ -85,7 +85,7 @@ def run(args) -> int:
         "params": params.as_dict(),
         **model.summary(params, traj),
     }
-    write_table(out / "trajectory.csv", trajectory_columns(model, traj))
+    write_table(out / "trajectory.csv", trajectory_table(model, traj))
     write_json(out / "summary.json", summary)
     written = [out / "trajectory.csv", out / "summary.json"]
     if args.plot:

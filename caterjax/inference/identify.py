@@ -12,7 +12,14 @@ import numpy as np
 
 from ..optim.bounds import Transform
 from ..optim.engine import Settings, best_start, minimize, start_points
-from .measurements import EventTime, TraceMeasurement, data_sigma, data_values
+from .measurements import (
+    DOWN_WEIGHTED,
+    EventTime,
+    TraceMeasurement,
+    data_sigma,
+    data_values,
+    robust_weight,
+)
 from .problem import Problem
 from .uncertainty import Identifiability, analyse, profile, profile_batch
 
@@ -32,6 +39,11 @@ class FitResult:
     converged: bool
     starts: list  # one dict per start: init, final, loss, status, iterations
     trajectories: dict  # experiment name -> Trajectory at the fitted values
+    # sigma = "fit" columns: name -> {value, stderr, n, column, experiment}
+    noise: dict = dataclasses.field(default_factory=dict)
+    # points a robust loss down-weighted (weight < DOWN_WEIGHTED): one dict each
+    downweighted: list = dataclasses.field(default_factory=list)
+    problem: object = None  # the problem at the result (its sigmas, where fitted)
 
 
 def residual_table(problem: Problem, p_hat) -> tuple[list, dict]:
@@ -54,6 +66,10 @@ def residual_table(problem: Problem, p_hat) -> tuple[list, dict]:
         }
         if isinstance(m, TraceMeasurement):
             row["times"] = np.asarray(m.times, dtype=float)
+            row["missing"] = m.missing
+            if m.loss != "l2":
+                row["loss"] = m.loss
+                row["weight"] = robust_weight(row["normalized"], m.loss, m.loss_k)
         if isinstance(m, EventTime):
             row["reached"] = bool(found[m])
         rows.append(row)
@@ -71,10 +87,64 @@ def _mark_stalled(problem, transform, result):
     return result
 
 
+def noise_name(m) -> str:
+    """The name of a fitted noise level: sigma_<column>.<experiment>."""
+    return f"sigma_{m.column}.{m.experiment}"
+
+
+def _with_sigma(problem: Problem, base: Problem, p_hat):
+    """(problem with each sigma = "fit" column's sigma at its maximum-likelihood value
+    sqrt(RSS_c / n_c) at p_hat, largest relative change of a sigma). The predictions
+    come from `base` (the same measurements, any sigmas): its program is compiled."""
+    _, _, _, _, predictions = base.evaluate(jnp.asarray(p_hat))
+    changed, change = [], 0.0
+    for m, pred in zip(problem.measurements, predictions, strict=True):
+        if isinstance(m, TraceMeasurement) and m.sigma_fit:
+            rss = float(np.sum((np.asarray(pred) - m.values) ** 2))
+            new = max(np.sqrt(rss / len(m.values)), 1e-300)
+            change = max(change, abs(new / float(m.sigma[0]) - 1))
+            m = dataclasses.replace(m, sigma=np.full_like(m.sigma, new))
+        changed.append(m)
+    return dataclasses.replace(problem, measurements=tuple(changed)), change
+
+
+SIGMA_PASSES = 8  # sigma = "fit": refits at most
+SIGMA_RTOL = 1e-3  # ... until no fitted sigma changes by more than this (relative)
+
+
 def identify(problem: Problem, settings: Settings | None = None):
-    """Fit the free parameters of `problem`; return a FitResult."""
+    """Fit the free parameters of `problem`; return a FitResult.
+
+    With sigma = "fit" columns, the maximum-likelihood fit of parameters and sigmas is
+    found by alternation: fit with the current sigmas, set each fitted sigma_c to
+    sqrt(RSS_c / n_c) (its maximum-likelihood value given the parameters), refit from
+    the result (one start), until no sigma changes by more than SIGMA_RTOL. When every
+    residual belongs to one fitted column, the parameters do not depend on its sigma
+    and one fit suffices. Standard errors are then Gauss-Newton at the final sigmas;
+    s.e.(sigma_c) = sigma_c / sqrt(2 n_c) (Fisher information of a Gaussian scale).
+    """
     settings = settings or Settings()
     problem.validate()
+    fitted = [m for m in problem.measurements if getattr(m, "sigma_fit", False)]
+    p_hat, results, transform = _fit(problem, settings)
+    if fitted:
+        # one plain least-squares column alone: its sigma does not move the parameters
+        alone = len(problem.measurements) == 1 and fitted[0].loss == "l2"
+        base = problem
+        for _ in range(SIGMA_PASSES):
+            problem, change = _with_sigma(problem, base, p_hat)
+            if alone or change <= SIGMA_RTOL:
+                break
+            warm = tuple(
+                dataclasses.replace(f, init=float(np.clip(v, f.lower, f.upper)))
+                for f, v in zip(problem.free, p_hat, strict=True)
+            )
+            one = dataclasses.replace(settings, starts=1, progress=False)
+            p_hat, _, _ = _fit(dataclasses.replace(problem, free=warm), one)
+    return _finish(problem, settings, p_hat, results, transform)
+
+
+def _fit(problem: Problem, settings: Settings):
     transform = Transform(problem.free)
     starts = start_points(transform, settings)
 
@@ -88,6 +158,11 @@ def identify(problem: Problem, settings: Settings | None = None):
     ]
     best = best_start(results)
     p_hat = np.asarray(transform.to_physical(jnp.asarray(best.z)), dtype=float)
+    return p_hat, results, transform
+
+
+def _finish(problem, settings, p_hat, results, transform):
+    best = best_start(results)
     ident = analyse(problem, p_hat)
     prof = profile(problem, p_hat, ident, settings) if settings.profile else {}
     rows, trajs = residual_table(problem, p_hat)
@@ -118,4 +193,29 @@ def identify(problem: Problem, settings: Settings | None = None):
             for r in results
         ],
         trajectories=trajs,
+        noise={
+            noise_name(m): {
+                "value": float(m.sigma[0]),
+                "stderr": float(m.sigma[0] / np.sqrt(2 * len(m.values))),
+                "n": len(m.values),
+                "column": m.column,
+                "experiment": m.experiment,
+            }
+            for m in problem.measurements
+            if getattr(m, "sigma_fit", False)
+        },
+        downweighted=[
+            {
+                "label": row["label"],
+                "time": float(row["times"][i]),
+                "data": float(row["data"][i]),
+                "model": float(row["model"][i]),
+                "normalized": float(row["normalized"][i]),
+                "weight": float(row["weight"][i]),
+            }
+            for row in rows
+            if "weight" in row
+            for i in np.flatnonzero(row["weight"] < DOWN_WEIGHTED)
+        ],
+        problem=problem,
     )

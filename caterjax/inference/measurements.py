@@ -79,9 +79,52 @@ def _check_sigma(label, sigma):
         )
 
 
+LOSSES = ("l2", "huber", "student_t")
+HUBER_K = 1.345  # the Huber threshold in sigmas (95 % efficiency under Gaussian noise)
+DOWN_WEIGHTED = 0.5  # a point whose robust weight is below this is reported
+
+
+def robust_scale(z, loss: str, k: float):
+    """Transformed residuals sign(z) sqrt(2 rho(z)) of normalised residuals z, so that
+    1/2 sum of their squares is sum rho(z): "l2" rho = z^2/2 (z itself); "huber" with
+    threshold k (sigmas); "student_t" with k = nu degrees of freedom,
+    rho = (nu + 1)/2 ln(1 + z^2/nu). Written as z * sqrt(2 rho / z^2), finite at z = 0."""
+    if loss == "l2":
+        return z
+    if loss == "huber":
+        a = jnp.abs(z)
+        big = a > k
+        ratio = jnp.where(big, (2 * k * a - k * k) / jnp.where(big, z * z, 1.0), 1.0)
+        return z * jnp.sqrt(ratio)
+    u = z * z / k
+    small = u < 1e-8
+    log_ratio = jnp.where(small, 1.0 - u / 2, jnp.log1p(u) / jnp.where(small, 1.0, u))
+    return z * jnp.sqrt((k + 1) / k * log_ratio)
+
+
+def robust_weight(z, loss: str, k: float) -> np.ndarray:
+    """The iteratively-reweighted-least-squares weight psi(z)/z of each point (1 for l2):
+    huber min(1, k/|z|), student_t (nu + 1)/(nu + z^2)."""
+    z = np.asarray(z, dtype=float)
+    if loss == "huber":
+        return np.minimum(1.0, k / np.maximum(np.abs(z), 1e-300))
+    if loss == "student_t":
+        return (k + 1) / (k + z * z)
+    return np.ones_like(z)
+
+
 @dataclasses.dataclass(frozen=True, eq=False)
 class TraceMeasurement:
-    """Column `column` of experiment `experiment` sampled at `times` (K,) s."""
+    """Column `column` of experiment `experiment` sampled at `times` (K,) s.
+
+    offset:    None, or the name of a free nuisance parameter, the trace's time offset
+               (s): model time = data time - offset (before model time 0 the model is
+               at its initial rest state).
+    loss:      "l2", "huber" (threshold loss_k sigmas) or "student_t" (loss_k = nu).
+    sigma_fit: sigma is fitted (one value for the column, by maximum likelihood;
+               `inference.identify`), `sigma` holds the current value.
+    missing:   how many empty cells of the file were skipped (not in times/values).
+    """
 
     experiment: str
     column: str
@@ -89,20 +132,31 @@ class TraceMeasurement:
     values: np.ndarray
     sigma: np.ndarray
     label: str = ""
+    offset: str | None = None
+    loss: str = "l2"
+    loss_k: float = 0.0
+    sigma_fit: bool = False
+    missing: int = 0
 
     kind = "trace"
 
     def validate(self, exp: Experiment) -> None:
         column(exp.model, _empty(exp.model), self.column)
-        _check_times(self.label, self.times, exp.t_end)
+        if self.offset is None:
+            _check_times(self.label, self.times, exp.t_end)
         _check_sigma(self.label, self.sigma)
 
-    def predict(self, exp: Experiment, traj: Trajectory):
+    def predict(self, exp: Experiment, traj: Trajectory, values=None):
         y, _ = column(exp.model, traj, self.column)
-        return jnp.interp(jnp.asarray(self.times), traj.t, y)
+        t = jnp.asarray(self.times)
+        if self.offset is not None:
+            t = t - values[self.offset]
+        # before model time 0 the model is at rest: interp holds the first sample there
+        return jnp.interp(t, traj.t, y)
 
-    def residuals(self, exp, traj):
-        return (self.predict(exp, traj) - self.values) / self.sigma
+    def residuals(self, exp, traj, values=None):
+        z = (self.predict(exp, traj, values) - self.values) / self.sigma
+        return robust_scale(z, self.loss, self.loss_k)
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
@@ -139,10 +193,10 @@ class EventTime:
         surrogate = traj.t[-1] * (1 + (self.level - jnp.max(y)) / scale)
         return jnp.where(found, t_cross, surrogate), found
 
-    def predict(self, exp, traj):
+    def predict(self, exp, traj, values=None):
         return self.crossing(exp, traj)[0][None]
 
-    def residuals(self, exp, traj):
+    def residuals(self, exp, traj, values=None):
         return (self.predict(exp, traj) - self.value) / self.sigma
 
 
@@ -164,11 +218,11 @@ class PointValue:
         _check_times(self.label, [self.time], exp.t_end)
         _check_sigma(self.label, self.sigma)
 
-    def predict(self, exp, traj):
+    def predict(self, exp, traj, values=None):
         y, _ = column(exp.model, traj, self.column)
         return jnp.interp(self.time, traj.t, y)[None]
 
-    def residuals(self, exp, traj):
+    def residuals(self, exp, traj, values=None):
         return (self.predict(exp, traj) - self.value) / self.sigma
 
 

@@ -49,6 +49,12 @@ class Problem:
     def names(self) -> tuple[str, ...]:
         return tuple(f.name for f in self.free)
 
+    @property
+    def nuisance(self) -> tuple[str, ...]:
+        """Free parameters that are no model's: the trace time offsets."""
+        offsets = (getattr(m, "offset", None) for m in self.measurements)
+        return tuple(dict.fromkeys(o for o in offsets if o is not None))
+
     def validate(self) -> None:
         if not self.free:
             raise InputError("no free parameters: name at least one to fit")
@@ -57,6 +63,8 @@ class Problem:
         by_name = {e.name: e for e in self.experiments}
         for f in self.free:
             f.check()
+            if f.name in self.nuisance:
+                continue
             if not any(f.name in e.params.names() for e in self.experiments):
                 raise InputError(
                     f"free parameter {f.name!r} belongs to none of the experiments' models"
@@ -79,17 +87,20 @@ class Problem:
         """The EventTime measurements, in order (their `reached` flags follow it)."""
         return tuple(m for m in self.measurements if isinstance(m, EventTime))
 
-    def _predictions(self, trajs):
+    def _predictions(self, trajs, p):
         by_name = {e.name: e for e in self.experiments}
+        values = dict(zip(self.names, p, strict=True))
         return [
-            m.predict(by_name[m.experiment], trajs[m.experiment]) for m in self.measurements
+            m.predict(by_name[m.experiment], trajs[m.experiment], values)
+            for m in self.measurements
         ]
 
     def _residuals_and_reached(self, p):
         trajs = self.trajectories(p)
         by_name = {e.name: e for e in self.experiments}
+        values = dict(zip(self.names, p, strict=True))
         parts = [
-            m.residuals(by_name[m.experiment], trajs[m.experiment])
+            m.residuals(by_name[m.experiment], trajs[m.experiment], values)
             for m in self.measurements
         ]
         r = jnp.concatenate([jnp.atleast_1d(x) for x in parts])
@@ -133,7 +144,7 @@ class Problem:
             # the trajectories come out of the same forward-mode pass, not a second run
             J, (r, reached, trajs) = jax.jacfwd(both, has_aux=True)(p)
             J = jnp.where(jnp.isfinite(J), J, 0.0)
-            return r, J, reached, trajs, self._predictions(trajs)
+            return r, J, reached, trajs, self._predictions(trajs, p)
 
         return jax.jit(run)
 

@@ -37,6 +37,9 @@ class Identifiability:
     singular_values: np.ndarray  # (p,), descending, zeros past the residual count
     directions: list  # dicts: singular_value, loadings, status, text
     verdicts: dict  # name -> plain-language verdict
+    covariance: np.ndarray | None = (
+        None  # (p, p) physical units, NaN where not identifiable
+    )
 
 
 def _direction_text(names, v, s, status) -> str:
@@ -98,6 +101,9 @@ def analyse(problem, p_hat) -> Identifiability:
         corr = cov / np.outer(stderr, stderr)
     corr[unidentified, :] = np.nan
     corr[:, unidentified] = np.nan
+    cov = cov.copy()
+    cov[unidentified, :] = np.nan
+    cov[:, unidentified] = np.nan
     directions = []
     for i in np.flatnonzero(null | weak):
         status = "null" if null[i] else "weak"
@@ -142,7 +148,7 @@ def analyse(problem, p_hat) -> Identifiability:
                     f"; at its {side} bound {bound:g}: the data push it past the allowed"
                     " range, so its uncertainty is not a two-sided interval"
                 )
-    return Identifiability(names, p_hat, stderr, corr, s, directions, verdicts)
+    return Identifiability(names, p_hat, stderr, corr, s, directions, verdicts, cov)
 
 
 def _crossing(offsets, delta, side):

@@ -10,6 +10,7 @@ import contextlib
 import json
 import math
 import os
+import re
 import tempfile
 from pathlib import Path
 
@@ -76,3 +77,23 @@ def trajectory_columns(model, traj) -> dict:
         for i, name in enumerate(names[field]):
             columns[name] = values[:, i]
     return columns
+
+
+def column_unit(model, name: str) -> str:
+    """The unit of trajectory column `name` of `model` (its `column_units()` pattern;
+    '<i>' is a 1-based index); "1" if no pattern matches."""
+    for pattern, unit in model.column_units().items():
+        regex = re.escape(pattern).replace(re.escape("<i>"), "[1-9][0-9]*")
+        if re.fullmatch(regex, name):
+            return unit
+    return "1"
+
+
+def trajectory_table(model, traj) -> dict:
+    """`trajectory_columns` with 'name [unit]' keys, the trace CSV schema's header
+    (data/README.md): `caterjax simulate`'s trajectory.csv is a valid trace file."""
+    columns = trajectory_columns(model, traj)
+    return {
+        f"{name} [{'s' if name == 't' else column_unit(model, name)}]": values
+        for name, values in columns.items()
+    }

@@ -13,7 +13,14 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import InputError, closest
-from ..inference.measurements import EventTime, Experiment, PointValue, TraceMeasurement
+from ..inference.measurements import (
+    HUBER_K,
+    LOSSES,
+    EventTime,
+    Experiment,
+    PointValue,
+    TraceMeasurement,
+)
 from ..inference.problem import Problem
 from ..models import registry
 from ..optim.bounds import FreeParameter, default_bounds
@@ -50,8 +57,61 @@ MEASUREMENT_KEYS = {
         "sigma",
     ),
     "point": ("experiment", "type", "label", "source", "column", "time", "value", "sigma"),
-    "trace": ("experiment", "type", "label", "source", "file", "columns", "sigma"),
+    "trace": (
+        *("experiment", "type", "label", "source", "file", "columns", "sigma"),
+        *("time_offset", "loss", "huber_k", "nu"),
+    ),
 }
+OFFSET_KEYS = ("init", "lower", "upper")
+
+
+def _noise_guess(values) -> float:
+    """A starting sigma for sigma = "fit": the MAD of second differences (a smooth
+    signal's curvature hardly shows in them), scaled to a Gaussian's sigma."""
+    d2 = np.diff(values, 2) if len(values) > 2 else np.diff(values)
+    mad = float(np.median(np.abs(d2 - np.median(d2)))) if d2.size else 0.0
+    guess = mad / 0.6745 / math.sqrt(6.0)
+    return guess if guess > 0 else max(float(np.ptp(values)), 1.0) * 1e-3
+
+
+def _trace_extras(r, where, exp_name, experiments, nuisance) -> dict:
+    """A trace's time_offset (a nuisance free parameter) and robust loss fields."""
+    extras = {}
+    if "time_offset" in r.table:
+        o = TableReader(
+            r.recipe, r.path("time_offset"), r.get("time_offset", dict), OFFSET_KEYS
+        )
+        name = f"time_offset.{exp_name}"
+        param = FreeParameter(
+            name, o.get("init", float, 0.0), o.get("lower", float), o.get("upper", float)
+        )
+        try:
+            param.check()
+        except InputError as err:
+            o.fail(f"{o.where}: {err}")
+        if name in nuisance and nuisance[name] != param:
+            o.fail(
+                f"{o.where} differs from another trace's time_offset of experiment"
+                f" {exp_name!r}; allowed: one offset per experiment (the same table)"
+            )
+        nuisance[name] = param
+        extras["offset"] = name
+    loss = r.get("loss", str, "l2")
+    if loss not in LOSSES:
+        r.fail(
+            f"{r.path('loss')} = {loss!r} is not allowed: choose one of {', '.join(LOSSES)}"
+        )
+    for key, owner in (("huber_k", "huber"), ("nu", "student_t")):
+        if key in r.table and loss != owner:
+            r.fail(
+                f"{r.path(key)} is not allowed with loss = {loss!r}: only with {owner!r}"
+            )
+    k = r.get("huber_k", float, HUBER_K) if loss == "huber" else r.get("nu", float, 4.0)
+    if loss != "l2" and not k > 0:
+        key = "huber_k" if loss == "huber" else "nu"
+        r.fail(f"{r.path(key)} = {k!r} is not allowed: it must be > 0")
+    extras.update(loss=loss, loss_k=k if loss != "l2" else 0.0)
+    return extras
 
 
 def _experiment(recipe, index, table) -> Experiment:
@@ -118,7 +178,7 @@ def _columns(r: TableReader) -> list[str] | None:
     return columns
 
 
-def _measurement(recipe, index, table, experiments: dict):
+def _measurement(recipe, index, table, experiments: dict, nuisance: dict):
     where = f"measurement[{index}]"
     kind = table.get("type") if isinstance(table, dict) else None
     if kind not in MEASUREMENT_KEYS:
@@ -172,20 +232,52 @@ def _measurement(recipe, index, table, experiments: dict):
         columns = _columns(r)
         trace = load_trace(path, columns)
         columns = columns or list(trace.values)
-        sigma = r.get("sigma", float, None)
+        fit_sigma = table.get("sigma") == "fit"
+        sigma = None if fit_sigma else r.get("sigma", float, None)
+        extras = _trace_extras(r, where, exp_name, experiments, nuisance)
+        if "offset" in extras:
+            lowest = nuisance[extras["offset"]].lower
+            exp = experiments[exp_name]
+            if float(trace.t[-1]) - lowest > exp.t_end * (1 + 1e-12):
+                r.fail(
+                    f"{r.path('time_offset')}: the last sample t = {float(trace.t[-1])!r}"
+                    f" s at the lowest offset {lowest!r} s is model time"
+                    f" {float(trace.t[-1]) - lowest!r} s, past t_end = {exp.t_end} s;"
+                    " allowed: t_end >= last data time - time_offset.lower"
+                )
         items = []
         for col in columns:
-            if sigma is None and col not in trace.sigma:
-                r.fail(f"{where}: trace {path.name} has no sigma_{col} column; give sigma")
-            s = np.full_like(trace.t, sigma) if sigma is not None else trace.sigma[col]
+            if sigma is None and not fit_sigma and col not in trace.sigma:
+                r.fail(
+                    f"{where}: trace {path.name} has no sigma_{col} column; give sigma"
+                    ' (a number, or "fit")'
+                )
+            keep = ~np.isnan(trace.values[col])
+            if keep.sum() < 2:
+                r.fail(
+                    f"{where}: column {col!r} of {path.name} has {int(keep.sum())} values"
+                    " (the others are empty); allowed: at least 2"
+                )
+            t, y = trace.t[keep], trace.values[col][keep]
+            if fit_sigma:
+                s = np.full_like(
+                    t, trace.sigma[col][keep][0] if col in trace.sigma else _noise_guess(y)
+                )
+            else:
+                s = np.full_like(t, sigma) if sigma is not None else trace.sigma[col][keep]
+            missing = trace.missing(col)
+            note = f", {missing} missing" if missing else ""
             items.append(
                 TraceMeasurement(
                     exp_name,
                     col,
-                    trace.t,
-                    trace.values[col],
+                    t,
+                    y,
                     s,
-                    f"{label}: {col}, {len(trace.t)} points",
+                    f"{label}: {col}, {len(t)} points{note}",
+                    sigma_fit=fit_sigma,
+                    missing=missing,
+                    **extras,
                 )
             )
     for item in items:
@@ -211,8 +303,9 @@ def load_recipe(path) -> tuple[Problem, Settings, dict]:
             top.fail(f"experiment[{i}].name = {exp.name!r} is used twice")
         experiments[exp.name] = exp
     measurements = []
+    nuisance: dict = {}  # time offsets: name -> FreeParameter, fitted after `free`
     for i, table in enumerate(top.get("measurement", list)):
-        measurements += _measurement(recipe, i, table, experiments)
+        measurements += _measurement(recipe, i, table, experiments, nuisance)
     if not measurements:
         top.fail("no [[measurement]] given")
     free = []
@@ -255,6 +348,7 @@ def load_recipe(path) -> tuple[Problem, Settings, dict]:
         except InputError as err:
             r.fail(str(err))
         free.append(param)
+    free += nuisance.values()
     f = TableReader(recipe, "fit", top.get("fit", dict, {}), FIT_KEYS)
     settings = f.settings()
     settings = dataclasses.replace(

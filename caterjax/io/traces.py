@@ -14,6 +14,10 @@ the trajectory columns of a registered model (`Model.column_units`: crawl
 `sigma_<name>` in the unit of <name>. SI units, angles in rad, temperatures in degC.
 One trace holds the columns of one model.
 Cells are plain decimal numbers; NaN and inf are refused. Nothing is evaluated.
+An empty value cell is a missing value (NaN in `MeasuredTrace.values`; a fit skips it and
+counts it); the time cell of a row is never empty, and a `sigma_<name>` cell is empty
+exactly where its <name> cell is. Sample times may be irregular (jittered) but must be
+strictly increasing.
 """
 
 from __future__ import annotations
@@ -91,9 +95,10 @@ class MeasuredTrace:
 
     path:     the file it was read from.
     t:        (N,) sample times in s, strictly increasing, >= 0, N >= 2.
-    values:   column name -> (N,) values in the column's unit (`trace_units`), file order.
+    values:   column name -> (N,) values in the column's unit (`trace_units`), file order;
+              NaN where the cell was empty (a missing value).
     sigma:    column name -> (N,) standard deviations > 0, same unit; only for the
-              columns that have a `sigma_<name>` column.
+              columns that have a `sigma_<name>` column (NaN where the value is missing).
     comments: the `#` lines before the header, without the `#` and one leading space.
     """
 
@@ -113,6 +118,10 @@ class MeasuredTrace:
     def kind(self) -> str:
         """The model the columns belong to (the first, if several have them all)."""
         return self.models[0]
+
+    def missing(self, name: str) -> int:
+        """How many values of column `name` are missing (empty cells)."""
+        return int(np.count_nonzero(np.isnan(self.values[name])))
 
 
 def _header(path: str, cells: list[str], line: int) -> list[str]:
@@ -181,9 +190,12 @@ def _header(path: str, cells: list[str], line: int) -> list[str]:
 
 
 def _number(path: str, cell: str, at: str, name: str) -> float:
-    """One data cell as a finite float; `at` is "row i (line L)"."""
+    """One data cell as a finite float (NaN for an empty value cell, a missing value);
+    `at` is "row i (line L)"."""
     text = cell.strip()
     where = f"{path}: {at}, column {name!r}"
+    if not text and name != "t":
+        return math.nan
     if text.lower().lstrip("+-") in ("nan", "inf", "infinity"):
         raise InputError(
             f"{where}: {text!r} is not allowed: no NaN or inf, values must be finite"
@@ -291,6 +303,16 @@ def load_trace(path, columns=None) -> MeasuredTrace:
     sigma = {}
     for j, name in enumerate(names):
         if name.startswith(SIGMA_PREFIX):
+            base = names.index(name.removeprefix(SIGMA_PREFIX))
+            odd = np.flatnonzero(np.isnan(data[:, j]) != np.isnan(data[:, base]))
+            if odd.size:
+                i = int(odd[0])
+                raise InputError(
+                    f"{path}: {where[i]}, column {name!r}: the cell is"
+                    f" {'empty' if np.isnan(data[i, j]) else 'given'} but"
+                    f" {names[base]!r} is {'given' if np.isnan(data[i, j]) else 'empty'};"
+                    " allowed: a sigma cell is empty exactly where its value is missing"
+                )
             bad = np.flatnonzero(data[:, j] <= 0)
             if bad.size:
                 i = int(bad[0])

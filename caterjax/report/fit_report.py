@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+from pathlib import Path
 
 import numpy as np
 
@@ -12,11 +13,19 @@ from ..inference.identify import FitResult
 def result_document(recipe, title, problem, settings, result: FitResult) -> dict:
     """The JSON document of a fit (arrays as lists, non-finite as null)."""
     ident = result.identifiability
+    problem = result.problem or problem
     return {
         "recipe": str(recipe),
+        "recipe_path": str(Path(recipe).resolve()),
         "title": title,
         "params": result.params,
         "stderr": result.stderr,
+        "covariance": {"names": list(result.names), "matrix": ident.covariance},
+        "bounds": {f.name: [f.lower, f.upper] for f in problem.free},
+        "noise_sigma": result.noise,
+        "downweighted": result.downweighted,
+        "n_data": int(sum(len(r["data"]) for r in result.residuals)),
+        "missing": int(sum(r.get("missing", 0) for r in result.residuals)),
         "profile_95": {k: list(v) if v else None for k, v in result.profile.items()},
         "converged": result.converged,
         "chi2": result.chi2,
@@ -62,6 +71,19 @@ def residual_lines(result: FitResult) -> list[str]:
         else:
             rms = float(np.sqrt(np.mean(z**2)))
             lines.append(f"{label:58s} {'':>11s} {'':>11s} {'':>9s} rms {rms:.2f}")
+    missing = sum(row.get("missing", 0) for row in result.residuals)
+    if missing:
+        lines.append(f"{missing} missing value(s) (empty cells) skipped")
+    if result.downweighted:
+        lines.append(
+            f"{len(result.downweighted)} point(s) down-weighted by the robust loss"
+            " (weight < 0.5):"
+        )
+        for d in result.downweighted:
+            lines.append(
+                f"  {d['label'][:44]:44s} t = {d['time']:9.4g} s data {d['data']:11.5g}"
+                f" model {d['model']:11.5g} z {d['normalized']:7.2f} w {d['weight']:.2f}"
+            )
     lines.append(f"chi^2 = {result.chi2:.4g} with {result.dof} degree(s) of freedom")
     return lines
 
@@ -78,6 +100,11 @@ def parameter_lines(result: FitResult) -> list[str]:
             prof = f"  95% profile [{lo}, {hi}]"
         lines.append(f"{name:>10s} = {result.params[name]:.6g} {shown}{prof}")
         lines.append(f"{'':>12s}{result.identifiability.verdicts[name]}")
+    for name, n in result.noise.items():
+        lines.append(
+            f"{name:>10s} = {n['value']:.6g} +- {n['stderr']:.3g} (fitted noise level,"
+            f" {n['n']} points)"
+        )
     for d in result.identifiability.directions:
         lines.append(f"  direction (s = {d['singular_value']:.3g}): {d['text']}")
     return lines
