@@ -4,6 +4,9 @@
                      [--set NAME=VALUE ...] [--t-end S] [--dt S] [--plot] --out DIR
     caterjax params [MODEL]
     caterjax fit RECIPE.toml --out DIR
+    caterjax compare RECIPE_A.toml RECIPE_B.toml [--out DIR]
+    caterjax predict RESULT.json --out DIR [--experiment NAME] [--set NAME=VALUE ...]
+                     [--t-end S] [--samples N] [--seed S]
     caterjax sweep SPEC.toml --out DIR [--resume] [--memory-mb MB] [--distributed]
     caterjax optimize SPEC.toml --out DIR
     caterjax check-grad [--model all|MODEL] [--activation all|instant|thermal]
@@ -24,10 +27,10 @@ from pathlib import Path
 
 from ..errors import InputError
 from ..version import version
-from . import check_grad, fit, optimize, params, simulate, sweep
+from . import check_grad, compare, fit, optimize, params, predict, simulate, sweep
 from .common import CREATED, Parser, remove_created
 
-COMMANDS = (simulate, params, fit, sweep, optimize, check_grad)
+COMMANDS = (simulate, params, fit, compare, predict, sweep, optimize, check_grad)
 
 
 def build_parser() -> Parser:

@@ -1,0 +1,119 @@
+"""`caterjax compare RECIPE_A.toml RECIPE_B.toml [--out DIR]`: which model the data prefer.
+
+Fits both recipes (profiles off), which must fit the same data (the same measured
+values), and prints for each: chi^2, the number of data points n, the number of fitted
+parameters k, AIC = D + 2k and BIC = D + k ln n, then dAIC and dBIC (B - A) and the
+verdict: the lower AIC is preferred, "not distinguishable" when |dAIC| < 2.
+
+D is -2 ln L of the Gaussian likelihood minus the constant both models share,
+n ln(2 pi) + sum 2 ln sigma_k over the points with a known sigma: D = chi^2 when every
+sigma is known (the dropped constant is then the same for both, as long as both
+recipes state the same sigmas). A sigma = "fit" column counts as one more parameter in
+k and adds n_c ln sigma_c^2 to D (its own part of the constant). With a robust loss
+chi^2 is still the plain sum of squared normalised residuals (a Gaussian likelihood).
+Writes DIR/compare.json with the same numbers.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+
+from ..errors import InputError
+from .common import prepare_out
+
+
+def add_parser(sub) -> None:
+    p = sub.add_parser("compare", help="compare two recipes' models on the same data")
+    p.add_argument("recipe_a", metavar="RECIPE_A.toml")
+    p.add_argument("recipe_b", metavar="RECIPE_B.toml")
+    p.add_argument("--out", default=None, help="output folder for compare.json")
+    p.set_defaults(func=run)
+
+
+def _data(problem) -> np.ndarray:
+    from ..inference.measurements import data_values
+
+    return np.sort(np.concatenate([data_values(m) for m in problem.measurements]))
+
+
+def statistics(result) -> dict:
+    """chi2, n, k, D, AIC, BIC of a FitResult."""
+    n = int(sum(len(r["data"]) for r in result.residuals))
+    k = len(result.names) + len(result.noise)
+    deviance = result.chi2 + sum(
+        v["n"] * math.log(v["value"] ** 2) for v in result.noise.values()
+    )
+    return {
+        "chi2": result.chi2,
+        "n": n,
+        "k": k,
+        "deviance": deviance,
+        "aic": deviance + 2 * k,
+        "bic": deviance + k * math.log(n),
+        "converged": result.converged,
+        "params": result.params,
+        "stderr": result.stderr,
+    }
+
+
+def verdict(a: dict, b: dict, name_a: str, name_b: str) -> str:
+    d = b["aic"] - a["aic"]
+    if abs(d) < 2:
+        return "not distinguishable (|dAIC| < 2)"
+    better = name_a if d > 0 else name_b
+    return f"the data prefer {better} (dAIC = {d:+.3g})"
+
+
+def run(args) -> int:
+    from ..inference.identify import identify
+    from ..io.files import write_json
+    from ..io.recipe import load_recipe
+
+    loaded = []
+    for text in (args.recipe_a, args.recipe_b):
+        problem, settings, doc = load_recipe(text)
+        loaded.append((text, problem, settings, doc))
+    da, db = _data(loaded[0][1]), _data(loaded[1][1])
+    if da.shape != db.shape or not np.array_equal(da, db):
+        raise InputError(
+            f"RECIPE_B = {args.recipe_b!r} fits other data than RECIPE_A ="
+            f" {args.recipe_a!r} ({db.size} against {da.size} values); allowed: two"
+            " recipes with the same measurements"
+        )
+    out = prepare_out(args.out) if args.out is not None else None
+    stats = []
+    for text, problem, settings, _ in loaded:
+        print(f"fitting {text}: {', '.join(problem.names)}")
+        quiet = dataclasses.replace(settings, profile=False, progress=False)
+        stats.append(statistics(identify(problem, quiet)))
+    a, b = stats
+    labels = ["A", "B"]
+    print(f"{'':3s} {'chi^2':>12s} {'n':>6s} {'k':>3s} {'AIC':>12s} {'BIC':>12s}  recipe")
+    for label, s, (text, *_) in zip(labels, stats, loaded, strict=True):
+        print(
+            f"{label:3s} {s['chi2']:12.5g} {s['n']:6d} {s['k']:3d} {s['aic']:12.5g}"
+            f" {s['bic']:12.5g}  {text}"
+        )
+    d_aic, d_bic = b["aic"] - a["aic"], b["bic"] - a["bic"]
+    text = verdict(a, b, "A", "B")
+    print(f"dAIC (B - A) = {d_aic:+.4g}, dBIC (B - A) = {d_bic:+.4g}: {text}")
+    if out is not None:
+        write_json(
+            out / "compare.json",
+            {
+                "a": dict(a, recipe=args.recipe_a),
+                "b": dict(b, recipe=args.recipe_b),
+                "delta_aic": d_aic,
+                "delta_bic": d_bic,
+                "preferred": None if abs(d_aic) < 2 else ("a" if d_aic > 0 else "b"),
+                "verdict": text,
+                "note": "AIC = D + 2k, BIC = D + k ln n; D = chi^2 (+ n_c ln sigma_c^2"
+                " per fitted sigma); the constant n ln(2 pi) + sum 2 ln sigma_k of known"
+                " sigmas is dropped",
+            },
+        )
+        print(f"wrote {out}/compare.json")
+    return 0

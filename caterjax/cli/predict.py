@@ -1,0 +1,209 @@
+"""`caterjax predict RESULT.json --out DIR`: the fitted model's prediction with a band.
+
+    caterjax predict RESULT.json --out DIR [--experiment NAME] [--set NAME=VALUE ...]
+                     [--t-end S] [--samples N] [--seed S]
+
+Reads a fit's result.json (the recipe it names, the fitted values and their
+covariance), simulates one experiment of the recipe (the first, or --experiment) with
+changes (--set, --t-end) for N parameter draws, and writes DIR/prediction.csv (`t [s]`,
+then per trajectory column `<name>_median`, `<name>_p2.5`, `<name>_p97.5`, in the
+column's unit) and DIR/prediction.png (median, shaded 95 % band).
+
+The draws: from result.json's "posterior" section where it has draws (`{"names":
+[...], "draws": [[...], ...]}` or `{"draws": {name: [...]}}`, physical values); else
+from the Gauss-Newton approximation, a multivariate normal with the fitted values as
+mean and result.json's "covariance" (physical units; "stderr" alone: independent),
+each draw clipped to the free parameter's bounds. A parameter without a standard error
+(not identifiable) stays at its fitted value. --set overrides a parameter in every draw
+(also a fitted one); nuisance parameters (time offsets) do not enter a simulation.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+
+from ..errors import InputError
+from .common import parse_assignments, prepare_out
+
+BAND = (2.5, 50.0, 97.5)
+
+
+def add_parser(sub) -> None:
+    p = sub.add_parser("predict", help="predict an experiment from a fit, with a band")
+    p.add_argument("result", metavar="RESULT.json")
+    p.add_argument("--out", required=True, help="output folder")
+    p.add_argument("--experiment", help="an experiment of the recipe (default: first)")
+    p.add_argument("--set", action="append", metavar="NAME=VALUE", help="a parameter")
+    p.add_argument("--t-end", type=float, default=None, help="duration in s")
+    p.add_argument("--samples", type=int, default=200, help="parameter draws (>= 2)")
+    p.add_argument("--seed", type=int, default=0, help="seed of the draws")
+    p.set_defaults(func=run)
+
+
+def _read_result(text: str) -> tuple[dict, Path]:
+    path = Path(text)
+    if not path.is_file():
+        raise InputError(f"RESULT.json = {text!r} is not allowed: no such file")
+    try:
+        doc = json.loads(path.read_text(encoding="utf-8"))
+    except (UnicodeDecodeError, json.JSONDecodeError) as err:
+        reason = getattr(err, "msg", None) or getattr(err, "reason", "")
+        raise InputError(
+            f"RESULT.json = {text!r} is not allowed: not JSON ({reason}); allowed: the"
+            " result.json that `caterjax fit` wrote"
+        ) from None
+    if not isinstance(doc, dict):
+        raise InputError(f"{text}: is not a fit result; allowed: a result.json of a fit")
+    for key, kind in (("recipe", str), ("params", dict), ("stderr", dict)):
+        if not isinstance(doc.get(key), kind):
+            raise InputError(
+                f"{text}: field {key!r} = {doc.get(key)!r} is not allowed: a fit's"
+                f" result.json has {key} ({kind.__name__})"
+            )
+    return doc, path
+
+
+def _recipe_path(doc: dict, path: Path) -> Path:
+    candidates = [doc.get("recipe_path"), doc["recipe"]]
+    candidates.append(str(path.parent / doc["recipe"]))
+    for c in candidates:
+        if isinstance(c, str) and Path(c).is_file():
+            return Path(c)
+    raise InputError(
+        f"{path}: field 'recipe' = {doc['recipe']!r}: the recipe file is not found"
+        " (neither as given nor beside the result); allowed: an existing recipe"
+    )
+
+
+def _posterior(doc, names, where) -> np.ndarray | None:
+    post = doc.get("posterior")
+    if not isinstance(post, dict) or "draws" not in post:
+        return None
+    draws = post["draws"]
+    try:
+        if isinstance(draws, dict):
+            table = np.column_stack([np.asarray(draws[n], dtype=float) for n in names])
+        else:
+            order = [list(post["names"]).index(n) for n in names]
+            table = np.asarray(draws, dtype=float)[:, order]
+    except (KeyError, ValueError, TypeError, IndexError):
+        raise InputError(
+            f"{where}: field 'posterior.draws' is not allowed: draws of every fitted"
+            f" parameter ({', '.join(names)}) as numbers"
+        ) from None
+    if table.ndim != 2 or len(table) < 2 or not np.all(np.isfinite(table)):
+        raise InputError(
+            f"{where}: field 'posterior.draws' is not allowed: at least 2 finite draws"
+        )
+    return table
+
+
+def gauss_newton_draws(doc, problem, n: int, rng, where) -> np.ndarray:
+    """(n, p) draws of the free parameters from N(fitted, covariance), in bounds."""
+    names = list(problem.names)
+    missing = [k for k in names if k not in doc["params"]]
+    if missing or set(doc["params"]) - set(names):
+        raise InputError(
+            f"{where}: field 'params' names {', '.join(doc['params'])}; the recipe's"
+            f" free parameters are {', '.join(names)}: allowed: the recipe it was fitted"
+            " with"
+        )
+    mean = np.array([float(doc["params"][k]) for k in names])
+    se = np.array(
+        [np.nan if doc["stderr"].get(k) is None else doc["stderr"][k] for k in names], float
+    )
+    ok = np.isfinite(se) & (se > 0)
+    cov = np.diag(np.where(ok, se, 0.0) ** 2)
+    given = doc.get("covariance")
+    if isinstance(given, dict) and given.get("names") == names:
+        m = np.array(
+            [[np.nan if x is None else x for x in row] for row in given["matrix"]], float
+        )
+        if m.shape == (len(names), len(names)):
+            sub = m[np.ix_(ok, ok)]
+            if np.all(np.isfinite(sub)):
+                cov[np.ix_(ok, ok)] = sub
+    draws = np.tile(mean, (n, 1))
+    if ok.any():
+        sub = cov[np.ix_(ok, ok)]
+        w, v = np.linalg.eigh((sub + sub.T) / 2)
+        factor = v * np.sqrt(np.clip(w, 0, None))
+        draws[:, ok] = mean[ok] + rng.standard_normal((n, int(ok.sum()))) @ factor.T
+    lower = np.array([f.lower for f in problem.free])
+    upper = np.array([f.upper for f in problem.free])
+    return np.clip(draws, lower, upper)
+
+
+def run(args) -> int:
+    from ..io.files import column_unit, write_table
+    from ..io.recipe import load_recipe
+    from ..report.figures import plt, save
+    from ..solvers.integrate import check_run, simulate_batch
+
+    doc, path = _read_result(args.result)
+    if args.samples < 2 or args.samples > 100_000:
+        raise InputError(f"--samples = {args.samples} is not allowed: 2 to 100000")
+    problem, _, _ = load_recipe(_recipe_path(doc, path))
+    experiments = {e.name: e for e in problem.experiments}
+    name = args.experiment or next(iter(experiments))
+    if name not in experiments:
+        raise InputError(
+            f"--experiment = {name!r} is not an experiment of the recipe; allowed:"
+            f" {', '.join(experiments)}"
+        )
+    exp = experiments[name]
+    values, options = parse_assignments(args.set, type(exp.model))
+    if options:
+        raise InputError(
+            f"--set {next(iter(options))} is not allowed in predict: it changes the"
+            " model; allowed: parameters only"
+        )
+    t_end = exp.t_end if args.t_end is None else args.t_end
+    t_end, dt, _ = check_run(t_end, exp.dt or exp.model.default_dt, 1)
+    rng = np.random.default_rng(args.seed)
+    draws = _posterior(doc, list(problem.names), path)
+    source = "draws (posterior)"
+    if draws is None:
+        draws = gauss_newton_draws(doc, problem, args.samples, rng, path)
+        source = "draws (Gauss-Newton normal approximation)"
+    else:
+        draws = draws[
+            rng.choice(len(draws), args.samples, replace=len(draws) < args.samples)
+        ]
+    own = [j for j, k in enumerate(problem.names) if k in exp.params.names()]
+    changes = {problem.names[j]: draws[:, j] for j in own}
+    changes.update(
+        {k: np.full(len(draws), float(np.asarray(v))) for k, v in values.items()}
+    )
+    out = prepare_out(args.out)
+    print(f"predicting {name} to {t_end:g} s from {len(draws)} {source}")
+    traj = simulate_batch(exp.model, exp.params.replace(**changes), t_end, dt)
+    cols = exp.model.columns()
+    table = {"t [s]": np.asarray(traj.t[0] if np.ndim(traj.t) > 1 else traj.t)}
+    panels = []
+    for field in ("q", "v", "T"):
+        data = np.asarray(getattr(traj, field))  # (draws, steps, columns)
+        for i, col in enumerate(cols[field]):
+            unit = column_unit(exp.model, col)
+            lo, mid, hi = np.percentile(data[..., i], BAND, axis=0)
+            table[f"{col}_median [{unit}]"] = mid
+            table[f"{col}_p2.5 [{unit}]"] = lo
+            table[f"{col}_p97.5 [{unit}]"] = hi
+            panels.append((col, unit, lo, mid, hi))
+    write_table(out / "prediction.csv", table)
+    t = table["t [s]"]
+    fig, axes = plt.subplots(len(panels), 1, figsize=(8, 2.6 * len(panels)), squeeze=False)
+    for ax, (col, unit, lo, mid, hi) in zip(axes[:, 0], panels, strict=True):
+        ax.fill_between(t, lo, hi, color="C0", alpha=0.3, lw=0, label="95 % band")
+        ax.plot(t, mid, "C0", label="median")
+        ax.set_ylabel(f"{col} [{unit}]")
+        ax.grid(alpha=0.3)
+    axes[0, 0].set_title(f"prediction: {name}, {len(draws)} {source}")
+    axes[0, 0].legend(loc="best", fontsize=8)
+    axes[-1, 0].set_xlabel("t [s]")
+    save(fig, out / "prediction.png")
+    print(f"wrote {out}/prediction.csv, prediction.png")
+    return 0

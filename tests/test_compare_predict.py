@@ -1,0 +1,171 @@
+"""`caterjax compare` (AIC/BIC of two recipes on the same data) and `caterjax predict`
+(a fit's prediction with a band from its parameter uncertainty)."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import caterjax as cj
+from caterjax.cli.main import main
+
+ROOT = Path(__file__).resolve().parents[1]
+TRACE = ROOT / "data" / "traces" / "synthetic_lift_thermal.csv"
+
+
+def _thermal_recipes(tmp_path):
+    """The shipped synthetic thermal-lift recipe (one start) and an instant copy."""
+    text = (ROOT / "fit" / "synthetic_lift_thermal.toml").read_text()
+    text = text.replace("../data/traces/synthetic_lift_thermal.csv", str(TRACE))
+    text = text.replace("starts = 4", "starts = 1\nprofile = false")
+    thermal = tmp_path / "thermal.toml"
+    thermal.write_text(text)
+    head, rest = text.split("[free.R_s]")
+    rest = rest.split("[free.M_max]")[1]
+    instant = head + "[free.M_max]" + rest
+    instant = instant.replace(
+        'preset = "prototype"', 'preset = "prototype"\nactivation = "instant"'
+    )
+    (tmp_path / "instant.toml").write_text(instant)
+    return thermal, tmp_path / "instant.toml"
+
+
+def test_compare_prefers_the_thermal_model_on_a_thermal_trace(tmp_path, capsys):
+    thermal, instant = _thermal_recipes(tmp_path)
+    out = tmp_path / "cmp"
+    assert main(["compare", str(instant), str(thermal), "--out", str(out)]) == 0
+    text = capsys.readouterr().out
+    doc = json.loads((out / "compare.json").read_text())
+    a, b = doc["a"], doc["b"]
+    assert a["n"] == b["n"] == 61 and (a["k"], b["k"]) == (1, 2)
+    assert a["aic"] == pytest.approx(a["chi2"] + 2)
+    assert b["bic"] == pytest.approx(b["chi2"] + 2 * np.log(61))
+    assert doc["delta_aic"] == pytest.approx(b["aic"] - a["aic"])
+    assert doc["delta_aic"] < -2 and doc["preferred"] == "b"
+    assert "the data prefer B" in text and "AIC" in text
+
+
+def test_compare_of_a_recipe_with_itself_is_not_distinguishable(tmp_path, capsys):
+    _, instant = _thermal_recipes(tmp_path)
+    assert main(["compare", str(instant), str(instant)]) == 0
+    assert "not distinguishable" in capsys.readouterr().out
+
+
+def test_compare_refuses_different_data(tmp_path, capsys):
+    thermal, _ = _thermal_recipes(tmp_path)
+    other = ROOT / "fit" / "prototype_lift.toml"
+    out = tmp_path / "cmp"
+    assert main(["compare", str(thermal), str(other), "--out", str(out)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert "\n" not in err and "other data" in err and not out.exists()
+
+
+# -------------------------------------------------------------------------- predict
+
+
+@pytest.fixture(scope="module")
+def fitted(tmp_path_factory):
+    """A fit of M_max (instant lift) to a noisy synthetic trace: its result.json."""
+    tmp = tmp_path_factory.mktemp("fit")
+    traj = cj.simulate(cj.LiftModel(), cj.LiftParams(M_max=2.1), 1.0)
+    t = np.asarray(traj.t)[::10]
+    phi = np.asarray(traj.q[::10, 0]) + 0.02 * np.random.default_rng(2).normal(size=t.size)
+    rows = "\n".join(f"{float(a)!r},{float(b)!r},0.02" for a, b in zip(t, phi, strict=True))
+    (tmp / "trace.csv").write_text("t [s],phi [rad],sigma_phi [rad]\n" + rows + "\n")
+    (tmp / "r.toml").write_text(
+        "[fit]\nstarts = 1\nprofile = false\n[free.M_max]\ninit = 1.9\nlower = 1.6\n"
+        'upper = 5.0\n[[experiment]]\nname = "e"\nmodel = "lift"\nt_end = 1.0\n'
+        '[[measurement]]\ntype = "trace"\nfile = "trace.csv"\n'
+    )
+    assert main(["fit", str(tmp / "r.toml"), "--out", str(tmp / "fit")]) == 0
+    return tmp / "fit" / "result.json"
+
+
+def _band(out):
+    lines = (out / "prediction.csv").read_text().splitlines()
+    header = lines[0].split(",")
+    data = np.loadtxt(out / "prediction.csv", delimiter=",", skiprows=1)
+    col = {h: data[:, j] for j, h in enumerate(header)}
+    return header, col
+
+
+def test_predict_band_contains_median_and_widens_with_stderr(fitted, tmp_path):
+    doc = json.loads(fitted.read_text())
+    assert doc["covariance"]["names"] == ["M_max"]
+    out = tmp_path / "p1"
+    argv = ["predict", str(fitted), "--samples", "40", "--t-end", "1.5", "--set", "V=8"]
+    assert main([*argv, "--out", str(out)]) == 0
+    header, col = _band(out)
+    assert header[:4] == ["t [s]", "phi_median [rad]", "phi_p2.5 [rad]", "phi_p97.5 [rad]"]
+    assert col["t [s]"][-1] == pytest.approx(1.5)
+    lo, mid, hi = col["phi_p2.5 [rad]"], col["phi_median [rad]"], col["phi_p97.5 [rad]"]
+    assert np.all(lo <= mid) and np.all(mid <= hi) and np.max(hi - lo) > 0
+    assert (out / "prediction.png").read_bytes()[:4] == b"\x89PNG"
+    # ten times the standard error: a wider band
+    doc["stderr"]["M_max"] *= 10
+    doc["covariance"]["matrix"] = [[doc["covariance"]["matrix"][0][0] * 100]]
+    wide = tmp_path / "wide.json"
+    wide.write_text(json.dumps(doc))
+    out2 = tmp_path / "p2"
+    assert (
+        main(
+            [
+                "predict",
+                str(wide),
+                "--samples",
+                "40",
+                "--t-end",
+                "1.5",
+                "--set",
+                "V=8",
+                "--out",
+                str(out2),
+            ]
+        )
+        == 0
+    )
+    _, col2 = _band(out2)
+    width = np.max(col["phi_p97.5 [rad]"] - col["phi_p2.5 [rad]"])
+    width2 = np.max(col2["phi_p97.5 [rad]"] - col2["phi_p2.5 [rad]"])
+    assert width2 > 3 * width
+
+
+def test_predict_uses_posterior_draws(fitted, tmp_path):
+    doc = json.loads(fitted.read_text())
+    doc["posterior"] = {"names": ["M_max"], "draws": [[2.0], [2.0], [2.0]]}
+    path = tmp_path / "post.json"
+    path.write_text(json.dumps(doc))
+    out = tmp_path / "p"
+    assert main(["predict", str(path), "--samples", "5", "--out", str(out)]) == 0
+    _, col = _band(out)
+    np.testing.assert_allclose(col["phi_p2.5 [rad]"], col["phi_p97.5 [rad]"])
+
+
+@pytest.mark.parametrize(
+    ("content", "extra", "words"),
+    [
+        (None, [], ["no such file"]),
+        ("{not json", [], ["not JSON"]),
+        ('{"recipe": "r.toml"}', [], ["'params'"]),
+        ("USE", ["--samples", "1"], ["--samples", "2 to"]),
+        ("USE", ["--experiment", "nope"], ["'nope'", "allowed: e"]),
+        ("USE", ["--set", "n_segments=3"], ["n_segments"]),
+        ("USE", ["--t-end", "-1"], ["t_end"]),
+    ],
+)
+def test_predict_bad_input_exits_2(fitted, tmp_path, capsys, content, extra, words):
+    path = tmp_path / "bad.json"
+    if content == "USE":
+        path = fitted
+    elif content is not None:
+        path.write_text(content)
+    out = tmp_path / "out"
+    assert main(["predict", str(path), *extra, "--out", str(out)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert "\n" not in err
+    for word in words:
+        assert word in err, err
+    assert not out.exists()
