@@ -167,6 +167,7 @@ def test_student_t_also_resists_glitches(tmp_path):
         ('loss = "cauchy"', ["loss", "'cauchy'", "huber"]),
         ('loss = "huber"\nhuber_k = -1.0', ["huber_k", "> 0"]),
         ("nu = 3.0", ["nu", "student_t"]),
+        ('sigma = "fitt"', ["sigma", "'fitt'", '"fit"']),
         ("time_offset = { init = 2.0, lower = -0.5, upper = 0.5 }", ["strictly between"]),
         ("time_offset = { lower = -0.5 }", ["upper"]),
     ],

@@ -233,6 +233,11 @@ def _measurement(recipe, index, table, experiments: dict, nuisance: dict):
         trace = load_trace(path, columns)
         columns = columns or list(trace.values)
         fit_sigma = table.get("sigma") == "fit"
+        if isinstance(table.get("sigma"), str) and not fit_sigma:
+            r.fail(
+                f"{r.path('sigma')} = {table['sigma']!r} is not allowed: a number (the"
+                ' column\'s unit) or "fit"'
+            )
         sigma = None if fit_sigma else r.get("sigma", float, None)
         extras = _trace_extras(r, where, exp_name, experiments, nuisance)
         if "offset" in extras:

@@ -40,8 +40,10 @@ def plot_fit(problem, result, path) -> None:
             if (m.experiment, m.column) != (exp_name, col):
                 continue
             if isinstance(m, TraceMeasurement):
+                # data at model time (data time - fitted offset), as the fit saw it
+                shift = result.params[m.offset] if m.offset else 0.0
                 ax.errorbar(
-                    m.times,
+                    m.times - shift,
                     factor * m.values,
                     yerr=factor * m.sigma,
                     fmt=".",
