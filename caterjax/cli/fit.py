@@ -35,18 +35,49 @@ def run(args) -> int:
     print(f"fitting {', '.join(problem.names)}: {title}")
     result = identify(problem, dataclasses.replace(settings, progress=report_progress))
     document = result_document(args.recipe, title, problem, settings, result)
+    post, written = None, "fit.png, residuals.png, correlation.png"
+    if settings.posterior is not None:
+        from ..inference.posterior import document as posterior_document
+        from ..inference.posterior import sample
+        from ..report.fit_figures import plot_corner
+        from ..report.fit_report import posterior_lines
+
+        post = sample(problem, result, settings.posterior, progress=report_progress)
+        document["posterior"] = posterior_document(post)
+        plot_corner(problem, result, post, out / "posterior.png", truth=_truth(doc, args))
+        written += ", posterior.png"
     write_json(out / "result.json", document)
-    plot_fit(problem, result, out / "fit.png")
+    plot_fit(problem, result, out / "fit.png", posterior=post)
     plot_residuals(result, out / "residuals.png")
     plot_correlation(result, out / "correlation.png")
-    for line in parameter_lines(result) + [""] + residual_lines(result):
+    lines = parameter_lines(result) + [""] + residual_lines(result)
+    if post is not None:
+        lines += [""] + posterior_lines(post)
+    for line in lines:
         print(line)
     kinds = [s["status"].split(":")[0] for s in result.starts]
     counts = ", ".join(f"{kinds.count(k)} {k}" for k in dict.fromkeys(kinds))
     print(f"{len(kinds)} starts: {counts} (result.json lists each)")
     status = "converged" if result.converged else "NOT converged"
     print(
-        f"{status}; wrote {out}/result.json, fit.png, residuals.png, correlation.png"
+        f"{status}; wrote {out}/result.json, {written}"
         f" ({time.perf_counter() - start:.1f} s)"
     )
     return 0
+
+
+def _truth(doc, args) -> dict | None:
+    """True values of a synthetic trace (its JSON sidecar's true_params), if any."""
+    import json
+
+    truth = {}
+    for m in doc.get("measurement", []):
+        if m.get("type") != "trace" or "file" not in m:
+            continue
+        sidecar = (Path(args.recipe).parent / m["file"]).with_suffix(".json")
+        try:
+            meta = json.loads(sidecar.read_text())
+            truth.update(meta.get("all_params", {}), **meta.get("true_params", {}))
+        except (OSError, ValueError, AttributeError):
+            continue
+    return truth or None

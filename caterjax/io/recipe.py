@@ -24,8 +24,9 @@ from .toml import TableReader, read_toml
 from .traces import SIGMA_PREFIX, load_trace
 
 TOP = ("title", "fit", "free", "experiment", "measurement")
-FIT_KEYS = (*OPTIMIZER_KEYS, "profile")
-FREE_KEYS = ("init", "lower", "upper")
+FIT_KEYS = (*OPTIMIZER_KEYS, "profile", "posterior")
+FREE_KEYS = ("init", "lower", "upper", "prior")
+POSTERIOR_KEYS = ("method", "samples", "warmup", "chains", "seed")
 EXPERIMENT_KEYS = (
     "name",
     "model",
@@ -196,6 +197,62 @@ def _measurement(recipe, index, table, experiments: dict):
     return items
 
 
+def _posterior(recipe, f: TableReader):
+    """[fit] posterior = { method, samples, warmup, chains, seed } -> PosteriorSettings."""
+    from ..inference import posterior
+
+    table = f.get("posterior", dict)
+    r = TableReader(recipe, f.path("posterior"), table, POSTERIOR_KEYS)
+    base = posterior.PosteriorSettings()
+    method = r.get("method", str, base.method)
+    if method not in posterior.METHODS:
+        r.fail(
+            f"{r.path('method')} = {method!r} is not allowed: choose one of"
+            f" {', '.join(posterior.METHODS)}"
+        )
+    values = {}
+    for key, most in (("samples", 100_000), ("warmup", 100_000), ("chains", 64)):
+        values[key] = r.get(key, int, getattr(base, key))
+        if values[key] > most:
+            r.fail(f"{r.path(key)} = {values[key]!r} is not allowed: at most {most}")
+    if values["samples"] < 4:
+        r.fail(f"{r.path('samples')} = {values['samples']!r} is not allowed: at least 4")
+    if not posterior.have_blackjax():
+        r.fail(f"{f.path('posterior')} needs the blackjax sampler: {posterior.INSTALL}")
+    return posterior.PosteriorSettings(method=method, seed=r.seed(), **values)
+
+
+def _prior(r: TableReader, name: str, lower: float, upper: float):
+    """[free.NAME] prior = { normal = [mu, sd] } or { lognormal = [median, sd_log] }."""
+    from ..inference.posterior import PRIOR_KINDS
+
+    table = r.get("prior", dict, None)
+    if table is None:
+        return None
+    field = r.path("prior")
+    allowed = "{ normal = [mean, sd] } or { lognormal = [median, sd_log] }"
+    if len(table) != 1 or next(iter(table)) not in PRIOR_KINDS:
+        r.fail(f"{field} = {table!r} is not allowed: {allowed}")
+    kind, pair = next(iter(table.items()))
+    ok = (
+        isinstance(pair, list)
+        and len(pair) == 2
+        and all(isinstance(x, (int, float)) and not isinstance(x, bool) for x in pair)
+        and all(math.isfinite(x) for x in pair)
+    )
+    if not ok or not pair[1] > 0 or (kind == "lognormal" and not pair[0] > 0):
+        r.fail(
+            f"{field}.{kind} = {pair!r} is not allowed: two finite numbers, sd > 0"
+            + (" and median > 0" if kind == "lognormal" else "")
+        )
+    if kind == "lognormal" and lower < 0:
+        r.fail(
+            f"{field}: a lognormal prior needs {name} > 0; allowed: lower >= 0 (it is"
+            f" {lower:g})"
+        )
+    return (kind, float(pair[0]), float(pair[1]))
+
+
 def load_recipe(path) -> tuple[Problem, Settings, dict]:
     """Read and validate a recipe: (problem, settings, the raw TOML document)."""
     recipe = Path(path)
@@ -243,6 +300,7 @@ def load_recipe(path) -> tuple[Problem, Settings, dict]:
             r.get("lower", float, lo),
             r.get("upper", float, hi),
         )
+        param = dataclasses.replace(param, prior=_prior(r, name, param.lower, param.upper))
         for side, value in (("lower", param.lower), ("upper", param.upper)):
             if not lo <= value <= hi:
                 r.fail(
@@ -258,7 +316,9 @@ def load_recipe(path) -> tuple[Problem, Settings, dict]:
     f = TableReader(recipe, "fit", top.get("fit", dict, {}), FIT_KEYS)
     settings = f.settings()
     settings = dataclasses.replace(
-        settings, profile=f.get("profile", bool, settings.profile)
+        settings,
+        profile=f.get("profile", bool, settings.profile),
+        posterior=_posterior(recipe, f) if "posterior" in f.table else None,
     )
     problem = Problem(tuple(experiments.values()), tuple(measurements), tuple(free))
     problem.validate()

@@ -26,6 +26,7 @@ class FreeParameter:
     init: float
     lower: float = -math.inf
     upper: float = math.inf
+    prior: tuple | None = None  # ("normal" | "lognormal", a, b), see inference.posterior
 
     def check(self, where: str = "free") -> None:
         lo, hi, x0 = self.lower, self.upper, self.init

@@ -79,6 +79,7 @@ class Settings:
     ftol: float = 1e-10  # ... or when the loss changed by < ftol (relative) over a chunk
     progress: Callable | None = None  # called with an `Iteration` after each chunk
     profile: bool = True  # profile-likelihood intervals after the fit
+    posterior: object = None  # inference.posterior.PosteriorSettings: sample after the fit
 
 
 @dataclasses.dataclass(frozen=True)

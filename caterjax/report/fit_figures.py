@@ -22,19 +22,36 @@ def _axis(name: str):
     return f"{name} ({unit})", factor
 
 
-def plot_fit(problem, result, path) -> None:
-    """One panel per (experiment, column) measured: model curve, data and targets."""
+def plot_fit(problem, result, path, posterior=None) -> None:
+    """One panel per (experiment, column) measured: model curve, data and targets; with
+    a `posterior` (inference.posterior.Posterior) also the model's 95 % band over it."""
     by_name = {e.name: e for e in problem.experiments}
     panels = []
     for m in problem.measurements:
         key = (m.experiment, m.column)
         if key not in panels:
             panels.append(key)
+    bands = {}
+    if posterior is not None:
+        from ..inference.posterior import predictive_columns
+
+        bands = predictive_columns(problem, posterior.thinned(), panels)
     fig, axes = plt.subplots(len(panels), 1, figsize=(8, 3.2 * len(panels)), squeeze=False)
     for ax, (exp_name, col) in zip(axes[:, 0], panels, strict=True):
         exp, traj = by_name[exp_name], result.trajectories[exp_name]
         label, factor = _axis(col)
         y, _ = column(exp.model, traj, col)
+        if (exp_name, col) in bands:
+            t, lo, hi = bands[(exp_name, col)]
+            ax.fill_between(
+                t,
+                factor * lo,
+                factor * hi,
+                color="C0",
+                alpha=0.25,
+                lw=0,
+                label="95% posterior band of the model",
+            )
         ax.plot(np.asarray(traj.t), factor * np.asarray(y), "C0", label="fitted model")
         for m in problem.measurements:
             if (m.experiment, m.column) != (exp_name, col):
@@ -142,4 +159,61 @@ def plot_correlation(result, path) -> None:
     ax.set_yticks(range(len(names)), names)
     ax.set_title("Parameter correlations (Gauss–Newton)")
     fig.colorbar(image, ax=ax, label="correlation")
+    save(fig, path)
+
+
+def _unit(problem, name) -> str:
+    for e in problem.experiments:
+        if name in e.params.names():
+            unit = type(e.params).info(name).get("unit", "")
+            return f" ({unit})" if unit and unit != "1" else ""
+    return ""
+
+
+def plot_corner(problem, result, post, path, truth=None) -> None:
+    """Corner plot of the posterior draws: histograms on the diagonal, draws below,
+    the fit's optimum (and the truth, when known) marked."""
+    names = list(post.names)
+    n = len(names)
+    draws = post.thinned(4000)
+    labels = [f"{name}{_unit(problem, name)}" for name in names]
+    size = 1.2 + 2.3 * n
+    fig, axes = plt.subplots(n, n, figsize=(size, size), squeeze=False)
+    for i in range(n):
+        for j in range(n):
+            ax = axes[i, j]
+            if j > i:
+                ax.set_visible(False)
+                continue
+            if i == j:
+                ax.hist(draws[:, i], bins=40, color="C0", alpha=0.7, density=True)
+                q = post.summary[names[i]]
+                for x in (q["q2.5"], q["q97.5"]):
+                    ax.axvline(x, color="C0", ls=":", lw=1)
+                ax.axvline(result.params[names[i]], color="C3", lw=1.2, label="fit optimum")
+                if truth and names[i] in truth:
+                    ax.axvline(truth[names[i]], color="k", ls="--", lw=1.2, label="truth")
+                ax.set_yticks([])
+                if i == 0:
+                    ax.legend(fontsize=7, loc="best")
+            else:
+                ax.plot(draws[:, j], draws[:, i], ".", ms=1.5, color="C0", alpha=0.3)
+                ax.plot(
+                    result.params[names[j]], result.params[names[i]], "+", color="C3", ms=12
+                )
+                if truth and names[i] in truth and names[j] in truth:
+                    ax.plot(truth[names[j]], truth[names[i]], "x", color="k", ms=9)
+            if i == n - 1:
+                ax.set_xlabel(labels[j])
+            else:
+                ax.set_xticklabels([])
+            if j == 0 and i > 0:
+                ax.set_ylabel(labels[i])
+            ax.tick_params(labelsize=7)
+    s = post.settings
+    fig.suptitle(
+        f"Posterior ({s.chains} chains x {s.samples} draws, {post.divergences} divergent;"
+        " red: fit optimum, black: truth)",
+        fontsize=9,
+    )
     save(fig, path)

@@ -81,3 +81,26 @@ def parameter_lines(result: FitResult) -> list[str]:
     for d in result.identifiability.directions:
         lines.append(f"  direction (s = {d['singular_value']:.3g}): {d['text']}")
     return lines
+
+
+def posterior_lines(post) -> list[str]:
+    """The posterior's table: one line per parameter, then the interval checks."""
+    s = post.settings
+    lines = [
+        f"posterior ({s.method}, {s.chains} chains x {s.samples} draws after {s.warmup}"
+        f" warmup; {post.divergences} divergent; {post.seconds:.1f} s)",
+        f"{'':>10s}   {'mean':>10s} {'sd':>9s} {'2.5%':>10s} {'50%':>10s} {'97.5%':>10s}"
+        f" {'R-hat':>6s} {'ESS':>6s}",
+    ]
+    for name in post.names:
+        q = post.summary[name]
+        lines.append(
+            f"{name:>10s}   {q['mean']:10.5g} {q['sd']:9.3g} {q['q2.5']:10.5g}"
+            f" {q['q50']:10.5g} {q['q97.5']:10.5g} {q['rhat']:6.3f} {q['ess_bulk']:6.0f}"
+        )
+    for name in post.names:
+        lines.append(f"{name:>10s}: {post.comparison[name]['note']}")
+    bad = [n for n in post.names if post.summary[n]["rhat"] > 1.01]
+    if bad:
+        lines.append(f"R-hat > 1.01 for {', '.join(bad)}: the chains have not mixed")
+    return lines

@@ -1,0 +1,450 @@
+"""The posterior of the free parameters, sampled with NUTS (blackjax, optional extra).
+
+log p(z | data) = -1/2 |r(p(z))|^2 + log prior(z)   in the unconstrained z of
+`optim.bounds.Transform`, with r the problem's weighted residuals. The gradient of the
+first term is J^T r from forward-mode sensitivities (`optim.engine.least_squares_loss`),
+never reverse mode through the simulator's scan.
+
+Priors (per parameter, recipe `[free.NAME] prior`):
+
+- none given ("bounds"): flat in z. In physical units that is the Jacobian |dz/dp|:
+  two bounds (logistic) -> density ~ 1 / ((p - lower) (upper - p)), i.e. Beta(0, 0)
+  (Haldane) on the fraction u = (p - lower)/(upper - lower); one bound (log) -> density
+  ~ 1 / |p - bound|, log-uniform (scale-invariant) in the distance to the bound; no
+  bound -> flat in p. All three are improper: the data must determine the parameter,
+  or a chain drifts towards a bound (reported by R-hat and by the draws' range).
+- `{ normal = [mu, sd] }`: p ~ Normal(mu, sd) in the parameter's units, truncated to
+  the bounds; `{ lognormal = [median, sd_log] }`: ln p ~ Normal(ln median, sd_log).
+  Sampling in z adds log|dp/dz|, so the physical density is exactly the one stated.
+
+Chains start at the fit's optimum plus a small jitter (0.1 Gauss-Newton s.d. in z), with
+the Gauss-Newton covariance in z as the initial (dense) inverse mass matrix; Stan-style
+window adaptation tunes step size and mass matrix per chain; all chains run vmapped.
+Diagnostics (rank-normalised split R-hat, bulk ESS) follow Vehtari et al. (2021).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import importlib.util
+import math
+import time
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from ..errors import InputError
+from ..optim.bounds import Transform
+from ..optim.engine import least_squares_loss
+
+INSTALL = "pip install 'caterjax[bayes]'"
+METHODS = ("nuts",)
+PRIOR_KINDS = ("normal", "lognormal")
+MAX_DRAWS_KEPT = 1000  # draws stored in result.json (thinned), all chains together
+JITTER = 0.1  # start jitter, in Gauss-Newton standard deviations (z)
+DISAGREE = 0.25  # interval ends differing by more than this x the posterior width
+CHUNK = 100  # draws per compiled call (progress granularity)
+
+
+@dataclasses.dataclass(frozen=True)
+class PosteriorSettings:
+    method: str = "nuts"
+    samples: int = 1000  # draws per chain after warmup
+    warmup: int = 500  # window-adaptation steps per chain
+    chains: int = 4
+    seed: int = 0
+
+
+def have_blackjax() -> bool:
+    return importlib.util.find_spec("blackjax") is not None
+
+
+def log_jacobian(transform: Transform, z):
+    """log |dp/dz| per parameter (p,)."""
+    lo = np.where(transform.has_lo, transform.lower, 0.0)
+    hi = np.where(transform.has_hi, transform.upper, 1.0)
+    both = jnp.log(hi - lo) + jax.nn.log_sigmoid(z) + jax.nn.log_sigmoid(-z)
+    one = jnp.log(transform.scale) + z
+    free = jnp.log(transform.scale) + 0.0 * z
+    return jnp.where(
+        transform.has_lo & transform.has_hi,
+        both,
+        jnp.where(transform.has_lo | transform.has_hi, one, free),
+    )
+
+
+def log_prior(free, transform: Transform):
+    """log prior density in z (up to a constant): z (p,) -> scalar."""
+    kinds = [f.prior[0] if f.prior else "bounds" for f in free]
+    mu = np.array([f.prior[1] if f.prior else 0.0 for f in free])
+    sd = np.array([f.prior[2] if f.prior else 1.0 for f in free])
+    is_normal = np.array([k == "normal" for k in kinds])
+    is_lognormal = np.array([k == "lognormal" for k in kinds])
+    explicit = is_normal | is_lognormal
+    log_mu = np.log(np.where(is_lognormal, mu, 1.0))
+
+    def fn(z):
+        p = transform.to_physical(z)
+        normal = -0.5 * ((p - mu) / sd) ** 2
+        safe = jnp.where(is_lognormal, p, 1.0)
+        lognormal = -0.5 * ((jnp.log(safe) - log_mu) / sd) ** 2 - jnp.log(safe)
+        density = jnp.where(is_normal, normal, jnp.where(is_lognormal, lognormal, 0.0))
+        jac = jnp.where(explicit, log_jacobian(transform, z), 0.0)
+        return jnp.sum(density + jac)
+
+    return fn
+
+
+def log_density(problem):
+    """z (p,) -> log posterior (up to a constant); its gradient by forward mode."""
+    transform = Transform(problem.free)
+    loss = least_squares_loss(problem.fit_residuals)
+    aux = jnp.zeros(2 * len(problem.free))
+    prior = log_prior(problem.free, transform)
+
+    def fn(z):
+        value = -loss(z, aux) + prior(z)
+        return jnp.where(jnp.isfinite(value), value, -jnp.inf)
+
+    return fn
+
+
+def _z_covariance(problem, transform, z_hat):
+    """Gauss-Newton covariance in z at the optimum (pseudo-inverse where singular)."""
+    p_hat = transform.to_physical(jnp.asarray(z_hat))
+    _, J = problem.jacobian(p_hat)
+    dpdz = jnp.exp(log_jacobian(transform, jnp.asarray(z_hat)))
+    Jz = np.asarray(J) * np.asarray(dpdz)[None, :]
+    hess = Jz.T @ Jz + 1e-8 * np.eye(len(z_hat))
+    cov = np.linalg.pinv(hess)
+    cov = 0.5 * (cov + cov.T)
+    w, v = np.linalg.eigh(cov)
+    w = np.clip(w, 1e-12, 1e2)  # a flat direction: at most 10 z units
+    return (v * w) @ v.T
+
+
+# ---------------------------------------------------------------- diagnostics (numpy)
+
+
+def _ndtri(u):
+    return np.asarray(jax.scipy.special.ndtri(jnp.asarray(u)))
+
+
+def _rank_normalise(x):
+    """(chains, draws) -> normal scores of the pooled ranks (average ties)."""
+    flat = x.ravel()
+    order = np.argsort(flat, kind="mergesort")
+    ranks = np.empty(flat.size)
+    ranks[order] = np.arange(1, flat.size + 1)
+    # average ranks of ties
+    _, inverse, counts = np.unique(flat, return_inverse=True, return_counts=True)
+    if np.any(counts > 1):
+        sums = np.bincount(inverse, weights=ranks)
+        ranks = sums[inverse] / counts[inverse]
+    u = (ranks - 0.375) / (flat.size + 0.25)
+    return _ndtri(u).reshape(x.shape)
+
+
+def _split(x):
+    """(chains, draws) -> (2 chains, draws // 2), the halves of each chain."""
+    n = x.shape[1] // 2
+    return np.concatenate([x[:, :n], x[:, x.shape[1] - n :]], axis=0)
+
+
+def _rhat_basic(x):
+    m, n = x.shape
+    means = x.mean(axis=1)
+    w = x.var(axis=1, ddof=1).mean()
+    b = n * means.var(ddof=1)
+    if w <= 0:
+        return 1.0 if b <= 0 else math.inf
+    var = (n - 1) / n * w + b / n
+    return float(np.sqrt(var / w))
+
+
+def rhat(x) -> float:
+    """Rank-normalised split R-hat (max of bulk and folded), x (chains, draws)."""
+    s = _split(np.asarray(x, dtype=float))
+    bulk = _rhat_basic(_rank_normalise(s))
+    folded = np.abs(s - np.median(s))
+    tail = _rhat_basic(_rank_normalise(folded))
+    return max(bulk, tail)
+
+
+def _autocov(x):
+    """Autocovariance of each row (FFT), lags 0 .. n-1."""
+    n = x.shape[-1]
+    size = 2 ** int(np.ceil(np.log2(2 * n)))
+    c = x - x.mean(axis=-1, keepdims=True)
+    f = np.fft.rfft(c, size, axis=-1)
+    acov = np.fft.irfft(f * np.conj(f), size, axis=-1)[..., :n]
+    return acov / n
+
+
+def _ess(x):
+    """ESS of x (chains, draws) with Geyer's initial monotone sequence (Stan's)."""
+    m, n = x.shape
+    if n < 4:
+        return float(m * n)
+    acov = _autocov(x)
+    chain_var = acov[:, 0] * n / (n - 1)
+    mean_var = chain_var.mean()
+    var_plus = mean_var * (n - 1) / n
+    if m > 1:
+        var_plus += x.mean(axis=1).var(ddof=1)
+    if var_plus <= 0:
+        return float(m * n)
+    rho = 1.0 - (mean_var - acov.mean(axis=0)) / var_plus
+    rho[0] = 1.0
+    # pairs Gamma_k = rho_2k + rho_2k+1, kept while positive, made monotone
+    total = 0.0
+    prev = math.inf
+    for k in range(0, n - 1, 2):
+        gamma = rho[k] + rho[k + 1]
+        if gamma <= 0:
+            break
+        gamma = min(gamma, prev)
+        total += gamma
+        prev = gamma
+    tau = -1.0 + 2.0 * total
+    tau = max(tau, 1.0 / math.log10(m * n))
+    return float(m * n / tau)
+
+
+def bulk_ess(x) -> float:
+    """Bulk effective sample size: ESS of the rank-normalised split chains."""
+    return _ess(_rank_normalise(_split(np.asarray(x, dtype=float))))
+
+
+# ---------------------------------------------------------------- sampling
+
+
+@dataclasses.dataclass(frozen=True)
+class Posterior:
+    names: tuple
+    draws: np.ndarray  # (chains, samples, p) physical
+    summary: dict  # name -> mean, sd, q2.5, q50, q97.5, rhat, ess_bulk
+    divergences: int
+    seconds: float
+    settings: PosteriorSettings
+    priors: dict  # name -> text
+    step_size: list  # per chain
+    mean_tree_steps: float
+    comparison: dict  # name -> {reference, interval, posterior_95, disagrees, note}
+
+    def thinned(self, limit: int = MAX_DRAWS_KEPT) -> np.ndarray:
+        """(k, p) draws, all chains pooled, thinned evenly to at most `limit`."""
+        flat = self.draws.reshape(-1, self.draws.shape[-1])
+        step = max(1, math.ceil(len(flat) / limit))
+        return flat[::step]
+
+
+def prior_text(f) -> str:
+    if f.prior is None:
+        lo, hi = f.lower, f.upper
+        if math.isfinite(lo) and math.isfinite(hi):
+            return f"flat in logit((p - {lo:g})/({hi:g} - {lo:g})): ~ 1/((p-lo)(hi-p))"
+        if math.isfinite(lo) or math.isfinite(hi):
+            b = lo if math.isfinite(lo) else hi
+            return f"flat in ln|p - {b:g}|: ~ 1/|p - {b:g}|"
+        return "flat in p"
+    kind, a, b = f.prior
+    if kind == "normal":
+        return f"normal(mean {a:g}, sd {b:g}) within the bounds"
+    return f"lognormal(median {a:g}, sd of ln {b:g}) within the bounds"
+
+
+def compare_intervals(result, summary) -> dict:
+    """Per parameter: the fit's 95 % interval (profile where closed, else +-1.96 s.e.)
+    against the posterior's; `disagrees` when an end differs by > 25 % of the posterior
+    interval's width."""
+    out = {}
+    for name in result.names:
+        post = (summary[name]["q2.5"], summary[name]["q97.5"])
+        prof = result.profile.get(name)
+        se = result.stderr.get(name)
+        if prof and None not in prof:
+            ref, kind = tuple(prof), "profile"
+        elif se is not None:
+            v = result.params[name]
+            ref, kind = (v - 1.96 * se, v + 1.96 * se), "gauss-newton"
+        else:
+            out[name] = {
+                "reference": None,
+                "interval_95": None,
+                "posterior_95": list(post),
+                "disagrees": None,
+                "note": "no closed fit interval to compare with",
+            }
+            continue
+        width = max(post[1] - post[0], 1e-300)
+        shift = max(abs(ref[0] - post[0]), abs(ref[1] - post[1]))
+        disagrees = bool(shift > DISAGREE * width)
+        note = (
+            f"{kind} 95% [{ref[0]:.4g}, {ref[1]:.4g}] and posterior 95%"
+            f" [{post[0]:.4g}, {post[1]:.4g}] "
+            + (
+                f"DISAGREE (an end differs by {shift / width:.0%} of the posterior width)"
+                if disagrees
+                else "agree"
+            )
+        )
+        out[name] = {
+            "reference": kind,
+            "interval_95": list(ref),
+            "posterior_95": list(post),
+            "disagrees": disagrees,
+            "note": note,
+        }
+    return out
+
+
+def summarise(names, draws) -> dict:
+    out = {}
+    for j, name in enumerate(names):
+        x = draws[:, :, j]
+        q = np.quantile(x, [0.025, 0.5, 0.975])
+        out[name] = {
+            "mean": float(x.mean()),
+            "sd": float(x.std(ddof=1)),
+            "q2.5": float(q[0]),
+            "q50": float(q[1]),
+            "q97.5": float(q[2]),
+            "rhat": rhat(x),
+            "ess_bulk": bulk_ess(x),
+        }
+    return out
+
+
+def sample(problem, result, settings: PosteriorSettings, progress=None) -> Posterior:
+    """NUTS draws of the free parameters, started at the fit's optimum."""
+    if not have_blackjax():
+        raise InputError(f"a posterior needs the blackjax sampler: {INSTALL}")
+    import blackjax
+
+    start = time.perf_counter()
+    transform = Transform(problem.free)
+    names = problem.names
+    p_hat = np.array([result.params[n] for n in names])
+    z_hat = transform.to_unconstrained(p_hat)
+    cov = _z_covariance(problem, transform, z_hat)
+    logdensity = log_density(problem)
+
+    key = jax.random.PRNGKey(settings.seed)
+    k_jitter, k_warm, k_sample = jax.random.split(key, 3)
+    chol = np.linalg.cholesky(cov + 1e-12 * np.eye(len(z_hat)))
+    eps = np.asarray(jax.random.normal(k_jitter, (settings.chains, len(z_hat))))
+    z0 = jnp.asarray(z_hat[None, :] + JITTER * eps @ chol.T)
+
+    warmup = blackjax.window_adaptation(
+        blackjax.nuts,
+        logdensity,
+        is_mass_matrix_diagonal=False,
+        initial_inverse_mass_matrix=jnp.asarray(cov),
+        initial_step_size=0.5,
+    )
+
+    @jax.jit
+    def adapt(keys, z):
+        def one(k, x):
+            (state, params), _ = warmup.run(k, x, num_steps=settings.warmup)
+            return state, params
+
+        return jax.vmap(one)(keys, z)
+
+    if progress:
+        progress(f"posterior: warmup, {settings.chains} chains x {settings.warmup} steps")
+    states, params = adapt(jax.random.split(k_warm, settings.chains), z0)
+
+    @jax.jit
+    def run_chunk(keys, states, params):
+        def one(ks, state, prm):
+            kernel = blackjax.nuts(logdensity, **prm)
+
+            def step(s, k):
+                s, info = kernel.step(k, s)
+                return s, (s.position, info.is_divergent, info.num_integration_steps)
+
+            return jax.lax.scan(step, state, ks)
+
+        return jax.vmap(one)(keys, states, params)
+
+    positions, divergent, n_steps = [], [], []
+    done = 0
+    keys = jax.random.split(k_sample, settings.chains)
+    while done < settings.samples:
+        n = min(CHUNK, settings.samples - done)
+        keys, sub = jax.vmap(lambda k: tuple(jax.random.split(k)))(keys)
+        chunk_keys = jax.vmap(lambda k, n=n: jax.random.split(k, n))(sub)
+        states, (pos, div, steps) = run_chunk(chunk_keys, states, params)
+        positions.append(np.asarray(pos))
+        divergent.append(np.asarray(div))
+        n_steps.append(np.asarray(steps))
+        done += n
+        if progress:
+            progress(
+                f"posterior: {done}/{settings.samples} draws per chain,"
+                f" {int(np.sum(np.concatenate(divergent, axis=1)))} divergent,"
+                f" {time.perf_counter() - start:.0f} s"
+            )
+    z = np.concatenate(positions, axis=1)  # (chains, samples, p)
+    draws = np.asarray(jax.vmap(jax.vmap(transform.to_physical))(jnp.asarray(z)))
+    summary = summarise(names, draws)
+    return Posterior(
+        names=names,
+        draws=draws,
+        summary=summary,
+        divergences=int(np.sum(np.concatenate(divergent, axis=1))),
+        seconds=time.perf_counter() - start,
+        settings=settings,
+        priors={f.name: prior_text(f) for f in problem.free},
+        step_size=[float(s) for s in np.asarray(params["step_size"])],
+        mean_tree_steps=float(np.mean(np.concatenate(n_steps, axis=1))),
+        comparison=compare_intervals(result, summary),
+    )
+
+
+def document(post: Posterior) -> dict:
+    """The result.json `posterior` section."""
+    kept = post.thinned()
+    return {
+        "method": post.settings.method,
+        "settings": dataclasses.asdict(post.settings),
+        "priors": post.priors,
+        "summary": post.summary,
+        "divergences": post.divergences,
+        "seconds": post.seconds,
+        "step_size": post.step_size,
+        "mean_leapfrog_steps": post.mean_tree_steps,
+        "interval_check": post.comparison,
+        "draws": {n: kept[:, j].tolist() for j, n in enumerate(post.names)},
+        "draws_note": (
+            f"{len(kept)} of {post.draws.shape[0] * post.draws.shape[1]} draws (all chains"
+            " pooled, thinned evenly), physical units"
+        ),
+    }
+
+
+def predictive_columns(problem, draws, panels, limit: int = 100) -> dict:
+    """{(experiment, column): (t, lo 2.5 %, hi 97.5 %)} of the model curve over up to
+    `limit` posterior draws (one vmapped simulation per experiment)."""
+    from .measurements import column
+
+    step = max(1, math.ceil(len(draws) / limit))
+    chosen = jnp.asarray(draws[::step])
+    by_name = {e.name: e for e in problem.experiments}
+
+    def curves(p):
+        trajs = problem.trajectories(p)
+        return {f"{e}|{c}": column(by_name[e].model, trajs[e], c)[0] for e, c in panels}, {
+            e: trajs[e].t for e in {e for e, _ in panels}
+        }
+
+    ys, ts = jax.jit(jax.vmap(curves))(chosen)
+    out = {}
+    for e, c in panels:
+        y = np.asarray(ys[f"{e}|{c}"])
+        lo, hi = np.quantile(y, [0.025, 0.975], axis=0)
+        out[(e, c)] = (np.asarray(ts[e])[0], lo, hi)
+    return out

@@ -1,0 +1,137 @@
+"""The posterior (NUTS, blackjax): coverage of a known truth, diagnostics, the two prior
+conventions, and the recipe's posterior field refused in one line."""
+
+from __future__ import annotations
+
+import math
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+from test_toy_model import Oscillator, OscParams, exact
+
+import caterjax as cj
+from caterjax.cli.main import main
+from caterjax.inference.posterior import PosteriorSettings, bulk_ess, rhat, sample
+
+pytest.importorskip("blackjax")
+
+T = np.linspace(0.1, 3.0, 30)
+
+
+def _problem(free, sigma, seed=0):
+    data = exact(6.0, 0.1, 1.0, 1.0, T)
+    data = data + np.random.default_rng(seed).normal(0.0, sigma, T.shape)
+    exp = cj.Experiment("osc", Oscillator(), OscParams(), t_end=3.0, dt=1e-2)
+    trace = cj.TraceMeasurement("osc", "x", T, data, np.full_like(T, sigma), "x")
+    return cj.Problem((exp,), (trace,), tuple(free))
+
+
+@pytest.fixture(scope="module")
+def registered():
+    cj.register(Oscillator)
+    yield Oscillator
+    cj.models.unregister(Oscillator.name)
+
+
+def _fit_and_sample(problem, samples=400):
+    result = cj.identify(problem, cj.Settings(starts=2, profile=False))
+    post = sample(problem, result, PosteriorSettings(samples=samples, warmup=300, chains=2))
+    return result, post
+
+
+def test_credible_intervals_contain_the_truth_and_chains_mix(registered):
+    problem = _problem(
+        [cj.FreeParameter("k", 5.0, 1.0, 20.0), cj.FreeParameter("c", 0.2, 0.0)], 0.02
+    )
+    result, post = _fit_and_sample(problem)
+    assert post.divergences == 0
+    for name, truth in (("k", 6.0), ("c", 0.1)):
+        q = post.summary[name]
+        assert q["q2.5"] < truth < q["q97.5"], (name, q)
+        assert q["rhat"] <= 1.01, (name, q)
+        assert q["ess_bulk"] > 100, (name, q)
+        # a well-determined, nearly linear problem: Gauss-Newton and posterior agree
+        assert post.comparison[name]["disagrees"] is False
+
+
+def _grid_mean(problem, log_prior_of_k, lo, hi):
+    k = np.linspace(lo, hi, 4001)[1:-1]
+    chi2 = np.asarray(jax.vmap(lambda x: jnp.sum(problem.residuals(x[None]) ** 2))(k))
+    logp = -0.5 * chi2 + log_prior_of_k(k)
+    w = np.exp(logp - logp.max())
+    return float(np.sum(w * k) / np.sum(w))
+
+
+@pytest.mark.parametrize(
+    "prior, lo, hi, log_prior_of_k",
+    [
+        # none given: flat in z = logit((k - 4)/(8 - 4)), i.e. ~ 1/((k - 4)(8 - k)) in k
+        (None, 4.0, 8.0, lambda k: -np.log((k - 4.0) * (8.0 - k))),
+        # explicit: exactly normal in k within the bounds (the sampler adds log|dk/dz|)
+        (("normal", 6.3, 0.1), 5.0, 7.0, lambda k: -0.5 * ((k - 6.3) / 0.1) ** 2),
+    ],
+)
+def test_priors_behave_as_documented(registered, prior, lo, hi, log_prior_of_k):
+    # noisy data: the prior matters, the posterior mean shows which one was used
+    free = [cj.FreeParameter("k", 6.0, lo, hi, prior=prior)]
+    problem = _problem(free, 0.3, seed=3)
+    _, post = _fit_and_sample(problem, samples=600)
+    expected = _grid_mean(problem, log_prior_of_k, lo, hi)
+    q = post.summary["k"]
+    assert q["rhat"] <= 1.01
+    mc_error = q["sd"] / math.sqrt(q["ess_bulk"])
+    assert abs(q["mean"] - expected) < 4 * mc_error + 1e-3, (q, expected)
+
+
+def test_diagnostics_flag_chains_that_disagree():
+    rng = np.random.default_rng(0)
+    good = rng.normal(size=(4, 500))
+    assert rhat(good) < 1.01
+    assert 1500 < bulk_ess(good) < 2600
+    bad = good + np.array([0.0, 0.0, 0.0, 3.0])[:, None]
+    assert rhat(bad) > 1.1
+
+
+RECIPE = """
+[fit]
+{fit}
+[free.M_max]
+init = 1.9
+lower = 1.6
+upper = 5.0
+{prior}
+[[experiment]]
+name = "e"
+model = "lift"
+t_end = 2.0
+[[measurement]]
+type = "trace"
+file = "trace.csv"
+columns = ["phi"]
+"""
+
+
+@pytest.mark.parametrize(
+    "fit, prior, words",
+    [
+        ('posterior = { method = "mcmc" }', "", "method"),
+        ("posterior = { chain = 2 }", "", "chain"),
+        ("posterior = { samples = 0 }", "", "samples"),
+        ("posterior = 3", "", "posterior"),
+        ("", "prior = { normal = [1.9] }", "prior"),
+        ("", "prior = { cauchy = [1.9, 0.1] }", "prior"),
+        ("", "prior = { lognormal = [-1.0, 0.1] }", "median"),
+    ],
+)
+def test_a_bad_posterior_or_prior_field_is_one_line(tmp_path, capsys, fit, prior, words):
+    (tmp_path / "trace.csv").write_text(
+        "t [s],phi [rad],sigma_phi [rad]\n0.0,0.0,0.01\n0.5,0.3,0.01\n1.0,1.2,0.01\n"
+    )
+    recipe = tmp_path / "r.toml"
+    recipe.write_text(RECIPE.format(fit=fit, prior=prior))
+    assert main(["fit", str(recipe), "--out", str(tmp_path / "out")]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and words in err, err
+    assert not (tmp_path / "out").exists()
