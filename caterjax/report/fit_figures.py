@@ -177,7 +177,7 @@ def plot_corner(problem, result, post, path, truth=None) -> None:
     n = len(names)
     draws = post.thinned(4000)
     labels = [f"{name}{_unit(problem, name)}" for name in names]
-    size = 1.2 + 2.3 * n
+    size = 2.0 + 2.3 * n
     fig, axes = plt.subplots(n, n, figsize=(size, size), squeeze=False)
     for i in range(n):
         for j in range(n):
@@ -212,8 +212,8 @@ def plot_corner(problem, result, post, path, truth=None) -> None:
             ax.tick_params(labelsize=7)
     s = post.settings
     fig.suptitle(
-        f"Posterior ({s.chains} chains x {s.samples} draws, {post.divergences} divergent;"
-        " red: fit optimum, black: truth)",
+        f"Posterior: {s.chains} chains x {s.samples} draws, {post.divergences} divergent\n"
+        "red: fit optimum, black: truth",
         fontsize=9,
     )
     save(fig, path)
