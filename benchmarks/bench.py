@@ -1,15 +1,19 @@
 """Speed and accuracy of caterjax against scipy and diffrax, side by side in one run.
 
-    python benchmarks/bench.py [--designs 100000] [--quick]
+    python benchmarks/bench.py [--designs 100000] [--quick] [--sweep-only]
 
-The task is the issue-5 sweep: the default 6 s crawl (two segments, instant activation)
-over designs with k_E_hot in [5, 20] N/m and delta_E in [0.05, 0.15] m. Every tool is
-held to the same accuracy: final positions within 1e-4 m of scipy Radau at rtol 1e-10,
-checked on ACCURACY_DESIGNS designs. Throughput is designs per second after
-compilation, median of REPEATS runs (the machine is shared: compare ratios).
-Also: gradient of a fit loss (10 parameters) against one forward run, compilation time
-per model, and `caterjax fit fit/prototype_lift.toml` end to end, cold and warm cache.
-Needs the `bench` extra (scipy, diffrax).
+The task: the 6 s crawl (two segments, instant activation) over random designs with
+k_E_hot, k_C_hot in [5, 20] N/m, delta_E in [0.05, 0.15] m and mu_off in [0.05, 0.2].
+Accuracy: final positions against scipy Radau at rtol 1e-10 on ACCURACY_DESIGNS (50)
+random designs of that space. caterjax is run with the tolerance mechanism
+(`simulate_batch_to_tol`, tol = 1e-4 m: every design's step-doubling error estimate
+within tol, only the designs that need it re-run at halved steps), in float32 and
+float64; diffrax Tsit5 (PID, vmapped, float64) at the loosest rtol whose error on the
+50 designs is within 1e-4 m. Also: the error estimate's cost against a plain fixed-step
+run. Throughput is designs per second after compilation, median of REPEATS runs (the
+machine is shared: compare ratios measured in one run). Without --sweep-only also: the
+gradient of a fit loss, compilation time per model, and `caterjax fit
+fit/prototype_lift.toml` end to end. Needs the `bench` extra (scipy, diffrax).
 """
 
 from __future__ import annotations
@@ -30,9 +34,9 @@ jax.config.update("jax_enable_x64", True)
 import diffrax  # noqa: E402
 import jax.numpy as jnp  # noqa: E402
 import numpy as np  # noqa: E402
-from scipy.integrate import solve_ivp  # noqa: E402
 
 import caterjax as cj  # noqa: E402
+from caterjax.solvers.integrate import MAX_REFINEMENTS as MAX_LEVELS  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "tests"))
@@ -40,17 +44,20 @@ import reference  # noqa: E402  (the independent numpy model of the tests)
 
 T_END = 6.0
 TOL = 1e-4  # m
-ACCURACY_DESIGNS = 4
+ACCURACY_DESIGNS = 50
 REPEATS = 3
+# the design space: k_E_hot, k_C_hot (N/m), delta_E (m), mu_off
+NAMES = ("k_E_hot", "k_C_hot", "delta_E", "mu_off")
+RANGES = ((5.0, 20.0), (5.0, 20.0), (0.05, 0.15), (0.05, 0.2))
 
 
 def designs(n: int, seed: int = 0) -> np.ndarray:
     rng = np.random.default_rng(seed)
-    return np.column_stack([rng.uniform(5, 20, n), rng.uniform(0.05, 0.15, n)])
+    return np.column_stack([rng.uniform(lo, hi, n) for lo, hi in RANGES])
 
 
 def params_of(d) -> cj.CrawlParams:
-    return cj.CrawlParams(k_E_hot=float(d[0]), delta_E=float(d[1]))
+    return cj.CrawlParams(**{k: float(x) for k, x in zip(NAMES, d, strict=True)})
 
 
 def median_time(fn, repeats=REPEATS) -> float:
@@ -62,48 +69,64 @@ def median_time(fn, repeats=REPEATS) -> float:
     return statistics.median(times)
 
 
-def radau_positions(ds) -> np.ndarray:
-    out = []
-    for d in ds:
-        rhs = reference.crawl_rhs(params_of(d).as_dict(), 2)
-        out.append(reference.radau(rhs, np.zeros(4), T_END).y[:2, -1])
-    return np.array(out)
+def _radau_one(d):
+    rhs = reference.crawl_rhs(params_of(d).as_dict(), 2)
+    t0 = time.perf_counter()
+    y = reference.radau(rhs, np.zeros(4), T_END).y[:2, -1]
+    return y, time.perf_counter() - t0
+
+
+def radau_positions(ds) -> tuple[np.ndarray, float]:
+    """Final positions by Radau rtol 1e-10 (two processes), and seconds per design."""
+    from multiprocessing import get_context
+
+    with get_context("spawn").Pool(2) as pool:
+        out = pool.map(_radau_one, list(ds))
+    return np.array([y for y, _ in out]), float(np.median([s for _, s in out]))
 
 
 # --- caterjax -----------------------------------------------------------------------
 
 
-def caterjax_sweep(dt, dtype, chunk, batched=True):
-    """caterjax on chunks of designs: simulate_batch, or jax.vmap(simulate)."""
+def caterjax_sweep(dt, dtype, chunk, tol=None, estimate=False):
+    """caterjax on chunks of designs with simulate_batch: at fixed dt (with or without
+    the error estimate), or with `tol` (simulate_batch_to_tol: every design's error
+    estimate within tol, refining only the designs that need it). Returns (sweep,
+    stats): stats["refined"] counts designs re-run at a smaller step in the last call."""
     model, base = cj.CrawlModel(), cj.CrawlParams()
     n_steps = round(T_END / dt)
+    stats = {}
 
     @jax.jit
-    def run(k, delta):
-        if batched:
-            p = base.replace(k_E_hot=k, delta_E=delta)
-            traj = cj.simulate_batch(model, p, T_END, dt, save_every=n_steps, dtype=dtype)
-            return cj.displacement(traj)
+    def run(block):
+        p = base.replace(**{k: block[:, j] for j, k in enumerate(NAMES)})
+        traj = cj.simulate_batch(
+            model, p, T_END, dt, save_every=n_steps, dtype=dtype, estimate_error=estimate
+        )
+        return cj.displacement(traj)
 
-        def one(k, delta):
-            p = base.replace(k_E_hot=k, delta_E=delta)
-            traj = cj.simulate(model, p, T_END, dt, save_every=n_steps, dtype=dtype)
-            return cj.displacement(traj)
-
-        return jax.vmap(one)(k, delta)
+    def run_tol(block):
+        p = base.replace(**{k: block[:, j] for j, k in enumerate(NAMES)})
+        traj = cj.simulate_batch_to_tol(
+            model, p, T_END, dt, tol=tol, save_every=n_steps, dtype=dtype
+        )
+        stats["refined"] = stats.get("refined", 0) + int(np.sum(traj.h < 0.75 * dt))
+        stats["missed"] = stats.get("missed", 0) + int(np.sum(~traj.checks["tol"]))
+        return cj.displacement(traj)
 
     def sweep(ds):
+        stats.clear()
         parts = []
         for i in range(0, len(ds), chunk):
-            block = jnp.asarray(ds[i : i + chunk], dtype)
+            block = np.asarray(ds[i : i + chunk], dtype)
             if len(block) < chunk:  # keep one compiled shape
-                block = jnp.concatenate(
-                    [block, jnp.repeat(block[-1:], chunk - len(block), 0)]
+                block = np.concatenate(
+                    [block, np.repeat(block[-1:], chunk - len(block), 0)]
                 )
-            parts.append(run(block[:, 0], block[:, 1]))
+            parts.append(run(jnp.asarray(block)) if tol is None else run_tol(block))
         return jnp.concatenate(parts)[: len(ds)]
 
-    return sweep
+    return sweep, stats
 
 
 # --- diffrax ------------------------------------------------------------------------
@@ -122,15 +145,15 @@ def diffrax_sweep(solver, rtol):
         )
 
     def rhs(t, y, args):
-        k_E_hot, delta_E = args
+        k_E_hot, k_C_hot, delta_E, mu_off = args
         x1, x2, v1, v2 = y
         a_E, a_C = box(t, 0.0, p0.t_phase), box(t, p0.t_phase, period)
         k_E = p0.k_E_cold + a_E * (k_E_hot - p0.k_E_cold)
-        k_C = p0.k_C_cold + a_C * (p0.k_C_hot - p0.k_C_cold)
+        k_C = p0.k_C_cold + a_C * (k_C_hot - p0.k_C_cold)
         e = x1 - x2
         F = -k_E * (e - a_E * delta_E) - k_C * (e - a_C * p0.delta_C) - p0.b * (v1 - v2)
-        mu1 = p0.mu_off + (p0.mu_on - p0.mu_off) * a_C  # segment 1 anchored in phase B
-        mu2 = p0.mu_off + (p0.mu_on - p0.mu_off) * a_E  # segment 2 anchored in phase A
+        mu1 = mu_off + (p0.mu_on - mu_off) * a_C  # segment 1 anchored in phase B
+        mu2 = mu_off + (p0.mu_on - mu_off) * a_E  # segment 2 anchored in phase A
         R1 = mu1 * p0.m * g * jnp.tanh(v1 / p0.v_s)
         R2 = mu2 * p0.m * g * jnp.tanh(v2 / p0.v_s)
         return jnp.stack([v1, v2, (F - R1) / p0.m, (-F - R2) / p0.m])
@@ -139,8 +162,8 @@ def diffrax_sweep(solver, rtol):
     controller = diffrax.PIDController(rtol=rtol, atol=rtol * 1e-3)
 
     @jax.jit
-    def run(k, delta):
-        def one(k, delta):
+    def run(ds):
+        def one(d):
             sol = diffrax.diffeqsolve(
                 term,
                 solver,
@@ -148,40 +171,27 @@ def diffrax_sweep(solver, rtol):
                 T_END,
                 1e-4,
                 jnp.zeros(4),
-                args=(k, delta),
+                args=tuple(d),
                 stepsize_controller=controller,
-                max_steps=200_000,
+                max_steps=400_000,
                 saveat=diffrax.SaveAt(t1=True),
             )
             return sol.ys[-1, :2]
 
-        return jax.vmap(one)(k, delta)
+        return jax.vmap(one)(ds)
 
-    return lambda ds: run(jnp.asarray(ds[:, 0]), jnp.asarray(ds[:, 1]))
-
-
-# --- scipy --------------------------------------------------------------------------
+    return lambda ds: run(jnp.asarray(ds))
 
 
-def scipy_sweep(method, rtol):
-    def sweep(ds):
-        out = []
-        for d in ds:
-            rhs = reference.crawl_rhs(params_of(d).as_dict(), 2)
-            sol = solve_ivp(
-                rhs, (0.0, T_END), np.zeros(4), method=method, rtol=rtol, atol=rtol * 1e-3
-            )
-            out.append(sol.y[:2, -1])
-        return np.array(out)
-
-    return sweep
+def max_error(sweep, ref_designs, ref_positions) -> float:
+    return float(np.max(np.abs(np.asarray(sweep(ref_designs)) - ref_positions)))
 
 
 def loosest(label, make, settings, ref_designs, ref_positions):
     """The first (loosest) setting whose sweep meets TOL on the reference designs."""
     for setting in settings:
         sweep = make(setting)
-        err = float(np.max(np.abs(np.asarray(sweep(ref_designs)) - ref_positions)))
+        err = max_error(sweep, ref_designs, ref_positions)
         print(f"  {label} at {setting:g}: error {err:.1e} m", flush=True)
         if err <= TOL:
             return setting, sweep
@@ -189,15 +199,15 @@ def loosest(label, make, settings, ref_designs, ref_positions):
 
 
 def measure(name, sweep, n_designs, ref_designs, ref_positions, rows, repeats=REPEATS):
-    err = float(np.max(np.abs(np.asarray(sweep(ref_designs)) - ref_positions)))
+    err = max_error(sweep, ref_designs, ref_positions)
     ds = designs(n_designs, seed=1)
-    if n_designs > len(ref_designs):
-        jax.block_until_ready(sweep(ds))  # compile the batch shape
+    jax.block_until_ready(sweep(ds))  # compile the batch shape (and refinement levels)
     seconds = median_time(lambda: sweep(ds), repeats)
     rows.append((name, n_designs, err, n_designs / seconds))
     print(
         f"  {name}: {n_designs} designs in {seconds:.3f} s, error {err:.1e} m", flush=True
     )
+    return seconds
 
 
 def gradient_cost(n_params=10):
@@ -289,57 +299,96 @@ def main():
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--designs", type=int, default=100_000)
     parser.add_argument("--quick", action="store_true", help="fewer designs everywhere")
+    parser.add_argument(
+        "--sweep-only",
+        action="store_true",
+        help="only the accuracy and sweep comparison (no gradient, compile, fit timings)",
+    )
     args = parser.parse_args()
     n_big = 10_000 if args.quick else args.designs
     print(f"jax {jax.__version__}, {os.cpu_count()} CPU(s), devices {jax.devices()}")
+    print(f"load: {os.getloadavg()}")
     ref_designs = designs(ACCURACY_DESIGNS)
-    print("reference: scipy Radau rtol 1e-10 ...", flush=True)
-    ref = radau_positions(ref_designs)
-    print("loosest setting of each tool that keeps the error within 1e-4 m:")
+    print(
+        f"reference: scipy Radau rtol 1e-10 on {ACCURACY_DESIGNS} designs ...", flush=True
+    )
+    t0 = time.perf_counter()
+    ref, radau_s = radau_positions(ref_designs)
+    print(f"  {time.perf_counter() - t0:.0f} s; {radau_s:.2f} s per design (median)")
     rows = []
     chunk = min(20_000, n_big)
-    steps = (1e-2, 5e-3, 4e-3, 2.5e-3, 2e-3, 1e-3)
-    dt, _ = loosest(
-        "caterjax dt", lambda d: caterjax_sweep(d, jnp.float32, 4), steps, ref_designs, ref
+    print("caterjax fixed step (no tolerance), float32: error on the reference designs")
+    for dt in (2e-3, 1e-3, 5e-4, 2.5e-4):
+        sweep, _ = caterjax_sweep(dt, jnp.float32, ACCURACY_DESIGNS)
+        print(f"  dt {dt:g}: error {max_error(sweep, ref_designs, ref):.1e} m", flush=True)
+    print("cost of the error estimate, float32, dt 1e-3:")
+    plain = measure(
+        "caterjax fixed dt=1e-3 f32 (no estimate)",
+        caterjax_sweep(1e-3, jnp.float32, chunk)[0],
+        n_big,
+        ref_designs,
+        ref,
+        rows,
     )
-    for dtype, label in ((jnp.float32, "float32"), (jnp.float64, "float64")):
-        for batched, how in ((True, "simulate_batch"), (False, "vmap")):
-            sweep = caterjax_sweep(dt, dtype, chunk, batched)
-            measure(
-                f"caterjax {how} dt={dt:g} {label}", sweep, n_big, ref_designs, ref, rows
+    with_est = measure(
+        "caterjax fixed dt=1e-3 f32 + err_est",
+        caterjax_sweep(1e-3, jnp.float32, chunk, estimate=True)[0],
+        n_big,
+        ref_designs,
+        ref,
+        rows,
+    )
+    print(f"  the error estimate costs {with_est / plain:.2f}x the plain run")
+    print(f"caterjax with tol = {TOL:g} m (simulate_batch_to_tol), by starting step:")
+    tol_rows = {}
+    for dtype, label in ((jnp.float32, "f32"), (jnp.float64, "f64")):
+        for dt in (2e-3, 1e-3):
+            sweep, stats = caterjax_sweep(dt, dtype, chunk, tol=TOL)
+            name = f"caterjax tol=1e-4 start dt={dt:g} {label}"
+            measure(name, sweep, n_big, ref_designs, ref, rows)
+            print(
+                f"    refined {stats.get('refined', 0)} of {n_big}, estimate above tol"
+                f" after {MAX_LEVELS} halvings: {stats.get('missed', 0)}"
             )
+            tol_rows.setdefault(label, []).append(rows[-1])
     n_diffrax = 64 if args.quick else 256
-    rtols = (1e-2, 1e-3, 1e-4, 1e-5, 1e-6, 1e-7)
-    for solver in (diffrax.Tsit5(), diffrax.Kvaerno5()):
-        label = f"diffrax {type(solver).__name__} rtol"
-        rtol, sweep = loosest(
-            label, lambda r, s=solver: diffrax_sweep(s, r), rtols, ref_designs, ref
-        )
-        measure(
-            f"{label} {rtol:g}, PID, vmapped", sweep, n_diffrax, ref_designs, ref, rows, 1
-        )
-    for method in ("LSODA", "Radau"):
-        label = f"scipy {method} rtol"
-        rtol, sweep = loosest(
-            label, lambda r, m=method: scipy_sweep(m, r), rtols, ref_designs, ref
-        )
-        measure(
-            f"{label} {rtol:g}, loop", sweep, ACCURACY_DESIGNS, ref_designs, ref, rows, 1
-        )
+    rtols = (1e-2, 3e-3, 1e-3, 3e-4, 1e-4, 3e-5, 1e-5, 1e-6)
+    solver = diffrax.Tsit5()
+    label = "diffrax Tsit5 rtol"
+    rtol, sweep = loosest(
+        label, lambda r: diffrax_sweep(solver, r), rtols, ref_designs, ref
+    )
+    measure(
+        f"{label} {rtol:g}, PID, vmapped f64", sweep, n_diffrax, ref_designs, ref, rows, 1
+    )
+    diffrax_rate = rows[-1][3]
+    rows.append(
+        ("scipy Radau rtol 1e-10 (the reference), loop", ACCURACY_DESIGNS, 0.0, 1 / radau_s)
+    )
 
-    best = rows[0][3]
-    print("\nSweep of the default 6 s crawl; error = max |final position - Radau| (m)")
-    head = f"{'tool':52s} {'designs':>8s} {'error':>8s} {'designs/s':>11s}"
-    print(f"{head} {'caterjax f32 batch / tool':>26s}")
+    print(f"\nSweep of the 6 s crawl over {', '.join(NAMES)};")
+    print("error = max |final position - Radau| (m) on the", ACCURACY_DESIGNS, "designs")
+    head = f"{'tool':46s} {'designs':>8s} {'error':>8s} {'designs/s':>11s}"
+    print(f"{head} {'/ diffrax':>10s}")
     for name, n, err, rate in rows:
         flag = "" if err <= TOL else "  (misses 1e-4 m)"
-        print(f"{name:52s} {n:8d} {err:8.1e} {rate:11.1f} {best / rate:26.1f}{flag}")
-    diffrax_best = max(rate for name, _, _, rate in rows if name.startswith("diffrax"))
-    print(
-        f"\ncaterjax float32: 100,000 designs in {100_000 / best:.2f} s after compilation"
-        f" (target <= 10 s); {best / diffrax_best:.0f}x the fastest diffrax"
-        " (target >= 50x)"
-    )
+        print(
+            f"{name:46s} {n:8d} {err:8.1e} {rate:11.1f} {rate / diffrax_rate:10.1f}{flag}"
+        )
+    for label, target in (("f32", 100), ("f64", 40)):
+        good = [r for r in tol_rows[label] if r[2] <= TOL]
+        if not good:
+            print(f"caterjax {label} with tol: no start step met 1e-4 m on the references")
+            continue
+        best = max(good, key=lambda r: r[3])
+        print(
+            f"caterjax {label} at guaranteed 1e-4 m ({best[0]}): 100,000 designs in"
+            f" {100_000 / best[3]:.2f} s after compilation; {best[3] / diffrax_rate:.0f}x"
+            f" diffrax Tsit5 (target >= {target}x{', <= 10 s' if label == 'f32' else ''})"
+        )
+    print(f"load: {os.getloadavg()}")
+    if args.sweep_only:
+        return
     n, t_f, t_g, t_r = gradient_cost()
     print(
         f"\nfit-loss gradient, {n} parameters (crawl 6 s, dt 1e-2): forward run"

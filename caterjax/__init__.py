@@ -36,7 +36,7 @@ from .models.registry import preset
 from .models.trajectory import displacement, mean_speed, peak_angle, time_to_angle
 from .optim.bounds import FreeParameter
 from .optim.engine import Settings
-from .solvers import ARS222, IMEXEuler, simulate, simulate_batch
+from .solvers import ARS222, IMEXEuler, simulate, simulate_batch, simulate_batch_to_tol
 from .version import version
 
 __version__ = version()
@@ -84,6 +84,7 @@ __all__ = [
     "run_sweep",
     "simulate",
     "simulate_batch",
+    "simulate_batch_to_tol",
     "time_to_angle",
     "wave_gait",
 ]

@@ -2,9 +2,10 @@
 
 from __future__ import annotations
 
+from ..design.metrics import TOL_NOTE
 from ..models import registry
 from ..models.protocol import Model, failed_checks
-from ..solvers.integrate import check_run, simulate
+from ..solvers.integrate import MAX_REFINEMENTS, check_run, check_tol, simulate
 from .common import parse_assignments, prepare_out
 
 
@@ -32,6 +33,13 @@ def add_parser(sub) -> None:
         help="duration in s (default: the programme's length if played once, else 6)",
     )
     sim.add_argument("--dt", type=float, default=None, help="largest step in s")
+    sim.add_argument(
+        "--tol",
+        type=float,
+        default=None,
+        help="error tolerance of the final coordinates (m or rad): the step is halved"
+        " until the error estimate meets it (at most 4 times)",
+    )
     sim.add_argument("--plot", action="store_true", help="also write a PNG figure")
     sim.add_argument(
         "--animate", action="store_true", help="also write DIR/animation.gif of the body"
@@ -72,16 +80,25 @@ def run(args) -> int:
     if args.animate and type(model).scene is Model.scene:  # not overridden
         raise InputError(f"--animate is not allowed for {model.name}: it has no scene")
     out = prepare_out(args.out)
-    traj = simulate(model, params, t_end, dt)
+    tol = check_tol("--tol", args.tol)
+    for level in range(MAX_REFINEMENTS + 1):
+        traj = simulate(model, params, t_end, dt / 2**level, estimate_error=True)
+        err_est = float(traj.err_est)
+        if tol is None or err_est <= tol:
+            break
+    tol_met = tol is None or err_est <= tol
     summary = {
         "model": model.name,
         "activation": model.activation,
         "preset": args.preset or next(iter(cls.presets())),
         "n_segments": model.n_segments,
         "t_end": t_end,
-        "dt": float(traj.t[1] - traj.t[0]),
-        "ok": bool(traj.ok),
-        "not_ok": failed_checks(model, traj),
+        "dt": float(traj.h),
+        "err_est": err_est,
+        "tol": tol,
+        "tol_met": tol_met,
+        "ok": bool(traj.ok) and tol_met,
+        "not_ok": failed_checks(model, traj) + ([] if tol_met else [TOL_NOTE]),
         "params": params.as_dict(),
         **model.summary(params, traj),
     }

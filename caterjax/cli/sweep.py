@@ -13,6 +13,12 @@ def add_parser(sub) -> None:
     sweep.add_argument("spec")
     sweep.add_argument("--out", required=True, help="output folder")
     sweep.add_argument("--resume", action="store_true", help="skip chunks already written")
+    sweep.add_argument(
+        "--tol",
+        type=float,
+        help="error tolerance of the final coordinates (m or rad; overrides sweep.tol):"
+        " designs whose estimate exceeds it are re-run at halved steps",
+    )
     sweep.add_argument("--memory-mb", type=float, help="memory budget per chunk (MB)")
     sweep.add_argument(
         "--distributed",
@@ -41,6 +47,12 @@ def run(args) -> int:
     if problem:
         raise InputError(problem)
     spec = load_spec(args.spec)
+    if args.tol is not None:
+        import dataclasses
+
+        from ..solvers.integrate import check_tol
+
+        spec = dataclasses.replace(spec, tol=check_tol("--tol", args.tol))
     out = prepare_out(args.out)
     n_designs = spec.n_points * len(spec.setup.n_segments)
     main = jax.process_index() == 0
@@ -57,6 +69,13 @@ def run(args) -> int:
     plot_sweep(spec, result.table, result.best, out / "sweep.png")
     table, run_info = result.table, result.info["runs"][-1]
     failed = int(np.sum(table["ok"] == 0))
+    missed = int(np.sum(table["tol_met"] == 0))
+    worst = np.nanmax(table["err_est"]) if len(table["err_est"]) else np.nan
+    tol_text = f"tol {spec.tol:g}: {missed:,} missed it; " if spec.tol else ""
+    print(
+        f"error estimate: {tol_text}largest err_est {worst:.2g}, step used"
+        f" {np.nanmin(table['dt_used']):g}..{np.nanmax(table['dt_used']):g} s"
+    )
     rate = run_info["designs_per_s"]
     shown = f", {rate:,.0f} designs/s" if rate else ""
     print(

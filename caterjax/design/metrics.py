@@ -22,6 +22,8 @@ import numpy as np
 from ..models.protocol import DIVERGED_NOTE
 from ..solvers.integrate import simulate, simulate_batch
 
+TOL_NOTE = "the error estimate exceeds tol at the smallest step tried (err_est, dt_used)"
+
 
 def names(model) -> tuple[str, ...]:
     """The metric columns of a model, in table order."""
@@ -64,20 +66,35 @@ def _with_checks(model, params, traj):
     return values, {**traj.checks, **flags, "ok": flags["ok"] & traj.ok}
 
 
-def evaluate_batch(model, params, t_end: float, dt: float, metric_dt: float):
+def evaluate_batch(
+    model, params, t_end: float, dt: float, metric_dt: float, estimate_error=False
+):
     """Simulate B designs at once with `simulate_batch` (each parameter a scalar shared
-    by all, or one value per design, shape (B,)); (metrics, flags), name -> (B,)."""
-    traj = simulate_batch(model, params, t_end, dt, save_every=save_every(dt, metric_dt))
+    by all, or one value per design, shape (B,)); (metrics, flags), name -> (B,).
+    With `estimate_error` the metrics also hold "err_est" (Trajectory.err_est) and
+    "dt_used" (the step, s)."""
+    k = save_every(dt, metric_dt)
+    traj = simulate_batch(
+        model, params, t_end, dt, save_every=k, estimate_error=estimate_error
+    )
     axes = jax.tree.map(lambda x: 0 if jnp.ndim(x) else None, params)
-    return jax.vmap(lambda p, tr: _with_checks(model, p, tr), in_axes=(axes, 0))(
+    values, flags = jax.vmap(lambda p, tr: _with_checks(model, p, tr), in_axes=(axes, 0))(
         params, traj
     )
+    if estimate_error:
+        values = {**values, "err_est": traj.err_est, "dt_used": traj.h}
+    return values, flags
 
 
 def status(model, flags: dict) -> list[str]:
     """One status text per design from the flags (name -> (B,) arrays): 'ok', or the
     notes that apply joined by '; '."""
-    explain = {"finite": DIVERGED_NOTE, **model.check_notes(), **model.flag_notes()}
+    explain = {
+        "finite": DIVERGED_NOTE,
+        **model.check_notes(),
+        **model.flag_notes(),
+        "tol": TOL_NOTE,
+    }
     n = len(np.asarray(flags["ok"]))
     notes = [[] for _ in range(n)]
     for flag, note in explain.items():

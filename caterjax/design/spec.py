@@ -24,7 +24,7 @@ from ..io.toml import TableReader, read_toml
 from ..models import registry
 from ..models.gait import check_n_segments
 from ..models.protocol import check_activation
-from ..solvers.integrate import MAX_SAVED_BYTES, check_run, sample_bytes
+from ..solvers.integrate import MAX_SAVED_BYTES, check_run, check_tol, sample_bytes
 from . import metrics
 
 METHODS = ("grid", "random", "lhs")
@@ -38,7 +38,10 @@ SETUP_KEYS = (
     "dt",
     "metric_dt",
 )
-SWEEP_KEYS = (*SETUP_KEYS, "set", "method", "n", "seed", "memory_mb", "metric", "maximize")
+SWEEP_KEYS = (
+    *SETUP_KEYS,
+    *("set", "method", "n", "seed", "memory_mb", "metric", "maximize", "tol"),
+)
 AXIS_KEYS = ("values", "lower", "upper", "num", "log")
 METRIC_DT = 5e-3  # s, default spacing of the samples the metrics integrate (see README)
 MAX_DESIGNS = 10**7  # designs per sweep (all n_segments together), counted from the axes
@@ -275,6 +278,7 @@ class SweepSpec:
     memory_mb: float
     document: dict
     source: str
+    tol: float | None = None
 
     @property
     def names(self) -> tuple[str, ...]:
@@ -346,6 +350,7 @@ def parse_spec(doc: dict, source: str = "<dict>") -> SweepSpec:
         r.get("memory_mb", float, 512.0),
         doc,
         source,
+        _tol(r),
     )
     problem = check_memory_mb("sweep.memory_mb", spec.memory_mb)
     if problem:
@@ -354,6 +359,15 @@ def parse_spec(doc: dict, source: str = "<dict>") -> SweepSpec:
     if points:
         setup.check_values(r, "vary", points)
     return spec
+
+
+def _tol(r: SpecReader) -> float | None:
+    if "tol" not in r.table:
+        return None
+    try:
+        return check_tol("sweep.tol", r.get("tol", float))
+    except InputError as err:
+        r.fail(str(err))
 
 
 def check_metric(r: SpecReader, field: str, metric: str, setup: Setup) -> None:

@@ -57,6 +57,7 @@ from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
 from ..errors import InputError
 from ..io.files import atomic_path, write_json
+from ..solvers.integrate import MAX_REFINEMENTS, refine_to_tol
 from ..version import version
 from . import metrics
 from .spec import SweepSpec
@@ -110,19 +111,25 @@ def plan(spec: SweepSpec, chunk: int) -> list[Chunk]:
 
 
 def columns(spec: SweepSpec) -> list[str]:
-    """Table header: design, varied parameters, n_segments, metrics, ok, status."""
+    """Table header: design, varied parameters, n_segments, metrics, err_est (the
+    error estimate of the final coordinates, m or rad), dt_used (s), tol_met, ok,
+    status."""
     names = metrics.names(spec.setup.model(max(spec.setup.n_segments)))
-    return ["design", *spec.names, "n_segments", *names, "ok", "status"]
+    extra = ["err_est", "dt_used", "tol_met"]
+    return ["design", *spec.names, "n_segments", *names, *extra, "ok", "status"]
 
 
-def _program(spec: SweepSpec, model, devices):
+def _program(spec: SweepSpec, model, devices, dt: float):
     """(varied (C,) arrays by name) -> (metrics, flags) as numpy (C,), sharded over
-    the devices; the fixed parameters are placed once, replicated."""
+    the devices, at largest step dt, with the error estimate; the fixed parameters are
+    placed once, replicated."""
     setup = spec.setup
 
     def chunk(varied, base):
         params = setup.with_values(base, varied)
-        return metrics.evaluate_batch(model, params, setup.t_end, setup.dt, setup.metric_dt)
+        return metrics.evaluate_batch(
+            model, params, setup.t_end, dt, setup.metric_dt, estimate_error=True
+        )
 
     mesh = Mesh(np.array(devices), ("d",))
     batch = NamedSharding(mesh, PartitionSpec("d"))
@@ -141,8 +148,9 @@ def _chunk_rows(spec, model, chunk: Chunk, points, values, flags) -> list[list]:
     cells = [range(offset + design.start, offset + design.stop)]
     cells += [map(repr, points[name][design].tolist()) for name in spec.names]
     cells.append([chunk.n_segments] * n)
-    for name in columns(spec)[len(spec.names) + 2 : -2]:
+    for name in columns(spec)[len(spec.names) + 2 : -3]:
         cells.append(map(repr, values[name][rows].tolist()) if name in values else [""] * n)
+    cells.append(flags["tol"][rows].astype(int).tolist())
     cells.append(flags["ok"][rows].astype(int).tolist())
     cells.append(metrics.status(model, {k: v[rows] for k, v in flags.items()}))
     return list(zip(*cells, strict=True))
@@ -152,7 +160,8 @@ def _fingerprint(spec: SweepSpec, dtype: str) -> str:
     """Hash of what fixes the numbers: the spec (less its memory budget) and dtype."""
     doc = json.loads(json.dumps(spec.document, default=str))
     doc.get("sweep", {}).pop("memory_mb", None)
-    text = json.dumps({"spec": doc, "dtype": dtype, "version": version()}, sort_keys=True)
+    text = {"spec": doc, "dtype": dtype, "version": version(), "tol": spec.tol}
+    text = json.dumps(text, sort_keys=True)
     return hashlib.sha256(text.encode()).hexdigest()
 
 
@@ -334,6 +343,8 @@ def run_sweep(
         "n_designs": spec.n_points * len(spec.setup.n_segments),
         "chunk_size": chunk,
         "chunks": len(chunks),
+        "tol": spec.tol,
+        "max_refinements": MAX_REFINEMENTS,
         "save_every": metrics.save_every(spec.setup.dt, spec.setup.metric_dt),
         "columns": [
             {"name": c, "unit": unit(spec, c)} for c in columns(spec) if c != "status"
@@ -387,7 +398,7 @@ def _run_chunks(spec, out, chunks, padded, devices, progress) -> tuple[dict, lis
     mine = [c for c in chunks if c.index % jax.process_count() == jax.process_index()]
     programs, texts = {}, []
     started, t0 = time.strftime("%Y-%m-%dT%H:%M:%S%z"), time.perf_counter()
-    computed = skipped = steady = 0
+    computed = skipped = steady = refined = 0
     steady_s = 0.0
     for k, c in enumerate(mine, 1):
         if out is not None and _done(out / c.path, header, c):
@@ -395,11 +406,27 @@ def _run_chunks(spec, out, chunks, padded, devices, progress) -> tuple[dict, lis
             continue
         tc = time.perf_counter()
         first = c.n_segments not in programs
-        if first:
-            programs[c.n_segments] = _program(spec, spec.setup.model(c.n_segments), devices)
-        rows = np.minimum(np.arange(c.start, c.start + padded), c.stop - 1)
-        values, flags = programs[c.n_segments]({n: points[n][rows] for n in spec.names})
         model = spec.setup.model(c.n_segments)
+
+        def run(dt, rows, c=c, model=model):
+            key = (c.n_segments, dt)
+            if key not in programs:
+                programs[key] = _program(spec, model, devices, dt)
+            rows = c.start + rows
+            values, flags = programs[key]({n: points[n][rows] for n in spec.names})
+            return (values, flags), values["err_est"], values["dt_used"]
+
+        programs.setdefault(c.n_segments, True)
+        (values, flags), _, _, met = refine_to_tol(
+            run,
+            c.stop - c.start,
+            spec.setup.dt,
+            spec.tol,
+            multiple=len(devices),
+            first=padded,
+        )
+        refined += int(np.sum(values["dt_used"] < values["dt_used"].max() * 0.75))
+        flags = {**flags, "tol": met, "ok": flags["ok"] & met}
         text = to_csv(_chunk_rows(spec, model, c, points, values, flags))
         if out is None:
             texts.append(text)
@@ -423,6 +450,7 @@ def _run_chunks(spec, out, chunks, padded, devices, progress) -> tuple[dict, lis
         "designs_computed": computed,
         "designs_per_s": computed / seconds if computed else None,
         "designs_per_s_without_compiling": steady / steady_s if steady else None,
+        "designs_refined": refined,
         "devices": [str(d) for d in devices],
         "process": [jax.process_index(), jax.process_count()],
     }
@@ -434,6 +462,11 @@ def unit(spec: SweepSpec, name: str) -> str:
     n_segments, ok)."""
     if name in spec.names:
         return spec.setup.params_type.info(name)["unit"]
-    if name in ("design", "n_segments", "ok"):
+    if name in ("design", "n_segments", "ok", "tol_met"):
         return ""
+    if name == "dt_used":
+        return "s"
+    if name == "err_est":
+        model = spec.setup.model(max(spec.setup.n_segments))
+        return model.column_units()[model.columns()["q"][0]]
     return metrics.unit(spec.setup.model(max(spec.setup.n_segments)), name)

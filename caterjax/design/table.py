@@ -24,7 +24,7 @@ def to_csv(rows) -> str:
 
 def read_table(path) -> dict:
     """A results CSV -> columns by name: numpy float arrays ('' -> NaN), int arrays for
-    design, n_segments and ok, a list of str for status."""
+    design, n_segments, tol_met and ok, a list of str for status."""
     return parse_table(Path(path).read_text())
 
 
@@ -35,7 +35,7 @@ def parse_table(text: str) -> dict:
         cells = [row[j] for row in rows]
         if name == "status":
             table[name] = [sys.intern(c) for c in cells]  # a few distinct texts
-        elif name in ("design", "n_segments", "ok"):
+        elif name in ("design", "n_segments", "tol_met", "ok"):
             table[name] = np.array(cells, dtype=int)
         else:
             table[name] = np.array([float(c) if c else math.nan for c in cells])

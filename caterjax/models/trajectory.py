@@ -29,6 +29,9 @@ class Trajectory:
              DIVERGED_LIMIT) and the model's physical-envelope and step checks
              (`Model.envelope`; `Model.check_notes` says what each means).
     h:       () the step used, s.
+    err_est: () estimated error of the final coordinates q(t_end) (m for the crawl's
+             positions, rad for the lift's angle; the max over the coordinates), by step
+             doubling (`simulate(..., estimate_error=True)`); NaN when not estimated.
     """
 
     t: jax.Array
@@ -39,6 +42,7 @@ class Trajectory:
     ok: jax.Array
     checks: dict = dataclasses.field(default_factory=dict)
     h: jax.Array = 0.0
+    err_est: jax.Array = math.nan
 
 
 def displacement(traj: Trajectory):

@@ -19,6 +19,7 @@ import math
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 
 from ..errors import InputError, require_finite
 from ..models.state import State
@@ -34,8 +35,33 @@ MAX_STEPS = 10**8  # steps per run (a million-step run takes seconds to minutes)
 MAX_SAVED_BYTES = 4 * 10**9  # the saved trajectory in memory, bytes (4 GB)
 
 
+SAFETY = 3.0  # the factor on the Richardson estimate (docs/model.md "Numerics")
+MAX_REFINEMENTS = 4  # halvings of the step a tolerance may ask for (dt / 16 at most)
+
+
+def _coarse_error(model, params, scheme, y0, y_end, t_end, n_steps: int, batched: bool):
+    """Step-doubling error estimate of the final coordinates y_end.q of a run of n_steps
+    steps: the same run with ceil(n/2) steps H, and SAFETY |q_h - q_H| / ((H/h)^p - 1),
+    the max over the coordinates (per design when batched). NaN for a one-step run."""
+    if n_steps < 2:
+        shape = y_end.q.shape[-1:] if batched else ()
+        return jnp.full(shape, jnp.nan, y_end.q.dtype)
+    n_c = -(-n_steps // 2)
+    big = t_end / n_c
+
+    def one(y, k):
+        return scheme.step(model, params, k * big, y, big), None
+
+    y_c, _ = jax.lax.scan(one, y0, jnp.arange(n_c).astype(big.dtype))
+    ratio = n_steps / n_c
+    diff = jnp.abs(y_end.q - y_c.q)
+    diff = jnp.max(diff, axis=0) if diff.ndim else diff
+    return SAFETY * diff / (ratio**scheme.order - 1.0)
+
+
 @functools.partial(
-    jax.jit, static_argnames=("model", "n_saves", "save_every", "batched", "scheme")
+    jax.jit,
+    static_argnames=("model", "n_saves", "save_every", "batched", "scheme", "estimate"),
 )
 def _integrate(
     model,
@@ -47,6 +73,7 @@ def _integrate(
     save_every: int,
     batched: bool = False,
     scheme=DEFAULT_SCHEME,
+    estimate: bool = False,
 ):
     def one(y, k):
         return scheme.step(model, params, k * h, y, h), None
@@ -56,14 +83,18 @@ def _integrate(
         y, _ = jax.lax.scan(one, y, ks)
         return y, y
 
-    _, ys = jax.lax.scan(block, y0, jnp.arange(n_saves))
+    y_end, ys = jax.lax.scan(block, y0, jnp.arange(n_saves))
+    err = jnp.asarray(jnp.nan, h.dtype)
+    if estimate:
+        n_steps = n_saves * save_every
+        err = _coarse_error(model, params, scheme, y0, y_end, t_end, n_steps, batched)
     states = jax.tree.map(lambda a, b: jnp.concatenate([a[None], b]), y0, ys)
     # fractions of t_end, so the last sample is t_end exactly
     t = (jnp.arange(n_saves + 1) / n_saves).astype(h.dtype) * t_end
     signals = jax.vmap(lambda ti, yi: model.observe(ti, yi, params))(t, states)
     if not batched:
         finite = bounded_states(*states)
-        traj = Trajectory(t, states.q, states.v, states.T, signals, finite, {}, h)
+        traj = Trajectory(t, states.q, states.v, states.T, signals, finite, {}, h, err)
         return _checked(model, params, traj, finite)
     # (N+1, k, B) -> (B, N+1, k): the layout jax.vmap(simulate) returns
     n_designs = states.q.shape[-1]
@@ -83,6 +114,7 @@ def _integrate(
         ok=finite,
         checks={},
         h=jnp.broadcast_to(h, (n_designs,)),
+        err_est=jnp.broadcast_to(err, (n_designs,)),
     )
     axes = jax.tree.map(lambda x: 0 if jnp.ndim(x) else None, params)
     return jax.vmap(lambda p, tr, f: _checked(model, p, tr, f), in_axes=(axes, 0, 0))(
@@ -178,6 +210,7 @@ def simulate(
     initial: State | None = None,
     dtype=None,
     scheme=None,
+    estimate_error: bool = False,
 ) -> Trajectory:
     """Integrate `model` (any registered model) with `params` from 0 to t_end (s).
 
@@ -188,7 +221,9 @@ def simulate(
     (float32 or float64) sets the precision; default: JAX's default float.
     Differentiable in `params` and `initial` in forward and reverse mode; vmap over them.
     t_end, dt and save_every are static (they fix the number of steps); so is
-    `scheme` (default `ARS222()`).
+    `scheme` (default `ARS222()`). `estimate_error` (static) also fills
+    `Trajectory.err_est` by step doubling: one more run at about twice the step (half
+    the steps, no saved samples), about 1.5x the cost (docs/model.md "Numerics").
     """
     t_end, dt, save_every = _check_call(model, params, t_end, dt, save_every)
     params.check(model.n_segments)
@@ -198,7 +233,9 @@ def simulate(
         initial = model.initial_state(params, dtype)
     else:
         initial = State(*(jnp.asarray(a, dtype) for a in initial))
-    return _run(model, params, initial, t_end, dt, save_every, dtype, scheme, False)
+    return _run(
+        model, params, initial, t_end, dt, save_every, dtype, scheme, False, estimate_error
+    )
 
 
 def simulate_batch(
@@ -210,6 +247,7 @@ def simulate_batch(
     save_every: int = 1,
     dtype=None,
     scheme=None,
+    estimate_error: bool = False,
 ) -> Trajectory:
     """Many designs in one run, laid out for speed.
 
@@ -221,7 +259,8 @@ def simulate_batch(
     (README "Speed"). Work that depends only on shared parameters (the gait signals
     when t_phase and w are shared) is done once per step, not once per design.
     Differentiable and jit-able like `simulate`; per-segment masses are not supported
-    here (use vmap).
+    here (use vmap). `estimate_error`: as in `simulate`, per design. To meet a
+    tolerance on every design: `simulate_batch_to_tol`.
     """
     t_end, dt, save_every = _check_call(model, params, t_end, dt, save_every)
     sizes = set()
@@ -243,10 +282,12 @@ def simulate_batch(
     dtype = jnp.dtype(dtype or jnp.result_type(float))
     params = jax.tree.map(lambda x: jnp.asarray(x, dtype), params)
     initial = model.initial_state(params, dtype, (n_designs,))
-    return _run(model, params, initial, t_end, dt, save_every, dtype, scheme, True)
+    return _run(
+        model, params, initial, t_end, dt, save_every, dtype, scheme, True, estimate_error
+    )
 
 
-def _run(model, params, initial, t_end, dt, save_every, dtype, scheme, batched):
+def _run(model, params, initial, t_end, dt, save_every, dtype, scheme, batched, estimate):
     """N = the smallest multiple of save_every giving a step <= dt; integrate."""
     n_designs = initial.q.shape[-1] if batched else 1
     size = sample_bytes(model, params, initial, dtype, n_designs)
@@ -263,4 +304,111 @@ def _run(model, params, initial, t_end, dt, save_every, dtype, scheme, batched):
         save_every,
         batched=batched,
         scheme=scheme or DEFAULT_SCHEME,
+        estimate=estimate,
+    )
+
+
+def check_tol(field: str, tol) -> float | None:
+    """A tolerance (None: none) as a float; InputError unless finite and > 0."""
+    if tol is None:
+        return None
+    tol = require_finite(field, tol)
+    if tol <= 0:
+        raise InputError(f"{field} = {tol!r} is not allowed: it must be > 0")
+    return tol
+
+
+def refine_to_tol(
+    run,
+    n: int,
+    dt: float,
+    tol: float | None,
+    *,
+    multiple: int = 1,
+    first: int | None = None,
+    max_refinements: int = MAX_REFINEMENTS,
+):
+    """Re-run, at halved steps, only the designs whose error estimate exceeds tol.
+
+    run(dt, rows) -> (result, err_est, h): `rows` an int array of design indices (padded
+    to a power of two times `multiple`, repeating the last, so few shapes compile);
+    result a pytree of numpy arrays with a leading axis len(rows), err_est and h (s)
+    numpy (len(rows),). Designs 0..n-1 run at dt first (padded to `first` rows,
+    default n); while some exceed tol they are re-run at dt/2, dt/4, ... at most
+    max_refinements times (padded to at most `first`). Returns (result, err_est, h, met)
+    for the n designs, met = err_est <= tol (all True without tol).
+    """
+    first = first or n
+    rows = np.minimum(np.arange(first), n - 1)
+    result, err, h = run(dt, rows)
+    result = jax.tree.map(lambda a: a[:n], result)
+    err, h = err[:n], h[:n]
+    met = np.ones(n, bool) if tol is None else err <= tol
+    for level in range(1, max_refinements + 1):
+        if tol is None or met.all():
+            break
+        bad = np.flatnonzero(~met)
+        size = multiple * 2 ** math.ceil(math.log2(max(1, -(-bad.size // multiple))))
+        size = min(size, max(first, bad.size))
+        padded = np.concatenate([bad, np.repeat(bad[-1:], size - bad.size)])
+        r, e, hh = run(dt / 2**level, padded)
+        k = bad.size
+        result = jax.tree.map(lambda a, b, bad=bad, k=k: _put(a, bad, b[:k]), result, r)
+        err, h = _put(err, bad, e[:k]), _put(h, bad, hh[:k])
+        met = err <= tol
+    return result, err, h, met
+
+
+def _put(a, rows, values):
+    a = np.array(a, copy=True)
+    a[rows] = values
+    return a
+
+
+def simulate_batch_to_tol(
+    model,
+    params,
+    t_end: float,
+    dt: float | None = None,
+    *,
+    tol: float,
+    save_every: int = 1,
+    dtype=None,
+    scheme=None,
+    max_refinements: int = MAX_REFINEMENTS,
+) -> Trajectory:
+    """`simulate_batch` with every design's error estimate within `tol` where possible.
+
+    All designs run at dt with the error estimate; those above tol are re-run (only
+    they) at dt/2, dt/4, ..., at most max_refinements halvings, with save_every
+    doubled each time so the saved samples keep their times. Returns the batched
+    Trajectory (numpy arrays) with per-design `h` (the step used) and `err_est`, and
+    checks["tol"] (the estimate met tol), which enters `ok`. Not jit-able (it looks at
+    the estimates); each refinement level and padded size compiles once.
+    """
+    tol = check_tol("tol", tol)
+    t_end, dt, save_every = _check_call(model, params, t_end, dt, save_every)
+    varied = {k: np.asarray(v) for k, v in params.as_dict().items() if np.ndim(v)}
+    n = max([len(v) for v in varied.values()], default=1)
+
+    def run(step, rows):
+        level = round(math.log2(dt / step))
+        p = params.replace(**{k: v[rows] for k, v in varied.items()})
+        traj = simulate_batch(
+            model,
+            p,
+            t_end,
+            step,
+            save_every=save_every * 2**level,
+            dtype=dtype,
+            scheme=scheme,
+            estimate_error=True,
+        )
+        traj = jax.tree.map(np.asarray, traj)
+        return traj, traj.err_est, traj.h
+
+    traj, err, h, met = refine_to_tol(run, n, dt, tol, max_refinements=max_refinements)
+    checks = {**traj.checks, "tol": met}
+    return dataclasses.replace(
+        traj, err_est=err, h=h, checks=checks, ok=np.asarray(traj.ok) & met
     )
