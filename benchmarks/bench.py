@@ -46,6 +46,7 @@ T_END = 6.0
 TOL = 1e-4  # m
 ACCURACY_DESIGNS = 50
 REPEATS = 3
+SAMPLE = 0.1  # s, spacing of the saved samples (the error estimate compares them)
 # the design space: k_E_hot, k_C_hot (N/m), delta_E (m), mu_off
 NAMES = ("k_E_hot", "k_C_hot", "delta_E", "mu_off")
 RANGES = ((5.0, 20.0), (5.0, 20.0), (0.05, 0.15), (0.05, 0.2))
@@ -70,7 +71,7 @@ def median_time(fn, repeats=REPEATS) -> float:
 
 
 def _radau_one(d):
-    rhs = reference.crawl_rhs(params_of(d).as_dict(), 2)
+    rhs = reference.crawl_rhs_fast(params_of(d).as_dict(), 2)
     t0 = time.perf_counter()
     y = reference.radau(rhs, np.zeros(4), T_END).y[:2, -1]
     return y, time.perf_counter() - t0
@@ -94,21 +95,21 @@ def caterjax_sweep(dt, dtype, chunk, tol=None, estimate=False):
     estimate within tol, refining only the designs that need it). Returns (sweep,
     stats): stats["refined"] counts designs re-run at a smaller step in the last call."""
     model, base = cj.CrawlModel(), cj.CrawlParams()
-    n_steps = round(T_END / dt)
+    every = round(SAMPLE / dt)  # the error estimate compares the runs at these samples
     stats = {}
 
     @jax.jit
     def run(block):
         p = base.replace(**{k: block[:, j] for j, k in enumerate(NAMES)})
         traj = cj.simulate_batch(
-            model, p, T_END, dt, save_every=n_steps, dtype=dtype, estimate_error=estimate
+            model, p, T_END, dt, save_every=every, dtype=dtype, estimate_error=estimate
         )
         return cj.displacement(traj)
 
     def run_tol(block):
         p = base.replace(**{k: block[:, j] for j, k in enumerate(NAMES)})
         traj = cj.simulate_batch_to_tol(
-            model, p, T_END, dt, tol=tol, save_every=n_steps, dtype=dtype
+            model, p, T_END, dt, tol=tol, save_every=every, dtype=dtype
         )
         stats["refined"] = stats.get("refined", 0) + int(np.sum(traj.h < 0.75 * dt))
         stats["missed"] = stats.get("missed", 0) + int(np.sum(~traj.checks["tol"]))

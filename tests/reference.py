@@ -6,6 +6,8 @@ Radau at tight tolerance; the tests compare caterjax against it.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from scipy.integrate import solve_ivp
 from scipy.special import expit
@@ -140,5 +142,61 @@ def lift_thermal_rhs(p: dict):
         _, dom = mechanics(t, [phi, om])
         dom += p["M_max"] * (a - h) / p["I"]
         return [om, dom, dT]
+
+    return rhs
+
+
+def _expit(z):
+    if z >= 0:
+        return 1.0 / (1.0 + math.exp(-z))
+    e = math.exp(z)
+    return e / (1.0 + e)
+
+
+def _sp(z):
+    return max(z, 0.0) + math.log1p(math.exp(-abs(z)))
+
+
+def crawl_rhs_fast(p: dict, n: int):
+    """crawl_rhs (the same equations) on Python floats: about 5x faster, for the many
+    Radau references of tests/test_error_estimate.py and the benchmark; checked equal
+    to crawl_rhs there."""
+    T, w = p["t_phase"], p["w"]
+    period = n * T
+    m = np.broadcast_to(np.asarray(p["m"], float), (n,)).tolist()
+    kEc, kEh, kCc, kCh = p["k_E_cold"], p["k_E_hot"], p["k_C_cold"], p["k_C_hot"]
+    dE, dC, b, v_s = p["delta_E"], p["delta_C"], p["b"], p["v_s"]
+    k_s, c_s, s_s, e_min, e_max = p["k_s"], p["c_s"], p["s_s"], p["e_min"], p["e_max"]
+    mu_off, mu_on = p["mu_off"], p["mu_on"]
+
+    def box(tau, t_on, t_off):
+        return sum(
+            _expit((tau + k * period - t_on) / w) - _expit((tau + k * period - t_off) / w)
+            for k in (-1, 0, 1)
+        )
+
+    def rhs(t, y):
+        x, v = y[:n].tolist(), y[n:].tolist()
+        tau = t % period
+        win = [box(tau, k * T, (k + 1) * T) for k in range(n)]
+        total = sum(win)
+        F = []
+        for k in range(n - 1):
+            a_E, a_C = win[k], win[k + 1]
+            e, de = x[k] - x[k + 1], v[k] - v[k + 1]
+            lo, hi = (e_min - e) / s_s, (e - e_max) / s_s
+            stop = k_s * s_s * (_sp(lo) - _sp(hi)) - c_s * de * (_expit(lo) + _expit(hi))
+            F.append(
+                -(kEc + a_E * (kEh - kEc)) * (e - a_E * dE)
+                - (kCc + a_C * (kCh - kCc)) * (e - a_C * dC)
+                - b * de
+                + stop
+            )
+        acc = []
+        for i in range(n):
+            mu = mu_off + (mu_on - mu_off) * (total - win[i])
+            net = (F[i] if i < n - 1 else 0.0) - (F[i - 1] if i > 0 else 0.0)
+            acc.append((net - mu * m[i] * G * math.tanh(v[i] / v_s)) / m[i])
+        return np.array(v + acc)
 
     return rhs

@@ -19,8 +19,6 @@ import reference
 import caterjax
 from caterjax import CrawlModel, CrawlParams, LiftModel, LiftParams
 
-G = 9.81
-
 
 def crawl_designs(n, seed):
     rng = np.random.default_rng(seed)
@@ -43,84 +41,34 @@ def lift_designs(n, seed, thermal):
     return {"M_max": rng.uniform(1.5, 2.5, n), "t_heat": rng.uniform(0.6, 1.2, n)}
 
 
-def _expit(z):
-    if z >= 0:
-        return 1.0 / (1.0 + math.exp(-z))
-    e = math.exp(z)
-    return e / (1.0 + e)
-
-
-def _sp(z):
-    return max(z, 0.0) + math.log1p(math.exp(-abs(z)))
-
-
-def fast_crawl_rhs(p: dict, n: int):
-    """reference.crawl_rhs (the same equations) on Python floats: about 10x faster,
-    which the many Radau references here need; checked equal to it below."""
-    T, w = p["t_phase"], p["w"]
-    period = n * T
-    m = np.broadcast_to(np.asarray(p["m"], float), (n,)).tolist()
-    kEc, kEh, kCc, kCh = p["k_E_cold"], p["k_E_hot"], p["k_C_cold"], p["k_C_hot"]
-    dE, dC, b, v_s = p["delta_E"], p["delta_C"], p["b"], p["v_s"]
-    k_s, c_s, s_s, e_min, e_max = p["k_s"], p["c_s"], p["s_s"], p["e_min"], p["e_max"]
-    mu_off, mu_on = p["mu_off"], p["mu_on"]
-
-    def box(tau, t_on, t_off):
-        return sum(
-            _expit((tau + k * period - t_on) / w) - _expit((tau + k * period - t_off) / w)
-            for k in (-1, 0, 1)
-        )
-
-    def rhs(t, y):
-        x, v = y[:n].tolist(), y[n:].tolist()
-        tau = t % period
-        win = [box(tau, k * T, (k + 1) * T) for k in range(n)]
-        total = sum(win)
-        F = []
-        for k in range(n - 1):
-            a_E, a_C = win[k], win[k + 1]
-            e, de = x[k] - x[k + 1], v[k] - v[k + 1]
-            lo, hi = (e_min - e) / s_s, (e - e_max) / s_s
-            stop = k_s * s_s * (_sp(lo) - _sp(hi)) - c_s * de * (_expit(lo) + _expit(hi))
-            F.append(
-                -(kEc + a_E * (kEh - kEc)) * (e - a_E * dE)
-                - (kCc + a_C * (kCh - kCc)) * (e - a_C * dC)
-                - b * de
-                + stop
-            )
-        acc = []
-        for i in range(n):
-            mu = mu_off + (mu_on - mu_off) * (total - win[i])
-            net = (F[i] if i < n - 1 else 0.0) - (F[i - 1] if i > 0 else 0.0)
-            acc.append((net - mu * m[i] * G * math.tanh(v[i] / v_s)) / m[i])
-        return np.array(v + acc)
-
-    return rhs
-
-
 def crawl_final(as_floats, n_seg, t_end):
-    def final(p):
-        rhs = fast_crawl_rhs(as_floats(p), n_seg)
-        return reference.radau(rhs, np.zeros(2 * n_seg), t_end).y[:n_seg, -1]
+    """Function: (params, sample times) -> reference positions (samples, n_seg)."""
+
+    def final(p, t):
+        rhs = reference.crawl_rhs_fast(as_floats(p), n_seg)
+        return reference.radau(rhs, np.zeros(2 * n_seg), t_end, t_eval=t).y[:n_seg].T
 
     return final
 
 
 def lift_final(as_floats, t_end, thermal):
-    def final(p):
+    """Function: (params, sample times) -> reference angles (samples, 1)."""
+
+    def final(p, t):
         f = as_floats(p)
         if thermal:
             rhs, y0 = reference.lift_thermal_rhs(f), [0.0, 0.0, f["T_amb"]]
         else:
             rhs, y0 = reference.lift_rhs(f), [0.0, 0.0]
-        return reference.radau(rhs, y0, t_end).y[:1, -1]
+        return reference.radau(rhs, y0, t_end, t_eval=t).y[:1].T
 
     return final
 
 
 def bound_ratios(model, base, values, t_end, final, dtype, dt=None):
-    """(true error / estimate, true error, estimate) of the final coordinates, per
-    design, one batched run with the estimate."""
+    """(true error / estimate, true error, estimate) per design, one batched run with
+    the estimate; the true error is the max over the coordinates and saved samples
+    (every 10 steps) against Radau."""
     traj = caterjax.simulate_batch(
         model,
         base.replace(**values),
@@ -166,7 +114,7 @@ def test_fast_crawl_reference_is_the_reference(as_floats):
     rng = np.random.default_rng(0)
     for n in (2, 3):
         p = as_floats(CrawlParams(k_E_hot=13.0, mu_off=0.17))
-        fast, slow = fast_crawl_rhs(p, n), reference.crawl_rhs(p, n)
+        fast, slow = reference.crawl_rhs_fast(p, n), reference.crawl_rhs(p, n)
         for _ in range(50):
             t, y = rng.uniform(0, 6), rng.normal(size=2 * n) * 0.05
             np.testing.assert_allclose(fast(t, y), slow(t, y), rtol=1e-12, atol=1e-12)
@@ -191,3 +139,75 @@ def test_error_estimate_bounds_the_true_error(case, as_floats):
         f" true max {true.max():.2e}, estimate max {est.max():.2e}"
     )
     assert np.all(true <= est), f"not bounded on {np.sum(true > est)} designs: {ratio}"
+
+
+# --- the tolerance: only the designs that need it are refined ---------------------------
+
+TOL_SPEC = {
+    "sweep": {"model": "crawl", "t_end": 2.0, "dt": 4e-3, "method": "random", "n": 6},
+    "vary": {
+        "k_E_hot": {"lower": 5.0, "upper": 20.0},
+        "delta_E": {"lower": 0.05, "upper": 0.15},
+    },
+}
+
+
+def test_sweep_tol_refines_only_the_designs_above_it():
+    from caterjax.design.spec import parse_spec
+    from caterjax.design.sweep import run_sweep
+
+    plain = run_sweep(parse_spec(TOL_SPEC)).table
+    est = plain["err_est"]
+    assert np.all(np.isfinite(est)) and np.all(plain["tol_met"] == 1)
+    assert np.all(plain["dt_used"] == 4e-3)
+    tol = float(np.median(est))
+    doc = {**TOL_SPEC, "sweep": {**TOL_SPEC["sweep"], "tol": tol}}
+    table = run_sweep(parse_spec(doc)).table
+    above = est > tol
+    assert above.any() and not above.all()
+    # designs within tol at dt are not re-run: the same row
+    np.testing.assert_array_equal(table["dt_used"][~above], 4e-3)
+    np.testing.assert_array_equal(table["err_est"][~above], est[~above])
+    assert np.all(table["dt_used"][above] <= 2e-3)
+    met = table["tol_met"] == 1
+    assert np.all(table["err_est"][met] <= tol)
+    assert np.all(table["ok"][~met] == 0)
+
+
+def test_simulate_batch_to_tol_meets_it_and_keeps_the_sample_times():
+    p = CrawlParams().replace(
+        k_E_hot=np.linspace(5, 20, 5), mu_off=np.linspace(0.05, 0.2, 5)
+    )
+    model = CrawlModel()
+    coarse = caterjax.simulate_batch(model, p, 2.0, 4e-3, save_every=5, estimate_error=True)
+    tol = float(np.median(coarse.err_est))
+    traj = caterjax.simulate_batch_to_tol(model, p, 2.0, 4e-3, tol=tol, save_every=5)
+    np.testing.assert_array_equal(traj.t, coarse.t)
+    assert np.all(traj.err_est[traj.checks["tol"]] <= tol)
+    assert np.any(traj.h < 4e-3) and np.any(traj.h == 4e-3)
+    np.testing.assert_array_equal(traj.ok, np.asarray(coarse.ok) & traj.checks["tol"])
+
+
+def test_error_estimate_is_nan_unless_asked_and_costs_no_change_to_the_run():
+    a = caterjax.simulate(CrawlModel(), CrawlParams(), 1.0)
+    b = caterjax.simulate(CrawlModel(), CrawlParams(), 1.0, estimate_error=True)
+    assert math.isnan(float(a.err_est)) and float(b.err_est) > 0
+    np.testing.assert_array_equal(a.q, b.q)
+
+
+def test_simulate_cli_tol_halves_the_step_and_reports(tmp_path):
+    import json
+
+    from caterjax.cli.main import main
+
+    out = tmp_path / "run"
+    args = ["simulate", "crawl", "--t-end", "2", "--dt", "4e-3", "--out", str(out)]
+    assert main(args) == 0
+    loose = json.loads((out / "summary.json").read_text())
+    assert loose["err_est"] > 0 and loose["tol"] is None and loose["tol_met"]
+    tol = loose["err_est"] / 2
+    assert main([*args, "--tol", repr(tol)]) == 0
+    tight = json.loads((out / "summary.json").read_text())
+    assert tight["dt"] <= 2e-3 and tight["tol"] == tol
+    assert tight["tol_met"] == (tight["err_est"] <= tol)
+    assert main([*args, "--tol", "-1"]) == 2

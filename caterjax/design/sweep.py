@@ -45,6 +45,7 @@ import json
 import math
 import os
 import platform
+import re
 import shutil
 import sys
 import time
@@ -468,5 +469,7 @@ def unit(spec: SweepSpec, name: str) -> str:
         return "s"
     if name == "err_est":
         model = spec.setup.model(max(spec.setup.n_segments))
-        return model.column_units()[model.columns()["q"][0]]
+        units = {re.sub(r"\d+$", "<i>", c): None for c in model.columns()["q"]}
+        found = {model.column_units().get(c, "") for c in units}
+        return "/".join(sorted(found))
     return metrics.unit(spec.setup.model(max(spec.setup.n_segments)), name)

@@ -29,9 +29,11 @@ class Trajectory:
              DIVERGED_LIMIT) and the model's physical-envelope and step checks
              (`Model.envelope`; `Model.check_notes` says what each means).
     h:       () the step used, s.
-    err_est: () estimated error of the final coordinates q(t_end) (m for the crawl's
-             positions, rad for the lift's angle; the max over the coordinates), by step
-             doubling (`simulate(..., estimate_error=True)`); NaN when not estimated.
+    err_est: () estimated error of the saved coordinates q (m for the crawl's
+             positions, rad for the lift's angle; the max over the coordinates and the
+             saved samples, every second one when the save interval is odd), by step
+             doubling (`simulate(..., estimate_error=True)`, docs/model.md "Numerics");
+             NaN when not estimated.
     """
 
     t: jax.Array

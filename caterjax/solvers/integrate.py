@@ -35,27 +35,46 @@ MAX_STEPS = 10**8  # steps per run (a million-step run takes seconds to minutes)
 MAX_SAVED_BYTES = 4 * 10**9  # the saved trajectory in memory, bytes (4 GB)
 
 
-SAFETY = 3.0  # the factor on the Richardson estimate (docs/model.md "Numerics")
+SAFETY = 10.0  # the factor on the Richardson estimate (docs/model.md "Numerics")
 MAX_REFINEMENTS = 4  # halvings of the step a tolerance may ask for (dt / 16 at most)
 
 
-def _coarse_error(model, params, scheme, y0, y_end, t_end, n_steps: int, batched: bool):
-    """Step-doubling error estimate of the final coordinates y_end.q of a run of n_steps
-    steps: the same run with ceil(n/2) steps H, and SAFETY |q_h - q_H| / ((H/h)^p - 1),
-    the max over the coordinates (per design when batched). NaN for a one-step run."""
+def _coarse_error(model, params, scheme, y0, q_saved, y_end, t_end, save_every, batched):
+    """Step-doubling error estimate of a run of n_saves x save_every steps h whose saved
+    coordinates (after the initial state) are q_saved (n_saves, n_q, ...).
+
+    The same run at H = 2h is compared with it at the saved samples both runs have
+    (every sample when save_every is even, every second one when it is odd), and the
+    estimate is SAFETY |q_h - q_H| / (2^p - 1), the max over those samples and the
+    coordinates (per design when batched). When the step count is odd, H = t_end /
+    ceil(n/2) and only the final state is compared (with (H/h)^p - 1). NaN for a
+    one-step run."""
+    n_saves = q_saved.shape[0]
+    n_steps = n_saves * save_every
+    axes = (0, 1) if batched else None
     if n_steps < 2:
         shape = y_end.q.shape[-1:] if batched else ()
         return jnp.full(shape, jnp.nan, y_end.q.dtype)
-    n_c = -(-n_steps // 2)
+    if n_steps % 2:
+        n_c, per_block = -(-n_steps // 2), -(-n_steps // 2)
+        fine = y_end.q[None]
+    elif save_every % 2 == 0:
+        n_c, per_block, fine = n_steps // 2, save_every // 2, q_saved
+    else:
+        n_c, per_block, fine = n_steps // 2, save_every, q_saved[1::2]
     big = t_end / n_c
 
     def one(y, k):
         return scheme.step(model, params, k * big, y, big), None
 
-    y_c, _ = jax.lax.scan(one, y0, jnp.arange(n_c).astype(big.dtype))
+    def block(y, j):
+        ks = (j * per_block + jnp.arange(per_block)).astype(big.dtype)
+        y, _ = jax.lax.scan(one, y, ks)
+        return y, y.q
+
+    _, coarse = jax.lax.scan(block, y0, jnp.arange(n_c // per_block))
     ratio = n_steps / n_c
-    diff = jnp.abs(y_end.q - y_c.q)
-    diff = jnp.max(diff, axis=0) if diff.ndim else diff
+    diff = jnp.max(jnp.abs(fine - coarse), axis=axes)
     return SAFETY * diff / (ratio**scheme.order - 1.0)
 
 
@@ -86,8 +105,9 @@ def _integrate(
     y_end, ys = jax.lax.scan(block, y0, jnp.arange(n_saves))
     err = jnp.asarray(jnp.nan, h.dtype)
     if estimate:
-        n_steps = n_saves * save_every
-        err = _coarse_error(model, params, scheme, y0, y_end, t_end, n_steps, batched)
+        err = _coarse_error(
+            model, params, scheme, y0, ys.q, y_end, t_end, save_every, batched
+        )
     states = jax.tree.map(lambda a, b: jnp.concatenate([a[None], b]), y0, ys)
     # fractions of t_end, so the last sample is t_end exactly
     t = (jnp.arange(n_saves + 1) / n_saves).astype(h.dtype) * t_end
