@@ -68,23 +68,24 @@ def lift_final(as_floats, t_end, thermal):
 def bound_ratios(model, base, values, t_end, final, dtype, dt=None):
     """(true error / estimate, true error, estimate) per design, one batched run with
     the estimate; the true error is the max over the coordinates and saved samples
-    (every 10 steps) against Radau."""
+    (every 20 ms) against Radau."""
+    dt = dt or model.default_dt
     traj = caterjax.simulate_batch(
         model,
         base.replace(**values),
         t_end,
         dt,
-        save_every=10,
+        save_every=round(0.02 / dt),
         dtype=dtype,
         estimate_error=True,
     )
     assert np.all(np.asarray(traj.ok))
-    q = np.asarray(traj.q[:, -1, :], dtype=float)
-    n = len(q)
-    refs = [
-        final(base.replace(**{k: float(v[i]) for k, v in values.items()})) for i in range(n)
-    ]
-    true = np.array([np.max(np.abs(q[i] - refs[i])) for i in range(n)])
+    q, t = np.asarray(traj.q, dtype=float), np.asarray(traj.t[0], dtype=float)
+    true = []
+    for i in range(len(q)):
+        p = base.replace(**{k: float(v[i]) for k, v in values.items()})
+        true.append(np.max(np.abs(q[i] - final(p, t))))
+    true = np.array(true)
     est = np.asarray(traj.err_est, dtype=float)
     return true / est, true, est
 

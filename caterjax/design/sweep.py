@@ -426,7 +426,7 @@ def _run_chunks(spec, out, chunks, padded, devices, progress) -> tuple[dict, lis
             multiple=len(devices),
             first=padded,
         )
-        refined += int(np.sum(values["dt_used"] < values["dt_used"].max() * 0.75))
+        refined += int(np.sum(values["dt_used"] < 0.75 * spec.setup.dt))
         flags = {**flags, "tol": met, "ok": flags["ok"] & met}
         text = to_csv(_chunk_rows(spec, model, c, points, values, flags))
         if out is None:
