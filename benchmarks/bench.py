@@ -70,10 +70,11 @@ def median_time(fn, repeats=REPEATS) -> float:
     return statistics.median(times)
 
 
-def _radau_one(d):
+def _radau_one(job):
+    d, t_end = job
     rhs = reference.crawl_rhs_fast(params_of(d).as_dict(), 2)
     t0 = time.perf_counter()
-    y = reference.radau(rhs, np.zeros(4), T_END).y[:2, -1]
+    y = reference.radau(rhs, np.zeros(4), t_end).y[:2, -1]
     return y, time.perf_counter() - t0
 
 
@@ -82,7 +83,7 @@ def radau_positions(ds) -> tuple[np.ndarray, float]:
     from multiprocessing import get_context
 
     with get_context("spawn").Pool(2) as pool:
-        out = pool.map(_radau_one, list(ds))
+        out = pool.map(_radau_one, [(d, T_END) for d in ds])
     return np.array([y for y, _ in out]), float(np.median([s for _, s in out]))
 
 
@@ -305,7 +306,12 @@ def main():
         action="store_true",
         help="only the accuracy and sweep comparison (no gradient, compile, fit timings)",
     )
+    parser.add_argument(
+        "--t-end", type=float, default=6.0, help="horizon, s (default 6: the task)"
+    )
     args = parser.parse_args()
+    global T_END
+    T_END = args.t_end
     n_big = 10_000 if args.quick else args.designs
     print(f"jax {jax.__version__}, {os.cpu_count()} CPU(s), devices {jax.devices()}")
     print(f"load: {os.getloadavg()}")
@@ -367,7 +373,7 @@ def main():
         ("scipy Radau rtol 1e-10 (the reference), loop", ACCURACY_DESIGNS, 0.0, 1 / radau_s)
     )
 
-    print(f"\nSweep of the 6 s crawl over {', '.join(NAMES)};")
+    print(f"\nSweep of the {T_END:g} s crawl over {', '.join(NAMES)};")
     print("error = max |final position - Radau| (m) on the", ACCURACY_DESIGNS, "designs")
     head = f"{'tool':46s} {'designs':>8s} {'error':>8s} {'designs/s':>11s}"
     print(f"{head} {'/ diffrax':>10s}")
