@@ -1,0 +1,214 @@
+"""The step-doubling error estimate (Trajectory.err_est) bounds the true error.
+
+On random designs across the documented ranges (docs/model.md "Numerics"), the
+estimate of the final coordinates' error is compared with the error against the
+independent scipy Radau reference (tests/reference.py, rtol 1e-10): it must bound it
+on every design. Short horizons keep the references to about a second each; nothing
+is precomputed.
+"""
+
+from __future__ import annotations
+
+import math
+
+import jax.numpy as jnp
+import numpy as np
+import pytest
+import reference
+
+import caterjax
+from caterjax import CrawlModel, CrawlParams, LiftModel, LiftParams
+
+
+def crawl_designs(n, seed):
+    rng = np.random.default_rng(seed)
+    return {
+        "k_E_hot": rng.uniform(5, 20, n),
+        "k_C_hot": rng.uniform(5, 20, n),
+        "delta_E": rng.uniform(0.05, 0.15, n),
+        "mu_off": rng.uniform(0.05, 0.2, n),
+    }
+
+
+def lift_designs(n, seed, thermal):
+    rng = np.random.default_rng(seed)
+    if thermal:
+        return {
+            "M_max": rng.uniform(1.5, 2.5, n),
+            "V": rng.uniform(8.0, 10.0, n),
+            "R_s": rng.uniform(1.0, 2.0, n),
+        }
+    return {"M_max": rng.uniform(1.5, 2.5, n), "t_heat": rng.uniform(0.6, 1.2, n)}
+
+
+def crawl_final(as_floats, n_seg, t_end):
+    """Function: (params, sample times) -> reference positions (samples, n_seg)."""
+
+    def final(p, t):
+        rhs = reference.crawl_rhs_fast(as_floats(p), n_seg)
+        return reference.radau(rhs, np.zeros(2 * n_seg), t_end, t_eval=t).y[:n_seg].T
+
+    return final
+
+
+def lift_final(as_floats, t_end, thermal):
+    """Function: (params, sample times) -> reference angles (samples, 1)."""
+
+    def final(p, t):
+        f = as_floats(p)
+        if thermal:
+            rhs, y0 = reference.lift_thermal_rhs(f), [0.0, 0.0, f["T_amb"]]
+        else:
+            rhs, y0 = reference.lift_rhs(f), [0.0, 0.0]
+        return reference.radau(rhs, y0, t_end, t_eval=t).y[:1].T
+
+    return final
+
+
+def bound_ratios(model, base, values, t_end, final, dtype, dt=None):
+    """(true error / estimate, true error, estimate) per design, one batched run with
+    the estimate; the true error is the max over the coordinates and saved samples
+    (every 20 ms) against Radau."""
+    dt = dt or model.default_dt
+    traj = caterjax.simulate_batch(
+        model,
+        base.replace(**values),
+        t_end,
+        dt,
+        save_every=round(0.02 / dt),
+        dtype=dtype,
+        estimate_error=True,
+    )
+    assert np.all(np.asarray(traj.ok))
+    q, t = np.asarray(traj.q, dtype=float), np.asarray(traj.t[0], dtype=float)
+    true = []
+    for i in range(len(q)):
+        p = base.replace(**{k: float(v[i]) for k, v in values.items()})
+        true.append(np.max(np.abs(q[i] - final(p, t))))
+    true = np.array(true)
+    est = np.asarray(traj.err_est, dtype=float)
+    return true / est, true, est
+
+
+# name: (model, designs(n, seed), count, horizon (s), reference(as_floats))
+CASES = {
+    "crawl, 2 segments": (
+        CrawlModel(), lambda n, s: crawl_designs(n, s), 18, 2.0,
+        lambda af: crawl_final(af, 2, 2.0),
+    ),
+    "crawl, 3 segments": (
+        CrawlModel(n_segments=3), lambda n, s: crawl_designs(n, s), 10, 3.0,
+        lambda af: crawl_final(af, 3, 3.0),
+    ),
+    "lift, instant": (
+        LiftModel(), lambda n, s: lift_designs(n, s, False), 14, 1.0,
+        lambda af: lift_final(af, 1.0, False),
+    ),
+    "lift, thermal": (
+        LiftModel(activation="thermal"), lambda n, s: lift_designs(n, s, True), 10, 4.4,
+        lambda af: lift_final(af, 4.4, True),
+    ),
+}  # fmt: skip
+
+
+def test_fast_crawl_reference_is_the_reference(as_floats):
+    rng = np.random.default_rng(0)
+    for n in (2, 3):
+        p = as_floats(CrawlParams(k_E_hot=13.0, mu_off=0.17))
+        fast, slow = reference.crawl_rhs_fast(p, n), reference.crawl_rhs(p, n)
+        for _ in range(50):
+            t, y = rng.uniform(0, 6), rng.normal(size=2 * n) * 0.05
+            np.testing.assert_allclose(fast(t, y), slow(t, y), rtol=1e-12, atol=1e-12)
+
+
+@pytest.mark.parametrize("case", list(CASES))
+def test_error_estimate_bounds_the_true_error(case, as_floats):
+    """Measured (2026-12-13, float64, default steps, 52 designs in all): docs/model.md
+    "Numerics", "Error estimate"."""
+    model, make, count, t_end, ref = CASES[case]
+    seed = list(CASES).index(case) + 1
+    ratio, true, est = bound_ratios(
+        model,
+        CrawlParams() if "crawl" in case else LiftParams(),
+        make(count, seed),
+        t_end,
+        ref(as_floats),
+        jnp.float64,
+    )
+    print(
+        f"{case}: true/estimate max {ratio.max():.3f}, median {np.median(ratio):.3f};"
+        f" true max {true.max():.2e}, estimate max {est.max():.2e}"
+    )
+    assert np.all(true <= est), f"not bounded on {np.sum(true > est)} designs: {ratio}"
+
+
+# --- the tolerance: only the designs that need it are refined ---------------------------
+
+TOL_SPEC = {
+    "sweep": {"model": "crawl", "t_end": 2.0, "dt": 4e-3, "method": "random", "n": 6},
+    "vary": {
+        "k_E_hot": {"lower": 5.0, "upper": 20.0},
+        "delta_E": {"lower": 0.05, "upper": 0.15},
+    },
+}
+
+
+def test_sweep_tol_refines_only_the_designs_above_it():
+    from caterjax.design.spec import parse_spec
+    from caterjax.design.sweep import run_sweep
+
+    plain = run_sweep(parse_spec(TOL_SPEC)).table
+    est = plain["err_est"]
+    assert np.all(np.isfinite(est)) and np.all(plain["tol_met"] == 1)
+    assert np.all(plain["dt_used"] == 4e-3)
+    tol = float(np.median(est))
+    doc = {**TOL_SPEC, "sweep": {**TOL_SPEC["sweep"], "tol": tol}}
+    table = run_sweep(parse_spec(doc)).table
+    above = est > tol
+    assert above.any() and not above.all()
+    # designs within tol at dt are not re-run: the same row
+    np.testing.assert_array_equal(table["dt_used"][~above], 4e-3)
+    np.testing.assert_array_equal(table["err_est"][~above], est[~above])
+    assert np.all(table["dt_used"][above] <= 2e-3)
+    met = table["tol_met"] == 1
+    assert np.all(table["err_est"][met] <= tol)
+    assert np.all(table["ok"][~met] == 0)
+
+
+def test_simulate_batch_to_tol_meets_it_and_keeps_the_sample_times():
+    p = CrawlParams().replace(
+        k_E_hot=np.linspace(5, 20, 5), mu_off=np.linspace(0.05, 0.2, 5)
+    )
+    model = CrawlModel()
+    coarse = caterjax.simulate_batch(model, p, 2.0, 4e-3, save_every=5, estimate_error=True)
+    tol = float(np.median(coarse.err_est))
+    traj = caterjax.simulate_batch_to_tol(model, p, 2.0, 4e-3, tol=tol, save_every=5)
+    np.testing.assert_array_equal(traj.t, coarse.t)
+    assert np.all(traj.err_est[traj.checks["tol"]] <= tol)
+    assert np.any(traj.h < 4e-3) and np.any(traj.h == 4e-3)
+    np.testing.assert_array_equal(traj.ok, np.asarray(coarse.ok) & traj.checks["tol"])
+
+
+def test_error_estimate_is_nan_unless_asked_and_costs_no_change_to_the_run():
+    a = caterjax.simulate(CrawlModel(), CrawlParams(), 1.0)
+    b = caterjax.simulate(CrawlModel(), CrawlParams(), 1.0, estimate_error=True)
+    assert math.isnan(float(a.err_est)) and float(b.err_est) > 0
+    np.testing.assert_array_equal(a.q, b.q)
+
+
+def test_simulate_cli_tol_halves_the_step_and_reports(tmp_path):
+    import json
+
+    from caterjax.cli.main import main
+
+    out = tmp_path / "run"
+    args = ["simulate", "crawl", "--t-end", "2", "--dt", "4e-3", "--out", str(out)]
+    assert main(args) == 0
+    loose = json.loads((out / "summary.json").read_text())
+    assert loose["err_est"] > 0 and loose["tol"] is None and loose["tol_met"]
+    tol = loose["err_est"] / 2
+    assert main([*args, "--tol", repr(tol)]) == 0
+    tight = json.loads((out / "summary.json").read_text())
+    assert tight["dt"] <= 2e-3 and tight["tol"] == tol
+    assert tight["tol_met"] == (tight["err_est"] <= tol)
+    assert main([*args, "--tol", "-1"]) == 2
