@@ -179,3 +179,9 @@ def test_non_numeric_n_segments_raise_input_error(n):
 def test_gait_for_the_wrong_number_of_segments_is_refused():
     with pytest.raises(InputError, match=r"gait is for 2 segments.*n_segments = 3"):
         caterjax.CrawlModel(n_segments=3, gait=wave_gait(2))
+
+
+def test_a_huge_chain_is_refused_before_anything_is_built():
+    # 1e5 segments would need n^2 gait tables and state: one clear line instead
+    with pytest.raises(InputError, match=r"n_segments = 100000 is not allowed.*<= 1000"):
+        caterjax.CrawlModel(n_segments=100000)
