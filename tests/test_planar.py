@@ -55,22 +55,24 @@ def test_registered_and_default_programme():
 STIFF = dict(k_n=3e5, c_n=219.0)  # N/m, N s/m per corner: 30x the default stiffness
 
 
-@pytest.mark.parametrize(("n", "t_end"), [(2, 2.0), (3, 3.0)])
-def test_crawl_reduction(n, t_end):
-    """Lift tendon never heated, stiff floor: x_i follow the 1-D chain all along."""
-    crawl = caterjax.simulate(CrawlModel(n), CrawlParams(), t_end, 1e-4, save_every=100)
+@pytest.mark.parametrize("n", [2, 3])
+def test_crawl_reduction(n):
+    """Lift tendon never heated, stiff floor: over the default 6 s crawl the x_i follow
+    the 1-D chain (same gait; mu_on = mu (m g + F_mag) / (m g)) all along."""
+    crawl = caterjax.simulate(CrawlModel(n), CrawlParams(), 6.0, 1e-4, save_every=100)
     traj = caterjax.simulate(
-        PlanarModel(n), PlanarParams(**STIFF), t_end, 1e-4, save_every=100
+        PlanarModel(n), PlanarParams(**STIFF), 6.0, 2e-4, save_every=50
     )
     x, _, th = split(traj, n)
     assert bool(traj.ok)
+    np.testing.assert_allclose(np.asarray(traj.t), np.asarray(crawl.t), atol=1e-9)
     err = np.max(np.abs(x - x[0] - np.asarray(crawl.q)))
     # The difference is the floor's response time: the normal load (so the friction)
-    # lags the magnet switching, about k_n^(-1/2). Max over the run at k_n = 3e5 N/m
-    # (measured over 6 s: 4e-4 m for n = 2, 8e-4 m for n = 3; one cycle here).
+    # lags the magnet switching, about k_n^(-1/2). Measured max over the 6 s at
+    # k_n = 3e5 N/m: 2.8e-4 m (n = 2), 5.1e-4 m (n = 3); at 1e6 N/m 1.5e-4, 2.6e-4 m.
     assert err <= 1e-3, err
     assert np.max(np.abs(th)) < 1e-3  # it stays flat
-    assert np.min(x[-1] - x[0]) > 0.03  # and it does crawl
+    assert np.min(x[-1] - x[0]) > 0.1  # and it does crawl
 
 
 # --- 2. lift reduction ----------------------------------------------------------------
@@ -183,6 +185,25 @@ def test_shipped_programme_rolls_the_rear_segment_forward(shipped):
     assert int(values["airborne"]) == 0 and int(values["contact_losses"]) >= 1
 
 
+def test_shipped_programme_rolls_in_thermal_mode_with_a_longer_lift_phase():
+    """Thermal (Table 1 coils): the tendon heats up in seconds, so the lift phase
+    (phase_3, 1.5 s in the file) is given 6 s; the rear segment then rolls over."""
+    model = PlanarModel(2, "thermal", load_programme(SHIPPED))
+    p = PlanarParams(phase_3=6.0)
+    assert model.programme.spans(1.0, p.phase_durations())[6][1:] == (
+        12.0,
+        "lift and roll the rear segment",
+    )
+    traj = caterjax.simulate(model, p, 12.5, save_every=10)
+    _, _, th = split(traj, 2)
+    values, flags = model.metrics(p, traj)
+    assert bool(flags["ok"]) and bool(flags["reached"])
+    # measured 10.514 s: 4.5 s into the lift phase (the lift model's t_90 is 4.39 s)
+    assert 6.0 < float(values["t_roll"]) < 12.0
+    assert abs(th[-1, 1] + math.pi) < 0.02 and abs(th[-1, 0]) < 0.02
+    assert float(values["energy_L1"]) > 0
+
+
 # --- 4. gradients and batching --------------------------------------------------------
 
 CASE = PlanarModel.gradcheck_cases()[0]  # a crawl stroke, then lifting: 0.4 s
@@ -207,7 +228,7 @@ def test_gradient_matches_central_differences():
 
 
 def test_vmap_and_batch_equal_a_loop():
-    values = jnp.array([0.8, 1.0, 1.3])  # phase_1: the duration of the crawl stroke
+    values = jnp.array([0.12, 0.15, 0.2])  # phase_1: the duration of the stroke, s
 
     def run(k):
         p = CASE.params.replace(phase_1=k)

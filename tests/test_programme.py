@@ -132,6 +132,9 @@ def test_sweep_spec_and_recipe_with_a_programme(tmp_path):
     recipe.write_text(
         f"""
 [free.phase_3]
+init = 1.5
+lower = 0.5
+upper = 3.0
 [[experiment]]
 name = "roll"
 model = "planar"
@@ -139,18 +142,15 @@ programme = "{SHIPPED}"
 t_end = 7.0
 [[measurement]]
 type = "event"
-column = "theta2"
-level_deg = -90.0
+column = "x2"
+level = 0.1
 value = 6.5
 sigma = 0.01
 """
     )
-    try:
-        problem, _, _ = load_recipe(recipe)
-    except Exception as err:  # an event is an upward crossing: -90 deg is refused
-        assert "theta2" in str(err) or "level" in str(err)
-    else:
-        assert problem.experiments[0].model.programme == load_programme(SHIPPED)
+    problem, _, _ = load_recipe(recipe)
+    assert problem.experiments[0].model.programme == load_programme(SHIPPED)
+    assert [(f.name, f.init) for f in problem.free] == [("phase_3", 1.5)]  # seconds
     bad = tmp_path / "bad.toml"
     bad.write_text(
         spec.source

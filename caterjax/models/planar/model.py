@@ -134,7 +134,7 @@ class PlanarModel(PlanarOutputs, Model):
         return tuple(
             like(c, ref)
             for c in self.programme.channels(
-                t, params.t_phase, params.w, params.phase_factors()
+                t, params.t_phase, params.w, params.phase_durations()
             )
         )
 

@@ -228,7 +228,7 @@ class PlanarOutputs:
     def _spans(self, params, t_end):
         """Played phases (start, end, name) up to t_end, s (periodic ones repeated)."""
         spans = self.programme.spans(
-            float(params.t_phase), [float(f) for f in params.phase_factors()]
+            float(params.t_phase), [float(f) for f in params.phase_durations()]
         )
         if not self.programme.periodic:
             return [s for s in spans if s[0] < t_end]
@@ -360,12 +360,13 @@ class PlanarOutputs:
                 )
             ]
         )
-        # I_cm given explicitly: its default 0 ("the box's") is not differentiable
+        # I_cm and the phase durations given explicitly: their default 0 ("the box's",
+        # "the programme's") is not differentiable
         box = cls.params_type()
         box_I = box.m * (box.length**2 + box.height**2) / 12
 
         def params(**values):
-            return cls.params_type(I_cm=box_I, **values)
+            return cls.params_type(I_cm=box_I, phase_1=0.15, phase_2=1.0, **values)
 
         return [
             GradCase(

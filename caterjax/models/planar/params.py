@@ -3,9 +3,10 @@
 Crawl element, stroke-limit and signal names are those of CrawlParams; the lift
 tendon's thermal coil uses the L_ prefix as in LiftParams. In thermal activation the
 element stiffnesses come from the coil geometry and G_M, G_A, and the k_*_cold, k_*_hot
-fields are unused. phase_1 ... phase_12 scale the durations of the programme's phases
-(phase k lasts t_phase * phase_k * its programme duration), so every phase duration
-is a parameter that can be fitted, swept or differentiated.
+fields are unused. phase_1 ... phase_12 are the durations of the programme's phases in
+seconds (0, the default: the duration the programme gives; t_phase scales the whole
+programme: phase k lasts t_phase * phase_k), so every phase duration is a parameter
+that can be fitted, swept or differentiated.
 """
 
 from __future__ import annotations
@@ -29,7 +30,7 @@ PHASE_NAMES = tuple(f"phase_{k}" for k in range(1, MAX_PHASES + 1))
 
 
 def _phase(k: int):
-    return param(1.0, "", POSITIVE, f"duration factor of programme phase {k}")
+    return param(0.0, "s", NONNEG, f"duration of programme phase {k}; 0: the programme's")
 
 
 @parameters
@@ -101,6 +102,7 @@ class PlanarParams(ThermalParams):
     L_n_c: float = coil_field(NITICU, "n_c", "lift tendon (NiTiCu)")
     L_T_tr: float = coil_field(NITICU, "T_tr", "lift tendon (NiTiCu)")
 
-    def phase_factors(self) -> tuple:
-        """(phase_1, ..., phase_12), the duration factors of the programme's phases."""
+    def phase_durations(self) -> tuple:
+        """(phase_1, ..., phase_12): durations of the programme's phases, s (0: the
+        programme's own)."""
         return tuple(getattr(self, name) for name in PHASE_NAMES)

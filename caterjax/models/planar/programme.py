@@ -1,13 +1,13 @@
 """Programmes: what the planar body's magnets and heaters do, phase by phase.
 
-A programme is a table of phases. Each phase has a name, a duration (s, at
-t_phase = 1 and phase factor 1), the segments whose magnets are on, and the links
+A programme is a table of phases. Each phase has a name, a duration (s), the segments whose magnets are on, and the links
 whose expander, contractor and lift tendon are heated. Phases come in blocks, each
 played `repeat` times in a row; the whole table is played once (or, `periodic`,
 repeated forever, like the crawl's gait). Phase k of the table (1-based, in the order
-defined, all repeats of a block sharing it) lasts t_phase * phase_k * duration_k, so
-the parameters t_phase and phase_1 ... phase_12 make every duration differentiable
-(phases beyond the twelfth keep factor 1).
+defined, all repeats of a block sharing it) lasts t_phase * d_k, where d_k is the
+parameter phase_k (s) when it is > 0 and the programme's duration_k when it is 0 (the
+default), so the parameters t_phase and phase_1 ... phase_12 make every duration
+differentiable (phases beyond the twelfth keep the programme's duration).
 
 Signals. Played once, phase j (start t_j, end t_{j+1}) has the window
 sig((t - t_j)/w) - sig((t - t_{j+1})/w): the first phase is at 1/2 at t = 0, like the
@@ -127,7 +127,7 @@ class Programme:
 
     @property
     def n_phases(self) -> int:
-        """Number of defined phases (each with its duration factor)."""
+        """Number of defined phases (each with its duration parameter, up to phase_12)."""
         return len(self.phases)
 
     @property
@@ -135,21 +135,23 @@ class Programme:
         """Length of the played sequence at the nominal durations, s."""
         return float(sum(self.phases[k].duration for k in self.sequence))
 
-    def played_durations(self, t_phase, factors):
-        """(n_played, *b) durations in s of the played phases."""
+    def played_durations(self, t_phase, durations=()):
+        """(n_played, *b) durations in s of the played phases; durations[k] (s) replaces
+        phase k's own where it is > 0 (a phase_k parameter; 0: the programme's)."""
         out = []
         for k in self.sequence:
-            factor = factors[k] if k < len(factors) else 1.0
-            out.append(jnp.asarray(factor) * self.phases[k].duration)
+            own = self.phases[k].duration
+            given = jnp.asarray(durations[k] if k < len(durations) else 0.0)
+            out.append(jnp.where(given > 0, given, own))
         dur = jnp.stack(jnp.broadcast_arrays(*out))
         t_phase = jnp.asarray(t_phase)
         return dur * jnp.reshape(t_phase, (1,) * (dur.ndim - t_phase.ndim) + t_phase.shape)
 
-    def channels(self, t, t_phase, w, factors=()):
+    def channels(self, t, t_phase, w, durations=()):
         """(magnets (n, *b), expanders, contractors, lifts (n-1, *b)) at time t (s);
-        b is the broadcast shape of t, t_phase, w and the factors."""
+        b is the broadcast shape of t, t_phase, w and the durations (played_durations)."""
         t = jnp.asarray(t)
-        dur = self.played_durations(t_phase, factors)
+        dur = self.played_durations(t_phase, durations)
         batch = jnp.broadcast_shapes(t.shape, dur.shape[1:], jnp.shape(w))
         dur = jnp.broadcast_to(
             jnp.reshape(
@@ -170,9 +172,9 @@ class Programme:
             out.append(jnp.tensordot(jnp.asarray(table.T, windows.dtype), windows, axes=1))
         return tuple(out)
 
-    def spans(self, t_phase=1.0, factors=()) -> list[tuple[float, float, str]]:
+    def spans(self, t_phase=1.0, durations=()) -> list[tuple[float, float, str]]:
         """(start, end, phase name) of each played phase, s (concrete values)."""
-        dur = np.asarray(self.played_durations(t_phase, factors), float)
+        dur = np.asarray(self.played_durations(t_phase, durations), float)
         dur = dur.reshape(dur.shape[0], -1)[:, 0]
         edges = np.concatenate([[0.0], np.cumsum(dur)])
         return [
