@@ -1,7 +1,8 @@
 """Programmes: what the planar body's magnets and heaters do, phase by phase.
 
-A programme is a table of phases. Each phase has a name, a duration (s), the segments whose magnets are on, and the links
-whose expander, contractor and lift tendon are heated. Phases come in blocks, each
+A programme is a table of phases. Each phase has a name, a duration (s), the segments
+whose magnets are on, and the links whose expander, contractor and lift tendon are
+heated. Phases come in blocks, each
 played `repeat` times in a row; the whole table is played once (or, `periodic`,
 repeated forever, like the crawl's gait). Phase k of the table (1-based, in the order
 defined, all repeats of a block sharing it) lasts t_phase * d_k, where d_k is the
