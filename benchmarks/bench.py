@@ -74,7 +74,7 @@ def _radau_one(job):
     d, t_end = job
     rhs = reference.crawl_rhs_fast(params_of(d).as_dict(), 2)
     t0 = time.perf_counter()
-    y = reference.radau(rhs, np.zeros(4), t_end).y[:2, -1]
+    y = reference.solve(rhs, np.zeros(4), t_end).y[:2, -1]
     return y, time.perf_counter() - t0
 
 

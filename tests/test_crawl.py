@@ -19,7 +19,7 @@ DT = 5e-3  # s, the base of the step ladders below (the lift's default step)
 
 
 def radau_crawl(as_floats, params, n, t_end):
-    return reference.radau(
+    return reference.solve(
         reference.crawl_rhs(as_floats(params), n), np.zeros(2 * n), t_end
     )
 

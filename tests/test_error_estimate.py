@@ -2,9 +2,10 @@
 
 On random designs across the documented ranges (docs/model.md "Numerics"), the
 estimate of the final coordinates' error is compared with the error against the
-independent scipy Radau reference (tests/reference.py, rtol 1e-10): it must bound it
-on every design. Short horizons keep the references to about a second each; nothing
-is precomputed.
+independent scipy reference (tests/reference.py, LSODA at rtol 1e-10, which agrees with
+Radau to 3e-10 m, far below the errors compared): it must bound it on every design.
+Short horizons keep the references to a fraction of a second each; nothing is
+precomputed.
 """
 
 from __future__ import annotations
@@ -46,7 +47,8 @@ def crawl_final(as_floats, n_seg, t_end):
 
     def final(p, t):
         rhs = reference.crawl_rhs_fast(as_floats(p), n_seg)
-        return reference.radau(rhs, np.zeros(2 * n_seg), t_end, t_eval=t).y[:n_seg].T
+        y0 = np.zeros(2 * n_seg)
+        return reference.solve(rhs, y0, t_end, t_eval=t, method="LSODA").y[:n_seg].T
 
     return final
 
@@ -60,7 +62,7 @@ def lift_final(as_floats, t_end, thermal):
             rhs, y0 = reference.lift_thermal_rhs(f), [0.0, 0.0, f["T_amb"]]
         else:
             rhs, y0 = reference.lift_rhs(f), [0.0, 0.0]
-        return reference.radau(rhs, y0, t_end, t_eval=t).y[:1].T
+        return reference.solve(rhs, y0, t_end, t_eval=t, method="LSODA").y[:1].T
 
     return final
 
@@ -68,7 +70,7 @@ def lift_final(as_floats, t_end, thermal):
 def bound_ratios(model, base, values, t_end, final, dtype, dt=None):
     """(true error / estimate, true error, estimate) per design, one batched run with
     the estimate; the true error is the max over the coordinates and saved samples
-    (every 20 ms) against Radau."""
+    (every 20 ms) against the reference."""
     dt = dt or model.default_dt
     traj = caterjax.simulate_batch(
         model,

@@ -31,7 +31,7 @@ def radau_time_to(sol, theta=HALF_PI):
 @pytest.fixture(scope="module")
 def ref_instant_t90(as_floats):
     """Default instant lift by Radau (rtol 1e-10) to 1.2 s: time to 90 deg (0.9509 s)."""
-    sol = reference.radau(reference.lift_rhs(as_floats(LiftParams())), [0.0, 0.0], 1.2)
+    sol = reference.solve(reference.lift_rhs(as_floats(LiftParams())), [0.0, 0.0], 1.2)
     return radau_time_to(sol)
 
 
@@ -41,7 +41,7 @@ def ref_thermal_t90(as_floats):
     out = {}
     for R_s in (1.5, 1.62):
         p = as_floats(LiftParams(R_s=R_s))
-        sol = reference.radau(reference.lift_thermal_rhs(p), [0.0, 0.0, p["T_amb"]], 4.8)
+        sol = reference.solve(reference.lift_thermal_rhs(p), [0.0, 0.0, p["T_amb"]], 4.8)
         out[R_s] = radau_time_to(sol)
     return out
 
