@@ -7,7 +7,9 @@
     caterjax compare RECIPE_A.toml RECIPE_B.toml [--out DIR]
     caterjax predict RESULT.json --out DIR [--experiment NAME] [--set NAME=VALUE ...]
                      [--t-end S] [--samples N] [--seed S]
-    caterjax sweep SPEC.toml --out DIR [--resume] [--memory-mb MB] [--distributed]
+    caterjax sweep SPEC.toml --out DIR [--resume] [--memory-mb MB]
+                   [--tol TOL] [--distributed | --coordinator HOST:PORT
+                   --num-processes N --process-id I]
     caterjax optimize SPEC.toml --out DIR
     caterjax check-grad [--model all|MODEL] [--activation all|instant|thermal]
 

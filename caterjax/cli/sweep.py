@@ -1,4 +1,10 @@
-"""`caterjax sweep SPEC.toml --out DIR`: run a design sweep, write and summarise it."""
+"""`caterjax sweep SPEC.toml --out DIR`: run a design sweep, write and summarise it.
+
+Over several processes (sweeps/README.md, "Multi-process"): the same command in each,
+with `--coordinator HOST:PORT --num-processes N --process-id I` (process 0 serves the
+coordinator at HOST:PORT) or with `--distributed` (the cluster read from the
+environment, as jax.distributed.initialize() does).
+"""
 
 from __future__ import annotations
 
@@ -23,9 +29,62 @@ def add_parser(sub) -> None:
     sweep.add_argument(
         "--distributed",
         action="store_true",
-        help="multi-host: jax.distributed.initialize()",
+        help="multi-process: jax.distributed.initialize(), the cluster (e.g. SLURM) read"
+        " from the environment",
     )
+    sweep.add_argument(
+        "--coordinator",
+        metavar="HOST:PORT",
+        help="multi-process: address of process 0, which serves the coordinator"
+        " (with --num-processes and --process-id)",
+    )
+    sweep.add_argument("--num-processes", metavar="N", help="multi-process: N >= 1")
+    sweep.add_argument("--process-id", metavar="I", help="multi-process: 0 <= I < N")
     sweep.set_defaults(func=run)
+
+
+PROCESS_FLAGS = ("--coordinator", "--num-processes", "--process-id")
+
+
+def _integer(field: str, text: str, lower: int, upper: int, allowed: str) -> int:
+    """`text` as an integer in lower..upper; InputError naming the field otherwise."""
+    try:
+        value = int(text)
+    except ValueError:
+        value = None
+    if value is None or not lower <= value <= upper:
+        raise InputError(f"{field} = {text!r} is not allowed; allowed: {allowed}")
+    return value
+
+
+def distributed_args(args) -> dict | None:
+    """The keyword arguments of jax.distributed.initialize() that --coordinator,
+    --num-processes and --process-id give (None without them), checked before any JAX
+    work: PORT an integer 1..65535, N >= 1, 0 <= I < N, all three together."""
+    given = [args.coordinator, args.num_processes, args.process_id]
+    if all(v is None for v in given):
+        return None
+    if any(v is None for v in given):
+        missing = [f for f, v in zip(PROCESS_FLAGS, given, strict=True) if v is None]
+        named = [f for f, v in zip(PROCESS_FLAGS, given, strict=True) if v is not None]
+        raise InputError(
+            f"{' and '.join(named)} without {' and '.join(missing)} is not allowed;"
+            f" allowed: all of {', '.join(PROCESS_FLAGS)} together, or none"
+        )
+    host, _, port = args.coordinator.rpartition(":")
+    if not (host and port.isascii() and port.isdigit() and 1 <= int(port) <= 65535):
+        raise InputError(
+            f"--coordinator = {args.coordinator!r} is not allowed; allowed: HOST:PORT"
+            " with PORT an integer 1..65535, e.g. localhost:1234 or 10.0.0.1:1234"
+        )
+    most = 2**31 - 1
+    n = _integer(
+        "--num-processes", args.num_processes, 1, most, f"an integer >= 1 (at most {most})"
+    )
+    i = _integer(
+        "--process-id", args.process_id, 0, n - 1, f"an integer 0..{n - 1} (N = {n})"
+    )
+    return {"coordinator_address": args.coordinator, "num_processes": n, "process_id": i}
 
 
 def run(args) -> int:
@@ -35,12 +94,15 @@ def run(args) -> int:
     from ..design.spec import check_memory_mb, load_spec
     from ..design.sweep import run_sweep
 
-    if args.distributed:
-        try:  # multi-host: see caterjax/design/sweep.py and sweeps/README.md
-            jax.distributed.initialize()
+    cluster = distributed_args(args)
+    if cluster is not None or args.distributed:
+        flag = "--coordinator" if cluster is not None else "--distributed"
+        try:  # multi-process: see caterjax/design/sweep.py and sweeps/README.md
+            jax.distributed.initialize(**(cluster or {}))
         except (RuntimeError, ValueError) as err:
+            message = str(err).replace("\n", " ")
             raise InputError(
-                f"--distributed: jax.distributed.initialize() failed: {err}"
+                f"{flag}: jax.distributed.initialize() failed: {message}"
             ) from None
     memory_mb = args.memory_mb
     problem = None if memory_mb is None else check_memory_mb("--memory-mb", memory_mb)
@@ -78,9 +140,11 @@ def run(args) -> int:
     )
     rate = run_info["designs_per_s"]
     shown = f", {rate:,.0f} designs/s" if rate else ""
+    n_proc = result.info["processes"]
+    where = f" in {n_proc} processes" if n_proc > 1 else ""
     print(
         f"{n_designs - failed:,} ok, {failed:,} not ok (diverged or ran away); chunks of"
-        f" {result.info['chunk_size']:,} on {len(run_info['devices'])} device(s),"
+        f" {result.info['chunk_size']:,} on {len(run_info['devices'])} device(s){where},"
         f" {run_info['seconds']:.1f} s{shown}"
     )
     best = result.best
@@ -93,5 +157,6 @@ def run(args) -> int:
             f"best ({'max' if spec.maximize else 'min'} {spec.metric}): design"
             f" {best['design']}: {values}: {spec.metric} = {best[spec.metric]:.6g} {unit}"
         )
-    print(f"wrote {out}/results.csv, sweep.json, sweep.png")
+    parquet = ", results.parquet" if result.info["parquet"] else ""
+    print(f"wrote {out}/results.csv{parquet}, sweep.json, sweep.png")
     return 0

@@ -14,33 +14,53 @@ once). Every chunk's batched inputs are placed with NamedSharding(Mesh(local dev
 is plain jit.
 
 Output (out = DIR): DIR/parts/chunk_00000.csv, ... written atomically as each chunk
-finishes, then DIR/results.csv (all parts, in design order), DIR/sweep.json (the spec,
-provenance, chunking, devices, timing, best design); the command line adds
-DIR/sweep.png. `resume=True`
-skips chunks whose part is already written; the parts of a chunk do not depend on when
-it ran, so the merged table equals an uninterrupted run's. Floats are written with
-Python's repr (17 significant digits at most, exact float64 round trip).
+finishes, then DIR/results.csv (all parts, in design order), DIR/results.parquet (the
+same table, when pyarrow is installed; sweep.json's "parquet" is null otherwise),
+DIR/sweep.json (the spec, provenance, chunking, devices, timing, best design); the
+command line adds DIR/sweep.png. `resume=True` skips chunks whose part is already
+written; the parts of a chunk do not depend on when it ran, so the merged table equals
+an uninterrupted run's. Floats are written with Python's repr (17 significant digits at
+most, exact float64 round trip).
 
 A previous result is never destroyed before the new one is complete: when DIR already
 holds a complete sweep (results.csv, or a sweep.json marked complete), a new run
-writes into DIR/.next/ and, once it is complete, renames its parts, results.csv and
-sweep.json into DIR (the old ones, and the old sweep.png, are removed only then).
+writes into DIR/.next/ and, once it is complete, renames its parts, results.csv
+(results.parquet) and sweep.json into DIR (the old ones, and the old sweep.png, are
+removed only then).
 `resume=True` continues DIR/.next/ if it holds a run of the same spec, else DIR; with
 no sweep.json in either it starts a fresh run (and reports `FreshStart`); a sweep.json
 that is not a sweep record, or one of another spec, is refused (InputError). Temporary
 files a killed run left (`.*.tmp`) are removed when a run starts.
 
-Multi-host: call jax.distributed.initialize() before the first JAX computation (the CLI
-does with --distributed) and start the same command on every host with DIR on a shared
-filesystem. Each process runs the chunks whose index is congruent to its process index
-modulo the process count on its own local devices and writes their parts; after a
-barrier process 0 merges the table and writes sweep.json.
+Multi-process (one machine or many): call jax.distributed.initialize() before the first
+JAX computation (the CLI does, with --coordinator/--num-processes/--process-id or
+--distributed) and call run_sweep the same way in every process, with DIR on a
+filesystem they all see. The processes agree on the chunk size (a multiple of every
+process's local device count). Process p runs the chunks whose index is congruent to p
+modulo the process count on its own local devices and writes their parts; when every
+process has written its parts, process 0 merges results.csv (and results.parquet) and
+writes sweep.json, whose run record sums the processes' records (their own in
+"processes"); every process returns once the merged table is in place (its table read
+from the parts). With `resume=True` each process skips those of its chunks whose part is
+written, so a run in which some processes were killed continues where each stopped.
+The merged table is a one-process run's, byte for byte where every process has as
+many local devices as that one (the same chunks run the same programs).
+
+The processes meet through the coordination service that jax.distributed.initialize()
+starts (its barriers and key-value store), not through an XLA collective:
+multihost_utils.sync_global_devices is a collective, and on CPU (gloo) it fails when
+the processes reach it more than 30 s apart, as they do at the end of a sweep. JAX 0.10
+has no public handle to that service's client, so `_Processes` reaches it as
+jax._src.distributed.global_state.client (as jax.experimental.array_serialization
+does). A process waits up to WAIT_S for the others; one that dies is noticed by the
+service's heartbeat (100 s by default) and the others stop with its error.
 """
 
 from __future__ import annotations
 
 import dataclasses
 import hashlib
+import itertools
 import json
 import math
 import os
@@ -63,7 +83,7 @@ from ..version import version
 from . import metrics
 from .constraints import feasible
 from .spec import SweepSpec
-from .table import best_design, concat_tables, parse_table, to_csv
+from .table import best_design, concat_tables, parse_table, to_csv, write_parquet
 
 OVERHEAD = 1  # measured: a design adds 0.5-1x its saved samples to the peak memory
 
@@ -195,7 +215,7 @@ class SweepResult:
 
 
 STAGE = ".next"  # where a new run writes while DIR holds a previous complete result
-OUTPUTS = ("parts", "results.csv", "sweep.json", "sweep.png")
+OUTPUTS = ("parts", "results.csv", "results.parquet", "sweep.json", "sweep.png")
 
 
 def _record(path: Path) -> dict | None:
@@ -262,8 +282,9 @@ def _clear(out: Path, stage: Path, fresh: bool) -> None:
         shutil.rmtree(stage, ignore_errors=True)
     if fresh and stage == out:
         shutil.rmtree(out / STAGE, ignore_errors=True)
-        for old in [*out.glob("parts/chunk_*.csv"), out / "results.csv", out / "sweep.png"]:
-            old.unlink(missing_ok=True)
+        old = [out / name for name in OUTPUTS[1:] if name != "sweep.json"]
+        for path in [*out.glob("parts/chunk_*.csv"), *old]:
+            path.unlink(missing_ok=True)
     for tmp in [*stage.glob(".*.tmp"), *stage.glob("parts/.*.tmp")]:
         tmp.unlink(missing_ok=True)
 
@@ -276,17 +297,50 @@ def _swap(stage: Path, out: Path) -> None:
     for name in OUTPUTS:
         if (out / name).exists():
             os.replace(out / name, old / name)
-    for name in OUTPUTS[:3]:
-        os.replace(stage / name, out / name)
+    for name in OUTPUTS[:4]:
+        if (stage / name).exists():  # results.parquet only with pyarrow
+            os.replace(stage / name, out / name)
     shutil.rmtree(old)
     shutil.rmtree(stage)
 
 
-def _barrier(name: str) -> None:
-    if jax.process_count() > 1:
-        from jax.experimental import multihost_utils
+WAIT_S = 7 * 24 * 3600  # how long a process waits for the others at a barrier, s
+_calls = itertools.count()  # run_sweep calls in this process: one name space each
 
-        multihost_utils.sync_global_devices(name)
+
+class _Processes:
+    """The processes of one run_sweep call: barriers and an all-gather through the
+    coordination service of jax.distributed (module doc); no-ops in one process."""
+
+    def __init__(self):
+        self.prefix = f"caterjax/sweep/{next(_calls)}"
+        self.client = None
+        if jax.process_count() > 1:
+            from jax._src import distributed  # JAX 0.10: no public handle (module doc)
+
+            self.client = distributed.global_state.client
+            if self.client is None:
+                raise InputError(
+                    f"a sweep over {jax.process_count()} processes needs"
+                    " jax.distributed.initialize(); allowed: call it first (the command"
+                    " line does with --coordinator or --distributed)"
+                )
+
+    def barrier(self, name: str) -> None:
+        """Wait until every process has reached the barrier `name`."""
+        if self.client is not None:
+            self.client.wait_at_barrier(f"{self.prefix}/{name}", WAIT_S * 1000)
+
+    def gather(self, name: str, value) -> list:
+        """`value` (JSON-serialisable) of every process, in process order."""
+        if self.client is None:
+            return [value]
+        key = f"{self.prefix}/{name}"
+        self.client.key_value_set(f"{key}/{jax.process_index()}", json.dumps(value))
+        return [
+            json.loads(self.client.blocking_key_value_get(f"{key}/{p}", WAIT_S * 1000))
+            for p in range(jax.process_count())
+        ]
 
 
 @dataclasses.dataclass(frozen=True)
@@ -299,11 +353,13 @@ class ChunkDone:
     designs: int
     seconds: float
     compiling: bool  # the time includes compiling the chunk's program
+    process: tuple[int, int] = (0, 1)  # (index, count) of the processes
 
     def __str__(self) -> str:
         note = " (includes compiling)" if self.compiling else ""
         return (
-            f"sweep: chunk {self.index}/{self.of} (n_segments {self.n_segments}):"
+            f"sweep: {_process_text(self.process)}chunk {self.index}/{self.of}"
+            f" (n_segments {self.n_segments}):"
             f" {self.designs:,} designs in {self.seconds:.2f} s,"
             f" {self.designs / self.seconds:,.0f} designs/s{note}"
         )
@@ -314,9 +370,16 @@ class ChunksSkipped:
     """Progress event: chunks already written by an earlier run (on resume)."""
 
     count: int
+    process: tuple[int, int] = (0, 1)  # (index, count) of the processes
 
     def __str__(self) -> str:
-        return f"sweep: {self.count} chunk(s) already written, not recomputed"
+        where = _process_text(self.process)
+        return f"sweep: {where}{self.count} chunk(s) already written, not recomputed"
+
+
+def _process_text(process: tuple[int, int]) -> str:
+    """'process p of N: ' in a multi-process run, else an empty string."""
+    return f"process {process[0]} of {process[1]}: " if process[1] > 1 else ""
 
 
 def run_sweep(
@@ -326,24 +389,28 @@ def run_sweep(
 
     memory_mb overrides the spec's budget per chunk. `progress`, if given, is called
     with a `ChunkDone` per chunk (and `ChunksSkipped` on resume). A diverged design is
-    flagged in its row. The figure is drawn by the caller (`report.plot_sweep`).
+    flagged in its row. The figure is drawn by the caller (`report.plot_sweep`). In a
+    multi-process run every process calls it alike (module doc).
     """
     devices = jax.local_devices()
     dtype = jnp.dtype(jnp.result_type(float)).name
     fingerprint = _fingerprint(spec, dtype)
-    chunk = chunk_size(spec, len(devices), memory_mb)
     out = None if out is None else Path(out)
     if out is None and jax.process_count() > 1:
         raise InputError("a multi-process sweep needs an output folder (out)")
+    group = _Processes()
+    counts = group.gather("devices", len(devices))  # local devices of every process
+    chunk = chunk_size(spec, math.lcm(*counts), memory_mb)
     stage, previous = (None, None)
     if out is not None:
         stage, previous = _where(out, fingerprint, resume, progress)
     chunk, runs = previous or (chunk, [])
-    _barrier("caterjax sweep: decided")  # every process has read DIR as it was
-    if out is not None and jax.process_index() == 0:
+    group.barrier("decided")  # every process has read DIR as it was
+    main = jax.process_index() == 0
+    if out is not None and main:
         stage.mkdir(parents=True, exist_ok=True)
         _clear(out, stage, previous is None)
-    _barrier("caterjax sweep: start")
+    group.barrier("start")
     chunks = plan(spec, chunk)
     padded = math.ceil(chunk / len(devices)) * len(devices)
     info = {
@@ -363,6 +430,7 @@ def run_sweep(
         "n_designs": spec.n_points * len(spec.setup.n_segments),
         "chunk_size": chunk,
         "chunks": len(chunks),
+        "processes": jax.process_count(),
         "tol": spec.tol,
         "max_refinements": MAX_REFINEMENTS,
         "save_every": metrics.save_every(spec.setup.dt, spec.setup.metric_dt),
@@ -370,28 +438,67 @@ def run_sweep(
             {"name": c, "unit": unit(spec, c)} for c in columns(spec) if c != "status"
         ],
         "complete": False,
+        "parquet": None,
         "runs": runs,
     }
-    if out is not None and jax.process_index() == 0:
+    if out is not None and main:
         write_json(stage / "sweep.json", info)
     run, texts = _run_chunks(spec, stage, chunks, padded, devices, progress)
-    _barrier("caterjax sweep: done")
+    run = _total(group.gather("run", run))  # a barrier too: every part is written
     header = to_csv([columns(spec)])
-    # part by part, so a million-design table never exists as one text or row list
-    table = concat_tables(
-        parse_table(header + body) for body in _bodies(stage, chunks, texts)
-    )
-    best = best_design(spec, table)
-    info.update(complete=True, best=best, runs=[*runs, run])
-    if out is not None and jax.process_index() == 0:
-        with atomic_path(stage / "results.csv") as tmp, tmp.open("w") as f:
-            f.write(header)
-            for body in _bodies(stage, chunks, texts):
-                f.write(body)
-        write_json(stage / "sweep.json", info)
-        if stage != out:
-            _swap(stage, out)
-    return SweepResult(table, best, info)
+    if main:
+        table = _read(header, stage, chunks, texts)
+        info.update(complete=True, best=best_design(spec, table), runs=[*runs, run])
+        if out is not None:
+            info["parquet"] = _write_merged(stage, header, chunks, table)
+            write_json(stage / "sweep.json", info)
+            if stage != out:
+                _swap(stage, out)
+    # a barrier too: process 0 gives its answer once DIR holds the merged result
+    parquet = group.gather("merged", info["parquet"])[0]
+    if not main:  # read from the parts, now in DIR
+        table = _read(header, out, chunks, texts)
+        best = best_design(spec, table)
+        info.update(complete=True, best=best, runs=[*runs, run], parquet=parquet)
+    return SweepResult(table, info["best"], info)
+
+
+def _read(header: str, out, chunks, texts) -> dict:
+    """The merged table, read part by part (a million-design table never exists as
+    one text or row list)."""
+    return concat_tables(parse_table(header + body) for body in _bodies(out, chunks, texts))
+
+
+def _write_merged(stage: Path, header: str, chunks, table: dict) -> str | None:
+    """Write results.csv and, with pyarrow, results.parquet into `stage`; the name of
+    the Parquet file, or None (and a previous one removed)."""
+    with atomic_path(stage / "results.csv") as tmp, tmp.open("w") as f:
+        f.write(header)
+        for body in _bodies(stage, chunks, None):
+            f.write(body)
+    if write_parquet(stage / "results.parquet", table):
+        return "results.parquet"
+    (stage / "results.parquet").unlink(missing_ok=True)
+    return None
+
+
+def _total(records: list[dict]) -> dict:
+    """The run record of all processes (one process: its own): counts summed, the
+    slowest process's seconds, every device, each process's record in "processes"."""
+    if len(records) == 1:
+        return records[0]
+    seconds = max(r["seconds"] for r in records)
+    computed = sum(r["designs_computed"] for r in records)
+    steady = [r["designs_per_s_without_compiling"] for r in records]
+    steady = [rate for rate in steady if rate is not None]
+    total = {"started": records[0]["started"], "seconds": seconds}
+    for name in ("chunks_computed", "chunks_skipped", "designs_computed"):
+        total[name] = sum(r[name] for r in records)
+    total["designs_per_s"] = computed / seconds if computed else None
+    total["designs_per_s_without_compiling"] = sum(steady) if steady else None
+    total["designs_refined"] = sum(r["designs_refined"] for r in records)
+    total["devices"] = [d for r in records for d in r["devices"]]
+    return {**total, "processes": records}
 
 
 def _bodies(out, chunks, texts):
@@ -415,7 +522,8 @@ def _run_chunks(spec, out, chunks, padded, devices, progress) -> tuple[dict, lis
     """Run this process's chunks not yet written; (run record, CSV rows per chunk)."""
     points = spec.points()
     header = to_csv([columns(spec)])
-    mine = [c for c in chunks if c.index % jax.process_count() == jax.process_index()]
+    process = (jax.process_index(), jax.process_count())
+    mine = [c for c in chunks if c.index % process[1] == process[0]]
     programs, texts = {}, []
     started, t0 = time.strftime("%Y-%m-%dT%H:%M:%S%z"), time.perf_counter()
     computed = skipped = steady = refined = 0
@@ -458,9 +566,9 @@ def _run_chunks(spec, out, chunks, padded, devices, progress) -> tuple[dict, lis
         if not first:
             steady, steady_s = steady + n, steady_s + seconds
         if progress:
-            progress(ChunkDone(k, len(mine), c.n_segments, n, seconds, first))
+            progress(ChunkDone(k, len(mine), c.n_segments, n, seconds, first, process))
     if progress and skipped:
-        progress(ChunksSkipped(skipped))
+        progress(ChunksSkipped(skipped, process))
     seconds = time.perf_counter() - t0
     run = {
         "started": started,
@@ -472,7 +580,7 @@ def _run_chunks(spec, out, chunks, padded, devices, progress) -> tuple[dict, lis
         "designs_per_s_without_compiling": steady / steady_s if steady else None,
         "designs_refined": refined,
         "devices": [str(d) for d in devices],
-        "process": [jax.process_index(), jax.process_count()],
+        "process": list(process),
     }
     return run, texts
 

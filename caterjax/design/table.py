@@ -1,7 +1,8 @@
-"""The results table of a sweep: CSV text <-> columns, merging chunks, the best row.
+"""The results table of a sweep: CSV text <-> columns, merging chunks, the best row,
+Parquet.
 
-Columns by name: numpy float arrays ('' -> NaN), int arrays for design, n_segments and
-ok, a list of str for status.
+Columns by name: numpy float arrays ('' -> NaN), int arrays for design, n_segments,
+ok, feasible and tol_met, a list of str for status.
 """
 
 from __future__ import annotations
@@ -14,6 +15,10 @@ import sys
 from pathlib import Path
 
 import numpy as np
+
+from ..io.files import atomic_path
+
+INTEGER = ("design", "n_segments", "ok", "feasible", "tol_met")  # int columns; status: str
 
 
 def to_csv(rows) -> str:
@@ -35,7 +40,7 @@ def parse_table(text: str) -> dict:
         cells = [row[j] for row in rows]
         if name == "status":
             table[name] = [sys.intern(c) for c in cells]  # a few distinct texts
-        elif name in ("design", "n_segments", "ok", "feasible", "tol_met"):
+        elif name in INTEGER:
             table[name] = np.array(cells, dtype=int)
         else:
             table[name] = np.array([float(c) if c else math.nan for c in cells])
@@ -69,3 +74,25 @@ def concat_tables(tables) -> dict:
         else np.concatenate(cols)
         for name, cols in parts.items()
     }
+
+
+def write_parquet(path, table: dict) -> bool:
+    """Write a table (columns as `parse_table` returns them) as Parquet, atomically: int64
+    columns for design, n_segments, ok, feasible and tol_met, string for status, float64
+    for the rest (NaN where the CSV cell is empty). False, writing nothing, when pyarrow
+    (the optional extra `parquet`) is not installed."""
+    try:
+        import pyarrow as pa
+        import pyarrow.parquet as pq
+    except ImportError:
+        return False
+    arrays = {}
+    for name, column in table.items():
+        if name == "status":
+            arrays[name] = pa.array(column, type=pa.string())
+        else:
+            dtype = np.int64 if name in INTEGER else np.float64
+            arrays[name] = pa.array(np.asarray(column, dtype=dtype))
+    with atomic_path(path) as tmp:
+        pq.write_table(pa.table(arrays), tmp)
+    return True

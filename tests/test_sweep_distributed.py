@@ -1,0 +1,168 @@
+"""A sweep over two processes on this machine (jax.distributed, --coordinator) writes
+the same results.csv as one process, byte for byte, and resumes per process; the
+process flags are checked before any JAX work; results.parquet equals results.csv."""
+
+from __future__ import annotations
+
+import json
+import os
+import socket
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from caterjax.cli.main import main
+from caterjax.design.table import read_table
+
+ROOT = Path(__file__).resolve().parents[1]
+
+# 4 designs in 4 chunks of 1: process 0 runs chunks 0 and 2, process 1 chunks 1 and 3
+TINY = """
+[sweep]
+model = "lift"
+t_end = 0.5
+dt = 1e-2
+memory_mb = 0.002
+[vary.M_max]
+values = [1.8, 2.0, 2.2, 2.4]
+"""
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def _two_processes(spec: Path, out: Path, *extra: str) -> list[str]:
+    """Run `caterjax sweep` as processes 0 and 1 of 2; their stderr."""
+    cmd = [sys.executable, "-m", "caterjax.cli", "sweep", str(spec), "--out", str(out)]
+    cmd += ["--coordinator", f"127.0.0.1:{_free_port()}", "--num-processes", "2"]
+    path = os.pathsep.join([str(ROOT), os.environ.get("PYTHONPATH", "")])
+    env = dict(os.environ, PYTHONPATH=path)  # CATERJAX_CACHE_DIR: conftest's tmp dir
+    procs = [
+        subprocess.Popen(
+            [*cmd, *extra, "--process-id", str(i)],
+            env=env,
+            stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE,
+            text=True,
+        )
+        for i in range(2)
+    ]
+    errors = []
+    try:
+        for proc in procs:
+            _, err = proc.communicate(timeout=300)  # a hang fails, it does not block
+            assert proc.returncode == 0, err
+            errors.append(err)
+    finally:
+        for proc in procs:
+            if proc.poll() is None:
+                proc.kill()
+                proc.wait()
+    return errors
+
+
+def _records(out: Path) -> list[tuple]:
+    """(process, chunks computed, chunks skipped) of each process in the last run."""
+    run = json.loads((out / "sweep.json").read_text())["runs"][-1]
+    return [
+        (p["process"], p["chunks_computed"], p["chunks_skipped"]) for p in run["processes"]
+    ]
+
+
+def test_two_processes_write_the_one_process_table_and_resume_per_process(tmp_path):
+    spec = tmp_path / "spec.toml"
+    spec.write_text(TINY)
+    one, two = tmp_path / "one", tmp_path / "two"
+    assert main(["sweep", str(spec), "--out", str(one)]) == 0
+    errors = _two_processes(spec, two)
+    assert (two / "results.csv").read_bytes() == (one / "results.csv").read_bytes()
+    info = json.loads((two / "sweep.json").read_text())
+    assert info["complete"] and info["processes"] == 2 and info["chunks"] == 4
+    assert _records(two) == [([0, 2], 2, 0), ([1, 2], 2, 0)]
+    assert "sweep: process 1 of 2: chunk 2/2" in errors[1]
+    # a run in which each process lost a part: each recomputes only its own
+    for name in ("parts/chunk_00001.csv", "parts/chunk_00002.csv", "results.csv"):
+        (two / name).unlink()
+    _two_processes(spec, two, "--resume")
+    assert (two / "results.csv").read_bytes() == (one / "results.csv").read_bytes()
+    assert _records(two) == [([0, 2], 1, 1), ([1, 2], 1, 1)]
+
+
+BAD_FLAGS = [
+    (["--coordinator", "localhost"], "--coordinator = 'localhost' is not allowed"),
+    (["--coordinator", "localhost:0"], "PORT an integer 1..65535"),
+    (["--coordinator", "localhost:65536"], "--coordinator = 'localhost:65536' is not"),
+    (["--coordinator", ":1234"], "allowed: HOST:PORT with PORT an integer 1..65535"),
+    (["--coordinator", "h:x", "--num-processes", "1"], "--coordinator = 'h:x' is not"),
+    (["--num-processes", "0"], "--num-processes = '0' is not allowed; allowed: an"),
+    (["--num-processes", "two"], "--num-processes = 'two' is not allowed"),
+    (["--process-id", "2"], "--process-id = '2' is not allowed; allowed: an integer 0..1"),
+    (["--process-id", "-1"], "--process-id = '-1' is not allowed"),
+]
+
+
+@pytest.mark.parametrize(("change", "expected"), BAD_FLAGS)
+def test_bad_process_flags_exit_2_with_one_line(tmp_path, capsys, change, expected):
+    flags = {"--coordinator": "localhost:1234", "--num-processes": "2", "--process-id": "0"}
+    flags.update(zip(change[::2], change[1::2], strict=True))
+    spec = tmp_path / "spec.toml"
+    spec.write_text(TINY)
+    args = ["sweep", str(spec), "--out", str(tmp_path / "out")]
+    assert main([*args, *(x for kv in flags.items() for x in kv)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and expected in err, err
+    assert not (tmp_path / "out").exists()
+
+
+def test_the_process_flags_go_together(tmp_path, capsys):
+    spec = tmp_path / "spec.toml"
+    spec.write_text(TINY)
+    args = ["sweep", str(spec), "--out", str(tmp_path / "out"), "--num-processes", "2"]
+    assert main(args) == 2
+    err = capsys.readouterr().err.strip()
+    assert err == (
+        "caterjax: error: --num-processes without --coordinator and --process-id is not"
+        " allowed; allowed: all of --coordinator, --num-processes, --process-id"
+        " together, or none"
+    )
+
+
+@pytest.mark.parametrize("replaced", [False, True])
+def test_results_parquet_equals_results_csv(tmp_path, replaced):
+    pq = pytest.importorskip("pyarrow.parquet")
+    spec = tmp_path / "spec.toml"
+    out = tmp_path / "out"
+    if replaced:  # the new result comes through DIR/.next and replaces the old one
+        spec.write_text(TINY)
+        assert main(["sweep", str(spec), "--out", str(out)]) == 0
+    spec.write_text(TINY.replace("values = [1.8, 2.0, 2.2, 2.4]", "values = [1.8, 9.0]"))
+    assert main(["sweep", str(spec), "--out", str(out)]) == 0
+    assert json.loads((out / "sweep.json").read_text())["parquet"] == "results.parquet"
+    csv, parquet = read_table(out / "results.csv"), pq.read_table(out / "results.parquet")
+    assert len(csv["design"]) == 2 and not (out / ".next").exists()
+    assert parquet.column_names == list(csv)
+    for name, column in csv.items():
+        values = parquet.column(name).to_pylist()
+        if name == "status":
+            assert values == column
+            continue
+        kind = "int64" if column.dtype.kind == "i" else "double"
+        assert str(parquet.schema.field(name).type) == kind, name
+        np.testing.assert_array_equal(np.array(values, dtype=column.dtype), column)
+    assert not list(out.glob(".*.tmp"))
+
+
+def test_without_pyarrow_there_is_no_parquet_and_sweep_json_says_so(tmp_path, monkeypatch):
+    monkeypatch.setitem(sys.modules, "pyarrow", None)  # import pyarrow: ImportError
+    spec = tmp_path / "spec.toml"
+    spec.write_text(TINY)
+    out = tmp_path / "out"
+    assert main(["sweep", str(spec), "--out", str(out)]) == 0
+    assert json.loads((out / "sweep.json").read_text())["parquet"] is None
+    assert (out / "results.csv").exists() and not (out / "results.parquet").exists()
