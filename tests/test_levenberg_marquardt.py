@@ -20,7 +20,7 @@ from caterjax.optim.engine import (
     minimize,
     minimize_loss,
 )
-from caterjax.optim.levenberg_marquardt import MAX_STEP
+from caterjax.optim.levenberg_marquardt import ABANDON_GAP, MAX_STEP, far_behind
 
 LM = Settings(optimizer="lm", progress=False, profile=False, gtol=1e-14)
 
@@ -100,6 +100,47 @@ def test_max_iter_is_respected(max_iter):
     for r in results:
         assert r.status == "max_iter"
         assert r.iterations == max_iter
+
+
+def test_far_behind_rule():
+    """Abandon only running starts well above a converged one that barely moved."""
+    loss = np.array([10.0, 500.0, 500.0, 40.0, 500.0])
+    last = np.array([10.0, 501.0, 900.0, 40.1, 501.0])
+    converged = np.array([True, False, False, False, False])
+    running = np.array([False, True, True, True, False])
+    # 1: 490 above, closed 1 (< 1 %): abandoned; 2: closed 400: kept; 3: within the
+    # gap of 50 (loss units): kept; 4: not running
+    left = np.full(5, 50.0)
+    np.testing.assert_array_equal(
+        far_behind(loss, last, converged, running, left), [False, True, False, False, False]
+    )
+    # 2 closed 400 of 490 in its last chunk: with 1 chunk left it cannot draw level
+    np.testing.assert_array_equal(
+        far_behind(loss, last, converged, running, np.ones(5)),
+        [False, True, True, False, False],
+    )
+    assert not far_behind(loss, last, ~converged & False, running, left).any()  # no peer
+    assert ABANDON_GAP == 50.0
+
+
+def test_a_start_creeping_far_above_a_converged_one_is_abandoned():
+    """Per-start problems (aux): start 0 converges at once; start 1 creeps along a
+    steep curved valley with a constant residual of 100 (loss >= 5000). Alone it runs
+    on; beside the converged start it is abandoned after a few chunks."""
+
+    def residuals(z, a):
+        easy = jnp.stack([z[0] - 1.0, z[1] - 1.0, 0.0])
+        hard = jnp.stack([100.0 * (z[1] - z[0] ** 2), 1.0 - z[0], 100.0])
+        return jnp.where(a[0] > 0, hard, easy)
+
+    starts = np.array([[0.0, 0.0], [-3.0, 8.0]])
+    both = minimize(residuals, starts, LM, aux=np.array([[0.0], [1.0]]))
+    alone = minimize(residuals, starts[1:], LM, aux=np.array([[1.0]]))[0]
+    assert both[0].status == "converged"
+    assert both[1].status.startswith("abandoned")
+    assert alone.status != both[1].status
+    assert both[1].iterations < alone.iterations
+    assert both[1].loss > 5000.0
 
 
 def test_aux_and_batch_padding():

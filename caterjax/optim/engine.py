@@ -88,7 +88,7 @@ class StartResult:
     z: np.ndarray  # (p,) final unconstrained values
     loss: float
     grad_norm: float
-    status: str  # "converged", "max_iter" or "failed: ..."
+    status: str  # "converged", "max_iter", "abandoned: ..." (LM) or "failed: ..."
     iterations: int
 
 

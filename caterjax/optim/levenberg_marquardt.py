@@ -17,7 +17,12 @@ and per iteration: "converged" when |J^T r| < gtol, the loss is below `PERFECT`,
 accepted step reduced the loss by <= ftol (relative, both actual and predicted), or the
 step is below XTOL relative to z; "failed: non-finite loss" when the loss at the start
 is not finite (a non-finite trial point is only a rejected step); "max_iter" when
-max_iter iterations were taken. Stopped starts are frozen.
+max_iter iterations were taken. Between calls a start is "abandoned" when it is far
+above a converged start (loss more than max(ABANDON_GAP, ABANDON_REL x best) above
+it; the loss is chi^2 / 2) and, at the pace of its last chunk, it could not draw level
+with it within its remaining iterations (nor within 1 / ABANDON_RATE chunks): on the
+synthetic crawl trace such starts sat at 400x the best loss for 100-200 iterations.
+Stopped starts are frozen.
 
 The compiled runner is cached per residual function, so repeated calls with the same
 function and batch shape (the profile's steps) compile once.
@@ -37,6 +42,10 @@ XTOL = 1e-10  # step size, relative to |z| (+ XTOL), at which a start has conver
 LAMBDA0 = 1e-3  # initial damping, relative to diag(J^T J)
 LAMBDA_MAX = 1e16  # damping past this: no step reduces the loss, stop
 MAX_STEP = 1.0  # largest step per parameter in z (a logistic z of +-1: 27-73 % of range)
+ABANDON_GAP = 50.0  # loss (chi^2 / 2) above the best converged start ...
+ABANDON_REL = 0.5  # ... or this fraction of it, whichever is larger, ...
+ABANDON_RATE = 0.01  # ... closing less than this fraction of the gap per chunk (or less
+# than the gap over its remaining chunks): abandon
 
 
 def value_and_jacobian(fn, x):
@@ -139,6 +148,22 @@ def runner(residual_fn, chunk: int):
     return jax.jit(run)
 
 
+def far_behind(loss, last, converged, running, chunks_left):
+    """(S,) bool: running starts to abandon (module doc); loss and last (S,) are the
+    losses after this chunk and the previous one (inf before the first); chunks_left
+    (S,): calls each start has left before max_iter."""
+    if not converged.any():
+        return np.zeros_like(running)
+    best = float(loss[converged].min())
+    gap = loss - best
+    horizon = np.minimum(np.maximum(chunks_left, 1), 1 / ABANDON_RATE)
+    return (
+        running
+        & (gap > max(ABANDON_GAP, ABANDON_REL * abs(best)))
+        & ((last - loss) * horizon < gap)
+    )
+
+
 def minimize(residual_fn, z_starts, settings, aux=None, label="fit", batch=None):
     """Levenberg–Marquardt from each row of z_starts (S, p); aux (S, k) per-start
     constants. `batch`: pad the starts to this many rows (copies of the first, stopped
@@ -158,10 +183,19 @@ def minimize(residual_fn, z_starts, settings, aux=None, label="fit", batch=None)
     run = runner(residual_fn, settings.chunk)
     t0 = time.perf_counter()
     max_iter = int(settings.max_iter)
+    abandoned = np.zeros(n, bool)
+    last = np.full(n, np.inf)
     for _ in range(max_iter + 2):  # each call takes >= 1 iteration of a running start
         state = run(state, aux_all, max_iter, settings.ftol, settings.gtol)
         s = {k: np.asarray(v)[:n] for k, v in state.items()}
         running = ~s["done"] & ~s["failed"] & (s["it"] < max_iter)
+        left = (max_iter - s["it"]) / settings.chunk
+        drop = far_behind(s["f"], last, s["done"] & ~abandoned, running, left)
+        if drop.any():
+            abandoned |= drop
+            running &= ~drop
+            state["done"] = state["done"] | jnp.asarray(np.pad(drop, (0, pad)))
+        last = s["f"]
         if settings.progress:
             alive = s["f"][~s["failed"]]
             settings.progress(
@@ -180,6 +214,8 @@ def minimize(residual_fn, z_starts, settings, aux=None, label="fit", batch=None)
     for i in range(n):
         if s["failed"][i]:
             status = "failed: non-finite loss"
+        elif abandoned[i]:
+            status = "abandoned: far above the best"
         elif s["done"][i]:
             status = "converged"
         else:
