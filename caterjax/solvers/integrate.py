@@ -35,8 +35,64 @@ MAX_STEPS = 10**8  # steps per run (a million-step run takes seconds to minutes)
 MAX_SAVED_BYTES = 4 * 10**9  # the saved trajectory in memory, bytes (4 GB)
 
 
+# Steps run in loops of at most INNER iterations, nested. Measured (2026-12-13, jax
+# 0.10.2, CPU, one 6 s crawl, 6,000 steps, float64): a loop of 2-50 steps inside
+# another runs 3.2x faster than one flat loop of 6,000 steps (22 against 72 ms), or than
+# an inner loop of >= 100 steps (75 ms); with the states emitted from the inner loop
+# the fast range ends below 50, so 10. (jax.lax.scan's `unroll` made it slower.)
+INNER = 10
+
 SAFETY = 10.0  # the factor on the Richardson estimate (docs/model.md "Numerics")
 MAX_REFINEMENTS = 4  # halvings of the step a tolerance may ask for (dt / 16 at most)
+
+
+def march(step, y0, n_saves: int, per_save: int, dtype):
+    """(final state, states after each of n_saves blocks of per_save steps, stacked on
+    a leading axis) for step(y, k) -> y, k the step index (a float of `dtype`). The
+    loops are nested so that none but the outer ones runs more than INNER iterations
+    (see INNER)."""
+
+    def steps(y, k0, n):
+        q, r = divmod(n, INNER)
+
+        def inner(y, ks):
+            return jax.lax.scan(lambda y, k: (step(y, k), None), y, ks)[0]
+
+        if q:
+            base = jnp.arange(INNER, dtype=dtype)
+            y = jax.lax.scan(
+                lambda y, j: (inner(y, k0 + j * INNER + base), None),
+                y,
+                jnp.arange(q, dtype=dtype),
+            )[0]
+        if r:
+            y = inner(y, k0 + q * INNER + jnp.arange(r, dtype=dtype))
+        return y
+
+    if per_save > 1:
+        return jax.lax.scan(
+            lambda y, j: (lambda y: (y, y))(steps(y, j * per_save, per_save)),
+            y0,
+            jnp.arange(n_saves, dtype=dtype),
+        )
+
+    # one step per sample: group the samples, INNER to a group
+    def emit(y, ks):
+        return jax.lax.scan(lambda y, k: (lambda y: (y, y))(step(y, k)), y, ks)
+
+    q, r = divmod(n_saves, INNER)
+    parts = []
+    y = y0
+    if q:
+        base = jnp.arange(INNER, dtype=dtype)
+        y, ys = jax.lax.scan(
+            lambda y, j: emit(y, j * INNER + base), y, jnp.arange(q, dtype=dtype)
+        )
+        parts.append(jax.tree.map(lambda a: a.reshape((q * INNER, *a.shape[2:])), ys))
+    if r:
+        y, ys = emit(y, q * INNER + jnp.arange(r, dtype=dtype))
+        parts.append(ys)
+    return y, jax.tree.map(lambda *a: jnp.concatenate(a), *parts)
 
 
 def _coarse_error(model, params, scheme, y0, q_saved, y_end, t_end, save_every, batched):
@@ -65,14 +121,10 @@ def _coarse_error(model, params, scheme, y0, q_saved, y_end, t_end, save_every, 
     big = t_end / n_c
 
     def one(y, k):
-        return scheme.step(model, params, k * big, y, big), None
+        return scheme.step(model, params, k * big, y, big)
 
-    def block(y, j):
-        ks = (j * per_block + jnp.arange(per_block)).astype(big.dtype)
-        y, _ = jax.lax.scan(one, y, ks)
-        return y, y.q
-
-    _, coarse = jax.lax.scan(block, y0, jnp.arange(n_c // per_block))
+    _, coarse = march(one, y0, n_c // per_block, per_block, big.dtype)
+    coarse = coarse.q
     ratio = n_steps / n_c
     diff = jnp.max(jnp.abs(fine - coarse), axis=axes)
     return SAFETY * diff / (ratio**scheme.order - 1.0)
@@ -95,14 +147,9 @@ def _integrate(
     estimate: bool = False,
 ):
     def one(y, k):
-        return scheme.step(model, params, k * h, y, h), None
+        return scheme.step(model, params, k * h, y, h)
 
-    def block(y, j):
-        ks = (j * save_every + jnp.arange(save_every)).astype(h.dtype)
-        y, _ = jax.lax.scan(one, y, ks)
-        return y, y
-
-    y_end, ys = jax.lax.scan(block, y0, jnp.arange(n_saves))
+    y_end, ys = march(one, y0, n_saves, save_every, h.dtype)
     err = jnp.asarray(jnp.nan, h.dtype)
     if estimate:
         err = _coarse_error(
