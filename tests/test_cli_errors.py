@@ -10,6 +10,7 @@ from pathlib import Path
 import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
+from recipes import GOOD_TRACE, LIFT_RECIPE, SMALL_SWEEP
 
 import caterjax as cj
 from caterjax.cli.main import main
@@ -17,34 +18,6 @@ from caterjax.design import sweep as sweep_module
 from caterjax.errors import InputError
 from caterjax.io.traces import load_trace
 from caterjax.models.parameters import NONNEG, NONPOS, POSITIVE
-
-LIFT_RECIPE = """
-title = "test"
-[free.M_max]
-init = 1.9
-lower = 1.6
-upper = 5.0
-[[experiment]]
-name = "e"
-model = "lift"
-t_end = 2.0
-[[measurement]]
-type = "trace"
-file = "trace.csv"
-columns = ["phi"]
-"""
-
-GOOD_TRACE = "t [s],phi [rad],sigma_phi [rad]\n0.0,0.0,0.01\n0.5,0.3,0.01\n1.0,1.2,0.01\n"
-
-SMALL_SWEEP = """
-[sweep]
-model = "lift"
-t_end = 0.5
-dt = 1e-2
-memory_mb = 0.002
-[vary.M_max]
-values = [1.8, 2.0, 2.2, 2.4]
-"""
 
 OPTIMIZE_SPEC = """
 [sweep]

@@ -9,6 +9,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from recipes import GOOD_TRACE, LIFT_RECIPE
 from test_toy_model import Oscillator, OscParams, exact
 
 import caterjax as cj
@@ -94,25 +95,6 @@ def test_diagnostics_flag_chains_that_disagree():
     assert rhat(bad) > 1.1
 
 
-RECIPE = """
-[fit]
-{fit}
-[free.M_max]
-init = 1.9
-lower = 1.6
-upper = 5.0
-{prior}
-[[experiment]]
-name = "e"
-model = "lift"
-t_end = 2.0
-[[measurement]]
-type = "trace"
-file = "trace.csv"
-columns = ["phi"]
-"""
-
-
 @pytest.mark.parametrize(
     "fit, prior, words",
     [
@@ -126,11 +108,13 @@ columns = ["phi"]
     ],
 )
 def test_a_bad_posterior_or_prior_field_is_one_line(tmp_path, capsys, fit, prior, words):
-    (tmp_path / "trace.csv").write_text(
-        "t [s],phi [rad],sigma_phi [rad]\n0.0,0.0,0.01\n0.5,0.3,0.01\n1.0,1.2,0.01\n"
-    )
+    (tmp_path / "trace.csv").write_text(GOOD_TRACE)
     recipe = tmp_path / "r.toml"
-    recipe.write_text(RECIPE.format(fit=fit, prior=prior))
+    recipe.write_text(
+        LIFT_RECIPE.replace("[free.M_max]", f"[fit]\n{fit}\n[free.M_max]").replace(
+            "upper = 5.0", f"upper = 5.0\n{prior}"
+        )
+    )
     assert main(["fit", str(recipe), "--out", str(tmp_path / "out")]) == 2
     err = capsys.readouterr().err.strip()
     assert len(err.splitlines()) == 1 and words in err, err

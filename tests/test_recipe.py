@@ -8,6 +8,7 @@ import math
 from pathlib import Path
 
 import pytest
+from recipes import GOOD_TRACE, LIFT_RECIPE
 
 from caterjax.cli.main import main
 from caterjax.inference.measurements import EventTime, PointValue, TraceMeasurement
@@ -15,24 +16,6 @@ from caterjax.io.recipe import load_recipe
 
 ROOT = Path(__file__).resolve().parents[1]
 RECIPES = sorted((ROOT / "fit").glob("*.toml"))
-
-LIFT_RECIPE = """
-title = "test"
-[free.M_max]
-init = 1.9
-lower = 1.6
-upper = 5.0
-[[experiment]]
-name = "e"
-model = "lift"
-t_end = 2.0
-[[measurement]]
-type = "trace"
-file = "trace.csv"
-columns = ["phi"]
-"""
-
-GOOD_TRACE = "t [s],phi [rad],sigma_phi [rad]\n0.0,0.0,0.01\n0.5,0.3,0.01\n1.0,1.2,0.01\n"
 
 
 def test_every_shipped_recipe_loads():

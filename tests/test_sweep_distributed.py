@@ -13,22 +13,12 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from recipes import SMALL_SWEEP  # 4 chunks: process 0 runs 0 and 2, 1 runs 1 and 3
 
 from caterjax.cli.main import main
 from caterjax.design.table import read_table
 
 ROOT = Path(__file__).resolve().parents[1]
-
-# 4 designs in 4 chunks of 1: process 0 runs chunks 0 and 2, process 1 chunks 1 and 3
-TINY = """
-[sweep]
-model = "lift"
-t_end = 0.5
-dt = 1e-2
-memory_mb = 0.002
-[vary.M_max]
-values = [1.8, 2.0, 2.2, 2.4]
-"""
 
 
 def _free_port() -> int:
@@ -77,7 +67,7 @@ def _records(out: Path) -> list[tuple]:
 
 def test_two_processes_write_the_one_process_table_and_resume_per_process(tmp_path):
     spec = tmp_path / "spec.toml"
-    spec.write_text(TINY)
+    spec.write_text(SMALL_SWEEP)
     one, two = tmp_path / "one", tmp_path / "two"
     assert main(["sweep", str(spec), "--out", str(one)]) == 0
     errors = _two_processes(spec, two)
@@ -112,7 +102,7 @@ def test_bad_process_flags_exit_2_with_one_line(tmp_path, capsys, change, expect
     flags = {"--coordinator": "localhost:1234", "--num-processes": "2", "--process-id": "0"}
     flags.update(zip(change[::2], change[1::2], strict=True))
     spec = tmp_path / "spec.toml"
-    spec.write_text(TINY)
+    spec.write_text(SMALL_SWEEP)
     args = ["sweep", str(spec), "--out", str(tmp_path / "out")]
     assert main([*args, *(x for kv in flags.items() for x in kv)]) == 2
     err = capsys.readouterr().err.strip()
@@ -122,7 +112,7 @@ def test_bad_process_flags_exit_2_with_one_line(tmp_path, capsys, change, expect
 
 def test_the_process_flags_go_together(tmp_path, capsys):
     spec = tmp_path / "spec.toml"
-    spec.write_text(TINY)
+    spec.write_text(SMALL_SWEEP)
     args = ["sweep", str(spec), "--out", str(tmp_path / "out"), "--num-processes", "2"]
     assert main(args) == 2
     err = capsys.readouterr().err.strip()
@@ -139,9 +129,11 @@ def test_results_parquet_equals_results_csv(tmp_path, replaced):
     spec = tmp_path / "spec.toml"
     out = tmp_path / "out"
     if replaced:  # the new result comes through DIR/.next and replaces the old one
-        spec.write_text(TINY)
+        spec.write_text(SMALL_SWEEP)
         assert main(["sweep", str(spec), "--out", str(out)]) == 0
-    spec.write_text(TINY.replace("values = [1.8, 2.0, 2.2, 2.4]", "values = [1.8, 9.0]"))
+    spec.write_text(
+        SMALL_SWEEP.replace("values = [1.8, 2.0, 2.2, 2.4]", "values = [1.8, 9.0]")
+    )
     assert main(["sweep", str(spec), "--out", str(out)]) == 0
     assert json.loads((out / "sweep.json").read_text())["parquet"] == "results.parquet"
     csv, parquet = read_table(out / "results.csv"), pq.read_table(out / "results.parquet")
@@ -161,7 +153,7 @@ def test_results_parquet_equals_results_csv(tmp_path, replaced):
 def test_without_pyarrow_there_is_no_parquet_and_sweep_json_says_so(tmp_path, monkeypatch):
     monkeypatch.setitem(sys.modules, "pyarrow", None)  # import pyarrow: ImportError
     spec = tmp_path / "spec.toml"
-    spec.write_text(TINY)
+    spec.write_text(SMALL_SWEEP)
     out = tmp_path / "out"
     assert main(["sweep", str(spec), "--out", str(out)]) == 0
     assert json.loads((out / "sweep.json").read_text())["parquet"] is None

@@ -20,7 +20,7 @@ import numpy as np
 
 from ..errors import InputError, closest
 from ..io.programme import read_programme_option
-from ..io.toml import TableReader, read_toml
+from ..io.toml import RUN_KEYS, TableReader, read_toml
 from ..models import registry
 from ..models.gait import check_n_segments
 from ..models.protocol import check_activation
@@ -29,16 +29,7 @@ from . import metrics
 from .constraints import read_constraints
 
 METHODS = ("grid", "random", "lhs")
-SETUP_KEYS = (
-    "model",
-    "preset",
-    "activation",
-    "n_segments",
-    "programme",
-    "t_end",
-    "dt",
-    "metric_dt",
-)
+SETUP_KEYS = (*RUN_KEYS, "metric_dt")
 SWEEP_KEYS = (
     *SETUP_KEYS,
     *("set", "method", "n", "seed", "memory_mb", "metric", "maximize", "tol"),

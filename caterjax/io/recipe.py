@@ -27,24 +27,14 @@ from ..optim.bounds import FreeParameter, default_bounds
 from ..optim.engine import OPTIMIZER_KEYS, Settings
 from ..solvers.integrate import check_run, sample_bytes
 from .programme import read_programme_option
-from .toml import TableReader, read_toml
+from .toml import RUN_KEYS, TableReader, read_toml
 from .traces import SIGMA_PREFIX, load_trace
 
 TOP = ("title", "fit", "free", "experiment", "measurement")
 FIT_KEYS = (*OPTIMIZER_KEYS, "profile", "posterior")
 FREE_KEYS = ("init", "lower", "upper", "prior")
 POSTERIOR_KEYS = ("method", "samples", "warmup", "chains", "seed")
-EXPERIMENT_KEYS = (
-    "name",
-    "model",
-    "preset",
-    "activation",
-    "n_segments",
-    "programme",
-    "t_end",
-    "dt",
-    "set",
-)
+EXPERIMENT_KEYS = ("name", *RUN_KEYS, "set")
 MEASUREMENT_KEYS = {
     "event": (
         "experiment",

@@ -13,6 +13,9 @@ from ..optim.engine import OPTIMIZERS, Settings
 
 MAX_STARTS = 1000  # optimiser starts at most (they run vmapped, all in memory at once)
 
+# the fields that name one model run, in a recipe's [[experiment]] and a spec's [sweep]
+RUN_KEYS = ("model", "preset", "activation", "n_segments", "programme", "t_end", "dt")
+
 
 def read_toml(path, what: str) -> dict:
     """Parse a TOML file (a recipe or a spec); InputError if missing or malformed."""

@@ -1,6 +1,7 @@
 """Parameters of the planar body (docs/planar.md).
 
-Crawl element, stroke-limit and signal names are those of CrawlParams; the lift
+The link elements, stroke stops and smoothing scales are LinkParams' (shared with
+CrawlParams, the same names); the lift
 tendon's thermal coil uses the L_ prefix as in LiftParams. In thermal activation the
 element stiffnesses come from the coil geometry and G_M, G_A, and the k_*_cold, k_*_hot
 fields are unused. phase_1 ... phase_12 are the durations of the programme's phases in
@@ -11,14 +12,13 @@ that can be fitted, swept or differentiated.
 
 from __future__ import annotations
 
+from ..links import LinkParams
 from ..parameters import (
     G_GRAVITY,
-    NITI,
     NITICU,
     NONNEG,
     NONPOS,
     POSITIVE,
-    ThermalParams,
     coil_field,
     param,
     parameters,
@@ -34,8 +34,9 @@ def _phase(k: int):
 
 
 @parameters
-class PlanarParams(ThermalParams):
-    """Planar body parameters (SI units; temperatures in degC)."""
+class PlanarParams(LinkParams):
+    """Planar body parameters (SI units; temperatures in degC); the link elements,
+    stroke stops and smoothing scales are LinkParams'."""
 
     element_prefixes = ("E_", "C_", "L_")
 
@@ -51,18 +52,6 @@ class PlanarParams(ThermalParams):
     F_mag: float = param(
         9.0 * _M * G_GRAVITY, "N", NONNEG, "magnet pull when on; 9 m g = crawl mu_on 1.0"
     )
-    k_E_cold: float = param(0.1, "N/m", NONNEG, "expander stiffness, cold (Table 2, k2)")
-    k_C_cold: float = param(0.1, "N/m", NONNEG, "contractor stiffness, cold (Table 2, k1)")
-    k_E_hot: float = param(10.0, "N/m", NONNEG, "expander stiffness, hot; to be identified")
-    k_C_hot: float = param(10.0, "N/m", NONNEG, "contractor stiffness, hot; to identify")
-    delta_E: float = param(0.10, "m", NONNEG, "expander free stroke (pushes apart)")
-    delta_C: float = param(0.0, "m", NONPOS, "contractor free stroke (pulls together)")
-    b: float = param(0.001, "N s/m", NONNEG, "link damping (Table 2, b_crawling)")
-    e_max: float = param(0.50, "m", POSITIVE, "largest link extension (stroke limit)")
-    e_min: float = param(-0.20, "m", NONPOS, "largest link compression (stroke limit)")
-    k_s: float = param(1e3, "N/m", POSITIVE, "stroke-limit stiffness")
-    s_s: float = param(1e-3, "m", POSITIVE, "stroke-limit smoothing length")
-    c_s: float = param(20.0, "N s/m", NONNEG, "stroke-limit damping")
     k_L_cold: float = param(0.1, "N/m", NONNEG, "lift tendon stiffness, cold")
     k_L_hot: float = param(300.0, "N/m", NONNEG, "lift tendon stiffness, hot; to identify")
     delta_L: float = param(-0.05, "m", NONPOS, "lift tendon free stroke (contracts)")
@@ -75,8 +64,6 @@ class PlanarParams(ThermalParams):
     s_n: float = param(1e-4, "m", POSITIVE, "floor smoothing length")
     c_n: float = param(40.0, "N s/m", NONNEG, "floor damping per corner")
     t_phase: float = param(1.0, "s", POSITIVE, "programme time unit: scales every phase")
-    w: float = param(0.02, "s", POSITIVE, "width of the smoothed on/off signals")
-    v_s: float = param(1e-3, "m/s", POSITIVE, "velocity scale of the smoothed Coulomb sign")
     phase_1: float = _phase(1)
     phase_2: float = _phase(2)
     phase_3: float = _phase(3)
@@ -89,14 +76,6 @@ class PlanarParams(ThermalParams):
     phase_10: float = _phase(10)
     phase_11: float = _phase(11)
     phase_12: float = _phase(12)
-    E_d: float = coil_field(NITI, "d", "expander (NiTi)")
-    E_D_o: float = coil_field(NITI, "D_o", "expander (NiTi)")
-    E_n_c: float = coil_field(NITI, "n_c", "expander (NiTi)")
-    E_T_tr: float = coil_field(NITI, "T_tr", "expander (NiTi)")
-    C_d: float = coil_field(NITICU, "d", "contractor (NiTiCu)")
-    C_D_o: float = coil_field(NITICU, "D_o", "contractor (NiTiCu)")
-    C_n_c: float = coil_field(NITICU, "n_c", "contractor (NiTiCu)")
-    C_T_tr: float = coil_field(NITICU, "T_tr", "contractor (NiTiCu)")
     L_d: float = coil_field(NITICU, "d", "lift tendon (NiTiCu)")
     L_D_o: float = coil_field(NITICU, "D_o", "lift tendon (NiTiCu)")
     L_n_c: float = coil_field(NITICU, "n_c", "lift tendon (NiTiCu)")
