@@ -7,8 +7,9 @@ k_E_hot, k_C_hot in [5, 20] N/m, delta_E in [0.05, 0.15] m and mu_off in [0.05, 
 Accuracy: final positions against scipy Radau at rtol 1e-10 on ACCURACY_DESIGNS (50)
 random designs of that space. caterjax is run with the tolerance mechanism
 (`simulate_batch_to_tol`, tol = 1e-4 m: every design's step-doubling error estimate
-within tol, only the designs that need it re-run at halved steps), in float32 and
-float64; diffrax Tsit5 (PID, vmapped, float64) at the loosest rtol whose error on the
+within tol, only the designs that need it re-run at halved steps) and at the loosest
+fixed step whose error on the 50 designs is within 1e-4 m, in float32 and float64;
+diffrax Tsit5 (PID, vmapped, float64) at the loosest rtol whose error on the
 50 designs is within 1e-4 m. Also: the error estimate's cost against a plain fixed-step
 run. Throughput is designs per second after compilation, median of REPEATS runs (the
 machine is shared: compare ratios measured in one run). Without --sweep-only also: the
@@ -325,9 +326,19 @@ def main():
     rows = []
     chunk = min(20_000, n_big)
     print("caterjax fixed step (no tolerance), float32: error on the reference designs")
-    for dt in (2e-3, 1e-3, 5e-4, 2.5e-4):
-        sweep, _ = caterjax_sweep(dt, jnp.float32, ACCURACY_DESIGNS)
-        print(f"  dt {dt:g}: error {max_error(sweep, ref_designs, ref):.1e} m", flush=True)
+    fixed_dt = loosest(
+        "dt",
+        lambda dt: caterjax_sweep(dt, jnp.float32, ACCURACY_DESIGNS)[0],
+        (2e-3, 1e-3, 5e-4, 2.5e-4),
+        ref_designs,
+        ref,
+    )[0]
+    fixed_rows = {}
+    for dtype, label in ((jnp.float32, "f32"), (jnp.float64, "f64")):
+        name = f"caterjax fixed dt={fixed_dt:g} {label} (loosest within 1e-4 m)"
+        sweep = caterjax_sweep(fixed_dt, dtype, chunk)[0]
+        measure(name, sweep, n_big, ref_designs, ref, rows)
+        fixed_rows[label] = rows[-1]
     print("cost of the error estimate, float32, dt 1e-3:")
     plain = measure(
         "caterjax fixed dt=1e-3 f32 (no estimate)",
@@ -383,6 +394,12 @@ def main():
             f"{name:46s} {n:8d} {err:8.1e} {rate:11.1f} {rate / diffrax_rate:10.1f}{flag}"
         )
     for label, target in (("f32", 100), ("f64", 40)):
+        row = fixed_rows[label]
+        print(
+            f"caterjax {label} at a fixed step within 1e-4 m on the {ACCURACY_DESIGNS}"
+            f" checked designs ({row[0]}): 100,000 designs in {100_000 / row[3]:.2f} s;"
+            f" {row[3] / diffrax_rate:.0f}x diffrax Tsit5 (no per-design guarantee)"
+        )
         good = [r for r in tol_rows[label] if r[2] <= TOL]
         if not good:
             print(f"caterjax {label} with tol: no start step met 1e-4 m on the references")

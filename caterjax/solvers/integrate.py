@@ -36,11 +36,13 @@ MAX_SAVED_BYTES = 4 * 10**9  # the saved trajectory in memory, bytes (4 GB)
 
 
 # Steps run in loops of at most INNER iterations, nested. Measured (2026-12-13, jax
-# 0.10.2, CPU, one 6 s crawl, 6,000 steps, float64): a loop of 2-50 steps inside
+# 0.10.2, CPU, one 6 s crawl, 6,000 steps, float64): a loop of a few steps inside
 # another runs 3.2x faster than one flat loop of 6,000 steps (22 against 72 ms), or than
-# an inner loop of >= 100 steps (75 ms); with the states emitted from the inner loop
-# the fast range ends below 50, so 10. (jax.lax.scan's `unroll` made it slower.)
-INNER = 10
+# an inner loop of >= 100 steps (75 ms). The fast range shrinks as the loop body grows:
+# with the states emitted it ends below 50 steps, and for the forward-mode Jacobian in
+# 4 parameters (a trace fit's residuals) an inner loop of 10 took 85 ms, of 2-6 steps
+# 30-32 ms. So 4. (jax.lax.scan's `unroll` made it slower.)
+INNER = 4
 
 SAFETY = 10.0  # the factor on the Richardson estimate (docs/model.md "Numerics")
 MAX_REFINEMENTS = 4  # halvings of the step a tolerance may ask for (dt / 16 at most)
