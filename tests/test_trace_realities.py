@@ -9,6 +9,7 @@ import json
 
 import numpy as np
 import pytest
+from recipes import LIFT_RECIPE
 
 import caterjax as cj
 from caterjax.cli.main import main
@@ -37,25 +38,15 @@ def _write(tmp_path, times, phi, sigma=None, name="trace.csv"):
 
 
 def _recipe(tmp_path, measurement, t_end=1.5, name="recipe.toml"):
-    text = f"""
-title = "trace realities"
-[fit]
-starts = 1
-profile = false
-[free.M_max]
-init = 1.9
-lower = 1.6
-upper = 5.0
-[[experiment]]
-name = "e"
-model = "lift"
-t_end = {t_end}
-[[measurement]]
-type = "trace"
-file = "trace.csv"
-columns = ["phi"]
-{measurement}
-"""
+    """The shared lift recipe (one start, no profiles) with `measurement` lines added to
+    its trace measurement."""
+    text = (
+        LIFT_RECIPE.replace(
+            "[free.M_max]", "[fit]\nstarts = 1\nprofile = false\n[free.M_max]"
+        ).replace("t_end = 2.0", f"t_end = {t_end}")
+        + measurement
+        + "\n"
+    )
     path = tmp_path / name
     path.write_text(text)
     return path
