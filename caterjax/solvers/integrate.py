@@ -54,6 +54,9 @@ def march(step, y0, n_saves: int, per_save: int, dtype):
     loops are nested so that none but the outer ones runs more than INNER iterations
     (see INNER)."""
 
+    def carry_and_save(y):
+        return y, y
+
     def steps(y, k0, n):
         q, r = divmod(n, INNER)
 
@@ -73,14 +76,14 @@ def march(step, y0, n_saves: int, per_save: int, dtype):
 
     if per_save > 1:
         return jax.lax.scan(
-            lambda y, j: (lambda y: (y, y))(steps(y, j * per_save, per_save)),
+            lambda y, j: carry_and_save(steps(y, j * per_save, per_save)),
             y0,
             jnp.arange(n_saves, dtype=dtype),
         )
 
     # one step per sample: group the samples, INNER to a group
     def emit(y, ks):
-        return jax.lax.scan(lambda y, k: (lambda y: (y, y))(step(y, k)), y, ks)
+        return jax.lax.scan(lambda y, k: carry_and_save(step(y, k)), y, ks)
 
     q, r = divmod(n_saves, INNER)
     parts = []
