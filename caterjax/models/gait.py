@@ -98,7 +98,7 @@ class Gait:
         # (n_phases, *b): the window of each phase, then weighted by the 0/1 tables
         windows = box(t, edges[:-1], edges[1:], edges[-1], w)
         return tuple(
-            jnp.tensordot(jnp.asarray(table, windows.dtype).T, windows, axes=1)
+            _switched(table, windows)
             for table in (self.magnets, self.expanders, self.contractors)
         )
 
@@ -109,6 +109,19 @@ class Gait:
         t.shape + (n-1,), t.shape + (n-1,), each in [0, 1].
         """
         return tuple(jnp.moveaxis(c, 0, -1) for c in self.channels(t, t_phase, w))
+
+
+def _switched(table, windows):
+    """(channels, *b): per channel, the sum of the windows (n_phases, *b) of the phases
+    whose table entry is 1. Sums of the static 0/1 table's selections, not a matrix
+    product: they fuse with the windows (a dot is one more kernel call per evaluation,
+    and the signals are evaluated a few times per step)."""
+    zero = jnp.zeros_like(windows[0])
+    rows = []
+    for channel in zip(*table, strict=True):
+        on = [windows[k] for k, entry in enumerate(channel) if entry]
+        rows.append(sum(on[1:], on[0]) if on else zero)
+    return jnp.stack(rows)
 
 
 MAX_SEGMENTS = 1000  # a chain's state and gait tables grow as n^2: keep them small

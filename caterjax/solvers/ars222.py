@@ -38,9 +38,12 @@ class ARS222:
         a1, r1 = model.explicit_rates(t, y, params)
         t2 = t + GAMMA * h
         q2 = y.q + GAMMA * h * y.v
-        v2 = model.implicit_solve(t2, q2, y.v + GAMMA * h * a1, GAMMA * h, params)
+        v_hat2 = y.v + GAMMA * h * a1
+        v2 = model.implicit_solve(t2, q2, v_hat2, GAMMA * h, params)
         y2 = State(q2, v2, y.T + GAMMA * h * r1)
-        g2 = model.implicit_accel(t2, q2, v2, params)
+        # the stage's stiff acceleration from its own solve, a_I(Y2) = (v2 - v_hat2) /
+        # (gamma h): no second evaluation, and consistent with what the solve did
+        g2 = (v2 - v_hat2) / (GAMMA * h)
         a2, r2 = model.explicit_rates(t2, y2, params)
         t3 = t + h
         q3 = y.q + h * (DELTA * y.v + (1 - DELTA) * v2)

@@ -29,35 +29,36 @@ from .outputs import CrawlOutputs
 from .params import CrawlParams
 from .stops import stop_force
 
-# Newton iterations for the friction solve u + K tanh(u) = u*: from the lower bound
-# max(u*/(1+K), u*-K) Newton is monotone (g is concave for u > 0), and 6 iterations
-# reach machine precision for K <= 100 (K = step * mu g / v_s ~ 3 at the default step).
-_NEWTON_ITERATIONS = 6
+# Iterations for the friction solve u + K tanh(u) = u*: HALLEY_ITERATIONS of Halley's
+# method (cubic; one tanh each, as a Newton step) from the lower bound
+# max(u*/(1+K), u*-K), then one Newton step. Measured over K in [1e-3, 100] and u* in
+# [1e-6, 1e4] (K = step * mu g / v_s ~ 1 at the default step): after 3 Halley steps the
+# relative error is <= 1.1e-7 (<= 1.6e-13 for K <= 30), after the Newton step at machine
+# precision. Six Newton steps did the same with two more tanh and fused kernels each.
+HALLEY_ITERATIONS = 3
 
 
 def solve_friction(v_hat, h, mu, v_s):
     """Solve v = v_hat - h mu g tanh(v / v_s) per segment (backward-Euler friction).
 
-    Shapes broadcast; h in s. Iterations run on the magnitude with a monotone Newton
-    from a lower bound; the last step is re-taken with the solution held constant so
-    the derivative is the implicit-function one, exact at convergence.
+    Shapes broadcast; h in s. Iterations run on the magnitude from a lower bound; the
+    last (Newton) step is taken with the iterate held constant so the derivative is the
+    implicit-function one, exact at convergence.
     """
     K = h * mu * G_GRAVITY / v_s
     u_star = v_hat / v_s
     a = jnp.abs(u_star)
-
-    def g(u):
-        return u + K * jnp.tanh(u) - a
-
-    def dg(u):
-        th = jnp.tanh(u)
-        return 1 + K * (1 - th * th)
-
     u = jax.lax.stop_gradient(jnp.maximum(a / (1 + K), a - K))
-    for _ in range(_NEWTON_ITERATIONS):
-        u = u - g(u) / dg(u)
+    for _ in range(HALLEY_ITERATIONS):
+        th = jnp.tanh(u)
+        s = 1 - th * th
+        g = u + K * th - a
+        dg = 1 + K * s
+        # Halley: u - 2 g g' / (2 g'^2 - g g''), g'' = -2 K th s
+        u = u - g * dg / (dg * dg + g * K * th * s)
     u = jax.lax.stop_gradient(u)
-    u = u - g(u) / jax.lax.stop_gradient(dg(u))
+    th = jnp.tanh(u)
+    u = u - (u + K * th - a) / jax.lax.stop_gradient(1 + K * (1 - th * th))
     return jnp.sign(u_star) * u * v_s
 
 

@@ -10,7 +10,9 @@ they change the 6 s default crawl by less than 1e-9 m.
 
 from __future__ import annotations
 
-from ..smoothing import sigmoid, softplus
+import jax.numpy as jnp
+
+from ..smoothing import sigmoid
 
 
 def stop_contact(e, params):
@@ -27,12 +29,20 @@ def stop_force(e, de, params):
     (m/s), pushing the segments apart (positive) at e_min and together at e_max:
 
         k_s s_s [sp((e_min - e)/s_s) - sp((e - e_max)/s_s)] - c_s de [contact terms]
+
+    Evaluated from one exponential per stop, u = exp(-|z|): sp(z) = max(z, 0) +
+    log1p(u) and sigmoid(z) = (1 or u) / (1 + u), the two log1p as one log. The same
+    values as `softplus` and `stop_contact` (tested), with half the transcendental
+    functions: this runs twice per step on every link.
     """
     s = params.s_s
-    elastic = (
-        params.k_s
-        * s
-        * (softplus((params.e_min - e) / s) - softplus((e - params.e_max) / s))
-    )
-    low, high = stop_contact(e, params)
-    return elastic - params.c_s * de * (low + high)
+    z_lo = (params.e_min - e) / s
+    z_hi = (e - params.e_max) / s
+    u_lo = jnp.exp(-jnp.abs(z_lo))
+    u_hi = jnp.exp(-jnp.abs(z_hi))
+    ramp = jnp.maximum(z_lo, 0) - jnp.maximum(z_hi, 0)
+    elastic = params.k_s * s * (ramp + jnp.log((1 + u_lo) / (1 + u_hi)))
+    contact = jnp.where(z_lo >= 0, 1.0, u_lo) / (1 + u_lo) + jnp.where(
+        z_hi >= 0, 1.0, u_hi
+    ) / (1 + u_hi)
+    return elastic - params.c_s * de * contact
