@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import jax
+import jax.numpy as jnp
 import numpy as np
 import pytest
 import reference
@@ -37,6 +39,30 @@ def test_stop_force_is_zero_inside_and_a_stiff_spring_beyond():
     below = float(stop_force(np.array(p.e_min - 0.01), np.array(0.1), p))
     # plus the damping at a contact weight 1 - e^-10
     assert below == pytest.approx(p.k_s * 0.01 - p.c_s * 0.1, abs=2e-4)
+
+
+def test_stop_force_equals_the_softplus_form_and_its_derivative():
+    # the one-exponential evaluation against the definition k_s s_s [sp(z_lo) - sp(z_hi)]
+    # - c_s de [sigmoid(z_lo) + sigmoid(z_hi)], written with jax.nn, float64, from far
+    # inside (z = -500) through both stops to far beyond them
+    p = cj.CrawlParams()
+    e = jnp.concatenate(
+        [jnp.linspace(p.e_min - 0.02, p.e_min + 0.02, 401), jnp.linspace(-0.1, 0.4, 51)]
+        + [jnp.linspace(p.e_max - 0.02, p.e_max + 0.02, 401)]
+    )
+    de = 0.1 * jnp.ones_like(e)
+
+    def definition(e, de):
+        lo, hi = (p.e_min - e) / p.s_s, (e - p.e_max) / p.s_s
+        sp, sg = jax.nn.softplus, jax.nn.sigmoid
+        return p.k_s * p.s_s * (sp(lo) - sp(hi)) - p.c_s * de * (sg(lo) + sg(hi))
+
+    np.testing.assert_allclose(
+        stop_force(e, de, p), definition(e, de), rtol=1e-12, atol=1e-15
+    )
+    slope = jax.vmap(jax.grad(stop_force), in_axes=(0, 0, None))(e, de, p)
+    expected = jax.vmap(jax.grad(definition))(e, de)
+    np.testing.assert_allclose(slope, expected, rtol=1e-10, atol=1e-12)
 
 
 def test_engaged_stops_match_the_scipy_reference(as_floats):

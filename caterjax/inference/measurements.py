@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import dataclasses
 
+import jax
 import jax.numpy as jnp
 import numpy as np
 
@@ -188,10 +189,7 @@ class EventTime:
 
     def crossing(self, exp, traj):
         y, dy = column(exp.model, traj, self.column)
-        t_cross, found = first_crossing(traj.t, y, dy, self.level)
-        scale = max(abs(self.level), 1e-12)
-        surrogate = traj.t[-1] * (1 + (self.level - jnp.max(y)) / scale)
-        return jnp.where(found, t_cross, surrogate), found
+        return event_time(traj.t, y, dy, self.level)
 
     def predict(self, exp, traj, values=None):
         return self.crossing(exp, traj)[0][None]
@@ -224,6 +222,18 @@ class PointValue:
 
     def residuals(self, exp, traj, values=None):
         return (self.predict(exp, traj) - self.value) / self.sigma
+
+
+@jax.jit
+def event_time(t, y, dy, level):
+    """(time, found) of the first upward crossing of `level` by y (first_crossing);
+    where never reached, a surrogate t_end (1 + (level - max y) / |level|) > t_end that
+    keeps decreasing as the peak nears the level, so a fit is pulled towards reaching
+    it. Jitted: one program where a report calls it outside a compiled run."""
+    t_cross, found = first_crossing(t, y, dy, level)
+    scale = jnp.maximum(jnp.abs(level), 1e-12)
+    surrogate = t[-1] * (1 + (level - jnp.max(y)) / scale)
+    return jnp.where(found, t_cross, surrogate), found
 
 
 MEASUREMENT_TYPES = {"trace": TraceMeasurement, "event": EventTime, "point": PointValue}

@@ -239,7 +239,7 @@ def profile(problem, p_hat, ident: Identifiability, settings: Settings) -> dict:
         values = p_hat[0] + offsets
         for off, v in zip(offsets, values, strict=True):
             if f.lower < v < f.upper:
-                r = np.asarray(problem.evaluate(jnp.array([v]))[0])
+                r = np.asarray(problem.evaluate(np.array([v]))[0])
                 points[0][0].append(off)
                 points[0][1].append(float(np.sum(r**2)) - chi2_hat)
     z_hat = Transform(problem.free).to_unconstrained(p_hat)

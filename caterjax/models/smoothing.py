@@ -26,6 +26,24 @@ softplus.defjvp(
 )
 
 
+@jax.custom_jvp
+def softplus_sigmoid(z):
+    """(softplus(z), sigmoid(z)) from one exponential u = e^-|z|: max(z, 0) +
+    log1p(u) and (1 or u) / (1 + u). For a smooth contact whose force and engagement
+    are both needed (the stroke stops): half the transcendental functions of the two
+    separately. Derivatives (sigmoid, sigmoid (1 - sigmoid)) exact everywhere, z = 0
+    included, where the kink of e^-|z| would otherwise leak into them."""
+    u = jnp.exp(-jnp.abs(z))
+    return jnp.maximum(z, 0) + jnp.log1p(u), jnp.where(z >= 0, 1.0, u) / (1 + u)
+
+
+@softplus_sigmoid.defjvp
+def _softplus_sigmoid_jvp(primals, tangents):
+    sp, sg = softplus_sigmoid(*primals)
+    dz = tangents[0]
+    return (sp, sg), (sg * dz, sg * (1 - sg) * dz)
+
+
 def box(t, t_on, t_off, period, w):
     """Smoothed on/off window, on for t_on <= (t mod period) < t_off.
 

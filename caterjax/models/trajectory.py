@@ -63,6 +63,7 @@ def peak_angle(traj: Trajectory):
     return jnp.max(traj.q[..., 0], axis=-1)
 
 
+@jax.jit
 def first_crossing(t, y, dy, level):
     """First upward crossing of `level` by a sampled smooth signal.
 
@@ -70,7 +71,8 @@ def first_crossing(t, y, dy, level):
     bracketing samples the signal is the cubic Hermite interpolant of (y, dy), whose
     root is refined by Newton from the linear estimate, so the error is O(dt^4) and
     the result is differentiable in everything that y depends on.
-    Returns (time, found): time is +inf where the level is never reached.
+    Returns (time, found): time is +inf where the level is never reached. Jitted: one
+    compiled program where a report calls it outside a compiled run, not one per op.
     """
     below = y[:-1] < level
     above = y[1:] >= level

@@ -56,6 +56,20 @@ def default_bounds(params_type, name: str) -> tuple[float, float]:
     return -math.inf, math.inf
 
 
+@jax.jit
+def physical(z, lo, hi, scale, has_lo, has_hi):
+    """Physical values of unconstrained z (p,): lo + (hi - lo) sigmoid(z) with two
+    bounds, lo + scale e^z or hi - scale e^z with one, scale z with none. Jitted: one
+    program where it is called outside a compiled run, not one per operation."""
+    both = lo + (hi - lo) * jax.nn.sigmoid(z)
+    above = lo + scale * jnp.exp(z)
+    below = hi - scale * jnp.exp(z)
+    free = scale * z
+    return jnp.where(
+        has_lo & has_hi, both, jnp.where(has_lo, above, jnp.where(has_hi, below, free))
+    )
+
+
 class Transform:
     """Maps unconstrained z (p,) to physical values (p,) and back, per parameter."""
 
@@ -70,15 +84,7 @@ class Transform:
     def to_physical(self, z):
         lo = np.where(self.has_lo, self.lower, 0.0)
         hi = np.where(self.has_hi, self.upper, 0.0)
-        both = lo + (hi - lo) * jax.nn.sigmoid(z)
-        above = lo + self.scale * jnp.exp(z)
-        below = hi - self.scale * jnp.exp(z)
-        free = self.scale * z
-        return jnp.where(
-            self.has_lo & self.has_hi,
-            both,
-            jnp.where(self.has_lo, above, jnp.where(self.has_hi, below, free)),
-        )
+        return physical(z, lo, hi, self.scale, self.has_lo, self.has_hi)
 
     def to_unconstrained(self, p) -> np.ndarray:
         p = np.asarray(p, dtype=float)

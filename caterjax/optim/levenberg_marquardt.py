@@ -60,18 +60,19 @@ def value_and_jacobian(fn, x):
 
 
 def _init_state(z):
+    # numpy: eager jnp calls would each compile a small program
     n, p = z.shape
     return {
         "z": z,
-        "f": jnp.full((n,), jnp.inf, z.dtype),
-        "g": jnp.zeros((n, p), z.dtype),
-        "A": jnp.zeros((n, p, p), z.dtype),
-        "lam": jnp.full((n,), LAMBDA0, z.dtype),
-        "nu": jnp.full((n,), 2.0, z.dtype),
-        "it": jnp.zeros((n,), jnp.int32),
-        "evaluated": jnp.zeros((n,), bool),
-        "done": jnp.zeros((n,), bool),
-        "failed": jnp.zeros((n,), bool),
+        "f": np.full((n,), np.inf, z.dtype),
+        "g": np.zeros((n, p), z.dtype),
+        "A": np.zeros((n, p, p), z.dtype),
+        "lam": np.full((n,), LAMBDA0, z.dtype),
+        "nu": np.full((n,), 2.0, z.dtype),
+        "it": np.zeros((n,), np.int32),
+        "evaluated": np.zeros((n,), bool),
+        "done": np.zeros((n,), bool),
+        "failed": np.zeros((n,), bool),
     }
 
 
@@ -176,10 +177,10 @@ def minimize(residual_fn, z_starts, settings, aux=None, label="fit", batch=None)
     aux = np.zeros((n, 0)) if aux is None else np.asarray(aux, dtype=float)
     rows = max(n, batch or 0)
     pad = rows - n
-    z = jnp.asarray(np.concatenate([z0, np.repeat(z0[:1], pad, 0)]))
+    z = np.concatenate([z0, np.repeat(z0[:1], pad, 0)])
     aux_all = jnp.asarray(np.concatenate([aux, np.repeat(aux[:1], pad, 0)]))
     state = _init_state(z)
-    state["done"] = jnp.arange(rows) >= n
+    state["done"] = np.arange(rows) >= n
     run = runner(residual_fn, settings.chunk)
     t0 = time.perf_counter()
     max_iter = int(settings.max_iter)
@@ -194,7 +195,7 @@ def minimize(residual_fn, z_starts, settings, aux=None, label="fit", batch=None)
         if drop.any():
             abandoned |= drop
             running &= ~drop
-            state["done"] = state["done"] | jnp.asarray(np.pad(drop, (0, pad)))
+            state["done"] = np.asarray(state["done"]) | np.pad(drop, (0, pad))
         last = s["f"]
         if settings.progress:
             alive = s["f"][~s["failed"]]

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 
+import jax
 import numpy as np
 
 from ..inference.measurements import EventTime, PointValue, TraceMeasurement, column
@@ -38,7 +39,8 @@ def plot_fit(problem, result, path, posterior=None) -> None:
         bands = predictive_columns(problem, posterior.thinned(), panels)
     fig, axes = plt.subplots(len(panels), 1, figsize=(8, 3.2 * len(panels)), squeeze=False)
     for ax, (exp_name, col) in zip(axes[:, 0], panels, strict=True):
-        exp, traj = by_name[exp_name], result.trajectories[exp_name]
+        exp = by_name[exp_name]
+        traj = jax.tree.map(np.asarray, result.trajectories[exp_name])
         label, factor = _axis(col)
         y, _ = column(exp.model, traj, col)
         if (exp_name, col) in bands:

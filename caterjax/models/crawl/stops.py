@@ -10,9 +10,7 @@ they change the 6 s default crawl by less than 1e-9 m.
 
 from __future__ import annotations
 
-import jax.numpy as jnp
-
-from ..smoothing import sigmoid
+from ..smoothing import sigmoid, softplus_sigmoid
 
 
 def stop_contact(e, params):
@@ -30,19 +28,10 @@ def stop_force(e, de, params):
 
         k_s s_s [sp((e_min - e)/s_s) - sp((e - e_max)/s_s)] - c_s de [contact terms]
 
-    Evaluated from one exponential per stop, u = exp(-|z|): sp(z) = max(z, 0) +
-    log1p(u) and sigmoid(z) = (1 or u) / (1 + u), the two log1p as one log. The same
-    values as `softplus` and `stop_contact` (tested), with half the transcendental
-    functions: this runs twice per step on every link.
+    Each stop's softplus and sigmoid come from one exponential (`softplus_sigmoid`):
+    this runs twice per step on every link.
     """
     s = params.s_s
-    z_lo = (params.e_min - e) / s
-    z_hi = (e - params.e_max) / s
-    u_lo = jnp.exp(-jnp.abs(z_lo))
-    u_hi = jnp.exp(-jnp.abs(z_hi))
-    ramp = jnp.maximum(z_lo, 0) - jnp.maximum(z_hi, 0)
-    elastic = params.k_s * s * (ramp + jnp.log((1 + u_lo) / (1 + u_hi)))
-    contact = jnp.where(z_lo >= 0, 1.0, u_lo) / (1 + u_lo) + jnp.where(
-        z_hi >= 0, 1.0, u_hi
-    ) / (1 + u_hi)
-    return elastic - params.c_s * de * contact
+    sp_lo, sg_lo = softplus_sigmoid((params.e_min - e) / s)
+    sp_hi, sg_hi = softplus_sigmoid((e - params.e_max) / s)
+    return params.k_s * s * (sp_lo - sp_hi) - params.c_s * de * (sg_lo + sg_hi)
