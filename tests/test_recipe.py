@@ -92,6 +92,11 @@ def _run(tmp_path, capsys, recipe_text, trace_text=GOOD_TRACE):
         (("t_end = 2.0", "t_end = -2.0"), ["t_end", "> 0"]),
         (('name = "e"', 'name = "e"\nset = { m = -1.0 }'), ["m = -1.0", "> 0"]),
         (("title", "titel"), ["titel", "did you mean 'title'"]),
+        (('title = "test"', 'title = "test"\n[fit]\nscreen = -5'), ["screen", "-5"]),
+        (
+            ('title = "test"', 'title = "test"\n[fit]\nstarts = 8\nscreen = 3'),
+            ["screen", "7"],
+        ),
     ],
 )
 def test_recipe_errors(tmp_path, capsys, change, expected):

@@ -12,6 +12,7 @@ import numpy as np
 
 from ..optim.bounds import Transform
 from ..optim.engine import Settings, best_start, minimize, start_points
+from ..optim.screening import screen_starts
 from .measurements import (
     DOWN_WEIGHTED,
     EventTime,
@@ -154,7 +155,13 @@ def identify(problem: Problem, settings: Settings | None = None):
 
 def _fit(problem: Problem, settings: Settings):
     transform = Transform(problem.free)
-    starts = start_points(transform, settings)
+    if settings.screen:
+        progress = settings.progress or None
+        starts = screen_starts(
+            problem.fit_residuals, transform, settings, 2 * len(problem.free), progress
+        )
+    else:
+        starts = start_points(transform, settings)
 
     # the fit and the profiles share one residual function and one batch size, so the
     # Levenberg-Marquardt program is compiled once for both

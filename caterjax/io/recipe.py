@@ -31,7 +31,8 @@ from .toml import RUN_KEYS, TableReader, read_toml
 from .traces import SIGMA_PREFIX, load_trace
 
 TOP = ("title", "fit", "free", "experiment", "measurement")
-FIT_KEYS = (*OPTIMIZER_KEYS, "profile", "posterior")
+FIT_KEYS = (*OPTIMIZER_KEYS, "profile", "posterior", "screen")
+MAX_SCREEN = 10**6  # screened points at most (evaluated in batches: time, not memory)
 FREE_KEYS = ("init", "lower", "upper", "prior")
 POSTERIOR_KEYS = ("method", "samples", "warmup", "chains", "seed")
 EXPERIMENT_KEYS = ("name", *RUN_KEYS, "set")
@@ -284,6 +285,17 @@ def _measurement(recipe, index, table, experiments: dict, nuisance: dict):
     return items
 
 
+def _screen(f: TableReader, starts: int) -> int:
+    """[fit] screen: 0 (none) or the number of points screened for the starts."""
+    screen = f.get("screen", int, 0)
+    if screen != 0 and not starts - 1 <= screen <= MAX_SCREEN:
+        f.fail(
+            f"{f.path('screen')} = {screen!r} is not allowed: 0 (no screening) or an"
+            f" integer from starts - 1 = {starts - 1} to {MAX_SCREEN}"
+        )
+    return screen
+
+
 def _posterior(recipe, f: TableReader):
     """[fit] posterior = { method, samples, warmup, chains, seed } -> PosteriorSettings."""
     from ..inference import posterior
@@ -408,6 +420,7 @@ def load_recipe(path) -> tuple[Problem, Settings, dict]:
         settings,
         profile=f.get("profile", bool, settings.profile),
         posterior=_posterior(recipe, f) if "posterior" in f.table else None,
+        screen=_screen(f, settings.starts),
     )
     problem = Problem(tuple(experiments.values()), tuple(measurements), tuple(free))
     problem.validate()

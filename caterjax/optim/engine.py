@@ -80,6 +80,7 @@ class Settings:
     progress: Callable | None = None  # called with an `Iteration` after each chunk
     profile: bool = True  # profile-likelihood intervals after the fit
     posterior: object = None  # inference.posterior.PosteriorSettings: sample after the fit
+    screen: int = 0  # fits: screen this many points for the starts (optim.screening)
 
 
 @dataclasses.dataclass(frozen=True)
