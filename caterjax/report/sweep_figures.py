@@ -30,7 +30,7 @@ def _axis_label(spec, name: str) -> str:
 
 def _value(spec, table: dict, name: str) -> np.ndarray:
     """A metric column (or a per-segment family summed: "slip" = sum of slip_<i>) with
-    diverged designs as NaN."""
+    designs that are not ok (diverged or outside the envelope) as NaN."""
     if name not in table:
         family = [c for c in table if c.rpartition("_")[0] == name]
         cols = [table[c] for c in family if c.rpartition("_")[2].isdigit()]
@@ -109,7 +109,8 @@ def _plot_lines(spec, table, best, path) -> None:
 
 def _title(spec, table) -> str:
     failed = int(np.sum(table["ok"] == 0))
-    note = f", {failed} diverged (left out)" if failed else ""
+    # ok = 0: diverged or outside the model's envelope (the row's checks say which)
+    note = f", {failed} not ok (left out)" if failed else ""
     return (
         f"{spec.setup.model_name} sweep ({spec.setup.activation}, {spec.method}):"
         f" {len(table['ok']):,} designs{note}"
