@@ -57,6 +57,23 @@ def test_credible_intervals_contain_the_truth_and_chains_mix(registered):
         assert post.comparison[name]["disagrees"] is False
 
 
+def test_the_warmup_reports_progress(registered, monkeypatch):
+    from caterjax.inference import posterior
+
+    monkeypatch.setattr(posterior, "WARMUP_REPORT_S", 0.0)  # a line per evaluation
+    problem = _problem([cj.FreeParameter("k", 5.0, 1.0, 20.0)], 0.02)
+    result = cj.identify(problem, cj.Settings(starts=1, profile=False))
+    lines = []
+    sample(
+        problem, result, PosteriorSettings(samples=10, warmup=20, chains=2), lines.append
+    )
+    warm = [line for line in lines if "warmup (2 chains x 20 steps)," in line]
+    # NUTS takes at least one leapfrog step per warmup step and chain
+    assert len(warm) >= 2 * 20, lines[:3]
+    assert "log-density gradients so far" in warm[-1]
+    assert lines[-1].startswith("posterior: 10/10 draws per chain")
+
+
 def _grid_mean(problem, log_prior_of_k, lo, hi):
     k = np.linspace(lo, hi, 4001)[1:-1]
     chi2 = np.asarray(jax.vmap(lambda x: jnp.sum(problem.residuals(x[None]) ** 2))(k))

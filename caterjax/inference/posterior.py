@@ -45,6 +45,7 @@ MAX_DRAWS_KEPT = 1000  # draws stored in result.json (thinned), all chains toget
 JITTER = 0.1  # start jitter, in Gauss-Newton standard deviations (z)
 DISAGREE = 0.25  # interval ends differing by more than this x the posterior width
 CHUNK = 100  # draws per compiled call (progress granularity)
+WARMUP_REPORT_S = 15.0  # seconds between progress lines during the warmup
 
 
 @dataclasses.dataclass(frozen=True)
@@ -220,6 +221,36 @@ def bulk_ess(x) -> float:
 # ---------------------------------------------------------------- sampling
 
 
+def counted(logdensity, tick):
+    """logdensity that calls tick() (on the host, unordered) at each evaluation."""
+
+    def fn(z):
+        jax.debug.callback(tick)
+        return logdensity(z)
+
+    return fn
+
+
+class _Ticker:
+    """Counts evaluations; sends a progress line at most every WARMUP_REPORT_S s."""
+
+    def __init__(self, settings: PosteriorSettings, start: float, progress):
+        self.settings, self.start, self.progress = settings, start, progress
+        self.count, self.last = 0, time.perf_counter()
+
+    def __call__(self):
+        self.count += 1
+        now = time.perf_counter()
+        if now - self.last >= WARMUP_REPORT_S:
+            self.last = now
+            s = self.settings
+            self.progress(
+                f"posterior: warmup ({s.chains} chains x {s.warmup} steps),"
+                f" {self.count:,} log-density gradients so far,"
+                f" {self.count / (now - self.start):.0f}/s, {now - self.start:.0f} s"
+            )
+
+
 @dataclasses.dataclass(frozen=True)
 class Posterior:
     names: tuple
@@ -337,9 +368,13 @@ def sample(problem, result, settings: PosteriorSettings, progress=None) -> Poste
     eps = np.asarray(jax.random.normal(k_jitter, (settings.chains, len(z_hat))))
     z0 = jnp.asarray(z_hat[None, :] + JITTER * eps @ chol.T)
 
+    # The window adaptation is one compiled scan; it reports how far it got through a
+    # host callback that counts log-density evaluations (one per chain and leapfrog
+    # step), at most every WARMUP_REPORT_S seconds.
+    ticker = _Ticker(settings, start, progress)
     warmup = blackjax.window_adaptation(
         blackjax.nuts,
-        logdensity,
+        counted(logdensity, ticker) if progress else logdensity,
         is_mass_matrix_diagonal=False,
         initial_inverse_mass_matrix=jnp.asarray(cov),
         initial_step_size=0.5,
