@@ -92,7 +92,14 @@ def _run(tmp_path, capsys, recipe_text, trace_text=GOOD_TRACE):
         (("t_end = 2.0", "t_end = -2.0"), ["t_end", "> 0"]),
         (('name = "e"', 'name = "e"\nset = { m = -1.0 }'), ["m = -1.0", "> 0"]),
         (("title", "titel"), ["titel", "did you mean 'title'"]),
-        (('title = "test"', 'title = "test"\n[fit]\nscreen = -5'), ["screen", "-5"]),
+        (
+            ('title = "test"', 'title = "test"\n[fit]\nscreen = -5'),
+            ["screen", "-5", "0 (no"],
+        ),
+        (
+            ('title = "test"', 'title = "test"\n[fit]\nstarts = 1\nscreen = 9'),
+            ["starts >= 2"],
+        ),
         (
             ('title = "test"', 'title = "test"\n[fit]\nstarts = 8\nscreen = 3'),
             ["screen", "7"],
@@ -128,3 +135,14 @@ def test_missing_recipe_and_invalid_toml(tmp_path, capsys):
     bad.write_text("[fit\n")
     assert main(["fit", str(bad), "--out", str(tmp_path / "o")]) == 2
     assert "not valid TOML" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize(("text", "screen"), [("screen = 0", 0), ("screen = 64", 64)])
+def test_screen_zero_is_off_and_a_count_is_kept(tmp_path, text, screen):
+    (tmp_path / "trace.csv").write_text(GOOD_TRACE)
+    recipe = tmp_path / "r.toml"
+    recipe.write_text(
+        LIFT_RECIPE.replace('title = "test"', f'title = "test"\n[fit]\n{text}')
+    )
+    _, settings, _ = load_recipe(recipe)
+    assert settings.screen == screen

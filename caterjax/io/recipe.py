@@ -287,11 +287,13 @@ def _measurement(recipe, index, table, experiments: dict, nuisance: dict):
 
 def _screen(f: TableReader, starts: int) -> int:
     """[fit] screen: 0 (none) or the number of points screened for the starts."""
-    screen = f.get("screen", int, 0)
-    if screen != 0 and not starts - 1 <= screen <= MAX_SCREEN:
+    screen = f.table.get("screen", 0)
+    low = max(1, starts - 1)
+    integer = isinstance(screen, int) and not isinstance(screen, bool)
+    if not integer or (screen != 0 and not (starts >= 2 and low <= screen <= MAX_SCREEN)):
         f.fail(
-            f"{f.path('screen')} = {screen!r} is not allowed: 0 (no screening) or an"
-            f" integer from starts - 1 = {starts - 1} to {MAX_SCREEN}"
+            f"{f.path('screen')} = {screen!r} is not allowed: 0 (no screening) or, with"
+            f" starts >= 2, an integer from max(1, starts - 1) = {low} to {MAX_SCREEN}"
         )
     return screen
 
