@@ -60,17 +60,22 @@ def test_credible_intervals_contain_the_truth_and_chains_mix(registered):
 def test_the_warmup_reports_progress(registered, monkeypatch):
     from caterjax.inference import posterior
 
-    monkeypatch.setattr(posterior, "WARMUP_REPORT_S", 0.0)  # a line per evaluation
+    monkeypatch.setattr(posterior, "WARMUP_REPORT_S", 0.0)  # a line per NUTS step
     problem = _problem([cj.FreeParameter("k", 5.0, 1.0, 20.0)], 0.02)
     result = cj.identify(problem, cj.Settings(starts=1, profile=False))
     lines = []
     sample(
         problem, result, PosteriorSettings(samples=10, warmup=20, chains=2), lines.append
     )
-    warm = [line for line in lines if "warmup (2 chains x 20 steps)," in line]
+    warm = [
+        line for line in lines if line.startswith("posterior: warmup ") and "/20" in line
+    ]
+    # a line per NUTS step (all chains), the last one at the end of the warmup
+    assert len(warm) >= 20, lines[:3]
+    assert warm[-1].startswith("posterior: warmup 20/20 steps per chain (2 chains),")
     # NUTS takes at least one leapfrog step per warmup step and chain
-    assert len(warm) >= 2 * 20, lines[:3]
-    assert "log-density gradients so far" in warm[-1]
+    leapfrogs = int(warm[-1].split("), ")[1].split(" leapfrog")[0].replace(",", ""))
+    assert leapfrogs >= 2 * 20
     assert lines[-1].startswith("posterior: 10/10 draws per chain")
 
 

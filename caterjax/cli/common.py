@@ -4,15 +4,30 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import importlib
 import os
 import sys
 import tempfile
+import threading
 from pathlib import Path
 
 import numpy as np
 
 from ..errors import InputError, require_finite
 from ..models import registry
+
+
+def preload(module: str) -> None:
+    """Import `module` in a background thread while the command computes (the figure
+    modules import matplotlib: ~1.4 s, while compiling and running release the
+    interpreter). A later import of it waits for this one; a failure here is left to
+    that import to report."""
+
+    def load():
+        with contextlib.suppress(Exception):
+            importlib.import_module(module)
+
+    threading.Thread(target=load, daemon=True).start()
 
 
 class Parser(argparse.ArgumentParser):

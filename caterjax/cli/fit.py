@@ -11,7 +11,7 @@ import dataclasses
 import time
 from pathlib import Path
 
-from .common import prepare_out, report_progress
+from .common import preload, prepare_out, report_progress
 
 
 def add_parser(sub) -> None:
@@ -25,15 +25,17 @@ def run(args) -> int:
     from ..inference.identify import identify
     from ..io.files import write_json
     from ..io.recipe import load_recipe
-    from ..report.fit_figures import plot_correlation, plot_fit, plot_residuals
     from ..report.fit_report import parameter_lines, residual_lines, result_document
 
     start = time.perf_counter()
     problem, settings, doc = load_recipe(args.recipe)
     title = doc.get("title", Path(args.recipe).stem)
     out = prepare_out(args.out)
+    preload("caterjax.report.fit_figures")
     print(f"fitting {', '.join(problem.names)}: {title}")
     result = identify(problem, dataclasses.replace(settings, progress=report_progress))
+    from ..report.fit_figures import plot_correlation, plot_fit, plot_residuals
+
     document = result_document(args.recipe, title, problem, settings, result)
     post, written = None, "fit.png, residuals.png, correlation.png"
     if settings.posterior is not None:

@@ -15,6 +15,7 @@ Data flow: free values -> experiment params -> simulate -> Trajectory -> residua
 from __future__ import annotations
 
 import dataclasses
+import math
 
 import jax
 import jax.numpy as jnp
@@ -24,7 +25,11 @@ from ..errors import InputError, closest
 from ..models.parameters import ParamSet
 from ..models.protocol import Model
 from ..models.trajectory import Trajectory, first_crossing
-from ..solvers.integrate import simulate
+from ..solvers.integrate import saved_samples, simulate
+
+# A sample time within this fraction of a saved interval of a saved sample counts as on
+# that sample (see `save_interval`)
+ON_GRID_RTOL = 1e-9
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
@@ -42,8 +47,49 @@ class Experiment:
         own = {k: v for k, v in values.items() if k in self.params.names()}
         return self.params.replace(**own)
 
-    def run(self, values: dict) -> Trajectory:
-        return simulate(self.model, self.with_values(values), self.t_end, self.dt)
+    def run(self, values: dict, save_every: int = 1) -> Trajectory:
+        return simulate(
+            self.model, self.with_values(values), self.t_end, self.dt, save_every=save_every
+        )
+
+    @property
+    def steps(self) -> int:
+        """The number of steps of a run saving every step."""
+        dt = self.model.default_dt if self.dt is None else self.dt
+        return saved_samples(self.t_end, dt, 1)
+
+
+def _divisors(n: int) -> list[int]:
+    """The divisors of n, largest first."""
+    small = [d for d in range(1, math.isqrt(n) + 1) if n % d == 0]
+    return sorted({*small, *(n // d for d in small)}, reverse=True)
+
+
+def save_interval(exp: Experiment, measurements) -> int:
+    """The largest save interval s (steps) at which every measurement of `exp` is read
+    off a saved sample exactly: s divides the run's step count (so the steps are the
+    same as saving every step) and each needed time is a multiple of s steps. 1 when a
+    measurement needs every step (an event time, a trace with a time offset).
+
+    A trace sampled on the step grid (the synthetic traces: 50 Hz with 1 ms steps) then
+    saves 1 step in 20: the same residuals, and about 1.4x (one run) to 2x (four
+    vmapped chains) faster forward-mode Jacobians, since storing every step's state and
+    its tangents dominates (measured 2026-12-13, jax 0.10.2, CPU, 6 s crawl)."""
+    n = exp.steps
+    times = []
+    for m in measurements:
+        needed = m.sample_times()
+        if needed is None:
+            return 1
+        times.append(np.asarray(needed, dtype=float))
+    if not times:
+        return n
+    steps = np.concatenate(times) / (exp.t_end / n)  # in steps, ideally whole numbers
+    for s in _divisors(n):
+        k = steps / s
+        if np.all(np.abs(k - np.round(k)) <= ON_GRID_RTOL * np.maximum(1.0, k)):
+            return s
+    return 1
 
 
 def column(model, traj: Trajectory, name: str):
@@ -141,6 +187,10 @@ class TraceMeasurement:
 
     kind = "trace"
 
+    def sample_times(self):
+        """The model times read (s), or None when they move (a fitted time offset)."""
+        return None if self.offset is not None else self.times
+
     def validate(self, exp: Experiment) -> None:
         column(exp.model, _empty(exp.model), self.column)
         if self.offset is None:
@@ -178,6 +228,10 @@ class EventTime:
 
     kind = "event"
 
+    def sample_times(self):
+        """None: the crossing is located between any two saved samples."""
+        return None
+
     def validate(self, exp: Experiment) -> None:
         cols = exp.model.columns()["q"]
         if self.column not in cols:
@@ -210,6 +264,10 @@ class PointValue:
     label: str = ""
 
     kind = "point"
+
+    def sample_times(self):
+        """The one model time read (s)."""
+        return [self.time]
 
     def validate(self, exp: Experiment) -> None:
         column(exp.model, _empty(exp.model), self.column)

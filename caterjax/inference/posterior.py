@@ -17,9 +17,15 @@ Priors (per parameter, recipe `[free.NAME] prior`):
   the bounds; `{ lognormal = [median, sd_log] }`: ln p ~ Normal(ln median, sd_log).
   Sampling in z adds log|dp/dz|, so the physical density is exactly the one stated.
 
-Chains start at the fit's optimum plus a small jitter (0.1 Gauss-Newton s.d. in z), with
-the Gauss-Newton covariance in z as the initial (dense) inverse mass matrix; Stan-style
-window adaptation tunes step size and mass matrix per chain; all chains run vmapped.
+The chains run in whitened coordinates w = L^-1 (z - z_hat), L the Cholesky factor of
+the Gauss-Newton covariance in z at the fit's optimum z_hat, where the posterior is close
+to N(0, I). Stan-style window adaptation (step size and dense mass matrix, per chain)
+assumes that unit scale: it shrinks each window's covariance estimate towards 1e-3 I. In
+raw z the synthetic crawl's posterior s.d. are 0.0015-0.0035, so that shrinkage inflated
+the metric up to ~80x in some directions; the adapted step fell to ~0.05 and the trees
+grew to 7-31 leapfrog steps (measured). Chains start at w = 0.1 x a standard normal
+(0.1 Gauss-Newton s.d.) with the identity as the initial inverse mass matrix; all chains
+run vmapped.
 Diagnostics (rank-normalised split R-hat, bulk ESS) follow Vehtari et al. (2021).
 """
 
@@ -107,6 +113,16 @@ def log_density(problem):
     def fn(z):
         value = -loss(z, aux) + prior(z)
         return jnp.where(jnp.isfinite(value), value, -jnp.inf)
+
+    return fn
+
+
+def whitened(logdensity, z_hat, chol):
+    """The log density in w = chol^-1 (z - z_hat) (up to the constant log|chol|)."""
+    z_hat, chol = jnp.asarray(z_hat), jnp.asarray(chol)
+
+    def fn(w):
+        return logdensity(z_hat + chol @ w)
 
     return fn
 
@@ -221,33 +237,51 @@ def bulk_ess(x) -> float:
 # ---------------------------------------------------------------- sampling
 
 
-def counted(logdensity, tick):
-    """logdensity that calls tick() (on the host, unordered) at each evaluation."""
+class Reporting:
+    """blackjax.nuts whose kernel sends each step's leapfrog count to tick(n) on the
+    host (unordered). Once per NUTS step, outside the tree's loops: a callback in the
+    log density itself (once per leapfrog step) made each gradient ~1.7x dearer and
+    the warmup's compilation 10 s longer (measured)."""
 
-    def fn(z):
-        jax.debug.callback(tick)
-        return logdensity(z)
+    def __init__(self, tick):
+        import blackjax
 
-    return fn
+        self.nuts, self.tick = blackjax.nuts, tick
+        self.init = self.nuts.init
+
+    def build_kernel(self, *args, **kwargs):
+        kernel = self.nuts.build_kernel(*args, **kwargs)
+
+        def step(rng_key, state, logdensity_fn, step_size, inverse_mass_matrix, **kw):
+            new, info = kernel(
+                rng_key, state, logdensity_fn, step_size, inverse_mass_matrix, **kw
+            )
+            jax.debug.callback(self.tick, info.num_integration_steps)
+            return new, info
+
+        return step
 
 
 class _Ticker:
-    """Counts evaluations; sends a progress line at most every WARMUP_REPORT_S s."""
+    """Counts warmup steps and leapfrog steps; sends a progress line at most every
+    WARMUP_REPORT_S s."""
 
     def __init__(self, settings: PosteriorSettings, start: float, progress):
         self.settings, self.start, self.progress = settings, start, progress
-        self.count, self.last = 0, time.perf_counter()
+        self.steps, self.leapfrogs, self.last = 0, 0, time.perf_counter()
 
-    def __call__(self):
-        self.count += 1
+    def __call__(self, n):
+        n = np.asarray(n)
+        self.steps += n.size  # chain-steps: one call per step (all chains or each)
+        self.leapfrogs += int(n.sum())
         now = time.perf_counter()
         if now - self.last >= WARMUP_REPORT_S:
             self.last = now
             s = self.settings
             self.progress(
-                f"posterior: warmup ({s.chains} chains x {s.warmup} steps),"
-                f" {self.count:,} log-density gradients so far,"
-                f" {self.count / (now - self.start):.0f}/s, {now - self.start:.0f} s"
+                f"posterior: warmup {self.steps // s.chains}/{s.warmup} steps per chain"
+                f" ({s.chains} chains), {self.leapfrogs:,} leapfrog steps so far,"
+                f" {now - self.start:.0f} s"
             )
 
 
@@ -360,23 +394,21 @@ def sample(problem, result, settings: PosteriorSettings, progress=None) -> Poste
     p_hat = np.array([result.params[n] for n in names])
     z_hat = transform.to_unconstrained(p_hat)
     cov = _z_covariance(problem, transform, z_hat)
-    logdensity = log_density(problem)
+    chol = np.linalg.cholesky(cov + 1e-12 * np.eye(len(z_hat)))
+    logdensity = whitened(log_density(problem), z_hat, chol)
 
     key = jax.random.PRNGKey(settings.seed)
     k_jitter, k_warm, k_sample = jax.random.split(key, 3)
-    chol = np.linalg.cholesky(cov + 1e-12 * np.eye(len(z_hat)))
-    eps = np.asarray(jax.random.normal(k_jitter, (settings.chains, len(z_hat))))
-    z0 = jnp.asarray(z_hat[None, :] + JITTER * eps @ chol.T)
+    w0 = JITTER * jax.random.normal(k_jitter, (settings.chains, len(z_hat)))
 
     # The window adaptation is one compiled scan; it reports how far it got through a
-    # host callback that counts log-density evaluations (one per chain and leapfrog
-    # step), at most every WARMUP_REPORT_S seconds.
+    # host callback once per NUTS step (`Reporting`), at most every WARMUP_REPORT_S s.
     ticker = _Ticker(settings, start, progress)
     warmup = blackjax.window_adaptation(
-        blackjax.nuts,
-        counted(logdensity, ticker) if progress else logdensity,
+        Reporting(ticker) if progress else blackjax.nuts,
+        logdensity,
         is_mass_matrix_diagonal=False,
-        initial_inverse_mass_matrix=jnp.asarray(cov),
+        initial_inverse_mass_matrix=jnp.eye(len(z_hat)),
         initial_step_size=0.5,
     )
 
@@ -390,7 +422,7 @@ def sample(problem, result, settings: PosteriorSettings, progress=None) -> Poste
 
     if progress:
         progress(f"posterior: warmup, {settings.chains} chains x {settings.warmup} steps")
-    states, params = adapt(jax.random.split(k_warm, settings.chains), z0)
+    states, params = adapt(jax.random.split(k_warm, settings.chains), w0)
 
     @jax.jit
     def run_chunk(keys, states, params):
@@ -423,7 +455,7 @@ def sample(problem, result, settings: PosteriorSettings, progress=None) -> Poste
                 f" {int(np.sum(np.concatenate(divergent, axis=1)))} divergent,"
                 f" {time.perf_counter() - start:.0f} s"
             )
-    z = np.concatenate(positions, axis=1)  # (chains, samples, p)
+    z = z_hat + np.concatenate(positions, axis=1) @ chol.T  # (chains, samples, p)
     draws = np.asarray(jax.vmap(jax.vmap(transform.to_physical))(jnp.asarray(z)))
     summary = summarise(names, draws)
     return Posterior(

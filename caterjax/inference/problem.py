@@ -17,7 +17,7 @@ import jax.numpy as jnp
 
 from ..errors import InputError
 from ..optim.bounds import Transform
-from .measurements import EventTime
+from .measurements import EventTime, save_interval
 
 # A residual that is not finite (a diverged run) is replaced by this many sigmas, with
 # zero sensitivity, so a line search backs off instead of propagating NaN.
@@ -77,10 +77,26 @@ class Problem:
                 )
             m.validate(by_name[m.experiment])
 
-    def trajectories(self, p):
-        """Physical free values (p,) -> {experiment name: Trajectory}."""
+    @functools.cached_property
+    def save_intervals(self) -> dict:
+        """{experiment name: save interval (steps)} at which every measurement on it is
+        read off a saved sample (`measurements.save_interval`); the fit's residuals run
+        with it, the analysis and figures save every step."""
+        return {
+            e.name: save_interval(
+                e, [m for m in self.measurements if m.experiment == e.name]
+            )
+            for e in self.experiments
+        }
+
+    def trajectories(self, p, every_step: bool = True):
+        """Physical free values (p,) -> {experiment name: Trajectory}, saving every step
+        or (every_step=False) only as often as the measurements need."""
         values = dict(zip(self.names, p, strict=True))
-        return {e.name: e.run(values) for e in self.experiments}
+        return {
+            e.name: e.run(values, 1 if every_step else self.save_intervals[e.name])
+            for e in self.experiments
+        }
 
     @property
     def events(self) -> tuple:
@@ -95,8 +111,8 @@ class Problem:
             for m in self.measurements
         ]
 
-    def _residuals_and_reached(self, p):
-        trajs = self.trajectories(p)
+    def _residuals_and_reached(self, p, every_step: bool = True):
+        trajs = self.trajectories(p, every_step)
         by_name = {e.name: e for e in self.experiments}
         values = dict(zip(self.names, p, strict=True))
         parts = [
@@ -114,8 +130,9 @@ class Problem:
         )
 
     def residuals(self, p):
-        """Weighted residual vector (M,) at physical free values p (p,)."""
-        return self._residuals_and_reached(p)[0]
+        """Weighted residual vector (M,) at physical free values p (p,); the runs save
+        only the samples the measurements read (`save_intervals`)."""
+        return self._residuals_and_reached(p, every_step=False)[0]
 
     @functools.cached_property
     def fit_residuals(self):

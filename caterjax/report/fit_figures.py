@@ -214,6 +214,10 @@ def plot_corner(problem, result, post, path, truth=None) -> None:
             if j == 0 and i > 0:
                 ax.set_ylabel(labels[i])
             ax.tick_params(labelsize=7)
+            # at most 4 ticks: 5-digit labels of neighbouring ticks would overlap
+            ax.xaxis.set_major_locator(plt.MaxNLocator(4))
+            if j < i:
+                ax.yaxis.set_major_locator(plt.MaxNLocator(4))
     s = post.settings
     fig.suptitle(
         f"Posterior: {s.chains} chains x {s.samples} draws, {post.divergences} divergent\n"

@@ -1,0 +1,78 @@
+"""Measurements: the save interval a fit's runs use (only the samples the measurements
+read) and that it leaves the residuals unchanged."""
+
+from __future__ import annotations
+
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import caterjax as cj
+from caterjax.inference.measurements import (
+    EventTime,
+    Experiment,
+    PointValue,
+    TraceMeasurement,
+    save_interval,
+)
+from caterjax.inference.problem import Problem
+from caterjax.optim.bounds import FreeParameter
+
+# a 1 s crawl at dt = 1 ms: 1000 steps
+EXP = Experiment("c", cj.CrawlModel(), cj.CrawlParams(), 1.0, 1e-3)
+
+
+def _trace(times, offset=None):
+    times = np.asarray(times, dtype=float)
+    ones = np.ones_like(times)
+    return TraceMeasurement("c", "x1", times, 0 * ones, 1e-3 * ones, "x1", offset)
+
+
+GRID = np.arange(21) * 0.05  # 0, 0.05, ..., 1.0 s: every 50 steps
+
+
+@pytest.mark.parametrize(
+    ("measurements", "expected"),
+    [
+        ([_trace(GRID)], 50),
+        ([_trace(GRID), PointValue("c", "v1", 0.3, 0.0, 1.0)], 50),  # 300 steps
+        ([_trace(GRID), PointValue("c", "v1", 0.125, 0.0, 1.0)], 25),  # 125 steps
+        ([_trace(GRID), PointValue("c", "v1", 0.123, 0.0, 1.0)], 1),  # gcd 1
+        ([_trace(GRID + 1e-4 * np.sin(np.arange(21)))], 1),  # jittered times
+        ([_trace(GRID, offset="t0")], 1),  # a fitted offset moves the times
+        ([_trace(GRID), EventTime("c", "x1", 0.01, 0.5, 0.01)], 1),  # located anywhere
+        ([PointValue("c", "x1", 1.0, 0.0, 1.0)], 1000),  # the last sample only
+        ([], 1000),
+    ],
+)
+def test_the_save_interval_reads_every_measurement_off_a_saved_sample(
+    measurements, expected
+):
+    assert save_interval(EXP, measurements) == expected
+
+
+def test_the_save_interval_divides_the_step_count():
+    # 0.7 s at dt 1 ms = 700 steps; samples every 0.04 s = 40 steps, which does not
+    # divide 700: the largest interval that divides both is 20 steps
+    exp = Experiment("c", cj.CrawlModel(), cj.CrawlParams(), 0.7, 1e-3)
+    assert save_interval(exp, [_trace(np.arange(18) * 0.04)]) == 20
+
+
+def test_residuals_with_the_save_interval_equal_those_saving_every_step():
+    """The fit's residuals (runs saving one step in 50) against the analysis' (every
+    step): the same steps, read off the same samples, so equal to rounding (1e-9 of a
+    sigma)."""
+    truth = cj.CrawlParams(k_E_hot=9.0)
+    traj = cj.simulate(cj.CrawlModel(), truth, 1.0, 1e-3, save_every=50)
+    times = np.asarray(traj.t)
+    data = np.asarray(traj.q[:, 0]) + 1e-3 * np.sin(7 * times)
+    meas = (TraceMeasurement("c", "x1", times, data, np.full(times.size, 1e-3), "x1"),)
+    free = (FreeParameter("k_E_hot", 8.0, 1.0, 50.0),)
+    problem = Problem((EXP,), meas, free)
+    assert problem.save_intervals == {"c": 50}
+    p = jnp.asarray([8.5])
+    fit = np.asarray(problem.residuals(p))
+    r, _, _, trajs, _ = problem.evaluate(p)
+    assert trajs["c"].t.shape == (1001,)  # the analysis saves every step
+    assert np.max(np.abs(fit)) > 1.0  # a real misfit at k_E_hot = 8.5
+    np.testing.assert_allclose(fit, np.asarray(r), rtol=0, atol=1e-9)
