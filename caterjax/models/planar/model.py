@@ -27,6 +27,7 @@ import jax
 import jax.numpy as jnp
 
 from .. import thermal
+from ..crawl.stops import stop_force
 from ..gait import check_n_segments
 from ..parameters import G_GRAVITY, thermal_only
 from ..protocol import Model, check_activation
@@ -228,13 +229,11 @@ class PlanarModel(PlanarOutputs, Model):
         de = ux * ((vx[:-1] - om[:-1] * rPz) - (vx[1:] - om[1:] * rQz)) + uz * (
             (vz[:-1] + om[:-1] * rPx) - (vz[1:] + om[1:] * rQx)
         )
-        lo, hi = (params.e_min - e) / params.s_s, (e - params.e_max) / params.s_s
         f = (
             -k_E * (e - a_E * params.delta_E)
             - k_C * (e - a_C * params.delta_C)
             - params.b * de
-            + params.k_s * params.s_s * (softplus(lo) - softplus(hi))
-            - params.c_s * de * (sigmoid(lo) + sigmoid(hi))
+            + stop_force(e, de, params)  # the crawl's stroke stops, along the link
         )
         fx, fz = f * ux, f * uz
         none = jnp.zeros_like(f[:1])
