@@ -27,8 +27,8 @@ from ..models.protocol import Model
 from ..models.trajectory import Trajectory, first_crossing
 from ..solvers.integrate import saved_samples, simulate
 
-# A sample time within this fraction of a saved interval of a saved sample counts as on
-# that sample (see `save_interval`)
+# A sample time within this fraction of the save interval from a saved sample is read
+# off that sample (see `save_interval`)
 ON_GRID_RTOL = 1e-9
 
 
@@ -71,10 +71,11 @@ def save_interval(exp: Experiment, measurements) -> int:
     same as saving every step) and each needed time is a multiple of s steps. 1 when a
     measurement needs every step (an event time, a trace with a time offset).
 
-    A trace sampled on the step grid (the synthetic traces: 50 Hz with 1 ms steps) then
-    saves 1 step in 20: the same residuals, and about 1.4x (one run) to 2x (four
-    vmapped chains) faster forward-mode Jacobians, since storing every step's state and
-    its tangents dominates (measured 2026-12-13, jax 0.10.2, CPU, 6 s crawl)."""
+    A trace sampled on the step grid (the synthetic crawl traces: every 0.05 s with
+    1 ms steps) then saves 1 step in 50: the same residuals, and a forward-mode
+    Jacobian in 4 parameters of a 6 s crawl in 25 instead of 35 ms, since storing
+    every step's state and tangents is a large part of it (measured 2026-12-13, jax
+    0.10.2, CPU; the posterior's log-density gradient did not change)."""
     n = exp.steps
     times = []
     for m in measurements:
