@@ -141,3 +141,50 @@ def test_a_bad_posterior_or_prior_field_is_one_line(tmp_path, capsys, fit, prior
     err = capsys.readouterr().err.strip()
     assert len(err.splitlines()) == 1 and words in err, err
     assert not (tmp_path / "out").exists()
+
+
+DEVICE_GROUPS = """
+import sys
+sys.path.insert(0, {tests!r})
+import jax, numpy as np
+jax.config.update("jax_enable_x64", True)
+import caterjax as cj
+from caterjax.inference import posterior
+from test_posterior import _problem
+from test_toy_model import Oscillator
+assert jax.local_device_count() == 2
+cj.register(Oscillator)
+problem = _problem([cj.FreeParameter("k", 5.0, 1.0, 20.0)], 0.02)
+result = cj.identify(problem, cj.Settings(starts=1, profile=False))
+settings = posterior.PosteriorSettings(samples=20, warmup=30, chains=4)
+assert posterior.device_groups(4) == 2 and posterior.device_groups(3) == 1
+split = posterior.sample(problem, result, settings).draws
+posterior.device_groups = lambda chains: 1
+together = posterior.sample(problem, result, settings).draws
+print(float(np.max(np.abs(split - together) / np.abs(together))))
+"""
+
+
+def test_chains_split_over_devices_give_the_same_draws(tmp_path):
+    """4 chains on 2 devices (2 each, in parallel) and on one device draw the same
+    numbers: each chain's NUTS does not depend on which chains share its device."""
+    import os
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    script = DEVICE_GROUPS.format(tests=str(Path(__file__).parent))
+    env = {**os.environ, "XLA_FLAGS": "--xla_force_host_platform_device_count=2"}
+    out = subprocess.run(
+        [sys.executable, "-c", script],
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=600,
+        cwd=tmp_path,
+    )
+    assert out.returncode == 0, out.stderr[-3000:]
+    # vmapped over 2 or 4 chains XLA rounds differently, and NUTS carries it along
+    # the chain (measured 5.7e-10 after 30 + 20 steps); a chain given another's key
+    # or state would differ by O(1)
+    assert float(out.stdout.strip().splitlines()[-1]) < 1e-6

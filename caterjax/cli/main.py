@@ -44,9 +44,20 @@ def build_parser() -> Parser:
     return parser
 
 
+HOST_DEVICES_FLAG = "--xla_force_host_platform_device_count"
+
+
 def configure_jax() -> None:
-    """float64, and an on-disk compilation cache (CATERJAX_CACHE_DIR; default
-    ~/.cache/caterjax/xla; empty turns it off), so a rerun skips most compiling."""
+    """float64; one CPU device per core (unless XLA_FLAGS already sets the count), so
+    a posterior's chains run in parallel (`inference.posterior.chains_parallel`;
+    computations use the first device unless they ask for more); and an on-disk
+    compilation cache (CATERJAX_CACHE_DIR; default ~/.cache/caterjax/xla; empty turns
+    it off), so a rerun skips most compiling. Runs before JAX starts its backend (the
+    device count is read then)."""
+    flags = os.environ.get("XLA_FLAGS", "")
+    if HOST_DEVICES_FLAG not in flags:
+        cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else 1
+        os.environ["XLA_FLAGS"] = f"{flags} {HOST_DEVICES_FLAG}={cores}".strip()
     import jax
 
     # The command line computes in float64: files are for people, accuracy first.

@@ -24,8 +24,8 @@ assumes that unit scale: it shrinks each window's covariance estimate towards 1e
 raw z the synthetic crawl's posterior s.d. are 0.0015-0.0035, so that shrinkage inflated
 the metric up to ~80x in some directions; the adapted step fell to ~0.05 and the trees
 grew to 7-31 leapfrog steps (measured). Chains start at w = 0.1 x a standard normal
-(0.1 Gauss-Newton s.d.) with the identity as the initial inverse mass matrix; all chains
-run vmapped.
+(0.1 Gauss-Newton s.d.) with the identity as the initial inverse mass matrix. The chains
+run vmapped, split over the local devices where there are several (`chains_parallel`).
 Diagnostics (rank-normalised split R-hat, bulk ESS) follow Vehtari et al. (2021).
 """
 
@@ -34,6 +34,7 @@ from __future__ import annotations
 import dataclasses
 import importlib.util
 import math
+import threading
 import time
 
 import jax
@@ -237,6 +238,38 @@ def bulk_ess(x) -> float:
 # ---------------------------------------------------------------- sampling
 
 
+def device_groups(chains: int) -> int:
+    """How many device groups the chains run in: the largest divisor of `chains` that
+    is at most the number of local devices (the command line makes one CPU device per
+    core, `cli.main.configure_jax`)."""
+    n = jax.local_device_count()
+    return max(g for g in range(1, min(n, chains) + 1) if chains % g == 0)
+
+
+def chains_parallel(fn, groups: int):
+    """fn over a leading chain axis: vmapped within each of `groups` devices, the
+    groups in parallel (pmap). vmapped chains move in lockstep, every NUTS step as long
+    as the largest of their trees; a device's chains do not wait for another's.
+    Measured (2026-12-13, 2 cores, the synthetic crawl's log-density gradient): 4 chains
+    vmapped on one device 38 ms per leapfrog step, 2 devices of 2 chains 33 ms (one
+    device of 2 chains: 32 ms), and the NUTS steps are as long as the largest tree of 2
+    chains instead of 4."""
+    if groups == 1:
+        return jax.jit(jax.vmap(fn))
+    run = jax.pmap(jax.vmap(fn))
+
+    def split(a):
+        return a.reshape(groups, a.shape[0] // groups, *a.shape[1:])
+
+    def merge(a):
+        return a.reshape(a.shape[0] * a.shape[1], *a.shape[2:])
+
+    def call(*args):
+        return jax.tree.map(merge, run(*jax.tree.map(split, args)))
+
+    return call
+
+
 class Reporting:
     """blackjax.nuts whose kernel sends each step's leapfrog count to tick(n) on the
     host (unordered). Once per NUTS step, outside the tree's loops: a callback in the
@@ -269,13 +302,16 @@ class _Ticker:
     def __init__(self, settings: PosteriorSettings, start: float, progress):
         self.settings, self.start, self.progress = settings, start, progress
         self.steps, self.leapfrogs, self.last = 0, 0, time.perf_counter()
+        self.lock = threading.Lock()  # device groups call back from their own threads
 
     def __call__(self, n):
         n = np.asarray(n)
-        self.steps += n.size  # chain-steps: one call per step (all chains or each)
-        self.leapfrogs += int(n.sum())
-        now = time.perf_counter()
-        if now - self.last >= WARMUP_REPORT_S:
+        with self.lock:
+            self.steps += n.size  # chain-steps: one call per step (a group's chains)
+            self.leapfrogs += int(n.sum())
+            now = time.perf_counter()
+            if now - self.last < WARMUP_REPORT_S:
+                return
             self.last = now
             s = self.settings
             self.progress(
@@ -412,30 +448,28 @@ def sample(problem, result, settings: PosteriorSettings, progress=None) -> Poste
         initial_step_size=0.5,
     )
 
-    @jax.jit
-    def adapt(keys, z):
-        def one(k, x):
-            (state, params), _ = warmup.run(k, x, num_steps=settings.warmup)
-            return state, params
+    groups = device_groups(settings.chains)
 
-        return jax.vmap(one)(keys, z)
+    def adapt_one(k, x):
+        (state, params), _ = warmup.run(k, x, num_steps=settings.warmup)
+        return state, params
+
+    adapt = chains_parallel(adapt_one, groups)
 
     if progress:
         progress(f"posterior: warmup, {settings.chains} chains x {settings.warmup} steps")
     states, params = adapt(jax.random.split(k_warm, settings.chains), w0)
 
-    @jax.jit
-    def run_chunk(keys, states, params):
-        def one(ks, state, prm):
-            kernel = blackjax.nuts(logdensity, **prm)
+    def chunk_one(ks, state, prm):
+        kernel = blackjax.nuts(logdensity, **prm)
 
-            def step(s, k):
-                s, info = kernel.step(k, s)
-                return s, (s.position, info.is_divergent, info.num_integration_steps)
+        def step(s, k):
+            s, info = kernel.step(k, s)
+            return s, (s.position, info.is_divergent, info.num_integration_steps)
 
-            return jax.lax.scan(step, state, ks)
+        return jax.lax.scan(step, state, ks)
 
-        return jax.vmap(one)(keys, states, params)
+    run_chunk = chains_parallel(chunk_one, groups)
 
     positions, divergent, n_steps = [], [], []
     done = 0
