@@ -123,6 +123,8 @@ def test_diagnostics_flag_chains_that_disagree():
         ('posterior = { method = "mcmc" }', "", "method"),
         ("posterior = { chain = 2 }", "", "chain"),
         ("posterior = { samples = 0 }", "", "samples"),
+        ("posterior = { target_accept = 1.0 }", "", "target_accept"),
+        ("posterior = { target_accept = 0.3 }", "", "0.5 to below 1"),
         ("posterior = 3", "", "posterior"),
         ("", "prior = { normal = [1.9] }", "prior"),
         ("", "prior = { cauchy = [1.9, 0.1] }", "prior"),

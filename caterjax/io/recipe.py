@@ -34,7 +34,7 @@ TOP = ("title", "fit", "free", "experiment", "measurement")
 FIT_KEYS = (*OPTIMIZER_KEYS, "profile", "posterior", "screen")
 MAX_SCREEN = 10**6  # screened points at most (evaluated in batches: time, not memory)
 FREE_KEYS = ("init", "lower", "upper", "prior")
-POSTERIOR_KEYS = ("method", "samples", "warmup", "chains", "seed")
+POSTERIOR_KEYS = ("method", "samples", "warmup", "chains", "target_accept", "seed")
 EXPERIMENT_KEYS = ("name", *RUN_KEYS, "set")
 MEASUREMENT_KEYS = {
     "event": (
@@ -299,7 +299,8 @@ def _screen(f: TableReader, starts: int) -> int:
 
 
 def _posterior(recipe, f: TableReader):
-    """[fit] posterior = { method, samples, warmup, chains, seed } -> PosteriorSettings."""
+    """[fit] posterior = { method, samples, warmup, chains, target_accept, seed } ->
+    PosteriorSettings."""
     from ..inference import posterior
 
     table = f.get("posterior", dict)
@@ -318,9 +319,17 @@ def _posterior(recipe, f: TableReader):
             r.fail(f"{r.path(key)} = {values[key]!r} is not allowed: at most {most}")
     if values["samples"] < 4:
         r.fail(f"{r.path('samples')} = {values['samples']!r} is not allowed: at least 4")
+    accept = r.get("target_accept", float, base.target_accept)
+    if not 0.5 <= accept < 1.0:
+        r.fail(
+            f"{r.path('target_accept')} = {accept!r} is not allowed: a number from"
+            " 0.5 to below 1"
+        )
     if not posterior.have_blackjax():
         r.fail(f"{f.path('posterior')} needs the blackjax sampler: {posterior.INSTALL}")
-    return posterior.PosteriorSettings(method=method, seed=r.seed(), **values)
+    return posterior.PosteriorSettings(
+        method=method, seed=r.seed(), target_accept=accept, **values
+    )
 
 
 def _prior(r: TableReader, name: str, lower: float, upper: float):
