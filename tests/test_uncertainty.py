@@ -7,11 +7,12 @@ import math
 
 import jax.numpy as jnp
 import numpy as np
+import pytest
 
 import caterjax as cj
 from caterjax.inference.measurements import EventTime, Experiment, TraceMeasurement
 from caterjax.inference.problem import Problem
-from caterjax.inference.uncertainty import CHI2_95, analyse, profile
+from caterjax.inference.uncertainty import CHI2_95, analyse, chi2_survival, profile
 from caterjax.optim.bounds import FreeParameter
 from caterjax.optim.engine import Settings
 
@@ -72,10 +73,21 @@ def test_profile_of_a_linear_model_is_estimate_plus_minus_1_96_se():
     half = math.sqrt(CHI2_95) * ident.stderr
     for j, name in enumerate(problem.names):
         lo, hi = intervals[name]
-        # the grid (steps of 0.5 s.e. near the ends) interpolates a parabola linearly
+        # interpolated in sqrt(delta chi^2), a parabola's crossing is exact; what is
+        # left is the re-optimisation's convergence
         np.testing.assert_allclose(
-            [lo, hi], [p_hat[j] - half[j], p_hat[j] + half[j]], atol=0.02 * ident.stderr[j]
+            [lo, hi], [p_hat[j] - half[j], p_hat[j] + half[j]], atol=1e-4 * ident.stderr[j]
         )
+
+
+@pytest.mark.parametrize("dof", [1, 2, 3, 7, 30, 239, 1000])
+def test_chi2_survival_matches_scipy(dof):
+    from scipy.stats import chi2
+
+    for x in (1e-6, 0.1, 0.5 * dof, dof, dof + 3 * math.sqrt(2 * dof), 4 * dof + 40):
+        expected = chi2.sf(x, dof)
+        got = chi2_survival(x, dof)
+        assert abs(got - expected) <= 1e-12 + 1e-10 * expected, (dof, x, got, expected)
 
 
 def _lift_trace_problem(free_names):

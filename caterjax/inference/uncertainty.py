@@ -15,7 +15,6 @@ from __future__ import annotations
 import dataclasses
 import math
 
-import jax
 import jax.numpy as jnp
 import numpy as np
 
@@ -84,11 +83,46 @@ class Misfit:
     note: str
 
 
+def chi2_survival(chi2: float, dof: int) -> float:
+    """P(X >= chi2) for X ~ chi^2 with dof degrees of freedom: the regularised upper
+    incomplete gamma Q(dof/2, chi2/2), by its series below a + 1 and its continued
+    fraction (modified Lentz) above (Numerical Recipes, 6.2), to ~1e-14 relative. Plain
+    Python: JAX's gammaincc compiled a program for one number (0.6 s of a fit)."""
+    a, x = dof / 2.0, max(chi2, 0.0) / 2.0
+    if x == 0.0:
+        return 1.0
+    log_front = a * math.log(x) - x - math.lgamma(a)
+    if x < a + 1.0:
+        term = total = 1.0 / a
+        n = a
+        while abs(term) > 1e-16 * abs(total):
+            n += 1.0
+            term *= x / n
+            total += term
+        return max(0.0, 1.0 - total * math.exp(log_front))
+    tiny = 1e-300
+    b = x + 1.0 - a
+    c, d = 1.0 / tiny, 1.0 / b
+    h = d
+    for i in range(1, 10_000):
+        an = -i * (i - a)
+        b += 2.0
+        d = an * d + b
+        d = tiny if abs(d) < tiny else d
+        c = b + an / c
+        c = tiny if abs(c) < tiny else c
+        d = 1.0 / d
+        h *= d * c
+        if abs(d * c - 1.0) < 1e-15:
+            break
+    return math.exp(log_front) * h
+
+
 def misfit_test(chi2: float, dof: int) -> Misfit:
     """Whether chi2 is plausible for dof degrees of freedom at the 1 % level."""
     if dof <= 0:
         return Misfit(None, False, 1.0, "")
-    p = float(jax.scipy.special.gammaincc(dof / 2.0, chi2 / 2.0))
+    p = chi2_survival(chi2, dof)
     scale = math.sqrt(chi2 / dof)
     if p >= MISFIT_LEVEL:
         return Misfit(p, False, scale, "")
@@ -189,7 +223,11 @@ def analyse(problem, p_hat) -> Identifiability:
 
 
 def _crossing(offsets, delta, side):
-    """Offset on one side (side = -1 or +1) where chi^2 first rises by CHI2_95."""
+    """Offset on one side (side = -1 or +1) where chi^2 first rises by CHI2_95.
+
+    Interpolated linearly in sqrt(delta chi^2) (the signed root of the profile), which
+    is exactly linear in the offset where the profile is a parabola, so the grid can
+    be coarse."""
     mine = np.sign(offsets) == side
     order = np.argsort(np.abs(offsets[mine]))
     xs = np.concatenate([[0.0], offsets[mine][order]])
@@ -198,7 +236,8 @@ def _crossing(offsets, delta, side):
         if not np.isfinite(ys[k]):
             return None
         if ys[k] >= CHI2_95:
-            frac = (CHI2_95 - ys[k - 1]) / (ys[k] - ys[k - 1])
+            lo, hi = math.sqrt(max(ys[k - 1], 0.0)), math.sqrt(ys[k])
+            frac = (math.sqrt(CHI2_95) - lo) / (hi - lo)
             return xs[k - 1] + frac * (xs[k] - xs[k - 1])
     return None
 
@@ -212,16 +251,18 @@ def profile_batch(problem, settings: Settings) -> int:
 def profile(problem, p_hat, ident: Identifiability, settings: Settings) -> dict:
     """95 % profile-likelihood interval per free parameter: name -> (lo, hi) or None.
 
-    Each identifiable parameter is held at p_hat +- k s.e. (k = 0.5, 1, 1.5, 2, 3, 5,
-    inside its bounds) while the others are re-optimised (at most PROFILE_ITER
-    iterations). The grid is walked outwards from the optimum, each point warm-started
-    from its neighbour's solution, every parameter and both sides vmapped in one call
-    per step; a side stops once chi^2 has risen by 3.84, where its interval ends. An
-    end beyond the grid or a bound is None (open).
+    Each identifiable parameter is held at p_hat +- k s.e. (k = 1, 2, 3, 5, inside its
+    bounds; `_crossing` interpolates between them) while the others are re-optimised
+    (at most PROFILE_ITER iterations). The grid is walked outwards from the optimum,
+    each point warm-started from its neighbour's solution, every parameter and both
+    sides vmapped in one call per step; a side stops once chi^2 has risen by 3.84,
+    where its interval ends. An end beyond the grid or a bound is None (open).
     """
     p_hat = np.asarray(p_hat, dtype=float)
     chi2_hat = float(np.sum(np.asarray(problem.jacobian(p_hat)[0]) ** 2))
-    ks = np.array([0.5, 1, 1.5, 2, 3, 5], dtype=float)
+    # a near-parabolic profile crosses between k = 1 and 2: two optimiser calls (the
+    # earlier grid 0.5, 1, 1.5, 2 took four)
+    ks = np.array([1, 2, 3, 5], dtype=float)
     n = len(problem.free)
     out = {}
     # warm-started from the neighbouring point, the re-optimisations need few iterations
