@@ -32,7 +32,10 @@ def _two_processes(spec: Path, out: Path, *extra: str) -> list[str]:
     cmd = [sys.executable, "-m", "caterjax.cli", "sweep", str(spec), "--out", str(out)]
     cmd += ["--coordinator", f"127.0.0.1:{_free_port()}", "--num-processes", "2"]
     path = os.pathsep.join([str(ROOT), os.environ.get("PYTHONPATH", "")])
-    env = dict(os.environ, PYTHONPATH=path)  # CATERJAX_CACHE_DIR: conftest's tmp dir
+    # CATERJAX_CACHE_DIR: conftest's tmp dir. One CPU device per process (the command
+    # line would make one per core), so the 4 designs are 4 chunks of 1
+    flags = "--xla_force_host_platform_device_count=1"
+    env = dict(os.environ, PYTHONPATH=path, XLA_FLAGS=flags)
     procs = [
         subprocess.Popen(
             [*cmd, *extra, "--process-id", str(i)],

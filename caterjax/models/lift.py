@@ -153,17 +153,21 @@ class LiftModel(Model):
             zero, zero, thermal.initial_temperature(params, self.n_T, batch, dtype)
         )
 
-    def _activation(self, t, T, params, ref):
+    def drive(self, t, params):
+        """(heater signal, magnet signal) at t (s)."""
+        return heater_signal(t, params), magnet_signal(t, params)
+
+    def _activation(self, d, T, params, ref):
         """(heater signal, activation), each (1, ...) like the state ref."""
-        heat = like(heater_signal(t, params)[None], ref)
+        heat = like(d[0][None], ref)
         if self.activation == "instant":
             return heat, heat
         return heat, thermal.activation(params, "L_", T)
 
-    def explicit_rates(self, t, state: State, params):
+    def explicit_rates(self, d, state: State, params):
         """(angular acceleration (1,) in rad/s^2 without damping, dT/dt (n_T,))."""
         phi = state.q
-        heat, a_L = self._activation(t, state.T, params, phi)
+        heat, a_L = self._activation(d, state.T, params, phi)
         floor = (
             params.k_f
             * params.phi_s
@@ -173,7 +177,7 @@ class LiftModel(Model):
             params.M_max * a_L
             - params.m * G_GRAVITY * params.R * jnp.cos(phi)
             + floor
-            - params.M_mag * like(magnet_signal(t, params)[None], phi)
+            - params.M_mag * like(d[1][None], phi)
         )
         if self.n_T:
             T_rate = thermal.temperature_rate(params, "L_", state.T, heat)
@@ -184,19 +188,20 @@ class LiftModel(Model):
     def _damping(self, q, params):
         return (params.b_r + params.c_f * _contact(q, params)) / params.I
 
-    def implicit_accel(self, t, q, v, params):
+    def implicit_accel(self, d, q, v, params):
         """Damping: -(b_r + c_f * contact) w / I, rad/s^2."""
         return -self._damping(q, params) * v
 
-    def implicit_solve(self, t, q, v_hat, h, params):
+    def implicit_solve(self, d, q, v_hat, h, params):
         """w with w = w_hat + h * implicit_accel (linear, closed form)."""
         return v_hat / (1 + h * self._damping(q, params))
 
     def observe(self, t, state: State, params) -> dict:
-        heat, a_L = self._activation(t, state.T, params, state.q)
+        d = self.drive(t, params)
+        heat, a_L = self._activation(d, state.T, params, state.q)
         return {
             "heater": heat,
-            "magnet": like(magnet_signal(t, params)[None], state.q),
+            "magnet": like(d[1][None], state.q),
             "a_L": a_L,
         }
 

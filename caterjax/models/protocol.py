@@ -188,17 +188,27 @@ class Model(abc.ABC):
     def initial_state(self, params, dtype, batch: tuple = ()) -> State:
         """The rest state, arrays of shape (n, *batch)."""
 
-    @abc.abstractmethod
-    def explicit_rates(self, t, state: State, params):
-        """Non-stiff part: (acceleration like state.v, dT/dt like state.T)."""
+    def drive(self, t, params):
+        """The time-only inputs of the dynamics at time t (s): a pytree, for example a
+        gait's smoothed magnet and heater signals. The three functions below receive
+        it as `d` instead of the time. The integrator evaluates it for all of a run's
+        stage times before stepping (`solvers.integrate.drive_inputs`), which takes
+        its kernels out of the chain of dependent steps. The default is t itself, for
+        models whose rates read the time directly."""
+        return t
 
     @abc.abstractmethod
-    def implicit_accel(self, t, q, v, params):
-        """Stiff, velocity-only part of the acceleration, like v."""
+    def explicit_rates(self, d, state: State, params):
+        """Non-stiff part at drive d = drive(t, params): (acceleration like state.v,
+        dT/dt like state.T)."""
 
     @abc.abstractmethod
-    def implicit_solve(self, t, q, v_hat, h, params):
-        """v with v = v_hat + h * implicit_accel(t, q, v, params); differentiable."""
+    def implicit_accel(self, d, q, v, params):
+        """Stiff, velocity-only part of the acceleration at drive d, like v."""
+
+    @abc.abstractmethod
+    def implicit_solve(self, d, q, v_hat, h, params):
+        """v with v = v_hat + h * implicit_accel(d, q, v, params); differentiable."""
 
     @abc.abstractmethod
     def observe(self, t, state: State, params) -> dict:
@@ -209,8 +219,9 @@ class Model(abc.ABC):
         the right-hand side at each saved state (exact, unlike differencing v)."""
 
         def one(t, q, v, T):
-            a_expl, _ = self.explicit_rates(t, State(q, v, T), params)
-            return a_expl + self.implicit_accel(t, q, v, params)
+            d = self.drive(t, params)
+            a_expl, _ = self.explicit_rates(d, State(q, v, T), params)
+            return a_expl + self.implicit_accel(d, q, v, params)
 
         return jax.vmap(one)(traj.t, traj.q, traj.v, traj.T)
 

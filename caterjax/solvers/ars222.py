@@ -33,20 +33,24 @@ class ARS222:
     name = "ars222"
     order = 2
 
-    def step(self, model, params, t, y: State, h) -> State:
-        """One step of size h (s) from state y at time t (s)."""
-        a1, r1 = model.explicit_rates(t, y, params)
-        t2 = t + GAMMA * h
+    def stage_times(self, t, h):
+        """The times (s) at which a step from t reads the model's drive."""
+        return t, t + GAMMA * h, t + h
+
+    def step(self, model, params, drives, y: State, h) -> State:
+        """One step of size h (s) from state y; drives: the model's drive at each of
+        `stage_times`."""
+        d1, d2, d3 = drives
+        a1, r1 = model.explicit_rates(d1, y, params)
         q2 = y.q + GAMMA * h * y.v
-        v2 = model.implicit_solve(t2, q2, y.v + GAMMA * h * a1, GAMMA * h, params)
+        v2 = model.implicit_solve(d2, q2, y.v + GAMMA * h * a1, GAMMA * h, params)
         y2 = State(q2, v2, y.T + GAMMA * h * r1)
         # evaluated, not taken from the solve as (v2 - v_hat2) / (gamma h): that
         # difference loses digits in float32 at small steps (measured on 50 random
         # 6 s crawls at dt 2.5e-4 s: max |float32 - float64| 4.1e-5 -> 5.5e-5 m)
-        g2 = model.implicit_accel(t2, q2, v2, params)
-        a2, r2 = model.explicit_rates(t2, y2, params)
-        t3 = t + h
+        g2 = model.implicit_accel(d2, q2, v2, params)
+        a2, r2 = model.explicit_rates(d2, y2, params)
         q3 = y.q + h * (DELTA * y.v + (1 - DELTA) * v2)
         v_hat = y.v + h * (DELTA * a1 + (1 - DELTA) * a2 + (1 - GAMMA) * g2)
-        v3 = model.implicit_solve(t3, q3, v_hat, GAMMA * h, params)
+        v3 = model.implicit_solve(d3, q3, v_hat, GAMMA * h, params)
         return State(q3, v3, y.T + h * (DELTA * r1 + (1 - DELTA) * r2))

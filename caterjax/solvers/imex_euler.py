@@ -22,8 +22,14 @@ class IMEXEuler:
     name = "imex_euler"
     order = 1
 
-    def step(self, model, params, t, y: State, h) -> State:
-        """One step of size h (s) from state y at time t (s)."""
-        a, r = model.explicit_rates(t, y, params)
-        v = model.implicit_solve(t + h, y.q, y.v + h * a, h, params)
+    def stage_times(self, t, h):
+        """The times (s) at which a step from t reads the model's drive."""
+        return t, t + h
+
+    def step(self, model, params, drives, y: State, h) -> State:
+        """One step of size h (s) from state y; drives: the model's drive at each of
+        `stage_times`."""
+        d1, d2 = drives
+        a, r = model.explicit_rates(d1, y, params)
+        v = model.implicit_solve(d2, y.q, y.v + h * a, h, params)
         return State(y.q + h * v, v, y.T + h * r)

@@ -20,6 +20,7 @@ import math
 import jax
 import jax.numpy as jnp
 import numpy as np
+from jax.flatten_util import ravel_pytree
 
 from ..errors import InputError, require_finite
 from ..models.state import State
@@ -44,24 +45,32 @@ MAX_SAVED_BYTES = 4 * 10**9  # the saved trajectory in memory, bytes (4 GB)
 # 30-32 ms. So 4. (jax.lax.scan's `unroll` made it slower.)
 INNER = 4
 
+# The largest drive table computed before a run's loops, numbers (16 MB in float64)
+TABLE_ELEMENTS = 2**21
+
 SAFETY = 10.0  # the factor on the Richardson estimate (docs/model.md "Numerics")
 MAX_REFINEMENTS = 4  # halvings of the step a tolerance may ask for (dt / 16 at most)
 
 
-def march(step, y0, n_saves: int, per_save: int, dtype):
+def march(step, inputs, y0, n_saves: int, per_save: int, dtype):
     """(final state, states after each of n_saves blocks of per_save steps, stacked on
-    a leading axis) for step(y, k) -> y, k the step index (a float of `dtype`). The
-    loops are nested so that none but the outer ones runs more than INNER iterations
-    (see INNER)."""
+    a leading axis) for step(y, k, x) -> y, k the step index (a float of `dtype`) and
+    x its time-only inputs: inputs(ks) gives them for the step indices ks (m,), a
+    pytree with a leading axis m, once for each loop of at most INNER steps (see
+    `drive_inputs`). The loops are nested so that none but the outer ones runs more
+    than INNER iterations (see INNER)."""
 
     def carry_and_save(y):
         return y, y
+
+    def scan_steps(body, y, ks):
+        return jax.lax.scan(lambda y, kx: body(step(y, *kx)), y, (ks, inputs(ks)))
 
     def steps(y, k0, n):
         q, r = divmod(n, INNER)
 
         def inner(y, ks):
-            return jax.lax.scan(lambda y, k: (step(y, k), None), y, ks)[0]
+            return scan_steps(lambda y: (y, None), y, ks)[0]
 
         if q:
             base = jnp.arange(INNER, dtype=dtype)
@@ -83,7 +92,7 @@ def march(step, y0, n_saves: int, per_save: int, dtype):
 
     # one step per sample: group the samples, INNER to a group
     def emit(y, ks):
-        return jax.lax.scan(lambda y, k: carry_and_save(step(y, k)), y, ks)
+        return scan_steps(carry_and_save, y, ks)
 
     q, r = divmod(n_saves, INNER)
     parts = []
@@ -98,6 +107,38 @@ def march(step, y0, n_saves: int, per_save: int, dtype):
         y, ys = emit(y, q * INNER + jnp.arange(r, dtype=dtype))
         parts.append(ys)
     return y, jax.tree.map(lambda *a: jnp.concatenate(a), *parts)
+
+
+def drive_inputs(model, params, scheme, h, n_steps: int, batched: bool):
+    """(inputs, unpack) for `march`: inputs(ks) gives the step's time-only inputs for
+    the step indices ks (t = k h), and unpack(x) the tuple over `scheme.stage_times`
+    of the model's drive that `scheme.step` takes.
+
+    A run in the (channels, designs) layout computes the drive inside each step from
+    k. Any other run (one design, or vmapped designs, chains or starts) reads it from
+    a table of the whole run's stage times, one raveled row per step, computed before
+    the loops, which takes the drive's kernels out of the chain of dependent steps;
+    where that table would exceed TABLE_ELEMENTS numbers (per run; a vmapped run
+    multiplies it by its batch) the rows are computed for each loop of INNER steps,
+    just before it. Measured (2026-12-13, 2 cores, float64, alternating the trees):
+    one 6 s crawl 37-44 -> 26-32 ms, the posterior's 2-chain log-density gradient
+    64-71 -> 54-60 ms; but 2,000 designs in the (channels, designs) layout took 3.7x
+    longer with the table (its row is sliced inside every design-wide kernel), so
+    that layout keeps computing it per step."""
+
+    def at(k):
+        return tuple(model.drive(t, params) for t in scheme.stage_times(k * h, h))
+
+    if batched:
+        return (lambda ks: ks), at
+    shapes = jax.eval_shape(at, jnp.zeros((), h.dtype))
+    _, unpack = ravel_pytree(jax.tree.map(lambda a: jnp.zeros(a.shape, a.dtype), shapes))
+    width = sum(a.size for a in jax.tree.leaves(shapes))
+    rows = jax.vmap(lambda k: ravel_pytree(at(k))[0])
+    if n_steps * width > TABLE_ELEMENTS:
+        return rows, unpack
+    table = rows(jnp.arange(n_steps, dtype=h.dtype))
+    return (lambda ks: table[ks.astype(jnp.int32)]), unpack
 
 
 def _coarse_error(model, params, scheme, y0, q_saved, y_end, t_end, save_every, batched):
@@ -125,10 +166,12 @@ def _coarse_error(model, params, scheme, y0, q_saved, y_end, t_end, save_every, 
         n_c, per_block, fine = n_steps // 2, save_every, q_saved[1::2]
     big = t_end / n_c
 
-    def one(y, k):
-        return scheme.step(model, params, k * big, y, big)
+    inputs, unpack = drive_inputs(model, params, scheme, big, n_c, batched)
 
-    _, coarse = march(one, y0, n_c // per_block, per_block, big.dtype)
+    def one(y, k, x):
+        return scheme.step(model, params, unpack(x), y, big)
+
+    _, coarse = march(one, inputs, y0, n_c // per_block, per_block, big.dtype)
     coarse = coarse.q
     ratio = n_steps / n_c
     diff = jnp.max(jnp.abs(fine - coarse), axis=axes)
@@ -151,10 +194,12 @@ def _integrate(
     scheme=DEFAULT_SCHEME,
     estimate: bool = False,
 ):
-    def one(y, k):
-        return scheme.step(model, params, k * h, y, h)
+    inputs, unpack = drive_inputs(model, params, scheme, h, n_saves * save_every, batched)
 
-    y_end, ys = march(one, y0, n_saves, save_every, h.dtype)
+    def one(y, k, x):
+        return scheme.step(model, params, unpack(x), y, h)
+
+    y_end, ys = march(one, inputs, y0, n_saves, save_every, h.dtype)
     err = jnp.asarray(jnp.nan, h.dtype)
     if estimate:
         err = _coarse_error(

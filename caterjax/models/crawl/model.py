@@ -145,11 +145,13 @@ class CrawlModel(CrawlOutputs, Model):
             return k_E, k_C
         return thermal.stiffness(params, "E_", a_E), thermal.stiffness(params, "C_", a_C)
 
-    def _elements(self, t, T, params, ref):
+    def drive(self, t, params):
+        """The gait's signals at t (s): (magnets (n,), heat_E (n-1,), heat_C (n-1,))."""
+        return self.gait.channels(t, params.t_phase, params.w)
+
+    def _elements(self, d, T, params, ref):
         """Signals, activations and stiffnesses of the elements, shape (n-1, ...)."""
-        magnets, heat_E, heat_C = (
-            like(c, ref) for c in self.gait.channels(t, params.t_phase, params.w)
-        )
+        magnets, heat_E, heat_C = (like(c, ref) for c in d)
         if self.activation == "instant":
             a_E, a_C = heat_E, heat_C
         else:
@@ -159,9 +161,9 @@ class CrawlModel(CrawlOutputs, Model):
         k_E, k_C = self.stiffness(params, a_E, a_C)
         return magnets, heat_E, heat_C, a_E, a_C, k_E, k_C
 
-    def explicit_rates(self, t, state: State, params):
+    def explicit_rates(self, d, state: State, params):
         """Non-stiff part: (link-force acceleration (n,) in m/s^2, dT/dt (n_T,))."""
-        _, heat_E, heat_C, a_E, a_C, k_E, k_C = self._elements(t, state.T, params, state.q)
+        _, heat_E, heat_C, a_E, a_C, k_E, k_C = self._elements(d, state.T, params, state.q)
         e = state.q[:-1] - state.q[1:]
         de = state.v[:-1] - state.v[1:]
         force = (
@@ -184,22 +186,22 @@ class CrawlModel(CrawlOutputs, Model):
             T_rate = state.T
         return net / params.m, T_rate
 
-    def _mu(self, t, params, ref):
-        magnets = like(self.gait.channels(t, params.t_phase, params.w)[0], ref)
+    def _mu(self, d, params, ref):
+        magnets = like(d[0], ref)
         return params.mu_off + (params.mu_on - params.mu_off) * magnets
 
-    def implicit_accel(self, t, q, v, params):
+    def implicit_accel(self, d, q, v, params):
         """Stiff part: friction deceleration -mu_i(t) g tanh(v_i/v_s), shape (n,)."""
-        return -self._mu(t, params, v) * G_GRAVITY * jnp.tanh(v / params.v_s)
+        return -self._mu(d, params, v) * G_GRAVITY * jnp.tanh(v / params.v_s)
 
-    def implicit_solve(self, t, q, v_hat, h, params):
-        """v with v = v_hat + h * implicit_accel(t, q, v)."""
-        return solve_friction(v_hat, h, self._mu(t, params, v_hat), params.v_s)
+    def implicit_solve(self, d, q, v_hat, h, params):
+        """v with v = v_hat + h * implicit_accel(d, q, v)."""
+        return solve_friction(v_hat, h, self._mu(d, params, v_hat), params.v_s)
 
     def observe(self, t, state: State, params) -> dict:
         """Switching signals and activations at one time (for the trajectory)."""
         magnets, heat_E, heat_C, a_E, a_C, _, _ = self._elements(
-            t, state.T, params, state.q
+            self.drive(t, params), state.T, params, state.q
         )
         return {
             "magnets": magnets,

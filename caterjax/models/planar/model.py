@@ -131,16 +131,15 @@ class PlanarModel(PlanarOutputs, Model):
 
     # -- signals and elements
 
-    def _signals(self, t, params, ref):
-        return tuple(
-            like(c, ref)
-            for c in self.programme.channels(
-                t, params.t_phase, params.w, params.phase_durations()
-            )
+    def drive(self, t, params):
+        """The programme's signals at t (s): (magnets, heat_E, heat_C, heat_L), each
+        channel axis first."""
+        return self.programme.channels(
+            t, params.t_phase, params.w, params.phase_durations()
         )
 
-    def _elements(self, t, T, params, ref):
-        mag, h_E, h_C, h_L = self._signals(t, params, ref)
+    def _elements(self, d, T, params, ref):
+        mag, h_E, h_C, h_L = (like(c, ref) for c in d)
         if self.activation == "instant":
             a_E, a_C, a_L = h_E, h_C, h_L
             k_E = params.k_E_cold + a_E * (params.k_E_hot - params.k_E_cold)
@@ -190,7 +189,7 @@ class PlanarModel(PlanarOutputs, Model):
         """At rest on the floor, each bottom corner carrying half of m g + F_mag s_i(0)."""
         n = self.n_segments
         zeros = jnp.zeros((n, *batch), dtype)
-        mag = self._signals(jnp.asarray(0.0, dtype), params, zeros)[0]
+        mag = like(self.drive(jnp.asarray(0.0, dtype), params)[0], zeros)
         load = (params.m * G_GRAVITY + params.F_mag * mag) / 2
         gap = -params.s_n * _softplus_inv(load / (params.k_n * params.s_n))
         x = zeros + self.rest_x(params, zeros)
@@ -199,11 +198,11 @@ class PlanarModel(PlanarOutputs, Model):
         T = thermal.initial_temperature(params, self.n_T, batch, dtype)
         return State(q, jnp.zeros_like(q), T)
 
-    def explicit_rates(self, t, state: State, params):
+    def explicit_rates(self, d, state: State, params):
         """Non-stiff part: ((ax, az, alpha) (3n, ...), dT/dt (n_T, ...))."""
         x, z, th = self._split(state.q)
         vx, vz, om = self._split(state.v)
-        signals, acts, ks = self._elements(t, state.T, params, x)
+        signals, acts, ks = self._elements(d, state.T, params, x)
         mag, h_E, h_C, h_L = signals
         a_E, a_C, a_L = acts
         k_E, k_C, k_L = ks
@@ -279,14 +278,14 @@ class PlanarModel(PlanarOutputs, Model):
             jnp.sum(rx * damp - rz * fric, axis=0),
         )
 
-    def implicit_accel(self, t, q, v, params):
+    def implicit_accel(self, d, q, v, params):
         """Stiff part: friction and floor damping accelerations, (3n, ...)."""
         vx, vz, om = self._split(v)
         Fx, Fz, tau = self._implicit_forces(self._floor(q, params), vx, vz, om, params)
         return jnp.concatenate([Fx / params.m, Fz / params.m, tau / inertia(params)])
 
-    def implicit_solve(self, t, q, v_hat, h, params):
-        """v with v = v_hat + h * implicit_accel(t, q, v), per segment (3 unknowns).
+    def implicit_solve(self, d, q, v_hat, h, params):
+        """v with v = v_hat + h * implicit_accel(d, q, v), per segment (3 unknowns).
 
         Start: the exact solution of the lumped one-contact problem (all friction at the
         load-weighted corner height, damping ignored) by crawl's monotone scalar Newton;
@@ -372,7 +371,8 @@ class PlanarModel(PlanarOutputs, Model):
         return jnp.concatenate(u)
 
     def observe(self, t, state: State, params) -> dict:
-        signals, acts, _ = self._elements(t, state.T, params, state.q[: self.n_segments])
+        ref = state.q[: self.n_segments]
+        signals, acts, _ = self._elements(self.drive(t, params), state.T, params, ref)
         mag, h_E, h_C, h_L = signals
         a_E, a_C, a_L = acts
         return {
