@@ -114,30 +114,26 @@ def drive_inputs(model, params, scheme, h, n_steps: int, batched: bool):
     the step indices ks (t = k h), and unpack(x) the tuple over `scheme.stage_times`
     of the model's drive that `scheme.step` takes.
 
-    A run in the (channels, designs) layout computes the drive inside each step from
-    k. Any other run (one design, or vmapped designs, chains or starts) reads it from
-    a table of the whole run's stage times, one raveled row per step, computed before
-    the loops, which takes the drive's kernels out of the chain of dependent steps;
-    where that table would exceed TABLE_ELEMENTS numbers (per run; a vmapped run
-    multiplies it by its batch) the rows are computed for each loop of INNER steps,
-    just before it. Measured (2026-12-13, 2 cores, float64, alternating the trees):
-    one 6 s crawl 37-44 -> 26-32 ms, the posterior's 2-chain log-density gradient
-    64-71 -> 54-60 ms; but 2,000 designs in the (channels, designs) layout took 3.7x
-    longer with the table (its row is sliced inside every design-wide kernel), so
-    that layout keeps computing it per step."""
+    A run in any layout but (channels, designs) (one design, or vmapped designs,
+    chains or starts) reads the drive from a table of the whole run's stage times, one
+    raveled row per step, computed before the loops: that takes the drive's kernels out
+    of the chain of dependent steps. A run in the (channels, designs) layout, or one
+    whose table would exceed TABLE_ELEMENTS numbers (per run; a vmapped run multiplies
+    it by its batch), computes the drive inside each step from k. Measured (2026-12-13,
+    2 cores, float64, alternating the trees 5 times): one 6 s crawl 37-42 -> 27-32 ms;
+    the posterior's 2-chain log-density gradient no measurable change; 2,000 designs
+    in the (channels, designs) layout 3.7x slower with the table (its row is sliced
+    inside every design-wide kernel), so that layout keeps the drive per step."""
 
     def at(k):
         return tuple(model.drive(t, params) for t in scheme.stage_times(k * h, h))
 
-    if batched:
-        return (lambda ks: ks), at
     shapes = jax.eval_shape(at, jnp.zeros((), h.dtype))
-    _, unpack = ravel_pytree(jax.tree.map(lambda a: jnp.zeros(a.shape, a.dtype), shapes))
     width = sum(a.size for a in jax.tree.leaves(shapes))
-    rows = jax.vmap(lambda k: ravel_pytree(at(k))[0])
-    if n_steps * width > TABLE_ELEMENTS:
-        return rows, unpack
-    table = rows(jnp.arange(n_steps, dtype=h.dtype))
+    if batched or n_steps * width > TABLE_ELEMENTS:
+        return (lambda ks: ks), at
+    _, unpack = ravel_pytree(jax.tree.map(lambda a: jnp.zeros(a.shape, a.dtype), shapes))
+    table = jax.vmap(lambda k: ravel_pytree(at(k))[0])(jnp.arange(n_steps, dtype=h.dtype))
     return (lambda ks: table[ks.astype(jnp.int32)]), unpack
 
 
