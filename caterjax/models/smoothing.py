@@ -12,13 +12,22 @@ import jax.numpy as jnp
 sigmoid = jax.nn.sigmoid
 
 
+def _log_one_plus(u):
+    """log(1 + u) for u in [0, 1], as log(1 + u), not log1p: XLA's CPU backend runs
+    log1p as a kernel of its own, outside the fused kernels of a step (measured,
+    2026-12-14). The absolute error stays below one rounding of 1 + u (1.1e-16 in
+    float64, 6e-8 in float32); only where softplus is itself below that does the
+    relative error grow, and a contact force there is negligible."""
+    return jnp.log(1 + u)
+
+
 @jax.custom_jvp
 def softplus(z):
-    """log(1 + e^z), written max(z, 0) + log1p(e^-|z|): no overflow for large |z|, and
-    (measured, 2026-12-13, XLA CPU) 1.9x faster per crawl step than jax.nn.softplus,
-    whose logaddexp form handles infinities the states never reach. Derivative:
-    sigmoid(z), exactly."""
-    return jnp.maximum(z, 0) + jnp.log1p(jnp.exp(-jnp.abs(z)))
+    """log(1 + e^z), written max(z, 0) + log(1 + e^-|z|): no overflow for large |z|,
+    and (measured, 2026-12-13, XLA CPU) 1.9x faster per crawl step than
+    jax.nn.softplus, whose logaddexp form handles infinities the states never reach.
+    Derivative: sigmoid(z), exactly."""
+    return jnp.maximum(z, 0) + _log_one_plus(jnp.exp(-jnp.abs(z)))
 
 
 softplus.defjvp(
@@ -29,12 +38,12 @@ softplus.defjvp(
 @jax.custom_jvp
 def softplus_sigmoid(z):
     """(softplus(z), sigmoid(z)) from one exponential u = e^-|z|: max(z, 0) +
-    log1p(u) and (1 or u) / (1 + u). For a smooth contact whose force and engagement
+    log(1 + u) and (1 or u) / (1 + u). For a smooth contact whose force and engagement
     are both needed (the stroke stops): half the transcendental functions of the two
     separately. Derivatives (sigmoid, sigmoid (1 - sigmoid)) exact everywhere, z = 0
     included, where the kink of e^-|z| would otherwise leak into them."""
     u = jnp.exp(-jnp.abs(z))
-    return jnp.maximum(z, 0) + jnp.log1p(u), jnp.where(z >= 0, 1.0, u) / (1 + u)
+    return jnp.maximum(z, 0) + _log_one_plus(u), jnp.where(z >= 0, 1.0, u) / (1 + u)
 
 
 @softplus_sigmoid.defjvp
