@@ -36,17 +36,21 @@ def registered():
     cj.models.unregister(Oscillator.name)
 
 
-def _fit_and_sample(problem, samples=400):
+def _fit_and_sample(problem, samples=400, **settings):
     result = cj.identify(problem, cj.Settings(starts=2, profile=False))
-    post = sample(problem, result, PosteriorSettings(samples=samples, warmup=300, chains=2))
+    settings = {"warmup": 300, "chains": 2, **settings}
+    post = sample(problem, result, PosteriorSettings(samples=samples, **settings))
     return result, post
 
 
-def test_credible_intervals_contain_the_truth_and_chains_mix(registered):
+@pytest.mark.parametrize(
+    "settings", [{}, {"metric": "gauss-newton", "warmup": 100}], ids=["adapt", "gn"]
+)
+def test_credible_intervals_contain_the_truth_and_chains_mix(registered, settings):
     problem = _problem(
         [cj.FreeParameter("k", 5.0, 1.0, 20.0), cj.FreeParameter("c", 0.2, 0.0)], 0.02
     )
-    result, post = _fit_and_sample(problem)
+    result, post = _fit_and_sample(problem, **settings)
     assert post.divergences == 0
     for name, truth in (("k", 6.0), ("c", 0.1)):
         q = post.summary[name]
@@ -57,16 +61,16 @@ def test_credible_intervals_contain_the_truth_and_chains_mix(registered):
         assert post.comparison[name]["disagrees"] is False
 
 
-def test_the_warmup_reports_progress(registered, monkeypatch):
+@pytest.mark.parametrize("metric", ["adapt", "gauss-newton"])
+def test_the_warmup_reports_progress(registered, monkeypatch, metric):
     from caterjax.inference import posterior
 
     monkeypatch.setattr(posterior, "WARMUP_REPORT_S", 0.0)  # a line per NUTS step
     problem = _problem([cj.FreeParameter("k", 5.0, 1.0, 20.0)], 0.02)
     result = cj.identify(problem, cj.Settings(starts=1, profile=False))
     lines = []
-    sample(
-        problem, result, PosteriorSettings(samples=10, warmup=20, chains=2), lines.append
-    )
+    settings = PosteriorSettings(samples=10, warmup=20, chains=2, metric=metric)
+    sample(problem, result, settings, lines.append)
     warm = [
         line for line in lines if line.startswith("posterior: warmup ") and "/20" in line
     ]
@@ -125,6 +129,7 @@ def test_diagnostics_flag_chains_that_disagree():
         ("posterior = { samples = 0 }", "", "samples"),
         ("posterior = { target_accept = 1.0 }", "", "target_accept"),
         ("posterior = { target_accept = 0.3 }", "", "0.5 to below 1"),
+        ('posterior = { metric = "diag" }', "", "adapt, gauss-newton"),
         ("posterior = 3", "", "posterior"),
         ("", "prior = { normal = [1.9] }", "prior"),
         ("", "prior = { cauchy = [1.9, 0.1] }", "prior"),

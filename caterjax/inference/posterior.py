@@ -24,7 +24,10 @@ assumes that unit scale: it shrinks each window's covariance estimate towards 1e
 raw z the synthetic crawl's posterior s.d. are 0.0015-0.0035, so that shrinkage inflated
 the metric up to ~80x in some directions; the adapted step fell to ~0.05 and the trees
 grew to 7-31 leapfrog steps (measured). Chains start at w = 0.1 x a standard normal
-(0.1 Gauss-Newton s.d.) with the identity as the initial inverse mass matrix. The chains
+(0.1 Gauss-Newton s.d.) with the identity as the initial inverse mass matrix; with
+metric "gauss-newton" it stays the metric and the warmup adapts the step size only
+(`step_size_warmup`): on the synthetic crawl, 2.95 instead of 4.00 leapfrog steps per
+draw and a higher ESS (fit/README.md "The posterior"). The chains
 run vmapped, split over the local devices where there are several (`chains_parallel`).
 Diagnostics (rank-normalised split R-hat, bulk ESS) follow Vehtari et al. (2021).
 """
@@ -48,6 +51,11 @@ from ..optim.engine import least_squares_loss
 
 INSTALL = "pip install 'caterjax[bayes]'"
 METHODS = ("nuts",)
+# the warmup's metric: "adapt" (Stan's windows adapt a dense mass matrix and the step
+# size) or "gauss-newton" (the fit's Gauss-Newton covariance is the metric, identity in
+# the whitened coordinates; the warmup adapts the step size only, by dual averaging)
+METRICS = ("adapt", "gauss-newton")
+INITIAL_STEP = 0.5  # whitened units: the warmup's first step size
 PRIOR_KINDS = ("normal", "lognormal")
 MAX_DRAWS_KEPT = 1000  # draws stored in result.json (thinned), all chains together
 JITTER = 0.1  # start jitter, in Gauss-Newton standard deviations (z)
@@ -68,6 +76,7 @@ class PosteriorSettings:
     # 4-d standard normal, 4 chains x 1500 draws, 3 seeds: 5.2-5.4 -> 4.0-4.2 steps
     # per draw, bulk ESS 5,600-6,100 -> 5,800-7,000
     target_accept: float = 0.8
+    metric: str = "adapt"  # one of METRICS
     seed: int = 0
 
 
@@ -426,6 +435,54 @@ def summarise(names, draws) -> dict:
     return out
 
 
+def window_warmup(algorithm, logdensity, dim: int, settings: PosteriorSettings):
+    """(key, w0) -> (state, {step_size, inverse_mass_matrix}) of one chain: Stan's
+    window adaptation (blackjax) of the step size and a dense inverse mass matrix,
+    starting from the identity (the Gauss-Newton covariance, whitened)."""
+    import blackjax
+
+    warmup = blackjax.window_adaptation(
+        algorithm,
+        logdensity,
+        is_mass_matrix_diagonal=False,
+        initial_inverse_mass_matrix=jnp.eye(dim),
+        initial_step_size=INITIAL_STEP,
+        target_acceptance_rate=settings.target_accept,
+    )
+
+    def run(k, w0):
+        (state, params), _ = warmup.run(k, w0, num_steps=settings.warmup)
+        return state, params
+
+    return run
+
+
+def step_size_warmup(algorithm, logdensity, dim: int, settings: PosteriorSettings):
+    """(key, w0) -> (state, {step_size, inverse_mass_matrix}) of one chain: the
+    Gauss-Newton metric kept (identity in the whitened w), the step size adapted by
+    dual averaging (Hoffman & Gelman 2014) for `settings.warmup` NUTS steps; the final
+    step size is the iterates' weighted average."""
+    import blackjax
+    from blackjax.adaptation.step_size import dual_averaging_adaptation
+
+    da_init, da_update, da_final = dual_averaging_adaptation(settings.target_accept)
+    kernel = algorithm.build_kernel()
+    eye = jnp.eye(dim)
+
+    def run(k, w0):
+        def step(carry, key):
+            state, da = carry
+            state, info = kernel(key, state, logdensity, jnp.exp(da.log_step_size), eye)
+            return (state, da_update(da, info.acceptance_rate)), None
+
+        first = (blackjax.nuts.init(w0, logdensity), da_init(INITIAL_STEP))
+        keys = jax.random.split(k, settings.warmup)
+        state, da = jax.lax.scan(step, first, keys)[0]
+        return state, {"step_size": da_final(da), "inverse_mass_matrix": eye}
+
+    return run
+
+
 def sample(problem, result, settings: PosteriorSettings, progress=None) -> Posterior:
     """NUTS draws of the free parameters, started at the fit's optimum."""
     if not have_blackjax():
@@ -445,25 +502,14 @@ def sample(problem, result, settings: PosteriorSettings, progress=None) -> Poste
     k_jitter, k_warm, k_sample = jax.random.split(key, 3)
     w0 = JITTER * jax.random.normal(k_jitter, (settings.chains, len(z_hat)))
 
-    # The window adaptation is one compiled scan; it reports how far it got through a
-    # host callback once per NUTS step (`Reporting`), at most every WARMUP_REPORT_S s.
+    # The warmup is one compiled scan; it reports how far it got through a host
+    # callback once per NUTS step (`Reporting`), at most every WARMUP_REPORT_S s.
     ticker = _Ticker(settings, start, progress)
-    warmup = blackjax.window_adaptation(
-        Reporting(ticker) if progress else blackjax.nuts,
-        logdensity,
-        is_mass_matrix_diagonal=False,
-        initial_inverse_mass_matrix=jnp.eye(len(z_hat)),
-        initial_step_size=0.5,
-        target_acceptance_rate=settings.target_accept,
+    algorithm = Reporting(ticker) if progress else blackjax.nuts
+    warm = step_size_warmup if settings.metric == "gauss-newton" else window_warmup
+    adapt = chains_parallel(
+        warm(algorithm, logdensity, len(z_hat), settings), device_groups(settings.chains)
     )
-
-    groups = device_groups(settings.chains)
-
-    def adapt_one(k, x):
-        (state, params), _ = warmup.run(k, x, num_steps=settings.warmup)
-        return state, params
-
-    adapt = chains_parallel(adapt_one, groups)
 
     if progress:
         progress(f"posterior: warmup, {settings.chains} chains x {settings.warmup} steps")
@@ -478,7 +524,7 @@ def sample(problem, result, settings: PosteriorSettings, progress=None) -> Poste
 
         return jax.lax.scan(step, state, ks)
 
-    run_chunk = chains_parallel(chunk_one, groups)
+    run_chunk = chains_parallel(chunk_one, device_groups(settings.chains))
 
     positions, divergent, n_steps = [], [], []
     done = 0

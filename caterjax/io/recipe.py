@@ -34,7 +34,15 @@ TOP = ("title", "fit", "free", "experiment", "measurement")
 FIT_KEYS = (*OPTIMIZER_KEYS, "profile", "posterior", "screen")
 MAX_SCREEN = 10**6  # screened points at most (evaluated in batches: time, not memory)
 FREE_KEYS = ("init", "lower", "upper", "prior")
-POSTERIOR_KEYS = ("method", "samples", "warmup", "chains", "target_accept", "seed")
+POSTERIOR_KEYS = (
+    "method",
+    "samples",
+    "warmup",
+    "chains",
+    "target_accept",
+    "metric",
+    "seed",
+)
 EXPERIMENT_KEYS = ("name", *RUN_KEYS, "set")
 MEASUREMENT_KEYS = {
     "event": (
@@ -299,8 +307,8 @@ def _screen(f: TableReader, starts: int) -> int:
 
 
 def _posterior(recipe, f: TableReader):
-    """[fit] posterior = { method, samples, warmup, chains, target_accept, seed } ->
-    PosteriorSettings."""
+    """[fit] posterior = { method, samples, warmup, chains, target_accept, metric,
+    seed } -> PosteriorSettings."""
     from ..inference import posterior
 
     table = f.get("posterior", dict)
@@ -325,10 +333,16 @@ def _posterior(recipe, f: TableReader):
             f"{r.path('target_accept')} = {accept!r} is not allowed: a number from"
             " 0.5 to below 1"
         )
+    metric = r.get("metric", str, base.metric)
+    if metric not in posterior.METRICS:
+        r.fail(
+            f"{r.path('metric')} = {metric!r} is not allowed: choose one of"
+            f" {', '.join(posterior.METRICS)}"
+        )
     if not posterior.have_blackjax():
         r.fail(f"{f.path('posterior')} needs the blackjax sampler: {posterior.INSTALL}")
     return posterior.PosteriorSettings(
-        method=method, seed=r.seed(), target_accept=accept, **values
+        method=method, seed=r.seed(), target_accept=accept, metric=metric, **values
     )
 
 

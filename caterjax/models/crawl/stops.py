@@ -32,8 +32,10 @@ def stop_force(e, de, params):
 
     Each stop's softplus and sigmoid come from one exponential (`softplus_sigmoid`),
     and both stops of every link are evaluated as one array: this runs twice per step,
-    and on XLA's CPU backend every separately evaluated term was a kernel of its own
-    (measured, 2026-12-14, one 6 s crawl: median 25 -> 22 ms; without the stops 18 ms).
+    and on XLA's CPU backend every separately evaluated term was a kernel of its own.
+    Measured (2026-12-14, 2 cores, three alternating pairs of processes): one 6 s crawl
+    in float64, the fastest of 40 calls, 13.9-14.2 -> 11.2-12.2 ms; 4,000 designs in
+    the batched layout, float32, 106-110 -> 85-89 ns per design-step.
     """
     s = params.s_s
     sp, sg = softplus_sigmoid(jnp.stack([(params.e_min - e) / s, (e - params.e_max) / s]))
