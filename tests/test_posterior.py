@@ -74,8 +74,9 @@ def test_the_warmup_reports_progress(registered, monkeypatch, metric):
     warm = [
         line for line in lines if line.startswith("posterior: warmup ") and "/20" in line
     ]
-    # a line per NUTS step (all chains), the last one at the end of the warmup
-    assert len(warm) >= 20, lines[:3]
+    # "adapt": a line per NUTS step (all chains); "gauss-newton" (the draws' compiled
+    # program): a line per chunk of CHUNK steps; the last one at the end of the warmup
+    assert len(warm) >= (20 if metric == "adapt" else 1), lines[:3]
     assert warm[-1].startswith("posterior: warmup 20/20 steps per chain (2 chains),")
     # NUTS takes at least one leapfrog step per warmup step and chain
     leapfrogs = int(warm[-1].split("), ")[1].split(" leapfrog")[0].replace(",", ""))

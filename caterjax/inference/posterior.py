@@ -26,9 +26,10 @@ the metric up to ~80x in some directions; the adapted step fell to ~0.05 and the
 grew to 7-31 leapfrog steps (measured). Chains start at w = 0.1 x a standard normal
 (0.1 Gauss-Newton s.d.) with the identity as the initial inverse mass matrix; with
 metric "gauss-newton" it stays the metric and the warmup adapts the step size only
-(`step_size_warmup`): on the synthetic crawl, 2.95 instead of 4.00 leapfrog steps per
-draw and a higher ESS (fit/README.md "The posterior"). The chains
-run vmapped, split over the local devices where there are several (`chains_parallel`).
+(`nuts_chunks`, the draws' own compiled program): on the synthetic crawl, 2.95 instead
+of 4.00 leapfrog steps per draw and a higher ESS (fit/README.md "The posterior"). The
+chains run vmapped, split over the local devices where there are several
+(`chains_parallel`).
 Diagnostics (rank-normalised split R-hat, bulk ESS) follow Vehtari et al. (2021).
 """
 
@@ -330,12 +331,20 @@ class _Ticker:
             if now - self.last < WARMUP_REPORT_S:
                 return
             self.last = now
-            s = self.settings
+            steps = self.steps // self.settings.chains
             self.progress(
-                f"posterior: warmup {self.steps // s.chains}/{s.warmup} steps per chain"
-                f" ({s.chains} chains), {self.leapfrogs:,} leapfrog steps so far,"
-                f" {now - self.start:.0f} s"
+                warmup_line(self.settings, steps, self.leapfrogs, now - self.start)
             )
+
+
+def warmup_line(settings: PosteriorSettings, steps: int, leapfrogs: int, seconds: float):
+    """The warmup's progress line: steps per chain so far, leapfrog steps (all
+    chains), seconds since the posterior started."""
+    return (
+        f"posterior: warmup {steps}/{settings.warmup} steps per chain"
+        f" ({settings.chains} chains), {leapfrogs:,} leapfrog steps so far,"
+        f" {seconds:.0f} s"
+    )
 
 
 @dataclasses.dataclass(frozen=True)
@@ -457,30 +466,42 @@ def window_warmup(algorithm, logdensity, dim: int, settings: PosteriorSettings):
     return run
 
 
-def step_size_warmup(algorithm, logdensity, dim: int, settings: PosteriorSettings):
-    """(key, w0) -> (state, {step_size, inverse_mass_matrix}) of one chain: the
-    Gauss-Newton metric kept (identity in the whitened w), the step size adapted by
-    dual averaging (Hoffman & Gelman 2014) for `settings.warmup` NUTS steps; the final
-    step size is the iterates' weighted average."""
+def nuts_chunks(logdensity, settings: PosteriorSettings):
+    """One chain's NUTS steps, a chunk per call: chunk(keys (n,), state, da, control)
+    -> ((state, da), (positions (n, p), divergent (n,), leapfrog steps (n,))).
+
+    control = {step_size, inverse_mass_matrix, adapting, fresh}. Where adapting, each
+    step takes the dual-averaging step size of `da` (Hoffman & Gelman 2014, towards
+    settings.target_accept) and updates it; else step_size. Where fresh, the state's
+    log density and gradient are computed first (a start from a bare position). One
+    compiled program serves the step-size warmup of metric "gauss-newton" and every
+    chunk of draws."""
     import blackjax
     from blackjax.adaptation.step_size import dual_averaging_adaptation
 
-    da_init, da_update, da_final = dual_averaging_adaptation(settings.target_accept)
-    kernel = algorithm.build_kernel()
-    eye = jnp.eye(dim)
+    _, da_update, _ = dual_averaging_adaptation(settings.target_accept)
+    kernel = blackjax.nuts.build_kernel()
 
-    def run(k, w0):
-        def step(carry, key):
-            state, da = carry
-            state, info = kernel(key, state, logdensity, jnp.exp(da.log_step_size), eye)
-            return (state, da_update(da, info.acceptance_rate)), None
+    def where(flag, a, b):
+        return jax.tree.map(lambda x, y: jnp.where(flag, x, y), a, b)
 
-        first = (blackjax.nuts.init(w0, logdensity), da_init(INITIAL_STEP))
-        keys = jax.random.split(k, settings.warmup)
-        state, da = jax.lax.scan(step, first, keys)[0]
-        return state, {"step_size": da_final(da), "inverse_mass_matrix": eye}
+    def chunk(ks, state, da, control):
+        state = where(
+            control["fresh"], blackjax.nuts.init(state.position, logdensity), state
+        )
 
-    return run
+        def step(carry, k):
+            s, da = carry
+            eps = jnp.where(
+                control["adapting"], jnp.exp(da.log_step_size), control["step_size"]
+            )
+            s, info = kernel(k, s, logdensity, eps, control["inverse_mass_matrix"])
+            da = where(control["adapting"], da_update(da, info.acceptance_rate), da)
+            return (s, da), (s.position, info.is_divergent, info.num_integration_steps)
+
+        return jax.lax.scan(step, (state, da), ks)
+
+    return chunk
 
 
 def sample(problem, result, settings: PosteriorSettings, progress=None) -> Posterior:
@@ -502,61 +523,88 @@ def sample(problem, result, settings: PosteriorSettings, progress=None) -> Poste
     k_jitter, k_warm, k_sample = jax.random.split(key, 3)
     w0 = JITTER * jax.random.normal(k_jitter, (settings.chains, len(z_hat)))
 
-    # The warmup is one compiled scan; it reports how far it got through a host
-    # callback once per NUTS step (`Reporting`), at most every WARMUP_REPORT_S s.
-    ticker = _Ticker(settings, start, progress)
-    algorithm = Reporting(ticker) if progress else blackjax.nuts
-    warm = step_size_warmup if settings.metric == "gauss-newton" else window_warmup
-    adapt = chains_parallel(
-        warm(algorithm, logdensity, len(z_hat), settings), device_groups(settings.chains)
-    )
+    from blackjax.adaptation.step_size import dual_averaging_adaptation
+    from blackjax.mcmc.hmc import HMCState
+
+    chains, dim = settings.chains, len(z_hat)
+    groups = device_groups(chains)
+    run_chunk = chains_parallel(nuts_chunks(logdensity, settings), groups)
+    da_init, _, da_final = dual_averaging_adaptation(settings.target_accept)
+    da = jax.vmap(da_init)(jnp.full(chains, INITIAL_STEP))
+    eye = jnp.broadcast_to(jnp.eye(dim), (chains, dim, dim))
+
+    def chunks(keys, states, da, control, total, report):
+        """Run `total` steps per chain in chunks of CHUNK; report(done, outputs)."""
+        done, out = 0, []
+        while done < total:
+            n = min(CHUNK, total - done)
+            keys, sub = jax.vmap(lambda k: tuple(jax.random.split(k)))(keys)
+            chunk_keys = jax.vmap(lambda k, n=n: jax.random.split(k, n))(sub)
+            (states, da), got = run_chunk(chunk_keys, states, da, control)
+            control = {**control, "fresh": jnp.zeros(chains, bool)}
+            out.append(jax.tree.map(np.asarray, got))
+            done += n
+            report(done, out)
+        return states, da, [np.concatenate(a, axis=1) for a in zip(*out, strict=True)]
+
+    def control(step_size, imm, adapting, fresh):
+        flags = jnp.full(chains, adapting), jnp.full(chains, fresh)
+        return {
+            "step_size": step_size,
+            "inverse_mass_matrix": imm,
+            "adapting": flags[0],
+            "fresh": flags[1],
+        }
 
     if progress:
-        progress(f"posterior: warmup, {settings.chains} chains x {settings.warmup} steps")
-    states, params = adapt(jax.random.split(k_warm, settings.chains), w0)
+        progress(f"posterior: warmup, {chains} chains x {settings.warmup} steps")
+    keys = jax.random.split(k_warm, chains)
+    if settings.metric == "gauss-newton":
+        # the step-size warmup runs in the draws' own compiled program
+        def warm_report(done, out):
+            if progress:
+                leapfrogs = int(sum(a[2].sum() for a in out))
+                seconds = time.perf_counter() - start
+                progress(warmup_line(settings, done, leapfrogs, seconds))
 
-    def chunk_one(ks, state, prm):
-        kernel = blackjax.nuts(logdensity, **prm)
+        bare = HMCState(w0, jnp.zeros(chains), jnp.zeros_like(w0))
+        ctl = control(jnp.full(chains, INITIAL_STEP), eye, True, True)
+        states, da, _ = chunks(keys, bare, da, ctl, settings.warmup, warm_report)
+        params = {"step_size": jax.vmap(da_final)(da), "inverse_mass_matrix": eye}
+    else:
+        # Stan's windows, blackjax's compiled scan; it reports how far it got through
+        # a host callback once per NUTS step (`Reporting`), every WARMUP_REPORT_S s
+        ticker = _Ticker(settings, start, progress)
+        algorithm = Reporting(ticker) if progress else blackjax.nuts
+        adapt = chains_parallel(window_warmup(algorithm, logdensity, dim, settings), groups)
+        states, params = adapt(keys, w0)
 
-        def step(s, k):
-            s, info = kernel.step(k, s)
-            return s, (s.position, info.is_divergent, info.num_integration_steps)
-
-        return jax.lax.scan(step, state, ks)
-
-    run_chunk = chains_parallel(chunk_one, device_groups(settings.chains))
-
-    positions, divergent, n_steps = [], [], []
-    done = 0
-    keys = jax.random.split(k_sample, settings.chains)
-    while done < settings.samples:
-        n = min(CHUNK, settings.samples - done)
-        keys, sub = jax.vmap(lambda k: tuple(jax.random.split(k)))(keys)
-        chunk_keys = jax.vmap(lambda k, n=n: jax.random.split(k, n))(sub)
-        states, (pos, div, steps) = run_chunk(chunk_keys, states, params)
-        positions.append(np.asarray(pos))
-        divergent.append(np.asarray(div))
-        n_steps.append(np.asarray(steps))
-        done += n
+    def draw_report(done, out):
         if progress:
             progress(
                 f"posterior: {done}/{settings.samples} draws per chain,"
-                f" {int(np.sum(np.concatenate(divergent, axis=1)))} divergent,"
+                f" {int(sum(a[1].sum() for a in out))} divergent,"
                 f" {time.perf_counter() - start:.0f} s"
             )
-    z = z_hat + np.concatenate(positions, axis=1) @ chol.T  # (chains, samples, p)
+
+    ctl = control(params["step_size"], params["inverse_mass_matrix"], False, False)
+    keys = jax.random.split(k_sample, chains)
+    _, _, (positions, divergent, n_steps) = chunks(
+        keys, states, da, ctl, settings.samples, draw_report
+    )
+    z = z_hat + positions @ chol.T  # (chains, samples, p)
     draws = np.asarray(jax.vmap(jax.vmap(transform.to_physical))(jnp.asarray(z)))
     summary = summarise(names, draws)
     return Posterior(
         names=names,
         draws=draws,
         summary=summary,
-        divergences=int(np.sum(np.concatenate(divergent, axis=1))),
+        divergences=int(np.sum(divergent)),
         seconds=time.perf_counter() - start,
         settings=settings,
         priors={f.name: prior_text(f) for f in problem.free},
         step_size=[float(s) for s in np.asarray(params["step_size"])],
-        mean_tree_steps=float(np.mean(np.concatenate(n_steps, axis=1))),
+        mean_tree_steps=float(np.mean(n_steps)),
         comparison=compare_intervals(result, summary),
     )
 
