@@ -152,8 +152,7 @@ def plot_correlation(result, path) -> None:
     corr = np.asarray(result.identifiability.correlation, dtype=float)
     size = 2.5 + 0.7 * len(names)
     fig, ax = plt.subplots(figsize=(size + 1, size))
-    cmap = plt.get_cmap("RdBu_r").copy()
-    cmap.set_bad("lightgrey")
+    cmap = plt.get_cmap("RdBu_r").with_extremes(bad="lightgrey")
     image = ax.imshow(np.ma.masked_invalid(corr), cmap=cmap, vmin=-1, vmax=1)
     for i in range(len(names)):
         for j in range(len(names)):
