@@ -84,6 +84,37 @@ def test_the_warmup_reports_progress(registered, monkeypatch, metric):
     assert lines[-1].startswith("posterior: 10/10 draws per chain")
 
 
+@pytest.mark.parametrize("metric", ["adapt", "gauss-newton"])
+def test_every_chunk_of_draws_reuses_one_compiled_program(registered, monkeypatch, metric):
+    # a weakly typed input (a Python number's) makes jit compile the chunk again (16-17
+    # s each on the synthetic crawl, measured): every call must see the same types
+    from caterjax.inference import posterior
+
+    seen, parallel = [], posterior.chains_parallel
+
+    def recording(fn, groups):
+        run = parallel(fn, groups)
+
+        def call(*args):
+            seen.append(
+                tuple((a.shape, a.dtype, a.weak_type) for a in jax.tree.leaves(args))
+            )
+            return run(*args)
+
+        return call
+
+    monkeypatch.setattr(posterior, "CHUNK", 10)
+    monkeypatch.setattr(posterior, "chains_parallel", recording)
+    problem = _problem([cj.FreeParameter("k", 5.0, 1.0, 20.0)], 0.02)
+    result = cj.identify(problem, cj.Settings(starts=1, profile=False))
+    sample(
+        problem, result, PosteriorSettings(samples=30, warmup=20, chains=2, metric=metric)
+    )
+    chunk_calls = [s for s in seen if len(s) > 2]  # the chunk, not the window warmup
+    assert len(chunk_calls) == (5 if metric == "gauss-newton" else 3)
+    assert len(set(chunk_calls)) == 1, set(chunk_calls)
+
+
 def _grid_mean(problem, log_prior_of_k, lo, hi):
     k = np.linspace(lo, hi, 4001)[1:-1]
     chi2 = np.asarray(jax.vmap(lambda x: jnp.sum(problem.residuals(x[None]) ** 2))(k))

@@ -540,7 +540,10 @@ def sample(problem, result, settings: PosteriorSettings, progress=None) -> Poste
             n = min(CHUNK, total - done)
             keys, sub = jax.vmap(lambda k: tuple(jax.random.split(k)))(keys)
             chunk_keys = jax.vmap(lambda k, n=n: jax.random.split(k, n))(sub)
-            (states, da), got = run_chunk(chunk_keys, states, da, control)
+            # strong dtypes: a weakly typed input (a Python number's) is another
+            # program to compile (measured: two extra, 16-17 s each)
+            args = jax.tree.map(lambda a: jnp.asarray(a, a.dtype), (states, da, control))
+            (states, da), got = run_chunk(chunk_keys, *args)
             control = {**control, "fresh": jnp.zeros(chains, bool)}
             out.append(jax.tree.map(np.asarray, got))
             done += n
