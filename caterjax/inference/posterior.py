@@ -504,11 +504,33 @@ def nuts_chunks(logdensity, settings: PosteriorSettings):
     return chunk
 
 
+def run_in_chunks(run_chunk, keys, states, da, control, total: int, report):
+    """`total` NUTS steps per chain through run_chunk (`nuts_chunks` over the chains),
+    CHUNK per call, report(done, outputs so far) after each; returns (states, da,
+    [positions, divergent, leapfrog steps], each (chains, total, ...))."""
+    done, out = 0, []
+    while done < total:
+        n = min(CHUNK, total - done)
+        keys, sub = jax.vmap(lambda k: tuple(jax.random.split(k)))(keys)
+        chunk_keys = jax.vmap(lambda k, n=n: jax.random.split(k, n))(sub)
+        # strong dtypes: a weakly typed input (a Python number's) is another program
+        # to compile (measured: two extra, 16-17 s each)
+        args = jax.tree.map(lambda a: jnp.asarray(a, a.dtype), (states, da, control))
+        (states, da), got = run_chunk(chunk_keys, *args)
+        control = {**control, "fresh": jnp.zeros(keys.shape[0], bool)}
+        out.append(jax.tree.map(np.asarray, got))
+        done += n
+        report(done, out)
+    return states, da, [np.concatenate(a, axis=1) for a in zip(*out, strict=True)]
+
+
 def sample(problem, result, settings: PosteriorSettings, progress=None) -> Posterior:
     """NUTS draws of the free parameters, started at the fit's optimum."""
     if not have_blackjax():
         raise InputError(f"a posterior needs the blackjax sampler: {INSTALL}")
     import blackjax
+    from blackjax.adaptation.step_size import dual_averaging_adaptation
+    from blackjax.mcmc.hmc import HMCState
 
     start = time.perf_counter()
     transform = Transform(problem.free)
@@ -519,44 +541,23 @@ def sample(problem, result, settings: PosteriorSettings, progress=None) -> Poste
     chol = np.linalg.cholesky(cov + 1e-12 * np.eye(len(z_hat)))
     logdensity = whitened(log_density(problem), z_hat, chol)
 
+    chains, dim = settings.chains, len(z_hat)
     key = jax.random.PRNGKey(settings.seed)
     k_jitter, k_warm, k_sample = jax.random.split(key, 3)
-    w0 = JITTER * jax.random.normal(k_jitter, (settings.chains, len(z_hat)))
+    w0 = JITTER * jax.random.normal(k_jitter, (chains, dim))
 
-    from blackjax.adaptation.step_size import dual_averaging_adaptation
-    from blackjax.mcmc.hmc import HMCState
-
-    chains, dim = settings.chains, len(z_hat)
     groups = device_groups(chains)
     run_chunk = chains_parallel(nuts_chunks(logdensity, settings), groups)
     da_init, _, da_final = dual_averaging_adaptation(settings.target_accept)
     da = jax.vmap(da_init)(jnp.full(chains, INITIAL_STEP))
     eye = jnp.broadcast_to(jnp.eye(dim), (chains, dim, dim))
 
-    def chunks(keys, states, da, control, total, report):
-        """Run `total` steps per chain in chunks of CHUNK; report(done, outputs)."""
-        done, out = 0, []
-        while done < total:
-            n = min(CHUNK, total - done)
-            keys, sub = jax.vmap(lambda k: tuple(jax.random.split(k)))(keys)
-            chunk_keys = jax.vmap(lambda k, n=n: jax.random.split(k, n))(sub)
-            # strong dtypes: a weakly typed input (a Python number's) is another
-            # program to compile (measured: two extra, 16-17 s each)
-            args = jax.tree.map(lambda a: jnp.asarray(a, a.dtype), (states, da, control))
-            (states, da), got = run_chunk(chunk_keys, *args)
-            control = {**control, "fresh": jnp.zeros(chains, bool)}
-            out.append(jax.tree.map(np.asarray, got))
-            done += n
-            report(done, out)
-        return states, da, [np.concatenate(a, axis=1) for a in zip(*out, strict=True)]
-
-    def control(step_size, imm, adapting, fresh):
-        flags = jnp.full(chains, adapting), jnp.full(chains, fresh)
+    def control(step_size, imm, adapting: bool, fresh: bool):
         return {
             "step_size": step_size,
             "inverse_mass_matrix": imm,
-            "adapting": flags[0],
-            "fresh": flags[1],
+            "adapting": jnp.full(chains, adapting),
+            "fresh": jnp.full(chains, fresh),
         }
 
     if progress:
@@ -572,7 +573,9 @@ def sample(problem, result, settings: PosteriorSettings, progress=None) -> Poste
 
         bare = HMCState(w0, jnp.zeros(chains), jnp.zeros_like(w0))
         ctl = control(jnp.full(chains, INITIAL_STEP), eye, True, True)
-        states, da, _ = chunks(keys, bare, da, ctl, settings.warmup, warm_report)
+        states, da, _ = run_in_chunks(
+            run_chunk, keys, bare, da, ctl, settings.warmup, warm_report
+        )
         params = {"step_size": jax.vmap(da_final)(da), "inverse_mass_matrix": eye}
     else:
         # Stan's windows, blackjax's compiled scan; it reports how far it got through
@@ -592,8 +595,8 @@ def sample(problem, result, settings: PosteriorSettings, progress=None) -> Poste
 
     ctl = control(params["step_size"], params["inverse_mass_matrix"], False, False)
     keys = jax.random.split(k_sample, chains)
-    _, _, (positions, divergent, n_steps) = chunks(
-        keys, states, da, ctl, settings.samples, draw_report
+    _, _, (positions, divergent, n_steps) = run_in_chunks(
+        run_chunk, keys, states, da, ctl, settings.samples, draw_report
     )
     z = z_hat + positions @ chol.T  # (chains, samples, p)
     draws = np.asarray(jax.vmap(jax.vmap(transform.to_physical))(jnp.asarray(z)))
