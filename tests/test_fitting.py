@@ -124,6 +124,15 @@ def test_fit_is_deterministic_for_a_seed(synthetic_lift_fit):
     assert again.params == result.params
 
 
+def test_the_analysis_ran_on_its_program_compiled_ahead(synthetic_lift_fit):
+    # identify starts compiling Problem.evaluate on a thread before the fit; the
+    # analysis's calls (stall check, Jacobian, profiles, residual table) then use it
+    _, problem, _ = synthetic_lift_fit
+    evaluate = problem.evaluate
+    assert evaluate.done.is_set() and evaluate.compiled is not None
+    assert evaluate.fallbacks == 0  # no call needed a program of its own
+
+
 def test_a_good_fit_passes_the_chi2_test(synthetic_lift_fit):
     _, _, result = synthetic_lift_fit
     assert result.misfit is not None and not result.misfit.misfit

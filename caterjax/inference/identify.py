@@ -134,6 +134,7 @@ def identify(problem: Problem, settings: Settings | None = None):
     """
     settings = settings or Settings()
     problem.validate()
+    problem.evaluate  # noqa: B018 - starts compiling the analysis's program (a thread)
     fitted = [m for m in problem.measurements if getattr(m, "sigma_fit", False)]
     p_hat, results, transform = _fit(problem, settings)
     if fitted:

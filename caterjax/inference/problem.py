@@ -14,9 +14,11 @@ import functools
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 
 from ..errors import InputError
 from ..optim.bounds import Transform
+from .compile_ahead import CompiledAhead
 from .measurements import EventTime, save_interval
 
 # A residual that is not finite (a diverged run) is replaced by this many sigmas, with
@@ -150,7 +152,10 @@ class Problem:
         {experiment: Trajectory}, [model prediction of each measurement]).
 
         One compiled forward-mode program serves the analysis after a fit (stall check,
-        Gauss-Newton, one-parameter profiles, residual table), instead of one each.
+        Gauss-Newton, one-parameter profiles, residual table), instead of one each. Its
+        compilation starts on a background thread when this property is first read
+        (`CompiledAhead`): `identify` reads it before the fit, so on a second core it
+        compiles while the optimiser's program compiles and runs.
         """
 
         def both(y):
@@ -163,7 +168,7 @@ class Problem:
             J = jnp.where(jnp.isfinite(J), J, 0.0)
             return r, J, reached, trajs, self._predictions(trajs, p)
 
-        return jax.jit(run)
+        return CompiledAhead(jax.jit(run), np.zeros(len(self.free)))
 
     def jacobian(self, p):
         """(residuals (M,), d residuals / d p (M, p)) by forward mode."""

@@ -55,7 +55,9 @@ def plot_fit(problem, result, path, posterior=None) -> None:
                 label="95% posterior band of the model",
             )
         ax.plot(np.asarray(traj.t), factor * np.asarray(y), "C0", label="fitted model")
-        for m in problem.measurements:
+        # the residual table's rows follow the measurements: an event's model time and
+        # whether it was reached come from there, not from a crossing computed again
+        for m, row in zip(problem.measurements, result.residuals, strict=True):
             if (m.experiment, m.column) != (exp_name, col):
                 continue
             if isinstance(m, TraceMeasurement):
@@ -91,8 +93,8 @@ def plot_fit(problem, result, path, posterior=None) -> None:
                     lw=1,
                     label=f"target time {m.value:g} ± {m.sigma:g} s",
                 )
-                t_model, found = (float(x) for x in m.crossing(exp, traj))
-                if found:
+                t_model = float(np.asarray(row["model"]).ravel()[0])
+                if row["reached"]:
                     ax.plot(
                         [t_model],
                         [factor * m.level],
