@@ -6,8 +6,8 @@ the Jacobian, the trajectories and the predictions at one point). XLA's compilat
 releases the interpreter, so on a machine with a second core the analysis's program
 can compile while the optimiser's compiles and runs, instead of after it.
 
-`CompiledAhead(fn, example)` starts `fn.lower(example).compile()` on a daemon thread
-at once; calling it waits for that and runs the compiled program. A call whose
+`CompiledAhead(fn, example)` starts `fn.lower(example).compile()` on a thread at
+once; calling it waits for that and runs the compiled program. A call whose
 argument does not match the example's shape and dtype, or a compilation that failed,
 goes to `fn` itself (which then compiles, or raises, as a plain jitted call would).
 """
@@ -40,7 +40,10 @@ class CompiledAhead:
             finally:
                 self.done.set()
 
-        threading.Thread(target=compile_now, daemon=True).start()
+        # not a daemon: the interpreter waits for it at exit. Killed mid-compilation (a
+        # daemon thread at exit, after Ctrl-C), XLA aborted the process with "FATAL:
+        # exception not rethrown" after the clean one-line message.
+        threading.Thread(target=compile_now).start()
 
     def __call__(self, x):
         self.done.wait()
