@@ -36,7 +36,7 @@ class CompiledAhead:
             try:
                 self.compiled = fn.lower(example).compile()
             except Exception:  # noqa: BLE001 - a call then reports it, through fn
-                self.compiled = None
+                pass
             finally:
                 self.done.set()
 

@@ -17,7 +17,6 @@ from __future__ import annotations
 import dataclasses
 import math
 
-import jax
 import jax.numpy as jnp
 import numpy as np
 
@@ -283,12 +282,12 @@ class PointValue:
         return (self.predict(exp, traj) - self.value) / self.sigma
 
 
-@jax.jit
 def event_time(t, y, dy, level):
     """(time, found) of the first upward crossing of `level` by y (first_crossing);
     where never reached, a surrogate t_end (1 + (level - max y) / |level|) > t_end that
     keeps decreasing as the peak nears the level, so a fit is pulled towards reaching
-    it. Jitted: one program where a report calls it outside a compiled run."""
+    it. Called inside the fit's compiled programs (the report reads the residual
+    table), so it is not jitted on its own."""
     t_cross, found = first_crossing(t, y, dy, level)
     scale = jnp.maximum(jnp.abs(level), 1e-12)
     surrogate = t[-1] * (1 + (level - jnp.max(y)) / scale)

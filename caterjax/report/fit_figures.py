@@ -93,7 +93,7 @@ def plot_fit(problem, result, path, posterior=None) -> None:
                     lw=1,
                     label=f"target time {m.value:g} ± {m.sigma:g} s",
                 )
-                t_model = float(np.asarray(row["model"]).ravel()[0])
+                t_model = float(row["model"][0])
                 if row["reached"]:
                     ax.plot(
                         [t_model],
