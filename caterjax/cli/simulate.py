@@ -5,7 +5,14 @@ from __future__ import annotations
 from ..design.metrics import TOL_NOTE
 from ..models import registry
 from ..models.protocol import Model, failed_checks
-from ..solvers.integrate import MAX_REFINEMENTS, check_run, check_tol, simulate
+from ..solvers.integrate import (
+    DEFAULT_SCHEME,
+    MAX_REFINEMENTS,
+    check_run,
+    check_tol,
+    next_level,
+    simulate,
+)
 from .common import parse_assignments, prepare_out
 
 
@@ -81,11 +88,13 @@ def run(args) -> int:
         raise InputError(f"--animate is not allowed for {model.name}: it has no scene")
     out = prepare_out(args.out)
     tol = check_tol("--tol", args.tol)
-    for level in range(MAX_REFINEMENTS + 1):
+    level = 0
+    while True:  # the step halvings the estimate asks for (solvers.next_level)
         traj = simulate(model, params, t_end, dt / 2**level, estimate_error=True)
         err_est = float(traj.err_est)
-        if tol is None or err_est <= tol:
+        if tol is None or err_est <= tol or level >= MAX_REFINEMENTS:
             break
+        level = int(next_level(level, err_est, tol, DEFAULT_SCHEME.order, MAX_REFINEMENTS))
     tol_met = tol is None or err_est <= tol
     summary = {
         "model": model.name,

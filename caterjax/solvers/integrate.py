@@ -431,25 +431,52 @@ def check_tol(field: str, tol) -> float | None:
     return tol
 
 
+def next_level(level, err, tol: float, order: int, max_refinements: int):
+    """The refinement level (halvings of the first step) at which each design, whose
+    error estimate at `level` is err, is expected to meet tol: err / 2^(order k) <= tol
+    after k more halvings (the estimate scales as h^order), at least one more and at
+    most max_refinements. A non-finite estimate goes one level further. Arrays of
+    shape (n,)."""
+    err = np.asarray(err, float)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        more = np.ceil(np.log2(np.maximum(err / tol, 1.0)) / order)
+    more = np.where(np.isfinite(more), np.maximum(more, 1), 1)
+    return np.minimum(np.asarray(level) + more, max_refinements).astype(int)
+
+
+def padded_rows(k: int, multiple: int, cap: int) -> int:
+    """Rows a re-run of k designs is padded to: the smallest 2^j or 3 * 2^(j-1) times
+    `multiple` that holds k (two sizes per octave, so at most a third of a run is
+    padding and few shapes compile), at most max(cap, k)."""
+    units = -(-k // multiple)
+    size = 1 << max(units - 1, 0).bit_length()  # the power of two >= units
+    if size >= 4 and 3 * size // 4 >= units:
+        size = 3 * size // 4
+    return min(multiple * size, max(cap, k))
+
+
 def refine_to_tol(
     run,
     n: int,
     dt: float,
     tol: float | None,
     *,
+    order: int = DEFAULT_SCHEME.order,
     multiple: int = 1,
     first: int | None = None,
     max_refinements: int = MAX_REFINEMENTS,
 ):
-    """Re-run, at halved steps, only the designs whose error estimate exceeds tol.
+    """Re-run, at smaller steps, only the designs whose error estimate exceeds tol.
 
     run(dt, rows) -> (result, err_est, h): `rows` an int array of design indices (padded
-    to a power of two times `multiple`, repeating the last, so few shapes compile);
-    result a pytree of numpy arrays with a leading axis len(rows), err_est and h (s)
-    numpy (len(rows),). Designs 0..n-1 run at dt first (padded to `first` rows,
-    default n); while some exceed tol they are re-run at dt/2, dt/4, ... at most
-    max_refinements times (padded to at most `first`). Returns (result, err_est, h, met)
-    for the n designs, met = err_est <= tol (all True without tol).
+    by `padded_rows`, repeating the last, so few shapes compile); result a pytree of
+    numpy arrays with a leading axis len(rows), err_est and h (s) numpy (len(rows),).
+    Designs 0..n-1 run at dt first (padded to `first` rows, default n). A design above
+    tol is re-run at dt / 2^L, L its `next_level` (the level at which an estimate that
+    scales as h^order would meet tol, so a design far above it skips the levels in
+    between), the designs of the lowest pending level together; one still above tol
+    goes on from its new estimate, up to L = max_refinements. Returns (result,
+    err_est, h, met) for the n designs, met = err_est <= tol (all True without tol).
     """
     first = first or n
     rows = np.minimum(np.arange(first), n - 1)
@@ -457,17 +484,21 @@ def refine_to_tol(
     result = jax.tree.map(lambda a: a[:n], result)
     err, h = err[:n], h[:n]
     met = np.ones(n, bool) if tol is None else err <= tol
-    for level in range(1, max_refinements + 1):
-        if tol is None or met.all():
+    level = np.zeros(n, int)
+    while tol is not None:
+        pending = ~met & (level < max_refinements)
+        if not pending.any():
             break
-        bad = np.flatnonzero(~met)
-        size = multiple * 2 ** math.ceil(math.log2(max(1, -(-bad.size // multiple))))
-        size = min(size, max(first, bad.size))
+        target = next_level(level, err, tol, order, max_refinements)
+        now = target[pending].min()
+        bad = np.flatnonzero(pending & (target == now))
+        size = padded_rows(bad.size, multiple, first)
         padded = np.concatenate([bad, np.repeat(bad[-1:], size - bad.size)])
-        r, e, hh = run(dt / 2**level, padded)
+        r, e, hh = run(dt / 2**now, padded)
         k = bad.size
         result = jax.tree.map(lambda a, b, bad=bad, k=k: _put(a, bad, b[:k]), result, r)
         err, h = _put(err, bad, e[:k]), _put(h, bad, hh[:k])
+        level[bad] = now
         met = err <= tol
     return result, err, h, met
 
@@ -493,8 +524,9 @@ def simulate_batch_to_tol(
     """`simulate_batch` with every design's error estimate within `tol` where possible.
 
     All designs run at dt with the error estimate; those above tol are re-run (only
-    they) at dt/2, dt/4, ..., at most max_refinements halvings, with save_every
-    doubled each time so the saved samples keep their times. Returns the batched
+    they) at dt / 2^L, L the halvings their estimate asks for (`refine_to_tol`), at
+    most max_refinements, with save_every times 2^L so the saved samples keep their
+    times. Returns the batched
     Trajectory (numpy arrays) with per-design `h` (the step used) and `err_est`, and
     checks["tol"] (the estimate met tol), which enters `ok`. Not jit-able (it looks at
     the estimates); each refinement level and padded size compiles once.
@@ -520,7 +552,10 @@ def simulate_batch_to_tol(
         traj = jax.tree.map(np.asarray, traj)
         return traj, traj.err_est, traj.h
 
-    traj, err, h, met = refine_to_tol(run, n, dt, tol, max_refinements=max_refinements)
+    order = (scheme or DEFAULT_SCHEME).order
+    traj, err, h, met = refine_to_tol(
+        run, n, dt, tol, order=order, max_refinements=max_refinements
+    )
     checks = {**traj.checks, "tol": met}
     return dataclasses.replace(
         traj, err_est=err, h=h, checks=checks, ok=np.asarray(traj.ok) & met
