@@ -115,7 +115,8 @@ def caterjax_sweep(dt, dtype, chunk, tol=None, estimate=False):
         )
         stats["refined"] = stats.get("refined", 0) + int(np.sum(traj.h < 0.75 * dt))
         stats["missed"] = stats.get("missed", 0) + int(np.sum(~traj.checks["tol"]))
-        return cj.displacement(traj)
+        # a design flagged as missing tol is reported as such, not as a result
+        return np.where(traj.checks["tol"][:, None], cj.displacement(traj), np.nan)
 
     def sweep(ds):
         stats.clear()
@@ -186,15 +187,19 @@ def diffrax_sweep(solver, rtol):
     return lambda ds: run(jnp.asarray(ds))
 
 
-def max_error(sweep, ref_designs, ref_positions) -> float:
-    return float(np.max(np.abs(np.asarray(sweep(ref_designs)) - ref_positions)))
+def max_error(sweep, ref_designs, ref_positions) -> tuple[float, int]:
+    """(max error over the designs with a result, designs without one: flagged as
+    missing the tolerance)"""
+    err = np.abs(np.asarray(sweep(ref_designs)) - ref_positions)
+    flagged = int(np.sum(np.isnan(err).any(axis=1)))
+    return float(np.nanmax(err)) if flagged < len(err) else float("nan"), flagged
 
 
 def loosest(label, make, settings, ref_designs, ref_positions):
     """The first (loosest) setting whose sweep meets TOL on the reference designs."""
     for setting in settings:
         sweep = make(setting)
-        err = max_error(sweep, ref_designs, ref_positions)
+        err = max_error(sweep, ref_designs, ref_positions)[0]
         print(f"  {label} at {setting:g}: error {err:.1e} m", flush=True)
         if err <= TOL:
             return setting, sweep
@@ -202,13 +207,15 @@ def loosest(label, make, settings, ref_designs, ref_positions):
 
 
 def measure(name, sweep, n_designs, ref_designs, ref_positions, rows, repeats=REPEATS):
-    err = max_error(sweep, ref_designs, ref_positions)
+    err, flagged = max_error(sweep, ref_designs, ref_positions)
     ds = designs(n_designs, seed=1)
     jax.block_until_ready(sweep(ds))  # compile the batch shape (and refinement levels)
     seconds = median_time(lambda: sweep(ds), repeats)
-    rows.append((name, n_designs, err, n_designs / seconds))
+    rows.append((name, n_designs, err, n_designs / seconds, flagged))
     print(
-        f"  {name}: {n_designs} designs in {seconds:.3f} s, error {err:.1e} m", flush=True
+        f"  {name}: {n_designs} designs in {seconds:.3f} s, error {err:.1e} m"
+        f" ({flagged} of the reference designs flagged)",
+        flush=True,
     )
     return seconds
 
@@ -368,7 +375,7 @@ def main():
                 f"    refined {stats.get('refined', 0)} of {n_big}, estimate above tol"
                 f" after {MAX_LEVELS} halvings: {stats.get('missed', 0)}"
             )
-            tol_rows.setdefault(label, []).append(rows[-1])
+            tol_rows.setdefault(label, []).append((*rows[-1], stats.get("missed", 0)))
     n_diffrax = 64 if args.quick else 256
     rtols = (1e-2, 3e-3, 1e-3, 3e-4, 1e-4, 3e-5, 1e-5, 1e-6)
     solver = diffrax.Tsit5()
@@ -381,17 +388,28 @@ def main():
     )
     diffrax_rate = rows[-1][3]
     rows.append(
-        ("scipy Radau rtol 1e-10 (the reference), loop", ACCURACY_DESIGNS, 0.0, 1 / radau_s)
+        (
+            "scipy Radau rtol 1e-10 (the reference), loop",
+            ACCURACY_DESIGNS,
+            0.0,
+            1 / radau_s,
+            0,
+        )
     )
 
     print(f"\nSweep of the {T_END:g} s crawl over {', '.join(NAMES)};")
-    print("error = max |final position - Radau| (m) on the", ACCURACY_DESIGNS, "designs")
-    head = f"{'tool':46s} {'designs':>8s} {'error':>8s} {'designs/s':>11s}"
+    print(
+        "error = max |final position - Radau| (m) on the",
+        ACCURACY_DESIGNS,
+        "designs, over those not flagged as missing tol (flagged: how many were)",
+    )
+    head = f"{'tool':46s} {'designs':>8s} {'error':>8s} {'flagged':>8s} {'designs/s':>11s}"
     print(f"{head} {'/ diffrax':>10s}")
-    for name, n, err, rate in rows:
+    for name, n, err, rate, flagged in rows:
         flag = "" if err <= TOL else "  (misses 1e-4 m)"
         print(
-            f"{name:46s} {n:8d} {err:8.1e} {rate:11.1f} {rate / diffrax_rate:10.1f}{flag}"
+            f"{name:46s} {n:8d} {err:8.1e} {flagged:8d} {rate:11.1f}"
+            f" {rate / diffrax_rate:10.1f}{flag}"
         )
     for label, target in (("f32", 100), ("f64", 40)):
         row = fixed_rows[label]
@@ -406,9 +424,11 @@ def main():
             continue
         best = max(good, key=lambda r: r[3])
         print(
-            f"caterjax {label} at guaranteed 1e-4 m ({best[0]}): 100,000 designs in"
+            f"caterjax {label} with tol 1e-4 m, every design within it or flagged"
+            f" ({best[0]}): 100,000 designs in"
             f" {100_000 / best[3]:.2f} s after compilation; {best[3] / diffrax_rate:.0f}x"
-            f" diffrax Tsit5 (target >= {target}x{', <= 10 s' if label == 'f32' else ''})"
+            f" diffrax Tsit5 (target >= {target}x{', <= 10 s' if label == 'f32' else ''});"
+            f" {best[5]} of {n_big} flagged as missing it"
         )
     print(f"load: {os.getloadavg()}")
     if args.sweep_only:

@@ -20,6 +20,8 @@ from __future__ import annotations
 import dataclasses
 import math
 
+import jax
+
 from ..models.state import State
 
 GAMMA = 1.0 - 1.0 / math.sqrt(2.0)
@@ -37,9 +39,10 @@ class ARS222:
         """The times (s) at which a step from t reads the model's drive."""
         return t, t + GAMMA * h, t + h
 
-    def step(self, model, params, drives, y: State, h) -> State:
+    def step(self, model, params, drives, y: State, h) -> tuple[State, jax.Array]:
         """One step of size h (s) from state y; drives: the model's drive at each of
-        `stage_times`."""
+        `stage_times`. Returns the new state and the coordinates' increment over the
+        step (the integrator sums it with compensation, `integrate.compensated`)."""
         d1, d2, d3 = drives
         a1, r1 = model.explicit_rates(d1, y, params)
         q2 = y.q + GAMMA * h * y.v
@@ -50,7 +53,8 @@ class ARS222:
         # 6 s crawls at dt 2.5e-4 s: max |float32 - float64| 4.1e-5 -> 5.5e-5 m)
         g2 = model.implicit_accel(d2, q2, v2, params)
         a2, r2 = model.explicit_rates(d2, y2, params)
-        q3 = y.q + h * (DELTA * y.v + (1 - DELTA) * v2)
+        dq = h * (DELTA * y.v + (1 - DELTA) * v2)
+        q3 = y.q + dq
         v_hat = y.v + h * (DELTA * a1 + (1 - DELTA) * a2 + (1 - GAMMA) * g2)
         v3 = model.implicit_solve(d3, q3, v_hat, GAMMA * h, params)
-        return State(q3, v3, y.T + h * (DELTA * r1 + (1 - DELTA) * r2))
+        return State(q3, v3, y.T + h * (DELTA * r1 + (1 - DELTA) * r2)), dq

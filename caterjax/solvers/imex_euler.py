@@ -12,6 +12,8 @@ from __future__ import annotations
 
 import dataclasses
 
+import jax
+
 from ..models.state import State
 
 
@@ -26,10 +28,10 @@ class IMEXEuler:
         """The times (s) at which a step from t reads the model's drive."""
         return t, t + h
 
-    def step(self, model, params, drives, y: State, h) -> State:
+    def step(self, model, params, drives, y: State, h) -> tuple[State, jax.Array]:
         """One step of size h (s) from state y; drives: the model's drive at each of
-        `stage_times`."""
+        `stage_times`. Returns the new state and the coordinates' increment."""
         d1, d2 = drives
         a, r = model.explicit_rates(d1, y, params)
         v = model.implicit_solve(d2, y.q, y.v + h * a, h, params)
-        return State(y.q + h * v, v, y.T + h * r)
+        return State(y.q + h * v, v, y.T + h * r), h * v

@@ -52,16 +52,40 @@ SAFETY = 10.0  # the factor on the Richardson estimate (docs/model.md "Numerics"
 MAX_REFINEMENTS = 4  # halvings of the step a tolerance may ask for (dt / 16 at most)
 
 
-def march(step, inputs, y0, n_saves: int, per_save: int, dtype):
-    """(final state, states after each of n_saves blocks of per_save steps, stacked on
-    a leading axis) for step(y, k, x) -> y, k the step index (a float of `dtype`) and
-    x its time-only inputs: inputs(ks) gives them for the step indices ks (m,), a
-    pytree with a leading axis m, once for each loop of at most INNER steps (see
-    `drive_inputs`). The loops are nested so that none but the outer ones runs more
-    than INNER iterations (see INNER)."""
+def compensated(step):
+    """A step on (state, c) from step(y, k, x) -> (state, dq): the coordinates are
+    summed with Kahan's compensation c (the low-order part lost by the last addition,
+    subtracted from the next increment), so their rounding does not grow with the
+    number of steps.
+
+    A creeping segment gains a few ulp of its position per step, and in float32 the
+    rounding of those additions grew as the step shrank. Measured (2026-12-17, the 6 s
+    crawl on 200 random designs against a float64 run at 2.5e-5 s): at 6.25e-5 s the
+    worst and median errors were 3.4e-4 and 5.8e-5 m, and 169 error estimates were
+    above 1e-4 m; with the compensation 9.0e-5 and 1.4e-5 m, 38 estimates. At
+    2.5e-4 s the median fell from 1.1e-5 to 3.3e-6 m.
+    """
+
+    def run(carry, k, x):
+        y, c = carry
+        new, dq = step(y, k, x)
+        dq = dq - c
+        q = y.q + dq
+        return State(q, new.v, new.T), (q - y.q) - dq
+
+    return run
+
+
+def march(step, inputs, y0, n_saves: int, per_save: int, dtype, keep=lambda y: y):
+    """(final carry, keep(carry) after each of n_saves blocks of per_save steps,
+    stacked on a leading axis) for step(y, k, x) -> y, k the step index (a float of
+    `dtype`) and x its time-only inputs: inputs(ks) gives them for the step indices ks
+    (m,), a pytree with a leading axis m, once for each loop of at most INNER steps
+    (see `drive_inputs`). The loops are nested so that none but the outer ones runs
+    more than INNER iterations (see INNER)."""
 
     def carry_and_save(y):
-        return y, y
+        return y, keep(y)
 
     def scan_steps(body, y, ks):
         return jax.lax.scan(lambda y, kx: body(step(y, *kx)), y, (ks, inputs(ks)))
@@ -137,6 +161,23 @@ def drive_inputs(model, params, scheme, h, n_steps: int, batched: bool):
     return (lambda ks: table[ks.astype(jnp.int32)]), unpack
 
 
+def tied_to(y0: State, params) -> State:
+    """y0, made to depend on every parameter (a select on a constant-true predicate,
+    which XLA removes: same values, no run cost).
+
+    jax.lax.scan finds which carries have a tangent (jvp) or a batch axis (vmap) by a
+    fixpoint, tracing its body again whenever a carry gains one after a step. The rest
+    state does not depend on the parameters, so under a fit's vmap over starts of a
+    forward-mode Jacobian every loop of `march` was traced at least twice at each
+    level of nesting. With the state tied to the parameters from the start the first
+    trace is the last. Measured (2026-12-17, 2 cores, busy): tracing the
+    Levenberg-Marquardt residuals of fit/prototype_lift.toml (vmap over 4 starts of
+    jacfwd) 1.85-2.45 -> 1.39-1.63 s, compilation unchanged.
+    """
+    anchor = sum(jnp.sum(leaf) for leaf in jax.tree.leaves(params))
+    return jax.tree.map(lambda a: jnp.where(True, a, anchor.astype(a.dtype)), y0)
+
+
 def _coarse_error(model, params, scheme, y0, q_saved, y_end, t_end, save_every, batched):
     """Step-doubling error estimate of a run of n_saves x save_every steps h whose saved
     coordinates (after the initial state) are q_saved (n_saves, n_q, ...).
@@ -167,8 +208,11 @@ def _coarse_error(model, params, scheme, y0, q_saved, y_end, t_end, save_every, 
     def one(y, k, x):
         return scheme.step(model, params, unpack(x), y, big)
 
-    _, coarse = march(one, inputs, y0, n_c // per_block, per_block, big.dtype)
-    coarse = coarse.q
+    start = (y0, jnp.zeros_like(y0.q))
+    keep = lambda carry: carry[0].q  # noqa: E731
+    _, coarse = march(
+        compensated(one), inputs, start, n_c // per_block, per_block, big.dtype, keep
+    )
     ratio = n_steps / n_c
     diff = jnp.max(jnp.abs(fine - coarse), axis=axes)
     return SAFETY * diff / (ratio**scheme.order - 1.0)
@@ -195,7 +239,12 @@ def _integrate(
     def one(y, k, x):
         return scheme.step(model, params, unpack(x), y, h)
 
-    y_end, ys = march(one, inputs, y0, n_saves, save_every, h.dtype)
+    y0 = tied_to(y0, params)
+    start = (y0, jnp.zeros_like(y0.q))
+    keep = lambda carry: carry[0]  # noqa: E731
+    (y_end, _), ys = march(
+        compensated(one), inputs, start, n_saves, save_every, h.dtype, keep
+    )
     err = jnp.asarray(jnp.nan, h.dtype)
     if estimate:
         err = _coarse_error(
