@@ -161,18 +161,19 @@ def drive_inputs(model, params, scheme, h, n_steps: int, batched: bool):
     return (lambda ks: table[ks.astype(jnp.int32)]), unpack
 
 
-def tied_to(y0: State, params) -> State:
-    """y0, made to depend on every parameter (a select on a constant-true predicate,
-    which XLA removes: same values, no run cost).
+def tied_to(y0, params):
+    """y0 (a loop's initial carry, a pytree of arrays), made to depend on every
+    parameter (a select on a constant-true predicate, which XLA removes: same values,
+    no run cost).
 
     jax.lax.scan finds which carries have a tangent (jvp) or a batch axis (vmap) by a
     fixpoint, tracing its body again whenever a carry gains one after a step. The rest
     state does not depend on the parameters, so under a fit's vmap over starts of a
     forward-mode Jacobian every loop of `march` was traced at least twice at each
-    level of nesting. With the state tied to the parameters from the start the first
-    trace is the last. Measured (2026-12-17, 2 cores, busy): tracing the
-    Levenberg-Marquardt residuals of fit/prototype_lift.toml (vmap over 4 starts of
-    jacfwd) 1.85-2.45 -> 1.39-1.63 s, compilation unchanged.
+    level of nesting. With the carry (state and compensation) tied to the parameters
+    from the start the first trace is the last. Measured (2026-12-17, 2 cores, calm,
+    three alternating pairs of processes): tracing the Levenberg-Marquardt residuals of
+    fit/prototype_lift.toml (vmap over 4 starts of jacfwd) 0.92-1.22 -> 0.53-0.85 s.
     """
     anchor = sum(jnp.sum(leaf) for leaf in jax.tree.leaves(params))
     return jax.tree.map(lambda a: jnp.where(True, a, anchor.astype(a.dtype)), y0)
@@ -208,7 +209,7 @@ def _coarse_error(model, params, scheme, y0, q_saved, y_end, t_end, save_every, 
     def one(y, k, x):
         return scheme.step(model, params, unpack(x), y, big)
 
-    start = (y0, jnp.zeros_like(y0.q))
+    start = tied_to((y0, jnp.zeros_like(y0.q)), params)
     keep = lambda carry: carry[0].q  # noqa: E731
     _, coarse = march(
         compensated(one), inputs, start, n_c // per_block, per_block, big.dtype, keep
@@ -239,8 +240,8 @@ def _integrate(
     def one(y, k, x):
         return scheme.step(model, params, unpack(x), y, h)
 
-    y0 = tied_to(y0, params)
-    start = (y0, jnp.zeros_like(y0.q))
+    start = tied_to((y0, jnp.zeros_like(y0.q)), params)
+    y0 = start[0]
     keep = lambda carry: carry[0]  # noqa: E731
     (y_end, _), ys = march(
         compensated(one), inputs, start, n_saves, save_every, h.dtype, keep
