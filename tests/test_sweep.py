@@ -351,3 +351,45 @@ def test_constraints_mark_rows_and_the_best_design_meets_them():
     assert free.best["mean_speed"] >= result.best["mean_speed"]
     for status, ok in zip(table["status"], feasible, strict=True):
         assert ("violates a constraint" in status) == (not ok)
+
+
+def _drawn_points(spec, result, monkeypatch, tmp_path):
+    """(x, y) of the points the sweep figure scatters or the cells it colours."""
+    import caterjax.report.sweep_figures as figures
+
+    drawn = []
+    monkeypatch.setattr(figures, "save", lambda fig, path, rect=None: drawn.append(fig))
+    figures.plot_sweep(spec, result.table, result.best, tmp_path / "sweep.png")
+    (fig,) = drawn
+    ax = fig.axes[0]
+    points = [c.get_offsets() for c in ax.collections if hasattr(c, "get_offsets")]
+    return np.concatenate(points), ax.get_title()
+
+
+def test_a_random_sweep_figure_projects_every_design(monkeypatch, tmp_path):
+    """Random designs share no values of the third parameter: slicing through the best
+    one (as a grid is) left a single point; all designs are drawn."""
+    from caterjax.design.spec import parse_spec
+    from caterjax.design.sweep import run_sweep
+
+    doc = {
+        "sweep": {"model": "crawl", "t_end": 0.5, "dt": 5e-3, "method": "random", "n": 9},
+        "vary": {
+            "k_E_hot": {"lower": 5.0, "upper": 20.0},
+            "k_C_hot": {"lower": 5.0, "upper": 20.0},
+            "delta_E": {"lower": 0.05, "upper": 0.15},
+        },
+    }
+    spec = parse_spec(doc)
+    result = run_sweep(spec)
+    points, title = _drawn_points(spec, result, monkeypatch, tmp_path)
+    ok = result.table["ok"] == 1
+    assert ok.sum() >= 8
+    expected = np.column_stack([result.table["k_E_hot"], result.table["k_C_hot"]])
+    np.testing.assert_allclose(
+        points[np.lexsort(points.T[::-1])],
+        expected[np.lexsort(expected.T[::-1])],
+        rtol=1e-12,
+        atol=0,
+    )
+    assert "all delta_E" in title

@@ -3,12 +3,15 @@
 One varied parameter (or none: then against n_segments): one panel per key metric
 against it, one line per n_segments. Two or more: a heatmap of the ranking metric over
 the first two varied parameters per n_segments (a grid is sliced through the best
-design's values of the others; random and Latin-hypercube designs are drawn as points).
-The best design is marked with a star and its values are written in the legend or title.
+design's values of the others; random and Latin-hypercube designs, which share no
+values, are all drawn as points: a projection). The best design is marked with a star
+and its values are written in the legend or title.
 Diverged designs are left out (grey cells in a heatmap).
 """
 
 from __future__ import annotations
+
+import textwrap
 
 import numpy as np
 from matplotlib.ticker import MaxNLocator
@@ -143,7 +146,10 @@ def _plot_map(spec, table, best, path) -> None:
     cmap = plt.get_cmap("viridis" if spec.maximize else "viridis_r").with_extremes(
         bad="0.85"
     )
-    rest = {a.name: (best or {}).get(a.name, table[a.name][0]) for a in spec.axes[2:]}
+    # a grid is sliced through the best design; scattered designs share no values
+    sliced_axes = spec.axes[2:] if spec.method == "grid" else ()
+    rest = {a.name: (best or {}).get(a.name, table[a.name][0]) for a in sliced_axes}
+    projected = ", ".join(a.name for a in spec.axes[2:] if a not in sliced_axes)
     for ax, n in zip(axes[0], groups, strict=True):
         mask = table["n_segments"] == n
         for name, value in rest.items():
@@ -165,7 +171,8 @@ def _plot_map(spec, table, best, path) -> None:
             )
         else:
             image = ax.scatter(x, y, c=z, s=12, cmap=cmap, vmin=limits[0], vmax=limits[1])
-        if best is not None and best["n_segments"] == n:
+        starred = best is not None and best["n_segments"] == n
+        if starred:
             ax.plot(
                 [best[x_axis.name]],
                 [best[y_axis.name]],
@@ -173,24 +180,22 @@ def _plot_map(spec, table, best, path) -> None:
                 color="crimson",
                 ms=16,
                 mec="white",
-                label="best design",
-            )
-            # outside the axes: a best design in a corner must not hide behind it
-            ax.legend(
-                fontsize=8, loc="lower left", bbox_to_anchor=(0.0, 1.0), frameon=False
             )
         ax.set_xscale("log" if x_axis.log else "linear")
         ax.set_yscale("log" if y_axis.log else "linear")
         ax.set_xlabel(_axis_label(spec, x_axis.name))
         ax.set_ylabel(_axis_label(spec, y_axis.name))
-        sliced = ", ".join(f"{k} = {v:.4g}" for k, v in rest.items())
-        where = f"n_segments = {n}" if _has_segments_option(spec) else ""
-        ax.set_title(
-            ", ".join(s for s in (where, sliced) if s) or spec.setup.model_name,
-            fontsize=9,
-        )
+        parts = [f"n_segments = {n}"] if _has_segments_option(spec) else []
+        parts += [f"{k} = {v:.4g}" for k, v in rest.items()]
+        if projected:
+            parts.append(f"all {projected}")
+        # in the title, not a legend: a best design in a corner must not hide behind it
+        title = ", ".join(parts) or spec.setup.model_name
+        ax.set_title(textwrap.fill(title + ("; ★ best" if starred else ""), 60), fontsize=9)
         fig.colorbar(image, ax=ax, label=metrics.label(model, spec.metric))
-    fig.suptitle(f"{_title(spec, table)}\n{_best_text(spec, best)}", fontsize=10)
+    width = int(11 * fig.get_figwidth())  # characters of a 10 pt title line
+    text = f"{_title(spec, table)}\n{textwrap.fill(_best_text(spec, best), width)}"
+    fig.suptitle(text, fontsize=10)
     save(fig, path)
 
 
