@@ -78,7 +78,7 @@ from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
 from ..errors import InputError
 from ..io.files import atomic_path, write_json
-from ..solvers.integrate import DEFAULT_SCHEME, MAX_REFINEMENTS, refine_to_tol
+from ..solvers.integrate import MAX_REFINEMENTS, refine_to_tol
 from ..version import version
 from . import metrics
 from .constraints import feasible
@@ -550,7 +550,6 @@ def _run_chunks(spec, out, chunks, padded, devices, progress) -> tuple[dict, lis
             c.stop - c.start,
             spec.setup.dt,
             spec.tol,
-            order=DEFAULT_SCHEME.order,
             multiple=len(devices),
             first=padded,
         )

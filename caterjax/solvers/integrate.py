@@ -76,6 +76,17 @@ def compensated(step):
     return run
 
 
+def march_compensated(step, inputs, y0, params, n_saves, per_save, dtype, keep):
+    """`march` of a scheme's step(y, k, x) -> (state, dq) from state y0, `compensated`
+    and with its carry `tied_to` params; returns (final state, keep(state) after each
+    block, stacked)."""
+    start = tied_to((y0, jnp.zeros_like(y0.q)), params)
+    (y_end, _), saved = march(
+        compensated(step), inputs, start, n_saves, per_save, dtype, lambda c: keep(c[0])
+    )
+    return y_end, saved
+
+
 def march(step, inputs, y0, n_saves: int, per_save: int, dtype, keep=lambda y: y):
     """(final carry, keep(carry) after each of n_saves blocks of per_save steps,
     stacked on a leading axis) for step(y, k, x) -> y, k the step index (a float of
@@ -209,10 +220,8 @@ def _coarse_error(model, params, scheme, y0, q_saved, y_end, t_end, save_every, 
     def one(y, k, x):
         return scheme.step(model, params, unpack(x), y, big)
 
-    start = tied_to((y0, jnp.zeros_like(y0.q)), params)
-    keep = lambda carry: carry[0].q  # noqa: E731
-    _, coarse = march(
-        compensated(one), inputs, start, n_c // per_block, per_block, big.dtype, keep
+    _, coarse = march_compensated(
+        one, inputs, y0, params, n_c // per_block, per_block, big.dtype, lambda y: y.q
     )
     ratio = n_steps / n_c
     diff = jnp.max(jnp.abs(fine - coarse), axis=axes)
@@ -240,11 +249,8 @@ def _integrate(
     def one(y, k, x):
         return scheme.step(model, params, unpack(x), y, h)
 
-    start = tied_to((y0, jnp.zeros_like(y0.q)), params)
-    y0 = start[0]
-    keep = lambda carry: carry[0]  # noqa: E731
-    (y_end, _), ys = march(
-        compensated(one), inputs, start, n_saves, save_every, h.dtype, keep
+    y_end, ys = march_compensated(
+        one, inputs, y0, params, n_saves, save_every, h.dtype, lambda y: y
     )
     err = jnp.asarray(jnp.nan, h.dtype)
     if estimate:
