@@ -2,7 +2,10 @@
 
 from __future__ import annotations
 
+import dataclasses
+import logging
 import math
+import re
 
 import jax
 import jax.numpy as jnp
@@ -124,13 +127,38 @@ def test_fit_is_deterministic_for_a_seed(synthetic_lift_fit):
     assert again.params == result.params
 
 
-def test_the_analysis_ran_on_its_program_compiled_ahead(synthetic_lift_fit):
-    # identify starts compiling Problem.evaluate on a thread before the fit; the
-    # analysis's calls (stall check, Jacobian, profiles, residual table) then use it
-    _, problem, _ = synthetic_lift_fit
-    evaluate = problem.evaluate
-    assert evaluate.done.is_set() and evaluate.compiled is not None
-    assert evaluate.fallbacks == 0  # no call needed a program of its own
+def test_the_fit_and_its_analysis_compile_one_program(caplog):
+    """Levenberg-Marquardt, the stall check, Gauss-Newton, the profiles and the residual
+    table all call Problem.linearized with the same rows: one compilation (jit(one)),
+    and no second program for the trajectories when the runs save every step."""
+    problem = _lift_problem(
+        (FreeParameter("M_max", 1.9, 1.6, 5.0), FreeParameter("b_r", 0.033, 0.0))
+    )
+    assert problem.saves_every_step
+    with jax.log_compiles(), caplog.at_level(logging.WARNING):
+        result = identify(problem, Settings(starts=3, progress=False))
+    names = re.findall(r"Finished XLA compilation of (\S+)", caplog.text)
+    assert result.converged and all(result.profile.values())
+    assert names.count("jit(one)") == 1, names
+    assert "every_step" not in vars(result.problem)  # the trajectories' program: unbuilt
+
+
+def test_the_trajectories_of_a_fit_saving_less_often_are_every_step():
+    """A trace on the step grid is fitted on runs saving 1 step in 50; the result's
+    trajectories (figures, envelope checks) still hold every step."""
+    truth = cj.CrawlParams(k_E_hot=9.0)
+    traj = cj.simulate(cj.CrawlModel(), truth, 1.0, 1e-3, save_every=50)
+    exp = Experiment("c", cj.CrawlModel(), cj.CrawlParams(), 1.0, 1e-3)
+    meas = (
+        TraceMeasurement(
+            "c", "x1", np.asarray(traj.t), np.asarray(traj.q[:, 0]), np.full(21, 1e-4), "x1"
+        ),
+    )
+    problem = Problem((exp,), meas, (FreeParameter("k_E_hot", 8.0, 1.0, 50.0),))
+    result = identify(problem, dataclasses.replace(QUIET, starts=1))
+    assert result.problem.save_intervals == {"c": 50}
+    assert result.params["k_E_hot"] == pytest.approx(9.0, rel=1e-6)
+    assert np.shape(result.trajectories["c"].t) == (1001,)
 
 
 def test_a_good_fit_passes_the_chi2_test(synthetic_lift_fit):

@@ -72,7 +72,10 @@ def test_residuals_with_the_save_interval_equal_those_saving_every_step():
     assert problem.save_intervals == {"c": 50}
     p = jnp.asarray([8.5])
     fit = np.asarray(problem.residuals(p))
-    r, _, _, trajs, _ = problem.evaluate(p)
-    assert trajs["c"].t.shape == (1001,)  # the analysis saves every step
+    trajs = problem.trajectories_every_step(p)
+    assert trajs["c"].t.shape == (1001,)
+    every = np.asarray(meas[0].residuals(EXP, trajs["c"], {"k_E_hot": 8.5}))
     assert np.max(np.abs(fit)) > 1.0  # a real misfit at k_E_hot = 8.5
-    np.testing.assert_allclose(fit, np.asarray(r), rtol=0, atol=1e-9)
+    np.testing.assert_allclose(fit, every, rtol=0, atol=1e-9)
+    # the fit's program (Jacobian and all) reads the same samples
+    np.testing.assert_allclose(problem.evaluate(p)[0], fit, rtol=0, atol=1e-9)

@@ -1,10 +1,9 @@
 """Compile a jitted function on a background thread, ahead of its first call.
 
-A fit compiles two large programs: the optimiser's (the residuals' forward-mode
-Jacobian inside the Levenberg-Marquardt loop) and the analysis's (`Problem.evaluate`:
-the Jacobian, the trajectories and the predictions at one point). XLA's compilation
-releases the interpreter, so on a machine with a second core the analysis's program
-can compile while the optimiser's compiles and runs, instead of after it.
+A fit whose runs save only the samples its measurements read (`Problem.save_intervals`)
+needs a second program for the figures' trajectories, saving every step
+(`Problem.every_step`). XLA's compilation releases the interpreter, so it can compile
+while the fit's own program is traced, compiled and run, instead of after it.
 
 `CompiledAhead(fn, example)` starts `fn.lower(example).compile()` on a thread at
 once; calling it waits for that and runs the compiled program. A call whose

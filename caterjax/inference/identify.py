@@ -57,7 +57,8 @@ class FitResult:
 
 def residual_table(problem: Problem, p_hat) -> tuple[list, dict]:
     """Per-measurement model values against data at p_hat, and the trajectories."""
-    _, _, reached, trajs, predictions = problem.evaluate(jnp.asarray(p_hat))
+    _, _, reached, _, predictions = problem.evaluate(p_hat)
+    trajs = problem.trajectories_every_step(p_hat)
     found = dict(zip(problem.events, np.asarray(reached), strict=True))
     rows = []
     for m, prediction in zip(problem.measurements, predictions, strict=True):
@@ -85,15 +86,22 @@ def residual_table(problem: Problem, p_hat) -> tuple[list, dict]:
     return rows, trajs
 
 
-def _mark_stalled(problem, transform, result):
-    """A start that ends with an event time never reached has not fitted it: say so."""
-    if result.status.startswith("failed"):
-        return result
-    _, _, reached, *_ = problem.evaluate(transform.to_physical(jnp.asarray(result.z)))
-    for m, ok in zip(problem.events, np.asarray(reached), strict=True):
-        if not ok:
-            return dataclasses.replace(result, status=f"stalled: {m.label} not reached")
-    return result
+def _mark_stalled(problem, transform, results):
+    """A start that ends with an event time never reached has not fitted it: say so.
+    One call of the fit's program for all starts."""
+    if not problem.events:
+        return results
+    z = np.stack([r.z for r in results])
+    reached = problem.evaluate_rows(transform.physical_and_slope(z)[0])[2]
+    out = []
+    for result, flags in zip(results, reached, strict=True):
+        missed = [m for m, ok in zip(problem.events, flags, strict=True) if not ok]
+        if missed and not result.status.startswith("failed"):
+            result = dataclasses.replace(
+                result, status=f"stalled: {missed[0].label} not reached"
+            )
+        out.append(result)
+    return out
 
 
 def noise_name(m) -> str:
@@ -105,7 +113,7 @@ def _with_sigma(problem: Problem, base: Problem, p_hat):
     """(problem with each sigma = "fit" column's sigma at its maximum-likelihood value
     sqrt(RSS_c / n_c) at p_hat, largest relative change of a sigma). The predictions
     come from `base` (the same measurements, any sigmas): its program is compiled."""
-    _, _, _, _, predictions = base.evaluate(jnp.asarray(p_hat))
+    _, _, _, _, predictions = base.evaluate(p_hat)
     changed, change = [], 0.0
     for m, pred in zip(problem.measurements, predictions, strict=True):
         if isinstance(m, TraceMeasurement) and m.sigma_fit:
@@ -134,7 +142,10 @@ def identify(problem: Problem, settings: Settings | None = None):
     """
     settings = settings or Settings()
     problem.validate()
-    problem.evaluate  # noqa: B018 - starts compiling the analysis's program (a thread)
+    # the fit, its profiles and the analysis share one compiled program of these rows
+    problem = dataclasses.replace(problem, rows=profile_batch(problem, settings))
+    if not problem.saves_every_step:
+        problem.every_step  # noqa: B018 - the figures' runs compile on a thread meanwhile
     fitted = [m for m in problem.measurements if getattr(m, "sigma_fit", False)]
     p_hat, results, transform = _fit(problem, settings)
     if fitted:
@@ -168,10 +179,15 @@ def _fit(problem: Problem, settings: Settings):
     # Levenberg-Marquardt program is compiled once for both
     aux = np.zeros((len(starts), 2 * len(problem.free)))
     batch = profile_batch(problem, settings)
-    results = [
-        _mark_stalled(problem, transform, r)
-        for r in minimize(problem.fit_residuals, starts, settings, aux, batch=batch)
-    ]
+    found = minimize(
+        problem.fit_residuals,
+        starts,
+        settings,
+        aux,
+        batch=batch,
+        evaluate=problem.fit_jacobian,
+    )
+    results = _mark_stalled(problem, transform, found)
     best = best_start(results)
     p_hat = np.asarray(transform.to_physical(jnp.asarray(best.z)), dtype=float)
     return p_hat, results, transform

@@ -46,6 +46,7 @@ class Problem:
     experiments: tuple
     measurements: tuple
     free: tuple
+    rows: int = 1  # rows of each call of its compiled program (`linearized`)
 
     @property
     def names(self) -> tuple[str, ...]:
@@ -147,30 +148,83 @@ class Problem:
         return masked_residuals(self.residuals, self.free)
 
     @functools.cached_property
-    def evaluate(self):
-        """Jitted p (p,) -> (residuals (M,), Jacobian (M, p), reached (n_events,),
-        {experiment: Trajectory}, [model prediction of each measurement]).
+    def linearized(self):
+        """Jitted P (rows, p) -> (residuals (rows, M), Jacobian d residuals / d p
+        (rows, M, p), reached (rows, n_events), {experiment: Trajectory},
+        [prediction of each measurement]), every output with a leading rows axis.
 
-        One compiled forward-mode program serves the analysis after a fit (stall check,
-        Gauss-Newton, one-parameter profiles, residual table), instead of one each. Its
-        compilation starts on a background thread when this property is first read
-        (`CompiledAhead`): `identify` reads it before the fit, so on a second core it
-        compiles while the optimiser's program compiles and runs.
+        The one compiled program of a fit: the Levenberg-Marquardt iterations
+        (`fit_jacobian`), the stall check, Gauss-Newton, the profiles and the residual
+        table all call it, with `rows` rows. The runs save at `save_intervals`; the
+        trajectories come out of the same forward-mode pass. Measured (2026-12-17,
+        fit/prototype_lift.toml, cold, 2 cores): the optimiser's program and the
+        analysis's compiled in 3.7 and 1.5 s alone but 4.3 and 3.1 s side by side (XLA
+        compiles on both cores); one program compiles in 2.2 s.
         """
 
         def both(y):
-            r, reached, trajs = self._residuals_and_reached(y)
+            r, reached, trajs = self._residuals_and_reached(y, every_step=False)
             return r, (r, reached, trajs)
 
-        def run(p):
-            # the trajectories come out of the same forward-mode pass, not a second run
+        def one(p):
             J, (r, reached, trajs) = jax.jacfwd(both, has_aux=True)(p)
             J = jnp.where(jnp.isfinite(J), J, 0.0)
             return r, J, reached, trajs, self._predictions(trajs, p)
 
-        return CompiledAhead(jax.jit(run), np.zeros(len(self.free)))
+        return jax.jit(jax.vmap(one))
+
+    def evaluate_rows(self, P):
+        """`linearized` at physical values P (k, p), any k: padded to whole calls of
+        `rows` rows (copies of the first); numpy outputs with a leading k axis."""
+        P = np.asarray(P, dtype=float).reshape(-1, len(self.free))
+        k = len(P)
+        calls = -(-k // self.rows)
+        padded = np.concatenate([P, np.repeat(P[:1], calls * self.rows - k, 0)])
+        parts = [
+            self.linearized(padded[i * self.rows : (i + 1) * self.rows])
+            for i in range(calls)
+        ]
+        return jax.tree.map(
+            lambda *a: np.concatenate([np.asarray(x) for x in a])[:k], *parts
+        )
+
+    def evaluate(self, p):
+        """At physical values p (p,): (residuals (M,), Jacobian (M, p), reached
+        (n_events,), {experiment: Trajectory saved at `save_intervals`}, [model
+        prediction of each measurement]), numpy."""
+        return jax.tree.map(lambda a: a[0], self.evaluate_rows(np.asarray(p)[None]))
 
     def jacobian(self, p):
         """(residuals (M,), d residuals / d p (M, p)) by forward mode."""
-        r, J, *_ = self.evaluate(jnp.asarray(p))
+        r, J, *_ = self.evaluate(p)
         return r, J
+
+    def fit_jacobian(self, z, aux):
+        """(residuals (S, M), d residuals / d z (S, M, p)) at unconstrained z (S, p),
+        aux (S, 2p) as in `fit_residuals` (a held parameter has a zero column): the
+        Levenberg-Marquardt's evaluation, on `linearized` and the transform's slope
+        (the chain rule, on the host)."""
+        n = len(self.free)
+        aux = np.asarray(aux, dtype=float)
+        hold = aux[:, :n] > 0.5
+        p, slope = Transform(self.free).physical_and_slope(z)
+        r, J, *_ = self.evaluate_rows(np.where(hold, aux[:, n:], p))
+        return r, J * np.where(hold, 0.0, slope)[:, None, :]
+
+    @property
+    def saves_every_step(self) -> bool:
+        """Whether `linearized`'s runs save every step (all `save_intervals` are 1)."""
+        return all(s == 1 for s in self.save_intervals.values())
+
+    @functools.cached_property
+    def every_step(self):
+        """p (p,) -> {experiment: Trajectory saving every step}: for the figures and
+        the envelope checks when `linearized` saves less often. Forward mode only; its
+        compilation starts on a background thread when first read (`CompiledAhead`)."""
+        return CompiledAhead(jax.jit(self.trajectories), np.zeros(len(self.free)))
+
+    def trajectories_every_step(self, p) -> dict:
+        """{experiment: Trajectory saving every step} at physical p (p,)."""
+        if self.saves_every_step:
+            return self.evaluate(p)[3]
+        return jax.tree.map(np.asarray, self.every_step(jnp.asarray(p, dtype=float)))

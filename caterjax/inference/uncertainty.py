@@ -278,19 +278,24 @@ def profile(problem, p_hat, ident: Identifiability, settings: Settings) -> dict:
         profiled.add(0)
         offsets = np.concatenate([-ks[::-1], ks]) * se
         values = p_hat[0] + offsets
-        for off, v in zip(offsets, values, strict=True):
-            if f.lower < v < f.upper:
-                r = np.asarray(problem.evaluate(np.array([v]))[0])
+        inside = [
+            (off, v)
+            for off, v in zip(offsets, values, strict=True)
+            if f.lower < v < f.upper
+        ]
+        if inside:
+            r = problem.evaluate_rows(np.array([[v] for _, v in inside]))[0]
+            for (off, _), ri in zip(inside, r, strict=True):
                 points[0][0].append(off)
-                points[0][1].append(float(np.sum(r**2)) - chi2_hat)
+                points[0][1].append(float(np.sum(ri**2)) - chi2_hat)
     z_hat = Transform(problem.free).to_unconstrained(p_hat)
     rows = [(j, side) for j in fit for side in (-1.0, 1.0)]
     warm = {row: z_hat for row in rows}
     batch = profile_batch(problem, settings)
+    # a fit's Problem: its own compiled program, the fit's, is reused
+    own = isinstance(problem, Problem)
     residuals = (
-        problem.fit_residuals  # the fit's own function: its compiled program is reused
-        if isinstance(problem, Problem)
-        else masked_residuals(problem.residuals, problem.free)
+        problem.fit_residuals if own else masked_residuals(problem.residuals, problem.free)
     )
     for k in ks:
         live = []
@@ -304,7 +309,14 @@ def profile(problem, p_hat, ident: Identifiability, settings: Settings) -> dict:
         for i, (j, _, value) in enumerate(live):
             aux[i, j], aux[i, n + j] = 1.0, value
         z0 = np.stack([warm[(j, side)] for j, side, _ in live])
-        results = minimize(residuals, z0, quiet, aux, batch=batch)
+        results = minimize(
+            residuals,
+            z0,
+            quiet,
+            aux,
+            batch=batch,
+            evaluate=problem.fit_jacobian if own else None,
+        )
         rows = []
         for (j, side, value), r in zip(live, results, strict=True):
             delta = 2 * r.loss - chi2_hat if not r.status.startswith("failed") else np.nan

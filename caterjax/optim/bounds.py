@@ -86,6 +86,33 @@ class Transform:
         hi = np.where(self.has_hi, self.upper, 0.0)
         return physical(z, lo, hi, self.scale, self.has_lo, self.has_hi)
 
+    def physical_and_slope(self, z) -> tuple[np.ndarray, np.ndarray]:
+        """(physical values, dp/dz) of unconstrained z (..., p), in numpy: for the
+        optimiser's host-side chain rule (`inference.problem.Problem.fit_jacobian`).
+        The logistic's slope is e^-|z| / (1 + e^-|z|)^2, free of cancellation."""
+        z = np.asarray(z, dtype=float)
+        e = np.exp(-np.abs(z))
+        sig = np.where(z >= 0, 1 / (1 + e), e / (1 + e))
+        span = np.where(self.has_lo & self.has_hi, self.upper - self.lower, 0.0)
+        with np.errstate(over="ignore", invalid="ignore"):
+            grow = self.scale * np.exp(z)
+        lo = np.where(self.has_lo, self.lower, 0.0)
+        hi = np.where(self.has_hi, self.upper, 0.0)
+        both = self.has_lo & self.has_hi
+        p = np.where(
+            both,
+            lo + span * sig,
+            np.where(
+                self.has_lo, lo + grow, np.where(self.has_hi, hi - grow, self.scale * z)
+            ),
+        )
+        slope = np.where(
+            both,
+            span * e / (1 + e) ** 2,
+            np.where(self.has_lo, grow, np.where(self.has_hi, -grow, self.scale)),
+        )
+        return p, slope
+
     def to_unconstrained(self, p) -> np.ndarray:
         p = np.asarray(p, dtype=float)
         lo = np.where(self.has_lo, self.lower, 0.0)

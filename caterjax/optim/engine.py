@@ -198,19 +198,28 @@ class Iteration:
         )
 
 
-def minimize(residual_fn, z_starts, settings: Settings, aux=None, label="fit", batch=None):
+def minimize(
+    residual_fn,
+    z_starts,
+    settings: Settings,
+    aux=None,
+    label="fit",
+    batch=None,
+    evaluate=None,
+):
     """Minimise 1/2 |residual_fn(z, aux)|^2 from each row of z_starts (S, p) with
     `settings.optimizer` ("lm": Levenberg-Marquardt; "lbfgs", "adam": optax on the
     loss).
 
     aux: (S, k) per-start constants (default none). Returns one StartResult per start;
-    a start whose loss becomes non-finite is marked failed and frozen. `batch` (LM
-    only): pad the starts to this many rows, so that calls with the same residual_fn
-    and different numbers of starts share one compiled program.
+    a start whose loss becomes non-finite is marked failed and frozen. `batch` and
+    `evaluate` (LM only, see `levenberg_marquardt.minimize`): pad the starts to this
+    many rows, so that calls with the same residual_fn and different numbers of starts
+    share one compiled program; the caller's own program for residuals and Jacobian.
     """
     if settings.optimizer == "lm":
         return levenberg_marquardt.minimize(
-            residual_fn, z_starts, settings, aux, label, batch
+            residual_fn, z_starts, settings, aux, label, batch, evaluate
         )
     loss = least_squares_loss(residual_fn)
     return minimize_loss(loss, z_starts, settings, aux, label, perfect=1e-24)

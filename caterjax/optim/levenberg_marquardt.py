@@ -3,33 +3,38 @@ unconstrained z.
 
 Each iteration solves (J^T J + lambda D) dz = -J^T r (D: diag(J^T J), Marquardt's
 scaling, floored), capped at MAX_STEP per parameter in z, for the few parameters of a
-fit, with the residual vector and its
-forward-mode Jacobian (jacfwd, one pass) at the trial point; the step is accepted when
-the loss fell, and lambda follows Nielsen's update (shrink by max(1/3, 1 - (2 rho - 1)^3)
-on acceptance, grow by nu = 2, 4, 8, ... on rejection). The Jacobian computed at an
-accepted trial point serves the next step, so one iteration costs one forward-mode
-evaluation.
+fit, with the residual vector and its forward-mode Jacobian (one pass) at the trial
+point; the step is accepted when the loss fell, and lambda follows Nielsen's update
+(shrink by max(1/3, 1 - (2 rho - 1)^3) on acceptance, grow by nu = 2, 4, 8, ... on
+rejection). The Jacobian computed at an accepted trial point serves the next step, so
+one iteration costs one forward-mode evaluation.
 
-All starts run vmapped in one compiled program; it advances every start by up to
-`settings.chunk` iterations per call (a while loop that ends early once no start is
-running), so progress is reported between calls. Stopping rules are applied per start
-and per iteration: "converged" when |J^T r| < gtol, the loss is below `PERFECT`, an
-accepted step reduced the loss by <= ftol (relative, both actual and predicted), or the
-step is below XTOL relative to z; "failed: non-finite loss" when the loss at the start
-is not finite (a non-finite trial point is only a rejected step); "max_iter" when
-max_iter iterations were taken. Between calls a start is "abandoned" when it is far
-above a converged start (loss more than max(ABANDON_GAP, ABANDON_REL x best) above
+The iterations run on the host (numpy: a p x p solve per start) around one compiled,
+vmapped program that evaluates every start's residuals and Jacobian: `evaluator`, or
+the caller's own (a fit's `Problem.fit_jacobian`, whose program the analysis reuses).
+Measured (2026-12-17, fit/prototype_lift.toml, 2 cores, cold): the earlier
+while-loop program with the step inside compiled in 3.65 s, the vmapped Jacobian alone
+in 2.16 s; the host's step costs ~0.6 ms per iteration (8 starts, 602 residuals,
+4 parameters). Stopping rules are applied per
+start and per iteration: "converged" when |J^T r| < gtol, the loss is below `PERFECT`,
+a step (taken or not) changed the loss by <= ftol (relative, both actual and
+predicted: MINPACK's test), or the step is below XTOL relative to z; "failed:
+non-finite loss" when the loss at the start is not finite (a non-finite trial point is
+only a rejected step); "max_iter" when max_iter iterations were taken. Progress is
+reported every `settings.chunk` iterations, and then a start is "abandoned" when it is
+far above a converged start (loss more than max(ABANDON_GAP, ABANDON_REL x best) above
 it; the loss is chi^2 / 2) and, at the pace of its last chunk, it could not draw level
 with it within its remaining iterations (nor within 1 / ABANDON_RATE chunks): on the
 synthetic crawl trace such starts sat at 400x the best loss for 100-200 iterations.
 Stopped starts are frozen.
 
-The compiled runner is cached per residual function, so repeated calls with the same
-function and batch shape (the profile's steps) compile once.
+The compiled evaluator is cached per residual function, so repeated calls with the
+same function and batch shape (the profile's steps) compile once.
 """
 
 from __future__ import annotations
 
+import contextlib
 import functools
 import time
 
@@ -60,16 +65,15 @@ def value_and_jacobian(fn, x):
 
 
 def _init_state(z):
-    # numpy: eager jnp calls would each compile a small program
     n, p = z.shape
     return {
         "z": z,
-        "f": np.full((n,), np.inf, z.dtype),
-        "g": np.zeros((n, p), z.dtype),
-        "A": np.zeros((n, p, p), z.dtype),
-        "lam": np.full((n,), LAMBDA0, z.dtype),
-        "nu": np.full((n,), 2.0, z.dtype),
-        "it": np.zeros((n,), np.int32),
+        "f": np.full((n,), np.inf),
+        "g": np.zeros((n, p)),
+        "A": np.zeros((n, p, p)),
+        "lam": np.full((n,), LAMBDA0),
+        "nu": np.full((n,), 2.0),
+        "it": np.zeros((n,), np.int64),
         "evaluated": np.zeros((n,), bool),
         "done": np.zeros((n,), bool),
         "failed": np.zeros((n,), bool),
@@ -80,73 +84,97 @@ def _active(s, max_iter):
     return ~s["done"] & ~s["failed"] & (~s["evaluated"] | (s["it"] < max_iter))
 
 
-def _step(residual_fn, s, aux, max_iter, ftol, gtol):
-    """One Levenberg–Marquardt iteration of one start (the first call only evaluates)."""
+def _solve(M, b):
+    """(S, p) solutions of the (S, p, p) systems M x = b; a singular or non-finite row
+    gives NaN (its step is then not taken)."""
+    try:
+        return np.linalg.solve(M, b[..., None])[..., 0]
+    except np.linalg.LinAlgError:
+        out = np.full_like(b, np.nan)
+        for i in range(len(b)):
+            with contextlib.suppress(np.linalg.LinAlgError):
+                out[i] = np.linalg.solve(M[i], b[i])
+        return out
+
+
+def _step(evaluate, s, max_iter, ftol, gtol):
+    """One Levenberg–Marquardt iteration of every start (S rows, numpy); a start's
+    first call only evaluates. evaluate(z (S, p)) -> (r (S, M), J (S, M, p))."""
     z, f, g, A, lam, nu = s["z"], s["f"], s["g"], s["A"], s["lam"], s["nu"]
     evaluated = s["evaluated"]
-    d = jnp.diagonal(A)
-    D = jnp.maximum(d, 1e-12 * jnp.max(d))
-    D = jnp.where(D > 0, D, 1.0)
-    dz = jnp.linalg.solve(A + lam * jnp.diag(D), -g)
-    dz = jnp.where(evaluated & jnp.all(jnp.isfinite(dz)), dz, 0.0)
-    # a trust bound in z: one near-Gauss-Newton step along a weakly sensitive direction
-    # would otherwise jump deep into a bound's saturated logistic (J ~ 0 there), where
-    # the start stalls (fit/synthetic_lift_thermal.toml: M_max stuck at its bound)
-    dz = dz * jnp.minimum(1.0, MAX_STEP / jnp.maximum(jnp.max(jnp.abs(dz)), 1e-300))
-    zt = z + dz
-    rt, Jt = value_and_jacobian(lambda x: residual_fn(x, aux), zt)
-    ft = 0.5 * jnp.sum(rt * rt)
-    finite = jnp.isfinite(ft) & jnp.all(jnp.isfinite(rt))
-    gt, At = Jt.T @ rt, Jt.T @ Jt
-    predicted = -jnp.dot(g, dz) - 0.5 * jnp.dot(dz, A @ dz)  # of the quadratic model
-    actual = f - ft
-    accept = evaluated & finite & (actual > 0) & (predicted > 0)
-    rho = actual / jnp.where(predicted > 0, predicted, 1.0)
-    take = accept | ~evaluated  # the first evaluation is always kept
-    new_lam = jnp.where(accept, lam * jnp.maximum(1 / 3, 1 - (2 * rho - 1) ** 3), lam * nu)
+    d = np.diagonal(A, axis1=1, axis2=2)
+    D = np.maximum(d, 1e-12 * np.max(d, axis=1, keepdims=True))
+    D = np.where(D > 0, D, 1.0)
+    with np.errstate(all="ignore"):
+        dz = _solve(A + (lam[:, None] * D)[:, :, None] * np.eye(len(D[0])), -g)
+        ok = evaluated & np.all(np.isfinite(dz), axis=1)
+        dz = np.where(ok[:, None], dz, 0.0)
+        # a trust bound in z: one near-Gauss-Newton step along a weakly sensitive
+        # direction would otherwise jump deep into a bound's saturated logistic (J ~ 0
+        # there), where the start stalls (fit/synthetic_lift_thermal.toml: M_max stuck
+        # at its bound)
+        big = np.maximum(np.max(np.abs(dz), axis=1, keepdims=True), 1e-300)
+        dz = dz * np.minimum(1.0, MAX_STEP / big)
+        zt = z + dz
+        rt, Jt = (np.asarray(a, dtype=float) for a in evaluate(zt))
+        ft = 0.5 * np.sum(rt * rt, axis=1)
+        finite = np.isfinite(ft) & np.all(np.isfinite(rt), axis=1)
+        gt = np.einsum("smp,sm->sp", Jt, rt)
+        At = np.einsum("smp,smq->spq", Jt, Jt)
+        # of the quadratic model
+        predicted = -np.sum(g * dz, axis=1) - 0.5 * np.einsum("sp,spq,sq->s", dz, A, dz)
+        actual = f - ft
+        accept = evaluated & finite & (actual > 0) & (predicted > 0)
+        rho = actual / np.where(predicted > 0, predicted, 1.0)
+        take = accept | ~evaluated  # the first evaluation is always kept
+        shrink = np.maximum(1 / 3, 1 - (2 * rho - 1) ** 3)
+        new_lam = np.where(accept, lam * shrink, lam * nu)
     new = {
-        "z": jnp.where(take, zt, z),
-        "f": jnp.where(take, ft, f),
-        "g": jnp.where(take, gt, g),
-        "A": jnp.where(take, At, A),
-        "lam": jnp.where(evaluated, new_lam, lam),
-        "nu": jnp.where(accept | ~evaluated, 2.0, 2 * nu),
-        "it": s["it"] + evaluated.astype(jnp.int32),
-        "evaluated": jnp.ones_like(evaluated),
+        "z": np.where(take[:, None], zt, z),
+        "f": np.where(take, ft, f),
+        "g": np.where(take[:, None], gt, g),
+        "A": np.where(take[:, None, None], At, A),
+        "lam": np.where(evaluated, new_lam, lam),
+        "nu": np.where(accept | ~evaluated, 2.0, 2 * nu),
+        "it": s["it"] + evaluated,
+        "evaluated": np.ones_like(evaluated),
     }
     failed = ~evaluated & ~finite
-    scale = jnp.maximum(f, 1e-300)
-    converged = (
-        (jnp.linalg.norm(new["g"]) < gtol)
-        | (new["f"] < PERFECT)
-        | (accept & (actual <= ftol * scale) & (predicted <= ftol * scale))
-        | (evaluated & (jnp.linalg.norm(dz) <= XTOL * (jnp.linalg.norm(z) + XTOL)))
-        | (new["lam"] > LAMBDA_MAX)
-    )
+    scale = np.maximum(f, 1e-300)
+    with np.errstate(all="ignore"):
+        converged = (
+            (np.linalg.norm(new["g"], axis=1) < gtol)
+            | (new["f"] < PERFECT)
+            # MINPACK's test, taken or not: at the rounding floor a step's change is
+            # noise, and requiring it accepted left starts raising lambda to XTOL
+            | (
+                evaluated
+                & finite
+                & (abs(actual) <= ftol * scale)
+                & (predicted <= ftol * scale)
+            )
+            | (
+                evaluated
+                & (np.linalg.norm(dz, axis=1) <= XTOL * (np.linalg.norm(z, axis=1) + XTOL))
+            )
+            | (new["lam"] > LAMBDA_MAX)
+        )
     new["failed"] = s["failed"] | failed
     new["done"] = s["done"] | (converged & ~failed)
     active = _active(s, max_iter)
-    return jax.tree.map(lambda a, b: jnp.where(active, a, b), new, s)
+    return {
+        k: np.where(active.reshape(-1, *[1] * (v.ndim - 1)), v, s[k])
+        for k, v in new.items()
+    }
 
 
 @functools.lru_cache(maxsize=32)
-def runner(residual_fn, chunk: int):
-    """Jitted (state, aux, max_iter, ftol, gtol) -> state after up to `chunk` iterations
-    of every running start."""
-    step = jax.vmap(functools.partial(_step, residual_fn), in_axes=(0, 0, None, None, None))
-
-    def run(state, aux, max_iter, ftol, gtol):
-        def cond(carry):
-            k, s = carry
-            return (k < chunk) & jnp.any(_active(s, max_iter))
-
-        def body(carry):
-            k, s = carry
-            return k + 1, step(s, aux, max_iter, ftol, gtol)
-
-        return jax.lax.while_loop(cond, body, (0, state))[1]
-
-    return jax.jit(run)
+def evaluator(residual_fn):
+    """Jitted (z (S, p), aux (S, k)) -> (r (S, M), J (S, M, p)): every start's residuals
+    and their forward-mode Jacobian, vmapped: the one compiled program of a fit."""
+    return jax.jit(
+        jax.vmap(lambda z, aux: value_and_jacobian(lambda x: residual_fn(x, aux), z))
+    )
 
 
 def far_behind(loss, last, converged, running, chunks_left):
@@ -165,11 +193,15 @@ def far_behind(loss, last, converged, running, chunks_left):
     )
 
 
-def minimize(residual_fn, z_starts, settings, aux=None, label="fit", batch=None):
+def minimize(
+    residual_fn, z_starts, settings, aux=None, label="fit", batch=None, evaluate=None
+):
     """Levenberg–Marquardt from each row of z_starts (S, p); aux (S, k) per-start
     constants. `batch`: pad the starts to this many rows (copies of the first, stopped
     from the outset) so that calls with different S share one compiled program.
-    Returns one engine `StartResult` per start."""
+    `evaluate(z (rows, p), aux (rows, k)) -> (r (rows, M), J (rows, M, p))`: the
+    residuals and their z-Jacobian, if the caller has its own program for them
+    (default: `evaluator(residual_fn)`). Returns one engine `StartResult` per start."""
     from .engine import Iteration, StartResult
 
     z0 = np.asarray(z_starts, dtype=float)
@@ -178,24 +210,34 @@ def minimize(residual_fn, z_starts, settings, aux=None, label="fit", batch=None)
     rows = max(n, batch or 0)
     pad = rows - n
     z = np.concatenate([z0, np.repeat(z0[:1], pad, 0)])
-    aux_all = jnp.asarray(np.concatenate([aux, np.repeat(aux[:1], pad, 0)]))
+    aux_all = np.concatenate([aux, np.repeat(aux[:1], pad, 0)])
     state = _init_state(z)
     state["done"] = np.arange(rows) >= n
-    run = runner(residual_fn, settings.chunk)
+    evaluate = evaluate or evaluator(residual_fn)
+
     t0 = time.perf_counter()
     max_iter = int(settings.max_iter)
     abandoned = np.zeros(n, bool)
     last = np.full(n, np.inf)
-    for _ in range(max_iter + 2):  # each call takes >= 1 iteration of a running start
-        state = run(state, aux_all, max_iter, settings.ftol, settings.gtol)
-        s = {k: np.asarray(v)[:n] for k, v in state.items()}
+    for _ in range(max_iter + 2):  # each chunk takes >= 1 iteration of a running start
+        for _ in range(settings.chunk):
+            if not _active(state, max_iter).any():
+                break
+            state = _step(
+                lambda zt: evaluate(zt, aux_all),
+                state,
+                max_iter,
+                settings.ftol,
+                settings.gtol,
+            )
+        s = {k: v[:n] for k, v in state.items()}
         running = ~s["done"] & ~s["failed"] & (s["it"] < max_iter)
         left = (max_iter - s["it"]) / settings.chunk
         drop = far_behind(s["f"], last, s["done"] & ~abandoned, running, left)
         if drop.any():
             abandoned |= drop
             running &= ~drop
-            state["done"] = np.asarray(state["done"]) | np.pad(drop, (0, pad))
+            state["done"] = state["done"] | np.pad(drop, (0, pad))
         last = s["f"]
         if settings.progress:
             alive = s["f"][~s["failed"]]
