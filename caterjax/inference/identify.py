@@ -7,7 +7,6 @@ from __future__ import annotations
 
 import dataclasses
 
-import jax.numpy as jnp
 import numpy as np
 
 from ..optim.bounds import Transform
@@ -189,7 +188,7 @@ def _fit(problem: Problem, settings: Settings):
     )
     results = _mark_stalled(problem, transform, found)
     best = best_start(results)
-    p_hat = np.asarray(transform.to_physical(jnp.asarray(best.z)), dtype=float)
+    p_hat = transform.physical_and_slope(best.z)[0]
     return p_hat, results, transform
 
 
@@ -221,8 +220,8 @@ def _finish(problem, settings, p_hat, results, transform):
         converged=best.status == "converged",
         starts=[
             {
-                "init": np.asarray(transform.to_physical(jnp.asarray(r.z_init))),
-                "final": np.asarray(transform.to_physical(jnp.asarray(r.z))),
+                "init": transform.physical_and_slope(r.z_init)[0],
+                "final": transform.physical_and_slope(r.z)[0],
                 "loss": r.loss,
                 "status": r.status,
                 "iterations": r.iterations,
