@@ -47,6 +47,49 @@ def test_transform_round_trip_and_bounds(free):
         assert free.lower <= p <= free.upper
 
 
+KINDS = (
+    FreeParameter("a", 1.5, 0.0, 10.0),
+    FreeParameter("b", 0.02, 0.0),
+    FreeParameter("c", -0.3, upper=0.0),
+    FreeParameter("d", -2.0),
+)
+
+
+def test_physical_and_slope_match_the_jitted_transform_and_its_derivative():
+    """The host's (numpy) map and slope against to_physical and jax.jacfwd of it, for
+    each kind of bound; far out on the logistic the slope stays finite and positive
+    (e^-|z| / (1 + e^-|z|)^2, not sigma (1 - sigma), which rounds to 0)."""
+    tr = Transform(KINDS)
+    rng = np.random.default_rng(5)
+    for z in rng.normal(scale=3.0, size=(6, 4)):
+        p, slope = tr.physical_and_slope(z)
+        np.testing.assert_allclose(p, tr.to_physical(jnp.asarray(z)), rtol=1e-14)
+        exact = np.diag(jax.jacfwd(tr.to_physical)(jnp.asarray(z)))
+        np.testing.assert_allclose(slope, exact, rtol=1e-13)
+    _, far = Transform(KINDS[:1]).physical_and_slope(np.array([[40.0], [-40.0]]))
+    np.testing.assert_allclose(far[:, 0], 10.0 * math.exp(-40.0), rtol=1e-12)
+
+
+def test_fit_jacobian_is_the_chain_rule_of_the_masked_residuals():
+    """Problem.fit_jacobian (the program in physical values, the slope on the host)
+    against jax.jacfwd of fit_residuals(z, aux), with and without a held parameter
+    (its column is zero, its value the held one)."""
+    free = (FreeParameter("M_max", 1.9, 1.6, 5.0), FreeParameter("b_r", 0.033, 0.0))
+    problem = _lift_problem(free)
+    z = np.array([[0.3, -0.2], [-1.0, 0.5]])
+    aux = np.array([[0.0, 0.0, 0.0, 0.0], [0.0, 1.0, 0.0, 0.05]])
+    r, J = problem.fit_jacobian(z, aux)
+    for i in range(2):
+        a_i, z_i = jnp.asarray(aux[i]), jnp.asarray(z[i])
+
+        def fn(x, a_i=a_i):
+            return problem.fit_residuals(x, a_i)
+
+        np.testing.assert_allclose(r[i], fn(z_i), rtol=1e-10, atol=1e-10)
+        np.testing.assert_allclose(J[i], jax.jacfwd(fn)(z_i), rtol=1e-8, atol=1e-10)
+    assert np.all(J[1][:, 1] == 0.0) and np.any(J[1][:, 0] != 0.0)
+
+
 def test_bad_free_parameters_are_rejected():
     with pytest.raises(cj.InputError, match="reversed"):
         FreeParameter("R_s", 1.0, 5.0, 1.0).check()
@@ -135,8 +178,13 @@ def test_the_fit_and_its_analysis_compile_one_program(caplog):
         (FreeParameter("M_max", 1.9, 1.6, 5.0), FreeParameter("b_r", 0.033, 0.0))
     )
     assert problem.saves_every_step
-    with jax.log_compiles(), caplog.at_level(logging.WARNING):
-        result = identify(problem, Settings(starts=3, progress=False))
+    # off the suite's persistent cache: a program another test compiled would load
+    jax.config.update("jax_enable_compilation_cache", False)
+    try:
+        with jax.log_compiles(), caplog.at_level(logging.WARNING):
+            result = identify(problem, Settings(starts=3, progress=False))
+    finally:
+        jax.config.update("jax_enable_compilation_cache", True)
     names = re.findall(r"Finished XLA compilation of (\S+)", caplog.text)
     assert result.converged and all(result.profile.values())
     assert names.count("jit(one)") == 1, names

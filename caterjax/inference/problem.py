@@ -159,7 +159,7 @@ class Problem:
         trajectories come out of the same forward-mode pass. Measured (2026-12-17,
         fit/prototype_lift.toml, cold, 2 cores): the optimiser's program and the
         analysis's compiled in 3.7 and 1.5 s alone but 4.3 and 3.1 s side by side (XLA
-        compiles on both cores); one program compiles in 2.2 s.
+        compiles on both cores); this one program compiles in 2.2-2.6 s.
         """
 
         def both(y):

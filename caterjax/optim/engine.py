@@ -6,9 +6,10 @@ forward-mode Jacobian); L-BFGS and Adam (optax) remain selectable and are the on
 choices for a scalar loss (`minimize_loss`, design optimisation). For them the
 gradient J^T r of a least-squares loss comes from forward-mode sensitivities (jacfwd of
 the residual vector: few parameters), wired in through a custom VJP. All starts run vmapped
-in one compiled program, advanced a chunk of iterations per call so progress is shown;
-stopping rules are checked between chunks; a start that goes non-finite is frozen and
-reported, never allowed to poison the others.
+in one compiled program (for L-BFGS and Adam the loop too, a chunk of iterations per
+call; Levenberg-Marquardt steps on the host around its program), so progress is shown
+between chunks; a start that goes non-finite is frozen and reported, never allowed to
+poison the others.
 """
 
 from __future__ import annotations
@@ -74,7 +75,7 @@ class Settings:
     starts: int = 4
     seed: int = 0
     max_iter: int = 200
-    chunk: int = 10  # iterations per compiled call (progress granularity)
+    chunk: int = 10  # iterations between progress reports (L-BFGS, Adam: per call)
     gtol: float = 1e-6  # stop when |grad loss| in z < gtol
     ftol: float = 1e-10  # ... or when the loss changed by < ftol (relative) over a chunk
     progress: Callable | None = None  # called with an `Iteration` after each chunk

@@ -10,23 +10,22 @@ rejection). The Jacobian computed at an accepted trial point serves the next ste
 one iteration costs one forward-mode evaluation.
 
 The iterations run on the host (numpy: a p x p solve per start) around one compiled,
-vmapped program that evaluates every start's residuals and Jacobian: `evaluator`, or
-the caller's own (a fit's `Problem.fit_jacobian`, whose program the analysis reuses).
-Measured (2026-12-17, fit/prototype_lift.toml, 2 cores, cold): the earlier
-while-loop program with the step inside compiled in 3.65 s, the vmapped Jacobian alone
-in 2.16 s; the host's step costs ~0.6 ms per iteration (8 starts, 602 residuals,
-4 parameters). Stopping rules are applied per
-start and per iteration: "converged" when |J^T r| < gtol, the loss is below `PERFECT`,
-a step (taken or not) changed the loss by <= ftol (relative, both actual and
-predicted: MINPACK's test), or the step is below XTOL relative to z; "failed:
-non-finite loss" when the loss at the start is not finite (a non-finite trial point is
-only a rejected step); "max_iter" when max_iter iterations were taken. Progress is
-reported every `settings.chunk` iterations, and then a start is "abandoned" when it is
-far above a converged start (loss more than max(ABANDON_GAP, ABANDON_REL x best) above
-it; the loss is chi^2 / 2) and, at the pace of its last chunk, it could not draw level
-with it within its remaining iterations (nor within 1 / ABANDON_RATE chunks): on the
-synthetic crawl trace such starts sat at 400x the best loss for 100-200 iterations.
-Stopped starts are frozen.
+vmapped program that evaluates every start's residuals and Jacobian: `evaluator`, or the
+caller's own (a fit's `Problem.fit_jacobian`, whose program the analysis reuses).
+Measured (2026-12-17, fit/prototype_lift.toml, 2 cores, cold): the earlier while-loop
+program with the step inside compiled in 3.65 s, the vmapped Jacobian alone in 2.16 s;
+the host's step costs ~0.6 ms per iteration (8 starts, 602 residuals, 4 parameters).
+Stopping rules are applied per start and per iteration: "converged" when |J^T r| < gtol,
+the loss is below `PERFECT`, a step (taken or not) changed the loss by <= ftol
+(relative, both actual and predicted: MINPACK's test), or the step is below XTOL
+relative to z; "failed: non-finite loss" when the loss at the start is not finite (a
+non-finite trial point is only a rejected step); "max_iter" when max_iter iterations
+were taken. Progress is reported every `settings.chunk` iterations, and then a start is
+"abandoned" when it is far above a converged start (loss more than max(ABANDON_GAP,
+ABANDON_REL x best) above it; the loss is chi^2 / 2) and, at the pace of its last chunk,
+it could not draw level with it within its remaining iterations (nor within 1 /
+ABANDON_RATE chunks): on the synthetic crawl trace such starts sat at 400x the best loss
+for 100-200 iterations. Stopped starts are frozen.
 
 The compiled evaluator is cached per residual function, so repeated calls with the
 same function and batch shape (the profile's steps) compile once.
