@@ -144,6 +144,34 @@ def test_error_estimate_bounds_the_true_error(case, as_floats):
     assert np.all(true <= est), f"not bounded on {np.sum(true > est)} designs: {ratio}"
 
 
+def test_a_tolerance_holds_on_six_second_crawls(as_floats):
+    """The benchmark's case: 6 s crawls, 30 random designs, tol = 1e-4 m from a start
+    step of 2e-3 s. Every design reported as meeting tol is within it of the reference
+    at every saved sample, and its estimate bounds its error. Measured (2026-12-17,
+    float64): 29 met, the worst true error 6.5e-5 m, true / estimate at most 0.80; one
+    flagged after the 4 halvings allowed (2e-3 -> 1.25e-4 s); float32 the same. The
+    horizon matters: on 200 such designs one estimate at a fixed 1e-3 s fell short of
+    its error by a factor 1.06 (docs/model.md 8.5), which the 2-4 s cases above do not
+    see; that design's estimate was far above any useful tol, so it was re-run."""
+    designs = crawl_designs(30, 11)
+    traj = caterjax.simulate_batch_to_tol(
+        CrawlModel(), CrawlParams().replace(**designs), 6.0, 2e-3, tol=1e-4, save_every=50
+    )
+    final = crawl_final(as_floats, 2, 6.0)
+    q, t = np.asarray(traj.q, dtype=float), np.asarray(traj.t[0], dtype=float)
+    true = []
+    for i in range(len(q)):
+        p = CrawlParams().replace(**{k: float(v[i]) for k, v in designs.items()})
+        true.append(np.max(np.abs(q[i] - final(p, t))))
+    true = np.array(true)
+    met = np.asarray(traj.checks["tol"])
+    est = np.asarray(traj.err_est)
+    assert met.sum() >= 25, f"only {met.sum()} of 30 met tol"
+    assert np.all(true[met] <= 1e-4), true[met].max()
+    assert np.all(true[met] <= est[met]), np.max(true[met] / est[met])
+    assert np.all(np.asarray(traj.ok)[~met] == 0)  # a flagged design is not ok
+
+
 # --- the tolerance: only the designs that need it are refined ---------------------------
 
 TOL_SPEC = {
