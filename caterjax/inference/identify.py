@@ -56,8 +56,8 @@ class FitResult:
 
 def residual_table(problem: Problem, p_hat) -> tuple[list, dict]:
     """Per-measurement model values against data at p_hat, and the trajectories."""
-    _, _, reached, _, predictions = problem.evaluate(p_hat)
-    trajs = problem.trajectories_every_step(p_hat)
+    _, _, reached, saved, predictions = problem.evaluate(p_hat)
+    trajs = problem.trajectories_every_step(p_hat, saved)
     found = dict(zip(problem.events, np.asarray(reached), strict=True))
     rows = []
     for m, prediction in zip(problem.measurements, predictions, strict=True):
@@ -174,16 +174,14 @@ def _fit(problem: Problem, settings: Settings):
     else:
         starts = start_points(transform, settings)
 
-    # the fit and the profiles share one residual function and one batch size, so the
-    # Levenberg-Marquardt program is compiled once for both
+    # the fit, the profiles and the analysis call one program of problem.rows rows
     aux = np.zeros((len(starts), 2 * len(problem.free)))
-    batch = profile_batch(problem, settings)
     found = minimize(
         problem.fit_residuals,
         starts,
         settings,
         aux,
-        batch=batch,
+        batch=problem.rows,
         evaluate=problem.fit_jacobian,
     )
     results = _mark_stalled(problem, transform, found)

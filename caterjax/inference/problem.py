@@ -223,8 +223,10 @@ class Problem:
         compilation starts on a background thread when first read (`CompiledAhead`)."""
         return CompiledAhead(jax.jit(self.trajectories), np.zeros(len(self.free)))
 
-    def trajectories_every_step(self, p) -> dict:
-        """{experiment: Trajectory saving every step} at physical p (p,)."""
+    def trajectories_every_step(self, p, saved: dict | None = None) -> dict:
+        """{experiment: Trajectory saving every step} at physical p (p,); `saved`: the
+        trajectories `evaluate(p)` already returned, which are these when the runs save
+        every step."""
         if self.saves_every_step:
-            return self.evaluate(p)[3]
+            return saved if saved is not None else self.evaluate(p)[3]
         return jax.tree.map(np.asarray, self.every_step(jnp.asarray(p, dtype=float)))

@@ -56,17 +56,23 @@ def default_bounds(params_type, name: str) -> tuple[float, float]:
     return -math.inf, math.inf
 
 
+def mapped(xp, z, sig, grow, lo, hi, scale, has_lo, has_hi):
+    """The transform's one formula in array library xp (jax.numpy or numpy), given
+    sig = sigmoid(z) and grow = scale e^z: lo + (hi - lo) sig with two bounds,
+    lo + grow or hi - grow with one, scale z with none."""
+    return xp.where(
+        has_lo & has_hi,
+        lo + (hi - lo) * sig,
+        xp.where(has_lo, lo + grow, xp.where(has_hi, hi - grow, scale * z)),
+    )
+
+
 @jax.jit
 def physical(z, lo, hi, scale, has_lo, has_hi):
-    """Physical values of unconstrained z (p,): lo + (hi - lo) sigmoid(z) with two
-    bounds, lo + scale e^z or hi - scale e^z with one, scale z with none. Jitted: one
-    program where it is called outside a compiled run, not one per operation."""
-    both = lo + (hi - lo) * jax.nn.sigmoid(z)
-    above = lo + scale * jnp.exp(z)
-    below = hi - scale * jnp.exp(z)
-    free = scale * z
-    return jnp.where(
-        has_lo & has_hi, both, jnp.where(has_lo, above, jnp.where(has_hi, below, free))
+    """Physical values of unconstrained z (p,) (`mapped`). Jitted: one program where
+    it is called outside a compiled run, not one per operation."""
+    return mapped(
+        jnp, z, jax.nn.sigmoid(z), scale * jnp.exp(z), lo, hi, scale, has_lo, has_hi
     )
 
 
@@ -93,22 +99,15 @@ class Transform:
         z = np.asarray(z, dtype=float)
         e = np.exp(-np.abs(z))
         sig = np.where(z >= 0, 1 / (1 + e), e / (1 + e))
-        span = np.where(self.has_lo & self.has_hi, self.upper - self.lower, 0.0)
         with np.errstate(over="ignore", invalid="ignore"):
             grow = self.scale * np.exp(z)
         lo = np.where(self.has_lo, self.lower, 0.0)
         hi = np.where(self.has_hi, self.upper, 0.0)
+        p = mapped(np, z, sig, grow, lo, hi, self.scale, self.has_lo, self.has_hi)
         both = self.has_lo & self.has_hi
-        p = np.where(
-            both,
-            lo + span * sig,
-            np.where(
-                self.has_lo, lo + grow, np.where(self.has_hi, hi - grow, self.scale * z)
-            ),
-        )
         slope = np.where(
             both,
-            span * e / (1 + e) ** 2,
+            (hi - lo) * e / (1 + e) ** 2,
             np.where(self.has_lo, grow, np.where(self.has_hi, -grow, self.scale)),
         )
         return p, slope
