@@ -213,7 +213,8 @@ def test_chains_split_over_devices_give_the_same_draws(tmp_path):
     from pathlib import Path
 
     script = DEVICE_GROUPS.format(tests=str(Path(__file__).parent))
-    env = {**os.environ, "XLA_FLAGS": "--xla_force_host_platform_device_count=2"}
+    flags = os.environ.get("XLA_FLAGS", "") + " --xla_force_host_platform_device_count=2"
+    env = {**os.environ, "XLA_FLAGS": flags}  # conftest's flags kept
     out = subprocess.run(
         [sys.executable, "-c", script],
         env=env,

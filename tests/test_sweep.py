@@ -249,7 +249,8 @@ def test_a_sharded_run_equals_the_unsharded_one(tmp_path):
     text = SMALL_CRAWL.replace("memory_mb = 0.03", "memory_mb = 512")
     spec = _write(tmp_path, text)
     assert main(["sweep", str(spec), "--out", str(tmp_path / "one")]) == 0
-    env = dict(os.environ, XLA_FLAGS="--xla_force_host_platform_device_count=4")
+    flags = os.environ.get("XLA_FLAGS", "") + " --xla_force_host_platform_device_count=4"
+    env = dict(os.environ, XLA_FLAGS=flags)  # conftest's flags kept
     cmd = [sys.executable, "-m", "caterjax.cli", "sweep", str(spec), "--out"]
     done = subprocess.run(
         [*cmd, str(tmp_path / "four")], env=env, capture_output=True, text=True, timeout=120

@@ -34,7 +34,7 @@ def _two_processes(spec: Path, out: Path, *extra: str) -> list[str]:
     path = os.pathsep.join([str(ROOT), os.environ.get("PYTHONPATH", "")])
     # CATERJAX_CACHE_DIR: conftest's tmp dir. One CPU device per process (the command
     # line would make one per core), so the 4 designs are 4 chunks of 1
-    flags = "--xla_force_host_platform_device_count=1"
+    flags = os.environ.get("XLA_FLAGS", "") + " --xla_force_host_platform_device_count=1"
     env = dict(os.environ, PYTHONPATH=path, XLA_FLAGS=flags)
     procs = [
         subprocess.Popen(
