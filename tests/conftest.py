@@ -16,8 +16,9 @@ import tempfile
 # The suite's time is mostly XLA compiling its many short runs (each test compiles its
 # own programs), not running them: LLVM's backend optimisation level 0 compiles them
 # about 1.4x faster (tests/test_integrator.py 108 -> 78 s, test_crawl.py 96 -> 66 s,
-# 2026-12-17). Semantics are unchanged (IEEE arithmetic, no fast-math at either level);
-# users' runs keep the default level. Set before jax starts its backend; an
+# 2026-12-17). The operations are the same (no fast-math at either level); results
+# agree to rounding (a default 6 s crawl's positions within 1.1e-16 m). Users' runs
+# keep the default level. Set before jax starts its backend; an
 # XLA_FLAGS of the caller's own is kept and wins.
 os.environ["XLA_FLAGS"] = " ".join(
     ["--xla_backend_optimization_level=0", os.environ.get("XLA_FLAGS", "")]
