@@ -2,6 +2,8 @@
 
     python benchmarks/friction_flow.py [--designs 200] [--batch 20000]
 
+(about 20 minutes on 2 cores, most of it the 256-substep runs; needs no extra.)
+
 On random designs of the benchmark's space (bench.py: the 6 s two-segment instant
 crawl, k_E_hot, k_C_hot in [5, 20] N/m, delta_E in [0.05, 0.15] m, mu_off in
 [0.05, 0.2]) it compares, in float64, the final and sampled positions (every 0.1 s) of
