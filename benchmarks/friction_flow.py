@@ -157,6 +157,9 @@ def main():
     parser.add_argument("--designs", type=int, default=200)
     parser.add_argument("--batch", type=int, default=20_000)
     args = parser.parse_args()
+    for name, value in (("designs", args.designs), ("batch", args.batch)):
+        if value < 1:
+            parser.error(f"--{name} = {value} is not allowed: it must be >= 1")
     params = params_of(designs(args.designs))
     ref = np.asarray(positions(params, 2.5e-5))
     schemes = {
