@@ -47,7 +47,7 @@ from caterjax.models.state import State, like  # noqa: E402
 T_END, SAMPLE, TOL = 6.0, 0.1, 1e-4  # s, s, m
 NAMES = ("k_E_hot", "k_C_hot", "delta_E", "mu_off")
 RANGES = ((5.0, 20.0), (5.0, 20.0), (0.05, 0.15), (0.05, 0.2))
-NEWTON = 10  # iterations of the exact flow (6 leave one design in 200 at 1.0e-4 m)
+NEWTON = 10  # iterations of the exact flow (with 6, one design in 200 is 1.05e-4 m off)
 
 
 def designs(n: int, seed: int = 1):

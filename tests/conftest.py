@@ -18,8 +18,8 @@ import tempfile
 # about 1.4x faster (tests/test_integrator.py 108 -> 78 s, test_crawl.py 96 -> 66 s,
 # 2026-12-17). The operations are the same (no fast-math at either level); results
 # agree to rounding (a default 6 s crawl's positions within 1.1e-16 m). Users' runs
-# keep the default level. Set before jax starts its backend; an
-# XLA_FLAGS of the caller's own is kept and wins.
+# keep the default level. Set before jax starts its backend; flags the caller set in
+# XLA_FLAGS are kept and, coming later, win.
 os.environ["XLA_FLAGS"] = " ".join(
     ["--xla_backend_optimization_level=0", os.environ.get("XLA_FLAGS", "")]
 ).strip()
