@@ -42,20 +42,11 @@ from caterjax.solvers.integrate import MAX_REFINEMENTS as MAX_LEVELS  # noqa: E4
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "tests"))
 import reference  # noqa: E402  (the independent numpy model of the tests)
+from crawl_space import NAMES, SAMPLE, TOL, designs  # noqa: E402  (the task)
 
 T_END = 6.0
-TOL = 1e-4  # m
 ACCURACY_DESIGNS = 50
 REPEATS = 3
-SAMPLE = 0.1  # s, spacing of the saved samples (the error estimate compares them)
-# the design space: k_E_hot, k_C_hot (N/m), delta_E (m), mu_off
-NAMES = ("k_E_hot", "k_C_hot", "delta_E", "mu_off")
-RANGES = ((5.0, 20.0), (5.0, 20.0), (0.05, 0.15), (0.05, 0.2))
-
-
-def designs(n: int, seed: int = 0) -> np.ndarray:
-    rng = np.random.default_rng(seed)
-    return np.column_stack([rng.uniform(lo, hi, n) for lo, hi in RANGES])
 
 
 def params_of(d) -> cj.CrawlParams:

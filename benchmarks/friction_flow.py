@@ -38,21 +38,16 @@ jax.config.update("jax_enable_x64", True)
 
 import jax.numpy as jnp  # noqa: E402
 import numpy as np  # noqa: E402
+from crawl_space import NAMES, SAMPLE, TOL, designs  # noqa: E402  (bench.py's task)
 
 import caterjax as cj  # noqa: E402
 from caterjax.models.crawl.model import solve_friction  # noqa: E402
 from caterjax.models.parameters import G_GRAVITY  # noqa: E402
 from caterjax.models.state import State, like  # noqa: E402
 
-T_END, SAMPLE, TOL = 6.0, 0.1, 1e-4  # s, s, m
-NAMES = ("k_E_hot", "k_C_hot", "delta_E", "mu_off")
-RANGES = ((5.0, 20.0), (5.0, 20.0), (0.05, 0.15), (0.05, 0.2))
+T_END = 6.0  # s
+SEED = 1  # of the accuracy designs (bench.py's 50 are seed 0)
 NEWTON = 10  # iterations of the exact flow (with 6, one design in 200 is 1.05e-4 m off)
-
-
-def designs(n: int, seed: int = 1):
-    rng = np.random.default_rng(seed)
-    return np.column_stack([rng.uniform(lo, hi, n) for lo, hi in RANGES])
 
 
 def friction_scale(params, d, v):
@@ -160,7 +155,7 @@ def main():
     for name, value in (("designs", args.designs), ("batch", args.batch)):
         if value < 1:
             parser.error(f"--{name} = {value} is not allowed: it must be >= 1")
-    params = params_of(designs(args.designs))
+    params = params_of(designs(args.designs, SEED))
     ref = np.asarray(positions(params, 2.5e-5))
     schemes = {
         "ars222": None,

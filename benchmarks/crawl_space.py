@@ -1,0 +1,19 @@
+"""The benchmarks' task: the 6 s two-segment instant crawl over random designs with
+k_E_hot, k_C_hot in [5, 20] N/m, delta_E in [0.05, 0.15] m and mu_off in [0.05, 0.2]
+(other parameters default), its positions saved every SAMPLE s and held to TOL.
+Shared by bench.py and friction_flow.py."""
+
+from __future__ import annotations
+
+import numpy as np
+
+TOL = 1e-4  # m
+SAMPLE = 0.1  # s, spacing of the saved samples (the error estimate compares them)
+NAMES = ("k_E_hot", "k_C_hot", "delta_E", "mu_off")
+RANGES = ((5.0, 20.0), (5.0, 20.0), (0.05, 0.15), (0.05, 0.2))  # N/m, N/m, m, -
+
+
+def designs(n: int, seed: int = 0) -> np.ndarray:
+    """n random designs (n, 4), uniform in RANGES, columns in NAMES order."""
+    rng = np.random.default_rng(seed)
+    return np.column_stack([rng.uniform(lo, hi, n) for lo, hi in RANGES])
