@@ -1,6 +1,7 @@
 """Speed and accuracy of caterjax against scipy and diffrax, side by side in one run.
 
-    python benchmarks/bench.py [--designs 100000] [--quick] [--sweep-only]
+    python benchmarks/bench.py [--designs 100000] [--chunk 50000] [--repeats 3]
+                               [--quick] [--sweep-only] [--t-end 6]
 
 The task: the 6 s crawl (two segments, instant activation) over random designs with
 k_E_hot, k_C_hot in [5, 20] N/m, delta_E in [0.05, 0.15] m and mu_off in [0.05, 0.2].
@@ -11,15 +12,17 @@ within tol, only the designs that need it re-run at halved steps) and at the loo
 fixed step whose error on the 50 designs is within 1e-4 m, in float32 and float64;
 diffrax Tsit5 (PID, vmapped, float64) at the loosest rtol whose error on the
 50 designs is within 1e-4 m. Also: the error estimate's cost against a plain fixed-step
-run. Throughput is designs per second after compilation, median of REPEATS runs (the
-machine is shared: compare ratios measured in one run). Without --sweep-only also: the
-gradient of a fit loss, compilation time per model, and `caterjax fit
-fit/prototype_lift.toml` end to end. Needs the `bench` extra (scipy, diffrax).
+run. Throughput is designs per second after compilation, median of --repeats runs (the
+machine is shared: compare ratios measured in one run), caterjax in calls of --chunk
+designs (a batched step costs less per design in larger batches: see CHUNK). Without
+--sweep-only also: the gradient of a fit loss, compilation time per model, and
+`caterjax fit fit/prototype_lift.toml` end to end. Needs the `bench` extra (scipy, diffrax).
 """
 
 from __future__ import annotations
 
 import argparse
+import math
 import os
 import statistics
 import subprocess
@@ -47,6 +50,13 @@ from crawl_space import NAMES, SAMPLE, TOL, designs  # noqa: E402  (the task)
 T_END = 6.0
 ACCURACY_DESIGNS = 50
 REPEATS = 3
+# Designs per caterjax call. A batched step's cost per design falls with the batch, as
+# XLA's CPU kernels spread large arrays over both cores and the per-kernel overhead is
+# shared: measured (2026-12-17, 6 s crawl, float32, dt 1e-3 s, median of 3) 50.5, 47.6,
+# 38.2, 29.4, 21.6, 23.1 ns per design-step at 2,000, 5,000, 10,000, 20,000, 50,000,
+# 100,000 designs. diffrax's vmapped rate does not depend on the batch (105-109
+# designs/s at 256, 1,024, 4,096 designs, rtol 3e-5), so it keeps 256.
+CHUNK = 50_000
 
 
 def params_of(d) -> cj.CrawlParams:
@@ -97,7 +107,9 @@ def caterjax_sweep(dt, dtype, chunk, tol=None, estimate=False):
         traj = cj.simulate_batch(
             model, p, T_END, dt, save_every=every, dtype=dtype, estimate_error=estimate
         )
-        return cj.displacement(traj)
+        # the estimate is returned, so XLA cannot drop it as unused: measured with only
+        # the displacement returned, an estimate "cost" 0.97-1.02x the plain run
+        return cj.displacement(traj), traj.err_est
 
     def run_tol(block):
         p = base.replace(**{k: block[:, j] for j, k in enumerate(NAMES)})
@@ -112,13 +124,12 @@ def caterjax_sweep(dt, dtype, chunk, tol=None, estimate=False):
     def sweep(ds):
         stats.clear()
         parts = []
-        for i in range(0, len(ds), chunk):
-            block = np.asarray(ds[i : i + chunk], dtype)
-            if len(block) < chunk:  # keep one compiled shape
-                block = np.concatenate(
-                    [block, np.repeat(block[-1:], chunk - len(block), 0)]
-                )
-            parts.append(run(jnp.asarray(block)) if tol is None else run_tol(block))
+        size = min(chunk, len(ds))  # the 50 accuracy designs are not padded to a chunk
+        for i in range(0, len(ds), size):
+            block = np.asarray(ds[i : i + size], dtype)
+            if len(block) < size:  # keep one compiled shape
+                block = np.concatenate([block, np.repeat(block[-1:], size - len(block), 0)])
+            parts.append(run(jnp.asarray(block))[0] if tol is None else run_tol(block))
         return jnp.concatenate(parts)[: len(ds)]
 
     return sweep, stats
@@ -197,7 +208,7 @@ def loosest(label, make, settings, ref_designs, ref_positions):
     return setting, sweep
 
 
-def measure(name, sweep, n_designs, ref_designs, ref_positions, rows, repeats=REPEATS):
+def measure(name, sweep, n_designs, ref_designs, ref_positions, rows, repeats):
     err, flagged = max_error(sweep, ref_designs, ref_positions)
     ds = designs(n_designs, seed=1)
     jax.block_until_ready(sweep(ds))  # compile the batch shape (and refinement levels)
@@ -299,6 +310,10 @@ def fit_wall_times():
 def main():
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--designs", type=int, default=100_000)
+    parser.add_argument("--chunk", type=int, default=CHUNK, help="designs per call")
+    parser.add_argument(
+        "--repeats", type=int, default=REPEATS, help="timed runs per setting (median)"
+    )
     parser.add_argument("--quick", action="store_true", help="fewer designs everywhere")
     parser.add_argument(
         "--sweep-only",
@@ -309,6 +324,12 @@ def main():
         "--t-end", type=float, default=6.0, help="horizon, s (default 6: the task)"
     )
     args = parser.parse_args()
+    for name in ("designs", "chunk", "repeats"):
+        value = getattr(args, name)
+        if value < 1:
+            parser.error(f"--{name} = {value} is not allowed: it must be >= 1")
+    if not (math.isfinite(args.t_end) and args.t_end > 0):
+        parser.error(f"--t-end = {args.t_end} is not allowed: it must be > 0 (s)")
     global T_END
     T_END = args.t_end
     n_big = 10_000 if args.quick else args.designs
@@ -322,7 +343,7 @@ def main():
     ref, radau_s = radau_positions(ref_designs)
     print(f"  {time.perf_counter() - t0:.0f} s; {radau_s:.2f} s per design (median)")
     rows = []
-    chunk = min(20_000, n_big)
+    chunk, repeats = min(args.chunk, n_big), args.repeats
     print("caterjax fixed step (no tolerance), float32: error on the reference designs")
     fixed_dt = loosest(
         "dt",
@@ -335,7 +356,7 @@ def main():
     for dtype, label in ((jnp.float32, "f32"), (jnp.float64, "f64")):
         name = f"caterjax fixed dt={fixed_dt:g} {label} (loosest within 1e-4 m)"
         sweep = caterjax_sweep(fixed_dt, dtype, chunk)[0]
-        measure(name, sweep, n_big, ref_designs, ref, rows)
+        measure(name, sweep, n_big, ref_designs, ref, rows, repeats)
         fixed_rows[label] = rows[-1]
     print("cost of the error estimate, float32, dt 1e-3:")
     plain = measure(
@@ -345,6 +366,7 @@ def main():
         ref_designs,
         ref,
         rows,
+        repeats,
     )
     with_est = measure(
         "caterjax fixed dt=1e-3 f32 + err_est",
@@ -353,6 +375,7 @@ def main():
         ref_designs,
         ref,
         rows,
+        repeats,
     )
     print(f"  the error estimate costs {with_est / plain:.2f}x the plain run")
     print(f"caterjax with tol = {TOL:g} m (simulate_batch_to_tol), by starting step:")
@@ -361,7 +384,7 @@ def main():
         for dt in (2e-3, 1e-3):
             sweep, stats = caterjax_sweep(dt, dtype, chunk, tol=TOL)
             name = f"caterjax tol=1e-4 start dt={dt:g} {label}"
-            measure(name, sweep, n_big, ref_designs, ref, rows)
+            measure(name, sweep, n_big, ref_designs, ref, rows, repeats)
             print(
                 f"    refined {stats.get('refined', 0)} of {n_big}, estimate above tol"
                 f" after {MAX_LEVELS} halvings: {stats.get('missed', 0)}"
