@@ -2,7 +2,7 @@
 
     python benchmarks/friction_flow.py [--designs 200] [--batch 20000]
 
-(about 20 minutes on 2 cores, most of it the 256-substep runs; needs no extra.)
+(about 22 minutes on 2 cores, most of it the 256-substep runs; needs no extra.)
 
 On random designs of the benchmark's space (bench.py: the 6 s two-segment instant
 crawl, k_E_hot, k_C_hot in [5, 20] N/m, delta_E in [0.05, 0.15] m, mu_off in
@@ -19,7 +19,10 @@ bench.py's 50 designs):
   exactly (docs/model.md 8.4.1: the closed-form travel time of
   u' = kappa (alpha - tanh u), inverted by Newton from the backward-Euler solution).
 
-It then times ars222 and the exact flow in float32 on --batch designs (ns per
+It also runs ARS(2,2,2) on a grid fine only around the gait's switches (every t_phase,
+the magnets and heaters; 0.1 s before to 0.2 s after each) and coarse elsewhere, to show
+that the error is not made at the switches alone. It then times ars222 and the exact
+flow in float32 on --batch designs (ns per
 design-step, median of 3 after compilation). It shows that the error comes from the
 friction's sign switch inside a step, and that solving it exactly costs too much per
 step to pay for itself (docs/model.md 8.4.1).
@@ -44,6 +47,7 @@ import caterjax as cj  # noqa: E402
 from caterjax.models.crawl.model import solve_friction  # noqa: E402
 from caterjax.models.parameters import G_GRAVITY  # noqa: E402
 from caterjax.models.state import State, like  # noqa: E402
+from caterjax.solvers.ars222 import ARS222  # noqa: E402
 
 T_END = 6.0  # s
 SEED = 1  # of the accuracy designs (bench.py's 50 are seed 0)
@@ -124,6 +128,44 @@ class FrozenLoadMidpoint:
         return State(y.q + dq, v1, y.T + h * r2), dq
 
 
+def switch_grid(fine, coarse, before=0.1, after=0.2):
+    """(step start times, steps, index of the last step of each 0.1 s sample) over
+    T_END: a sample interval is split into steps of `fine` s if it overlaps [switch -
+    before, switch + after] for a gait switch (every 1 s: the default t_phase), else of
+    `coarse` s."""
+    starts, steps, last = [], [], []
+    per_switch = round(1.0 / SAMPLE)  # sample intervals from one switch to the next
+    lo, hi = round(before / SAMPLE), round(after / SAMPLE)  # in sample intervals
+    for i in range(round(T_END / SAMPLE)):
+        a = i * SAMPLE
+        offset = (i + lo) % per_switch - lo  # intervals since the nearest switch before
+        n = round(SAMPLE / (fine if -lo <= offset < hi else coarse))
+        starts += [a + j * SAMPLE / n for j in range(n)]
+        steps += [SAMPLE / n] * n
+        last.append(len(starts) - 1)
+    return np.array(starts), np.array(steps), np.array(last)
+
+
+def positions_on_grid(params, grid):
+    """ARS(2,2,2) positions at the samples of `grid` (switch_grid), float64, (designs,
+    samples after the start, segments)."""
+    starts, steps, last = grid
+    model, scheme = cj.CrawlModel(), ARS222()
+
+    def one(p):
+        def step(y, th):
+            t, h = th
+            drives = tuple(model.drive(s, p) for s in scheme.stage_times(t, h))
+            y = scheme.step(model, p, drives, y, h)[0]
+            return y, y.q
+
+        y0 = model.initial_state(p, jnp.float64)
+        return jax.lax.scan(step, y0, (jnp.asarray(starts), jnp.asarray(steps)))[1][last]
+
+    axes = jax.tree.map(lambda x: 0 if jnp.ndim(x) else None, params)
+    return jax.jit(jax.vmap(one, in_axes=(axes,)))(params)
+
+
 def params_of(ds):
     return cj.CrawlParams(**{k: jnp.asarray(ds[:, j]) for j, k in enumerate(NAMES)})
 
@@ -173,6 +215,17 @@ def main():
                 f" {int((err > TOL).sum()):6d}",
                 flush=True,
             )
+    print("ars222 on a grid fine only around the gait's switches (-0.1 s, +0.2 s)")
+    for fine, coarse in ((2.5e-4, 2.5e-4), (2.5e-4, 2e-3), (2.5e-4, 1e-3)):
+        grid = switch_grid(fine, coarse)
+        q = np.asarray(positions_on_grid(params, grid))
+        err = np.abs(q - ref[:, 1:]).max(axis=(1, 2))
+        print(
+            f"  {fine:.1e} s near the switches, {coarse:.1e} s elsewhere:"
+            f" {len(grid[0])} steps, worst {err.max():.1e}, median {np.median(err):.1e},"
+            f" {int((err > TOL).sum())} > 1e-4 m",
+            flush=True,
+        )
     big = params_of(designs(args.batch, seed=2))
     base = ns_per_design_step(big, args.batch, 1e-3, None)
     exact = ns_per_design_step(big, args.batch, 2e-3, schemes[list(schemes)[-1]])
