@@ -1,6 +1,6 @@
 """Speed and accuracy of caterjax against scipy and diffrax, side by side in one run.
 
-    python benchmarks/bench.py [--designs 100000] [--chunk 50000] [--repeats 3]
+    python benchmarks/bench.py [--designs 100000] [--chunk 20000] [--repeats 3]
                                [--quick] [--sweep-only] [--t-end 6]
 
 The task: the 6 s crawl (two segments, instant activation) over random designs with
@@ -50,13 +50,14 @@ from crawl_space import NAMES, SAMPLE, TOL, designs  # noqa: E402  (the task)
 T_END = 6.0
 ACCURACY_DESIGNS = 50
 REPEATS = 3
-# Designs per caterjax call. A batched step's cost per design falls with the batch, as
-# XLA's CPU kernels spread large arrays over both cores and the per-kernel overhead is
-# shared: measured (2026-12-17, 6 s crawl, float32, dt 1e-3 s, median of 3) 50.5, 47.6,
-# 38.2, 29.4, 21.6, 23.1 ns per design-step at 2,000, 5,000, 10,000, 20,000, 50,000,
-# 100,000 designs. diffrax's vmapped rate does not depend on the batch (105-109
+# Designs per caterjax call. A batched step's cost per design falls with the batch up to
+# about 20,000, as XLA's CPU kernels spread large arrays over both cores and share their
+# fixed overhead: measured (2026-12-17, 6 s crawl, float32, median of 3, one process per
+# step) at dt 1e-3 s 50.5, 47.6, 38.2, 29.4, 21.6, 23.1 ns per design-step at 2,000,
+# 5,000, 10,000, 20,000, 50,000, 100,000 designs; at dt 2.5e-4 s 42.2, 28.8, 33.6 ns at
+# 2,000, 20,000, 50,000. diffrax's vmapped rate does not depend on the batch (105-109
 # designs/s at 256, 1,024, 4,096 designs, rtol 3e-5), so it keeps 256.
-CHUNK = 50_000
+CHUNK = 20_000
 
 
 def params_of(d) -> cj.CrawlParams:
