@@ -22,8 +22,8 @@ bench.py's 50 designs):
 It also runs ARS(2,2,2) on a grid fine only around the gait's switches (every t_phase,
 the magnets and heaters; 0.1 s before to 0.2 s after each) and coarse elsewhere, to show
 that the error is not made at the switches alone. It then times ars222 and the exact
-flow in float32 on --batch designs (ns per
-design-step, median of 3 after compilation). It shows that the error comes from the
+flow in float32 on --batch designs (ns per design-step, median of 3 after
+compilation). It shows that the error comes from the
 friction's sign switch inside a step, and that solving it exactly costs too much per
 step to pay for itself (docs/model.md 8.4.1).
 """
