@@ -10,13 +10,14 @@ random designs of that space. caterjax is run with the tolerance mechanism
 (`simulate_batch_to_tol`, tol = 1e-4 m: every design's step-doubling error estimate
 within tol, only the designs that need it re-run at halved steps) and at the loosest
 fixed step whose error on the 50 designs is within 1e-4 m, in float32 and float64;
-diffrax Tsit5 (PID, vmapped, float64) at the loosest rtol whose error on the
-50 designs is within 1e-4 m. Also: the error estimate's cost against a plain fixed-step
-run. Throughput is designs per second after compilation, median of --repeats runs (the
-machine is shared: compare ratios measured in one run), caterjax in calls of --chunk
-designs (a batched step costs less per design in larger batches: see CHUNK). Without
---sweep-only also: the gradient of a fit loss, compilation time per model, and
-`caterjax fit fit/prototype_lift.toml` end to end. Needs the `bench` extra (scipy, diffrax).
+diffrax Tsit5 (PID, vmapped, float64) at the loosest rtol whose error on the 50 designs
+is within 1e-4 m. Also: the error estimate's cost against a plain fixed-step run (the
+two timed in turn within each repeat). Throughput is designs per second after
+compilation, median of --repeats runs (the machine is shared: compare ratios measured in
+one run), caterjax in calls of --chunk designs (a batched step costs less per design in
+larger batches: see CHUNK). Without --sweep-only also: the gradient of a fit loss,
+compilation time per model, and `caterjax fit fit/prototype_lift.toml` end to end.
+Needs the `bench` extra (scipy, diffrax).
 """
 
 from __future__ import annotations
@@ -210,17 +211,33 @@ def loosest(label, make, settings, ref_designs, ref_positions):
 
 
 def measure(name, sweep, n_designs, ref_designs, ref_positions, rows, repeats):
-    err, flagged = max_error(sweep, ref_designs, ref_positions)
+    return measure_together(
+        {name: sweep}, n_designs, ref_designs, ref_positions, rows, repeats
+    )[name]
+
+
+def measure_together(sweeps, n_designs, ref_designs, ref_positions, rows, repeats):
+    """Rows for several sweeps (name -> sweep) timed in turn within each repeat, so a
+    change of the shared machine's load falls on all of them alike: their ratio is
+    what one pass measures. Returns name -> median seconds."""
     ds = designs(n_designs, seed=1)
-    jax.block_until_ready(sweep(ds))  # compile the batch shape (and refinement levels)
-    seconds = median_time(lambda: sweep(ds), repeats)
-    rows.append((name, n_designs, err, n_designs / seconds, flagged))
-    print(
-        f"  {name}: {n_designs} designs in {seconds:.3f} s, error {err:.1e} m"
-        f" ({flagged} of the reference designs flagged)",
-        flush=True,
-    )
-    return seconds
+    errors = {n: max_error(s, ref_designs, ref_positions) for n, s in sweeps.items()}
+    for sweep in sweeps.values():
+        jax.block_until_ready(sweep(ds))  # compile the batch shape (and refinements)
+    times = {name: [] for name in sweeps}
+    for _ in range(repeats):
+        for name, sweep in sweeps.items():
+            times[name].append(median_time(lambda s=sweep: s(ds), 1))
+    out = {}
+    for name, (err, flagged) in errors.items():
+        out[name] = seconds = statistics.median(times[name])
+        rows.append((name, n_designs, err, n_designs / seconds, flagged))
+        print(
+            f"  {name}: {n_designs} designs in {seconds:.3f} s, error {err:.1e} m"
+            f" ({flagged} of the reference designs flagged)",
+            flush=True,
+        )
+    return out
 
 
 def gradient_cost(n_params=10):
@@ -359,25 +376,22 @@ def main():
         sweep = caterjax_sweep(fixed_dt, dtype, chunk)[0]
         measure(name, sweep, n_big, ref_designs, ref, rows, repeats)
         fixed_rows[label] = rows[-1]
-    print("cost of the error estimate, float32, dt 1e-3:")
-    plain = measure(
-        "caterjax fixed dt=1e-3 f32 (no estimate)",
-        caterjax_sweep(1e-3, jnp.float32, chunk)[0],
+    print("cost of the error estimate, float32, dt 1e-3 (the two timed in turn):")
+    plain, with_est = measure_together(
+        {
+            "caterjax fixed dt=1e-3 f32 (no estimate)": caterjax_sweep(
+                1e-3, jnp.float32, chunk
+            )[0],
+            "caterjax fixed dt=1e-3 f32 + err_est": caterjax_sweep(
+                1e-3, jnp.float32, chunk, estimate=True
+            )[0],
+        },
         n_big,
         ref_designs,
         ref,
         rows,
         repeats,
-    )
-    with_est = measure(
-        "caterjax fixed dt=1e-3 f32 + err_est",
-        caterjax_sweep(1e-3, jnp.float32, chunk, estimate=True)[0],
-        n_big,
-        ref_designs,
-        ref,
-        rows,
-        repeats,
-    )
+    ).values()
     print(f"  the error estimate costs {with_est / plain:.2f}x the plain run")
     print(f"caterjax with tol = {TOL:g} m (simulate_batch_to_tol), by starting step:")
     tol_rows = {}

@@ -164,8 +164,13 @@ def test_chunk_size_fits_the_memory_budget_and_the_device_count():
     spec = load_spec(ROOT / "sweeps" / "crawl_stroke_stiffness.toml")
     per = bytes_per_design(spec, spec.setup.model(2))
     for devices in (1, 3, 4):
-        size = chunk_size(spec, devices, memory_mb=20)
-        assert size % devices == 0 and size * per <= 20 * 2**20 < (size + devices) * per
+        for memory_mb in (2, 5, 20):
+            size = chunk_size(spec, devices, memory_mb=memory_mb)
+            most = (memory_mb * 2**20 // per) // devices * devices  # the budget's
+            count = math.ceil(225 / size)  # chunks of the 15 x 15 grid
+            assert size % devices == 0 and size <= most
+            assert count == math.ceil(225 / most)  # no more chunks than the budget needs
+            assert count * size - 225 < count * devices  # padding: < devices per chunk
     assert chunk_size(spec, 4, memory_mb=1e6) == 228  # 225 designs, rounded up to 4s
 
 

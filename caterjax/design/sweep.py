@@ -7,11 +7,11 @@ designs with `caterjax.simulate_batch` (states laid out (channels, designs)) and
 returns only the model's metrics (`design.metrics`), vmapped over the designs. Varied
 parameters carry the design axis; all others are passed once, unbatched, so work that
 depends on them only (the gait signals, when t_phase and w are fixed) is done once per
-step. Designs run in chunks of a fixed size, estimated from a memory budget and rounded
-to a multiple of the device count (the last chunk is padded, so each program compiles
-once). Every chunk's batched inputs are placed with NamedSharding(Mesh(local devices,
-('d',)), P('d')), and XLA partitions the program over the devices; with one device this
-is plain jit.
+step. Designs run in chunks of one size: as few as a memory budget allows, of equal
+size, rounded up to a multiple of the device count (the last chunk is padded, so each
+program compiles once). Every chunk's batched inputs are placed with
+NamedSharding(Mesh(local devices, ('d',)), P('d')), and XLA partitions the program over
+the devices; with one device this is plain jit.
 
 Output (out = DIR): DIR/parts/chunk_00000.csv, ... written atomically as each chunk
 finishes, then DIR/results.csv (all parts, in design order), DIR/results.parquet (the
@@ -101,12 +101,17 @@ def bytes_per_design(spec: SweepSpec, model) -> int:
 
 
 def chunk_size(spec: SweepSpec, n_devices: int, memory_mb: float | None = None) -> int:
-    """Designs per chunk: the memory budget (MB) over the largest model's bytes per
-    design, a multiple of n_devices, no larger than the design count needs."""
+    """Designs per chunk, a multiple of n_devices: the design points split into as few
+    chunks as the memory budget (MB) over the largest model's bytes per design allows,
+    of equal size, so the last chunk's padding is under n_devices designs per chunk (a
+    last chunk filled only to the budget's remainder would cost a full one: measured
+    2026-12-17, 40,000 designs in chunks of 5,586, the last 898 took 3.3 s as the
+    others)."""
     budget = (memory_mb or spec.memory_mb) * 2**20
     per = bytes_per_design(spec, spec.setup.model(max(spec.setup.n_segments)))
-    size = max(1, int(budget // per) // n_devices) * n_devices
-    return min(size, math.ceil(spec.n_points / n_devices) * n_devices)
+    most = max(1, int(budget // per) // n_devices) * n_devices
+    count = math.ceil(spec.n_points / most)
+    return math.ceil(math.ceil(spec.n_points / count) / n_devices) * n_devices
 
 
 @dataclasses.dataclass(frozen=True)
