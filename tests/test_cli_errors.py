@@ -7,6 +7,7 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+import jax
 import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
@@ -352,7 +353,15 @@ def test_a_new_run_keeps_the_previous_result_until_its_own_is_complete(
 ):
     assert _sweep(tmp_path) == 0
     out = tmp_path / "out"
-    assert json.loads((out / "sweep.json").read_text())["chunks"] == 4
+    # one design per device and chunk: 4 chunks on 1 device, 2 on 2 (the command line
+    # asks for one device per core when it is the first to start JAX in this process);
+    # the interruption below is in the second
+    info = json.loads((out / "sweep.json").read_text())
+    chunks = info["chunks"]
+    assert (
+        info["chunk_size"] == len(jax.local_devices())
+        and chunks == -(-4 // info["chunk_size"]) >= 2
+    )
     before = _snapshot(out)
     real, calls = sweep_module._program, {"n": 0}
 
@@ -379,7 +388,7 @@ def test_a_new_run_keeps_the_previous_result_until_its_own_is_complete(
     assert "2.6" in table and "2.4" not in table
     assert json.loads((out / "sweep.json").read_text())["complete"]
     parts = sorted(p.name for p in (out / "parts").iterdir())
-    assert parts == [f"chunk_{i:05d}.csv" for i in range(4)]
+    assert parts == [f"chunk_{i:05d}.csv" for i in range(chunks)]
     capsys.readouterr()
 
 

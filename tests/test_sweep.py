@@ -3,6 +3,7 @@ not change it, diverged designs are flagged, bad specs exit 2 with one line."""
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 import os
@@ -11,6 +12,7 @@ import sys
 import tomllib
 from pathlib import Path
 
+import jax
 import numpy as np
 import pytest
 
@@ -21,6 +23,7 @@ from caterjax.design import sweep as sweep_module
 from caterjax.design.spec import load_spec, parse_spec
 from caterjax.design.sweep import bytes_per_design, chunk_size, run_sweep
 from caterjax.design.table import read_table
+from caterjax.errors import InputError
 from caterjax.models import thermal
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -310,6 +313,7 @@ def test_bad_specs_exit_2_with_one_clear_line(tmp_path, capsys, vary, expected):
         ('model = "lift"\nt_end = 1.0\nn_segments = 2', "not allowed for lift"),
         ('model = "crawl"\nt_end = 0.0', "t_end = 0.0 s is not allowed"),
         ('model = "crawl"\nt_end = 1.0\nmemory = 5', "unknown field 'sweep.memory'"),
+        ('model = "crawl"\nt_end = 1.0\ndtype = "float16"', "sweep.dtype = 'float16' is"),
     ],
 )
 def test_bad_sweep_tables_exit_2(tmp_path, capsys, sweep, expected):
@@ -330,12 +334,68 @@ def test_shipped_sweep_specs_load():
         assert load_spec(path).n_points >= 1
 
 
-def test_a_bad_memory_budget_exits_2(tmp_path, capsys):
+@pytest.mark.parametrize(
+    ("flag", "expected"),
+    [
+        (["--memory-mb", "0"], "--memory-mb = 0.0 is not allowed"),
+        (["--dtype", "half"], "--dtype = 'half' is not allowed: choose one of float64"),
+    ],
+)
+def test_a_bad_memory_budget_or_dtype_exits_2(tmp_path, capsys, flag, expected):
     spec = _write(tmp_path, SMALL_CRAWL)
-    args = ["sweep", str(spec), "--out", str(tmp_path / "out"), "--memory-mb", "0"]
-    assert main(args) == 2
-    assert "--memory-mb = 0.0 is not allowed" in capsys.readouterr().err
+    assert main(["sweep", str(spec), "--out", str(tmp_path / "out"), *flag]) == 2
+    err = capsys.readouterr().err.strip()
+    assert expected in err and len(err.splitlines()) == 1, err
     assert not (tmp_path / "out").exists()
+
+
+FLOAT32_CRAWL = """
+[sweep]
+model = "crawl"
+t_end = 2.0
+method = "random"
+n = 6
+seed = 5
+[vary.k_E_hot]
+lower = 5.0
+upper = 20.0
+[vary.delta_E]
+lower = 0.05
+upper = 0.15
+"""
+
+
+def test_a_float32_sweep_agrees_with_float64_to_its_rounding(tmp_path, capsys):
+    """dtype float32 runs the designs in float32 (about 2x faster, sweeps/README.md):
+    its table is not float64's, but within float32's rounding of it. Tolerance: on
+    40,000 random 6 s crawls at dt 1e-3 s the displacements of the two differed by at
+    most 1.1e-5 m and the estimates by 4.4e-5 m (2026-12-17); these are 2 s runs."""
+    spec = _write(tmp_path, FLOAT32_CRAWL)
+    f64, f32 = tmp_path / "f64", tmp_path / "f32"
+    assert main(["sweep", str(spec), "--out", str(f64)]) == 0
+    assert main(["sweep", str(spec), "--out", str(f32), "--dtype", "float32"]) == 0
+    a, b = (read_table(d / "results.csv") for d in (f64, f32))
+    assert json.loads((f32 / "sweep.json").read_text())["dtype"] == "float32"
+    assert json.loads((f64 / "sweep.json").read_text())["dtype"] == "float64"
+    assert a["status"] == b["status"] == ["ok"] * 6
+    for name in ("displacement_1", "displacement_2", "slip_1", "slip_2"):
+        assert not np.array_equal(a[name], b[name]), name  # it did run in float32
+        np.testing.assert_allclose(b[name], a[name], rtol=0, atol=3e-5, err_msg=name)
+    np.testing.assert_allclose(b["err_est"], a["err_est"], rtol=0, atol=1e-4)
+    text = (f32 / "results.csv").read_text().splitlines()
+    step = text[0].split(",").index("dt_used")
+    assert {line.split(",")[step] for line in text[1:]} == {"0.001"}  # float32's text
+    # float32 halves the bytes per design, so a chunk holds twice the designs
+    loaded = load_spec(spec)
+    single, model = dataclasses.replace(loaded, dtype="float32"), cj.CrawlModel()
+    assert 2 * bytes_per_design(single, model) == bytes_per_design(loaded, model)
+    capsys.readouterr()  # a resume in the other dtype would mix them: refused
+    args = ["sweep", str(spec), "--out", str(f64), "--resume", "--dtype", "float32"]
+    assert main(args) == 2
+    assert "different spec, dtype or caterjax" in capsys.readouterr().err
+    needs = pytest.raises(InputError, match="sweep.dtype = 'float64' needs float64")
+    with jax.enable_x64(False), needs:  # one clear error, not a silent float32 run
+        run_sweep(loaded)
 
 
 def test_constraints_mark_rows_and_the_best_design_meets_them():

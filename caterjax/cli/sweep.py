@@ -27,6 +27,11 @@ def add_parser(sub) -> None:
     )
     sweep.add_argument("--memory-mb", type=float, help="memory budget per chunk (MB)")
     sweep.add_argument(
+        "--dtype",
+        help="float64 (default) or float32 (overrides sweep.dtype): float32 runs about"
+        " 2x faster, its rounding adds to each design's error (sweeps/README.md)",
+    )
+    sweep.add_argument(
         "--distributed",
         action="store_true",
         help="multi-process: jax.distributed.initialize(), the cluster (e.g. SLURM) read"
@@ -91,7 +96,7 @@ def run(args) -> int:
     import jax
 
     from ..design import metrics
-    from ..design.spec import check_memory_mb, load_spec
+    from ..design.spec import check_dtype, check_memory_mb, load_spec
     from ..design.sweep import run_sweep
 
     cluster = distributed_args(args)
@@ -108,13 +113,15 @@ def run(args) -> int:
     problem = None if memory_mb is None else check_memory_mb("--memory-mb", memory_mb)
     if problem:
         raise InputError(problem)
+    dtype = None if args.dtype is None else check_dtype("--dtype", args.dtype)
     spec = load_spec(args.spec)
-    if args.tol is not None:
+    if args.tol is not None or dtype is not None:
         import dataclasses
 
         from ..solvers.integrate import check_tol
 
-        spec = dataclasses.replace(spec, tol=check_tol("--tol", args.tol))
+        tol = spec.tol if args.tol is None else check_tol("--tol", args.tol)
+        spec = dataclasses.replace(spec, tol=tol, dtype=dtype or spec.dtype)
     out = prepare_out(args.out)
     n_designs = spec.n_points * len(spec.setup.n_segments)
     main = jax.process_index() == 0

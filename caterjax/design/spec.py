@@ -32,8 +32,9 @@ METHODS = ("grid", "random", "lhs")
 SETUP_KEYS = (*RUN_KEYS, "metric_dt")
 SWEEP_KEYS = (
     *SETUP_KEYS,
-    *("set", "method", "n", "seed", "memory_mb", "metric", "maximize", "tol"),
+    *("set", "method", "n", "seed", "memory_mb", "metric", "maximize", "tol", "dtype"),
 )
+DTYPES = ("float64", "float32")  # a sweep's floating-point type (sweeps/README.md)
 AXIS_KEYS = ("values", "lower", "upper", "num", "log")
 METRIC_DT = 5e-3  # s, default spacing of the samples the metrics integrate (see README)
 MAX_DESIGNS = 10**7  # designs per sweep (all n_segments together), counted from the axes
@@ -257,7 +258,8 @@ class SweepSpec:
     """A validated sweep: the shared run, the design method and the varied axes.
 
     metric/maximize rank the designs (best design, plots); memory_mb is the budget a
-    chunk of designs may use. `document` is the spec as given, `source` its file.
+    chunk of designs may use; dtype the floating-point type the designs run in (one of
+    DTYPES). `document` is the spec as given, `source` its file.
     """
 
     setup: Setup
@@ -272,6 +274,7 @@ class SweepSpec:
     source: str
     constraints: tuple = ()  # design.constraints.Constraint: rows get `feasible`
     tol: float | None = None
+    dtype: str = "float64"
 
     @property
     def names(self) -> tuple[str, ...]:
@@ -347,6 +350,7 @@ def parse_spec(doc: dict, source: str = "<dict>") -> SweepSpec:
             SpecReader, source, top.get("constraint", dict, {}), metrics.names(model)
         ),
         _tol(r),
+        _dtype(r),
     )
     problem = check_memory_mb("sweep.memory_mb", spec.memory_mb)
     if problem:
@@ -355,6 +359,23 @@ def parse_spec(doc: dict, source: str = "<dict>") -> SweepSpec:
     if points:
         setup.check_values(r, "vary", points)
     return spec
+
+
+def check_dtype(field: str, value: str) -> str:
+    """A sweep's floating-point type, one of DTYPES (else InputError)."""
+    if value not in DTYPES:
+        raise InputError(
+            f"{field} = {value!r} is not allowed: choose one of {', '.join(DTYPES)}"
+            f"{closest(value, DTYPES)}"
+        )
+    return value
+
+
+def _dtype(r: SpecReader) -> str:
+    try:
+        return check_dtype("sweep.dtype", r.get("dtype", str, "float64"))
+    except InputError as err:
+        r.fail(str(err))
 
 
 def _tol(r: SpecReader) -> float | None:

@@ -97,7 +97,7 @@ def bytes_per_design(spec: SweepSpec, model) -> int:
     signals = jax.eval_shape(lambda s: model.observe(0.0, s, params), state)
     width = sum(len(c) for c in model.columns().values())
     width += sum(math.prod(s.shape) for s in jax.tree.leaves(signals))
-    return samples * width * jnp.dtype(jnp.result_type(float)).itemsize * OVERHEAD
+    return samples * width * jnp.dtype(spec.dtype).itemsize * OVERHEAD
 
 
 def chunk_size(spec: SweepSpec, n_devices: int, memory_mb: float | None = None) -> int:
@@ -164,7 +164,13 @@ def _program(spec: SweepSpec, model, devices, dt: float):
     def chunk(varied, base):
         params = setup.with_values(base, varied)
         return metrics.evaluate_batch(
-            model, params, setup.t_end, dt, setup.metric_dt, estimate_error=True
+            model,
+            params,
+            setup.t_end,
+            dt,
+            setup.metric_dt,
+            estimate_error=True,
+            dtype=jnp.dtype(spec.dtype),
         )
 
     mesh = Mesh(np.array(devices), ("d",))
@@ -185,7 +191,7 @@ def _chunk_rows(spec, model, chunk: Chunk, points, values, flags) -> list[list]:
     cells += [map(repr, points[name][design].tolist()) for name in spec.names]
     cells.append([chunk.n_segments] * n)
     for name in [*metric_columns(spec), *ESTIMATES]:
-        cells.append(map(repr, values[name][rows].tolist()) if name in values else [""] * n)
+        cells.append(_float_cells(values[name][rows]) if name in values else [""] * n)
     cells.append(flags["tol"][rows].astype(int).tolist())
     cells.append(flags["ok"][rows].astype(int).tolist())
     status = metrics.status(model, {k: v[rows] for k, v in flags.items()})
@@ -199,6 +205,14 @@ def _chunk_rows(spec, model, chunk: Chunk, points, values, flags) -> list[list]:
         ]
     cells.append(status)
     return list(zip(*cells, strict=True))
+
+
+def _float_cells(a: np.ndarray) -> list[str]:
+    """A float column's cells: the shortest text that reads back exactly in the
+    column's own type (float32: '0.001', not the float64 0.0010000000474974513)."""
+    if a.dtype == np.float32:
+        return [str(x) for x in a]
+    return list(map(repr, a.tolist()))
 
 
 def _fingerprint(spec: SweepSpec, dtype: str) -> str:
@@ -398,7 +412,13 @@ def run_sweep(
     multi-process run every process calls it alike (module doc).
     """
     devices = jax.local_devices()
-    dtype = jnp.dtype(jnp.result_type(float)).name
+    dtype = spec.dtype
+    if jnp.dtype(jnp.result_type(float)).itemsize < jnp.dtype(dtype).itemsize:
+        raise InputError(
+            f"sweep.dtype = {dtype!r} needs float64 enabled:"
+            " jax.config.update('jax_enable_x64', True) before any JAX work (the"
+            " command line does); allowed without it: sweep.dtype = 'float32'"
+        )
     fingerprint = _fingerprint(spec, dtype)
     out = None if out is None else Path(out)
     if out is None and jax.process_count() > 1:
