@@ -189,7 +189,7 @@ def test_metric_samples_every_5ms_integrate_slip_to_the_documented_accuracy():
         assert slip[i] > 1e-3  # the anchored segments do creep, about 1.2 mm each
 
 
-def test_a_diverged_design_is_flagged_and_the_sweep_goes_on(tmp_path):
+def test_a_diverged_design_is_flagged_and_the_sweep_goes_on(tmp_path, capsys):
     spec = _write(
         tmp_path,
         """
@@ -205,6 +205,9 @@ def test_a_diverged_design_is_flagged_and_the_sweep_goes_on(tmp_path):
     table = read_table(tmp_path / "out" / "results.csv")
     assert list(table["ok"]) == [1, 0]
     assert table["status"][0] == "ok" and table["status"][1].startswith("diverged")
+    # the summary counts the not-ok designs by their reasons, as their rows give them
+    summary = capsys.readouterr().out
+    assert f"1 ok, 1 not ok (1: {table['status'][1].split('; ')[0]}" in summary
     info = json.loads((tmp_path / "out" / "sweep.json").read_text())
     assert info["best"]["design"] == 0 and info["complete"]
 
@@ -459,3 +462,15 @@ def test_a_random_sweep_figure_projects_every_design(monkeypatch, tmp_path):
         atol=0,
     )
     assert "all delta_E" in title
+
+
+def test_a_float32_sweep_that_misses_tol_says_why_and_what_meets_it(tmp_path, capsys):
+    """A tolerance below what dt/16 reaches: every design is flagged, the summary counts
+    them under their reason, and in float32 it says float64 is the way to meet tol."""
+    spec = _write(tmp_path, FLOAT32_CRAWL.replace("t_end = 2.0", "t_end = 0.2\ndt = 1e-2"))
+    args = ["sweep", str(spec), "--out", str(tmp_path / "o"), "--tol", "1e-12"]
+    assert main([*args, "--dtype", "float32"]) == 0
+    out = capsys.readouterr().out
+    assert "0 ok, 6 not ok (6: the error estimate exceeds tol at the smallest" in out
+    assert "float32's rounding can keep a design's estimate above tol" in out
+    assert "no design is ok (their reasons are in results.csv, column status)" in out

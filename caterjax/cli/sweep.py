@@ -8,6 +8,8 @@ environment, as jax.distributed.initialize() does).
 
 from __future__ import annotations
 
+from collections import Counter
+
 import numpy as np
 
 from ..errors import InputError
@@ -92,6 +94,21 @@ def distributed_args(args) -> dict | None:
     return {"coordinator_address": args.coordinator, "num_processes": n, "process_id": i}
 
 
+def _reasons(table: dict) -> str:
+    """' (count note; ...)' over the designs that are not ok, most frequent first."""
+    notes = Counter(
+        note
+        for ok, status in zip(table["ok"], table["status"], strict=True)
+        if ok == 0
+        for note in status.split("; ")
+    )
+    return (
+        f" ({'; '.join(f'{n:,}: {note}' for note, n in notes.most_common())})"
+        if notes
+        else ""
+    )
+
+
 def run(args) -> int:
     import jax
 
@@ -150,13 +167,18 @@ def run(args) -> int:
     n_proc = result.info["processes"]
     where = f" in {n_proc} processes" if n_proc > 1 else ""
     print(
-        f"{n_designs - failed:,} ok, {failed:,} not ok (diverged or ran away); chunks of"
+        f"{n_designs - failed:,} ok, {failed:,} not ok{_reasons(table)}; chunks of"
         f" {result.info['chunk_size']:,} on {len(run_info['devices'])} device(s){where},"
         f" {run_info['seconds']:.1f} s{shown}"
     )
+    if missed and spec.dtype == "float32":
+        print(
+            "float32's rounding can keep a design's estimate above tol at every step;"
+            " float64 meets it (sweeps/README.md, Throughput)"
+        )
     best = result.best
     if best is None:
-        print("no design ran without diverging")
+        print("no design is ok (their reasons are in results.csv, column status)")
     else:
         unit = metrics.unit(spec.setup.model(max(spec.setup.n_segments)), spec.metric)
         values = ", ".join(f"{n} = {best[n]:.6g}" for n in (*spec.names, "n_segments"))
