@@ -474,3 +474,15 @@ def test_a_float32_sweep_that_misses_tol_says_why_and_what_meets_it(tmp_path, ca
     assert "0 ok, 6 not ok (6: the error estimate exceeds tol at the smallest" in out
     assert "float32's rounding can keep a design's estimate above tol" in out
     assert "no design is ok (their reasons are in results.csv, column status)" in out
+
+
+def test_not_ok_designs_are_counted_by_whole_notes():
+    """A note may itself contain '; ' (the step check's), so the summary counts the
+    notes a status contains, not the pieces between separators."""
+    model = cj.CrawlModel()
+    step, stops = model.check_notes()["step"], model.check_notes()["stops"]
+    assert "; " in step  # the case this guards
+    statuses = ["ok", f"{step}; {stops}", step, "a metric is not finite", stops]
+    counts = sweep_metrics.note_counts(model, [1, 0, 0, 0, 1], statuses)
+    assert counts == {step: 2, stops: 1, "a metric is not finite": 1}
+    assert list(counts)[0] == step  # most frequent first; ok designs not counted

@@ -8,8 +8,6 @@ environment, as jax.distributed.initialize() does).
 
 from __future__ import annotations
 
-from collections import Counter
-
 import numpy as np
 
 from ..errors import InputError
@@ -94,18 +92,13 @@ def distributed_args(args) -> dict | None:
     return {"coordinator_address": args.coordinator, "num_processes": n, "process_id": i}
 
 
-def _reasons(table: dict) -> str:
-    """' (count note; ...)' over the designs that are not ok, most frequent first."""
-    notes = Counter(
-        note
-        for ok, status in zip(table["ok"], table["status"], strict=True)
-        if ok == 0
-        for note in status.split("; ")
-    )
+def _reasons(model, table: dict) -> str:
+    """' (count: note; ...)' over the designs that are not ok, most frequent first."""
+    from ..design import metrics
+
+    counts = metrics.note_counts(model, table["ok"], table["status"])
     return (
-        f" ({'; '.join(f'{n:,}: {note}' for note, n in notes.most_common())})"
-        if notes
-        else ""
+        f" ({'; '.join(f'{n:,}: {note}' for note, n in counts.items())})" if counts else ""
     )
 
 
@@ -154,6 +147,7 @@ def run(args) -> int:
 
     plot_sweep(spec, result.table, result.best, out / "sweep.png")
     table, run_info = result.table, result.info["runs"][-1]
+    model = spec.setup.model(max(spec.setup.n_segments))
     failed = int(np.sum(table["ok"] == 0))
     missed = int(np.sum(table["tol_met"] == 0))
     worst = np.nanmax(table["err_est"]) if len(table["err_est"]) else np.nan
@@ -167,7 +161,7 @@ def run(args) -> int:
     n_proc = result.info["processes"]
     where = f" in {n_proc} processes" if n_proc > 1 else ""
     print(
-        f"{n_designs - failed:,} ok, {failed:,} not ok{_reasons(table)}; chunks of"
+        f"{n_designs - failed:,} ok, {failed:,} not ok{_reasons(model, table)}; chunks of"
         f" {result.info['chunk_size']:,} on {len(run_info['devices'])} device(s){where},"
         f" {run_info['seconds']:.1f} s{shown}"
     )
@@ -180,7 +174,7 @@ def run(args) -> int:
     if best is None:
         print("no design is ok (their reasons are in results.csv, column status)")
     else:
-        unit = metrics.unit(spec.setup.model(max(spec.setup.n_segments)), spec.metric)
+        unit = metrics.unit(model, spec.metric)
         values = ", ".join(f"{n} = {best[n]:.6g}" for n in (*spec.names, "n_segments"))
         print(
             f"best ({'max' if spec.maximize else 'min'} {spec.metric}): design"

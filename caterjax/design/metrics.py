@@ -92,23 +92,38 @@ def evaluate_batch(
     return values, flags
 
 
-def status(model, flags: dict) -> list[str]:
-    """One status text per design from the flags (name -> (B,) arrays): 'ok', or the
-    notes that apply joined by '; '."""
-    explain = {
+UNDEFINED_NOTE = "a metric is not finite"  # not ok, and no flag says why
+
+
+def notes(model) -> dict[str, str]:
+    """flag name -> the note a design's status gives when that flag is False."""
+    return {
         "finite": DIVERGED_NOTE,
         **model.check_notes(),
         **model.flag_notes(),
         "tol": TOL_NOTE,
     }
+
+
+def note_counts(model, ok, statuses) -> dict[str, int]:
+    """How many of the designs that are not ok (ok == 0) give each note in their status
+    (a design may give several), most frequent first, notes no design gives left out."""
+    bad = [s for flag, s in zip(ok, statuses, strict=True) if flag == 0]
+    counts = {n: sum(n in s for s in bad) for n in [*notes(model).values(), UNDEFINED_NOTE]}
+    return dict(sorted(((n, c) for n, c in counts.items() if c), key=lambda x: -x[1]))
+
+
+def status(model, flags: dict) -> list[str]:
+    """One status text per design from the flags (name -> (B,) arrays): 'ok', or the
+    notes that apply joined by '; '."""
     n = len(np.asarray(flags["ok"]))
-    notes = [[] for _ in range(n)]
-    for flag, note in explain.items():
+    notes_of = [[] for _ in range(n)]
+    for flag, note in notes(model).items():
         if flag in flags:
-            for row, value in zip(notes, np.asarray(flags[flag]), strict=True):
+            for row, value in zip(notes_of, np.asarray(flags[flag]), strict=True):
                 if not value:
                     row.append(note)
-    for row, ok in zip(notes, np.asarray(flags["ok"]), strict=True):
+    for row, ok in zip(notes_of, np.asarray(flags["ok"]), strict=True):
         if not ok and not row:
-            row.append("a metric is not finite")
-    return ["; ".join(row) or "ok" for row in notes]
+            row.append(UNDEFINED_NOTE)
+    return ["; ".join(row) or "ok" for row in notes_of]
