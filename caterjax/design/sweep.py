@@ -215,11 +215,11 @@ def _float_cells(a: np.ndarray) -> list[str]:
     return list(map(repr, a.tolist()))
 
 
-def _fingerprint(spec: SweepSpec, dtype: str) -> str:
-    """Hash of what fixes the numbers: the spec (less its memory budget) and dtype."""
+def _fingerprint(spec: SweepSpec) -> str:
+    """Hash of what fixes the numbers: the spec (less its memory budget), its dtype."""
     doc = json.loads(json.dumps(spec.document, default=str))
     doc.get("sweep", {}).pop("memory_mb", None)
-    text = {"spec": doc, "dtype": dtype, "version": version(), "tol": spec.tol}
+    text = {"spec": doc, "dtype": spec.dtype, "version": version(), "tol": spec.tol}
     text = json.dumps(text, sort_keys=True)
     return hashlib.sha256(text.encode()).hexdigest()
 
@@ -412,14 +412,13 @@ def run_sweep(
     multi-process run every process calls it alike (module doc).
     """
     devices = jax.local_devices()
-    dtype = spec.dtype
-    if jnp.dtype(jnp.result_type(float)).itemsize < jnp.dtype(dtype).itemsize:
+    if jnp.dtype(jnp.result_type(float)).itemsize < jnp.dtype(spec.dtype).itemsize:
         raise InputError(
-            f"sweep.dtype = {dtype!r} needs float64 enabled:"
+            f"sweep.dtype = {spec.dtype!r} needs float64 enabled:"
             " jax.config.update('jax_enable_x64', True) before any JAX work (the"
             " command line does); allowed without it: sweep.dtype = 'float32'"
         )
-    fingerprint = _fingerprint(spec, dtype)
+    fingerprint = _fingerprint(spec)
     out = None if out is None else Path(out)
     if out is None and jax.process_count() > 1:
         raise InputError("a multi-process sweep needs an output folder (out)")
@@ -447,7 +446,7 @@ def run_sweep(
         "numpy_version": np.__version__,
         "python": sys.version.split()[0],
         "platform": platform.platform(),
-        "dtype": dtype,
+        "dtype": spec.dtype,
         "method": spec.method,
         "seed": spec.seed,
         "n_points": spec.n_points,
