@@ -23,6 +23,7 @@ Needs the `bench` extra (scipy, diffrax).
 from __future__ import annotations
 
 import argparse
+import itertools
 import math
 import os
 import statistics
@@ -42,6 +43,7 @@ import numpy as np  # noqa: E402
 
 import caterjax as cj  # noqa: E402
 from caterjax.solvers.integrate import MAX_REFINEMENTS as MAX_LEVELS  # noqa: E402
+from caterjax.solvers.integrate import SCHEMES  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "tests"))
@@ -59,6 +61,8 @@ REPEATS = 3
 # 2,000, 20,000, 50,000. diffrax's vmapped rate does not depend on the batch (105-109
 # designs/s at 256, 1,024, 4,096 designs, rtol 3e-5), so it keeps 256.
 CHUNK = 20_000
+# the schemes compared (caterjax.solvers.SCHEMES): the default and the exact friction flow
+SCHEME_NAMES = ("ars222", "exact_flow")
 
 
 def params_of(d) -> cj.CrawlParams:
@@ -94,12 +98,14 @@ def radau_positions(ds) -> tuple[np.ndarray, float]:
 # --- caterjax -----------------------------------------------------------------------
 
 
-def caterjax_sweep(dt, dtype, chunk, tol=None, estimate=False):
+def caterjax_sweep(dt, dtype, chunk, tol=None, estimate=False, scheme="ars222"):
     """caterjax on chunks of designs with simulate_batch: at fixed dt (with or without
     the error estimate), or with `tol` (simulate_batch_to_tol: every design's error
-    estimate within tol, refining only the designs that need it). Returns (sweep,
-    stats): stats["refined"] counts designs re-run at a smaller step in the last call."""
+    estimate within tol, refining only the designs that need it), with the scheme of
+    that name. Returns (sweep, stats): stats["refined"] counts designs re-run at a
+    smaller step in the last call."""
     model, base = cj.CrawlModel(), cj.CrawlParams()
+    scheme = SCHEMES[scheme]
     every = round(SAMPLE / dt)  # the error estimate compares the runs at these samples
     stats = {}
 
@@ -107,8 +113,9 @@ def caterjax_sweep(dt, dtype, chunk, tol=None, estimate=False):
     def run(block):
         p = base.replace(**{k: block[:, j] for j, k in enumerate(NAMES)})
         traj = cj.simulate_batch(
-            model, p, T_END, dt, save_every=every, dtype=dtype, estimate_error=estimate
-        )
+            model, p, T_END, dt, save_every=every, dtype=dtype, estimate_error=estimate,
+            scheme=scheme,
+        )  # fmt: skip
         # the estimate is returned, so XLA cannot drop it as unused: measured with only
         # the displacement returned, an estimate "cost" 0.97-1.02x the plain run
         return cj.displacement(traj), traj.err_est
@@ -116,7 +123,7 @@ def caterjax_sweep(dt, dtype, chunk, tol=None, estimate=False):
     def run_tol(block):
         p = base.replace(**{k: block[:, j] for j, k in enumerate(NAMES)})
         traj = cj.simulate_batch_to_tol(
-            model, p, T_END, dt, tol=tol, save_every=every, dtype=dtype
+            model, p, T_END, dt, tol=tol, save_every=every, dtype=dtype, scheme=scheme
         )
         stats["refined"] = stats.get("refined", 0) + int(np.sum(traj.h < 0.75 * dt))
         stats["missed"] = stats.get("missed", 0) + int(np.sum(~traj.checks["tol"]))
@@ -362,20 +369,23 @@ def main():
     print(f"  {time.perf_counter() - t0:.0f} s; {radau_s:.2f} s per design (median)")
     rows = []
     chunk, repeats = min(args.chunk, n_big), args.repeats
-    print("caterjax fixed step (no tolerance), float32: error on the reference designs")
-    fixed_dt = loosest(
-        "dt",
-        lambda dt: caterjax_sweep(dt, jnp.float32, ACCURACY_DESIGNS)[0],
-        (2e-3, 1e-3, 5e-4, 2.5e-4),
-        ref_designs,
-        ref,
-    )[0]
     fixed_rows = {}
-    for dtype, label in ((jnp.float32, "f32"), (jnp.float64, "f64")):
-        name = f"caterjax fixed dt={fixed_dt:g} {label} (loosest within 1e-4 m)"
-        sweep = caterjax_sweep(fixed_dt, dtype, chunk)[0]
-        measure(name, sweep, n_big, ref_designs, ref, rows, repeats)
-        fixed_rows[label] = rows[-1]
+    for scheme in SCHEME_NAMES:
+        print(f"caterjax {scheme}, fixed step, float32: error on the reference designs")
+        fixed_dt = loosest(
+            "dt",
+            lambda dt, s=scheme: caterjax_sweep(
+                dt, jnp.float32, ACCURACY_DESIGNS, scheme=s
+            )[0],
+            (4e-3, 2e-3, 1e-3, 5e-4, 2.5e-4),
+            ref_designs,
+            ref,
+        )[0]
+        for dtype, label in ((jnp.float32, "f32"), (jnp.float64, "f64")):
+            name = f"{scheme} fixed dt={fixed_dt:g} {label} (loosest within 1e-4 m)"
+            sweep = caterjax_sweep(fixed_dt, dtype, chunk, scheme=scheme)[0]
+            measure(name, sweep, n_big, ref_designs, ref, rows, repeats)
+            fixed_rows[scheme, label] = rows[-1]
     print("cost of the error estimate, float32, dt 1e-3 (the two timed in turn):")
     plain, with_est = measure_together(
         {
@@ -395,16 +405,19 @@ def main():
     print(f"  the error estimate costs {with_est / plain:.2f}x the plain run")
     print(f"caterjax with tol = {TOL:g} m (simulate_batch_to_tol), by starting step:")
     tol_rows = {}
-    for dtype, label in ((jnp.float32, "f32"), (jnp.float64, "f64")):
-        for dt in (2e-3, 1e-3):
-            sweep, stats = caterjax_sweep(dt, dtype, chunk, tol=TOL)
-            name = f"caterjax tol=1e-4 start dt={dt:g} {label}"
-            measure(name, sweep, n_big, ref_designs, ref, rows, repeats)
-            print(
-                f"    refined {stats.get('refined', 0)} of {n_big}, estimate above tol"
-                f" after {MAX_LEVELS} halvings: {stats.get('missed', 0)}"
-            )
-            tol_rows.setdefault(label, []).append((*rows[-1], stats.get("missed", 0)))
+    for scheme in SCHEME_NAMES:
+        for dtype, label in ((jnp.float32, "f32"), (jnp.float64, "f64")):
+            for dt in (2e-3, 1e-3):
+                sweep, stats = caterjax_sweep(dt, dtype, chunk, tol=TOL, scheme=scheme)
+                name = f"{scheme} tol=1e-4 start dt={dt:g} {label}"
+                measure(name, sweep, n_big, ref_designs, ref, rows, repeats)
+                print(
+                    f"    refined {stats.get('refined', 0)} of {n_big}, estimate above"
+                    f" tol after {MAX_LEVELS} halvings: {stats.get('missed', 0)}"
+                )
+                tol_rows.setdefault((scheme, label), []).append(
+                    (*rows[-1], stats.get("missed", 0))
+                )
     n_diffrax = 64 if args.quick else 256
     rtols = (1e-2, 3e-3, 1e-3, 3e-4, 1e-4, 3e-5, 1e-5, 1e-6)
     solver = diffrax.Tsit5()
@@ -440,20 +453,22 @@ def main():
             f"{name:46s} {n:8d} {err:8.1e} {flagged:8d} {rate:11.1f}"
             f" {rate / diffrax_rate:10.1f}{flag}"
         )
-    for label, target in (("f32", 100), ("f64", 40)):
-        row = fixed_rows[label]
+    for scheme, (label, target) in itertools.product(
+        SCHEME_NAMES, (("f32", 100), ("f64", 40))
+    ):
+        row = fixed_rows[scheme, label]
         print(
-            f"caterjax {label} at a fixed step within 1e-4 m on the {ACCURACY_DESIGNS}"
+            f"{scheme} {label} at a fixed step within 1e-4 m on the {ACCURACY_DESIGNS}"
             f" checked designs ({row[0]}): 100,000 designs in {100_000 / row[3]:.2f} s;"
             f" {row[3] / diffrax_rate:.0f}x diffrax Tsit5 (no per-design guarantee)"
         )
-        good = [r for r in tol_rows[label] if r[2] <= TOL]
+        good = [r for r in tol_rows[scheme, label] if r[2] <= TOL]
         if not good:
-            print(f"caterjax {label} with tol: no start step met 1e-4 m on the references")
+            print(f"{scheme} {label} with tol: no start step met 1e-4 m on the references")
             continue
         best = max(good, key=lambda r: r[3])
         print(
-            f"caterjax {label} with tol 1e-4 m, every design within it or flagged"
+            f"{scheme} {label} with tol 1e-4 m, every design within it or flagged"
             f" ({best[0]}): 100,000 designs in"
             f" {100_000 / best[3]:.2f} s after compilation; {best[3] / diffrax_rate:.0f}x"
             f" diffrax Tsit5 (target >= {target}x{', <= 10 s' if label == 'f32' else ''});"

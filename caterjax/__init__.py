@@ -36,13 +36,21 @@ from .models.registry import preset
 from .models.trajectory import displacement, mean_speed, peak_angle, time_to_angle
 from .optim.bounds import FreeParameter
 from .optim.engine import Settings
-from .solvers import ARS222, IMEXEuler, simulate, simulate_batch, simulate_batch_to_tol
+from .solvers import (
+    ARS222,
+    ExactFlow,
+    IMEXEuler,
+    simulate,
+    simulate_batch,
+    simulate_batch_to_tol,
+)
 from .version import version
 
 __version__ = version()
 
 __all__ = [
     "ARS222",
+    "ExactFlow",
     "CrawlModel",
     "CrawlParams",
     "EventTime",

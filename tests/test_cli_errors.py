@@ -94,6 +94,26 @@ def test_run_sizes_are_checked_before_anything_runs(tmp_path, capsys, args, expe
     _refused(capsys, ["simulate", *args, "--out", str(out)], out, expected)
 
 
+@pytest.mark.parametrize(
+    ("args", "expected"),
+    [
+        (["crawl", "--scheme", "rk45"], "--scheme = 'rk45' is not allowed: choose one of"),
+        (["planar", "--scheme", "exact_flow"], "model 'planar' has no exact stiff flow"),
+    ],
+)
+def test_a_bad_scheme_is_refused_before_anything_runs(tmp_path, capsys, args, expected):
+    out = tmp_path / "o"
+    _refused(capsys, ["simulate", *args, "--out", str(out)], out, expected)
+
+
+def test_simulate_with_the_exact_flow_reports_its_scheme(tmp_path):
+    out = tmp_path / "o"
+    args = ["simulate", "crawl", "--scheme", "exact_flow", "--dt", "2e-3", "--t-end", "1"]
+    assert main([*args, "--out", str(out)]) == 0
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["scheme"] == "exact_flow" and summary["dt"] == 2e-3
+
+
 def test_a_recipe_run_too_long_is_refused_while_loading(tmp_path, capsys):
     (tmp_path / "trace.csv").write_text(GOOD_TRACE)
     recipe = tmp_path / "r.toml"

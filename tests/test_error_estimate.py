@@ -19,6 +19,7 @@ import reference
 
 import caterjax
 from caterjax import CrawlModel, CrawlParams, LiftModel, LiftParams
+from caterjax.solvers import SCHEMES
 
 
 def crawl_designs(n, seed):
@@ -67,7 +68,7 @@ def lift_final(as_floats, t_end, thermal):
     return final
 
 
-def bound_ratios(model, base, values, t_end, final, dtype, dt=None):
+def bound_ratios(model, base, values, t_end, final, dtype, dt=None, scheme=None):
     """(true error / estimate, true error, estimate) per design, one batched run with
     the estimate; the true error is the max over the coordinates and saved samples
     (every 20 ms) against the reference."""
@@ -80,6 +81,7 @@ def bound_ratios(model, base, values, t_end, final, dtype, dt=None):
         save_every=round(0.02 / dt),
         dtype=dtype,
         estimate_error=True,
+        scheme=scheme,
     )
     assert np.all(np.asarray(traj.ok))
     q, t = np.asarray(traj.q, dtype=float), np.asarray(traj.t[0], dtype=float)
@@ -140,6 +142,32 @@ def test_error_estimate_bounds_the_true_error(case, as_floats):
     print(
         f"{case}: true/estimate max {ratio.max():.3f}, median {np.median(ratio):.3f};"
         f" true max {true.max():.2e}, estimate max {est.max():.2e}"
+    )
+    assert np.all(true <= est), f"not bounded on {np.sum(true > est)} designs: {ratio}"
+
+
+@pytest.mark.parametrize("case", list(CASES))
+def test_error_estimate_bounds_the_exact_flow_schemes_error(case, as_floats):
+    """The same with solvers/exact_flow.py, the crawl at its step of 2e-3 s (the lift at
+    its default). Measured (2026-12-18, float64): true / estimate at most 0.18, 0.14,
+    0.10 and 0.47 for the four cases (medians 0.09-0.12); on the 200 designs of the 6 s
+    benchmark crawl (samples every 0.1 s) at most 0.25, 0.33 and 0.67 at 2e-3, 1e-3 and
+    5e-4 s."""
+    model, make, count, t_end, ref = CASES[case]
+    seed = list(CASES).index(case) + 1
+    ratio, true, est = bound_ratios(
+        model,
+        CrawlParams() if "crawl" in case else LiftParams(),
+        make(count, seed),
+        t_end,
+        ref(as_floats),
+        jnp.float64,
+        dt=2e-3 if "crawl" in case else None,
+        scheme=SCHEMES["exact_flow"],
+    )
+    print(
+        f"{case}, exact_flow: true/estimate max {ratio.max():.3f}, median"
+        f" {np.median(ratio):.3f}; true max {true.max():.2e}, estimate max {est.max():.2e}"
     )
     assert np.all(true <= est), f"not bounded on {np.sum(true > est)} designs: {ratio}"
 

@@ -26,6 +26,7 @@ import pytest
 
 import caterjax
 from caterjax import CrawlModel, CrawlParams, LiftModel, LiftParams
+from caterjax.solvers import SCHEMES
 
 REL_STEP = 1e-5
 SCALE = {"b": 0.1, "delta_C": 0.01, "M_mag": 0.1}  # N s/m, m, N m
@@ -68,6 +69,7 @@ class Case:
     dt: float | None
     unused: frozenset  # parameters the metric cannot depend on in this mode
     negligible: frozenset = frozenset()  # used, but below rounding at these values
+    scheme: object = None  # the integrator (None: the default, ARS(2,2,2))
 
 
 CASES = {
@@ -92,6 +94,18 @@ CASES = {
         dt=None,
         unused=frozenset(CrawlParams.names()) - CRAWL_MECHANICS - STOPS,
     ),
+    # The same with the exact friction flow (solvers/exact_flow.py) at 2e-3 s: its
+    # derivatives come from the flow's final Newton step (implicit function).
+    "crawl-exact-flow": Case(
+        model=CrawlModel(),
+        params=CrawlParams(),
+        metric=crawl_metric,
+        t_end=1.5,
+        dt=2e-3,
+        unused=frozenset(CrawlParams.names()) - CRAWL_MECHANICS - STOPS,
+        negligible=frozenset(STOPS),
+        scheme=SCHEMES["exact_flow"],
+    ),
     # Thermal crawl: R_s = 0.1 Ohm and V = 8 V heat both springs through their
     # transitions within 1.6 s (a_E up to 0.69 by 1 s, a_C to 1 by 1.6 s); Table 1 strokes.
     # The k_* fields are replaced by the coil geometry in this mode.
@@ -114,6 +128,15 @@ CASES = {
         dt=None,
         unused=frozenset(LiftParams.names()) - LIFT_MECHANICS,
     ),
+    "lift-exact-flow": Case(
+        model=LiftModel(),
+        params=LiftParams(t_heat=0.9, M_mag=0.3),
+        metric=lift_metric,
+        t_end=1.2,
+        dt=None,
+        unused=frozenset(LiftParams.names()) - LIFT_MECHANICS,
+        scheme=SCHEMES["exact_flow"],
+    ),
     # Thermal lift at 18 V: t_90 = 1.725 s; heater off at 1.6 s, magnet 0.3 N m.
     # The lift moment is M_max a_L: the shear moduli G_M, G_A play no part.
     "lift-thermal": Case(
@@ -133,7 +156,8 @@ def derivatives(request):
     params = jax.tree.map(lambda x: jnp.asarray(x, jnp.float64), case.params)
 
     def f(p):
-        return case.metric(caterjax.simulate(case.model, p, case.t_end, case.dt))
+        traj = caterjax.simulate(case.model, p, case.t_end, case.dt, scheme=case.scheme)
+        return case.metric(traj)
 
     value = float(jax.jit(f)(params))
     reverse = jax.jit(jax.grad(f))(params)

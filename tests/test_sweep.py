@@ -13,6 +13,7 @@ import tomllib
 from pathlib import Path
 
 import jax
+import jax.numpy as jnp
 import numpy as np
 import pytest
 
@@ -25,6 +26,7 @@ from caterjax.design.sweep import bytes_per_design, chunk_size, run_sweep
 from caterjax.design.table import read_table
 from caterjax.errors import InputError
 from caterjax.models import thermal
+from caterjax.solvers import SCHEMES
 
 ROOT = Path(__file__).resolve().parents[1]
 G = 9.81
@@ -317,6 +319,11 @@ def test_bad_specs_exit_2_with_one_clear_line(tmp_path, capsys, vary, expected):
         ('model = "crawl"\nt_end = 0.0', "t_end = 0.0 s is not allowed"),
         ('model = "crawl"\nt_end = 1.0\nmemory = 5', "unknown field 'sweep.memory'"),
         ('model = "crawl"\nt_end = 1.0\ndtype = "float16"', "sweep.dtype = 'float16' is"),
+        ('model = "crawl"\nt_end = 1.0\nscheme = "rk4"', "sweep.scheme = 'rk4' is not"),
+        (
+            'model = "planar"\nt_end = 1.0\nscheme = "exact_flow"',
+            "sweep.scheme = 'exact_flow' is not allowed for this model",
+        ),
     ],
 )
 def test_bad_sweep_tables_exit_2(tmp_path, capsys, sweep, expected):
@@ -342,9 +349,10 @@ def test_shipped_sweep_specs_load():
     [
         (["--memory-mb", "0"], "--memory-mb = 0.0 is not allowed"),
         (["--dtype", "half"], "--dtype = 'half' is not allowed: choose one of float64"),
+        (["--scheme", "ars"], "--scheme = 'ars' is not allowed: choose one of ars222"),
     ],
 )
-def test_a_bad_memory_budget_or_dtype_exits_2(tmp_path, capsys, flag, expected):
+def test_a_bad_memory_budget_dtype_or_scheme_exits_2(tmp_path, capsys, flag, expected):
     spec = _write(tmp_path, SMALL_CRAWL)
     assert main(["sweep", str(spec), "--out", str(tmp_path / "out"), *flag]) == 2
     err = capsys.readouterr().err.strip()
@@ -399,6 +407,30 @@ def test_a_float32_sweep_agrees_with_float64_to_its_rounding(tmp_path, capsys):
     needs = pytest.raises(InputError, match="sweep.dtype = 'float64' needs float64")
     with jax.enable_x64(False), needs:  # one clear error, not a silent float32 run
         run_sweep(loaded)
+
+
+def test_an_exact_flow_sweep_is_the_scheme_run_design_by_design(tmp_path, capsys):
+    """scheme = "exact_flow" (or --scheme) runs every design with that scheme: the
+    table's displacements are those of simulate_batch with it, not ARS(2,2,2)'s; the
+    scheme is recorded and a resume with another one is refused."""
+    text = FLOAT32_CRAWL.replace("seed = 5", "seed = 5\nscheme = 'exact_flow'")
+    spec = _write(tmp_path, text)
+    out = tmp_path / "flow"
+    assert main(["sweep", str(spec), "--out", str(out)]) == 0
+    table = read_table(out / "results.csv")
+    assert json.loads((out / "sweep.json").read_text())["scheme"] == "exact_flow"
+    loaded = load_spec(spec)
+    points = loaded.points()
+    params = cj.CrawlParams().replace(**{k: jnp.asarray(v) for k, v in points.items()})
+    for name, close in (("exact_flow", True), ("ars222", False)):
+        traj = cj.simulate_batch(cj.CrawlModel(), params, 2.0, scheme=SCHEMES[name])
+        d = np.asarray(cj.displacement(traj))[:, 0]
+        agrees = np.allclose(table["displacement_1"], d, rtol=0, atol=1e-12)
+        assert agrees == close, (name, table["displacement_1"], d)
+    capsys.readouterr()
+    resume = ["sweep", str(spec), "--out", str(out), "--resume", "--scheme", "ars222"]
+    assert main(resume) == 2
+    assert "different spec" in capsys.readouterr().err
 
 
 def test_constraints_mark_rows_and_the_best_design_meets_them():

@@ -6,11 +6,12 @@ from ..design.metrics import TOL_NOTE
 from ..models import registry
 from ..models.protocol import Model, failed_checks
 from ..solvers.integrate import (
-    DEFAULT_SCHEME,
     MAX_REFINEMENTS,
+    SCHEMES,
     check_run,
     check_tol,
     next_level,
+    scheme_named,
     simulate,
 )
 from .common import parse_assignments, prepare_out
@@ -46,6 +47,13 @@ def add_parser(sub) -> None:
         default=None,
         help="error tolerance of the final coordinates (m or rad): the step is halved"
         " until the error estimate meets it (at most 4 times)",
+    )
+    sim.add_argument(
+        "--scheme",
+        default="ars222",
+        help=f"the integrator: {', '.join(SCHEMES)} (default ars222; exact_flow: the"
+        " crawl's friction exact under a frozen load, accurate at larger steps,"
+        " docs/model.md 8.6)",
     )
     sim.add_argument("--plot", action="store_true", help="also write a PNG figure")
     sim.add_argument(
@@ -86,15 +94,17 @@ def run(args) -> int:
     check_run(t_end, dt, 1)
     if args.animate and type(model).scene is Model.scene:  # not overridden
         raise InputError(f"--animate is not allowed for {model.name}: it has no scene")
-    out = prepare_out(args.out)
+    scheme = scheme_named("--scheme", args.scheme, model)
     tol = check_tol("--tol", args.tol)
+    out = prepare_out(args.out)
     level = 0
     while True:  # the step halvings the estimate asks for (solvers.next_level)
-        traj = simulate(model, params, t_end, dt / 2**level, estimate_error=True)
+        h = dt / 2**level
+        traj = simulate(model, params, t_end, h, estimate_error=True, scheme=scheme)
         err_est = float(traj.err_est)
         if tol is None or err_est <= tol or level >= MAX_REFINEMENTS:
             break
-        level = int(next_level(level, err_est, tol, DEFAULT_SCHEME.order, MAX_REFINEMENTS))
+        level = int(next_level(level, err_est, tol, scheme.order, MAX_REFINEMENTS))
     tol_met = tol is None or err_est <= tol
     summary = {
         "model": model.name,
@@ -103,6 +113,7 @@ def run(args) -> int:
         "n_segments": model.n_segments,
         "t_end": t_end,
         "dt": float(traj.h),
+        "scheme": scheme.name,
         "err_est": err_est,
         "tol": tol,
         "tol_met": tol_met,

@@ -32,6 +32,12 @@ def add_parser(sub) -> None:
         " 2x faster, its rounding adds to each design's error (sweeps/README.md)",
     )
     sweep.add_argument(
+        "--scheme",
+        help="the integrator (overrides sweep.scheme): ars222 (default), imex_euler or"
+        " exact_flow (the crawl's friction exact under a frozen load: the same accuracy"
+        " at an 8x larger step, sweeps/README.md)",
+    )
+    sweep.add_argument(
         "--distributed",
         action="store_true",
         help="multi-process: jax.distributed.initialize(), the cluster (e.g. SLURM) read"
@@ -125,19 +131,26 @@ def run(args) -> int:
         raise InputError(problem)
     dtype = None if args.dtype is None else check_dtype("--dtype", args.dtype)
     spec = load_spec(args.spec)
-    if args.tol is not None or dtype is not None:
+    if args.tol is not None or dtype is not None or args.scheme is not None:
         import dataclasses
 
-        from ..solvers.integrate import check_tol
+        from ..solvers.integrate import check_tol, scheme_named
 
         tol = spec.tol if args.tol is None else check_tol("--tol", args.tol)
-        spec = dataclasses.replace(spec, tol=tol, dtype=dtype or spec.dtype)
+        scheme = spec.scheme
+        if args.scheme is not None:
+            for n in spec.setup.n_segments:
+                scheme = scheme_named("--scheme", args.scheme, spec.setup.model(n)).name
+        spec = dataclasses.replace(spec, tol=tol, dtype=dtype or spec.dtype, scheme=scheme)
     out = prepare_out(args.out)
     n_designs = spec.n_points * len(spec.setup.n_segments)
     main = jax.process_index() == 0
     if main:
         varied = ", ".join(spec.names) or "nothing (n_segments only)"
-        print(f"sweep {args.spec}: {n_designs:,} {spec.method} designs over {varied}")
+        print(
+            f"sweep {args.spec}: {n_designs:,} {spec.method} designs over {varied}"
+            f" ({spec.dtype}, {spec.scheme})"
+        )
     result = run_sweep(
         spec, out, resume=args.resume, memory_mb=memory_mb, progress=report_progress
     )

@@ -74,14 +74,23 @@ def evaluate_batch(
     metric_dt: float,
     estimate_error=False,
     dtype=None,
+    scheme=None,
 ):
     """Simulate B designs at once with `simulate_batch` (each parameter a scalar shared
-    by all, or one value per design, shape (B,)) in `dtype` (simulate_batch's default
-    if None); (metrics, flags), name -> (B,). With `estimate_error` the metrics also
-    hold "err_est" (Trajectory.err_est) and "dt_used" (the step, s)."""
+    by all, or one value per design, shape (B,)) in `dtype` with `scheme`
+    (simulate_batch's defaults if None); (metrics, flags), name -> (B,). With
+    `estimate_error` the metrics also hold "err_est" (Trajectory.err_est) and "dt_used"
+    (the step, s)."""
     k = save_every(dt, metric_dt)
     traj = simulate_batch(
-        model, params, t_end, dt, save_every=k, estimate_error=estimate_error, dtype=dtype
+        model,
+        params,
+        t_end,
+        dt,
+        save_every=k,
+        estimate_error=estimate_error,
+        dtype=dtype,
+        scheme=scheme,
     )
     axes = jax.tree.map(lambda x: 0 if jnp.ndim(x) else None, params)
     values, flags = jax.vmap(lambda p, tr: _with_checks(model, p, tr), in_axes=(axes, 0))(

@@ -24,7 +24,13 @@ from ..io.toml import RUN_KEYS, TableReader, read_toml
 from ..models import registry
 from ..models.gait import check_n_segments
 from ..models.protocol import check_activation
-from ..solvers.integrate import MAX_SAVED_BYTES, check_run, check_tol, sample_bytes
+from ..solvers.integrate import (
+    MAX_SAVED_BYTES,
+    check_run,
+    check_tol,
+    sample_bytes,
+    scheme_named,
+)
 from . import metrics
 from .constraints import read_constraints
 
@@ -33,6 +39,7 @@ SETUP_KEYS = (*RUN_KEYS, "metric_dt")
 SWEEP_KEYS = (
     *SETUP_KEYS,
     *("set", "method", "n", "seed", "memory_mb", "metric", "maximize", "tol", "dtype"),
+    "scheme",
 )
 DTYPES = ("float64", "float32")  # a sweep's floating-point type (sweeps/README.md)
 AXIS_KEYS = ("values", "lower", "upper", "num", "log")
@@ -259,7 +266,8 @@ class SweepSpec:
 
     metric/maximize rank the designs (best design, plots); memory_mb is the budget a
     chunk of designs may use; dtype the floating-point type the designs run in (one of
-    DTYPES). `document` is the spec as given, `source` its file.
+    DTYPES); scheme the integrator's name (solvers.SCHEMES). `document` is the spec as
+    given, `source` its file.
     """
 
     setup: Setup
@@ -275,6 +283,7 @@ class SweepSpec:
     constraints: tuple = ()  # design.constraints.Constraint: rows get `feasible`
     tol: float | None = None
     dtype: str = "float64"
+    scheme: str = "ars222"
 
     @property
     def names(self) -> tuple[str, ...]:
@@ -351,6 +360,7 @@ def parse_spec(doc: dict, source: str = "<dict>") -> SweepSpec:
         ),
         _tol(r),
         _dtype(r),
+        _scheme(r, setup),
     )
     problem = check_memory_mb("sweep.memory_mb", spec.memory_mb)
     if problem:
@@ -376,6 +386,16 @@ def _dtype(r: SpecReader) -> str:
         return check_dtype("sweep.dtype", r.get("dtype", str, "float64"))
     except InputError as err:
         r.fail(str(err))
+
+
+def _scheme(r: SpecReader, setup) -> str:
+    name = r.get("scheme", str, "ars222")
+    try:
+        for n_segments in setup.n_segments:
+            scheme_named("sweep.scheme", name, setup.model(n_segments))
+    except InputError as err:
+        r.fail(str(err))
+    return name
 
 
 def _tol(r: SpecReader) -> float | None:

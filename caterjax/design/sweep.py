@@ -78,7 +78,7 @@ from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
 from ..errors import InputError
 from ..io.files import atomic_path, write_json
-from ..solvers.integrate import MAX_REFINEMENTS, refine_to_tol
+from ..solvers.integrate import MAX_REFINEMENTS, SCHEMES, refine_to_tol
 from ..version import version
 from . import metrics
 from .constraints import feasible
@@ -171,6 +171,7 @@ def _program(spec: SweepSpec, model, devices, dt: float):
             setup.metric_dt,
             estimate_error=True,
             dtype=jnp.dtype(spec.dtype),
+            scheme=SCHEMES[spec.scheme],
         )
 
     mesh = Mesh(np.array(devices), ("d",))
@@ -216,10 +217,17 @@ def _float_cells(a: np.ndarray) -> list[str]:
 
 
 def _fingerprint(spec: SweepSpec) -> str:
-    """Hash of what fixes the numbers: the spec (less its memory budget), its dtype."""
+    """Hash of what fixes the numbers: the spec (less its memory budget), its dtype and
+    scheme."""
     doc = json.loads(json.dumps(spec.document, default=str))
     doc.get("sweep", {}).pop("memory_mb", None)
-    text = {"spec": doc, "dtype": spec.dtype, "version": version(), "tol": spec.tol}
+    text = {
+        "spec": doc,
+        "dtype": spec.dtype,
+        "scheme": spec.scheme,
+        "version": version(),
+        "tol": spec.tol,
+    }
     text = json.dumps(text, sort_keys=True)
     return hashlib.sha256(text.encode()).hexdigest()
 
@@ -447,6 +455,7 @@ def run_sweep(
         "python": sys.version.split()[0],
         "platform": platform.platform(),
         "dtype": spec.dtype,
+        "scheme": spec.scheme,
         "method": spec.method,
         "seed": spec.seed,
         "n_points": spec.n_points,
@@ -574,6 +583,7 @@ def _run_chunks(spec, out, chunks, padded, devices, progress) -> tuple[dict, lis
             c.stop - c.start,
             spec.setup.dt,
             spec.tol,
+            order=SCHEMES[spec.scheme].order,
             multiple=len(devices),
             first=padded,
         )

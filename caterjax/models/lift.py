@@ -196,6 +196,16 @@ class LiftModel(Model):
         """w with w = w_hat + h * implicit_accel (linear, closed form)."""
         return v_hat / (1 + h * self._damping(q, params))
 
+    has_implicit_flow = True
+
+    def implicit_flow(self, d, q, v, a, h, params):
+        """w(h) of w' = a - c w, c = (b_r + c_f contact) / I frozen: exact,
+        w0 e^{-c h} + a h (1 - e^{-c h}) / (c h)."""
+        z = -h * self._damping(q, params)
+        small = z > -1e-8  # (e^z - 1) / z = 1 + z/2 + ...; both forms agree there
+        phi = jnp.where(small, 1 + 0.5 * z, jnp.expm1(z) / jnp.where(small, -1.0, z))
+        return v * jnp.exp(z) + a * h * phi
+
     def observe(self, t, state: State, params) -> dict:
         d = self.drive(t, params)
         heat, a_L = self._activation(d, state.T, params, state.q)

@@ -210,6 +210,16 @@ class Model(abc.ABC):
     def implicit_solve(self, d, q, v_hat, h, params):
         """v with v = v_hat + h * implicit_accel(d, q, v, params); differentiable."""
 
+    # whether `implicit_flow` is implemented (schemes that need it check this first)
+    has_implicit_flow: ClassVar[bool] = False
+
+    def implicit_flow(self, d, q, v, a, h, params):
+        """v(h) of v' = a + implicit_accel(d, q, v, params) from v with the explicit
+        acceleration a held constant over h (s): the stiff part's exact flow under a
+        frozen load, for `solvers.exact_flow`. Models that have one set
+        `has_implicit_flow`; the default has none."""
+        raise NotImplementedError(f"model {self.name!r} has no exact stiff flow")
+
     @abc.abstractmethod
     def observe(self, t, state: State, params) -> dict:
         """Switching signals and activations at one time: name -> (k, *batch)."""

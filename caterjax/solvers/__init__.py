@@ -1,6 +1,7 @@
 """Fixed-step IMEX integrators over any model of the protocol."""
 
 from .ars222 import ARS222
+from .exact_flow import ExactFlow
 from .imex_euler import IMEXEuler
 from .integrate import (
     SCHEMES,
@@ -13,6 +14,7 @@ from .integrate import (
 
 __all__ = [
     "ARS222",
+    "ExactFlow",
     "IMEXEuler",
     "SCHEMES",
     "check_run",

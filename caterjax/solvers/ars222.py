@@ -35,6 +35,11 @@ class ARS222:
     name = "ars222"
     order = 2
 
+    def unsupported(self, model) -> str | None:
+        """Why `model` cannot run with this scheme: never (every model has the
+        protocol's implicit_solve)."""
+        return None
+
     def stage_times(self, t, h):
         """The times (s) at which a step from t reads the model's drive."""
         return t, t + GAMMA * h, t + h

@@ -24,6 +24,11 @@ class IMEXEuler:
     name = "imex_euler"
     order = 1
 
+    def unsupported(self, model) -> str | None:
+        """Why `model` cannot run with this scheme: never (every model has the
+        protocol's implicit_solve)."""
+        return None
+
     def stage_times(self, t, h):
         """The times (s) at which a step from t reads the model's drive."""
         return t, t + h

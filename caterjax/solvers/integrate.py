@@ -22,14 +22,15 @@ import jax.numpy as jnp
 import numpy as np
 from jax.flatten_util import ravel_pytree
 
-from ..errors import InputError, require_finite
+from ..errors import InputError, closest, require_finite
 from ..models.state import State
 from ..models.trajectory import Trajectory, bounded_states
 from .ars222 import ARS222
+from .exact_flow import ExactFlow
 from .imex_euler import IMEXEuler
 
 # schemes by name, for recipes and specs; the default
-SCHEMES = {"ars222": ARS222(), "imex_euler": IMEXEuler()}
+SCHEMES = {"ars222": ARS222(), "imex_euler": IMEXEuler(), "exact_flow": ExactFlow()}
 DEFAULT_SCHEME = SCHEMES["ars222"]
 
 MAX_STEPS = 10**8  # steps per run (a million-step run takes seconds to minutes)
@@ -456,8 +457,39 @@ def simulate_batch(
     )
 
 
+def scheme_named(field: str, name: str, model=None):
+    """SCHEMES[name], or InputError naming `field` unless name is a scheme (that can run
+    `model`, when given)."""
+    scheme = SCHEMES.get(name)
+    if scheme is None:
+        raise InputError(
+            f"{field} = {name!r} is not allowed: choose one of {', '.join(SCHEMES)}"
+            f"{closest(str(name), SCHEMES)}"
+        )
+    if model is not None:
+        try:
+            check_scheme(model, scheme)
+        except InputError as err:
+            raise InputError(str(err).replace("scheme = ", f"{field} = ", 1)) from None
+    return scheme
+
+
+def check_scheme(model, scheme):
+    """scheme (None: the default), or InputError if it cannot run `model`."""
+    scheme = scheme or DEFAULT_SCHEME
+    why = scheme.unsupported(model)
+    if why is not None:
+        allowed = [n for n, s in SCHEMES.items() if s.unsupported(model) is None]
+        raise InputError(
+            f"scheme = {scheme.name!r} is not allowed for this model: {why}; choose one"
+            f" of {', '.join(allowed)}"
+        )
+    return scheme
+
+
 def _run(model, params, initial, t_end, dt, save_every, dtype, scheme, batched, estimate):
     """N = the smallest multiple of save_every giving a step <= dt; integrate."""
+    scheme = check_scheme(model, scheme)
     n_designs = initial.q.shape[-1] if batched else 1
     size = sample_bytes(model, params, initial, dtype, n_designs)
     check_run(t_end, dt, save_every, size)  # the saved trajectory fits in memory
@@ -472,7 +504,7 @@ def _run(model, params, initial, t_end, dt, save_every, dtype, scheme, batched, 
         n,
         save_every,
         batched=batched,
-        scheme=scheme or DEFAULT_SCHEME,
+        scheme=scheme,
         estimate=estimate,
     )
 

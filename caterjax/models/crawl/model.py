@@ -25,6 +25,7 @@ from ..gait import Gait, check_n_segments, wave_gait
 from ..parameters import G_GRAVITY, thermal_only
 from ..protocol import Model, check_activation
 from ..state import State, like
+from .friction_flow import friction_flow
 from .outputs import CrawlOutputs
 from .params import CrawlParams
 from .stops import stop_force
@@ -197,6 +198,12 @@ class CrawlModel(CrawlOutputs, Model):
     def implicit_solve(self, d, q, v_hat, h, params):
         """v with v = v_hat + h * implicit_accel(d, q, v)."""
         return solve_friction(v_hat, h, self._mu(d, params, v_hat), params.v_s)
+
+    has_implicit_flow = True
+
+    def implicit_flow(self, d, q, v, a, h, params):
+        """v(h) of v' = a - mu_i(t) g tanh(v_i / v_s) with a frozen (`friction_flow`)."""
+        return friction_flow(v, a, h, self._mu(d, params, v), params.v_s)
 
     def observe(self, t, state: State, params) -> dict:
         """Switching signals and activations at one time (for the trajectory)."""

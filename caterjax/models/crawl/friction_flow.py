@@ -1,0 +1,132 @@
+"""The crawl's friction flow under a frozen load (docs/model.md 8.6).
+
+Per segment, with the load a (m/s^2: the link forces over the mass) held constant over a
+step of h s, the velocity follows v' = a - mu g tanh(v / v_s). In u = v / v_s, the time
+tau = kappa t (kappa = mu g / v_s) and alpha = a / (mu g) this is
+
+    u' = alpha - tanh u,
+
+which backward Euler gets wrong by up to mu g h in velocity whenever the friction's sign
+switches inside a step (docs/model.md 8.4.1). Its travel time has a closed form. Flip
+the sign (s = sign(alpha - tanh u0), w = s u, A = s alpha) so that w increases; with
+a = A - 1, b = A + 1, E = e^{2w}:
+
+    tau(w) = (w - w0) / b + [ln(a E + b) - ln(a E0 + b)] / (a b).
+
+In x = 2 w - c, c = ln(b / |a|) (x = 0 is the sticking equilibrium w = atanh A), and
+beta = |a| / 2, finding w(tau) is one scalar equation:
+
+    sliding (A >= 1):   beta x + ln(1 + e^x) = R = beta x0 + ln(1 + e^{x0}) + |a| b tau
+    sticking (A < 1):  -beta x + ln(1 - e^x) = R = -beta x0 + ln(1 - e^{x0}) - |a| b tau
+                       (x < 0).
+
+Each side is linear in x plus a logarithm L(x). Where |L'| < beta (far from the
+equilibrium, or sliding fast) the equation is solved as it stands; where |L'| > beta, as
+x = L^-1(R -+ beta x), which is then nearly linear. Two Halley steps in the dominant form
+from the asymptotic start, then one Newton step taken with the iterate and its slope held
+constant (so the derivative is the implicit-function one, as in `solve_friction`).
+Measured on the 1.2 million (u0, alpha, tau) of 200 random 6 s crawls at 2e-3 s (float64,
+against bisection of the travel time): after the Halley steps 99.9 % are within 1e-8 of
+u and the worst is 3.3e-3 (a velocity error of 3.3e-6 m/s).
+"""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+
+from ..parameters import G_GRAVITY
+
+# Halley steps before the final Newton step (docs/model.md 8.6: with 2 the 6 s crawl's
+# positions match the exact flow's to 1e-9 m on 200 random designs)
+HALLEY_STEPS = 2
+
+
+def _log_part(x, slide):
+    """L(x) = ln(1 + e^x) (sliding) or ln(1 - e^x) (sticking, x < 0), and L'(x),
+    without overflow or cancellation (one expm1 and one log)."""
+    em = jnp.expm1(-jnp.abs(x))  # e^{-|x|} - 1
+    pos = x > 0  # only when sliding
+    inner = jnp.where(slide, 2.0 + em, -em)  # 1 + e^{-|x|}, or 1 - e^x
+    L = jnp.where(pos, x, 0.0) + jnp.log(inner)
+    dL = jnp.where(pos, 1.0, 1.0 + em) / jnp.where(slide, inner, em)
+    return L, dL
+
+
+def _log_inverse(z, tiny):
+    """L^-1(z) = ln(e^z - 1) (sliding, z > 0) or ln(1 - e^z) (sticking, z < 0), and the
+    ratio P = dL^-1/dz."""
+    m = jnp.maximum(-jnp.expm1(-jnp.abs(z)), tiny)  # 1 - e^{-|z|}
+    x = jnp.maximum(z, 0.0) + jnp.log(m)
+    P = jnp.where(z > 0, 1.0, m - 1.0) / m
+    return x, P
+
+
+def _halley(f, fp, fpp):
+    """Halley's correction, Newton's where Halley's denominator is not the larger."""
+    den = 2 * fp * fp - f * fpp
+    return jnp.where(den > fp * fp, 2 * f * fp / den, f / fp)
+
+
+def flow_u(u0, alpha, tau):
+    """u(tau) of u' = alpha - tanh u from u0 (dimensionless; shapes broadcast; tau >= 0)."""
+    sg_ = jax.lax.stop_gradient
+    dtype = jnp.result_type(u0, alpha, tau)
+    tiny = jnp.finfo(dtype).tiny
+    eps = jnp.sqrt(jnp.finfo(dtype).eps)  # keeps |A| off 1, where c is infinite
+    s = jnp.where(alpha >= jnp.tanh(u0), 1.0, -1.0).astype(dtype)
+    w0, A = s * u0, s * alpha
+    slide = A >= 1
+    sign = jnp.where(slide, 1.0, -1.0).astype(dtype)
+    aa = jnp.maximum(jnp.abs(A - 1), eps)
+    b = A + 1
+    sb = sign * 0.5 * aa  # +-beta
+    c = jnp.log(b / aa)
+    cap = jnp.where(slide, jnp.inf, -eps)  # sticking: stay below the equilibrium x = 0
+    x0 = jnp.minimum(2 * w0 - c, cap)
+    R = sb * x0 + _log_part(x0, slide)[0] + 2 * sb * b * tau
+
+    # the crossover x_c where |L'(x_c)| = beta: e^{x_c} = beta / (1 - sb); none when
+    # sliding with beta >= 1/2 (L' < 1/2 <= beta for x <= 0, L' < 1 < ... for x > 0)
+    has_c = sb < 0.5
+    omb = jnp.where(has_c, 1 - sb, 1.0)
+    beta = sign * sb
+    xc = jnp.log(beta / omb)
+    r_c = sb * xc - jnp.log(omb)  # R at x_c
+    log_form = has_c & (jnp.where(slide, R - r_c, r_c - R) > 0)
+
+    # start: the linear part alone (an upper bound of the root), or near the crossover
+    # the log part inverted with the linear part frozen at x_c, whichever is smaller
+    # (sliding, the tangent of beta x + ln(1 + e^x) at 0 lies below it: another bound)
+    x_lin = jnp.where(slide, jnp.minimum(R / sb, (R - jnp.log(2.0)) / (sb + 0.5)), R / sb)
+    zc = R - sb * xc
+    x_log = jnp.where(sign * zc > 0, _log_inverse(zc, tiny)[0], jnp.inf)
+    near = log_form | (has_c & (jnp.abs(x_lin - xc) < 3))
+    x = sg_(jnp.where(near, jnp.minimum(x_log, x_lin), x_lin))
+    R_, sb_, slide_, cap_ = sg_(R), sg_(sb), slide, sg_(cap)
+    for _ in range(HALLEY_STEPS):
+        x = jnp.minimum(x, cap_)
+        L, dL = _log_part(x, slide_)
+        # as it stands: f = sb x + L(x) - R
+        f, fp = sb_ * x + L - R_, sb_ + dL
+        x_as = x - _halley(f, fp, dL * (1 - dL))
+        # inverted: H = x - L^-1(R - sb x)
+        xi, P = _log_inverse(R_ - sb_ * x, tiny)
+        Hp = 1 + sb_ * P
+        x_inv = x - _halley(x - xi, Hp, -sb_ * sb_ * (P - P * P))
+        x = jnp.where(log_form, x_inv, x_as)
+    x = sg_(jnp.minimum(x, cap_))
+    # the Newton step that carries the derivative (implicit function: dx = -f_theta / f_x)
+    L, dL = _log_part(x, slide)
+    x = x - (sb * x + L - R) / sg_(sb + dL)
+    return s * 0.5 * (jnp.minimum(x, cap) + c)
+
+
+def friction_flow(v0, a, h, mu, v_s):
+    """v(h) (m/s) of v' = a - mu g tanh(v / v_s) from v0 with the load a (m/s^2) held
+    constant: per segment, exact to the iterations' accuracy. Shapes broadcast; h in s.
+    Without friction (mu = 0) it is v0 + a h."""
+    scale = mu * G_GRAVITY
+    free = scale <= 0
+    scale = jnp.where(free, 1.0, scale)  # (no division by zero, in value or derivative)
+    return jnp.where(free, v0 + a * h, v_s * flow_u(v0 / v_s, a / scale, h * scale / v_s))

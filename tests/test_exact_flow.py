@@ -1,0 +1,187 @@
+"""The exact-flow scheme (caterjax/solvers/exact_flow.py) and the stiff flows it uses:
+the crawl's friction under a frozen load (caterjax/models/crawl/friction_flow.py) and
+the lift's linear damping.
+
+References: scipy's DOP853 at rtol = atol = 1e-13 for the scalar flow (in the scaled
+time its slope is at most 1: not stiff), and the independent crawl implementation of
+tests/reference.py (LSODA at rtol 1e-10) for whole runs.
+"""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+import reference
+from scipy.integrate import solve_ivp
+
+import caterjax
+from caterjax import CrawlModel, CrawlParams, InputError, LiftModel, LiftParams
+from caterjax.models.crawl.friction_flow import flow_u, friction_flow
+from caterjax.solvers import SCHEMES
+
+EXACT = SCHEMES["exact_flow"]
+
+
+def flow_cases(n, seed):
+    """(u0, alpha, tau) spanning creeping to fast sliding, loads far below, near and far
+    above the friction limit |alpha| = 1, and steps from 1e-2 to 50 relaxation times."""
+    rng = np.random.default_rng(seed)
+    u0 = rng.choice([-1, 1], n) * 10 ** rng.uniform(-3, 3, n)
+    k = n // 3
+    alpha = np.concatenate(
+        [
+            rng.uniform(-10, 10, k),
+            rng.choice([-1, 1], k) * (1 + rng.uniform(-1e-2, 1e-2, k)),
+            rng.uniform(-0.5, 0.5, n - 2 * k),
+        ]
+    )
+    tau = 10 ** rng.uniform(-2, 1.7, n)
+    return u0, alpha, tau
+
+
+def scipy_flow(u0, alpha, tau):
+    return np.array(
+        [
+            solve_ivp(
+                lambda t, u, a=a: a - np.tanh(u), (0, T), [u], method="DOP853",
+                rtol=1e-13, atol=1e-13,
+            ).y[0, -1]
+            for u, a, T in zip(u0, alpha, tau, strict=True)
+        ]
+    )  # fmt: skip
+
+
+@pytest.fixture(scope="module")
+def cases():
+    u0, alpha, tau = flow_cases(300, 0)
+    return u0, alpha, tau, scipy_flow(u0, alpha, tau)
+
+
+def test_friction_flow_matches_scipy_on_random_cases(cases):
+    u0, alpha, tau, ref = cases
+    got = np.asarray(jax.jit(flow_u)(u0, alpha, tau))
+    # Measured 7.4e-9: a sticking segment is kept sqrt(eps)/2 below its equilibrium.
+    np.testing.assert_array_less(np.abs(got - ref), 2e-8 * np.maximum(1, np.abs(ref)))
+    low = [np.float32(x) for x in (u0, alpha, tau)]
+    got32 = np.asarray(jax.jit(flow_u)(*low), dtype=float)
+    # Measured 4.5e-4, where |alpha| is within 3e-4 of 1: float32 keeps |A - 1| >=
+    # sqrt(eps) = 3.5e-4, an error of at most that times tau in u.
+    np.testing.assert_array_less(np.abs(got32 - ref), 1e-3 * np.maximum(1, np.abs(ref)))
+
+
+def test_friction_flow_derivatives_are_the_implicit_ones(cases):
+    """jax.grad against central differences with step 1e-6 max(1, |x|) (truncation
+    ~1e-12 relative here, rounding ~1e-10): the final Newton step carries them."""
+    u0, alpha, tau, _ = cases
+    f = jax.jit(lambda x: flow_u(x[0], x[1], x[2]))
+    grad = jax.jit(jax.grad(lambda x: flow_u(x[0], x[1], x[2])))
+    for i in range(0, 300, 5):
+        x = np.array([u0[i], alpha[i], tau[i]])
+        g = np.asarray(grad(jnp.asarray(x)))
+        for j in range(3):
+            h = 1e-6 * max(1.0, abs(x[j]))
+            up, down = x.copy(), x.copy()
+            up[j] += h
+            down[j] -= h
+            fd = (float(f(up)) - float(f(down))) / (2 * h)
+            assert abs(g[j] - fd) <= 1e-6 * max(1.0, abs(fd)), (x, j, g[j], fd)
+
+
+def test_friction_flow_limits():
+    v_s, mu, g = 1e-3, 0.5, 9.81
+    # no friction: the load alone
+    v = float(friction_flow(0.1, 2.0, 1e-3, 0.0, v_s))
+    assert v == pytest.approx(0.1 + 2e-3, abs=1e-15)
+    # a load held below the limit: the segment ends creeping at v_s atanh(a / (mu g))
+    # (after 5 s: at a = 4.8 m/s^2, 2 % below the limit, a segment sliding at 0.05 m/s
+    # slows at only 0.1 m/s^2)
+    for a in (-4.0, 0.3, 4.8):
+        for v0 in (-0.2, 0.0, 0.05):
+            v = float(friction_flow(v0, a, 5.0, mu, v_s))
+            # within sqrt(eps)/2 of it in u = v / v_s (the flow's cap below it)
+            np.testing.assert_allclose(v, v_s * np.arctanh(a / (mu * g)), atol=1e-8 * v_s)
+    # sliding fast (tanh = 1 to rounding): the velocity changes at a - mu g exactly
+    v = float(friction_flow(0.3, 1.0, 2e-3, mu, v_s))
+    assert v == pytest.approx(0.3 + (1.0 - mu * g) * 2e-3, rel=1e-13)
+    # a load above the limit reverses a sliding segment and drives it the other way
+    v = float(friction_flow(0.05, -8.0, 0.02, mu, v_s))
+    ref = scipy_flow([0.05 / v_s], [-8.0 / (mu * g)], [0.02 * mu * g / v_s])[0] * v_s
+    np.testing.assert_allclose(v, ref, rtol=1e-9)
+    assert v < -0.01
+
+
+def test_lift_flow_is_the_exact_linear_flow():
+    model, p = LiftModel(), LiftParams()
+    cases = ((0.0, 0.5, 3.0, 5e-3), (-0.01, -1.0, 0.2, 2e-2), (0.8, 2.0, -1.0, 5e-3))
+    for q, v, a, h in cases:
+        q_, v_, a_ = (jnp.atleast_1d(jnp.asarray(x)) for x in (q, v, a))
+        c = float(-model.implicit_accel(None, q_, jnp.ones(1), p)[0])
+        got = float(model.implicit_flow(None, q_, v_, a_, h, p)[0])
+        rate = lambda t, w, a=a, c=c: a - c * w  # noqa: E731
+        ref = solve_ivp(rate, (0, h), [v], rtol=1e-13, atol=1e-14).y[0, -1]
+        np.testing.assert_allclose(got, ref, rtol=1e-11)
+    # no damping: w0 + a h
+    free = LiftParams(b_r=0.0, c_f=0.0)
+    got = model.implicit_flow(None, jnp.ones(1), jnp.ones(1), jnp.full(1, 2.0), 0.1, free)
+    np.testing.assert_allclose(np.asarray(got), [1.2], rtol=1e-15)
+
+
+def crawl_errors(model, designs, t_end, dt, scheme, as_floats, sample=0.1):
+    """The worst error (m) of the positions at every sample of each design against the
+    reference, and the designs."""
+    base = CrawlParams()
+    traj = caterjax.simulate_batch(
+        model, base.replace(**designs), t_end, dt, save_every=round(sample / dt),
+        scheme=scheme,
+    )  # fmt: skip
+    q, t = np.asarray(traj.q), np.asarray(traj.t[0])
+    n = model.n_segments
+    worst = []
+    for i in range(len(q)):
+        p = as_floats(base.replace(**{k: float(v[i]) for k, v in designs.items()}))
+        rhs = reference.crawl_rhs_fast(p, n)
+        ref = reference.solve(rhs, np.zeros(2 * n), t_end, t_eval=t, method="LSODA")
+        worst.append(np.max(np.abs(q[i] - ref.y[:n].T)))
+    return np.array(worst)
+
+
+def benchmark_designs(n, seed):
+    rng = np.random.default_rng(seed)
+    return {
+        "k_E_hot": rng.uniform(5, 20, n),
+        "k_C_hot": rng.uniform(5, 20, n),
+        "delta_E": rng.uniform(0.05, 0.15, n),
+        "mu_off": rng.uniform(0.05, 0.2, n),
+    }
+
+
+def test_exact_flow_keeps_fifty_random_six_second_crawls_within_1e4_m(as_floats):
+    """The benchmark's space at 2e-3 s, every 0.1 s sample. Measured (2026-12-18,
+    float64): worst 3.6e-5 m on 200 such designs (against a 2.5e-5 s run); here 50.
+    ARS(2,2,2) at the same step misses by far (3.7e-3 m on the 200), so the test can
+    fail."""
+    designs = benchmark_designs(50, 21)
+    worst = crawl_errors(CrawlModel(), designs, 6.0, 2e-3, EXACT, as_floats)
+    print(f"exact_flow at 2e-3 s: worst {worst.max():.2e} m, median {np.median(worst):.2e}")
+    assert worst.max() <= 1e-4, worst.max()
+    ars = crawl_errors(CrawlModel(), {k: v[:10] for k, v in designs.items()}, 6.0, 2e-3,
+                       SCHEMES["ars222"], as_floats)  # fmt: skip
+    print(f"ars222 at 2e-3 s on 10 of them: worst {ars.max():.2e} m")
+    assert ars.max() > 1e-4
+
+
+def test_exact_flow_three_segments(as_floats):
+    worst = crawl_errors(CrawlModel(n_segments=3), benchmark_designs(10, 22), 3.0, 2e-3,
+                         EXACT, as_floats)  # fmt: skip
+    print(f"exact_flow, 3 segments, 3 s: worst {worst.max():.2e} m")
+    assert worst.max() <= 1e-4, worst.max()
+
+
+def test_a_model_without_an_exact_flow_is_refused():
+    from caterjax import PlanarModel, PlanarParams
+
+    with pytest.raises(InputError, match="scheme = 'exact_flow' is not allowed") as err:
+        caterjax.simulate(PlanarModel(), PlanarParams(), 0.1, scheme=EXACT)
+    assert "ars222" in str(err.value)
