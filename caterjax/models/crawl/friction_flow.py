@@ -105,15 +105,25 @@ def flow_u(u0, alpha, tau):
     x = sg_(jnp.where(near, jnp.minimum(x_log, x_lin), x_lin))
     R_, sb_, slide_, cap_ = sg_(R), sg_(sb), slide, sg_(cap)
     for _ in range(HALLEY_STEPS):
+        # one expm1 and one log per step: at x for the form as it stands, at
+        # z = R - sb x for the inverted one (`_log_part`, `_log_inverse` in one)
         x = jnp.minimum(x, cap_)
-        L, dL = _log_part(x, slide_)
+        z = R_ - sb_ * x
+        y = jnp.where(log_form, z, x)
+        em = jnp.expm1(-jnp.abs(y))
+        m = jnp.maximum(-em, tiny)  # 1 - e^{-|y|}
+        inner = jnp.where(slide_, 2.0 + em, -em)
+        lg = jnp.log(jnp.where(log_form, m, inner))
+        pos = y > 0
         # as it stands: f = sb x + L(x) - R
-        f, fp = sb_ * x + L - R_, sb_ + dL
+        dL = jnp.where(pos, 1.0, 1.0 + em) / jnp.where(slide_, inner, em)
+        f, fp = sb_ * x + jnp.where(pos, x, 0.0) + lg - R_, sb_ + dL
         x_as = x - _halley(f, fp, dL * (1 - dL))
-        # inverted: H = x - L^-1(R - sb x)
-        xi, P = _log_inverse(R_ - sb_ * x, tiny)
+        # inverted: H = x - L^-1(z), dL^-1/dz = P
+        P = jnp.where(pos, 1.0, m - 1.0) / m
         Hp = 1 + sb_ * P
-        x_inv = x - _halley(x - xi, Hp, -sb_ * sb_ * (P - P * P))
+        H = x - (jnp.maximum(z, 0.0) + lg)
+        x_inv = x - _halley(H, Hp, -sb_ * sb_ * (P - P * P))
         x = jnp.where(log_form, x_inv, x_as)
     x = sg_(jnp.minimum(x, cap_))
     # the Newton step that carries the derivative (implicit function: dx = -f_theta / f_x)
