@@ -6,10 +6,12 @@
 The task: the 6 s crawl (two segments, instant activation) over random designs with
 k_E_hot, k_C_hot in [5, 20] N/m, delta_E in [0.05, 0.15] m and mu_off in [0.05, 0.2].
 Accuracy: final positions against scipy Radau at rtol 1e-10 on ACCURACY_DESIGNS (50)
-random designs of that space. caterjax is run with the tolerance mechanism
-(`simulate_batch_to_tol`, tol = 1e-4 m: every design's step-doubling error estimate
-within tol, only the designs that need it re-run at halved steps) and at the loosest
-fixed step whose error on the 50 designs is within 1e-4 m, in float32 and float64;
+random designs of that space. caterjax is run with each of SCHEME_NAMES (ARS(2,2,2),
+the default, and the exact friction flow, docs/model.md 8.6), with the tolerance
+mechanism (`simulate_batch_to_tol`, tol = 1e-4 m: every design's step-doubling error
+estimate within tol, only the designs that need it re-run at halved steps) and at the
+loosest fixed step whose error on the 50 designs is within 1e-4 m, in float32 and
+float64;
 diffrax Tsit5 (PID, vmapped, float64) at the loosest rtol whose error on the 50 designs
 is within 1e-4 m. Also: the error estimate's cost against a plain fixed-step run (the
 two timed in turn within each repeat). Throughput is designs per second after

@@ -105,6 +105,16 @@ def test_friction_flow_limits():
     # sliding fast (tanh = 1 to rounding): the velocity changes at a - mu g exactly
     v = float(friction_flow(0.3, 1.0, 2e-3, mu, v_s))
     assert v == pytest.approx(0.3 + (1.0 - mu * g) * 2e-3, rel=1e-13)
+    # sliding against a load that balances the friction exactly (alpha = -1 with tanh u
+    # = -1 in floating point: once gave -inf in float32): it keeps its velocity, to the
+    # flow's clamp |A -+ 1| >= sqrt(eps) (an error of at most sqrt(eps) tau in u)
+    for dtype in (np.float64, np.float32):
+        for sign in (1, -1):
+            u0, alpha, tau = (dtype(x) for x in (-53.5625 * sign, -1.0 * sign, 2.54))
+            u = float(flow_u(u0, alpha, tau))
+            root_eps = float(np.sqrt(np.finfo(dtype).eps))
+            clamp = 1.001 * root_eps * tau + 8 * abs(np.spacing(u0))
+            assert abs(u - u0) <= clamp, (dtype, sign, u)
     # a load above the limit reverses a sliding segment and drives it the other way
     v = float(friction_flow(0.05, -8.0, 0.02, mu, v_s))
     ref = scipy_flow([0.05 / v_s], [-8.0 / (mu * g)], [0.02 * mu * g / v_s])[0] * v_s

@@ -15,8 +15,9 @@ and follows the stiff part exactly under it, through the model's `implicit_flow`
 
 Second order in the explicit part (the midpoint rule), exact in the stiff part for a
 frozen load. The midpoint's velocity enters only through the link damping and q_m, so
-backward Euler suffices there (measured: the 6 s crawl's positions on 200 random designs
-moved by less than 1e-9 m against the exact flow at the midpoint too).
+backward Euler suffices there (measured: on 200 random 6 s crawls the worst and median
+errors at 4e-3, 2e-3 and 1e-3 s were those of the exact flow at the midpoint too, to the
+three digits shown).
 
 Models without an exact flow (`Model.has_implicit_flow` False) cannot use it.
 """

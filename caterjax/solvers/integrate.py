@@ -1,7 +1,8 @@
 """The integrator entry points: `simulate` and `simulate_batch`.
 
-Both run a fixed-step scheme (a static argument: `ARS222()`, the default, or
-`IMEXEuler()`; another scheme is one module with `step` and `order`) as one `lax.scan`
+Both run a fixed-step scheme (a static argument: `ARS222()`, the default,
+`ExactFlow()` or `IMEXEuler()`; another scheme is one module with `step`, `order` and
+`unsupported`; by name in SCHEMES) as one `lax.scan`
 over the model's state arrays, saving every `save_every` steps and hitting t_end
 exactly. The measured accuracy and why the default steps are what they are:
 docs/model.md "Numerics".

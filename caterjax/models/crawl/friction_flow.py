@@ -26,8 +26,9 @@ x = L^-1(R -+ beta x), which is then nearly linear. Two Halley steps in the domi
 from the asymptotic start, then one Newton step taken with the iterate and its slope held
 constant (so the derivative is the implicit-function one, as in `solve_friction`).
 Measured on the 1.2 million (u0, alpha, tau) of 200 random 6 s crawls at 2e-3 s (float64,
-against bisection of the travel time): after the Halley steps 99.9 % are within 1e-8 of
-u and the worst is 3.3e-3 (a velocity error of 3.3e-6 m/s).
+against bisection of the travel time): 99.99 % within 7.5e-9 of u (a sticking segment is
+kept sqrt(eps)/2 below its equilibrium), the worst 4.2e-6 relative; with one Halley step
+the worst was 1.8e-2.
 """
 
 from __future__ import annotations
@@ -37,8 +38,9 @@ import jax.numpy as jnp
 
 from ..parameters import G_GRAVITY
 
-# Halley steps before the final Newton step (docs/model.md 8.6: with 2 the 6 s crawl's
-# positions match the exact flow's to 1e-9 m on 200 random designs)
+# Halley steps before the final Newton step. On 200 random 6 s crawls one already gave
+# the exact flow's errors to the digits shown (docs/model.md 8.6); two make every flow
+# converge (see above), which its implicit-function derivative assumes.
 HALLEY_STEPS = 2
 
 
@@ -79,7 +81,9 @@ def flow_u(u0, alpha, tau):
     slide = A >= 1
     sign = jnp.where(slide, 1.0, -1.0).astype(dtype)
     aa = jnp.maximum(jnp.abs(A - 1), eps)
-    b = A + 1
+    # A + 1 > 0 since A > tanh w0 >= -1, but it is 0 when tanh w0 rounds to -1 and the
+    # load equals the friction: a segment sliding against a load that balances it
+    b = jnp.maximum(A + 1, eps)
     sb = sign * 0.5 * aa  # +-beta
     c = jnp.log(b / aa)
     cap = jnp.where(slide, jnp.inf, -eps)  # sticking: stay below the equilibrium x = 0
