@@ -125,12 +125,18 @@ def test_fast_crawl_reference_is_the_reference(as_floats):
             np.testing.assert_allclose(fast(t, y), slow(t, y), rtol=1e-12, atol=1e-12)
 
 
+@pytest.mark.parametrize("scheme", ["ars222", "exact_flow"])
 @pytest.mark.parametrize("case", list(CASES))
-def test_error_estimate_bounds_the_true_error(case, as_floats):
-    """Measured (2026-12-13, float64, default steps, 52 designs in all): docs/model.md
-    "Numerics", "Error estimate"."""
+def test_error_estimate_bounds_the_true_error(case, scheme, as_floats):
+    """ars222 (the default) at the default steps: measured 2026-12-13, float64, 52
+    designs in all: docs/model.md "Numerics", "Error estimate". exact_flow with the crawl
+    at its step of 2e-3 s (the lift at its default): measured 2026-12-18, float64,
+    true / estimate at most 0.18, 0.14, 0.10 and 0.47 for the four cases (medians
+    0.09-0.12); on the 200 designs of the 6 s benchmark crawl (samples every 0.1 s) at
+    most 0.25, 0.33 and 0.67 at 2e-3, 1e-3 and 5e-4 s (docs/model.md 8.6)."""
     model, make, count, t_end, ref = CASES[case]
     seed = list(CASES).index(case) + 1
+    flow = scheme == "exact_flow" and "crawl" in case
     ratio, true, est = bound_ratios(
         model,
         CrawlParams() if "crawl" in case else LiftParams(),
@@ -138,35 +144,11 @@ def test_error_estimate_bounds_the_true_error(case, as_floats):
         t_end,
         ref(as_floats),
         jnp.float64,
+        dt=2e-3 if flow else None,
+        scheme=SCHEMES[scheme],
     )
     print(
-        f"{case}: true/estimate max {ratio.max():.3f}, median {np.median(ratio):.3f};"
-        f" true max {true.max():.2e}, estimate max {est.max():.2e}"
-    )
-    assert np.all(true <= est), f"not bounded on {np.sum(true > est)} designs: {ratio}"
-
-
-@pytest.mark.parametrize("case", list(CASES))
-def test_error_estimate_bounds_the_exact_flow_schemes_error(case, as_floats):
-    """The same with solvers/exact_flow.py, the crawl at its step of 2e-3 s (the lift at
-    its default). Measured (2026-12-18, float64): true / estimate at most 0.18, 0.14,
-    0.10 and 0.47 for the four cases (medians 0.09-0.12); on the 200 designs of the 6 s
-    benchmark crawl (samples every 0.1 s) at most 0.25, 0.33 and 0.67 at 2e-3, 1e-3 and
-    5e-4 s."""
-    model, make, count, t_end, ref = CASES[case]
-    seed = list(CASES).index(case) + 1
-    ratio, true, est = bound_ratios(
-        model,
-        CrawlParams() if "crawl" in case else LiftParams(),
-        make(count, seed),
-        t_end,
-        ref(as_floats),
-        jnp.float64,
-        dt=2e-3 if "crawl" in case else None,
-        scheme=SCHEMES["exact_flow"],
-    )
-    print(
-        f"{case}, exact_flow: true/estimate max {ratio.max():.3f}, median"
+        f"{case}, {scheme}: true/estimate max {ratio.max():.3f}, median"
         f" {np.median(ratio):.3f}; true max {true.max():.2e}, estimate max {est.max():.2e}"
     )
     assert np.all(true <= est), f"not bounded on {np.sum(true > est)} designs: {ratio}"

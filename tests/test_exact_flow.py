@@ -15,6 +15,7 @@ import numpy as np
 import pytest
 import reference
 from scipy.integrate import solve_ivp
+from test_error_estimate import crawl_designs  # the benchmark's space
 
 import caterjax
 from caterjax import CrawlModel, CrawlParams, InputError, LiftModel, LiftParams
@@ -157,22 +158,12 @@ def crawl_errors(model, designs, t_end, dt, scheme, as_floats, sample=0.1):
     return np.array(worst)
 
 
-def benchmark_designs(n, seed):
-    rng = np.random.default_rng(seed)
-    return {
-        "k_E_hot": rng.uniform(5, 20, n),
-        "k_C_hot": rng.uniform(5, 20, n),
-        "delta_E": rng.uniform(0.05, 0.15, n),
-        "mu_off": rng.uniform(0.05, 0.2, n),
-    }
-
-
 def test_exact_flow_keeps_fifty_random_six_second_crawls_within_1e4_m(as_floats):
     """The benchmark's space at 2e-3 s, every 0.1 s sample. Measured (2026-12-18,
     float64): worst 3.6e-5 m on 200 such designs (against a 2.5e-5 s run); here 50.
     ARS(2,2,2) at the same step misses by far (3.7e-3 m on the 200), so the test can
     fail."""
-    designs = benchmark_designs(50, 21)
+    designs = crawl_designs(50, 21)
     worst = crawl_errors(CrawlModel(), designs, 6.0, 2e-3, EXACT, as_floats)
     print(f"exact_flow at 2e-3 s: worst {worst.max():.2e} m, median {np.median(worst):.2e}")
     assert worst.max() <= 1e-4, worst.max()
@@ -183,7 +174,7 @@ def test_exact_flow_keeps_fifty_random_six_second_crawls_within_1e4_m(as_floats)
 
 
 def test_exact_flow_three_segments(as_floats):
-    worst = crawl_errors(CrawlModel(n_segments=3), benchmark_designs(10, 22), 3.0, 2e-3,
+    worst = crawl_errors(CrawlModel(n_segments=3), crawl_designs(10, 22), 3.0, 2e-3,
                          EXACT, as_floats)  # fmt: skip
     print(f"exact_flow, 3 segments, 3 s: worst {worst.max():.2e} m")
     assert worst.max() <= 1e-4, worst.max()

@@ -94,18 +94,6 @@ CASES = {
         dt=None,
         unused=frozenset(CrawlParams.names()) - CRAWL_MECHANICS - STOPS,
     ),
-    # The same with the exact friction flow (solvers/exact_flow.py) at 2e-3 s: its
-    # derivatives come from the flow's final Newton step (implicit function).
-    "crawl-exact-flow": Case(
-        model=CrawlModel(),
-        params=CrawlParams(),
-        metric=crawl_metric,
-        t_end=1.5,
-        dt=2e-3,
-        unused=frozenset(CrawlParams.names()) - CRAWL_MECHANICS - STOPS,
-        negligible=frozenset(STOPS),
-        scheme=SCHEMES["exact_flow"],
-    ),
     # Thermal crawl: R_s = 0.1 Ohm and V = 8 V heat both springs through their
     # transitions within 1.6 s (a_E up to 0.69 by 1 s, a_C to 1 by 1.6 s); Table 1 strokes.
     # The k_* fields are replaced by the coil geometry in this mode.
@@ -128,15 +116,6 @@ CASES = {
         dt=None,
         unused=frozenset(LiftParams.names()) - LIFT_MECHANICS,
     ),
-    "lift-exact-flow": Case(
-        model=LiftModel(),
-        params=LiftParams(t_heat=0.9, M_mag=0.3),
-        metric=lift_metric,
-        t_end=1.2,
-        dt=None,
-        unused=frozenset(LiftParams.names()) - LIFT_MECHANICS,
-        scheme=SCHEMES["exact_flow"],
-    ),
     # Thermal lift at 18 V: t_90 = 1.725 s; heater off at 1.6 s, magnet 0.3 N m.
     # The lift moment is M_max a_L: the shear moduli G_M, G_A play no part.
     "lift-thermal": Case(
@@ -148,6 +127,17 @@ CASES = {
         unused=frozenset({"G_M", "G_A"}),
     ),
 }
+
+
+# The instant crawl and lift with the exact-flow scheme (solvers/exact_flow.py), the
+# crawl at its step of 2e-3 s: the friction flow's derivatives come from its final
+# Newton step (implicit function).
+CASES["crawl-exact-flow"] = dataclasses.replace(
+    CASES["crawl-instant"], dt=2e-3, scheme=SCHEMES["exact_flow"]
+)
+CASES["lift-exact-flow"] = dataclasses.replace(
+    CASES["lift-instant"], scheme=SCHEMES["exact_flow"]
+)
 
 
 @pytest.fixture(scope="module", params=list(CASES))
