@@ -75,7 +75,7 @@ def flow_u(u0, alpha, tau):
     sg_ = jax.lax.stop_gradient
     dtype = jnp.result_type(u0, alpha, tau)
     tiny = jnp.finfo(dtype).tiny
-    eps = jnp.sqrt(jnp.finfo(dtype).eps)  # keeps |A| off 1, where c is infinite
+    eps = jnp.sqrt(jnp.finfo(dtype).eps)  # keeps |A - 1|, A + 1 > 0 (c finite)
     s = jnp.where(alpha >= jnp.tanh(u0), 1.0, -1.0).astype(dtype)
     w0, A = s * u0, s * alpha
     slide = A >= 1
@@ -90,8 +90,9 @@ def flow_u(u0, alpha, tau):
     x0 = jnp.minimum(2 * w0 - c, cap)
     R = sb * x0 + _log_part(x0, slide)[0] + 2 * sb * b * tau
 
-    # the crossover x_c where |L'(x_c)| = beta: e^{x_c} = beta / (1 - sb); none when
-    # sliding with beta >= 1/2 (L' < 1/2 <= beta for x <= 0, L' < 1 < ... for x > 0)
+    # the crossover x_c where |L'(x_c)| = beta: e^{x_c} = beta / (1 - sb). Sliding with
+    # beta >= 1/2 the form as it stands is used throughout: its slope beta + L'(x),
+    # 0 < L' < 1, varies by at most a factor 3
     has_c = sb < 0.5
     omb = jnp.where(has_c, 1 - sb, 1.0)
     beta = sign * sb

@@ -1,0 +1,62 @@
+"""The exact-flow scheme at the fixed steps that hold on 200 designs, against ARS(2,2,2).
+
+    python benchmarks/flow_steps.py [--designs 20000] [--repeats 3]
+
+(about 5 minutes on 2 cores; needs the `bench` extra, as bench.py.)
+
+bench.py picks each scheme's loosest fixed step on its 50 accuracy designs; for
+`exact_flow` that is 4e-3 s, which 7 of 200 designs miss (docs/model.md 8.6). This
+times the steps that keep all 200 within 1e-4 m, `exact_flow` at 2.5e-3 and 2e-3 s
+(the latter also with the error estimate), in turn with ARS(2,2,2) at its 2.5e-4 s, in
+bench.py's layout (`caterjax_sweep`: one call of --designs random designs of the 6 s
+crawl, median of --repeats after a compiling run), float32 and float64. It prints
+designs/s and each rate's ratio to ARS(2,2,2)'s in the same pass.
+"""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+
+import jax
+import jax.numpy as jnp
+from bench import caterjax_sweep, median_time  # noqa: E402  (sets float64 on)
+from crawl_space import designs
+
+
+def main():
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--designs", type=int, default=20_000)
+    parser.add_argument("--repeats", type=int, default=3)
+    args = parser.parse_args()
+    for name in ("designs", "repeats"):
+        value = getattr(args, name)
+        if value < 1:
+            parser.error(f"--{name} = {value} is not allowed: it must be >= 1")
+    n = args.designs
+    ds = designs(n, seed=1)  # bench.py's timing designs
+    for dtype, label in ((jnp.float32, "float32"), (jnp.float64, "float64")):
+        flow = "exact_flow"
+        sweeps = {
+            "ars222 at 2.5e-4 s": caterjax_sweep(2.5e-4, dtype, n)[0],
+            "exact_flow at 2.5e-3 s": caterjax_sweep(2.5e-3, dtype, n, scheme=flow)[0],
+            "exact_flow at 2e-3 s": caterjax_sweep(2e-3, dtype, n, scheme=flow)[0],
+            "exact_flow at 2e-3 s + err_est": caterjax_sweep(
+                2e-3, dtype, n, estimate=True, scheme=flow
+            )[0],
+        }
+        for sweep in sweeps.values():
+            jax.block_until_ready(sweep(ds))  # compile
+        times = {name: [] for name in sweeps}
+        for _ in range(args.repeats):  # in turn, so a change of load falls on all alike
+            for name, sweep in sweeps.items():
+                times[name].append(median_time(lambda s=sweep: s(ds), 1))
+        base = statistics.median(times["ars222 at 2.5e-4 s"])
+        print(f"{label}, {n} designs, median of {args.repeats}:", flush=True)
+        for name, t in times.items():
+            s = statistics.median(t)
+            print(f"  {name:32s} {n / s:10,.0f} designs/s  {base / s:5.2f}x ars222")
+
+
+if __name__ == "__main__":
+    main()
