@@ -134,13 +134,13 @@ def run(args) -> int:
     if args.tol is not None or dtype is not None or args.scheme is not None:
         import dataclasses
 
-        from ..solvers.integrate import check_tol, scheme_named
+        from ..design.spec import check_scheme
+        from ..solvers.integrate import check_tol
 
         tol = spec.tol if args.tol is None else check_tol("--tol", args.tol)
         scheme = spec.scheme
         if args.scheme is not None:
-            for n in spec.setup.n_segments:
-                scheme = scheme_named("--scheme", args.scheme, spec.setup.model(n)).name
+            scheme = check_scheme("--scheme", args.scheme, spec.setup)
         spec = dataclasses.replace(spec, tol=tol, dtype=dtype or spec.dtype, scheme=scheme)
     out = prepare_out(args.out)
     n_designs = spec.n_points * len(spec.setup.n_segments)

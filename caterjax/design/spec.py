@@ -388,14 +388,19 @@ def _dtype(r: SpecReader) -> str:
         r.fail(str(err))
 
 
+def check_scheme(field: str, name: str, setup) -> str:
+    """A sweep's scheme name, one of solvers.SCHEMES that runs every n_segments of the
+    setup's model (else InputError naming field)."""
+    for n_segments in setup.n_segments:
+        scheme_named(field, name, setup.model(n_segments))
+    return name
+
+
 def _scheme(r: SpecReader, setup) -> str:
-    name = r.get("scheme", str, "ars222")
     try:
-        for n_segments in setup.n_segments:
-            scheme_named("sweep.scheme", name, setup.model(n_segments))
+        return check_scheme("sweep.scheme", r.get("scheme", str, "ars222"), setup)
     except InputError as err:
         r.fail(str(err))
-    return name
 
 
 def _tol(r: SpecReader) -> float | None:

@@ -44,24 +44,35 @@ from ..parameters import G_GRAVITY
 HALLEY_STEPS = 2
 
 
-def _log_part(x, slide):
-    """L(x) = ln(1 + e^x) (sliding) or ln(1 - e^x) (sticking, x < 0), and L'(x),
-    without overflow or cancellation (one expm1 and one log)."""
-    em = jnp.expm1(-jnp.abs(x))  # e^{-|x|} - 1
-    pos = x > 0  # only when sliding
-    inner = jnp.where(slide, 2.0 + em, -em)  # 1 + e^{-|x|}, or 1 - e^x
-    L = jnp.where(pos, x, 0.0) + jnp.log(inner)
-    dL = jnp.where(pos, 1.0, 1.0 + em) / jnp.where(slide, inner, em)
-    return L, dL
+def _logs(y, slide, inverted, tiny):
+    """The one expm1 and one log that L(y) (inverted False) or L^-1(y) (True) needs,
+    without overflow or cancellation: (em = e^{-|y|} - 1, m = 1 - e^{-|y|} floored at
+    tiny, L's argument 1 + e^{-|y|} or 1 - e^y, the log of L's or L^-1's argument)."""
+    em = jnp.expm1(-jnp.abs(y))
+    m = jnp.maximum(-em, tiny)
+    inner = jnp.where(slide, 2.0 + em, -em)
+    return em, m, inner, jnp.log(jnp.where(inverted, m, inner))
+
+
+def _slope(y, slide, em, inner):
+    """L'(y) from `_logs`' pieces."""
+    return jnp.where(y > 0, 1.0, 1.0 + em) / jnp.where(slide, inner, em)
+
+
+def _inverse_slope(z, m):
+    """P = dL^-1/dz from `_logs`' pieces."""
+    return jnp.where(z > 0, 1.0, m - 1.0) / m
+
+
+def _log_part(x, slide, tiny):
+    """L(x) = ln(1 + e^x) (sliding) or ln(1 - e^x) (sticking, x < 0), and L'(x)."""
+    em, _, inner, lg = _logs(x, slide, False, tiny)
+    return jnp.where(x > 0, x, 0.0) + lg, _slope(x, slide, em, inner)
 
 
 def _log_inverse(z, tiny):
-    """L^-1(z) = ln(e^z - 1) (sliding, z > 0) or ln(1 - e^z) (sticking, z < 0), and the
-    ratio P = dL^-1/dz."""
-    m = jnp.maximum(-jnp.expm1(-jnp.abs(z)), tiny)  # 1 - e^{-|z|}
-    x = jnp.maximum(z, 0.0) + jnp.log(m)
-    P = jnp.where(z > 0, 1.0, m - 1.0) / m
-    return x, P
+    """L^-1(z) = ln(e^z - 1) (sliding, z > 0) or ln(1 - e^z) (sticking, z < 0)."""
+    return jnp.maximum(z, 0.0) + _logs(z, False, True, tiny)[3]
 
 
 def _halley(f, fp, fpp):
@@ -88,7 +99,7 @@ def flow_u(u0, alpha, tau):
     c = jnp.log(b / aa)
     cap = jnp.where(slide, jnp.inf, -eps)  # sticking: stay below the equilibrium x = 0
     x0 = jnp.minimum(2 * w0 - c, cap)
-    R = sb * x0 + _log_part(x0, slide)[0] + 2 * sb * b * tau
+    R = sb * x0 + _log_part(x0, slide, tiny)[0] + 2 * sb * b * tau
 
     # the crossover x_c where |L'(x_c)| = beta: e^{x_c} = beta / (1 - sb). Sliding with
     # beta >= 1/2 the form as it stands is used throughout: its slope beta + L'(x),
@@ -105,34 +116,30 @@ def flow_u(u0, alpha, tau):
     # (sliding, the tangent of beta x + ln(1 + e^x) at 0 lies below it: another bound)
     x_lin = jnp.where(slide, jnp.minimum(R / sb, (R - jnp.log(2.0)) / (sb + 0.5)), R / sb)
     zc = R - sb * xc
-    x_log = jnp.where(sign * zc > 0, _log_inverse(zc, tiny)[0], jnp.inf)
+    x_log = jnp.where(sign * zc > 0, _log_inverse(zc, tiny), jnp.inf)
     near = log_form | (has_c & (jnp.abs(x_lin - xc) < 3))
     x = sg_(jnp.where(near, jnp.minimum(x_log, x_lin), x_lin))
     R_, sb_, slide_, cap_ = sg_(R), sg_(sb), slide, sg_(cap)
     for _ in range(HALLEY_STEPS):
         # one expm1 and one log per step: at x for the form as it stands, at
-        # z = R - sb x for the inverted one (`_log_part`, `_log_inverse` in one)
+        # z = R - sb x for the inverted one
         x = jnp.minimum(x, cap_)
         z = R_ - sb_ * x
         y = jnp.where(log_form, z, x)
-        em = jnp.expm1(-jnp.abs(y))
-        m = jnp.maximum(-em, tiny)  # 1 - e^{-|y|}
-        inner = jnp.where(slide_, 2.0 + em, -em)
-        lg = jnp.log(jnp.where(log_form, m, inner))
-        pos = y > 0
+        em, m, inner, lg = _logs(y, slide_, log_form, tiny)
         # as it stands: f = sb x + L(x) - R
-        dL = jnp.where(pos, 1.0, 1.0 + em) / jnp.where(slide_, inner, em)
-        f, fp = sb_ * x + jnp.where(pos, x, 0.0) + lg - R_, sb_ + dL
+        dL = _slope(y, slide_, em, inner)
+        f, fp = sb_ * x + jnp.where(y > 0, x, 0.0) + lg - R_, sb_ + dL
         x_as = x - _halley(f, fp, dL * (1 - dL))
         # inverted: H = x - L^-1(z), dL^-1/dz = P
-        P = jnp.where(pos, 1.0, m - 1.0) / m
+        P = _inverse_slope(y, m)
         Hp = 1 + sb_ * P
         H = x - (jnp.maximum(z, 0.0) + lg)
         x_inv = x - _halley(H, Hp, -sb_ * sb_ * (P - P * P))
         x = jnp.where(log_form, x_inv, x_as)
     x = sg_(jnp.minimum(x, cap_))
     # the Newton step that carries the derivative (implicit function: dx = -f_theta / f_x)
-    L, dL = _log_part(x, slide)
+    L, dL = _log_part(x, slide, tiny)
     x = x - (sb * x + L - R) / sg_(sb + dL)
     return s * 0.5 * (jnp.minimum(x, cap) + c)
 
