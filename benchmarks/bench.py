@@ -1,24 +1,27 @@
 """Speed and accuracy of caterjax against scipy and diffrax, side by side in one run.
 
     python benchmarks/bench.py [--designs 100000] [--chunk 20000] [--repeats 3]
-                               [--quick] [--sweep-only] [--t-end 6]
+                               [--check 1000] [--quick] [--sweep-only] [--t-end 6]
 
 The task: the 6 s crawl (two segments, instant activation) over random designs with
 k_E_hot, k_C_hot in [5, 20] N/m, delta_E in [0.05, 0.15] m and mu_off in [0.05, 0.2].
 Accuracy: final positions against scipy Radau at rtol 1e-10 on ACCURACY_DESIGNS (50)
-random designs of that space. caterjax is run with each of SCHEME_NAMES (ARS(2,2,2),
-the default, and the exact friction flow, docs/model.md 8.6), with the tolerance
-mechanism (`simulate_batch_to_tol`, tol = 1e-4 m: every design's step-doubling error
-estimate within tol, only the designs that need it re-run at halved steps) and at the
-loosest fixed step whose error on the 50 designs is within 1e-4 m, in float32 and
-float64;
-diffrax Tsit5 (PID, vmapped, float64) at the loosest rtol whose error on the 50 designs
-is within 1e-4 m. Also: the error estimate's cost against a plain fixed-step run (the
-two timed in turn within each repeat). Throughput is designs per second after
-compilation, median of --repeats runs (the machine is shared: compare ratios measured in
-one run), caterjax in calls of --chunk designs (a batched step costs less per design in
-larger batches: see CHUNK). Without --sweep-only also: the gradient of a fit loss,
-compilation time per model, and `caterjax fit fit/prototype_lift.toml` end to end.
+random designs of that space, and on --check (1,000) more against ARS(2,2,2) at
+2.5e-5 s in float64 (whose own error against Radau on the 50 is printed). caterjax is
+run with each of SCHEME_NAMES (ARS(2,2,2), the default, and the exact friction flow,
+docs/model.md 8.6), with the tolerance mechanism (`simulate_batch_to_tol`, tol =
+1e-4 m: every design's step-doubling error estimate within tol, only the designs that
+need it re-run at halved steps) and at the loosest fixed step whose error on both sets
+is within 1e-4 m, in float32 and float64; diffrax Tsit5 (PID, vmapped, float64) at the
+loosest rtol whose error on both sets is within 1e-4 m. Also: the error estimate's
+cost against a plain fixed-step run (the two timed in turn within each repeat).
+Throughput is designs per second after compilation, median of --repeats runs (the
+machine is shared: compare ratios measured in one run), caterjax in calls of --chunk
+designs (a batched step costs less per design in larger batches: see CHUNK). Every
+batched run, caterjax's and diffrax's, is split over one CPU device per core (as the
+command line does; XLA_FLAGS=--xla_force_host_platform_device_count=1 for one device).
+Without --sweep-only also: the gradient of a fit loss, compilation time per model, and
+`caterjax fit fit/prototype_lift.toml` end to end.
 Needs the `bench` extra (scipy, diffrax).
 """
 
@@ -44,8 +47,15 @@ import jax.numpy as jnp  # noqa: E402
 import numpy as np  # noqa: E402
 
 import caterjax as cj  # noqa: E402
-from caterjax.solvers.integrate import MAX_REFINEMENTS as MAX_LEVELS  # noqa: E402
+from caterjax.cli.main import one_device_per_core  # noqa: E402
+from caterjax.solvers import split_over  # noqa: E402
 from caterjax.solvers.integrate import SCHEMES  # noqa: E402
+from caterjax.solvers.tolerance import MAX_REFINEMENTS as MAX_LEVELS  # noqa: E402
+
+# One CPU device per core, as `caterjax` on the command line gives itself (unless
+# XLA_FLAGS sets the count; XLA_FLAGS=--xla_force_host_platform_device_count=1 for one):
+# every batched run, caterjax's and diffrax's alike, is split over all of them.
+one_device_per_core()
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "tests"))
@@ -54,6 +64,12 @@ from crawl_space import NAMES, SAMPLE, TOL, designs  # noqa: E402  (the task)
 
 T_END = 6.0
 ACCURACY_DESIGNS = 50
+# The larger check: CHECK_DESIGNS (--check) random designs of another seed against
+# ARS(2,2,2) at FINE_DT in float64 (its error against Radau on the 50 is printed). On
+# 50 designs alone `exact_flow` passes at 4e-3 s, which 25 of 1,000 miss.
+CHECK_DESIGNS, CHECK_SEED, FINE_DT = 1000, 2, 2.5e-5
+# the fixed steps tried, loosest first; each a divisor of SAMPLE and of t_phase (1 s)
+FIXED_STEPS = (4e-3, 3.125e-3, 2.5e-3, 2e-3, 1e-3, 5e-4, 2.5e-4)
 REPEATS = 3
 # Designs per caterjax call. A batched step's cost per design falls with the batch up to
 # about 20,000, as XLA's CPU kernels spread large arrays over both cores and share their
@@ -69,6 +85,16 @@ SCHEME_NAMES = ("ars222", "exact_flow")
 
 def params_of(d) -> cj.CrawlParams:
     return cj.CrawlParams(**{k: float(x) for k, x in zip(NAMES, d, strict=True)})
+
+
+def padded_to_devices(n: int) -> int:
+    """n rounded up to a multiple of the device count (a split batch's size)."""
+    return -(-n // jax.local_device_count()) * jax.local_device_count()
+
+
+def padded(rows: np.ndarray, size: int) -> np.ndarray:
+    """rows (n, ...) padded to size rows with copies of the last."""
+    return np.concatenate([rows, np.repeat(rows[-1:], size - len(rows), 0)])
 
 
 def median_time(fn, repeats=REPEATS) -> float:
@@ -110,6 +136,7 @@ def caterjax_sweep(dt, dtype, chunk, tol=None, estimate=False, scheme="ars222"):
     scheme = SCHEMES[scheme]
     every = round(SAMPLE / dt)  # the error estimate compares the runs at these samples
     stats = {}
+    place = split_over(jax.local_devices())
 
     @jax.jit
     def run(block):
@@ -125,8 +152,9 @@ def caterjax_sweep(dt, dtype, chunk, tol=None, estimate=False, scheme="ars222"):
     def run_tol(block):
         p = base.replace(**{k: block[:, j] for j, k in enumerate(NAMES)})
         traj = cj.simulate_batch_to_tol(
-            model, p, T_END, dt, tol=tol, save_every=every, dtype=dtype, scheme=scheme
-        )
+            model, p, T_END, dt, tol=tol, save_every=every, dtype=dtype, scheme=scheme,
+            devices=jax.local_devices(),
+        )  # fmt: skip
         stats["refined"] = stats.get("refined", 0) + int(np.sum(traj.h < 0.75 * dt))
         stats["missed"] = stats.get("missed", 0) + int(np.sum(~traj.checks["tol"]))
         # a design flagged as missing tol is reported as such, not as a result
@@ -135,12 +163,11 @@ def caterjax_sweep(dt, dtype, chunk, tol=None, estimate=False, scheme="ars222"):
     def sweep(ds):
         stats.clear()
         parts = []
-        size = min(chunk, len(ds))  # the 50 accuracy designs are not padded to a chunk
+        # the accuracy designs are not padded to a chunk, only to the devices
+        size = padded_to_devices(min(chunk, len(ds)))
         for i in range(0, len(ds), size):
-            block = np.asarray(ds[i : i + size], dtype)
-            if len(block) < size:  # keep one compiled shape
-                block = np.concatenate([block, np.repeat(block[-1:], size - len(block), 0)])
-            parts.append(run(jnp.asarray(block))[0] if tol is None else run_tol(block))
+            block = padded(np.asarray(ds[i : i + size], dtype), size)  # one shape
+            parts.append(run(place(block))[0] if tol is None else run_tol(block))
         return jnp.concatenate(parts)[: len(ds)]
 
     return sweep, stats
@@ -197,40 +224,50 @@ def diffrax_sweep(solver, rtol):
 
         return jax.vmap(one)(ds)
 
-    return lambda ds: run(jnp.asarray(ds))
+    place = split_over(jax.local_devices())
+    return lambda ds: run(place(padded(np.asarray(ds), padded_to_devices(len(ds)))))[
+        : len(ds)
+    ]
 
 
-def max_error(sweep, ref_designs, ref_positions) -> tuple[float, int]:
-    """(max error over the designs with a result, designs without one: flagged as
-    missing the tolerance)"""
-    err = np.abs(np.asarray(sweep(ref_designs)) - ref_positions)
-    flagged = int(np.sum(np.isnan(err).any(axis=1)))
-    return float(np.nanmax(err)) if flagged < len(err) else float("nan"), flagged
+def max_error(sweep, refs) -> tuple[float, float, int]:
+    """(max error on the Radau designs, on the larger check, both over the designs with
+    a result; designs without one, flagged as missing the tolerance) for refs =
+    ((designs, positions) of the Radau references, of the larger check)."""
+    out, flagged = [], 0
+    for ref_designs, ref_positions in refs:
+        err = np.abs(np.asarray(sweep(ref_designs)) - ref_positions)
+        missing = np.isnan(err).any(axis=1)
+        flagged += int(np.sum(missing))
+        out.append(float(np.nanmax(err)) if not missing.all() else float("nan"))
+    return out[0], out[1], flagged
 
 
-def loosest(label, make, settings, ref_designs, ref_positions):
-    """The first (loosest) setting whose sweep meets TOL on the reference designs."""
+def loosest(label, make, settings, refs):
+    """The first (loosest) setting whose sweep meets TOL on both reference sets."""
     for setting in settings:
         sweep = make(setting)
-        err = max_error(sweep, ref_designs, ref_positions)[0]
-        print(f"  {label} at {setting:g}: error {err:.1e} m", flush=True)
-        if err <= TOL:
+        err, err_check, _ = max_error(sweep, refs)
+        print(
+            f"  {label} at {setting:g}: error {err:.1e} m ({ACCURACY_DESIGNS} Radau),"
+            f" {err_check:.1e} m (larger check)",
+            flush=True,
+        )
+        if max(err, err_check) <= TOL:
             return setting, sweep
     return setting, sweep
 
 
-def measure(name, sweep, n_designs, ref_designs, ref_positions, rows, repeats):
-    return measure_together(
-        {name: sweep}, n_designs, ref_designs, ref_positions, rows, repeats
-    )[name]
+def measure(name, sweep, n_designs, refs, rows, repeats):
+    return measure_together({name: sweep}, n_designs, refs, rows, repeats)[name]
 
 
-def measure_together(sweeps, n_designs, ref_designs, ref_positions, rows, repeats):
+def measure_together(sweeps, n_designs, refs, rows, repeats):
     """Rows for several sweeps (name -> sweep) timed in turn within each repeat, so a
     change of the shared machine's load falls on all of them alike: their ratio is
     what one pass measures. Returns name -> median seconds."""
     ds = designs(n_designs, seed=1)
-    errors = {n: max_error(s, ref_designs, ref_positions) for n, s in sweeps.items()}
+    errors = {n: max_error(s, refs) for n, s in sweeps.items()}
     for sweep in sweeps.values():
         jax.block_until_ready(sweep(ds))  # compile the batch shape (and refinements)
     times = {name: [] for name in sweeps}
@@ -238,12 +275,13 @@ def measure_together(sweeps, n_designs, ref_designs, ref_positions, rows, repeat
         for name, sweep in sweeps.items():
             times[name].append(median_time(lambda s=sweep: s(ds), 1))
     out = {}
-    for name, (err, flagged) in errors.items():
+    for name, (err, err_check, flagged) in errors.items():
         out[name] = seconds = statistics.median(times[name])
-        rows.append((name, n_designs, err, n_designs / seconds, flagged))
+        rows.append((name, n_designs, err, err_check, n_designs / seconds, flagged))
         print(
             f"  {name}: {n_designs} designs in {seconds:.3f} s, error {err:.1e} m"
-            f" ({flagged} of the reference designs flagged)",
+            f" (Radau), {err_check:.1e} m (larger check); {flagged} of the reference"
+            " designs flagged",
             flush=True,
         )
     return out
@@ -341,6 +379,12 @@ def main():
     parser.add_argument(
         "--repeats", type=int, default=REPEATS, help="timed runs per setting (median)"
     )
+    parser.add_argument(
+        "--check",
+        type=int,
+        default=CHECK_DESIGNS,
+        help="designs of the larger accuracy check (against ARS(2,2,2) at 2.5e-5 s)",
+    )
     parser.add_argument("--quick", action="store_true", help="fewer designs everywhere")
     parser.add_argument(
         "--sweep-only",
@@ -351,7 +395,7 @@ def main():
         "--t-end", type=float, default=6.0, help="horizon, s (default 6: the task)"
     )
     args = parser.parse_args()
-    for name in ("designs", "chunk", "repeats"):
+    for name in ("designs", "chunk", "repeats", "check"):
         value = getattr(args, name)
         if value < 1:
             parser.error(f"--{name} = {value} is not allowed: it must be >= 1")
@@ -369,6 +413,16 @@ def main():
     t0 = time.perf_counter()
     ref, radau_s = radau_positions(ref_designs)
     print(f"  {time.perf_counter() - t0:.0f} s; {radau_s:.2f} s per design (median)")
+    n_check = 100 if args.quick else args.check
+    check_designs = designs(n_check, seed=CHECK_SEED)
+    fine = caterjax_sweep(FINE_DT, jnp.float64, n_check)[0]
+    err_fine = float(np.max(np.abs(np.asarray(fine(ref_designs)) - ref)))
+    print(
+        f"larger check: {n_check} designs against ARS(2,2,2) at {FINE_DT:g} s, float64,"
+        f" which is within {err_fine:.1e} m of Radau on the {ACCURACY_DESIGNS}",
+        flush=True,
+    )
+    refs = ((ref_designs, ref), (check_designs, np.asarray(fine(check_designs))))
     rows = []
     chunk, repeats = min(args.chunk, n_big), args.repeats
     fixed_rows = {}
@@ -379,14 +433,13 @@ def main():
             lambda dt, s=scheme: caterjax_sweep(
                 dt, jnp.float32, ACCURACY_DESIGNS, scheme=s
             )[0],
-            (4e-3, 2e-3, 1e-3, 5e-4, 2.5e-4),
-            ref_designs,
-            ref,
+            FIXED_STEPS,
+            refs,
         )[0]
         for dtype, label in ((jnp.float32, "f32"), (jnp.float64, "f64")):
             name = f"{scheme} fixed dt={fixed_dt:g} {label} (loosest within 1e-4 m)"
             sweep = caterjax_sweep(fixed_dt, dtype, chunk, scheme=scheme)[0]
-            measure(name, sweep, n_big, ref_designs, ref, rows, repeats)
+            measure(name, sweep, n_big, refs, rows, repeats)
             fixed_rows[scheme, label] = rows[-1]
     print("cost of the error estimate, float32, dt 1e-3 (the two timed in turn):")
     plain, with_est = measure_together(
@@ -399,8 +452,7 @@ def main():
             )[0],
         },
         n_big,
-        ref_designs,
-        ref,
+        refs,
         rows,
         repeats,
     ).values()
@@ -412,7 +464,7 @@ def main():
             for dt in (2e-3, 1e-3):
                 sweep, stats = caterjax_sweep(dt, dtype, chunk, tol=TOL, scheme=scheme)
                 name = f"{scheme} tol=1e-4 start dt={dt:g} {label}"
-                measure(name, sweep, n_big, ref_designs, ref, rows, repeats)
+                measure(name, sweep, n_big, refs, rows, repeats)
                 print(
                     f"    refined {stats.get('refined', 0)} of {n_big}, estimate above"
                     f" tol after {MAX_LEVELS} halvings: {stats.get('missed', 0)}"
@@ -424,18 +476,15 @@ def main():
     rtols = (1e-2, 3e-3, 1e-3, 3e-4, 1e-4, 3e-5, 1e-5, 1e-6)
     solver = diffrax.Tsit5()
     label = "diffrax Tsit5 rtol"
-    rtol, sweep = loosest(
-        label, lambda r: diffrax_sweep(solver, r), rtols, ref_designs, ref
-    )
-    measure(
-        f"{label} {rtol:g}, PID, vmapped f64", sweep, n_diffrax, ref_designs, ref, rows, 1
-    )
-    diffrax_rate = rows[-1][3]
+    rtol, sweep = loosest(label, lambda r: diffrax_sweep(solver, r), rtols, refs)
+    measure(f"{label} {rtol:g}, PID, vmapped f64", sweep, n_diffrax, refs, rows, 1)
+    diffrax_rate = rows[-1][4]
     rows.append(
         (
             "scipy Radau rtol 1e-10 (the reference), loop",
             ACCURACY_DESIGNS,
             0.0,
+            float("nan"),
             1 / radau_s,
             0,
         )
@@ -443,16 +492,17 @@ def main():
 
     print(f"\nSweep of the {T_END:g} s crawl over {', '.join(NAMES)};")
     print(
-        "error = max |final position - Radau| (m) on the",
-        ACCURACY_DESIGNS,
-        "designs, over those not flagged as missing tol (flagged: how many were)",
+        f"error = max |final position - reference| (m): Radau on the {ACCURACY_DESIGNS}"
+        f" designs, and the larger check ({n_check} designs, ARS(2,2,2) at {FINE_DT:g}"
+        " s), over those not flagged as missing tol (flagged: how many were);"
+        f" {jax.local_device_count()} device(s)"
     )
-    head = f"{'tool':46s} {'designs':>8s} {'error':>8s} {'flagged':>8s} {'designs/s':>11s}"
-    print(f"{head} {'/ diffrax':>10s}")
-    for name, n, err, rate, flagged in rows:
-        flag = "" if err <= TOL else "  (misses 1e-4 m)"
+    head = f"{'tool':46s} {'designs':>8s} {'error':>8s} {'check':>8s} {'flagged':>8s}"
+    print(f"{head} {'designs/s':>11s} {'/ diffrax':>10s}")
+    for name, n, err, err_check, rate, flagged in rows:
+        flag = "" if not max(err, err_check) > TOL else "  (misses 1e-4 m)"
         print(
-            f"{name:46s} {n:8d} {err:8.1e} {flagged:8d} {rate:11.1f}"
+            f"{name:46s} {n:8d} {err:8.1e} {err_check:8.1e} {flagged:8d} {rate:11.1f}"
             f" {rate / diffrax_rate:10.1f}{flag}"
         )
     for scheme, (label, target) in itertools.product(
@@ -460,21 +510,22 @@ def main():
     ):
         row = fixed_rows[scheme, label]
         print(
-            f"{scheme} {label} at a fixed step within 1e-4 m on the {ACCURACY_DESIGNS}"
-            f" checked designs ({row[0]}): 100,000 designs in {100_000 / row[3]:.2f} s;"
-            f" {row[3] / diffrax_rate:.0f}x diffrax Tsit5 (no per-design guarantee)"
+            f"{scheme} {label} at a fixed step within 1e-4 m on the"
+            f" {ACCURACY_DESIGNS + n_check} checked designs ({row[0]}): 100,000 designs in"
+            f" {100_000 / row[4]:.2f} s; {row[4] / diffrax_rate:.0f}x diffrax Tsit5"
+            " (no per-design guarantee)"
         )
-        good = [r for r in tol_rows[scheme, label] if r[2] <= TOL]
+        good = [r for r in tol_rows[scheme, label] if max(r[2], r[3]) <= TOL]
         if not good:
             print(f"{scheme} {label} with tol: no start step met 1e-4 m on the references")
             continue
-        best = max(good, key=lambda r: r[3])
+        best = max(good, key=lambda r: r[4])
         print(
             f"{scheme} {label} with tol 1e-4 m, every design within it or flagged"
             f" ({best[0]}): 100,000 designs in"
-            f" {100_000 / best[3]:.2f} s after compilation; {best[3] / diffrax_rate:.0f}x"
+            f" {100_000 / best[4]:.2f} s after compilation; {best[4] / diffrax_rate:.0f}x"
             f" diffrax Tsit5 (target >= {target}x{', <= 10 s' if label == 'f32' else ''});"
-            f" {best[5]} of {n_big} flagged as missing it"
+            f" {best[6]} of {n_big} flagged as missing it"
         )
     print(f"load: {os.getloadavg()}")
     if args.sweep_only:

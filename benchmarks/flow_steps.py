@@ -1,16 +1,18 @@
-"""The exact-flow scheme at the fixed steps that hold on 200 designs, against ARS(2,2,2).
+"""The exact-flow scheme at the fixed steps that hold on 1,200 designs, against ARS(2,2,2).
 
     python benchmarks/flow_steps.py [--designs 20000] [--repeats 3]
 
 (about 5 minutes on 2 cores; needs the `bench` extra, as bench.py.)
 
-bench.py picks each scheme's loosest fixed step on its 50 accuracy designs; for
-`exact_flow` that is 4e-3 s, which 7 of 200 designs miss (docs/model.md 8.6). This
-times the steps that keep all 200 within 1e-4 m, `exact_flow` at 2.5e-3 and 2e-3 s
-(the latter also with the error estimate), in turn with ARS(2,2,2) at its 2.5e-4 s, in
-bench.py's layout (`caterjax_sweep`: one call of --designs random designs of the 6 s
-crawl, median of --repeats after a compiling run), float32 and float64. It prints
-designs/s and each rate's ratio to ARS(2,2,2)'s in the same pass.
+bench.py picks each scheme's loosest fixed step on its 50 Radau designs and its larger
+check (1,000 designs); on 50 alone `exact_flow` passes at 4e-3 s, which 7 of 200 and
+25 of 1,000 designs miss (docs/model.md 8.6). This times the steps that keep all of
+the 200 of docs/model.md 8.6 and bench.py's 1,000 within 1e-4 m, `exact_flow` at
+2.5e-3 and 2e-3 s (the latter also with the error estimate), in turn with ARS(2,2,2)
+at its 2.5e-4 s, in bench.py's layout (`caterjax_sweep`: one call of --designs random
+designs of the 6 s crawl split over one CPU device per core, median of --repeats after
+a compiling run), float32 and float64. It prints designs/s and each rate's ratio to
+ARS(2,2,2)'s in the same pass.
 """
 
 from __future__ import annotations

@@ -139,15 +139,15 @@ def test_lift_flow_is_the_exact_linear_flow():
     np.testing.assert_allclose(np.asarray(got), [1.2], rtol=1e-15)
 
 
-def crawl_errors(model, designs, t_end, dt, scheme, as_floats, sample=0.1):
+def crawl_errors(model, designs, t_end, dt, scheme, as_floats, sample=0.1, dtype=None):
     """The worst error (m) of the positions at every sample of each design against the
     reference, and the designs."""
     base = CrawlParams()
     traj = caterjax.simulate_batch(
         model, base.replace(**designs), t_end, dt, save_every=round(sample / dt),
-        scheme=scheme,
+        scheme=scheme, dtype=dtype,
     )  # fmt: skip
-    q, t = np.asarray(traj.q), np.asarray(traj.t[0])
+    q, t = np.asarray(traj.q, float), np.asarray(traj.t[0], float)
     n = model.n_segments
     worst = []
     for i in range(len(q)):
@@ -178,6 +178,26 @@ def test_exact_flow_three_segments(as_floats):
                          EXACT, as_floats)  # fmt: skip
     print(f"exact_flow, 3 segments, 3 s: worst {worst.max():.2e} m")
     assert worst.max() <= 1e-4, worst.max()
+
+
+def test_a_load_at_the_friction_limit_in_float32(as_floats):
+    """A design of the benchmark's space (the 52nd of 100 of seed 2) in which a segment
+    is held within 3.5e-4 of its friction limit: in float32 within 1e-5 m of the
+    reference at 1e-3 and 2.5e-4 s (measured 2.2e-6 and 3.4e-7 m). With |A - 1| clamped
+    at sqrt(eps) instead of 4 eps (friction_flow.CLAMP) it was 1.2e-4 m off at every step
+    from 1e-3 to 6.25e-5 s, which the error estimate cannot see (2.1e-6 m at 6.25e-5 s);
+    ARS(2,2,2) 2.8e-6 m at 2.5e-4 s."""
+    design = {
+        "k_E_hot": np.array([11.846459313223342]),
+        "k_C_hot": np.array([8.669901435389502]),
+        "delta_E": np.array([0.080679885666842]),
+        "mu_off": np.array([0.06951782674059073]),
+    }
+    for dt in (1e-3, 2.5e-4):
+        worst = crawl_errors(CrawlModel(), design, 6.0, dt, EXACT, as_floats,
+                             dtype=jnp.float32)  # fmt: skip
+        print(f"float32 at {dt:g} s: {worst.max():.2e} m")
+        assert worst.max() <= 1e-5, (dt, worst.max())
 
 
 def test_a_model_without_an_exact_flow_is_refused():

@@ -66,6 +66,28 @@ def test_measurement_kinds_are_built(tmp_path):
     assert kinds == [TraceMeasurement, PointValue]
 
 
+def test_an_experiment_runs_with_the_scheme_it_names(tmp_path):
+    """`scheme` in [[experiment]] is the integrator of that experiment's runs (fits,
+    profiles, figures); without it, the default."""
+    import numpy as np
+
+    from caterjax import ExactFlow, simulate
+
+    (tmp_path / "trace.csv").write_text(GOOD_TRACE)
+    recipe = tmp_path / "r.toml"
+    recipe.write_text(
+        LIFT_RECIPE.replace("t_end = 2.0", 't_end = 2.0\nscheme = "exact_flow"')
+    )
+    problem, _, _ = load_recipe(recipe)
+    (exp,) = problem.experiments
+    assert exp.scheme == ExactFlow()
+    got = exp.run({"M_max": 2.5}).q
+    want = simulate(exp.model, exp.params.replace(M_max=2.5), 2.0, scheme=ExactFlow()).q
+    np.testing.assert_array_equal(got, want)
+    default = simulate(exp.model, exp.params.replace(M_max=2.5), 2.0).q
+    assert np.max(np.abs(np.asarray(got) - np.asarray(default))) > 1e-6  # not the default
+
+
 def _run(tmp_path, capsys, recipe_text, trace_text=GOOD_TRACE):
     (tmp_path / "trace.csv").write_text(trace_text)
     recipe = tmp_path / "r.toml"
@@ -90,6 +112,10 @@ def _run(tmp_path, capsys, recipe_text, trace_text=GOOD_TRACE):
         (('model = "lift"', 'model = "lifts"'), ["model", "crawl, lift"]),
         (('type = "trace"', 'type = "curve"'), ["type", "curve"]),
         (("t_end = 2.0", "t_end = -2.0"), ["t_end", "> 0"]),
+        (
+            ("t_end = 2.0", 't_end = 2.0\nscheme = "exact"'),
+            ["experiment[0].scheme = 'exact'", "did you mean 'exact_flow'"],
+        ),
         (('name = "e"', 'name = "e"\nset = { m = -1.0 }'), ["m = -1.0", "> 0"]),
         (("title", "titel"), ["titel", "did you mean 'title'"]),
         (

@@ -47,6 +47,16 @@ def build_parser() -> Parser:
 HOST_DEVICES_FLAG = "--xla_force_host_platform_device_count"
 
 
+def one_device_per_core() -> None:
+    """One XLA CPU device per core this process may use, unless XLA_FLAGS already sets
+    the count. Only before JAX starts its backend (the count is read then)."""
+    flags = os.environ.get("XLA_FLAGS", "")
+    if HOST_DEVICES_FLAG not in flags:
+        has_affinity = hasattr(os, "sched_getaffinity")
+        cores = len(os.sched_getaffinity(0)) if has_affinity else os.cpu_count() or 1
+        os.environ["XLA_FLAGS"] = f"{flags} {HOST_DEVICES_FLAG}={cores}".strip()
+
+
 def configure_jax() -> None:
     """float64; one CPU device per core (unless XLA_FLAGS already sets the count), so
     a posterior's chains run in parallel (`inference.posterior.chains_parallel`;
@@ -54,11 +64,7 @@ def configure_jax() -> None:
     compilation cache (CATERJAX_CACHE_DIR; default ~/.cache/caterjax/xla; empty turns
     it off), so a rerun skips most compiling. Runs before JAX starts its backend (the
     device count is read then)."""
-    flags = os.environ.get("XLA_FLAGS", "")
-    if HOST_DEVICES_FLAG not in flags:
-        has_affinity = hasattr(os, "sched_getaffinity")
-        cores = len(os.sched_getaffinity(0)) if has_affinity else os.cpu_count() or 1
-        os.environ["XLA_FLAGS"] = f"{flags} {HOST_DEVICES_FLAG}={cores}".strip()
+    one_device_per_core()
     import jax
 
     # The command line computes in float64: files are for people, accuracy first.

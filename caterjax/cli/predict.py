@@ -180,7 +180,9 @@ def run(args) -> int:
     )
     out = prepare_out(args.out)
     print(f"predicting {name} to {t_end:g} s from {len(draws)} {source}")
-    traj = simulate_batch(exp.model, exp.params.replace(**changes), t_end, dt)
+    traj = simulate_batch(
+        exp.model, exp.params.replace(**changes), t_end, dt, scheme=exp.scheme
+    )
     cols = exp.model.columns()
     table = {"t [s]": np.asarray(traj.t[0] if np.ndim(traj.t) > 1 else traj.t)}
     panels = []

@@ -5,15 +5,8 @@ from __future__ import annotations
 from ..design.metrics import TOL_NOTE
 from ..models import registry
 from ..models.protocol import Model, failed_checks
-from ..solvers.integrate import (
-    MAX_REFINEMENTS,
-    SCHEMES,
-    check_run,
-    check_tol,
-    next_level,
-    scheme_named,
-    simulate,
-)
+from ..solvers.integrate import SCHEMES, check_run, scheme_named, simulate
+from ..solvers.tolerance import MAX_REFINEMENTS, check_tol, next_level
 from .common import parse_assignments, prepare_out
 
 

@@ -135,7 +135,7 @@ def run(args) -> int:
         import dataclasses
 
         from ..design.spec import check_scheme
-        from ..solvers.integrate import check_tol
+        from ..solvers.tolerance import check_tol
 
         tol = spec.tol if args.tol is None else check_tol("--tol", args.tol)
         scheme = spec.scheme

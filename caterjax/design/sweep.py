@@ -78,7 +78,8 @@ from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
 from ..errors import InputError
 from ..io.files import atomic_path, write_json
-from ..solvers.integrate import MAX_REFINEMENTS, SCHEMES, refine_to_tol
+from ..solvers.integrate import SCHEMES
+from ..solvers.tolerance import MAX_REFINEMENTS, refine_to_tol
 from ..version import version
 from . import metrics
 from .constraints import feasible

@@ -33,13 +33,15 @@ ON_GRID_RTOL = 1e-9
 
 @dataclasses.dataclass(frozen=True, eq=False)
 class Experiment:
-    """One simulated run: model (static), params (fixed values), t_end and dt in s."""
+    """One simulated run: model (static), params (fixed values), t_end and dt in s, and
+    the integration scheme (a member of solvers.SCHEMES; None: the default)."""
 
     name: str
     model: Model
     params: ParamSet
     t_end: float
     dt: float | None = None  # None: the model's default step
+    scheme: object = None
 
     def with_values(self, values: dict):
         """This experiment's params with the free values that belong to its model."""
@@ -48,7 +50,12 @@ class Experiment:
 
     def run(self, values: dict, save_every: int = 1) -> Trajectory:
         return simulate(
-            self.model, self.with_values(values), self.t_end, self.dt, save_every=save_every
+            self.model,
+            self.with_values(values),
+            self.t_end,
+            self.dt,
+            save_every=save_every,
+            scheme=self.scheme,
         )
 
     @property

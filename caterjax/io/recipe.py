@@ -25,7 +25,7 @@ from ..inference.problem import Problem
 from ..models import registry
 from ..optim.bounds import FreeParameter, default_bounds
 from ..optim.engine import OPTIMIZER_KEYS, Settings
-from ..solvers.integrate import check_run, sample_bytes
+from ..solvers.integrate import check_run, sample_bytes, scheme_named
 from .programme import read_programme_option
 from .toml import RUN_KEYS, TableReader, read_toml
 from .traces import SIGMA_PREFIX, load_trace
@@ -43,7 +43,7 @@ POSTERIOR_KEYS = (
     "metric",
     "seed",
 )
-EXPERIMENT_KEYS = ("name", *RUN_KEYS, "set")
+EXPERIMENT_KEYS = ("name", *RUN_KEYS, "scheme", "set")
 MEASUREMENT_KEYS = {
     "event": (
         "experiment",
@@ -150,7 +150,13 @@ def _experiment(recipe, index, table) -> Experiment:
         check_run(t_end, dt, 1, sample_bytes(model, params))  # fits in memory
     except InputError as err:
         r.fail(f"{r.where}: {err}")
-    return Experiment(name, model, params, t_end, dt)
+    scheme = r.get("scheme", str, None)
+    if scheme is not None:
+        try:
+            scheme = scheme_named(r.path("scheme"), scheme, model)
+        except InputError as err:
+            r.fail(str(err))
+    return Experiment(name, model, params, t_end, dt, scheme)
 
 
 def _columns(r: TableReader) -> list[str] | None:

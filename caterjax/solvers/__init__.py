@@ -3,14 +3,8 @@
 from .ars222 import ARS222
 from .exact_flow import ExactFlow
 from .imex_euler import IMEXEuler
-from .integrate import (
-    SCHEMES,
-    check_run,
-    refine_to_tol,
-    simulate,
-    simulate_batch,
-    simulate_batch_to_tol,
-)
+from .integrate import SCHEMES, check_run, simulate, simulate_batch
+from .tolerance import refine_to_tol, simulate_batch_to_tol, split_over
 
 __all__ = [
     "ARS222",
@@ -22,4 +16,5 @@ __all__ = [
     "simulate_batch",
     "simulate_batch_to_tol",
     "refine_to_tol",
+    "split_over",
 ]

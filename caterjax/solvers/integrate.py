@@ -20,7 +20,6 @@ import math
 
 import jax
 import jax.numpy as jnp
-import numpy as np
 from jax.flatten_util import ravel_pytree
 
 from ..errors import InputError, closest, require_finite
@@ -51,7 +50,6 @@ INNER = 4
 TABLE_ELEMENTS = 2**21
 
 SAFETY = 10.0  # the factor on the Richardson estimate (docs/model.md "Numerics")
-MAX_REFINEMENTS = 4  # halvings of the step a tolerance may ask for (dt / 16 at most)
 
 
 def compensated(step):
@@ -359,7 +357,7 @@ def sample_bytes(model, params, initial: State | None = None, dtype=None, n_desi
     return sum(rows) * n_designs * dtype.itemsize
 
 
-def _check_call(model, params, t_end, dt, save_every):
+def check_call(model, params, t_end, dt, save_every):
     """Checks shared by simulate and simulate_batch; returns (t_end, dt, save_every)."""
     dt = model.default_dt if dt is None else dt
     t_end, dt, save_every = check_run(t_end, dt, save_every)
@@ -396,7 +394,7 @@ def simulate(
     `Trajectory.err_est` by step doubling: one more run at about twice the step (half
     the steps, no saved samples), about 1.5x the cost (docs/model.md "Numerics").
     """
-    t_end, dt, save_every = _check_call(model, params, t_end, dt, save_every)
+    t_end, dt, save_every = check_call(model, params, t_end, dt, save_every)
     params.check(model.n_segments)
     dtype = jnp.dtype(dtype or jnp.result_type(float))
     params = jax.tree.map(lambda x: jnp.asarray(x, dtype), params)
@@ -433,7 +431,7 @@ def simulate_batch(
     here (use vmap). `estimate_error`: as in `simulate`, per design. To meet a
     tolerance on every design: `simulate_batch_to_tol`.
     """
-    t_end, dt, save_every = _check_call(model, params, t_end, dt, save_every)
+    t_end, dt, save_every = check_call(model, params, t_end, dt, save_every)
     sizes = set()
     for name, leaf in params.as_dict().items():
         shape = jnp.shape(leaf)
@@ -507,145 +505,4 @@ def _run(model, params, initial, t_end, dt, save_every, dtype, scheme, batched, 
         batched=batched,
         scheme=scheme,
         estimate=estimate,
-    )
-
-
-def check_tol(field: str, tol) -> float | None:
-    """A tolerance (None: none) as a float; InputError unless finite and > 0."""
-    if tol is None:
-        return None
-    tol = require_finite(field, tol)
-    if tol <= 0:
-        raise InputError(f"{field} = {tol!r} is not allowed: it must be > 0")
-    return tol
-
-
-def next_level(level, err, tol: float, order: int, max_refinements: int):
-    """The refinement level (halvings of the first step) at which each design, whose
-    error estimate at `level` is err, is expected to meet tol: err / 2^(order k) <= tol
-    after k more halvings (the estimate scales as h^order), at least one more and at
-    most max_refinements. A non-finite estimate goes one level further. Arrays of
-    shape (n,)."""
-    err = np.asarray(err, float)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        more = np.ceil(np.log2(np.maximum(err / tol, 1.0)) / order)
-    more = np.where(np.isfinite(more), np.maximum(more, 1), 1)
-    return np.minimum(np.asarray(level) + more, max_refinements).astype(int)
-
-
-def padded_rows(k: int, multiple: int, cap: int) -> int:
-    """Rows a re-run of k designs is padded to: the smallest 2^j or 3 * 2^(j-1) times
-    `multiple` that holds k (two sizes per octave, so at most a third of a run is
-    padding and few shapes compile), at most max(cap, k)."""
-    units = -(-k // multiple)
-    size = 1 << max(units - 1, 0).bit_length()  # the power of two >= units
-    if size >= 4 and 3 * size // 4 >= units:
-        size = 3 * size // 4
-    return min(multiple * size, max(cap, k))
-
-
-def refine_to_tol(
-    run,
-    n: int,
-    dt: float,
-    tol: float | None,
-    *,
-    order: int = DEFAULT_SCHEME.order,
-    multiple: int = 1,
-    first: int | None = None,
-    max_refinements: int = MAX_REFINEMENTS,
-):
-    """Re-run, at smaller steps, only the designs whose error estimate exceeds tol.
-
-    run(dt, rows) -> (result, err_est, h): `rows` an int array of design indices (padded
-    by `padded_rows`, repeating the last, so few shapes compile); result a pytree of
-    numpy arrays with a leading axis len(rows), err_est and h (s) numpy (len(rows),).
-    Designs 0..n-1 run at dt first (padded to `first` rows, default n). A design above
-    tol is re-run at dt / 2^L, L its `next_level` (the level at which an estimate that
-    scales as h^order would meet tol, so a design far above it skips the levels in
-    between), the designs of the lowest pending level together; one still above tol
-    goes on from its new estimate, up to L = max_refinements. Returns (result,
-    err_est, h, met) for the n designs, met = err_est <= tol (all True without tol).
-    """
-    first = first or n
-    rows = np.minimum(np.arange(first), n - 1)
-    result, err, h = run(dt, rows)
-    result = jax.tree.map(lambda a: a[:n], result)
-    err, h = err[:n], h[:n]
-    met = np.ones(n, bool) if tol is None else err <= tol
-    level = np.zeros(n, int)
-    while tol is not None:
-        pending = ~met & (level < max_refinements)
-        if not pending.any():
-            break
-        target = next_level(level, err, tol, order, max_refinements)
-        now = target[pending].min()
-        bad = np.flatnonzero(pending & (target == now))
-        size = padded_rows(bad.size, multiple, first)
-        padded = np.concatenate([bad, np.repeat(bad[-1:], size - bad.size)])
-        r, e, hh = run(dt / 2**now, padded)
-        k = bad.size
-        result = jax.tree.map(lambda a, b, bad=bad, k=k: _put(a, bad, b[:k]), result, r)
-        err, h = _put(err, bad, e[:k]), _put(h, bad, hh[:k])
-        level[bad] = now
-        met = err <= tol
-    return result, err, h, met
-
-
-def _put(a, rows, values):
-    a = np.array(a, copy=True)
-    a[rows] = values
-    return a
-
-
-def simulate_batch_to_tol(
-    model,
-    params,
-    t_end: float,
-    dt: float | None = None,
-    *,
-    tol: float,
-    save_every: int = 1,
-    dtype=None,
-    scheme=None,
-    max_refinements: int = MAX_REFINEMENTS,
-) -> Trajectory:
-    """`simulate_batch` with every design's error estimate within `tol` where possible.
-
-    All designs run at dt with the error estimate; those above tol are re-run (only
-    they) at dt / 2^L, L the halvings their estimate asks for (`refine_to_tol`), at
-    most max_refinements, with save_every times 2^L so the saved samples keep their
-    times. Returns the batched
-    Trajectory (numpy arrays) with per-design `h` (the step used) and `err_est`, and
-    checks["tol"] (the estimate met tol), which enters `ok`. Not jit-able (it looks at
-    the estimates); each refinement level and padded size compiles once.
-    """
-    tol = check_tol("tol", tol)
-    t_end, dt, save_every = _check_call(model, params, t_end, dt, save_every)
-    varied = {k: np.asarray(v) for k, v in params.as_dict().items() if np.ndim(v)}
-    n = max([len(v) for v in varied.values()], default=1)
-
-    def run(step, rows):
-        level = round(math.log2(dt / step))
-        p = params.replace(**{k: v[rows] for k, v in varied.items()})
-        traj = simulate_batch(
-            model,
-            p,
-            t_end,
-            step,
-            save_every=save_every * 2**level,
-            dtype=dtype,
-            scheme=scheme,
-            estimate_error=True,
-        )
-        traj = jax.tree.map(np.asarray, traj)
-        return traj, traj.err_est, traj.h
-
-    order = (scheme or DEFAULT_SCHEME).order
-    traj, err, h, met = refine_to_tol(
-        run, n, dt, tol, order=order, max_refinements=max_refinements
-    )
-    checks = {**traj.checks, "tol": met}
-    return dataclasses.replace(
-        traj, err_est=err, h=h, checks=checks, ok=np.asarray(traj.ok) & met
     )

@@ -26,9 +26,8 @@ x = L^-1(R -+ beta x), which is then nearly linear. Two Halley steps in the domi
 from the asymptotic start, then one Newton step taken with the iterate and its slope held
 constant (so the derivative is the implicit-function one, as in `solve_friction`).
 Measured on the 1.2 million (u0, alpha, tau) of 200 random 6 s crawls at 2e-3 s (float64,
-against bisection of the travel time): 99.99 % within 7.5e-9 of u (a sticking segment is
-kept sqrt(eps)/2 below its equilibrium), the worst 4.2e-6 relative; with one Halley step
-the worst was 1.8e-2.
+against bisection of the travel time): 99.99 % within 3.3e-15 of u (float32: 9.0e-7),
+the worst 4.2e-6 relative (float32: 2.0e-4); with one Halley step the worst was 1.8e-2.
 """
 
 from __future__ import annotations
@@ -37,6 +36,19 @@ import jax
 import jax.numpy as jnp
 
 from ..parameters import G_GRAVITY
+
+# |A - 1| and A + 1 are kept at least CLAMP eps, and a sticking segment CLAMP eps / 2
+# below its equilibrium in u. The clamp moves the equilibrium of a load within it of
+# the friction limit (c = ln(b / |a|) grows without bound as A -> 1), so it must be
+# small: with sqrt(eps) (3.5e-4 in float32) the equilibrium of a load at 1 - 1e-5 of
+# the limit is u = ln(2 / 3.5e-4) / 2 = 4.3 instead of atanh(1 - 1e-5) = 6.1, and one of
+# 100 random 6 s crawls was 1.2e-4 m off in float32 at every step from 1e-3 to
+# 6.25e-5 s (`tests/test_exact_flow.py`). Measured (2026-12-18)
+# on the 1.2 million flows of 200 random crawls (module docstring): with 4 eps 99.99 %
+# are within 3.3e-15 (float64) and 9.0e-7 (float32) of u, against 7.5e-9 and 1.7e-4
+# with sqrt(eps); the worst, 4.2e-6 and 2.0e-4, are not the clamp's (the same with 1 and
+# 64 eps).
+CLAMP = 4.0
 
 # Halley steps before the final Newton step. On 200 random 6 s crawls one already gave
 # the exact flow's errors to the digits shown (docs/model.md 8.6); two make every flow
@@ -86,7 +98,7 @@ def flow_u(u0, alpha, tau):
     sg_ = jax.lax.stop_gradient
     dtype = jnp.result_type(u0, alpha, tau)
     tiny = jnp.finfo(dtype).tiny
-    eps = jnp.sqrt(jnp.finfo(dtype).eps)  # keeps |A - 1|, A + 1 > 0 (c finite)
+    eps = CLAMP * jnp.finfo(dtype).eps  # keeps |A - 1|, A + 1 > 0 (c finite)
     s = jnp.where(alpha >= jnp.tanh(u0), 1.0, -1.0).astype(dtype)
     w0, A = s * u0, s * alpha
     slide = A >= 1

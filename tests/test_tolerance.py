@@ -1,0 +1,140 @@
+"""The tolerance (caterjax.solvers.tolerance): only the designs above it are re-run,
+each at the level its estimate asks for, and splitting the designs over devices does not
+change a result. (That the estimate bounds the true error: test_error_estimate.py.)"""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+import caterjax
+from caterjax import CrawlModel, CrawlParams
+from caterjax.errors import InputError
+
+
+def test_simulate_batch_to_tol_meets_it_and_keeps_the_sample_times():
+    p = CrawlParams().replace(
+        k_E_hot=np.linspace(5, 20, 5), mu_off=np.linspace(0.05, 0.2, 5)
+    )
+    model = CrawlModel()
+    coarse = caterjax.simulate_batch(model, p, 2.0, 4e-3, save_every=5, estimate_error=True)
+    tol = float(np.median(coarse.err_est))
+    traj = caterjax.simulate_batch_to_tol(model, p, 2.0, 4e-3, tol=tol, save_every=5)
+    np.testing.assert_array_equal(traj.t, coarse.t)
+    assert np.all(traj.err_est[traj.checks["tol"]] <= tol)
+    assert np.any(traj.h < 4e-3) and np.any(traj.h == 4e-3)
+    np.testing.assert_array_equal(traj.ok, np.asarray(coarse.ok) & traj.checks["tol"])
+
+
+def test_next_level_asks_for_the_halvings_an_order_p_estimate_needs():
+    from caterjax.solvers.tolerance import next_level
+
+    err = np.array([2e-4, 4.1e-4, 1e-3, 2.3e-3, 1e-2, np.nan, np.inf])
+    # order 2: the estimate falls 4x per halving, so 2e-4 needs 1, 4.1e-4 (> 4 tol) 2,
+    # 1e-3 (log4 10 = 1.66) 2, 2.3e-3 3, 1e-2 (log4 100 = 3.3) 4; non-finite: one more
+    got = next_level(np.zeros(7, int), err, 1e-4, 2, 6)
+    assert got.tolist() == [1, 2, 2, 3, 4, 1, 1]
+    # never beyond the last level, always at least one more than the current
+    got = next_level(np.array([3, 1]), np.array([1.0, 1.0001e-4]), 1e-4, 2, 4)
+    assert got.tolist() == [4, 2]
+    assert next_level(np.zeros(1, int), np.array([8.1e-4]), 1e-4, 1, 6).tolist() == [4]
+
+
+def test_padded_rows_are_powers_of_two_or_three_halves_of_one():
+    from caterjax.solvers.tolerance import padded_rows
+
+    sizes = [padded_rows(k, 1, 10**6) for k in range(1, 26)]
+    assert sizes[:9] == [1, 2, 3, 4, 6, 6, 8, 8, 12]
+    assert set(sizes) == {1, 2, 3, 4, 6, 8, 12, 16, 24, 32}
+    assert all(s >= k and s <= 1.5 * k for k, s in enumerate(sizes, 1) if k > 1)
+    assert padded_rows(1770, 1, 2000) == 2000  # capped at the first run's rows
+    assert padded_rows(1100, 1, 2000) == 1536
+    assert padded_rows(5, 4, 100) == 8 and padded_rows(9, 4, 100) == 12  # multiples
+
+
+def test_refine_to_tol_jumps_to_the_level_each_design_needs():
+    """A fake run whose estimate is c_i h^2: each design is re-run once, at its level."""
+    from caterjax.solvers.tolerance import refine_to_tol
+
+    c = np.array([1.0, 50.0, 300.0, 1e3, 3e3, 2e6])  # err at h = 1e-2: c * 1e-4
+    calls = []
+
+    def run(dt, rows):
+        calls.append((dt, len(rows)))
+        err = c[rows] * dt**2
+        return {"row": rows.astype(float)}, err, np.full(len(rows), dt)
+
+    result, err, h, met = refine_to_tol(run, 6, 1e-2, 1e-3, order=2, max_refinements=4)
+    # at h = 1e-2 the estimates are 1e-4, 5e-3, 3e-2, 0.1, 0.3, 200 (tol 1e-3): they need
+    # 0, 2, 3 and 4 halvings (c h^2 falls 4x per halving); the last two miss it at the
+    # last level (3e3 * 6.25e-4^2 = 1.2e-3)
+    np.testing.assert_array_equal(h, [1e-2, 2.5e-3, 1.25e-3, 6.25e-4, 6.25e-4, 6.25e-4])
+    assert met.tolist() == [True] * 4 + [False] * 2
+    np.testing.assert_array_equal(err, c * h**2)
+    np.testing.assert_array_equal(result["row"], np.arange(6))
+    # one run per level, each with only its designs, none at the levels skipped
+    assert calls == [(1e-2, 6), (2.5e-3, 1), (1.25e-3, 1), (6.25e-4, 3)]
+
+
+# run in a process of its own with two CPU devices (the device count is fixed when JAX
+# starts); prints the trajectory's fields that the test compares, as JSON
+TWO_DEVICES = """
+import json, jax, numpy as np
+jax.config.update("jax_enable_x64", True)
+import caterjax
+k, mu = np.linspace(5, 20, 5), np.linspace(0.05, 0.2, 5)
+p = caterjax.CrawlParams().replace(k_E_hot=k, mu_off=mu)
+devices = jax.local_devices() if {split} else None
+traj = caterjax.simulate_batch_to_tol(
+    caterjax.CrawlModel(), p, 2.0, 4e-3, tol={tol!r}, save_every=5, devices=devices
+)
+out = {{"q": traj.q, "h": traj.h, "err": traj.err_est}}
+out = {{k: np.asarray(v).tolist() for k, v in out.items()}}
+print(json.dumps({{"devices": len(jax.local_devices()), **out}}))
+"""
+
+
+def _run_two_devices(split: bool, tol: float) -> dict:
+    flags = os.environ.get("XLA_FLAGS", "") + " --xla_force_host_platform_device_count=2"
+    done = subprocess.run(
+        [sys.executable, "-c", TWO_DEVICES.format(split=split, tol=tol)],
+        env=dict(os.environ, XLA_FLAGS=flags),  # conftest's flags kept
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+    assert done.returncode == 0, done.stderr
+    return json.loads(done.stdout.strip().splitlines()[-1])
+
+
+def test_designs_split_over_two_devices_give_the_one_device_result():
+    """5 designs (padded to 6 for 2 devices), some refined: the same steps, estimates
+    and positions as on one device, to rounding (the programs are partitioned, not
+    changed)."""
+    p = CrawlParams().replace(
+        k_E_hot=np.linspace(5, 20, 5), mu_off=np.linspace(0.05, 0.2, 5)
+    )
+    coarse = caterjax.simulate_batch(
+        CrawlModel(), p, 2.0, 4e-3, save_every=5, estimate_error=True
+    )
+    tol = float(np.median(coarse.err_est))
+    one, two = _run_two_devices(False, tol), _run_two_devices(True, tol)
+    assert one["devices"] == two["devices"] == 2
+    h = np.array(two["h"])
+    assert np.any(h < 4e-3) and np.any(h == 4e-3)  # refinement was exercised
+    np.testing.assert_array_equal(h, one["h"])
+    np.testing.assert_allclose(two["err"], one["err"], rtol=1e-9, atol=0)
+    np.testing.assert_allclose(two["q"], one["q"], rtol=0, atol=1e-12)
+
+
+@pytest.mark.parametrize("devices", [[], ["cpu:0"]])
+def test_split_over_refuses_what_is_not_a_list_of_devices(devices):
+    from caterjax.solvers import split_over
+
+    with pytest.raises(InputError, match=r"devices = .* is not allowed: give a non-empty"):
+        split_over(devices)
