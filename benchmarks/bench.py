@@ -17,7 +17,8 @@ loosest rtol whose error on both sets is within 1e-4 m. Also: the error estimate
 cost against a plain fixed-step run (the two timed in turn within each repeat).
 Throughput is designs per second after compilation, median of --repeats runs (the
 machine is shared: compare ratios measured in one run), caterjax in calls of --chunk
-designs (a batched step costs less per design in larger batches: see CHUNK). Every
+designs (a batched step costs less per design in larger batches: see CHUNK), diffrax
+in one call of 1,024. Every
 batched run, caterjax's and diffrax's, is split over one CPU device per core (as the
 command line does; XLA_FLAGS=--xla_force_host_platform_device_count=1 for one device).
 Without --sweep-only also: the gradient of a fit loss, compilation time per model, and
@@ -76,8 +77,10 @@ REPEATS = 3
 # fixed overhead: measured (2026-12-17, 6 s crawl, float32, median of 3, one process per
 # step) at dt 1e-3 s 50.5, 47.6, 38.2, 29.4, 21.6, 23.1 ns per design-step at 2,000,
 # 5,000, 10,000, 20,000, 50,000, 100,000 designs; at dt 2.5e-4 s 42.2, 28.8, 33.6 ns at
-# 2,000, 20,000, 50,000. diffrax's vmapped rate does not depend on the batch (105-109
-# designs/s at 256, 1,024, 4,096 designs, rtol 3e-5), so it keeps 256.
+# 2,000, 20,000, 50,000 (one device; split over 2 devices, exact_flow's rate at 2.5e-3 s
+# was the same from 4,000 to 100,000 designs, 2026-12-18). On one device diffrax's
+# vmapped rate does not depend on the batch (105-109 designs/s at 256, 1,024, 4,096
+# designs, rtol 3e-5); on two it does (see n_diffrax).
 CHUNK = 20_000
 # the schemes compared (caterjax.solvers.SCHEMES): the default and the exact friction flow
 SCHEME_NAMES = ("ars222", "exact_flow")
@@ -472,12 +475,14 @@ def main():
                 tol_rows.setdefault((scheme, label), []).append(
                     (*rows[-1], stats.get("missed", 0))
                 )
-    n_diffrax = 64 if args.quick else 256
+    # split over 2 devices diffrax ran 117 designs/s at 256 designs and 188-201/s at 512
+    # to 2,048 (2026-12-18): its batch must be large enough for the devices too
+    n_diffrax = 128 if args.quick else 1024
     rtols = (1e-2, 3e-3, 1e-3, 3e-4, 1e-4, 3e-5, 1e-5, 1e-6)
     solver = diffrax.Tsit5()
     label = "diffrax Tsit5 rtol"
     rtol, sweep = loosest(label, lambda r: diffrax_sweep(solver, r), rtols, refs)
-    measure(f"{label} {rtol:g}, PID, vmapped f64", sweep, n_diffrax, refs, rows, 1)
+    measure(f"{label} {rtol:g}, PID, vmapped f64", sweep, n_diffrax, refs, rows, repeats)
     diffrax_rate = rows[-1][4]
     rows.append(
         (

@@ -2,7 +2,7 @@
 
     python benchmarks/flow_steps.py [--designs 20000] [--repeats 3]
 
-(about 5 minutes on 2 cores; needs the `bench` extra, as bench.py.)
+(about 8 minutes on 2 cores; needs the `bench` extra, as bench.py.)
 
 bench.py picks each scheme's loosest fixed step on its 50 Radau designs and its larger
 check (1,000 designs); on 50 alone `exact_flow` passes at 4e-3 s, which 7 of 200 and
@@ -11,8 +11,9 @@ the 200 of docs/model.md 8.6 and bench.py's 1,000 within 1e-4 m, `exact_flow` at
 2.5e-3 and 2e-3 s (the latter also with the error estimate), in turn with ARS(2,2,2)
 at its 2.5e-4 s, in bench.py's layout (`caterjax_sweep`: one call of --designs random
 designs of the 6 s crawl split over one CPU device per core, median of --repeats after
-a compiling run), float32 and float64. It prints designs/s and each rate's ratio to
-ARS(2,2,2)'s in the same pass.
+a compiling run), float32 and float64, and in the same turns diffrax Tsit5 (float64,
+rtol 3e-5, bench.py's loosest within 1e-4 m) on 512 of the designs. It prints designs/s
+and each rate's ratio to ARS(2,2,2)'s and to diffrax's in the same pass.
 """
 
 from __future__ import annotations
@@ -20,10 +21,14 @@ from __future__ import annotations
 import argparse
 import statistics
 
+import diffrax
 import jax
 import jax.numpy as jnp
-from bench import caterjax_sweep, median_time  # noqa: E402  (sets float64 on)
+from bench import caterjax_sweep, diffrax_sweep, median_time  # noqa: E402  (float64 on)
 from crawl_space import designs
+
+DIFFRAX_RTOL = 3e-5  # bench.py's loosest within 1e-4 m on its 1,050 designs
+DIFFRAX_DESIGNS = 512
 
 
 def main():
@@ -37,6 +42,11 @@ def main():
             parser.error(f"--{name} = {value} is not allowed: it must be >= 1")
     n = args.designs
     ds = designs(n, seed=1)  # bench.py's timing designs
+    # diffrax at bench.py's loosest rtol within 1e-4 m, on DIFFRAX_DESIGNS of the same
+    # designs (its vmapped rate does not depend on the batch), timed in the same turns
+    tsit5 = diffrax_sweep(diffrax.Tsit5(), DIFFRAX_RTOL)
+    few = ds[:DIFFRAX_DESIGNS]
+    jax.block_until_ready(tsit5(few))  # compile
     for dtype, label in ((jnp.float32, "float32"), (jnp.float64, "float64")):
         flow = "exact_flow"
         sweeps = {
@@ -50,14 +60,25 @@ def main():
         for sweep in sweeps.values():
             jax.block_until_ready(sweep(ds))  # compile
         times = {name: [] for name in sweeps}
+        slow = []
         for _ in range(args.repeats):  # in turn, so a change of load falls on all alike
             for name, sweep in sweeps.items():
                 times[name].append(median_time(lambda s=sweep: s(ds), 1))
+            slow.append(median_time(lambda: tsit5(few), 1))
         base = statistics.median(times["ars222 at 2.5e-4 s"])
+        rate = DIFFRAX_DESIGNS / statistics.median(slow)
         print(f"{label}, {n} designs, median of {args.repeats}:", flush=True)
         for name, t in times.items():
             s = statistics.median(t)
-            print(f"  {name:32s} {n / s:10,.0f} designs/s  {base / s:5.2f}x ars222")
+            print(
+                f"  {name:32s} {n / s:10,.0f} designs/s  {base / s:5.2f}x ars222"
+                f"  {n / s / rate:6.1f}x diffrax"
+            )
+        print(
+            f"  diffrax Tsit5 rtol {DIFFRAX_RTOL:g} (float64) {rate:10,.0f} designs/s"
+            f" ({DIFFRAX_DESIGNS} designs; runs of"
+            f" {', '.join(f'{t:.2f}' for t in slow)} s)"
+        )
 
 
 if __name__ == "__main__":
