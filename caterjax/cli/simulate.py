@@ -91,7 +91,7 @@ def run(args) -> int:
     tol = check_tol("--tol", args.tol)
     out = prepare_out(args.out)
     level = 0
-    while True:  # the step halvings the estimate asks for (solvers.next_level)
+    while True:  # the step halvings the estimate asks for (solvers.tolerance.next_level)
         h = dt / 2**level
         traj = simulate(model, params, t_end, h, estimate_error=True, scheme=scheme)
         err_est = float(traj.err_est)

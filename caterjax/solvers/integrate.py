@@ -358,7 +358,8 @@ def sample_bytes(model, params, initial: State | None = None, dtype=None, n_desi
 
 
 def check_call(model, params, t_end, dt, save_every):
-    """Checks shared by simulate and simulate_batch; returns (t_end, dt, save_every)."""
+    """Checks shared by simulate, simulate_batch and simulate_batch_to_tol; returns
+    (t_end, dt, save_every)."""
     dt = model.default_dt if dt is None else dt
     t_end, dt, save_every = check_run(t_end, dt, save_every)
     if not isinstance(params, model.params_type):
