@@ -82,34 +82,23 @@ def test_refine_to_tol_jumps_to_the_level_each_design_needs():
 
 
 # run in a process of its own with two CPU devices (the device count is fixed when JAX
-# starts); prints the trajectory's fields that the test compares, as JSON
+# starts): the same designs on JAX's default device and split over both; prints the
+# trajectories' fields that the test compares, as JSON
 TWO_DEVICES = """
 import json, jax, numpy as np
 jax.config.update("jax_enable_x64", True)
 import caterjax
 k, mu = np.linspace(5, 20, 5), np.linspace(0.05, 0.2, 5)
 p = caterjax.CrawlParams().replace(k_E_hot=k, mu_off=mu)
-devices = jax.local_devices() if {split} else None
-traj = caterjax.simulate_batch_to_tol(
-    caterjax.CrawlModel(), p, 2.0, 4e-3, tol={tol!r}, save_every=5, devices=devices
-)
-out = {{"q": traj.q, "h": traj.h, "err": traj.err_est}}
-out = {{k: np.asarray(v).tolist() for k, v in out.items()}}
-print(json.dumps({{"devices": len(jax.local_devices()), **out}}))
-"""
-
-
-def _run_two_devices(split: bool, tol: float) -> dict:
-    flags = os.environ.get("XLA_FLAGS", "") + " --xla_force_host_platform_device_count=2"
-    done = subprocess.run(
-        [sys.executable, "-c", TWO_DEVICES.format(split=split, tol=tol)],
-        env=dict(os.environ, XLA_FLAGS=flags),  # conftest's flags kept
-        capture_output=True,
-        text=True,
-        timeout=300,
+out = {{"devices": len(jax.local_devices())}}
+for name, devices in (("one", None), ("two", jax.local_devices())):
+    traj = caterjax.simulate_batch_to_tol(
+        caterjax.CrawlModel(), p, 2.0, 4e-3, tol={tol!r}, save_every=5, devices=devices
     )
-    assert done.returncode == 0, done.stderr
-    return json.loads(done.stdout.strip().splitlines()[-1])
+    fields = {{"q": traj.q, "h": traj.h, "err": traj.err_est}}
+    out[name] = {{k: np.asarray(v).tolist() for k, v in fields.items()}}
+print(json.dumps(out))
+"""
 
 
 def test_designs_split_over_two_devices_give_the_one_device_result():
@@ -123,8 +112,18 @@ def test_designs_split_over_two_devices_give_the_one_device_result():
         CrawlModel(), p, 2.0, 4e-3, save_every=5, estimate_error=True
     )
     tol = float(np.median(coarse.err_est))
-    one, two = _run_two_devices(False, tol), _run_two_devices(True, tol)
-    assert one["devices"] == two["devices"] == 2
+    flags = os.environ.get("XLA_FLAGS", "") + " --xla_force_host_platform_device_count=2"
+    done = subprocess.run(
+        [sys.executable, "-c", TWO_DEVICES.format(tol=tol)],
+        env=dict(os.environ, XLA_FLAGS=flags),  # conftest's flags kept
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+    assert done.returncode == 0, done.stderr
+    out = json.loads(done.stdout.strip().splitlines()[-1])
+    assert out["devices"] == 2
+    one, two = out["one"], out["two"]
     h = np.array(two["h"])
     assert np.any(h < 4e-3) and np.any(h == 4e-3)  # refinement was exercised
     np.testing.assert_array_equal(h, one["h"])
