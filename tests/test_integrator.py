@@ -270,6 +270,29 @@ def test_simulate_batch_equals_vmap(model, base, varied):
         )
 
 
+def _final_and_checks(model, params, traj):
+    """A per-design reduction: the final positions, the step check and the mass."""
+    return traj.q[-1], traj.checks["step"], params.m * traj.t[-1]
+
+
+def test_simulate_batch_reduce_equals_the_reduction_of_each_trajectory():
+    """`reduce` gives what applying it to each design's trajectory (vmap(simulate))
+    gives, to rounding (1e-12), with a leading design axis; thermal, 3 segments."""
+    model, base = cj.CrawlModel(n_segments=3, activation="thermal"), cj.CrawlParams(V=30.0)
+    values = {"V": np.linspace(20.0, 40.0, 4), "k_s": np.linspace(1e3, 3e3, 4)}
+    params = base.replace(**values)
+    out = cj.simulate_batch(model, params, 1.0, save_every=10, reduce=_final_and_checks)
+    trajs = cj.simulate_batch(model, params, 1.0, save_every=10)
+    ref = jax.vmap(
+        lambda V, k_s, tr: _final_and_checks(model, base.replace(V=V, k_s=k_s), tr)
+    )(*(jnp.asarray(v) for v in values.values()), trajs)
+    assert out[0].shape == (4, 3) and out[1].shape == (4,) and out[2].shape == (4,)
+    for a, b in zip(out, ref, strict=True):
+        np.testing.assert_allclose(
+            np.asarray(a, float), np.asarray(b, float), rtol=0, atol=1e-12
+        )
+
+
 def test_simulate_batch_flags_each_diverging_design():
     """A design that blows up is flagged in its own `ok` entry; the others are fine."""
     params = cj.CrawlParams()

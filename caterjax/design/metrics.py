@@ -15,8 +15,6 @@ interpolated (cubic Hermite in phi and omega), so it does not depend on the spac
 
 from __future__ import annotations
 
-import jax
-import jax.numpy as jnp
 import numpy as np
 
 from ..models.protocol import DIVERGED_NOTE
@@ -66,6 +64,11 @@ def _with_checks(model, params, traj):
     return values, {**traj.checks, **flags, "ok": flags["ok"] & traj.ok}
 
 
+def _with_estimate(model, params, traj):
+    values, flags = _with_checks(model, params, traj)
+    return {**values, "err_est": traj.err_est, "dt_used": traj.h}, flags
+
+
 def evaluate_batch(
     model,
     params,
@@ -80,25 +83,19 @@ def evaluate_batch(
     by all, or one value per design, shape (B,)) in `dtype` with `scheme`
     (simulate_batch's defaults if None); (metrics, flags), name -> (B,). With
     `estimate_error` the metrics also hold "err_est" (Trajectory.err_est) and "dt_used"
-    (the step, s)."""
-    k = save_every(dt, metric_dt)
-    traj = simulate_batch(
+    (the step, s). The metrics are computed inside the run (simulate_batch's `reduce`),
+    where its saved samples lie."""
+    return simulate_batch(
         model,
         params,
         t_end,
         dt,
-        save_every=k,
+        save_every=save_every(dt, metric_dt),
         estimate_error=estimate_error,
         dtype=dtype,
         scheme=scheme,
+        reduce=_with_estimate if estimate_error else _with_checks,
     )
-    axes = jax.tree.map(lambda x: 0 if jnp.ndim(x) else None, params)
-    values, flags = jax.vmap(lambda p, tr: _with_checks(model, p, tr), in_axes=(axes, 0))(
-        params, traj
-    )
-    if estimate_error:
-        values = {**values, "err_est": traj.err_est, "dt_used": traj.h}
-    return values, flags
 
 
 UNDEFINED_NOTE = "a metric is not finite"  # not ok, and no flag says why
