@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 
+import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
@@ -107,6 +108,39 @@ def test_analytic_oscillator_converges_at_each_schemes_order(scheme, observed_or
     # Measured: ARS(2,2,2) 2.001 and 2.000; IMEX Euler 1.003 and 1.001.
     for order in observed_order(errors):
         assert abs(order - scheme.order) <= 0.05, errors
+
+
+# The one-step map of the undamped, frictionless chain is linear; on its oscillating
+# mode (x = w h) it rotates by theta = x (1 + c_theta x^2 + O(x^4)) and scales by
+# r = 1 + c_r x^4 + O(x^6). Derived by hand from each scheme's stages (docs/model.md
+# 8.6): exact_flow (explicit midpoint load, trapezoid positions) c_theta = -1/48,
+# c_r = -1/32; ARS(2,2,2)'s explicit half (stability function 1 + z + z^2/2)
+# +1/6 and +1/8. The phase error sets the accuracy of a freely swinging segment.
+PHASE_AND_GAIN = {"exact_flow": (-1 / 48, -1 / 32), "ars222": (1 / 6, 1 / 8)}
+
+
+@pytest.mark.parametrize("name", list(PHASE_AND_GAIN))
+def test_the_oscillators_phase_and_gain_per_step_are_the_derived_ones(name):
+    c_theta, c_r = PHASE_AND_GAIN[name]
+    params = OSCILLATOR.replace(b=0.0)
+    w = math.sqrt(2 * K_EACH / (M1 * M2 / (M1 + M2)))
+    # linearised away from v = 0, where the friction solve's |v| has no derivative
+    at = jnp.array([0.01, -0.02, 0.1, 0.3])
+    for h in (5e-3, 2.5e-3):
+
+        def step(z, h=h):
+            start = State(z[:2], z[2:], jnp.zeros(0))
+            traj = caterjax.simulate(
+                CrawlModel(), params, h, h, initial=start, scheme=SCHEMES[name]
+            )
+            return jnp.concatenate([traj.q[-1], traj.v[-1]])
+
+        eig = np.linalg.eigvals(np.asarray(jax.jacfwd(step)(at)))
+        mode = eig[np.argmax(np.abs(eig.imag))]
+        x = w * h
+        # measured: within 0.3 % of the leading coefficients at x = 0.065 and 0.032
+        np.testing.assert_allclose((np.angle(mode) / x - 1) / x**2, c_theta, rtol=0.02)
+        np.testing.assert_allclose((abs(mode) - 1) / x**4, c_r, rtol=0.02)
 
 
 # --- (b) momentum conservation with friction off ------------------------------------
@@ -248,3 +282,21 @@ def test_friction_solve_is_exact_and_never_reverses_motion(K):
     # Friction only brakes: same sign as v_hat, never faster.
     assert np.all(np.asarray(v) * np.asarray(v_hat) >= 0)
     assert np.all(np.abs(np.asarray(v)) <= np.abs(np.asarray(v_hat)))
+
+
+@pytest.mark.parametrize("v_hat", [0.0, 1e-7, -3e-4, 0.02])
+def test_friction_solve_derivative_is_the_implicit_functions_at_zero_too(v_hat):
+    """dv/dv_hat = 1 / (1 + K sech^2(v / v_s)) (implicit function), also at v_hat = 0,
+    where the magnitude's derivative is 0; against central differences (step 1e-9 m/s,
+    float64, at rounding 1e-7 relative of the slope)."""
+    v_s, mu, h = 1e-3, 0.5, 2e-3
+    K = h * mu * G / v_s
+    slope = jax.grad(lambda x: solve_friction(x, h, mu, v_s))(v_hat)
+    v = solve_friction(v_hat, h, mu, v_s)
+    implicit = 1 / (1 + K / np.cosh(float(v) / v_s) ** 2)
+    np.testing.assert_allclose(float(slope), implicit, rtol=1e-12)
+    step = 1e-9
+    central = (
+        solve_friction(v_hat + step, h, mu, v_s) - solve_friction(v_hat - step, h, mu, v_s)
+    ) / (2 * step)
+    np.testing.assert_allclose(float(slope), float(central), rtol=1e-5)

@@ -43,8 +43,10 @@ def solve_friction(v_hat, h, mu, v_s):
     """Solve v = v_hat - h mu g tanh(v / v_s) per segment (backward-Euler friction).
 
     Shapes broadcast; h in s. Iterations run on the magnitude from a lower bound; the
-    last (Newton) step is taken with the iterate held constant so the derivative is the
-    implicit-function one, exact at convergence.
+    last (Newton) step is taken on the signed value (the equation is odd in v) with the
+    iterate held constant, so the derivative is the implicit-function one, exact at
+    convergence, at v_hat = 0 too (where a step on the magnitude would give 0: the
+    derivative of |v_hat| there).
     """
     K = h * mu * G_GRAVITY / v_s
     u_star = v_hat / v_s
@@ -57,10 +59,10 @@ def solve_friction(v_hat, h, mu, v_s):
         dg = 1 + K * s
         # Halley: u - 2 g g' / (2 g'^2 - g g''), g'' = -2 K th s
         u = u - g * dg / (dg * dg + g * K * th * s)
-    u = jax.lax.stop_gradient(u)
+    u = jax.lax.stop_gradient(jnp.where(u_star < 0, -u, u))
     th = jnp.tanh(u)
-    u = u - (u + K * th - a) / jax.lax.stop_gradient(1 + K * (1 - th * th))
-    return jnp.sign(u_star) * u * v_s
+    u = u - (u + K * th - u_star) / jax.lax.stop_gradient(1 + K * (1 - th * th))
+    return u * v_s
 
 
 @dataclasses.dataclass(frozen=True)
