@@ -320,6 +320,9 @@ def test_bad_specs_exit_2_with_one_clear_line(tmp_path, capsys, vary, expected):
         ('model = "crawl"\nt_end = 1.0\nmemory = 5', "unknown field 'sweep.memory'"),
         ('model = "crawl"\nt_end = 1.0\ndtype = "float16"', "sweep.dtype = 'float16' is"),
         ('model = "crawl"\nt_end = 1.0\nscheme = "rk4"', "sweep.scheme = 'rk4' is not"),
+        ('model = "crawl"\nt_end = 1.0\nspot_check = -1', "sweep.spot_check = -1 is not"),
+        ('model = "crawl"\nt_end = 1.0\nspot_check = 2.5', "sweep.spot_check = 2.5 is not"),
+        ('model = "crawl"\nt_end = 1.0\nspot_check = true', "spot_check = True is not"),
         (
             'model = "planar"\nt_end = 1.0\nscheme = "exact_flow"',
             "sweep.scheme = 'exact_flow' is not allowed for this model",

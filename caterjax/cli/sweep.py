@@ -113,6 +113,7 @@ def run(args) -> int:
 
     from ..design import metrics
     from ..design.spec import check_dtype, check_memory_mb, load_spec
+    from ..design.spot_check import summary as spot_summary
     from ..design.sweep import run_sweep
 
     cluster = distributed_args(args)
@@ -178,6 +179,8 @@ def run(args) -> int:
         f" {result.info['chunk_size']:,} on {len(run_info['devices'])} device(s){where},"
         f" {run_info['seconds']:.1f} s{shown}"
     )
+    if result.info["spot_check"] is not None:
+        print(spot_summary(result.info["spot_check"]))
     if missed and spec.dtype == "float32":
         print(
             "float32's rounding can keep a design's estimate above tol at every step;"

@@ -28,6 +28,7 @@ from ..solvers.integrate import MAX_SAVED_BYTES, check_run, sample_bytes, scheme
 from ..solvers.tolerance import check_tol
 from . import metrics
 from .constraints import read_constraints
+from .spot_check import SPOT_DESIGNS, check_spot_check
 
 METHODS = ("grid", "random", "lhs")
 SETUP_KEYS = (*RUN_KEYS, "metric_dt")
@@ -35,6 +36,7 @@ SWEEP_KEYS = (
     *SETUP_KEYS,
     *("set", "method", "n", "seed", "memory_mb", "metric", "maximize", "tol", "dtype"),
     "scheme",
+    "spot_check",
 )
 DTYPES = ("float64", "float32")  # a sweep's floating-point type (sweeps/README.md)
 AXIS_KEYS = ("values", "lower", "upper", "num", "log")
@@ -261,8 +263,9 @@ class SweepSpec:
 
     metric/maximize rank the designs (best design, plots); memory_mb is the budget a
     chunk of designs may use; dtype the floating-point type the designs run in (one of
-    DTYPES); scheme the integrator's name (solvers.SCHEMES). `document` is the spec as
-    given, `source` its file.
+    DTYPES); scheme the integrator's name (solvers.SCHEMES); spot_check how many of
+    its ok designs are re-run against a float64 reference at a sixteenth of their step
+    (`design.spot_check`; 0: none). `document` is the spec as given, `source` its file.
     """
 
     setup: Setup
@@ -279,6 +282,7 @@ class SweepSpec:
     tol: float | None = None
     dtype: str = "float64"
     scheme: str = "ars222"
+    spot_check: int = SPOT_DESIGNS
 
     @property
     def names(self) -> tuple[str, ...]:
@@ -356,6 +360,7 @@ def parse_spec(doc: dict, source: str = "<dict>") -> SweepSpec:
         _tol(r),
         _dtype(r),
         _scheme(r, setup),
+        _spot_check(r),
     )
     problem = check_memory_mb("sweep.memory_mb", spec.memory_mb)
     if problem:
@@ -394,6 +399,13 @@ def check_scheme(field: str, name: str, setup) -> str:
 def _scheme(r: SpecReader, setup) -> str:
     try:
         return check_scheme("sweep.scheme", r.get("scheme", str, "ars222"), setup)
+    except InputError as err:
+        r.fail(str(err))
+
+
+def _spot_check(r: SpecReader) -> int:
+    try:
+        return check_spot_check("sweep.spot_check", r.table.get("spot_check", SPOT_DESIGNS))
     except InputError as err:
         r.fail(str(err))
 

@@ -16,7 +16,8 @@ the devices; with one device this is plain jit.
 Output (out = DIR): DIR/parts/chunk_00000.csv, ... written atomically as each chunk
 finishes, then DIR/results.csv (all parts, in design order), DIR/results.parquet (the
 same table, when pyarrow is installed; sweep.json's "parquet" is null otherwise),
-DIR/sweep.json (the spec, provenance, chunking, devices, timing, best design); the
+DIR/sweep.json (the spec, provenance, chunking, devices, timing, best design, and the
+spot check of a few designs against a float64 reference, `design.spot_check`); the
 command line adds DIR/sweep.png. `resume=True` skips chunks whose part is already
 written; the parts of a chunk do not depend on when it ran, so the merged table equals
 an uninterrupted run's. Floats are written with Python's repr (17 significant digits at
@@ -84,6 +85,7 @@ from ..version import version
 from . import metrics
 from .constraints import feasible
 from .spec import SweepSpec
+from .spot_check import spot_check
 from .table import best_design, concat_tables, parse_table, to_csv, write_parquet
 
 OVERHEAD = 1  # measured: a design adds 0.5-1x its saved samples to the peak memory
@@ -473,6 +475,7 @@ def run_sweep(
         ],
         "complete": False,
         "parquet": None,
+        "spot_check": None,
         "runs": runs,
     }
     if out is not None and main:
@@ -482,7 +485,9 @@ def run_sweep(
     header = to_csv([columns(spec)])
     if main:
         table = _read(header, stage, chunks, texts)
+        spot = spot_check(spec, table, spec.spot_check)
         info.update(complete=True, best=best_design(spec, table), runs=[*runs, run])
+        info["spot_check"] = None if spot is None else spot.to_json(unit(spec, "err_est"))
         if out is not None:
             info["parquet"] = _write_merged(stage, header, chunks, table)
             write_json(stage / "sweep.json", info)

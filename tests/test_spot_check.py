@@ -1,0 +1,98 @@
+"""A sweep's spot check: the error it reports is the designs' true error (against an
+independent, much finer float64 run), a missed estimate is reported, the command line
+prints it and sweep.json keeps it."""
+
+from __future__ import annotations
+
+import json
+import tomllib
+
+import numpy as np
+
+import caterjax as cj
+from caterjax.cli.main import main
+from caterjax.design.spec import parse_spec
+from caterjax.design.spot_check import spot_check, summary
+from caterjax.design.sweep import run_sweep
+
+SPEC = """
+[sweep]
+model = "crawl"
+preset = "paper"
+t_end = 2.0
+dt = 2e-3
+method = "random"
+n = 12
+seed = 3
+dtype = "float32"
+spot_check = 4
+[vary.k_E_hot]
+lower = 5.0
+upper = 20.0
+[vary.mu_off]
+lower = 0.05
+upper = 0.2
+"""
+
+
+def _spec(text=SPEC):
+    return parse_spec(tomllib.loads(text))
+
+
+def test_the_spot_check_reports_each_designs_true_error():
+    """In float64, where a design's run is the same in any layout (to 1e-12 m), so the
+    reference is all that differs."""
+    spec = _spec(SPEC.replace('dtype = "float32"', 'dtype = "float64"'))
+    result = run_sweep(spec)
+    record = result.info["spot_check"]
+    table = result.table
+    assert len(record["designs"]) == 4 and record["unit"] == "m"
+    assert record["reference"] == "float64 at dt_used / 16"
+    for design, error in zip(record["designs"], record["error"], strict=True):
+        row = int(np.flatnonzero(table["design"] == design)[0])
+        params = spec.setup.base_params().replace(
+            **{n: float(table[n][row]) for n in spec.names}
+        )
+        run = cj.simulate(cj.CrawlModel(), params, 2.0, 2e-3, save_every=2)
+        # independent of the spot check's own reference: a 256th of the step
+        fine = cj.simulate(cj.CrawlModel(), params, 2.0, 2e-3 / 256, save_every=512)
+        true = float(np.max(np.abs(np.asarray(run.q) - np.asarray(fine.q))))
+        # measured (12 designs, ARS(2,2,2) and exact_flow): within 1.1 % of it
+        np.testing.assert_allclose(error, true, rtol=0.05)
+        assert error > 0
+    assert record["missed"] == [
+        d
+        for d, e, est in zip(
+            record["designs"], record["error"], record["err_est"], strict=True
+        )
+        if est < e
+    ]
+    # the same designs on a rerun (drawn with the spec's seed)
+    assert list(spot_check(spec, table, 4).designs) == record["designs"]
+
+
+def test_a_missed_estimate_is_reported():
+    spec = _spec()
+    table = dict(run_sweep(spec).table)
+    table["err_est"] = np.full_like(table["err_est"], 1e-12)  # an estimate that misses
+    record = spot_check(spec, table, 3).to_json("m")
+    assert record["missed"] == record["designs"] and len(record["designs"]) == 3
+    line = summary(record)
+    assert "err_est MISSED on 3" in line and "understates" in line
+
+
+def test_the_command_line_prints_it_and_sweep_json_keeps_it(tmp_path, capsys):
+    path = tmp_path / "spec.toml"
+    path.write_text(SPEC)
+    assert main(["sweep", str(path), "--out", str(tmp_path / "out")]) == 0
+    out = capsys.readouterr().out
+    line = next(x for x in out.splitlines() if x.startswith("spot check:"))
+    assert "4 random ok designs re-run in float64 at dt_used / 16" in line
+    record = json.loads((tmp_path / "out" / "sweep.json").read_text())["spot_check"]
+    assert len(record["designs"]) == 4
+    assert summary(record) == line
+
+
+def test_spot_check_zero_turns_it_off():
+    spec = _spec(SPEC.replace("spot_check = 4", "spot_check = 0"))
+    assert run_sweep(spec).info["spot_check"] is None
