@@ -96,3 +96,17 @@ def test_the_command_line_prints_it_and_sweep_json_keeps_it(tmp_path, capsys):
 def test_spot_check_zero_turns_it_off():
     spec = _spec(SPEC.replace("spot_check = 4", "spot_check = 0"))
     assert run_sweep(spec).info["spot_check"] is None
+
+
+def test_a_reference_too_long_to_run_skips_the_check_not_the_sweep(monkeypatch):
+    """The reference has 16x the steps; past the step limit the sweep still completes
+    and says why there is no spot check."""
+    from caterjax.solvers import integrate
+
+    spec = _spec(SPEC.replace("dt = 2e-3", "dt = 1e-2"))  # 200 steps; reference 3,200
+    monkeypatch.setattr(integrate, "MAX_STEPS", 1000)
+    result = run_sweep(spec)
+    assert result.info["complete"] and len(result.table["design"]) == 12
+    record = result.info["spot_check"]
+    assert "steps per run" in record["skipped"]
+    assert summary(record).startswith("spot check skipped: ")

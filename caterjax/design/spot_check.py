@@ -78,7 +78,9 @@ class SpotCheck:
 
 def summary(record: dict) -> str:
     """One line on a spot check's record (`SpotCheck.to_json`, sweep.json's
-    "spot_check")."""
+    "spot_check"; {"skipped": why} when the reference was too long a run)."""
+    if "skipped" in record:
+        return f"spot check skipped: {record['skipped']}"
     pairs = zip(record["error"], record["err_est"], strict=True)
     ratio = max(e / est if est > 0 else np.inf for e, est in pairs)
     head = (

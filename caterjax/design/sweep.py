@@ -485,9 +485,13 @@ def run_sweep(
     header = to_csv([columns(spec)])
     if main:
         table = _read(header, stage, chunks, texts)
-        spot = spot_check(spec, table, spec.spot_check)
         info.update(complete=True, best=best_design(spec, table), runs=[*runs, run])
-        info["spot_check"] = None if spot is None else spot.to_json(unit(spec, "err_est"))
+        try:
+            spot = spot_check(spec, table, spec.spot_check)
+            record = None if spot is None else spot.to_json(unit(spec, "err_est"))
+        except InputError as err:  # the reference is too long a run: the sweep stands
+            record = {"skipped": str(err)}
+        info["spot_check"] = record
         if out is not None:
             info["parquet"] = _write_merged(stage, header, chunks, table)
             write_json(stage / "sweep.json", info)
