@@ -64,3 +64,17 @@ def as_floats():
 def observed_order():
     """Function: errors at dt, dt/2, dt/4, ... -> list of observed orders."""
     return _observed_order
+
+
+@pytest.fixture(autouse=True)
+def _no_default_spot_check(monkeypatch):
+    """Sweeps in this process default to no spot check (`[sweep] spot_check = 0`).
+
+    The spot check compiles two more programs per sweep (measured 2026-12-18: the sweep,
+    CLI, design and toy-model tests 69 -> 113 s with it), and only tests/test_spot_check.py
+    is about it: its specs ask for it by name, and its test of the default restores it.
+    Processes a test starts (the multi-process sweep) keep the default of 8.
+    """
+    from caterjax.design import spec
+
+    monkeypatch.setattr(spec, "SPOT_DESIGNS", 0)

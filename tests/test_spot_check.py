@@ -110,3 +110,12 @@ def test_a_reference_too_long_to_run_skips_the_check_not_the_sweep(monkeypatch):
     record = result.info["spot_check"]
     assert "steps per run" in record["skipped"]
     assert summary(record).startswith("spot check skipped: ")
+
+
+def test_a_spec_without_spot_check_checks_eight_designs(monkeypatch):
+    """The default, which the suite's conftest turns off elsewhere."""
+    from caterjax.design import spec as spec_module
+    from caterjax.design import spot_check as spot_module
+
+    monkeypatch.setattr(spec_module, "SPOT_DESIGNS", spot_module.SPOT_DESIGNS)
+    assert _spec(SPEC.replace("spot_check = 4\n", "")).spot_check == 8
