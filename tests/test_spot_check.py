@@ -75,7 +75,7 @@ def test_a_missed_estimate_is_reported():
     spec = _spec()
     table = dict(run_sweep(spec).table)
     table["err_est"] = np.full_like(table["err_est"], 1e-12)  # an estimate that misses
-    record = spot_check(spec, table, 3).to_json("m")
+    record = {**spot_check(spec, table, 3).to_json("m"), "seconds": 1.0}
     assert record["missed"] == record["designs"] and len(record["designs"]) == 3
     line = summary(record)
     assert "err_est MISSED on 3" in line and "understates" in line

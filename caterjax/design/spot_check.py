@@ -86,7 +86,7 @@ def summary(record: dict) -> str:
     head = (
         f"spot check: {len(record['designs'])} random ok designs re-run in"
         f" {record['reference']}: error at most {record['max_error']:.2g}"
-        f" {record['unit']}, at most {ratio:.2g}x its err_est"
+        f" {record['unit']}, at most {ratio:.2g}x its err_est ({record['seconds']:.1f} s)"
     )
     missed = record["missed"]
     if not missed:

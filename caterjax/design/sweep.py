@@ -486,11 +486,14 @@ def run_sweep(
     if main:
         table = _read(header, stage, chunks, texts)
         info.update(complete=True, best=best_design(spec, table), runs=[*runs, run])
+        t0 = time.perf_counter()
         try:
             spot = spot_check(spec, table, spec.spot_check)
             record = None if spot is None else spot.to_json(unit(spec, "err_est"))
         except InputError as err:  # the reference is too long a run: the sweep stands
             record = {"skipped": str(err)}
+        if record is not None:
+            record["seconds"] = time.perf_counter() - t0
         info["spot_check"] = record
         if out is not None:
             info["parquet"] = _write_merged(stage, header, chunks, table)
