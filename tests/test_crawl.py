@@ -124,7 +124,7 @@ def test_the_oscillators_phase_and_gain_per_step_are_the_derived_ones(name):
     c_theta, c_r = PHASE_AND_GAIN[name]
     params = OSCILLATOR.replace(b=0.0)
     w = math.sqrt(2 * K_EACH / (M1 * M2 / (M1 + M2)))
-    # linearised away from v = 0, where the friction solve's |v| has no derivative
+    # the map is linear, so any state gives it; one with both segments moving
     at = jnp.array([0.01, -0.02, 0.1, 0.3])
     for h in (5e-3, 2.5e-3):
 
