@@ -21,8 +21,9 @@ import caterjax as cj
 from caterjax.cli.main import main
 from caterjax.design import metrics as sweep_metrics
 from caterjax.design import sweep as sweep_module
+from caterjax.design.chunks import bytes_per_design, chunk_size
 from caterjax.design.spec import load_spec, parse_spec
-from caterjax.design.sweep import bytes_per_design, chunk_size, run_sweep
+from caterjax.design.sweep import run_sweep
 from caterjax.design.table import read_table
 from caterjax.errors import InputError
 from caterjax.models import thermal
