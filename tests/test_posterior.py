@@ -14,7 +14,9 @@ from test_toy_model import Oscillator, OscParams, exact
 
 import caterjax as cj
 from caterjax.cli.main import main
-from caterjax.inference.posterior import PosteriorSettings, bulk_ess, rhat, sample
+from caterjax.inference import nuts
+from caterjax.inference.mcmc_diagnostics import bulk_ess, rhat
+from caterjax.inference.posterior import PosteriorSettings, sample
 
 pytest.importorskip("blackjax")
 
@@ -63,9 +65,7 @@ def test_credible_intervals_contain_the_truth_and_chains_mix(registered, setting
 
 @pytest.mark.parametrize("metric", ["adapt", "gauss-newton"])
 def test_the_warmup_reports_progress(registered, monkeypatch, metric):
-    from caterjax.inference import posterior
-
-    monkeypatch.setattr(posterior, "WARMUP_REPORT_S", 0.0)  # a line per NUTS step
+    monkeypatch.setattr(nuts, "WARMUP_REPORT_S", 0.0)  # a line per NUTS step
     problem = _problem([cj.FreeParameter("k", 5.0, 1.0, 20.0)], 0.02)
     result = cj.identify(problem, cj.Settings(starts=1, profile=False))
     lines = []
@@ -103,7 +103,7 @@ def test_every_chunk_of_draws_reuses_one_compiled_program(registered, monkeypatc
 
         return call
 
-    monkeypatch.setattr(posterior, "CHUNK", 10)
+    monkeypatch.setattr(nuts, "CHUNK", 10)
     monkeypatch.setattr(posterior, "chains_parallel", recording)
     problem = _problem([cj.FreeParameter("k", 5.0, 1.0, 20.0)], 0.02)
     result = cj.identify(problem, cj.Settings(starts=1, profile=False))

@@ -59,7 +59,7 @@ def one_device_per_core() -> None:
 
 def configure_jax() -> None:
     """float64; one CPU device per core (unless XLA_FLAGS already sets the count), so
-    a posterior's chains run in parallel (`inference.posterior.chains_parallel`;
+    a posterior's chains run in parallel (`inference.nuts.chains_parallel`;
     computations use the first device unless they ask for more); and an on-disk
     compilation cache (CATERJAX_CACHE_DIR; default ~/.cache/caterjax/xla; empty turns
     it off), so a rerun skips most compiling. Runs before JAX starts its backend (the

@@ -354,7 +354,7 @@ def _posterior(recipe, f: TableReader):
 
 def _prior(r: TableReader, name: str, lower: float, upper: float):
     """[free.NAME] prior = { normal = [mu, sd] } or { lognormal = [median, sd_log] }."""
-    from ..inference.posterior import PRIOR_KINDS
+    from ..inference.priors import PRIOR_KINDS
 
     table = r.get("prior", dict, None)
     if table is None:
