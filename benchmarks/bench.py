@@ -50,7 +50,7 @@ import numpy as np  # noqa: E402
 import caterjax as cj  # noqa: E402
 from caterjax.cli.main import one_device_per_core  # noqa: E402
 from caterjax.solvers import split_over  # noqa: E402
-from caterjax.solvers.integrate import SCHEMES  # noqa: E402
+from caterjax.solvers.schemes import SCHEMES  # noqa: E402
 from caterjax.solvers.tolerance import MAX_REFINEMENTS as MAX_LEVELS  # noqa: E402
 
 # One CPU device per core, as `caterjax` on the command line gives itself (unless

@@ -101,10 +101,10 @@ def test_spot_check_zero_turns_it_off():
 def test_a_reference_too_long_to_run_skips_the_check_not_the_sweep(monkeypatch):
     """The reference has 16x the steps; past the step limit the sweep still completes
     and says why there is no spot check."""
-    from caterjax.solvers import integrate
+    from caterjax.solvers import run_limits
 
     spec = _spec(SPEC.replace("dt = 2e-3", "dt = 1e-2"))  # 200 steps; reference 3,200
-    monkeypatch.setattr(integrate, "MAX_STEPS", 1000)
+    monkeypatch.setattr(run_limits, "MAX_STEPS", 1000)
     result = run_sweep(spec)
     assert result.info["complete"] and len(result.table["design"]) == 12
     record = result.info["spot_check"]

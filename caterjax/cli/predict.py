@@ -141,7 +141,8 @@ def run(args) -> int:
     from ..io.files import column_unit, write_table
     from ..io.recipe import load_recipe
     from ..report.figures import plt, save
-    from ..solvers.integrate import check_run, simulate_batch
+    from ..solvers.integrate import simulate_batch
+    from ..solvers.run_limits import check_run
 
     doc, path = _read_result(args.result)
     if args.samples < 2 or args.samples > 100_000:

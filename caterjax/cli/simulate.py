@@ -5,7 +5,9 @@ from __future__ import annotations
 from ..design.metrics import TOL_NOTE
 from ..models import registry
 from ..models.protocol import Model, failed_checks
-from ..solvers.integrate import SCHEMES, check_run, scheme_named, simulate
+from ..solvers.integrate import simulate
+from ..solvers.run_limits import check_run
+from ..solvers.schemes import SCHEMES, scheme_named
 from ..solvers.tolerance import MAX_REFINEMENTS, check_tol, next_level
 from .common import parse_assignments, prepare_out
 

@@ -24,7 +24,8 @@ from ..io.toml import RUN_KEYS, TableReader, read_toml
 from ..models import registry
 from ..models.gait import check_n_segments
 from ..models.protocol import check_activation
-from ..solvers.integrate import MAX_SAVED_BYTES, check_run, sample_bytes, scheme_named
+from ..solvers.run_limits import MAX_SAVED_BYTES, check_run, sample_bytes
+from ..solvers.schemes import scheme_named
 from ..solvers.tolerance import check_tol
 from . import metrics
 from .constraints import read_constraints

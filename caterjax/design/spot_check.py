@@ -29,7 +29,8 @@ import jax.numpy as jnp
 import numpy as np
 
 from ..errors import InputError
-from ..solvers.integrate import SCHEMES, simulate_batch
+from ..solvers.integrate import simulate_batch
+from ..solvers.schemes import SCHEMES
 from . import metrics
 
 SPOT_DESIGNS = 8  # designs a sweep checks by default ([sweep] spot_check)

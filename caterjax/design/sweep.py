@@ -39,7 +39,7 @@ from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
 from ..errors import InputError
 from ..io.files import atomic_path, write_json
-from ..solvers.integrate import SCHEMES
+from ..solvers.schemes import SCHEMES
 from ..solvers.tolerance import MAX_REFINEMENTS, refine_to_tol
 from ..version import version
 from . import metrics

@@ -24,9 +24,11 @@ from ..errors import InputError, closest
 from ..models.parameters import ParamSet
 from ..models.protocol import Model
 from ..models.trajectory import Trajectory, first_crossing
-from ..solvers.integrate import saved_samples, simulate
 
 # A sample time within this fraction of the save interval from a saved sample is read
+from ..solvers.integrate import simulate
+from ..solvers.run_limits import saved_samples
+
 # off that sample (see `save_interval`)
 ON_GRID_RTOL = 1e-9
 

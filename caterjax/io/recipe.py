@@ -25,7 +25,8 @@ from ..inference.problem import Problem
 from ..models import registry
 from ..optim.bounds import FreeParameter, default_bounds
 from ..optim.engine import OPTIMIZER_KEYS, Settings
-from ..solvers.integrate import check_run, sample_bytes, scheme_named
+from ..solvers.run_limits import check_run, sample_bytes
+from ..solvers.schemes import scheme_named
 from .programme import read_programme_option
 from .toml import RUN_KEYS, TableReader, read_toml
 from .traces import SIGMA_PREFIX, load_trace

@@ -192,7 +192,7 @@ class Model(abc.ABC):
         """The time-only inputs of the dynamics at time t (s): a pytree, for example a
         gait's smoothed magnet and heater signals. The three functions below receive
         it as `d` instead of the time. The integrator evaluates it for all of a run's
-        stage times before stepping (`solvers.integrate.drive_inputs`), which takes
+        stage times before stepping (`solvers.march.drive_inputs`), which takes
         its kernels out of the chain of dependent steps. The default is t itself, for
         models whose rates read the time directly."""
         return t

@@ -47,7 +47,7 @@ class ARS222:
     def step(self, model, params, drives, y: State, h) -> tuple[State, jax.Array]:
         """One step of size h (s) from state y; drives: the model's drive at each of
         `stage_times`. Returns the new state and the coordinates' increment over the
-        step (the integrator sums it with compensation, `integrate.compensated`)."""
+        step (the integrator sums it with compensation, `march.compensated`)."""
         d1, d2, d3 = drives
         a1, r1 = model.explicit_rates(d1, y, params)
         q2 = y.q + GAMMA * h * y.v

@@ -18,7 +18,9 @@ from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
 from ..errors import InputError, require_finite
 from ..models.trajectory import Trajectory
-from .integrate import DEFAULT_SCHEME, check_call, simulate_batch
+from .integrate import simulate_batch
+from .run_limits import check_call
+from .schemes import DEFAULT_SCHEME
 
 MAX_REFINEMENTS = 4  # halvings of the step a tolerance may ask for (dt / 16 at most)
 

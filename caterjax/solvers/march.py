@@ -1,0 +1,161 @@
+"""The loops a run is made of: `march` (nested scans of at most INNER steps, saving
+after every block), Kahan-compensated coordinates (`compensated`), the drive's inputs
+per step (`drive_inputs`) and the carry tied to the parameters (`tied_to`)."""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+from jax.flatten_util import ravel_pytree
+
+from ..models.state import State
+
+# Steps run in loops of at most INNER iterations, nested. Measured (2026-12-13, jax
+# 0.10.2, CPU, one 6 s crawl, 6,000 steps, float64): a loop of a few steps inside
+# another runs 3.2x faster than one flat loop of 6,000 steps (22 against 72 ms), or than
+# an inner loop of >= 100 steps (75 ms). The fast range shrinks as the loop body grows:
+# with the states emitted it ends below 50 steps, and for the forward-mode Jacobian in
+# 4 parameters (a trace fit's residuals) an inner loop of 10 took 85 ms, of 2-6 steps
+# 30-32 ms. So 4. (jax.lax.scan's `unroll` made it slower.)
+INNER = 4
+
+# The largest drive table computed before a run's loops, numbers (16 MB in float64)
+TABLE_ELEMENTS = 2**21
+
+
+def compensated(step):
+    """A step on (state, c) from step(y, k, x) -> (state, dq): the coordinates are
+    summed with Kahan's compensation c (the low-order part lost by the last addition,
+    subtracted from the next increment), so their rounding does not grow with the
+    number of steps.
+
+    A creeping segment gains a few ulp of its position per step, and in float32 the
+    rounding of those additions grew as the step shrank. Measured (2026-12-17, the 6 s
+    crawl on 200 random designs against a float64 run at 2.5e-5 s): at 6.25e-5 s the
+    worst and median errors were 3.4e-4 and 5.8e-5 m, and 169 error estimates were
+    above 1e-4 m; with the compensation 9.0e-5 and 1.4e-5 m, 38 estimates. At
+    2.5e-4 s the median fell from 1.1e-5 to 3.3e-6 m.
+    """
+
+    def run(carry, k, x):
+        y, c = carry
+        new, dq = step(y, k, x)
+        dq = dq - c
+        q = y.q + dq
+        return State(q, new.v, new.T), (q - y.q) - dq
+
+    return run
+
+
+def march_compensated(step, inputs, y0, params, n_saves, per_save, dtype, keep):
+    """`march` of a scheme's step(y, k, x) -> (state, dq) from state y0, `compensated`
+    and with its carry `tied_to` params; returns (final state, keep(state) after each
+    block, stacked)."""
+    start = tied_to((y0, jnp.zeros_like(y0.q)), params)
+    (y_end, _), saved = march(
+        compensated(step), inputs, start, n_saves, per_save, dtype, lambda c: keep(c[0])
+    )
+    return y_end, saved
+
+
+def march(step, inputs, y0, n_saves: int, per_save: int, dtype, keep=lambda y: y):
+    """(final carry, keep(carry) after each of n_saves blocks of per_save steps,
+    stacked on a leading axis) for step(y, k, x) -> y, k the step index (a float of
+    `dtype`) and x its time-only inputs: inputs(ks) gives them for the step indices ks
+    (m,), a pytree with a leading axis m, once for each loop of at most INNER steps
+    (see `drive_inputs`). The loops are nested so that none but the outer ones runs
+    more than INNER iterations (see INNER)."""
+
+    def carry_and_save(y):
+        return y, keep(y)
+
+    def scan_steps(body, y, ks):
+        return jax.lax.scan(lambda y, kx: body(step(y, *kx)), y, (ks, inputs(ks)))
+
+    def steps(y, k0, n):
+        q, r = divmod(n, INNER)
+
+        def inner(y, ks):
+            return scan_steps(lambda y: (y, None), y, ks)[0]
+
+        if q:
+            base = jnp.arange(INNER, dtype=dtype)
+            y = jax.lax.scan(
+                lambda y, j: (inner(y, k0 + j * INNER + base), None),
+                y,
+                jnp.arange(q, dtype=dtype),
+            )[0]
+        if r:
+            y = inner(y, k0 + q * INNER + jnp.arange(r, dtype=dtype))
+        return y
+
+    if per_save > 1:
+        return jax.lax.scan(
+            lambda y, j: carry_and_save(steps(y, j * per_save, per_save)),
+            y0,
+            jnp.arange(n_saves, dtype=dtype),
+        )
+
+    # one step per sample: group the samples, INNER to a group
+    def emit(y, ks):
+        return scan_steps(carry_and_save, y, ks)
+
+    q, r = divmod(n_saves, INNER)
+    parts = []
+    y = y0
+    if q:
+        base = jnp.arange(INNER, dtype=dtype)
+        y, ys = jax.lax.scan(
+            lambda y, j: emit(y, j * INNER + base), y, jnp.arange(q, dtype=dtype)
+        )
+        parts.append(jax.tree.map(lambda a: a.reshape((q * INNER, *a.shape[2:])), ys))
+    if r:
+        y, ys = emit(y, q * INNER + jnp.arange(r, dtype=dtype))
+        parts.append(ys)
+    return y, jax.tree.map(lambda *a: jnp.concatenate(a), *parts)
+
+
+def drive_inputs(model, params, scheme, h, n_steps: int, batched: bool):
+    """(inputs, unpack) for `march`: inputs(ks) gives the step's time-only inputs for
+    the step indices ks (t = k h), and unpack(x) the tuple over `scheme.stage_times`
+    of the model's drive that `scheme.step` takes.
+
+    A run in any layout but (channels, designs) (one design, or vmapped designs,
+    chains or starts) reads the drive from a table of the whole run's stage times, one
+    raveled row per step, computed before the loops: that takes the drive's kernels out
+    of the chain of dependent steps. A run in the (channels, designs) layout, or one
+    whose table would exceed TABLE_ELEMENTS numbers (per run; a vmapped run multiplies
+    it by its batch), computes the drive inside each step from k. Measured (2026-12-13,
+    2 cores, float64, alternating the trees 5 times): one 6 s crawl 37-42 -> 27-32 ms;
+    the posterior's 2-chain log-density gradient no measurable change; 2,000 designs
+    in the (channels, designs) layout 3.7x slower with the table (its row is sliced
+    inside every design-wide kernel), so that layout keeps the drive per step."""
+
+    def at(k):
+        return tuple(model.drive(t, params) for t in scheme.stage_times(k * h, h))
+
+    shapes = jax.eval_shape(at, jnp.zeros((), h.dtype))
+    width = sum(a.size for a in jax.tree.leaves(shapes))
+    if batched or n_steps * width > TABLE_ELEMENTS:
+        return (lambda ks: ks), at
+    _, unpack = ravel_pytree(jax.tree.map(lambda a: jnp.zeros(a.shape, a.dtype), shapes))
+    table = jax.vmap(lambda k: ravel_pytree(at(k))[0])(jnp.arange(n_steps, dtype=h.dtype))
+    return (lambda ks: table[ks.astype(jnp.int32)]), unpack
+
+
+def tied_to(y0, params):
+    """y0 (a loop's initial carry, a pytree of arrays), made to depend on every
+    parameter (a select on a constant-true predicate, which XLA removes: same values,
+    no run cost).
+
+    jax.lax.scan finds which carries have a tangent (jvp) or a batch axis (vmap) by a
+    fixpoint, tracing its body again whenever a carry gains one after a step. The rest
+    state does not depend on the parameters, so under a fit's vmap over starts of a
+    forward-mode Jacobian every loop of `march` was traced at least twice at each
+    level of nesting. With the carry (state and compensation) tied to the parameters
+    from the start the first trace is the last. Measured (2026-12-17, 2 cores, calm,
+    three alternating pairs of processes): tracing the Levenberg-Marquardt residuals of
+    fit/prototype_lift.toml (vmap over 4 starts of jacfwd) 0.92-1.22 -> 0.53-0.85 s.
+    """
+    anchor = sum(jnp.sum(leaf) for leaf in jax.tree.leaves(params))
+    return jax.tree.map(lambda a: jnp.where(True, a, anchor.astype(a.dtype)), y0)

@@ -1,0 +1,89 @@
+"""Checks of a run before anything is traced (InputError naming the field): its
+horizon, step and save interval, at most MAX_STEPS steps, and at most MAX_SAVED_BYTES
+for the saved trajectory (states and observed signals, all designs of a batch) in
+memory."""
+
+from __future__ import annotations
+
+import math
+
+import jax
+import jax.numpy as jnp
+
+from ..errors import InputError, require_finite
+from ..models.state import State
+
+MAX_STEPS = 10**8  # steps per run (a million-step run takes seconds to minutes)
+MAX_SAVED_BYTES = 4 * 10**9  # the saved trajectory in memory, bytes (4 GB)
+
+
+def saved_samples(t_end: float, dt: float, save_every: int) -> int:
+    """Saved samples after the initial state: the smallest N with t_end / (N save_every)
+    <= dt (checked sizes only: see check_run)."""
+    return math.ceil(t_end / (dt * save_every) * (1 - 1e-12))
+
+
+def _gb(n_bytes: float) -> str:
+    return f"{n_bytes / 1e9:.3g} GB"
+
+
+def check_run(t_end, dt, save_every, bytes_per_sample: int = 0) -> tuple[float, float, int]:
+    """Check a run's horizon, step and save interval; return them as (float, float, int).
+
+    Refuses a run of more than MAX_STEPS steps and, given the bytes of one saved sample
+    (`bytes_per_sample`, all designs), one whose saved trajectory exceeds MAX_SAVED_BYTES.
+    """
+    t_end = require_finite("t_end", t_end)
+    dt = require_finite("dt", dt)
+    if t_end <= 0:
+        raise InputError(f"t_end = {t_end!r} s is not allowed: it must be > 0")
+    if dt <= 0:
+        raise InputError(f"dt = {dt!r} s is not allowed: it must be > 0")
+    if dt > t_end:
+        raise InputError(f"dt = {dt!r} s is not allowed: it must be <= t_end = {t_end} s")
+    if isinstance(save_every, bool) or int(save_every) != save_every or save_every < 1:
+        raise InputError(
+            f"save_every = {save_every!r} is not allowed: it must be an integer >= 1"
+        )
+    save_every = int(save_every)
+    steps = t_end / dt  # a float: never an overflow, inf at worst
+    if not steps <= MAX_STEPS:
+        shown = f"{steps:.3g}" if math.isfinite(steps) else "more than 1e+308"
+        raise InputError(
+            f"t_end = {t_end!r} s with dt = {dt!r} s would need {shown} steps;"
+            f" allowed: at most {MAX_STEPS:.0e} steps per run (a larger dt or a shorter"
+            " t_end)"
+        )
+    need = (saved_samples(t_end, dt, save_every) + 1) * bytes_per_sample
+    if need > MAX_SAVED_BYTES:
+        raise InputError(
+            f"t_end = {t_end!r} s with dt = {dt!r} s (saving every {save_every} steps)"
+            f" would need {_gb(need)} for the saved trajectory; allowed: at most"
+            f" {_gb(MAX_SAVED_BYTES)} (a larger dt or save interval, a shorter t_end,"
+            " fewer designs)"
+        )
+    return t_end, dt, save_every
+
+
+def sample_bytes(model, params, initial: State | None = None, dtype=None, n_designs=1):
+    """Bytes of one saved sample of a run: the states and observed signals, for
+    `n_designs` designs (shapes only: nothing is computed; works inside jit)."""
+    dtype = jnp.dtype(dtype or jnp.result_type(float))
+    if initial is None:
+        initial = jax.eval_shape(lambda p: model.initial_state(p, dtype), params)
+    signals = jax.eval_shape(lambda s, p: model.observe(0.0, s, p), initial, params)
+    rows = [a.shape[0] if a.ndim else 1 for a in jax.tree.leaves((initial, signals))]
+    return sum(rows) * n_designs * dtype.itemsize
+
+
+def check_call(model, params, t_end, dt, save_every):
+    """Checks shared by simulate, simulate_batch and simulate_batch_to_tol; returns
+    (t_end, dt, save_every)."""
+    dt = model.default_dt if dt is None else dt
+    t_end, dt, save_every = check_run(t_end, dt, save_every)
+    if not isinstance(params, model.params_type):
+        raise InputError(
+            f"params is a {type(params).__name__}; allowed: {model.params_type.__name__}"
+            f" for the {model.name} model"
+        )
+    return t_end, dt, save_every
