@@ -5,11 +5,12 @@ nothing written, no previous result destroyed."""
 from __future__ import annotations
 
 import json
+import tempfile
 from pathlib import Path
 
 import jax
 import pytest
-from hypothesis import HealthCheck, given, settings
+from hypothesis import HealthCheck, example, given, settings
 from hypothesis import strategies as st
 from recipes import GOOD_TRACE, LIFT_RECIPE, SMALL_SWEEP
 
@@ -468,6 +469,9 @@ def _bad_horizon():
     suppress_health_check=[HealthCheck.function_scoped_fixture],
 )
 @given(args=st.one_of(_bad_setting(), _bad_horizon()))
+# found by this test (2026-12-18): I = m R**2 of the Python float overflowed before R was
+# checked, a traceback instead of the one line
+@example(args=["simulate", "lift", "--set", "R=-1.3407807929942597e+154"])
 def test_generated_bad_values_exit_2_with_one_line_and_write_nothing(
     tmp_path, capsys, args
 ):
@@ -476,6 +480,54 @@ def test_generated_bad_values_exit_2_with_one_line_and_write_nothing(
     err = capsys.readouterr().err.strip()
     assert len(err.splitlines()) == 1 and err.startswith("caterjax: error: "), (args, err)
     assert not out.exists(), args
+
+
+def _extreme_setting():
+    """An allowed but extreme value of one parameter of one model (text)."""
+    models = [cj.models.get(name) for name in cj.models.names()]
+    pairs = [
+        (cls.name, name, cls.params_type.info(name)["allowed"])
+        for cls in models
+        for name in cls.params_type.names()
+    ]
+    big = st.sampled_from([1e-300, 1e-30, 1e30, 1.3e154, 1e200, 1.7e308])
+
+    def values(allowed):
+        if allowed in (POSITIVE, NONNEG):
+            return big
+        if allowed == NONPOS:
+            return big.map(lambda v: -v)
+        return st.one_of(big, big.map(lambda v: -v))
+
+    return st.sampled_from(pairs).flatmap(
+        lambda p: values(p[2]).map(lambda v: ["simulate", p[0], "--set", f"{p[1]}={v!r}"])
+    )
+
+
+@settings(
+    max_examples=30,
+    deadline=None,
+    suppress_health_check=[HealthCheck.function_scoped_fixture],
+)
+@given(args=_extreme_setting())
+# found by this test (2026-12-18): a planar run that diverged has no finite
+# displacement, and the headline formatted None
+@example(args=["simulate", "planar", "--set", "height=1e200"])
+def test_extreme_allowed_values_run_or_are_refused_never_a_traceback(
+    tmp_path, capsys, args
+):
+    """A value inside a parameter's allowed range, however extreme, either runs (exit 0,
+    flagged not ok where it diverged) or is refused with one line (exit 2, a rule
+    between parameters); an exception out of main is a failure."""
+    out = Path(tempfile.mkdtemp(dir=tmp_path)) / "extreme"  # one per example
+    status = main([*args, "--t-end", "0.05", "--out", str(out)])
+    err = capsys.readouterr().err.strip()
+    if status == 2:
+        assert len(err.splitlines()) == 1 and err.startswith("caterjax: error: "), err
+        assert not out.exists(), args
+    else:
+        assert status == 0, (args, err)
+        assert (out / "summary.json").exists(), args
 
 
 HEADER = "t [s],phi [rad],sigma_phi [rad]"

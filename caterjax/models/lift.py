@@ -79,7 +79,8 @@ def lift_params(base: LiftParams | None = None, **values) -> LiftParams:
     changes and I is not given."""
     params = (base or LiftParams()).replace(**values)
     if "I" not in values and ("m" in values or "R" in values):
-        params = params.replace(I=params.m * params.R**2)
+        # R * R, not R**2: a huge R gives inf (refused by the check), not OverflowError
+        params = params.replace(I=params.m * params.R * params.R)
     return params
 
 

@@ -212,8 +212,9 @@ class PlanarOutputs:
         return out
 
     def headline(self, summary: dict) -> str:
-        moved = summary["displacement"]
-        text = f"planar, {self.activation}: centre of mass moved {moved:.4f} m"
+        moved = summary["displacement"]  # None where the run diverged (not finite)
+        shown = "a distance that is not finite" if moved is None else f"{moved:.4f} m"
+        text = f"planar, {self.activation}: centre of mass moved {shown}"
         rolled = [
             (i + 1, t) for i, t in enumerate(summary["t_90_per_segment"]) if t is not None
         ]
