@@ -6,10 +6,12 @@ default dtype of `simulate` is float64; tests that check float32 ask for it expl
 
 from __future__ import annotations
 
+import atexit
 import itertools
 import math
 import os
 import pathlib
+import shutil
 import sys
 import tempfile
 
@@ -31,8 +33,22 @@ import pytest  # noqa: E402
 jax.config.update("jax_enable_x64", True)
 
 # The command line caches compiled programs on disk (default ~/.cache/caterjax): the
-# suite keeps its cache in a temporary folder of its own, never in the user's home.
-os.environ["CATERJAX_CACHE_DIR"] = tempfile.mkdtemp(prefix="caterjax-test-cache-")
+# suite keeps its cache in a temporary folder of its own, never in the user's home, and
+# removes it at the end. The first process to import this file (pytest's, before it
+# starts the xdist workers) makes the folder; the workers inherit it and cache every
+# program they compile there from their start (the command line, in a worker or in a
+# process a test starts, uses it too), so a program that another worker or an earlier
+# test compiled is read, not compiled again. Measured (2026-12-18, the whole suite,
+# `-n 2 --dist loadfile`, on this shared 2-core machine): 11:24 wall, 21.1 CPU-minutes
+# with a cache per worker that only the command line's tests filled; 8:45 and 10:08
+# wall, 16.4 and 18.8 CPU-minutes with this one.
+_CACHE = "CATERJAX_TEST_CACHE_DIR"
+if _CACHE not in os.environ:  # the first process: it makes the folder and removes it
+    os.environ[_CACHE] = tempfile.mkdtemp(prefix="caterjax-test-cache-")
+    atexit.register(shutil.rmtree, os.environ[_CACHE], True)
+os.environ["CATERJAX_CACHE_DIR"] = os.environ[_CACHE]
+jax.config.update("jax_compilation_cache_dir", os.environ[_CACHE])
+jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.0)
 
 # tests/reference.py (the independent scipy implementation) is imported as `reference`.
 sys.path.insert(0, str(pathlib.Path(__file__).parent))
