@@ -37,14 +37,7 @@ from ..optim.engine import (
 )
 from . import metrics
 from .constraints import Constraint, feasible, penalty, read_constraints
-from .spec import (
-    SETUP_KEYS,
-    Setup,
-    SpecReader,
-    check_metric,
-    check_name,
-    read_setup,
-)
+from .setup import SETUP_KEYS, Setup, SpecReader, check_metric, check_name, read_setup
 
 OPTIMIZE_KEYS = ("objective", "maximize", *OPTIMIZER_KEYS)
 PENALTY = 1e6  # scaled loss of a design whose objective is not finite

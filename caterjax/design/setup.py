@@ -1,0 +1,174 @@
+"""The run every design of a spec shares (`Setup`: model, activation, preset, horizon,
+step, metric spacing, n_segments values, fixed values), read from a spec's [sweep]
+table; shared by sweep specs (`design.spec`) and design optimisation
+(`design.optimize`). Every problem is one `InputError` naming the spec, the field, the
+value and what is allowed."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+
+from ..errors import InputError, closest
+from ..io.programme import read_programme_option
+from ..io.toml import RUN_KEYS, TableReader
+from ..models import registry
+from ..models.gait import check_n_segments
+from ..models.protocol import check_activation
+from ..solvers.run_limits import check_run, sample_bytes
+from . import metrics
+
+SETUP_KEYS = (*RUN_KEYS, "metric_dt")
+METRIC_DT = 5e-3  # s, default spacing of the samples the metrics integrate (see README)
+
+
+class SpecReader(TableReader):
+    """The table reader, with errors that name the spec."""
+
+    what = "spec"
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class Setup:
+    """The run every design shares: model name, activation, preset, fixed values
+    (`fixed`, by name), horizon `t_end` (s), largest step `dt` (s), metric sample
+    spacing `metric_dt` (s) and the n_segments values (one value for models without
+    that option); `options`: other static options (a planar programme)."""
+
+    model_name: str
+    activation: str
+    preset: str
+    n_segments: tuple[int, ...]
+    t_end: float
+    dt: float
+    metric_dt: float
+    fixed: dict
+    options: dict = dataclasses.field(default_factory=dict)
+
+    @property
+    def model_type(self):
+        return registry.get(self.model_name)
+
+    def model(self, n_segments: int):
+        cls = self.model_type
+        if "n_segments" in cls.options:
+            return cls.from_options(self.activation, n_segments=n_segments, **self.options)
+        return cls.from_options(self.activation, **self.options)
+
+    def base_params(self):
+        """The preset with the fixed values applied."""
+        params = registry.preset(self.model_type, self.preset)[0]
+        return self.with_values(params, self.fixed)
+
+    def with_values(self, params, values: dict):
+        """`params` with `values` changed (the model's rule, e.g. the lift's I = m R^2).
+        Values may be traced (inside jit/vmap)."""
+        return self.model_type.with_values(params, values)
+
+    @property
+    def params_type(self):
+        return self.model_type.params_type
+
+    def check_values(self, r: SpecReader, field: str, values: dict) -> None:
+        """Check design values (name -> (N,) array) against the allowed ranges."""
+        params = self.base_params()
+        for name in values:
+            check_name(r, f"{field}.{name}", name, self)
+        try:
+            self.with_values(params, {k: np.asarray(v) for k, v in values.items()}).check()
+        except InputError as err:
+            r.fail(f"{field}: {err}")
+
+
+def check_name(r: SpecReader, field: str, name: str, setup: Setup) -> None:
+    names = setup.params_type.names()
+    if name not in names:
+        hint = registry.parameter_hint(name, setup.model_type)
+        r.fail(f"{field}: unknown parameter {name!r}{hint}")
+    if name in setup.model_type.inert_parameters(setup.activation):
+        r.fail(
+            f"{field}: {name!r} has no effect with activation = {setup.activation!r};"
+            " allowed: a parameter the model uses (docs/model.md)"
+        )
+
+
+def read_setup(r: SpecReader) -> Setup:
+    """The shared run of a [sweep] table (keys in SETUP_KEYS and `set`)."""
+    name = r.get("model", str)
+    preset_name = r.get("preset", str, None)
+    try:
+        cls = registry.get(name, "sweep.model")
+        preset_name = preset_name or next(iter(cls.presets()))
+        preset_activation = registry.preset(cls, preset_name)[1]
+    except InputError as err:
+        r.fail(str(err))
+    try:
+        activation = check_activation(r.get("activation", str, preset_activation))
+    except InputError as err:
+        r.fail(f"sweep: {err}")
+    options = read_programme_option(r, cls, "sweep")
+    if "n_segments" in cls.options:
+        default_n = options["programme"].n_segments if options else 2
+        ns = r.table.get("n_segments", default_n)
+        ns = ns if isinstance(ns, list) else [ns]
+        if not ns:
+            r.fail("sweep.n_segments = [] gives zero designs; allowed: a non-empty list")
+        try:
+            ns = [check_n_segments(n) for n in ns]
+        except (InputError, TypeError, ValueError):
+            r.fail(
+                f"sweep.n_segments = {r.table['n_segments']!r} is not allowed:"
+                " integers >= 2"
+            )
+        if len(set(ns)) != len(ns):
+            r.fail(f"sweep.n_segments = {ns} repeats a value; allowed: distinct integers")
+    else:
+        if "n_segments" in r.table:
+            r.fail(f"sweep.n_segments is not allowed for {cls.name}: it has one segment")
+        ns = [cls.from_options(activation, **options).n_segments]
+    try:
+        dt = r.get("dt", float, cls.default_dt)
+        t_end, dt, _ = check_run(r.get("t_end", float), dt, 1)
+    except InputError as err:
+        r.fail(f"sweep: {err}")
+    metric_dt = r.get("metric_dt", float, METRIC_DT)
+    if not 0 < metric_dt <= t_end:
+        r.fail(
+            f"sweep.metric_dt = {metric_dt!r} s is not allowed: it must be > 0 and <="
+            f" t_end = {t_end!r} s"
+        )
+    sets = r.get("set", dict, {})
+    try:
+        for n in ns:
+            setup_n = {"n_segments": n} if "n_segments" in cls.options else {}
+            cls.from_options(activation, **setup_n, **options)
+    except InputError as err:
+        r.fail(f"sweep: {err}")
+    setup = Setup(
+        cls.name, activation, preset_name, tuple(ns), t_end, dt, metric_dt, {}, options
+    )
+    names = setup.params_type.names()
+    for key in sets:
+        if key not in names:
+            r.fail(f"{registry.unknown_parameter(key, cls, 'sweep.set')}")
+    fixed = {k: SpecReader(r.recipe, "sweep.set", sets, names).get(k, float) for k in sets}
+    setup = dataclasses.replace(setup, fixed=fixed)
+    setup.check_values(r, "sweep.set", fixed)
+    k = metrics.save_every(dt, metric_dt)
+    for n in ns:  # one design's saved samples must fit in memory
+        try:
+            check_run(t_end, dt, k, sample_bytes(setup.model(n), setup.base_params()))
+        except InputError as err:
+            r.fail(f"sweep: {err}")
+    return setup
+
+
+def check_metric(r: SpecReader, field: str, metric: str, setup: Setup) -> None:
+    """The metric must be a column for every n_segments of the setup."""
+    allowed = metrics.names(setup.model(min(setup.n_segments)))
+    if metric not in allowed:
+        r.fail(
+            f"{field} = {metric!r} is not a metric of this run{closest(metric, allowed)};"
+            f" allowed: {', '.join(allowed)}"
+        )
