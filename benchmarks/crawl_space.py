@@ -1,7 +1,7 @@
 """The benchmarks' task: the 6 s two-segment instant crawl over random designs with
 k_E_hot, k_C_hot in [5, 20] N/m, delta_E in [0.05, 0.15] m and mu_off in [0.05, 0.2]
 (other parameters default), its positions saved every SAMPLE s and held to TOL.
-Shared by bench.py and friction_flow.py."""
+Shared by the benchmarks here, with their option check."""
 
 from __future__ import annotations
 
@@ -17,3 +17,11 @@ def designs(n: int, seed: int = 0) -> np.ndarray:
     """n random designs (n, 4), uniform in RANGES, columns in NAMES order."""
     rng = np.random.default_rng(seed)
     return np.column_stack([rng.uniform(lo, hi, n) for lo, hi in RANGES])
+
+
+def positive_counts(parser, args, names) -> None:
+    """parser.error (exit 2, one line) unless every option in `names` is >= 1."""
+    for name in names:
+        value = getattr(args, name)
+        if value < 1:
+            parser.error(f"--{name} = {value} is not allowed: it must be >= 1")

@@ -25,7 +25,7 @@ import diffrax
 import jax
 import jax.numpy as jnp
 from bench import caterjax_sweep, diffrax_sweep, median_time  # noqa: E402  (float64 on)
-from crawl_space import designs
+from crawl_space import designs, positive_counts
 
 DIFFRAX_RTOL = 3e-5  # bench.py's loosest within 1e-4 m on its 1,050 designs
 DIFFRAX_DESIGNS = 512
@@ -36,10 +36,7 @@ def main():
     parser.add_argument("--designs", type=int, default=20_000)
     parser.add_argument("--repeats", type=int, default=3)
     args = parser.parse_args()
-    for name in ("designs", "repeats"):
-        value = getattr(args, name)
-        if value < 1:
-            parser.error(f"--{name} = {value} is not allowed: it must be >= 1")
+    positive_counts(parser, args, ("designs", "repeats"))
     n = args.designs
     ds = designs(n, seed=1)  # bench.py's timing designs
     # diffrax at bench.py's loosest rtol within 1e-4 m, on DIFFRAX_DESIGNS of the same

@@ -31,7 +31,7 @@ jax.config.update("jax_enable_x64", True)
 
 import jax.numpy as jnp  # noqa: E402
 import numpy as np  # noqa: E402
-from crawl_space import NAMES, SAMPLE, designs  # noqa: E402  (bench.py's task)
+from crawl_space import NAMES, SAMPLE, designs, positive_counts  # noqa: E402
 
 import caterjax as cj  # noqa: E402
 from caterjax.solvers import SCHEMES  # noqa: E402
@@ -81,10 +81,7 @@ def main():
     parser.add_argument("--dt", type=float, default=2.5e-3)
     parser.add_argument("--rounds", type=int, default=5)
     args = parser.parse_args()
-    for name in ("designs", "rounds"):
-        value = getattr(args, name)
-        if value < 1:
-            parser.error(f"--{name} = {value} is not allowed: it must be >= 1")
+    positive_counts(parser, args, ("designs", "rounds"))
     if not 0 < args.dt <= SAMPLE:
         parser.error(f"--dt = {args.dt} is not allowed: it must be in (0, {SAMPLE}] s")
     steps = round(T_END / args.dt)

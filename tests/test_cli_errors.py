@@ -432,14 +432,18 @@ def _bad_for(allowed: str):
     return st.one_of(out)
 
 
-def _bad_setting():
+def _parameters() -> list[tuple[str, str, str]]:
+    """(model, parameter, allowed range) of every parameter of every registered model."""
     models = [cj.models.get(name) for name in cj.models.names()]
-    pairs = [
+    return [
         (cls.name, name, cls.params_type.info(name)["allowed"])
         for cls in models
         for name in cls.params_type.names()
     ]
-    return st.sampled_from(pairs).flatmap(
+
+
+def _bad_setting():
+    return st.sampled_from(_parameters()).flatmap(
         lambda p: _bad_for(p[2]).map(lambda v: ["simulate", p[0], "--set", f"{p[1]}={v}"])
     )
 
@@ -484,12 +488,6 @@ def test_generated_bad_values_exit_2_with_one_line_and_write_nothing(
 
 def _extreme_setting():
     """An allowed but extreme value of one parameter of one model (text)."""
-    models = [cj.models.get(name) for name in cj.models.names()]
-    pairs = [
-        (cls.name, name, cls.params_type.info(name)["allowed"])
-        for cls in models
-        for name in cls.params_type.names()
-    ]
     big = st.sampled_from([1e-300, 1e-30, 1e30, 1.3e154, 1e200, 1.7e308])
 
     def values(allowed):
@@ -499,7 +497,7 @@ def _extreme_setting():
             return big.map(lambda v: -v)
         return st.one_of(big, big.map(lambda v: -v))
 
-    return st.sampled_from(pairs).flatmap(
+    return st.sampled_from(_parameters()).flatmap(
         lambda p: values(p[2]).map(lambda v: ["simulate", p[0], "--set", f"{p[1]}={v!r}"])
     )
 
