@@ -131,7 +131,11 @@ class CrawlOutputs:
         return {"displacement": displacement(traj), "mean_speed": mean_speed(traj)}
 
     def headline(self, summary: dict) -> str:
-        disp = ", ".join(f"{x:.4f}" for x in np.asarray(summary["displacement"]).tolist())
+        # a diverged run's 1e300 m in 4 significant digits, not 300 digits and 4 decimals
+        disp = ", ".join(
+            f"{x:.4f}" if abs(x) < 1e6 else f"{x:.4g}"
+            for x in np.asarray(summary["displacement"]).tolist()
+        )
         return f"crawl, {self.activation}: displacement per segment (m): {disp}"
 
     def panels(self, params, traj) -> list[Panel]:
