@@ -199,3 +199,19 @@ def test_a_featherweight_segment_is_not_ok_and_reports_no_metrics(tmp_path):
         "t_90": None,
         "peak_angle": None,
     }
+
+
+@pytest.mark.parametrize("R", [1e200, 1e-300, np.array([0.02, 1e-300])])
+def test_an_inertia_m_R2_that_overflows_or_underflows_is_refused_naming_m_and_R(R):
+    """m and R are each allowed, but the derived I = m R^2 is not (inf or 0): one
+    InputError names both (not I alone, which the user did not set)."""
+    with pytest.raises(cj.InputError, match=r"I = m R\^2 = (inf|0\.0) kg m\^2 \(m = .*R ="):
+        lift_params(R=R)
+    assert lift_params(R=R, I=1e-3).I == 1e-3  # I given: nothing is derived
+
+
+def test_the_derived_inertia_is_unchecked_when_traced():
+    """Inside jit (design optimisation, vmap over designs) I = m R^2 is traced and left
+    to the run's flags: lift_params must not look at its value."""
+    inertia = jax.jit(lambda R: lift_params(R=R).I)(jnp.asarray(0.02))
+    np.testing.assert_allclose(float(inertia), LiftParams().m * 0.02**2, rtol=1e-15)

@@ -14,9 +14,11 @@ from __future__ import annotations
 import dataclasses
 import math
 
+import jax
 import jax.numpy as jnp
 import numpy as np
 
+from ..errors import InputError
 from . import thermal
 from .parameters import (
     G_GRAVITY,
@@ -79,9 +81,31 @@ def lift_params(base: LiftParams | None = None, **values) -> LiftParams:
     changes and I is not given."""
     params = (base or LiftParams()).replace(**values)
     if "I" not in values and ("m" in values or "R" in values):
-        # R * R, not R**2: a huge R gives inf (refused by the check), not OverflowError
-        params = params.replace(I=params.m * params.R * params.R)
+        # R * R, not R**2: a huge R gives inf (refused below), not OverflowError
+        with np.errstate(over="ignore", under="ignore"):
+            inertia = params.m * params.R * params.R
+        _check_inertia(params, inertia)
+        params = params.replace(I=inertia)
     return params
+
+
+def _check_inertia(params, inertia) -> None:
+    """InputError naming m and R when they are allowed but their I = m R^2 is not
+    (an overflow or underflow); nothing for traced values (inside jit or vmap)."""
+    leaves = (params.m, params.R, inertia)
+    if any(isinstance(x, jax.core.Tracer) for x in leaves):
+        return
+    m, R, inertia = np.broadcast_arrays(*(np.asarray(x, dtype=float) for x in leaves))
+    allowed = np.isfinite(m) & (m > 0) & np.isfinite(R) & (R > 0)
+    bad = allowed & ~(np.isfinite(inertia) & (inertia > 0))
+    if np.any(bad):
+        i = np.flatnonzero(bad)[0]  # the first such design
+        m, R, inertia = (float(a.reshape(-1)[i]) for a in (m, R, inertia))
+        raise InputError(
+            f"I = m R^2 = {inertia!r} kg m^2 (m = {m!r} kg, R = {R!r} m) is not allowed:"
+            " it must be > 0 (finite); allowed: an m and R whose m R^2 is a finite"
+            " positive number, or I given"
+        )
 
 
 def lift_metric(traj):
