@@ -9,7 +9,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from scipy.integrate import solve_ivp
+from scipy.integrate import odeint, solve_ivp
 from scipy.special import expit
 
 G = 9.81
@@ -93,7 +93,7 @@ def lift_rhs(p: dict):
 def solve(rhs, y0, t_end, t_eval=None, rtol=1e-10, atol=1e-12, method="Radau"):
     """scipy's solve_ivp at a tight tolerance (Radau; `method="LSODA"` is 10-20x faster
     on these Python-float right-hand sides and agrees with Radau to 3e-10 m on the
-    crawl, measured)."""
+    crawl, measured; `samples` is the same LSODA 5x faster again)."""
     sol = solve_ivp(
         rhs,
         (0.0, t_end),
@@ -106,6 +106,24 @@ def solve(rhs, y0, t_end, t_eval=None, rtol=1e-10, atol=1e-12, method="Radau"):
     )
     assert sol.success, sol.message
     return sol
+
+
+def samples(rhs, y0, t, rtol=1e-10, atol=1e-12, jac=None):
+    """The state at the sample times t (s, increasing, from 0), shape (len(t), n_state):
+    ODEPACK's LSODA through scipy's odeint at a tight tolerance. It is the method of
+    solve_ivp's "LSODA" with far less Python around each step: on a 6 s crawl 0.17 s
+    against 0.86 s (17,000 right-hand sides either way), and within 6e-10 m of Radau at
+    rtol 1e-10 there (measured 2026-12-18). rhs(t, y) as for `solve`."""
+    t = np.asarray(t, dtype=float)
+    start = t[0] != 0.0  # odeint starts at its first time
+    times = np.concatenate([[0.0], t]) if start else t
+    dfun = None if jac is None else (lambda y, s: jac(s, y))
+    y, info = odeint(
+        lambda y, s: rhs(s, y), np.asarray(y0, dtype=float), times, Dfun=dfun,
+        rtol=rtol, atol=atol, mxstep=1_000_000, full_output=True,
+    )  # fmt: skip
+    assert info["message"] == "Integration successful.", info["message"]
+    return y[1:] if start else y
 
 
 def coil(p: dict, prefix: str) -> dict:

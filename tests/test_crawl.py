@@ -20,14 +20,17 @@ DT = 5e-3  # s, the base of the step ladders below (the lift's default step)
 
 
 def radau_crawl(as_floats, params, n, t_end):
+    """scipy Radau at rtol 1e-10 on the reference's Python-float right-hand side (the
+    same equations as `reference.crawl_rhs`, checked equal in test_error_estimate.py;
+    the default 6 s crawl in 6-7 s against 15-17 s)."""
     return reference.solve(
-        reference.crawl_rhs(as_floats(params), n), np.zeros(2 * n), t_end
+        reference.crawl_rhs_fast(as_floats(params), n), np.zeros(2 * n), t_end
     )
 
 
 @pytest.fixture(scope="module")
 def ref_default(as_floats):
-    """The default 6 s two-segment crawl by scipy Radau, rtol 1e-10 (about 5 s)."""
+    """The default 6 s two-segment crawl by scipy Radau, rtol 1e-10."""
     return radau_crawl(as_floats, CrawlParams(), 2, 6.0)
 
 

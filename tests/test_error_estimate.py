@@ -2,10 +2,11 @@
 
 On random designs across the documented ranges (docs/model.md "Numerics"), the
 estimate of the final coordinates' error is compared with the error against the
-independent scipy reference (tests/reference.py, LSODA at rtol 1e-10, which agrees with
-Radau to 3e-10 m, far below the errors compared): it must bound it on every design.
-Short horizons keep the references to a fraction of a second each; nothing is
-precomputed.
+independent scipy reference (tests/reference.py, ODEPACK's LSODA at rtol 1e-10, which
+agrees with Radau to 6e-10 m, far below the errors compared): it must bound it on every
+design. Short horizons keep the references to a fraction of a second each; each is
+computed in the test run (once per process, shared by both schemes' tests), nothing is
+stored.
 """
 
 from __future__ import annotations
@@ -43,13 +44,30 @@ def lift_designs(n, seed, thermal):
     return {"M_max": rng.uniform(1.5, 2.5, n), "t_heat": rng.uniform(0.6, 1.2, n)}
 
 
+# References already computed in this process, by (model, horizon, parameters, sample
+# times): each design's reference is shared by the tests of both schemes.
+_REFERENCES: dict = {}
+
+
+def _memo(key, compute):
+    if key not in _REFERENCES:
+        _REFERENCES[key] = compute()
+    return _REFERENCES[key]
+
+
+def _key(f: dict, t) -> tuple:
+    return tuple((k, np.asarray(v).tobytes()) for k, v in sorted(f.items())), t.tobytes()
+
+
 def crawl_final(as_floats, n_seg, t_end):
     """Function: (params, sample times) -> reference positions (samples, n_seg)."""
 
     def final(p, t):
-        rhs = reference.crawl_rhs_fast(as_floats(p), n_seg)
+        f = as_floats(p)
+        rhs = reference.crawl_rhs_fast(f, n_seg)
         y0 = np.zeros(2 * n_seg)
-        return reference.solve(rhs, y0, t_end, t_eval=t, method="LSODA").y[:n_seg].T
+        ref = lambda: reference.samples(rhs, y0, t)[:, :n_seg]  # noqa: E731
+        return _memo(("crawl", n_seg, t_end, *_key(f, t)), ref)
 
     return final
 
@@ -63,7 +81,8 @@ def lift_final(as_floats, t_end, thermal):
             rhs, y0 = reference.lift_thermal_rhs(f), [0.0, 0.0, f["T_amb"]]
         else:
             rhs, y0 = reference.lift_rhs(f), [0.0, 0.0]
-        return reference.solve(rhs, y0, t_end, t_eval=t, method="LSODA").y[:1].T
+        ref = lambda: reference.samples(rhs, y0, t)[:, :1]  # noqa: E731
+        return _memo(("lift", thermal, t_end, *_key(f, t)), ref)
 
     return final
 

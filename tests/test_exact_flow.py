@@ -4,7 +4,7 @@ the lift's linear damping.
 
 References: scipy's DOP853 at rtol = atol = 1e-13 for the scalar flow (in the scaled
 time its slope is at most 1: not stiff), and the independent crawl implementation of
-tests/reference.py (LSODA at rtol 1e-10) for whole runs.
+tests/reference.py (ODEPACK's LSODA at rtol 1e-10) for whole runs.
 """
 
 from __future__ import annotations
@@ -139,23 +139,30 @@ def test_lift_flow_is_the_exact_linear_flow():
     np.testing.assert_allclose(np.asarray(got), [1.2], rtol=1e-15)
 
 
-def crawl_errors(model, designs, t_end, dt, scheme, as_floats, sample=0.1, dtype=None):
+def crawl_references(model, designs, t_end, as_floats, sample=0.1):
+    """The reference positions (designs, samples, segments) every `sample` s."""
+    t = np.arange(round(t_end / sample) + 1) * sample
+    n, base = model.n_segments, CrawlParams()
+    refs = []
+    for i in range(len(next(iter(designs.values())))):
+        p = as_floats(base.replace(**{k: float(v[i]) for k, v in designs.items()}))
+        refs.append(reference.samples(reference.crawl_rhs_fast(p, n), np.zeros(2 * n), t))
+    return np.stack(refs)[..., :n]
+
+
+def crawl_errors(model, designs, t_end, dt, scheme, as_floats, sample=0.1, dtype=None,
+                 refs=None):  # fmt: skip
     """The worst error (m) of the positions at every sample of each design against the
-    reference, and the designs."""
-    base = CrawlParams()
+    reference (`crawl_references`, computed unless given)."""
     traj = caterjax.simulate_batch(
-        model, base.replace(**designs), t_end, dt, save_every=round(sample / dt),
+        model, CrawlParams().replace(**designs), t_end, dt, save_every=round(sample / dt),
         scheme=scheme, dtype=dtype,
     )  # fmt: skip
-    q, t = np.asarray(traj.q, float), np.asarray(traj.t[0], float)
-    n = model.n_segments
-    worst = []
-    for i in range(len(q)):
-        p = as_floats(base.replace(**{k: float(v[i]) for k, v in designs.items()}))
-        rhs = reference.crawl_rhs_fast(p, n)
-        ref = reference.solve(rhs, np.zeros(2 * n), t_end, t_eval=t, method="LSODA")
-        worst.append(np.max(np.abs(q[i] - ref.y[:n].T)))
-    return np.array(worst)
+    if refs is None:
+        refs = crawl_references(model, designs, t_end, as_floats, sample)
+    q = np.asarray(traj.q, float)
+    assert q.shape == refs.shape, (q.shape, refs.shape)
+    return np.max(np.abs(q - refs), axis=(1, 2))
 
 
 def test_exact_flow_keeps_fifty_random_six_second_crawls_within_1e4_m(as_floats):
@@ -164,11 +171,12 @@ def test_exact_flow_keeps_fifty_random_six_second_crawls_within_1e4_m(as_floats)
     ARS(2,2,2) at the same step misses by far (3.7e-3 m on the 200), so the test can
     fail."""
     designs = crawl_designs(50, 21)
-    worst = crawl_errors(CrawlModel(), designs, 6.0, 2e-3, EXACT, as_floats)
+    refs = crawl_references(CrawlModel(), designs, 6.0, as_floats)
+    worst = crawl_errors(CrawlModel(), designs, 6.0, 2e-3, EXACT, as_floats, refs=refs)
     print(f"exact_flow at 2e-3 s: worst {worst.max():.2e} m, median {np.median(worst):.2e}")
     assert worst.max() <= 1e-4, worst.max()
     ars = crawl_errors(CrawlModel(), {k: v[:10] for k, v in designs.items()}, 6.0, 2e-3,
-                       SCHEMES["ars222"], as_floats)  # fmt: skip
+                       SCHEMES["ars222"], as_floats, refs=refs[:10])  # fmt: skip
     print(f"ars222 at 2e-3 s on 10 of them: worst {ars.max():.2e} m")
     assert ars.max() > 1e-4
 
@@ -193,9 +201,10 @@ def test_a_load_at_the_friction_limit_in_float32(as_floats):
         "delta_E": np.array([0.080679885666842]),
         "mu_off": np.array([0.06951782674059073]),
     }
+    refs = crawl_references(CrawlModel(), design, 6.0, as_floats)
     for dt in (1e-3, 2.5e-4):
         worst = crawl_errors(CrawlModel(), design, 6.0, dt, EXACT, as_floats,
-                             dtype=jnp.float32)  # fmt: skip
+                             dtype=jnp.float32, refs=refs)  # fmt: skip
         print(f"float32 at {dt:g} s: {worst.max():.2e} m")
         assert worst.max() <= 1e-5, (dt, worst.max())
 

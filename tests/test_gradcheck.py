@@ -1,5 +1,5 @@
 """check-grad: reverse, forward and central differences agree for every parameter of
-both models in both activations, and a wrong derivative is flagged."""
+each registered model, and a wrong derivative is flagged."""
 
 from __future__ import annotations
 
@@ -11,10 +11,21 @@ import pytest
 from caterjax.cli.main import main
 from caterjax.inference import gradcheck
 
-# The thermal planar case (67 parameters, three heated coils) takes minutes to compile
-# and run here; `caterjax check-grad --model planar` checks it (134 of 134 derivatives
-# agree, docs/planar.md). Every other case of every registered model runs here.
-SUITE_CASES = [c for c in gradcheck.cases() if c.name != "planar thermal"]
+# The tool's check runs here on each registered model's instant case. The thermal
+# cases are left to other tests: the thermal crawl's and lift's derivatives in every
+# parameter are compared with central differences in tests/test_gradients.py (and
+# took 38 s more here, 2026-12-18); the thermal planar case (67 parameters, three
+# heated coils) takes minutes to compile and run here, and `caterjax check-grad --model
+# planar` checks it (134 of 134 derivatives agree, docs/planar.md).
+SUITE_CASES = [c for c in gradcheck.cases() if "thermal" not in c.name]
+
+
+# Parameters a case's metric must depend on, beyond "most": the planar body's stroke
+# spring, magnets, lift coil, its lever arm, the rotational damping, a phase duration
+# and the gait's time scale
+MUST_MATTER = {
+    "planar instant": ("k_E_hot", "F_mag", "k_L_hot", "R_t", "b_r", "phase_1", "t_phase")
+}
 
 
 @pytest.mark.parametrize("case", SUITE_CASES, ids=lambda c: c.name)
@@ -25,6 +36,9 @@ def test_every_parameter_agrees(case):
     assert not bad, bad
     # non-trivial: most parameters of the active physics have non-zero derivatives
     assert sum(abs(r["fd"]) > 0 for r in rows) >= 10
+    fd = {r["parameter"]: r["fd"] for r in rows}
+    small = {n: fd[n] for n in MUST_MATTER.get(case.name, ()) if abs(fd[n]) <= 1e-6}
+    assert not small, small
 
 
 def test_a_wrong_derivative_is_flagged():

@@ -149,9 +149,6 @@ def derivatives(request):
         traj = caterjax.simulate(case.model, p, case.t_end, case.dt, scheme=case.scheme)
         return case.metric(traj)
 
-    value = float(jax.jit(f)(params))
-    reverse = jax.jit(jax.grad(f))(params)
-    forward = jax.jit(jax.jacfwd(f))(params)
     names = params.names()
     steps = {
         n: REL_STEP * max(abs(float(getattr(params, n))), SCALE.get(n, 0.0)) for n in names
@@ -162,7 +159,14 @@ def derivatives(request):
         for k in (1, -1, 2, -2)
     ]
     batch = jax.tree.map(lambda *leaves: jnp.stack(leaves), *shifted)
-    values = np.asarray(jax.jit(jax.vmap(f))(batch)).reshape(len(names), 4)
+
+    # one program for all four: it compiles in about two thirds of the time the four
+    # take apart (8.1 s against 11.9 s on the instant crawl, 2026-12-18)
+    def everything(p, batch):
+        return f(p), jax.grad(f)(p), jax.jacfwd(f)(p), jax.vmap(f)(batch)
+
+    value, reverse, forward, values = jax.jit(everything)(params, batch)
+    value, values = float(value), np.asarray(values).reshape(len(names), 4)
     rows = {}
     for i, n in enumerate(names):
         h = steps[n]

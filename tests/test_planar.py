@@ -1,5 +1,6 @@
 """The planar body (docs/planar.md): reductions to the crawl and lift models, accuracy
-against scipy on the shipped programme, gradients (a phase duration included), vmap.
+against scipy on the shipped programme, vmap and batching (its gradients in every parameter:
+tests/test_gradcheck.py).
 
 Compiled programs are shared through module-scoped fixtures and horizons are short.
 """
@@ -14,14 +15,14 @@ import jax.numpy as jnp
 import numpy as np
 import planar_reference
 import pytest
-from scipy.integrate import solve_ivp
+import reference
 
 import caterjax
 from caterjax import CrawlModel, CrawlParams, LiftModel, LiftParams
 from caterjax.io.programme import load_programme
 from caterjax.models import thermal
 from caterjax.models.planar import PlanarModel, PlanarParams, Programme, inertia, phase
-from caterjax.models.planar.outputs import corner_gaps, planar_metric
+from caterjax.models.planar.outputs import corner_gaps
 from caterjax.models.trajectory import first_crossing
 
 G = 9.81
@@ -127,7 +128,7 @@ def test_lift_reduction(activation, t_end):
 
 @pytest.fixture(scope="module")
 def shipped():
-    """(model, params, trajectory at the default step, LSODA solution), to T_SHIPPED."""
+    """(model, params, trajectory at the default step, LSODA at its samples): T_SHIPPED."""
     prog = load_programme(SHIPPED)
     model = PlanarModel(programme=prog)
     p = PlanarParams()
@@ -140,19 +141,18 @@ def shipped():
     pf = {k: float(v) for k, v in p.as_dict().items()}
     f = jax.jit(planar_reference.planar_rhs(pf, 2, table))
     jac = jax.jit(jax.jacfwd(f, argnums=1))
-    sol = solve_ivp(
-        lambda t, y: np.asarray(f(t, y)), (0.0, T_SHIPPED), y0, method="LSODA",
-        rtol=1e-10, atol=1e-12, jac=lambda t, y: np.asarray(jac(t, y)), dense_output=True,
+    ref = reference.samples(
+        lambda t, y: np.asarray(f(t, y)), y0, np.asarray(traj.t),
+        jac=lambda t, y: np.asarray(jac(t, y)),
     )  # fmt: skip
-    assert sol.success
-    return model, p, traj, sol
+    return model, p, traj, ref
 
 
 def test_accuracy_against_lsoda(shipped):
     """Shipped programme (3 crawl cycles, lift and roll): the default step vs LSODA."""
-    _, _, traj, sol = shipped
+    _, _, traj, ref = shipped
     q = np.asarray(traj.q)
-    ref = sol.sol(np.asarray(traj.t))[:6].T
+    ref = ref[:, :6]
     assert abs(ref[-1, 5] + math.pi) < 0.01  # the reference did roll over
     err_x = np.max(np.abs(q[-1, :4] - ref[-1, :4]))
     err_th = np.max(np.abs(q[-1, 4:] - ref[-1, 4:]))
@@ -204,27 +204,11 @@ def test_shipped_programme_rolls_in_thermal_mode_with_a_longer_lift_phase():
     assert float(values["energy_L1"]) > 0
 
 
-# --- 4. gradients and batching --------------------------------------------------------
+# --- 4. batching --------------------------------------------------------
 
+# The derivatives of this case in every parameter (a phase duration's included) are
+# compared with central differences in tests/test_gradcheck.py.
 CASE = PlanarModel.gradcheck_cases()[0]  # a crawl stroke, then lifting: 0.4 s
-NAMES = ("k_E_hot", "F_mag", "k_L_hot", "R_t", "b_r", "phase_1", "t_phase")
-
-
-def metric(values):
-    p = CASE.params.replace(**dict(zip(NAMES, values, strict=True)))
-    return planar_metric(caterjax.simulate(CASE.model, p, CASE.t_end, save_every=40))
-
-
-def test_gradient_matches_central_differences():
-    x0 = np.array([float(getattr(CASE.params, n)) for n in NAMES])
-    grad = np.asarray(jax.jit(jax.grad(metric))(jnp.asarray(x0)))
-    h = 1e-6 * np.abs(x0)
-    shifted = np.concatenate([x0 + np.diag(h), x0 - np.diag(h)])
-    values = np.asarray(jax.jit(jax.vmap(metric))(jnp.asarray(shifted)))
-    fd = (values[: len(x0)] - values[len(x0) :]) / (2 * h)
-    assert np.all(np.isfinite(grad))
-    assert np.all(np.abs(fd) > 1e-6), dict(zip(NAMES, fd, strict=True))  # each matters
-    np.testing.assert_allclose(grad, fd, rtol=1e-4)
 
 
 def test_vmap_and_batch_equal_a_loop():

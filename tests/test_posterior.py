@@ -136,7 +136,9 @@ def test_priors_behave_as_documented(registered, prior, lo, hi, log_prior_of_k):
     # noisy data: the prior matters, the posterior mean shows which one was used
     free = [cj.FreeParameter("k", 6.0, lo, hi, prior=prior)]
     problem = _problem(free, 0.3, seed=3)
-    _, post = _fit_and_sample(problem, samples=600)
+    # the metric changes how the chains move, not the density they sample; the
+    # Gauss-Newton one needs no adaptation windows (this test took 17 s with them)
+    _, post = _fit_and_sample(problem, samples=600, metric="gauss-newton", warmup=100)
     expected = _grid_mean(problem, log_prior_of_k, lo, hi)
     q = post.summary["k"]
     assert q["rhat"] <= 1.01
