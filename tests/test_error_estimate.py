@@ -136,12 +136,17 @@ CASES = {
 
 def test_fast_crawl_reference_is_the_reference(as_floats):
     rng = np.random.default_rng(0)
-    for n in (2, 3):
-        p = as_floats(CrawlParams(k_E_hot=13.0, mu_off=0.17))
-        fast, slow = reference.crawl_rhs_fast(p, n), reference.crawl_rhs(p, n)
-        for _ in range(50):
-            t, y = rng.uniform(0, 6), rng.normal(size=2 * n) * 0.05
-            np.testing.assert_allclose(fast(t, y), slow(t, y), rtol=1e-12, atol=1e-12)
+    # the second: stops at +-3 cm, which links extended by ~0.1 m engage
+    for params in (
+        CrawlParams(k_E_hot=13.0, mu_off=0.17),
+        CrawlParams(e_max=0.03, e_min=-0.03),
+    ):
+        for n in (2, 3):
+            p = as_floats(params)
+            fast, slow = reference.crawl_rhs_fast(p, n), reference.crawl_rhs(p, n)
+            for _ in range(50):
+                t, y = rng.uniform(0, 6), rng.normal(size=2 * n) * 0.05
+                np.testing.assert_allclose(fast(t, y), slow(t, y), rtol=1e-12, atol=1e-12)
 
 
 @pytest.mark.parametrize("scheme", ["ars222", "exact_flow"])

@@ -73,7 +73,7 @@ def test_the_spot_check_reports_each_designs_true_error():
 
 def test_a_missed_estimate_is_reported():
     spec = _spec()
-    table = dict(run_sweep(spec).table)
+    table = dict(run_sweep(_spec(SPEC.replace("spot_check = 4", "spot_check = 0"))).table)
     table["err_est"] = np.full_like(table["err_est"], 1e-12)  # an estimate that misses
     record = {**spot_check(spec, table, 3).to_json("m"), "seconds": 1.0}
     assert record["missed"] == record["designs"] and len(record["designs"]) == 3

@@ -69,10 +69,11 @@ def test_engaged_stops_match_the_scipy_reference(as_floats):
     # stops at +-3 cm bind every phase: the expander pushes to 0.1 m, the chain hits e_max
     params = cj.CrawlParams(e_max=0.03, e_min=-0.03)
     traj = cj.simulate(cj.CrawlModel(), params, 3.0, 2.5e-4)
-    sol = reference.solve(reference.crawl_rhs(as_floats(params), 2), np.zeros(4), 3.0)
+    rhs = reference.crawl_rhs_fast(as_floats(params), 2)
+    final = reference.samples(rhs, np.zeros(4), [0.0, 3.0])[-1, :2]
     e = np.asarray(traj.q[:, 0] - traj.q[:, 1])
     assert e.max() > 0.03  # engaged
-    np.testing.assert_allclose(np.asarray(traj.q[-1]), sol.y[:2, -1], rtol=0, atol=1e-4)
+    np.testing.assert_allclose(np.asarray(traj.q[-1]), final, rtol=0, atol=1e-4)
     assert bool(traj.ok)
 
 
