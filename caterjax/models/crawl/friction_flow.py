@@ -28,6 +28,11 @@ constant (so the derivative is the implicit-function one, as in `solve_friction`
 Measured on the 1.2 million (u0, alpha, tau) of 200 random 6 s crawls at 2e-3 s (float64,
 against bisection of the travel time): 99.99 % within 3.3e-15 of u (float32: 9.0e-7),
 the worst 4.2e-6 relative (float32: 2.0e-4); with one Halley step the worst was 1.8e-2.
+
+In float64 the start and the Halley steps run in float32 and one float64 Halley step
+follows (since 2026-12-18, tenth session): 1.24x faster per exact_flow step, and more
+accurate, since from float32's root one step converges where two from the asymptotic
+start did not always (docs/model.md 8.6).
 """
 
 from __future__ import annotations
@@ -93,6 +98,51 @@ def _halley(f, fp, fpp):
     return jnp.where(den > fp * fp, 2 * f * fp / den, f / fp)
 
 
+def _halley_step(x, R, sb, slide, cap, log_form, tiny):
+    """One safeguarded Halley step in the form `log_form` chooses: one expm1 and one log,
+    at x for the form as it stands, at z = R - sb x for the inverted one."""
+    x = jnp.minimum(x, cap)
+    z = R - sb * x
+    y = jnp.where(log_form, z, x)
+    em, m, inner, lg = _logs(y, slide, log_form, tiny)
+    # as it stands: f = sb x + L(x) - R
+    dL = _slope(y, slide, em, inner)
+    f, fp = sb * x + jnp.where(y > 0, x, 0.0) + lg - R, sb + dL
+    x_as = x - _halley(f, fp, dL * (1 - dL))
+    # inverted: H = x - L^-1(z), dL^-1/dz = P
+    P = _inverse_slope(y, m)
+    H = x - (jnp.maximum(z, 0.0) + lg)
+    x_inv = x - _halley(H, 1 + sb * P, -sb * sb * (P - P * P))
+    return jnp.where(log_form, x_inv, x_as)
+
+
+def _root(R, sb, slide, cap):
+    """x below cap with sb x + L(x) = R, in R's float: the start and HALLEY_STEPS Halley
+    steps (no derivatives). Returns x and the form used (log_form)."""
+    tiny = jnp.finfo(R.dtype).tiny
+    sign = jnp.where(slide, 1.0, -1.0).astype(R.dtype)
+    # the crossover x_c where |L'(x_c)| = beta: e^{x_c} = beta / (1 - sb). Sliding with
+    # beta >= 1/2 the form as it stands is used throughout: its slope beta + L'(x),
+    # 0 < L' < 1, varies by at most a factor 3
+    has_c = sb < 0.5
+    omb = jnp.where(has_c, 1 - sb, 1.0)
+    xc = jnp.log(sign * sb / omb)
+    r_c = sb * xc - jnp.log(omb)  # R at x_c
+    log_form = has_c & (jnp.where(slide, R - r_c, r_c - R) > 0)
+
+    # start: the linear part alone (an upper bound of the root), or near the crossover
+    # the log part inverted with the linear part frozen at x_c, whichever is smaller
+    # (sliding, the tangent of beta x + ln(1 + e^x) at 0 lies below it: another bound)
+    x_lin = jnp.where(slide, jnp.minimum(R / sb, (R - jnp.log(2.0)) / (sb + 0.5)), R / sb)
+    zc = R - sb * xc
+    x_log = jnp.where(sign * zc > 0, _log_inverse(zc, tiny), jnp.inf)
+    near = log_form | (has_c & (jnp.abs(x_lin - xc) < 3))
+    x = jnp.where(near, jnp.minimum(x_log, x_lin), x_lin)
+    for _ in range(HALLEY_STEPS):
+        x = _halley_step(x, R, sb, slide, cap, log_form, tiny)
+    return jnp.minimum(x, cap), log_form
+
+
 def flow_u(u0, alpha, tau):
     """u(tau) of u' = alpha - tanh u from u0 (dimensionless; shapes broadcast; tau >= 0)."""
     sg_ = jax.lax.stop_gradient
@@ -112,43 +162,16 @@ def flow_u(u0, alpha, tau):
     cap = jnp.where(slide, jnp.inf, -eps)  # sticking: stay below the equilibrium x = 0
     x0 = jnp.minimum(2 * w0 - c, cap)
     R = sb * x0 + _log_part(x0, slide, tiny)[0] + 2 * sb * b * tau
-
-    # the crossover x_c where |L'(x_c)| = beta: e^{x_c} = beta / (1 - sb). Sliding with
-    # beta >= 1/2 the form as it stands is used throughout: its slope beta + L'(x),
-    # 0 < L' < 1, varies by at most a factor 3
-    has_c = sb < 0.5
-    omb = jnp.where(has_c, 1 - sb, 1.0)
-    beta = sign * sb
-    xc = jnp.log(beta / omb)
-    r_c = sb * xc - jnp.log(omb)  # R at x_c
-    log_form = has_c & (jnp.where(slide, R - r_c, r_c - R) > 0)
-
-    # start: the linear part alone (an upper bound of the root), or near the crossover
-    # the log part inverted with the linear part frozen at x_c, whichever is smaller
-    # (sliding, the tangent of beta x + ln(1 + e^x) at 0 lies below it: another bound)
-    x_lin = jnp.where(slide, jnp.minimum(R / sb, (R - jnp.log(2.0)) / (sb + 0.5)), R / sb)
-    zc = R - sb * xc
-    x_log = jnp.where(sign * zc > 0, _log_inverse(zc, tiny), jnp.inf)
-    near = log_form | (has_c & (jnp.abs(x_lin - xc) < 3))
-    x = sg_(jnp.where(near, jnp.minimum(x_log, x_lin), x_lin))
-    R_, sb_, slide_, cap_ = sg_(R), sg_(sb), slide, sg_(cap)
-    for _ in range(HALLEY_STEPS):
-        # one expm1 and one log per step: at x for the form as it stands, at
-        # z = R - sb x for the inverted one
-        x = jnp.minimum(x, cap_)
-        z = R_ - sb_ * x
-        y = jnp.where(log_form, z, x)
-        em, m, inner, lg = _logs(y, slide_, log_form, tiny)
-        # as it stands: f = sb x + L(x) - R
-        dL = _slope(y, slide_, em, inner)
-        f, fp = sb_ * x + jnp.where(y > 0, x, 0.0) + lg - R_, sb_ + dL
-        x_as = x - _halley(f, fp, dL * (1 - dL))
-        # inverted: H = x - L^-1(z), dL^-1/dz = P
-        P = _inverse_slope(y, m)
-        Hp = 1 + sb_ * P
-        H = x - (jnp.maximum(z, 0.0) + lg)
-        x_inv = x - _halley(H, Hp, -sb_ * sb_ * (P - P * P))
-        x = jnp.where(log_form, x_inv, x_as)
+    R_, sb_, cap_ = sg_(R), sg_(sb), sg_(cap)
+    if dtype == jnp.float64:
+        # the root in float32 (its transcendentals are 2-5x cheaper than float64's on
+        # the CPU), then one float64 Halley step from it: cubic convergence from float32's
+        # 1e-7 gives float64's precision (docs/model.md 8.6)
+        low = jnp.float32
+        x, log_form = _root(R_.astype(low), sb_.astype(low), slide, cap_.astype(low))
+        x = _halley_step(x.astype(dtype), R_, sb_, slide, cap_, log_form, tiny)
+    else:
+        x, log_form = _root(R_, sb_, slide, cap_)
     x = sg_(jnp.minimum(x, cap_))
     # the Newton step that carries the derivative (implicit function: dx = -f_theta / f_x)
     L, dL = _log_part(x, slide, tiny)
