@@ -63,13 +63,34 @@ def cases():
 def test_friction_flow_matches_scipy_on_random_cases(cases):
     u0, alpha, tau, ref = cases
     got = np.asarray(jax.jit(flow_u)(u0, alpha, tau))
-    # Measured 7.4e-9: a sticking segment is kept sqrt(eps)/2 below its equilibrium.
-    np.testing.assert_array_less(np.abs(got - ref), 2e-8 * np.maximum(1, np.abs(ref)))
+    # Measured 1.7e-13 (2026-12-18, tenth session: the float64 root polished from
+    # float32's); scipy's own tolerance is 1e-13.
+    np.testing.assert_array_less(np.abs(got - ref), 1e-12 * np.maximum(1, np.abs(ref)))
     low = [np.float32(x) for x in (u0, alpha, tau)]
     got32 = np.asarray(jax.jit(flow_u)(*low), dtype=float)
-    # Measured 4.5e-4, where |alpha| is within 3e-4 of 1: float32 keeps |A - 1| >=
-    # sqrt(eps) = 3.5e-4, an error of at most that times tau in u.
-    np.testing.assert_array_less(np.abs(got32 - ref), 1e-3 * np.maximum(1, np.abs(ref)))
+    # Measured 6.0e-5 (since |A - 1| is clamped at 4 eps, not sqrt(eps): it was 4.5e-4)
+    np.testing.assert_array_less(np.abs(got32 - ref), 3e-4 * np.maximum(1, np.abs(ref)))
+
+
+# Flows on which the all-float64 iteration used until 2026-12-18 (two Halley steps from
+# the asymptotic start) stopped 2.3e-6 to 6.5e-6 (relative) short of the root: the six
+# that changed most of 400,000 random ones when the float64 root came to be polished
+# from float32's. Measured now: within 1.0e-14.
+UNCONVERGED = [
+    (-3.838418592833294, -0.9972248831964012, 0.057473778602152456),
+    (1.2916997244058288, 0.5726404204511262, 0.06081765782876349),
+    (1.2131212988502131, -0.7673685847744842, 0.592010971219744),
+    (3.7799855297389606, 0.9968604149889976, 1.4211233228658278),
+    (3.808315543877495, 0.9969956463400081, 4.5853327326263456),
+    (-1.1374949810628794, -0.42061551521646834, 0.07989006209918041),
+]
+
+
+def test_the_float64_flow_converges_where_the_old_iteration_did_not():
+    u0, alpha, tau = (np.array(x) for x in zip(*UNCONVERGED, strict=True))
+    ref = scipy_flow(u0, alpha, tau)
+    got = np.asarray(jax.jit(flow_u)(u0, alpha, tau))
+    np.testing.assert_array_less(np.abs(got - ref), 1e-12 * np.maximum(1, np.abs(ref)))
 
 
 def test_friction_flow_derivatives_are_the_implicit_ones(cases):
