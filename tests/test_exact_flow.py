@@ -142,6 +142,13 @@ def test_friction_flow_limits():
     ref = scipy_flow([0.05 / v_s], [-8.0 / (mu * g)], [0.02 * mu * g / v_s])[0] * v_s
     np.testing.assert_allclose(v, ref, rtol=1e-9)
     assert v < -0.01
+    # beyond float32's range (float64 finds its root from float32's where float32 does
+    # not overflow): far from the equilibrium the velocity changes by (alpha -+ 1) tau
+    u0 = np.array([1e100, -1e100, 1e39, 2.0, 3.0])
+    alpha = np.array([0.5, 0.5, 2.0, 1e100, 1e39])
+    u = np.asarray(flow_u(u0, alpha, np.ones(5)))
+    expected = [1e100 - 0.5, -1e100 + 1.5, 1e39 + 1.0, 1e100, 1e39]
+    np.testing.assert_allclose(u, expected, rtol=1e-15)
 
 
 def test_lift_flow_is_the_exact_linear_flow():

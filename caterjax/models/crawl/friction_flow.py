@@ -116,6 +116,12 @@ def _halley_step(x, R, sb, slide, cap, log_form, tiny):
     return jnp.where(log_form, x_inv, x_as)
 
 
+def _linear_start(R, sb, slide):
+    """The linear part's root R / sb, an upper bound of x (sliding also the root with
+    L replaced by its tangent at 0, ln 2 + x / 2, which lies below it)."""
+    return jnp.where(slide, jnp.minimum(R / sb, (R - jnp.log(2.0)) / (sb + 0.5)), R / sb)
+
+
 def _root(R, sb, slide, cap):
     """x below cap with sb x + L(x) = R, in R's float: the start and HALLEY_STEPS Halley
     steps (no derivatives). Returns x and the form used (log_form)."""
@@ -133,7 +139,7 @@ def _root(R, sb, slide, cap):
     # start: the linear part alone (an upper bound of the root), or near the crossover
     # the log part inverted with the linear part frozen at x_c, whichever is smaller
     # (sliding, the tangent of beta x + ln(1 + e^x) at 0 lies below it: another bound)
-    x_lin = jnp.where(slide, jnp.minimum(R / sb, (R - jnp.log(2.0)) / (sb + 0.5)), R / sb)
+    x_lin = _linear_start(R, sb, slide)
     zc = R - sb * xc
     x_log = jnp.where(sign * zc > 0, _log_inverse(zc, tiny), jnp.inf)
     near = log_form | (has_c & (jnp.abs(x_lin - xc) < 3))
@@ -166,10 +172,19 @@ def flow_u(u0, alpha, tau):
     if dtype == jnp.float64:
         # the root in float32 (its transcendentals are 2-5x cheaper than float64's on
         # the CPU), then one float64 Halley step from it: cubic convergence from float32's
-        # 1e-7 gives float64's precision (docs/model.md 8.6)
+        # 1e-7 gives float64's precision (docs/model.md 8.6). Where float32 would
+        # overflow (|R| near its range: |u| of 1e37 and more, a run far past any physical
+        # speed) the float64 linear start is used, whose Halley step there is exact
+        # (L is linear far from the equilibrium)
         low = jnp.float32
-        x, log_form = _root(R_.astype(low), sb_.astype(low), slide, cap_.astype(low))
-        x = _halley_step(x.astype(dtype), R_, sb_, slide, cap_, log_form, tiny)
+        inside = jnp.abs(R_) < jnp.finfo(low).max / 16
+        x, log_form = _root(
+            jnp.where(inside, R_, 0.0).astype(low), sb_.astype(low), slide, cap_.astype(low)
+        )
+        x = x.astype(dtype)
+        inside = inside & jnp.isfinite(x)
+        x = jnp.where(inside, x, _linear_start(R_, sb_, slide))
+        x = _halley_step(x, R_, sb_, slide, cap_, log_form & inside, tiny)
     else:
         x, log_form = _root(R_, sb_, slide, cap_)
     x = sg_(jnp.minimum(x, cap_))
