@@ -217,9 +217,18 @@ TOL_SPEC = {
 }
 
 
-def test_sweep_tol_refines_only_the_designs_above_it():
+def test_sweep_tol_refines_only_the_designs_above_it(monkeypatch):
+    import caterjax.design.sweep as sweep_module
     from caterjax.design.spec import parse_spec
     from caterjax.design.sweep import run_sweep
+
+    real, built = sweep_module._program, []
+
+    def recording(spec, model, devices, dt, reuse):
+        built.append((dt, reuse))
+        return real(spec, model, devices, dt, reuse)
+
+    monkeypatch.setattr(sweep_module, "_program", recording)
 
     plain = run_sweep(parse_spec(TOL_SPEC)).table
     est = plain["err_est"]
@@ -237,6 +246,16 @@ def test_sweep_tol_refines_only_the_designs_above_it():
     met = table["tol_met"] == 1
     assert np.all(table["err_est"][met] <= tol)
     assert np.all(table["ok"][~met] == 0)
+    # a design refined by one level reuses its first run as the estimate's run at 2h:
+    # the estimate its own run at 2h gives (the samples keep their 4 ms spacing)
+    once = table["dt_used"] == 2e-3
+    assert once.any()
+    p = CrawlParams().replace(**{k: table[k][once] for k in ("k_E_hot", "delta_E")})
+    own = caterjax.simulate_batch(
+        CrawlModel(), p, 2.0, 2e-3, save_every=2, estimate_error=True
+    ).err_est
+    np.testing.assert_allclose(table["err_est"][once], own, rtol=1e-9, atol=0)
+    assert (2e-3, True) in built and (2e-3, False) not in built
 
 
 def test_error_estimate_is_nan_unless_asked_and_costs_no_change_to_the_run():

@@ -222,11 +222,11 @@ def _interrupt_at(monkeypatch, call: int):
     def counting(*args):
         fn = real(*args)
 
-        def wrapped(varied):
+        def wrapped(varied, coarse):
             calls["n"] += 1
             if calls["n"] == call:
                 raise KeyboardInterrupt
-            return fn(varied)
+            return fn(varied, coarse)
 
         return wrapped
 

@@ -64,10 +64,11 @@ def test_refine_to_tol_jumps_to_the_level_each_design_needs():
     c = np.array([1.0, 50.0, 300.0, 1e3, 3e3, 2e6])  # err at h = 1e-2: c * 1e-4
     calls = []
 
-    def run(dt, rows):
+    def run(dt, rows, coarse):
         calls.append((dt, len(rows)))
+        assert coarse is None  # every refinement skips a level: nothing to reuse
         err = c[rows] * dt**2
-        return {"row": rows.astype(float)}, err, np.full(len(rows), dt)
+        return {"row": rows.astype(float)}, err, np.full(len(rows), dt), None
 
     result, err, h, met = refine_to_tol(run, 6, 1e-2, 1e-3, order=2, max_refinements=4)
     # at h = 1e-2 the estimates are 1e-4, 5e-3, 3e-2, 0.1, 0.3, 200 (tol 1e-3): they need
@@ -79,6 +80,71 @@ def test_refine_to_tol_jumps_to_the_level_each_design_needs():
     np.testing.assert_array_equal(result["row"], np.arange(6))
     # one run per level, each with only its designs, none at the levels skipped
     assert calls == [(1e-2, 6), (2.5e-3, 1), (1.25e-3, 1), (6.25e-4, 3)]
+
+
+def test_a_refinement_one_level_on_is_given_its_last_runs_samples():
+    """A fake run whose estimate is c_i h^2 and whose samples record (step, row): the
+    designs refined by one level get the samples of their run at twice the step as
+    coarse; a design that skips a level runs its own estimate."""
+    from caterjax.solvers.tolerance import refine_to_tol
+
+    # at h = 1e-2 (tol 1e-3) the estimates are 1e-4 (met); 2e-3, 3.5e-3 and 3.9e-3
+    # (<= 4 tol: one halving, to 5e-4, 8.75e-4 and 9.75e-4); 6e-3 (two: 3.75e-4)
+    c = np.array([1.0, 20.0, 35.0, 60.0, 39.0])
+    calls = []
+
+    def run(dt, rows, coarse):
+        calls.append((dt, rows.tolist(), None if coarse is None else coarse.tolist()))
+        err = c[rows] * dt**2
+        samples = np.stack([np.full(len(rows), dt), rows.astype(float)], axis=1)
+        return {"row": rows.astype(float)}, err, np.full(len(rows), dt), samples
+
+    result, err, h, met = refine_to_tol(run, 5, 1e-2, 1e-3, order=2, max_refinements=4)
+    assert met.all()
+    np.testing.assert_array_equal(h, [1e-2, 5e-3, 5e-3, 2.5e-3, 5e-3])
+    np.testing.assert_array_equal(result["row"], np.arange(5))
+    assert calls == [
+        (1e-2, [0, 1, 2, 3, 4], None),
+        # rows 1, 2, 4 one level on, given their samples of the run at 1e-2 s
+        (5e-3, [1, 2, 4], [[1e-2, 1.0], [1e-2, 2.0], [1e-2, 4.0]]),
+        (2.5e-3, [3], None),  # row 3 skips 5e-3 s: no run at twice its step to reuse
+    ]
+
+
+def test_a_given_coarse_run_gives_the_estimate_of_running_it():
+    """simulate_batch with `coarse` (the q of the same designs at twice the step, same
+    sample times) gives the err_est its own run at twice the step gives, in float64
+    (the same arithmetic, compiled in another program)."""
+    p = CrawlParams().replace(
+        k_E_hot=np.linspace(5, 20, 4), mu_off=np.linspace(0.05, 0.2, 4)
+    )
+    model = CrawlModel()
+    coarse = caterjax.simulate_batch(model, p, 2.0, 4e-3, save_every=5)
+    own = caterjax.simulate_batch(model, p, 2.0, 2e-3, save_every=10, estimate_error=True)
+    given = caterjax.simulate_batch(
+        model, p, 2.0, 2e-3, save_every=10, estimate_error=True, coarse=coarse.q
+    )
+    assert np.all(np.asarray(own.err_est) > 1e-6)
+    np.testing.assert_allclose(given.err_est, own.err_est, rtol=1e-9, atol=0)
+    np.testing.assert_array_equal(given.q, own.q)
+
+
+@pytest.mark.parametrize(
+    "change, match",
+    [
+        ({"save_every": 5}, r"save_every = 5; allowed: coarse only with estimate_error"),
+        ({"estimate_error": False}, r"estimate_error = False and save_every = 10"),
+        (
+            {"coarse": np.zeros((4, 11, 2))},
+            r"coarse has shape \(4, 11, 2\); allowed: \(4, 101, 2\)",
+        ),
+    ],
+)
+def test_a_coarse_run_that_does_not_fit_is_refused(change, match):
+    p = CrawlParams().replace(k_E_hot=np.linspace(5, 20, 4))
+    args = {"save_every": 10, "estimate_error": True, "coarse": np.zeros((4, 101, 2))}
+    with pytest.raises(InputError, match=match):
+        caterjax.simulate_batch(CrawlModel(), p, 2.0, 2e-3, **{**args, **change})
 
 
 # run in a process of its own with two CPU devices (the device count is fixed when JAX

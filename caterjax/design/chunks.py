@@ -17,7 +17,8 @@ OVERHEAD = 1  # measured: a design adds 0.5-1x its saved samples to the peak mem
 
 
 def bytes_per_design(spec: SweepSpec, model) -> int:
-    """Estimated memory of one design in a chunk, bytes: its saved samples x OVERHEAD."""
+    """Estimated memory of one design in a chunk, bytes: its saved samples x OVERHEAD,
+    and with a tolerance its saved coordinates, kept for the refinements' estimates."""
     k = metrics.save_every(spec.setup.dt, spec.setup.metric_dt)
     samples = math.ceil(spec.setup.t_end / (spec.setup.dt * k) * (1 - 1e-12)) + 1
     params = spec.setup.base_params()
@@ -25,7 +26,8 @@ def bytes_per_design(spec: SweepSpec, model) -> int:
     signals = jax.eval_shape(lambda s: model.observe(0.0, s, params), state)
     width = sum(len(c) for c in model.columns().values())
     width += sum(math.prod(s.shape) for s in jax.tree.leaves(signals))
-    return samples * width * jnp.dtype(spec.dtype).itemsize * OVERHEAD
+    kept = len(model.columns()["q"]) if spec.tol is not None else 0
+    return samples * (width * OVERHEAD + kept) * jnp.dtype(spec.dtype).itemsize
 
 
 def chunk_size(spec: SweepSpec, n_devices: int, memory_mb: float | None = None) -> int:

@@ -69,6 +69,10 @@ def _with_estimate(model, params, traj):
     return {**values, "err_est": traj.err_est, "dt_used": traj.h}, flags
 
 
+def _with_samples(model, params, traj):
+    return _with_estimate(model, params, traj), traj.q
+
+
 def evaluate_batch(
     model,
     params,
@@ -78,13 +82,24 @@ def evaluate_batch(
     estimate_error=False,
     dtype=None,
     scheme=None,
+    samples=False,
+    coarse=None,
 ):
     """Simulate B designs at once with `simulate_batch` (each parameter a scalar shared
     by all, or one value per design, shape (B,)) in `dtype` with `scheme`
     (simulate_batch's defaults if None); (metrics, flags), name -> (B,). With
     `estimate_error` the metrics also hold "err_est" (Trajectory.err_est) and "dt_used"
     (the step, s). The metrics are computed inside the run (simulate_batch's `reduce`),
-    where its saved samples lie."""
+    where its saved samples lie.
+
+    samples (with estimate_error): return ((metrics, flags), q), q the saved
+    coordinates (B, n_saves + 1, n_q), which a refinement of these designs at half the
+    step (and metric_dt unchanged) can pass as `coarse` (simulate_batch's) to estimate
+    its error without the run at twice its step."""
+    if estimate_error:
+        reduce = _with_samples if samples else _with_estimate
+    else:
+        reduce = _with_checks
     return simulate_batch(
         model,
         params,
@@ -94,7 +109,8 @@ def evaluate_batch(
         estimate_error=estimate_error,
         dtype=dtype,
         scheme=scheme,
-        reduce=_with_estimate if estimate_error else _with_checks,
+        reduce=reduce,
+        coarse=coarse,
     )
 
 

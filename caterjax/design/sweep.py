@@ -52,31 +52,50 @@ from .spot_check import spot_check
 from .table import best_design, to_csv
 
 
-def _program(spec: SweepSpec, model, devices, dt: float):
-    """(varied (C,) arrays by name) -> (metrics, flags) as numpy (C,), sharded over
-    the devices, at largest step dt, with the error estimate; the fixed parameters are
-    placed once, replicated."""
+def _program(spec: SweepSpec, model, devices, dt: float, reuse: bool):
+    """(varied (C,) arrays by name, coarse) -> ((metrics, flags), samples) as numpy,
+    sharded over the devices, at largest step dt, with the error estimate; the fixed
+    parameters are placed once, replicated. The samples are kept at the first level's
+    times at every level (spaced as metric_dt asks at spec.setup.dt), so that with a
+    tolerance a refinement's estimate can use its last run's samples (reuse: coarse
+    given; `refine_to_tol`); without one there are none (samples None)."""
     setup = spec.setup
+    spacing = metrics.save_every(setup.dt, setup.metric_dt) * setup.dt
+    keep = spec.tol is not None
 
-    def chunk(varied, base):
+    def chunk(varied, base, coarse):
         params = setup.with_values(base, varied)
-        return metrics.evaluate_batch(
+        out = metrics.evaluate_batch(
             model,
             params,
             setup.t_end,
             dt,
-            setup.metric_dt,
+            spacing,
             estimate_error=True,
             dtype=jnp.dtype(spec.dtype),
             scheme=SCHEMES[spec.scheme],
+            samples=keep,
+            coarse=coarse,
         )
+        return out if keep else (out, None)
 
     mesh = Mesh(np.array(devices), ("d",))
     batch = NamedSharding(mesh, PartitionSpec("d"))
     whole = NamedSharding(mesh, PartitionSpec())
     base = jax.device_put(setup.base_params(), whole)
-    fn = jax.jit(chunk, in_shardings=(batch, whole))
-    return lambda varied: jax.tree.map(np.asarray, fn(jax.device_put(varied, batch), base))
+    if reuse:
+        fn = jax.jit(chunk, in_shardings=(batch, whole, batch))
+    else:
+        fn = jax.jit(
+            lambda varied, base: chunk(varied, base, None), in_shardings=(batch, whole)
+        )
+
+    def program(varied, coarse):
+        given = () if coarse is None else (jax.device_put(coarse, batch),)
+        out = fn(jax.device_put(varied, batch), base, *given)
+        return jax.tree.map(np.asarray, out)
+
+    return program
 
 
 def _fingerprint(spec: SweepSpec) -> str:
@@ -253,13 +272,14 @@ def _run_chunks(spec, out, chunks, padded, devices, progress) -> tuple[dict, lis
         first = c.n_segments not in programs
         model = spec.setup.model(c.n_segments)
 
-        def run(dt, rows, c=c, model=model):
-            key = (c.n_segments, dt)
+        def run(dt, rows, coarse, c=c, model=model):
+            key = (c.n_segments, dt, coarse is not None)
             if key not in programs:
-                programs[key] = _program(spec, model, devices, dt)
+                programs[key] = _program(spec, model, devices, dt, coarse is not None)
             rows = c.start + rows
-            values, flags = programs[key]({n: points[n][rows] for n in spec.names})
-            return (values, flags), values["err_est"], values["dt_used"]
+            varied = {n: points[n][rows] for n in spec.names}
+            (values, flags), samples = programs[key](varied, coarse)
+            return (values, flags), values["err_est"], values["dt_used"], samples
 
         programs.setdefault(c.n_segments, True)
         (values, flags), _, _, met = refine_to_tol(

@@ -63,9 +63,14 @@ def _coarse_error(model, params, scheme, y0, q_saved, y_end, t_end, save_every, 
     _, coarse = march_compensated(
         one, inputs, y0, params, n_c // per_block, per_block, big.dtype, lambda y: y.q
     )
-    ratio = n_steps / n_c
+    return _estimate(fine, coarse, n_steps / n_c, scheme.order, axes)
+
+
+def _estimate(fine, coarse, ratio, order: int, axes):
+    """SAFETY |fine - coarse| / (ratio^order - 1), the max over samples and coordinates
+    (axes), for saved coordinates of runs at steps h and ratio h."""
     diff = jnp.max(jnp.abs(fine - coarse), axis=axes)
-    return SAFETY * diff / (ratio**scheme.order - 1.0)
+    return SAFETY * diff / (ratio**order - 1.0)
 
 
 @functools.partial(
@@ -92,6 +97,7 @@ def _integrate(
     scheme=DEFAULT_SCHEME,
     estimate: bool = False,
     reduce=None,
+    coarse=None,
 ):
     inputs, unpack = drive_inputs(model, params, scheme, h, n_saves * save_every, batched)
 
@@ -102,7 +108,9 @@ def _integrate(
         one, inputs, y0, params, n_saves, save_every, h.dtype, lambda y: y
     )
     err = jnp.asarray(jnp.nan, h.dtype)
-    if estimate:
+    if coarse is not None:  # the run at 2h is given (simulate_batch's `coarse`)
+        err = _estimate(ys.q, jnp.moveaxis(coarse, 0, -1)[1:], 2.0, scheme.order, (0, 1))
+    elif estimate:
         err = _coarse_error(
             model, params, scheme, y0, ys.q, y_end, t_end, save_every, batched
         )
@@ -198,6 +206,7 @@ def simulate_batch(
     scheme=None,
     estimate_error: bool = False,
     reduce=None,
+    coarse=None,
 ):
     """Many designs in one run, laid out for speed.
 
@@ -218,6 +227,13 @@ def simulate_batch(
     batch's saved samples lie, so they are never copied designs first (the sweep's
     metrics: `design.metrics.evaluate_batch`). A static argument: pass a module-level
     function, not a new lambda per call (each new one compiles again).
+
+    coarse: None, or the saved coordinates (B, n_saves + 1, n_q) of these designs' run
+    at twice this run's step with the same sample times (its Trajectory's q: the run
+    this one refines, e.g. at dt * 2 with save_every / 2). The error estimate then
+    compares this run's samples with them instead of running that run again, which
+    halves a refinement's cost (`simulate_batch_to_tol`); needs estimate_error and an
+    even save_every.
     """
     t_end, dt, save_every = check_call(model, params, t_end, dt, save_every)
     sizes = set()
@@ -239,6 +255,9 @@ def simulate_batch(
     dtype = jnp.dtype(dtype or jnp.result_type(float))
     params = jax.tree.map(lambda x: jnp.asarray(x, dtype), params)
     initial = model.initial_state(params, dtype, (n_designs,))
+    if coarse is not None:
+        coarse = _checked_coarse(coarse, estimate_error, save_every, t_end, dt, initial)
+        coarse = jnp.asarray(coarse, dtype)
     return _run(
         model,
         params,
@@ -251,7 +270,27 @@ def simulate_batch(
         True,
         estimate_error,
         reduce,
+        coarse,
     )
+
+
+def _checked_coarse(coarse, estimate_error, save_every, t_end, dt, initial):
+    """simulate_batch's `coarse`, checked against the run (InputError naming it)."""
+    if not estimate_error or save_every % 2:
+        raise InputError(
+            f"coarse is given with estimate_error = {estimate_error!r} and save_every ="
+            f" {save_every}; allowed: coarse only with estimate_error = True and an even"
+            " save_every (the coarse run's samples are every save_every / 2 of its steps)"
+        )
+    n_q, n_designs = initial.q.shape
+    want = (n_designs, saved_samples(t_end, dt, save_every) + 1, n_q)
+    shape = jnp.shape(coarse)
+    if shape != want:
+        raise InputError(
+            f"coarse has shape {shape}; allowed: {want}, (designs, saved samples + 1,"
+            " coordinates), the q of these designs' run at twice the step"
+        )
+    return coarse
 
 
 def _run(
@@ -266,6 +305,7 @@ def _run(
     batched,
     estimate,
     reduce=None,
+    coarse=None,
 ):
     """N = the smallest multiple of save_every giving a step <= dt; integrate."""
     scheme = check_scheme(model, scheme)
@@ -286,4 +326,5 @@ def _run(
         scheme=scheme,
         estimate=estimate,
         reduce=reduce,
+        coarse=coarse,
     )

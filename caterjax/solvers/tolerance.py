@@ -4,7 +4,8 @@ designs above it (docs/model.md "Numerics", README "Numerics").
 `refine_to_tol` is the loop, over any run(dt, rows); `simulate_batch_to_tol` applies
 it to `simulate_batch`, and the sweep (design.sweep) to its chunks. A design whose
 estimate exceeds tol is re-run at dt / 2^L, L the halvings an estimate of the scheme's
-order asks for (`next_level`), at most MAX_REFINEMENTS.
+order asks for (`next_level`), at most MAX_REFINEMENTS; one re-run a single level on
+compares its samples with its last run's instead of running at twice its step again.
 """
 
 from __future__ import annotations
@@ -72,21 +73,32 @@ def refine_to_tol(
 ):
     """Re-run, at smaller steps, only the designs whose error estimate exceeds tol.
 
-    run(dt, rows) -> (result, err_est, h): `rows` an int array of design indices (padded
-    by `padded_rows`, repeating the last, so few shapes compile); result a pytree of
-    numpy arrays with a leading axis len(rows), err_est and h (s) numpy (len(rows),).
+    run(dt, rows, coarse) -> (result, err_est, h, samples): `rows` an int array of
+    design indices (padded by `padded_rows`, repeating the last, so few shapes
+    compile); result a pytree of numpy arrays with a leading axis len(rows), err_est
+    and h (s) numpy (len(rows),), samples None or numpy (len(rows), ...): the saved
+    coordinates its estimate compares, at sample times that every level shares.
+    coarse is None (the run estimates its error with its own run at twice the step) or
+    the samples of these rows' last run, made at twice the step: the run compares
+    with them instead and need not run at twice its step again (`simulate_batch`'s
+    coarse).
+
     Designs 0..n-1 run at dt first (padded to `first` rows, default n). A design above
     tol is re-run at dt / 2^L, L its `next_level` (the level at which an estimate that
     scales as h^order would meet tol, so a design far above it skips the levels in
-    between), the designs of the lowest pending level together; one still above tol
-    goes on from its new estimate, up to L = max_refinements. Returns (result,
-    err_est, h, met) for the n designs, met = err_est <= tol (all True without tol).
+    between), the designs of the lowest pending level together; those one level
+    beyond their last run are given its samples as coarse (the refinements then cost
+    2/3 as much: 1.12-1.14x on a whole tolerance run, docs/model.md 8.5). One still
+    above tol goes on from its new estimate, up to L = max_refinements. Returns
+    (result, err_est, h, met) for the n designs, met = err_est <= tol (all True
+    without tol).
     """
     first = first or n
     rows = np.minimum(np.arange(first), n - 1)
-    result, err, h = run(dt, rows)
+    result, err, h, samples = run(dt, rows, None)
     result = jax.tree.map(lambda a: a[:n], result)
     err, h = err[:n], h[:n]
+    samples = None if samples is None else samples[:n]
     met = np.ones(n, bool) if tol is None else err <= tol
     level = np.zeros(n, int)
     while tol is not None:
@@ -95,14 +107,21 @@ def refine_to_tol(
             break
         target = next_level(level, err, tol, order, max_refinements)
         now = target[pending].min()
-        bad = np.flatnonzero(pending & (target == now))
-        size = padded_rows(bad.size, multiple, first)
-        padded = np.concatenate([bad, np.repeat(bad[-1:], size - bad.size)])
-        r, e, hh = run(dt / 2**now, padded)
-        k = bad.size
-        result = jax.tree.map(lambda a, b, bad=bad, k=k: _put(a, bad, b[:k]), result, r)
-        err, h = _put(err, bad, e[:k]), _put(h, bad, hh[:k])
-        level[bad] = now
+        group = pending & (target == now)
+        reuse = group & (level == now - 1) & (samples is not None)
+        for chosen, given in ((group & reuse, True), (group & ~reuse, False)):
+            bad = np.flatnonzero(chosen)
+            if not bad.size:
+                continue
+            size = padded_rows(bad.size, multiple, first)
+            padded = np.concatenate([bad, np.repeat(bad[-1:], size - bad.size)])
+            coarse = samples[padded] if given else None
+            r, e, hh, s = run(dt / 2**now, padded, coarse)
+            k = bad.size
+            result = jax.tree.map(lambda a, b, bad=bad, k=k: _put(a, bad, b[:k]), result, r)
+            err, h = _put(err, bad, e[:k]), _put(h, bad, hh[:k])
+            samples = None if samples is None or s is None else _put(samples, bad, s[:k])
+        level[group] = now
         met = err <= tol
     return result, err, h, met
 
@@ -164,7 +183,7 @@ def simulate_batch_to_tol(
     place = split_over(devices)
     multiple = len(devices) if devices else 1
 
-    def run(step, rows):
+    def run(step, rows, coarse):
         level = round(math.log2(dt / step))
         p = params.replace(**{k: place(v[rows]) for k, v in varied.items()})
         traj = simulate_batch(
@@ -176,9 +195,10 @@ def simulate_batch_to_tol(
             dtype=dtype,
             scheme=scheme,
             estimate_error=True,
+            coarse=None if coarse is None else place(coarse),
         )
         traj = jax.tree.map(np.asarray, traj)
-        return traj, traj.err_est, traj.h
+        return traj, traj.err_est, traj.h, traj.q
 
     order = (scheme or DEFAULT_SCHEME).order
     traj, err, h, met = refine_to_tol(
