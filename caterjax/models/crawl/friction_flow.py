@@ -25,14 +25,16 @@ equilibrium, or sliding fast) the equation is solved as it stands; where |L'| > 
 x = L^-1(R -+ beta x), which is then nearly linear. Two Halley steps in the dominant form
 from the asymptotic start, then one Newton step taken with the iterate and its slope held
 constant (so the derivative is the implicit-function one, as in `solve_friction`).
-Measured on the 1.2 million (u0, alpha, tau) of 200 random 6 s crawls at 2e-3 s (float64,
-against bisection of the travel time): 99.99 % within 3.3e-15 of u (float32: 9.0e-7),
-the worst 4.2e-6 relative (float32: 2.0e-4); with one Halley step the worst was 1.8e-2.
+Measured on the 1.2 million (u0, alpha, tau) of 200 random 6 s crawls at 2e-3 s
+(against bisection of the travel time): float32 99.99 % within 9.0e-7 of u, the worst
+2.0e-4 relative; with one Halley step the worst was 1.8e-2.
 
 In float64 the start and the Halley steps run in float32 and one float64 Halley step
 follows (since 2026-12-18, tenth session): 1.24x faster per exact_flow step, and more
 accurate, since from float32's root one step converges where two from the asymptotic
-start did not always (docs/model.md 8.6).
+start did not always: on 600 random flows worst 2.8e-13 relative to scipy's DOP853
+(rtol 1e-13), where the all-float64 iteration used until then was within 3.3e-15 on
+99.99 % of the 1.2 million above but up to 4.2e-6 off on the rest (docs/model.md 8.6).
 """
 
 from __future__ import annotations
@@ -49,10 +51,10 @@ from ..parameters import G_GRAVITY
 # the limit is u = ln(2 / 3.5e-4) / 2 = 4.3 instead of atanh(1 - 1e-5) = 6.1, and one of
 # 100 random 6 s crawls was 1.2e-4 m off in float32 at every step from 1e-3 to
 # 6.25e-5 s (`tests/test_exact_flow.py`). Measured (2026-12-18)
-# on the 1.2 million flows of 200 random crawls (module docstring): with 4 eps 99.99 %
-# are within 3.3e-15 (float64) and 9.0e-7 (float32) of u, against 7.5e-9 and 1.7e-4
-# with sqrt(eps); the worst, 4.2e-6 and 2.0e-4, are not the clamp's (the same with 1 and
-# 64 eps).
+# on the 1.2 million flows of 200 random crawls (module docstring; float64 with the
+# all-float64 iteration of then): with 4 eps 99.99 % are within 3.3e-15 (float64) and
+# 9.0e-7 (float32) of u, against 7.5e-9 and 1.7e-4 with sqrt(eps); the worst, 4.2e-6
+# and 2.0e-4, are not the clamp's (the same with 1 and 64 eps).
 CLAMP = 4.0
 
 # Halley steps before the final Newton step. On 200 random 6 s crawls one already gave
