@@ -83,31 +83,34 @@ def test_refine_to_tol_jumps_to_the_level_each_design_needs():
 
 
 def test_a_refinement_one_level_on_is_given_its_last_runs_samples():
-    """A fake run whose estimate is c_i h^2 and whose samples record (step, row): the
-    designs refined by one level get the samples of their run at twice the step as
-    coarse; a design that skips a level runs its own estimate."""
+    """A fake run whose estimate is c_i h^q_i and whose samples record (step, row): a
+    re-run whose designs are all one level beyond their last run gets those runs'
+    samples as coarse; one that holds a design skipping a level runs its own estimate
+    (one program per level)."""
     from caterjax.solvers.tolerance import refine_to_tol
 
-    # at h = 1e-2 (tol 1e-3) the estimates are 1e-4 (met); 2e-3, 3.5e-3 and 3.9e-3
-    # (<= 4 tol: one halving, to 5e-4, 8.75e-4 and 9.75e-4); 6e-3 (two: 3.75e-4)
-    c = np.array([1.0, 20.0, 35.0, 60.0, 39.0])
+    # at h = 1e-2 (tol 1e-3) the estimates are 1e-4 (met); 3e-3, 3.5e-3 and 3.9e-3
+    # (<= 4 tol: one halving); 6e-3 (two halvings). Row 1's falls as h, not h^2: 1.5e-3
+    # at 5e-3 s, so it goes on to 2.5e-3 s with row 3, which skipped a level
+    c = np.array([1.0, 0.3, 35.0, 60.0, 39.0])
+    q = np.array([2, 1, 2, 2, 2])
     calls = []
 
     def run(dt, rows, coarse):
         calls.append((dt, rows.tolist(), None if coarse is None else coarse.tolist()))
-        err = c[rows] * dt**2
+        err = c[rows] * dt ** q[rows]
         samples = np.stack([np.full(len(rows), dt), rows.astype(float)], axis=1)
         return {"row": rows.astype(float)}, err, np.full(len(rows), dt), samples
 
     result, err, h, met = refine_to_tol(run, 5, 1e-2, 1e-3, order=2, max_refinements=4)
     assert met.all()
-    np.testing.assert_array_equal(h, [1e-2, 5e-3, 5e-3, 2.5e-3, 5e-3])
+    np.testing.assert_array_equal(h, [1e-2, 2.5e-3, 5e-3, 2.5e-3, 5e-3])
     np.testing.assert_array_equal(result["row"], np.arange(5))
     assert calls == [
         (1e-2, [0, 1, 2, 3, 4], None),
         # rows 1, 2, 4 one level on, given their samples of the run at 1e-2 s
         (5e-3, [1, 2, 4], [[1e-2, 1.0], [1e-2, 2.0], [1e-2, 4.0]]),
-        (2.5e-3, [3], None),  # row 3 skips 5e-3 s: no run at twice its step to reuse
+        (2.5e-3, [1, 3], None),  # row 3 skipped 5e-3 s: no run at twice its step
     ]
 
 

@@ -5,7 +5,8 @@ designs above it (docs/model.md "Numerics", README "Numerics").
 it to `simulate_batch`, and the sweep (design.sweep) to its chunks. A design whose
 estimate exceeds tol is re-run at dt / 2^L, L the halvings an estimate of the scheme's
 order asks for (`next_level`), at most MAX_REFINEMENTS; one re-run a single level on
-compares its samples with its last run's instead of running at twice its step again.
+compares its samples with its last run's instead of running at twice its step again
+(when all designs of its re-run are such).
 """
 
 from __future__ import annotations
@@ -86,10 +87,11 @@ def refine_to_tol(
     Designs 0..n-1 run at dt first (padded to `first` rows, default n). A design above
     tol is re-run at dt / 2^L, L its `next_level` (the level at which an estimate that
     scales as h^order would meet tol, so a design far above it skips the levels in
-    between), the designs of the lowest pending level together; those one level
-    beyond their last run are given its samples as coarse (the refinements then cost
-    2/3 as much: 1.12-1.14x on a whole tolerance run, docs/model.md 8.5). One still
-    above tol goes on from its new estimate, up to L = max_refinements. Returns
+    between), the designs of the lowest pending level together. When all of them are
+    one level beyond their last run (always so at the first refinement), they are given
+    its samples as coarse (the refinements then cost 2/3 as much: 1.12-1.14x on a whole
+    tolerance run, docs/model.md 8.5). One still above tol goes on from its new
+    estimate, up to L = max_refinements. Returns
     (result, err_est, h, met) for the n designs, met = err_est <= tol (all True
     without tol).
     """
@@ -107,21 +109,18 @@ def refine_to_tol(
             break
         target = next_level(level, err, tol, order, max_refinements)
         now = target[pending].min()
-        group = pending & (target == now)
-        reuse = group & (level == now - 1) & (samples is not None)
-        for chosen, given in ((group & reuse, True), (group & ~reuse, False)):
-            bad = np.flatnonzero(chosen)
-            if not bad.size:
-                continue
-            size = padded_rows(bad.size, multiple, first)
-            padded = np.concatenate([bad, np.repeat(bad[-1:], size - bad.size)])
-            coarse = samples[padded] if given else None
-            r, e, hh, s = run(dt / 2**now, padded, coarse)
-            k = bad.size
-            result = jax.tree.map(lambda a, b, bad=bad, k=k: _put(a, bad, b[:k]), result, r)
-            err, h = _put(err, bad, e[:k]), _put(h, bad, hh[:k])
-            samples = None if samples is None or s is None else _put(samples, bad, s[:k])
-        level[group] = now
+        bad = np.flatnonzero(pending & (target == now))
+        size = padded_rows(bad.size, multiple, first)
+        padded = np.concatenate([bad, np.repeat(bad[-1:], size - bad.size)])
+        # one run per level, so each level compiles one program (two, one per form, had
+        # made a small sweep's compiling cost more than the reuse saves)
+        given = samples is not None and np.all(level[bad] == now - 1)
+        r, e, hh, s = run(dt / 2**now, padded, samples[padded] if given else None)
+        k = bad.size
+        result = jax.tree.map(lambda a, b, bad=bad, k=k: _put(a, bad, b[:k]), result, r)
+        err, h = _put(err, bad, e[:k]), _put(h, bad, hh[:k])
+        samples = None if samples is None or s is None else _put(samples, bad, s[:k])
+        level[bad] = now
         met = err <= tol
     return result, err, h, met
 
