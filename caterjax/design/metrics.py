@@ -49,6 +49,13 @@ def save_every(dt: float, metric_dt: float) -> int:
     return max(1, int(metric_dt / dt * (1 + 1e-9)))
 
 
+def sample_spacing(dt: float, metric_dt: float) -> float:
+    """Spacing (s) of the saved samples of a run at largest step dt, save_every(dt,
+    metric_dt) steps of dt. A tolerance's refinements of it (dt / 2^L) keep it, passing
+    it as their metric_dt, so that each can compare with its last run's samples."""
+    return save_every(dt, metric_dt) * dt
+
+
 def evaluate(model, params, t_end: float, dt: float, metric_dt: float):
     """Simulate one design and return (metrics, flags), each name -> scalar.
 

@@ -136,10 +136,10 @@ def _errors(spec, n_segments: int, dt: float, values: dict, dtype) -> np.ndarray
     setup = spec.setup
     model = setup.model(n_segments)
     params = setup.with_values(setup.base_params(), values)
-    # the step the sweep asked for (dt_used is t_end / steps, at most that) and so the
-    # save interval it used: its samples, which err_est compared
+    # the step the sweep asked for (dt_used is t_end / steps, at most that) and the
+    # save interval it used at that level: its samples, which err_est compared
     dt = setup.dt / 2 ** round(np.log2(setup.dt / dt))
-    k = metrics.save_every(dt, setup.metric_dt)
+    k = metrics.save_every(dt, metrics.sample_spacing(setup.dt, setup.metric_dt))
     scheme = SCHEMES[spec.scheme]
     run = simulate_batch(
         model, params, setup.t_end, dt, save_every=k, dtype=dtype, scheme=scheme

@@ -60,7 +60,7 @@ def _program(spec: SweepSpec, model, devices, dt: float, reuse: bool):
     tolerance a refinement's estimate can use its last run's samples (reuse: coarse
     given; `refine_to_tol`); without one there are none (samples None)."""
     setup = spec.setup
-    spacing = metrics.save_every(setup.dt, setup.metric_dt) * setup.dt
+    spacing = metrics.sample_spacing(setup.dt, setup.metric_dt)
     keep = spec.tol is not None
 
     def chunk(varied, base, coarse):
