@@ -189,6 +189,7 @@ def test_a_memory_budget_beyond_the_limit_is_refused(tmp_path, capsys, budget):
         (("title", "fit = { ftol = -1.0 }\ntitle"), "fit.ftol = -1.0 is not allowed"),
         (("title", "fit = { starts = 100000 }\ntitle"), "at most 1000"),
         (("title", "fit = { max_iter = 0 }\ntitle"), "fit.max_iter = 0"),
+        (('model = "lift"', "model = 1"), "experiment[0].model = 1 is not allowed"),
     ],
 )
 def test_recipe_holes_exit_2_with_one_line(tmp_path, capsys, change, expected):
@@ -196,7 +197,8 @@ def test_recipe_holes_exit_2_with_one_line(tmp_path, capsys, change, expected):
     recipe = tmp_path / "r.toml"
     recipe.write_text(LIFT_RECIPE.replace(*change, 1))
     out = tmp_path / "o"
-    _refused(capsys, ["fit", str(recipe), "--out", str(out)], out, expected)
+    err = _refused(capsys, ["fit", str(recipe), "--out", str(out)], out, expected)
+    assert err.count(str(recipe)) <= 1, err  # named once, not once per layer
 
 
 @pytest.mark.parametrize(

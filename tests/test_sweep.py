@@ -318,6 +318,12 @@ def test_bad_specs_exit_2_with_one_clear_line(tmp_path, capsys, vary, expected):
         ('model = "crawl"\nt_end = 1.0\nmetric = "t_90"', "sweep.metric = 't_90' is not"),
         ('model = "lift"\nt_end = 1.0\nn_segments = 2', "not allowed for lift"),
         ('model = "crawl"\nt_end = 0.0', "t_end = 0.0 s is not allowed"),
+        ('model = "crawl"', "missing field 'sweep.t_end'"),
+        ('model = "crawl"\nt_end = 1.0\ndt = "x"', "sweep.dt = 'x' is not allowed"),
+        ('model = "crawl"\nt_end = 1.0\nactivation = 1', "sweep.activation = 1 is not"),
+        ('model = "crawl"\nt_end = 1.0\ndtype = 32', "sweep.dtype = 32 is not"),
+        ('model = "crawl"\nt_end = 1.0\nscheme = 2', "sweep.scheme = 2 is not"),
+        ('model = "crawl"\nt_end = 1.0\ntol = "x"', "sweep.tol = 'x' is not"),
         ('model = "crawl"\nt_end = 1.0\nmemory = 5', "unknown field 'sweep.memory'"),
         ('model = "crawl"\nt_end = 1.0\ndtype = "float16"', "sweep.dtype = 'float16' is"),
         ('model = "crawl"\nt_end = 1.0\nscheme = "rk4"', "sweep.scheme = 'rk4' is not"),
@@ -338,6 +344,7 @@ def test_bad_sweep_tables_exit_2(tmp_path, capsys, sweep, expected):
     assert main(["sweep", str(spec), "--out", str(tmp_path / "out")]) == 2
     err = capsys.readouterr().err.strip()
     assert expected in err and len(err.splitlines()) == 1, err
+    assert err.count(str(spec)) == 1, err  # the spec named once, not once per layer
 
 
 def test_shipped_sweep_specs_load():

@@ -103,8 +103,9 @@ def read_setup(r: SpecReader) -> Setup:
         preset_activation = registry.preset(cls, preset_name)[1]
     except InputError as err:
         r.fail(str(err))
+    activation = r.get("activation", str, preset_activation)
     try:
-        activation = check_activation(r.get("activation", str, preset_activation))
+        activation = check_activation(activation)
     except InputError as err:
         r.fail(f"sweep: {err}")
     options = read_programme_option(r, cls, "sweep")
@@ -127,9 +128,9 @@ def read_setup(r: SpecReader) -> Setup:
         if "n_segments" in r.table:
             r.fail(f"sweep.n_segments is not allowed for {cls.name}: it has one segment")
         ns = [cls.from_options(activation, **options).n_segments]
-    try:
-        dt = r.get("dt", float, cls.default_dt)
-        t_end, dt, _ = check_run(r.get("t_end", float), dt, 1)
+    dt, t_end = r.get("dt", float, cls.default_dt), r.get("t_end", float)
+    try:  # (r.get's messages already name the spec: not wrapped again)
+        t_end, dt, _ = check_run(t_end, dt, 1)
     except InputError as err:
         r.fail(f"sweep: {err}")
     metric_dt = r.get("metric_dt", float, METRIC_DT)

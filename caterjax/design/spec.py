@@ -238,8 +238,9 @@ def check_dtype(field: str, value: str) -> str:
 
 
 def _dtype(r: SpecReader) -> str:
+    value = r.get("dtype", str, "float64")  # (its messages name the spec already)
     try:
-        return check_dtype("sweep.dtype", r.get("dtype", str, "float64"))
+        return check_dtype("sweep.dtype", value)
     except InputError as err:
         r.fail(str(err))
 
@@ -253,8 +254,9 @@ def check_scheme(field: str, name: str, setup) -> str:
 
 
 def _scheme(r: SpecReader, setup) -> str:
+    value = r.get("scheme", str, "ars222")
     try:
-        return check_scheme("sweep.scheme", r.get("scheme", str, "ars222"), setup)
+        return check_scheme("sweep.scheme", value, setup)
     except InputError as err:
         r.fail(str(err))
 
@@ -269,8 +271,9 @@ def _spot_check(r: SpecReader) -> int:
 def _tol(r: SpecReader) -> float | None:
     if "tol" not in r.table:
         return None
+    value = r.get("tol", float)
     try:
-        return check_tol("sweep.tol", r.get("tol", float))
+        return check_tol("sweep.tol", value)
     except InputError as err:
         r.fail(str(err))
 

@@ -46,8 +46,9 @@ EXPERIMENT_KEYS = ("name", *RUN_KEYS, "scheme", "set")
 def _experiment(recipe, index, table) -> Experiment:
     r = TableReader(recipe, f"experiment[{index}]", table, EXPERIMENT_KEYS)
     name = r.get("name", str)
+    model = r.get("model", str)  # (its messages name the recipe already)
     try:
-        cls = registry.get(r.get("model", str), r.path("model"))
+        cls = registry.get(model, r.path("model"))
     except InputError as err:
         r.fail(str(err))
     sets = r.get("set", dict, {})
