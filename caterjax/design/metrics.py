@@ -101,8 +101,9 @@ def evaluate_batch(
 
     samples (with estimate_error): return ((metrics, flags), q), q the saved
     coordinates (B, n_saves + 1, n_q), which a refinement of these designs at half the
-    step (and metric_dt unchanged) can pass as `coarse` (simulate_batch's) to estimate
-    its error without the run at twice its step."""
+    step with the same sample times (metric_dt = `sample_spacing` of this run) can pass
+    as `coarse` (simulate_batch's) to estimate its error without the run at twice its
+    step."""
     if estimate_error:
         reduce = _with_samples if samples else _with_estimate
     else:

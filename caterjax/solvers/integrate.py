@@ -231,8 +231,8 @@ def simulate_batch(
     coarse: None, or the saved coordinates (B, n_saves + 1, n_q) of these designs' run
     at twice this run's step with the same sample times (its Trajectory's q: the run
     this one refines, e.g. at dt * 2 with save_every / 2). The error estimate then
-    compares this run's samples with them instead of running that run again, which
-    halves a refinement's cost (`simulate_batch_to_tol`); needs estimate_error and an
+    compares this run's samples with them instead of running that run again, so a
+    refinement costs 2/3 as much (`simulate_batch_to_tol`); needs estimate_error and an
     even save_every.
     """
     t_end, dt, save_every = check_call(model, params, t_end, dt, save_every)

@@ -1,7 +1,7 @@
 """A tolerance every design meets: step-doubling estimates and re-runs of only the
 designs above it (docs/model.md "Numerics", README "Numerics").
 
-`refine_to_tol` is the loop, over any run(dt, rows); `simulate_batch_to_tol` applies
+`refine_to_tol` is the loop, over any run(dt, rows, coarse); `simulate_batch_to_tol` applies
 it to `simulate_batch`, and the sweep (design.sweep) to its chunks. A design whose
 estimate exceeds tol is re-run at dt / 2^L, L the halvings an estimate of the scheme's
 order asks for (`next_level`), at most MAX_REFINEMENTS; one re-run a single level on
@@ -91,9 +91,8 @@ def refine_to_tol(
     one level beyond their last run (always so at the first refinement), they are given
     its samples as coarse (the refinements then cost 2/3 as much: 1.12-1.14x on a whole
     tolerance run, docs/model.md 8.5). One still above tol goes on from its new
-    estimate, up to L = max_refinements. Returns
-    (result, err_est, h, met) for the n designs, met = err_est <= tol (all True
-    without tol).
+    estimate, up to L = max_refinements. Returns (result, err_est, h, met) for the n
+    designs, met = err_est <= tol (all True without tol).
     """
     first = first or n
     rows = np.minimum(np.arange(first), n - 1)
