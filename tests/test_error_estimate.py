@@ -224,9 +224,14 @@ def test_sweep_tol_refines_only_the_designs_above_it(monkeypatch):
 
     real, built = sweep_module._program, []
 
-    def recording(spec, model, devices, dt, reuse):
-        built.append((dt, reuse))
-        return real(spec, model, devices, dt, reuse)
+    def recording(spec, model, devices, dt):
+        program = real(spec, model, devices, dt)
+
+        def run(varied, coarse):
+            built.append((dt, coarse is not None))
+            return program(varied, coarse)
+
+        return run
 
     monkeypatch.setattr(sweep_module, "_program", recording)
 

@@ -52,13 +52,13 @@ from .spot_check import spot_check
 from .table import best_design, to_csv
 
 
-def _program(spec: SweepSpec, model, devices, dt: float, reuse: bool):
+def _program(spec: SweepSpec, model, devices, dt: float):
     """(varied (C,) arrays by name, coarse) -> ((metrics, flags), samples) as numpy,
     sharded over the devices, at largest step dt, with the error estimate; the fixed
     parameters are placed once, replicated. The samples are kept at the first level's
     times at every level (spaced as metric_dt asks at spec.setup.dt), so that with a
-    tolerance a refinement's estimate can use its last run's samples (reuse: coarse
-    given; `refine_to_tol`); without one there are none (samples None)."""
+    tolerance a refinement's estimate can use its last run's samples (coarse given, not
+    None; `refine_to_tol`); without one there are none (samples None)."""
     setup = spec.setup
     spacing = metrics.sample_spacing(setup.dt, setup.metric_dt)
     keep = spec.tol is not None
@@ -83,17 +83,12 @@ def _program(spec: SweepSpec, model, devices, dt: float, reuse: bool):
     batch = NamedSharding(mesh, PartitionSpec("d"))
     whole = NamedSharding(mesh, PartitionSpec())
     base = jax.device_put(setup.base_params(), whole)
-    if reuse:
-        fn = jax.jit(chunk, in_shardings=(batch, whole, batch))
-    else:
-        fn = jax.jit(
-            lambda varied, base: chunk(varied, base, None), in_shardings=(batch, whole)
-        )
+    # (coarse None or not: two programs, compiled as each is first called)
+    fn = jax.jit(chunk, in_shardings=(batch, whole, batch))
 
     def program(varied, coarse):
-        given = () if coarse is None else (jax.device_put(coarse, batch),)
-        out = fn(jax.device_put(varied, batch), base, *given)
-        return jax.tree.map(np.asarray, out)
+        coarse = None if coarse is None else jax.device_put(coarse, batch)
+        return jax.tree.map(np.asarray, fn(jax.device_put(varied, batch), base, coarse))
 
     return program
 
@@ -273,9 +268,9 @@ def _run_chunks(spec, out, chunks, padded, devices, progress) -> tuple[dict, lis
         model = spec.setup.model(c.n_segments)
 
         def run(dt, rows, coarse, c=c, model=model):
-            key = (c.n_segments, dt, coarse is not None)
+            key = (c.n_segments, dt)
             if key not in programs:
-                programs[key] = _program(spec, model, devices, dt, coarse is not None)
+                programs[key] = _program(spec, model, devices, dt)
             rows = c.start + rows
             varied = {n: points[n][rows] for n in spec.names}
             (values, flags), samples = programs[key](varied, coarse)
