@@ -214,9 +214,10 @@ def simulate_batch(
     value per design (B of them). Returns the same Trajectory as
     `jax.vmap(simulate)` over those designs (a leading design axis on every field,
     `ok` per design), but integrates the state as (channels, designs) arrays, so the
-    arithmetic runs contiguously over designs: about twice as fast as vmap on a CPU
-    (README "Speed"). Work that depends only on shared parameters (the gait signals
-    when t_phase and w are shared) is done once per step, not once per design.
+    arithmetic runs contiguously over designs: on a CPU 3.1x vmap's rate in float32
+    and 1.6x in float64 (4,000 crawls; benchmarks/batch_layout.py, README "Speed").
+    Work that depends only on shared parameters (the gait signals when t_phase and w
+    are shared) is done once per step, not once per design.
     Differentiable and jit-able like `simulate`; per-segment masses are not supported
     here (use vmap). `estimate_error`: as in `simulate`, per design. To meet a
     tolerance on every design: `simulate_batch_to_tol`.
