@@ -513,6 +513,9 @@ def _extreme_setting():
 # found by this test (2026-12-18): a planar run that diverged has no finite
 # displacement, and the headline formatted None
 @example(args=["simulate", "planar", "--set", "height=1e200"])
+# found by this test (2026-12-18): listing the ~1e298 phases a tiny t_phase plays in
+# the summary ran out of memory (the worker was killed)
+@example(args=["simulate", "planar", "--set", "t_phase=1e-300"])
 def test_extreme_allowed_values_run_or_are_refused_never_a_traceback(
     tmp_path, capsys, args
 ):

@@ -12,6 +12,7 @@ from caterjax import load_recipe, load_spec
 from caterjax.cli.main import main
 from caterjax.io.programme import load_programme
 from caterjax.models.planar import roll_programme
+from caterjax.models.planar.outputs import MAX_SPANS
 
 ROOT = Path(__file__).resolve().parents[1]
 SHIPPED = ROOT / "programmes" / "crawl_lift_roll.toml"
@@ -110,6 +111,26 @@ def test_simulate_programme_plot_animate(tmp_path, capsys):
     assert (out / "planar.png").read_bytes()[:4] == b"\x89PNG"
     assert (out / "animation.gif").read_bytes()[:6] == b"GIF89a"
     assert "segment 2 passed 90°" in capsys.readouterr().out
+
+
+def test_a_tiny_phase_unit_lists_its_first_max_spans_phases(tmp_path):
+    """t_phase = 1e-300 s is allowed: the run plays about 2.5e298 phases within t_end,
+    and summary.json lists the first MAX_SPANS of them and says so (listing every one
+    ran out of memory); a run that plays few lists them all."""
+    out = tmp_path / "tiny"
+    args = ["simulate", "planar", "--t-end", "0.05", "--out", str(out)]
+    assert main([*args, "--set", "t_phase=1e-300"]) == 0
+    listed = json.loads((out / "summary.json").read_text())["programme"]
+    assert len(listed["phases"]) == MAX_SPANS and not listed["all_phases_listed"]
+    third = listed["phases"][2]  # the second period's first phase
+    assert third["name"] == "wave 1"
+    assert (third["start"], third["end"]) == pytest.approx((2e-300, 3e-300), rel=1e-12)
+    out = tmp_path / "few"
+    args = ["simulate", "planar", "--t-end", "2.5", "--out", str(out)]
+    assert main(args) == 0
+    listed = json.loads((out / "summary.json").read_text())["programme"]
+    starts = [p["start"] for p in listed["phases"]]
+    assert listed["all_phases_listed"] and starts == [0.0, 1.0, 2.0]  # 1 s phases
 
 
 def test_simulate_planar_default_thermal(tmp_path):

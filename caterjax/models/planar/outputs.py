@@ -38,6 +38,12 @@ from ..protocol import GradCase, Line, MetricInfo, Panel, Scene, Spring, tempera
 from ..trajectory import first_crossing, integral
 
 CONTACT_GAP = 1e-3  # m: a corner (or segment) this high above the floor is off it
+
+# The summary lists each played phase and the figure shades it, at most this many: a
+# periodic programme with a tiny t_phase (1e-300 s is allowed) plays astronomically
+# many within t_end, and listing them all ran out of memory (found 2026-12-18 by
+# tests/test_cli_errors.py).
+MAX_SPANS = 1000
 PENETRATION_LIMIT = 5e-3  # m: deeper into the floor is not physical (5x a magnet's 1 mm)
 _CORNERS = ((1.0, -1.0), (-1.0, -1.0), (1.0, 1.0), (-1.0, 1.0))  # (x, z) body signs
 
@@ -201,13 +207,12 @@ class PlanarOutputs:
             }
             out["cost_of_transport"] = plain(values["cost_of_transport"])
         out["flags"] = {k: bool(v) for k, v in flags.items()}
+        spans, complete = self._spans(params, float(traj.t[-1]))
         out["programme"] = {
             "title": self.programme.title,
             "periodic": self.programme.periodic,
-            "phases": [
-                {"name": name, "start": t0, "end": t1}
-                for t0, t1, name in self._spans(params, float(traj.t[-1]))
-            ],
+            "phases": [{"name": name, "start": t0, "end": t1} for t0, t1, name in spans],
+            "all_phases_listed": complete,
         }
         return out
 
@@ -227,24 +232,33 @@ class PlanarOutputs:
         return text
 
     def _spans(self, params, t_end):
-        """Played phases (start, end, name) up to t_end, s (periodic ones repeated)."""
+        """Played phases (start, end, name) up to t_end, s (periodic ones repeated), the
+        first MAX_SPANS of them, and whether that is all of them."""
         spans = self.programme.spans(
             float(params.t_phase), [float(f) for f in params.phase_durations()]
         )
-        if not self.programme.periodic:
-            return [s for s in spans if s[0] < t_end]
-        period, out, k = spans[-1][1], [], 0
-        while k * period < t_end:
-            out += [(a + k * period, b + k * period, s) for a, b, s in spans]
-            k += 1
-        return [s for s in out if s[0] < t_end]
+        if self.programme.periodic:
+            period = spans[-1][1]
+            # enough repeats for MAX_SPANS phases; a period that rounds to 0 plays
+            # infinitely many
+            cap = math.ceil(MAX_SPANS / len(spans)) + 1
+            repeats = (
+                cap if period <= 0 or t_end / period > cap else math.ceil(t_end / period)
+            )
+            spans = [
+                (a + k * period, b + k * period, s)
+                for k in range(repeats)
+                for a, b, s in spans
+            ]
+        played = [s for s in spans if s[0] < t_end]
+        return played[:MAX_SPANS], len(played) <= MAX_SPANS
 
     def panels(self, params, traj) -> list[Panel]:
         """Signals; x, z and theta of every segment, the programme's phases shaded;
         temperatures in thermal mode."""
         n = self.n_segments
         sig = {k: np.asarray(v) for k, v in traj.signals.items()}
-        spans = tuple(self._spans(params, float(traj.t[-1])))
+        spans = tuple(self._spans(params, float(traj.t[-1]))[0])
         lanes = [Line(f"magnet {i + 1}", sig["magnets"][:, i]) for i in range(n)]
         for link in range(n - 1):
             for k, what in (("E", "expander"), ("C", "contractor"), ("L", "lift")):
