@@ -16,7 +16,6 @@ prints their largest difference in the saved positions (m), each one's designs/s
 
 from __future__ import annotations
 
-import argparse
 import statistics
 import time
 
@@ -26,7 +25,7 @@ jax.config.update("jax_enable_x64", True)
 
 import jax.numpy as jnp  # noqa: E402
 import numpy as np  # noqa: E402
-from crawl_space import NAMES, SAMPLE, designs, positive_counts  # noqa: E402
+from crawl_space import NAMES, SAMPLE, count_options, designs  # noqa: E402
 
 import caterjax as cj  # noqa: E402
 
@@ -56,11 +55,7 @@ def timed(f, p):
 
 
 def main():
-    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("--designs", type=int, default=4000)
-    parser.add_argument("--repeats", type=int, default=5)
-    args = parser.parse_args()
-    positive_counts(parser, args, ("designs", "repeats"))
+    args = count_options(__doc__, designs=4000, repeats=5)
     n = args.designs
     model = cj.CrawlModel()
     rows = designs(n, seed=3)

@@ -5,6 +5,8 @@ Shared by the benchmarks here, with their option check."""
 
 from __future__ import annotations
 
+import argparse
+
 import numpy as np
 
 TOL = 1e-4  # m
@@ -17,6 +19,17 @@ def designs(n: int, seed: int = 0) -> np.ndarray:
     """n random designs (n, 4), uniform in RANGES, columns in NAMES order."""
     rng = np.random.default_rng(seed)
     return np.column_stack([rng.uniform(lo, hi, n) for lo, hi in RANGES])
+
+
+def count_options(doc: str, **defaults: int):
+    """The parsed command line of a benchmark whose options are counts (--name N, each
+    >= 1, with these defaults); its description is the first paragraph of doc."""
+    parser = argparse.ArgumentParser(description=doc.split("\n\n")[0])
+    for name, default in defaults.items():
+        parser.add_argument(f"--{name}", type=int, default=default)
+    args = parser.parse_args()
+    positive_counts(parser, args, defaults)
+    return args
 
 
 def positive_counts(parser, args, names) -> None:

@@ -18,25 +18,20 @@ and each rate's ratio to ARS(2,2,2)'s and to diffrax's in the same pass.
 
 from __future__ import annotations
 
-import argparse
 import statistics
 
 import diffrax
 import jax
 import jax.numpy as jnp
 from bench import caterjax_sweep, diffrax_sweep, median_time  # noqa: E402  (float64 on)
-from crawl_space import designs, positive_counts
+from crawl_space import count_options, designs
 
 DIFFRAX_RTOL = 3e-5  # bench.py's loosest within 1e-4 m on its 1,050 designs
 DIFFRAX_DESIGNS = 512
 
 
 def main():
-    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("--designs", type=int, default=20_000)
-    parser.add_argument("--repeats", type=int, default=3)
-    args = parser.parse_args()
-    positive_counts(parser, args, ("designs", "repeats"))
+    args = count_options(__doc__, designs=20_000, repeats=3)
     n = args.designs
     ds = designs(n, seed=1)  # bench.py's timing designs
     # diffrax at bench.py's loosest rtol within 1e-4 m, on DIFFRAX_DESIGNS of the same
