@@ -211,19 +211,29 @@ def test_shipped_programme_rolls_in_thermal_mode_with_a_longer_lift_phase():
 CASE = PlanarModel.gradcheck_cases()[0]  # a crawl stroke, then lifting: 0.4 s
 
 
-def test_vmap_and_batch_equal_a_loop():
-    values = jnp.array([0.12, 0.15, 0.2])  # phase_1: the duration of the stroke, s
+@pytest.mark.parametrize(
+    "name, values",
+    [
+        ("phase_1", [0.12, 0.15, 0.2]),  # the duration of the stroke, s
+        # the programme's time unit: 3 designs, and as many as the played phases (2),
+        # where a t_phase of shape (B,) once met the phase axis (2026-12-18)
+        ("t_phase", [0.8, 1.0, 1.3]),
+        ("t_phase", [0.8, 1.3]),
+    ],
+)
+def test_vmap_and_batch_equal_a_loop(name, values):
+    values = jnp.array(values)
 
     def run(k):
-        p = CASE.params.replace(phase_1=k)
+        p = CASE.params.replace(**{name: k})
         return caterjax.simulate(CASE.model, p, 0.3, save_every=40).q
 
     looped = np.stack([np.asarray(run(k)) for k in values])
     mapped = np.asarray(jax.vmap(run)(values))
     np.testing.assert_allclose(mapped, looped, rtol=0, atol=1e-12)
     batch = caterjax.simulate_batch(
-        CASE.model, CASE.params.replace(phase_1=values), 0.3, save_every=40
+        CASE.model, CASE.params.replace(**{name: values}), 0.3, save_every=40
     )
     assert bool(np.all(batch.ok))
     np.testing.assert_allclose(np.asarray(batch.q), looped, rtol=0, atol=1e-12)
-    assert np.ptp(looped[:, -1, 0]) > 1e-4  # the phase duration matters
+    assert np.ptp(looped[:, -1, 0]) > 1e-4  # the parameter matters

@@ -145,8 +145,14 @@ class Programme:
             given = jnp.asarray(durations[k] if k < len(durations) else 0.0)
             out.append(jnp.where(given > 0, given, own))
         dur = jnp.stack(jnp.broadcast_arrays(*out))
+        # the batch axes b of t_phase and of the durations line up behind the phase
+        # axis: (n_played, *b). (Until 2026-12-18 a t_phase of shape (B,) met the
+        # phase axis instead: simulate_batch with one t_phase per design failed, or,
+        # with B = n_played designs, gave every design the durations of all of them.)
         t_phase = jnp.asarray(t_phase)
-        return dur * jnp.reshape(t_phase, (1,) * (dur.ndim - t_phase.ndim) + t_phase.shape)
+        batch = jnp.broadcast_shapes(dur.shape[1:], t_phase.shape)
+        lead = (1,) * (len(batch) - dur.ndim + 1)
+        return jnp.reshape(dur, dur.shape[:1] + lead + dur.shape[1:]) * t_phase
 
     def channels(self, t, t_phase, w, durations=()):
         """(magnets (n, *b), expanders, contractors, lifts (n-1, *b)) at time t (s);
