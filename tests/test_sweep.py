@@ -529,3 +529,72 @@ def test_not_ok_designs_are_counted_by_whole_notes():
     counts = sweep_metrics.note_counts(model, [1, 0, 0, 0, 1], statuses)
     assert counts == {step: 2, stops: 1, "a metric is not finite": 1}
     assert list(counts)[0] == step  # most frequent first; ok designs not counted
+
+
+def test_an_axis_out_to_the_float_limits_stays_finite_and_within_it():
+    """Bounds as far apart as allowed (1e-300 to 1.7e308 log-spaced, -1.7e308 to
+    1.7e308 linear): upper / lower and upper - lower overflow, and a random sweep once
+    drew w = inf from them; ordinary ranges keep numpy's own values bitwise."""
+    from caterjax.design.spec import Axis
+
+    u = np.random.default_rng(0).random(1000)
+    for axis in (
+        Axis("w", lower=1e-300, upper=1.7e308, num=7, log=True),
+        Axis("delta_C", lower=-1.7e308, upper=1.7e308, num=7),
+    ):
+        for values in (axis.scale(u), axis.grid()):
+            assert np.all(np.isfinite(values)), values
+            assert values.min() >= axis.lower and values.max() <= axis.upper
+    np.testing.assert_array_equal(
+        Axis("k_E_hot", lower=2.0, upper=50.0, num=15).grid(), np.linspace(2.0, 50.0, 15)
+    )
+    log = Axis("k_E_hot", lower=2.0, upper=50.0, log=True)
+    np.testing.assert_array_equal(log.scale(u), np.exp(np.log(2.0) + u * np.log(25.0)))
+
+
+@pytest.mark.parametrize(
+    "doc",
+    [
+        {"method": "grid", "vary": {"w": {"values": [1e-300, 1e-30, 1.0, 1.7e308]}}},
+        {
+            "method": "random",
+            "n": 6,
+            "vary": {
+                "w": {"lower": 1e-300, "upper": 1.7e308, "log": True},
+                "k_E_hot": {"lower": 1e-300, "upper": 1.7e308},
+            },
+        },
+    ],
+    ids=["1-D grid", "2-D random"],
+)
+def test_a_sweep_of_extreme_values_draws_its_figure(monkeypatch, tmp_path, doc):
+    """Allowed values out to 1.7e308 on an axis: matplotlib failed on them (a singular
+    linear axis, log ticks beyond the float range) and the sweep ended in a traceback.
+    The figure's axes are log where positive values span decades, and stop at the
+    magnitudes matplotlib can draw (DRAWABLE)."""
+    import caterjax.report.sweep_figures as figures
+
+    spec = parse_spec(
+        {
+            "sweep": {"model": "crawl", "t_end": 0.05, "method": doc["method"]}
+            | ({"n": doc["n"]} if "n" in doc else {}),
+            "vary": doc["vary"],
+        }
+    )
+    result = run_sweep(spec)
+    limits = []
+    save = figures.save
+
+    def record(fig, path, rect=None):
+        limits.extend((ax.get_xscale(), ax.get_xlim()) for ax in fig.axes[:1])
+        save(fig, path, rect)
+
+    monkeypatch.setattr(figures, "save", record)
+    figures.plot_sweep(spec, result.table, result.best, tmp_path / "sweep.png")
+    assert (tmp_path / "sweep.png").read_bytes()[:4] == b"\x89PNG"
+    ((scale, (low, high)),) = limits
+    assert scale == "log"
+    x = result.table[spec.names[0]]
+    drawable = x[x <= figures.DRAWABLE[1]]
+    assert figures.DRAWABLE[0] <= low <= x.min() and drawable.max() <= high
+    assert high <= figures.DRAWABLE[1]

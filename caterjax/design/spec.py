@@ -72,14 +72,34 @@ class Axis:
     def grid(self) -> np.ndarray:
         if self.values is not None:
             return np.asarray(self.values, dtype=float)
-        space = np.geomspace if self.log else np.linspace
-        return space(self.lower, self.upper, self.num)
+        if self.log:
+            return np.geomspace(self.lower, self.upper, self.num)
+        if np.isfinite(self.upper - self.lower):
+            return np.linspace(self.lower, self.upper, self.num)
+        return _between(self.lower, self.upper, np.linspace(0.0, 1.0, self.num))
 
     def scale(self, u) -> np.ndarray:
-        """Map u in [0, 1) to the range (log-uniformly with log = true)."""
+        """Map u in [0, 1) to the range (log-uniformly with log = true). Written so
+        that a range out to the float limits (1e-300 to 1.7e308, or -1.7e308 to
+        1.7e308) neither overflows nor rounds past its ends."""
+        u = np.asarray(u, float)
         if self.log:
-            return np.exp(np.log(self.lower) + u * np.log(self.upper / self.lower))
-        return self.lower + u * (self.upper - self.lower)
+            ratio = self.upper / self.lower  # inf from 1e-300 to 1.7e308
+            span = (
+                np.log(ratio)
+                if np.isfinite(ratio)
+                else np.log(self.upper) - np.log(self.lower)
+            )
+            return np.clip(np.exp(np.log(self.lower) + u * span), self.lower, self.upper)
+        return _between(self.lower, self.upper, u)
+
+
+def _between(lower: float, upper: float, u) -> np.ndarray:
+    """lower + u (upper - lower) for u in [0, 1], also where upper - lower overflows
+    (-1.7e308 to 1.7e308: then as (1 - u) lower + u upper), within [lower, upper]."""
+    span = upper - lower  # inf from -1.7e308 to 1.7e308 (Python floats do not warn)
+    values = lower + u * span if np.isfinite(span) else (1 - u) * lower + u * upper
+    return np.clip(values, lower, upper)
 
 
 def _axis(recipe, name: str, table, method: str) -> Axis:

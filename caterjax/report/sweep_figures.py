@@ -19,6 +19,29 @@ from matplotlib.ticker import MaxNLocator
 from ..design import metrics
 from .figures import plt, save
 
+# A linear axis over positive values spanning more decades than this is one point and a
+# wall; a log axis shows them
+LOG_SPAN = 1e6
+# Beyond this magnitude a linear axis cannot be drawn (its ticks overflow): a sweep may
+# vary a parameter up to its allowed 1.7e308
+LINEAR_LIMIT = 1e150
+# Nor can a log axis reach the float range's ends (its decade ticks overflow): axes
+# stop at these magnitudes, and a design beyond them is off the axes
+DRAWABLE = (1e-300, 1e200)
+
+
+def _scale(values, log: bool = False) -> str:
+    """The axis scale for these values: "log" if asked for or if they are positive and
+    span more than LOG_SPAN; "symlog" if some exceed LINEAR_LIMIT in magnitude; else
+    "linear". Non-finite values are ignored."""
+    v = np.asarray(values, float)
+    v = v[np.isfinite(v)]
+    if log or (v.size and v.min() > 0 and np.log(v.max() / LOG_SPAN) > np.log(v.min())):
+        return "log"
+    if v.size and np.abs(v).max() > LINEAR_LIMIT:
+        return "symlog"
+    return "linear"
+
 
 def _has_segments_option(spec) -> bool:
     return "n_segments" in spec.setup.model_type.options
@@ -75,6 +98,13 @@ def _plot_lines(spec, table, best, path) -> None:
     groups = [None] if not spec.names else spec.setup.n_segments
     for ax, (name, ylabel) in zip(axes, panels, strict=True):
         y_all = _value(spec, table, name)
+        # scales first: a linear axis over extreme values fails as soon as a line is
+        # added to it
+        if spec.axes:
+            ax.set_xscale(_scale(table[x_name], spec.axes[0].log))
+        else:
+            ax.xaxis.set_major_locator(MaxNLocator(integer=True))
+        ax.set_yscale(_scale(y_all))
         for n in groups:
             mask = np.ones(len(y_all), bool) if n is None else table["n_segments"] == n
             x, y = table[x_name][mask], y_all[mask]
@@ -97,10 +127,10 @@ def _plot_lines(spec, table, best, path) -> None:
                     ms=14,
                     label=_best_text(spec, best),
                 )
-        if spec.axes and spec.axes[0].log:
-            ax.set_xscale("log")
-        if not spec.axes:
-            ax.xaxis.set_major_locator(MaxNLocator(integer=True))
+        if spec.axes and ax.get_xscale() != "linear":
+            ax.set_xlim(_limits(table[x_name], ax.get_xscale()))
+        if ax.get_yscale() != "linear" and _limits(y_all, ax.get_yscale()):
+            ax.set_ylim(_limits(y_all, ax.get_yscale()))
         ax.set_ylabel(ylabel, fontsize=9)
         ax.grid(alpha=0.3)
         if ax.get_legend_handles_labels()[0]:
@@ -120,17 +150,48 @@ def _title(spec, table) -> str:
     )
 
 
-def _edges(values: np.ndarray, log: bool) -> np.ndarray:
-    """Cell edges around sorted centres (midpoints; in log space for a log axis)."""
-    v = np.log(values) if log else values
+# The coordinate in which a heatmap's cell edges are midpoints, and back, per scale
+_CELL_SPACE = {
+    "linear": (lambda v: v, lambda u: u),
+    "log": (np.log, np.exp),
+    "symlog": (np.arcsinh, np.sinh),
+}
+
+
+def _limits(values, scale: str) -> tuple[float, float] | None:
+    """Axis limits around the finite values (positive ones on a log axis) with 5 %
+    margins in the scale's coordinate, within DRAWABLE: matplotlib's own
+    margins overflow near 1.7e308 and it falls back to (1, 10). None without values."""
+    v = np.asarray(values, float)
+    v = v[np.isfinite(v) & ((v > 0) if scale == "log" else True)]
+    if not v.size:
+        return None
+    forward, back = _CELL_SPACE[scale]
+    lo, hi = forward(v.min()), forward(v.max())
+    pad = 0.05 * (hi - lo) if hi > lo else 0.1
+    with np.errstate(over="ignore"):
+        ends = back(np.array([lo - pad, hi + pad]))
+    big = DRAWABLE[1]
+    low = DRAWABLE[0] if scale == "log" else -big
+    first, last = float(np.clip(ends[0], low, big)), float(np.clip(ends[1], low, big))
+    # all values beyond what can be drawn: the whole drawable range, the values off it
+    return (first, last) if first < last else (low, big)
+
+
+def _edges(values: np.ndarray, scale: str) -> np.ndarray:
+    """Cell edges around sorted centres: midpoints in the coordinate of the axis'
+    scale, within the DRAWABLE magnitudes."""
+    forward, back = _CELL_SPACE[scale]
+    v = forward(np.asarray(values, float))
     if len(v) == 1:
-        mid = (
-            np.array([v[0] - 0.5, v[0] + 0.5]) if not log else v[0] + np.array([-0.1, 0.1])
-        )
+        mid = v[0] + (np.array([-0.5, 0.5]) if scale == "linear" else np.array([-0.1, 0.1]))
     else:
-        inner = (v[1:] + v[:-1]) / 2
+        inner = v[1:] / 2 + v[:-1] / 2
         mid = np.concatenate([[2 * v[0] - inner[0]], inner, [2 * v[-1] - inner[-1]]])
-    return np.exp(mid) if log else mid
+    with np.errstate(over="ignore"):
+        edges = back(mid)
+    low = DRAWABLE[0] if scale == "log" else -DRAWABLE[1]
+    return np.clip(edges, low, DRAWABLE[1])
 
 
 def _plot_map(spec, table, best, path) -> None:
@@ -155,14 +216,15 @@ def _plot_map(spec, table, best, path) -> None:
         for name, value in rest.items():
             mask &= table[name] == value
         x, y, z = table[x_axis.name][mask], table[y_axis.name][mask], z_all[mask]
+        x_scale, y_scale = _scale(x, x_axis.log), _scale(y, y_axis.log)
         if spec.method == "grid":
             xs, ix = np.unique(x, return_inverse=True)
             ys, iy = np.unique(y, return_inverse=True)
             grid = np.full((len(ys), len(xs)), np.nan)
             grid[iy, ix] = z
             image = ax.pcolormesh(
-                _edges(xs, x_axis.log),
-                _edges(ys, y_axis.log),
+                _edges(xs, x_scale),
+                _edges(ys, y_scale),
                 np.ma.masked_invalid(grid),
                 cmap=cmap,
                 vmin=limits[0],
@@ -181,8 +243,15 @@ def _plot_map(spec, table, best, path) -> None:
                 ms=16,
                 mec="white",
             )
-        ax.set_xscale("log" if x_axis.log else "linear")
-        ax.set_yscale("log" if y_axis.log else "linear")
+        ax.set_xscale(x_scale)
+        ax.set_yscale(y_scale)
+        if spec.method != "grid":  # a scatter: autoscaled, unless the values are extreme
+            for scale, values, set_lim in (
+                (x_scale, x, ax.set_xlim),
+                (y_scale, y, ax.set_ylim),
+            ):
+                if scale != "linear" and _limits(values, scale):
+                    set_lim(_limits(values, scale))
         ax.set_xlabel(_axis_label(spec, x_axis.name))
         ax.set_ylabel(_axis_label(spec, y_axis.name))
         parts = [f"n_segments = {n}"] if _has_segments_option(spec) else []
@@ -201,7 +270,10 @@ def _plot_map(spec, table, best, path) -> None:
 
 def plot_sweep(spec, table: dict, best: dict | None, path) -> None:
     """Draw the sweep figure to `path` (PNG, written atomically)."""
-    if len(spec.axes) >= 2:
-        _plot_map(spec, table, best, path)
-    else:
-        _plot_lines(spec, table, best, path)
+    # a log axis up to 1.7e308 places ticks beyond the float range: matplotlib's
+    # overflow there is harmless and is not the user's to read
+    with np.errstate(over="ignore"):
+        if len(spec.axes) >= 2:
+            _plot_map(spec, table, best, path)
+        else:
+            _plot_lines(spec, table, best, path)
