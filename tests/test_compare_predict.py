@@ -4,6 +4,7 @@
 from __future__ import annotations
 
 import json
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -131,6 +132,22 @@ def test_predict_band_contains_median_and_widens_with_stderr(fitted, tmp_path):
     width = np.max(col["phi_p97.5 [rad]"] - col["phi_p2.5 [rad]"])
     width2 = np.max(col2["phi_p97.5 [rad]"] - col2["phi_p2.5 [rad]"])
     assert width2 > 3 * width
+
+
+def test_predict_says_when_draws_did_not_run_ok(fitted, tmp_path, capsys):
+    """Draws that diverge are left out of the bands, and the user is told: with
+    M_max = 1.7e308 N m (allowed) every draw diverges, and the bands had been NaN
+    with numpy's warning and nothing else."""
+    argv = ["predict", str(fitted), "--samples", "20", "--t-end", "0.5"]
+    assert main([*argv, "--out", str(tmp_path / "fine")]) == 0
+    assert "warning" not in capsys.readouterr().out
+    out = tmp_path / "diverged"
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", RuntimeWarning)  # numpy's, on NaN percentiles
+        assert main([*argv, "--set", "M_max=1.7e308", "--out", str(out)]) == 0
+    assert "warning: 20 of 20 draws did not run ok" in capsys.readouterr().out
+    _, col = _band(out)
+    assert np.all(np.isnan(col["phi_median [rad]"]))
 
 
 def test_predict_uses_posterior_draws(fitted, tmp_path):

@@ -184,14 +184,29 @@ def run(args) -> int:
     traj = simulate_batch(
         exp.model, exp.params.replace(**changes), t_end, dt, scheme=exp.scheme
     )
+    # the bands are over the draws that ran ok: a diverged draw's states are not
+    # finite, and one would make every percentile NaN
+    ok = np.asarray(traj.ok, bool)
+    if not ok.all():
+        kept = (
+            f"the bands are over the {int(ok.sum())} that did" if ok.any() else "none did"
+        )
+        print(
+            f"warning: {int((~ok).sum())} of {len(ok)} draws did not run ok (diverged or"
+            f" outside the model's envelope): {kept}"
+        )
     cols = exp.model.columns()
     table = {"t [s]": np.asarray(traj.t[0] if np.ndim(traj.t) > 1 else traj.t)}
     panels = []
     for field in ("q", "v", "T"):
-        data = np.asarray(getattr(traj, field))  # (draws, steps, columns)
+        data = np.asarray(getattr(traj, field))[ok]  # (ok draws, steps, columns)
         for i, col in enumerate(cols[field]):
             unit = column_unit(exp.model, col)
-            lo, mid, hi = np.percentile(data[..., i], BAND, axis=0)
+            lo, mid, hi = (
+                np.percentile(data[..., i], BAND, axis=0)
+                if ok.any()
+                else np.full((len(BAND), data.shape[1]), np.nan)
+            )
             table[f"{col}_median [{unit}]"] = mid
             table[f"{col}_p2.5 [{unit}]"] = lo
             table[f"{col}_p97.5 [{unit}]"] = hi
