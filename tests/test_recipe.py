@@ -139,6 +139,25 @@ def test_recipe_errors(tmp_path, capsys, change, expected):
 
 
 @pytest.mark.parametrize(
+    ("sigma", "expected"),
+    [("0.0", "sigma = 0.0 is not allowed: it must be > 0"), ("1e-300", "would overflow")],
+)
+def test_a_point_measurement_without_a_label_is_named_once(
+    tmp_path, capsys, sigma, expected
+):
+    """The error names the measurement once (its default label is its table's name)
+    and shows sigma as a number."""
+    point = (
+        '[[measurement]]\ntype = "point"\ncolumn = "phi"\ntime = 1.0\nvalue = 0.5\n'
+        f"sigma = {sigma}\n"
+    )
+    text = LIFT_RECIPE[: LIFT_RECIPE.index("[[measurement]]")] + point
+    err = _run(tmp_path, capsys, text)
+    assert expected in err and err.count("measurement[0]") == 1, err
+    assert "np.float64" not in err
+
+
+@pytest.mark.parametrize(
     ("trace", "expected"),
     [
         ("", ["empty"]),
@@ -146,6 +165,16 @@ def test_recipe_errors(tmp_path, capsys, change, expected):
         ("t [s],phi [rad]\n0.0,0.0\n0.5,nan\n1.0,0.5\n", ["phi", "NaN"]),
         ("t [s],phi [deg]\n0.0,0.0\n0.5,10\n1.0,50\n", ["deg", "rad"]),
         ("t [s],phii [rad]\n0.0,0.0\n0.5,0.3\n", ["phii", "phi"]),
+        # found 2026-12-18: a residual (model - value) / sigma that overflows made
+        # z = -inf and a "converged" fit with chi^2 = inf
+        (
+            "t [s],phi [rad],sigma_phi [rad]\n0.0,0.0,0.01\n0.5,0.3,1e-300\n",
+            ["sigma = 1e-300", "would overflow", "sigma >= 1e-100"],
+        ),
+        (
+            "t [s],phi [rad],sigma_phi [rad]\n0.0,0.0,0.01\n0.5,1e300,0.01\n",
+            ["value 1e+300", "|value| <= 1e+100 sigma"],
+        ),
     ],
 )
 def test_trace_errors_through_the_cli(tmp_path, capsys, trace, expected):

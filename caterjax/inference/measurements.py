@@ -127,11 +127,30 @@ def _check_times(label, times, t_end):
         )
 
 
-def _check_sigma(label, sigma):
+# A residual (model - value) / sigma must stay far inside float64 (its square is summed
+# into chi^2): sigma >= 1 / Z_MAX (in the measurement's unit) and |value| <= Z_MAX sigma.
+# A sigma of 1e-300 made z = -inf and a "converged" fit with chi^2 = inf.
+Z_MAX = 1e100
+
+
+def _check_sigma(label, sigma, values):
+    """sigma (scalar or (N,)) finite, > 0 and not so small beside the data values
+    (same shape; NaN where missing) that the normalised residuals overflow."""
     sigma = np.asarray(sigma, dtype=float)
     if not np.all(np.isfinite(sigma) & (sigma > 0)):
         raise InputError(
-            f"{label}: sigma = {sigma.ravel()[0]!r} is not allowed: it must be > 0"
+            f"{label}: sigma = {float(sigma.ravel()[0])!r} is not allowed: it must be > 0"
+        )
+    values = np.broadcast_to(np.asarray(values, dtype=float), sigma.shape)
+    with np.errstate(invalid="ignore"):
+        bad = (sigma < 1 / Z_MAX) | (np.abs(values) > Z_MAX * sigma)
+    if np.any(bad):
+        j = np.flatnonzero(bad.ravel())[0]
+        raise InputError(
+            f"{label}: sigma = {float(sigma.ravel()[j])!r} is not allowed with value"
+            f" {float(values.ravel()[j])!r}: the normalised residual (model - value) /"
+            f" sigma would overflow; allowed: sigma >= {1 / Z_MAX:g} and"
+            f" |value| <= {Z_MAX:g} sigma"
         )
 
 
@@ -204,7 +223,7 @@ class TraceMeasurement:
         column(exp.model, _empty(exp.model), self.column)
         if self.offset is None:
             _check_times(self.label, self.times, exp.t_end)
-        _check_sigma(self.label, self.sigma)
+        _check_sigma(self.label, self.sigma, self.values)
 
     def predict(self, exp: Experiment, traj: Trajectory, values=None):
         y, _ = column(exp.model, traj, self.column)
@@ -248,7 +267,7 @@ class EventTime:
                 f"{self.label}: column = {self.column!r} is not allowed for an event time;"
                 f" allowed: {', '.join(cols)} (coordinates)"
             )
-        _check_sigma(self.label, self.sigma)
+        _check_sigma(self.label, self.sigma, self.value)
 
     def crossing(self, exp, traj):
         y, dy = column(exp.model, traj, self.column)
@@ -281,7 +300,7 @@ class PointValue:
     def validate(self, exp: Experiment) -> None:
         column(exp.model, _empty(exp.model), self.column)
         _check_times(self.label, [self.time], exp.t_end)
-        _check_sigma(self.label, self.sigma)
+        _check_sigma(self.label, self.sigma, self.value)
 
     def predict(self, exp, traj, values=None):
         y, _ = column(exp.model, traj, self.column)

@@ -230,5 +230,6 @@ def read_measurement(recipe, index, table, experiments: dict, nuisance: dict) ->
         try:
             item.validate(experiments[exp_name])
         except InputError as err:
-            r.fail(f"{where}: {err}")
+            # a measurement without a label is labelled by `where` already
+            r.fail(str(err) if str(err).startswith(where) else f"{where}: {err}")
     return items
