@@ -51,7 +51,7 @@ def test_default_crawl_model_uses_the_wave_gait():
         assert caterjax.CrawlModel(n_segments=n).gait == wave_gait(n)
 
 
-@pytest.mark.parametrize("n", [2, 3, 4])
+@pytest.mark.parametrize("n", [2, 3, 4, 5, 12])  # 5 and 12: one product (MAX_SUMMED)
 @pytest.mark.parametrize("t_phase", [1.0, 0.5])
 def test_wave_gait_signals_mid_phase_equal_the_table_rows(n, t_phase):
     gait, w = wave_gait(n), 0.02
@@ -185,3 +185,24 @@ def test_a_huge_chain_is_refused_before_anything_is_built():
     # 1e5 segments would need n^2 gait tables and state: one clear line instead
     with pytest.raises(InputError, match=r"n_segments = 100000 is not allowed.*<= 1000"):
         caterjax.CrawlModel(n_segments=100000)
+
+
+def test_a_large_gait_is_one_product_the_sums_give_to_rounding(monkeypatch):
+    """Above MAX_SUMMED selections a table is applied as one matrix product: traced as
+    sums, a 100-segment wave gait made 280,000 operations (70 s of tracing). Both
+    forms give the same signals to rounding."""
+    import importlib
+
+    import jax
+
+    gait_module = importlib.import_module("caterjax.models.gait")
+
+    gait, t = wave_gait(6), np.linspace(0.0, 12.0, 97)
+    product = [np.asarray(s) for s in gait.signals(t, 1.0, 0.02)]
+    monkeypatch.setattr(gait_module, "MAX_SUMMED", 10**9)
+    summed = [np.asarray(s) for s in gait.signals(t, 1.0, 0.02)]
+    for a, b in zip(product, summed, strict=True):
+        np.testing.assert_allclose(a, b, rtol=0, atol=1e-14)
+    monkeypatch.undo()
+    large = jax.make_jaxpr(lambda t: wave_gait(100).signals(t, 1.0, 0.02))(0.5)
+    assert len(large.eqns) < 200, len(large.eqns)

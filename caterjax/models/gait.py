@@ -111,11 +111,21 @@ class Gait:
         return tuple(jnp.moveaxis(c, 0, -1) for c in self.channels(t, t_phase, w))
 
 
+# Tables with more selections than this are applied as one matrix product: traced as
+# sums, a 100-segment wave gait's magnet table (9,900 selections) made 280,000
+# operations, 70 s of tracing and 77 s of compiling for one run (2026-12-18)
+MAX_SUMMED = 16
+
+
 def _switched(table, windows):
     """(channels, *b): per channel, the sum of the windows (n_phases, *b) of the phases
     whose table entry is 1. Sums of the static 0/1 table's selections, not a matrix
     product: they fuse with the windows (a dot is one more kernel call per evaluation,
-    and the signals are evaluated a few times per step)."""
+    and the signals are evaluated a few times per step). A table with more than
+    MAX_SUMMED selections (a wave gait of 5 or more segments) is one product."""
+    if int(np.sum(table)) > MAX_SUMMED:
+        weights = np.asarray(table, float).T  # (channels, n_phases)
+        return jnp.tensordot(jnp.asarray(weights, windows.dtype), windows, axes=1)
     zero = jnp.zeros_like(windows[0])
     rows = []
     for channel in zip(*table, strict=True):

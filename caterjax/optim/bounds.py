@@ -116,7 +116,9 @@ class Transform:
         p = np.asarray(p, dtype=float)
         lo = np.where(self.has_lo, self.lower, 0.0)
         hi = np.where(self.has_hi, self.upper, 1.0)
-        with np.errstate(divide="ignore", invalid="ignore"):
+        # only the branch of each parameter's bounds is kept: the others may overflow
+        # (an upper bound of 1.7e308 over a small scale) or divide by zero
+        with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
             u = (p - lo) / (hi - lo)
             both = np.log(u) - np.log1p(-u)
             above = np.log((p - lo) / self.scale)

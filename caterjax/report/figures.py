@@ -26,6 +26,9 @@ def save(fig, path, rect=None) -> None:
 
 
 SPAN_ALPHA = 0.12
+PANEL_HEIGHT = 2.4  # inches per panel of a run's figure
+LANE_HEIGHT = 0.16  # inches per lane of a signal panel, where that is more
+LEGEND_ROWS = 8  # entries per column of a panel's legend
 
 
 def span_colours(spans) -> dict:
@@ -60,7 +63,9 @@ def _draw(ax, t, panel) -> None:
         if panel.yticks is not None:
             ax.set_yticks(panel.yticks)
         ax.grid(alpha=0.3)
-        ax.legend(loc="best", fontsize=8)
+        entries = len(ax.get_legend_handles_labels()[0])
+        # in columns of at most LEGEND_ROWS: a 40-segment body has 40 curves a panel
+        ax.legend(loc="best", fontsize=8, ncol=max(1, -(-entries // LEGEND_ROWS)))
     ax.set_ylabel(panel.ylabel)
     ax.set_title(panel.title)
 
@@ -69,22 +74,34 @@ def plot_run(model, params, traj, path) -> None:
     """The model's figure of one run (its `panels`, sharing the time axis) to `path`."""
     panels = model.panels(params, traj)
     t = np.asarray(traj.t)
+    spans = next((p.spans for p in panels if p.spans), ())
+    colours = span_colours(spans)
+    rows = -(-len(colours) // 3)  # of the phases' legend
+    # a panel of lanes gets LANE_HEIGHT per lane (a 40-segment body has 119 lanes)
+    heights = [
+        max(PANEL_HEIGHT, LANE_HEIGHT * len(p.lines)) if p.lanes else PANEL_HEIGHT
+        for p in panels
+    ]
+    legend = (0.25 + 0.2 * rows) if spans else 0.0
     fig, axes = plt.subplots(
-        len(panels), 1, figsize=(8, 2.4 * len(panels) + 0.6), sharex=True, squeeze=False
+        len(panels),
+        1,
+        figsize=(8, sum(heights) + 0.6 + legend),
+        sharex=True,
+        squeeze=False,
+        height_ratios=heights,
     )
     for ax, panel in zip(axes[:, 0], panels, strict=True):
         _draw(ax, t, panel)
     axes[-1, 0].set_xlabel("time t (s)")
-    spans = next((p.spans for p in panels if p.spans), ())
+    axes[-1, 0].set_xlim(t[0], t[-1])  # a shaded phase may end after the run
     if not spans:
         save(fig, path)
         return
     from matplotlib.patches import Patch
 
-    colours = span_colours(spans)
     handles = [Patch(color=c, alpha=3 * SPAN_ALPHA, label=k) for k, c in colours.items()]
-    rows = -(-len(handles) // 3)
-    bottom = (0.25 + 0.2 * rows) / fig.get_figheight()
+    bottom = legend / fig.get_figheight()
     fig.legend(
         handles=handles,
         loc="lower center",
