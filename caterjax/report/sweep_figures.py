@@ -98,13 +98,11 @@ def _plot_lines(spec, table, best, path) -> None:
     groups = [None] if not spec.names else spec.setup.n_segments
     for ax, (name, ylabel) in zip(axes, panels, strict=True):
         y_all = _value(spec, table, name)
-        # scales first: a linear axis over extreme values fails as soon as a line is
-        # added to it
         if spec.axes:
-            ax.set_xscale(_scale(table[x_name], spec.axes[0].log))
+            _set_axis(ax, "x", table[x_name], spec.axes[0].log)
         else:
             ax.xaxis.set_major_locator(MaxNLocator(integer=True))
-        ax.set_yscale(_scale(y_all))
+        _set_axis(ax, "y", y_all)
         for n in groups:
             mask = np.ones(len(y_all), bool) if n is None else table["n_segments"] == n
             x, y = table[x_name][mask], y_all[mask]
@@ -127,10 +125,6 @@ def _plot_lines(spec, table, best, path) -> None:
                     ms=14,
                     label=_best_text(spec, best),
                 )
-        if spec.axes and ax.get_xscale() != "linear":
-            ax.set_xlim(_limits(table[x_name], ax.get_xscale()))
-        if ax.get_yscale() != "linear" and _limits(y_all, ax.get_yscale()):
-            ax.set_ylim(_limits(y_all, ax.get_yscale()))
         ax.set_ylabel(ylabel, fontsize=9)
         ax.grid(alpha=0.3)
         if ax.get_legend_handles_labels()[0]:
@@ -178,6 +172,19 @@ def _limits(values, scale: str) -> tuple[float, float] | None:
     return (first, last) if first < last else (low, big)
 
 
+def _set_axis(ax, which: str, values, log: bool = False, limits: bool = True) -> str:
+    """Set axis `which` ("x" or "y") of ax to `_scale`'s scale for these values, before
+    anything is drawn (a linear axis over extreme values fails as soon as a line is
+    added to it), and on a scale other than linear to `_limits` unless `limits` is
+    False. Returns the scale."""
+    scale = _scale(values, log)
+    getattr(ax, f"set_{which}scale")(scale)
+    ends = _limits(values, scale) if limits and scale != "linear" else None
+    if ends:
+        getattr(ax, f"set_{which}lim")(ends)
+    return scale
+
+
 def _edges(values: np.ndarray, scale: str) -> np.ndarray:
     """Cell edges around sorted centres: midpoints in the coordinate of the axis'
     scale, within the DRAWABLE magnitudes."""
@@ -216,7 +223,10 @@ def _plot_map(spec, table, best, path) -> None:
         for name, value in rest.items():
             mask &= table[name] == value
         x, y, z = table[x_axis.name][mask], table[y_axis.name][mask], z_all[mask]
-        x_scale, y_scale = _scale(x, x_axis.log), _scale(y, y_axis.log)
+        # a grid's cells set its limits; a scatter is autoscaled unless extreme
+        scattered = spec.method != "grid"
+        x_scale = _set_axis(ax, "x", x, x_axis.log, limits=scattered)
+        y_scale = _set_axis(ax, "y", y, y_axis.log, limits=scattered)
         if spec.method == "grid":
             xs, ix = np.unique(x, return_inverse=True)
             ys, iy = np.unique(y, return_inverse=True)
@@ -243,15 +253,6 @@ def _plot_map(spec, table, best, path) -> None:
                 ms=16,
                 mec="white",
             )
-        ax.set_xscale(x_scale)
-        ax.set_yscale(y_scale)
-        if spec.method != "grid":  # a scatter: autoscaled, unless the values are extreme
-            for scale, values, set_lim in (
-                (x_scale, x, ax.set_xlim),
-                (y_scale, y, ax.set_ylim),
-            ):
-                if scale != "linear" and _limits(values, scale):
-                    set_lim(_limits(values, scale))
         ax.set_xlabel(_axis_label(spec, x_axis.name))
         ax.set_ylabel(_axis_label(spec, y_axis.name))
         parts = [f"n_segments = {n}"] if _has_segments_option(spec) else []
