@@ -49,6 +49,24 @@ if _CACHE not in os.environ:  # the first process: it makes the folder and remov
 os.environ["CATERJAX_CACHE_DIR"] = os.environ[_CACHE]
 jax.config.update("jax_compilation_cache_dir", os.environ[_CACHE])
 jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.0)
+from hypothesis import HealthCheck, settings  # noqa: E402
+from hypothesis.configuration import set_hypothesis_home_dir  # noqa: E402
+
+# The property tests (tests/test_cli_errors.py) are part of the gate every commit must
+# pass, so by default they draw the same examples on every run (derandomize) and keep
+# no example database: a new example found at random in CI would fail a commit that
+# changed nothing it tests. New examples are looked for on purpose, with
+# `pytest tests/test_cli_errors.py --hypothesis-profile=explore` (1,000 random examples
+# per test; a failure is printed as the @example that reproduces it, which then joins
+# the test). Hypothesis keeps its files in the suite's temporary folder, not in
+# .hypothesis/ of the working directory.
+_COMMON = dict(deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+settings.register_profile(
+    "gate", derandomize=True, database=None, max_examples=40, **_COMMON
+)
+settings.register_profile("explore", max_examples=1000, **_COMMON)
+settings.load_profile("gate")
+set_hypothesis_home_dir(os.path.join(os.environ[_CACHE], "hypothesis"))
 
 # tests/reference.py (the independent scipy implementation) is imported as `reference`.
 sys.path.insert(0, str(pathlib.Path(__file__).parent))

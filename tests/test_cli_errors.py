@@ -10,7 +10,7 @@ from pathlib import Path
 
 import jax
 import pytest
-from hypothesis import HealthCheck, example, given, settings
+from hypothesis import example, given, settings
 from hypothesis import strategies as st
 from recipes import GOOD_TRACE, LIFT_RECIPE, SMALL_SWEEP
 
@@ -469,11 +469,6 @@ def _bad_horizon():
     )
 
 
-@settings(
-    max_examples=40,
-    deadline=None,
-    suppress_health_check=[HealthCheck.function_scoped_fixture],
-)
 @given(args=st.one_of(_bad_setting(), _bad_horizon()))
 # found by this test (2026-12-18): I = m R**2 of the Python float overflowed before R was
 # checked, a traceback instead of the one line
@@ -504,11 +499,9 @@ def _extreme_setting():
     )
 
 
-@settings(
-    max_examples=30,
-    deadline=None,
-    suppress_health_check=[HealthCheck.function_scoped_fixture],
-)
+# its space is finite (every parameter of every model at 6 or 12 values) and was run
+# whole on 2026-12-18 (696 runs); 30 of them here, each a compiled run
+@settings(max_examples=30)
 @given(args=_extreme_setting())
 # found by this test (2026-12-18): a planar run that diverged has no finite
 # displacement, and the headline formatted None
@@ -588,11 +581,6 @@ BAD_FILES = st.one_of(
 )
 
 
-@settings(
-    max_examples=40,
-    deadline=None,
-    suppress_health_check=[HealthCheck.function_scoped_fixture],
-)
 @given(content=BAD_FILES)
 def test_generated_bad_trace_files_raise_one_line_input_errors(tmp_path, content):
     path = tmp_path / "trace.csv"

@@ -47,6 +47,28 @@ def test_transform_round_trip_and_bounds(free):
         assert free.lower <= p <= free.upper
 
 
+def test_bounds_spanning_the_whole_float_range_stay_finite():
+    """-1.7e308..1.7e308 (upper - lower overflows): the round trip, the map and its
+    slope stay finite and inside the bounds; until 2026-12-22 the start mapped to
+    z = -inf (u = p / inf = 0) and the slope was inf. Ordinary bounds round exactly as
+    lo + (hi - lo) sigma does (halving is exact)."""
+    free = FreeParameter("a", 3.0, -1.7e308, 1.7e308)
+    tr = Transform((free,))
+    z = tr.to_unconstrained([free.init])
+    assert np.isfinite(z).all()
+    assert float(tr.to_physical(jnp.asarray(z))[0]) == pytest.approx(3.0, abs=1e293)
+    p, slope = tr.physical_and_slope(np.array([[-30.0], [0.0], [30.0]]))
+    assert np.isfinite(slope).all() and (slope > 0).all()
+    assert (np.abs(p) <= 1.7e308).all() and p[0, 0] < 0 < p[2, 0]
+    lo, hi = 0.3, 7.9
+    sig = jax.nn.sigmoid(jnp.linspace(-5.0, 5.0, 101))
+    p = Transform((FreeParameter("b", 1.0, lo, hi),)).to_physical
+    np.testing.assert_array_equal(
+        jax.vmap(p)(jnp.log(sig / (1 - sig))[:, None])[:, 0],
+        jax.vmap(lambda s: lo + (hi - lo) * s)(jax.nn.sigmoid(jnp.log(sig / (1 - sig)))),
+    )
+
+
 KINDS = (
     FreeParameter("a", 1.5, 0.0, 10.0),
     FreeParameter("b", 0.02, 0.0),
@@ -95,6 +117,11 @@ def test_bad_free_parameters_are_rejected():
         FreeParameter("R_s", 1.0, 5.0, 1.0).check()
     with pytest.raises(cj.InputError, match="strictly between"):
         FreeParameter("R_s", 6.0, 0.0, 5.0).check()
+    # init would map onto a bound: the logistic's steps there are 3.8e292
+    with pytest.raises(cj.InputError, match=r"too far apart for init = -0.01.*3.8e\+292"):
+        FreeParameter("delta_C", -0.01, -1.7e308, 0.0).check()
+    FreeParameter("delta_C", -0.01, -1e6, 0.0).check()  # wide, but init is resolved
+    FreeParameter("k", 1e-6, 0.0, 1e4).check()  # near the lower bound: fine steps
 
 
 def _lift_problem(free):

@@ -36,6 +36,15 @@ def test_draws_are_log_uniform_over_a_wide_range_and_uniform_over_a_narrow_one()
     np.testing.assert_array_equal(points, again)  # seeded
 
 
+def test_draws_over_the_whole_float_range_are_finite_and_inside():
+    """Bounds -1.7e308..1.7e308, where upper - lower overflows (numpy's uniform then
+    drew inf and nan until 2026-12-22)."""
+    free = FreeParameter("a", init=1.0, lower=-1.7e308, upper=1.7e308)
+    points = draw(Transform((free,)), Settings(screen=200, seed=1))[:, 0]
+    assert np.isfinite(points).all() and (np.abs(points) < 1.7e308).all()
+    assert points.min() < -1e307 and points.max() > 1e307  # spread over the range
+
+
 def _two_basins(z, aux):
     # x = log10 k: loss ((x + 2)(x - 2))^2 + 0.1 (x + 2)^2 is 0 at x = -2 (k = 0.01) and
     # has a local minimum of about 1.6 near x = 2 (k = 100, the initial guess)

@@ -10,7 +10,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ..optim.bounds import Transform
+from ..optim.bounds import Transform, half_span
 
 PRIOR_KINDS = ("normal", "lognormal")
 
@@ -19,7 +19,12 @@ def log_jacobian(transform: Transform, z):
     """log |dp/dz| per parameter (p,)."""
     lo = np.where(transform.has_lo, transform.lower, 0.0)
     hi = np.where(transform.has_hi, transform.upper, 1.0)
-    both = jnp.log(hi - lo) + jax.nn.log_sigmoid(z) + jax.nn.log_sigmoid(-z)
+    both = (
+        math.log(2)
+        + jnp.log(half_span(lo, hi))
+        + jax.nn.log_sigmoid(z)
+        + jax.nn.log_sigmoid(-z)
+    )
     one = jnp.log(transform.scale) + z
     free = jnp.log(transform.scale) + 0.0 * z
     return jnp.where(

@@ -18,6 +18,12 @@ from ..errors import InputError
 from ..models.parameters import NONNEG, NONPOS, POSITIVE
 
 
+def scale_of(init: float) -> float:
+    """The magnitude by which a parameter's unconstrained value is scaled (its init's,
+    at least 1e-12)."""
+    return max(abs(init), 1e-12)
+
+
 @dataclasses.dataclass(frozen=True)
 class FreeParameter:
     """A fitted parameter: its name, starting value and bounds (same units)."""
@@ -44,6 +50,17 @@ class FreeParameter:
                 f"{where}.{self.name}.init = {x0!r} is not allowed: it must lie strictly"
                 f" between lower = {lo!r} and upper = {hi!r}"
             )
+        # between two bounds a value moves in steps of about (upper - lower) eps: from
+        # -1.7e308 to 0 they are 4e292, and init = -0.01 maps onto the bound itself
+        z = Transform((self,)).to_unconstrained([x0])
+        if not np.isfinite(z).all():
+            step = 2 * half_span(lo, hi) * np.finfo(float).eps
+            raise InputError(
+                f"{where}.{self.name}: lower = {lo!r} and upper = {hi!r} are too far"
+                f" apart for init = {x0!r}: between them a value moves in steps of"
+                f" {step:.2g}, and init falls on a bound; allowed: bounds closer"
+                " together, or one bound only"
+            )
 
 
 def default_bounds(params_type, name: str) -> tuple[float, float]:
@@ -56,13 +73,20 @@ def default_bounds(params_type, name: str) -> tuple[float, float]:
     return -math.inf, math.inf
 
 
+def half_span(lo, hi):
+    """(hi - lo) / 2, finite for any finite bounds: hi - lo itself overflows from
+    -1.7e308 to 1.7e308. Halving is exact (for normal numbers), so formulas written
+    with it round exactly as those with hi - lo wherever that is finite."""
+    return hi / 2 - lo / 2
+
+
 def mapped(xp, z, sig, grow, lo, hi, scale, has_lo, has_hi):
     """The transform's one formula in array library xp (jax.numpy or numpy), given
-    sig = sigmoid(z) and grow = scale e^z: lo + (hi - lo) sig with two bounds,
-    lo + grow or hi - grow with one, scale z with none."""
+    sig = sigmoid(z) and grow = scale e^z: lo + (hi - lo) sig with two bounds (written
+    with `half_span`), lo + grow or hi - grow with one, scale z with none."""
     return xp.where(
         has_lo & has_hi,
-        lo + (hi - lo) * sig,
+        2 * (lo / 2 + half_span(lo, hi) * sig),
         xp.where(has_lo, lo + grow, xp.where(has_hi, hi - grow, scale * z)),
     )
 
@@ -83,7 +107,7 @@ class Transform:
         self.free = free
         self.lower = np.array([f.lower for f in free])
         self.upper = np.array([f.upper for f in free])
-        self.scale = np.array([max(abs(f.init), 1e-12) for f in free])
+        self.scale = np.array([scale_of(f.init) for f in free])
         self.has_lo = np.isfinite(self.lower)
         self.has_hi = np.isfinite(self.upper)
 
@@ -107,7 +131,7 @@ class Transform:
         both = self.has_lo & self.has_hi
         slope = np.where(
             both,
-            (hi - lo) * e / (1 + e) ** 2,
+            half_span(lo, hi) * (2 * e / (1 + e) ** 2),
             np.where(self.has_lo, grow, np.where(self.has_hi, -grow, self.scale)),
         )
         return p, slope
@@ -119,7 +143,7 @@ class Transform:
         # only the branch of each parameter's bounds is kept: the others may overflow
         # (an upper bound of 1.7e308 over a small scale) or divide by zero
         with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
-            u = (p - lo) / (hi - lo)
+            u = (p / 2 - lo / 2) / half_span(lo, hi)
             both = np.log(u) - np.log1p(-u)
             above = np.log((p - lo) / self.scale)
             below = np.log((hi - p) / self.scale)

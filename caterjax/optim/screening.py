@@ -25,7 +25,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from .bounds import Transform
+from .bounds import Transform, half_span
 from .engine import start_points
 
 WIDE = 10.0  # upper / lower at or above which a positive range is sampled in log
@@ -64,8 +64,10 @@ def draw(transform: Transform, settings) -> np.ndarray:
         elif lo > 0 and hi / lo >= WIDE:
             columns.append(np.exp(rng.uniform(math.log(lo), math.log(hi), n)))
         else:
-            margin = EDGE * (hi - lo)
-            columns.append(rng.uniform(lo + margin, hi - margin, n))
+            # uniform within the margins, written with half_span: numpy's uniform
+            # computes high - low, which overflows from -1.7e308 to 1.7e308
+            a, b = lo + 2 * EDGE * half_span(lo, hi), hi - 2 * EDGE * half_span(lo, hi)
+            columns.append(2 * (a / 2 + half_span(a, b) * rng.uniform(0, 1, n)))
     return np.column_stack(columns)
 
 
