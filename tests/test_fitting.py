@@ -262,3 +262,18 @@ def test_a_fit_to_pure_noise_says_the_model_does_not_fit():
     assert "sqrt(chi^2/dof)" in fit_test.note
     raw = analyse(problem, np.array([plain.params["M_max"]])).stderr[0]
     assert plain.stderr["M_max"] == pytest.approx(raw * fit_test.scale, rel=1e-9)
+
+
+def test_a_fit_whose_every_start_overflows_names_the_measurement():
+    """M_max = 1e300 turns the lift at 0.8 s with phi ~ 1e187 rad: that residual, squared,
+    overflows, every start fails, and the error names the measurement and its |z|
+    (until 2026-12-22 it said only "check the recipe")."""
+    problem = _lift_problem((FreeParameter("M_max", 1e300, 0.0),))
+    settings = dataclasses.replace(QUIET, starts=2, max_iter=3)
+    with pytest.raises(cj.InputError) as info:
+        identify(problem, settings)
+    message = str(info.value)
+    assert message.startswith("every start of the fit failed (non-finite loss): at the")
+    assert "M_max = 1e+300" in message and "phi at 0.8 s: model " in message
+    assert "time to 60 deg" not in message  # an event time stays within the run
+    assert len(message.splitlines()) == 1

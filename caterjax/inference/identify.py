@@ -9,6 +9,7 @@ import dataclasses
 
 import numpy as np
 
+from ..errors import InputError
 from ..optim.bounds import Transform
 from ..optim.engine import Settings, best_start, minimize, start_points
 from ..optim.screening import screen_starts
@@ -29,6 +30,9 @@ from .uncertainty import (
     profile,
     profile_batch,
 )
+
+# a normalised residual this large overflows the loss once squared and summed
+OVERFLOWS = 1e150
 
 
 @dataclasses.dataclass(frozen=True)
@@ -185,9 +189,38 @@ def _fit(problem: Problem, settings: Settings):
         evaluate=problem.fit_jacobian,
     )
     results = _mark_stalled(problem, transform, found)
-    best = best_start(results)
+    try:
+        best = best_start(results)
+    except InputError:
+        p0 = transform.physical_and_slope(starts[0])[0]
+        raise InputError(
+            f"every start of the fit failed (non-finite loss): {_overflowing(problem, p0)}"
+        ) from None
     p_hat = transform.physical_and_slope(best.z)[0]
     return p_hat, results, transform
+
+
+def _overflowing(problem: Problem, p) -> str:
+    """Which measurements make the loss at physical values p (p,) non-finite: their
+    normalised residuals, squared, overflow (a start fails only so: a run that
+    diverged is a large finite residual, `problem.NONFINITE_RESIDUAL`)."""
+    predictions = problem.evaluate(p)[-1]
+    named = []
+    for m, prediction in zip(problem.measurements, predictions, strict=True):
+        model = np.ravel(np.asarray(prediction, dtype=float))
+        with np.errstate(over="ignore", invalid="ignore"):
+            z = np.abs(model - np.ravel(data_values(m))) / np.ravel(data_sigma(m))
+        if np.all(np.isnan(z)) or np.nanmax(z) < OVERFLOWS:
+            continue
+        i = int(np.nanargmax(z))
+        named.append(f"{m.label}: model {model[i]:.3g}, |z| = {z[i]:.3g}")
+    values = ", ".join(f"{n} = {v:.6g}" for n, v in zip(problem.names, p, strict=True))
+    if not named:  # many large residuals together
+        return f"at the first start ({values}) the sum of squares overflows"
+    return (
+        f"at the first start ({values}) {'; '.join(named)}; allowed: starts where every"
+        " |z| = |model - data| / sigma is below 1e150"
+    )
 
 
 def _finish(problem, settings, p_hat, results, transform):

@@ -62,6 +62,11 @@ def result_document(recipe, title, problem, settings, result: FitResult) -> dict
     }
 
 
+def _z(value: float) -> str:
+    """A normalised residual in 7 characters: fixed point, exponent from 1e4."""
+    return f"{value:7.2f}" if abs(value) < 1e4 else f"{value:7.1e}"
+
+
 def residual_lines(result: FitResult) -> list[str]:
     """The residual table printed to the terminal, one line per measurement."""
     lines = [f"{'measurement':58s} {'data':>11s} {'model':>11s} {'sigma':>9s} {'z':>7s}"]
@@ -72,11 +77,17 @@ def residual_lines(result: FitResult) -> list[str]:
             note = "" if row.get("reached", True) else "  (not reached)"
             lines.append(
                 f"{label:58s} {row['data'][0]:11.5g} {row['model'][0]:11.5g}"
-                f" {row['sigma'][0]:9.3g} {z[0]:7.2f}{note}"
+                f" {row['sigma'][0]:9.3g} {_z(z[0])}{note}"
             )
         else:
-            rms = float(np.sqrt(np.mean(z**2)))
-            lines.append(f"{label:58s} {'':>11s} {'':>11s} {'':>9s} rms {rms:.2f}")
+            # over the values present (a missing cell's z is nan), scaled: z**2 may
+            # overflow
+            z = z[~np.isnan(z)]
+            big = float(np.max(np.abs(z))) if z.size else 0.0
+            rms = big
+            if 0 < big < np.inf:
+                rms = big * float(np.sqrt(np.mean((z / big) ** 2)))
+            lines.append(f"{label:58s} {'':>11s} {'':>11s} {'':>9s} rms {_z(rms).strip()}")
     missing = sum(row.get("missing", 0) for row in result.residuals)
     if missing:
         lines.append(f"{missing} missing value(s) (empty cells) skipped")
@@ -88,7 +99,7 @@ def residual_lines(result: FitResult) -> list[str]:
         for d in result.downweighted:
             lines.append(
                 f"  {d['label'][:44]:44s} t = {d['time']:9.4g} s data {d['data']:11.5g}"
-                f" model {d['model']:11.5g} z {d['normalized']:7.2f} w {d['weight']:.2f}"
+                f" model {d['model']:11.5g} z {_z(d['normalized'])} w {d['weight']:.2f}"
             )
     lines.append(f"chi^2 = {result.chi2:.4g} with {result.dof} degree(s) of freedom")
     return lines
