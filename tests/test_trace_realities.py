@@ -67,8 +67,14 @@ def _fit(path):
 
 
 def test_time_offset_is_fitted_on_jittered_times(tmp_path):
+    """The data end at 1.2 s (model time 0.9 s), before the lift meets the floor at
+    phi = pi (about 1.0 s): there the loss varies steeply with M_max at the default
+    step (adjacent M_max 5e-4 N m apart differ by up to 0.014 rad after the impact),
+    and which local minimum a fit reaches turned on rounding (2026-12-22: the same
+    data to 1.5 s gave 0.2985 or 0.3059 s, loss 25.4 or 21.4, after an exactly
+    rounding change of the bounds transform)."""
     rng = np.random.default_rng(5)
-    times = _jittered(rng)
+    times = _jittered(rng, t_end=1.2)
     assert np.all(np.diff(times) > 0) and np.ptp(np.diff(times)) > 0.005  # irregular
     phi = _truth(times, offset=0.3) + SIGMA * rng.normal(size=times.size)
     _write(tmp_path, times, phi, SIGMA)
