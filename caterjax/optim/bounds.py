@@ -75,8 +75,11 @@ def default_bounds(params_type, name: str) -> tuple[float, float]:
 
 def half_span(lo, hi):
     """(hi - lo) / 2, finite for any finite bounds: hi - lo itself overflows from
-    -1.7e308 to 1.7e308. Halving is exact (for normal numbers), so formulas written
-    with it round exactly as those with hi - lo wherever that is finite."""
+    -1.7e308 to 1.7e308. Halving is exact (for normal numbers), so each operation of
+    a formula written with it rounds as that of the formula with hi - lo; inside a
+    larger compiled program XLA may fuse them differently (measured 2026-12-22:
+    fit/synthetic_crawl_instant.toml's values moved in the 14th digit, and one of its
+    starts took 39 iterations instead of 59)."""
     return hi / 2 - lo / 2
 
 
