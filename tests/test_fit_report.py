@@ -1,4 +1,5 @@
-"""The fit's terminal report (caterjax/report/fit_report.py): the residual table."""
+"""The fit's terminal report (caterjax/report/fit_report.py): the residual table and the
+step's error."""
 
 from __future__ import annotations
 
@@ -6,7 +7,8 @@ import types
 
 import numpy as np
 
-from caterjax.report.fit_report import residual_lines
+from caterjax.inference.numerical_error import ExperimentError, NumericalError
+from caterjax.report.fit_report import numerics_lines, residual_lines
 
 
 def _result(*rows):
@@ -29,3 +31,34 @@ def test_trace_rms_skips_missing_cells_and_does_not_overflow():
     assert residual_lines(_result(trace))[1].endswith("rms 3.54")  # sqrt(25 / 2)
     trace["normalized"] = np.array([1e200, -1e200])
     assert residual_lines(_result(trace))[1].endswith("rms 1.0e+200")
+
+
+def _numerics(bias_se, err_est=1e-3, tol=None):
+    row = ExperimentError("lift", 5e-3, err_est, "rad", tol, 0.25, "phi")
+    bias = {n: 2e-3 * r for n, r in bias_se.items()}
+    return types.SimpleNamespace(numerics=NumericalError((row,), bias, bias_se))
+
+
+def test_numerics_state_the_step_and_warn_of_a_bias_above_a_tenth_of_an_error():
+    lines = numerics_lines(_numerics({"M_max": 0.05, "b_r": -0.2}))
+    assert (
+        "lift: dt 0.005 s, err_est 0.001 rad;" in lines[1]
+        and "0.25 sigma (phi)" in lines[1]
+    )
+    assert (
+        lines[2] == "  the step's bias in the fitted values: M_max +0.0001 (+0.05 s.e.),"
+        " b_r -0.0004 (-0.2 s.e.)"
+    )
+    assert lines[3].startswith("WARNING: the integration step biases b_r by more than 0.1")
+    assert len(lines) == 4
+    assert len(numerics_lines(_numerics({"M_max": 0.05, "b_r": float("nan")}))) == 3
+
+
+def test_numerics_say_a_tol_that_was_not_met():
+    met = numerics_lines(_numerics({"M_max": 0.0}, tol=2e-3))
+    assert "(tol 0.002, met)" in met[1] and len(met) == 3
+    missed = numerics_lines(_numerics({"M_max": 0.0}, err_est=3e-3, tol=2e-3))
+    assert "(tol 0.002, NOT met)" in missed[1]
+    assert missed[3].startswith(
+        "WARNING: experiment lift's err_est 0.003 rad is above its tol"
+    )

@@ -88,6 +88,16 @@ def test_an_experiment_runs_with_the_scheme_it_names(tmp_path):
     assert np.max(np.abs(np.asarray(got) - np.asarray(default))) > 1e-6  # not the default
 
 
+def test_an_experiment_keeps_the_tol_it_names(tmp_path):
+    """`tol` in [[experiment]] (m or rad, as `caterjax simulate --tol`); without it None."""
+    (tmp_path / "trace.csv").write_text(GOOD_TRACE)
+    recipe = tmp_path / "r.toml"
+    recipe.write_text(LIFT_RECIPE.replace("t_end = 2.0", "t_end = 2.0\ntol = 1e-3"))
+    assert load_recipe(recipe)[0].experiments[0].tol == 1e-3
+    recipe.write_text(LIFT_RECIPE)
+    assert load_recipe(recipe)[0].experiments[0].tol is None
+
+
 def _run(tmp_path, capsys, recipe_text, trace_text=GOOD_TRACE):
     (tmp_path / "trace.csv").write_text(trace_text)
     recipe = tmp_path / "r.toml"
@@ -117,6 +127,9 @@ def _run(tmp_path, capsys, recipe_text, trace_text=GOOD_TRACE):
             ["experiment[0].scheme = 'exact'", "did you mean 'exact_flow'"],
         ),
         (('name = "e"', 'name = "e"\nset = { m = -1.0 }'), ["m = -1.0", "> 0"]),
+        (("t_end = 2.0", "t_end = 2.0\ntol = 0.0"), ["experiment[0].tol = 0.0", "> 0"]),
+        (("t_end = 2.0", "t_end = 2.0\ntol = nan"), ["experiment[0].tol = nan", "finite"]),
+        (("t_end = 2.0", 't_end = 2.0\ntol = "1e-3"'), ["tol", "number"]),
         (("title", "titel"), ["titel", "did you mean 'title'"]),
         (
             ('title = "test"', 'title = "test"\n[fit]\nscreen = -5'),

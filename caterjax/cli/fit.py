@@ -25,7 +25,12 @@ def run(args) -> int:
     from ..inference.identify import identify
     from ..io.files import write_json
     from ..io.recipe import load_recipe
-    from ..report.fit_report import parameter_lines, residual_lines, result_document
+    from ..report.fit_report import (
+        numerics_lines,
+        parameter_lines,
+        residual_lines,
+        result_document,
+    )
 
     start = time.perf_counter()
     problem, settings, doc = load_recipe(args.recipe)
@@ -55,6 +60,7 @@ def run(args) -> int:
     plot_residuals(result, out / "residuals.png")
     plot_correlation(result, out / "correlation.png")
     lines = parameter_lines(result) + [""] + residual_lines(result)
+    lines += [""] + numerics_lines(result)
     if post is not None:
         lines += [""] + posterior_lines(post)
     for line in lines:

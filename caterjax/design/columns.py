@@ -3,10 +3,9 @@ cells."""
 
 from __future__ import annotations
 
-import re
-
 import numpy as np
 
+from ..models.protocol import coordinate_unit
 from . import metrics
 from .chunks import Chunk
 from .constraints import feasible
@@ -74,8 +73,5 @@ def unit(spec: SweepSpec, name: str) -> str:
     if name == "dt_used":
         return "s"
     if name == "err_est":
-        model = spec.setup.model(max(spec.setup.n_segments))
-        units = {re.sub(r"\d+$", "<i>", c): None for c in model.columns()["q"]}
-        found = {model.column_units().get(c, "") for c in units}
-        return "/".join(sorted(found))
+        return coordinate_unit(spec.setup.model(max(spec.setup.n_segments)))
     return metrics.unit(spec.setup.model(max(spec.setup.n_segments)), name)

@@ -13,6 +13,8 @@ from ..errors import InputError
 from ..optim.bounds import Transform
 from ..optim.engine import Settings, best_start, minimize, start_points
 from ..optim.screening import screen_starts
+from ..solvers.schemes import DEFAULT_SCHEME
+from ..solvers.tolerance import MAX_REFINEMENTS, next_level
 from .measurements import (
     DOWN_WEIGHTED,
     EventTime,
@@ -21,6 +23,7 @@ from .measurements import (
     data_values,
     robust_weight,
 )
+from .numerical_error import NumericalError, numerical_error, step_error
 from .problem import Problem
 from .uncertainty import (
     Identifiability,
@@ -55,7 +58,8 @@ class FitResult:
     noise: dict = dataclasses.field(default_factory=dict)
     # points a robust loss down-weighted (weight < DOWN_WEIGHTED): one dict each
     downweighted: list = dataclasses.field(default_factory=list)
-    problem: object = None  # the problem at the result (its sigmas, where fitted)
+    problem: object = None  # the problem at the result (its sigmas and steps)
+    numerics: NumericalError | None = None  # the step's error at the result
 
 
 def residual_table(problem: Problem, p_hat) -> tuple[list, dict]:
@@ -151,6 +155,7 @@ def identify(problem: Problem, settings: Settings | None = None):
         problem.every_step  # noqa: B018 - the figures' runs compile on a thread meanwhile
     fitted = [m for m in problem.measurements if getattr(m, "sigma_fit", False)]
     p_hat, results, transform = _fit(problem, settings)
+    problem, p_hat = _meet_tolerances(problem, settings, p_hat)
     if fitted:
         # one plain least-squares column alone: its sigma does not move the parameters
         alone = len(problem.measurements) == 1 and fitted[0].loss == "l2"
@@ -159,13 +164,47 @@ def identify(problem: Problem, settings: Settings | None = None):
             problem, change = _with_sigma(problem, base, p_hat)
             if alone or change <= SIGMA_RTOL:
                 break
-            warm = tuple(
-                dataclasses.replace(f, init=float(np.clip(v, f.lower, f.upper)))
-                for f, v in zip(problem.free, p_hat, strict=True)
-            )
-            one = dataclasses.replace(settings, starts=1, progress=False)
-            p_hat, _, _ = _fit(dataclasses.replace(problem, free=warm), one)
+            p_hat = _refit(problem, settings, p_hat)
     return _finish(problem, settings, p_hat, results, transform)
+
+
+def _refit(problem: Problem, settings: Settings, p_hat):
+    """The fit of `problem` from one start, p_hat (physical, (p,)): physical values."""
+    warm = tuple(
+        dataclasses.replace(f, init=float(np.clip(v, f.lower, f.upper)))
+        for f, v in zip(problem.free, p_hat, strict=True)
+    )
+    one = dataclasses.replace(settings, starts=1, screen=0, progress=False)
+    return _fit(dataclasses.replace(problem, free=warm), one)[0]
+
+
+def _meet_tolerances(problem: Problem, settings: Settings, p_hat):
+    """(problem, p_hat) with each experiment that has a tol run at a step whose error
+    estimate at the fitted values meets it: an experiment above its tol has its step
+    divided by 2^L (L the halvings `next_level` expects to meet it, at most
+    MAX_REFINEMENTS from its own), then the fit is redone from p_hat (one start), until
+    every one meets its tol or has been halved MAX_REFINEMENTS times (the result's
+    `numerics` then says which did not). Without tolerances: unchanged."""
+    first = {e.name: e.t_end / e.steps for e in problem.experiments}  # steps used, s
+    level = dict.fromkeys(first, 0)
+    while True:
+        values = dict(zip(problem.names, p_hat, strict=True))
+        experiments, refined = [], False
+        for e in problem.experiments:
+            if e.tol is not None and level[e.name] < MAX_REFINEMENTS:
+                err = step_error(e, values)[0]
+                if not err <= e.tol:  # (a NaN estimate refines too)
+                    order = (e.scheme or DEFAULT_SCHEME).order
+                    level[e.name] = int(
+                        next_level(level[e.name], err, e.tol, order, MAX_REFINEMENTS)
+                    )
+                    e = dataclasses.replace(e, dt=first[e.name] / 2 ** level[e.name])
+                    refined = True
+            experiments.append(e)
+        if not refined:
+            return problem, p_hat
+        problem = dataclasses.replace(problem, experiments=tuple(experiments))
+        p_hat = _refit(problem, settings, p_hat)
 
 
 def _fit(problem: Problem, settings: Settings):
@@ -286,4 +325,5 @@ def _finish(problem, settings, p_hat, results, transform):
             for i in np.flatnonzero(row["weight"] < DOWN_WEIGHTED)
         ],
         problem=problem,
+        numerics=numerical_error(problem, p_hat, ident.covariance, stderr),
     )

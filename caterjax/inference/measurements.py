@@ -35,8 +35,11 @@ ON_GRID_RTOL = 1e-9
 
 @dataclasses.dataclass(frozen=True, eq=False)
 class Experiment:
-    """One simulated run: model (static), params (fixed values), t_end and dt in s, and
-    the integration scheme (a member of solvers.SCHEMES; None: the default)."""
+    """One simulated run: model (static), params (fixed values), t_end and dt in s, the
+    integration scheme (a member of solvers.SCHEMES; None: the default) and tol: None,
+    or the largest step-doubling error estimate (`Trajectory.err_est`, m or rad) its
+    run may have at the fitted values (the fit refines dt until it does,
+    `inference.identify`)."""
 
     name: str
     model: Model
@@ -44,6 +47,7 @@ class Experiment:
     t_end: float
     dt: float | None = None  # None: the model's default step
     scheme: object = None
+    tol: float | None = None
 
     def with_values(self, values: dict):
         """This experiment's params with the free values that belong to its model."""

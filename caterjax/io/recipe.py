@@ -23,6 +23,7 @@ from ..optim.bounds import FreeParameter, default_bounds
 from ..optim.engine import OPTIMIZER_KEYS, Settings
 from ..solvers.run_limits import check_run, sample_bytes
 from ..solvers.schemes import scheme_named
+from ..solvers.tolerance import check_tol
 from .programme import read_programme_option
 from .recipe_measurements import read_measurement
 from .toml import RUN_KEYS, TableReader, read_toml
@@ -40,7 +41,7 @@ POSTERIOR_KEYS = (
     "metric",
     "seed",
 )
-EXPERIMENT_KEYS = ("name", *RUN_KEYS, "scheme", "set")
+EXPERIMENT_KEYS = ("name", *RUN_KEYS, "scheme", "tol", "set")
 
 
 def _experiment(recipe, index, table) -> Experiment:
@@ -86,7 +87,12 @@ def _experiment(recipe, index, table) -> Experiment:
             scheme = scheme_named(r.path("scheme"), scheme, model)
         except InputError as err:
             r.fail(str(err))
-    return Experiment(name, model, params, t_end, dt, scheme)
+    tol = r.get("tol", float, None)
+    try:
+        tol = check_tol(r.path("tol"), tol)
+    except InputError as err:
+        r.fail(str(err))
+    return Experiment(name, model, params, t_end, dt, scheme, tol)
 
 
 def _screen(f: TableReader, starts: int) -> int:

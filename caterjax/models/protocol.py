@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import abc
 import dataclasses
+import re
 from collections.abc import Callable
 from typing import Any, ClassVar
 
@@ -38,6 +39,13 @@ def check_activation(activation: str) -> str:
 
 
 DIVERGED_NOTE = "diverged (non-finite or |state| > 1e6)"
+
+
+def coordinate_unit(model) -> str:
+    """The unit of `Trajectory.err_est` for `model`: its coordinates' units joined by
+    "/" ("m" for the crawl, "rad" for the lift, "m/rad" for the planar body)."""
+    units = {re.sub(r"\d+$", "<i>", c): None for c in model.columns()["q"]}
+    return "/".join(sorted({model.column_units().get(c, "") for c in units}))
 
 
 def failed_checks(model, traj) -> list[str]:

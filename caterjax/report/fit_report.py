@@ -58,7 +58,30 @@ def result_document(recipe, title, problem, settings, result: FitResult) -> dict
             }
             for e in problem.experiments
         },
+        "numerics": _numerics_document(result.numerics),
         "settings": dataclasses.asdict(settings),
+    }
+
+
+def _numerics_document(numerics) -> dict | None:
+    if numerics is None:
+        return None
+    return {
+        "experiments": {
+            e.name: {
+                "dt": e.dt,
+                "err_est": e.err_est,
+                "unit": e.unit,
+                "tol": e.tol,
+                "tol_met": e.met,
+                "largest_z_change": e.largest_z,
+                "worst": e.worst,
+            }
+            for e in numerics.experiments
+        },
+        "bias": numerics.bias,
+        "bias_se": numerics.bias_se,
+        "tol_met": numerics.met,
     }
 
 
@@ -132,6 +155,46 @@ def parameter_lines(result: FitResult) -> list[str]:
         )
     for d in result.identifiability.directions:
         lines.append(f"  direction (s = {d['singular_value']:.3g}): {d['text']}")
+    return lines
+
+
+# a step's bias above this many standard errors is warned of: it moves an interval's
+# ends by as much
+BIAS_WARNING = 0.1
+
+
+def numerics_lines(result: FitResult) -> list[str]:
+    """The step's error of the fit: per experiment its step, err_est (with its tol) and
+    how far its predictions move at half the step; the bias it gives each parameter."""
+    numerics = result.numerics
+    if numerics is None:
+        return []
+    lines = ["step error (at the fitted values; docs/model.md 8.5):"]
+    for e in numerics.experiments:
+        met = "met" if e.met else "NOT met"
+        tol = "" if e.tol is None else f" (tol {e.tol:.3g}, {met})"
+        lines.append(
+            f"  {e.name}: dt {e.dt:.4g} s, err_est {e.err_est:.3g} {e.unit}{tol};"
+            f" at half the step its predictions move by up to {e.largest_z:.3g} sigma"
+            + (f" ({e.worst})" if e.worst else "")
+        )
+    shown = ", ".join(
+        f"{n} {b:+.3g} ({numerics.bias_se[n]:+.3g} s.e.)" for n, b in numerics.bias.items()
+    )
+    lines.append(f"  the step's bias in the fitted values: {shown}")
+    for e in numerics.experiments:
+        if not e.met:
+            lines.append(
+                f"WARNING: experiment {e.name}'s err_est {e.err_est:.3g} {e.unit} is above"
+                f" its tol {e.tol:.3g} after the fit's halvings of its step"
+            )
+    large = [n for n, r in numerics.bias_se.items() if not abs(r) <= BIAS_WARNING]
+    large = [n for n in large if np.isfinite(numerics.bias[n])]
+    if large:
+        lines.append(
+            f"WARNING: the integration step biases {', '.join(large)} by more than"
+            f" {BIAS_WARNING} standard errors: give the experiments a smaller dt or a tol"
+        )
     return lines
 
 

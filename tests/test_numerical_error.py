@@ -1,0 +1,81 @@
+"""The step's error of a fit (inference.numerical_error) and the experiments' tol."""
+
+import numpy as np
+import pytest
+
+import caterjax as cj
+from caterjax.inference.identify import identify
+from caterjax.inference.measurements import Experiment, PointValue, TraceMeasurement
+from caterjax.inference.numerical_error import halved
+from caterjax.inference.problem import Problem
+from caterjax.optim.bounds import FreeParameter
+from caterjax.optim.engine import Settings
+
+T_END = 1.0  # s: the lift is still rising (phi 2.9 rad), so the run converges at order 2
+TRUTH = {"M_max": 2.1, "b_r": 0.05}
+SIGMA = 2e-3  # rad
+FREE = (FreeParameter("M_max", 1.9, 1.6, 5.0), FreeParameter("b_r", 0.033, 0.0))
+ONE = Settings(starts=1, profile=False, progress=False)
+
+
+@pytest.fixture(scope="module")
+def trace():
+    """phi every 0.05 s from a run at 5e-3 / 64 s, with seeded noise of SIGMA."""
+    ref = cj.simulate(
+        cj.LiftModel(), cj.LiftParams(**TRUTH), T_END, 5e-3 / 64, save_every=640
+    )
+    times = np.asarray(ref.t)
+    noise = SIGMA * np.random.default_rng(3).normal(size=times.size)
+    data = np.asarray(ref.q[:, 0]) + noise
+    return TraceMeasurement("lift", "phi", times, data, np.full(times.size, SIGMA), "phi")
+
+
+def _fit(trace, dt, tol=None, extra=()):
+    exp = Experiment("lift", cj.LiftModel(), cj.LiftParams(), T_END, dt, tol=tol)
+    experiments = (exp, *(e for e, _ in extra))
+    measurements = (trace, *(m for _, m in extra))
+    return identify(Problem(experiments, measurements, FREE), ONE)
+
+
+def test_halved_runs_exactly_twice_the_steps():
+    exp = Experiment("lift", cj.LiftModel(), cj.LiftParams(), 1.0, 3e-3)  # 334 steps
+    assert halved(exp).steps == 2 * exp.steps == 668
+
+
+def test_the_estimated_bias_is_the_shift_of_the_fit_at_a_fine_step(trace):
+    """At 1e-2 s the step biases both parameters by about half a standard error; the
+    estimate (one half-step run and a Gauss-Newton step) must give the shift of the fit
+    redone at 1e-2 / 32 s within 10 % (measured 2 %; the fine fit's own bias, 1/1024 of
+    the coarse one's, is below it)."""
+    coarse, fine = _fit(trace, 1e-2), _fit(trace, 1e-2 / 32)
+    for name in coarse.params:
+        shift = coarse.params[name] - fine.params[name]
+        assert abs(coarse.numerics.bias_se[name]) > 0.3, name  # a bias worth stating
+        assert coarse.numerics.bias[name] == pytest.approx(shift, rel=0.1), name
+    row = coarse.numerics.experiments[0]
+    assert row.dt == 1e-2 and row.unit == "rad" and row.tol is None and row.met
+    # its predictions move by sigmas: the largest normalised change, read off directly
+    assert 0.3 < row.largest_z < 3 and row.worst == "phi"
+
+
+def test_an_experiment_with_a_tol_is_refitted_at_the_step_that_meets_it(trace):
+    """tol = 2e-4 rad: err_est at 1e-2 s is 3.8e-3 rad, so the step is divided (16x:
+    next_level asks for 8x, whose 2.7e-4 is still above) and the fit redone; the other
+    experiment, without a tol, keeps its step."""
+    point = Experiment("short", cj.LiftModel(), cj.LiftParams(), 0.6, 1e-2)
+    value = PointValue("short", "phi", 0.6, 0.6, 0.05, "phi at 0.6 s")
+    result = _fit(trace, 1e-2, tol=2e-4, extra=((point, value),))
+    lift, short = result.numerics.experiments
+    assert lift.dt == pytest.approx(1e-2 / 16, rel=1e-12)
+    assert lift.err_est <= 2e-4 and lift.met and result.numerics.met
+    assert short.dt == 1e-2 and short.tol is None
+    assert [e.dt for e in result.problem.experiments] == [lift.dt, 1e-2]
+    # the refined fit is the fine one: its bias is below a hundredth of a standard error
+    assert all(abs(r) < 0.01 for r in result.numerics.bias_se.values())
+
+
+def test_a_tol_no_halving_meets_is_reported_not_met(trace):
+    result = _fit(trace, 1e-2, tol=1e-12)
+    row = result.numerics.experiments[0]
+    assert row.dt == pytest.approx(1e-2 / 16, rel=1e-12)  # MAX_REFINEMENTS halvings
+    assert not row.met and not result.numerics.met and row.err_est > 1e-12
