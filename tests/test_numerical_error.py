@@ -1,13 +1,17 @@
 """The step's error of a fit (inference.numerical_error) and the experiments' tol."""
 
+import dataclasses
+
 import numpy as np
 import pytest
+from recipes import LIFT_RECIPE
 
 import caterjax as cj
 from caterjax.inference.identify import identify
 from caterjax.inference.measurements import Experiment, PointValue, TraceMeasurement
 from caterjax.inference.numerical_error import halved
 from caterjax.inference.problem import Problem
+from caterjax.io.recipe import load_recipe
 from caterjax.optim.bounds import FreeParameter
 from caterjax.optim.engine import Settings
 
@@ -79,3 +83,38 @@ def test_a_tol_no_halving_meets_is_reported_not_met(trace):
     row = result.numerics.experiments[0]
     assert row.dt == pytest.approx(1e-2 / 16, rel=1e-12)  # MAX_REFINEMENTS halvings
     assert not row.met and not result.numerics.met and row.err_est > 1e-12
+
+
+def test_past_the_lift_landing_the_step_is_flagged_and_a_tol_removes_its_bias(tmp_path):
+    """Data to 1.5 s with a time offset of 0.3 s: the lift meets the floor at phi = pi
+    inside the data, which the default 5e-3 s does not resolve (docs/model.md 8.4). At
+    the default step the report flags the step (err_est 0.12 rad; a bias of 0.44-0.63
+    s.e. in both parameters, measured in two roundings of the same fit). Across the
+    unresolved impact the estimate is a flag, not the shift: the coarse fit lay -1.0 and
+    -0.13 s.e. (M_max) from the fit at 3.125e-4 s in those roundings, where the estimated
+    bias said +0.26 and +0.52. With tol = 1e-3 rad the fit is refined to 3.125e-4 s and lands on
+    the fine fit (measured within 0.01 s.e.)."""
+    ref = cj.simulate(cj.LiftModel(), cj.LiftParams(M_max=2.1), 2.0, 5e-3 / 64)
+    rng = np.random.default_rng(5)
+    t = np.minimum(np.arange(61) * 0.025 + rng.uniform(-0.3, 0.3, 61) * 0.025, 1.5)
+    t[0] = 0.0
+    phi = np.interp(t - 0.3, np.asarray(ref.t), np.asarray(ref.q[:, 0]))
+    phi += 0.01 * rng.normal(size=t.size)
+    rows = "".join(f"{float(a)!r},{float(b)!r},0.01\n" for a, b in zip(t, phi, strict=True))
+    (tmp_path / "trace.csv").write_text("t [s],phi [rad],sigma_phi [rad]\n" + rows)
+    results = {}
+    for extra in ("", "tol = 1e-3", "dt = 3.125e-4"):
+        text = LIFT_RECIPE.replace(
+            "[free.M_max]", "[fit]\nstarts = 1\nprofile = false\n[free.M_max]"
+        ).replace("t_end = 2.0", "t_end = 2.0\n" + extra)
+        path = tmp_path / "r.toml"
+        path.write_text(text + "time_offset = { init = 0.0, lower = -0.5, upper = 0.5 }\n")
+        problem, settings, _ = load_recipe(path)
+        results[extra] = identify(problem, dataclasses.replace(settings, progress=False))
+    coarse, refined, fine = results.values()
+    assert coarse.numerics.experiments[0].err_est > 1e-2  # flagged
+    assert all(abs(r) > 0.2 for r in coarse.numerics.bias_se.values())
+    assert refined.numerics.experiments[0].dt == pytest.approx(3.125e-4, rel=1e-12)
+    assert refined.numerics.met
+    for name, se in fine.stderr.items():
+        assert abs(refined.params[name] - fine.params[name]) < 0.05 * se, name
