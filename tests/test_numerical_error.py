@@ -92,8 +92,8 @@ def test_past_the_lift_landing_the_step_is_flagged_and_a_tol_removes_its_bias(tm
     s.e. in both parameters, measured in two roundings of the same fit). Across the
     unresolved impact the estimate is a flag, not the shift: the coarse fit lay -1.0 and
     -0.13 s.e. (M_max) from the fit at 3.125e-4 s in those roundings, where the estimated
-    bias said +0.26 and +0.52. With tol = 1e-3 rad the fit is refined to 3.125e-4 s and lands on
-    the fine fit (measured within 0.01 s.e.)."""
+    bias said +0.26 and +0.52. With tol = 1e-3 rad the fit is refined to 3.125e-4 s
+    and lands on the fine fit (measured within 0.01 s.e.)."""
     ref = cj.simulate(cj.LiftModel(), cj.LiftParams(M_max=2.1), 2.0, 5e-3 / 64)
     rng = np.random.default_rng(5)
     t = np.minimum(np.arange(61) * 0.025 + rng.uniform(-0.3, 0.3, 61) * 0.025, 1.5)

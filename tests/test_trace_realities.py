@@ -119,6 +119,11 @@ def test_sigma_fit_recovers_the_noise_and_missing_cells_are_skipped(tmp_path, ca
     assert doc["chi2"] == pytest.approx(112, rel=1e-6)  # sigma at its ML value
     assert "9 missing value(s)" in text and "sigma_phi.e" in text
     assert len(doc["residuals"][0]["data"]) == 112
+    # the step's error, in the fitted sigma (inference.numerical_error)
+    step = doc["numerics"]["experiments"]["e"]
+    assert step["dt"] == 5e-3 and step["unit"] == "rad" and step["tol"] is None
+    assert step["tol_met"] and step["err_est"] > 0 and step["largest_z_change"] >= 0
+    assert set(doc["numerics"]["bias_se"]) == {"M_max"} and "step error" in text
 
 
 def test_huber_removes_glitches_that_bias_least_squares(tmp_path, capsys):
