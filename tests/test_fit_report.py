@@ -51,7 +51,8 @@ def test_numerics_state_the_step_and_warn_of_a_bias_above_a_tenth_of_an_error():
     )
     assert lines[3].startswith("WARNING: the integration step biases b_r by more than 0.1")
     assert len(lines) == 4
-    assert len(numerics_lines(_numerics({"M_max": 0.05, "b_r": float("nan")}))) == 3
+    unknown = numerics_lines(_numerics({"M_max": 0.05, "b_r": float("nan")}))
+    assert unknown[2].endswith("(+0.05 s.e.), b_r (not identifiable)") and len(unknown) == 3
 
 
 def test_numerics_say_a_tol_that_was_not_met():
@@ -62,3 +63,11 @@ def test_numerics_say_a_tol_that_was_not_met():
     assert missed[3].startswith(
         "WARNING: experiment lift's err_est 0.003 rad is above its tol"
     )
+
+
+def test_a_bias_without_a_standard_error_is_shown_without_one():
+    row = ExperimentError("lift", 5e-3, 1e-3, "rad", None, 0.25, "phi")
+    result = types.SimpleNamespace(
+        numerics=NumericalError((row,), {"M_max": 1e-3}, {"M_max": float("nan")})
+    )
+    assert numerics_lines(result)[2].endswith("M_max +0.001 (no standard error)")

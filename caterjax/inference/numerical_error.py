@@ -116,10 +116,11 @@ def numerical_error(problem, p_hat, covariance, stderr) -> NumericalError:
         unit = coordinate_unit(exp.model)
         rows.append(ExperimentError(exp.name, h, err, unit, exp.tol, largest, label))
     cov = np.asarray(covariance, dtype=float)
-    bias = cov @ (J.T @ np.where(np.isfinite(dz), dz, 0.0))
-    se = np.asarray(stderr, dtype=float)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        ratio = np.where(se > 0, bias / se, np.nan)
+    with np.errstate(over="ignore", invalid="ignore"):
+        bias = cov @ (J.T @ np.where(np.isfinite(dz), dz, 0.0))
+        bias = np.where(np.all(np.isfinite(cov), axis=1), bias, np.nan)  # not identified
+        se = np.asarray(stderr, dtype=float)
+        ratio = np.where((se > 0) & np.isfinite(se), bias / se, np.nan)
     names = problem.names
     return NumericalError(
         experiments=tuple(rows),

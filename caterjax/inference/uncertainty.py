@@ -160,7 +160,8 @@ def analyse(problem, p_hat) -> Identifiability:
     V = vt.T
     keep = ~null
     cov_s = (V[:, keep] / s[keep] ** 2) @ V[:, keep].T
-    cov = cov_s * np.outer(scale, scale)
+    with np.errstate(over="ignore"):  # a value near the float's range: inf, not identified
+        cov = cov_s * np.outer(scale, scale)
     stderr = np.sqrt(np.clip(np.diag(cov), 0, None))
     unidentified = (
         np.any(np.abs(V[:, null]) > LOADING, axis=1)

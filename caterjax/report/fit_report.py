@@ -178,9 +178,15 @@ def numerics_lines(result: FitResult) -> list[str]:
             f" at half the step its predictions move by up to {e.largest_z:.3g} sigma"
             + (f" ({e.worst})" if e.worst else "")
         )
-    shown = ", ".join(
-        f"{n} {b:+.3g} ({numerics.bias_se[n]:+.3g} s.e.)" for n, b in numerics.bias.items()
-    )
+
+    def bias(name, b, ratio):
+        if not np.isfinite(b):
+            return f"{name} (not identifiable)"
+        return f"{name} {b:+.3g} " + (
+            f"({ratio:+.3g} s.e.)" if np.isfinite(ratio) else "(no standard error)"
+        )
+
+    shown = ", ".join(bias(n, b, numerics.bias_se[n]) for n, b in numerics.bias.items())
     lines.append(f"  the step's bias in the fitted values: {shown}")
     for e in numerics.experiments:
         if not e.met:
