@@ -23,7 +23,8 @@ from .measurements import (
     data_values,
     robust_weight,
 )
-from .numerical_error import NumericalError, numerical_error, step_error
+from .numerical_error import NumericalError, numerical_error, step_errors
+from .numerical_error import program as step_error_program
 from .problem import Problem
 from .uncertainty import (
     Identifiability,
@@ -153,6 +154,7 @@ def identify(problem: Problem, settings: Settings | None = None):
     problem = dataclasses.replace(problem, rows=profile_batch(problem, settings))
     if not problem.saves_every_step:
         problem.every_step  # noqa: B018 - the figures' runs compile on a thread meanwhile
+    step_error_program(problem)  # (and the step's error, unless the fit changes problem)
     fitted = [m for m in problem.measurements if getattr(m, "sigma_fit", False)]
     p_hat, results, transform = _fit(problem, settings)
     problem, p_hat = _meet_tolerances(problem, settings, p_hat)
@@ -187,24 +189,24 @@ def _meet_tolerances(problem: Problem, settings: Settings, p_hat):
     `numerics` then says which did not). Without tolerances: unchanged."""
     first = {e.name: e.t_end / e.steps for e in problem.experiments}  # steps used, s
     level = dict.fromkeys(first, 0)
-    while True:
-        values = dict(zip(problem.names, p_hat, strict=True))
+    while any(e.tol is not None for e in problem.experiments):
+        errors = step_errors(problem, p_hat)[0]
         experiments, refined = [], False
-        for e in problem.experiments:
-            if e.tol is not None and level[e.name] < MAX_REFINEMENTS:
-                err = step_error(e, values)[0]
-                if not err <= e.tol:  # (a NaN estimate refines too)
-                    order = (e.scheme or DEFAULT_SCHEME).order
-                    level[e.name] = int(
-                        next_level(level[e.name], err, e.tol, order, MAX_REFINEMENTS)
-                    )
-                    e = dataclasses.replace(e, dt=first[e.name] / 2 ** level[e.name])
-                    refined = True
+        for e, err in zip(problem.experiments, errors, strict=True):
+            # (a NaN estimate refines too)
+            if e.tol is not None and level[e.name] < MAX_REFINEMENTS and not err <= e.tol:
+                order = (e.scheme or DEFAULT_SCHEME).order
+                level[e.name] = int(
+                    next_level(level[e.name], err, e.tol, order, MAX_REFINEMENTS)
+                )
+                e = dataclasses.replace(e, dt=first[e.name] / 2 ** level[e.name])
+                refined = True
             experiments.append(e)
         if not refined:
-            return problem, p_hat
+            break
         problem = dataclasses.replace(problem, experiments=tuple(experiments))
         p_hat = _refit(problem, settings, p_hat)
+    return problem, p_hat
 
 
 def _fit(problem: Problem, settings: Settings):

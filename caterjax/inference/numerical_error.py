@@ -21,13 +21,17 @@ reported in each parameter's units and in its standard errors. Each experiment's
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 
+import jax
+import jax.numpy as jnp
 import numpy as np
 
 from ..models.protocol import coordinate_unit
 from ..solvers.integrate import simulate
 from ..solvers.schemes import DEFAULT_SCHEME
+from .compile_ahead import CompiledAhead
 
 
 @dataclasses.dataclass(frozen=True)
@@ -62,20 +66,6 @@ class NumericalError:
         return all(e.met for e in self.experiments)
 
 
-def step_error(exp, values: dict) -> tuple[float, float]:
-    """(err_est in the model's coordinate unit, step used in s) of experiment `exp`'s run
-    with the free `values` (name -> physical value)."""
-    traj = simulate(
-        exp.model,
-        exp.with_values(values),
-        exp.t_end,
-        exp.dt,
-        scheme=exp.scheme,
-        estimate_error=True,
-    )
-    return float(traj.err_est), float(traj.h)
-
-
 def halved(exp):
     """`exp` at exactly half the step it runs at (twice its steps)."""
     return dataclasses.replace(exp, dt=exp.t_end / (2 * exp.steps))
@@ -85,36 +75,74 @@ def _order(exp) -> int:
     return (exp.scheme or DEFAULT_SCHEME).order
 
 
+@functools.lru_cache(maxsize=4)
+def program(problem):
+    """p (p,) -> ([normalised residuals (K_m,) of each measurement with every experiment
+    at half its step], err_est (E,), step used (E,) s of each experiment's own run with
+    its estimate): one jitted program per problem (measured on fit/prototype_lift.toml,
+    cold: 0.8 s to compile, against 2.2 s for the same run, estimate and residuals as
+    separate programs and eager operations), which starts compiling on a background
+    thread when first asked for (`CompiledAhead`): `identify` asks at once, so it
+    compiles while the fit runs."""
+    half = dataclasses.replace(problem, experiments=tuple(map(halved, problem.experiments)))
+    by_name = {e.name: e for e in half.experiments}
+
+    def run(p):
+        values = dict(zip(problem.names, p, strict=True))
+        trajs = half.trajectories(p, every_step=False)
+        z = [
+            jnp.atleast_1d(m.residuals(by_name[m.experiment], trajs[m.experiment], values))
+            for m in problem.measurements
+        ]
+        runs = [
+            simulate(
+                e.model,
+                e.with_values(values),
+                e.t_end,
+                e.dt,
+                scheme=e.scheme,
+                estimate_error=True,
+            )
+            for e in problem.experiments
+        ]
+        return z, jnp.stack([r.err_est for r in runs]), jnp.stack([r.h for r in runs])
+
+    return CompiledAhead(jax.jit(run), np.zeros(len(problem.free)))
+
+
+def step_errors(problem, p) -> tuple[np.ndarray, np.ndarray]:
+    """(err_est (E,) in each model's coordinate unit, step used (E,) s) of each
+    experiment's run of `problem` at physical values p (p,)."""
+    _, err, h = program(problem)(jnp.asarray(p, dtype=float))
+    return np.asarray(err, dtype=float), np.asarray(h, dtype=float)
+
+
 def numerical_error(problem, p_hat, covariance, stderr) -> NumericalError:
     """The step's error of the fit of `problem` at physical values p_hat (p,):
     covariance (p, p) the unscaled (J^T J)^-1 of `uncertainty.analyse` (NaN where not
     identifiable), stderr (p,) the reported standard errors."""
     p_hat = np.asarray(p_hat, dtype=float)
-    values = dict(zip(problem.names, p_hat, strict=True))
     z_h, J = (np.asarray(a, dtype=float) for a in problem.jacobian(p_hat))
-    half = dataclasses.replace(problem, experiments=tuple(map(halved, problem.experiments)))
-    trajs = half.trajectories(p_hat, every_step=False)
-    by_name = {e.name: e for e in half.experiments}
+    halves, err, h = program(problem)(jnp.asarray(p_hat))
     dz, start = np.zeros_like(z_h), 0
     worst = {e.name: (0.0, "") for e in problem.experiments}
-    for m in problem.measurements:
-        exp = by_name[m.experiment]
-        z_half = np.atleast_1d(np.asarray(m.residuals(exp, trajs[m.experiment], values)))
+    by_name = {e.name: e for e in problem.experiments}
+    for m, z_half in zip(problem.measurements, halves, strict=True):
+        order = _order(by_name[m.experiment])
         stop = start + z_half.size
-        gain = 2 ** _order(exp) / (2 ** _order(exp) - 1)
-        d = (z_half - z_h[start:stop]) * gain
+        d = (np.asarray(z_half, dtype=float) - z_h[start:stop]) * 2**order / (2**order - 1)
         dz[start:stop] = d
         size = np.where(np.isnan(d), math.inf, np.abs(d))  # a failed run: no estimate
         largest = float(np.max(size, initial=0.0))
         if largest >= worst[m.experiment][0]:
             worst[m.experiment] = (largest, m.label)
         start = stop
-    rows = []
-    for exp in problem.experiments:
-        err, h = step_error(exp, values)
-        largest, label = worst[exp.name]
-        unit = coordinate_unit(exp.model)
-        rows.append(ExperimentError(exp.name, h, err, unit, exp.tol, largest, label))
+    rows = [
+        ExperimentError(
+            e.name, float(dt), float(est), coordinate_unit(e.model), e.tol, *bad
+        )
+        for e, est, dt, bad in zip(problem.experiments, err, h, worst.values(), strict=True)
+    ]
     cov = np.asarray(covariance, dtype=float)
     with np.errstate(over="ignore", invalid="ignore"):
         bias = cov @ (J.T @ np.where(np.isfinite(dz), dz, 0.0))
