@@ -41,26 +41,24 @@ def _numerics(bias_se, err_est=1e-3, tol=None):
 
 def test_numerics_state_the_step_and_warn_of_a_bias_above_a_tenth_of_an_error():
     lines = numerics_lines(_numerics({"M_max": 0.05, "b_r": -0.2}))
+    assert lines[1] == "  lift: dt 0.005 s, err_est 0.001 rad"
+    assert lines[2] == "    at half the step its predictions move by up to 0.25 sigma (phi)"
     assert (
-        "lift: dt 0.005 s, err_est 0.001 rad;" in lines[1]
-        and "0.25 sigma (phi)" in lines[1]
-    )
-    assert (
-        lines[2] == "  the step's bias in the fitted values: M_max +0.0001 (+0.05 s.e.),"
+        lines[3] == "  the step's bias in the fitted values: M_max +0.0001 (+0.05 s.e.),"
         " b_r -0.0004 (-0.2 s.e.)"
     )
-    assert lines[3].startswith("WARNING: the integration step biases b_r by more than 0.1")
-    assert len(lines) == 4
+    assert lines[4].startswith("WARNING: the integration step biases b_r by more than 0.1")
+    assert len(lines) == 5
     unknown = numerics_lines(_numerics({"M_max": 0.05, "b_r": float("nan")}))
-    assert unknown[2].endswith("(+0.05 s.e.), b_r (not identifiable)") and len(unknown) == 3
+    assert unknown[3].endswith("(+0.05 s.e.), b_r (not identifiable)") and len(unknown) == 4
 
 
 def test_numerics_say_a_tol_that_was_not_met():
     met = numerics_lines(_numerics({"M_max": 0.0}, tol=2e-3))
-    assert "(tol 0.002, met)" in met[1] and len(met) == 3
+    assert met[1].endswith("(tol 0.002, met)") and len(met) == 4
     missed = numerics_lines(_numerics({"M_max": 0.0}, err_est=3e-3, tol=2e-3))
-    assert "(tol 0.002, NOT met)" in missed[1]
-    assert missed[3].startswith(
+    assert missed[1].endswith("(tol 0.002, NOT met)")
+    assert missed[4].startswith(
         "WARNING: experiment lift's err_est 0.003 rad is above its tol"
     )
 
@@ -70,4 +68,4 @@ def test_a_bias_without_a_standard_error_is_shown_without_one():
     result = types.SimpleNamespace(
         numerics=NumericalError((row,), {"M_max": 1e-3}, {"M_max": float("nan")})
     )
-    assert numerics_lines(result)[2].endswith("M_max +0.001 (no standard error)")
+    assert numerics_lines(result)[3].endswith("M_max +0.001 (no standard error)")

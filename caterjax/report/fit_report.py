@@ -164,8 +164,9 @@ BIAS_WARNING = 0.1
 
 
 def numerics_lines(result: FitResult) -> list[str]:
-    """The step's error of the fit: per experiment its step, err_est (with its tol) and
-    how far its predictions move at half the step; the bias it gives each parameter."""
+    """The step's error of the fit: per experiment its step and err_est (with its tol),
+    then how far its predictions move at half the step; the bias it gives each
+    parameter; warnings."""
     numerics = result.numerics
     if numerics is None:
         return []
@@ -173,9 +174,9 @@ def numerics_lines(result: FitResult) -> list[str]:
     for e in numerics.experiments:
         met = "met" if e.met else "NOT met"
         tol = "" if e.tol is None else f" (tol {e.tol:.3g}, {met})"
+        lines.append(f"  {e.name}: dt {e.dt:.4g} s, err_est {e.err_est:.3g} {e.unit}{tol}")
         lines.append(
-            f"  {e.name}: dt {e.dt:.4g} s, err_est {e.err_est:.3g} {e.unit}{tol};"
-            f" at half the step its predictions move by up to {e.largest_z:.3g} sigma"
+            f"    at half the step its predictions move by up to {e.largest_z:.3g} sigma"
             + (f" ({e.worst})" if e.worst else "")
         )
 
