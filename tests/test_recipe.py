@@ -130,6 +130,14 @@ def _run(tmp_path, capsys, recipe_text, trace_text=GOOD_TRACE):
         (("t_end = 2.0", "t_end = 2.0\ntol = 0.0"), ["experiment[0].tol = 0.0", "> 0"]),
         (("t_end = 2.0", "t_end = 2.0\ntol = nan"), ["experiment[0].tol = nan", "finite"]),
         (("t_end = 2.0", 't_end = 2.0\ntol = "1e-3"'), ["tol", "number"]),
+        (  # 6.7e7 steps, 1.3e8 at the half step the step's error runs
+            ("t_end = 2.0", "t_end = 2.0\ndt = 3e-8"),
+            ["experiment[0]: a fit also runs it at half its step", "1.33e+08 steps"],
+        ),
+        (  # 4e6 steps; a tol may ask for 16x that, the step's error for 32x: 1.28e8
+            ("t_end = 2.0", "t_end = 2.0\ndt = 5e-7\ntol = 1e-3"),
+            ["with a tol, a fit may run it at dt / 32", "1.28e+08 steps"],
+        ),
         (("title", "titel"), ["titel", "did you mean 'title'"]),
         (
             ('title = "test"', 'title = "test"\n[fit]\nscreen = -5'),

@@ -23,7 +23,7 @@ from ..optim.bounds import FreeParameter, default_bounds
 from ..optim.engine import OPTIMIZER_KEYS, Settings
 from ..solvers.run_limits import check_run, sample_bytes
 from ..solvers.schemes import scheme_named
-from ..solvers.tolerance import check_tol
+from ..solvers.tolerance import MAX_REFINEMENTS, check_tol
 from .programme import read_programme_option
 from .recipe_measurements import read_measurement
 from .toml import RUN_KEYS, TableReader, read_toml
@@ -92,6 +92,20 @@ def _experiment(recipe, index, table) -> Experiment:
         tol = check_tol(r.path("tol"), tol)
     except InputError as err:
         r.fail(str(err))
+    # the fit's step error runs the experiment at half its step; a tol may divide it by
+    # 2^MAX_REFINEMENTS, and the analysis then saves every step
+    halvings = MAX_REFINEMENTS if tol is not None else 0
+    try:
+        check_run(t_end, dt / 2 ** (halvings + 1), 1)
+        check_run(t_end, dt / 2**halvings, 1, sample_bytes(model, params))
+    except InputError as err:
+        why = (
+            f"with a tol, a fit may run it at dt / {2 ** (halvings + 1)} ({halvings}"
+            " halvings, then half that step for the step's error)"
+            if tol is not None
+            else "a fit also runs it at half its step (the step's error)"
+        )
+        r.fail(f"{r.where}: {why}: {err}")
     return Experiment(name, model, params, t_end, dt, scheme, tol)
 
 
