@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 
 from caterjax.cli.main import main
+from caterjax.design import metrics
 from caterjax.design.optimize import load_optimize_spec, optimize, parse_optimize_spec
 from caterjax.design.spec import parse_spec
 from caterjax.design.sweep import run_sweep
@@ -53,6 +54,41 @@ def test_optimum_beats_its_start_and_a_dense_sweep_of_the_same_run():
         assert s["status"] in ("converged", "max_iter")
         assert s["objective"] >= began - 1e-12  # L-BFGS never ends below its start
         assert 0.25 < s["final"]["t_phase"] < 0.7
+    # the step's error of the start's speed, against the run at dt / 64: within 15 %
+    # (measured 4 %; at the best design, where the links touch their stroke stops, the
+    # estimate was 10x too small, and its err_est of 0.02 m says the step is too large)
+    start = result.accuracy["start"]
+    assert start["dt_used"] == 2.5e-3 and start["err_est"] > 0
+    model, base = spec.setup.model(2), spec.setup.base_params().replace(t_phase=0.5)
+    fine = metrics.evaluate(model, base, 3.0, 2.5e-3 / 64, spec.setup.metric_dt)[0]
+    actual = float(fine["mean_speed"]) - result.start_value
+    assert start["metric_error"]["mean_speed"] == pytest.approx(actual, rel=0.15)
+    assert result.tol is None and result.tol_met
+
+
+@pytest.mark.parametrize(("tol", "met"), [(1e-4, True), (1e-9, False)])
+def test_a_tol_refines_the_step_at_the_best_design(tol, met):
+    """With [sweep] tol the search is redone from the best design at the step whose
+    err_est meets it (1e-4 m: 3 halvings at the start design, err_est 1.5e-5 m; 1e-9 m:
+    met by none of the 4 halvings, which is said), and the start is evaluated again at
+    that step."""
+    spec = parse_optimize_spec(
+        {
+            "sweep": {"model": "crawl", "t_end": 1.0, "dt": 2.5e-3, "tol": tol},
+            "optimize": {"objective": "mean_speed", "starts": 1, "max_iter": 3},
+            "design": {"t_phase": {"init": 0.5, "lower": 0.25, "upper": 0.7}},
+        }
+    )
+    result = optimize(spec)
+    best = result.accuracy["best"]
+    halvings = np.log2(2.5e-3 / best["dt_used"])
+    assert halvings == pytest.approx(round(halvings), abs=1e-9) and 1 <= halvings <= 4
+    assert result.tol == tol and result.tol_met is met and (best["err_est"] <= tol) is met
+    missed = [n for n in result.notes if "above tol" in n]
+    assert len(missed) == (0 if met else 1) and (met or halvings == 4)
+    model, base = spec.setup.model(2), spec.setup.base_params().replace(t_phase=0.5)
+    at_step = metrics.evaluate(model, base, 1.0, best["dt_used"], spec.setup.metric_dt)[0]
+    assert result.start_value == pytest.approx(float(at_step["mean_speed"]), rel=1e-9)
 
 
 def test_minimising_t90_drives_the_moment_to_its_bound(tmp_path, capsys):
@@ -98,6 +134,7 @@ BAD = [
         "optimize.objective = 't_90'",
     ),
     ("", "no [design.NAME] parameter given"),
+    ("tol = -1.0\n[design.b]\nupper = 1.0", "sweep.tol = -1.0 is not allowed"),
 ]
 
 

@@ -22,6 +22,7 @@ def run(args) -> int:
     from ..design import metrics
     from ..design.optimize import load_optimize_spec, optimize
     from ..io.files import write_json
+    from ..models.protocol import coordinate_unit
     from ..version import version
 
     t0 = time.perf_counter()
@@ -62,6 +63,19 @@ def run(args) -> int:
             f" {s['iterations']} iterations"
             f"{'' if s['feasible'] else ', violates a constraint'}"
         )
+    start, best = result.accuracy["start"], result.accuracy["best"]
+    coordinate = coordinate_unit(model)
+    tol = (
+        ""
+        if result.tol is None
+        else f" (tol {result.tol:g}: {'met' if result.tol_met else 'NOT met'})"
+    )
+    print(
+        f"step error (docs/model.md 8.5): dt {best['dt_used']:.4g} s; err_est start"
+        f" {start['err_est']:.3g}, best {best['err_est']:.3g} {coordinate}{tol};"
+        f" {spec.objective} start {start['metric_error'][spec.objective]:+.3g}, best"
+        f" {best['metric_error'][spec.objective]:+.3g} {unit} (its error at this step)"
+    )
     for h in result.constraints:
         state = "holds" if h["holds"] else "VIOLATED"
         print(f"  constraint {h['constraint']}: {h['value']:.6g} ({state})")

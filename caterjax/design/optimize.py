@@ -35,9 +35,21 @@ from ..optim.engine import (
     minimize_loss,
     start_points,
 )
+from ..solvers.run_limits import saved_samples
+from ..solvers.schemes import DEFAULT_SCHEME
+from ..solvers.tolerance import MAX_REFINEMENTS, next_level
 from . import metrics
 from .constraints import Constraint, feasible, penalty, read_constraints
-from .setup import SETUP_KEYS, Setup, SpecReader, check_metric, check_name, read_setup
+from .setup import (
+    SETUP_KEYS,
+    Setup,
+    SpecReader,
+    check_metric,
+    check_name,
+    read_setup,
+    read_tol,
+)
+from .step_error import step_error, step_error_program
 
 OPTIMIZE_KEYS = ("objective", "maximize", *OPTIMIZER_KEYS)
 PENALTY = 1e6  # scaled loss of a design whose objective is not finite
@@ -56,6 +68,7 @@ class OptimizeSpec:
     document: dict
     source: str
     constraints: tuple[Constraint, ...] = ()
+    tol: float | None = None  # [sweep] tol: the best design's err_est (m or rad) bound
 
     @property
     def names(self) -> tuple[str, ...]:
@@ -71,8 +84,9 @@ def parse_optimize_spec(doc: dict, source: str = "<dict>") -> OptimizeSpec:
     top = SpecReader(
         source, "", doc, ("title", "sweep", "optimize", "design", "constraint")
     )
-    r = SpecReader(source, "sweep", top.get("sweep", dict), (*SETUP_KEYS, "set"))
+    r = SpecReader(source, "sweep", top.get("sweep", dict), (*SETUP_KEYS, "set", "tol"))
     setup = read_setup(r)
+    tol = read_tol(r)
     if len(setup.n_segments) != 1:
         r.fail(f"sweep.n_segments = {list(setup.n_segments)}: optimize takes one value")
     o = SpecReader(source, "optimize", top.get("optimize", dict, {}), OPTIMIZE_KEYS)
@@ -109,7 +123,7 @@ def parse_optimize_spec(doc: dict, source: str = "<dict>") -> OptimizeSpec:
         SpecReader, source, top.get("constraint", dict, {}), metrics.names(model)
     )
     return OptimizeSpec(
-        setup, objective, maximize, tuple(free), settings, doc, source, constraints
+        setup, objective, maximize, tuple(free), settings, doc, source, constraints, tol
     )
 
 
@@ -188,24 +202,19 @@ class OptimizeResult:
     starts: list
     constraints: list = dataclasses.field(default_factory=list)  # at the best design
     notes: list = dataclasses.field(default_factory=list)  # what the user must know
+    # the step's error at the start and best designs (`design.step_error.step_error`)
+    accuracy: dict = dataclasses.field(default_factory=dict)
+    tol: float | None = None  # the spec's tol on the best design's err_est (m or rad)
+    tol_met: bool = True
 
 
-def optimize(spec: OptimizeSpec) -> OptimizeResult:
-    """Run the multi-start optimisation of `spec`."""
-    transform = Transform(spec.free)
+def _search(spec: OptimizeSpec, transform: Transform, z0: np.ndarray):
+    """(starts, value and metrics at the starting design) of the optimisation from the
+    unconstrained starts z0 (S, p) at the spec's run; each start a dict: init, final
+    (by name), objective, feasible, status, iterations."""
     evaluate = jax.jit(_evaluator(spec))
-    init = np.array([f.init for f in spec.free])
-    start_metrics, start_flags = jax.tree.map(float, evaluate(jnp.asarray(init)))
-    f0 = start_metrics[spec.objective]
-    if not (math.isfinite(f0) and start_flags["ok"]):
-        raise InputError(
-            f"{spec.objective} = {f0!r} at the starting design {spec.named(init)} is not"
-            " finite or the run is not ok (diverged, ran away, never reached); allowed: a"
-            " starting design where it is defined"
-        )
-    scale = abs(f0) or 1.0
-    loss, sign = _loss(spec, transform, scale)
-    z0 = start_points(transform, spec.settings)
+    f0, start_metrics = _start(spec, evaluate)
+    loss, _ = _loss(spec, transform, abs(f0) or 1.0)
     starts = []
     for z, r in zip(z0, _run(loss, z0, spec.settings), strict=True):
         final = transform.to_physical(r["z"])
@@ -220,13 +229,70 @@ def optimize(spec: OptimizeSpec) -> OptimizeResult:
                 "iterations": r["iterations"],
             }
         )
+    return starts, f0, start_metrics
+
+
+def _start(spec: OptimizeSpec, evaluate) -> tuple[float, dict]:
+    """(objective, metrics) at the starting design, by the jitted `evaluate`."""
+    init = np.array([f.init for f in spec.free])
+    start_metrics, start_flags = jax.tree.map(float, evaluate(jnp.asarray(init)))
+    f0 = start_metrics[spec.objective]
+    if not (math.isfinite(f0) and start_flags["ok"]):
+        raise InputError(
+            f"{spec.objective} = {f0!r} at the starting design {spec.named(init)} is not"
+            " finite or the run is not ok (diverged, ran away, never reached); allowed: a"
+            " starting design where it is defined"
+        )
+    return f0, start_metrics
+
+
+def _best(spec: OptimizeSpec, starts: list) -> dict:
     good = [s for s in starts if math.isfinite(s["objective"])]
     if not good:
         raise InputError(
             "every start of the optimisation failed (objective not finite or run not ok)"
         )
-    best = max(good, key=lambda s: (s["feasible"], -sign * s["objective"]))
-    best_metrics, _ = jax.tree.map(float, evaluate(jnp.array(list(best["final"].values()))))
+    sign = -1.0 if spec.maximize else 1.0
+    return max(good, key=lambda s: (s["feasible"], -sign * s["objective"]))
+
+
+def _meet_tol(spec: OptimizeSpec, transform: Transform, best: dict):
+    """(spec at the step whose err_est at the best design meets spec.tol, best design
+    there): the step divided by 2^L (`next_level`, at most MAX_REFINEMENTS halvings),
+    the search redone from the best design (one start), until it does."""
+    setup = spec.setup
+    k = metrics.save_every(setup.dt, setup.metric_dt)
+    first = setup.t_end / (saved_samples(setup.t_end, setup.dt, k) * k)  # the step used
+    level, one = 0, dataclasses.replace(spec.settings, starts=1)
+    while spec.tol is not None and level < MAX_REFINEMENTS:
+        program = step_error_program(spec.setup, spec.names)
+        values = np.array(list(best["final"].values()))
+        err = step_error(program, jnp.asarray(values))["err_est"]
+        if err <= spec.tol:
+            break
+        level = int(next_level(level, err, spec.tol, DEFAULT_SCHEME.order, MAX_REFINEMENTS))
+        setup = dataclasses.replace(spec.setup, dt=first / 2**level)
+        spec = dataclasses.replace(spec, setup=setup, settings=one)
+        z = transform.to_unconstrained(values)[None]
+        best = _best(spec, _search(spec, transform, z)[0])
+    return spec, best
+
+
+def optimize(spec: OptimizeSpec) -> OptimizeResult:
+    """Run the multi-start optimisation of `spec`; with spec.tol, then refine its step
+    until the best design's err_est meets it (`_meet_tol`)."""
+    transform = Transform(spec.free)
+    init = np.array([f.init for f in spec.free])
+    starts, f0, start_metrics = _search(
+        spec, transform, start_points(transform, spec.settings)
+    )
+    run, best = _meet_tol(spec, transform, _best(spec, starts))
+    evaluate = jax.jit(_evaluator(run))
+    if run is not spec:  # the start again at the refined step
+        f0, start_metrics = _start(run, evaluate)
+    best_values = np.array(list(best["final"].values()))
+    best_metrics, _ = jax.tree.map(float, evaluate(jnp.asarray(best_values)))
+    sign = -1.0 if spec.maximize else 1.0
     improvement = -sign * (best_metrics[spec.objective] - f0)
     held = [
         {
@@ -236,6 +302,11 @@ def optimize(spec: OptimizeSpec) -> OptimizeResult:
         }
         for c in spec.constraints
     ]
+    program = step_error_program(run.setup, spec.names)
+    accuracy = {
+        "start": step_error(program, jnp.asarray(init)),
+        "best": step_error(program, jnp.asarray(best_values)),
+    }
     return OptimizeResult(
         spec.objective,
         spec.maximize,
@@ -249,14 +320,36 @@ def optimize(spec: OptimizeSpec) -> OptimizeResult:
         improvement / abs(f0) if f0 else None,
         starts,
         held,
-        _notes(spec, best, starts, held),
+        _notes(spec, best, starts, held, accuracy, improvement),
+        accuracy,
+        spec.tol,
+        spec.tol is None or accuracy["best"]["err_est"] <= spec.tol,
     )
 
 
-def _notes(spec: OptimizeSpec, best: dict, starts: list, held: list) -> list[str]:
+# the step's error in the objective, at start and best together, above this fraction
+# of the improvement is noted: the improvement is then partly the step's
+STEP_ERROR_NOTE = 0.1
+
+
+def _notes(spec, best, starts, held, accuracy, improvement) -> list[str]:
     """What a user must know about a result: bounds reached, starts that ran out of
-    iterations, constraints violated."""
+    iterations, constraints violated, a tol not met, a step error that is a large part
+    of the improvement."""
     notes = []
+    errors = [abs(accuracy[k]["metric_error"][spec.objective]) for k in ("start", "best")]
+    if not sum(errors) <= STEP_ERROR_NOTE * abs(improvement):
+        notes.append(
+            f"the step's error in {spec.objective} (start {errors[0]:.3g}, best"
+            f" {errors[1]:.3g}) is more than {STEP_ERROR_NOTE:g} of the improvement"
+            f" {abs(improvement):.3g}: give the run a smaller dt or a tol"
+        )
+    err = accuracy["best"]["err_est"]
+    if spec.tol is not None and not err <= spec.tol:
+        notes.append(
+            f"the best design's err_est {err:.3g} is above tol = {spec.tol:g} after"
+            f" {MAX_REFINEMENTS} halvings of the step"
+        )
     for f in spec.free:
         value = best["final"][f.name]
         for side, bound in (("lower", f.lower), ("upper", f.upper)):

@@ -17,6 +17,7 @@ from ..models import registry
 from ..models.gait import check_n_segments
 from ..models.protocol import check_activation
 from ..solvers.run_limits import check_run, sample_bytes
+from ..solvers.tolerance import check_tol
 from . import metrics
 
 SETUP_KEYS = (*RUN_KEYS, "metric_dt")
@@ -173,3 +174,14 @@ def check_metric(r: SpecReader, field: str, metric: str, setup: Setup) -> None:
             f"{field} = {metric!r} is not a metric of this run{closest(metric, allowed)};"
             f" allowed: {', '.join(allowed)}"
         )
+
+
+def read_tol(r: SpecReader) -> float | None:
+    """[sweep] tol (m or rad; None when absent), > 0."""
+    if "tol" not in r.table:
+        return None
+    value = r.get("tol", float)
+    try:
+        return check_tol("sweep.tol", value)
+    except InputError as err:
+        r.fail(str(err))

@@ -23,10 +23,9 @@ from ..errors import InputError, closest
 from ..io.toml import read_toml
 from ..solvers.run_limits import MAX_SAVED_BYTES
 from ..solvers.schemes import scheme_named
-from ..solvers.tolerance import check_tol
 from . import metrics
 from .constraints import read_constraints
-from .setup import SETUP_KEYS, Setup, SpecReader, check_metric, read_setup
+from .setup import SETUP_KEYS, Setup, SpecReader, check_metric, read_setup, read_tol
 from .spot_check import SPOT_DESIGNS, check_spot_check
 
 METHODS = ("grid", "random", "lhs")
@@ -233,7 +232,7 @@ def parse_spec(doc: dict, source: str = "<dict>") -> SweepSpec:
         read_constraints(
             SpecReader, source, top.get("constraint", dict, {}), metrics.names(model)
         ),
-        _tol(r),
+        read_tol(r),
         _dtype(r),
         _scheme(r, setup),
         _spot_check(r),
@@ -284,16 +283,6 @@ def _scheme(r: SpecReader, setup) -> str:
 def _spot_check(r: SpecReader) -> int:
     try:
         return check_spot_check("sweep.spot_check", r.table.get("spot_check", SPOT_DESIGNS))
-    except InputError as err:
-        r.fail(str(err))
-
-
-def _tol(r: SpecReader) -> float | None:
-    if "tol" not in r.table:
-        return None
-    value = r.get("tol", float)
-    try:
-        return check_tol("sweep.tol", value)
     except InputError as err:
         r.fail(str(err))
 
