@@ -161,6 +161,25 @@ def test_predict_uses_posterior_draws(fitted, tmp_path):
     np.testing.assert_allclose(col["phi_p2.5 [rad]"], col["phi_p97.5 [rad]"])
 
 
+def test_predict_runs_at_the_step_the_fit_used(fitted, tmp_path):
+    """A tol may refine an experiment's step in the fit: result.json's experiments.NAME.dt
+    is the step predict runs at (the recipe's when it is null)."""
+    doc = json.loads(fitted.read_text())
+    assert doc["experiments"]["e"]["dt"] == 5e-3  # the recipe's (the lift's default)
+    times = {}
+    for dt in (5e-3 / 4, None):
+        doc["experiments"]["e"]["dt"] = dt
+        path = tmp_path / f"r{dt}.json"
+        path.write_text(json.dumps(doc))
+        out = tmp_path / f"p{dt}"
+        assert main(["predict", str(path), "--samples", "2", "--out", str(out)]) == 0
+        times[dt] = _band(out)[1]["t [s]"]
+    assert times[5e-3 / 4][1] == pytest.approx(5e-3 / 4) and times[None][1] == 5e-3
+    doc["experiments"]["e"]["dt"] = "fine"
+    (tmp_path / "bad.json").write_text(json.dumps(doc))
+    assert main(["predict", str(tmp_path / "bad.json"), "--out", str(tmp_path / "o")]) == 2
+
+
 @pytest.mark.parametrize(
     ("content", "extra", "words"),
     [

@@ -21,6 +21,7 @@ each draw clipped to the free parameter's bounds. A parameter without a standard
 from __future__ import annotations
 
 import json
+import math
 from pathlib import Path
 
 import numpy as np
@@ -101,6 +102,22 @@ def _posterior(doc, names, where) -> np.ndarray | None:
     return table
 
 
+def _fitted_step(doc, exp, where) -> float:
+    """The step (s) the fit ran `exp` at: result.json's experiments.NAME.dt (a tol may
+    have refined the recipe's), else the recipe's, else the model's default."""
+    experiments = doc.get("experiments")
+    entry = experiments.get(exp.name) if isinstance(experiments, dict) else None
+    dt = entry.get("dt") if isinstance(entry, dict) else None
+    if dt is None:
+        return exp.dt or exp.model.default_dt
+    if isinstance(dt, bool) or not isinstance(dt, (int, float)) or not 0 < dt < math.inf:
+        raise InputError(
+            f"{where}: field 'experiments.{exp.name}.dt' = {dt!r} is not allowed: it must"
+            " be a step > 0 s (or null: the recipe's)"
+        )
+    return float(dt)
+
+
 def gauss_newton_draws(doc, problem, n: int, rng, where) -> np.ndarray:
     """(n, p) draws of the free parameters from N(fitted, covariance), in bounds."""
     names = list(problem.names)
@@ -163,7 +180,7 @@ def run(args) -> int:
             " model; allowed: parameters only"
         )
     t_end = exp.t_end if args.t_end is None else args.t_end
-    t_end, dt, _ = check_run(t_end, exp.dt or exp.model.default_dt, 1)
+    t_end, dt, _ = check_run(t_end, _fitted_step(doc, exp, path), 1)
     rng = np.random.default_rng(args.seed)
     draws = _posterior(doc, list(problem.names), path)
     source = "draws (posterior)"
