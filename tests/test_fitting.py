@@ -277,3 +277,19 @@ def test_a_fit_whose_every_start_overflows_names_the_measurement():
     assert "M_max = 1e+300" in message and "phi at 0.8 s: model " in message
     assert "time to 60 deg" not in message  # an event time stays within the run
     assert len(message.splitlines()) == 1
+
+
+def test_a_start_that_ends_on_a_run_that_is_not_ok_has_not_converged():
+    """From M_max = 1e200 N m the instant lift diverges (phi beyond 1e6 rad at once, so
+    it reaches 60 deg at the first step) and the loss is flat in ln M_max there. Until
+    2026-12-22 these starts ended as "max_iter" (from 1e200 in the thermal prototype
+    lift, "converged"), with nothing said of the run; now each is stalled, naming the
+    experiment whose run is not ok, and the fit is not converged."""
+    exp = Experiment("lift", cj.LiftModel(), cj.LiftParams(), 1.5)
+    meas = (EventTime("lift", "phi", math.radians(60), 0.75, 0.01, "time to 60 deg"),)
+    problem = Problem((exp,), meas, (FreeParameter("M_max", 1e200, 0.0, 1e300),))
+    result = identify(problem, dataclasses.replace(QUIET, starts=2, max_iter=5))
+    assert [s["status"] for s in result.starts] == [
+        "stalled: the run of experiment lift is not ok"
+    ] * 2
+    assert not result.converged and not bool(result.trajectories["lift"].ok)

@@ -95,19 +95,24 @@ def residual_table(problem: Problem, p_hat) -> tuple[list, dict]:
 
 
 def _mark_stalled(problem, transform, results):
-    """A start that ends with an event time never reached has not fitted it: say so.
-    One call of the fit's program for all starts."""
-    if not problem.events:
-        return results
+    """A start that ends with an event time never reached has not fitted it, and one
+    whose run at its end is not ok (diverged, or outside the model's envelope) has not
+    found a trustworthy fit: say so. One call of the fit's program for all starts."""
     z = np.stack([r.z for r in results])
-    reached = problem.evaluate_rows(transform.physical_and_slope(z)[0])[2]
+    _, _, reached, trajs, _ = problem.evaluate_rows(transform.physical_and_slope(z)[0])
     out = []
-    for result, flags in zip(results, reached, strict=True):
-        missed = [m for m, ok in zip(problem.events, flags, strict=True) if not ok]
-        if missed and not result.status.startswith("failed"):
-            result = dataclasses.replace(
-                result, status=f"stalled: {missed[0].label} not reached"
-            )
+    for i, result in enumerate(results):
+        missed = [m for m, ok in zip(problem.events, reached[i], strict=True) if not ok]
+        not_ok = [name for name, traj in trajs.items() if not bool(traj.ok[i])]
+        if not result.status.startswith("failed"):
+            if missed:
+                result = dataclasses.replace(
+                    result, status=f"stalled: {missed[0].label} not reached"
+                )
+            elif not_ok:
+                result = dataclasses.replace(
+                    result, status=f"stalled: the run of experiment {not_ok[0]} is not ok"
+                )
         out.append(result)
     return out
 
