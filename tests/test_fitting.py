@@ -293,3 +293,31 @@ def test_a_start_that_ends_on_a_run_that_is_not_ok_has_not_converged():
         "stalled: the run of experiment lift is not ok"
     ] * 2
     assert not result.converged and not bool(result.trajectories["lift"].ok)
+
+
+def test_a_fitted_sigma_beside_a_fixed_one_is_found_by_refits_each_recorded():
+    """A phi trace whose sigma is fitted (true 0.02 rad, started at 0.1) beside a point
+    value of fixed sigma: the sigma weights the trace against the point, so identify
+    alternates (sigma at its maximum-likelihood value, refit from the optimum) until
+    no sigma moves by 0.1 %. Each refit is in FitResult.refits, and the result's
+    convergence is the last one's."""
+    truth = cj.LiftParams(M_max=2.1)
+    ref = cj.simulate(cj.LiftModel(), truth, 1.0, 5e-3, save_every=10)
+    times = np.asarray(ref.t)
+    noise = 0.02 * np.random.default_rng(4).normal(size=times.size)
+    trace = TraceMeasurement(
+        "e", "phi", times, np.asarray(ref.q[:, 0]) + noise, np.full(times.size, 0.1),
+        "phi", sigma_fit=True,
+    )  # fmt: skip
+    point = PointValue("e", "phi", 0.5, float(ref.q[10, 0]) + 0.05, 0.05, "phi at 0.5 s")
+    exp = Experiment("e", cj.LiftModel(), cj.LiftParams(), 1.0, 5e-3)
+    free = (FreeParameter("M_max", 1.9, 1.6, 5.0),)
+    result = identify(Problem((exp,), (trace, point), free), QUIET)
+    sigma = result.noise["sigma_phi.e"]
+    assert abs(sigma["value"] - 0.02) < 3 * sigma["stderr"]
+    assert len(result.refits) >= 2  # the first moves sigma from 0.1 to about 0.02
+    assert all(r["reason"].startswith("sigma pass ") for r in result.refits)
+    assert [int(r["reason"].split()[2][:-1]) for r in result.refits] == list(
+        range(1, len(result.refits) + 1)
+    )
+    assert result.refits[-1]["status"] == "converged" and result.converged

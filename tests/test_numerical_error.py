@@ -1,12 +1,14 @@
 """The step's error of a fit (inference.numerical_error) and the experiments' tol."""
 
 import dataclasses
+import json
 
 import numpy as np
 import pytest
 from recipes import LIFT_RECIPE
 
 import caterjax as cj
+from caterjax.cli.main import main
 from caterjax.inference.identify import identify
 from caterjax.inference.measurements import Experiment, PointValue, TraceMeasurement
 from caterjax.inference.numerical_error import halved
@@ -76,6 +78,34 @@ def test_an_experiment_with_a_tol_is_refitted_at_the_step_that_meets_it(trace):
     assert [e.dt for e in result.problem.experiments] == [lift.dt, 1e-2]
     # the refined fit is the fine one: its bias is below a hundredth of a standard error
     assert all(abs(r) < 0.01 for r in result.numerics.bias_se.values())
+    # the two refits (8x, then 16x), each recorded with why; the result's convergence
+    # is the last one's
+    first, last = result.refits
+    assert first["reason"].startswith("tol: experiment lift: err_est 0.0037")
+    assert first["reason"].endswith("above tol 0.0002, dt 0.00125 s")
+    assert last["reason"].endswith("above tol 0.0002, dt 0.000625 s")
+    assert last["status"] == "converged" and result.converged
+
+
+def test_a_refit_that_does_not_converge_makes_the_fit_not_converged(trace, monkeypatch):
+    """The multi-start search converges at 1e-2 s; the refit at the tol's step is
+    cut to one iteration (its settings' max_iter), so the result is that refit's and
+    is not converged, whatever the first search found."""
+    from caterjax.inference import identify as module
+
+    search, calls = module._fit, []
+
+    def capped(problem, settings):
+        if calls:  # every search after the first is a refit
+            settings = dataclasses.replace(settings, max_iter=1)
+        calls.append(settings)
+        return search(problem, settings)
+
+    monkeypatch.setattr(module, "_fit", capped)
+    result = _fit(trace, 1e-2, tol=2e-4)
+    assert result.starts[0]["status"] == "converged"
+    assert result.refits and result.refits[-1]["iterations"] == 1
+    assert result.refits[-1]["status"] == "max_iter" and not result.converged
 
 
 def test_a_tol_no_halving_meets_is_reported_not_met(trace):
@@ -85,7 +115,9 @@ def test_a_tol_no_halving_meets_is_reported_not_met(trace):
     assert not row.met and not result.numerics.met and row.err_est > 1e-12
 
 
-def test_past_the_lift_landing_the_step_is_flagged_and_a_tol_removes_its_bias(tmp_path):
+def test_past_the_lift_landing_the_step_is_flagged_and_a_tol_removes_its_bias(
+    tmp_path, capsys
+):
     """Data to 1.5 s with a time offset of 0.3 s: the lift meets the floor at phi = pi
     inside the data, which the default 5e-3 s does not resolve (docs/model.md 8.4). At
     the default step the report flags the step (err_est 0.12 rad; a bias of 0.44-0.63
@@ -109,12 +141,23 @@ def test_past_the_lift_landing_the_step_is_flagged_and_a_tol_removes_its_bias(tm
         ).replace("t_end = 2.0", "t_end = 2.0\n" + extra)
         path = tmp_path / "r.toml"
         path.write_text(text + "time_offset = { init = 0.0, lower = -0.5, upper = 0.5 }\n")
+        if extra.startswith("tol"):  # as a user runs it
+            out = tmp_path / "out"
+            assert main(["fit", str(path), "--out", str(out)]) == 0
+            results[extra] = json.loads((out / "result.json").read_text())
+            continue
         problem, settings, _ = load_recipe(path)
         results[extra] = identify(problem, dataclasses.replace(settings, progress=False))
     coarse, refined, fine = results.values()
     assert coarse.numerics.experiments[0].err_est > 1e-2  # flagged
     assert all(abs(r) > 0.2 for r in coarse.numerics.bias_se.values())
-    assert refined.numerics.experiments[0].dt == pytest.approx(3.125e-4, rel=1e-12)
-    assert refined.numerics.met
+    step = refined["numerics"]["experiments"]["e"]
+    assert step["dt"] == pytest.approx(3.125e-4, rel=1e-12) and step["tol_met"]
+    assert refined["experiments"]["e"]["dt"] == step["dt"]
     for name, se in fine.stderr.items():
-        assert abs(refined.params[name] - fine.params[name]) < 0.05 * se, name
+        assert abs(refined["params"][name] - fine.params[name]) < 0.05 * se, name
+    # the refits that took it there, each with its reason; converged is the last one's
+    reasons = [r["reason"] for r in refined["refits"]]
+    assert reasons and all(r.startswith("tol: experiment e: err_est ") for r in reasons)
+    assert reasons[-1].endswith("dt 0.0003125 s") and refined["converged"]
+    assert f"{len(reasons)} refit(s) from the best start" in capsys.readouterr().out

@@ -68,6 +68,12 @@ def run(args) -> int:
     kinds = [s["status"].split(":")[0] for s in result.starts]
     counts = ", ".join(f"{kinds.count(k)} {k}" for k in dict.fromkeys(kinds))
     print(f"{len(kinds)} starts: {counts} (result.json lists each)")
+    if result.refits:
+        last = result.refits[-1]
+        print(
+            f"{len(result.refits)} refit(s) from the best start (result.json 'refits');"
+            f" the last: {last['status']}, {last['iterations']} iterations"
+        )
     status = "converged" if result.converged else "NOT converged"
     print(
         f"{status}; wrote {out}/result.json, {written}"

@@ -61,6 +61,10 @@ class FitResult:
     downweighted: list = dataclasses.field(default_factory=list)
     problem: object = None  # the problem at the result (its sigmas and steps)
     numerics: NumericalError | None = None  # the step's error at the result
+    # the refits from the best start (a tol's finer step, a fitted sigma's new value),
+    # in order: one dict each (reason, loss, status, iterations); `converged` is the
+    # last one's status when there are any
+    refits: list = dataclasses.field(default_factory=list)
 
 
 def residual_table(problem: Problem, p_hat) -> tuple[list, dict]:
@@ -162,41 +166,54 @@ def identify(problem: Problem, settings: Settings | None = None):
     step_error_program(problem)  # (and the step's error, unless the fit changes problem)
     fitted = [m for m in problem.measurements if getattr(m, "sigma_fit", False)]
     p_hat, results, transform = _fit(problem, settings)
-    problem, p_hat = _meet_tolerances(problem, settings, p_hat)
+    problem, p_hat, refits = _meet_tolerances(problem, settings, p_hat)
     if fitted:
         # one plain least-squares column alone: its sigma does not move the parameters
         alone = len(problem.measurements) == 1 and fitted[0].loss == "l2"
         base = problem
-        for _ in range(SIGMA_PASSES):
+        for k in range(SIGMA_PASSES):
             problem, change = _with_sigma(problem, base, p_hat)
             if alone or change <= SIGMA_RTOL:
                 break
-            p_hat = _refit(problem, settings, p_hat)
-    return _finish(problem, settings, p_hat, results, transform)
+            reason = f"sigma pass {k + 1}: a fitted sigma changed by {change:.3g}"
+            p_hat, refit = _refit(problem, settings, p_hat, reason)
+            refits.append(refit)
+    return _finish(problem, settings, p_hat, results, transform, refits)
 
 
-def _refit(problem: Problem, settings: Settings, p_hat):
-    """The fit of `problem` from one start, p_hat (physical, (p,)): physical values."""
+def _refit(problem: Problem, settings: Settings, p_hat, reason: str):
+    """The fit of `problem` from one start, p_hat (physical, (p,)): (physical values,
+    the refit's record for FitResult.refits, its `reason` first)."""
     warm = tuple(
         dataclasses.replace(f, init=float(np.clip(v, f.lower, f.upper)))
         for f, v in zip(problem.free, p_hat, strict=True)
     )
     one = dataclasses.replace(settings, starts=1, screen=0, progress=False)
-    return _fit(dataclasses.replace(problem, free=warm), one)[0]
+    p_new, results, _ = _fit(dataclasses.replace(problem, free=warm), one)
+    (result,) = results
+    record = {
+        "reason": reason,
+        "loss": result.loss,
+        "status": result.status,
+        "iterations": result.iterations,
+    }
+    return p_new, record
 
 
 def _meet_tolerances(problem: Problem, settings: Settings, p_hat):
-    """(problem, p_hat) with each experiment that has a tol run at a step whose error
-    estimate at the fitted values meets it: an experiment above its tol has its step
-    divided by 2^L (L the halvings `next_level` expects to meet it, at most
-    MAX_REFINEMENTS from its own), then the fit is redone from p_hat (one start), until
-    every one meets its tol or has been halved MAX_REFINEMENTS times (the result's
-    `numerics` then says which did not). Without tolerances: unchanged."""
+    """(problem, p_hat, refits) with each experiment that has a tol run at a step whose
+    error estimate at the fitted values meets it: an experiment above its tol has its
+    step divided by 2^L (L the halvings `next_level` expects to meet it, at most
+    MAX_REFINEMENTS from its own), then the fit is redone from p_hat (one start; its
+    record in refits), until every one meets its tol or has been halved MAX_REFINEMENTS
+    times (the result's `numerics` then says which did not). Without tolerances:
+    unchanged, no refits."""
     first = {e.name: e.t_end / e.steps for e in problem.experiments}  # steps used, s
     level = dict.fromkeys(first, 0)
+    refits = []
     while any(e.tol is not None for e in problem.experiments):
         errors = step_errors(problem, p_hat)[0]
-        experiments, refined = [], False
+        experiments, refined = [], []
         for e, err in zip(problem.experiments, errors, strict=True):
             # (a NaN estimate refines too)
             if e.tol is not None and level[e.name] < MAX_REFINEMENTS and not err <= e.tol:
@@ -205,13 +222,17 @@ def _meet_tolerances(problem: Problem, settings: Settings, p_hat):
                     next_level(level[e.name], err, e.tol, order, MAX_REFINEMENTS)
                 )
                 e = dataclasses.replace(e, dt=first[e.name] / 2 ** level[e.name])
-                refined = True
+                refined.append(
+                    f"experiment {e.name}: err_est {err:.3g} above tol {e.tol:.3g},"
+                    f" dt {e.dt:.4g} s"
+                )
             experiments.append(e)
         if not refined:
             break
         problem = dataclasses.replace(problem, experiments=tuple(experiments))
-        p_hat = _refit(problem, settings, p_hat)
-    return problem, p_hat
+        p_hat, refit = _refit(problem, settings, p_hat, "tol: " + "; ".join(refined))
+        refits.append(refit)
+    return problem, p_hat, refits
 
 
 def _fit(problem: Problem, settings: Settings):
@@ -269,8 +290,10 @@ def _overflowing(problem: Problem, p) -> str:
     )
 
 
-def _finish(problem, settings, p_hat, results, transform):
+def _finish(problem, settings, p_hat, results, transform, refits):
     best = best_start(results)
+    # the result is the last refit's when there were any (from the best start)
+    status = refits[-1]["status"] if refits else best.status
     ident = analyse(problem, p_hat)
     prof = profile(problem, p_hat, ident, settings) if settings.profile else {}
     rows, trajs = residual_table(problem, p_hat)
@@ -294,7 +317,7 @@ def _finish(problem, settings, p_hat, results, transform):
         residuals=rows,
         chi2=chi2,
         dof=n_res - len(names),
-        converged=best.status == "converged",
+        converged=status == "converged",
         starts=[
             {
                 "init": transform.physical_and_slope(r.z_init)[0],
@@ -305,6 +328,7 @@ def _finish(problem, settings, p_hat, results, transform):
             }
             for r in results
         ],
+        refits=refits,
         trajectories=trajs,
         misfit=fit_test,
         noise={

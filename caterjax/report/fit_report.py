@@ -47,6 +47,7 @@ def result_document(recipe, title, problem, settings, result: FitResult) -> dict
             dict(s, params=dict(zip(result.names, s["final"], strict=True)))
             for s in result.starts
         ],
+        "refits": result.refits,
         "experiments": {
             e.name: {
                 "model": e.model.name,
