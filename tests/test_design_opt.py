@@ -84,8 +84,18 @@ def test_a_tol_refines_the_step_at_the_best_design(tol, met):
     halvings = np.log2(2.5e-3 / best["dt_used"])
     assert halvings == pytest.approx(round(halvings), abs=1e-9) and 1 <= halvings <= 4
     assert result.tol == tol and result.tol_met is met and (best["err_est"] <= tol) is met
-    missed = [n for n in result.notes if "above tol" in n]
+    missed = [n for n in result.notes if n.startswith("the best design's err_est")]
     assert len(missed) == (0 if met else 1) and (met or halvings == 4)
+    # each redone search is recorded with why; max_iter = 3 stops the last one, said
+    assert result.refits and all(
+        r["reason"].startswith("tol: err_est ") for r in result.refits
+    )
+    last = result.refits[-1]
+    assert last["reason"].endswith(f"dt {best['dt_used']:.4g} s")
+    assert last["objective"] == pytest.approx(result.best_value, rel=1e-9)
+    redone = [n for n in result.notes if n.startswith("the search redone at the refined")]
+    assert len(redone) == (last["status"] != "converged")
+    assert last["status"] == "max_iter" and last["iterations"] == 3
     model, base = spec.setup.model(2), spec.setup.base_params().replace(t_phase=0.5)
     at_step = metrics.evaluate(model, base, 1.0, best["dt_used"], spec.setup.metric_dt)[0]
     assert result.start_value == pytest.approx(float(at_step["mean_speed"]), rel=1e-9)

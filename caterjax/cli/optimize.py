@@ -63,6 +63,11 @@ def run(args) -> int:
             f" {s['iterations']} iterations"
             f"{'' if s['feasible'] else ', violates a constraint'}"
         )
+    for r in result.refits:
+        print(
+            f"  refit from the best ({r['reason']}): {spec.objective} ="
+            f" {r['objective']:.6g}, {r['status']}, {r['iterations']} iterations"
+        )
     start, best = result.accuracy["start"], result.accuracy["best"]
     coordinate = coordinate_unit(model)
     tol = (

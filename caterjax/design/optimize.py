@@ -206,6 +206,9 @@ class OptimizeResult:
     accuracy: dict = dataclasses.field(default_factory=dict)
     tol: float | None = None  # the spec's tol on the best design's err_est (m or rad)
     tol_met: bool = True
+    # the searches redone from the best design at a refined step (a tol not met), in
+    # order: reason, objective, status, iterations; `best` is the last one's
+    refits: list = dataclasses.field(default_factory=list)
 
 
 def _search(spec: OptimizeSpec, transform: Transform, z0: np.ndarray):
@@ -258,12 +261,13 @@ def _best(spec: OptimizeSpec, starts: list) -> dict:
 
 def _meet_tol(spec: OptimizeSpec, transform: Transform, best: dict):
     """(spec at the step whose err_est at the best design meets spec.tol, best design
-    there): the step divided by 2^L (`next_level`, at most MAX_REFINEMENTS halvings),
-    the search redone from the best design (one start), until it does."""
+    there, the refits): the step divided by 2^L (`next_level`, at most MAX_REFINEMENTS
+    halvings), the search redone from the best design (one start), until it does."""
     setup = spec.setup
     k = metrics.save_every(setup.dt, setup.metric_dt)
     first = setup.t_end / (saved_samples(setup.t_end, setup.dt, k) * k)  # the step used
     level, one = 0, dataclasses.replace(spec.settings, starts=1)
+    refits = []
     while spec.tol is not None and level < MAX_REFINEMENTS:
         program = step_error_program(spec.setup, spec.names)
         values = np.array(list(best["final"].values()))
@@ -275,7 +279,14 @@ def _meet_tol(spec: OptimizeSpec, transform: Transform, best: dict):
         spec = dataclasses.replace(spec, setup=setup, settings=one)
         z = transform.to_unconstrained(values)[None]
         best = _best(spec, _search(spec, transform, z)[0])
-    return spec, best
+        refits.append(
+            {
+                "reason": f"tol: err_est {err:.3g} above tol {spec.tol:g}, dt"
+                f" {setup.dt:.4g} s",
+                **{k: best[k] for k in ("objective", "status", "iterations")},
+            }
+        )
+    return spec, best, refits
 
 
 def optimize(spec: OptimizeSpec) -> OptimizeResult:
@@ -286,7 +297,7 @@ def optimize(spec: OptimizeSpec) -> OptimizeResult:
     starts, f0, start_metrics = _search(
         spec, transform, start_points(transform, spec.settings)
     )
-    run, best = _meet_tol(spec, transform, _best(spec, starts))
+    run, best, refits = _meet_tol(spec, transform, _best(spec, starts))
     evaluate = jax.jit(_evaluator(run))
     if run is not spec:  # the start again at the refined step
         f0, start_metrics = _start(run, evaluate)
@@ -320,10 +331,11 @@ def optimize(spec: OptimizeSpec) -> OptimizeResult:
         improvement / abs(f0) if f0 else None,
         starts,
         held,
-        _notes(spec, best, starts, held, accuracy, improvement),
+        _notes(spec, best, starts, held, accuracy, improvement, refits),
         accuracy,
         spec.tol,
         spec.tol is None or accuracy["best"]["err_est"] <= spec.tol,
+        refits,
     )
 
 
@@ -332,10 +344,10 @@ def optimize(spec: OptimizeSpec) -> OptimizeResult:
 STEP_ERROR_NOTE = 0.1
 
 
-def _notes(spec, best, starts, held, accuracy, improvement) -> list[str]:
-    """What a user must know about a result: bounds reached, starts that ran out of
-    iterations, constraints violated, a tol not met, a step error that is a large part
-    of the improvement."""
+def _notes(spec, best, starts, held, accuracy, improvement, refits) -> list[str]:
+    """What a user must know about a result: bounds reached, starts or the last refit
+    that ran out of iterations, constraints violated, a tol not met, a step error that
+    is a large part of the improvement."""
     notes = []
     errors = [abs(accuracy[k]["metric_error"][spec.objective]) for k in ("start", "best")]
     if not sum(errors) <= STEP_ERROR_NOTE * abs(improvement):
@@ -363,6 +375,12 @@ def _notes(spec, best, starts, held, accuracy, improvement) -> list[str]:
         notes.append(
             f"{stopped} of {len(starts)} starts stopped at max_iter ="
             f" {spec.settings.max_iter} before converging"
+        )
+    if refits and refits[-1]["status"] != "converged":
+        notes.append(
+            f"the search redone at the refined step ({refits[-1]['reason']}) ended"
+            f" {refits[-1]['status']} after {refits[-1]['iterations']} iterations: the"
+            " best design is where it stopped"
         )
     for h in held:
         if not h["holds"]:
