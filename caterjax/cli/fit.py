@@ -72,7 +72,7 @@ def run(args) -> int:
         last = result.refits[-1]
         print(
             f"{len(result.refits)} refit(s) from the best start (result.json 'refits');"
-            f" the last: {last['status']}, {last['iterations']} iterations"
+            f" the last: {last['status']} after {last['iterations']} iteration(s)"
         )
     status = "converged" if result.converged else "NOT converged"
     print(
