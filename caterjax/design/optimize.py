@@ -283,7 +283,7 @@ def _meet_tol(spec: OptimizeSpec, transform: Transform, best: dict):
             {
                 "reason": f"tol: err_est {err:.3g} above tol {spec.tol:g}, dt"
                 f" {setup.dt:.4g} s",
-                **{k: best[k] for k in ("objective", "status", "iterations")},
+                **{key: best[key] for key in ("objective", "status", "iterations")},
             }
         )
     return spec, best, refits
