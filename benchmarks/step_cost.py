@@ -7,9 +7,12 @@
 On bench.py's task (the 6 s two-segment instant crawl, random k_E_hot, k_C_hot,
 delta_E, mu_off; `crawl_space`), one `simulate_batch` call of --designs designs on one
 CPU device, float32 and float64, it times exact_flow's step as shipped and with the
-friction flow (`models.crawl.friction_flow.flow_u`) changed:
+friction flow (`models.crawl.friction_flow.flow_u`) or the midpoint's backward Euler
+(`models.crawl.model.solve_friction`) changed:
 
 - "1 Halley step", "0 Halley steps": HALLEY_STEPS lowered (the final Newton step kept);
+- "midpoint: 0 Halley": the backward Euler's HALLEY_ITERATIONS set to 0 (its Newton
+  step from the lower bound alone), a bound on what a cheaper midpoint solve could give;
 - "no friction flow": the flow replaced by the frictionless update u0 + alpha tau, a
   bound on what any cheaper flow could give (its positions are not the model's).
 
@@ -39,7 +42,9 @@ from caterjax.solvers import SCHEMES  # noqa: E402
 T_END = 6.0  # s
 # the module, not the function the crawl package re-exports under the same name
 flow = importlib.import_module("caterjax.models.crawl.friction_flow")
-SHIPPED = (flow.flow_u, flow.HALLEY_STEPS)
+crawl = importlib.import_module("caterjax.models.crawl.model")
+CHANGED = {"flow_u": flow, "HALLEY_STEPS": flow, "HALLEY_ITERATIONS": crawl}
+SHIPPED = {name: getattr(module, name) for name, module in CHANGED.items()}
 
 
 def _frictionless(u0, alpha, tau):
@@ -50,15 +55,15 @@ VARIANTS = {
     "exact_flow as shipped": {},
     "1 Halley step": {"HALLEY_STEPS": 1},
     "0 Halley steps": {"HALLEY_STEPS": 0},
+    "midpoint: 0 Halley": {"HALLEY_ITERATIONS": 0},
     "no friction flow": {"flow_u": _frictionless},
 }
 
 
 def compiled(change: dict, values: dict, dt: float, dtype):
-    """The run's program, traced and compiled with the flow module changed."""
-    flow.flow_u, flow.HALLEY_STEPS = SHIPPED
-    for name, value in change.items():
-        setattr(flow, name, value)
+    """The run's program, traced and compiled with the modules changed."""
+    for name, value in (SHIPPED | change).items():
+        setattr(CHANGED[name], name, value)
     jax.clear_caches()  # simulate_batch's jit would otherwise reuse the shipped trace
     model, base = cj.CrawlModel(), cj.CrawlParams()
 
@@ -72,7 +77,8 @@ def compiled(change: dict, values: dict, dt: float, dtype):
     try:
         return jax.jit(run).lower(values).compile()
     finally:
-        flow.flow_u, flow.HALLEY_STEPS = SHIPPED
+        for name, value in SHIPPED.items():
+            setattr(CHANGED[name], name, value)
 
 
 def main():

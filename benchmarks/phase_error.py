@@ -1,0 +1,83 @@
+"""Where in each gait phase exact_flow makes its error: an experiment, not a setting.
+
+    python benchmarks/phase_error.py [--designs 200]
+
+(about a minute on 2 cores; needs no extra.)
+
+On bench.py's task (the 6 s two-segment instant crawl, random k_E_hot, k_C_hot,
+delta_E, mu_off; `crawl_space`, seed 1), float64: the positions every WINDOW / 10 s at
+--dt against the same scheme at REFERENCE_DT. It prints, for each window of WINDOW s
+into the gait's 1 s phase, its share of the summed growth of the error (the largest
+change of a coordinate's error over each sample interval, summed over designs and
+phases), and the median and largest speed of any segment in it (m/s, from the
+reference). A step graded within the phase (small after the gait's switches, larger
+later) can only pay where the error is not made: docs/model.md 8.6, item (x).
+"""
+
+from __future__ import annotations
+
+import argparse
+
+import jax
+
+jax.config.update("jax_enable_x64", True)
+
+import jax.numpy as jnp  # noqa: E402
+import numpy as np  # noqa: E402
+from crawl_space import NAMES, designs, positive_counts  # noqa: E402
+
+import caterjax as cj  # noqa: E402
+from caterjax.solvers import SCHEMES  # noqa: E402
+
+T_END, PHASE = 6.0, 1.0  # s: the run and the default gait's phase (t_phase)
+WINDOW = 0.05  # s
+SAMPLE = WINDOW / 10  # s, between the compared positions
+REFERENCE_DT = 1.25e-4  # s: 1/1,600 of the error at 5e-3 s (second order)
+
+
+def positions(rows: np.ndarray, dt: float) -> np.ndarray:
+    """The saved positions (samples, designs, segments) of exact_flow at step dt (s),
+    every SAMPLE s after the start."""
+    values = {k: jnp.asarray(rows[:, j]) for j, k in enumerate(NAMES)}
+    traj = cj.simulate_batch(
+        cj.CrawlModel(), cj.CrawlParams().replace(**values), T_END, dt,
+        save_every=round(SAMPLE / dt), dtype=jnp.float64, scheme=SCHEMES["exact_flow"],
+    )  # fmt: skip
+    return np.moveaxis(np.asarray(traj.q), 1, 0)
+
+
+def main():
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--designs", type=int, default=200)
+    parser.add_argument("--dt", type=float, default=5e-3)
+    args = parser.parse_args()
+    positive_counts(parser, args, ("designs",))
+    if not 0 < args.dt <= SAMPLE or abs(SAMPLE / args.dt - round(SAMPLE / args.dt)) > 1e-9:
+        parser.error(f"--dt = {args.dt} is not allowed: it must divide {SAMPLE} s")
+    rows = designs(args.designs, seed=1)
+    ref = positions(rows, REFERENCE_DT)
+    err = positions(rows, args.dt) - ref
+    growth = np.abs(np.diff(err, axis=0)).max(axis=2)  # (intervals, designs)
+    speed = np.abs(np.diff(ref, axis=0)).max(axis=2) / SAMPLE
+    # the window of the phase each sample interval lies in
+    start = np.arange(growth.shape[0]) * SAMPLE
+    window = np.floor((start % PHASE) / WINDOW + 1e-9).astype(int)
+    total = growth.sum()
+    worst = np.abs(err).max(axis=(0, 2))
+    print(
+        f"{args.designs} designs at dt {args.dt:g} s against {REFERENCE_DT:g} s: worst"
+        f" {worst.max():.2e} m, median {np.median(worst):.2e} m"
+    )
+    print("  window into the phase (s)   share of the error's growth   speed (m/s):")
+    print(f"  {'':57s}median / max")
+    for w in range(round(PHASE / WINDOW)):
+        here = window == w
+        print(
+            f"  {w * WINDOW:5.2f}-{(w + 1) * WINDOW:4.2f}"
+            f"  {growth[here].sum() / total * 100:24.1f} %"
+            f"  {np.median(speed[here]):20.3f} / {speed[here].max():.3f}"
+        )
+
+
+if __name__ == "__main__":
+    main()
