@@ -68,14 +68,13 @@ def main():
         f"{args.designs} designs at dt {args.dt:g} s against {REFERENCE_DT:g} s: worst"
         f" {worst.max():.2e} m, median {np.median(worst):.2e} m"
     )
-    print("  window into the phase (s)   share of the error's growth   speed (m/s):")
-    print(f"  {'':57s}median / max")
+    print("  window (s)   share of the error's growth   speed (m/s): median    max")
     for w in range(round(PHASE / WINDOW)):
         here = window == w
         print(
-            f"  {w * WINDOW:5.2f}-{(w + 1) * WINDOW:4.2f}"
-            f"  {growth[here].sum() / total * 100:24.1f} %"
-            f"  {np.median(speed[here]):20.3f} / {speed[here].max():.3f}"
+            f"  {w * WINDOW:4.2f}-{(w + 1) * WINDOW:4.2f}"
+            f"  {growth[here].sum() / total * 100:27.1f} %"
+            f"  {np.median(speed[here]):24.3f}  {speed[here].max():5.3f}"
         )
 
 
