@@ -60,10 +60,15 @@ VARIANTS = {
 }
 
 
+def _set(names: dict) -> None:
+    """Set these names of the modules in CHANGED to these values."""
+    for name, value in names.items():
+        setattr(CHANGED[name], name, value)
+
+
 def compiled(change: dict, values: dict, dt: float, dtype):
     """The run's program, traced and compiled with the modules changed."""
-    for name, value in (SHIPPED | change).items():
-        setattr(CHANGED[name], name, value)
+    _set(SHIPPED | change)
     jax.clear_caches()  # simulate_batch's jit would otherwise reuse the shipped trace
     model, base = cj.CrawlModel(), cj.CrawlParams()
 
@@ -77,8 +82,7 @@ def compiled(change: dict, values: dict, dt: float, dtype):
     try:
         return jax.jit(run).lower(values).compile()
     finally:
-        for name, value in SHIPPED.items():
-            setattr(CHANGED[name], name, value)
+        _set(SHIPPED)
 
 
 def main():
