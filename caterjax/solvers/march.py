@@ -18,6 +18,12 @@ from ..models.state import State
 # 4 parameters (a trace fit's residuals) an inner loop of 10 took 85 ms, of 2-6 steps
 # 30-32 ms. So 4. (jax.lax.scan's `unroll` made it slower.)
 INNER = 4
+# A loop of n steps is q loops of m steps and r more; each of the two loops compiles the
+# step again, so m is a divisor of n from the fast range where one exists (r = 0), the
+# closest to INNER first. Measured (2026-12-23, float64, the default 6 s crawl saved
+# every 10 steps, compilation alone, one process each): m = 4 (r = 2) 1.16 s, its
+# gradient 2.84 s; m = 5 (r = 0) 0.98 and 1.95 s. The values are bitwise the same.
+LENGTHS = (INNER, 5, 3, 6, 2)
 
 # The largest drive table computed before a run's loops, numbers (16 MB in float64)
 TABLE_ELEMENTS = 2**21
@@ -58,13 +64,20 @@ def march_compensated(step, inputs, y0, params, n_saves, per_save, dtype, keep):
     return y_end, saved
 
 
+def split(n: int) -> tuple[int, int, int]:
+    """(m, q, r) with n = q m + r: loops of m steps (see LENGTHS), r = 0 where one of
+    LENGTHS divides n."""
+    m = next((m for m in LENGTHS if n % m == 0), INNER)
+    return m, n // m, n % m
+
+
 def march(step, inputs, y0, n_saves: int, per_save: int, dtype, keep=lambda y: y):
     """(final carry, keep(carry) after each of n_saves blocks of per_save steps,
     stacked on a leading axis) for step(y, k, x) -> y, k the step index (a float of
     `dtype`) and x its time-only inputs: inputs(ks) gives them for the step indices ks
     (m,), a pytree with a leading axis m, once for each loop of at most INNER steps
     (see `drive_inputs`). The loops are nested so that none but the outer ones runs
-    more than INNER iterations (see INNER)."""
+    more than a few iterations (see INNER and `split`)."""
 
     def carry_and_save(y):
         return y, keep(y)
@@ -73,20 +86,20 @@ def march(step, inputs, y0, n_saves: int, per_save: int, dtype, keep=lambda y: y
         return jax.lax.scan(lambda y, kx: body(step(y, *kx)), y, (ks, inputs(ks)))
 
     def steps(y, k0, n):
-        q, r = divmod(n, INNER)
+        m, q, r = split(n)
 
         def inner(y, ks):
             return scan_steps(lambda y: (y, None), y, ks)[0]
 
         if q:
-            base = jnp.arange(INNER, dtype=dtype)
+            base = jnp.arange(m, dtype=dtype)
             y = jax.lax.scan(
-                lambda y, j: (inner(y, k0 + j * INNER + base), None),
+                lambda y, j: (inner(y, k0 + j * m + base), None),
                 y,
                 jnp.arange(q, dtype=dtype),
             )[0]
         if r:
-            y = inner(y, k0 + q * INNER + jnp.arange(r, dtype=dtype))
+            y = inner(y, k0 + q * m + jnp.arange(r, dtype=dtype))
         return y
 
     if per_save > 1:
@@ -96,19 +109,19 @@ def march(step, inputs, y0, n_saves: int, per_save: int, dtype, keep=lambda y: y
             jnp.arange(n_saves, dtype=dtype),
         )
 
-    # one step per sample: group the samples, INNER to a group
+    # one step per sample: group the samples, m to a group
     def emit(y, ks):
         return scan_steps(carry_and_save, y, ks)
 
-    q, r = divmod(n_saves, INNER)
+    m, q, r = split(n_saves)
     parts = []
     y = y0
     if q:
-        base = jnp.arange(INNER, dtype=dtype)
+        base = jnp.arange(m, dtype=dtype)
         y, ys = jax.lax.scan(
-            lambda y, j: emit(y, j * INNER + base), y, jnp.arange(q, dtype=dtype)
+            lambda y, j: emit(y, j * m + base), y, jnp.arange(q, dtype=dtype)
         )
-        parts.append(jax.tree.map(lambda a: a.reshape((q * INNER, *a.shape[2:])), ys))
+        parts.append(jax.tree.map(lambda a: a.reshape((q * m, *a.shape[2:])), ys))
     if r:
         y, ys = emit(y, q * INNER + jnp.arange(r, dtype=dtype))
         parts.append(ys)
