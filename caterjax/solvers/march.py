@@ -75,7 +75,7 @@ def march(step, inputs, y0, n_saves: int, per_save: int, dtype, keep=lambda y: y
     """(final carry, keep(carry) after each of n_saves blocks of per_save steps,
     stacked on a leading axis) for step(y, k, x) -> y, k the step index (a float of
     `dtype`) and x its time-only inputs: inputs(ks) gives them for the step indices ks
-    (m,), a pytree with a leading axis m, once for each loop of at most INNER steps
+    (m,), a pytree with a leading axis m, once for each loop of a few steps
     (see `drive_inputs`). The loops are nested so that none but the outer ones runs
     more than a few iterations (see INNER and `split`)."""
 
@@ -123,7 +123,7 @@ def march(step, inputs, y0, n_saves: int, per_save: int, dtype, keep=lambda y: y
         )
         parts.append(jax.tree.map(lambda a: a.reshape((q * m, *a.shape[2:])), ys))
     if r:
-        y, ys = emit(y, q * INNER + jnp.arange(r, dtype=dtype))
+        y, ys = emit(y, q * m + jnp.arange(r, dtype=dtype))
         parts.append(ys)
     return y, jax.tree.map(lambda *a: jnp.concatenate(a), *parts)
 
