@@ -44,8 +44,9 @@ SHIPPED = crawl.solve_friction
 
 
 def float32_iterations(v_hat, h, mu, v_s):
-    """solve_friction with its Halley steps in float32 and one float64 Halley step
-    after them (float32's overflow range falls back to the float64 lower bound)."""
+    """solve_friction for float64 inputs with its Halley steps in float32 and one
+    float64 Halley step after them (float32's overflow range falls back to the float64
+    lower bound)."""
     sg_ = jax.lax.stop_gradient
     K = h * mu * G_GRAVITY / v_s
     u_star = v_hat / v_s
@@ -58,19 +59,14 @@ def float32_iterations(v_hat, h, mu, v_s):
         dg = 1 + K * s
         return u - g * dg / (dg * dg + g * K * th * s)
 
-    if a.dtype == jnp.float64:
-        inside = jnp.maximum(a, K_) < jnp.finfo(jnp.float32).max / 16
-        a32 = jnp.where(inside, a, 0).astype(jnp.float32)
-        K32 = jnp.where(inside, K_, 0).astype(jnp.float32)
-        u = jnp.maximum(a32 / (1 + K32), a32 - K32)
-        for _ in range(crawl.HALLEY_ITERATIONS):
-            u = halley(u, a32, K32)
-        u = jnp.where(inside, u.astype(a.dtype), jnp.maximum(a / (1 + K_), a - K_))
-        u = halley(u, a, K_)
-    else:
-        u = jnp.maximum(a / (1 + K_), a - K_)
-        for _ in range(crawl.HALLEY_ITERATIONS):
-            u = halley(u, a, K_)
+    inside = jnp.maximum(a, K_) < jnp.finfo(jnp.float32).max / 16
+    a32 = jnp.where(inside, a, 0).astype(jnp.float32)
+    K32 = jnp.where(inside, K_, 0).astype(jnp.float32)
+    u = jnp.maximum(a32 / (1 + K32), a32 - K32)
+    for _ in range(crawl.HALLEY_ITERATIONS):
+        u = halley(u, a32, K32)
+    u = jnp.where(inside, u.astype(a.dtype), jnp.maximum(a / (1 + K_), a - K_))
+    u = halley(u, a, K_)
     u = sg_(jnp.where(u_star < 0, -u, u))
     th = jnp.tanh(u)
     u = u - (u + K * th - u_star) / sg_(1 + K * (1 - th * th))
