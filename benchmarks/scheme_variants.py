@@ -1,0 +1,130 @@
+"""Higher-order variants of exact_flow's step and their errors: an experiment, not a
+caterjax setting.
+
+    python benchmarks/scheme_variants.py [--designs 200]
+
+(about a minute on 2 cores; needs no extra.)
+
+On bench.py's task (the 6 s two-segment instant crawl, random k_E_hot, k_C_hot,
+delta_E, mu_off; `crawl_space`, seed 1), float64, positions every SAMPLE s against
+exact_flow at REFERENCE_DT. Each variant changes one part of the shipped step
+(`solvers.exact_flow`, a1 and a_m its explicit loads at the start and the midpoint):
+
+- "Kutta + Simpson": the frozen load (a1 + 4 a_m + a3) / 6, a3 the load at Kutta's end
+  predictor (velocity by backward Euler over h from v + h (2 a_m - a1)): third order in
+  the explicit part, as for a frictionless link;
+- "Kutta + Simpson + Hermite": that, with the positions' trapezoid corrected by
+  h^2/12 (y'(0) - y'(h)), y' the whole acceleration (friction included) at each end;
+- "Hermite": the shipped step with that correction (a3 at the step's end);
+- "end load / c": the shipped step with h^2/c (a1 - a3) added to the positions (c = 12
+  removes the trapezoid's h^3 a'/12 error while a segment slides; other c to show the
+  sensitivity).
+
+It prints each variant's worst and median error (m) and how many designs are above
+TOL at each step: docs/model.md 8.6, item (xiii).
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+
+import jax
+
+jax.config.update("jax_enable_x64", True)
+
+import jax.numpy as jnp  # noqa: E402
+import numpy as np  # noqa: E402
+from crawl_space import NAMES, SAMPLE, TOL, designs, positive_counts  # noqa: E402
+
+import caterjax as cj  # noqa: E402
+from caterjax.models.state import State  # noqa: E402
+from caterjax.solvers import SCHEMES  # noqa: E402
+
+T_END = 6.0  # s
+REFERENCE_DT = 1.25e-4  # s: error about 1.6e-7 m (second order from 6.2e-5 at 2.5e-3 s)
+STEPS = (2.5e-3, 4e-3, 5e-3)  # s
+
+
+@dataclasses.dataclass(frozen=True)
+class Variant:
+    """exact_flow's step with its frozen load (`simpson`) or positions (`hermite`,
+    `end_load`: the c of h^2/c (a1 - a3), 0 for none) changed."""
+
+    simpson: bool = False
+    hermite: bool = False
+    end_load: float = 0.0
+    name = "variant"
+    order = 2
+
+    def unsupported(self, model):
+        return None
+
+    def stage_times(self, t, h):
+        return t, t + 0.5 * h, t + h
+
+    def step(self, model, params, drives, y, h):
+        d1, d2, d3 = drives
+        a1, r1 = model.explicit_rates(d1, y, params)
+        v_mid = model.implicit_solve(d1, y.q, y.v + 0.5 * h * a1, 0.5 * h, params)
+        mid = State(y.q + 0.25 * h * (y.v + v_mid), v_mid, y.T + 0.5 * h * r1)
+        a2, r2 = model.explicit_rates(d2, mid, params)
+        load = a2
+        if self.simpson:
+            v_e = model.implicit_solve(d3, y.q, y.v + h * (2 * a2 - a1), h, params)
+            a3 = model.explicit_rates(
+                d3, State(y.q + 0.5 * h * (y.v + v_e), v_e, y.T), params
+            )[0]
+            load = (a1 + 4 * a2 + a3) / 6
+        v1 = model.implicit_flow(d2, mid.q, y.v, load, h, params)
+        dq = 0.5 * h * (y.v + v1)
+        if not self.simpson and (self.hermite or self.end_load):
+            a3 = model.explicit_rates(d3, State(y.q + dq, v1, y.T), params)[0]
+        if self.hermite:
+            f0 = model.implicit_accel(d1, y.q, y.v, params)
+            f1 = model.implicit_accel(d3, y.q, v1, params)
+            dq = dq + h * h / 12 * ((a1 + f0) - (a3 + f1))
+        if self.end_load:
+            dq = dq + h * h / self.end_load * (a1 - a3)
+        return State(y.q + dq, v1, y.T + h * r2), dq
+
+
+VARIANTS = {
+    "shipped": SCHEMES["exact_flow"],
+    "Kutta + Simpson": Variant(simpson=True),
+    "Kutta + Simpson + Hermite": Variant(simpson=True, hermite=True),
+    "Hermite": Variant(hermite=True),
+    "end load / 12": Variant(end_load=12.0),
+    "end load / -48": Variant(end_load=-48.0),
+}
+
+
+def positions(rows: np.ndarray, dt: float, scheme) -> np.ndarray:
+    """The saved positions (designs, samples, segments) at step dt (s)."""
+    values = {k: jnp.asarray(rows[:, j]) for j, k in enumerate(NAMES)}
+    traj = cj.simulate_batch(
+        cj.CrawlModel(), cj.CrawlParams().replace(**values), T_END, dt,
+        save_every=round(SAMPLE / dt), dtype=jnp.float64, scheme=scheme,
+    )  # fmt: skip
+    return np.asarray(traj.q)
+
+
+def main():
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--designs", type=int, default=200)
+    args = parser.parse_args()
+    positive_counts(parser, args, ("designs",))
+    rows = designs(args.designs, seed=1)
+    ref = positions(rows, REFERENCE_DT, SCHEMES["exact_flow"])
+    print(f"{args.designs} designs, worst / median error (m), designs above {TOL:g} m")
+    print(f"{'variant':28s}" + "".join(f"{f'dt {dt:g} s':>28s}" for dt in STEPS))
+    for name, scheme in VARIANTS.items():
+        cells = []
+        for dt in STEPS:
+            err = np.abs(positions(rows, dt, scheme) - ref).max(axis=(1, 2))
+            cells.append(f"{err.max():.2e} / {np.median(err):.2e}, {(err > TOL).sum():4d}")
+        print(f"{name:28s}" + "".join(f"{c:>28s}" for c in cells), flush=True)
+
+
+if __name__ == "__main__":
+    main()
