@@ -93,6 +93,31 @@ def test_the_float64_flow_converges_where_the_old_iteration_did_not():
     np.testing.assert_array_less(np.abs(got - ref), 1e-12 * np.maximum(1, np.abs(ref)))
 
 
+def test_the_flow_near_the_friction_limit_is_as_accurate_as_documented():
+    """Loads within 1e-5 of the friction limit (|alpha| - 1 in +-1e-5): R carries the
+    large ln(1 + e^x0) beside a linear part of slope |A - 1| / 2 < 5e-6, so rounding R
+    to float32 moves the float32 root far (docs/model.md 8.6). A known limitation, held
+    here at what was measured (2026-12-23, three seeds of 300 such flows: float64 worst
+    8.9e-7 relative, median 1.1e-13 to 1.6e-13; float32, against the flows of its
+    rounded inputs, worst 4.4e-2, median 3.2e-5 to 1.1e-4), so that it cannot grow
+    unseen."""
+    rng = np.random.default_rng(0)
+    n = 300
+    u0 = rng.choice([-1, 1], n) * 10 ** rng.uniform(-3, 3, n)
+    alpha = rng.choice([-1, 1], n) * (1 + rng.uniform(-1e-5, 1e-5, n))
+    tau = 10 ** rng.uniform(-2, 1.7, n)
+    ref = scipy_flow(u0, alpha, tau)
+    scale = np.maximum(1, np.abs(ref))
+    err = np.abs(np.asarray(jax.jit(flow_u)(u0, alpha, tau)) - ref) / scale
+    assert err.max() < 1e-5 and np.median(err) < 1e-12, (err.max(), np.median(err))
+    # float32 against the flows of its own (rounded) inputs: the solve's error alone
+    low = [np.float32(x) for x in (u0, alpha, tau)]
+    ref32 = scipy_flow(*(x.astype(float) for x in low))
+    got32 = np.asarray(jax.jit(flow_u)(*low), dtype=float)
+    err32 = np.abs(got32 - ref32) / np.maximum(1, np.abs(ref32))
+    assert err32.max() < 0.1 and np.median(err32) < 1e-3, (err32.max(), np.median(err32))
+
+
 def test_friction_flow_derivatives_are_the_implicit_ones(cases):
     """jax.grad against central differences with step 1e-6 max(1, |x|) (truncation
     ~1e-12 relative here, rounding ~1e-10): the final Newton step carries them."""
