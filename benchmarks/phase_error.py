@@ -50,6 +50,19 @@ REFERENCE_DT = 1.25e-4  # s: 1/1,600 of the error at 5e-3 s (second order)
 TAUS = (0.0, 0.05, 0.2)  # s: the weights of the velocity's local error
 
 
+@jax.jit
+def _one_steps(params, q, v, T, t, h):
+    """One exact_flow step of h (s) from each of the states (q, v, T) at times t (s),
+    stacked on a leading axis; params traced, so every design shares the program."""
+    model, scheme = cj.CrawlModel(), SCHEMES["exact_flow"]
+
+    def one(q, v, T, t):
+        drives = tuple(model.drive(s, params) for s in scheme.stage_times(t, h))
+        return scheme.step(model, params, drives, State(q, v, T), h)[0]
+
+    return jax.vmap(one)(q, v, T, t)
+
+
 def adaptivity_bound(row: np.ndarray, dt: float) -> list[float]:
     """For one design (a row of NAMES' values): the ratio of the fixed step's count to
     the fewest steps of the same summed local error, per tau in TAUS (module doc)."""
@@ -62,13 +75,7 @@ def adaptivity_bound(row: np.ndarray, dt: float) -> list[float]:
         dtype=jnp.float64, scheme=scheme,
     )  # fmt: skip
     h = jnp.asarray(dt, jnp.float64)
-
-    def one(q, v, T, t):
-        drives = tuple(model.drive(s, params) for s in scheme.stage_times(t, h))
-        return scheme.step(model, params, drives, State(q, v, T), h)[0]
-
-    q, v, T = ref.q[:-1], ref.v[:-1], ref.T[:-1]
-    end = jax.jit(jax.vmap(one))(q, v, T, ref.t[:-1])
+    end = _one_steps(params, ref.q[:-1], ref.v[:-1], ref.T[:-1], ref.t[:-1], h)
     lq = np.abs(np.asarray(end.q - ref.q[1:])).max(axis=1)
     lv = np.abs(np.asarray(end.v - ref.v[1:])).max(axis=1)
     ratios = []
