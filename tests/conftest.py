@@ -16,15 +16,30 @@ import sys
 import tempfile
 
 # The suite's time is mostly XLA compiling its many short runs (each test compiles its
-# own programs), not running them: LLVM's backend optimisation level 0 compiles them
-# about 1.4x faster (tests/test_integrator.py 108 -> 78 s, test_crawl.py 96 -> 66 s,
-# 2026-12-17). The operations are the same (no fast-math at either level); results
-# agree to rounding (a default 6 s crawl's positions within 1.1e-16 m). Users' runs
-# keep the default level. Set before jax starts its backend; flags the caller set in
-# XLA_FLAGS are kept and, coming later, win.
-os.environ["XLA_FLAGS"] = " ".join(
-    ["--xla_backend_optimization_level=0", os.environ.get("XLA_FLAGS", "")]
-).strip()
+# own programs), not running them, so the suite compiles with two options users' runs
+# do not take: LLVM's backend optimisation level 0 and XLA's older CPU code generator
+# (the fusion emitters off), which compile 1.4x (2026-12-17) and then 1.6x faster
+# (tests/test_integrator.py 61 -> 38 s, the whole suite 9:17-11:05 -> 7:04,
+# 2026-12-23). The operations are the same (no fast-math in either); results agree to
+# rounding (a default 6 s crawl's positions within 1.1e-16 m). The older generator
+# runs a batched float32 step 2.5x slower (docs/model.md 8.6 (viii)), so users keep
+# XLA's defaults. Which rounding a program gets depends on how it is compiled, so the
+# tests of claims that two programs give bitwise the same numbers (marked
+# `compiled_as_users`) run in a process of their own with the caller's XLA options
+# alone. Set before jax starts its backend; flags the caller set in XLA_FLAGS are kept
+# and, coming later, win.
+_USERS_FLAGS = "CATERJAX_TEST_USERS_XLA_FLAGS"
+_AS_USERS = "CATERJAX_TEST_AS_USERS"
+if _USERS_FLAGS not in os.environ:  # the first process: the caller's options
+    os.environ[_USERS_FLAGS] = os.environ.get("XLA_FLAGS", "")
+if os.environ.get(_AS_USERS) != "1":
+    os.environ["XLA_FLAGS"] = " ".join(
+        [
+            "--xla_backend_optimization_level=0",
+            "--xla_cpu_use_fusion_emitters=false",
+            os.environ[_USERS_FLAGS],
+        ]
+    ).strip()
 
 import jax  # noqa: E402
 import numpy as np  # noqa: E402
@@ -112,3 +127,36 @@ def _no_default_spot_check(monkeypatch):
     from caterjax.design import spec
 
     monkeypatch.setattr(spec, "SPOT_DESIGNS", 0)
+
+
+def pytest_configure(config):
+    config.addinivalue_line(
+        "markers",
+        "compiled_as_users: the test runs in a process of its own compiled with the"
+        " caller's XLA options alone (see the top of tests/conftest.py)",
+    )
+
+
+@pytest.hookimpl(tryfirst=True)
+def pytest_pyfunc_call(pyfuncitem):
+    """A `compiled_as_users` test runs again in a pytest process of its own, with the
+    caller's XLA options, and passes where that process passes."""
+    if os.environ.get(_AS_USERS) == "1" or not pyfuncitem.get_closest_marker(
+        "compiled_as_users"
+    ):
+        return None
+    import subprocess
+
+    env = {**os.environ, _AS_USERS: "1", "XLA_FLAGS": os.environ[_USERS_FLAGS]}
+    command = [sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider"]
+    done = subprocess.run(
+        [*command, "-p", "no:xdist", pyfuncitem.nodeid],
+        cwd=pyfuncitem.config.rootpath,
+        env=env,
+        capture_output=True,
+        text=True,
+        check=False,
+    )
+    if done.returncode != 0:
+        pytest.fail(f"in a process compiled as users' runs:\n{done.stdout[-6000:]}", False)
+    return True

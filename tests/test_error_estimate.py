@@ -217,6 +217,7 @@ TOL_SPEC = {
 }
 
 
+@pytest.mark.compiled_as_users  # bitwise equal runs (tests/conftest.py)
 def test_sweep_tol_refines_only_the_designs_above_it(monkeypatch):
     import caterjax.design.sweep as sweep_module
     from caterjax.design.spec import parse_spec
@@ -263,6 +264,7 @@ def test_sweep_tol_refines_only_the_designs_above_it(monkeypatch):
     assert (2e-3, True) in built and (2e-3, False) not in built
 
 
+@pytest.mark.compiled_as_users  # bitwise equal runs (tests/conftest.py)
 def test_error_estimate_is_nan_unless_asked_and_costs_no_change_to_the_run():
     a = caterjax.simulate(CrawlModel(), CrawlParams(), 1.0)
     b = caterjax.simulate(CrawlModel(), CrawlParams(), 1.0, estimate_error=True)

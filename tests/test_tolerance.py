@@ -114,6 +114,7 @@ def test_a_refinement_one_level_on_is_given_its_last_runs_samples():
     ]
 
 
+@pytest.mark.compiled_as_users  # bitwise equal runs (tests/conftest.py)
 def test_a_given_coarse_run_gives_the_estimate_of_running_it():
     """simulate_batch with `coarse` (the q of the same designs at twice the step, same
     sample times) gives the err_est its own run at twice the step gives, in float64
