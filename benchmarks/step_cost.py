@@ -14,7 +14,13 @@ friction flow (`models.crawl.friction_flow.flow_u`) or the midpoint's backward E
 - "midpoint: 0 Halley": the backward Euler's HALLEY_ITERATIONS set to 0 (its Newton
   step from the lower bound alone), a bound on what a cheaper midpoint solve could give;
 - "no friction flow": the flow replaced by the frictionless update u0 + alpha tau, a
-  bound on what any cheaper flow could give (its positions are not the model's).
+  bound on what any cheaper flow could give (its positions are not the model's);
+- "float32 expm1, log inline": the flow's float32 expm1 and log (in float64 runs, those
+  of its float32 root) computed by range reduction and polynomials in jax.numpy
+  (`expm1_f32`, within 1.6 ulp for |x| > 1e-36; `log_f32`, Cephes' logf, within 0.9
+  ulp), which XLA compiles into the fused kernels, instead of XLA's own (measured
+  2026-12-23, one device, a loop over 40,000 float32 numbers: XLA's expm1 1.5, log 1.0,
+  exp 0.62, tanh 0.70 ns per element, a multiply-add 0.12).
 
 Each variant is compiled ahead, then all are timed in turn, --rounds times (a change of
 load falls on all alike); it prints the median ns per design-step, the speed-up over
@@ -43,12 +49,61 @@ T_END = 6.0  # s
 # the module, not the function the crawl package re-exports under the same name
 flow = importlib.import_module("caterjax.models.crawl.friction_flow")
 crawl = importlib.import_module("caterjax.models.crawl.model")
-CHANGED = {"flow_u": flow, "HALLEY_STEPS": flow, "HALLEY_ITERATIONS": crawl}
+CHANGED = {"flow_u": flow, "HALLEY_STEPS": flow, "HALLEY_ITERATIONS": crawl, "jnp": flow}
 SHIPPED = {name: getattr(module, name) for name, module in CHANGED.items()}
 
 
 def _frictionless(u0, alpha, tau):
     return u0 + alpha * tau
+
+
+def expm1_f32(x):
+    """e^x - 1 in float32: x = n ln 2 + r (Cody and Waite), e^r - 1 by its Taylor
+    polynomial to r^7 (|r| <= ln 2 / 2), then 2^n (e^r - 1) + (2^n - 1)."""
+    x = jnp.clip(x, -30.0, 88.0)
+    n = jnp.round(x * 1.4426950408889634)
+    r = (x - n * 0.693145751953125) - n * 1.428606765330187e-06
+    p = r + r * r * (
+        0.5 + r * (1 / 6 + r * (1 / 24 + r * (1 / 120 + r * (1 / 720 + r / 5040))))
+    )
+    two_n = jax.lax.bitcast_convert_type((n.astype(jnp.int32) + 127) << 23, jnp.float32)
+    return two_n * p + (two_n - 1.0)
+
+
+LOGF = (7.0376836292e-2, -1.1514610310e-1, 1.1676998740e-1, -1.2420140846e-1)
+LOGF += (1.4249322787e-1, -1.6668057665e-1, 2.0000714765e-1, -2.4999993993e-1)
+LOGF += (3.3333331174e-1,)
+
+
+def log_f32(x):
+    """ln x in float32 for x >= 0 (Cephes' logf: x = m 2^e, m in [sqrt(1/2), sqrt(2))),
+    ln 0 = -inf and ln inf = inf."""
+    bits = jax.lax.bitcast_convert_type(x, jnp.int32)
+    m = jax.lax.bitcast_convert_type((bits & 0x7FFFFF) | 0x3F000000, jnp.float32)
+    small = m < 0.70710678
+    e = jnp.where(small, (bits >> 23) - 127, (bits >> 23) - 126).astype(jnp.float32)
+    f = jnp.where(small, m + m, m) - 1.0
+    poly = LOGF[0]
+    for coefficient in LOGF[1:]:
+        poly = poly * f + coefficient
+    z = f * f
+    out = f + (f * z * poly - 2.12194440e-4 * e - 0.5 * z) + 0.693359375 * e
+    return jnp.where(x == 0, -jnp.inf, jnp.where(x == jnp.inf, jnp.inf, out))
+
+
+class InlineMath:
+    """jax.numpy with float32 expm1 and log replaced by `expm1_f32` and `log_f32`."""
+
+    def __getattr__(self, name):
+        return getattr(jnp, name)
+
+    @staticmethod
+    def expm1(x):
+        return expm1_f32(x) if jnp.result_type(x) == jnp.float32 else jnp.expm1(x)
+
+    @staticmethod
+    def log(x):
+        return log_f32(x) if jnp.result_type(x) == jnp.float32 else jnp.log(x)
 
 
 VARIANTS = {
@@ -57,6 +112,7 @@ VARIANTS = {
     "0 Halley steps": {"HALLEY_STEPS": 0},
     "midpoint: 0 Halley": {"HALLEY_ITERATIONS": 0},
     "no friction flow": {"flow_u": _frictionless},
+    "float32 expm1, log inline": {"jnp": InlineMath()},
 }
 
 
