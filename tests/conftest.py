@@ -156,6 +156,7 @@ def pytest_pyfunc_call(pyfuncitem):
         capture_output=True,
         text=True,
         check=False,
+        timeout=900,
     )
     if done.returncode != 0:
         pytest.fail(f"in a process compiled as users' runs:\n{done.stdout[-6000:]}", False)
