@@ -94,9 +94,10 @@ def test_the_float64_flow_converges_where_the_old_iteration_did_not():
 
 
 def test_the_flow_near_the_friction_limit_is_as_accurate_as_documented():
-    """Loads within 1e-5 of the friction limit (|alpha| - 1 in +-1e-5): R carries the
-    large ln(1 + e^x0) beside a linear part of slope |A - 1| / 2 < 5e-6, so rounding R
-    to float32 moves the float32 root far (docs/model.md 8.6). A known limitation, held
+    """Loads within 1e-5 of the friction limit (|alpha| - 1 in +-1e-5): the linear
+    part's slope |A - 1| / 2 < 5e-6 makes a step's change of R a few eps of the small
+    logarithms, which are formed from one expm1 and so only eps-accurate in absolute
+    terms (docs/model.md 8.6). A known limitation, held
     here at what was measured (2026-12-23, three seeds of 300 such flows: float64 worst
     8.9e-7 relative, median 1.1e-13 to 1.6e-13; float32, against the flows of its
     rounded inputs, worst 4.4e-2, median 3.2e-5 to 1.1e-4), so that it cannot grow
