@@ -391,11 +391,11 @@ def test_a_new_run_keeps_the_previous_result_until_its_own_is_complete(
     def interrupting(*args):
         fn = real(*args)
 
-        def wrapped(varied, coarse):
+        def wrapped(varied, coarse, substeps):
             calls["n"] += 1
             if calls["n"] == 2:
                 raise KeyboardInterrupt
-            return fn(varied, coarse)
+            return fn(varied, coarse, substeps)
 
         return wrapped
 

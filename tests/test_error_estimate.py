@@ -225,12 +225,12 @@ def test_sweep_tol_refines_only_the_designs_above_it(monkeypatch):
 
     real, built = sweep_module._program, []
 
-    def recording(spec, model, devices, dt):
-        program = real(spec, model, devices, dt)
+    def recording(spec, model, devices):
+        program = real(spec, model, devices)
 
-        def run(varied, coarse):
-            built.append((dt, coarse is not None))
-            return program(varied, coarse)
+        def run(varied, coarse, substeps):
+            built.append((substeps, coarse is not None))
+            return program(varied, coarse, substeps)
 
         return run
 
@@ -261,7 +261,8 @@ def test_sweep_tol_refines_only_the_designs_above_it(monkeypatch):
         CrawlModel(), p, 2.0, 2e-3, save_every=2, estimate_error=True
     ).err_est
     np.testing.assert_allclose(table["err_est"][once], own, rtol=1e-9, atol=0)
-    assert (2e-3, True) in built and (2e-3, False) not in built
+    # (dt 4e-3 s split in 2: the run at 2e-3 s)
+    assert (2, True) in built and (2, False) not in built
 
 
 @pytest.mark.compiled_as_users  # bitwise equal runs (tests/conftest.py)

@@ -14,6 +14,7 @@ import pytest
 import caterjax
 import caterjax as cj
 from caterjax import CrawlModel, CrawlParams, LiftModel, LiftParams, State
+from caterjax.solvers import SCHEMES
 
 THERMAL_CRAWL = CrawlParams(V=8.0, R_s=0.1, delta_E=0.01, delta_C=-0.01)
 
@@ -313,3 +314,110 @@ def test_simulate_batch_flags_each_diverging_design():
 def test_simulate_batch_rejects_bad_batches(values, message):
     with pytest.raises(cj.InputError, match=re.escape(message)):
         cj.simulate_batch(cj.CrawlModel(), cj.CrawlParams().replace(**values), 1.0)
+
+
+SUBSTEP_DESIGNS = CrawlParams().replace(
+    k_E_hot=np.linspace(5.0, 20.0, 4), mu_off=np.linspace(0.05, 0.2, 4)
+)
+
+
+@pytest.mark.parametrize("scheme", ["ars222", "exact_flow"])
+def test_substeps_run_the_static_run_at_the_smaller_step(scheme):
+    """simulate_batch(dt, save_every, substeps=s) is the run at dt / s saving every
+    save_every * s steps: the same steps, in a loop of run-time length (float64; XLA
+    compiles the two loops apart, so rounding only: measured bitwise equal)."""
+    model, sc = CrawlModel(), SCHEMES[scheme]
+    first = cj.simulate_batch(model, SUBSTEP_DESIGNS, 2.0, 4e-3, save_every=5, scheme=sc)
+    for s in (1, 2, 4):
+        static = cj.simulate_batch(
+            model, SUBSTEP_DESIGNS, 2.0, 4e-3 / s, save_every=5 * s, scheme=sc,
+            estimate_error=s > 1,
+        )  # fmt: skip
+        run = cj.simulate_batch(
+            model, SUBSTEP_DESIGNS, 2.0, 4e-3, save_every=5, scheme=sc, substeps=s,
+            estimate_error=s > 1,
+        )  # fmt: skip
+        np.testing.assert_array_equal(run.h, static.h)
+        np.testing.assert_array_equal(run.t, static.t)
+        np.testing.assert_allclose(run.q, static.q, rtol=0, atol=1e-13)
+        np.testing.assert_allclose(run.v, static.v, rtol=0, atol=1e-12)
+        assert np.asarray(run.ok).all()
+        if s > 1:  # the estimate's run at twice the step: substeps / 2
+            np.testing.assert_allclose(run.err_est, static.err_est, rtol=1e-9, atol=0)
+    # given the run at twice the step (the first one), the same estimate again
+    given = cj.simulate_batch(
+        model, SUBSTEP_DESIGNS, 2.0, 4e-3, save_every=5, scheme=sc, substeps=2,
+        estimate_error=True, coarse=first.q,
+    )  # fmt: skip
+    np.testing.assert_allclose(given.err_est, static_err(model, sc), rtol=1e-9, atol=0)
+
+
+def static_err(model, scheme):
+    return cj.simulate_batch(
+        model, SUBSTEP_DESIGNS, 2.0, 2e-3, save_every=10, scheme=scheme,
+        estimate_error=True,
+    ).err_est  # fmt: skip
+
+
+def test_substeps_compile_one_program_for_every_value():
+    from caterjax.solvers.integrate import _integrate
+
+    model = CrawlModel()
+
+    def run(s):
+        return cj.simulate_batch(
+            model, SUBSTEP_DESIGNS, 1.0, 1e-2, save_every=2, substeps=s,
+            estimate_error=True, dtype=jnp.float32,
+        )  # fmt: skip
+
+    run(2)
+    before = _integrate._cache_size()
+    hs = [float(run(s).h[0]) for s in (4, 8, 16)]
+    assert _integrate._cache_size() == before
+    np.testing.assert_allclose(hs, [1e-2 / 4, 1e-2 / 8, 1e-2 / 16], rtol=1e-7)
+
+
+def test_substeps_are_differentiable_in_forward_mode():
+    """jvp through the run-time loop equals the static run's (float64)."""
+    model = CrawlModel()
+
+    def end(k, **kw):
+        p = SUBSTEP_DESIGNS.replace(k_E_hot=k)
+        return cj.simulate_batch(model, p, 1.0, **kw).q[:, -1]
+
+    k, dk = jnp.linspace(5.0, 20.0, 4), jnp.ones(4)
+    _, dyn = jax.jvp(lambda k: end(k, dt=4e-3, save_every=5, substeps=4), (k,), (dk,))
+    _, ref = jax.jvp(lambda k: end(k, dt=1e-3, save_every=20), (k,), (dk,))
+    assert float(jnp.max(jnp.abs(ref))) > 1e-3  # the position depends on k_E_hot
+    np.testing.assert_allclose(dyn, ref, rtol=1e-10, atol=1e-15)
+
+
+def test_a_traced_odd_substeps_flags_the_estimate_as_nan():
+    model = CrawlModel()
+
+    @jax.jit
+    def err(s):
+        return cj.simulate_batch(
+            model, SUBSTEP_DESIGNS, 1.0, 1e-2, save_every=2, substeps=s,
+            estimate_error=True,
+        ).err_est  # fmt: skip
+
+    assert np.isnan(err(3)).all() and np.isfinite(err(2)).all()
+
+
+@pytest.mark.parametrize(
+    ("substeps", "estimate", "message"),
+    [
+        (0, False, "substeps = 0 is not allowed: it must be an integer >= 1"),
+        (1.5, False, "substeps = 1.5 is not allowed: it must be an integer >= 1"),
+        (True, False, "substeps = True is not allowed"),
+        (3, True, "substeps = 3 is not allowed: it must be an even integer >= 2 (with"),
+        (10**9, False, "would need 1e+11 steps"),
+    ],
+)
+def test_simulate_batch_rejects_bad_substeps(substeps, estimate, message):
+    with pytest.raises(cj.InputError, match=re.escape(message)):
+        cj.simulate_batch(
+            CrawlModel(), SUBSTEP_DESIGNS, 1.0, 1e-2, substeps=substeps,
+            estimate_error=estimate,
+        )  # fmt: skip

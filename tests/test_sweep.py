@@ -222,11 +222,11 @@ def _interrupt_at(monkeypatch, call: int):
     def counting(*args):
         fn = real(*args)
 
-        def wrapped(varied, coarse):
+        def wrapped(varied, coarse, substeps):
             calls["n"] += 1
             if calls["n"] == call:
                 raise KeyboardInterrupt
-            return fn(varied, coarse)
+            return fn(varied, coarse, substeps)
 
         return wrapped
 

@@ -78,8 +78,32 @@ def test_refine_to_tol_jumps_to_the_level_each_design_needs():
     assert met.tolist() == [True] * 4 + [False] * 2
     np.testing.assert_array_equal(err, c * h**2)
     np.testing.assert_array_equal(result["row"], np.arange(6))
-    # one run per level, each with only its designs, none at the levels skipped
-    assert calls == [(1e-2, 6), (2.5e-3, 1), (1.25e-3, 1), (6.25e-4, 3)]
+    # one run per level, none at the levels skipped, each padded to the first run's 6
+    # rows (at most SMALLEST_RUN per device pad a run: test_a_small_refinement_...)
+    assert calls == [(1e-2, 6), (2.5e-3, 6), (1.25e-3, 6), (6.25e-4, 6)]
+
+
+def test_a_small_refinement_is_padded_to_the_smallest_run_a_large_one_is_not():
+    """Re-runs of 3 and of 700 of 2,000 designs on 2 devices: the small one runs
+    SMALLEST_RUN x 2 rows (so few sizes compile), the large one `padded_rows`'s 768,
+    and only the designs' own rows enter the result."""
+    from caterjax.solvers.tolerance import SMALLEST_RUN, padded_rows, refine_to_tol
+
+    for k, want in ((3, 2 * SMALLEST_RUN), (700, padded_rows(700, 2, 2000))):
+        assert want == (128 if k == 3 else 768)
+        c = np.where(np.arange(2000) < k, 3.0, 1.0)  # err at 1e-2: c * 1e-4 (tol 2e-4)
+        calls = []
+
+        def run(dt, rows, coarse, c=c, calls=calls):
+            calls.append((dt, len(rows)))
+            err = c[rows] * dt**2
+            return {"row": rows.astype(float)}, err, np.full(len(rows), dt), None
+
+        result, err, h, met = refine_to_tol(run, 2000, 1e-2, 2e-4, order=2, multiple=2)
+        assert calls == [(1e-2, 2000), (5e-3, want)]
+        np.testing.assert_array_equal(result["row"], np.arange(2000))
+        np.testing.assert_array_equal(h, np.where(np.arange(2000) < k, 5e-3, 1e-2))
+        assert met.all()
 
 
 def test_a_refinement_one_level_on_is_given_its_last_runs_samples():
@@ -108,9 +132,10 @@ def test_a_refinement_one_level_on_is_given_its_last_runs_samples():
     np.testing.assert_array_equal(result["row"], np.arange(5))
     assert calls == [
         (1e-2, [0, 1, 2, 3, 4], None),
-        # rows 1, 2, 4 one level on, given their samples of the run at 1e-2 s
-        (5e-3, [1, 2, 4], [[1e-2, 1.0], [1e-2, 2.0], [1e-2, 4.0]]),
-        (2.5e-3, [1, 3], None),  # row 3 skipped 5e-3 s: no run at twice its step
+        # rows 1, 2, 4 one level on, given their samples of the run at 1e-2 s (padded to
+        # the first run's 5 rows, repeating the last)
+        (5e-3, [1, 2, 4, 4, 4], [[1e-2, 1.0], [1e-2, 2.0]] + [[1e-2, 4.0]] * 3),
+        (2.5e-3, [1, 3, 3, 3, 3], None),  # row 3 skipped 5e-3 s: no run at twice its step
     ]
 
 

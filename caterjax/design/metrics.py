@@ -91,6 +91,7 @@ def evaluate_batch(
     scheme=None,
     samples=False,
     coarse=None,
+    substeps=None,
 ):
     """Simulate B designs at once with `simulate_batch` (each parameter a scalar shared
     by all, or one value per design, shape (B,)) in `dtype` with `scheme`
@@ -103,7 +104,8 @@ def evaluate_batch(
     coordinates (B, n_saves + 1, n_q), which a refinement of these designs at half the
     step with the same sample times (metric_dt = `sample_spacing` of this run) can pass
     as `coarse` (simulate_batch's) to estimate its error without the run at twice its
-    step."""
+    step. substeps: simulate_batch's (each step of dt split into that many, a run-time
+    value), with the samples at the same times."""
     if estimate_error:
         reduce = _with_samples if samples else _with_estimate
     else:
@@ -119,6 +121,7 @@ def evaluate_batch(
         scheme=scheme,
         reduce=reduce,
         coarse=coarse,
+        substeps=substeps,
     )
 
 

@@ -118,8 +118,11 @@ def spot_check(spec, table: dict, count: int) -> SpotCheck | None:
             for r in rows
             if (table["n_segments"][r], table["dt_used"][r]) == (n_segments, dt)
         ]
-        values = {n: np.asarray(table[n][group]).astype(dtype) for n in spec.names}
-        error = _errors(spec, n_segments, dt, values, dtype)
+        # every group padded to one size (repeating its last design), so that all
+        # steps of one n_segments run one program (simulate_batch's substeps)
+        padded = group + group[-1:] * (rows.size - len(group))
+        values = {n: np.asarray(table[n][padded]).astype(dtype) for n in spec.names}
+        error = _errors(spec, n_segments, dt, values, dtype)[: len(group)]
         designs += [int(table["design"][r]) for r in group]
         errors += error.tolist()
         estimates += [float(table["err_est"][r]) for r in group]
@@ -136,23 +139,32 @@ def _errors(spec, n_segments: int, dt: float, values: dict, dtype) -> np.ndarray
     setup = spec.setup
     model = setup.model(n_segments)
     params = setup.with_values(setup.base_params(), values)
-    # the step the sweep asked for (dt_used is t_end / steps, at most that) and the
-    # save interval it used at that level: its samples, which err_est compared
-    dt = setup.dt / 2 ** round(np.log2(setup.dt / dt))
-    k = metrics.save_every(dt, metrics.sample_spacing(setup.dt, setup.metric_dt))
+    # the step the sweep asked for (dt_used is t_end / steps, at most that: setup.dt
+    # split into 2^level) and the save interval of the first level: its samples, which
+    # err_est compared
+    substeps = 2 ** round(np.log2(setup.dt / dt))
+    k = metrics.save_every(setup.dt, setup.metric_dt)
     scheme = SCHEMES[spec.scheme]
     run = simulate_batch(
-        model, params, setup.t_end, dt, save_every=k, dtype=dtype, scheme=scheme
+        model,
+        params,
+        setup.t_end,
+        setup.dt,
+        save_every=k,
+        dtype=dtype,
+        scheme=scheme,
+        substeps=substeps,
     )
     wide = {n: np.asarray(v, np.float64) for n, v in values.items()}
     ref = simulate_batch(
         model,
         setup.with_values(setup.base_params(), wide),
         setup.t_end,
-        dt / REFINEMENT,
-        save_every=k * REFINEMENT,
+        setup.dt,
+        save_every=k,
         dtype=jnp.float64,
         scheme=scheme,
+        substeps=substeps * REFINEMENT,
     )
     diff = np.abs(np.asarray(run.q, np.float64) - np.asarray(ref.q))
     return diff.reshape(diff.shape[0], -1).max(axis=1)

@@ -52,30 +52,33 @@ from .spot_check import spot_check
 from .table import best_design, to_csv
 
 
-def _program(spec: SweepSpec, model, devices, dt: float):
-    """(varied (C,) arrays by name, coarse) -> ((metrics, flags), samples) as numpy,
-    sharded over the devices, at largest step dt, with the error estimate; the fixed
-    parameters are placed once, replicated. The samples are kept at the first level's
-    times at every level (spaced as metric_dt asks at spec.setup.dt), so that with a
-    tolerance a refinement's estimate can use its last run's samples (coarse given, not
-    None; `refine_to_tol`); without one there are none (samples None)."""
+def _program(spec: SweepSpec, model, devices):
+    """(varied (C,) arrays by name, coarse, substeps) -> ((metrics, flags), samples) as
+    numpy, sharded over the devices, at largest step spec.setup.dt / substeps (None: 1),
+    with the error estimate; the fixed parameters are placed once, replicated.
+    substeps is a run-time value (simulate_batch's), so every refinement level runs one
+    program. The samples are kept at the first level's times at every level (spaced as
+    metric_dt asks at spec.setup.dt), so that with a tolerance a refinement's estimate
+    can use its last run's samples (coarse given, not None; `refine_to_tol`); without
+    one there are none (samples None)."""
     setup = spec.setup
     spacing = metrics.sample_spacing(setup.dt, setup.metric_dt)
     keep = spec.tol is not None
 
-    def chunk(varied, base, coarse):
+    def chunk(varied, base, coarse, substeps):
         params = setup.with_values(base, varied)
         out = metrics.evaluate_batch(
             model,
             params,
             setup.t_end,
-            dt,
+            setup.dt,
             spacing,
             estimate_error=True,
             dtype=jnp.dtype(spec.dtype),
             scheme=SCHEMES[spec.scheme],
             samples=keep,
             coarse=coarse,
+            substeps=substeps,
         )
         return out if keep else (out, None)
 
@@ -83,12 +86,14 @@ def _program(spec: SweepSpec, model, devices, dt: float):
     batch = NamedSharding(mesh, PartitionSpec("d"))
     whole = NamedSharding(mesh, PartitionSpec())
     base = jax.device_put(setup.base_params(), whole)
-    # (coarse None or not: two programs, compiled as each is first called)
-    fn = jax.jit(chunk, in_shardings=(batch, whole, batch))
+    # (coarse None or not, substeps None or not: programs compiled as each is first
+    # called)
+    fn = jax.jit(chunk, in_shardings=(batch, whole, batch, whole))
 
-    def program(varied, coarse):
+    def program(varied, coarse, substeps):
         coarse = None if coarse is None else jax.device_put(coarse, batch)
-        return jax.tree.map(np.asarray, fn(jax.device_put(varied, batch), base, coarse))
+        varied = jax.device_put(varied, batch)
+        return jax.tree.map(np.asarray, fn(varied, base, coarse, substeps))
 
     return program
 
@@ -268,12 +273,14 @@ def _run_chunks(spec, out, chunks, padded, devices, progress) -> tuple[dict, lis
         model = spec.setup.model(c.n_segments)
 
         def run(dt, rows, coarse, c=c, model=model):
-            key = (c.n_segments, dt)
+            key = ("program", c.n_segments)
             if key not in programs:
-                programs[key] = _program(spec, model, devices, dt)
+                programs[key] = _program(spec, model, devices)
+            level = round(math.log2(spec.setup.dt / dt))
+            substeps = 2**level if level else None
             rows = c.start + rows
             varied = {n: points[n][rows] for n in spec.names}
-            (values, flags), samples = programs[key](varied, coarse)
+            (values, flags), samples = programs[key](varied, coarse, substeps)
             return (values, flags), values["err_est"], values["dt_used"], samples
 
         programs.setdefault(c.n_segments, True)

@@ -30,7 +30,9 @@ from .schemes import DEFAULT_SCHEME, check_scheme
 SAFETY = 10.0  # the factor on the Richardson estimate (docs/model.md "Numerics")
 
 
-def _coarse_error(model, params, scheme, y0, q_saved, y_end, t_end, save_every, batched):
+def _coarse_error(
+    model, params, scheme, y0, q_saved, y_end, t_end, save_every, batched, h, substeps
+):
     """Step-doubling error estimate of a run of n_saves x save_every steps h whose saved
     coordinates (after the initial state) are q_saved (n_saves, n_q, ...).
 
@@ -39,10 +41,24 @@ def _coarse_error(model, params, scheme, y0, q_saved, y_end, t_end, save_every, 
     estimate is SAFETY |q_h - q_H| / (2^p - 1), the max over those samples and the
     coordinates (per design when batched). When the step count is odd, H = t_end /
     ceil(n/2) and only the final state is compared (with (H/h)^p - 1). NaN for a
-    one-step run."""
+    one-step run. With `substeps` (each sample save_every x substeps steps, a run-time
+    value) the run at 2h has substeps / 2 per block and every sample is compared; NaN
+    unless substeps is even."""
     n_saves = q_saved.shape[0]
-    n_steps = n_saves * save_every
     axes = (0, 1) if batched else None
+    if substeps is not None:
+        half = substeps // 2
+        inputs, unpack = drive_inputs(model, params, scheme, 2 * h, None, batched)
+
+        def one_half(y, k, x):
+            return scheme.step(model, params, unpack(x), y, 2 * h)
+
+        _, coarse = march_compensated(
+            one_half, inputs, y0, params, n_saves, save_every, h.dtype, lambda y: y.q, half
+        )
+        err = _estimate(q_saved, coarse, 2.0, scheme.order, axes)
+        return jnp.where(substeps % 2 == 0, err, jnp.nan)
+    n_steps = n_saves * save_every
     if n_steps < 2:
         shape = y_end.q.shape[-1:] if batched else ()
         return jnp.full(shape, jnp.nan, y_end.q.dtype)
@@ -98,21 +114,24 @@ def _integrate(
     estimate: bool = False,
     reduce=None,
     coarse=None,
+    substeps=None,
 ):
-    inputs, unpack = drive_inputs(model, params, scheme, h, n_saves * save_every, batched)
+    # with a run-time step count (substeps) the drive is computed inside each step
+    n_steps = None if substeps is not None else n_saves * save_every
+    inputs, unpack = drive_inputs(model, params, scheme, h, n_steps, batched)
 
     def one(y, k, x):
         return scheme.step(model, params, unpack(x), y, h)
 
     y_end, ys = march_compensated(
-        one, inputs, y0, params, n_saves, save_every, h.dtype, lambda y: y
+        one, inputs, y0, params, n_saves, save_every, h.dtype, lambda y: y, substeps
     )
     err = jnp.asarray(jnp.nan, h.dtype)
     if coarse is not None:  # the run at 2h is given (simulate_batch's `coarse`)
         err = _estimate(ys.q, jnp.moveaxis(coarse, 0, -1)[1:], 2.0, scheme.order, (0, 1))
     elif estimate:
         err = _coarse_error(
-            model, params, scheme, y0, ys.q, y_end, t_end, save_every, batched
+            model, params, scheme, y0, ys.q, y_end, t_end, save_every, batched, h, substeps
         )
     states = jax.tree.map(lambda a, b: jnp.concatenate([a[None], b]), y0, ys)
     # fractions of t_end, so the last sample is t_end exactly
@@ -207,6 +226,7 @@ def simulate_batch(
     estimate_error: bool = False,
     reduce=None,
     coarse=None,
+    substeps=None,
 ):
     """Many designs in one run, laid out for speed.
 
@@ -235,6 +255,16 @@ def simulate_batch(
     compares this run's samples with them instead of running that run again, so a
     refinement costs 2/3 as much (`simulate_batch_to_tol`); needs estimate_error and an
     even save_every.
+
+    substeps: None, or an integer >= 1: each step that dt and save_every give is split
+    into `substeps` steps (the run at about dt / substeps, saving at the same times as
+    without), with substeps a run-time value, so every value runs the same compiled
+    program (a tolerance's refinements, `simulate_batch_to_tol`, compile once, not
+    once per halving). Its loop then has no static length, so the run is
+    differentiable in forward mode only. With estimate_error and no `coarse` the run at
+    twice the step is the one with substeps / 2: substeps must be even (a traced odd
+    value gives err_est NaN); with `coarse` that run's samples are the given ones, at
+    the same times.
     """
     t_end, dt, save_every = check_call(model, params, t_end, dt, save_every)
     sizes = set()
@@ -257,8 +287,13 @@ def simulate_batch(
     params = jax.tree.map(lambda x: jnp.asarray(x, dtype), params)
     initial = model.initial_state(params, dtype, (n_designs,))
     if coarse is not None:
-        coarse = _checked_coarse(coarse, estimate_error, save_every, t_end, dt, initial)
+        # with substeps the run at twice the step saves at the same samples
+        even = substeps is not None or save_every % 2 == 0
+        coarse = _checked_coarse(
+            coarse, estimate_error, even, save_every, t_end, dt, initial
+        )
         coarse = jnp.asarray(coarse, dtype)
+    _check_substeps(substeps, estimate_error and coarse is None, t_end, dt)
     return _run(
         model,
         params,
@@ -272,12 +307,32 @@ def simulate_batch(
         estimate_error,
         reduce,
         coarse,
+        substeps,
     )
 
 
-def _checked_coarse(coarse, estimate_error, save_every, t_end, dt, initial):
+def _check_substeps(substeps, needs_half: bool, t_end: float, dt: float) -> None:
+    """simulate_batch's `substeps` (InputError naming it); a traced value is not
+    looked at here (the run flags an odd one where it needs half of it)."""
+    if substeps is None or isinstance(substeps, jax.core.Tracer):
+        return
+    if (
+        isinstance(substeps, bool)
+        or not float(substeps).is_integer()
+        or substeps < 1
+        or (needs_half and substeps % 2)
+    ):
+        allowed = "an even integer >= 2" if needs_half else "an integer >= 1"
+        why = " (with estimate_error and no coarse)" if needs_half else ""
+        raise InputError(
+            f"substeps = {substeps!r} is not allowed: it must be {allowed}{why}"
+        )
+    check_run(t_end, dt / int(substeps), 1)
+
+
+def _checked_coarse(coarse, estimate_error, even, save_every, t_end, dt, initial):
     """simulate_batch's `coarse`, checked against the run (InputError naming it)."""
-    if not estimate_error or save_every % 2:
+    if not estimate_error or not even:
         raise InputError(
             f"coarse is given with estimate_error = {estimate_error!r} and save_every ="
             f" {save_every}; allowed: coarse only with estimate_error = True and an even"
@@ -307,14 +362,19 @@ def _run(
     estimate,
     reduce=None,
     coarse=None,
+    substeps=None,
 ):
-    """N = the smallest multiple of save_every giving a step <= dt; integrate."""
+    """N = the smallest multiple of save_every giving a step <= dt; integrate (each
+    step split into `substeps`, a run-time value, when given)."""
     scheme = check_scheme(model, scheme)
     n_designs = initial.q.shape[-1] if batched else 1
     size = sample_bytes(model, params, initial, dtype, n_designs)
     check_run(t_end, dt, save_every, size)  # the saved trajectory fits in memory
     n = saved_samples(t_end, dt, save_every)
     h = jnp.asarray(t_end / (n * save_every), dtype)
+    if substeps is not None:
+        substeps = jnp.asarray(substeps, jnp.int32)
+        h = h / substeps.astype(dtype)  # exact for a power of two
     return _integrate(
         model,
         params,
@@ -328,4 +388,5 @@ def _run(
         estimate=estimate,
         reduce=reduce,
         coarse=coarse,
+        substeps=substeps,
     )

@@ -53,13 +53,22 @@ def compensated(step):
     return run
 
 
-def march_compensated(step, inputs, y0, params, n_saves, per_save, dtype, keep):
+def march_compensated(
+    step, inputs, y0, params, n_saves, per_save, dtype, keep, repeats=None
+):
     """`march` of a scheme's step(y, k, x) -> (state, dq) from state y0, `compensated`
     and with its carry `tied_to` params; returns (final state, keep(state) after each
     block, stacked)."""
     start = tied_to((y0, jnp.zeros_like(y0.q)), params)
     (y_end, _), saved = march(
-        compensated(step), inputs, start, n_saves, per_save, dtype, lambda c: keep(c[0])
+        compensated(step),
+        inputs,
+        start,
+        n_saves,
+        per_save,
+        dtype,
+        lambda c: keep(c[0]),
+        repeats,
     )
     return y_end, saved
 
@@ -71,13 +80,20 @@ def split(n: int) -> tuple[int, int, int]:
     return m, n // m, n % m
 
 
-def march(step, inputs, y0, n_saves: int, per_save: int, dtype, keep=lambda y: y):
+def march(
+    step, inputs, y0, n_saves: int, per_save: int, dtype, keep=lambda y: y, repeats=None
+):
     """(final carry, keep(carry) after each of n_saves blocks of per_save steps,
     stacked on a leading axis) for step(y, k, x) -> y, k the step index (a float of
     `dtype`) and x its time-only inputs: inputs(ks) gives them for the step indices ks
     (m,), a pytree with a leading axis m, once for each loop of a few steps
     (see `drive_inputs`). The loops are nested so that none but the outer ones runs
-    more than a few iterations (see INNER and `split`)."""
+    more than a few iterations (see INNER and `split`).
+
+    repeats: None, or an integer array (a run-time value, traced: one compiled program
+    for every value): each sample is then `repeats` blocks of per_save steps, in a
+    loop whose length is not static, so the run is differentiable in forward mode only
+    (JAX cannot reverse a loop of run-time length)."""
 
     def carry_and_save(y):
         return y, keep(y)
@@ -101,6 +117,17 @@ def march(step, inputs, y0, n_saves: int, per_save: int, dtype, keep=lambda y: y
         if r:
             y = inner(y, k0 + q * m + jnp.arange(r, dtype=dtype))
         return y
+
+    if repeats is not None:
+        r = jnp.asarray(repeats).astype(dtype)
+
+        def sample(y, j):
+            def block(i, y):
+                return steps(y, (j * r + i.astype(dtype)) * per_save, per_save)
+
+            return carry_and_save(jax.lax.fori_loop(0, repeats, block, y))
+
+        return jax.lax.scan(sample, y0, jnp.arange(n_saves, dtype=dtype))
 
     if per_save > 1:
         return jax.lax.scan(
@@ -128,7 +155,7 @@ def march(step, inputs, y0, n_saves: int, per_save: int, dtype, keep=lambda y: y
     return y, jax.tree.map(lambda *a: jnp.concatenate(a), *parts)
 
 
-def drive_inputs(model, params, scheme, h, n_steps: int, batched: bool):
+def drive_inputs(model, params, scheme, h, n_steps: int | None, batched: bool):
     """(inputs, unpack) for `march`: inputs(ks) gives the step's time-only inputs for
     the step indices ks (t = k h), and unpack(x) the tuple over `scheme.stage_times`
     of the model's drive that `scheme.step` takes.
@@ -136,9 +163,10 @@ def drive_inputs(model, params, scheme, h, n_steps: int, batched: bool):
     A run in any layout but (channels, designs) (one design, or vmapped designs,
     chains or starts) reads the drive from a table of the whole run's stage times, one
     raveled row per step, computed before the loops: that takes the drive's kernels out
-    of the chain of dependent steps. A run in the (channels, designs) layout, or one
-    whose table would exceed TABLE_ELEMENTS numbers (per run; a vmapped run multiplies
-    it by its batch), computes the drive inside each step from k. Measured (2026-12-13,
+    of the chain of dependent steps. A run in the (channels, designs) layout, one whose
+    step count is not static (n_steps None) or one whose table would exceed
+    TABLE_ELEMENTS numbers (per run; a vmapped run multiplies it by its batch), computes
+    the drive inside each step from k. Measured (2026-12-13,
     2 cores, float64, alternating the trees 5 times): one 6 s crawl 37-42 -> 27-32 ms;
     the posterior's 2-chain log-density gradient no measurable change; 2,000 designs
     in the (channels, designs) layout 3.7x slower with the table (its row is sliced
@@ -149,7 +177,7 @@ def drive_inputs(model, params, scheme, h, n_steps: int, batched: bool):
 
     shapes = jax.eval_shape(at, jnp.zeros((), h.dtype))
     width = sum(a.size for a in jax.tree.leaves(shapes))
-    if batched or n_steps * width > TABLE_ELEMENTS:
+    if batched or n_steps is None or n_steps * width > TABLE_ELEMENTS:
         return (lambda ks: ks), at
     _, unpack = ravel_pytree(jax.tree.map(lambda a: jnp.zeros(a.shape, a.dtype), shapes))
     table = jax.vmap(lambda k: ravel_pytree(at(k))[0])(jnp.arange(n_steps, dtype=h.dtype))

@@ -25,6 +25,12 @@ from .run_limits import check_call
 from .schemes import DEFAULT_SCHEME
 
 MAX_REFINEMENTS = 4  # halvings of the step a tolerance may ask for (dt / 16 at most)
+# Designs per device a refinement runs at least (padded; at most the first run's): a
+# smaller run costs mostly its steps' fixed overhead, so padding it costs less than
+# compiling another size. Measured (2026-12-23, 2 devices, the 6 s crawl with the
+# estimate at 1e-3 s / 16, ARS(2,2,2), float64): 8 designs 0.42 s, 64 0.83 s, 128 1.42
+# s, 256 2.49 s, where compiling one more size takes about 2 s.
+SMALLEST_RUN = 64
 
 
 def check_tol(field: str, tol) -> float | None:
@@ -87,7 +93,8 @@ def refine_to_tol(
     Designs 0..n-1 run at dt first (padded to `first` rows, default n). A design above
     tol is re-run at dt / 2^L, L its `next_level` (the level at which an estimate that
     scales as h^order would meet tol, so a design far above it skips the levels in
-    between), the designs of the lowest pending level together. When all of them are
+    between), the designs of the lowest pending level together (padded to at least
+    SMALLEST_RUN per `multiple`, the device count). When all of them are
     one level beyond their last run (always so at the first refinement), they are given
     its samples as coarse (the refinements then cost 2/3 as much: 1.12-1.14x on a whole
     tolerance run, docs/model.md 8.5). One still above tol goes on from its new
@@ -109,10 +116,13 @@ def refine_to_tol(
         target = next_level(level, err, tol, order, max_refinements)
         now = target[pending].min()
         bad = np.flatnonzero(pending & (target == now))
-        size = padded_rows(bad.size, multiple, first)
+        size = max(
+            padded_rows(bad.size, multiple, first), min(first, SMALLEST_RUN * multiple)
+        )
         padded = np.concatenate([bad, np.repeat(bad[-1:], size - bad.size)])
-        # one run per level, so each level compiles one program (two, one per form, had
-        # made a small sweep's compiling cost more than the reuse saves)
+        # one run per level, in one form (given its last run's samples or not): two runs
+        # per level, one per form, had made a small sweep's compiling cost more than
+        # the reuse saves
         given = samples is not None and np.all(level[bad] == now - 1)
         r, e, hh, s = run(dt / 2**now, padded, samples[padded] if given else None)
         k = bad.size
@@ -163,11 +173,13 @@ def simulate_batch_to_tol(
 
     All designs run at dt with the error estimate; those above tol are re-run (only
     they) at dt / 2^L, L the halvings their estimate asks for (`refine_to_tol`), at
-    most max_refinements, with save_every times 2^L so the saved samples keep their
-    times. Returns the batched
+    most max_refinements, each step split into 2^L (simulate_batch's `substeps`) so the
+    saved samples keep their times. Returns the batched
     Trajectory (numpy arrays) with per-design `h` (the step used) and `err_est`, and
     checks["tol"] (the estimate met tol), which enters `ok`. Not jit-able (it looks at
-    the estimates); each refinement level and padded size compiles once.
+    the estimates). The first run compiles once; the refinements run one program for
+    every level (simulate_batch's `substeps`), compiled once for each padded size and
+    for whether it is given its last run's samples.
 
     devices: JAX devices to split every run's designs over (`split_over`), e.g.
     jax.local_devices(); on a CPU, XLA_FLAGS=--xla_force_host_platform_device_count=N
@@ -188,12 +200,13 @@ def simulate_batch_to_tol(
             model,
             p,
             t_end,
-            step,
-            save_every=save_every * 2**level,
+            dt,
+            save_every=save_every,
             dtype=dtype,
             scheme=scheme,
             estimate_error=True,
             coarse=None if coarse is None else place(coarse),
+            substeps=2**level if level else None,
         )
         traj = jax.tree.map(np.asarray, traj)
         return traj, traj.err_est, traj.h, traj.q
