@@ -412,7 +412,7 @@ def test_a_traced_odd_substeps_flags_the_estimate_as_nan():
         (1.5, False, "substeps = 1.5 is not allowed: it must be an integer >= 1"),
         (True, False, "substeps = True is not allowed"),
         (3, True, "substeps = 3 is not allowed: it must be an even integer >= 2 (with"),
-        (10**9, False, "would need 1e+11 steps"),
+        (10**9, False, "substeps = 1000000000 with t_end = 1.0 s and dt = 0.01 s would"),
     ],
 )
 def test_simulate_batch_rejects_bad_substeps(substeps, estimate, message):
