@@ -24,7 +24,7 @@ from ..errors import InputError
 from ..models.state import State
 from ..models.trajectory import Trajectory, bounded_states
 from .march import drive_inputs, march_compensated
-from .run_limits import MAX_STEPS, check_call, check_run, sample_bytes, saved_samples
+from .run_limits import check_call, check_run, check_steps, sample_bytes, saved_samples
 from .schemes import DEFAULT_SCHEME, check_scheme
 
 SAFETY = 10.0  # the factor on the Richardson estimate (docs/model.md "Numerics")
@@ -327,12 +327,11 @@ def _check_substeps(substeps, needs_half: bool, t_end: float, dt: float) -> None
         raise InputError(
             f"substeps = {substeps!r} is not allowed: it must be {allowed}{why}"
         )
-    steps = t_end / dt * substeps
-    if steps > MAX_STEPS:
-        raise InputError(
-            f"substeps = {substeps!r} with t_end = {t_end!r} s and dt = {dt!r} s would"
-            f" need {steps:.3g} steps; allowed: at most {MAX_STEPS:.0e} steps per run"
-        )
+    check_steps(
+        t_end / dt * substeps,
+        f"substeps = {substeps!r} with t_end = {t_end!r} s and dt = {dt!r} s",
+        "fewer substeps, a larger dt or a shorter t_end",
+    )
 
 
 def _checked_coarse(coarse, estimate_error, even, save_every, t_end, dt, initial):

@@ -46,14 +46,12 @@ def check_run(t_end, dt, save_every, bytes_per_sample: int = 0) -> tuple[float, 
             f"save_every = {save_every!r} is not allowed: it must be an integer >= 1"
         )
     save_every = int(save_every)
-    steps = t_end / dt  # a float: never an overflow, inf at worst
-    if not steps <= MAX_STEPS:
-        shown = f"{steps:.3g}" if math.isfinite(steps) else "more than 1e+308"
-        raise InputError(
-            f"t_end = {t_end!r} s with dt = {dt!r} s would need {shown} steps;"
-            f" allowed: at most {MAX_STEPS:.0e} steps per run (a larger dt or a shorter"
-            " t_end)"
-        )
+    # a float: never an overflow, inf at worst
+    check_steps(
+        t_end / dt,
+        f"t_end = {t_end!r} s with dt = {dt!r} s",
+        "a larger dt or a shorter t_end",
+    )
     need = (saved_samples(t_end, dt, save_every) + 1) * bytes_per_sample
     if need > MAX_SAVED_BYTES:
         raise InputError(
@@ -63,6 +61,17 @@ def check_run(t_end, dt, save_every, bytes_per_sample: int = 0) -> tuple[float, 
             " fewer designs)"
         )
     return t_end, dt, save_every
+
+
+def check_steps(steps: float, what: str, remedy: str) -> None:
+    """InputError unless a run's step count (a float) is at most MAX_STEPS; the message
+    says `what` would need them and gives the `remedy`."""
+    if not steps <= MAX_STEPS:
+        shown = f"{steps:.3g}" if math.isfinite(steps) else "more than 1e+308"
+        raise InputError(
+            f"{what} would need {shown} steps; allowed: at most {MAX_STEPS:.0e} steps"
+            f" per run ({remedy})"
+        )
 
 
 def sample_bytes(model, params, initial: State | None = None, dtype=None, n_designs=1):
