@@ -271,19 +271,17 @@ def _run_chunks(spec, out, chunks, padded, devices, progress) -> tuple[dict, lis
         tc = time.perf_counter()
         first = c.n_segments not in programs
         model = spec.setup.model(c.n_segments)
+        if first:
+            programs[c.n_segments] = _program(spec, model, devices)
 
-        def run(dt, rows, coarse, c=c, model=model):
-            key = ("program", c.n_segments)
-            if key not in programs:
-                programs[key] = _program(spec, model, devices)
+        def run(dt, rows, coarse, c=c, program=programs[c.n_segments]):
             level = round(math.log2(spec.setup.dt / dt))
             substeps = 2**level if level else None
             rows = c.start + rows
             varied = {n: points[n][rows] for n in spec.names}
-            (values, flags), samples = programs[key](varied, coarse, substeps)
+            (values, flags), samples = program(varied, coarse, substeps)
             return (values, flags), values["err_est"], values["dt_used"], samples
 
-        programs.setdefault(c.n_segments, True)
         (values, flags), _, _, met = refine_to_tol(
             run,
             c.stop - c.start,

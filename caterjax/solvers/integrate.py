@@ -46,30 +46,22 @@ def _coarse_error(
     unless substeps is even."""
     n_saves = q_saved.shape[0]
     axes = (0, 1) if batched else None
-    if substeps is not None:
-        half = substeps // 2
-        inputs, unpack = drive_inputs(model, params, scheme, 2 * h, None, batched)
-
-        def one_half(y, k, x):
-            return scheme.step(model, params, unpack(x), y, 2 * h)
-
-        _, coarse = march_compensated(
-            one_half, inputs, y0, params, n_saves, save_every, h.dtype, lambda y: y.q, half
-        )
-        err = _estimate(q_saved, coarse, 2.0, scheme.order, axes)
-        return jnp.where(substeps % 2 == 0, err, jnp.nan)
-    n_steps = n_saves * save_every
-    if n_steps < 2:
-        shape = y_end.q.shape[-1:] if batched else ()
-        return jnp.full(shape, jnp.nan, y_end.q.dtype)
-    if n_steps % 2:
-        n_c, per_block = -(-n_steps // 2), -(-n_steps // 2)
-        fine = y_end.q[None]
-    elif save_every % 2 == 0:
-        n_c, per_block, fine = n_steps // 2, save_every // 2, q_saved
+    if substeps is not None:  # every sample, substeps / 2 blocks of save_every steps
+        big, n_c, blocks, per_block, fine = 2 * h, None, n_saves, save_every, q_saved
+        ratio, repeats = 2.0, substeps // 2
     else:
-        n_c, per_block, fine = n_steps // 2, save_every, q_saved[1::2]
-    big = t_end / n_c
+        n_steps = n_saves * save_every
+        if n_steps < 2:
+            shape = y_end.q.shape[-1:] if batched else ()
+            return jnp.full(shape, jnp.nan, y_end.q.dtype)
+        if n_steps % 2:
+            n_c, per_block = -(-n_steps // 2), -(-n_steps // 2)
+            fine = y_end.q[None]
+        elif save_every % 2 == 0:
+            n_c, per_block, fine = n_steps // 2, save_every // 2, q_saved
+        else:
+            n_c, per_block, fine = n_steps // 2, save_every, q_saved[1::2]
+        big, blocks, ratio, repeats = t_end / n_c, n_c // per_block, n_steps / n_c, None
 
     inputs, unpack = drive_inputs(model, params, scheme, big, n_c, batched)
 
@@ -77,9 +69,10 @@ def _coarse_error(
         return scheme.step(model, params, unpack(x), y, big)
 
     _, coarse = march_compensated(
-        one, inputs, y0, params, n_c // per_block, per_block, big.dtype, lambda y: y.q
+        one, inputs, y0, params, blocks, per_block, big.dtype, lambda y: y.q, repeats
     )
-    return _estimate(fine, coarse, n_steps / n_c, scheme.order, axes)
+    err = _estimate(fine, coarse, ratio, scheme.order, axes)
+    return err if substeps is None else jnp.where(substeps % 2 == 0, err, jnp.nan)
 
 
 def _estimate(fine, coarse, ratio, order: int, axes):
