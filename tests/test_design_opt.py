@@ -128,6 +128,43 @@ def test_minimising_t90_drives_the_moment_to_its_bound(tmp_path, capsys):
     assert "improvement" in capsys.readouterr().out
 
 
+def test_an_active_constraint_is_met_on_its_bound_by_the_multipliers():
+    """The prototype lift's heat input grows as V^2 and its t_90 falls with V, so the
+    fastest lift within 100 J of heat lies where heat_input = 100 J: V* = 10 (100 /
+    heat(10 V))^(1/2). The quadratic penalty alone ends past the bound (measured 0.28
+    %, more than ctol = 1e-3); the updated multiplier's second search ends on it."""
+    from caterjax.design.constraints import RHO
+    from caterjax.design.optimize import CTOL
+
+    run = {"model": "lift", "preset": "prototype", "t_end": 6.0}
+    spec = parse_optimize_spec(
+        {
+            "sweep": run,
+            "optimize": {"objective": "t_90", "starts": 1, "max_iter": 40},
+            "design": {"V": {"init": 9.0, "lower": 8.0, "upper": 14.0}},
+            "constraint": {"heat_input": {"upper": 100.0}},
+        }
+    )
+    assert spec.ctol == CTOL == 1e-3
+    result = optimize(spec)
+    (start,) = result.starts
+    assert start["status"] == "converged" and start["passes"] >= 2
+    assert start["multipliers"][0] == 0.0  # the lower side: no bound
+    assert start["multipliers"][1] / RHO > CTOL  # the first search ended past ctol
+    model, base = spec.setup.model(1), spec.setup.base_params()
+    at_10 = metrics.evaluate(
+        model, base.replace(V=10.0), 6.0, spec.setup.dt, spec.setup.metric_dt
+    )[0]
+    best = result.best["V"]
+    # heat_input / V^2 is the same at 10 V and at the best design: V* follows from it
+    ratio = float(at_10["heat_input"]) / 100.0
+    assert result.best_metrics["heat_input"] / best**2 == pytest.approx(ratio, rel=1e-9)
+    assert best == pytest.approx(10.0 / ratio**0.5, rel=CTOL / 2)
+    (held,) = result.constraints
+    assert held["holds"] and 100.0 * (1 - CTOL) <= held["value"] <= 100.0 * (1 + CTOL)
+    assert result.improvement > 0.3 and not result.notes  # s of t_90
+
+
 BAD = [
     (
         "[design.k_E_hot]\ninit = 10.0\nlower = 20.0\nupper = 5.0",
@@ -145,6 +182,7 @@ BAD = [
     ),
     ("", "no [design.NAME] parameter given"),
     ("tol = -1.0\n[design.b]\nupper = 1.0", "sweep.tol = -1.0 is not allowed"),
+    ("[optimize]\nctol = 1.5\n[design.b]\nupper = 1.0", "optimize.ctol = 1.5 is not"),
 ]
 
 

@@ -53,3 +53,29 @@ def test_iterations_never_exceed_max_iter():
         (r,) = minimize(lambda z, aux: z - 5.0, np.zeros((1, 1)), settings)
         assert r.status == "max_iter" and r.iterations == max_iter
         np.testing.assert_allclose(r.z, [max_iter * 1e-3], rtol=1e-3)
+
+
+def test_inactive_starts_stay_put_and_a_repeated_search_reuses_its_program():
+    """Starts marked inactive are not advanced (status "inactive", 0 iterations) while
+    the others converge; a second call with the same loss and settings and other
+    per-start constants makes no new runner: its compiled programs are reused."""
+    from caterjax.optim import engine
+
+    def loss(z, aux):
+        return jnp.sum((z - aux) ** 2)
+
+    settings = Settings(optimizer="lbfgs", max_iter=50, progress=False)
+    starts = np.array([[0.0, 0.0], [3.0, 3.0], [-1.0, 2.0]])
+    aux = np.array([[1.0, 2.0], [1.0, 2.0], [1.0, 2.0]])
+    results = engine.minimize_loss(loss, starts, settings, aux, active=[True, False, True])
+    assert results[1].status == "inactive" and results[1].iterations == 0
+    np.testing.assert_array_equal(results[1].z, starts[1])
+    for r in (results[0], results[2]):
+        assert r.status == "converged"
+        np.testing.assert_allclose(r.z, [1.0, 2.0], atol=1e-6)
+    misses = engine.compiled_runner.cache_info().misses
+    again = engine.minimize_loss(loss, starts, settings, -aux)
+    assert engine.compiled_runner.cache_info().misses == misses
+    for r in again:
+        assert r.status == "converged"
+        np.testing.assert_allclose(r.z, [-1.0, -2.0], atol=1e-6)

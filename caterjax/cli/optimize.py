@@ -58,9 +58,10 @@ def run(args) -> int:
         f"{shown}"
     )
     for i, s in enumerate(result.starts):
+        passes = f" in {s['passes']} multiplier passes" if s["passes"] > 1 else ""
         print(
             f"  start {i}: {spec.objective} = {s['objective']:.6g}, {s['status']},"
-            f" {s['iterations']} iterations"
+            f" {s['iterations']} iterations{passes}"
             f"{'' if s['feasible'] else ', violates a constraint'}"
         )
     for r in result.refits:
@@ -83,6 +84,8 @@ def run(args) -> int:
     )
     for h in result.constraints:
         state = "holds" if h["holds"] else "VIOLATED"
+        if h["holds"] and not h["exactly"]:
+            state = f"holds within ctol = {spec.ctol:g} of its bound"
         print(f"  constraint {h['constraint']}: {h['value']:.6g} ({state})")
     for note in result.notes:
         print(f"note: {note}")

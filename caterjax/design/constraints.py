@@ -3,15 +3,21 @@
 A spec's `[constraint.METRIC]` table gives `lower` and/or `upper` (the metric's unit),
 e.g. `[constraint.slip_1] upper = 0.01` keeps the front segment's slip while anchored
 below 1 cm. A sweep marks each row `feasible` (1 when every constraint holds) and picks
-its best design among the ok, feasible rows. Design optimisation adds a quadratic
-exterior penalty to its scaled objective,
+its best design among the ok, feasible rows.
 
-    loss = -+objective / |objective(start)| + WEIGHT * sum_c (violation_c / scale_c)^2,
+Design optimisation enforces them by an augmented Lagrangian (Nocedal & Wright,
+"Numerical Optimization", 17.4). Each side of a constraint is an inequality g <= 0 with
+g the signed distance past its bound divided by the bound's magnitude (1 for a bound
+at 0), so g = 0.1 is 10 % past it. The scaled objective gets
 
-with violation_c the distance outside [lower, upper] and scale_c the bound's magnitude
-(or 1 for a bound at 0), so a design that violates a constraint by 10 % of its bound
-costs WEIGHT * 0.01 = 1, as much as doubling the objective. The report says at the
-best design which constraints hold.
+    sum_sides (max(0, lam + RHO g)^2 - lam^2) / (2 RHO)
+
+with one multiplier lam >= 0 per side, updated between searches as
+lam <- max(0, lam + RHO g). With lam = 0 this is the quadratic penalty
+WEIGHT * sum max(0, g)^2 (RHO = 2 WEIGHT), so a design 10 % past a bound costs
+WEIGHT * 0.01 = 1, as much as doubling the objective. A penalty alone ends past an
+active bound by about (the objective's slope) / RHO; the multiplier takes that slope
+over, so the search ends on the bound (within a tolerance, `ctol`).
 """
 
 from __future__ import annotations
@@ -20,8 +26,10 @@ import dataclasses
 import math
 
 import jax.numpy as jnp
+import numpy as np
 
-WEIGHT = 100.0
+WEIGHT = 100.0  # the quadratic penalty's weight, the scaled loss of a 100 % excess
+RHO = 2 * WEIGHT  # the augmented Lagrangian's penalty parameter
 KEYS = ("lower", "upper")
 
 
@@ -36,15 +44,20 @@ class Constraint:
     def _scale(self, bound: float) -> float:
         return abs(bound) if bound != 0 and math.isfinite(bound) else 1.0
 
-    def penalty(self, value):
-        """(violation / scale)^2 summed over both sides; traceable."""
-        low = jnp.maximum(self.lower - value, 0.0) / self._scale(self.lower)
-        high = jnp.maximum(value - self.upper, 0.0) / self._scale(self.upper)
-        return low**2 + high**2
+    def excess(self, value):
+        """(lower side, upper side) signed distances past the bounds, each divided by
+        its bound's magnitude: <= 0 where the side holds, -inf for an infinite bound
+        (traceable; value a scalar or an array, the sides stacked last)."""
+        low = (self.lower - value) / self._scale(self.lower)
+        high = (value - self.upper) / self._scale(self.upper)
+        return jnp.stack([low, high], axis=-1)
 
-    def holds(self, value):
-        """Whether value lies within [lower, upper] (NaN: does not hold)."""
-        return (value >= self.lower) & (value <= self.upper)
+    def holds(self, value, rtol: float = 0.0):
+        """Whether value lies within [lower, upper], widened on each side by rtol times
+        the bound's magnitude (NaN: does not hold)."""
+        low = self.lower - rtol * self._scale(self.lower)
+        high = self.upper + rtol * self._scale(self.upper)
+        return (value >= low) & (value <= high)
 
     def text(self) -> str:
         parts = []
@@ -76,17 +89,33 @@ def read_constraints(reader_type, source, tables: dict, allowed: tuple[str, ...]
     return tuple(out)
 
 
-def penalty(constraints, metrics: dict):
-    """WEIGHT * sum of the constraints' penalties at these metrics (traceable)."""
-    total = 0.0
-    for c in constraints:
-        total = total + c.penalty(metrics[c.metric])
-    return WEIGHT * total
+def excesses(constraints, metrics: dict):
+    """The constraints' scaled excesses (`Constraint.excess`), (..., 2 C): lower and
+    upper side of each constraint in turn."""
+    if not constraints:
+        return jnp.zeros((*jnp.shape(metrics[next(iter(metrics))]), 0))
+    return jnp.concatenate([c.excess(metrics[c.metric]) for c in constraints], axis=-1)
 
 
-def feasible(constraints, metrics: dict):
-    """Whether every constraint holds (elementwise over designs)."""
+def penalty(constraints, metrics: dict, multipliers=None):
+    """The augmented Lagrangian's term at these metrics (traceable), multipliers
+    (2 C,) one per side (`excesses`' order; default 0: the quadratic penalty)."""
+    if not constraints:
+        return 0.0
+    g = excesses(constraints, metrics)
+    lam = jnp.zeros_like(g) if multipliers is None else multipliers
+    return jnp.sum(jnp.maximum(lam + RHO * g, 0.0) ** 2 - lam**2) / (2 * RHO)
+
+
+def updated_multipliers(excess, multipliers):
+    """lam <- max(0, lam + RHO g) (numpy, any shape; excess g from `excesses`)."""
+    return np.maximum(np.asarray(multipliers) + RHO * np.asarray(excess), 0.0)
+
+
+def feasible(constraints, metrics: dict, rtol: float = 0.0):
+    """Whether every constraint holds (elementwise over designs), each bound widened
+    by rtol times its magnitude (`Constraint.holds`)."""
     ok = True
     for c in constraints:
-        ok = ok & c.holds(metrics[c.metric])
+        ok = ok & c.holds(metrics[c.metric], rtol)
     return ok

@@ -14,6 +14,12 @@ is divided by its value at the starting design, so the tolerances are relative.
 A design whose objective is not finite or whose run is flagged not ok (diverged, ran
 away, a t_90 never reached) costs a penalty with zero gradient, so a line search backs
 off; a start that ends there is reported as failed and never chosen.
+
+Constraints enter by an augmented Lagrangian (`design.constraints`): a start that ends
+more than `ctol` past a bound is searched again from where it ended with its
+multipliers updated, at most MULTIPLIER_PASSES searches in all; the others stay where
+they are. Every pass runs the same compiled program (the multipliers are per-start
+constants, the engine's aux).
 """
 
 from __future__ import annotations
@@ -39,7 +45,14 @@ from ..solvers.run_limits import saved_samples
 from ..solvers.schemes import DEFAULT_SCHEME
 from ..solvers.tolerance import MAX_REFINEMENTS, next_level
 from . import metrics
-from .constraints import Constraint, feasible, penalty, read_constraints
+from .constraints import (
+    Constraint,
+    excesses,
+    feasible,
+    penalty,
+    read_constraints,
+    updated_multipliers,
+)
 from .setup import (
     SETUP_KEYS,
     Setup,
@@ -51,8 +64,10 @@ from .setup import (
 )
 from .step_error import step_error, step_error_program
 
-OPTIMIZE_KEYS = ("objective", "maximize", *OPTIMIZER_KEYS)
+OPTIMIZE_KEYS = ("objective", "maximize", "ctol", *OPTIMIZER_KEYS)
 PENALTY = 1e6  # scaled loss of a design whose objective is not finite
+CTOL = 1e-3  # default ctol: how far past a bound (relative to it) a design still holds
+MULTIPLIER_PASSES = 8  # the most searches per start, the multipliers updated between
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
@@ -69,6 +84,7 @@ class OptimizeSpec:
     source: str
     constraints: tuple[Constraint, ...] = ()
     tol: float | None = None  # [sweep] tol: the best design's err_est (m or rad) bound
+    ctol: float = CTOL  # [optimize] ctol: a constraint holds within ctol |bound| of it
 
     @property
     def names(self) -> tuple[str, ...]:
@@ -122,8 +138,23 @@ def parse_optimize_spec(doc: dict, source: str = "<dict>") -> OptimizeSpec:
     constraints = read_constraints(
         SpecReader, source, top.get("constraint", dict, {}), metrics.names(model)
     )
+    ctol = o.get("ctol", float, CTOL)
+    if not 0 < ctol < 1:
+        o.fail(
+            f"optimize.ctol = {ctol!r} is not allowed: it must lie in (0, 1) (a fraction"
+            " of each bound's magnitude)"
+        )
     return OptimizeSpec(
-        setup, objective, maximize, tuple(free), settings, doc, source, constraints, tol
+        setup,
+        objective,
+        maximize,
+        tuple(free),
+        settings,
+        doc,
+        source,
+        constraints,
+        tol,
+        ctol,
     )
 
 
@@ -144,24 +175,26 @@ def _evaluator(spec: OptimizeSpec):
 
 
 def _loss(spec: OptimizeSpec, transform: Transform, scale: float):
-    """loss(z, aux) = -+objective / scale + constraint penalty (design.constraints;
-    PENALTY if not finite or the run is not ok), gradient by jacfwd."""
+    """loss(z, aux) = -+objective / scale + the constraints' augmented Lagrangian term
+    with multipliers aux (2 C,) (design.constraints; PENALTY if not finite or the run
+    is not ok), gradient by jacfwd."""
     evaluate = _evaluator(spec)
     sign = -1.0 if spec.maximize else 1.0
 
-    def scaled(z):
+    def scaled(z, lam):
         values, flags = evaluate(transform.to_physical(z))
-        value = sign * values[spec.objective] / scale + penalty(spec.constraints, values)
+        value = sign * values[spec.objective] / scale
+        value = value + penalty(spec.constraints, values, lam)
         value = jnp.where(flags["ok"], value, jnp.nan)
         return value, value
 
     @jax.custom_vjp
     def loss(z, aux):
-        value = scaled(z)[0]
+        value = scaled(z, aux)[0]
         return jnp.where(jnp.isfinite(value), value, PENALTY)
 
     def fwd(z, aux):
-        grad, value = jax.jacfwd(scaled, has_aux=True)(z)
+        grad, value = jax.jacfwd(scaled, has_aux=True)(z, aux)
         bad = ~jnp.isfinite(value)
         grad = jnp.where(bad | ~jnp.isfinite(grad), 0.0, grad)
         return jnp.where(bad, PENALTY, value), (grad, aux)
@@ -172,15 +205,6 @@ def _loss(spec: OptimizeSpec, transform: Transform, scale: float):
 
     loss.defvjp(fwd, bwd)
     return loss, sign
-
-
-def _run(loss, z0: np.ndarray, settings: Settings) -> list[dict]:
-    """Every start through the shared engine; status, iterations, z, loss each."""
-    results = minimize_loss(loss, z0, settings, label="optimize", penalty=PENALTY)
-    return [
-        {"z": r.z, "loss": r.loss, "status": r.status, "iterations": r.iterations}
-        for r in results
-    ]
 
 
 @dataclasses.dataclass(frozen=True)
@@ -209,27 +233,62 @@ class OptimizeResult:
     # the searches redone from the best design at a refined step (a tol not met), in
     # order: reason, objective, status, iterations; `best` is the last one's
     refits: list = dataclasses.field(default_factory=list)
+    ctol: float = CTOL  # a constraint holds within ctol times its bound's magnitude
 
 
-def _search(spec: OptimizeSpec, transform: Transform, z0: np.ndarray):
+def _search(spec: OptimizeSpec, transform: Transform, z0: np.ndarray, multipliers=None):
     """(starts, value and metrics at the starting design) of the optimisation from the
-    unconstrained starts z0 (S, p) at the spec's run; each start a dict: init, final
-    (by name), objective, feasible, status, iterations."""
+    unconstrained starts z0 (S, p) at the spec's run. A start that ends more than ctol
+    past a bound is searched again from there with its multipliers updated, at most
+    MULTIPLIER_PASSES searches; `multipliers` (S, 2 C) are the first search's (default
+    0). Each start a dict: init, final (by name), objective, feasible, status (its last
+    search's), iterations (all its searches'), passes, multipliers (its last search's,
+    lower and upper side of each constraint in turn)."""
     evaluate = jax.jit(_evaluator(spec))
     f0, start_metrics = _start(spec, evaluate)
     loss, _ = _loss(spec, transform, abs(f0) or 1.0)
+    n = len(z0)
+    z, lam = np.array(z0, dtype=float), np.zeros((n, 2 * len(spec.constraints)))
+    if multipliers is not None:
+        lam[:] = multipliers
+    status, iterations, passes = [""] * n, np.zeros(n, int), np.zeros(n, int)
+    outcome, active = [None] * n, np.ones(n, bool)
+    for k in range(MULTIPLIER_PASSES):
+        label = "optimize" if k == 0 else f"optimize, multiplier pass {k + 1}"
+        results = minimize_loss(
+            loss, z, spec.settings, lam, label, penalty=PENALTY, active=active
+        )
+        for i in np.flatnonzero(active):
+            z[i], status[i] = results[i].z, results[i].status
+            iterations[i] += results[i].iterations
+            passes[i] += 1
+            final = jnp.asarray(transform.to_physical(z[i]))
+            outcome[i] = jax.tree.map(float, evaluate(final))
+        excess = np.array([excesses(spec.constraints, values) for values, _ in outcome])
+        active = np.array(
+            [
+                bool(flags["ok"]) and not st.startswith("failed")
+                for (_, flags), st in zip(outcome, status, strict=True)
+            ]
+        )
+        active &= np.max(excess, axis=1, initial=0.0) > spec.ctol
+        if not active.any():
+            break
+        lam[active] = updated_multipliers(excess[active], lam[active])
     starts = []
-    for z, r in zip(z0, _run(loss, z0, spec.settings), strict=True):
-        final = transform.to_physical(r["z"])
-        values, flags = jax.tree.map(float, evaluate(jnp.asarray(final)))
+    for i in range(n):
+        values, flags = outcome[i]
+        ok = bool(flags["ok"])
         starts.append(
             {
-                "init": spec.named(transform.to_physical(z)),
-                "final": spec.named(final),
-                "objective": values[spec.objective] if flags["ok"] else math.nan,
-                "feasible": bool(feasible(spec.constraints, values)) and bool(flags["ok"]),
-                "status": r["status"],
-                "iterations": r["iterations"],
+                "init": spec.named(transform.to_physical(z0[i])),
+                "final": spec.named(transform.to_physical(z[i])),
+                "objective": values[spec.objective] if ok else math.nan,
+                "feasible": bool(feasible(spec.constraints, values, spec.ctol)) and ok,
+                "status": status[i],
+                "iterations": int(iterations[i]),
+                "passes": int(passes[i]),
+                "multipliers": lam[i].tolist(),
             }
         )
     return starts, f0, start_metrics
@@ -278,7 +337,7 @@ def _meet_tol(spec: OptimizeSpec, transform: Transform, best: dict):
         setup = dataclasses.replace(spec.setup, dt=first / 2**level)
         spec = dataclasses.replace(spec, setup=setup, settings=one)
         z = transform.to_unconstrained(values)[None]
-        best = _best(spec, _search(spec, transform, z)[0])
+        best = _best(spec, _search(spec, transform, z, [best["multipliers"]])[0])
         refits.append(
             {
                 "reason": f"tol: err_est {err:.3g} above tol {spec.tol:g}, dt"
@@ -309,7 +368,8 @@ def optimize(spec: OptimizeSpec) -> OptimizeResult:
         {
             "constraint": c.text(),
             "value": best_metrics[c.metric],
-            "holds": bool(c.holds(best_metrics[c.metric])),
+            "holds": bool(c.holds(best_metrics[c.metric], spec.ctol)),
+            "exactly": bool(c.holds(best_metrics[c.metric])),
         }
         for c in spec.constraints
     ]
@@ -336,6 +396,7 @@ def optimize(spec: OptimizeSpec) -> OptimizeResult:
         spec.tol,
         spec.tol is None or accuracy["best"]["err_est"] <= spec.tol,
         refits,
+        spec.ctol,
     )
 
 
@@ -386,5 +447,10 @@ def _notes(spec, best, starts, held, accuracy, improvement, refits) -> list[str]
         if not h["holds"]:
             notes.append(f"constraint {h['constraint']} does not hold at the best design")
     if not best["feasible"] and spec.constraints:
-        notes.append("no start found a design that meets every constraint")
+        notes.append(
+            "the search redone at the refined step ended at a design that violates a"
+            " constraint"
+            if refits
+            else "no start found a design that meets every constraint"
+        )
     return notes

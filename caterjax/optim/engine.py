@@ -15,6 +15,7 @@ poison the others.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 import time
 from collections.abc import Callable
@@ -181,6 +182,14 @@ def chunk_runner(loss_with_aux, opt, settings: Settings):
     return jax.jit(jax.vmap(run)), jax.jit(jax.vmap(opt.init))
 
 
+@functools.lru_cache(maxsize=4)
+def compiled_runner(loss_with_aux, settings: Settings):
+    """`chunk_runner` for this loss and settings, made once: calls that repeat a search
+    with other per-start constants (aux) or from other points reuse its compiled
+    programs (design optimisation's multiplier passes)."""
+    return chunk_runner(loss_with_aux, make_optimizer(settings), settings)
+
+
 @dataclasses.dataclass(frozen=True)
 class Iteration:
     """Progress event: every start advanced by one chunk (str() is a one-line report)."""
@@ -234,6 +243,7 @@ def minimize_loss(
     label="fit",
     perfect=-math.inf,
     penalty=math.inf,
+    active=None,
 ):
     """The multi-start loop every optimisation uses: minimise a scalar loss(z, aux)
     (differentiable in z, e.g. with a forward-mode custom VJP) from each row of
@@ -244,14 +254,18 @@ def minimize_loss(
     below `perfect`; failed when the loss or z is not finite or the loss >= `penalty`
     (then frozen, never poisoning the others); "max_iter" when the budget ran out.
     `settings.progress`, if set, is called with an `Iteration` after each chunk.
+    active: None, or (S,) bools: the starts that are False stay where they are (status
+    "inactive", 0 iterations), in the same compiled program as the others.
     """
     settings = dataclasses.replace(settings, chunk=min(settings.chunk, settings.max_iter))
-    run, init = chunk_runner(loss, make_optimizer(settings), settings)
+    run, init = compiled_runner(loss, settings)
     z = jnp.asarray(z_starts)
     aux = jnp.zeros((len(z), 0)) if aux is None else jnp.asarray(aux)
     state = init(z)
     n = len(z_starts)
     status = np.array([""] * n, dtype=object)
+    if active is not None:
+        status[~np.asarray(active, bool)] = "inactive"
     last = np.full(n, np.inf)
     iterations = np.zeros(n, dtype=int)
     t0 = time.perf_counter()
@@ -278,7 +292,10 @@ def minimize_loss(
                 status[s] = "converged"
             last[s] = value[s]
         if settings.progress:
-            alive = [v for v, st in zip(value, status, strict=True) if st[:1] != "f"]
+            kept = ("failed", "inactive")
+            alive = [
+                v for v, st in zip(value, status, strict=True) if not st.startswith(kept)
+            ]
             settings.progress(
                 Iteration(
                     label,
