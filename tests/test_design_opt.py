@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import json
 from pathlib import Path
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
@@ -128,25 +129,38 @@ def test_minimising_t90_drives_the_moment_to_its_bound(tmp_path, capsys):
     assert "improvement" in capsys.readouterr().out
 
 
-def test_an_active_constraint_is_met_on_its_bound_by_the_multipliers():
+def test_an_active_constraint_is_met_on_its_bound_by_the_multipliers(tmp_path, capsys):
     """The prototype lift's heat input grows as V^2 and its t_90 falls with V, so the
     fastest lift within 100 J of heat lies where heat_input = 100 J: V* = 10 (100 /
     heat(10 V))^(1/2). The quadratic penalty alone ends past the bound (measured 0.28
-    %, more than ctol = 1e-3); the updated multiplier's second search ends on it."""
+    %, more than ctol = 1e-3); the updated multiplier's second search ends on it. From
+    the command line, which prints the bound's sensitivity."""
     from caterjax.design.constraints import RHO
     from caterjax.design.optimize import CTOL
 
-    run = {"model": "lift", "preset": "prototype", "t_end": 6.0}
-    spec = parse_optimize_spec(
-        {
-            "sweep": run,
-            "optimize": {"objective": "t_90", "starts": 1, "max_iter": 40},
-            "design": {"V": {"init": 9.0, "lower": 8.0, "upper": 14.0}},
-            "constraint": {"heat_input": {"upper": 100.0}},
-        }
+    path = tmp_path / "opt.toml"
+    path.write_text(
+        """
+        [sweep]
+        model = "lift"
+        preset = "prototype"
+        t_end = 6.0
+        [optimize]
+        objective = "t_90"
+        starts = 1
+        max_iter = 40
+        [design.V]
+        init = 9.0
+        lower = 8.0
+        upper = 14.0
+        [constraint.heat_input]
+        upper = 100.0
+        """
     )
+    spec = load_optimize_spec(path)
     assert spec.ctol == CTOL == 1e-3
-    result = optimize(spec)
+    assert main(["optimize", str(path), "--out", str(tmp_path / "out")]) == 0
+    result = SimpleNamespace(**json.loads((tmp_path / "out" / "optimize.json").read_text()))
     (start,) = result.starts
     assert start["status"] == "converged" and start["passes"] >= 2
     assert start["multipliers"][0] == 0.0  # the lower side: no bound
@@ -163,6 +177,20 @@ def test_an_active_constraint_is_met_on_its_bound_by_the_multipliers():
     (held,) = result.constraints
     assert held["holds"] and 100.0 * (1 - CTOL) <= held["value"] <= 100.0 * (1 + CTOL)
     assert result.improvement > 0.3 and not result.notes  # s of t_90
+    # the multiplier's d t_90 / d bound against the chain rule: t_90*(E) = t_90(V*(E)),
+    # dV*/dE = V* / (2 E), t_90'(V*) by central differences with step 1e-3 V* (at
+    # 1e-2 and 3e-3 V* the same to 2.2e-4 relative; measured agreement 1e-5)
+    v_star, step = 10.0 / ratio**0.5, 1e-3 * 10.0 / ratio**0.5
+
+    def t90(v):
+        args = (base.replace(V=v), 6.0, spec.setup.dt, spec.setup.metric_dt)
+        return float(metrics.evaluate(model, *args)[0]["t_90"])
+
+    slope = (t90(v_star + step) - t90(v_star - step)) / (2 * step)
+    assert held["sensitivity"]["lower"] is None  # s per J
+    assert held["sensitivity"]["upper"] == pytest.approx(slope * v_star / 200.0, rel=1e-3)
+    shown = f"d t_90 / d upper bound {held['sensitivity']['upper']:+.3g} s per J"
+    assert shown in capsys.readouterr().out
 
 
 BAD = [

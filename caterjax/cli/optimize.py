@@ -86,7 +86,13 @@ def run(args) -> int:
         state = "holds" if h["holds"] else "VIOLATED"
         if h["holds"] and not h["exactly"]:
             state = f"holds within ctol = {spec.ctol:g} of its bound"
-        print(f"  constraint {h['constraint']}: {h['value']:.6g} ({state})")
+        shadow = "".join(
+            f"; d {spec.objective} / d {side} bound {x:+.3g} {unit} per"
+            f" {metrics.unit(model, h['metric']) or '1'}"
+            for side, x in h["sensitivity"].items()
+            if x
+        )
+        print(f"  constraint {h['constraint']}: {h['value']:.6g} ({state}){shadow}")
     for note in result.notes:
         print(f"note: {note}")
     print(f"wrote {out}/optimize.json ({seconds:.1f} s)")

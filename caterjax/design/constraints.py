@@ -41,22 +41,24 @@ class Constraint:
     lower: float = -math.inf
     upper: float = math.inf
 
-    def _scale(self, bound: float) -> float:
+    def magnitude(self, bound: float) -> float:
+        """|bound|, or 1 for a bound at 0 or infinite: what a side's excess is
+        measured in."""
         return abs(bound) if bound != 0 and math.isfinite(bound) else 1.0
 
     def excess(self, value):
         """(lower side, upper side) signed distances past the bounds, each divided by
         its bound's magnitude: <= 0 where the side holds, -inf for an infinite bound
         (traceable; value a scalar or an array, the sides stacked last)."""
-        low = (self.lower - value) / self._scale(self.lower)
-        high = (value - self.upper) / self._scale(self.upper)
+        low = (self.lower - value) / self.magnitude(self.lower)
+        high = (value - self.upper) / self.magnitude(self.upper)
         return jnp.stack([low, high], axis=-1)
 
     def holds(self, value, rtol: float = 0.0):
         """Whether value lies within [lower, upper], widened on each side by rtol times
         the bound's magnitude (NaN: does not hold)."""
-        low = self.lower - rtol * self._scale(self.lower)
-        high = self.upper + rtol * self._scale(self.upper)
+        low = self.lower - rtol * self.magnitude(self.lower)
+        high = self.upper + rtol * self.magnitude(self.upper)
         return (value >= low) & (value <= high)
 
     def text(self) -> str:
@@ -110,6 +112,31 @@ def penalty(constraints, metrics: dict, multipliers=None):
 def updated_multipliers(excess, multipliers):
     """lam <- max(0, lam + RHO g) (numpy, any shape; excess g from `excesses`)."""
     return np.maximum(np.asarray(multipliers) + RHO * np.asarray(excess), 0.0)
+
+
+def bound_sensitivities(constraints, metrics: dict, multipliers, scale: float, sign):
+    """d(optimum)/d(bound) for each constraint's lower and upper bound (objective units
+    per metric unit; None for an infinite bound), from the multipliers of the search that
+    ended at these metrics. That search's minimiser is stationary for the objective plus
+    lam_hat g with lam_hat = max(0, lam + RHO g) (`updated_multipliers`), so lam_hat is
+    the multiplier there: relaxing a side by d (its g <= d / |bound|) moves the scaled
+    loss sign * objective / scale by -lam_hat d / |bound|. Exact as far as the search
+    converged; 0 for a side that is not active."""
+    lam = updated_multipliers(np.asarray(excesses(constraints, metrics)), multipliers)
+    out = []
+    for c, (low, high) in zip(constraints, lam.reshape(-1, 2), strict=True):
+        per = {}
+        for side, bound, lam_hat, way in (
+            ("lower", c.lower, low, 1),
+            ("upper", c.upper, high, -1),
+        ):
+            per[side] = (
+                float(way * sign * lam_hat * scale / c.magnitude(bound))
+                if math.isfinite(bound) and np.isfinite(lam_hat)
+                else None
+            )
+        out.append(per)
+    return out
 
 
 def feasible(constraints, metrics: dict, rtol: float = 0.0):

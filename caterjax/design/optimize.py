@@ -47,6 +47,7 @@ from ..solvers.tolerance import MAX_REFINEMENTS, next_level
 from . import metrics
 from .constraints import (
     Constraint,
+    bound_sensitivities,
     excesses,
     feasible,
     penalty,
@@ -364,14 +365,19 @@ def optimize(spec: OptimizeSpec) -> OptimizeResult:
     best_metrics, _ = jax.tree.map(float, evaluate(jnp.asarray(best_values)))
     sign = -1.0 if spec.maximize else 1.0
     improvement = -sign * (best_metrics[spec.objective] - f0)
+    sensitivities = bound_sensitivities(
+        spec.constraints, best_metrics, best["multipliers"], abs(f0) or 1.0, sign
+    )
     held = [
         {
             "constraint": c.text(),
+            "metric": c.metric,
             "value": best_metrics[c.metric],
             "holds": bool(c.holds(best_metrics[c.metric], spec.ctol)),
             "exactly": bool(c.holds(best_metrics[c.metric])),
+            "sensitivity": per,
         }
-        for c in spec.constraints
+        for c, per in zip(spec.constraints, sensitivities, strict=True)
     ]
     program = step_error_program(run.setup, spec.names)
     accuracy = {
