@@ -129,32 +129,39 @@ def test_minimising_t90_drives_the_moment_to_its_bound(tmp_path, capsys):
     assert "improvement" in capsys.readouterr().out
 
 
-def test_an_active_constraint_is_met_on_its_bound_by_the_multipliers(tmp_path, capsys):
+@pytest.mark.parametrize(
+    ("maximize", "side", "init"), [(False, "upper", 9.0), (True, "lower", 12.0)]
+)
+def test_an_active_constraint_is_met_on_its_bound_by_the_multipliers(
+    tmp_path, capsys, maximize, side, init
+):
     """The prototype lift's heat input grows as V^2 and its t_90 falls with V, so the
-    fastest lift within 100 J of heat lies where heat_input = 100 J: V* = 10 (100 /
-    heat(10 V))^(1/2). The quadratic penalty alone ends past the bound (measured 0.28
-    %, more than ctol = 1e-3); the updated multiplier's second search ends on it. From
-    the command line, which prints the bound's sensitivity."""
+    fastest lift within 100 J of heat (and the slowest with at least 100 J) lies where
+    heat_input = 100 J: V* = 10 (100 / heat(10 V))^(1/2). The quadratic penalty alone
+    ends past the bound (measured 0.28 % for the fastest, more than ctol = 1e-3); the
+    updated multiplier's next search ends on it. From the command line, which prints
+    the bound's sensitivity: in both problems d t_90* / d bound = t_90'(V*) V* / (2 E)."""
     from caterjax.design.constraints import RHO
     from caterjax.design.optimize import CTOL
 
     path = tmp_path / "opt.toml"
     path.write_text(
-        """
+        f"""
         [sweep]
         model = "lift"
         preset = "prototype"
         t_end = 6.0
         [optimize]
         objective = "t_90"
+        maximize = {str(maximize).lower()}
         starts = 1
         max_iter = 40
         [design.V]
-        init = 9.0
+        init = {init}
         lower = 8.0
         upper = 14.0
         [constraint.heat_input]
-        upper = 100.0
+        {side} = 100.0
         """
     )
     spec = load_optimize_spec(path)
@@ -162,9 +169,10 @@ def test_an_active_constraint_is_met_on_its_bound_by_the_multipliers(tmp_path, c
     assert main(["optimize", str(path), "--out", str(tmp_path / "out")]) == 0
     result = SimpleNamespace(**json.loads((tmp_path / "out" / "optimize.json").read_text()))
     (start,) = result.starts
+    index, other = (1, "lower") if side == "upper" else (0, "upper")
     assert start["status"] == "converged" and start["passes"] >= 2
-    assert start["multipliers"][0] == 0.0  # the lower side: no bound
-    assert start["multipliers"][1] / RHO > CTOL  # the first search ended past ctol
+    assert start["multipliers"][1 - index] == 0.0  # the other side: no bound
+    assert start["multipliers"][index] / RHO > CTOL  # the first search ended past ctol
     model, base = spec.setup.model(1), spec.setup.base_params()
     at_10 = metrics.evaluate(
         model, base.replace(V=10.0), 6.0, spec.setup.dt, spec.setup.metric_dt
@@ -176,7 +184,7 @@ def test_an_active_constraint_is_met_on_its_bound_by_the_multipliers(tmp_path, c
     assert best == pytest.approx(10.0 / ratio**0.5, rel=CTOL / 2)
     (held,) = result.constraints
     assert held["holds"] and 100.0 * (1 - CTOL) <= held["value"] <= 100.0 * (1 + CTOL)
-    assert result.improvement > 0.3 and not result.notes  # s of t_90
+    assert abs(result.improvement) > 0.3 and not result.notes  # s of t_90
     # the multiplier's d t_90 / d bound against the chain rule: t_90*(E) = t_90(V*(E)),
     # dV*/dE = V* / (2 E), t_90'(V*) by central differences with step 1e-3 V* (at
     # 1e-2 and 3e-3 V* the same to 2.2e-4 relative; measured agreement 1e-5)
@@ -187,9 +195,9 @@ def test_an_active_constraint_is_met_on_its_bound_by_the_multipliers(tmp_path, c
         return float(metrics.evaluate(model, *args)[0]["t_90"])
 
     slope = (t90(v_star + step) - t90(v_star - step)) / (2 * step)
-    assert held["sensitivity"]["lower"] is None  # s per J
-    assert held["sensitivity"]["upper"] == pytest.approx(slope * v_star / 200.0, rel=1e-3)
-    shown = f"d t_90 / d upper bound {held['sensitivity']['upper']:+.3g} s per J"
+    assert held["sensitivity"][other] is None  # s per J
+    assert held["sensitivity"][side] == pytest.approx(slope * v_star / 200.0, rel=1e-3)
+    shown = f"d t_90 / d {side} bound {held['sensitivity'][side]:+.3g} s per J"
     assert shown in capsys.readouterr().out
 
 
