@@ -4,7 +4,8 @@ The public API, re-exported from the layers (models -> solvers -> optim -> infer
 design -> io, report -> cli; docs/architecture.md).
 """
 
-from .design.optimize import load_optimize_spec, optimize
+from .design.optimize import optimize
+from .design.optimize_spec import load_optimize_spec
 from .design.spec import load_spec, parse_spec
 from .design.sweep import run_sweep
 from .errors import InputError

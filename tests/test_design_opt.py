@@ -12,7 +12,8 @@ import pytest
 
 from caterjax.cli.main import main
 from caterjax.design import metrics
-from caterjax.design.optimize import load_optimize_spec, optimize, parse_optimize_spec
+from caterjax.design.optimize import optimize
+from caterjax.design.optimize_spec import load_optimize_spec, parse_optimize_spec
 from caterjax.design.spec import parse_spec
 from caterjax.design.sweep import run_sweep
 from caterjax.errors import InputError
@@ -142,7 +143,7 @@ def test_an_active_constraint_is_met_on_its_bound_by_the_multipliers(
     updated multiplier's next search ends on it. From the command line, which prints
     the bound's sensitivity: in both problems d t_90* / d bound = t_90'(V*) V* / (2 E)."""
     from caterjax.design.constraints import RHO
-    from caterjax.design.optimize import CTOL
+    from caterjax.design.optimize_spec import CTOL
 
     path = tmp_path / "opt.toml"
     path.write_text(

@@ -164,7 +164,7 @@ def test_lm_is_refused_for_a_scalar_objective():
 
 
 def test_lm_is_refused_in_a_design_spec():
-    from caterjax.design.optimize import parse_optimize_spec
+    from caterjax.design.optimize_spec import parse_optimize_spec
 
     doc = {
         "sweep": {"model": "crawl", "t_end": 2.0},

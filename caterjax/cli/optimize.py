@@ -20,7 +20,8 @@ def run(args) -> int:
     import jax.numpy as jnp
 
     from ..design import metrics
-    from ..design.optimize import load_optimize_spec, optimize
+    from ..design.optimize import optimize
+    from ..design.optimize_spec import load_optimize_spec
     from ..io.files import write_json
     from ..models.protocol import coordinate_unit
     from ..version import version

@@ -7,9 +7,10 @@ cost_of_transport, ...) of the spec's [sweep] run over the [design.NAME] paramet
 within their bounds, from several starts (format in sweeps/README.md). The bounds are
 the fitting engine's transforms (`caterjax.fitting.Transform`): optax L-BFGS (or Adam)
 works in unconstrained coordinates z. The objective's gradient comes from forward mode
-(jacfwd over a handful of parameters, cheaper than reverse mode through a long scan:
-PERFORMANCE_NOTES), and all starts run vmapped in one compiled program. The objective
-is divided by its value at the starting design, so the tolerances are relative.
+(jacfwd over a handful of parameters, cheaper than reverse mode through a long scan,
+which must keep every step's state), and all starts run vmapped in one compiled
+program. The objective is divided by its value at the starting design, so the
+tolerances are relative.
 
 A design whose objective is not finite or whose run is flagged not ok (diverged, ran
 away, a t_90 never reached) costs a penalty with zero gradient, so a line search backs
@@ -32,135 +33,24 @@ import jax.numpy as jnp
 import numpy as np
 
 from ..errors import InputError
-from ..io.toml import read_toml
-from ..optim.bounds import FreeParameter, Transform, default_bounds
-from ..optim.engine import (
-    OPTIMIZER_KEYS,
-    SCALAR_OPTIMIZERS,
-    Settings,
-    minimize_loss,
-    start_points,
-)
+from ..optim.bounds import Transform
+from ..optim.engine import minimize_loss, start_points
 from ..solvers.run_limits import saved_samples
 from ..solvers.schemes import DEFAULT_SCHEME
 from ..solvers.tolerance import MAX_REFINEMENTS, next_level
 from . import metrics
 from .constraints import (
-    Constraint,
     bound_sensitivities,
     excesses,
     feasible,
     penalty,
-    read_constraints,
     updated_multipliers,
 )
-from .setup import (
-    SETUP_KEYS,
-    Setup,
-    SpecReader,
-    check_metric,
-    check_name,
-    read_setup,
-    read_tol,
-)
+from .optimize_spec import CTOL, OptimizeSpec
 from .step_error import step_error, step_error_program
 
-OPTIMIZE_KEYS = ("objective", "maximize", "ctol", *OPTIMIZER_KEYS)
 PENALTY = 1e6  # scaled loss of a design whose objective is not finite
-CTOL = 1e-3  # default ctol: how far past a bound (relative to it) a design still holds
 MULTIPLIER_PASSES = 8  # the most searches per start, the multipliers updated between
-
-
-@dataclasses.dataclass(frozen=True, eq=False)
-class OptimizeSpec:
-    """A validated optimisation: the run, the objective metric, the design parameters
-    (initial value and bounds, in their units) and the optimiser settings."""
-
-    setup: Setup
-    objective: str
-    maximize: bool
-    free: tuple[FreeParameter, ...]
-    settings: Settings
-    document: dict
-    source: str
-    constraints: tuple[Constraint, ...] = ()
-    tol: float | None = None  # [sweep] tol: the best design's err_est (m or rad) bound
-    ctol: float = CTOL  # [optimize] ctol: a constraint holds within ctol |bound| of it
-
-    @property
-    def names(self) -> tuple[str, ...]:
-        return tuple(f.name for f in self.free)
-
-    def named(self, values) -> dict:
-        """Design values (p,) -> {name: float}."""
-        return dict(zip(self.names, np.asarray(values).tolist(), strict=True))
-
-
-def parse_optimize_spec(doc: dict, source: str = "<dict>") -> OptimizeSpec:
-    """Validate an optimisation spec given as a nested dict (the parsed TOML)."""
-    top = SpecReader(
-        source, "", doc, ("title", "sweep", "optimize", "design", "constraint")
-    )
-    r = SpecReader(source, "sweep", top.get("sweep", dict), (*SETUP_KEYS, "set", "tol"))
-    setup = read_setup(r)
-    tol = read_tol(r)
-    if len(setup.n_segments) != 1:
-        r.fail(f"sweep.n_segments = {list(setup.n_segments)}: optimize takes one value")
-    o = SpecReader(source, "optimize", top.get("optimize", dict, {}), OPTIMIZE_KEYS)
-    objective = o.get("objective", str, setup.model_type.default_objective)
-    check_metric(o, "optimize.objective", objective, setup)
-    base = setup.base_params()
-    free = []
-    designs = top.get("design", dict, {})
-    if not designs:
-        top.fail("no [design.NAME] parameter given; allowed: at least one")
-    for name, table in designs.items():
-        d = SpecReader(source, f"design.{name}", table, ("init", "lower", "upper"))
-        check_name(d, f"design.{name}", name, setup)
-        lo, hi = default_bounds(setup.params_type, name)
-        param = FreeParameter(
-            name,
-            d.get("init", float, float(np.asarray(getattr(base, name)))),
-            d.get("lower", float, lo),
-            d.get("upper", float, hi),
-        )
-        try:
-            param.check("design")
-        except InputError as err:
-            d.fail(str(err))
-        ends = [x for x in (param.lower, param.upper) if math.isfinite(x)]
-        setup.check_values(d, f"design.{name}", {name: np.array([param.init, *ends])})
-        free.append(param)
-    settings = o.settings(
-        SCALAR_OPTIMIZERS, optimizer="lbfgs", max_iter=50, ftol=1e-9, profile=False
-    )
-    model = setup.model(setup.n_segments[0])
-    maximize = o.get("maximize", bool, metrics.maximize_default(model, objective))
-    constraints = read_constraints(
-        SpecReader, source, top.get("constraint", dict, {}), metrics.names(model)
-    )
-    ctol = o.get("ctol", float, CTOL)
-    if not 0 < ctol < 1:
-        o.fail(
-            f"optimize.ctol = {ctol!r} is not allowed: it must lie in (0, 1) (a fraction"
-            " of each bound's magnitude)"
-        )
-    return OptimizeSpec(
-        setup,
-        objective,
-        maximize,
-        tuple(free),
-        settings,
-        doc,
-        source,
-        constraints,
-        tol,
-        ctol,
-    )
-
-
-def load_optimize_spec(path) -> OptimizeSpec:
-    return parse_optimize_spec(read_toml(path, "spec"), str(path))
 
 
 def _evaluator(spec: OptimizeSpec):

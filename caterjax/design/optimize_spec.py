@@ -1,0 +1,121 @@
+"""Design optimisation specs: `[sweep]` (one run), `[optimize]`, `[design.NAME]` and
+`[constraint.METRIC]` tables, validated into an `OptimizeSpec` (format in
+sweeps/README.md, "[optimize] and [design.NAME]"); `design.optimize` runs them."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+
+from ..errors import InputError
+from ..io.toml import read_toml
+from ..optim.bounds import FreeParameter, default_bounds
+from ..optim.engine import OPTIMIZER_KEYS, SCALAR_OPTIMIZERS, Settings
+from . import metrics
+from .constraints import Constraint, read_constraints
+from .setup import (
+    SETUP_KEYS,
+    Setup,
+    SpecReader,
+    check_metric,
+    check_name,
+    read_setup,
+    read_tol,
+)
+
+OPTIMIZE_KEYS = ("objective", "maximize", "ctol", *OPTIMIZER_KEYS)
+CTOL = 1e-3  # default ctol: how far past a bound (relative to it) a design still holds
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class OptimizeSpec:
+    """A validated optimisation: the run, the objective metric, the design parameters
+    (initial value and bounds, in their units) and the optimiser settings."""
+
+    setup: Setup
+    objective: str
+    maximize: bool
+    free: tuple[FreeParameter, ...]
+    settings: Settings
+    document: dict
+    source: str
+    constraints: tuple[Constraint, ...] = ()
+    tol: float | None = None  # [sweep] tol: the best design's err_est (m or rad) bound
+    ctol: float = CTOL  # [optimize] ctol: a constraint holds within ctol |bound| of it
+
+    @property
+    def names(self) -> tuple[str, ...]:
+        return tuple(f.name for f in self.free)
+
+    def named(self, values) -> dict:
+        """Design values (p,) -> {name: float}."""
+        return dict(zip(self.names, np.asarray(values).tolist(), strict=True))
+
+
+def parse_optimize_spec(doc: dict, source: str = "<dict>") -> OptimizeSpec:
+    """Validate an optimisation spec given as a nested dict (the parsed TOML)."""
+    top = SpecReader(
+        source, "", doc, ("title", "sweep", "optimize", "design", "constraint")
+    )
+    r = SpecReader(source, "sweep", top.get("sweep", dict), (*SETUP_KEYS, "set", "tol"))
+    setup = read_setup(r)
+    tol = read_tol(r)
+    if len(setup.n_segments) != 1:
+        r.fail(f"sweep.n_segments = {list(setup.n_segments)}: optimize takes one value")
+    o = SpecReader(source, "optimize", top.get("optimize", dict, {}), OPTIMIZE_KEYS)
+    objective = o.get("objective", str, setup.model_type.default_objective)
+    check_metric(o, "optimize.objective", objective, setup)
+    base = setup.base_params()
+    free = []
+    designs = top.get("design", dict, {})
+    if not designs:
+        top.fail("no [design.NAME] parameter given; allowed: at least one")
+    for name, table in designs.items():
+        d = SpecReader(source, f"design.{name}", table, ("init", "lower", "upper"))
+        check_name(d, f"design.{name}", name, setup)
+        lo, hi = default_bounds(setup.params_type, name)
+        param = FreeParameter(
+            name,
+            d.get("init", float, float(np.asarray(getattr(base, name)))),
+            d.get("lower", float, lo),
+            d.get("upper", float, hi),
+        )
+        try:
+            param.check("design")
+        except InputError as err:
+            d.fail(str(err))
+        ends = [x for x in (param.lower, param.upper) if math.isfinite(x)]
+        setup.check_values(d, f"design.{name}", {name: np.array([param.init, *ends])})
+        free.append(param)
+    settings = o.settings(
+        SCALAR_OPTIMIZERS, optimizer="lbfgs", max_iter=50, ftol=1e-9, profile=False
+    )
+    model = setup.model(setup.n_segments[0])
+    maximize = o.get("maximize", bool, metrics.maximize_default(model, objective))
+    constraints = read_constraints(
+        SpecReader, source, top.get("constraint", dict, {}), metrics.names(model)
+    )
+    ctol = o.get("ctol", float, CTOL)
+    if not 0 < ctol < 1:
+        o.fail(
+            f"optimize.ctol = {ctol!r} is not allowed: it must lie in (0, 1) (a fraction"
+            " of each bound's magnitude)"
+        )
+    return OptimizeSpec(
+        setup,
+        objective,
+        maximize,
+        tuple(free),
+        settings,
+        doc,
+        source,
+        constraints,
+        tol,
+        ctol,
+    )
+
+
+def load_optimize_spec(path) -> OptimizeSpec:
+    return parse_optimize_spec(read_toml(path, "spec"), str(path))
