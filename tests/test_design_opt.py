@@ -202,6 +202,26 @@ def test_an_active_constraint_is_met_on_its_bound_by_the_multipliers(
     assert shown in capsys.readouterr().out
 
 
+def test_an_infeasible_bound_stops_the_multiplier_passes_and_is_reported():
+    """No V in [8, 14] V keeps the prototype lift within 10 J (55 J at 8 V): the
+    multiplier's update does not halve the excess, so the passes stop after the
+    second, and the result says the bound is violated and that no start met it."""
+    spec = parse_optimize_spec(
+        {
+            "sweep": {"model": "lift", "preset": "prototype", "t_end": 6.0},
+            "optimize": {"objective": "t_90", "starts": 1, "max_iter": 10},
+            "design": {"V": {"init": 9.0, "lower": 8.0, "upper": 14.0}},
+            "constraint": {"heat_input": {"upper": 10.0}},
+        }
+    )
+    result = optimize(spec)
+    (start,) = result.starts
+    assert start["passes"] == 2 and not start["feasible"]
+    assert result.best["V"] == pytest.approx(8.0, abs=0.05)  # pushed to its bound
+    assert not result.constraints[0]["holds"] and result.best_metrics["heat_input"] > 50
+    assert "no start found a design that meets every constraint" in result.notes
+
+
 BAD = [
     (
         "[design.k_E_hot]\ninit = 10.0\nlower = 20.0\nupper = 5.0",

@@ -51,6 +51,7 @@ from .step_error import step_error, step_error_program
 
 PENALTY = 1e6  # scaled loss of a design whose objective is not finite
 MULTIPLIER_PASSES = 8  # the most searches per start, the multipliers updated between
+PROGRESS = 0.5  # ... while each update at least halves the start's largest excess
 
 
 def _evaluator(spec: OptimizeSpec):
@@ -131,8 +132,9 @@ def _search(spec: OptimizeSpec, transform: Transform, z0: np.ndarray, multiplier
     """(starts, value and metrics at the starting design) of the optimisation from the
     unconstrained starts z0 (S, p) at the spec's run. A start that ends more than ctol
     past a bound is searched again from there with its multipliers updated, at most
-    MULTIPLIER_PASSES searches; `multipliers` (S, 2 C) are the first search's (default
-    0). Each start a dict: init, final (by name), objective, feasible, status (its last
+    MULTIPLIER_PASSES searches and only while each update at least halves its largest
+    excess (PROGRESS); `multipliers` (S, 2 C) are the first search's (default 0).
+    Each start a dict: init, final (by name), objective, feasible, status (its last
     search's), iterations (all its searches'), passes, multipliers (its last search's,
     lower and upper side of each constraint in turn)."""
     evaluate = jax.jit(_evaluator(spec))
@@ -144,6 +146,7 @@ def _search(spec: OptimizeSpec, transform: Transform, z0: np.ndarray, multiplier
         lam[:] = multipliers
     status, iterations, passes = [""] * n, np.zeros(n, int), np.zeros(n, int)
     outcome, active = [None] * n, np.ones(n, bool)
+    worst = np.full(n, np.inf)  # each start's largest excess after its last search
     for k in range(MULTIPLIER_PASSES):
         label = "optimize" if k == 0 else f"optimize, multiplier pass {k + 1}"
         results = minimize_loss(
@@ -155,17 +158,22 @@ def _search(spec: OptimizeSpec, transform: Transform, z0: np.ndarray, multiplier
             passes[i] += 1
             final = jnp.asarray(transform.to_physical(z[i]))
             outcome[i] = jax.tree.map(float, evaluate(final))
-        excess = np.array([excesses(spec.constraints, values) for values, _ in outcome])
-        active = np.array(
-            [
-                bool(flags["ok"]) and not st.startswith("failed")
-                for (_, flags), st in zip(outcome, status, strict=True)
-            ]
-        )
-        active &= np.max(excess, axis=1, initial=0.0) > spec.ctol
+            excess = np.asarray(excesses(spec.constraints, outcome[i][0]))
+            before, worst[i] = worst[i], np.max(excess, initial=0.0)
+            # searched again only while past ctol, its run ok, and the last update of
+            # its multipliers at least halved its excess (an infeasible bound does not)
+            if (
+                k + 1 < MULTIPLIER_PASSES
+                and worst[i] > spec.ctol
+                and outcome[i][1]["ok"]
+                and not status[i].startswith("failed")
+                and worst[i] <= PROGRESS * before
+            ):
+                lam[i] = updated_multipliers(excess, lam[i])
+            else:
+                active[i] = False
         if not active.any():
             break
-        lam[active] = updated_multipliers(excess[active], lam[active])
     starts = []
     for i in range(n):
         values, flags = outcome[i]
