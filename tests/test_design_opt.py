@@ -222,6 +222,31 @@ def test_an_infeasible_bound_stops_the_multiplier_passes_and_is_reported():
     assert "no start found a design that meets every constraint" in result.notes
 
 
+def test_a_failed_start_is_not_reported_as_violating_a_constraint(
+    tmp_path, capsys, monkeypatch
+):
+    """A start whose run failed (objective NaN) is not feasible, but the printed report
+    says it failed, not that it violates a constraint (the spec has none)."""
+    from caterjax.design import optimize as optimize_module
+    from caterjax.design.optimize import OptimizeResult
+
+    start = {"init": {"b": 0.5}, "final": {"b": 0.4}, "passes": 1, "iterations": 3}
+    failed = dict(start, objective=float("nan"), feasible=False, status="failed: x")
+    kept = dict(start, objective=1.0, feasible=True, status="converged")
+    step = {"dt_used": 0.01, "err_est": 1e-5, "metric_error": {"mean_speed": 0.0}}
+    fake = OptimizeResult(
+        "mean_speed", True, {"b": 0.5}, 0.9, {}, {"b": 0.4}, 1.0, {}, 0.1, 0.11,
+        [kept, failed], accuracy={"start": step, "best": step},
+    )  # fmt: skip
+    monkeypatch.setattr(optimize_module, "optimize", lambda spec: fake)
+    path = tmp_path / "opt.toml"
+    path.write_text('[sweep]\nmodel = "crawl"\nt_end = 1.0\n[design.b]\nupper = 1.0\n')
+    assert main(["optimize", str(path), "--out", str(tmp_path / "out")]) == 0
+    out = capsys.readouterr().out
+    assert "start 1: mean_speed = nan, failed: x, 3 iterations\n" in out
+    assert "violates" not in out
+
+
 BAD = [
     (
         "[design.k_E_hot]\ninit = 10.0\nlower = 20.0\nupper = 5.0",

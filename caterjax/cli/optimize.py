@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import math
 import time
 
 from .common import prepare_out, report_progress
@@ -60,10 +61,12 @@ def run(args) -> int:
     )
     for i, s in enumerate(result.starts):
         passes = f" in {s['passes']} multiplier passes" if s["passes"] > 1 else ""
+        # a failed start (objective NaN) is infeasible too, but violates no constraint
+        violates = not s["feasible"] and math.isfinite(s["objective"])
         print(
             f"  start {i}: {spec.objective} = {s['objective']:.6g}, {s['status']},"
             f" {s['iterations']} iterations{passes}"
-            f"{'' if s['feasible'] else ', violates a constraint'}"
+            f"{', violates a constraint' if violates else ''}"
         )
     for r in result.refits:
         print(
