@@ -5,10 +5,11 @@ e.g. `[constraint.slip_1] upper = 0.01` keeps the front segment's slip while anc
 below 1 cm. A sweep marks each row `feasible` (1 when every constraint holds) and picks
 its best design among the ok, feasible rows.
 
-Design optimisation enforces them by an augmented Lagrangian (Nocedal & Wright,
-"Numerical Optimization", 17.4). Each side of a constraint is an inequality g <= 0 with
-g the signed distance past its bound divided by the bound's magnitude (1 for a bound
-at 0), so g = 0.1 is 10 % past it. The scaled objective gets
+Design optimisation enforces them by an augmented Lagrangian (Rockafellar's form for
+inequalities; Nocedal & Wright, "Numerical Optimization", chapter 17). Each side of a
+constraint is an inequality g <= 0 with g the signed distance past its bound divided by
+the bound's magnitude (1 for a bound at 0), so g = 0.1 is 10 % past it. The scaled
+objective gets
 
     sum_sides (max(0, lam + RHO g)^2 - lam^2) / (2 RHO)
 
