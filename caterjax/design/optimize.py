@@ -128,15 +128,22 @@ class OptimizeResult:
     ctol: float = CTOL  # a constraint holds within ctol times its bound's magnitude
 
 
-def _search(spec: OptimizeSpec, transform: Transform, z0: np.ndarray, multipliers=None):
+def _search(
+    spec: OptimizeSpec,
+    transform: Transform,
+    z0: np.ndarray,
+    multipliers=None,
+    label: str = "optimize",
+):
     """(starts, value and metrics at the starting design) of the optimisation from the
     unconstrained starts z0 (S, p) at the spec's run. A start that ends more than ctol
     past a bound is searched again from there with its multipliers updated, at most
     MULTIPLIER_PASSES searches and only while each update at least halves its largest
-    excess (PROGRESS); `multipliers` (S, 2 C) are the first search's (default 0).
-    Each start a dict: init, final (by name), objective, feasible, status (its last
-    search's), iterations (all its searches'), passes, multipliers (its last search's,
-    lower and upper side of each constraint in turn)."""
+    excess (PROGRESS); `multipliers` (S, 2 C) are the first search's (default 0);
+    `label` names the search in its progress reports. Each start a dict: init, final
+    (by name), objective, feasible, status (its last search's), iterations (all its
+    searches'), passes, multipliers (its last search's, lower and upper side of each
+    constraint in turn)."""
     evaluate = jax.jit(_evaluator(spec))
     f0, start_metrics = _start(spec, evaluate)
     loss, _ = _loss(spec, transform, abs(f0) or 1.0)
@@ -148,9 +155,9 @@ def _search(spec: OptimizeSpec, transform: Transform, z0: np.ndarray, multiplier
     outcome, active = [None] * n, np.ones(n, bool)
     worst = np.full(n, np.inf)  # each start's largest excess after its last search
     for k in range(MULTIPLIER_PASSES):
-        label = "optimize" if k == 0 else f"optimize, multiplier pass {k + 1}"
+        shown = label if k == 0 else f"{label}, multiplier pass {k + 1}"
         results = minimize_loss(
-            loss, z, spec.settings, lam, label, penalty=PENALTY, active=active
+            loss, z, spec.settings, lam, shown, penalty=PENALTY, active=active
         )
         for i in np.flatnonzero(active):
             z[i], status[i] = results[i].z, results[i].status
@@ -236,7 +243,8 @@ def _meet_tol(spec: OptimizeSpec, transform: Transform, best: dict):
         setup = dataclasses.replace(spec.setup, dt=first / 2**level)
         spec = dataclasses.replace(spec, setup=setup, settings=one)
         z = transform.to_unconstrained(values)[None]
-        best = _best(spec, _search(spec, transform, z, [best["multipliers"]])[0])
+        label = f"optimize, refit at dt {setup.dt:.4g} s"
+        best = _best(spec, _search(spec, transform, z, [best["multipliers"]], label)[0])
         refits.append(
             {
                 "reason": f"tol: err_est {err:.3g} above tol {spec.tol:g}, dt"
