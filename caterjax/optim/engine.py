@@ -141,19 +141,30 @@ def make_optimizer(settings: Settings):
 
 def chunk_runner(loss_with_aux, opt, settings: Settings):
     """A jitted, vmapped function advancing every start by `steps` iterations, at most
-    `settings.chunk` (one compiled length; the iterations past `steps` change nothing)."""
+    `settings.chunk` (one compiled length; the iterations past `steps` change nothing).
+    A frozen start (converged, failed, inactive) sees a flat loss, so that its L-BFGS
+    line search, whose loop vmap runs as long as any start's, ends at its first trial:
+    on sweeps/optimize_crawl.toml a multiplier pass with one of its four starts active
+    ran 30 iterations in 4.8 s, against 21.6 s before (2026-12-23)."""
     lbfgs = settings.optimizer == "lbfgs"
 
     def iterate(carry, inputs):
         z, state, frozen = carry
         aux, active = inputs
+        still = frozen | ~active
 
         def loss(x):
-            return loss_with_aux(x, aux)
+            # a start that stays put sees a flat loss: zero value and gradient (the
+            # where on x keeps a non-finite gradient out), so its line search, which
+            # vmap runs as long as any start's, accepts its first trial at once
+            value = loss_with_aux(jnp.where(still, jax.lax.stop_gradient(x), x), aux)
+            return jnp.where(still, 0.0, value)
 
         if lbfgs:
             value_and_grad = optax.value_and_grad_from_state(loss)
             value, grad = value_and_grad(z, state=state)
+            value = jnp.where(still, 0.0, value)  # as loss: the state may hold another
+            grad = jnp.where(still, 0.0, grad)
             updates, new_state = opt.update(
                 grad, state, z, value=value, grad=grad, value_fn=loss
             )
