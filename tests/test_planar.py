@@ -169,7 +169,7 @@ def test_shipped_programme_rolls_the_rear_segment_forward(shipped):
     x, z, th = split(traj, 2)
     t = np.asarray(traj.t)
     # physical: no corner more than 2 mm into the floor, nothing flying off
-    assert float(jnp.min(corner_gaps(p, x, z, th))) > -2e-3
+    assert float(jnp.min(corner_gaps(p, z, th))) > -2e-3
     assert z.max() < p.length
     assert abs(th[-1, 1] + math.pi) < 0.02 and abs(th[-1, 0]) < 0.02
     k, k_after = np.searchsorted(t, 6.0), np.searchsorted(t, 7.4)

@@ -33,16 +33,12 @@ from ..parameters import G_GRAVITY, thermal_only
 from ..protocol import Model, check_activation
 from ..smoothing import sigmoid, softplus
 from ..state import State, like
-from .outputs import PlanarOutputs
+from .outputs import PlanarOutputs, corner_offsets
 from .params import PlanarParams
 from .programme import Programme, check_programme, wave_programme
 
 _NEWTON = 4  # Newton iterations of the per-segment 3x3 implicit solve
 _EPS_D = 1e-9  # m, regularises |P - Q| (never near 0 within the stroke limits)
-
-# Corner signs in the body frame: front-bottom, rear-bottom, front-top, rear-top.
-_CX = (1.0, -1.0, 1.0, -1.0)
-_CZ = (-1.0, -1.0, 1.0, 1.0)
 
 
 def inertia(params):
@@ -159,18 +155,10 @@ class PlanarModel(PlanarOutputs, Model):
         n = self.n_segments
         return a[:n], a[n : 2 * n], a[2 * n :]
 
-    def _corners(self, th, params):
-        """World offsets (r_x, r_z) of the four corners, each (4, n, ...)."""
-        shape = (4,) + (1,) * jnp.ndim(th)
-        bx = jnp.reshape(jnp.asarray(_CX), shape) * (params.length / 2)
-        bz = jnp.reshape(jnp.asarray(_CZ), shape) * (params.height / 2)
-        c, s = jnp.cos(th), jnp.sin(th)
-        return c * bx - s * bz, s * bx + c * bz
-
     def _floor(self, q, params):
         """Corner offsets, elastic normal forces N_c and damping coefficients D_c."""
         _, z, th = self._split(q)
-        rx, rz = self._corners(th, params)
+        rx, rz = corner_offsets(params, th)
         gap = (z + rz) / params.s_n
         N = params.k_n * params.s_n * softplus(-gap)
         D = params.c_n * sigmoid(-gap)

@@ -45,7 +45,9 @@ CONTACT_GAP = 1e-3  # m: a corner (or segment) this high above the floor is off 
 # tests/test_cli_errors.py).
 MAX_SPANS = 1000
 PENETRATION_LIMIT = 5e-3  # m: deeper into the floor is not physical (5x a magnet's 1 mm)
-_CORNERS = ((1.0, -1.0), (-1.0, -1.0), (1.0, 1.0), (-1.0, 1.0))  # (x, z) body signs
+# Corner signs in the body frame: front-bottom, rear-bottom, front-top, rear-top.
+CORNER_X = (1.0, -1.0, 1.0, -1.0)
+CORNER_Z = (-1.0, -1.0, 1.0, 1.0)
 
 
 def planar_metric(traj):
@@ -54,13 +56,20 @@ def planar_metric(traj):
     return jnp.sum(traj.q[-1]) + 0.1 * jnp.sum(traj.v[-1]) + warm
 
 
-def corner_gaps(params, x, z, th):
-    """Heights of the four corners above the floor, (4, ..., n) m."""
-    out = []
-    for cx, cz in _CORNERS:
-        bx, bz = cx * params.length / 2, cz * params.height / 2
-        out.append(z + jnp.sin(th) * bx + jnp.cos(th) * bz)
-    return jnp.stack(out)
+def corner_offsets(params, th):
+    """World offsets (r_x, r_z) of the four corners from their segment's centre of mass,
+    each (4, *th.shape) m, for tilts th (rad)."""
+    shape = (4,) + (1,) * jnp.ndim(th)
+    bx = jnp.reshape(jnp.asarray(CORNER_X), shape) * (params.length / 2)
+    bz = jnp.reshape(jnp.asarray(CORNER_Z), shape) * (params.height / 2)
+    c, s = jnp.cos(th), jnp.sin(th)
+    return c * bx - s * bz, s * bx + c * bz
+
+
+def corner_gaps(params, z, th):
+    """Heights of the four corners above the floor, (4, *z.shape) m, for centre-of-mass
+    heights z (m) and tilts th (rad)."""
+    return z + corner_offsets(params, th)[1]
 
 
 def time_to_tilt(traj, n, i, angle=math.pi / 2):
@@ -120,8 +129,8 @@ class PlanarOutputs:
     def envelope(self, params, traj) -> dict:
         """Physical: no segment airborne, no corner more than PENETRATION_LIMIT into
         the floor (the run's samples)."""
-        x, z, th = self._split_q(traj)
-        gaps = corner_gaps(params, x, z, th)  # (4, N+1, n)
+        _, z, th = self._split_q(traj)
+        gaps = corner_gaps(params, z, th)  # (4, N+1, n)
         airborne = jnp.sum(_rises(jnp.min(gaps, axis=0), CONTACT_GAP))
         return {"grounded": airborne == 0, "floor": jnp.min(gaps) > -PENETRATION_LIMIT}
 
@@ -152,7 +161,7 @@ class PlanarOutputs:
         peak = jnp.max(jnp.abs(th), axis=0)
         values.update({f"peak_angle_{i + 1}": peak[i] for i in range(n)})
         values.update({f"t_90_{i + 1}": t90[i][0] for i in range(n)})
-        gaps = corner_gaps(params, x, z, th)  # (4, N+1, n)
+        gaps = corner_gaps(params, z, th)  # (4, N+1, n)
         values["contact_losses"] = jnp.sum(_rises(jnp.moveaxis(gaps, 0, -1), CONTACT_GAP))
         values["airborne"] = jnp.sum(_rises(jnp.min(gaps, axis=0), CONTACT_GAP))
         flags = {}
