@@ -1,12 +1,12 @@
 """Speed and accuracy of caterjax against scipy and diffrax, side by side in one run.
 
     python benchmarks/bench.py [--designs 100000] [--chunk 20000] [--repeats 3]
-                               [--check 1000] [--quick] [--sweep-only] [--t-end 6]
+                               [--check 10000] [--quick] [--sweep-only] [--t-end 6]
 
 The task: the 6 s crawl (two segments, instant activation) over random designs with
 k_E_hot, k_C_hot in [5, 20] N/m, delta_E in [0.05, 0.15] m and mu_off in [0.05, 0.2].
 Accuracy: final positions against scipy Radau at rtol 1e-10 on ACCURACY_DESIGNS (50)
-random designs of that space, and on --check (1,000) more against ARS(2,2,2) at
+random designs of that space, and on --check (10,000) more against ARS(2,2,2) at
 2.5e-5 s in float64 (whose own error against Radau on the 50 is printed). caterjax is
 run with each of SCHEME_NAMES (ARS(2,2,2), the default, and the exact friction flow,
 docs/model.md 8.6), with the tolerance mechanism (`simulate_batch_to_tol`, tol =
@@ -67,10 +67,18 @@ T_END = 6.0
 ACCURACY_DESIGNS = 50
 # The larger check: CHECK_DESIGNS (--check) random designs of another seed against
 # ARS(2,2,2) at FINE_DT in float64 (its error against Radau on the 50 is printed). On
-# 50 designs alone `exact_flow` passes at 4e-3 s, which 25 of 1,000 miss.
-CHECK_DESIGNS, CHECK_SEED, FINE_DT = 1000, 2, 2.5e-5
-# the fixed steps tried, loosest first; each a divisor of SAMPLE and of t_phase (1 s)
-FIXED_STEPS = (4e-3, 3.125e-3, 2.5e-3, 2e-3, 1e-3, 5e-4, 2.5e-4)
+# 50 designs alone `exact_flow` passes at 4e-3 s, which 25 of 1,000 miss; on 1,000
+# (until 2026-12-24) at 0.1/36 s (9.2e-5 m), which 2 of 10,000 more miss (1.07e-4 m).
+CHECK_DESIGNS, CHECK_SEED, FINE_DT = 10_000, 2, 2.5e-5
+# The fixed steps tried, loosest first: SAMPLE / k, each a divisor of SAMPLE and of
+# t_phase (1 s), 11-14 % apart where the loosest passing step lies (until 2026-12-24
+# 4e-3, 3.125e-3, 2.5e-3: 25 % apart, which can leave a tool a step short of its
+# loosest setting; diffrax's rtols below were refined alike).
+FIXED_STEPS = tuple(SAMPLE / k for k in (25, 28, 32, 36, 40, 50, 100, 200, 400))
+# diffrax's rtols, loosest first: 1.25-1.5x apart from 5e-4 to 2e-5 (Tsit5 is fifth
+# order, so its steps are at most 1.09x apart there, finer than FIXED_STEPS)
+RTOLS = (1e-2, 3e-3, 1e-3, 5e-4, 3e-4, 2e-4, 1.5e-4, 1e-4, 7e-5, 5e-5, 4e-5, 3e-5)
+RTOLS += (2e-5, 1e-5, 1e-6)
 REPEATS = 3
 # Designs per caterjax call. A batched step's cost per design falls with the batch up to
 # about 20,000, as XLA's CPU kernels spread large arrays over both cores and share their
@@ -478,10 +486,9 @@ def main():
     # split over 2 devices diffrax ran 117 designs/s at 256 designs and 188-201/s at 512
     # to 2,048 (2026-12-18): its batch must be large enough for the devices too
     n_diffrax = 128 if args.quick else 1024
-    rtols = (1e-2, 3e-3, 1e-3, 3e-4, 1e-4, 3e-5, 1e-5, 1e-6)
     solver = diffrax.Tsit5()
     label = "diffrax Tsit5 rtol"
-    rtol, sweep = loosest(label, lambda r: diffrax_sweep(solver, r), rtols, refs)
+    rtol, sweep = loosest(label, lambda r: diffrax_sweep(solver, r), RTOLS, refs)
     measure(f"{label} {rtol:g}, PID, vmapped f64", sweep, n_diffrax, refs, rows, repeats)
     diffrax_rate = rows[-1][4]
     rows.append(
