@@ -75,10 +75,12 @@ CHECK_DESIGNS, CHECK_SEED, FINE_DT = 10_000, 2, 2.5e-5
 # 4e-3, 3.125e-3, 2.5e-3: 25 % apart, which can leave a tool a step short of its
 # loosest setting; diffrax's rtols below were refined alike).
 FIXED_STEPS = tuple(SAMPLE / k for k in (25, 28, 32, 36, 40, 50, 100, 200, 400))
-# diffrax's rtols, loosest first: 1.25-1.5x apart from 5e-4 to 2e-5 (Tsit5 is fifth
-# order, so its steps are at most 1.09x apart there, finer than FIXED_STEPS)
+# diffrax's rtols, loosest first: 1.25-1.5x apart from 5e-4 to 1e-6 (Tsit5 is fifth
+# order, so its steps are at most 1.09x apart there, finer than FIXED_STEPS). On the
+# 10,050 designs its error is not monotone in rtol: 2.1e-3 m at 3e-5, 5.5e-4 m at 1e-5
+# (2026-12-24; benchmarks/diffrax_loosest.py searches below 1e-5 alone)
 RTOLS = (1e-2, 3e-3, 1e-3, 5e-4, 3e-4, 2e-4, 1.5e-4, 1e-4, 7e-5, 5e-5, 4e-5, 3e-5)
-RTOLS += (2e-5, 1e-5, 1e-6)
+RTOLS += (2e-5, 1e-5, 7e-6, 5e-6, 3e-6, 2e-6, 1.5e-6, 1e-6, 5e-7)
 REPEATS = 3
 # Designs per caterjax call. A batched step's cost per design falls with the batch up to
 # about 20,000, as XLA's CPU kernels spread large arrays over both cores and share their

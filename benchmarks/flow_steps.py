@@ -5,14 +5,16 @@
 (about 8 minutes on 2 cores; needs the `bench` extra, as bench.py.)
 
 bench.py picks each scheme's loosest fixed step on its 50 Radau designs and its larger
-check (1,000 designs); on 50 alone `exact_flow` passes at 4e-3 s, which 7 of 200 and
-25 of 1,000 designs miss (docs/model.md 8.6). This times the steps that keep all of
-the 200 of docs/model.md 8.6 and bench.py's 1,000 within 1e-4 m, `exact_flow` at
+check (10,000 designs since 2026-12-24); on 50 alone `exact_flow` passes at 4e-3 s,
+which 7 of 200 and 25 of 1,000 designs miss (docs/model.md 8.6). This times the steps
+that keep all of the 200 of docs/model.md 8.6 and bench.py's 1,000 within 1e-4 m
+(2e-3 s, and 2.5e-3 s, which also holds on 20,000 more), `exact_flow` at
 2.5e-3 and 2e-3 s (the latter also with the error estimate), in turn with ARS(2,2,2)
 at its 2.5e-4 s, in bench.py's layout (`caterjax_sweep`: one call of --designs random
 designs of the 6 s crawl split over one CPU device per core, median of --repeats after
 a compiling run), float32 and float64, and in the same turns diffrax Tsit5 (float64,
-rtol 3e-5, bench.py's loosest within 1e-4 m) on 512 of the designs. It prints designs/s
+rtol 3e-6, its loosest within 1e-4 m on bench.py's 10,050 designs,
+benchmarks/diffrax_loosest.py) on 512 of the designs. It prints designs/s
 and each rate's ratio to ARS(2,2,2)'s and to diffrax's in the same pass.
 """
 
@@ -26,7 +28,9 @@ import jax.numpy as jnp
 from bench import caterjax_sweep, diffrax_sweep, median_time  # noqa: E402  (float64 on)
 from crawl_space import count_options, designs
 
-DIFFRAX_RTOL = 3e-5  # bench.py's loosest within 1e-4 m on its 1,050 designs
+# diffrax's loosest rtol within 1e-4 m on bench.py's 10,050 designs (2026-12-24,
+# benchmarks/diffrax_loosest.py; 3e-5, the loosest on 1,050, is 2.1e-3 m off on one)
+DIFFRAX_RTOL = 3e-6
 DIFFRAX_DESIGNS = 512
 
 
