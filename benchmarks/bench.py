@@ -186,6 +186,29 @@ def caterjax_sweep(dt, dtype, chunk, tol=None, estimate=False, scheme="ars222"):
     return sweep, stats
 
 
+def reference_sets(n_check: int):
+    """The two accuracy sets, ((designs, final positions) of the ACCURACY_DESIGNS by
+    Radau, the same of n_check designs of CHECK_SEED by ARS(2,2,2) at FINE_DT in
+    float64), and Radau's seconds per design; prints their cost and agreement."""
+    ref_designs = designs(ACCURACY_DESIGNS)
+    print(
+        f"reference: scipy Radau rtol 1e-10 on {ACCURACY_DESIGNS} designs ...", flush=True
+    )
+    t0 = time.perf_counter()
+    ref, radau_s = radau_positions(ref_designs)
+    print(f"  {time.perf_counter() - t0:.0f} s; {radau_s:.2f} s per design (median)")
+    check_designs = designs(n_check, seed=CHECK_SEED)
+    fine = caterjax_sweep(FINE_DT, jnp.float64, n_check)[0]
+    err_fine = float(np.max(np.abs(np.asarray(fine(ref_designs)) - ref)))
+    print(
+        f"larger check: {n_check} designs against ARS(2,2,2) at {FINE_DT:g} s, float64,"
+        f" which is within {err_fine:.1e} m of Radau on the {ACCURACY_DESIGNS}",
+        flush=True,
+    )
+    refs = ((ref_designs, ref), (check_designs, np.asarray(fine(check_designs))))
+    return refs, radau_s
+
+
 # --- diffrax ------------------------------------------------------------------------
 
 
@@ -419,23 +442,8 @@ def main():
     n_big = 10_000 if args.quick else args.designs
     print(f"jax {jax.__version__}, {os.cpu_count()} CPU(s), devices {jax.devices()}")
     print(f"load: {os.getloadavg()}")
-    ref_designs = designs(ACCURACY_DESIGNS)
-    print(
-        f"reference: scipy Radau rtol 1e-10 on {ACCURACY_DESIGNS} designs ...", flush=True
-    )
-    t0 = time.perf_counter()
-    ref, radau_s = radau_positions(ref_designs)
-    print(f"  {time.perf_counter() - t0:.0f} s; {radau_s:.2f} s per design (median)")
     n_check = 100 if args.quick else args.check
-    check_designs = designs(n_check, seed=CHECK_SEED)
-    fine = caterjax_sweep(FINE_DT, jnp.float64, n_check)[0]
-    err_fine = float(np.max(np.abs(np.asarray(fine(ref_designs)) - ref)))
-    print(
-        f"larger check: {n_check} designs against ARS(2,2,2) at {FINE_DT:g} s, float64,"
-        f" which is within {err_fine:.1e} m of Radau on the {ACCURACY_DESIGNS}",
-        flush=True,
-    )
-    refs = ((ref_designs, ref), (check_designs, np.asarray(fine(check_designs))))
+    refs, radau_s = reference_sets(n_check)
     rows = []
     chunk, repeats = min(args.chunk, n_big), args.repeats
     fixed_rows = {}

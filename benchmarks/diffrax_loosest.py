@@ -19,22 +19,18 @@ and each ratio to diffrax in the same rounds.
 from __future__ import annotations
 
 import statistics
-import time
 
 import diffrax
 import jax
 import jax.numpy as jnp
 import numpy as np
 from bench import (  # noqa: E402  (float64 on)
-    ACCURACY_DESIGNS,
     CHECK_DESIGNS,
-    CHECK_SEED,
-    FINE_DT,
     RTOLS,
     caterjax_sweep,
     diffrax_sweep,
     median_time,
-    radau_positions,
+    reference_sets,
 )
 from crawl_space import TOL, count_options, designs
 
@@ -50,13 +46,9 @@ def errors(sweep, ds, ref) -> np.ndarray:
 
 def main():
     args = count_options(__doc__, designs=20_000, repeats=3)
-    t0 = time.perf_counter()
-    radau = designs(ACCURACY_DESIGNS)
-    check = designs(CHECK_DESIGNS, seed=CHECK_SEED)
-    ds = np.concatenate([radau, check])
-    fine = caterjax_sweep(FINE_DT, jnp.float64, 2000)[0]
-    ref = np.concatenate([radau_positions(radau)[0], np.asarray(fine(check))])
-    print(f"references: {len(ds)} designs, {time.perf_counter() - t0:.0f} s", flush=True)
+    refs = reference_sets(CHECK_DESIGNS)[0]
+    ds = np.concatenate([d for d, _ in refs])
+    ref = np.concatenate([y for _, y in refs])
     solver, suspects, rtol = diffrax.Tsit5(), np.arange(len(ds)), None
     for r in FINE_RTOLS:
         sweep = diffrax_sweep(solver, r)
