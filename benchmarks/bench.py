@@ -212,7 +212,11 @@ def reference_sets(n_check: int):
 # --- diffrax ------------------------------------------------------------------------
 
 
-def diffrax_sweep(solver, rtol):
+def diffrax_terms(imex: bool = False):
+    """The task's right-hand side for diffrax, y = (x1, x2, v1, v2), args the design
+    (k_E_hot, k_C_hot, delta_E, mu_off): one ODETerm, or with imex the MultiTerm of
+    the non-stiff part (springs, damping) and the stiff friction that IMEX solvers
+    (KenCarp) take in that order."""
     p0 = cj.CrawlParams()
     g, w, period = 9.81, p0.w, 2 * p0.t_phase
 
@@ -224,7 +228,8 @@ def diffrax_sweep(solver, rtol):
             for k in (-1, 0, 1)
         )
 
-    def rhs(t, y, args):
+    def forces(t, y, args):
+        """(link force F on segment 1, friction forces R1, R2), N."""
         k_E_hot, k_C_hot, delta_E, mu_off = args
         x1, x2, v1, v2 = y
         a_E, a_C = box(t, 0.0, p0.t_phase), box(t, p0.t_phase, period)
@@ -236,10 +241,32 @@ def diffrax_sweep(solver, rtol):
         mu2 = mu_off + (p0.mu_on - mu_off) * a_E  # segment 2 anchored in phase A
         R1 = mu1 * p0.m * g * jnp.tanh(v1 / p0.v_s)
         R2 = mu2 * p0.m * g * jnp.tanh(v2 / p0.v_s)
-        return jnp.stack([v1, v2, (F - R1) / p0.m, (-F - R2) / p0.m])
+        return F, R1, R2
 
-    term = diffrax.ODETerm(rhs)
-    controller = diffrax.PIDController(rtol=rtol, atol=rtol * 1e-3)
+    def rhs(t, y, args):
+        F, R1, R2 = forces(t, y, args)
+        return jnp.stack([y[2], y[3], (F - R1) / p0.m, (-F - R2) / p0.m])
+
+    if not imex:
+        return diffrax.ODETerm(rhs)
+
+    def links(t, y, args):
+        F = forces(t, y, args)[0]
+        return jnp.stack([y[2], y[3], F / p0.m, -F / p0.m])
+
+    def friction(t, y, args):
+        _, R1, R2 = forces(t, y, args)
+        zero = jnp.zeros_like(R1)
+        return jnp.stack([zero, zero, -R1 / p0.m, -R2 / p0.m])
+
+    return diffrax.MultiTerm(diffrax.ODETerm(links), diffrax.ODETerm(friction))
+
+
+def diffrax_sweep(solver, rtol, imex: bool = False, controller=None):
+    """Final positions (n, 2) of designs (n, 4) by diffrax's `solver` (vmapped, float64,
+    split over the devices), at rtol with atol = rtol * 1e-3 (PID, or `controller`)."""
+    term = diffrax_terms(imex)
+    controller = controller or diffrax.PIDController(rtol=rtol, atol=rtol * 1e-3)
 
     @jax.jit
     def run(ds):
@@ -280,7 +307,8 @@ def max_error(sweep, refs) -> tuple[float, float, int]:
 
 
 def loosest(label, make, settings, refs):
-    """The first (loosest) setting whose sweep meets TOL on both reference sets."""
+    """The first (loosest) setting whose sweep meets TOL on both reference sets, its
+    sweep, and True; or the last setting, its sweep, and False when none does."""
     for setting in settings:
         sweep = make(setting)
         err, err_check, _ = max_error(sweep, refs)
@@ -290,12 +318,26 @@ def loosest(label, make, settings, refs):
             flush=True,
         )
         if max(err, err_check) <= TOL:
-            return setting, sweep
-    return setting, sweep
+            return setting, sweep, True
+    return setting, sweep, False
 
 
 def measure(name, sweep, n_designs, refs, rows, repeats):
     return measure_together({name: sweep}, n_designs, refs, rows, repeats)[name]
+
+
+def seconds_in_turn(runs, repeats) -> dict[str, float]:
+    """runs: name -> (sweep, designs). Each is compiled for its designs' shape (and
+    refinements) by a first call, then all are timed in turn within each of `repeats`
+    rounds, so that a change of the shared machine's load falls on all alike. Returns
+    name -> median seconds."""
+    for sweep, ds in runs.values():
+        jax.block_until_ready(sweep(ds))
+    times = {name: [] for name in runs}
+    for _ in range(repeats):
+        for name, (sweep, ds) in runs.items():
+            times[name].append(median_time(lambda s=sweep, d=ds: s(d), 1))
+    return {name: statistics.median(t) for name, t in times.items()}
 
 
 def measure_together(sweeps, n_designs, refs, rows, repeats):
@@ -304,15 +346,10 @@ def measure_together(sweeps, n_designs, refs, rows, repeats):
     what one pass measures. Returns name -> median seconds."""
     ds = designs(n_designs, seed=1)
     errors = {n: max_error(s, refs) for n, s in sweeps.items()}
-    for sweep in sweeps.values():
-        jax.block_until_ready(sweep(ds))  # compile the batch shape (and refinements)
-    times = {name: [] for name in sweeps}
-    for _ in range(repeats):
-        for name, sweep in sweeps.items():
-            times[name].append(median_time(lambda s=sweep: s(ds), 1))
+    times = seconds_in_turn({n: (s, ds) for n, s in sweeps.items()}, repeats)
     out = {}
     for name, (err, err_check, flagged) in errors.items():
-        out[name] = seconds = statistics.median(times[name])
+        out[name] = seconds = times[name]
         rows.append((name, n_designs, err, err_check, n_designs / seconds, flagged))
         print(
             f"  {name}: {n_designs} designs in {seconds:.3f} s, error {err:.1e} m"
@@ -449,16 +486,17 @@ def main():
     fixed_rows = {}
     for scheme in SCHEME_NAMES:
         print(f"caterjax {scheme}, fixed step, float32: error on the reference designs")
-        fixed_dt = loosest(
+        fixed_dt, _, met = loosest(
             "dt",
             lambda dt, s=scheme: caterjax_sweep(
                 dt, jnp.float32, ACCURACY_DESIGNS, scheme=s
             )[0],
             FIXED_STEPS,
             refs,
-        )[0]
+        )
+        which = "loosest within 1e-4 m" if met else "smallest tried"
         for dtype, label in ((jnp.float32, "f32"), (jnp.float64, "f64")):
-            name = f"{scheme} fixed dt={fixed_dt:g} {label} (loosest within 1e-4 m)"
+            name = f"{scheme} fixed dt={fixed_dt:g} {label} ({which})"
             sweep = caterjax_sweep(fixed_dt, dtype, chunk, scheme=scheme)[0]
             measure(name, sweep, n_big, refs, rows, repeats)
             fixed_rows[scheme, label] = rows[-1]
@@ -498,7 +536,7 @@ def main():
     n_diffrax = 128 if args.quick else 1024
     solver = diffrax.Tsit5()
     label = "diffrax Tsit5 rtol"
-    rtol, sweep = loosest(label, lambda r: diffrax_sweep(solver, r), RTOLS, refs)
+    rtol, sweep, _ = loosest(label, lambda r: diffrax_sweep(solver, r), RTOLS, refs)
     measure(f"{label} {rtol:g}, PID, vmapped f64", sweep, n_diffrax, refs, rows, repeats)
     diffrax_rate = rows[-1][4]
     rows.append(
@@ -531,8 +569,9 @@ def main():
         SCHEME_NAMES, (("f32", 100), ("f64", 40))
     ):
         row = fixed_rows[scheme, label]
+        held = "within" if max(row[2], row[3]) <= TOL else "NOT within"
         print(
-            f"{scheme} {label} at a fixed step within 1e-4 m on the"
+            f"{scheme} {label} at a fixed step {held} 1e-4 m on the"
             f" {ACCURACY_DESIGNS + n_check} checked designs ({row[0]}): 100,000 designs in"
             f" {100_000 / row[4]:.2f} s; {row[4] / diffrax_rate:.0f}x diffrax Tsit5"
             " (no per-design guarantee)"

@@ -18,10 +18,7 @@ and each ratio to diffrax in the same rounds.
 
 from __future__ import annotations
 
-import statistics
-
 import diffrax
-import jax
 import jax.numpy as jnp
 import numpy as np
 from bench import (  # noqa: E402  (float64 on)
@@ -29,8 +26,8 @@ from bench import (  # noqa: E402  (float64 on)
     RTOLS,
     caterjax_sweep,
     diffrax_sweep,
-    median_time,
     reference_sets,
+    seconds_in_turn,
 )
 from crawl_space import TOL, count_options, designs
 
@@ -40,8 +37,35 @@ DIFFRAX_DESIGNS = 1024  # bench.py's diffrax batch (split over 2 devices it need
 
 
 def errors(sweep, ds, ref) -> np.ndarray:
-    """Each design's largest final-position error (m)."""
+    """Each design's largest final-position error (m); NaN where the solve failed."""
     return np.max(np.abs(np.asarray(sweep(ds)) - ref), axis=1)
+
+
+def loosest_rtol(make, rtols, ds, ref):
+    """The loosest of `rtols` whose sweep make(rtol) keeps every design of ds within TOL
+    of ref, and that sweep ((None, None) if none does). Each rtol is tried first on the
+    designs that the first one missed (cheap), and only one that passes there on all."""
+    suspects = np.arange(len(ds))
+    for r in rtols:
+        sweep = make(r)
+        err = errors(sweep, ds[suspects], ref[suspects])
+        bad = ~(err <= TOL)  # NaN (a failed solve) counts as a miss
+        print(f"  rtol {r:g}: worst {np.nanmax(err):.1e} m on {len(suspects)} designs")
+        if bad.any():
+            if len(suspects) == len(ds):
+                suspects = suspects[bad]
+            continue
+        if len(suspects) < len(ds):
+            err = errors(sweep, ds, ref)
+            bad = ~(err <= TOL)
+            print(
+                f"  rtol {r:g}: worst {np.nanmax(err):.1e} m on all {len(ds)}", flush=True
+            )
+            if bad.any():
+                suspects = np.flatnonzero(bad)
+                continue
+        return r, sweep
+    return None, None
 
 
 def main():
@@ -49,23 +73,8 @@ def main():
     refs = reference_sets(CHECK_DESIGNS)[0]
     ds = np.concatenate([d for d, _ in refs])
     ref = np.concatenate([y for _, y in refs])
-    solver, suspects, rtol = diffrax.Tsit5(), np.arange(len(ds)), None
-    for r in FINE_RTOLS:
-        sweep = diffrax_sweep(solver, r)
-        err = errors(sweep, ds[suspects], ref[suspects])
-        print(f"  rtol {r:g}: worst {err.max():.1e} m on {len(suspects)} designs")
-        if err.max() > TOL:
-            if len(suspects) == len(ds):
-                suspects = suspects[err > TOL]
-            continue
-        if len(suspects) < len(ds):
-            err = errors(sweep, ds, ref)
-            print(f"  rtol {r:g}: worst {err.max():.1e} m on all {len(ds)}", flush=True)
-            if err.max() > TOL:
-                suspects = np.flatnonzero(err > TOL)
-                continue
-        rtol = r
-        break
+    solver = diffrax.Tsit5()
+    rtol, sweep = loosest_rtol(lambda r: diffrax_sweep(solver, r), FINE_RTOLS, ds, ref)
     if rtol is None:
         print(f"no rtol of {FINE_RTOLS} keeps every design within {TOL:g} m")
         return
@@ -76,14 +85,10 @@ def main():
             caterjax_sweep(FIXED_DT, dtype, args.designs, scheme="exact_flow")[0],
             args.designs,
         )
-    timing = {n: designs(k, seed=1) for n, (_, k) in runs.items()}
-    for n, (run, _) in runs.items():
-        jax.block_until_ready(run(timing[n]))  # compile
-    times = {n: [] for n in runs}
-    for _ in range(args.repeats):
-        for n, (run, _) in runs.items():
-            times[n].append(median_time(lambda r=run, d=timing[n]: r(d), 1))
-    rates = {n: len(timing[n]) / statistics.median(t) for n, t in times.items()}
+    seconds = seconds_in_turn(
+        {n: (run, designs(k, seed=1)) for n, (run, k) in runs.items()}, args.repeats
+    )
+    rates = {n: runs[n][1] / t for n, t in seconds.items()}
     base = rates[next(iter(runs))]
     for n, rate in rates.items():
         print(f"{n:40s} {rate:10.1f} designs/s {rate / base:7.1f}x diffrax")
