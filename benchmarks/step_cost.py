@@ -15,6 +15,11 @@ friction flow (`models.crawl.friction_flow.flow_u`) or the midpoint's backward E
   step from the lower bound alone), a bound on what a cheaper midpoint solve could give;
 - "no friction flow": the flow replaced by the frictionless update u0 + alpha tau, a
   bound on what any cheaper flow could give (its positions are not the model's);
+- "no stroke stops": the links' stop force (`models.crawl.stops.stop_force`, two
+  softplus and sigmoid terms per link, evaluated twice per step) replaced by zero, a
+  bound on what a cheaper stop law could give: on this task the links stay 0.04 m or
+  more inside the stops (40 smoothing lengths), where the stops' force is below e^-40
+  of its scale and the positions should not move;
 - "float32 expm1, log inline": the flow's float32 expm1 and log (in float64 runs, those
   of its float32 root) computed by range reduction and polynomials in jax.numpy
   (`expm1_f32`, within 1.6 ulp for |x| > 1e-36; `log_f32`, Cephes' logf, within 0.9
@@ -50,11 +55,16 @@ T_END = 6.0  # s
 flow = importlib.import_module("caterjax.models.crawl.friction_flow")
 crawl = importlib.import_module("caterjax.models.crawl.model")
 CHANGED = {"flow_u": flow, "HALLEY_STEPS": flow, "HALLEY_ITERATIONS": crawl, "jnp": flow}
+CHANGED["stop_force"] = crawl
 SHIPPED = {name: getattr(module, name) for name, module in CHANGED.items()}
 
 
 def _frictionless(u0, alpha, tau):
     return u0 + alpha * tau
+
+
+def _no_stops(e, de, params):
+    return jnp.zeros_like(e)
 
 
 def expm1_f32(x):
@@ -112,6 +122,7 @@ VARIANTS = {
     "0 Halley steps": {"HALLEY_STEPS": 0},
     "midpoint: 0 Halley": {"HALLEY_ITERATIONS": 0},
     "no friction flow": {"flow_u": _frictionless},
+    "no stroke stops": {"stop_force": _no_stops},
     "float32 expm1, log inline": {"jnp": InlineMath()},
 }
 
