@@ -81,6 +81,10 @@ FIXED_STEPS = tuple(SAMPLE / k for k in (25, 28, 32, 36, 40, 50, 100, 200, 400))
 # (2026-12-24; benchmarks/diffrax_loosest.py searches below 1e-5 alone)
 RTOLS = (1e-2, 3e-3, 1e-3, 5e-4, 3e-4, 2e-4, 1.5e-4, 1e-4, 7e-5, 5e-5, 4e-5, 3e-5)
 RTOLS += (2e-5, 1e-5, 7e-6, 5e-6, 3e-6, 2e-6, 1.5e-6, 1e-6, 5e-7)
+# Tsit5's loosest rtol within 1e-4 m on the 10,050 designs of both sets (2026-12-24,
+# benchmarks/diffrax_loosest.py; 3e-5, the loosest on 1,050, is 2.1e-3 m off on one):
+# the baseline's setting for the scripts that do not search it themselves
+TSIT5_LOOSEST_RTOL = 3e-6
 REPEATS = 3
 # Designs per caterjax call. A batched step's cost per design falls with the batch up to
 # about 20,000, as XLA's CPU kernels spread large arrays over both cores and share their

@@ -33,6 +33,7 @@ from bench import (  # noqa: E402  (float64 on)
     ACCURACY_DESIGNS,
     CHECK_DESIGNS,
     RTOLS,
+    TSIT5_LOOSEST_RTOL,
     diffrax_sweep,
     reference_sets,
     seconds_in_turn,
@@ -40,7 +41,6 @@ from bench import (  # noqa: E402  (float64 on)
 from crawl_space import TOL, count_options, designs
 from diffrax_loosest import errors, loosest_rtol
 
-TSIT5_RTOL = 3e-6  # Tsit5's loosest within 1e-4 m on the 10,050 (diffrax_loosest.py)
 PRECHECK_RTOLS = (1e-2, 1e-3)  # both far looser than 1e-4 m needs (docstring)
 CANDIDATES = {  # name -> (solver, IMEX split)
     "Kvaerno5": (diffrax.Kvaerno5(), False),
@@ -54,7 +54,7 @@ def compare(label, sweep, tsit5, ds, repeats) -> float:
     seconds = seconds_in_turn({label: (sweep, ds), "Tsit5": (tsit5, ds)}, repeats)
     rate, base = len(ds) / seconds[label], len(ds) / seconds["Tsit5"]
     print(
-        f"  {label}: {rate:.1f} designs/s, Tsit5 rtol {TSIT5_RTOL:g} {base:.1f}:"
+        f"  {label}: {rate:.1f} designs/s, Tsit5 rtol {TSIT5_LOOSEST_RTOL:g} {base:.1f}:"
         f" {rate / base:.2f}x Tsit5",
         flush=True,
     )
@@ -68,7 +68,7 @@ def main():
     ds = np.concatenate([d for d, _ in refs])
     ref = np.concatenate([y for _, y in refs])
     timing = designs(args.designs, seed=1)
-    tsit5 = diffrax_sweep(diffrax.Tsit5(), TSIT5_RTOL)
+    tsit5 = diffrax_sweep(diffrax.Tsit5(), TSIT5_LOOSEST_RTOL)
     for name, (solver, imex) in CANDIDATES.items():
         ratios = []
         for r in PRECHECK_RTOLS:

@@ -20,17 +20,16 @@ and each rate's ratio to ARS(2,2,2)'s and to diffrax's in the same pass.
 
 from __future__ import annotations
 
-import statistics
-
 import diffrax
-import jax
 import jax.numpy as jnp
-from bench import caterjax_sweep, diffrax_sweep, median_time  # noqa: E402  (float64 on)
+from bench import (  # noqa: E402  (float64 on)
+    TSIT5_LOOSEST_RTOL,
+    caterjax_sweep,
+    diffrax_sweep,
+    seconds_in_turn,
+)
 from crawl_space import count_options, designs
 
-# diffrax's loosest rtol within 1e-4 m on bench.py's 10,050 designs (2026-12-24,
-# benchmarks/diffrax_loosest.py; 3e-5, the loosest on 1,050, is 2.1e-3 m off on one)
-DIFFRAX_RTOL = 3e-6
 DIFFRAX_DESIGNS = 512
 
 
@@ -40,9 +39,8 @@ def main():
     ds = designs(n, seed=1)  # bench.py's timing designs
     # diffrax at bench.py's loosest rtol within 1e-4 m, on DIFFRAX_DESIGNS of the same
     # designs (its vmapped rate does not depend on the batch), timed in the same turns
-    tsit5 = diffrax_sweep(diffrax.Tsit5(), DIFFRAX_RTOL)
+    tsit5 = diffrax_sweep(diffrax.Tsit5(), TSIT5_LOOSEST_RTOL)
     few = ds[:DIFFRAX_DESIGNS]
-    jax.block_until_ready(tsit5(few))  # compile
     for dtype, label in ((jnp.float32, "float32"), (jnp.float64, "float64")):
         flow = "exact_flow"
         sweeps = {
@@ -53,27 +51,19 @@ def main():
                 2e-3, dtype, n, estimate=True, scheme=flow
             )[0],
         }
-        for sweep in sweeps.values():
-            jax.block_until_ready(sweep(ds))  # compile
-        times = {name: [] for name in sweeps}
-        slow = []
-        for _ in range(args.repeats):  # in turn, so a change of load falls on all alike
-            for name, sweep in sweeps.items():
-                times[name].append(median_time(lambda s=sweep: s(ds), 1))
-            slow.append(median_time(lambda: tsit5(few), 1))
-        base = statistics.median(times["ars222 at 2.5e-4 s"])
-        rate = DIFFRAX_DESIGNS / statistics.median(slow)
+        runs = {name: (sweep, ds) for name, sweep in sweeps.items()}
+        seconds = seconds_in_turn(runs | {"diffrax": (tsit5, few)}, args.repeats)
+        base = seconds["ars222 at 2.5e-4 s"]
+        rate = len(few) / seconds.pop("diffrax")
         print(f"{label}, {n} designs, median of {args.repeats}:", flush=True)
-        for name, t in times.items():
-            s = statistics.median(t)
+        for name, s in seconds.items():
             print(
                 f"  {name:32s} {n / s:10,.0f} designs/s  {base / s:5.2f}x ars222"
                 f"  {n / s / rate:6.1f}x diffrax"
             )
         print(
-            f"  diffrax Tsit5 rtol {DIFFRAX_RTOL:g} (float64) {rate:10,.0f} designs/s"
-            f" ({DIFFRAX_DESIGNS} designs; runs of"
-            f" {', '.join(f'{t:.2f}' for t in slow)} s)"
+            f"  diffrax Tsit5 rtol {TSIT5_LOOSEST_RTOL:g} (float64) {rate:10,.0f}"
+            f" designs/s ({len(few)} designs)"
         )
 
 
