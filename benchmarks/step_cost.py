@@ -2,7 +2,7 @@
 
     python benchmarks/step_cost.py [--designs 20000] [--dt 2.5e-3] [--rounds 5]
 
-(about 4 minutes on 2 cores; needs no extra.)
+(about 6 minutes on 2 cores; needs no extra.)
 
 On bench.py's task (the 6 s two-segment instant crawl, random k_E_hot, k_C_hot,
 delta_E, mu_off; `crawl_space`), one `simulate_batch` call of --designs designs on one
@@ -25,7 +25,9 @@ friction flow (`models.crawl.friction_flow.flow_u`) or the midpoint's backward E
   (`expm1_f32`, within 1.6 ulp for |x| > 1e-36; `log_f32`, Cephes' logf, within 0.9
   ulp), which XLA compiles into the fused kernels, instead of XLA's own (measured
   2026-12-23, one device, a loop over 40,000 float32 numbers: XLA's expm1 1.5, log 1.0,
-  exp 0.62, tanh 0.70 ns per element, a multiply-add 0.12).
+  exp 0.62, tanh 0.70 ns per element, a multiply-add 0.12);
+- "the three together": midpoint 0 Halley, no stroke stops and the inline float32
+  functions at once; "the three, 1 Halley step": and HALLEY_STEPS 1 as well.
 
 Each variant is compiled ahead, then all are timed in turn, --rounds times (a change of
 load falls on all alike); it prints the median ns per design-step, the speed-up over
@@ -125,6 +127,11 @@ VARIANTS = {
     "no stroke stops": {"stop_force": _no_stops},
     "float32 expm1, log inline": {"jnp": InlineMath()},
 }
+# the three levers that keep the positions within 2e-6 m, together, then with one
+# Halley step too: whether their gains multiply
+LEVERS = {"HALLEY_ITERATIONS": 0, "stop_force": _no_stops, "jnp": InlineMath()}
+VARIANTS["the three together"] = LEVERS
+VARIANTS["the three, 1 Halley step"] = LEVERS | {"HALLEY_STEPS": 1}
 
 
 def _set(names: dict) -> None:
@@ -183,7 +190,7 @@ def main():
             s = statistics.median(t)
             diff = float(np.max(np.abs(q[n] - q["exact_flow as shipped"])))
             print(
-                f"  {n:24s} {s / args.designs / steps * 1e9:7.1f} ns per design-step"
+                f"  {n:26s} {s / args.designs / steps * 1e9:7.1f} ns per design-step"
                 f"  {base / s:5.2f}x  positions differ by up to {diff:.1e} m"
             )
 
