@@ -14,7 +14,9 @@ docs/model.md 8.6), with the tolerance mechanism (`simulate_batch_to_tol`, tol =
 need it re-run at halved steps) and at the loosest fixed step whose error on both sets
 is within 1e-4 m, in float32 and float64; diffrax Tsit5 (PID, vmapped, float64) at the
 loosest rtol whose error on both sets is within 1e-4 m. Also: the error estimate's
-cost against a plain fixed-step run (the two timed in turn within each repeat).
+cost against a plain fixed-step run (the two timed in turn within each repeat), and
+the fixed-step rows timed in turn with diffrax (their ratios free of the load's drift
+over the run).
 Throughput is designs per second after compilation, median of --repeats runs (the
 machine is shared: compare ratios measured in one run), caterjax in calls of --chunk
 designs (a batched step costs less per design in larger batches: see CHUNK), diffrax
@@ -344,6 +346,20 @@ def seconds_in_turn(runs, repeats) -> dict[str, float]:
     return {name: statistics.median(t) for name, t in times.items()}
 
 
+def print_rates_in_turn(runs, repeats) -> dict[str, float]:
+    """runs: name -> (sweep, designs); the first is the baseline. Times them in turn
+    (`seconds_in_turn`, on `designs(n, seed=1)`), prints each one's designs/s and its
+    ratio to the baseline in the same rounds, and returns name -> designs/s."""
+    seconds = seconds_in_turn(
+        {n: (sweep, designs(k, seed=1)) for n, (sweep, k) in runs.items()}, repeats
+    )
+    rates = {n: runs[n][1] / t for n, t in seconds.items()}
+    base = rates[next(iter(runs))]
+    for n, rate in rates.items():
+        print(f"  {n:56s} {rate:10.1f} designs/s {rate / base:7.1f}x", flush=True)
+    return rates
+
+
 def measure_together(sweeps, n_designs, refs, rows, repeats):
     """Rows for several sweeps (name -> sweep) timed in turn within each repeat, so a
     change of the shared machine's load falls on all of them alike: their ratio is
@@ -487,7 +503,7 @@ def main():
     refs, radau_s = reference_sets(n_check)
     rows = []
     chunk, repeats = min(args.chunk, n_big), args.repeats
-    fixed_rows = {}
+    fixed_rows, fixed_sweeps = {}, {}
     for scheme in SCHEME_NAMES:
         print(f"caterjax {scheme}, fixed step, float32: error on the reference designs")
         fixed_dt, _, met = loosest(
@@ -504,6 +520,7 @@ def main():
             sweep = caterjax_sweep(fixed_dt, dtype, chunk, scheme=scheme)[0]
             measure(name, sweep, n_big, refs, rows, repeats)
             fixed_rows[scheme, label] = rows[-1]
+            fixed_sweeps[scheme, label] = sweep
     print("cost of the error estimate, float32, dt 1e-3 (the two timed in turn):")
     plain, with_est = measure_together(
         {
@@ -543,6 +560,13 @@ def main():
     rtol, sweep, _ = loosest(label, lambda r: diffrax_sweep(solver, r), RTOLS, refs)
     measure(f"{label} {rtol:g}, PID, vmapped f64", sweep, n_diffrax, refs, rows, repeats)
     diffrax_rate = rows[-1][4]
+    # the rows above are timed one after another over the run's 45 minutes, in which
+    # the shared machine's load drifts (diffrax, timed last, ran 149-205 designs/s in
+    # two whole runs): the headline ratios again, timed in turn
+    print(f"the fixed-step rows and diffrax, timed in turn, median of {repeats}:")
+    in_turn = {f"{label} {rtol:g}, float64": (sweep, n_diffrax)}
+    in_turn |= {row[0]: (fixed_sweeps[key], n_big) for key, row in fixed_rows.items()}
+    print_rates_in_turn(in_turn, repeats)
     rows.append(
         (
             "scipy Radau rtol 1e-10 (the reference), loop",

@@ -26,10 +26,10 @@ from bench import (  # noqa: E402  (float64 on)
     RTOLS,
     caterjax_sweep,
     diffrax_sweep,
+    print_rates_in_turn,
     reference_sets,
-    seconds_in_turn,
 )
-from crawl_space import TOL, count_options, designs
+from crawl_space import TOL, count_options
 
 FINE_RTOLS = tuple(r for r in RTOLS if r <= 1e-5)  # 1e-5, 7e-6, ..., 1e-6, 5e-7
 FIXED_DT = 2.5e-3  # s: exact_flow's loosest fixed step within 1e-4 m on both sets
@@ -85,13 +85,7 @@ def main():
             caterjax_sweep(FIXED_DT, dtype, args.designs, scheme="exact_flow")[0],
             args.designs,
         )
-    seconds = seconds_in_turn(
-        {n: (run, designs(k, seed=1)) for n, (run, k) in runs.items()}, args.repeats
-    )
-    rates = {n: runs[n][1] / t for n, t in seconds.items()}
-    base = rates[next(iter(runs))]
-    for n, rate in rates.items():
-        print(f"{n:40s} {rate:10.1f} designs/s {rate / base:7.1f}x diffrax")
+    print_rates_in_turn(runs, args.repeats)
 
 
 if __name__ == "__main__":
