@@ -35,10 +35,10 @@ from bench import (  # noqa: E402  (float64 on)
     RTOLS,
     TSIT5_LOOSEST_RTOL,
     diffrax_sweep,
+    print_rates_in_turn,
     reference_sets,
-    seconds_in_turn,
 )
-from crawl_space import TOL, count_options, designs
+from crawl_space import TOL, count_options
 from diffrax_loosest import errors, loosest_rtol
 
 PRECHECK_RTOLS = (1e-2, 1e-3)  # both far looser than 1e-4 m needs (docstring)
@@ -49,16 +49,11 @@ CANDIDATES = {  # name -> (solver, IMEX split)
 }
 
 
-def compare(label, sweep, tsit5, ds, repeats) -> float:
-    """Rate of `sweep` over Tsit5's, the two timed in turn; prints both."""
-    seconds = seconds_in_turn({label: (sweep, ds), "Tsit5": (tsit5, ds)}, repeats)
-    rate, base = len(ds) / seconds[label], len(ds) / seconds["Tsit5"]
-    print(
-        f"  {label}: {rate:.1f} designs/s, Tsit5 rtol {TSIT5_LOOSEST_RTOL:g} {base:.1f}:"
-        f" {rate / base:.2f}x Tsit5",
-        flush=True,
-    )
-    return rate / base
+def compare(label, sweep, tsit5, n, repeats) -> float:
+    """Rate of `sweep` over Tsit5's on n designs, the two timed in turn; prints both."""
+    base = f"Tsit5 rtol {TSIT5_LOOSEST_RTOL:g}"
+    rates = print_rates_in_turn({base: (tsit5, n), label: (sweep, n)}, repeats)
+    return rates[label] / rates[base]
 
 
 def main():
@@ -67,7 +62,6 @@ def main():
     (radau_ds, radau), _ = refs
     ds = np.concatenate([d for d, _ in refs])
     ref = np.concatenate([y for _, y in refs])
-    timing = designs(args.designs, seed=1)
     tsit5 = diffrax_sweep(diffrax.Tsit5(), TSIT5_LOOSEST_RTOL)
     for name, (solver, imex) in CANDIDATES.items():
         ratios = []
@@ -79,7 +73,8 @@ def main():
                 f" {ACCURACY_DESIGNS} Radau designs ({np.isnan(err).sum()} failed)",
                 flush=True,
             )
-            ratios.append(compare(f"{name} rtol {r:g}", sweep, tsit5, timing, args.repeats))
+            ratio = compare(f"{name} rtol {r:g}", sweep, tsit5, args.designs, args.repeats)
+            ratios.append(ratio)
         if max(ratios) < 1:
             print(f"  {name} is slower than Tsit5 at rtol {PRECHECK_RTOLS}: not searched")
             continue
@@ -90,7 +85,7 @@ def main():
         if rtol is None:
             print(f"  {name}: no rtol of {RTOLS} keeps every design within {TOL:g} m")
             continue
-        compare(f"{name} rtol {rtol:g}", sweep, tsit5, timing, args.repeats)
+        compare(f"{name} rtol {rtol:g}", sweep, tsit5, args.designs, args.repeats)
 
 
 if __name__ == "__main__":
