@@ -15,7 +15,7 @@ sech^2 u). Then, both compiled in one process and timed in turn (medians of --ro
 for the batched runs, of 8 --rounds for one design), float64: exact_flow and
 ARS(2,2,2) on --designs designs of bench.py's task (`crawl_space`), one default 6 s
 crawl and its forward-mode Jacobian in 2 parameters, with the speed-up and the largest
-difference of the positions. docs/model.md 8.6, item (xii).
+difference of the positions. docs/numerics_log.md, item (xii).
 """
 
 from __future__ import annotations

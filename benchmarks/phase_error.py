@@ -11,7 +11,7 @@ into the gait's 1 s phase, its share of the summed growth of the error (the larg
 change of a coordinate's error over each sample interval, summed over designs and
 phases), and the median and largest speed of any segment in it (m/s, from the
 reference). A step graded within the phase (small after the gait's switches, larger
-later) can only pay where the error is not made: docs/model.md 8.6, item (x).
+later) can only pay where the error is not made: docs/numerics_log.md, item (x).
 
 Then, for the --worst designs (those whose error sets the fixed step), it bounds what a
 step chosen per design could save: one step of --dt from the reference's state at

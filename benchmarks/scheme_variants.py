@@ -21,7 +21,7 @@ exact_flow at REFERENCE_DT. Each variant changes one part of the shipped step
   sensitivity).
 
 It prints each variant's worst and median error (m) and how many designs are above
-TOL at each step: docs/model.md 8.6, item (xiii).
+TOL at each step: docs/numerics_log.md, item (xiii).
 """
 
 from __future__ import annotations

@@ -22,7 +22,7 @@ import tempfile
 # (tests/test_integrator.py 61 -> 38 s, the whole suite 9:17-11:05 -> 7:04,
 # 2026-12-23). The operations are the same (no fast-math in either); results agree to
 # rounding (a default 6 s crawl's positions within 1.1e-16 m). The older generator
-# runs a batched float32 step 2.5x slower (docs/model.md 8.6 (viii)), so users keep
+# runs a batched float32 step 2.5x slower (docs/numerics_log.md (viii)), so users keep
 # XLA's defaults. Which rounding a program gets depends on how it is compiled, so the
 # tests of claims that two programs give bitwise the same numbers (marked
 # `compiled_as_users`) run in a process of their own with the caller's XLA options
