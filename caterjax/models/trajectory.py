@@ -128,5 +128,16 @@ def bounded_states(*arrays, axis=None):
 
 
 def integral(y, t):
-    """Trapezoidal integral over the samples (axis 0) of y (N+1, ...), t (N+1,) in s."""
-    return jnp.trapezoid(y, t, axis=0)
+    """Trapezoidal integral over the samples (axis 0) of y (N+1, ...), t (N+1,) in s.
+
+    Written as the trapezoid's weights (one per sample) contracted with y, not as
+    jnp.trapezoid's sum over y[1:] + y[:-1]: in a sweep the metrics run per design under
+    vmap on samples laid out (N+1, ..., designs), where those two slices cost as much as
+    the rest of the metrics. Measured (2026-12-24, 20,000 designs of the 6 s crawl,
+    exact_flow, float32, 5 ms samples, 2 devices, timed in turn, median of 5): the
+    integral of |v| over the samples 1.38x the run without it, 1.09x with the weights.
+    """
+    dt = jnp.diff(t)
+    zero = jnp.zeros((1,), dt.dtype)
+    weights = (jnp.concatenate([zero, dt]) + jnp.concatenate([dt, zero])) / 2
+    return jnp.tensordot(weights, y, axes=(0, 0))

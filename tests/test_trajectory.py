@@ -1,0 +1,37 @@
+"""`models.trajectory.integral`: the trapezoidal rule on the saved samples, written as
+weights contracted with the samples, against numpy's own trapezoid (independent code)."""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from caterjax.models.trajectory import integral
+
+
+@pytest.mark.parametrize("shape", [(), (3,), (2, 5)])
+def test_integral_is_the_trapezoidal_rule_on_uneven_samples(shape):
+    rng = np.random.default_rng(len(shape))
+    t = np.sort(rng.uniform(0.0, 6.0, 41))  # s, uneven spacing
+    y = rng.normal(size=(41, *shape))
+    got = np.asarray(integral(jnp.asarray(y), jnp.asarray(t)))
+    # float64: the two sum the same 80 products in different orders
+    np.testing.assert_allclose(got, np.trapezoid(y, t, axis=0), rtol=0, atol=1e-13)
+    assert got.shape == shape
+
+
+def test_integral_of_one_sample_is_zero_and_of_a_line_exact():
+    assert np.asarray(integral(jnp.ones((1, 2)), jnp.zeros(1))).tolist() == [0.0, 0.0]
+    t = jnp.linspace(0.0, 2.0, 7)
+    # the trapezoidal rule is exact for a linear integrand: int_0^2 (3 t + 1) dt = 8
+    assert float(integral(3.0 * t + 1.0, t)) == pytest.approx(8.0, abs=1e-14)
+
+
+def test_integral_under_vmap_over_designs_matches_one_at_a_time():
+    # the sweep's layout: samples (N+1, designs), integrated per design under vmap
+    rng = np.random.default_rng(7)
+    t = jnp.asarray(np.sort(rng.uniform(0.0, 1.0, 11)))
+    y = jnp.asarray(rng.normal(size=(11, 4)))
+    batched = jax.vmap(lambda col: integral(col, t), in_axes=1)(y)
+    single = [float(integral(y[:, j], t)) for j in range(4)]
+    np.testing.assert_allclose(np.asarray(batched), single, rtol=0, atol=1e-14)
