@@ -560,9 +560,9 @@ def main():
     rtol, sweep, _ = loosest(label, lambda r: diffrax_sweep(solver, r), RTOLS, refs)
     measure(f"{label} {rtol:g}, PID, vmapped f64", sweep, n_diffrax, refs, rows, repeats)
     diffrax_rate = rows[-1][4]
-    # the rows above are timed one after another over the run's 45 minutes, in which
+    # the rows above are timed one after another over the run's 45-54 minutes, in which
     # the shared machine's load drifts (diffrax, timed last, ran 149-205 designs/s in
-    # two whole runs): the headline ratios again, timed in turn
+    # three whole runs): the headline ratios again, timed in turn
     print(f"the fixed-step rows and diffrax, timed in turn, median of {repeats}:")
     in_turn = {f"{label} {rtol:g}, float64": (sweep, n_diffrax)}
     in_turn |= {row[0]: (fixed_sweeps[key], n_big) for key, row in fixed_rows.items()}

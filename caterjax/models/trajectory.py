@@ -138,6 +138,5 @@ def integral(y, t):
     integral of |v| over the samples 1.38x the run without it, 1.09x with the weights.
     """
     dt = jnp.diff(t)
-    zero = jnp.zeros((1,), dt.dtype)
-    weights = (jnp.concatenate([zero, dt]) + jnp.concatenate([dt, zero])) / 2
+    weights = (jnp.pad(dt, (1, 0)) + jnp.pad(dt, (0, 1))) / 2
     return jnp.tensordot(weights, y, axes=(0, 0))
