@@ -1,13 +1,13 @@
 """Higher-order variants of exact_flow's step and their errors: an experiment, not a
 caterjax setting.
 
-    python benchmarks/scheme_variants.py [--designs 200]
+    python benchmarks/scheme_variants.py [--designs 200] [--seed 1]
 
-(about a minute on 2 cores; needs no extra.)
+(about two minutes on 2 cores for 200 designs; needs no extra.)
 
 On bench.py's task (the 6 s two-segment instant crawl, random k_E_hot, k_C_hot,
-delta_E, mu_off; `crawl_space`, seed 1), float64, positions every SAMPLE s against
-exact_flow at REFERENCE_DT. Each variant changes one part of the shipped step
+delta_E, mu_off; `crawl_space`, drawn with --seed), float64, positions every SAMPLE s
+against exact_flow at REFERENCE_DT. Each variant changes one part of the shipped step
 (`solvers.exact_flow`, a1 and a_m its explicit loads at the start and the midpoint):
 
 - "Kutta + Simpson": the frozen load (a1 + 4 a_m + a3) / 6, a3 the load at Kutta's end
@@ -18,10 +18,23 @@ exact_flow at REFERENCE_DT. Each variant changes one part of the shipped step
 - "Hermite": the shipped step with that correction (a3 at the step's end);
 - "end load / c": the shipped step with h^2/c (a1 - a3) added to the positions (c = 12
   removes the trapezoid's h^3 a'/12 error while a segment slides; other c to show the
-  sensitivity).
+  sensitivity);
+- "linear load": the flow's end velocity corrected for the load's slope a' = (a_m -
+  a1) / (h/2) over the step: to first order in a', a load a_m + a' (t - h/2) moves it by
+  a' int_0^h e^{-kappa (h - s)} (s - h/2) ds (`slope_weight`), kappa = mu g sech^2(v1 /
+  v_s) / v_s the friction's rate at the end. That is zero while a segment slides and
+  a' / (2 kappa) where it sticks: the equilibrium velocity of the load at the step's end
+  instead of at its middle;
+- "linear load, midpoint 0.1": that, with the midpoint position q + h/2 v + beta h^2
+  (a1 + a_I) at beta = 0.1 instead of 1/8 (docs/model.md 8.6: the oscillation's phase
+  error x^3 (1/24 - beta/2) per step, x = omega h);
+- "phase-corrected load": the frozen load minus h^2/24 K a, K = da_E/dq at the midpoint
+  and a = (v1 - v) / h the step's mean acceleration, which cancels the phase error of
+  an undamped linear link's oscillation (by the one-step map's eigenvalues), applied
+  after the flow; and with the linear load too.
 
 It prints each variant's worst and median error (m) and how many designs are above
-TOL at each step: docs/numerics_log.md, item (xiii).
+TOL at each step: docs/numerics_log.md, items (xiii) and (xx).
 """
 
 from __future__ import annotations
@@ -46,14 +59,27 @@ REFERENCE_DT = 1.25e-4  # s: error about 1.6e-7 m (second order from 6.2e-5 at 2
 STEPS = (2.5e-3, 4e-3, 5e-3)  # s
 
 
+def slope_weight(kappa, h):
+    """int_0^h e^{-kappa (h - s)} (s - h/2) ds (s^2): the end velocity's change per unit
+    slope of the load, kappa (1/s) the friction's rate; its series below kappa h = 1e-3."""
+    z = kappa * h
+    e, zs = jnp.exp(-z), jnp.where(z < 1e-3, 1.0, z)
+    closed = h * h * (0.5 * (1 - e) - (1 - e * (1 + zs)) / zs) / zs
+    return jnp.where(z < 1e-3, h * h * (z / 12 - z * z / 24), closed)
+
+
 @dataclasses.dataclass(frozen=True)
 class Variant:
-    """exact_flow's step with its frozen load (`simpson`) or positions (`hermite`,
-    `end_load`: the c of h^2/c (a1 - a3), 0 for none) changed."""
+    """exact_flow's step with its frozen load (`simpson`, `phase_load`), its end velocity
+    (`linear_load`), its midpoint (`beta`) or positions (`hermite`, `end_load`: the c of
+    h^2/c (a1 - a3), 0 for none) changed."""
 
     simpson: bool = False
     hermite: bool = False
     end_load: float = 0.0
+    beta: float = 0.125
+    linear_load: bool = False
+    phase_load: bool = False
     name = "variant"
     order = 2
 
@@ -67,7 +93,8 @@ class Variant:
         d1, d2, d3 = drives
         a1, r1 = model.explicit_rates(d1, y, params)
         v_mid = model.implicit_solve(d1, y.q, y.v + 0.5 * h * a1, 0.5 * h, params)
-        mid = State(y.q + 0.25 * h * (y.v + v_mid), v_mid, y.T + 0.5 * h * r1)
+        q_mid = y.q + 0.5 * h * y.v + 2 * self.beta * h * (v_mid - y.v)
+        mid = State(q_mid, v_mid, y.T + 0.5 * h * r1)
         a2, r2 = model.explicit_rates(d2, mid, params)
         load = a2
         if self.simpson:
@@ -77,6 +104,18 @@ class Variant:
             )[0]
             load = (a1 + 4 * a2 + a3) / 6
         v1 = model.implicit_flow(d2, mid.q, y.v, load, h, params)
+
+        def rates(q):
+            return model.explicit_rates(d2, State(q, mid.v, mid.T), params)[0]
+
+        def friction(v):
+            return model.implicit_accel(d2, mid.q, v, params)
+
+        if self.phase_load:
+            v1 = v1 - h**3 / 24 * jax.jvp(rates, (mid.q,), ((v1 - y.v) / h,))[1]
+        if self.linear_load:
+            kappa = -jax.jvp(friction, (v1,), (jnp.ones_like(v1),))[1]
+            v1 = v1 + (a2 - a1) / (0.5 * h) * slope_weight(kappa, h)
         dq = 0.5 * h * (y.v + v1)
         if not self.simpson and (self.hermite or self.end_load):
             a3 = model.explicit_rates(d3, State(y.q + dq, v1, y.T), params)[0]
@@ -96,6 +135,10 @@ VARIANTS = {
     "Hermite": Variant(hermite=True),
     "end load / 12": Variant(end_load=12.0),
     "end load / -48": Variant(end_load=-48.0),
+    "linear load": Variant(linear_load=True),
+    "linear load, midpoint 0.1": Variant(linear_load=True, beta=0.1),
+    "phase-corrected load": Variant(phase_load=True),
+    "phase-corrected, linear load": Variant(phase_load=True, linear_load=True),
 }
 
 
@@ -112,11 +155,15 @@ def positions(rows: np.ndarray, dt: float, scheme) -> np.ndarray:
 def main():
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--designs", type=int, default=200)
+    parser.add_argument("--seed", type=int, default=1)
     args = parser.parse_args()
     positive_counts(parser, args, ("designs",))
-    rows = designs(args.designs, seed=1)
+    rows = designs(args.designs, seed=args.seed)
     ref = positions(rows, REFERENCE_DT, SCHEMES["exact_flow"])
-    print(f"{args.designs} designs, worst / median error (m), designs above {TOL:g} m")
+    print(
+        f"{args.designs} designs (seed {args.seed}), worst / median error (m), designs"
+        f" above {TOL:g} m"
+    )
     print(f"{'variant':28s}" + "".join(f"{f'dt {dt:g} s':>28s}" for dt in STEPS))
     for name, scheme in VARIANTS.items():
         cells = []
