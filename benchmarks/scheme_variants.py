@@ -103,7 +103,6 @@ class Variant:
                 d3, State(y.q + 0.5 * h * (y.v + v_e), v_e, y.T), params
             )[0]
             load = (a1 + 4 * a2 + a3) / 6
-        v1 = model.implicit_flow(d2, mid.q, y.v, load, h, params)
 
         def rates(q):
             return model.explicit_rates(d2, State(q, mid.v, mid.T), params)[0]
@@ -111,6 +110,7 @@ class Variant:
         def friction(v):
             return model.implicit_accel(d2, mid.q, v, params)
 
+        v1 = model.implicit_flow(d2, mid.q, y.v, load, h, params)
         if self.phase_load:
             v1 = v1 - h**3 / 24 * jax.jvp(rates, (mid.q,), ((v1 - y.v) / h,))[1]
         if self.linear_load:
