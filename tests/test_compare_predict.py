@@ -93,12 +93,14 @@ def _band(out):
     return header, col
 
 
-def test_predict_band_contains_median_and_widens_with_stderr(fitted, tmp_path):
+def test_predict_band_contains_median_and_widens_with_stderr(fitted, tmp_path, capsys):
     doc = json.loads(fitted.read_text())
     assert doc["covariance"]["names"] == ["M_max"]
     out = tmp_path / "p1"
     argv = ["predict", str(fitted), "--samples", "40", "--t-end", "1.5", "--set", "V=8"]
     assert main([*argv, "--out", str(out)]) == 0
+    # the line (and the figure's title) names what --set changed
+    assert "predicting e, V = 8 to 1.5 s from 40 draws" in capsys.readouterr().out
     header, col = _band(out)
     assert header[:4] == ["t [s]", "phi_median [rad]", "phi_p2.5 [rad]", "phi_p97.5 [rad]"]
     assert col["t [s]"][-1] == pytest.approx(1.5)

@@ -197,7 +197,9 @@ def run(args) -> int:
         {k: np.full(len(draws), float(np.asarray(v))) for k, v in values.items()}
     )
     out = prepare_out(args.out)
-    print(f"predicting {name} to {t_end:g} s from {len(draws)} {source}")
+    # what --set changed, so that the figure and the line say which prediction it is
+    where = "".join(f", {k} = {float(np.asarray(v)):g}" for k, v in values.items())
+    print(f"predicting {name}{where} to {t_end:g} s from {len(draws)} {source}")
     traj = simulate_batch(
         exp.model, exp.params.replace(**changes), t_end, dt, scheme=exp.scheme
     )
@@ -236,7 +238,7 @@ def run(args) -> int:
         ax.plot(t, mid, "C0", label="median")
         ax.set_ylabel(f"{col} [{unit}]")
         ax.grid(alpha=0.3)
-    axes[0, 0].set_title(f"prediction: {name}, {len(draws)} {source}")
+    axes[0, 0].set_title(f"prediction: {name}{where}, {len(draws)} {source}")
     axes[0, 0].legend(loc="best", fontsize=8)
     axes[-1, 0].set_xlabel("t [s]")
     save(fig, out / "prediction.png")
