@@ -98,6 +98,11 @@ def test_a_tol_refines_the_step_at_the_best_design(tol, met):
     redone = [n for n in result.notes if n.startswith("the search redone at the refined")]
     assert len(redone) == (last["status"] != "converged")
     assert last["status"] == "max_iter" and last["iterations"] == 3
+    # a start stopped by max_iter is said, with what lets it go on
+    stopped = sum(s["status"] == "max_iter" for s in result.starts)
+    said = [n for n in result.notes if "stopped at max_iter = 3 before converging" in n]
+    assert stopped == 1 and len(said) == 1
+    assert all("a larger max_iter in the spec's [optimize]" in n for n in said)
     model, base = spec.setup.model(2), spec.setup.base_params().replace(t_phase=0.5)
     at_step = metrics.evaluate(model, base, 1.0, best["dt_used"], spec.setup.metric_dt)[0]
     assert result.start_value == pytest.approx(float(at_step["mean_speed"]), rel=1e-9)

@@ -347,7 +347,8 @@ def _notes(spec, best, starts, held, accuracy, improvement, refits) -> list[str]
     if stopped:
         notes.append(
             f"{stopped} of {len(starts)} starts stopped at max_iter ="
-            f" {spec.settings.max_iter} before converging"
+            f" {spec.settings.max_iter} before converging (a larger max_iter in the"
+            " spec's [optimize] lets them go on)"
         )
     if refits and refits[-1]["status"] != "converged":
         notes.append(
