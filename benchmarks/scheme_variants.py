@@ -25,7 +25,7 @@ against exact_flow at REFERENCE_DT. Each variant changes one part of the shipped
   v_s) / v_s the friction's rate at the end. That is zero while a segment slides and
   a' / (2 kappa) where it sticks: the equilibrium velocity of the load at the step's end
   instead of at its middle;
-- "linear load, midpoint 0.1": that, with the midpoint position q + h/2 v + beta h^2
+- "linear load + midpoint 0.1": that, with the midpoint position q + h/2 v + beta h^2
   (a1 + a_I) at beta = 0.1 instead of 1/8 (docs/model.md 8.6: the oscillation's phase
   error x^3 (1/24 - beta/2) per step, x = omega h);
 - "phase-corrected load": the frozen load minus h^2/24 K a, K = da_E/dq at the midpoint
@@ -34,7 +34,11 @@ against exact_flow at REFERENCE_DT. Each variant changes one part of the shipped
   after the flow; and with the linear load too.
 
 It prints each variant's worst and median error (m) and how many designs are above
-TOL at each step: docs/numerics_log.md, items (xiii) and (xx).
+TOL at each step: docs/numerics_log.md, items (xiii) and (xx). Options: the steps as
+SAMPLE / k for --steps-per-sample k,k,... (default 40,25,20: 2.5e-3, 4e-3 and 5e-3 s),
+--variant NAME (repeated; default all) and --by-slip, which also splits the designs by
+how far their anchored segments slip over the run (the larger of the sweep metrics
+`slip_1`, `slip_2`, at SLIP_DT): below 1 mm, to 1 cm, and more.
 """
 
 from __future__ import annotations
@@ -51,12 +55,15 @@ import numpy as np  # noqa: E402
 from crawl_space import NAMES, SAMPLE, TOL, designs, positive_counts  # noqa: E402
 
 import caterjax as cj  # noqa: E402
+from caterjax.design.metrics import evaluate_batch  # noqa: E402
 from caterjax.models.state import State  # noqa: E402
 from caterjax.solvers import SCHEMES  # noqa: E402
 
 T_END = 6.0  # s
 REFERENCE_DT = 1.25e-4  # s: error about 1.6e-7 m (second order from 6.2e-5 at 2.5e-3 s)
-STEPS = (2.5e-3, 4e-3, 5e-3)  # s
+SLIP_DT = 1e-4  # s, the step of the run whose metrics give the anchored slips
+SLIP_SAMPLE = 1e-2  # s, the spacing of the samples those metrics are taken from
+SLIP_GROUPS = ((0.0, 1e-3), (1e-3, 1e-2), (1e-2, np.inf))  # m
 
 
 def slope_weight(kappa, h):
@@ -136,9 +143,9 @@ VARIANTS = {
     "end load / 12": Variant(end_load=12.0),
     "end load / -48": Variant(end_load=-48.0),
     "linear load": Variant(linear_load=True),
-    "linear load, midpoint 0.1": Variant(linear_load=True, beta=0.1),
+    "linear load + midpoint 0.1": Variant(linear_load=True, beta=0.1),
     "phase-corrected load": Variant(phase_load=True),
-    "phase-corrected, linear load": Variant(phase_load=True, linear_load=True),
+    "phase-corrected + linear load": Variant(phase_load=True, linear_load=True),
 }
 
 
@@ -152,25 +159,66 @@ def positions(rows: np.ndarray, dt: float, scheme) -> np.ndarray:
     return np.asarray(traj.q)
 
 
+def anchored_slip(rows: np.ndarray) -> np.ndarray:
+    """The larger of each design's two anchored slips (m) over T_END, at SLIP_DT with
+    samples every SLIP_SAMPLE."""
+    values = {k: jnp.asarray(rows[:, j]) for j, k in enumerate(NAMES)}
+    params = cj.CrawlParams().replace(**values)
+    found = evaluate_batch(cj.CrawlModel(), params, T_END, SLIP_DT, SLIP_SAMPLE)[0]
+    return np.maximum(np.asarray(found["slip_1"]), np.asarray(found["slip_2"]))
+
+
+def _cell(err: np.ndarray) -> str:
+    if not len(err):
+        return "-"
+    return f"{err.max():.2e} / {np.median(err):.2e}, {(err > TOL).sum():4d}"
+
+
+def _counts(text: str) -> tuple:
+    """k,k,... -> the tuple of k (each an integer >= 1), or ValueError."""
+    ks = tuple(int(k) for k in text.split(","))
+    if any(k < 1 for k in ks):
+        raise ValueError(text)
+    return ks
+
+
 def main():
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--designs", type=int, default=200)
     parser.add_argument("--seed", type=int, default=1)
+    parser.add_argument("--steps-per-sample", default="40,25,20")
+    parser.add_argument("--variant", action="append", choices=tuple(VARIANTS))
+    parser.add_argument("--by-slip", action="store_true")
     args = parser.parse_args()
     positive_counts(parser, args, ("designs",))
+    try:
+        steps = [SAMPLE / k for k in _counts(args.steps_per_sample)]
+    except ValueError:
+        parser.error(
+            f"--steps-per-sample = {args.steps_per_sample!r} is not allowed: integers"
+            " >= 1, separated by commas"
+        )
     rows = designs(args.designs, seed=args.seed)
     ref = positions(rows, REFERENCE_DT, SCHEMES["exact_flow"])
+    groups = {"all": np.ones(len(rows), bool)}
+    if args.by_slip:
+        slip = anchored_slip(rows)
+        for lo, hi in SLIP_GROUPS:
+            groups[f"slip {lo:g}-{hi:g} m"] = (slip >= lo) & (slip < hi)
     print(
         f"{args.designs} designs (seed {args.seed}), worst / median error (m), designs"
         f" above {TOL:g} m"
     )
-    print(f"{'variant':28s}" + "".join(f"{f'dt {dt:g} s':>28s}" for dt in STEPS))
-    for name, scheme in VARIANTS.items():
-        cells = []
-        for dt in STEPS:
-            err = np.abs(positions(rows, dt, scheme) - ref).max(axis=(1, 2))
-            cells.append(f"{err.max():.2e} / {np.median(err):.2e}, {(err > TOL).sum():4d}")
-        print(f"{name:28s}" + "".join(f"{c:>28s}" for c in cells), flush=True)
+    print(f"{'variant':44s}" + "".join(f"{f'dt {dt:.4g} s':>28s}" for dt in steps))
+    for name in args.variant or VARIANTS:
+        errs = [
+            np.abs(positions(rows, dt, VARIANTS[name]) - ref).max(axis=(1, 2))
+            for dt in steps
+        ]
+        for group, members in groups.items():
+            label = name if group == "all" else f"  {group} ({members.sum()})"
+            cells = "".join(f"{_cell(err[members]):>28s}" for err in errs)
+            print(f"{label:44s}" + cells, flush=True)
 
 
 if __name__ == "__main__":
