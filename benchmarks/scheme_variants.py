@@ -31,12 +31,19 @@ against exact_flow at REFERENCE_DT. Each variant changes one part of the shipped
 - "phase-corrected load": the frozen load minus h^2/24 K a, K = da_E/dq at the midpoint
   and a = (v1 - v) / h the step's mean acceleration, which cancels the phase error of
   an undamped linear link's oscillation (by the one-step map's eigenvalues), applied
-  after the flow; and with the linear load too.
+  after the flow; and with the linear load too;
+- "linear load + stop": the linear load, and the positions of a step in which a segment
+  comes to rest (sliding at its start, |v| > 3 v_s, sticking at its end, |v| < 3 v_s)
+  as the ramp down to v1 in t* = |v - v1| / |a_m + a_I(v)| and v1 for the rest of the
+  step, where the trapezoid is wrong by up to (v - v1)(h - t*)/2; with the phase
+  correction too; and with that and the load averaged over the step's drive at the
+  midpoint state (Simpson's rule over the drives at t, t + h/2 and t + h).
 
 It prints each variant's worst and median error (m) and how many designs are above
 TOL at each step: docs/numerics_log.md, items (xiii) and (xx). Options: the steps as
 SAMPLE / k for --steps-per-sample k,k,... (default 40,25,20: 2.5e-3, 4e-3 and 5e-3 s),
---variant NAME (repeated; default all) and --by-slip, which also splits the designs by
+--variant NAME (repeated; default all), --w S (the gait signals' width, s; default
+the model's) and --by-slip, which also splits the designs by
 how far their anchored segments slip over the run (the larger of the sweep metrics
 `slip_1`, `slip_2`, at SLIP_DT): below 1 mm, to 1 cm, and more.
 """
@@ -87,6 +94,8 @@ class Variant:
     beta: float = 0.125
     linear_load: bool = False
     phase_load: bool = False
+    stop_position: bool = False
+    drive_average: bool = False
     name = "variant"
     order = 2
 
@@ -110,6 +119,11 @@ class Variant:
                 d3, State(y.q + 0.5 * h * (y.v + v_e), v_e, y.T), params
             )[0]
             load = (a1 + 4 * a2 + a3) / 6
+        if self.drive_average:
+            # the load's average over the step's drive at the midpoint state (Simpson)
+            first = model.explicit_rates(d1, mid, params)[0]
+            last = model.explicit_rates(d3, mid, params)[0]
+            load = (first + 4 * a2 + last) / 6
 
         def rates(q):
             return model.explicit_rates(d2, State(q, mid.v, mid.T), params)[0]
@@ -124,6 +138,13 @@ class Variant:
             kappa = -jax.jvp(friction, (v1,), (jnp.ones_like(v1),))[1]
             v1 = v1 + (a2 - a1) / (0.5 * h) * slope_weight(kappa, h)
         dq = 0.5 * h * (y.v + v1)
+        if self.stop_position:
+            u0, u1 = y.v / params.v_s, v1 / params.v_s
+            stop = (jnp.abs(u0) > 3) & (jnp.abs(u1) < 3)
+            decel = jnp.abs(load + friction(y.v))
+            t_stop = jnp.clip(jnp.abs(y.v - v1) / jnp.where(decel > 0, decel, 1.0), 0, h)
+            dq_stop = 0.5 * (y.v + v1) * t_stop + v1 * (h - t_stop)
+            dq = jnp.where(stop, dq_stop, dq)
         if not self.simpson and (self.hermite or self.end_load):
             a3 = model.explicit_rates(d3, State(y.q + dq, v1, y.T), params)[0]
         if self.hermite:
@@ -146,25 +167,38 @@ VARIANTS = {
     "linear load + midpoint 0.1": Variant(linear_load=True, beta=0.1),
     "phase-corrected load": Variant(phase_load=True),
     "phase-corrected + linear load": Variant(phase_load=True, linear_load=True),
+    "linear load + stop": Variant(linear_load=True, stop_position=True),
+    "linear load + stop + phase": Variant(
+        linear_load=True, stop_position=True, phase_load=True
+    ),
+    "linear load + stop + phase + drive average": Variant(
+        linear_load=True, stop_position=True, phase_load=True, drive_average=True
+    ),
 }
 
 
-def positions(rows: np.ndarray, dt: float, scheme) -> np.ndarray:
-    """The saved positions (designs, samples, segments) at step dt (s)."""
+def _params(rows: np.ndarray, w: float | None):
     values = {k: jnp.asarray(rows[:, j]) for j, k in enumerate(NAMES)}
+    params = cj.CrawlParams().replace(**values)
+    return params if w is None else params.replace(w=w)
+
+
+def positions(rows: np.ndarray, dt: float, scheme, w: float | None = None) -> np.ndarray:
+    """The saved positions (designs, samples, segments) at step dt (s); w: the gait
+    signals' width (s), None for the default."""
     traj = cj.simulate_batch(
-        cj.CrawlModel(), cj.CrawlParams().replace(**values), T_END, dt,
+        cj.CrawlModel(), _params(rows, w), T_END, dt,
         save_every=round(SAMPLE / dt), dtype=jnp.float64, scheme=scheme,
     )  # fmt: skip
     return np.asarray(traj.q)
 
 
-def anchored_slip(rows: np.ndarray) -> np.ndarray:
+def anchored_slip(rows: np.ndarray, w: float | None = None) -> np.ndarray:
     """The larger of each design's two anchored slips (m) over T_END, at SLIP_DT with
     samples every SLIP_SAMPLE."""
-    values = {k: jnp.asarray(rows[:, j]) for j, k in enumerate(NAMES)}
-    params = cj.CrawlParams().replace(**values)
-    found = evaluate_batch(cj.CrawlModel(), params, T_END, SLIP_DT, SLIP_SAMPLE)[0]
+    found = evaluate_batch(cj.CrawlModel(), _params(rows, w), T_END, SLIP_DT, SLIP_SAMPLE)[
+        0
+    ]
     return np.maximum(np.asarray(found["slip_1"]), np.asarray(found["slip_2"]))
 
 
@@ -189,8 +223,11 @@ def main():
     parser.add_argument("--steps-per-sample", default="40,25,20")
     parser.add_argument("--variant", action="append", choices=tuple(VARIANTS))
     parser.add_argument("--by-slip", action="store_true")
+    parser.add_argument("--w", type=float, default=None)
     args = parser.parse_args()
     positive_counts(parser, args, ("designs",))
+    if args.w is not None and not args.w > 0:
+        parser.error(f"--w = {args.w} is not allowed: it must be > 0 (s)")
     try:
         steps = [SAMPLE / k for k in _counts(args.steps_per_sample)]
     except ValueError:
@@ -199,20 +236,21 @@ def main():
             " >= 1, separated by commas"
         )
     rows = designs(args.designs, seed=args.seed)
-    ref = positions(rows, REFERENCE_DT, SCHEMES["exact_flow"])
+    ref = positions(rows, REFERENCE_DT, SCHEMES["exact_flow"], args.w)
     groups = {"all": np.ones(len(rows), bool)}
     if args.by_slip:
-        slip = anchored_slip(rows)
+        slip = anchored_slip(rows, args.w)
         for lo, hi in SLIP_GROUPS:
             groups[f"slip {lo:g}-{hi:g} m"] = (slip >= lo) & (slip < hi)
     print(
-        f"{args.designs} designs (seed {args.seed}), worst / median error (m), designs"
-        f" above {TOL:g} m"
+        f"{args.designs} designs (seed {args.seed}"
+        + ("" if args.w is None else f", w = {args.w:g} s")
+        + f"), worst / median error (m), designs above {TOL:g} m"
     )
     print(f"{'variant':44s}" + "".join(f"{f'dt {dt:.4g} s':>28s}" for dt in steps))
     for name in args.variant or VARIANTS:
         errs = [
-            np.abs(positions(rows, dt, VARIANTS[name]) - ref).max(axis=(1, 2))
+            np.abs(positions(rows, dt, VARIANTS[name], args.w) - ref).max(axis=(1, 2))
             for dt in steps
         ]
         for group, members in groups.items():
