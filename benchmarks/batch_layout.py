@@ -25,7 +25,7 @@ jax.config.update("jax_enable_x64", True)
 
 import jax.numpy as jnp  # noqa: E402
 import numpy as np  # noqa: E402
-from crawl_space import NAMES, SAMPLE, count_options, designs  # noqa: E402
+from crawl_space import NAMES, SAMPLE, columns, count_options, designs  # noqa: E402
 
 import caterjax as cj  # noqa: E402
 
@@ -62,7 +62,7 @@ def main():
     print(f"{n} designs, ARS(2,2,2) at dt {model.default_dt} s, one device,", end=" ")
     print(f"median of {args.repeats}")
     for dtype in (jnp.float32, jnp.float64):
-        values = {k: jnp.asarray(rows[:, j], dtype) for j, k in enumerate(NAMES)}
+        values = columns(rows, dtype)
         params = cj.CrawlParams().replace(**values)
         batch, vmapped = programs(model, model.default_dt, dtype)
         gap = np.abs(np.asarray(batch(params)) - np.asarray(vmapped(params))).max()

@@ -21,6 +21,13 @@ def designs(n: int, seed: int = 0) -> np.ndarray:
     return np.column_stack([rng.uniform(lo, hi, n) for lo, hi in RANGES])
 
 
+def columns(rows: np.ndarray, dtype=None) -> dict:
+    """The designs (n, 4) as {name: (n,) array} in NAMES order, for CrawlParams.replace."""
+    import jax.numpy as jnp
+
+    return {k: jnp.asarray(rows[:, j], dtype) for j, k in enumerate(NAMES)}
+
+
 def count_options(doc: str, **defaults: int):
     """The parsed command line of a benchmark whose options are counts (--name N, each
     >= 1, with these defaults); its description is the first paragraph of doc."""

@@ -36,7 +36,7 @@ jax.config.update("jax_enable_x64", True)
 
 import jax.numpy as jnp  # noqa: E402
 import numpy as np  # noqa: E402
-from crawl_space import NAMES, SAMPLE, designs, positive_counts  # noqa: E402
+from crawl_space import SAMPLE, columns, designs, positive_counts  # noqa: E402
 
 import caterjax as cj  # noqa: E402
 from caterjax.solvers import SCHEMES  # noqa: E402
@@ -97,7 +97,7 @@ def main():
         parser.error(f"--dt = {args.dt} is not allowed: it must be in (0, {SAMPLE}] s")
     rows = designs(args.designs, seed=1)
     for dtype in (jnp.float32, jnp.float64):
-        values = {k: jnp.asarray(rows[:, j], dtype) for j, k in enumerate(NAMES)}
+        values = columns(rows, dtype)
         shares = counted(values, args.dt, dtype)
         print(f"{jnp.dtype(dtype).name}, {args.designs} designs, dt {args.dt:g} s:")
         for name, s in zip(("settled", "saturated"), shares, strict=True):

@@ -41,7 +41,7 @@ jax.config.update("jax_enable_x64", True)
 
 import jax.numpy as jnp  # noqa: E402
 import numpy as np  # noqa: E402
-from crawl_space import NAMES, SAMPLE, TOL, designs  # noqa: E402  (bench.py's task)
+from crawl_space import SAMPLE, TOL, columns, designs  # noqa: E402  (bench.py's task)
 
 import caterjax as cj  # noqa: E402
 from caterjax.models.crawl.model import solve_friction  # noqa: E402
@@ -167,7 +167,7 @@ def positions_on_grid(params, grid):
 
 
 def params_of(ds):
-    return cj.CrawlParams(**{k: jnp.asarray(ds[:, j]) for j, k in enumerate(NAMES)})
+    return cj.CrawlParams(**columns(ds))
 
 
 def positions(params, dt, scheme=None, dtype=jnp.float64):

@@ -30,7 +30,7 @@ jax.config.update("jax_enable_x64", True)
 
 import jax.numpy as jnp  # noqa: E402
 import numpy as np  # noqa: E402
-from crawl_space import NAMES, SAMPLE, count_options, designs  # noqa: E402
+from crawl_space import SAMPLE, columns, count_options, designs  # noqa: E402
 
 import caterjax as cj  # noqa: E402
 from caterjax.models.parameters import G_GRAVITY  # noqa: E402
@@ -101,7 +101,7 @@ def accuracy(solve) -> tuple[float, float]:
 def tasks(n_designs: int) -> dict:
     """name: (function, its input, design-steps per call), all float64."""
     rows = designs(n_designs, seed=1)
-    values = {k: jnp.asarray(rows[:, j]) for j, k in enumerate(NAMES)}
+    values = columns(rows)
     model, base = cj.CrawlModel(), cj.CrawlParams()
 
     def batch(scheme, dt):

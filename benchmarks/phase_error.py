@@ -35,7 +35,7 @@ jax.config.update("jax_enable_x64", True)
 
 import jax.numpy as jnp  # noqa: E402
 import numpy as np  # noqa: E402
-from crawl_space import NAMES, designs, positive_counts  # noqa: E402
+from crawl_space import NAMES, columns, designs, positive_counts  # noqa: E402
 
 import caterjax as cj  # noqa: E402
 from caterjax.models.state import State  # noqa: E402
@@ -88,7 +88,7 @@ def adaptivity_bound(row: np.ndarray, dt: float) -> list[float]:
 def positions(rows: np.ndarray, dt: float) -> np.ndarray:
     """The saved positions (samples, designs, segments) of exact_flow at step dt (s),
     every SAMPLE s after the start."""
-    values = {k: jnp.asarray(rows[:, j]) for j, k in enumerate(NAMES)}
+    values = columns(rows)
     traj = cj.simulate_batch(
         cj.CrawlModel(), cj.CrawlParams().replace(**values), T_END, dt,
         save_every=round(SAMPLE / dt), dtype=jnp.float64, scheme=SCHEMES["exact_flow"],

@@ -59,7 +59,7 @@ jax.config.update("jax_enable_x64", True)
 
 import jax.numpy as jnp  # noqa: E402
 import numpy as np  # noqa: E402
-from crawl_space import NAMES, SAMPLE, TOL, designs, positive_counts  # noqa: E402
+from crawl_space import SAMPLE, TOL, columns, designs, positive_counts  # noqa: E402
 
 import caterjax as cj  # noqa: E402
 from caterjax.design.metrics import evaluate_batch  # noqa: E402
@@ -178,7 +178,7 @@ VARIANTS = {
 
 
 def _params(rows: np.ndarray, w: float | None):
-    values = {k: jnp.asarray(rows[:, j]) for j, k in enumerate(NAMES)}
+    values = columns(rows)
     params = cj.CrawlParams().replace(**values)
     return params if w is None else params.replace(w=w)
 

@@ -47,7 +47,7 @@ jax.config.update("jax_enable_x64", True)
 
 import jax.numpy as jnp  # noqa: E402
 import numpy as np  # noqa: E402
-from crawl_space import NAMES, SAMPLE, designs, positive_counts  # noqa: E402
+from crawl_space import SAMPLE, columns, designs, positive_counts  # noqa: E402
 
 import caterjax as cj  # noqa: E402
 from caterjax.solvers import SCHEMES  # noqa: E402
@@ -171,7 +171,7 @@ def main():
     steps = round(T_END / args.dt)
     rows = designs(args.designs, seed=1)
     for dtype in (jnp.float32, jnp.float64):
-        values = {k: jnp.asarray(rows[:, j], dtype) for j, k in enumerate(NAMES)}
+        values = columns(rows, dtype)
         programs = {n: compiled(c, values, args.dt, dtype) for n, c in VARIANTS.items()}
         q = {n: np.asarray(p(values)) for n, p in programs.items()}
         times = {n: [] for n in programs}
