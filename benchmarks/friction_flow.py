@@ -112,7 +112,11 @@ class FrozenLoadMidpoint:
     """Second order in the link forces; the friction as exact as `flow` is."""
 
     flow: object
+    name = "frozen_load_midpoint"
     order = 2
+
+    def unsupported(self, model):
+        return None
 
     def stage_times(self, t, h):
         return t, t + 0.5 * h
