@@ -37,15 +37,25 @@ against exact_flow at REFERENCE_DT. Each variant changes one part of the shipped
   as the ramp down to v1 in t* = |v - v1| / |a_m + a_I(v)| and v1 for the rest of the
   step, where the trapezoid is wrong by up to (v - v1)(h - t*)/2; with the phase
   correction too; and with that and the load averaged over the step's drive at the
-  midpoint state (Simpson's rule over the drives at t, t + h/2 and t + h).
+  midpoint state (Simpson's rule over the drives at t, t + h/2 and t + h);
+- "linear load + stop + phase + reversal": that, and the positions of a step in which a
+  sliding segment reverses (|v| > 3 v_s at both ends, opposite signs) as the ramp down
+  to rest in t* = |v| / |a_m + a_I(v)| and the ramp up to v1 for the rest;
+- "linear load + stop + Hermite on sliding + midpoint 1/6": the linear load and the
+  stop, Hermite's h^2/12 (a(0) - a(h)) (a the load at each end) added to the positions
+  of the segments that slide through the step (|v| > 3 v_s at both ends, one sign), and
+  the midpoint at beta = 1/6: for the frictionless link a step whose local error is
+  third order (by the one-step map, x = omega h: the positions' and velocities' x^3
+  terms cancel; phase x^5/480, amplitude 1 - x^4/48), where the shipped step and the
+  phase-corrected one are second order locally (docs/numerics_log.md (xxii)).
 
-It prints each variant's worst and median error (m) and how many designs are above
-TOL at each step: docs/numerics_log.md, items (xiii) and (xx). Options: the steps as
-SAMPLE / k for --steps-per-sample k,k,... (default 40,25,20: 2.5e-3, 4e-3 and 5e-3 s),
---variant NAME (repeated; default all), --w S (the gait signals' width, s; default
-the model's) and --by-slip, which also splits the designs by
-how far their anchored segments slip over the run (the larger of the sweep metrics
-`slip_1`, `slip_2`, at SLIP_DT): below 1 mm, to 1 cm, and more.
+It prints each variant's worst and median error (m) and how many designs are above TOL
+at each step: docs/numerics_log.md, items (xiii), (xx), (xxi) and (xxii). Options: the
+steps as SAMPLE / k for --steps-per-sample k,k,... (default 40,25,20: 2.5e-3, 4e-3 and
+5e-3 s), --variant NAME (repeated; default all), --w S (the gait signals' width, s;
+default the model's) and --by-slip, which also splits the designs by how far their
+anchored segments slip over the run (the larger of the sweep metrics `slip_1`, `slip_2`,
+at SLIP_DT): below 1 mm, to 1 cm, and more.
 """
 
 from __future__ import annotations
@@ -90,11 +100,13 @@ class Variant:
 
     simpson: bool = False
     hermite: bool = False
+    hermite_slide: bool = False
     end_load: float = 0.0
     beta: float = 0.125
     linear_load: bool = False
     phase_load: bool = False
     stop_position: bool = False
+    reverse_position: bool = False
     drive_average: bool = False
     name = "variant"
     order = 2
@@ -138,19 +150,26 @@ class Variant:
             kappa = -jax.jvp(friction, (v1,), (jnp.ones_like(v1),))[1]
             v1 = v1 + (a2 - a1) / (0.5 * h) * slope_weight(kappa, h)
         dq = 0.5 * h * (y.v + v1)
+        u0, u1 = y.v / params.v_s, v1 / params.v_s
+        decel = jnp.abs(load + friction(y.v))
+        decel = jnp.where(decel > 0, decel, 1.0)
         if self.stop_position:
-            u0, u1 = y.v / params.v_s, v1 / params.v_s
             stop = (jnp.abs(u0) > 3) & (jnp.abs(u1) < 3)
-            decel = jnp.abs(load + friction(y.v))
-            t_stop = jnp.clip(jnp.abs(y.v - v1) / jnp.where(decel > 0, decel, 1.0), 0, h)
+            t_stop = jnp.clip(jnp.abs(y.v - v1) / decel, 0, h)
             dq_stop = 0.5 * (y.v + v1) * t_stop + v1 * (h - t_stop)
             dq = jnp.where(stop, dq_stop, dq)
-        if not self.simpson and (self.hermite or self.end_load):
+        if self.reverse_position:
+            reverse = (jnp.abs(u0) > 3) & (jnp.abs(u1) > 3) & (u0 * u1 < 0)
+            t_rest = jnp.clip(jnp.abs(y.v) / decel, 0, h)
+            dq = jnp.where(reverse, 0.5 * (y.v * t_rest + v1 * (h - t_rest)), dq)
+        if not self.simpson and (self.hermite or self.hermite_slide or self.end_load):
             a3 = model.explicit_rates(d3, State(y.q + dq, v1, y.T), params)[0]
         if self.hermite:
             f0 = model.implicit_accel(d1, y.q, y.v, params)
             f1 = model.implicit_accel(d3, y.q, v1, params)
             dq = dq + h * h / 12 * ((a1 + f0) - (a3 + f1))
+        if self.hermite_slide:
+            dq = dq + jnp.where(u0 * u1 > 9, h * h / 12 * (a1 - a3), 0.0)
         if self.end_load:
             dq = dq + h * h / self.end_load * (a1 - a3)
         return State(y.q + dq, v1, y.T + h * r2), dq
@@ -170,6 +189,12 @@ VARIANTS = {
     "linear load + stop": Variant(linear_load=True, stop_position=True),
     "linear load + stop + phase": Variant(
         linear_load=True, stop_position=True, phase_load=True
+    ),
+    "linear load + stop + phase + reversal": Variant(
+        linear_load=True, stop_position=True, phase_load=True, reverse_position=True
+    ),
+    "linear load + stop + Hermite on sliding + midpoint 1/6": Variant(
+        linear_load=True, stop_position=True, hermite_slide=True, beta=1 / 6
     ),
     "linear load + stop + phase + drive average": Variant(
         linear_load=True, stop_position=True, phase_load=True, drive_average=True
@@ -202,39 +227,47 @@ def anchored_slip(rows: np.ndarray, w: float | None = None) -> np.ndarray:
     return np.maximum(np.asarray(found["slip_1"]), np.asarray(found["slip_2"]))
 
 
-def _cell(err: np.ndarray) -> str:
+def cell(err: np.ndarray) -> str:
     if not len(err):
         return "-"
     return f"{err.max():.2e} / {np.median(err):.2e}, {(err > TOL).sum():4d}"
 
 
-def _counts(text: str) -> tuple:
-    """k,k,... -> the tuple of k (each an integer >= 1), or ValueError."""
-    ks = tuple(int(k) for k in text.split(","))
-    if any(k < 1 for k in ks):
-        raise ValueError(text)
-    return ks
-
-
-def main():
-    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("--designs", type=int, default=200)
-    parser.add_argument("--seed", type=int, default=1)
-    parser.add_argument("--steps-per-sample", default="40,25,20")
+def variant_parser(doc: str, designs: int, seed: int, steps: str):
+    """The options that this script and error_budget.py share (--designs, --seed,
+    --steps-per-sample, --variant), with these defaults; the description from doc."""
+    parser = argparse.ArgumentParser(description=doc.split("\n\n")[0])
+    parser.add_argument("--designs", type=int, default=designs)
+    parser.add_argument("--seed", type=int, default=seed)
+    parser.add_argument("--steps-per-sample", default=steps)
     parser.add_argument("--variant", action="append", choices=tuple(VARIANTS))
-    parser.add_argument("--by-slip", action="store_true")
-    parser.add_argument("--w", type=float, default=None)
-    args = parser.parse_args()
+    return parser
+
+
+def checked_steps(parser, args) -> list:
+    """The steps SAMPLE / k (s) of --steps-per-sample k,k,... after checking --designs;
+    parser.error (one line, exit 2) unless each k is an integer >= 1."""
     positive_counts(parser, args, ("designs",))
-    if args.w is not None and not args.w > 0:
-        parser.error(f"--w = {args.w} is not allowed: it must be > 0 (s)")
     try:
-        steps = [SAMPLE / k for k in _counts(args.steps_per_sample)]
+        ks = tuple(int(k) for k in args.steps_per_sample.split(","))
     except ValueError:
+        ks = (0,)
+    if any(k < 1 for k in ks):
         parser.error(
             f"--steps-per-sample = {args.steps_per_sample!r} is not allowed: integers"
             " >= 1, separated by commas"
         )
+    return [SAMPLE / k for k in ks]
+
+
+def main():
+    parser = variant_parser(__doc__, designs=200, seed=1, steps="40,25,20")
+    parser.add_argument("--by-slip", action="store_true")
+    parser.add_argument("--w", type=float, default=None)
+    args = parser.parse_args()
+    steps = checked_steps(parser, args)
+    if args.w is not None and not args.w > 0:
+        parser.error(f"--w = {args.w} is not allowed: it must be > 0 (s)")
     rows = designs(args.designs, seed=args.seed)
     ref = positions(rows, REFERENCE_DT, SCHEMES["exact_flow"], args.w)
     groups = {"all": np.ones(len(rows), bool)}
@@ -255,7 +288,7 @@ def main():
         ]
         for group, members in groups.items():
             label = name if group == "all" else f"  {group} ({members.sum()})"
-            cells = "".join(f"{_cell(err[members]):>28s}" for err in errs)
+            cells = "".join(f"{cell(err[members]):>28s}" for err in errs)
             print(f"{label:44s}" + cells, flush=True)
 
 
