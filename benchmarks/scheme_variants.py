@@ -228,6 +228,7 @@ def anchored_slip(rows: np.ndarray, w: float | None = None) -> np.ndarray:
 
 
 def cell(err: np.ndarray) -> str:
+    """The designs' errors (m) as "worst / median, designs above TOL"; "-" for none."""
     if not len(err):
         return "-"
     return f"{err.max():.2e} / {np.median(err):.2e}, {(err > TOL).sum():4d}"
