@@ -33,6 +33,7 @@ each mask: docs/numerics_log.md (xxii).
 from __future__ import annotations
 
 import dataclasses
+import types
 
 import jax.numpy as jnp
 import numpy as np
@@ -59,29 +60,34 @@ def _switching(drive) -> jnp.ndarray:
     return jnp.any(jnp.stack([jnp.any((c > EDGE) & (c < 1 - EDGE)) for c in drive]))
 
 
-def masks(u0, u1, switching) -> dict:
-    """Each mask (per design, broadcasting against the state's (channels, ...) arrays)
-    from the segments' u at the step's ends and whether a signal switches."""
+def _some(x):
+    return jnp.any(x, axis=0, keepdims=True)
+
+
+# Each mask from the step's pieces k: k.slides and k.changes per segment (|u| > STICK at
+# both ends; |u| crossing STICK or u changing sign), k.switching () whether a signal
+# switches; a per-design mask broadcasting against the state's (channels, ...) arrays.
+MASK_RULES = {
+    "all": lambda k: _some(jnp.ones_like(k.slides)),
+    "switch": lambda k: k.switching & _some(jnp.ones_like(k.slides)),
+    "transition": lambda k: _some(k.changes),
+    "transition or switch": lambda k: _some(k.changes) | k.switching,
+    "slide": lambda k: _some(k.slides),
+    "both slide": lambda k: jnp.all(k.slides, axis=0, keepdims=True),
+    "one slides": lambda k: _some(k.slides) & ~jnp.all(k.slides, axis=0, keepdims=True),
+    "slide, no switch": lambda k: _some(k.slides) & ~k.switching,
+}
+MASKS = tuple(MASK_RULES)
+
+
+def mask(name: str, u0, u1, switching):
+    """The mask `name` from the segments' u at the step's ends and whether a signal
+    switches."""
     slides = (jnp.abs(u0) > STICK) & (jnp.abs(u1) > STICK)
     changes = ((jnp.abs(u0) > STICK) != (jnp.abs(u1) > STICK)) | (u0 * u1 < -(STICK**2))
-
-    def some(x):
-        return jnp.any(x, axis=0, keepdims=True)
-
-    every = jnp.all(slides, axis=0, keepdims=True)
-    return {
-        "all": jnp.ones_like(every),
-        "switch": switching & jnp.ones_like(every),
-        "transition": some(changes),
-        "transition or switch": some(changes) | switching,
-        "slide": some(slides),
-        "both slide": every,
-        "one slides": some(slides) & ~every,
-        "slide, no switch": some(slides) & ~switching,
-    }
-
-
-MASKS = tuple(masks(jnp.zeros((2, 1)), jnp.zeros((2, 1)), jnp.asarray(False)))
+    return MASK_RULES[name](
+        types.SimpleNamespace(slides=slides, changes=changes, switching=switching)
+    )
 
 
 @dataclasses.dataclass(frozen=True)
@@ -111,7 +117,7 @@ class Oracle:
                 model, params, drives[at : at + 2], exact, fine
             )
         switching = _switching(drives[0]) | _switching(drives[n_own - 1])
-        chosen = masks(y.v / params.v_s, coarse.v / params.v_s, switching)[self.mask]
+        chosen = mask(self.mask, y.v / params.v_s, coarse.v / params.v_s, switching)
         q = jnp.where(chosen, exact.q, coarse.q)
         v = jnp.where(chosen, exact.v, coarse.v)
         return State(q, v, coarse.T), q - y.q

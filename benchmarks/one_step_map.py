@@ -76,6 +76,7 @@ def main():
     print(
         f"{'variant':56s}{'x':>7s}{'phase/x^3':>11s}{'phase/x^5':>11s}{'gain/x^4':>10s}{'local/x^3':>11s}"
     )
+    exact = {h: exact_map(h) for h in STEPS}
     for name in args.variant or VARIANTS:
         for h in STEPS:
             step = step_map(VARIANTS[name], h)
@@ -83,7 +84,7 @@ def main():
             mode = eig[np.argmax(np.abs(eig.imag))]
             x = OMEGA * h
             phase = np.angle(mode) - x
-            local = np.abs(np.linalg.solve(scale, (step - exact_map(h)) @ scale)).max()
+            local = np.abs(np.linalg.solve(scale, (step - exact[h]) @ scale)).max()
             print(
                 f"{name:56s}{x:7.4f}{phase / x**3:+11.5f}{phase / x**5:+11.4f}"
                 f"{(abs(mode) - 1) / x**4:+10.5f}{local / x**3:11.5f}"
