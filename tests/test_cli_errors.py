@@ -5,6 +5,9 @@ nothing written, no previous result destroyed."""
 from __future__ import annotations
 
 import json
+import os
+import subprocess
+import sys
 import tempfile
 from pathlib import Path
 
@@ -74,6 +77,23 @@ def test_a_comma_list_for_a_scalar_parameter_exits_2(tmp_path, capsys, setting):
     out = tmp_path / "o"
     args = ["simulate", model, "--set", item, "--out", str(out)]
     _refused(capsys, args, out, "takes one number")
+
+
+@pytest.mark.parametrize(
+    "args",
+    [
+        ["lift", "--set", "V=8"],  # the supply voltage of an instant lift
+        ["crawl", "--preset", "prototype", "--set", "k_E_hot=5"],  # thermal stiffness
+        ["planar", "--activation", "thermal", "--set", "k_L_hot=1"],
+    ],
+)
+def test_a_parameter_the_run_ignores_exits_2(tmp_path, capsys, args):
+    """A --set the run would silently ignore is refused, naming it and the activation."""
+    out = tmp_path / "o"
+    name = args[-1].split("=")[0]
+    _refused(
+        capsys, ["simulate", *args, "--out", str(out)], out, f"--set {name}", "no effect"
+    )
 
 
 # -- run sizes -----------------------------------------------------------------------
@@ -163,7 +183,7 @@ def test_a_memory_budget_beyond_the_limit_is_refused(tmp_path, capsys, budget):
     spec.write_text(SMALL_SWEEP)
     out = tmp_path / "o"
     args = ["sweep", str(spec), "--out", str(out), "--memory-mb", budget]
-    _refused(capsys, args, out, "--memory-mb", "<= 3815")
+    _refused(capsys, args, out, "--memory-mb", "<= 3814")
 
 
 # -- recipes and optimiser settings --------------------------------------------------
@@ -331,6 +351,23 @@ def test_ctrl_c_is_one_line_and_status_130(tmp_path, capsys, monkeypatch):
     monkeypatch.setattr("caterjax.cli.simulate.simulate", interrupted)
     assert main(["simulate", "lift", "--out", str(tmp_path / "o")]) == 130
     assert _one_line(capsys) == "caterjax: interrupted"
+
+
+def test_closed_output_pipe_stops_quietly_with_sigpipe_status():
+    """`caterjax params | head`: the reader goes away; no message, no traceback, status
+    141 (what a shell reports for SIGPIPE), not 2, which means bad input."""
+    read, write = os.pipe()
+    os.close(read)  # every write to the pipe now fails with EPIPE
+    try:
+        proc = subprocess.run(
+            [sys.executable, "-m", "caterjax.cli", "params"],
+            stdout=write,
+            stderr=subprocess.PIPE,
+            text=True,
+        )
+    finally:
+        os.close(write)
+    assert (proc.returncode, proc.stderr) == (141, "")
 
 
 # -- sweep resume edges --------------------------------------------------------------

@@ -97,10 +97,10 @@ def test_predict_band_contains_median_and_widens_with_stderr(fitted, tmp_path, c
     doc = json.loads(fitted.read_text())
     assert doc["covariance"]["names"] == ["M_max"]
     out = tmp_path / "p1"
-    argv = ["predict", str(fitted), "--samples", "40", "--t-end", "1.5", "--set", "V=8"]
+    argv = ["predict", str(fitted), "--samples", "40", "--t-end", "1.5", "--set", "I=0.13"]
     assert main([*argv, "--out", str(out)]) == 0
     # the line (and the figure's title) names what --set changed
-    assert "predicting e, V = 8 to 1.5 s from 40 draws" in capsys.readouterr().out
+    assert "predicting e, I = 0.13 to 1.5 s from 40 draws" in capsys.readouterr().out
     header, col = _band(out)
     assert header[:4] == ["t [s]", "phi_median [rad]", "phi_p2.5 [rad]", "phi_p97.5 [rad]"]
     assert col["t [s]"][-1] == pytest.approx(1.5)
@@ -123,7 +123,7 @@ def test_predict_band_contains_median_and_widens_with_stderr(fitted, tmp_path, c
                 "--t-end",
                 "1.5",
                 "--set",
-                "V=8",
+                "I=0.13",
                 "--out",
                 str(out2),
             ]
@@ -134,6 +134,19 @@ def test_predict_band_contains_median_and_widens_with_stderr(fitted, tmp_path, c
     width = np.max(col["phi_p97.5 [rad]"] - col["phi_p2.5 [rad]"])
     width2 = np.max(col2["phi_p97.5 [rad]"] - col2["phi_p2.5 [rad]"])
     assert width2 > 3 * width
+
+
+def test_predict_refuses_a_parameter_the_fitted_model_ignores(fitted, tmp_path, capsys):
+    """The supply voltage of an instant lift changes nothing: refused, not ignored."""
+    out = tmp_path / "p"
+    assert main(["predict", str(fitted), "--set", "V=8", "--out", str(out)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err == (
+        "caterjax: error: --set V is not allowed: it has no effect with activation ="
+        " 'instant'; allowed: a parameter the model uses (`caterjax params lift` marks"
+        " the ones it ignores)"
+    )
+    assert not out.exists()
 
 
 def test_predict_says_when_draws_did_not_run_ok(fitted, tmp_path, capsys):

@@ -40,8 +40,8 @@ class Parser(argparse.ArgumentParser):
 def parse_assignments(items, model_type) -> tuple[dict, dict]:
     """`NAME=VALUE` strings -> (parameter values, static options such as n_segments).
 
-    VALUE is a number; for a per-segment parameter (the crawl's m) also a comma list,
-    one value per segment.
+    VALUE is a number; for a per-segment parameter (the mass m of the crawl and the
+    planar body) also a comma list, one value per segment.
     """
     values, options = {}, {}
     names = model_type.params_type.names()
@@ -64,6 +64,19 @@ def parse_assignments(items, model_type) -> tuple[dict, dict]:
             )
         values[name] = parts[0] if len(parts) == 1 else np.asarray(parts)
     return values, options
+
+
+def check_used(values: dict, model) -> None:
+    """InputError when a `--set` parameter has no effect on `model` (a thermal-only
+    parameter of an instant run): the run would silently ignore it."""
+    inert = type(model).inert_parameters(model.activation)
+    for name in values:
+        if name in inert:
+            raise InputError(
+                f"--set {name} is not allowed: it has no effect with activation ="
+                f" {model.activation!r}; allowed: a parameter the model uses (`caterjax"
+                f" params {model.name}` marks the ones it ignores)"
+            )
 
 
 # folders prepare_out created in this command: removed again (if still empty) when the

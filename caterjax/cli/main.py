@@ -92,6 +92,14 @@ def main(argv=None) -> int:
     except InputError as err:
         message = f"caterjax: error: {err}"
         status = 2
+    except BrokenPipeError:
+        # the reader of the output went away (`caterjax params | head`; files are
+        # written to regular files, never to pipes): stop quietly, with the status a
+        # shell gives a command killed by SIGPIPE, and send Python's own flush at exit
+        # to the null device, where it cannot raise again
+        remove_created()
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return 128 + 13
     except OSError as err:  # a last resort: reading and writing files is checked first
         message = f"caterjax: error: {_os_error(err)}"
         status = 2

@@ -21,9 +21,11 @@ def lines(model_name: str) -> list[str]:
         f"  {'name':<10s} {'unit':<10s} {'default':>11s}  {'allowed':<8s} meaning",
     ]
     thermal = cls.inert_parameters("instant")
+    instant = cls.inert_parameters("thermal")
     for name in cls.params_type.names():
         info = cls.params_type.info(name)
         note = " [thermal only]" if name in thermal else ""
+        note = " [instant only]" if name in instant else note
         out.append(
             f"  {name:<10s} {info['unit'] or '-':<10s} {info['default']:>11.5g}"
             f"  {info['allowed']:<8s} {info['doc']}{note}"

@@ -27,7 +27,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import InputError
-from .common import parse_assignments, prepare_out
+from .common import check_used, parse_assignments, prepare_out
 
 BAND = (2.5, 50.0, 97.5)
 
@@ -179,6 +179,7 @@ def run(args) -> int:
             f"--set {next(iter(options))} is not allowed in predict: it changes the"
             " model; allowed: parameters only"
         )
+    check_used(values, exp.model)
     t_end = exp.t_end if args.t_end is None else args.t_end
     t_end, dt, _ = check_run(t_end, _fitted_step(doc, exp, path), 1)
     rng = np.random.default_rng(args.seed)

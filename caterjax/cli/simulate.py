@@ -9,7 +9,7 @@ from ..solvers.integrate import simulate
 from ..solvers.run_limits import check_run
 from ..solvers.schemes import SCHEMES, scheme_named
 from ..solvers.tolerance import MAX_REFINEMENTS, check_tol, next_level
-from .common import parse_assignments, prepare_out
+from .common import check_used, parse_assignments, prepare_out
 
 
 def add_parser(sub) -> None:
@@ -84,6 +84,7 @@ def run(args) -> int:
         options=options,
         values=values,
     )
+    check_used(values, model)
     t_end = args.t_end if args.t_end is not None else (model.run_time() or 6.0)
     dt = model.default_dt if args.dt is None else args.dt
     check_run(t_end, dt, 1)

@@ -34,8 +34,8 @@ def add_parser(sub) -> None:
     sweep.add_argument(
         "--scheme",
         help="the integrator (overrides sweep.scheme): ars222 (default), imex_euler or"
-        " exact_flow (the crawl's friction exact under a frozen load: the same accuracy"
-        " at an 8x larger step, sweeps/README.md)",
+        " exact_flow (the crawl's friction exact under a frozen load: within 1e-4 m at"
+        " a 10x larger step or more, sweeps/README.md)",
     )
     sweep.add_argument(
         "--distributed",

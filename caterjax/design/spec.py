@@ -38,7 +38,8 @@ SWEEP_KEYS = (
 DTYPES = ("float64", "float32")  # a sweep's floating-point type (sweeps/README.md)
 AXIS_KEYS = ("values", "lower", "upper", "num", "log")
 MAX_DESIGNS = 10**7  # designs per sweep (all n_segments together), counted from the axes
-MAX_MEMORY_MB = MAX_SAVED_BYTES / 2**20  # the largest memory budget per chunk, MB
+# the largest memory budget per chunk, MB: whole MB within the saved-trajectory limit
+MAX_MEMORY_MB = MAX_SAVED_BYTES // 2**20
 
 
 def check_memory_mb(field: str, value: float) -> str | None:
@@ -46,7 +47,7 @@ def check_memory_mb(field: str, value: float) -> str | None:
     if not (math.isfinite(value) and 0 < value <= MAX_MEMORY_MB):
         return (
             f"{field} = {value!r} is not allowed: it must be > 0 and <="
-            f" {MAX_MEMORY_MB:.0f} (MB)"
+            f" {MAX_MEMORY_MB} (MB)"
         )
     return None
 
