@@ -329,7 +329,7 @@ def test_an_os_error_while_writing_is_one_line_and_keeps_the_previous_files(
         == 2
     )
     assert "No space left on device" in _one_line(capsys)
-    assert _snapshot(out)[Path("summary.json")] == before[Path("summary.json")]
+    assert _snapshot(out) == before  # trajectory.csv, written first, is the old one too
 
 
 def test_a_failing_rerun_leaves_the_previous_outputs_intact(tmp_path, capsys):
@@ -351,6 +351,31 @@ def test_ctrl_c_is_one_line_and_status_130(tmp_path, capsys, monkeypatch):
     monkeypatch.setattr("caterjax.cli.simulate.simulate", interrupted)
     assert main(["simulate", "lift", "--out", str(tmp_path / "o")]) == 130
     assert _one_line(capsys) == "caterjax: interrupted"
+
+
+def test_ctrl_c_while_writing_leaves_no_mix_of_new_and_old_files(
+    tmp_path, capsys, monkeypatch
+):
+    """Interrupted after the trajectory and summary are written, while the figure is
+    drawn: the folder holds the previous run's files, all of them, and a new folder
+    is removed again."""
+    out = tmp_path / "o"
+    args = ["simulate", "lift", "--t-end", "1", "--plot"]
+    assert main([*args, "--out", str(out)]) == 0
+    before = _snapshot(out)
+
+    def interrupted(*args, **kwargs):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr("caterjax.report.figures.plot_run", interrupted)
+    capsys.readouterr()
+    assert main([*args, "--set", "M_max=2.5", "--out", str(out)]) == 130
+    assert _one_line(capsys) == "caterjax: interrupted"
+    assert _snapshot(out) == before
+    assert sorted(p.name for p in out.iterdir()) == sorted(p.name for p in before)
+    new = tmp_path / "new"
+    assert main([*args, "--out", str(new)]) == 130
+    assert not new.exists()
 
 
 def test_closed_output_pipe_stops_quietly_with_sigpipe_status():

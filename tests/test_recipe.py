@@ -119,9 +119,24 @@ def _run(tmp_path, capsys, recipe_text, trace_text=GOOD_TRACE):
         (("lower = 1.6\nupper = 5.0", "lower = 5.0\nupper = 1.6"), ["reversed", "lower"]),
         (("init = 1.9", "init = 9.0"), ["init", "strictly between"]),
         (('columns = ["phi"]', 'columns = ["omega"]'), ["omega", "missing"]),
+        (  # found 2026-12-24: "t" passed the name check and raised KeyError
+            ('columns = ["phi"]', 'columns = ["t"]'),
+            ["measurement[0].columns lists 't', the time", "value columns"],
+        ),
+        (  # named as the recipe's field, not as the trace file's requirement
+            ('columns = ["phi"]', 'columns = ["phii"]'),
+            ["measurement[0].columns lists 'phii'", "did you mean 'phi'"],
+        ),
+        (
+            ('columns = ["phi"]', 'columns = ["x0"]'),
+            ["'x0'", "indices start at 1: did you mean 'x1'"],
+        ),
         (('model = "lift"', 'model = "lifts"'), ["model", "crawl, lift"]),
         (('type = "trace"', 'type = "curve"'), ["type", "curve"]),
         (("t_end = 2.0", "t_end = -2.0"), ["t_end", "> 0"]),
+        (("t_end = 2.0", "t_end = nan"), ["experiment[0].t_end = nan", "finite"]),
+        (("t_end = 2.0", 't_end = "2"'), ["experiment[0].t_end = '2'", "a number"]),
+        (("t_end = 2.0", "t_end = 2.0\ndt = nan"), ["experiment[0].dt = nan", "finite"]),
         (
             ("t_end = 2.0", 't_end = 2.0\nscheme = "exact"'),
             ["experiment[0].scheme = 'exact'", "did you mean 'exact_flow'"],
@@ -157,6 +172,7 @@ def test_recipe_errors(tmp_path, capsys, change, expected):
     err = _run(tmp_path, capsys, LIFT_RECIPE.replace(*change))
     for word in expected:
         assert word in err, err
+    assert err.count("r.toml") <= 1, err  # the recipe is named once at most
 
 
 @pytest.mark.parametrize(

@@ -179,7 +179,19 @@ ERRORS = {
         "t [s],phii [rad]\n0,0\n1,1\n",
         ["column 2", "unknown column", "'phii'", "did you mean 'phi'"],
     ),
-    "unknown index": ("t [s],x0 [m]\n0,0\n1,1\n", ["unknown column", "'x0'"]),
+    "unknown index": (
+        "t [s],x0 [m]\n0,0\n1,1\n",
+        ["unknown column", "'x0'", "indices start at 1: did you mean 'x1'"],
+    ),
+    "semicolons": (
+        "t [s];phi [rad]\n0;0\n1;1\n",
+        ["column 1", "holds ';'", "commas between the cells"],
+    ),
+    "tabs": ("t [s]\tphi [rad]\n0\t0\n1\t1\n", ["holds '\\t'", "commas"]),
+    "sigma underflows": (
+        GOOD_HEADER + "0,0,0.1\n1,0,1e-400\n",
+        ["row 2", "'sigma_phi'", "'1e-400' underflows to 0", "> 0"],
+    ),
     "sigma of t": ("t [s],phi [rad],sigma_t [s]\n0,0,1\n1,1,1\n", ["unknown", "'sigma_t'"]),
     "duplicate": (
         "t [s],phi [rad],phi [rad]\n0,0,0\n1,1,1\n",
@@ -255,6 +267,17 @@ def test_bad_trace_is_refused(tmp_path, case):
     assert str(path) in message
     for word in keywords:
         assert word in message, (word, message)
+
+
+def test_a_comment_may_hold_any_unicode_line_separator(tmp_path):
+    """Only CSV's line ends (\\n, \\r\\n, \\r) end a line: U+2028, NEL and form
+    feeds in a free-text comment stay in it (str.splitlines would split there)."""
+    comment = "operator: A\u2028B\x85C\x0cD notes"
+    path = tmp_path / "trace.csv"
+    path.write_text(f"# {comment}\r\n{GOOD_HEADER}0,0,0.1\r\n1,0.5,0.1\r\n")
+    trace = load_trace(path)
+    assert trace.comments == [comment]
+    assert list(trace.values["phi"]) == [0.0, 0.5]
 
 
 def test_missing_file(tmp_path):

@@ -12,7 +12,15 @@ import pytest
 import caterjax as cj
 from caterjax.inference.measurements import EventTime, Experiment, TraceMeasurement
 from caterjax.inference.problem import Problem
-from caterjax.inference.uncertainty import CHI2_95, analyse, chi2_survival, profile
+from caterjax.inference.uncertainty import (
+    CHI2_95,
+    PROFILE_REACH,
+    analyse,
+    chi2_survival,
+    profile,
+    profile_notes,
+    rescaled,
+)
 from caterjax.optim.bounds import FreeParameter
 from caterjax.optim.engine import Settings
 
@@ -78,6 +86,35 @@ def test_profile_of_a_linear_model_is_estimate_plus_minus_1_96_se():
         np.testing.assert_allclose(
             [lo, hi], [p_hat[j] - half[j], p_hat[j] + half[j]], atol=1e-4 * ident.stderr[j]
         )
+
+
+def test_a_misfit_restates_the_verdicts_from_the_scaled_standard_errors():
+    """Found 2026-12-24: the verdict's percentage came from the unscaled s.e. while the
+    printed s.e. was the scaled one (8x apart), and could carry the wrong label."""
+    problem = _linear([[1.0], [1.0], [1.0]], [2.0, 2.0, 2.0], sigma=0.1)
+    ident = analyse(problem, [2.0])  # s.e. 0.1 / sqrt(3) = 0.0577: 2.89 %
+    assert ident.verdicts["p0"] == "well determined: +-2.89% (1 s.e.)"
+    scaled = rescaled(ident, problem, 8.0, "misfit")
+    assert scaled.stderr[0] == pytest.approx(8 * ident.stderr[0], rel=1e-12)
+    assert scaled.verdicts["p0"] == "misfit; weakly determined: +-23% (1 s.e.)"
+    np.testing.assert_array_equal(scaled.covariance, ident.covariance)  # (J^T J)^-1
+    flat = _linear([[1.0, 2.0]], [3.0])  # not identifiable: its verdict is kept
+    unident = analyse(flat, [1.0, 1.0])
+    again = rescaled(unident, flat, 8.0, "misfit")
+    assert again.verdicts == {k: f"misfit; {v}" for k, v in unident.verdicts.items()}
+
+
+def test_an_open_profile_inside_the_bounds_qualifies_the_verdict():
+    free = (FreeParameter("a", 1.0, 0.0, 10.0), FreeParameter("b", 1.0, 0.0, 1.2))
+    problem = LinearProblem(np.eye(2), np.ones(2), 0.1, free)
+    p_hat, se = np.array([1.0, 1.0]), np.array([0.1, 0.1])
+    assert PROFILE_REACH == 5  # the note below: open within 0.5 of p_hat
+    prof = {"a": (0.8, 1.2), "b": (0.8, None)}
+    assert profile_notes(problem, p_hat, se, prof) == {}  # b's open end: its bound 1.2
+    notes = profile_notes(problem, p_hat, se, {"a": (None, None), "b": (None, 1.1)})
+    assert set(notes) == {"a", "b"}
+    assert "open on the lower and upper sides" in notes["a"]
+    assert "open on the lower side:" in notes["b"] and "less well" in notes["b"]
 
 
 @pytest.mark.parametrize("dof", [1, 2, 3, 7, 30, 239, 1000])

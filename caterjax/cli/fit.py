@@ -23,7 +23,7 @@ def add_parser(sub) -> None:
 
 def run(args) -> int:
     from ..inference.identify import identify
-    from ..io.files import write_json
+    from ..io.files import staged, write_json
     from ..io.recipe import load_recipe
     from ..report.fit_report import (
         numerics_lines,
@@ -43,22 +43,27 @@ def run(args) -> int:
 
     document = result_document(args.recipe, title, problem, settings, result)
     post, written = None, "fit.png, residuals.png, correlation.png"
-    if settings.posterior is not None:
-        from ..inference.posterior import document as posterior_document
-        from ..inference.posterior import sample
-        from ..report.fit_figures import plot_corner
-        from ..report.fit_report import posterior_lines
+    with staged(out) as stage:
+        if settings.posterior is not None:
+            from ..inference.posterior import document as posterior_document
+            from ..inference.posterior import sample
+            from ..report.fit_figures import plot_corner
+            from ..report.fit_report import posterior_lines
 
-        post = sample(
-            result.problem or problem, result, settings.posterior, progress=report_progress
-        )
-        document["posterior"] = posterior_document(post)
-        plot_corner(problem, result, post, out / "posterior.png", truth=_truth(doc, args))
-        written += ", posterior.png"
-    write_json(out / "result.json", document)
-    plot_fit(result.problem or problem, result, out / "fit.png", posterior=post)
-    plot_residuals(result, out / "residuals.png")
-    plot_correlation(result, out / "correlation.png")
+            post = sample(
+                result.problem or problem,
+                result,
+                settings.posterior,
+                progress=report_progress,
+            )
+            document["posterior"] = posterior_document(post)
+            truth = _truth(doc, args)
+            plot_corner(problem, result, post, stage / "posterior.png", truth=truth)
+            written += ", posterior.png"
+        write_json(stage / "result.json", document)
+        plot_fit(result.problem or problem, result, stage / "fit.png", posterior=post)
+        plot_residuals(result, stage / "residuals.png")
+        plot_correlation(result, stage / "correlation.png")
     lines = parameter_lines(result) + [""] + residual_lines(result)
     lines += [""] + numerics_lines(result)
     if post is not None:

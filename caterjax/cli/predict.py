@@ -139,8 +139,12 @@ def gauss_newton_draws(doc, problem, n: int, rng, where) -> np.ndarray:
         m = np.array(
             [[np.nan if x is None else x for x in row] for row in given["matrix"]], float
         )
+        # result.json's covariance is the unscaled (J^T J)^-1; a misfit scales the
+        # stated standard errors by stderr_scale, and the draws follow them
+        scale = doc.get("stderr_scale", 1.0)
+        scale = float(scale) if isinstance(scale, (int, float)) and scale > 0 else 1.0
         if m.shape == (len(names), len(names)):
-            sub = m[np.ix_(ok, ok)]
+            sub = m[np.ix_(ok, ok)] * scale**2
             if np.all(np.isfinite(sub)):
                 cov[np.ix_(ok, ok)] = sub
     draws = np.tile(mean, (n, 1))
@@ -155,7 +159,7 @@ def gauss_newton_draws(doc, problem, n: int, rng, where) -> np.ndarray:
 
 
 def run(args) -> int:
-    from ..io.files import column_unit, write_table
+    from ..io.files import column_unit, staged, write_table
     from ..io.recipe import load_recipe
     from ..report.figures import plt, save
     from ..solvers.integrate import simulate_batch
@@ -231,7 +235,6 @@ def run(args) -> int:
             table[f"{col}_p2.5 [{unit}]"] = lo
             table[f"{col}_p97.5 [{unit}]"] = hi
             panels.append((col, unit, lo, mid, hi))
-    write_table(out / "prediction.csv", table)
     t = table["t [s]"]
     fig, axes = plt.subplots(len(panels), 1, figsize=(8, 2.6 * len(panels)), squeeze=False)
     for ax, (col, unit, lo, mid, hi) in zip(axes[:, 0], panels, strict=True):
@@ -242,6 +245,8 @@ def run(args) -> int:
     axes[0, 0].set_title(f"prediction: {name}{where}, {len(draws)} {source}")
     axes[0, 0].legend(loc="best", fontsize=8)
     axes[-1, 0].set_xlabel("t [s]")
-    save(fig, out / "prediction.png")
+    with staged(out) as stage:
+        write_table(stage / "prediction.csv", table)
+        save(fig, stage / "prediction.png")
     print(f"wrote {out}/prediction.csv, prediction.png")
     return 0

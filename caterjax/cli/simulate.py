@@ -60,7 +60,7 @@ def add_parser(sub) -> None:
 
 def run(args) -> int:
     from ..errors import InputError
-    from ..io.files import trajectory_table, write_json, write_table
+    from ..io.files import staged, trajectory_table, write_json, write_table
 
     cls = registry.get(args.model)
     values, options = parse_assignments(args.set, cls)
@@ -118,24 +118,23 @@ def run(args) -> int:
         "params": params.as_dict(),
         **model.summary(params, traj),
     }
-    write_table(out / "trajectory.csv", trajectory_table(model, traj))
-    write_json(out / "summary.json", summary)
-    written = [out / "trajectory.csv", out / "summary.json"]
-    if args.plot:
-        from ..report.figures import plot_run
+    written = ["trajectory.csv", "summary.json"]
+    with staged(out) as stage:
+        write_table(stage / "trajectory.csv", trajectory_table(model, traj))
+        write_json(stage / "summary.json", summary)
+        if args.plot:
+            from ..report.figures import plot_run
 
-        figure = out / f"{model.name}.png"
-        plot_run(model, params, traj, figure)
-        written.append(figure)
-    if args.animate:
-        from ..report.animation import animate
+            written.append(f"{model.name}.png")
+            plot_run(model, params, traj, stage / written[-1])
+        if args.animate:
+            from ..report.animation import animate
 
-        movie = out / "animation.gif"
-        animate(model, params, traj, movie)
-        written.append(movie)
+            written.append("animation.gif")
+            animate(model, params, traj, stage / written[-1])
     print(model.headline(summary))
     if not summary["ok"]:
         print(f"warning: the run is not ok: {'; '.join(summary['not_ok'])}")
-    for path in written:
-        print(f"wrote {path}")
+    for name in written:
+        print(f"wrote {out / name}")
     return 0

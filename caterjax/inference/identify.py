@@ -33,6 +33,8 @@ from .uncertainty import (
     misfit_test,
     profile,
     profile_batch,
+    profile_notes,
+    rescaled,
 )
 
 # a normalised residual this large overflows the loss once squared and summed
@@ -301,10 +303,13 @@ def _finish(problem, settings, p_hat, results, transform, refits):
     n_res = sum(int(np.sum(np.isfinite(r["normalized"]))) for r in rows)  # not missing
     names = problem.names
     fit_test = misfit_test(chi2, n_res - len(names))
-    stderr = ident.stderr * (fit_test.scale if fit_test.misfit else 1.0)
+    notes = profile_notes(problem, p_hat, ident.stderr, prof)
     if fit_test.misfit:
-        verdicts = {k: f"{fit_test.note}; {v}" for k, v in ident.verdicts.items()}
-        ident = dataclasses.replace(ident, stderr=stderr, verdicts=verdicts)
+        ident = rescaled(ident, problem, fit_test.scale, fit_test.note)
+    if notes:
+        verdicts = {k: v + notes.get(k, "") for k, v in ident.verdicts.items()}
+        ident = dataclasses.replace(ident, verdicts=verdicts)
+    stderr = ident.stderr
     return FitResult(
         names=names,
         params={n: float(v) for n, v in zip(names, p_hat, strict=True)},

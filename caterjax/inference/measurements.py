@@ -117,8 +117,9 @@ def column(model, traj: Trajectory, name: str):
         return traj.T[:, cols["T"].index(name)], None
     allowed = cols["q"] + cols["v"] + cols["T"]
     raise InputError(
-        f"column = {name!r} is not a column of this {model.name} model"
-        f"{closest(name, allowed)}; allowed: {', '.join(allowed)}"
+        f"column {name!r} is not a column of this {model.name} model"
+        f" ({model.activation} activation){closest(name, allowed)}; allowed:"
+        f" {', '.join(allowed)}"
     )
 
 

@@ -26,6 +26,7 @@ NULL_RATIO = 1e-8
 LOADING = 0.05  # a parameter takes part in a direction when |loading| exceeds this
 CHI2_95 = 3.841458820694124  # chi^2 quantile, 1 degree of freedom, 95 %
 PROFILE_ITER = 60  # iterations per profile point at most
+PROFILE_REACH = 5.0  # standard errors: the profile's farthest point on each side
 
 
 @dataclasses.dataclass(frozen=True)
@@ -204,23 +205,51 @@ def analyse(problem, p_hat) -> Identifiability:
                 f" changing any residual ({n_res} residual(s) for {n_par} parameter(s))"
             )
             continue
-        rel = stderr[j] / abs(p_hat[j]) if p_hat[j] != 0 else math.inf
-        if rel < 0.1:
-            verdicts[name] = f"well determined: +-{rel:.2%} (1 s.e.)"
-        elif rel < 1.0:
-            verdicts[name] = f"weakly determined: +-{rel:.0%} (1 s.e.)"
-        else:
-            verdicts[name] = f"poorly determined: the 1 s.e. range (+-{rel:.0%}) exceeds it"
+        verdicts[name] = _precision(stderr[j], p_hat[j])
+    for name, note in _bound_notes(problem, p_hat).items():
+        verdicts[name] += note
+    return Identifiability(names, p_hat, stderr, corr, s, directions, verdicts, cov)
+
+
+def _precision(se: float, value: float) -> str:
+    """The verdict on an identifiable parameter from its standard error."""
+    rel = se / abs(value) if value != 0 else math.inf
+    if rel < 0.1:
+        return f"well determined: +-{rel:.2%} (1 s.e.)"
+    if rel < 1.0:
+        return f"weakly determined: +-{rel:.0%} (1 s.e.)"
+    return f"poorly determined: the 1 s.e. range (+-{rel:.0%}) exceeds it"
+
+
+def _bound_notes(problem, p_hat) -> dict[str, str]:
+    """The verdicts' note on each parameter fitted onto one of its bounds."""
+    notes = {}
     for f, value in zip(problem.free, p_hat, strict=True):
         for side, bound in (("lower", f.lower), ("upper", f.upper)):
             if math.isfinite(bound) and abs(value - bound) <= 1e-6 * max(
                 abs(f.init), 1e-12
             ):
-                verdicts[f.name] += (
+                notes[f.name] = (
                     f"; at its {side} bound {bound:g}: the data push it past the allowed"
                     " range, so its uncertainty is not a two-sided interval"
                 )
-    return Identifiability(names, p_hat, stderr, corr, s, directions, verdicts, cov)
+    return notes
+
+
+def rescaled(ident: Identifiability, problem, factor: float, note: str) -> Identifiability:
+    """`ident` with its standard errors scaled by `factor`, as a misfit asks
+    (`misfit_test`), and every verdict restated from the scaled errors after `note`;
+    parameters that are not identifiable keep their verdict. The covariance stays the
+    unscaled (J^T J)^-1 (result.json's `covariance`, with `stderr_scale` beside it)."""
+    stderr = ident.stderr * factor
+    verdicts = {}
+    for j, name in enumerate(ident.names):
+        text = ident.verdicts[name]
+        if np.isfinite(stderr[j]):
+            text = _precision(stderr[j], ident.values[j])
+            text += _bound_notes(problem, ident.values).get(name, "")
+        verdicts[name] = f"{note}; {text}"
+    return dataclasses.replace(ident, stderr=stderr, verdicts=verdicts)
 
 
 def _crossing(offsets, delta, side):
@@ -263,7 +292,7 @@ def profile(problem, p_hat, ident: Identifiability, settings: Settings) -> dict:
     chi2_hat = float(np.sum(np.asarray(problem.jacobian(p_hat)[0]) ** 2))
     # a near-parabolic profile crosses between k = 1 and 2: two optimiser calls (the
     # earlier grid 0.5, 1, 1.5, 2 took four)
-    ks = np.array([1, 2, 3, 5], dtype=float)
+    ks = np.array([1, 2, 3, PROFILE_REACH], dtype=float)
     n = len(problem.free)
     out = {}
     # warm-started from the neighbouring point, the re-optimisations need few iterations
@@ -337,3 +366,33 @@ def profile(problem, p_hat, ident: Identifiability, settings: Settings) -> dict:
             None if hi is None else float(p_hat[j] + hi),
         )
     return out
+
+
+def profile_notes(problem, p_hat, stderr, prof: dict) -> dict[str, str]:
+    """The verdicts' note on each parameter whose profile (`profile`, walked out to
+    PROFILE_REACH standard errors `stderr`, the ones it used) stayed open on a side
+    that lies inside the parameter's bounds: chi^2 rose by less than 3.84 there, so the
+    Gauss-Newton standard error overstates how well the data determine it (a flat or
+    rippled valley; an end at a bound is no such sign)."""
+    notes = {}
+    for j, f in enumerate(problem.free):
+        interval = prof.get(f.name)
+        if interval is None or not np.isfinite(stderr[j]):
+            continue
+        reach = PROFILE_REACH * stderr[j]
+        sides = [
+            side
+            for side, end, far in (
+                ("lower", interval[0], p_hat[j] - reach),
+                ("upper", interval[1], p_hat[j] + reach),
+            )
+            if end is None and f.lower < far < f.upper
+        ]
+        if sides:
+            notes[f.name] = (
+                f"; but its 95 % profile interval is open on the {' and '.join(sides)}"
+                f" side{'s' if len(sides) > 1 else ''}: chi^2 rises by less than 3.84"
+                f" within {PROFILE_REACH:g} s.e., so the data determine it less well than"
+                " this s.e. says"
+            )
+    return notes

@@ -1,7 +1,8 @@
 """Files that outside tools read (docs/model.md), written atomically.
 
 Every file is written to a temporary name in its destination folder and renamed into
-place, so a failed run never leaves a half-written or corrupted output.
+place, so a failed run never leaves a half-written or corrupted output; a command that
+writes several files stages them all and renames them together at its end (`staged`).
 """
 
 from __future__ import annotations
@@ -11,6 +12,7 @@ import json
 import math
 import os
 import re
+import shutil
 import tempfile
 from pathlib import Path
 
@@ -33,6 +35,23 @@ def atomic_path(path):
     finally:
         if os.path.exists(tmp):
             os.unlink(tmp)
+
+
+@contextlib.contextmanager
+def staged(folder):
+    """Yield a hidden temporary folder inside `folder` for all of one command's output
+    files; on success each is renamed into `folder`, on failure (an error, Ctrl-C) the
+    temporary folder is removed. Renaming is the only step that replaces anything, and
+    it comes last, so a failed command leaves the previous outputs as they were, none
+    mixed with new ones."""
+    folder = Path(folder)
+    stage = Path(tempfile.mkdtemp(dir=folder, prefix=".caterjax-staging-"))
+    try:
+        yield stage
+        for item in sorted(stage.iterdir()):
+            os.replace(item, folder / item.name)
+    finally:
+        shutil.rmtree(stage, ignore_errors=True)
 
 
 def _plain(obj):

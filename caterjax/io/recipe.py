@@ -67,17 +67,20 @@ def _experiment(recipe, index, table) -> Experiment:
             )
         options["n_segments"] = r.get("n_segments", int)
     options.update(read_programme_option(r, cls, r.where))
+    # read before the try below: their messages name the recipe and the field already
+    preset, activation = r.get("preset", str, None), r.get("activation", str, None)
+    t_end, dt = r.get("t_end", float), r.get("dt", float, None)
     try:
         model, params = registry.build(
             cls.name,
-            preset_name=r.get("preset", str, None),
-            activation=r.get("activation", str, None),
+            preset_name=preset,
+            activation=activation,
             options=options,
             values=values,
             where=r.path("set"),
         )
-        dt = r.get("dt", float, model.default_dt)
-        t_end, dt, _ = check_run(r.get("t_end", float), dt, 1)
+        dt = model.default_dt if dt is None else dt
+        t_end, dt, _ = check_run(t_end, dt, 1)
         check_run(t_end, dt, 1, sample_bytes(model, params))  # fits in memory
     except InputError as err:
         r.fail(f"{r.where}: {err}")

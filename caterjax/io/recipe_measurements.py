@@ -19,7 +19,7 @@ from ..inference.measurements import (
 )
 from ..optim.bounds import FreeParameter
 from .toml import TableReader
-from .traces import SIGMA_PREFIX, load_trace
+from .traces import SIGMA_PREFIX, column_hint, load_trace, trace_unit
 
 MEASUREMENT_KEYS = {
     "event": (
@@ -104,6 +104,16 @@ def _columns(r: TableReader) -> list[str] | None:
             r.fail(
                 f"{field} = {columns!r} is not allowed: a list of column names (text),"
                 " e.g. ['phi']"
+            )
+        if name == "t":
+            r.fail(
+                f"{field} lists 't', the time; allowed: value columns (every trace's"
+                " first column is its time)"
+            )
+        if trace_unit(name) is None:
+            r.fail(
+                f"{field} lists {name!r}, which is not a trace column name"
+                f"{column_hint(name)}; allowed: the model's columns (data/README.md)"
             )
         if name.startswith(SIGMA_PREFIX):
             r.fail(

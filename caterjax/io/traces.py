@@ -89,6 +89,15 @@ def _examples() -> list[str]:
     return ["t", *values, *(SIGMA_PREFIX + v for v in values)]
 
 
+def column_hint(name: str) -> str:
+    """A ' (did you mean X?)' hint for a name that is no trace column: segments and
+    links count from 1, so 'x0' points to 'x1'."""
+    zero = re.fullmatch(r"(.*\D)0+", name)
+    if zero and trace_unit(zero.group(1) + "1") is not None:
+        return f" (indices start at 1: did you mean {zero.group(1) + '1'!r}?)"
+    return closest(name, _examples())
+
+
 @dataclasses.dataclass(frozen=True)
 class MeasuredTrace:
     """A validated measured (or synthetic) trace.
@@ -142,6 +151,12 @@ def _header(path: str, cells: list[str], line: int) -> list[str]:
                     " header row is missing: the first line after the '#' comments"
                     " must be the header, e.g. 't [s],phi [rad]'"
                 )
+            other = next((c for c in (";", "\t") if c in shown and "[" in shown), None)
+            if other is not None:
+                raise InputError(
+                    f"{path}: header column {j} {shown!r} holds {other!r}; allowed:"
+                    " commas between the cells (the file is read as comma-separated)"
+                )
             raise InputError(
                 f"{path}: header column {j} {shown!r} has no unit: write every header"
                 " cell as 'name [unit]', e.g. 't [s]' or 'phi [rad]'"
@@ -159,7 +174,7 @@ def _header(path: str, cells: list[str], line: int) -> list[str]:
         if allowed is None:
             raise InputError(
                 f"{path}: header column {j} has unknown column name {name!r}"
-                f"{closest(name, _examples())}; allowed: {_allowed_text()} and"
+                f"{column_hint(name)}; allowed: {_allowed_text()} and"
                 " sigma_<name> (i = 1, 2, ...)"
             )
         if unit != allowed:
@@ -206,6 +221,15 @@ def _number(path: str, cell: str, at: str, name: str) -> float:
     value = float(text)
     if not math.isfinite(value):
         raise InputError(f"{where}: {text!r} overflows to inf: values must be finite")
+    if (
+        value == 0
+        and name.startswith(SIGMA_PREFIX)
+        and re.search(r"[1-9]", text.split("e")[0].split("E")[0])
+    ):
+        raise InputError(
+            f"{where}: {text!r} underflows to 0, and a standard deviation must be > 0;"
+            " allowed: a positive number a float holds (above about 1e-308)"
+        )
     return value
 
 
@@ -237,7 +261,9 @@ def load_trace(path, columns=None) -> MeasuredTrace:
             f"{path}: trace file is empty; allowed: '#' comments, a header row"
             " 't [s],...' and at least 2 data rows"
         )
-    lines = text.splitlines()
+    # the CSV's own line ends only: str.splitlines would also split at U+2028, NEL,
+    # form feeds and the like, which free-text comments may hold
+    lines = text.replace("\r\n", "\n").replace("\r", "\n").split("\n")
     comments: list[str] = []
     k = 0
     while k < len(lines) and (lines[k].lstrip().startswith("#") or not lines[k].strip()):
@@ -256,7 +282,7 @@ def load_trace(path, columns=None) -> MeasuredTrace:
         if trace_unit(name) is None:
             raise InputError(
                 f"{path}: required column {name!r} is not a trace column name"
-                f"{closest(name, _examples())}"
+                f"{column_hint(name)}"
             )
         if name not in names:
             raise InputError(
