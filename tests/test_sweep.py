@@ -24,7 +24,7 @@ from caterjax.design import sweep as sweep_module
 from caterjax.design.chunks import bytes_per_design, chunk_size
 from caterjax.design.spec import load_spec, parse_spec
 from caterjax.design.sweep import run_sweep
-from caterjax.design.table import read_table
+from caterjax.design.table import best_design, no_best_reason, read_table
 from caterjax.errors import InputError
 from caterjax.models import thermal
 from caterjax.solvers import SCHEMES
@@ -444,7 +444,7 @@ def test_an_exact_flow_sweep_is_the_scheme_run_design_by_design(tmp_path, capsys
     assert "different spec" in capsys.readouterr().err
 
 
-def test_constraints_mark_rows_and_the_best_design_meets_them():
+def test_constraints_mark_rows_and_the_best_design_meets_them(monkeypatch):
     # t_phase from 0.3 to 1.2 s: the resonant gaits (0.35-0.42 s) are fastest and slip
     # by far more than 2 cm while anchored; the constraint excludes them from "best"
     doc = {
@@ -452,7 +452,8 @@ def test_constraints_mark_rows_and_the_best_design_meets_them():
         "vary": {"t_phase": {"lower": 0.3, "upper": 1.2, "num": 10}},
         "constraint": {"slip_2": {"upper": 0.02}},
     }
-    result = run_sweep(parse_spec(doc))
+    spec = parse_spec(doc)
+    result = run_sweep(spec)
     table = result.table
     feasible = table["slip_2"] <= 0.02
     np.testing.assert_array_equal(table["feasible"], feasible.astype(int))
@@ -463,6 +464,32 @@ def test_constraints_mark_rows_and_the_best_design_meets_them():
     assert free.best["mean_speed"] >= result.best["mean_speed"]
     for status, ok in zip(table["status"], feasible, strict=True):
         assert ("violates a constraint" in status) == (not ok)
+    # the figure crosses out the designs that break it (found 2026-12-24: drawn as
+    # the feasible ones, the brightest points were not the best)
+    import caterjax.report.sweep_figures as figures
+
+    drawn = []
+    monkeypatch.setattr(figures, "save", lambda fig, path, rect=None: drawn.append(fig))
+    figures.plot_sweep(spec, table, result.best, "unused.png")
+    (crosses,) = [
+        line
+        for ax in drawn[0].axes[:1]
+        for line in ax.get_lines()
+        if line.get_label() == "breaks a constraint"
+    ]
+    np.testing.assert_array_equal(crosses.get_xdata(), table["t_phase"][~feasible])
+
+
+def test_no_best_design_says_why():
+    doc = {"sweep": {"model": "lift", "t_end": 1.0}, "vary": {"M_max": {"values": [2.0]}}}
+    spec = parse_spec(doc)
+    table = {"ok": np.array([0, 0]), "t_90": np.array([1.0, 2.0])}
+    assert no_best_reason(spec, table).startswith("no design is ok")
+    table = {"ok": np.array([1, 1]), "feasible": np.array([0, 0]), "t_90": table["t_90"]}
+    assert no_best_reason(spec, table).startswith("no ok design meets the constraints")
+    table = {"ok": np.array([1, 1]), "t_90": np.array([np.inf, np.inf])}
+    assert best_design(spec, table) is None
+    assert no_best_reason(spec, table).startswith("no ok design has a finite t_90")
 
 
 def _drawn_points(spec, result, monkeypatch, tmp_path):

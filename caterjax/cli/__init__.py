@@ -1,3 +1,3 @@
-from .main import main
+from .main import cli, main
 
-__all__ = ["main"]
+__all__ = ["cli", "main"]

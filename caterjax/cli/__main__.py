@@ -1,7 +1,5 @@
 """`python -m caterjax.cli`: the command line."""
 
-import sys
+from .main import cli
 
-from .main import main
-
-sys.exit(main())
+cli()

@@ -121,5 +121,18 @@ def main(argv=None) -> int:
     return status
 
 
+def cli() -> None:
+    """The `caterjax` program: `main` on sys.argv, exiting with its status. After Ctrl-C
+    the process ends at once (os._exit, once the output is flushed): an interrupt can
+    land while XLA compiles on its own threads, and the interpreter's normal shutdown
+    beside them crashed with a segmentation fault (status 139) instead of 130."""
+    status = main()
+    if status == 130:
+        sys.stdout.flush()
+        sys.stderr.flush()
+        os._exit(status)
+    sys.exit(status)
+
+
 if __name__ == "__main__":
-    sys.exit(main())
+    cli()

@@ -168,6 +168,8 @@ def run(args) -> int:
     doc, path = _read_result(args.result)
     if args.samples < 2 or args.samples > 100_000:
         raise InputError(f"--samples = {args.samples} is not allowed: 2 to 100000")
+    if args.seed < 0:
+        raise InputError(f"--seed = {args.seed} is not allowed: an integer >= 0")
     problem, _, _ = load_recipe(_recipe_path(doc, path))
     experiments = {e.name: e for e in problem.experiments}
     name = args.experiment or next(iter(experiments))
@@ -184,6 +186,7 @@ def run(args) -> int:
             " model; allowed: parameters only"
         )
     check_used(values, exp.model)
+    exp.params.replace(**values).check()  # a bad --set: one line, before anything runs
     t_end = exp.t_end if args.t_end is None else args.t_end
     t_end, dt, _ = check_run(t_end, _fitted_step(doc, exp, path), 1)
     rng = np.random.default_rng(args.seed)

@@ -115,6 +115,7 @@ def run(args) -> int:
     from ..design.spec import check_dtype, check_memory_mb, load_spec
     from ..design.spot_check import summary as spot_summary
     from ..design.sweep import run_sweep
+    from ..design.table import no_best_reason
 
     cluster = distributed_args(args)
     if cluster is not None or args.distributed:
@@ -188,7 +189,7 @@ def run(args) -> int:
         )
     best = result.best
     if best is None:
-        print("no design is ok (their reasons are in results.csv, column status)")
+        print(no_best_reason(spec, table))
     else:
         unit = metrics.unit(model, spec.metric)
         values = ", ".join(f"{n} = {best[n]:.6g}" for n in (*spec.names, "n_segments"))

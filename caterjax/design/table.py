@@ -62,6 +62,20 @@ def best_design(spec, table: dict) -> dict | None:
     return dict(row, metric=spec.metric, maximize=spec.maximize, row=i)
 
 
+def no_best_reason(spec, table: dict) -> str:
+    """Why `best_design` found none: no design ok, none ok that meets the
+    constraints, or none of those with a finite spec.metric."""
+    good = table["ok"] == 1
+    if not np.any(good):
+        return "no design is ok (their reasons are in results.csv, column status)"
+    if "feasible" in table and not np.any(good & (table["feasible"] == 1)):
+        return "no ok design meets the constraints (results.csv, column feasible)"
+    return (
+        f"no ok design has a finite {spec.metric} to rank (e.g. inf: never reached;"
+        " results.csv, column status)"
+    )
+
+
 def concat_tables(tables) -> dict:
     """Tables of consecutive chunks -> one table (same columns)."""
     parts = {}

@@ -6,7 +6,9 @@ the first two varied parameters per n_segments (a grid is sliced through the bes
 design's values of the others; random and Latin-hypercube designs, which share no
 values, are all drawn as points: a projection). The best design is marked with a star
 and its values are written in the legend or title.
-Diverged designs are left out (grey cells in a heatmap).
+Designs that are not ok are left out (grey cells in a heatmap); ok designs that break
+a constraint are drawn with a cross over them, since they cannot be the best. A panel
+with nothing to draw says why.
 """
 
 from __future__ import annotations
@@ -17,6 +19,7 @@ import numpy as np
 from matplotlib.ticker import MaxNLocator
 
 from ..design import metrics
+from ..design.table import no_best_reason
 from .figures import plt, save
 
 # A linear axis over positive values spanning more decades than this is one point and a
@@ -80,9 +83,45 @@ def _panels(spec) -> list[tuple[str, str]]:
     return panels
 
 
-def _best_text(spec, best) -> str:
+def _infeasible(table) -> np.ndarray:
+    """Ok designs that break a constraint (no constraints: none)."""
+    feasible = table.get("feasible")
+    if feasible is None:
+        return np.zeros(len(table["ok"]), bool)
+    return (table["ok"] == 1) & (np.asarray(feasible) == 0)
+
+
+def _mark_infeasible(ax, x, y, bad) -> None:
+    """Cross out the points (x, y) of designs that break a constraint."""
+    if np.any(bad):
+        ax.plot(
+            x[bad],
+            y[bad],
+            "x",
+            color="0.15",
+            ms=6,
+            mew=1.2,
+            ls="none",
+            label="breaks a constraint",
+        )
+
+
+def _say_empty(ax, text: str) -> None:
+    ax.text(
+        0.5,
+        0.5,
+        textwrap.fill(text, 50),
+        transform=ax.transAxes,
+        ha="center",
+        va="center",
+        fontsize=9,
+        color="0.3",
+    )
+
+
+def _best_text(spec, best, table) -> str:
     if best is None:
-        return "no design ran without diverging"
+        return no_best_reason(spec, table)
     parts = [f"{n} = {best[n]:.4g}" for n in spec.names]
     if _has_segments_option(spec):
         parts.append(f"n = {best['n_segments']}")
@@ -103,6 +142,7 @@ def _plot_lines(spec, table, best, path) -> None:
         else:
             ax.xaxis.set_major_locator(MaxNLocator(integer=True))
         _set_axis(ax, "y", y_all)
+        bad = _infeasible(table)
         for n in groups:
             mask = np.ones(len(y_all), bool) if n is None else table["n_segments"] == n
             x, y = table[x_name][mask], y_all[mask]
@@ -114,6 +154,13 @@ def _plot_lines(spec, table, best, path) -> None:
                 else None
             )
             ax.plot(x[order], y[order], style, ms=3, lw=1.2, label=label)
+        _mark_infeasible(ax, table[x_name], y_all, bad & np.isfinite(y_all))
+        if not np.any(np.isfinite(y_all)):
+            x = np.asarray(table[x_name], float)
+            if np.any(np.isfinite(x)) and ax.get_xscale() == "linear":
+                ends = _limits(x, "linear")
+                ax.set_xlim(ends)
+            _say_empty(ax, f"nothing to draw: no ok design has a finite {name}")
         if best is not None:
             ax.axvline(best[x_name], color="0.5", ls=":", lw=1)
             if name == spec.metric:
@@ -123,14 +170,15 @@ def _plot_lines(spec, table, best, path) -> None:
                     "*",
                     color="crimson",
                     ms=14,
-                    label=_best_text(spec, best),
+                    label=_best_text(spec, best, table),
                 )
         ax.set_ylabel(ylabel, fontsize=9)
         ax.grid(alpha=0.3)
         if ax.get_legend_handles_labels()[0]:
             ax.legend(fontsize=8, loc="best")
     axes[-1].set_xlabel(_axis_label(spec, x_name))
-    axes[0].set_title(_title(spec, table))
+    reason = "" if best is not None else f"\n{_best_text(spec, best, table)}"
+    axes[0].set_title(_title(spec, table) + reason, fontsize=10 if reason else None)
     save(fig, path)
 
 
@@ -232,17 +280,34 @@ def _plot_map(spec, table, best, path) -> None:
             ys, iy = np.unique(y, return_inverse=True)
             grid = np.full((len(ys), len(xs)), np.nan)
             grid[iy, ix] = z
+            x_edges, y_edges = _edges(xs, x_scale), _edges(ys, y_scale)
             image = ax.pcolormesh(
-                _edges(xs, x_scale),
-                _edges(ys, y_scale),
+                x_edges,
+                y_edges,
                 np.ma.masked_invalid(grid),
                 cmap=cmap,
                 vmin=limits[0],
                 vmax=limits[1],
                 shading="flat",
             )
+            # the cells' extent, not the finite values' (none finite: no extent at all)
+            ax.set_xlim(x_edges[0], x_edges[-1])
+            ax.set_ylim(y_edges[0], y_edges[-1])
         else:
-            image = ax.scatter(x, y, c=z, s=12, cmap=cmap, vmin=limits[0], vmax=limits[1])
+            # not ok designs (no finite value) in the colour map's grey, as in a grid
+            image = ax.scatter(
+                x,
+                y,
+                c=z,
+                s=12,
+                cmap=cmap,
+                vmin=limits[0],
+                vmax=limits[1],
+                plotnonfinite=True,
+            )
+        _mark_infeasible(ax, x, y, _infeasible(table)[mask] & np.isfinite(z))
+        if not np.any(np.isfinite(z)):
+            _say_empty(ax, f"nothing to draw: no ok design has a finite {spec.metric}")
         starred = best is not None and best["n_segments"] == n
         if starred:
             ax.plot(
@@ -261,10 +326,12 @@ def _plot_map(spec, table, best, path) -> None:
             parts.append(f"all {projected}")
         # in the title, not a legend: a best design in a corner must not hide behind it
         title = ", ".join(parts) or spec.setup.model_name
-        ax.set_title(textwrap.fill(title + ("; ★ best" if starred else ""), 60), fontsize=9)
+        marks = "; ★ best" if starred else ""
+        marks += "; × breaks a constraint" if np.any(_infeasible(table)[mask]) else ""
+        ax.set_title(textwrap.fill(title + marks, 60), fontsize=9)
         fig.colorbar(image, ax=ax, label=metrics.label(model, spec.metric))
     width = int(11 * fig.get_figwidth())  # characters of a 10 pt title line
-    text = f"{_title(spec, table)}\n{textwrap.fill(_best_text(spec, best), width)}"
+    text = f"{_title(spec, table)}\n{textwrap.fill(_best_text(spec, best, table), width)}"
     fig.suptitle(text, fontsize=10)
     save(fig, path)
 
