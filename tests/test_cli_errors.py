@@ -296,6 +296,14 @@ def test_out_that_cannot_be_created_is_refused_before_running(tmp_path, capsys, 
     assert "cannot create or write the folder" in _one_line(capsys)
 
 
+def test_an_empty_out_is_refused(tmp_path, capsys, monkeypatch):
+    """--out '' would be the current folder: refused, nothing written there."""
+    monkeypatch.chdir(tmp_path)
+    assert main(["simulate", "lift", "--t-end", "0.1", "--out", ""]) == 2
+    assert "--out = '' is not allowed" in _one_line(capsys)
+    assert not list(tmp_path.iterdir())
+
+
 def test_an_unwritable_out_is_refused_before_running(tmp_path, capsys, monkeypatch):
     import caterjax.cli.common as common
 

@@ -225,6 +225,9 @@ def test_an_infeasible_bound_stops_the_multiplier_passes_and_is_reported():
     assert result.best["V"] == pytest.approx(8.0, abs=0.05)  # pushed to its bound
     assert not result.constraints[0]["holds"] and result.best_metrics["heat_input"] > 50
     assert "no start found a design that meets every constraint" in result.notes
+    # the improvement is measured from a start that breaks the bound too: said so
+    (broken,) = [n for n in result.notes if n.startswith("the start breaks")]
+    assert "heat_input <= 10" in broken and "heat_input = " in broken
 
 
 def test_a_failed_start_is_not_reported_as_violating_a_constraint(

@@ -314,6 +314,7 @@ def test_bad_specs_exit_2_with_one_clear_line(tmp_path, capsys, vary, expected):
             "sweep.n = 0 is not allowed",
         ),
         ('model = "crawl"\nt_end = 1.0\nn_segments = []', "zero designs"),
+        ('model = "crawl"\nt_end = 1.0\nn_segments = 1001', "integers from 2 to 1000"),
         ('model = "crawl"\nt_end = 1.0\nmethod = "sobol"', "sweep.method = 'sobol'"),
         ('model = "crawl"\nt_end = 1.0\nmetric = "t_90"', "sweep.metric = 't_90' is not"),
         ('model = "lift"\nt_end = 1.0\nn_segments = 2', "not allowed for lift"),
@@ -414,7 +415,9 @@ def test_a_float32_sweep_agrees_with_float64_to_its_rounding(tmp_path, capsys):
     capsys.readouterr()  # a resume in the other dtype would mix them: refused
     args = ["sweep", str(spec), "--out", str(f64), "--resume", "--dtype", "float32"]
     assert main(args) == 2
-    assert "different spec, dtype or caterjax" in capsys.readouterr().err
+    assert "written with dtype float64 (now float32); allowed: the spec, dtype" in (
+        capsys.readouterr().err
+    )
     needs = pytest.raises(InputError, match="sweep.dtype = 'float64' needs float64")
     with jax.enable_x64(False), needs:  # one clear error, not a silent float32 run
         run_sweep(loaded)
@@ -441,7 +444,10 @@ def test_an_exact_flow_sweep_is_the_scheme_run_design_by_design(tmp_path, capsys
     capsys.readouterr()
     resume = ["sweep", str(spec), "--out", str(out), "--resume", "--scheme", "ars222"]
     assert main(resume) == 2
-    assert "different spec" in capsys.readouterr().err
+    assert "written with scheme exact_flow (now ars222)" in capsys.readouterr().err
+    resume = ["sweep", str(spec), "--out", str(out), "--resume", "--tol", "1e-3"]
+    assert main(resume) == 2
+    assert "written with tol none (now 0.001)" in capsys.readouterr().err
 
 
 def test_constraints_mark_rows_and_the_best_design_meets_them(monkeypatch):

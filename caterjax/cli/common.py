@@ -87,6 +87,11 @@ CREATED: list[Path] = []
 def prepare_out(text, field: str = "--out") -> Path:
     """The output folder, created and proven writable before anything is computed
     (a probe file is made and removed); InputError naming it otherwise."""
+    if not str(text).strip():
+        raise InputError(
+            f"{field} = {text!r} is not allowed: a folder's path (an empty one would"
+            " write into the current folder)"
+        )
     out = Path(text)
     if out.exists() and not out.is_dir():
         raise InputError(

@@ -303,7 +303,7 @@ def optimize(spec: OptimizeSpec) -> OptimizeResult:
         improvement / abs(f0) if f0 else None,
         starts,
         held,
-        _notes(spec, best, starts, held, accuracy, improvement, refits),
+        _notes(spec, best, starts, held, accuracy, improvement, refits, start_metrics),
         accuracy,
         spec.tol,
         spec.tol is None or accuracy["best"]["err_est"] <= spec.tol,
@@ -317,11 +317,21 @@ def optimize(spec: OptimizeSpec) -> OptimizeResult:
 STEP_ERROR_NOTE = 0.1
 
 
-def _notes(spec, best, starts, held, accuracy, improvement, refits) -> list[str]:
+def _notes(
+    spec, best, starts, held, accuracy, improvement, refits, start_metrics
+) -> list[str]:
     """What a user must know about a result: bounds reached, starts or the last refit
-    that ran out of iterations, constraints violated, a tol not met, a step error that
-    is a large part of the improvement."""
+    that ran out of iterations, constraints violated (at the best design or at the
+    start the improvement is measured from), a tol not met, a step error that is a
+    large part of the improvement."""
     notes = []
+    for c in spec.constraints:
+        value = start_metrics[c.metric]
+        if not c.holds(value, spec.ctol):
+            notes.append(
+                f"the start breaks constraint {c.text()} ({c.metric} = {value:.6g}): the"
+                " improvement is measured from a design the constraints do not allow"
+            )
     errors = [abs(accuracy[k]["metric_error"][spec.objective]) for k in ("start", "best")]
     if not sum(errors) <= STEP_ERROR_NOTE * abs(improvement):
         notes.append(

@@ -75,8 +75,35 @@ class FreshStart:
         return f"sweep: --resume: no {self.out}/sweep.json to continue; a fresh run starts"
 
 
-def run_folder(out: Path, fingerprint: str, resume: bool, progress):
-    """(the folder this run writes, (chunk size, runs) of the run it continues or None)."""
+def comparable_spec(document: dict) -> dict:
+    """A spec's document as sweep.json records it, less its memory budget (which
+    changes the chunks, not the numbers)."""
+    doc = json.loads(json.dumps(document, default=str))
+    doc.get("sweep", {}).pop("memory_mb", None)
+    return doc
+
+
+def _differences(info: dict, fixing: dict) -> str:
+    """What differs between a recorded run (sweep.json) and this one's `fixing`."""
+    recorded = {
+        "spec": comparable_spec(info.get("spec", {})),
+        "dtype": info.get("dtype"),
+        "scheme": info.get("scheme"),
+        "version": info.get("caterjax_version"),
+        "tol": info.get("tol"),
+    }
+    parts = []
+    for key, now in fixing.items():
+        if recorded[key] != now:
+            name = "caterjax version" if key == "version" else key
+            was, now = ("none" if v is None else v for v in (recorded[key], now))
+            parts.append("another spec" if key == "spec" else f"{name} {was} (now {now})")
+    return ", ".join(parts) or "another fingerprint"
+
+
+def run_folder(out: Path, fingerprint: str, resume: bool, progress, fixing: dict):
+    """(the folder this run writes, (chunk size, runs) of the run it continues or None).
+    fixing: what fixes this run's numbers (a refused resume says which differ)."""
     if resume:
         seen = None
         for place in (out / STAGE, out):
@@ -85,11 +112,12 @@ def run_folder(out: Path, fingerprint: str, resume: bool, progress):
                 continue
             if info.get("fingerprint") == fingerprint:
                 return place, (int(info["chunk_size"]), list(info.get("runs", [])))
-            seen = seen or place / "sweep.json"
+            seen = seen or (place / "sweep.json", info)
         if seen is not None:
             raise InputError(
-                f"--resume: {seen} was written for a different spec, dtype or caterjax"
-                " version; allowed: the same spec (or run without --resume)"
+                f"--resume: {seen[0]} was written with {_differences(seen[1], fixing)};"
+                " allowed: the spec, dtype, scheme and tol it started with (or run"
+                " without --resume)"
             )
         if progress:
             progress(FreshStart(str(out)))

@@ -14,7 +14,7 @@ from ..errors import InputError, closest
 from ..io.programme import read_programme_option
 from ..io.toml import RUN_KEYS, TableReader
 from ..models import registry
-from ..models.gait import check_n_segments
+from ..models.gait import MAX_SEGMENTS, check_n_segments
 from ..models.protocol import check_activation
 from ..solvers.run_limits import check_run, sample_bytes
 from ..solvers.tolerance import check_tol
@@ -121,7 +121,7 @@ def read_setup(r: SpecReader) -> Setup:
         except (InputError, TypeError, ValueError):
             r.fail(
                 f"sweep.n_segments = {r.table['n_segments']!r} is not allowed:"
-                " integers >= 2"
+                f" integers from 2 to {MAX_SEGMENTS} (or a list of them)"
             )
         if len(set(ns)) != len(ns):
             r.fail(f"sweep.n_segments = {ns} repeats a value; allowed: distinct integers")

@@ -45,7 +45,15 @@ from ..version import version
 from . import metrics
 from .chunks import chunk_size, plan
 from .columns import chunk_rows, columns, unit
-from .output_folder import clear, part_done, read_table, run_folder, swap, write_merged
+from .output_folder import (
+    clear,
+    comparable_spec,
+    part_done,
+    read_table,
+    run_folder,
+    swap,
+    write_merged,
+)
 from .processes import Processes, process_text, total_record
 from .spec import SweepSpec
 from .spot_check import spot_check
@@ -98,19 +106,21 @@ def _program(spec: SweepSpec, model, devices):
     return program
 
 
-def _fingerprint(spec: SweepSpec) -> str:
-    """Hash of what fixes the numbers: the spec (less its memory budget), its dtype and
-    scheme."""
-    doc = json.loads(json.dumps(spec.document, default=str))
-    doc.get("sweep", {}).pop("memory_mb", None)
-    text = {
-        "spec": doc,
+def _fixing(spec: SweepSpec) -> dict:
+    """What fixes the numbers: the spec (less its memory budget), its dtype, scheme and
+    tol, and caterjax's version (a resume must have them all alike)."""
+    return {
+        "spec": comparable_spec(spec.document),
         "dtype": spec.dtype,
         "scheme": spec.scheme,
         "version": version(),
         "tol": spec.tol,
     }
-    text = json.dumps(text, sort_keys=True)
+
+
+def _fingerprint(spec: SweepSpec) -> str:
+    """Hash of `_fixing`."""
+    text = json.dumps(_fixing(spec), sort_keys=True)
     return hashlib.sha256(text.encode()).hexdigest()
 
 
@@ -183,7 +193,7 @@ def run_sweep(
     chunk = chunk_size(spec, math.lcm(*counts), memory_mb)
     stage, previous = (None, None)
     if out is not None:
-        stage, previous = run_folder(out, fingerprint, resume, progress)
+        stage, previous = run_folder(out, fingerprint, resume, progress, _fixing(spec))
     chunk, runs = previous or (chunk, [])
     group.barrier("decided")  # every process has read DIR as it was
     main = jax.process_index() == 0

@@ -105,4 +105,7 @@ def read_programme_option(r: TableReader, cls, where: str) -> dict:
         )
     name = r.get("programme", str)
     base = Path(r.recipe).parent if str(r.recipe) != "<dict>" else Path()
-    return {"programme": load_programme(base / name)}
+    try:
+        return {"programme": load_programme(base / name)}
+    except InputError as err:  # named as the field that points to the file
+        r.fail(f"{r.path('programme')} = {name!r}: {err}")
