@@ -69,3 +69,23 @@ def test_a_bias_without_a_standard_error_is_shown_without_one():
         numerics=NumericalError((row,), {"M_max": 1e-3}, {"M_max": float("nan")})
     )
     assert numerics_lines(result)[3].endswith("M_max +0.001 (no standard error)")
+
+
+def test_a_planar_fit_draws_its_angle_and_height_columns(tmp_path):
+    """Found 2026-12-24: fit.png knew only the crawl's and the lift's column letters,
+    so a fit on a planar body's z or theta column ended in a KeyError traceback."""
+    from caterjax.cli.main import main
+
+    recipe = tmp_path / "r.toml"
+    recipe.write_text(
+        "[fit]\nstarts = 1\nprofile = false\nmax_iter = 3\n"
+        "[free.F_mag]\ninit = 17.0\nlower = 1.0\nupper = 50.0\n"
+        '[[experiment]]\nname = "w"\nmodel = "planar"\nt_end = 0.2\n'
+        '[[measurement]]\ntype = "point"\ncolumn = "z2"\ntime = 0.2\nvalue = 0.009\n'
+        "sigma = 0.001\n"
+        '[[measurement]]\ntype = "point"\ncolumn = "theta1"\ntime = 0.2\nvalue = 0.0\n'
+        "sigma = 0.01\n"
+    )
+    out = tmp_path / "o"
+    assert main(["fit", str(recipe), "--out", str(out)]) == 0
+    assert (out / "fit.png").read_bytes()[:4] == b"\x89PNG"

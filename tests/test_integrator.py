@@ -14,6 +14,7 @@ import pytest
 import caterjax
 import caterjax as cj
 from caterjax import CrawlModel, CrawlParams, LiftModel, LiftParams, State
+from caterjax.models.protocol import failed_checks
 from caterjax.solvers import SCHEMES
 
 THERMAL_CRAWL = CrawlParams(V=8.0, R_s=0.1, delta_E=0.01, delta_C=-0.01)
@@ -421,3 +422,23 @@ def test_simulate_batch_rejects_bad_substeps(substeps, estimate, message):
             CrawlModel(), SUBSTEP_DESIGNS, 1.0, 1e-2, substeps=substeps,
             estimate_error=estimate,
         )  # fmt: skip
+
+
+def test_a_run_whose_estimate_companion_diverged_is_not_ok():
+    """err_est beyond 1e6 (the run at twice the step diverged) fails the "estimate"
+    check: the step is near its stability limit (found 2026-12-24: a planar run at
+    4e-3 s was ok with err_est 1.9e62 m). Here the run at twice the step is given
+    (`coarse`), one design's shifted by 1e7 m; without an estimate there is no check."""
+    p = CrawlParams().replace(k_E_hot=np.linspace(5, 20, 3))
+    model = CrawlModel()
+    coarse = np.asarray(cj.simulate_batch(model, p, 1.0, 4e-3, save_every=5).q).copy()
+    coarse[2, 1:] += 1e7
+    run = cj.simulate_batch(
+        model, p, 1.0, 2e-3, save_every=10, estimate_error=True, coarse=coarse
+    )
+    np.testing.assert_array_equal(run.checks["estimate"], [True, True, False])
+    np.testing.assert_array_equal(run.ok, [True, True, False])
+    assert np.all(np.asarray(run.checks["finite"]))  # the run itself did not diverge
+    assert "estimate" not in cj.simulate_batch(model, p, 1.0, 2e-3).checks
+    one = cj.simulate(model, CrawlParams(), 1.0, 2e-3, estimate_error=True)
+    assert bool(one.checks["estimate"]) and failed_checks(model, one) == []

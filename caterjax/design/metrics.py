@@ -17,7 +17,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..models.protocol import DIVERGED_NOTE
+from ..models.protocol import run_check_notes
 from ..solvers.integrate import simulate, simulate_batch
 
 TOL_NOTE = "the error estimate exceeds tol at the smallest step tried (err_est, dt_used)"
@@ -130,12 +130,7 @@ UNDEFINED_NOTE = "a metric is not finite"  # not ok, and no flag says why
 
 def notes(model) -> dict[str, str]:
     """flag name -> the note a design's status gives when that flag is False."""
-    return {
-        "finite": DIVERGED_NOTE,
-        **model.check_notes(),
-        **model.flag_notes(),
-        "tol": TOL_NOTE,
-    }
+    return {**run_check_notes(model), **model.flag_notes(), "tol": TOL_NOTE}
 
 
 def note_counts(model, ok, statuses) -> dict[str, int]:

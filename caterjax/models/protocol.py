@@ -39,6 +39,16 @@ def check_activation(activation: str) -> str:
 
 
 DIVERGED_NOTE = "diverged (non-finite or |state| > 1e6)"
+ESTIMATE_NOTE = (
+    "the error estimate's run at twice the step diverged (err_est > 1e6): the step is"
+    " near its stability limit; use a smaller dt"
+)
+
+
+def run_check_notes(model) -> dict[str, str]:
+    """check name -> what its failure means: the integrator's checks ("finite",
+    "estimate") and the model's own (`Model.check_notes`)."""
+    return {"finite": DIVERGED_NOTE, "estimate": ESTIMATE_NOTE, **model.check_notes()}
 
 
 def coordinate_unit(model) -> str:
@@ -50,7 +60,7 @@ def coordinate_unit(model) -> str:
 
 def failed_checks(model, traj) -> list[str]:
     """The notes of the checks a (single) run failed: [] when it is ok."""
-    notes = {"finite": DIVERGED_NOTE, **model.check_notes()}
+    notes = run_check_notes(model)
     return [notes.get(k, k) for k, passed in traj.checks.items() if not bool(passed)]
 
 

@@ -8,19 +8,27 @@ import jax
 import numpy as np
 
 from ..inference.measurements import EventTime, PointValue, TraceMeasurement, column
+from ..io.traces import trace_unit
 from .figures import plt, save
 
-_UNITS = {"x": ("m", 1.0), "v": ("m/s", 1.0), "T": ("°C", 1.0)}
+# how a column's unit is shown: angles in degrees (label unit, factor from SI)
+_SHOWN = {
+    "rad": ("deg", 180 / math.pi),
+    "rad/s": ("deg/s", 180 / math.pi),
+    "degC": ("°C", 1.0),
+}
 
 
 def _axis(name: str):
-    """(label, factor) for a trajectory column; angles are shown in degrees."""
+    """(label, factor) for a trajectory column of any model (its unit from the trace
+    schema, `trace_unit`); angles are shown in degrees."""
     if name == "phi":
         return "angle φ (deg)", 180 / math.pi
     if name == "omega":
         return "angular rate ω (deg/s)", 180 / math.pi
-    unit, factor = _UNITS[name[0]]
-    return f"{name} ({unit})", factor
+    unit = trace_unit(name) or "1"
+    shown, factor = _SHOWN.get(unit, (unit, 1.0))
+    return f"{name} ({shown})", factor
 
 
 def plot_fit(problem, result, path, posterior=None) -> None:

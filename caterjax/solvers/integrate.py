@@ -22,7 +22,7 @@ import jax.numpy as jnp
 
 from ..errors import InputError
 from ..models.state import State
-from ..models.trajectory import Trajectory, bounded_states
+from ..models.trajectory import DIVERGED_LIMIT, Trajectory, bounded_states
 from .march import drive_inputs, march_compensated
 from .run_limits import check_call, check_run, check_steps, sample_bytes, saved_samples
 from .schemes import DEFAULT_SCHEME, check_scheme
@@ -120,6 +120,7 @@ def _integrate(
         one, inputs, y0, params, n_saves, save_every, h.dtype, lambda y: y, substeps
     )
     err = jnp.asarray(jnp.nan, h.dtype)
+    estimated = coarse is not None or estimate
     if coarse is not None:  # the run at 2h is given (simulate_batch's `coarse`)
         err = _estimate(ys.q, jnp.moveaxis(coarse, 0, -1)[1:], 2.0, scheme.order, (0, 1))
     elif estimate:
@@ -133,7 +134,7 @@ def _integrate(
     if not batched:
         finite = bounded_states(*states)
         traj = Trajectory(t, states.q, states.v, states.T, signals, finite, {}, h, err)
-        return _checked(model, params, traj, finite)
+        return _checked(model, params, traj, finite, estimated)
     # Each design's trajectory is read where it lies, (N+1, k, B), and vmap lays the
     # outputs out designs first: a `reduce` (the sweep's metrics) then never copies the
     # saved samples into that layout. Measured (2026-12-18, 20,000 designs of the 6 s
@@ -146,7 +147,8 @@ def _integrate(
         return jnp.broadcast_to(a, a.shape[:2] + (n_designs,))
 
     def per_design(p, q, v, T, sig, finite, err):
-        traj = _checked(model, p, Trajectory(t, q, v, T, sig, finite, {}, h, err), finite)
+        traj = Trajectory(t, q, v, T, sig, finite, {}, h, err)
+        traj = _checked(model, p, traj, finite, estimated)
         return traj if reduce is None else reduce(model, p, traj)
 
     q, v, T = (wide(a) for a in states)
@@ -162,9 +164,17 @@ def _integrate(
     )
 
 
-def _checked(model, params, traj: Trajectory, finite) -> Trajectory:
-    """traj with its checks ("finite" and the model's envelope) and ok = all passed."""
-    checks = {"finite": finite, **model.envelope(params, traj)}
+def _checked(model, params, traj: Trajectory, finite, estimated: bool) -> Trajectory:
+    """traj with its checks ("finite", with an error estimate "estimate", and the
+    model's envelope) and ok = all passed. "estimate" fails when err_est is beyond
+    DIVERGED_LIMIT: the run at twice the step diverged, so this step is near its
+    stability limit and its error cannot be stated (measured 2026-12-24: a planar run
+    at 4e-3 s moved 6.5 mm less than at its default step, with err_est 1.9e62 m and
+    every other check passed). A NaN estimate (none possible) passes."""
+    checks = {"finite": finite}
+    if estimated:
+        checks["estimate"] = jnp.logical_not(traj.err_est > DIVERGED_LIMIT)
+    checks.update(model.envelope(params, traj))
     ok = functools.reduce(jnp.logical_and, checks.values())
     return dataclasses.replace(traj, ok=ok, checks=checks)
 
