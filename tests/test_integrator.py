@@ -14,6 +14,7 @@ import pytest
 import caterjax
 import caterjax as cj
 from caterjax import CrawlModel, CrawlParams, LiftModel, LiftParams, State
+from caterjax.errors import InputError
 from caterjax.models.protocol import failed_checks
 from caterjax.solvers import SCHEMES
 
@@ -109,10 +110,12 @@ def test_save_every_gives_the_same_samples_as_every_step(case):
     sparse = caterjax.simulate(model, params, t_end, dt, save_every=10)
     dense = caterjax.simulate(model, params, t_end, dt)
     assert len(dense.t) == 10 * (len(sparse.t) - 1) + 1
-    # The same steps are taken: states agree to rounding (measured: bit-identical).
+    # The same steps are taken: states agree to rounding, a few ulp (bit-identical
+    # until 2026-12-24; the two programs are fused apart, and the thermal crawl's
+    # temperatures of ~40 degC, whose ulp is 7e-15, then differ by 1.4e-14)
     for field in ("q", "v", "T"):
         np.testing.assert_allclose(
-            getattr(sparse, field), getattr(dense, field)[::10], rtol=0, atol=1e-14
+            getattr(sparse, field), getattr(dense, field)[::10], rtol=1e-14, atol=1e-14
         )
     # Sample times are computed as k * (10 h) instead of k * h: one ulp.
     np.testing.assert_allclose(sparse.t, dense.t[::10], rtol=1e-15, atol=0)
@@ -175,10 +178,59 @@ def test_ok_is_false_when_the_run_diverges(dtype):
     assert not np.all(np.isfinite(np.asarray(traj.q)))
 
 
-def test_ok_is_false_for_a_non_finite_initial_state():
+def test_a_non_finite_initial_state_is_refused_or_flagged_when_traced():
+    """Given before the run, a NaN initial state is refused (one clear line); traced
+    (inside jit), the run flags it: ok is False."""
     initial = State(jnp.array([jnp.nan, 0.0]), jnp.zeros(2), jnp.zeros(0))
-    traj = caterjax.simulate(CrawlModel(), CrawlParams(), 1.0, initial=initial)
-    assert not bool(traj.ok)
+    with pytest.raises(InputError, match="initial.q is not allowed: it must be finite"):
+        caterjax.simulate(CrawlModel(), CrawlParams(), 1.0, initial=initial)
+    run = jax.jit(lambda s: caterjax.simulate(CrawlModel(), CrawlParams(), 1.0, initial=s))
+    assert not bool(run(initial).ok)
+
+
+@pytest.mark.parametrize(
+    "change, match",
+    [
+        ({"dtype": "bfloat16"}, r"dtype = 'bfloat16' is not allowed: float32 or float64"),
+        ({"scheme": caterjax.ExactFlow}, r"scheme = .* is a class; allowed: None, a name"),
+        ({"initial": (jnp.zeros(2), jnp.zeros(2))}, r"initial is a tuple; allowed"),
+        (
+            {"initial": State(jnp.zeros(3), jnp.zeros(3), jnp.zeros(0))},
+            r"initial.q has shape \(3,\); allowed: \(2,\)",
+        ),
+        ({"params": {"k_E_hot": [5.0, 20.0]}}, r"k_E_hot has shape \(2,\); allowed in"),
+    ],
+)
+def test_bad_arguments_are_refused_before_the_run(change, match):
+    """Found 2026-12-24 (an exploratory pass): each ran silently wrong or failed deep
+    inside tracing."""
+    change = dict(change)
+    params = CrawlParams().replace(**change.pop("params", {}))
+    with pytest.raises(InputError, match=match):
+        caterjax.simulate(CrawlModel(), params, 0.5, **change)
+
+
+def test_a_scheme_by_name_a_list_of_masses_and_a_short_run_are_taken():
+    by_name = caterjax.simulate(CrawlModel(), CrawlParams(), 0.5, scheme="exact_flow")
+    same = caterjax.simulate(CrawlModel(), CrawlParams(), 0.5, scheme=caterjax.ExactFlow())
+    np.testing.assert_array_equal(by_name.q, same.q)
+    masses = caterjax.simulate(CrawlModel(), CrawlParams().replace(m=[0.2, 0.3]), 0.5)
+    assert bool(masses.ok)
+    short = caterjax.simulate(LiftModel(), LiftParams(), 0.004)  # below the default dt
+    assert float(short.h) == pytest.approx(0.004) and len(short.t) == 2
+
+
+def test_a_traced_parameter_out_of_range_is_flagged():
+    """mu_on = -1 inside jit cannot be refused before the run: check "params" fails."""
+    run = jax.jit(lambda mu: caterjax.simulate(CrawlModel(), CrawlParams(mu_on=mu), 0.5))
+    assert bool(run(1.0).ok) and bool(run(1.0).checks["params"])
+    assert not bool(run(-1.0).ok) and not bool(run(-1.0).checks["params"])
+
+
+def test_a_traced_t_end_is_refused_with_why():
+    run = jax.jit(lambda t: caterjax.simulate(CrawlModel(), CrawlParams(), t))
+    with pytest.raises(InputError, match="t_end is traced .* fixes the number of steps"):
+        run(1.0)
 
 
 def test_initial_state_overrides_rest_and_is_the_first_sample():

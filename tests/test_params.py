@@ -258,3 +258,17 @@ def test_presets():
         caterjax.preset("crawl", "papr")
     with pytest.raises(InputError, match="model = 'swim'"):
         caterjax.preset("swim")
+
+
+def test_info_of_an_unknown_name_and_settings_out_of_range_are_input_errors():
+    with pytest.raises(
+        InputError, match="unknown parameter 'k_hot' for CrawlParams \\(did you mean"
+    ):
+        CrawlParams.info("k_hot")
+    for bad, match in (
+        ({"starts": 0}, "Settings.starts = 0 is not allowed: an integer >= 1"),
+        ({"max_iter": 2.5}, "Settings.max_iter = 2.5"),
+        ({"optimizer": "bfgs"}, "Settings.optimizer = 'bfgs'"),
+    ):
+        with pytest.raises(InputError, match=match):
+            caterjax.Settings(**bad)

@@ -232,3 +232,28 @@ def test_split_over_refuses_what_is_not_a_list_of_devices(devices):
 
     with pytest.raises(InputError, match=r"devices = .* is not allowed: give a non-empty"):
         split_over(devices)
+
+
+@pytest.mark.parametrize(
+    "change, match",
+    [
+        (
+            {"k_E_hot": np.full(3, 5.0), "mu_off": np.full(4, 0.1)},
+            r"2 different design counts \[3, 4\]",
+        ),
+        ({"max_refinements": -1}, r"max_refinements = -1 is not allowed: an integer >= 0"),
+        ({"max_refinements": 100}, r"max_refinements = 100 .* would need 1\.27e\+32 steps"),
+    ],
+)
+def test_bad_tolerance_runs_are_refused_before_running(change, match):
+    """Found 2026-12-24: mismatched design counts ended in an IndexError, and any
+    max_refinements was taken."""
+    change = dict(change)
+    kwargs = (
+        {"max_refinements": change.pop("max_refinements")}
+        if "max_refinements" in change
+        else {}
+    )
+    p = CrawlParams().replace(**(change or {"k_E_hot": np.array([5.0, 10.0])}))
+    with pytest.raises(InputError, match=match):
+        caterjax.simulate_batch_to_tol(CrawlModel(), p, 0.1, 1e-3, tol=1e-4, **kwargs)

@@ -35,3 +35,18 @@ def test_integral_under_vmap_over_designs_matches_one_at_a_time():
     batched = jax.vmap(lambda col: integral(col, t), in_axes=1)(y)
     single = [float(integral(y[:, j], t)) for j in range(4)]
     np.testing.assert_allclose(np.asarray(batched), single, rtol=0, atol=1e-14)
+
+
+def test_time_to_angle_of_a_batch_is_per_design():
+    """A simulate_batch Trajectory gives one time per design (found 2026-12-24: it gave
+    401 infs and found False), the same as each design's own run."""
+    import caterjax as cj
+
+    jax.config.update("jax_enable_x64", True)
+    lift, masses = cj.LiftModel(), [1.9, 2.5]
+    batch = cj.simulate_batch(lift, cj.LiftParams(M_max=jnp.array(masses)), 1.5)
+    times, found = cj.time_to_angle(batch)
+    assert times.shape == (2,) and bool(jnp.all(found))
+    for i, m in enumerate(masses):
+        alone = cj.time_to_angle(cj.simulate(lift, cj.LiftParams(M_max=m), 1.5))[0]
+        np.testing.assert_allclose(times[i], alone, rtol=1e-12)

@@ -138,6 +138,12 @@ def _check_times(label, times, t_end):
 Z_MAX = 1e100
 
 
+def _named(m) -> str:
+    """How messages name a measurement: its label, or without one its kind, experiment
+    and column."""
+    return m.label or f"{type(m).__name__} of {m.experiment!r}, column {m.column!r}"
+
+
 def _check_sigma(label, sigma, values):
     """sigma (scalar or (N,)) finite, > 0 and not so small beside the data values
     (same shape; NaN where missing) that the normalised residuals overflow."""
@@ -227,8 +233,8 @@ class TraceMeasurement:
     def validate(self, exp: Experiment) -> None:
         column(exp.model, _empty(exp.model), self.column)
         if self.offset is None:
-            _check_times(self.label, self.times, exp.t_end)
-        _check_sigma(self.label, self.sigma, self.values)
+            _check_times(_named(self), self.times, exp.t_end)
+        _check_sigma(_named(self), self.sigma, self.values)
 
     def predict(self, exp: Experiment, traj: Trajectory, values=None):
         y, _ = column(exp.model, traj, self.column)
@@ -269,10 +275,10 @@ class EventTime:
         cols = exp.model.columns()["q"]
         if self.column not in cols:
             raise InputError(
-                f"{self.label}: column = {self.column!r} is not allowed for an event time;"
-                f" allowed: {', '.join(cols)} (coordinates)"
+                f"{_named(self)}: column = {self.column!r} is not allowed for an event"
+                f" time; allowed: {', '.join(cols)} (coordinates)"
             )
-        _check_sigma(self.label, self.sigma, self.value)
+        _check_sigma(_named(self), self.sigma, self.value)
 
     def crossing(self, exp, traj):
         y, dy = column(exp.model, traj, self.column)
@@ -304,8 +310,8 @@ class PointValue:
 
     def validate(self, exp: Experiment) -> None:
         column(exp.model, _empty(exp.model), self.column)
-        _check_times(self.label, [self.time], exp.t_end)
-        _check_sigma(self.label, self.sigma, self.value)
+        _check_times(_named(self), [self.time], exp.t_end)
+        _check_sigma(_named(self), self.sigma, self.value)
 
     def predict(self, exp, traj, values=None):
         y, _ = column(exp.model, traj, self.column)

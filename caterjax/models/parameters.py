@@ -14,6 +14,7 @@ from __future__ import annotations
 import dataclasses
 
 import jax
+import jax.numpy as jnp
 import numpy as np
 
 from ..errors import InputError, closest
@@ -28,6 +29,14 @@ _BAD = {
     NONPOS: lambda a: ~(a <= 0),
     NEGATIVE: lambda a: ~(a < 0),
     ANY: lambda a: np.zeros(a.shape, bool),
+}
+# the same ranges as traced booleans (True inside), for the run's "params" check
+_INSIDE = {
+    POSITIVE: lambda a: a > 0,
+    NONNEG: lambda a: a >= 0,
+    NONPOS: lambda a: a <= 0,
+    NEGATIVE: lambda a: a < 0,
+    ANY: lambda a: jnp.isfinite(a),
 }
 
 
@@ -56,7 +65,12 @@ class ParamSet:
 
     @classmethod
     def info(cls, name: str) -> dict:
-        """Unit, allowed range, meaning and default of one parameter."""
+        """Unit, allowed range, meaning and default of one parameter; `InputError` for
+        an unknown name."""
+        if name not in cls.__dataclass_fields__:
+            raise InputError(
+                f"unknown parameter {name!r} for {cls.__name__}{closest(name, cls.names())}"
+            )
         field = cls.__dataclass_fields__[name]
         return dict(field.metadata, default=field.default)
 
@@ -68,7 +82,21 @@ class ParamSet:
                     f"unknown parameter {name!r} for {type(self).__name__}"
                     f"{closest(name, self.names())}"
                 )
+        # a list or tuple would be a pytree of numbers, not one array leaf
+        changes = {
+            k: np.asarray(v) if isinstance(v, (list, tuple)) else v
+            for k, v in changes.items()
+        }
         return dataclasses.replace(self, **changes)
+
+    def in_range(self):
+        """() bool, traced: every parameter finite and inside its allowed range, the
+        check `check` makes before tracing, for values it cannot see (inside jit)."""
+        inside = [
+            jnp.all(jnp.isfinite(v) & _INSIDE[self.info(n)["allowed"]](v))
+            for n, v in self.as_dict().items()
+        ]
+        return jnp.all(jnp.stack(inside))
 
     def as_dict(self) -> dict:
         """Parameters by name (leaves as given: floats, numpy or jax arrays)."""

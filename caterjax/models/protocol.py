@@ -39,6 +39,10 @@ def check_activation(activation: str) -> str:
 
 
 DIVERGED_NOTE = "diverged (non-finite or |state| > 1e6)"
+PARAMS_NOTE = (
+    "a parameter is outside its allowed range (a traced value, which cannot be refused"
+    " before the run: `caterjax params MODEL` lists the ranges)"
+)
 ESTIMATE_NOTE = (
     "the error estimate's run at twice the step diverged (err_est > 1e6): the step is"
     " near its stability limit; use a smaller dt"
@@ -47,8 +51,13 @@ ESTIMATE_NOTE = (
 
 def run_check_notes(model) -> dict[str, str]:
     """check name -> what its failure means: the integrator's checks ("finite",
-    "estimate") and the model's own (`Model.check_notes`)."""
-    return {"finite": DIVERGED_NOTE, "estimate": ESTIMATE_NOTE, **model.check_notes()}
+    "params", "estimate") and the model's own (`Model.check_notes`)."""
+    return {
+        "finite": DIVERGED_NOTE,
+        "params": PARAMS_NOTE,
+        "estimate": ESTIMATE_NOTE,
+        **model.check_notes(),
+    }
 
 
 def coordinate_unit(model) -> str:

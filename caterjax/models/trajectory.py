@@ -26,8 +26,10 @@ class Trajectory:
              (crawl: magnets, heat_E, heat_C, a_E, a_C; lift: heater, magnet, a_L).
     ok:      () bool, True when the run is trustworthy: every check passed.
     checks:  name -> () bool, True when passed: "finite" (no state non-finite or beyond
-             DIVERGED_LIMIT) and the model's physical-envelope and step checks
-             (`Model.envelope`; `Model.check_notes` says what each means).
+             DIVERGED_LIMIT), "params" (every parameter in its allowed range, for
+             values traced inside jit), with an error estimate "estimate" (err_est
+             within DIVERGED_LIMIT), and the model's physical-envelope and step checks
+             (`Model.envelope`; `protocol.run_check_notes` says what each means).
     h:       () the step used, s.
     err_est: () estimated error of the saved coordinates q (m for the crawl's
              positions, rad for the lift's angle; the max over the coordinates and the
@@ -107,8 +109,12 @@ def first_crossing(t, y, dy, level):
 def time_to_angle(traj: Trajectory, theta=math.pi / 2):
     """First time (s) the angle crosses theta (rad) upwards; (+inf, False) if never.
 
-    Returns (time, found). Batched trajectories: use jax.vmap.
+    Returns (time, found), each () for one run, (B,) for a batched Trajectory
+    (`simulate_batch`'s, or vmap's: t of shape (B, N+1)).
     """
+    if jnp.ndim(traj.t) == 2:  # one run per design
+        crossing = jax.vmap(first_crossing, in_axes=(0, 0, 0, None))
+        return crossing(traj.t, traj.q[..., 0], traj.v[..., 0], theta)
     return first_crossing(traj.t, traj.q[:, 0], traj.v[:, 0], theta)
 
 

@@ -84,6 +84,22 @@ class Settings:
     posterior: object = None  # inference.posterior.PosteriorSettings: sample after the fit
     screen: int = 0  # fits: screen this many points for the starts (optim.screening)
 
+    def __post_init__(self):
+        for name, least in (("starts", 1), ("max_iter", 1), ("chunk", 1), ("screen", 0)):
+            value = getattr(self, name)
+            if (
+                isinstance(value, bool)
+                or not isinstance(value, (int, np.integer))
+                or value < least
+            ):
+                raise InputError(
+                    f"Settings.{name} = {value!r} is not allowed: an integer >= {least}"
+                )
+        if self.optimizer not in ("lm", "lbfgs", "adam"):
+            raise InputError(
+                f"Settings.optimizer = {self.optimizer!r} is not allowed: lm, lbfgs or adam"
+            )
+
 
 @dataclasses.dataclass(frozen=True)
 class StartResult:

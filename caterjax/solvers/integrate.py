@@ -24,7 +24,15 @@ from ..errors import InputError
 from ..models.state import State
 from ..models.trajectory import DIVERGED_LIMIT, Trajectory, bounded_states
 from .march import drive_inputs, march_compensated
-from .run_limits import check_call, check_run, check_steps, sample_bytes, saved_samples
+from .run_limits import (
+    check_call,
+    check_dtype,
+    check_initial,
+    check_run,
+    check_steps,
+    sample_bytes,
+    saved_samples,
+)
 from .schemes import DEFAULT_SCHEME, check_scheme
 
 SAFETY = 10.0  # the factor on the Richardson estimate (docs/model.md "Numerics")
@@ -165,13 +173,14 @@ def _integrate(
 
 
 def _checked(model, params, traj: Trajectory, finite, estimated: bool) -> Trajectory:
-    """traj with its checks ("finite", with an error estimate "estimate", and the
-    model's envelope) and ok = all passed. "estimate" fails when err_est is beyond
+    """traj with its checks ("finite", "params", with an error estimate "estimate",
+    and the model's envelope) and ok = all passed. "estimate" fails when err_est is beyond
     DIVERGED_LIMIT: the run at twice the step diverged, so this step is near its
     stability limit and its error cannot be stated (measured 2026-12-24: a planar run
     at 4e-3 s moved 6.5 mm less than at its default step, with err_est 1.9e62 m and
     every other check passed). A NaN estimate (none possible) passes."""
-    checks = {"finite": finite}
+    # "params": a value `check` could not see before tracing (inside jit) is in range
+    checks = {"finite": finite, "params": params.in_range()}
     if estimated:
         checks["estimate"] = jnp.logical_not(traj.err_est > DIVERGED_LIMIT)
     checks.update(model.envelope(params, traj))
@@ -206,15 +215,43 @@ def simulate(
     """
     t_end, dt, save_every = check_call(model, params, t_end, dt, save_every)
     params.check(model.n_segments)
-    dtype = jnp.dtype(dtype or jnp.result_type(float))
+    for name, leaf in params.as_dict().items():
+        if jnp.ndim(leaf) and not params.info(name)["per_segment"]:
+            raise InputError(
+                f"{name} has shape {jnp.shape(leaf)}; allowed in one run: a scalar (many"
+                " designs: simulate_batch or jax.vmap; one value per segment only for"
+                f" {', '.join(n for n in params.names() if params.info(n)['per_segment'])})"
+            )
+    dtype = check_dtype(dtype)
     params = jax.tree.map(lambda x: jnp.asarray(x, dtype), params)
     if initial is None:
         initial = model.initial_state(params, dtype)
     else:
-        initial = State(*(jnp.asarray(a, dtype) for a in initial))
+        initial = check_initial(model, params, initial, dtype)
     return _run(
         model, params, initial, t_end, dt, save_every, dtype, scheme, False, estimate_error
     )
+
+
+def design_count(params) -> int:
+    """The number of designs of a batched run's params: each leaf a scalar (shared) or a
+    non-empty 1-D array with one value per design, the same count for all (InputError
+    naming the parameter otherwise)."""
+    sizes = set()
+    for name, leaf in params.as_dict().items():
+        shape = jnp.shape(leaf)
+        if len(shape) > 1 or (len(shape) == 1 and shape[0] == 0):
+            raise InputError(
+                f"{name} has shape {shape}; allowed in a batched run: a scalar or one"
+                " value per design (a non-empty 1-D array)"
+            )
+        sizes.update(shape)
+    if len(sizes) > 1:
+        raise InputError(
+            f"parameters have {len(sizes)} different design counts {sorted(sizes)};"
+            " allowed: one value per design for all varied parameters, the same count"
+        )
+    return sizes.pop() if sizes else 1
 
 
 def simulate_batch(
@@ -270,23 +307,9 @@ def simulate_batch(
     the same times.
     """
     t_end, dt, save_every = check_call(model, params, t_end, dt, save_every)
-    sizes = set()
-    for name, leaf in params.as_dict().items():
-        shape = jnp.shape(leaf)
-        if len(shape) > 1 or (len(shape) == 1 and shape[0] == 0):
-            raise InputError(
-                f"{name} has shape {shape}; allowed in a batched run: a scalar or one"
-                " value per design (a non-empty 1-D array)"
-            )
-        sizes.update(shape)
-    if len(sizes) > 1:
-        raise InputError(
-            f"parameters have {len(sizes)} different design counts {sorted(sizes)};"
-            " allowed: one value per design for all varied parameters, the same count"
-        )
+    n_designs = design_count(params)
     params.check()
-    n_designs = sizes.pop() if sizes else 1
-    dtype = jnp.dtype(dtype or jnp.result_type(float))
+    dtype = check_dtype(dtype)
     params = jax.tree.map(lambda x: jnp.asarray(x, dtype), params)
     initial = model.initial_state(params, dtype, (n_designs,))
     if coarse is not None:

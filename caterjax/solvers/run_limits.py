@@ -88,7 +88,17 @@ def sample_bytes(model, params, initial: State | None = None, dtype=None, n_desi
 def check_call(model, params, t_end, dt, save_every):
     """Checks shared by simulate, simulate_batch and simulate_batch_to_tol; returns
     (t_end, dt, save_every)."""
-    dt = model.default_dt if dt is None else dt
+    for name, value in (("t_end", t_end), ("dt", dt), ("save_every", save_every)):
+        if isinstance(value, jax.core.Tracer):
+            raise InputError(
+                f"{name} is traced (an argument of a jitted or differentiated function);"
+                f" allowed: a Python number: {name} fixes the number of steps, so it is"
+                " static (jax.jit(..., static_argnums=...) or a closure)"
+            )
+    default = dt is None
+    dt = model.default_dt if default else dt
+    if default and isinstance(t_end, (int, float)) and 0 < t_end < dt:
+        dt = t_end  # a run shorter than the model's default step takes one step
     t_end, dt, save_every = check_run(t_end, dt, save_every)
     if not isinstance(params, model.params_type):
         raise InputError(
@@ -96,3 +106,43 @@ def check_call(model, params, t_end, dt, save_every):
             f" for the {model.name} model"
         )
     return t_end, dt, save_every
+
+
+def check_dtype(dtype):
+    """The run's float type: float32 or float64 (None: JAX's default float)."""
+    if dtype is None:
+        return jnp.dtype(jnp.result_type(float))
+    try:
+        chosen = jnp.dtype(dtype)
+    except TypeError:
+        chosen = None
+    if chosen not in (jnp.dtype("float32"), jnp.dtype("float64")):
+        raise InputError(
+            f"dtype = {dtype!r} is not allowed: float32 or float64 (or None: JAX's"
+            " default float)"
+        )
+    return chosen
+
+
+def check_initial(model, params, initial, dtype) -> State:
+    """`initial` as a State of `dtype` with the shapes of model.initial_state, finite
+    where it is concrete (InputError naming the field otherwise)."""
+    if not isinstance(initial, State):
+        raise InputError(
+            f"initial is a {type(initial).__name__}; allowed: a caterjax.State (q, v, T),"
+            " e.g. model.initial_state(params, dtype) changed"
+        )
+    want = jax.eval_shape(lambda p: model.initial_state(p, dtype), params)
+    out = []
+    for field, given, ref in zip(State._fields, initial, want, strict=True):
+        if jnp.shape(given) != ref.shape:
+            raise InputError(
+                f"initial.{field} has shape {jnp.shape(given)}; allowed: {ref.shape} for"
+                f" this model ({model.name}, {model.n_segments} segment(s))"
+            )
+        if not isinstance(given, jax.core.Tracer) and not bool(
+            jnp.all(jnp.isfinite(jnp.asarray(given)))
+        ):
+            raise InputError(f"initial.{field} is not allowed: it must be finite")
+        out.append(jnp.asarray(given, dtype))
+    return State(*out)

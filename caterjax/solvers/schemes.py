@@ -31,7 +31,18 @@ def scheme_named(field: str, name: str, model=None):
 
 
 def check_scheme(model, scheme):
-    """scheme (None: the default), or InputError if it cannot run `model`."""
+    """scheme (None: the default; a name: SCHEMES[name]), or InputError if it is no
+    scheme or cannot run `model`."""
+    if isinstance(scheme, str):
+        return scheme_named("scheme", scheme, model)
+    if isinstance(scheme, type) or not callable(
+        getattr(scheme or DEFAULT_SCHEME, "step", None)
+    ):
+        kind = "a class" if isinstance(scheme, type) else f"a {type(scheme).__name__}"
+        raise InputError(
+            f"scheme = {scheme!r} is {kind}; allowed: None, a name ({', '.join(SCHEMES)})"
+            " or an instance such as caterjax.ExactFlow()"
+        )
     scheme = scheme or DEFAULT_SCHEME
     why = scheme.unsupported(model)
     if why is not None:

@@ -20,8 +20,8 @@ from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
 from ..errors import InputError, require_finite
 from ..models.trajectory import Trajectory
-from .integrate import simulate_batch
-from .run_limits import check_call
+from .integrate import design_count, simulate_batch
+from .run_limits import check_call, check_steps
 from .schemes import DEFAULT_SCHEME
 
 MAX_REFINEMENTS = 4  # halvings of the step a tolerance may ask for (dt / 16 at most)
@@ -188,8 +188,22 @@ def simulate_batch_to_tol(
     """
     tol = check_tol("tol", tol)
     t_end, dt, save_every = check_call(model, params, t_end, dt, save_every)
+    n = design_count(params)
+    if (
+        isinstance(max_refinements, bool)
+        or not float(max_refinements).is_integer()
+        or max_refinements < 0
+    ):
+        raise InputError(
+            f"max_refinements = {max_refinements!r} is not allowed: an integer >= 0"
+        )
+    check_steps(
+        t_end / dt * 2.0**max_refinements,
+        f"max_refinements = {max_refinements!r} (dt / 2^{max_refinements}) with t_end ="
+        f" {t_end!r} s and dt = {dt!r} s",
+        "fewer refinements, a larger dt or a shorter t_end",
+    )
     varied = {k: np.asarray(v) for k, v in params.as_dict().items() if np.ndim(v)}
-    n = max([len(v) for v in varied.values()], default=1)
     place = split_over(devices)
     multiple = len(devices) if devices else 1
 
