@@ -79,12 +79,19 @@ def test_a_comma_list_for_a_scalar_parameter_exits_2(tmp_path, capsys, setting):
     _refused(capsys, args, out, "takes one number")
 
 
+def test_set_programme_points_to_the_option(tmp_path, capsys):
+    out = tmp_path / "o"
+    args = ["simulate", "planar", "--set", "programme=p.toml", "--out", str(out)]
+    _refused(capsys, args, out, "--set programme is not allowed", "--programme FILE")
+
+
 @pytest.mark.parametrize(
     "args",
     [
         ["lift", "--set", "V=8"],  # the supply voltage of an instant lift
         ["crawl", "--preset", "prototype", "--set", "k_E_hot=5"],  # thermal stiffness
         ["planar", "--activation", "thermal", "--set", "k_L_hot=1"],
+        ["planar", "--set", "phase_12=2"],  # beyond the default programme's phases
     ],
 )
 def test_a_parameter_the_run_ignores_exits_2(tmp_path, capsys, args):

@@ -142,9 +142,9 @@ def test_predict_refuses_a_parameter_the_fitted_model_ignores(fitted, tmp_path, 
     assert main(["predict", str(fitted), "--set", "V=8", "--out", str(out)]) == 2
     err = capsys.readouterr().err.strip()
     assert err == (
-        "caterjax: error: --set V is not allowed: it has no effect with activation ="
-        " 'instant'; allowed: a parameter the model uses (`caterjax params lift` marks"
-        " the ones it ignores)"
+        "caterjax: error: --set V is not allowed: it has no effect on this run"
+        " (activation = 'instant'); allowed: a parameter the model uses (`caterjax"
+        " params lift` marks the ones an activation ignores)"
     )
     assert not out.exists()
 

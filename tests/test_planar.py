@@ -47,8 +47,15 @@ def test_registered_and_default_programme():
     assert cls is PlanarModel
     model = cls.from_options("instant")
     assert model.n_segments == 2 and model.programme.periodic
-    assert model.run_time() is None
-    assert PlanarModel(programme=load_programme(SHIPPED)).run_time() == 14.0
+    assert model.run_time(PlanarParams()) is None
+    played = PlanarModel(programme=load_programme(SHIPPED))
+    assert played.run_time(PlanarParams()) == 14.0
+    # found 2026-12-24: the length ignored the duration parameters
+    assert played.run_time(PlanarParams(t_phase=2.0)) == pytest.approx(28.0)
+    longer = PlanarParams(phase_1=played.programme.phases[0].duration + 1.5)
+    assert played.run_time(longer) == pytest.approx(
+        14.0 + 1.5 * sum(k == 0 for k in played.programme.sequence)
+    )
 
 
 # --- 1. crawl reduction ---------------------------------------------------------------

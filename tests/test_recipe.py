@@ -142,6 +142,10 @@ def _run(tmp_path, capsys, recipe_text, trace_text=GOOD_TRACE):
             ["experiment[0].scheme = 'exact'", "did you mean 'exact_flow'"],
         ),
         (('name = "e"', 'name = "e"\nset = { m = -1.0 }'), ["m = -1.0", "> 0"]),
+        (  # the supply voltage of an instant lift: refused, not silently ignored
+            ('name = "e"', 'name = "e"\nset = { V = 9.0 }'),
+            ["experiment[0].set.V is not allowed: it has no effect", "'instant'"],
+        ),
         (("t_end = 2.0", "t_end = 2.0\ntol = 0.0"), ["experiment[0].tol = 0.0", "> 0"]),
         (("t_end = 2.0", "t_end = 2.0\ntol = nan"), ["experiment[0].tol = nan", "finite"]),
         (("t_end = 2.0", 't_end = 2.0\ntol = "1e-3"'), ["tol", "number"]),

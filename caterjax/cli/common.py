@@ -50,6 +50,11 @@ def parse_assignments(items, model_type) -> tuple[dict, dict]:
         name = name.strip()
         if not sep or not name:
             raise InputError(f"--set {item!r} is not allowed: write NAME=VALUE")
+        if name == "programme" and name in model_type.options:
+            raise InputError(
+                "--set programme is not allowed: it is a file; give it with --programme"
+                " FILE"
+            )
         if name in model_type.options:
             number = require_finite(name, text)
             options[name] = int(number) if number.is_integer() else number
@@ -64,19 +69,6 @@ def parse_assignments(items, model_type) -> tuple[dict, dict]:
             )
         values[name] = parts[0] if len(parts) == 1 else np.asarray(parts)
     return values, options
-
-
-def check_used(values: dict, model) -> None:
-    """InputError when a `--set` parameter has no effect on `model` (a thermal-only
-    parameter of an instant run): the run would silently ignore it."""
-    inert = type(model).inert_parameters(model.activation)
-    for name in values:
-        if name in inert:
-            raise InputError(
-                f"--set {name} is not allowed: it has no effect with activation ="
-                f" {model.activation!r}; allowed: a parameter the model uses (`caterjax"
-                f" params {model.name}` marks the ones it ignores)"
-            )
 
 
 # folders prepare_out created in this command: removed again (if still empty) when the

@@ -27,7 +27,8 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import InputError
-from .common import check_used, parse_assignments, prepare_out
+from ..models.protocol import check_used
+from .common import parse_assignments, prepare_out
 
 BAND = (2.5, 50.0, 97.5)
 

@@ -19,6 +19,7 @@ from ..inference.measurements import (
 )
 from ..inference.problem import Problem
 from ..models import registry
+from ..models.protocol import check_used
 from ..optim.bounds import FreeParameter, default_bounds
 from ..optim.engine import OPTIMIZER_KEYS, Settings
 from ..solvers.run_limits import check_run, sample_bytes
@@ -84,6 +85,10 @@ def _experiment(recipe, index, table) -> Experiment:
         check_run(t_end, dt, 1, sample_bytes(model, params))  # fits in memory
     except InputError as err:
         r.fail(f"{r.where}: {err}")
+    try:
+        check_used(values, model, r.path("set") + ".")
+    except InputError as err:
+        r.fail(str(err))
     scheme = r.get("scheme", str, None)
     if scheme is not None:
         try:

@@ -67,6 +67,20 @@ def coordinate_unit(model) -> str:
     return "/".join(sorted({model.column_units().get(c, "") for c in units}))
 
 
+def check_used(values: dict, model, field: str = "--set ") -> None:
+    """InputError when a parameter set (named `field` + its name) has no effect on
+    `model` (a thermal-only parameter of an instant run, a planar phase_k beyond the
+    programme's phases): the run would silently ignore it."""
+    unused = model.unused_parameters()
+    for name in values:
+        if name in unused:
+            raise InputError(
+                f"{field}{name} is not allowed: it has no effect on this run"
+                f" ({unused[name]}); allowed: a parameter the model uses (`caterjax"
+                f" params {model.name}` marks the ones an activation ignores)"
+            )
+
+
 def failed_checks(model, traj) -> list[str]:
     """The notes of the checks a (single) run failed: [] when it is ok."""
     notes = run_check_notes(model)
@@ -196,6 +210,12 @@ class Model(abc.ABC):
         """Parameters that do not affect a run with this activation."""
         return set()
 
+    def unused_parameters(self) -> dict[str, str]:
+        """Parameters that do not affect a run of this model as configured (its
+        activation's inert ones, and any its static options leave unused) -> why."""
+        why = f"activation = {self.activation!r}"
+        return {n: why for n in type(self).inert_parameters(self.activation)}
+
     @classmethod
     @abc.abstractmethod
     def column_units(cls) -> dict[str, str]:
@@ -312,9 +332,10 @@ class Model(abc.ABC):
         this model cannot be animated."""
         return None
 
-    def run_time(self) -> float | None:
-        """The natural length of a run in s (e.g. a programme played once), which the
-        command line uses when no --t-end is given; None (the default): 6 s."""
+    def run_time(self, params) -> float | None:
+        """The natural length of a run with `params` in s (e.g. a programme played
+        once, at the durations its parameters give), which the command line uses when
+        no --t-end is given; None (the default): 6 s."""
         return None
 
     @classmethod

@@ -34,7 +34,7 @@ from ..protocol import Model, check_activation
 from ..smoothing import sigmoid, softplus
 from ..state import State, like
 from .outputs import PlanarOutputs, corner_offsets
-from .params import PlanarParams
+from .params import PHASE_NAMES, PlanarParams
 from .programme import Programme, check_programme, wave_programme
 
 _NEWTON = 4  # Newton iterations of the per-segment 3x3 implicit solve
@@ -100,6 +100,12 @@ class PlanarModel(PlanarOutputs, Model):
             return thermal_only(names, PlanarParams.element_prefixes)
         return {n for n in names if n.startswith("k_") and n.endswith(("_cold", "_hot"))}
 
+    def unused_parameters(self) -> dict[str, str]:
+        """The inert ones, and phase_k beyond the programme's phases."""
+        n = self.programme.n_phases
+        why = f"the programme has {n} phase(s): phase_1 .. phase_{n}"
+        return {**super().unused_parameters(), **{k: why for k in PHASE_NAMES[n:]}}
+
     @classmethod
     def column_units(cls) -> dict[str, str]:
         units = {"x<i>": "m", "z<i>": "m", "theta<i>": "rad", "vx<i>": "m/s"}
@@ -107,9 +113,13 @@ class PlanarModel(PlanarOutputs, Model):
         units.update({f"T_{k}<i>": "degC" for k in "ECL"})
         return units
 
-    def run_time(self):
-        """A programme played once has a natural run length: its nominal duration."""
-        return None if self.programme.periodic else self.programme.duration
+    def run_time(self, params):
+        """A programme played once has a natural run length: the sum of its played
+        phases' durations, as t_phase and phase_1 ... phase_12 of `params` make them."""
+        if self.programme.periodic:
+            return None
+        played = self.programme.played_durations(params.t_phase, params.phase_durations())
+        return float(jnp.sum(played))
 
     @property
     def n_T(self) -> int:
