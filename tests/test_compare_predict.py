@@ -42,11 +42,35 @@ def test_compare_prefers_the_thermal_model_on_a_thermal_trace(tmp_path, capsys):
     doc = json.loads((out / "compare.json").read_text())
     a, b = doc["a"], doc["b"]
     assert a["n"] == b["n"] == 61 and (a["k"], b["k"]) == (1, 2)
-    assert a["aic"] == pytest.approx(a["chi2"] + 2)
-    assert b["bic"] == pytest.approx(b["chi2"] + 2 * np.log(61))
+    # D = chi^2 + sum 2 ln sigma over the trace's points (its sigma_phi column)
+    sigma = cj.load_trace(TRACE).sigma["phi"]
+    term = float(np.sum(2 * np.log(sigma[np.isfinite(sigma)])))
+    assert a["aic"] == pytest.approx(a["chi2"] + term + 2)
+    assert b["bic"] == pytest.approx(b["chi2"] + term + 2 * np.log(61))
     assert doc["delta_aic"] == pytest.approx(b["aic"] - a["aic"])
     assert doc["delta_aic"] < -2 and doc["preferred"] == "b"
     assert "the data prefer B" in text and "AIC" in text
+
+
+def test_compare_counts_the_sigmas_two_recipes_state(tmp_path):
+    """The same model and data, sigma 0.02 rad against 0.024 (1.2x): the same optimum,
+    chi^2 1.44x smaller, and the likelihood's 2 n ln 1.2 in dAIC (found 2026-12-24: it
+    was left out, which holds only for equal sigmas)."""
+    _, instant = _thermal_recipes(tmp_path)
+    text = instant.read_text().replace(
+        'columns = ["phi"]', 'columns = ["phi"]\nsigma = 0.02'
+    )
+    a, b = tmp_path / "a.toml", tmp_path / "b.toml"
+    a.write_text(text)
+    b.write_text(text.replace("sigma = 0.02", "sigma = 0.024"))
+    out = tmp_path / "cmp"
+    assert main(["compare", str(a), str(b), "--out", str(out)]) == 0
+    doc = json.loads((out / "compare.json").read_text())
+    chi2_a, chi2_b = doc["a"]["chi2"], doc["b"]["chi2"]
+    assert chi2_b == pytest.approx(chi2_a / 1.44, rel=1e-6)
+    assert doc["delta_aic"] == pytest.approx(
+        chi2_b - chi2_a + 61 * 2 * np.log(1.2), rel=1e-6
+    )
 
 
 def test_compare_of_a_recipe_with_itself_is_not_distinguishable(tmp_path, capsys):

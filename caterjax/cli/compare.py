@@ -5,12 +5,13 @@ values), and prints for each: chi^2, the number of data points n, the number of 
 parameters k, AIC = D + 2k and BIC = D + k ln n, then dAIC and dBIC (B - A) and the
 verdict: the lower AIC is preferred, "not distinguishable" when |dAIC| < 2.
 
-D is -2 ln L of the Gaussian likelihood minus the constant both models share,
-n ln(2 pi) + sum 2 ln sigma_k over the points with a known sigma: D = chi^2 when every
-sigma is known (the dropped constant is then the same for both, as long as both
-recipes state the same sigmas). A sigma = "fit" column counts as one more parameter in
-k and adds n_c ln sigma_c^2 to D (its own part of the constant). With a robust loss
-chi^2 is still the plain sum of squared normalised residuals (a Gaussian likelihood).
+D is -2 ln L of the Gaussian likelihood minus n ln(2 pi), which both share:
+D = chi^2 + sum 2 ln sigma_k over the points (missing ones left out), so recipes that
+state other sigmas for the same data are compared right (until 2026-12-24 the sigma
+term was dropped, which holds only when both state the same sigmas). A sigma = "fit"
+column counts as one more parameter in k, its fitted sigma in the sum. With a robust
+loss chi^2 is still the plain sum of squared normalised residuals (a Gaussian
+likelihood).
 Writes DIR/compare.json with the same numbers.
 """
 
@@ -39,12 +40,18 @@ def _data(problem) -> np.ndarray:
     return np.sort(np.concatenate([data_values(m) for m in problem.measurements]))
 
 
+def _kept(row) -> np.ndarray:
+    """The points of a residual row that count (not missing)."""
+    return np.isfinite(np.asarray(row["normalized"], float))
+
+
 def statistics(result) -> dict:
     """chi2, n, k, D, AIC, BIC of a FitResult."""
     n = int(sum(len(r["data"]) for r in result.residuals))
     k = len(result.names) + len(result.noise)
     deviance = result.chi2 + sum(
-        v["n"] * math.log(v["value"] ** 2) for v in result.noise.values()
+        float(np.sum(2 * np.log(np.asarray(r["sigma"], float)[_kept(r)])))
+        for r in result.residuals
     )
     return {
         "chi2": result.chi2,
