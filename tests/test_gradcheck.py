@@ -4,6 +4,7 @@ each registered model, and a wrong derivative is flagged."""
 from __future__ import annotations
 
 import dataclasses
+import json
 
 import jax
 import pytest
@@ -59,5 +60,10 @@ def test_cli_prints_the_table_and_exits_0(tmp_path, capsys):
     )
     out = capsys.readouterr().out
     assert status == 0
-    assert "lift instant:" in out and "M_max" in out and "DISAGREE" not in out
-    assert (tmp_path / "check_grad.json").exists()
+    assert "lift instant, d/dp of final angle (rad) + time to 60 deg (s)" in out
+    assert "M_max" in out and "DISAGREE" not in out
+    # a derivative the differences cannot confirm is marked, and counted
+    assert "(below FD noise)" in out and "1 of them are below" in out
+    doc = json.loads((tmp_path / "check_grad.json").read_text())
+    assert doc["metrics"]["lift instant"].startswith("final angle (rad)")
+    assert any(r["below_fd_noise"] for r in doc["lift instant"])

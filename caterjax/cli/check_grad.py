@@ -18,20 +18,26 @@ def add_parser(sub) -> None:
 
 
 def run(args) -> int:
-    from ..inference.gradcheck import cases, check, table
+    from ..inference.gradcheck import cases, check, metric_text, table
     from ..io.files import write_json
 
     out = prepare_out(args.out) if args.out else None
     chosen = [c for c in cases() if args.model in ("all", c.model.name)]
     chosen = [c for c in chosen if args.activation in ("all", c.model.activation)]
-    report, bad = {}, 0
+    report, metrics, bad = {}, {}, 0
     for case in chosen:
         rows = check(case)
         report[case.name] = rows
         bad += sum(not r["ok"] for r in rows)
-        print("\n".join(table(case.name, rows)) + "\n")
+        metrics[case.name] = metric_text(case)
+        print("\n".join(table(f"{case.name}, d/dp of {metrics[case.name]}", rows)) + "\n")
     if out is not None:
-        write_json(out / "check_grad.json", report)
+        write_json(out / "check_grad.json", {**report, "metrics": metrics})
     n = sum(len(rows) for rows in report.values())
-    print(f"{n - bad} of {n} derivatives agree (reverse, forward, central differences)")
+    noisy = sum(r["ok"] and r["below_fd_noise"] for rows in report.values() for r in rows)
+    print(
+        f"{n - bad} of {n} derivatives agree (reverse, forward, central differences);"
+        f" {noisy} of them are below the central differences' rounding noise, where"
+        " reverse and forward agree and the differences cannot confirm them"
+    )
     return 1 if bad else 0

@@ -84,6 +84,7 @@ def check(case: GradCase) -> list[dict]:
             big = max(abs(a), abs(b))
             return abs(a - b) / big if big > 0 else 0.0
 
+        agree = np.all(np.isfinite([rev, fwd, fd])) and close(rev, fwd, AD_RTOL)
         rows.append(
             {
                 "parameter": name,
@@ -93,15 +94,19 @@ def check(case: GradCase) -> list[dict]:
                 "fd": fd,
                 "rel_rev_fwd": rel(rev, fwd),
                 "rel_ad_fd": max(rel(rev, fd), rel(fwd, fd)),
-                "ok": bool(
-                    np.all(np.isfinite([rev, fwd, fd]))
-                    and close(rev, fwd, AD_RTOL)
-                    and close(rev, fd, FD_RTOL)
-                    and close(fwd, fd, FD_RTOL)
-                ),
+                "ok": bool(agree and close(rev, fd, FD_RTOL) and close(fwd, fd, FD_RTOL)),
+                # passed only by the absolute term: the derivative is below the central
+                # differences' rounding noise, which then cannot confirm it
+                "below_fd_noise": bool(abs(rev - fd) > FD_RTOL * abs(fd)),
             }
         )
     return rows
+
+
+def metric_text(case: GradCase) -> str:
+    """What a case differentiates: its metric's docstring, less its prefix."""
+    doc = (case.metric.__doc__ or "a scalar metric").strip().splitlines()[0]
+    return doc.removeprefix("check-grad's metric: ").rstrip(".")
 
 
 def table(case_name: str, rows: list[dict]) -> list[str]:
@@ -111,9 +116,10 @@ def table(case_name: str, rows: list[dict]) -> list[str]:
     )
     lines = [f"{case_name}:", head]
     for r in rows:
+        mark = "" if not r["ok"] else ("  (below FD noise)" if r["below_fd_noise"] else "")
         lines.append(
             f"{r['parameter']:>10s} {r['value']:10.4g} {r['reverse']:12.5g}"
             f" {r['forward']:12.5g} {r['fd']:12.5g} {r['rel_rev_fwd']:8.1e}"
-            f" {r['rel_ad_fd']:8.1e}{'' if r['ok'] else '  DISAGREE'}"
+            f" {r['rel_ad_fd']:8.1e}{mark if r['ok'] else '  DISAGREE'}"
         )
     return lines

@@ -67,7 +67,10 @@ class TableReader:
                 self.fail(f"{self.path(key)} = {value!r} is not allowed: it must be finite")
             return float(value)
         if kind is int:
-            if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+            if isinstance(value, bool) or not isinstance(value, int):
+                # its own range, if narrower, is checked where it is read
+                self.fail(f"{self.path(key)} = {value!r} is not allowed: an integer")
+            if value < 1:
                 self.fail(f"{self.path(key)} = {value!r} is not allowed: an integer >= 1")
             return value
         if not isinstance(value, kind):
