@@ -230,3 +230,25 @@ def test_unused_parameters_have_exactly_zero_derivative(derivatives):
     for n in case.negligible:  # far below the metric's rounding, in both modes
         r = rows[n]
         assert abs(r["reverse"]) <= 1e-12 and abs(r["forward"]) <= 1e-12, (name, n)
+
+
+def test_second_derivatives_of_a_crawl_match_differences_of_its_gradient():
+    """jax.hessian through the crawl's backward-Euler friction solve (ARS(2,2,2)):
+    the solve's derivative is the implicit function's at the root, so it can be
+    differentiated again (until 2026-12-24 it held the iterate constant, and the
+    Hessian was 33 % low, with a sign error in mu_off). Against central differences of
+    jax.grad at a relative step of 1e-6 (measured agreement 1.5e-7 to 9.2e-7)."""
+
+    def travel(x):
+        p = CrawlParams(k_E_hot=x[0], mu_off=x[1])
+        return caterjax.displacement(caterjax.simulate(CrawlModel(2), p, 2.0))[1]
+
+    x0 = jnp.array([10.0, 0.1])
+    grad = jax.jit(jax.grad(travel))
+    hessian = np.asarray(jax.hessian(travel)(x0))
+    steps = 1e-6 * np.abs(np.asarray(x0))
+    columns = [
+        (grad(x0.at[j].add(s)) - grad(x0.at[j].add(-s))) / (2 * s)
+        for j, s in enumerate(steps)
+    ]
+    np.testing.assert_allclose(hessian, np.array(columns).T, rtol=1e-5, atol=0)

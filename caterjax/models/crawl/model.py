@@ -42,16 +42,24 @@ HALLEY_ITERATIONS = 3
 def solve_friction(v_hat, h, mu, v_s):
     """Solve v = v_hat - h mu g tanh(v / v_s) per segment (backward-Euler friction).
 
-    Shapes broadcast; h in s. Iterations run on the magnitude from a lower bound; the
-    last (Newton) step is taken on the signed value (the equation is odd in v) with the
-    iterate held constant, so the derivative is the implicit-function one, exact at
-    convergence, at v_hat = 0 too (where a step on the magnitude would give 0: the
-    derivative of |v_hat| there).
+    Shapes broadcast; h in s. In u = v / v_s and K = h mu g / v_s: u + K tanh u = u*
+    (`friction_root`), whose derivatives are the implicit function's, of every order.
     """
     K = h * mu * G_GRAVITY / v_s
-    u_star = v_hat / v_s
+    return friction_root(v_hat / v_s, K) * v_s
+
+
+@jax.custom_jvp
+def friction_root(u_star, K):
+    """u with u + K tanh(u) = u* (K >= 0; shapes broadcast). Iterations run on the
+    magnitude from a lower bound; the last (Newton) step is taken on the signed value
+    (the equation is odd in u), at machine precision. Its derivative is defined as the
+    implicit function's, du = (du* - tanh(u) dK) / (1 + K sech^2 u), at the root, so
+    differentiating that again gives second derivatives too (until 2026-12-24 the
+    iterate and the slope were held constant in a final Newton step: right to first
+    order only, and jax.hessian of a crawl came out 33 % low), at u* = 0 as well."""
     a = jnp.abs(u_star)
-    u = jax.lax.stop_gradient(jnp.maximum(a / (1 + K), a - K))
+    u = jnp.maximum(a / (1 + K), a - K)
     for _ in range(HALLEY_ITERATIONS):
         th = jnp.tanh(u)
         s = 1 - th * th
@@ -59,10 +67,18 @@ def solve_friction(v_hat, h, mu, v_s):
         dg = 1 + K * s
         # Halley: u - 2 g g' / (2 g'^2 - g g''), g'' = -2 K th s
         u = u - g * dg / (dg * dg + g * K * th * s)
-    u = jax.lax.stop_gradient(jnp.where(u_star < 0, -u, u))
+    u = jnp.where(u_star < 0, -u, u)
     th = jnp.tanh(u)
-    u = u - (u + K * th - u_star) / jax.lax.stop_gradient(1 + K * (1 - th * th))
-    return u * v_s
+    return u - (u + K * th - u_star) / (1 + K * (1 - th * th))
+
+
+@friction_root.defjvp
+def _friction_root_jvp(primals, tangents):
+    u_star, K = primals
+    du_star, dK = tangents
+    u = friction_root(u_star, K)
+    th = jnp.tanh(u)
+    return u, (du_star - th * dK) / (1 + K * (1 - th * th))
 
 
 @dataclasses.dataclass(frozen=True)
