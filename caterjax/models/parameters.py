@@ -92,9 +92,15 @@ class ParamSet:
     def in_range(self):
         """() bool, traced: every parameter finite and inside its allowed range, the
         check `check` makes before tracing, for values it cannot see (inside jit)."""
+        # one array per kind of range: a handful of operations, not one per parameter
+        # (one per parameter added 0.5-1.1 s to compiling a crawl run, 2.1 s)
+        groups: dict[str, list] = {}
+        for name, value in self.as_dict().items():
+            groups.setdefault(self.info(name)["allowed"], []).append(jnp.ravel(value))
         inside = [
-            jnp.all(jnp.isfinite(v) & _INSIDE[self.info(n)["allowed"]](v))
-            for n, v in self.as_dict().items()
+            jnp.all(jnp.isfinite(a) & _INSIDE[kind](a))
+            for kind, values in groups.items()
+            for a in [jnp.concatenate(values)]
         ]
         return jnp.all(jnp.stack(inside))
 
