@@ -237,7 +237,7 @@ def test_second_derivatives_of_a_crawl_match_differences_of_its_gradient():
     the solve's derivative is the implicit function's at the root, so it can be
     differentiated again (until 2026-12-24 it held the iterate constant, and the
     Hessian was 33 % low, with a sign error in mu_off). Against central differences of
-    jax.grad at a relative step of 1e-6 (measured agreement 1.5e-7 to 9.2e-7)."""
+    jax.grad at a relative step of 1e-6 (measured agreement 6.5e-8 to 9.2e-7)."""
 
     def travel(x):
         p = CrawlParams(k_E_hot=x[0], mu_off=x[1])
