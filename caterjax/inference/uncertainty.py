@@ -242,12 +242,13 @@ def rescaled(ident: Identifiability, problem, factor: float, note: str) -> Ident
     parameters that are not identifiable keep their verdict. The covariance stays the
     unscaled (J^T J)^-1 (result.json's `covariance`, with `stderr_scale` beside it)."""
     stderr = ident.stderr * factor
+    bounds = _bound_notes(problem, ident.values)
     verdicts = {}
     for j, name in enumerate(ident.names):
         text = ident.verdicts[name]
         if np.isfinite(stderr[j]):
             text = _precision(stderr[j], ident.values[j])
-            text += _bound_notes(problem, ident.values).get(name, "")
+            text += bounds.get(name, "")
         verdicts[name] = f"{note}; {text}"
     return dataclasses.replace(ident, stderr=stderr, verdicts=verdicts)
 

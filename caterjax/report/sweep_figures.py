@@ -135,6 +135,7 @@ def _plot_lines(spec, table, best, path) -> None:
     fig, axes = plt.subplots(len(panels), 1, figsize=(7.5, 2.5 * len(panels) + 0.8))
     axes = np.atleast_1d(axes)
     groups = [None] if not spec.names else spec.setup.n_segments
+    bad = _infeasible(table)
     for ax, (name, ylabel) in zip(axes, panels, strict=True):
         y_all = _value(spec, table, name)
         if spec.axes:
@@ -142,7 +143,6 @@ def _plot_lines(spec, table, best, path) -> None:
         else:
             ax.xaxis.set_major_locator(MaxNLocator(integer=True))
         _set_axis(ax, "y", y_all)
-        bad = _infeasible(table)
         for n in groups:
             mask = np.ones(len(y_all), bool) if n is None else table["n_segments"] == n
             x, y = table[x_name][mask], y_all[mask]
