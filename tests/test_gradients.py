@@ -232,16 +232,20 @@ def test_unused_parameters_have_exactly_zero_derivative(derivatives):
         assert abs(r["reverse"]) <= 1e-12 and abs(r["forward"]) <= 1e-12, (name, n)
 
 
-def test_second_derivatives_of_a_crawl_match_differences_of_its_gradient():
-    """jax.hessian through the crawl's backward-Euler friction solve (ARS(2,2,2)):
-    the solve's derivative is the implicit function's at the root, so it can be
-    differentiated again (until 2026-12-24 it held the iterate constant, and the
-    Hessian was 33 % low, with a sign error in mu_off). Against central differences of
-    jax.grad at a relative step of 1e-6 (measured agreement 6.5e-8 to 9.2e-7)."""
+@pytest.mark.parametrize("scheme", ["ars222", "exact_flow"])
+def test_second_derivatives_of_a_crawl_match_differences_of_its_gradient(scheme):
+    """jax.hessian through the crawl's friction solves: ARS(2,2,2)'s backward-Euler
+    solve and exact_flow's root of the flow both define their derivative as the
+    implicit function's at the root, so it can be differentiated again (until
+    2026-12-24 they held the iterate constant, and the Hessian was 33 % low, with a
+    sign error in mu_off, for ARS(2,2,2), and up to 3e5 times off for exact_flow).
+    Against central differences of jax.grad at a relative step of 1e-6 (measured
+    agreement 6.5e-8 to 9.2e-7 for ARS(2,2,2), 2.3e-7 to 1.5e-6 for exact_flow)."""
 
     def travel(x):
         p = CrawlParams(k_E_hot=x[0], mu_off=x[1])
-        return caterjax.displacement(caterjax.simulate(CrawlModel(2), p, 2.0))[1]
+        traj = caterjax.simulate(CrawlModel(2), p, 2.0, scheme=scheme)
+        return caterjax.displacement(traj)[1]
 
     x0 = jnp.array([10.0, 0.1])
     grad = jax.jit(jax.grad(travel))

@@ -23,8 +23,8 @@ beta = |a| / 2, finding w(tau) is one scalar equation:
 Each side is linear in x plus a logarithm L(x). Where |L'| < beta (far from the
 equilibrium, or sliding fast) the equation is solved as it stands; where |L'| > beta, as
 x = L^-1(R -+ beta x), which is then nearly linear. Two Halley steps in the dominant form
-from the asymptotic start, then one Newton step taken with the iterate and its slope held
-constant (so the derivative is the implicit-function one, as in `solve_friction`).
+from the asymptotic start, then one Newton step (`flow_root`, whose derivative is
+defined as the implicit function's at the root, as `friction_root`'s is).
 Measured on the 1.2 million (u0, alpha, tau) of 200 random 6 s crawls at 2e-3 s
 (against bisection of the travel time): float32 99.99 % within 9.0e-7 of u, the worst
 2.0e-4 relative; with one Halley step the worst was 1.8e-2.
@@ -94,6 +94,12 @@ def _log_inverse(z, tiny):
     return jnp.maximum(z, 0.0) + _logs(z, False, True, tiny)[3]
 
 
+def _cap(slide, dtype):
+    """The largest x allowed: none sliding; sticking CLAMP eps below the equilibrium
+    x = 0 (CLAMP eps / 2 in u), which keeps ln(1 - e^x) finite."""
+    return jnp.where(slide, jnp.inf, -CLAMP * jnp.finfo(dtype).eps).astype(dtype)
+
+
 def _halley(f, fp, fpp):
     """Halley's correction, Newton's where Halley's denominator is not the larger."""
     den = 2 * fp * fp - f * fpp
@@ -151,9 +157,54 @@ def _root(R, sb, slide, cap):
     return jnp.minimum(x, cap), log_form
 
 
+@jax.custom_jvp
+def flow_root(R, sb, slide):
+    """x with sb x + L(x) = R below the cap (`_cap`), and L'(x) there: the start, the
+    Halley steps and a last Newton step, in R's float (float64: mostly float32, see
+    below). Shapes broadcast; slide is boolean. The derivative is defined as the
+    implicit function's at the root, dx = (dR - x dsb) / (sb + L'(x)) (0 at the cap),
+    and L''(x) dx = L'(1 - L') dx for L'(x); made of this function's own outputs, it
+    can be differentiated again. Until 2026-12-24 the last Newton step held the iterate
+    and its slope constant instead: right to first order only (jax.hessian of a
+    crawl's travel came out 5e4 times too large)."""
+    dtype = R.dtype
+    tiny = jnp.finfo(dtype).tiny
+    cap = _cap(slide, dtype)
+    if dtype == jnp.float64:
+        # the root in float32 (its transcendentals are 2-5x cheaper than float64's on
+        # the CPU), then one float64 Halley step from it: cubic convergence from float32's
+        # 1e-7 gives float64's precision (docs/model.md 8.6). Where float32 would
+        # overflow (|R| near its range: |u| of 1e37 and more, a run far past any physical
+        # speed) the float64 linear start is used, whose Halley step there is exact
+        # (L is linear far from the equilibrium)
+        low = jnp.float32
+        inside = jnp.abs(R) < jnp.finfo(low).max / 16
+        x, log_form = _root(
+            jnp.where(inside, R, 0.0).astype(low), sb.astype(low), slide, cap.astype(low)
+        )
+        x = x.astype(dtype)
+        inside = inside & jnp.isfinite(x)
+        x = jnp.where(inside, x, _linear_start(R, sb, slide))
+        x = _halley_step(x, R, sb, slide, cap, log_form & inside, tiny)
+    else:
+        x, log_form = _root(R, sb, slide, cap)
+    x = jnp.minimum(x, cap)
+    L, dL = _log_part(x, slide, tiny)
+    return jnp.minimum(x - (sb * x + L - R) / (sb + dL), cap), dL
+
+
+@flow_root.defjvp
+def _flow_root_jvp(primals, tangents):
+    R, sb, slide = primals
+    dR, dsb, _ = tangents
+    x, dL = flow_root(R, sb, slide)
+    free = x < _cap(slide, R.dtype)
+    dx = jnp.where(free, (dR - x * dsb) / (sb + dL), 0.0)
+    return (x, dL), (dx, dL * (1 - dL) * dx)
+
+
 def flow_u(u0, alpha, tau):
     """u(tau) of u' = alpha - tanh u from u0 (dimensionless; shapes broadcast; tau >= 0)."""
-    sg_ = jax.lax.stop_gradient
     dtype = jnp.result_type(u0, alpha, tau)
     tiny = jnp.finfo(dtype).tiny
     eps = CLAMP * jnp.finfo(dtype).eps  # keeps |A - 1|, A + 1 > 0 (c finite)
@@ -167,33 +218,10 @@ def flow_u(u0, alpha, tau):
     b = jnp.maximum(A + 1, eps)
     sb = sign * 0.5 * aa  # +-beta
     c = jnp.log(b / aa)
-    cap = jnp.where(slide, jnp.inf, -eps)  # sticking: stay below the equilibrium x = 0
-    x0 = jnp.minimum(2 * w0 - c, cap)
+    x0 = jnp.minimum(2 * w0 - c, _cap(slide, dtype))
     R = sb * x0 + _log_part(x0, slide, tiny)[0] + 2 * sb * b * tau
-    R_, sb_, cap_ = sg_(R), sg_(sb), sg_(cap)
-    if dtype == jnp.float64:
-        # the root in float32 (its transcendentals are 2-5x cheaper than float64's on
-        # the CPU), then one float64 Halley step from it: cubic convergence from float32's
-        # 1e-7 gives float64's precision (docs/model.md 8.6). Where float32 would
-        # overflow (|R| near its range: |u| of 1e37 and more, a run far past any physical
-        # speed) the float64 linear start is used, whose Halley step there is exact
-        # (L is linear far from the equilibrium)
-        low = jnp.float32
-        inside = jnp.abs(R_) < jnp.finfo(low).max / 16
-        x, log_form = _root(
-            jnp.where(inside, R_, 0.0).astype(low), sb_.astype(low), slide, cap_.astype(low)
-        )
-        x = x.astype(dtype)
-        inside = inside & jnp.isfinite(x)
-        x = jnp.where(inside, x, _linear_start(R_, sb_, slide))
-        x = _halley_step(x, R_, sb_, slide, cap_, log_form & inside, tiny)
-    else:
-        x, log_form = _root(R_, sb_, slide, cap_)
-    x = sg_(jnp.minimum(x, cap_))
-    # the Newton step that carries the derivative (implicit function: dx = -f_theta / f_x)
-    L, dL = _log_part(x, slide, tiny)
-    x = x - (sb * x + L - R) / sg_(sb + dL)
-    return s * 0.5 * (jnp.minimum(x, cap) + c)
+    x, _ = flow_root(R, sb, slide)
+    return s * 0.5 * (x + c)
 
 
 def friction_flow(v0, a, h, mu, v_s):
