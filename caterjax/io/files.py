@@ -71,10 +71,24 @@ def _plain(obj):
     return obj
 
 
+def dumps(obj, level: int = 0) -> str:
+    """JSON text of a `_plain` object: objects and lists of lists indented by 2 per
+    level, a list of numbers, strings or nulls on one line (a trace's residuals are
+    one line per array, not one per sample)."""
+    pad, inner = "  " * level, "  " * (level + 1)
+    if isinstance(obj, dict) and obj:
+        items = (f"{inner}{json.dumps(k)}: {dumps(v, level + 1)}" for k, v in obj.items())
+        return "{\n" + ",\n".join(items) + "\n" + pad + "}"
+    if isinstance(obj, list) and any(isinstance(v, (dict, list)) for v in obj):
+        items = (inner + dumps(v, level + 1) for v in obj)
+        return "[\n" + ",\n".join(items) + "\n" + pad + "]"
+    return json.dumps(obj)
+
+
 def write_json(path, obj) -> None:
-    """Write `obj` as indented JSON (NaN/inf become null)."""
+    """Write `obj` as indented JSON (NaN/inf become null; `dumps`)."""
     with atomic_path(path) as tmp:
-        tmp.write_text(json.dumps(_plain(obj), indent=2) + "\n")
+        tmp.write_text(dumps(_plain(obj)) + "\n")
 
 
 def write_table(path, columns: dict) -> None:
