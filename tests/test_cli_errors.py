@@ -431,6 +431,30 @@ def test_resume_with_a_corrupt_sweep_json_is_one_line(tmp_path, capsys):
     assert "is not a sweep record (KeyError)" in _one_line(capsys)
 
 
+def test_a_refused_resume_prints_nothing_on_stdout(tmp_path, capsys):
+    """The banner comes only once the resume is allowed: a refused one prints its one
+    error line on stderr and nothing on stdout, and leaves DIR as it was."""
+    assert _sweep(tmp_path) == 0
+    before = _snapshot(tmp_path / "out")
+    capsys.readouterr()
+    other = SMALL_SWEEP.replace("2.4]", "2.6]")
+    assert _sweep(tmp_path, "--resume", text=other) == 2
+    captured = capsys.readouterr()
+    assert captured.out == ""
+    err = captured.err.strip()
+    assert len(err.splitlines()) == 1 and "Traceback" not in err, err
+    assert "sweep.json was written with another spec; allowed:" in err
+    assert _sweep(tmp_path, "--resume", "--tol", "1e-3") == 2  # the CLI's overrides too
+    captured = capsys.readouterr()
+    assert captured.out == "" and "written with tol none (now 0.001)" in captured.err
+    (tmp_path / "out" / "sweep.json").write_text("{not json")
+    before[Path("sweep.json")] = b"{not json"
+    assert _sweep(tmp_path, "--resume") == 2
+    captured = capsys.readouterr()
+    assert captured.out == "" and "is not a sweep record" in captured.err
+    assert _snapshot(tmp_path / "out") == before
+
+
 def test_resume_without_a_sweep_json_says_so_and_runs_afresh(tmp_path, capsys):
     assert _sweep(tmp_path, "--resume") == 0
     err = capsys.readouterr().err

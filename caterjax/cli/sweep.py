@@ -114,7 +114,7 @@ def run(args) -> int:
     from ..design import metrics
     from ..design.spec import check_dtype, check_memory_mb, load_spec
     from ..design.spot_check import summary as spot_summary
-    from ..design.sweep import run_sweep
+    from ..design.sweep import check_resume, run_sweep
     from ..design.table import no_best_reason
 
     cluster = distributed_args(args)
@@ -145,6 +145,8 @@ def run(args) -> int:
             scheme = check_scheme("--scheme", args.scheme, spec.setup)
         spec = dataclasses.replace(spec, tol=tol, dtype=dtype or spec.dtype, scheme=scheme)
     out = prepare_out(args.out)
+    if args.resume:  # a refused resume prints its error only, no banner before it
+        check_resume(spec, out)
     n_designs = spec.n_points * len(spec.setup.n_segments)
     main = jax.process_index() == 0
     if main:

@@ -101,24 +101,37 @@ def _differences(info: dict, fixing: dict) -> str:
     return ", ".join(parts) or "another fingerprint"
 
 
+def resumed_run(out: Path, fingerprint: str, fixing: dict) -> tuple[Path, dict] | None:
+    """(the folder, its sweep.json) of the run a --resume continues, None when DIR
+    holds no sweep.json to continue; InputError when the one there is not a sweep
+    record or is another run's (fixing: what fixes this run's numbers, so that the
+    refusal says which differ). Reads DIR, writes nothing: a caller can ask this before
+    it reports anything."""
+    seen = None
+    for place in (out / STAGE, out):
+        info = read_record(place / "sweep.json")
+        if info is None:
+            continue
+        if info.get("fingerprint") == fingerprint:
+            return place, info
+        seen = seen or (place / "sweep.json", info)
+    if seen is not None:
+        raise InputError(
+            f"--resume: {seen[0]} was written with {_differences(seen[1], fixing)};"
+            " allowed: the spec, dtype, scheme and tol it started with (or run"
+            " without --resume)"
+        )
+    return None
+
+
 def run_folder(out: Path, fingerprint: str, resume: bool, progress, fixing: dict):
     """(the folder this run writes, (chunk size, runs) of the run it continues or None).
     fixing: what fixes this run's numbers (a refused resume says which differ)."""
     if resume:
-        seen = None
-        for place in (out / STAGE, out):
-            info = read_record(place / "sweep.json")
-            if info is None:
-                continue
-            if info.get("fingerprint") == fingerprint:
-                return place, (int(info["chunk_size"]), list(info.get("runs", [])))
-            seen = seen or (place / "sweep.json", info)
-        if seen is not None:
-            raise InputError(
-                f"--resume: {seen[0]} was written with {_differences(seen[1], fixing)};"
-                " allowed: the spec, dtype, scheme and tol it started with (or run"
-                " without --resume)"
-            )
+        found = resumed_run(out, fingerprint, fixing)
+        if found is not None:
+            place, info = found
+            return place, (int(info["chunk_size"]), list(info.get("runs", [])))
         if progress:
             progress(FreshStart(str(out)))
     return (out / STAGE if holds_complete(out) else out), None

@@ -50,6 +50,7 @@ from .output_folder import (
     comparable_spec,
     part_done,
     read_table,
+    resumed_run,
     run_folder,
     swap,
     write_merged,
@@ -122,6 +123,15 @@ def _fingerprint(spec: SweepSpec) -> str:
     """Hash of `_fixing`."""
     text = json.dumps(_fixing(spec), sort_keys=True)
     return hashlib.sha256(text.encode()).hexdigest()
+
+
+def check_resume(spec: SweepSpec, out) -> None:
+    """InputError when `run_sweep(spec, out, resume=True)` would refuse to continue
+    what DIR holds (a sweep.json that is not a sweep record, or one of another spec,
+    dtype, scheme, tol or caterjax version); reads DIR, writes nothing. The command
+    line asks this before it prints anything, so that a refused run prints only its
+    error."""
+    resumed_run(Path(out), _fingerprint(spec), _fixing(spec))
 
 
 @dataclasses.dataclass(frozen=True)
