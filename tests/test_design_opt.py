@@ -286,6 +286,25 @@ def test_bad_optimize_specs_exit_2_with_one_line(tmp_path, capsys, tables, expec
     assert not (tmp_path / "out").exists()
 
 
+def test_a_phase_beyond_the_programme_is_not_a_design_parameter(tmp_path, capsys):
+    """optimize refuses a planar phase_k beyond the programme's phases (it has no
+    effect) by the rule --set and sweeps follow."""
+    programme = ROOT / "programmes" / "crawl_lift_roll.toml"  # six phases
+    spec = tmp_path / "opt.toml"
+    spec.write_text(
+        f'[sweep]\nmodel = "planar"\nprogramme = "{programme}"\nt_end = 0.1\n'
+        "[design.phase_7]\ninit = 0.5\nlower = 0.1\nupper = 1.0\n"
+    )
+    assert main(["optimize", str(spec), "--out", str(tmp_path / "out")]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1, err
+    assert (
+        "design.phase_7 is not allowed: it has no effect on this run (the programme"
+        " has 6 phase(s): phase_1 .. phase_6)" in err
+    ), err
+    assert not (tmp_path / "out").exists()
+
+
 def test_two_segment_counts_are_refused_and_the_shipped_spec_loads():
     doc = {"sweep": {**RUN, "n_segments": [2, 3]}, "design": {"b": {"upper": 1.0}}}
     with pytest.raises(InputError, match="optimize takes one value"):

@@ -291,7 +291,10 @@ BAD_SPECS = [
     ("[vary.k_E_hot]\nlower = 9.0\nupper = 5.0\nnum = 3", "lower = 9.0 and upper = 5.0"),
     ("[vary.k_E_hot]\nlower = 1.0\nupper = 5.0\nnum = 0", "vary.k_E_hot.num = 0 is not"),
     ("[vary.k_E_hot]\nlower = -1.0\nupper = 5.0\nnum = 3", "k_E_hot = -1.0 is not allowed"),
-    ("[vary.V]\nvalues = [9.0]", "'V' has no effect with activation = 'instant'"),
+    (
+        "[vary.V]\nvalues = [9.0]",
+        "vary.V is not allowed: it has no effect on this run (activation = 'instant')",
+    ),
     ("[vary.b]\nvalues = [0.1, 'x']", "vary.b.values.1 = 'x' is not allowed"),
 ]
 
@@ -304,6 +307,45 @@ def test_bad_specs_exit_2_with_one_clear_line(tmp_path, capsys, vary, expected):
     err = capsys.readouterr().err.strip()
     assert expected in err and len(err.splitlines()) == 1, err
     assert not out.exists()  # nothing written
+
+
+PROGRAMME = ROOT / "programmes" / "crawl_lift_roll.toml"  # six phases
+
+
+@pytest.mark.parametrize(
+    ("sweep", "tables", "field"),
+    [
+        ("", "[vary.phase_7]\nvalues = [0.3, 1.5]", "vary.phase_7"),
+        (
+            'method = "lhs"\nn = 2',
+            "[vary.phase_12]\nlower = 0.1\nupper = 1.0",
+            "vary.phase_12",
+        ),
+        ("", "[sweep.set]\nphase_7 = 0.5", "sweep.set.phase_7"),
+    ],
+)
+def test_a_phase_beyond_the_programme_is_refused_as_set_refuses_it(
+    tmp_path, capsys, sweep, tables, field
+):
+    """A planar phase_k beyond the programme's phases has no effect: a sweep refuses
+    to vary or fix it, by the rule --set follows (Model.unused_parameters)."""
+    text = (
+        f'[sweep]\nmodel = "planar"\nprogramme = "{PROGRAMME}"\nt_end = 0.1\n{sweep}\n'
+        f"{tables}\n"
+    )
+    spec = _write(tmp_path, text)
+    out = tmp_path / "out"
+    assert main(["sweep", str(spec), "--out", str(out)]) == 2
+    captured = capsys.readouterr()
+    err = captured.err.strip()
+    assert len(err.splitlines()) == 1 and "Traceback" not in err, err
+    assert (
+        f"{field} is not allowed: it has no effect on this run (the programme has 6"
+        " phase(s): phase_1 .. phase_6)" in err
+    ), err
+    assert captured.out == "" and not out.exists()
+    name = field.rpartition(".")[2]
+    assert load_spec(_write(tmp_path, text.replace(name, "phase_6"), "six.toml"))
 
 
 @pytest.mark.parametrize(

@@ -15,7 +15,7 @@ from ..io.programme import read_programme_option
 from ..io.toml import RUN_KEYS, TableReader
 from ..models import registry
 from ..models.gait import MAX_SEGMENTS, check_n_segments
-from ..models.protocol import check_activation
+from ..models.protocol import check_activation, unused_problem
 from ..solvers.run_limits import check_run, sample_bytes
 from ..solvers.tolerance import check_tol
 from . import metrics
@@ -83,15 +83,17 @@ class Setup:
 
 
 def check_name(r: SpecReader, field: str, name: str, setup: Setup) -> None:
+    """A parameter the spec sets, varies or optimises (given as `field`) must be one of
+    the model's and have an effect on every run of the setup: the rule --set and
+    recipes follow (`models.protocol.unused_problem`)."""
     names = setup.params_type.names()
     if name not in names:
         hint = registry.parameter_hint(name, setup.model_type)
         r.fail(f"{field}: unknown parameter {name!r}{hint}")
-    if name in setup.model_type.inert_parameters(setup.activation):
-        r.fail(
-            f"{field}: {name!r} has no effect with activation = {setup.activation!r};"
-            " allowed: a parameter the model uses (docs/model.md)"
-        )
+    for n in setup.n_segments:
+        problem = unused_problem(setup.model(n), name, field)
+        if problem:
+            r.fail(problem)
 
 
 def read_setup(r: SpecReader) -> Setup:

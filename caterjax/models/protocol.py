@@ -67,18 +67,29 @@ def coordinate_unit(model) -> str:
     return "/".join(sorted({model.column_units().get(c, "") for c in units}))
 
 
+def unused_problem(model, name: str, field: str) -> str | None:
+    """The one rule for a parameter a run is given (--set, a recipe's `set`, a sweep's
+    [vary] and [sweep.set], an optimisation's [design]): the message refusing `name`
+    (given as `field`) when it has no effect on `model` (`Model.unused_parameters`: a
+    thermal-only parameter of an instant run, a planar phase_k beyond the programme's
+    phases), None when the model uses it."""
+    unused = model.unused_parameters()
+    if name not in unused:
+        return None
+    return (
+        f"{field} is not allowed: it has no effect on this run ({unused[name]});"
+        f" allowed: a parameter the model uses (`caterjax params {model.name}` marks"
+        " the ones an activation ignores)"
+    )
+
+
 def check_used(values: dict, model, field: str = "--set ") -> None:
     """InputError when a parameter set (named `field` + its name) has no effect on
-    `model` (a thermal-only parameter of an instant run, a planar phase_k beyond the
-    programme's phases): the run would silently ignore it."""
-    unused = model.unused_parameters()
+    `model` (`unused_problem`): the run would silently ignore it."""
     for name in values:
-        if name in unused:
-            raise InputError(
-                f"{field}{name} is not allowed: it has no effect on this run"
-                f" ({unused[name]}); allowed: a parameter the model uses (`caterjax"
-                f" params {model.name}` marks the ones an activation ignores)"
-            )
+        problem = unused_problem(model, name, f"{field}{name}")
+        if problem:
+            raise InputError(problem)
 
 
 def failed_checks(model, traj) -> list[str]:
