@@ -273,6 +273,10 @@ BAD = [
     ("", "no [design.NAME] parameter given"),
     ("tol = -1.0\n[design.b]\nupper = 1.0", "sweep.tol = -1.0 is not allowed"),
     ("[optimize]\nctol = 1.5\n[design.b]\nupper = 1.0", "optimize.ctol = 1.5 is not"),
+    (
+        "[sweep.set]\nk_E_hot = 5.0\n[design.k_E_hot]\nupper = 50.0",
+        "design.k_E_hot is also fixed in sweep.set; allowed: one of the two",
+    ),
 ]
 
 

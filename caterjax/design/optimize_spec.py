@@ -75,6 +75,8 @@ def parse_optimize_spec(doc: dict, source: str = "<dict>") -> OptimizeSpec:
     for name, table in designs.items():
         d = SpecReader(source, f"design.{name}", table, ("init", "lower", "upper"))
         check_name(d, f"design.{name}", name, setup)
+        if name in setup.fixed:  # its [sweep.set] value would be silently overridden
+            d.fail(f"design.{name} is also fixed in sweep.set; allowed: one of the two")
         lo, hi = default_bounds(setup.params_type, name)
         param = FreeParameter(
             name,
