@@ -146,6 +146,10 @@ def _run(tmp_path, capsys, recipe_text, trace_text=GOOD_TRACE):
             ('name = "e"', 'name = "e"\nset = { V = 9.0 }'),
             ["experiment[0].set.V is not allowed: it has no effect", "'instant'"],
         ),
+        (  # found 2026-12-24: fitted, and reported only as "not identifiable"
+            ("[free.M_max]\ninit = 1.9\nlower = 1.6\nupper = 5.0", "[free.V]"),
+            ["free.V is not allowed: it has no effect on this run", "'instant'"],
+        ),
         (("t_end = 2.0", "t_end = 2.0\ntol = 0.0"), ["experiment[0].tol = 0.0", "> 0"]),
         (("t_end = 2.0", "t_end = 2.0\ntol = nan"), ["experiment[0].tol = nan", "finite"]),
         (("t_end = 2.0", 't_end = 2.0\ntol = "1e-3"'), ["tol", "number"]),

@@ -19,7 +19,7 @@ from ..inference.measurements import (
 )
 from ..inference.problem import Problem
 from ..models import registry
-from ..models.protocol import check_used
+from ..models.protocol import check_used, unused_problem
 from ..optim.bounds import FreeParameter, default_bounds
 from ..optim.engine import OPTIMIZER_KEYS, Settings
 from ..solvers.run_limits import check_run, sample_bytes
@@ -234,6 +234,10 @@ def load_recipe(path) -> tuple[Problem, Settings, dict]:
                 f"free parameter {name!r} is not a parameter of any experiment"
                 f"{closest(name, names)}"
             )
+        if all(unused_problem(e.model, name, "") for e in owners):
+            # none of its experiments runs with it: it would be "fitted" and come out
+            # not identifiable, for a reason the report cannot tell
+            r.fail(str(unused_problem(owners[0].model, name, f"free.{name}")))
         for i, table in enumerate(exps):
             if name in (table.get("set") or {}):
                 r.fail(
