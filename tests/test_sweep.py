@@ -673,3 +673,14 @@ def test_a_sweep_of_extreme_values_draws_its_figure(monkeypatch, tmp_path, doc):
     drawable = x[x <= figures.DRAWABLE[1]]
     assert figures.DRAWABLE[0] <= low <= x.min() and drawable.max() <= high
     assert high <= figures.DRAWABLE[1]
+
+
+def test_a_slow_chunk_reports_its_rate_in_significant_digits():
+    """A chunk of thermal designs can run below 0.5 designs/s, which ',.0f' showed as
+    '0 designs/s' (found 2026-12-24)."""
+    done = sweep_module.ChunkDone(
+        index=1, of=2, n_segments=2, designs=3, seconds=12.0, compiling=False
+    )
+    assert str(done).endswith("3 designs in 12.00 s, 0.25 designs/s")
+    assert sweep_module.rate_text(123_456.7) == "123,457 designs/s"
+    assert sweep_module.rate_text(42.37) == "42.4 designs/s"

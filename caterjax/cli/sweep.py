@@ -114,7 +114,7 @@ def run(args) -> int:
     from ..design import metrics
     from ..design.spec import check_dtype, check_memory_mb, load_spec
     from ..design.spot_check import summary as spot_summary
-    from ..design.sweep import check_resume, run_sweep
+    from ..design.sweep import check_resume, rate_text, run_sweep
     from ..design.table import no_best_reason
 
     cluster = distributed_args(args)
@@ -174,7 +174,7 @@ def run(args) -> int:
         f" {np.nanmin(table['dt_used']):g}..{np.nanmax(table['dt_used']):g} s"
     )
     rate = run_info["designs_per_s"]
-    shown = f", {rate:,.0f} designs/s" if rate else ""
+    shown = f", {rate_text(rate)}" if rate else ""
     n_proc = result.info["processes"]
     where = f" in {n_proc} processes" if n_proc > 1 else ""
     print(

@@ -161,8 +161,14 @@ class ChunkDone:
             f"sweep: {process_text(self.process)}chunk {self.index}/{self.of}"
             f" (n_segments {self.n_segments}):"
             f" {self.designs:,} designs in {self.seconds:.2f} s,"
-            f" {self.designs / self.seconds:,.0f} designs/s{note}"
+            f" {rate_text(self.designs / self.seconds)}{note}"
         )
+
+
+def rate_text(rate: float) -> str:
+    """'12,345 designs/s', or three significant digits below 100 ('0.25 designs/s':
+    a slow design, thermal or long, is not shown as 0)."""
+    return f"{rate:,.0f} designs/s" if rate >= 100 else f"{rate:.3g} designs/s"
 
 
 @dataclasses.dataclass(frozen=True)
