@@ -16,7 +16,8 @@ down with F_mag s_i(t), so that mu = 0.1 and F_mag = 9 m g reproduce the crawl's
 mu_off = 0.1, mu_on = 1.0.
 
 IMEX split: friction and floor damping are implicit (per segment, a 3x3 Newton solve
-with the implicit-function derivative); everything else is explicit.
+whose derivative is the implicit function's, of every order); everything else is
+explicit.
 """
 
 from __future__ import annotations
@@ -37,7 +38,9 @@ from .outputs import PlanarOutputs, corner_offsets
 from .params import PHASE_NAMES, PlanarParams
 from .programme import Programme, check_programme, wave_programme
 
-_NEWTON = 4  # Newton iterations of the per-segment 3x3 implicit solve
+# Newton iterations of the per-segment 3x3 implicit solve (until 2026-12-24: 4, then the
+# last step re-taken with the true inputs; the same 5 steps, now all on values)
+_NEWTON = 5
 _EPS_D = 1e-9  # m, regularises |P - Q| (never near 0 within the stroke limits)
 
 
@@ -49,6 +52,109 @@ def inertia(params):
 
 def _softplus_inv(y):
     return y + jnp.log(-jnp.expm1(-y))
+
+
+# -- the implicit part's solve, per segment: M (u - u_hat) - h F(u) = 0
+
+
+def _floor_residual(u, floor, v_hat, h, m, J, mu, v_s):
+    """M (u - v_hat) - h F(u) with F the friction and floor damping at the corners:
+    three (n, ...) arrays (kg m/s, kg m/s, kg m^2/s). u = (vx, vz, omega) (m/s, rad/s),
+    each (n, ...); v_hat (3n, ...); floor = (rx, rz, N, D), each (4, n, ...); h in s."""
+    rx, rz, N, D = floor
+    wx, wz, wo = jnp.split(v_hat, 3)
+    ux, uz, uo = u
+    muN = mu * N
+    fric = -muN * jnp.tanh((ux - uo * rz) / v_s)
+    damp = -D * (uz + uo * rx)
+    Fx = jnp.sum(fric, axis=0)
+    Fz = jnp.sum(damp, axis=0)
+    tau = jnp.sum(rx * damp - rz * fric, axis=0)
+    return m * (ux - wx) - h * Fx, m * (uz - wz) - h * Fz, J * (uo - wo) - h * tau
+
+
+def _floor_jacobian(u, floor, h, m, J, mu, v_s):
+    """The residual's exact Jacobian in u, M + h K, symmetric positive definite:
+    (a, d, b, e, c) of [[a, 0, d], [0, b, e], [d, e, c]], each (n, ...)."""
+    rx, rz, N, D = floor
+    ux, _, uo = u
+    th = jnp.tanh((ux - uo * rz) / v_s)
+    S = mu * N * (1 - th * th) / v_s
+    a = m + h * jnp.sum(S, axis=0)
+    d = -h * jnp.sum(S * rz, axis=0)
+    b = m + h * jnp.sum(D, axis=0)
+    e = h * jnp.sum(D * rx, axis=0)
+    c = J + h * jnp.sum(D * rx * rx + S * rz * rz, axis=0)
+    return a, d, b, e, c
+
+
+def _adjugate_solve(jac, r):
+    """x with [[a, 0, d], [0, b, e], [d, e, c]] x = r, by the adjugate (the matrix is
+    positive definite, so det > 0; no pivoting needed)."""
+    a, d, b, e, c = jac
+    r1, r2, r3 = r
+    det = a * (b * c - e * e) - b * d * d
+    x1 = ((b * c - e * e) * r1 + e * d * r2 - b * d * r3) / det
+    x2 = (e * d * r1 + (a * c - d * d) * r2 - a * e * r3) / det
+    x3 = (-b * d * r1 - a * e * r2 + a * b * r3) / det
+    return x1, x2, x3
+
+
+@jax.custom_jvp
+def floor_velocity(floor, v_hat, h, m, J, mu, v_s):
+    """v = (vx, vz, omega), (3n, ...), with M (v - v_hat) - h F(v) = 0: backward-Euler
+    friction and floor damping of every segment (`_floor_residual`; h in s, m in kg,
+    J in kg m^2, mu the friction coefficient, v_s in m/s, floor = (rx, rz, N, D) as
+    `PlanarModel._floor` makes it: corner offsets (m), normal forces (N), damping
+    coefficients (N s/m), each (4, n, ...)).
+
+    Start: the exact solution of the lumped one-contact problem (all friction at the
+    load-weighted corner height, damping ignored) by the crawl's monotone scalar Newton;
+    then Newton on the 3x3 system, whose matrix M + h K is symmetric positive definite
+    (solved by its adjugate). Its derivative is defined as the implicit function's at
+    the root, dv = -(dG/dv)^-1 dG with dG the residual's change at fixed v; that rule
+    calls this function again, so it differentiates again: derivatives of every order
+    (until 2026-12-24 the iterate and the Jacobian were held constant in a final Newton
+    step, right at first order only). Every traced quantity the root depends on is an
+    argument, or its derivative would be lost."""
+    rx, rz, N, D = floor
+    wx, wz, wo = jnp.split(v_hat, 3)
+    args = (floor, v_hat, h, m, J, mu, v_s)
+    muN = mu * N
+    A = jnp.sum(muN, axis=0)
+    rbar = jnp.sum(muN * rz, axis=0) / jnp.maximum(A, 1e-30)
+    # robust start: one contact at height rbar with mass matrix diag(m, I)
+    K = h * A * (1 / m + rbar * rbar / J) / v_s
+    t_hat = (wx - wo * rbar) / v_s
+    mag_t = jnp.abs(t_hat)
+
+    def scalar(_, ut):
+        th = jnp.tanh(ut)
+        return ut - (ut + K * th - mag_t) / (1 + K * (1 - th * th))
+
+    ut = jax.lax.fori_loop(
+        0, 6, scalar, jnp.maximum(mag_t / (1 + K), mag_t - K), unroll=False
+    )
+    impulse = h * A * jnp.sign(t_hat) * jnp.tanh(ut)
+    u0 = (wx - impulse / m, wz, wo + impulse * rbar / J)
+
+    def newton_step(_, u):
+        dx = _adjugate_solve(
+            _floor_jacobian(u, floor, h, m, J, mu, v_s), _floor_residual(u, *args)
+        )
+        return tuple(ui - di for ui, di in zip(u, dx, strict=True))
+
+    return jnp.concatenate(jax.lax.fori_loop(0, _NEWTON, newton_step, u0, unroll=False))
+
+
+@floor_velocity.defjvp
+def _floor_velocity_jvp(primals, tangents):
+    v = floor_velocity(*primals)  # through the custom rule again: higher orders
+    u = tuple(jnp.split(v, 3))
+    floor, _, h, m, J, mu, v_s = primals
+    _, dG = jax.jvp(lambda *args: _floor_residual(u, *args), primals, tangents)
+    dv = _adjugate_solve(_floor_jacobian(u, floor, h, m, J, mu, v_s), dG)
+    return v, -jnp.concatenate(dv)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -283,90 +389,12 @@ class PlanarModel(PlanarOutputs, Model):
         return jnp.concatenate([Fx / params.m, Fz / params.m, tau / inertia(params)])
 
     def implicit_solve(self, d, q, v_hat, h, params):
-        """v with v = v_hat + h * implicit_accel(d, q, v), per segment (3 unknowns).
-
-        Start: the exact solution of the lumped one-contact problem (all friction at the
-        load-weighted corner height, damping ignored) by crawl's monotone scalar Newton;
-        then Newton on the 3x3 system M (u - u_hat) - h F(u) = 0, whose matrix
-        M + h K is symmetric positive definite (solved by its adjugate). The iterates
-        are held constant and the last step re-taken so that the derivative is the
-        implicit-function one.
-        """
-        sg = jax.lax.stop_gradient
-        floor_true = self._floor(q, params)
-        m_true, I_true = params.m, inertia(params)
-
-        def solver(floor, v_hat, h, m, J, v_s):
-            rx, rz, N, D = floor
-            wx, wz, wo = self._split(v_hat)
-            muN = params.mu * N if v_s is None else sg(params.mu) * N
-            v_s = params.v_s if v_s is None else v_s
-
-            def residual(u):
-                ux, uz, uo = u
-                fric = -muN * jnp.tanh((ux - uo * rz) / v_s)
-                damp = -D * (uz + uo * rx)
-                Fx = jnp.sum(fric, axis=0)
-                Fz = jnp.sum(damp, axis=0)
-                tau = jnp.sum(rx * damp - rz * fric, axis=0)
-                return (
-                    m * (ux - wx) - h * Fx,
-                    m * (uz - wz) - h * Fz,
-                    J * (uo - wo) - h * tau,
-                )
-
-            def jacobian(u):
-                ux, _, uo = u
-                th = jnp.tanh((ux - uo * rz) / v_s)
-                S = muN * (1 - th * th) / v_s
-                a = m + h * jnp.sum(S, axis=0)
-                d = -h * jnp.sum(S * rz, axis=0)
-                b = m + h * jnp.sum(D, axis=0)
-                e = h * jnp.sum(D * rx, axis=0)
-                c = J + h * jnp.sum(D * rx * rx + S * rz * rz, axis=0)
-                return a, d, b, e, c
-
-            def newton_step(u, jac):
-                a, d, b, e, c = jac
-                r1, r2, r3 = residual(u)
-                det = a * (b * c - e * e) - b * d * d
-                d1 = ((b * c - e * e) * r1 + e * d * r2 - b * d * r3) / det
-                d2 = (e * d * r1 + (a * c - d * d) * r2 - a * e * r3) / det
-                d3 = (-b * d * r1 - a * e * r2 + a * b * r3) / det
-                return (u[0] - d1, u[1] - d2, u[2] - d3)
-
-            return wx, wz, wo, muN, rz, v_s, residual, jacobian, newton_step
-
-        # iterations on constant inputs (no derivative flows through them)
-        floor_c = sg(floor_true)
-        wx, wz, wo, muN, rz, v_s, _, jacobian, newton_step = solver(
-            floor_c, sg(v_hat), sg(h), sg(m_true), sg(I_true), sg(params.v_s)
+        """v with v = v_hat + h * implicit_accel(d, q, v), per segment (3 unknowns):
+        `floor_velocity`, on this state's floor, with derivatives of every order."""
+        floor = self._floor(q, params)
+        return floor_velocity(
+            floor, v_hat, h, params.m, inertia(params), params.mu, params.v_s
         )
-        m, J = sg(m_true), sg(I_true)
-        A = jnp.sum(muN, axis=0)
-        rbar = jnp.sum(muN * rz, axis=0) / jnp.maximum(A, 1e-30)
-        # robust start: one contact at height rbar with mass matrix diag(m, I)
-        K = sg(h) * A * (1 / m + rbar * rbar / J) / v_s
-        t_hat = (wx - wo * rbar) / v_s
-        mag_t = jnp.abs(t_hat)
-
-        def scalar(_, ut):
-            th = jnp.tanh(ut)
-            return ut - (ut + K * th - mag_t) / (1 + K * (1 - th * th))
-
-        ut = jax.lax.fori_loop(
-            0, 6, scalar, jnp.maximum(mag_t / (1 + K), mag_t - K), unroll=False
-        )
-        impulse = sg(h) * A * jnp.sign(t_hat) * jnp.tanh(ut)
-        u0 = (wx - impulse / m, wz, wo + impulse * rbar / J)
-        u = jax.lax.fori_loop(
-            0, _NEWTON, lambda _, u: newton_step(u, jacobian(u)), u0, unroll=False
-        )
-        jac = jacobian(u)
-        # last step re-taken with the true inputs: implicit-function derivative
-        *_, newton_true = solver(floor_true, v_hat, h, m_true, I_true, None)
-        u = newton_true(u, jac)
-        return jnp.concatenate(u)
 
     def observe(self, t, state: State, params) -> dict:
         ref = state.q[: self.n_segments]
