@@ -211,6 +211,32 @@ def test_shipped_programme_rolls_in_thermal_mode_with_a_longer_lift_phase():
     assert float(values["energy_L1"]) > 0
 
 
+def test_a_diverged_run_is_not_ok_and_reports_no_metrics_read_from_its_states():
+    """Thermal, at a step of 1e-2 s (20x the default: floor omega dt ~ 3 to 5) the run
+    diverges within 0.5 s; its metrics then say the body moved 1e20 m or more (how far
+    depends on rounding) and both segments passed 90 deg. Its summary, as the lift's,
+    nulls every metric read from the states and the flags read from them; the heaters'
+    energies (the programme's signals) stay."""
+    model, p = PlanarModel(2, "thermal"), PlanarParams()
+    traj = caterjax.simulate(model, p, 0.5, 1e-2)
+    assert not bool(traj.ok) and not bool(traj.checks["finite"])
+    values, flags = model.metrics(p, traj)
+    assert np.isfinite(float(values["t_roll"])) and bool(flags["ok"])  # the nonsense
+    summary = model.summary(p, traj)
+    for key in ("displacement", "mean_speed", "t_roll", "contact_losses", "airborne"):
+        assert summary[key] is None, key
+    assert summary["cost_of_transport"] is None
+    for key in ("displacement", "peak_angle", "t_90"):
+        assert summary[f"{key}_per_segment"] == [None, None]
+    assert summary["flags"] == {"ok": False, "moved": None}
+    assert summary["energy"] == pytest.approx(float(values["energy"]), rel=1e-15)
+    assert summary["energy"] > 0 and summary["energy_per_heater"]["E1"] > 0
+    assert model.headline(summary) == (
+        "planar, thermal: no distance reported (the run is not ok); Joule energy"
+        f" {summary['energy']:.2f} J"
+    )
+
+
 # --- 4. batching --------------------------------------------------------
 
 # The derivatives of this case in every parameter (a phase duration's included) are

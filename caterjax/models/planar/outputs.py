@@ -22,7 +22,8 @@ Metrics (one sweep column each; integrals by the trapezoidal rule on the saved s
 Envelope checks (Trajectory.checks, so `ok` for simulate, sweeps and fits): grounded
 (nothing airborne) and floor (no corner more than PENETRATION_LIMIT into the floor).
 Metric flags: ok (the metrics are finite), moved (thermal), reached (programmes that heat a
-lift tendon: some segment passed 90 deg).
+lift tendon: some segment passed 90 deg). The summary of a run that is not ok nulls what
+is read from its states (`PlanarOutputs.summary`).
 """
 
 from __future__ import annotations
@@ -186,26 +187,36 @@ class PlanarOutputs:
         return values, flags
 
     def summary(self, params, traj) -> dict:
+        """The metrics for summary.json: per-segment ones as lists, non-finite ones
+        null. When the run is not ok (Trajectory.ok: it diverged or left its envelope)
+        every metric read from its states is null and so are the flags read from them
+        (`moved`, `reached`), `flags.ok` false, as the lift's: a diverged run's
+        "displacement" of 1e20 m or its segments "passing 90 deg" would mislead. The
+        heaters' energies stay: they are the programme's signals, not the states'."""
         values, flags = self.metrics(params, traj)
         n = self.n_segments
+        run_ok = bool(traj.ok)
 
         def plain(v):
             v = float(v)
             return v if math.isfinite(v) else None
 
+        def of_states(v):  # read from the trajectory: null where the run is not ok
+            return plain(v) if run_ok else None
+
         out = {
-            "displacement": plain(values["displacement"]),
-            "mean_speed": plain(values["mean_speed"]),
-            "t_roll": plain(values["t_roll"]),
+            "displacement": of_states(values["displacement"]),
+            "mean_speed": of_states(values["mean_speed"]),
+            "t_roll": of_states(values["t_roll"]),
             "displacement_per_segment": [
-                plain(values[f"displacement_{i}"]) for i in range(1, n + 1)
+                of_states(values[f"displacement_{i}"]) for i in range(1, n + 1)
             ],
             "peak_angle_per_segment": [
-                plain(values[f"peak_angle_{i}"]) for i in range(1, n + 1)
+                of_states(values[f"peak_angle_{i}"]) for i in range(1, n + 1)
             ],
-            "t_90_per_segment": [plain(values[f"t_90_{i}"]) for i in range(1, n + 1)],
-            "contact_losses": int(values["contact_losses"]),
-            "airborne": int(values["airborne"]),
+            "t_90_per_segment": [of_states(values[f"t_90_{i}"]) for i in range(1, n + 1)],
+            "contact_losses": int(values["contact_losses"]) if run_ok else None,
+            "airborne": int(values["airborne"]) if run_ok else None,
         }
         if self.n_T:
             out["energy"] = plain(values["energy"])
@@ -214,8 +225,9 @@ class PlanarOutputs:
                 for k, v in values.items()
                 if k.startswith("energy_")
             }
-            out["cost_of_transport"] = plain(values["cost_of_transport"])
-        out["flags"] = {k: bool(v) for k, v in flags.items()}
+            out["cost_of_transport"] = of_states(values["cost_of_transport"])
+        out["flags"] = {k: bool(v) if run_ok else None for k, v in flags.items()}
+        out["flags"]["ok"] = run_ok and bool(flags["ok"])
         spans, complete = self._spans(params, float(traj.t[-1]))
         out["programme"] = {
             "title": self.programme.title,
@@ -226,9 +238,13 @@ class PlanarOutputs:
         return out
 
     def headline(self, summary: dict) -> str:
-        moved = summary["displacement"]  # None where the run diverged (not finite)
-        shown = "a distance that is not finite" if moved is None else f"{moved:.4f} m"
-        text = f"planar, {self.activation}: centre of mass moved {shown}"
+        moved = summary["displacement"]  # None where the run is not ok or not finite
+        shown = (
+            "no distance reported (the run is not ok)"
+            if moved is None
+            else f"centre of mass moved {moved:.4f} m"
+        )
+        text = f"planar, {self.activation}: {shown}"
         rolled = [
             (i + 1, t) for i, t in enumerate(summary["t_90_per_segment"]) if t is not None
         ]
