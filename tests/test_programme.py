@@ -3,6 +3,7 @@ planar model in sweep specs and fit recipes."""
 
 from __future__ import annotations
 
+import dataclasses
 import json
 from pathlib import Path
 
@@ -10,8 +11,9 @@ import pytest
 
 from caterjax import load_recipe, load_spec
 from caterjax.cli.main import main
+from caterjax.errors import InputError
 from caterjax.io.programme import load_programme
-from caterjax.models.planar import roll_programme
+from caterjax.models.planar import Programme, phase, roll_programme
 from caterjax.models.planar.outputs import MAX_SPANS
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -52,19 +54,19 @@ def test_minimal_programme(tmp_path):
         ("n_segments = 1\n[[block]]\n[[block.phase]]\nduration = 1.0",
          "n_segments = 1 is not allowed"),
         (GOOD.replace("magnets = [2]", "magnets = [3]"),
-         "block[0].phase[0].magnets = [3] is not allowed: a list of distinct segment"),
+         "phase 1 (block 1): magnets = [3] is not allowed: a list of distinct segment"),
         (GOOD.replace("expanders = [1]", "expanders = [1, 1]"),
-         "block[0].phase[0].expanders = [1, 1] repeats a value"),
+         "phase 1 (block 1): expanders = [1, 1] repeats a value"),
         (GOOD.replace("duration = 1.0", "duration = -1.0"),
-         "block[0].phase[0].duration = -1.0 is not allowed: it must be > 0"),
+         "phase 1 (block 1): duration = -1.0 is not allowed: it must be > 0"),
         (GOOD.replace("duration = 1.0", 'duration = "1"'),
-         "block[0].phase[0].duration = '1' is not allowed: it must be a number"),
+         "phase 1 (block 1): duration = '1' is not allowed: it must be a number"),
         (GOOD.replace("repeat = 2", "repeat = 0"),
-         "block[0].repeat = 0 is not allowed: an integer >= 1"),
+         "block 1: repeat = 0 is not allowed: an integer >= 1"),
         (GOOD.replace("magnets = [2]", "magnet = [2]"),
-         "unknown field 'block[0].phase[0].magnet' (did you mean 'magnets'?)"),
+         "unknown field 'phase 1 (block 1): magnet' (did you mean 'magnets'?)"),
         (GOOD.replace("[[block.phase]]", "[[block.phases]]"),
-         "unknown field 'block[0].phases'"),
+         "unknown field 'block 1: phases'"),
         ("n_segments = 2\nblock = []", "give at least one [[block]]"),
         ("n_segments = 2\n[[block]", "is not valid TOML"),
     ],
@@ -77,6 +79,47 @@ def test_bad_programme_is_one_line_exit_2_nothing_written(tmp_path, capsys, text
     err = capsys.readouterr().err.strip()
     assert "\n" not in err and expected in err and str(path) in err, err
     assert not out.exists()
+
+
+TWO_BLOCKS = (
+    GOOD
+    + """
+[[block]]
+  [[block.phase]]
+  duration = 0.5
+  [[block.phase]]
+  duration = 0.25
+  lifts = [1]
+"""
+)
+
+
+def test_errors_count_phases_from_1_across_blocks_as_phase_k_does(tmp_path):
+    """The second block's second phase is the file's phase 3 (its duration the
+    parameter phase_3): errors name it so, not block[1].phase[1] (0-based, until
+    2026-12-24); a Programme's own errors count its phases from 1 too."""
+    path = tmp_path / "p.toml"
+    path.write_text(TWO_BLOCKS)
+    prog = load_programme(path)
+    assert prog.n_phases == 3 and prog.phases[2].lifts == (1,)
+    path.write_text(TWO_BLOCKS.replace("duration = 0.25", "duration = 0.0"))
+    with pytest.raises(InputError) as err:
+        load_programme(path)
+    assert str(err.value) == (
+        f"programme {path}: phase 3 (block 2): duration = 0.0 is not allowed: it must be"
+        " > 0 s"
+    )
+    path.write_text(TWO_BLOCKS.replace("repeat = 2", "repeat = 2\nrepeats = 1"))
+    with pytest.raises(InputError, match=r"unknown field 'block 1: repeats'"):
+        load_programme(path)
+    bad = dataclasses.replace(prog.phases[2], duration=-1.0)
+    with pytest.raises(InputError) as err:
+        Programme((*prog.phases[:2], bad), prog.sequence)
+    assert str(err.value) == (
+        "programme phase 3 ('block 2 2'): duration = -1.0 s is not allowed: it must be > 0"
+    )
+    with pytest.raises(InputError, match=r"^programme phase 2 \('x'\) is for 3 segments"):
+        Programme((prog.phases[0], phase("x", 1.0, 3)), (0, 1))
 
 
 def test_missing_programme_and_programme_for_crawl(tmp_path, capsys):

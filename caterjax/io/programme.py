@@ -20,9 +20,15 @@ PHASE_KEYS = ("name", "duration", "magnets", "expanders", "contractors", "lifts"
 
 
 class ProgrammeReader(TableReader):
-    """The table reader, with errors that name the programme file."""
+    """The table reader, with errors that name the programme file and the field as
+    "block 2: repeat" or "phase 4 (block 2): duration": blocks and phases counted from
+    1, a phase in the file's order across blocks, as its parameter phase_k counts it
+    (not the 0-based block[1].phase[0] of the parsed lists)."""
 
     what = "programme"
+
+    def path(self, key):
+        return f"{self.where}: {key}" if self.where else key
 
 
 def _indices(r: ProgrammeReader, key: str, top: int, what: str) -> list[int]:
@@ -49,7 +55,7 @@ def parse_programme(doc: dict, source: str = "<dict>") -> Programme:
         top.fail("block = [] is not allowed: give at least one [[block]]")
     blocks, names = [], set()
     for b, table in enumerate(blocks_doc):
-        br = ProgrammeReader(source, f"block[{b}]", table, BLOCK_KEYS)
+        br = ProgrammeReader(source, f"block {b + 1}", table, BLOCK_KEYS)
         block_name = br.get("name", str, f"block {b + 1}")
         repeat = br.get("repeat", int, 1)
         phases_doc = br.get("phase", list)
@@ -57,7 +63,9 @@ def parse_programme(doc: dict, source: str = "<dict>") -> Programme:
             br.fail(f"{br.path('phase')} = [] is not allowed: give at least one phase")
         phases = []
         for k, ptable in enumerate(phases_doc):
-            pr = ProgrammeReader(source, f"block[{b}].phase[{k}]", ptable, PHASE_KEYS)
+            number = sum(len(done) for done, _ in blocks) + k + 1  # phase_<number>
+            where = f"phase {number} (block {b + 1})"
+            pr = ProgrammeReader(source, where, ptable, PHASE_KEYS)
             name = pr.get("name", str, f"{block_name} {k + 1}")
             if name in names:
                 pr.fail(

@@ -83,13 +83,16 @@ class Programme:
         if not self.phases or not self.sequence:
             raise InputError("a programme needs at least one phase")
         n = self.phases[0].n_segments
-        for p in self.phases:
+        for k, p in enumerate(self.phases, 1):  # counted from 1, as phase_k
             if p.n_segments != n:
-                raise InputError(f"programme phase {p.name!r} is not for {n} segments")
+                raise InputError(
+                    f"programme phase {k} ({p.name!r}) is for {p.n_segments} segments;"
+                    f" allowed: {n} segments, as phase 1 is"
+                )
             if not p.duration > 0:
                 raise InputError(
-                    f"programme phase {p.name!r}: duration = {p.duration!r} s is not"
-                    " allowed: it must be > 0"
+                    f"programme phase {k} ({p.name!r}): duration = {p.duration!r} s is"
+                    " not allowed: it must be > 0"
                 )
 
     @staticmethod
