@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import math
 from pathlib import Path
 
 import pytest
@@ -13,8 +14,15 @@ from caterjax import load_recipe, load_spec
 from caterjax.cli.main import main
 from caterjax.errors import InputError
 from caterjax.io.programme import load_programme
-from caterjax.models.planar import Programme, phase, roll_programme
+from caterjax.models.planar import (
+    PlanarModel,
+    PlanarParams,
+    Programme,
+    phase,
+    roll_programme,
+)
 from caterjax.models.planar.outputs import MAX_SPANS
+from caterjax.models.planar.programme import SHORT_PHASE_WIDTHS
 
 ROOT = Path(__file__).resolve().parents[1]
 SHIPPED = ROOT / "programmes" / "crawl_lift_roll.toml"
@@ -120,6 +128,65 @@ def test_errors_count_phases_from_1_across_blocks_as_phase_k_does(tmp_path):
     )
     with pytest.raises(InputError, match=r"^programme phase 2 \('x'\) is for 3 segments"):
         Programme((prog.phases[0], phase("x", 1.0, 3)), (0, 1))
+
+
+SHORT = """
+n_segments = 2
+[[block]]
+  [[block.phase]]
+  name = "flick"
+  duration = 0.03
+  expanders = [1]
+  [[block.phase]]
+  duration = 0.5
+  magnets = [1, 2]
+  [[block.phase]]
+  name = "late"
+  duration = 0.03
+"""
+
+
+def test_a_phase_shorter_than_the_smoothing_allows_is_noted(tmp_path):
+    """A phase of d < 2 ln 19 w = 5.9 w (0.118 s at w = 20 ms) is smeared: what it alone
+    switches peaks at tanh(d / 4w) < 90 % of full. Each such phase played before t_end
+    gets a note naming it counted from 1 (as phase_k), its duration and w; phase_k,
+    t_phase and w all count; no note is an error."""
+    path = tmp_path / "p.toml"
+    path.write_text(SHORT)
+    model = PlanarModel(programme=load_programme(path))
+    p = PlanarParams()
+    assert math.isclose(SHORT_PHASE_WIDTHS, 2 * math.log(19), rel_tol=1e-15)
+    notes = model.run_notes(p, 0.05)  # phase 3 starts at 0.53 s: not played
+    assert notes == [
+        "phase 1 ('flick') lasts 0.03 s, less than 5.9 w = 0.118 s (w = 0.02 s, the"
+        " width of the smoothed signals): what it alone switches on or off reaches 36 %"
+        " of full at most; lengthen it (phase_k, t_phase) or give a smaller w"
+    ]
+    starts = [note[: note.index(" lasts")] for note in model.run_notes(p, 1.0)]
+    assert starts == ["phase 1 ('flick')", "phase 3 ('late')"]
+    edge = SHORT_PHASE_WIDTHS * 0.02  # s: the threshold at the default w
+    assert model.run_notes(p.replace(phase_1=edge * (1 + 1e-9)), 0.05) == []
+    assert len(model.run_notes(p.replace(phase_1=edge * (1 - 1e-9)), 0.05)) == 1
+    assert model.run_notes(p.replace(t_phase=4.0), 1.0) == []  # 0.12 s each
+    assert model.run_notes(p.replace(w=0.005), 1.0) == []
+    assert (
+        "phase 2 ('block 1 2') lasts 0.1 s"
+        in model.run_notes(p.replace(phase_2=0.1), 1.0)[1]
+    )
+    assert PlanarModel().run_notes(p, 6.0) == []  # the wave gait: 1 s phases
+
+
+def test_simulate_prints_and_lists_the_notes(tmp_path, capsys):
+    path = tmp_path / "p.toml"
+    path.write_text(SHORT)
+    out = tmp_path / "run"
+    args = ["simulate", "planar", "--programme", str(path), "--t-end", "0.05"]
+    assert main([*args, "--out", str(out)]) == 0
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["ok"] and len(summary["notes"]) == 1
+    assert summary["notes"][0].startswith("phase 1 ('flick') lasts 0.03 s")
+    printed = capsys.readouterr().out.splitlines()
+    assert printed[1] == f"note: {summary['notes'][0]}"
 
 
 def test_missing_programme_and_programme_for_crawl(tmp_path, capsys):

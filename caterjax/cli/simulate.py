@@ -93,6 +93,7 @@ def run(args) -> int:
     scheme = scheme_named("--scheme", args.scheme, model)
     tol = check_tol("--tol", args.tol)
     out = prepare_out(args.out)
+    notes = model.run_notes(params, t_end)  # plain Python, on the values given
     level = 0
     while True:  # the step halvings the estimate asks for (solvers.tolerance.next_level)
         h = dt / 2**level
@@ -115,6 +116,7 @@ def run(args) -> int:
         "tol_met": tol_met,
         "ok": bool(traj.ok) and tol_met,
         "not_ok": failed_checks(model, traj) + ([] if tol_met else [TOL_NOTE]),
+        "notes": notes,
         "params": params.as_dict(),
         **model.summary(params, traj),
     }
@@ -133,6 +135,8 @@ def run(args) -> int:
             written.append("animation.gif")
             animate(model, params, traj, stage / written[-1])
     print(model.headline(summary))
+    for note in notes:
+        print(f"note: {note}")
     if not summary["ok"]:
         print(f"warning: the run is not ok: {'; '.join(summary['not_ok'])}")
     for name in written:

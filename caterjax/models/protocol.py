@@ -227,6 +227,13 @@ class Model(abc.ABC):
         why = f"activation = {self.activation!r}"
         return {n: why for n in type(self).inert_parameters(self.activation)}
 
+    def run_notes(self, params, t_end: float) -> list[str]:
+        """What a user should know about a run of `params` to t_end (s) that is no
+        error: notes, from concrete values of one design before the run (plain
+        Python). The command line prints them and summary.json lists them. None by
+        default."""
+        return []
+
     @classmethod
     @abc.abstractmethod
     def column_units(cls) -> dict[str, str]:

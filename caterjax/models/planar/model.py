@@ -36,7 +36,7 @@ from ..smoothing import sigmoid, softplus
 from ..state import State, like
 from .outputs import PlanarOutputs, corner_offsets
 from .params import PHASE_NAMES, PlanarParams
-from .programme import Programme, check_programme, wave_programme
+from .programme import SHORT_PHASE_WIDTHS, Programme, check_programme, wave_programme
 
 # Newton iterations of the per-segment 3x3 implicit solve (until 2026-12-24: 4, then the
 # last step re-taken with the true inputs; the same 5 steps, now all on values)
@@ -211,6 +211,21 @@ class PlanarModel(PlanarOutputs, Model):
         n = self.programme.n_phases
         why = f"the programme has {n} phase(s): phase_1 .. phase_{n}"
         return {**super().unused_parameters(), **{k: why for k in PHASE_NAMES[n:]}}
+
+    def run_notes(self, params, t_end: float) -> list[str]:
+        """A note for each phase played before t_end (s) that is too short for the
+        signals' smoothing width w (`Programme.short_phases`): it is smeared."""
+        w = float(params.w)
+        short = self.programme.short_phases(
+            float(params.t_phase), w, [float(d) for d in params.phase_durations()], t_end
+        )
+        return [
+            f"phase {k} ({name!r}) lasts {d:.3g} s, less than {SHORT_PHASE_WIDTHS:.2g} w"
+            f" = {SHORT_PHASE_WIDTHS * w:.3g} s (w = {w:g} s, the width of the smoothed"
+            f" signals): what it alone switches on or off reaches {100 * peak:.0f} % of"
+            " full at most; lengthen it (phase_k, t_phase) or give a smaller w"
+            for k, name, d, peak in short
+        ]
 
     @classmethod
     def column_units(cls) -> dict[str, str]:

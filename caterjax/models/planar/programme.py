@@ -21,6 +21,7 @@ by caterjax.io.programme (format: programmes/README.md).
 from __future__ import annotations
 
 import dataclasses
+import math
 
 import jax.numpy as jnp
 import numpy as np
@@ -30,6 +31,17 @@ from ..gait import Gait, check_n_segments, wave_gait
 from ..smoothing import box, sigmoid
 
 CHANNELS = ("magnets", "expanders", "contractors", "lifts")
+
+# A phase of duration d has the window sig((t - t_j)/w) - sig((t - t_j - d)/w), which
+# peaks mid-phase at tanh(d / 4w): what the phase alone switches on (or off) reaches
+# that fraction of its full change, and no more. Below SHORT_PHASE_PEAK = 90 %, i.e.
+# d < 4 artanh(0.9) w = 2 ln 19 w (5.9 w, 0.118 s at the default w = 20 ms), the phase
+# is noted as smeared (under 1/2, never across the switching level, below 2 ln 3 w =
+# 2.2 w). A phase whose neighbours switch the same channels is not smeared (the edges
+# telescope), but which channels that is depends on the table, so every short phase is
+# noted.
+SHORT_PHASE_PEAK = 0.9
+SHORT_PHASE_WIDTHS = 4 * math.atanh(SHORT_PHASE_PEAK)  # d / w below which it is noted
 
 
 @dataclasses.dataclass(frozen=True)
@@ -181,6 +193,25 @@ class Programme:
             )
             out.append(jnp.tensordot(jnp.asarray(table.T, windows.dtype), windows, axes=1))
         return tuple(out)
+
+    def short_phases(self, t_phase, w, durations=(), t_end=math.inf) -> list[tuple]:
+        """(k, name, duration in s, peak) of each phase played before t_end (s) that
+        lasts less than SHORT_PHASE_WIDTHS signal widths w (s): k counted from 1, as
+        phase_k; peak = tanh(duration / 4w), the most of its full change that what it
+        alone switches reaches. Concrete values of one design (plain Python)."""
+        dur = np.asarray(self.played_durations(t_phase, durations), float)
+        dur = dur.reshape(dur.shape[0], -1)[:, 0]
+        starts = np.concatenate([[0.0], np.cumsum(dur)[:-1]])
+        played = {}
+        for k, d, start in zip(self.sequence, dur, starts, strict=True):
+            if start < t_end:
+                played.setdefault(k, float(d))
+        out = []
+        for k, d in sorted(played.items()):
+            peak = math.tanh(d / (4 * w))
+            if peak < SHORT_PHASE_PEAK:
+                out.append((k + 1, self.phases[k].name, d, peak))
+        return out
 
     def spans(self, t_phase=1.0, durations=()) -> list[tuple[float, float, str]]:
         """(start, end, phase name) of each played phase, s (concrete values)."""
