@@ -270,3 +270,20 @@ def test_vmap_and_batch_equal_a_loop(name, values):
     assert bool(np.all(batch.ok))
     np.testing.assert_allclose(np.asarray(batch.q), looped, rtol=0, atol=1e-12)
     assert np.ptp(looped[:, -1, 0]) > 1e-4  # the parameter matters
+
+
+def test_a_float32_run_stays_float32_and_near_float64():
+    """With float64 enabled (as the command line has it) a float32 planar run failed in
+    its scan: the corner offsets were built in float64 (found 2026-12-24; so did
+    `caterjax sweep sweeps/planar_roll_time.toml --dtype float32`). Measured: final
+    states 2.5e-7 m off the float64 run's over the default 6 s."""
+    model, params = PlanarModel(2), PlanarParams()
+    single = caterjax.simulate(model, params, 6.0, dtype=jnp.float32)
+    double = caterjax.simulate(model, params, 6.0)
+    assert single.q.dtype == jnp.float32 and bool(single.ok)
+    gap = np.max(np.abs(np.asarray(single.q[-1], float) - np.asarray(double.q[-1])))
+    assert gap <= 5e-6, gap
+    batch = caterjax.simulate_batch(
+        model, params.replace(k_L_hot=jnp.array([300.0, 600.0])), 1.0, dtype=jnp.float32
+    )
+    assert batch.q.dtype == jnp.float32 and bool(jnp.all(batch.ok))

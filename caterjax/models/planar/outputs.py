@@ -61,8 +61,9 @@ def corner_offsets(params, th):
     """World offsets (r_x, r_z) of the four corners from their segment's centre of mass,
     each (4, *th.shape) m, for tilts th (rad)."""
     shape = (4,) + (1,) * jnp.ndim(th)
-    bx = jnp.reshape(jnp.asarray(CORNER_X), shape) * (params.length / 2)
-    bz = jnp.reshape(jnp.asarray(CORNER_Z), shape) * (params.height / 2)
+    dtype = jnp.result_type(th)  # the run's float (a float32 run with x64 enabled too)
+    bx = jnp.reshape(jnp.asarray(CORNER_X, dtype), shape) * (params.length / 2)
+    bz = jnp.reshape(jnp.asarray(CORNER_Z, dtype), shape) * (params.height / 2)
     c, s = jnp.cos(th), jnp.sin(th)
     return c * bx - s * bz, s * bx + c * bz
 
