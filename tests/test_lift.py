@@ -195,10 +195,14 @@ def test_a_featherweight_segment_is_not_ok_and_reports_no_metrics(tmp_path):
     traj = cj.simulate(LiftModel(), lift_params(m=1e-4), 6.0)
     assert not bool(traj.ok)
     assert not bool(traj.checks["angle"]) and not bool(traj.checks["step"])
-    assert LiftModel().summary(lift_params(m=1e-4), traj) == {
-        "t_90": None,
-        "peak_angle": None,
-    }
+    summary = LiftModel().summary(lift_params(m=1e-4), traj)
+    assert summary == {"t_90": None, "peak_angle": None}
+    # not "never reached" (said until 2026-12-24): the run says nothing either way
+    assert LiftModel().headline(summary) == (
+        "lift, instant: time to 90 deg: not reported (the run is not ok)"
+    )
+    never = {"t_90": None, "peak_angle": 0.5}  # ok, below 90 deg: t_90 inf, written null
+    assert LiftModel().headline(never) == "lift, instant: time to 90 deg: never reached"
 
 
 @pytest.mark.parametrize("R", [1e200, 1e-300, np.array([0.02, 1e-300])])

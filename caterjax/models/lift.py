@@ -300,9 +300,12 @@ class LiftModel(Model):
 
     def headline(self, summary: dict) -> str:
         t90 = summary["t_90"]
-        shown = (
-            f"{t90:.4f} s" if t90 is not None and math.isfinite(t90) else "never reached"
-        )
+        if summary["peak_angle"] is None:  # both null: the run is not ok
+            shown = "not reported (the run is not ok)"
+        elif t90 is None or not math.isfinite(t90):
+            shown = "never reached"
+        else:
+            shown = f"{t90:.4f} s"
         return f"lift, {self.activation}: time to 90 deg: {shown}"
 
     def panels(self, params, traj) -> list[Panel]:
