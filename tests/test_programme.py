@@ -6,6 +6,7 @@ from __future__ import annotations
 import dataclasses
 import json
 import math
+import re
 from pathlib import Path
 
 import pytest
@@ -291,3 +292,19 @@ sigma = 0.01
     )
     with pytest.raises(Exception, match="sweep.programme is not allowed for lift"):
         load_spec(bad)
+
+
+@pytest.mark.parametrize(
+    ("field", "indices", "expected"),
+    [
+        ("magnets", [0], "magnets = [0] is not allowed: a list of segment numbers 1..2"),
+        ("lifts", [2], "lifts = [2] is not allowed: a list of link numbers 1..1"),
+        ("expanders", [1.0], "expanders = [1.0] is not allowed"),
+    ],
+)
+def test_phase_refuses_an_index_outside_its_segments_or_links(field, indices, expected):
+    """phase() takes 1-based lists; until 2026-12-24 0 switched the last segment (or
+    link) without a word and n + 1 raised an IndexError."""
+    with pytest.raises(InputError, match=re.escape(expected)):
+        phase("p", 1.0, 2, **{field: indices})
+    assert phase("p", 1.0, 2, magnets=[1, 2], lifts=[1]).magnets == (1, 1)

@@ -61,22 +61,29 @@ class Phase:
 
 
 def phase(name, duration, n_segments, magnets=(), expanders=(), contractors=(), lifts=()):
-    """A Phase from 1-based lists: anchored segments, heated links per element."""
+    """A Phase from 1-based lists: anchored segments (1..n), heated links (1..n-1) per
+    element. InputError for an index outside those (0 would have switched the last)."""
     n = check_n_segments(n_segments)
 
-    def bits(indices, width):
+    def bits(field, indices, width, what):
         out = [0] * width
         for i in indices:
+            whole = isinstance(i, (int, np.integer)) and not isinstance(i, bool)
+            if not whole or not 1 <= i <= width:
+                raise InputError(
+                    f"phase {name!r}: {field} = {list(indices)!r} is not allowed: a list"
+                    f" of {what} numbers 1..{width} (counted from 1)"
+                )
             out[int(i) - 1] = 1
         return tuple(out)
 
     return Phase(
         str(name),
         float(duration),
-        bits(magnets, n),
-        bits(expanders, n - 1),
-        bits(contractors, n - 1),
-        bits(lifts, n - 1),
+        bits("magnets", magnets, n, "segment"),
+        bits("expanders", expanders, n - 1, "link"),
+        bits("contractors", contractors, n - 1, "link"),
+        bits("lifts", lifts, n - 1, "link"),
     )
 
 
