@@ -1,9 +1,14 @@
 """Independent right-hand side of the planar model (docs/planar.md), for scipy.
 
 Written from the equations in docs/planar.md with explicit loops over segments,
-links and corners (instant activation, a programme played once), not from
-caterjax/models/planar/. Flat state y = (x_1..x_n, z_1..z_n, th_1..th_n, vx, vz, om).
-JAX is used only to jit the function and to give Radau an exact Jacobian.
+links and corners (instant or thermal activation, a programme played once), not from
+caterjax/models/planar/. Flat state y = (x_1..x_n, z_1..z_n, th_1..th_n, vx, vz, om),
+then in thermal mode the coil temperatures (T_E1.., T_C1.., T_L1.., degC; the coils'
+equations are docs/model.md's, their derived properties tests/reference.py's `coil`).
+JAX is used only to jit the function and to give the integrator an exact Jacobian;
+`samples` compiles it once per programme structure with the parameters as an argument,
+so many designs share one compilation (the compile takes seconds, a solve a fraction
+of one).
 """
 
 from __future__ import annotations
@@ -11,6 +16,7 @@ from __future__ import annotations
 import jax
 import jax.numpy as jnp
 import numpy as np
+import reference
 from scipy.integrate import solve_ivp
 
 G = 9.81
@@ -25,8 +31,11 @@ def sp(z):
 
 
 def signals(t, p, table):
-    """table: list of (duration_in_t_phase, magnets, expanders, contractors, lifts)."""
-    edges = np.concatenate([[0.0], np.cumsum([row[0] for row in table])]) * p["t_phase"]
+    """table: list of (duration_in_t_phase, magnets, expanders, contractors, lifts);
+    p["durations"], if given, replaces the rows' durations (in t_phase units)."""
+    durations = p.get("durations", [row[0] for row in table])
+    edges = jnp.concatenate([jnp.zeros(1), jnp.cumsum(jnp.asarray(durations))])
+    edges = edges * p["t_phase"]
     n = len(table[0][1])
     mag = [0.0] * n
     heat = {k: [0.0] * (n - 1) for k in ("E", "C", "L")}
@@ -40,9 +49,10 @@ def signals(t, p, table):
     return mag, heat
 
 
-def planar_rhs(p: dict, n: int, table):
+def planar_rhs(p: dict, n: int, table, thermal: bool = False):
     m, L, H = p["m"], p["length"], p["height"]
-    I = p["I_cm"] if p["I_cm"] > 0 else m * (L * L + H * H) / 12  # noqa: E741
+    I = jnp.where(p["I_cm"] > 0, p["I_cm"], m * (L * L + H * H) / 12)  # noqa: E741
+    coils = {k: reference.coil(p, k + "_") for k in "ECL"} if thermal else None
     corners = [(L / 2, -H / 2), (-L / 2, -H / 2), (L / 2, H / 2), (-L / 2, H / 2)]
 
     def world(th, b):
@@ -51,8 +61,21 @@ def planar_rhs(p: dict, n: int, table):
 
     def rhs(t, y):
         x, z, th = y[:n], y[n : 2 * n], y[2 * n : 3 * n]
-        vx, vz, om = y[3 * n : 4 * n], y[4 * n : 5 * n], y[5 * n :]
+        vx, vz, om = y[3 * n : 4 * n], y[4 * n : 5 * n], y[5 * n : 6 * n]
         mag, heat = signals(t, p, table)
+        if thermal:  # austenite fractions from the coil temperatures, and their rates
+            temps, rates, act, kk = y[6 * n :], [], {}, {}
+            for j, name in enumerate("ECL"):
+                c, pre = coils[name], name + "_"
+                act[name], kk[name] = [], []
+                for l_ in range(n - 1):
+                    T_ = temps[j * (n - 1) + l_]
+                    a = sig((T_ - p[pre + "T_tr"]) / p["w_T"])
+                    cap = c["C"] + c["m_w"] * p["L_lat"] * a * (1 - a) / p["w_T"]
+                    net = c["P_el"] * heat[name][l_] - c["G"] * (T_ - p["T_amb"])
+                    rates.append(net / cap)
+                    act[name].append(a)
+                    kk[name].append(c["k_cold"] + a * (c["k_hot"] - c["k_cold"]))
         Fx = [0.0] * n
         Fz = [0.0] * n
         tau = [0.0] * n
@@ -79,10 +102,14 @@ def planar_rhs(p: dict, n: int, table):
             vPx, vPz = vx[a] - om[a] * rPz, vz[a] + om[a] * rPx
             vQx, vQz = vx[r] - om[r] * rQz, vz[r] + om[r] * rQx
             de = ux * (vPx - vQx) + uz * (vPz - vQz)
-            aE, aC, aL = heat["E"][l_], heat["C"][l_], heat["L"][l_]
-            kE = p["k_E_cold"] + aE * (p["k_E_hot"] - p["k_E_cold"])
-            kC = p["k_C_cold"] + aC * (p["k_C_hot"] - p["k_C_cold"])
-            kL = p["k_L_cold"] + aL * (p["k_L_hot"] - p["k_L_cold"])
+            if thermal:
+                aE, aC, aL = act["E"][l_], act["C"][l_], act["L"][l_]
+                kE, kC, kL = kk["E"][l_], kk["C"][l_], kk["L"][l_]
+            else:
+                aE, aC, aL = heat["E"][l_], heat["C"][l_], heat["L"][l_]
+                kE = p["k_E_cold"] + aE * (p["k_E_hot"] - p["k_E_cold"])
+                kC = p["k_C_cold"] + aC * (p["k_C_hot"] - p["k_C_cold"])
+                kL = p["k_L_cold"] + aL * (p["k_L_hot"] - p["k_L_cold"])
             ss = p["s_s"]
             f = (
                 -kE * (e - aE * p["delta_E"])
@@ -103,7 +130,8 @@ def planar_rhs(p: dict, n: int, table):
             tau[a] = tau[a] + M
             tau[r] = tau[r] - M
         acc = [F / m for F in Fx] + [F / m for F in Fz] + [T_ / I for T_ in tau]
-        return jnp.concatenate([y[3 * n :], jnp.stack(acc)])
+        out = [y[3 * n : 6 * n], jnp.stack(acc)]
+        return jnp.concatenate(out + [jnp.stack(rates)] if thermal else out)
 
     return rhs
 
@@ -123,3 +151,36 @@ def radau(p, n, table, y0, t_end, rtol=1e-10, atol=1e-12):
     )
     assert sol.success, sol.message
     return sol
+
+
+# Compiled right-hand sides and Jacobians, by (n, the table's 0/1 rows, thermal, the
+# parameters' names): each takes the parameters as one vector.
+_COMPILED: dict = {}
+
+
+def _compiled(n, table, thermal, names):
+    key = (n, tuple(tuple(map(tuple, row[1:])) for row in table), thermal, names)
+    if key not in _COMPILED:
+
+        def f(t, y, pv):
+            p = dict(zip(names, pv[: len(names)], strict=True))
+            p["durations"] = pv[len(names) :]
+            return planar_rhs(p, n, table, thermal)(t, y)
+
+        _COMPILED[key] = jax.jit(f), jax.jit(jax.jacfwd(f, argnums=1))
+    return _COMPILED[key]
+
+
+def samples(p: dict, n: int, table, y0, t, thermal: bool = False, durations=None):
+    """The state at the sample times t (s, from 0): (len(t), len(y0)), LSODA at rtol
+    1e-10 (tests/reference.py `samples`). p: parameters by name as floats (scalar m);
+    durations: the played phases' durations in t_phase units (default the table's)."""
+    names = tuple(sorted(k for k, v in p.items() if np.ndim(v) == 0))
+    if durations is None:
+        durations = [row[0] for row in table]
+    pv = np.array([p[k] for k in names] + list(durations), dtype=float)
+    f, jac = _compiled(n, table, thermal, names)
+    return reference.samples(
+        lambda s, y: np.asarray(f(s, y, pv)), np.asarray(y0, dtype=float), t,
+        jac=lambda s, y: np.asarray(jac(s, y, pv)),
+    )  # fmt: skip
