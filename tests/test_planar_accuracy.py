@@ -1,0 +1,76 @@
+"""The planar body's accuracy and error estimate on random designs, instant activation.
+
+On random designs of tests/planar_space.py's instant box (the one-cycle crawl-lift-roll
+programme; k_E_hot, k_C_hot, delta_E, mu, F_mag, k_L_hot, m, t_phase and the lift's
+duration phase_3 varied: its docstring has the box and why), at the default step, the
+error against the independent reference (tests/planar_reference.py, LSODA at rtol
+1e-10) must be within the run's err_est on every design, and within a bound. Each
+reference is computed in the test run (memoised per process), nothing is stored.
+
+The thermal box is not tested here: its err_est fell short of the true error on 1 of
+30 designs (a sample just after the rolled segment lands, where the runs at h and 2h
+err alike), docs/planar.md section 8 and `python benchmarks/planar_accuracy.py`.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import planar_space
+
+import caterjax
+
+COUNT, SEED = 20, 1
+
+# References already computed in this process, by (activation, design, sample times).
+_REFERENCES: dict = {}
+
+
+def _reference(activation, values, t):
+    key = (activation, tuple(sorted(values.items())), t.tobytes())
+    if key not in _REFERENCES:
+        _REFERENCES[key] = planar_space.reference(activation, values, t)
+    return _REFERENCES[key]
+
+
+def test_error_estimate_bounds_the_true_error_on_random_instant_designs():
+    """Measured 2026-12-24 (float64, the default step 5e-4 s, 5.4 s, samples every
+    20 ms; all 20 ok, 17 roll over): the worst error along the run (the
+    largest over x, z, theta and the samples) 2.16e-4, the worst final position error
+    1.54e-4 m (final angles within 1.3e-9 rad), true / err_est at most 0.54 (median
+    0.12); the bounds are 2-3x those. On 40 other designs (benchmarks/planar_accuracy.py,
+    seed 4): 1.06e-3 and 2.2e-4 m, ratio at most 0.59 (median 0.090), none unbounded."""
+    model = planar_space.model("instant")
+    base, _, t_end = planar_space.BOXES["instant"]
+    values = planar_space.designs("instant", COUNT, SEED)
+    dt = model.default_dt
+    traj = caterjax.simulate_batch(
+        model,
+        base.replace(**values),
+        t_end,
+        dt,
+        save_every=round(planar_space.SAMPLE / dt),
+        estimate_error=True,
+    )
+    # A lift phase that ends mid-roll switches the rolling segment's magnet on: it is
+    # slammed onto the floor, and a corner can sink more than 5 mm (the run's "floor"
+    # check; the reference does the same): not ok, but the same equations, so compared.
+    checks = {k: np.asarray(v) for k, v in traj.checks.items()}
+    assert all(np.all(v) for k, v in checks.items() if k != "floor")
+    q, t = np.asarray(traj.q, dtype=float), np.asarray(traj.t[0], dtype=float)
+    est = np.asarray(traj.err_est, dtype=float)
+    err = np.stack(
+        [
+            np.abs(q[i] - _reference("instant", planar_space.design(values, i), t)[:, :6])
+            for i in range(COUNT)
+        ]
+    )
+    true = err.max(axis=(1, 2))
+    final_x = err[:, -1, :4].max(axis=1)
+    ratio = true / est
+    print(
+        f"true/estimate max {ratio.max():.3f}, median {np.median(ratio):.3f}; true max"
+        f" {true.max():.2e}, final position max {final_x.max():.2e} m"
+    )
+    assert np.all(true <= est), f"not bounded on {np.sum(true > est)} designs: {ratio}"
+    assert true.max() <= 5e-4, true.max()  # measured 2.16e-4
+    assert final_x.max() <= 4e-4, final_x.max()  # m, measured 1.54e-4
