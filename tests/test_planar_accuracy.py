@@ -7,9 +7,9 @@ error against the independent reference (tests/planar_reference.py, LSODA at rto
 1e-10) must be within the run's err_est on every design, and within a bound. Each
 reference is computed in the test run (memoised per process), nothing is stored.
 
-The thermal box is not tested here: its err_est fell short of the true error on 1 of
-30 designs (a sample just after the rolled segment lands, where the runs at h and 2h
-err alike), docs/planar.md section 8 and `python benchmarks/planar_accuracy.py`.
+The thermal box is not tested here: its err_est fell short of the true error on 2 of
+78 designs (1.11x and 1.46x, at a sample where the rolled segment lands and the runs at
+h and 2h err alike), docs/planar.md section 8 and `python benchmarks/planar_accuracy.py`.
 """
 
 from __future__ import annotations
