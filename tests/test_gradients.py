@@ -32,6 +32,7 @@ from caterjax import (
     LiftParams,
     PlanarModel,
     PlanarParams,
+    lift_params,
 )
 from caterjax.solvers import SCHEMES
 
@@ -290,3 +291,198 @@ def test_second_derivatives_of_a_planar_run_match_differences_of_its_gradient():
         for j, s in enumerate(steps)
     ]
     np.testing.assert_allclose(hessian, np.array(columns).T, rtol=1e-5, atol=0)
+
+
+# -- derivatives at random designs across a box, not only at the fixed cases above ---
+#
+# Five designs per case drawn (seed 0) from the box a researcher would vary (the fit
+# recipes', the sweeps' and check-grad's parameters; log-uniform for stiffnesses and
+# damping), every other parameter at its default; every parameter the run uses is
+# differentiated by jax.grad and jax.jacfwd and compared with the Richardson central
+# differences above (REL_STEP relative to the parameter, its SCALE where it is 0).
+# The metrics are what fits read, smooth on the scale of the differences' steps: final
+# positions (crawl, planar) and the time to 90 deg of a lift that passes it (every
+# design of the lift boxes does). Each case compiles one program for its five designs.
+#
+# Measured (this machine, as the suite compiles it): AD against the differences worst
+# 4.0e-6 of 65 resolved derivatives (crawl, d/dt_phase), 1.6e-8 of 45 (lift, d/db_r),
+# 5.0e-7 of 110 (thermal lift, d/dL_d), 4.1e-6 of 118 (planar, d/dh_a); reverse
+# against forward mode within 1.2e-11 relative, but the planar d/ds_t (-4e-6, below
+# the differences' rounding) within 5.9e-9. The four take 33-35 s on the shared 2
+# cores (planar 19 s, mostly compiling). A survey of 20 designs per configuration
+# (crawl n = 2 and 3, instant, thermal and with the stroke stops engaged, ARS(2,2,2)
+# and exact_flow; lift instant, thermal and exact_flow; planar instant and thermal, at
+# relative steps 1e-7 to 1e-4) found no derivative off by more than the differences'
+# own truncation or rounding; README "Checking gradients" says where the metrics
+# themselves are not smooth.
+
+
+def positions(traj):
+    """x_1 + 2 x_2 + ... at the end of the run, m: what a trace fit's residuals read."""
+    n = traj.q.shape[1]
+    return jnp.sum(traj.q[-1] * jnp.arange(1, n + 1))
+
+
+def planar_positions(traj):
+    """sum_i i x_i + sum_i theta_i at the end of the run (m, rad)."""
+    n = traj.q.shape[1] // 3
+    return jnp.sum(traj.q[-1, :n] * jnp.arange(1, n + 1)) + jnp.sum(traj.q[-1, 2 * n :])
+
+
+def _two_phase_programme():
+    """check-grad's planar programme: a crawl stroke, then the rear segment lifting."""
+    from caterjax.models.planar.programme import Programme, phase
+
+    phases = [
+        phase("stroke", 0.15, 2, magnets=[2], expanders=[1]),
+        phase("lift", 1.0, 2, magnets=[1], lifts=[1]),
+    ]
+    return Programme.from_blocks([(phases, 1)])
+
+
+def _planar_params(**values):
+    # I_cm and the phase durations given: their default 0 ("the box's", "the
+    # programme's") is not differentiable
+    box = PlanarParams()
+    m = values.get("m", box.m)
+    values = {"phase_1": 0.15, "phase_2": 1.0, **values}
+    return PlanarParams(I_cm=m * (box.length**2 + box.height**2) / 12, **values)
+
+
+@dataclasses.dataclass(frozen=True)
+class RandomCase:
+    model: object
+    make: object  # {name: value} -> params
+    box: dict  # name -> (lower, upper, log-uniform?)
+    metric: object
+    t_end: float
+
+
+CRAWL_BOX = {
+    "m": (0.1, 0.4, False),
+    "mu_off": (0.05, 0.3, False),
+    "mu_on": (0.5, 1.5, False),
+    "k_E_hot": (1.0, 50.0, True),
+    "k_C_hot": (1.0, 50.0, True),
+    "delta_E": (0.02, 0.3, False),
+    "delta_C": (-0.05, -0.005, False),
+    "b": (3e-4, 3e-3, True),
+    "t_phase": (0.5, 2.0, False),
+    "w": (0.01, 0.04, False),
+}
+# M_max > 1.1 m g R everywhere, so every design lifts; thermally it passes 90 deg
+# within 1.1-5.4 s and stays below 375 degC at the box's corners
+LIFT_BOX = {
+    "m": (0.15, 0.25, False),
+    "R": (0.6, 0.9, False),
+    "b_r": (0.01, 0.1, True),
+    "M_max": (2.6, 5.0, False),
+    "w": (0.01, 0.04, False),
+}
+LIFT_THERMAL_BOX = {**LIFT_BOX, "V": (10.0, 12.0, False), "R_s": (1.0, 2.0, False)}
+PLANAR_BOX = {
+    "m": (0.1, 0.3, False),
+    "mu": (0.05, 0.2, False),
+    "F_mag": (12.0, 25.0, False),
+    "k_E_hot": (2.0, 50.0, True),
+    "delta_E": (0.02, 0.2, False),
+    "k_L_hot": (150.0, 600.0, True),
+    "R_t": (0.015, 0.03, False),
+    "b_r": (0.01, 0.1, True),
+    "phase_1": (0.1, 0.2, False),
+    "t_phase": (0.8, 1.2, False),
+}
+RANDOM_CASES = {
+    # the default scheme and step; 2.5 s: the longest phase (2 s) ends inside the run
+    "crawl": RandomCase(
+        CrawlModel(), lambda v: CrawlParams(**v), CRAWL_BOX, positions, 2.5
+    ),
+    "lift": RandomCase(LiftModel(), lambda v: lift_params(**v), LIFT_BOX, lift_metric, 1.5),
+    "lift-thermal": RandomCase(
+        LiftModel("thermal"), lambda v: lift_params(**v), LIFT_THERMAL_BOX, lift_metric, 6.0
+    ),
+    # the stroke and at least 0.06 s into the lift
+    "planar": RandomCase(
+        PlanarModel(2, "instant", _two_phase_programme()),
+        lambda v: _planar_params(**v),
+        PLANAR_BOX,
+        planar_positions,
+        0.3,
+    ),
+}
+RANDOM_DESIGNS = 5
+# The differences' rounding: the metric's relative rounding after ~1000 steps is
+# 30-100 eps (above), so a derivative whose effect over the step is below 100 eps of
+# the metric is compared with that absolute term, as check-grad does
+RANDOM_NOISE_ULPS = 100
+
+
+def _draw(box, n, seed=0):
+    rng = np.random.default_rng(seed)
+    designs = []
+    for _ in range(n):
+        design = {}
+        for name, (lo, hi, log) in box.items():
+            u = rng.uniform()
+            design[name] = float(lo * (hi / lo) ** u if log else lo + u * (hi - lo))
+        designs.append(design)
+    return designs
+
+
+@pytest.mark.parametrize("name", list(RANDOM_CASES))
+def test_derivatives_at_random_designs_match_central_differences(name):
+    case = RANDOM_CASES[name]
+    model = case.model
+    skip = set(model.unused_parameters())  # inert here (their zeros: the cases above)
+
+    def f(p):
+        traj = caterjax.simulate(model, p, case.t_end)
+        return case.metric(traj), traj.ok
+
+    def value(p):
+        return f(p)[0]
+
+    def everything(p, batch):
+        v, ok = f(p)
+        return v, ok, jax.grad(value)(p), jax.jacfwd(value)(p), jax.vmap(value)(batch)
+
+    run = jax.jit(everything)  # compiled once, for every design
+    worst, where, resolved = 0.0, None, 0
+    for design in _draw(case.box, RANDOM_DESIGNS):
+        params = jax.tree.map(lambda x: jnp.asarray(x, jnp.float64), case.make(design))
+        names = [n for n in params.names() if n not in skip]
+        # relative to the value (rho_e is 8e-7 Ohm m, s_n 1e-4 m: a step floored at
+        # 1e-3 would move them by 1 % and more); a parameter at 0 steps by its scale
+        steps = {
+            n: REL_STEP * (abs(float(getattr(params, n))) or SCALE.get(n, 1e-3))
+            for n in names
+        }
+        shifted = [
+            params.replace(**{n: getattr(params, n) + k * steps[n]})
+            for n in names
+            for k in (1, -1, 2, -2)
+        ]
+        batch = jax.tree.map(lambda *leaves: jnp.stack(leaves), *shifted)
+        v, ok, reverse, forward, values = run(params, batch)
+        assert bool(ok) and np.isfinite(float(v)), (name, design)
+        values = np.asarray(values).reshape(len(names), 4)
+        for i, n in enumerate(names):
+            h = steps[n]
+            d1 = (values[i, 0] - values[i, 1]) / (2 * h)
+            d2 = (values[i, 2] - values[i, 3]) / (4 * h)
+            fd = (4 * d1 - d2) / 3
+            noise = RANDOM_NOISE_ULPS * EPS * np.max(np.abs(values[i])) / h
+            rev, fwd = float(getattr(reverse, n)), float(getattr(forward, n))
+            assert abs(fwd - rev) <= 1e-9 * abs(rev) + 1e-3 * noise, (name, n, design)
+            assert abs(rev - fd) <= RTOL * abs(fd) + noise, (name, n, rev, fd, design)
+            if n in case.box:  # each varied parameter resolved: the check means something
+                assert abs(fd) > 1e3 * noise, (name, n, fd, noise, design)
+            if abs(fd) > 1e3 * noise:
+                resolved += 1
+                error = abs(rev - fd) / abs(fd)
+                if error >= worst:
+                    worst, where = error, n
+    print(
+        f"{name}: worst relative difference AD vs FD {worst:.2e} ({where}) of"
+        f" {resolved} resolved derivatives"
+    )
