@@ -246,3 +246,24 @@ def test_screen_zero_is_off_and_a_count_is_kept(tmp_path, text, screen):
     )
     _, settings, _ = load_recipe(recipe)
     assert settings.screen == screen
+
+
+@pytest.mark.parametrize("fixed_I", [None, 0.004])
+def test_a_free_mass_of_a_lift_moves_its_inertia_unless_the_recipe_sets_it(
+    tmp_path, fixed_I
+):
+    """The lift's I = m R^2 (docs/model.md) follows a free m as it follows --set m and a
+    sweep's m; a recipe's `set I` stays as given. Until 2026-12-24 a fit's experiment
+    kept the preset's I whatever m (t_90 1.1528 s against 1.2028 s at m = 0.22 kg)."""
+    (tmp_path / "trace.csv").write_text(GOOD_TRACE)
+    text = LIFT_RECIPE.replace("[free.M_max]\ninit = 1.9", "[free.m]\ninit = 0.2")
+    text = text.replace("lower = 1.6\nupper = 5.0", "lower = 0.1\nupper = 0.4")
+    if fixed_I is not None:
+        text = text.replace('name = "e"', f'name = "e"\nset = {{ I = {fixed_I} }}')
+    recipe = tmp_path / "r.toml"
+    recipe.write_text(text)
+    (exp,) = load_recipe(recipe)[0].experiments
+    params = exp.with_values({"m": 0.22})
+    assert params.m == 0.22
+    want = 0.22 * exp.params.R**2 if fixed_I is None else fixed_I
+    assert float(params.I) == pytest.approx(want, rel=1e-15)

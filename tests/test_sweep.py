@@ -684,3 +684,21 @@ def test_a_slow_chunk_reports_its_rate_in_significant_digits():
     assert str(done).endswith("3 designs in 12.00 s, 0.25 designs/s")
     assert sweep_module.rate_text(123_456.7) == "123,457 designs/s"
     assert sweep_module.rate_text(42.37) == "42.4 designs/s"
+
+
+@pytest.mark.parametrize("fixed_I", [None, 0.004])
+def test_a_varied_mass_keeps_a_fixed_inertia_and_derives_one_that_is_not(fixed_I):
+    """The lift's I = m R^2 follows a varied m unless the spec fixes I ([sweep.set]);
+    until 2026-12-24 a fixed I was re-derived from each design's m."""
+    doc = {
+        "sweep": {"model": "lift", "t_end": 0.5, "dt": 1e-2},
+        "vary": {"m": {"values": [0.2, 0.3]}},
+    }
+    if fixed_I is not None:
+        doc["sweep"]["set"] = {"I": fixed_I}
+    setup = parse_spec(doc).setup
+    m = jnp.array([0.2, 0.3])
+    params = setup.with_values(setup.base_params(), {"m": m})
+    R = setup.base_params().R
+    want = m * R * R if fixed_I is None else jnp.full(2, fixed_I)
+    np.testing.assert_allclose(np.asarray(params.I), np.asarray(want), rtol=1e-15)

@@ -63,9 +63,11 @@ class Setup:
         return self.with_values(params, self.fixed)
 
     def with_values(self, params, values: dict):
-        """`params` with `values` changed (the model's rule, e.g. the lift's I = m R^2).
+        """`params` with `values` changed by the model's rule (the lift's I = m R^2 when
+        m or R changes), the spec's fixed values given with them, so that one it fixes
+        stays as given (a fixed I with m varied: until 2026-12-24 re-derived from m).
         Values may be traced (inside jit/vmap)."""
-        return self.model_type.with_values(params, values)
+        return self.model_type.with_values(params, {**self.fixed, **values})
 
     @property
     def params_type(self):

@@ -39,7 +39,8 @@ class Experiment:
     integration scheme (a member of solvers.SCHEMES; None: the default) and tol: None,
     or the largest step-doubling error estimate (`Trajectory.err_est`, m or rad) its
     run may have at the fitted values (the fit refines dt until it does,
-    `inference.identify`)."""
+    `inference.identify`); fixed: the names of the parameters given explicitly (a
+    recipe's `set`), which free values never re-derive."""
 
     name: str
     model: Model
@@ -48,11 +49,16 @@ class Experiment:
     dt: float | None = None  # None: the model's default step
     scheme: object = None
     tol: float | None = None
+    fixed: tuple = ()  # names of the parameters a recipe's `set` gives (kept as given)
 
     def with_values(self, values: dict):
-        """This experiment's params with the free values that belong to its model."""
+        """This experiment's params with the free values that belong to its model,
+        changed by the model's rule (`Model.with_values`: the lift's I = m R^2 when m or
+        R is free; until 2026-12-24 I stayed at the preset's value), except that a
+        parameter in `fixed` stays as given."""
         own = {k: v for k, v in values.items() if k in self.params.names()}
-        return self.params.replace(**own)
+        keep = {k: getattr(self.params, k) for k in self.fixed if k not in own}
+        return self.model.with_values(self.params, {**keep, **own})
 
     def run(self, values: dict, save_every: int = 1) -> Trajectory:
         return simulate(

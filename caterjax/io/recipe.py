@@ -114,7 +114,7 @@ def _experiment(recipe, index, table) -> Experiment:
             else "a fit also runs it at half its step (the step's error)"
         )
         r.fail(f"{r.where}: {why}: {err}")
-    return Experiment(name, model, params, t_end, dt, scheme, tol)
+    return Experiment(name, model, params, t_end, dt, scheme, tol, tuple(values))
 
 
 def _screen(f: TableReader, starts: int) -> int:
