@@ -240,6 +240,19 @@ def test_unused_parameters_have_exactly_zero_derivative(derivatives):
         assert abs(r["reverse"]) <= 1e-12 and abs(r["forward"]) <= 1e-12, (name, n)
 
 
+def assert_hessian_matches_gradient_differences(f, x0):
+    """jax.hessian(f)(x0) against central differences of jax.grad(f) at a relative
+    step of 1e-6 per coordinate, to rtol 1e-5."""
+    grad = jax.jit(jax.grad(f))
+    hessian = np.asarray(jax.hessian(f)(x0))
+    steps = 1e-6 * np.abs(np.asarray(x0))
+    columns = [
+        (grad(x0.at[j].add(s)) - grad(x0.at[j].add(-s))) / (2 * s)
+        for j, s in enumerate(steps)
+    ]
+    np.testing.assert_allclose(hessian, np.array(columns).T, rtol=1e-5, atol=0)
+
+
 @pytest.mark.parametrize("scheme", ["ars222", "exact_flow"])
 def test_second_derivatives_of_a_crawl_match_differences_of_its_gradient(scheme):
     """jax.hessian through the crawl's friction solves: ARS(2,2,2)'s backward-Euler
@@ -255,15 +268,7 @@ def test_second_derivatives_of_a_crawl_match_differences_of_its_gradient(scheme)
         traj = caterjax.simulate(CrawlModel(2), p, 2.0, scheme=scheme)
         return caterjax.displacement(traj)[1]
 
-    x0 = jnp.array([10.0, 0.1])
-    grad = jax.jit(jax.grad(travel))
-    hessian = np.asarray(jax.hessian(travel)(x0))
-    steps = 1e-6 * np.abs(np.asarray(x0))
-    columns = [
-        (grad(x0.at[j].add(s)) - grad(x0.at[j].add(-s))) / (2 * s)
-        for j, s in enumerate(steps)
-    ]
-    np.testing.assert_allclose(hessian, np.array(columns).T, rtol=1e-5, atol=0)
+    assert_hessian_matches_gradient_differences(travel, jnp.array([10.0, 0.1]))
 
 
 def test_second_derivatives_of_a_planar_run_match_differences_of_its_gradient():
@@ -282,15 +287,7 @@ def test_second_derivatives_of_a_planar_run_match_differences_of_its_gradient():
         traj = caterjax.simulate(PlanarModel(2), p, 2.0, save_every=100)
         return caterjax.displacement(traj)[1]
 
-    x0 = jnp.array([0.1, 10.0])
-    grad = jax.jit(jax.grad(travel))
-    hessian = np.asarray(jax.hessian(travel)(x0))
-    steps = 1e-6 * np.abs(np.asarray(x0))
-    columns = [
-        (grad(x0.at[j].add(s)) - grad(x0.at[j].add(-s))) / (2 * s)
-        for j, s in enumerate(steps)
-    ]
-    np.testing.assert_allclose(hessian, np.array(columns).T, rtol=1e-5, atol=0)
+    assert_hessian_matches_gradient_differences(travel, jnp.array([0.1, 10.0]))
 
 
 # -- derivatives at random designs across a box, not only at the fixed cases above ---
