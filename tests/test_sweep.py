@@ -702,3 +702,23 @@ def test_a_varied_mass_keeps_a_fixed_inertia_and_derives_one_that_is_not(fixed_I
     R = setup.base_params().R
     want = m * R * R if fixed_I is None else jnp.full(2, fixed_I)
     np.testing.assert_allclose(np.asarray(params.I), np.asarray(want), rtol=1e-15)
+
+
+def test_a_heatmap_says_what_its_grey_cells_are(monkeypatch, tmp_path):
+    """Grey cells had no legend: a lift too weak to pass 90 deg (t_90 = inf, ok) is
+    grey as a not-ok design is (found 2026-12-24 on sweeps/planar_roll_time.toml,
+    four of six cells grey, one design not ok). The panel's title says it."""
+    doc = {
+        "sweep": {"model": "lift", "t_end": 1.5, "dt": 1e-2},
+        "vary": {"M_max": {"values": [1.0, 2.5]}, "t_heat": {"values": [1.0, 1.2]}},
+    }
+    spec = parse_spec(doc)
+    result = run_sweep(spec)
+    assert np.all(result.table["ok"] == 1)
+    assert np.sum(np.isinf(result.table["t_90"])) == 2  # M_max = 1: never lifts
+    _, title = _drawn_points(spec, result, monkeypatch, tmp_path)
+    assert "grey: not ok or no t_90" in title
+    doc["vary"]["M_max"]["values"] = [2.0, 2.5]
+    spec = parse_spec(doc)
+    _, title = _drawn_points(spec, run_sweep(spec), monkeypatch, tmp_path)
+    assert "grey" not in title

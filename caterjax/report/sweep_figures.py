@@ -328,6 +328,9 @@ def _plot_map(spec, table, best, path) -> None:
         title = ", ".join(parts) or spec.setup.model_name
         marks = "; ★ best" if starred else ""
         marks += "; × breaks a constraint" if np.any(_infeasible(table)[mask]) else ""
+        # grey says nothing by itself: a design not ok, or one whose metric is not
+        # finite (a t_roll of a design that never rolls over)
+        marks += f"; grey: not ok or no {spec.metric}" if np.any(~np.isfinite(z)) else ""
         ax.set_title(textwrap.fill(title + marks, 60), fontsize=9)
         fig.colorbar(image, ax=ax, label=metrics.label(model, spec.metric))
     width = int(11 * fig.get_figwidth())  # characters of a 10 pt title line
