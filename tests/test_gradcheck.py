@@ -11,6 +11,7 @@ import pytest
 
 from caterjax.cli.main import main
 from caterjax.inference import gradcheck
+from caterjax.models import registry
 
 # The tool's check runs here on each registered model's instant case. The thermal
 # cases are left to other tests: the thermal crawl's and lift's derivatives in every
@@ -52,6 +53,41 @@ def test_a_wrong_derivative_is_flagged():
     rows = gradcheck.check(dataclasses.replace(case, metric=metric))
     flagged = {r["parameter"] for r in rows if not r["ok"]}
     assert {"M_max", "I", "b_r"} <= flagged
+
+
+def test_the_step_is_relative_to_a_tiny_parameter(monkeypatch):
+    """rho_e is 8e-7 Ohm m: a step floored at 1e-3 in SI units (1e-9, 1.25e-3 of rho_e,
+    the rule before) flagged its right derivative in the thermal crawl with a 0.1 Ohm
+    supply; the step relative to rho_e (8e-13) confirms it."""
+    case = next(c for c in gradcheck.cases() if c.name == "crawl thermal")
+    case = dataclasses.replace(case, params=case.params.replace(R_s=0.1))
+    assert gradcheck.scale(case.params, "rho_e") == 0.8e-6
+    [row] = gradcheck.check(case, names=("rho_e",))
+    # measured: reverse and forward -2.5647e5, differences to 1.5e-8 of them
+    assert row["ok"] and not row["below_fd_noise"] and row["rel_ad_fd"] < 1e-6, row
+    assert row["reverse"] == pytest.approx(-2.5647e5, rel=1e-4)
+
+    def old_floor(params, name):
+        return max(abs(float(getattr(params, name))), 1e-3)
+
+    monkeypatch.setattr(gradcheck, "scale", old_floor)
+    [old] = gradcheck.check(case, names=("rho_e",))
+    assert not old["ok"] and old["rel_ad_fd"] > 1e-2, old  # measured -2.6142e5: 1.9 %
+
+
+def test_a_parameter_at_0_steps_by_its_declared_scale():
+    """Every registered model's parameters have a scale (|default| or, where the
+    default is 0, a declared one), so a check at a value of 0 has a step in the
+    parameter's own units."""
+    for model in registry.names():
+        params = registry.get(model).params_type()
+        for name in params.names():
+            zero = params.replace(**{name: 0.0})
+            info = type(params).info(name)
+            assert gradcheck.scale(zero, name) == (info["scale"] or 0) > 0, (model, name)
+    lift = registry.get("lift").params_type()
+    assert gradcheck.scale(lift, "M_mag") == 0.1  # default 0: the declared N m
+    assert gradcheck.scale(lift.replace(b_r=0.0), "b_r") == 0.033  # its default's
 
 
 def test_cli_prints_the_table_and_exits_0(tmp_path, capsys):

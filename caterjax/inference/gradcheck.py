@@ -5,8 +5,20 @@ run is differentiated with respect to every parameter three ways, in float64:
 
 - reverse mode (jax.grad through the scan),
 - forward mode (jax.jacfwd: one tangent per parameter),
-- central finite differences with step h_j = FD_STEP * max(|p_j|, 1e-3), all 2P
-  perturbed runs in one vmapped call.
+- central finite differences with step h_j = FD_STEP * s_j, all 2P perturbed runs in
+  one vmapped call.
+
+The step is relative to the parameter's own scale s_j (`scale`): s_j = |p_j| where
+p_j != 0; where p_j = 0, its declared typical magnitude (`ParamSet.info`'s "scale":
+|default|, or the one a parameter whose default is 0 declares, e.g. delta_C 0.01 m,
+M_mag 0.1 N m, phase_k 1 s). So the check does not depend on a parameter's units: every
+parameter moves by the same fraction 1e-6 of itself, whose truncation error (~1e-12
+relative) and rounding error (~1e-10) are the same in ohm metres as in metres. A floor
+in SI units, max(|p_j|, 1e-3) as before, moved the resistivity rho_e (8e-7 Ohm m) by
+1.25e-3 of itself and flagged right derivatives: with a 0.1 Ohm supply (the thermal
+crawl case, R_s = 0.1) d/d rho_e is -2.5647e5 by both modes and by differences at the
+relative step 1e-6, but -2.6142e5 by differences at the floored 1e-9 Ohm m, 1.9 % off
+(tests/test_gradcheck.py).
 
 The table shows relative errors; a derivative is flagged when it fails an absolute plus
 relative tolerance (see `check`), so one that is zero (a thermal parameter in instant
@@ -42,40 +54,57 @@ def _stack(trees):
     return jax.tree.map(lambda *xs: jnp.stack(xs), *trees)
 
 
-def check(case: GradCase) -> list[dict]:
-    """One row per parameter: value, reverse, forward, fd, relative errors and a flag.
+def scale(params, name: str) -> float:
+    """The scale s_j the step and the tolerance of parameter `name` are relative to:
+    |p_j|, or where p_j = 0 its declared typical magnitude (module docstring)."""
+    value = abs(float(getattr(params, name)))
+    if value > 0:
+        return value
+    declared = type(params).info(name).get("scale")
+    if not declared:
+        raise ValueError(
+            f"{name} is 0 and declares no scale: give its param(...) a scale= (a typical"
+            " magnitude) for check-grad's step"
+        )
+    return float(declared)
 
-    A derivative passes when |a - b| s_j <= rtol |b| s_j + FD_ATOL |metric|, with
-    s_j = max(|p_j|, 1e-3) the parameter's scale: derivatives whose effect is below the
-    central differences' rounding noise cannot be told apart from zero.
+
+def check(case: GradCase, names: tuple[str, ...] | None = None) -> list[dict]:
+    """One row per parameter (of `names`, default all): value, reverse, forward, fd,
+    relative errors and a flag.
+
+    A derivative passes when |a - b| s_j <= rtol |b| s_j + FD_ATOL |metric|, with s_j
+    the parameter's scale (`scale`): derivatives whose effect is below the central
+    differences' rounding noise cannot be told apart from zero.
     """
-    names = case.params.names()
+    names = tuple(case.params.names() if names is None else names)
     p0 = jax.tree.map(lambda x: jnp.asarray(x, jnp.float64), case.params)
 
-    def f(p):
-        return case.metric(simulate(case.model, p, case.t_end))
+    def f(chosen):  # the metric as a function of the chosen parameters
+        return case.metric(simulate(case.model, p0.replace(**chosen), case.t_end))
 
-    values = [float(getattr(p0, n)) for n in names]
-    scales = [max(abs(v), 1e-3) for v in values]
+    x0 = {n: getattr(p0, n) for n in names}
+    values = [float(x0[n]) for n in names]
+    scales = [scale(p0, n) for n in names]
     shifted = [
-        p0.replace(**{n: v + sign * FD_STEP * s})
-        for n, v, s in zip(names, values, scales, strict=True)
+        {**x0, n: x0[n] + sign * FD_STEP * s}
+        for n, s in zip(names, scales, strict=True)
         for sign in (1.0, -1.0)
     ]
 
     # the four in one program: it compiles in about two thirds of the time the four
     # take apart (8.1 s against 11.9 s for the instant crawl's, 2026-12-18)
-    def everything(p, batch):
-        return f(p), jax.grad(f)(p), jax.jacfwd(f)(p), jax.vmap(f)(batch)
+    def everything(x, batch):
+        return f(x), jax.grad(f)(x), jax.jacfwd(f)(x), jax.vmap(f)(batch)
 
-    value0, reverse, forward, plus_minus = jax.jit(everything)(p0, _stack(shifted))
+    value0, reverse, forward, plus_minus = jax.jit(everything)(x0, _stack(shifted))
     value0, plus_minus = float(value0), np.asarray(plus_minus).reshape(-1, 2)
     atol = FD_ATOL * max(abs(value0), 1e-300)
     rows = []
     for k, name in enumerate(names):
         s = scales[k]
         fd = float((plus_minus[k, 0] - plus_minus[k, 1]) / (2 * FD_STEP * s))
-        rev, fwd = float(getattr(reverse, name)), float(getattr(forward, name))
+        rev, fwd = float(reverse[name]), float(forward[name])
 
         def close(a, b, rtol, s=s):
             return abs(a - b) * s <= rtol * abs(b) * s + atol

@@ -67,7 +67,9 @@ class LiftParams(ThermalParams):
     k_f: float = param(1e3, "N m/rad", NONNEG, "floor stiffness (smoothing)")
     phi_s: float = param(1e-3, "rad", POSITIVE, "floor smoothing angle")
     c_f: float = param(20.0, "N m s/rad", NONNEG, "floor damping (smoothing)")
-    M_mag: float = param(0.0, "N m", NONNEG, "return magnet moment, on after the heater")
+    M_mag: float = param(
+        0.0, "N m", NONNEG, "return magnet moment, on after the heater", scale=0.1
+    )
     t_heat: float = param(10.0, "s", POSITIVE, "heater on from 0 to t_heat")
     w: float = param(0.02, "s", POSITIVE, "width of the smoothed on/off signals")
     L_d: float = coil_field(NITICU, "d", "lift spring (NiTiCu)")

@@ -32,7 +32,9 @@ class LinkParams(ThermalParams):
     k_E_hot: float = param(10.0, "N/m", NONNEG, "expander stiffness, hot; to be identified")
     k_C_hot: float = param(10.0, "N/m", NONNEG, "contractor stiffness, hot; to identify")
     delta_E: float = param(0.10, "m", NONNEG, "expander free stroke (pushes apart)")
-    delta_C: float = param(0.0, "m", NONPOS, "contractor free stroke (pulls together)")
+    delta_C: float = param(
+        0.0, "m", NONPOS, "contractor free stroke (pulls together)", scale=0.01
+    )
     b: float = param(0.001, "N s/m", NONNEG, "link damping (Table 2, b_crawling)")
     e_max: float = param(0.50, "m", POSITIVE, "largest link extension (stroke stop)")
     e_min: float = param(-0.20, "m", NEGATIVE, "largest link compression (segments touch)")

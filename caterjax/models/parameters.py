@@ -40,11 +40,29 @@ _INSIDE = {
 }
 
 
-def param(default: float, unit: str, allowed: str, doc: str, per_segment: bool = False):
+def param(
+    default: float,
+    unit: str,
+    allowed: str,
+    doc: str,
+    per_segment: bool = False,
+    scale: float | None = None,
+):
     """A parameter field: default (SI units, degC), unit text, allowed range (one of
     POSITIVE, NONNEG, NONPOS, NEGATIVE, ANY; always finite), one-line meaning.
-    per_segment: a scalar or one value per segment is allowed."""
-    meta = {"unit": unit, "allowed": allowed, "doc": doc, "per_segment": per_segment}
+    per_segment: a scalar or one value per segment is allowed. scale: a typical
+    magnitude in the parameter's unit, |default| unless given; a parameter whose default
+    is 0 declares one, since what is measured relative to a parameter (check-grad's
+    central-difference step) needs a scale where its value is 0."""
+    if scale is None and default:
+        scale = abs(float(default))
+    meta = {
+        "unit": unit,
+        "allowed": allowed,
+        "doc": doc,
+        "per_segment": per_segment,
+        "scale": scale,
+    }
     return dataclasses.field(default=default, metadata=meta)
 
 
@@ -65,8 +83,9 @@ class ParamSet:
 
     @classmethod
     def info(cls, name: str) -> dict:
-        """Unit, allowed range, meaning and default of one parameter; `InputError` for
-        an unknown name."""
+        """Unit, allowed range, meaning, default and scale (a typical magnitude:
+        |default|, or the one declared where the default is 0; None if neither) of one
+        parameter; `InputError` for an unknown name."""
         if name not in cls.__dataclass_fields__:
             raise InputError(
                 f"unknown parameter {name!r} for {cls.__name__}{closest(name, cls.names())}"

@@ -30,7 +30,8 @@ PHASE_NAMES = tuple(f"phase_{k}" for k in range(1, MAX_PHASES + 1))
 
 
 def _phase(k: int):
-    return param(0.0, "s", NONNEG, f"duration of programme phase {k}; 0: the programme's")
+    doc = f"duration of programme phase {k}; 0: the programme's"
+    return param(0.0, "s", NONNEG, doc, scale=1.0)
 
 
 @parameters
@@ -44,9 +45,15 @@ class PlanarParams(LinkParams):
     length: float = param(0.15, "m", POSITIVE, "segment length (box, along the body)")
     height: float = param(0.02, "m", POSITIVE, "segment height (box)")
     gap: float = param(0.25, "m", POSITIVE, "rest distance of the low attachment points")
-    h_a: float = param(0.0, "m", NONNEG, "height of the crawl attachments above the bottom")
+    h_a: float = param(
+        0.0, "m", NONNEG, "height of the crawl attachments above the bottom", scale=0.01
+    )
     I_cm: float = param(
-        0.0, "kg m^2", NONNEG, "inertia about the centre of mass; 0: m (L^2 + H^2) / 12"
+        0.0,
+        "kg m^2",
+        NONNEG,
+        "inertia about the centre of mass; 0: m (L^2 + H^2) / 12",
+        scale=_M * (0.15**2 + 0.02**2) / 12,  # the default box's
     )
     mu: float = param(0.1, "", NONNEG, "floor friction coefficient (= crawl mu_off)")
     F_mag: float = param(
