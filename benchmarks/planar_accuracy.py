@@ -2,7 +2,7 @@
 independent LSODA reference.
 
     python benchmarks/planar_accuracy.py [--activation instant|thermal|both]
-        [--designs N] [--seed S] [--dense]
+        [--designs N] [--seed S]
 
 (instant: about 45 s for 40 designs on 2 cores, thermal about 90 s for 30, nearly all
 of it the reference solves; needs scipy, as the tests do.)
@@ -17,18 +17,19 @@ designs of
 - the final position error (m, the largest over x_i, z_i at the end) and the final
   angle error (rad, over theta_i);
 - the error along the run (the largest over every coordinate and saved sample: what
-  err_est estimates, docs/model.md 8.5), the run's err_est, and their ratio (true /
-  estimate; above 1: not bounded), with the count of designs not bounded;
+  err_est bounds, comparing every step, docs/planar.md section 8), the run's err_est,
+  and their ratio (true / estimate; above 1: not bounded), with the count of designs
+  not bounded;
 
 each design that is not ok (a lift phase that ends mid-roll switches the rolling segment's
 magnet on and slams it down: a corner more than 5 mm into the floor, the "floor" check;
 the reference does the same, so it is compared all the same), and, for each design not
 bounded, the sample where its error is largest: the time, the
 coordinate, the programme's phase there, the rear segment's angle and angular speed,
-and the error at that sample at twice, once and half the step. --dense adds the
-estimate formed at every step of the run at twice the step (the same runs saved every
-2 steps) against the same true error at the 20 ms samples: a denser comparison, not
-what the model reports (docs/planar.md section 8).
+and the error at that sample at twice, once and half the step; and, side by side,
+the estimate compared at the saved samples only, as it was before it compared every
+step of the run at twice the step (`Model.estimate_every_step`, docs/planar.md
+section 8).
 """
 
 from __future__ import annotations
@@ -48,6 +49,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
 import planar_space  # noqa: E402  (the task: tests/planar_space.py)
 
 import caterjax  # noqa: E402
+from caterjax.solvers.integrate import SAFETY  # noqa: E402
 
 COUNTS = {"instant": 40, "thermal": 30}
 SEEDS = {"instant": 4, "thermal": 2}
@@ -98,7 +100,7 @@ def explain(activation, values, ref, t, k, dt):
     )
 
 
-def measure(activation: str, n: int, seed: int, dense: bool) -> None:
+def measure(activation: str, n: int, seed: int) -> None:
     model = planar_space.model(activation)
     base, box, t_end = planar_space.BOXES[activation]
     dt = model.default_dt
@@ -153,14 +155,16 @@ def measure(activation: str, n: int, seed: int, dense: bool) -> None:
             f" ratio {ratio[i]:.2f}; " + ", ".join(f"{a} {b:.4g}" for a, b in v.items())
         )
         print("    " + explain(activation, v, refs[i], t, k, dt))
-    if dense:
-        est_d = run(model, base, values, t_end, dt, 2)[2]
-        r = true / est_d
-        print(
-            f"  dense estimate (every step at 2h): true / estimate worst {r.max():.2f},"
-            f" median {np.median(r):.3f}, not bounded {np.sum(r > 1)} of {n};"
-            f" estimate median {np.median(est_d):.2e} (reported: {np.median(est):.2e})"
-        )
+    # the estimate as it was before it compared every step: the same runs at h and 2h
+    # compared at the saved samples only (solvers.integrate's SAFETY, order 2)
+    coarse = run(model, base, values, t_end, 2 * dt, round(planar_space.SAMPLE / dt) // 2)
+    est_s = SAFETY * np.abs(q - coarse[0]).max(axis=(1, 2)) / 3.0
+    r = true / est_s
+    print(
+        f"  at the samples only (the estimate before 2026-12-24): true / estimate worst"
+        f" {r.max():.2f}, median {np.median(r):.3f}, not bounded {np.sum(r > 1)} of {n};"
+        f" estimate median {np.median(est_s):.2e} (reported: {np.median(est):.2e})"
+    )
 
 
 def main() -> None:
@@ -170,14 +174,13 @@ def main() -> None:
     )
     parser.add_argument("--designs", type=int, default=None, help="default 40 / 30")
     parser.add_argument("--seed", type=int, default=None, help="default 4 / 2")
-    parser.add_argument("--dense", action="store_true")
     args = parser.parse_args()
     if args.designs is not None and args.designs < 1:
         parser.error(f"--designs = {args.designs} is not allowed: it must be >= 1")
     acts = ["instant", "thermal"] if args.activation == "both" else [args.activation]
     for act in acts:
         n = args.designs or COUNTS[act]
-        measure(act, n, SEEDS[act] if args.seed is None else args.seed, args.dense)
+        measure(act, n, SEEDS[act] if args.seed is None else args.seed)
 
 
 if __name__ == "__main__":

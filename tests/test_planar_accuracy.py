@@ -7,9 +7,11 @@ error against the independent reference (tests/planar_reference.py, LSODA at rto
 1e-10) must be within the run's err_est on every design, and within a bound. Each
 reference is computed in the test run (memoised per process), nothing is stored.
 
-The thermal box is not tested here: its err_est fell short of the true error on 2 of
-78 designs (1.11x and 1.46x, at a sample where the rolled segment lands and the runs at
-h and 2h err alike), docs/planar.md section 8 and `python benchmarks/planar_accuracy.py`.
+In the thermal box the estimate compared at the saved samples only fell short of the
+true error on 2 of 78 designs (1.11x and 1.46x, at a sample where the rolled segment
+lands and the runs at h and 2h err alike); compared at every step of the run at twice
+the step (Model.estimate_every_step) it bounds them: the second test checks those two
+(docs/planar.md section 8, `python benchmarks/planar_accuracy.py`).
 """
 
 from __future__ import annotations
@@ -32,16 +34,11 @@ def _reference(activation, values, t):
     return _REFERENCES[key]
 
 
-def test_error_estimate_bounds_the_true_error_on_random_instant_designs():
-    """Measured 2026-12-24 (float64, the default step 5e-4 s, 5.4 s, samples every
-    20 ms; all 20 ok, 17 roll over): the worst error along the run (the
-    largest over x, z, theta and the samples) 2.16e-4, the worst final position error
-    1.54e-4 m (final angles within 1.3e-9 rad), true / err_est at most 0.54 (median
-    0.12); the bounds are 2-3x those. On 40 other designs (benchmarks/planar_accuracy.py,
-    seed 4): 1.06e-3 and 2.2e-4 m, ratio at most 0.59 (median 0.090), none unbounded."""
-    model = planar_space.model("instant")
-    base, _, t_end = planar_space.BOXES["instant"]
-    values = planar_space.designs("instant", COUNT, SEED)
+def _errors(activation, values, n):
+    """(true error along the run (n,), final position error (n,) m, err_est (n,),
+    checks) of n designs of `values` at the default step, against the reference."""
+    model = planar_space.model(activation)
+    base, _, t_end = planar_space.BOXES[activation]
     dt = model.default_dt
     traj = caterjax.simulate_batch(
         model,
@@ -51,21 +48,33 @@ def test_error_estimate_bounds_the_true_error_on_random_instant_designs():
         save_every=round(planar_space.SAMPLE / dt),
         estimate_error=True,
     )
+    q, t = np.asarray(traj.q, dtype=float), np.asarray(traj.t[0], dtype=float)
+    err = np.stack(
+        [
+            np.abs(q[i] - _reference(activation, planar_space.design(values, i), t)[:, :6])
+            for i in range(n)
+        ]
+    )
+    checks = {k: np.asarray(v) for k, v in traj.checks.items()}
+    est = np.asarray(traj.err_est, dtype=float)
+    return err.max(axis=(1, 2)), err[:, -1, :4].max(axis=1), est, checks
+
+
+def test_error_estimate_bounds_the_true_error_on_random_instant_designs():
+    """Measured 2026-12-24 (float64, the default step 5e-4 s, 5.4 s, samples every
+    20 ms; all 20 ok, 17 roll over): the worst error along the run (the
+    largest over x, z, theta and the samples) 2.16e-4, the worst final position error
+    1.54e-4 m (final angles within 1.3e-9 rad), true / err_est at most 0.12 (median
+    0.031; compared at the samples only: 0.54 and 0.12); the bounds are 2-3x those. On
+    40 other designs (benchmarks/planar_accuracy.py, seed 4): 1.06e-3 and 2.2e-4 m,
+    ratio at most 0.33 (median 0.023), none unbounded."""
+    true, final_x, est, checks = _errors(
+        "instant", planar_space.designs("instant", COUNT, SEED), COUNT
+    )
     # A lift phase that ends mid-roll switches the rolling segment's magnet on: it is
     # slammed onto the floor, and a corner can sink more than 5 mm (the run's "floor"
     # check; the reference does the same): not ok, but the same equations, so compared.
-    checks = {k: np.asarray(v) for k, v in traj.checks.items()}
     assert all(np.all(v) for k, v in checks.items() if k != "floor")
-    q, t = np.asarray(traj.q, dtype=float), np.asarray(traj.t[0], dtype=float)
-    est = np.asarray(traj.err_est, dtype=float)
-    err = np.stack(
-        [
-            np.abs(q[i] - _reference("instant", planar_space.design(values, i), t)[:, :6])
-            for i in range(COUNT)
-        ]
-    )
-    true = err.max(axis=(1, 2))
-    final_x = err[:, -1, :4].max(axis=1)
     ratio = true / est
     print(
         f"true/estimate max {ratio.max():.3f}, median {np.median(ratio):.3f}; true max"
@@ -74,3 +83,19 @@ def test_error_estimate_bounds_the_true_error_on_random_instant_designs():
     assert np.all(true <= est), f"not bounded on {np.sum(true > est)} designs: {ratio}"
     assert true.max() <= 5e-4, true.max()  # measured 2.16e-4
     assert final_x.max() <= 4e-4, final_x.max()  # m, measured 1.54e-4
+
+
+def test_error_estimate_bounds_the_thermal_landings_it_once_missed():
+    """The two thermal designs where the estimate at the saved samples only missed the
+    true error (design 25 of 30 with seed 2: 1.11x, just after the rolled segment
+    lands; design 0 of 8 with seed 2: 1.46x, mid-impact of a segment slammed down at
+    2.3 m/s; docs/planar.md section 8). Measured 2026-12-24: true errors 3.40e-5 and
+    4.98e-4 rad, err_est 8.1e-4 and 1.0e-2 (ratios 0.042 and 0.050; at the samples only
+    3.07e-5 and 3.42e-4: this test fails on that estimate)."""
+    a = planar_space.designs("thermal", 30, 2)
+    b = planar_space.designs("thermal", 8, 2)
+    values = {k: np.array([a[k][25], b[k][0]]) for k in a}
+    true, _, est, checks = _errors("thermal", values, 2)
+    print(f"true {true}, err_est {est}, ratio {true / est}")
+    assert all(np.all(v) for v in checks.values()), checks
+    assert np.all(true <= est), f"not bounded: true {true}, err_est {est}"

@@ -69,10 +69,12 @@ def _program(spec: SweepSpec, model, devices):
     program. The samples are kept at the first level's times at every level (spaced as
     metric_dt asks at spec.setup.dt), so that with a tolerance a refinement's estimate
     can use its last run's samples (coarse given, not None; `refine_to_tol`); without
-    one there are none (samples None)."""
+    one, or for a model whose estimate compares every step (Model.estimate_every_step),
+    there are none (samples None)."""
     setup = spec.setup
     spacing = metrics.sample_spacing(setup.dt, setup.metric_dt)
-    keep = spec.tol is not None
+    # a model whose estimate compares every step cannot reuse a run's samples
+    keep = spec.tol is not None and not model.estimate_every_step
 
     def chunk(varied, base, coarse, substeps):
         params = setup.with_values(base, varied)

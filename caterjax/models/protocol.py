@@ -275,6 +275,13 @@ class Model(abc.ABC):
     def implicit_solve(self, d, q, v_hat, h, params):
         """v with v = v_hat + h * implicit_accel(d, q, v, params); differentiable."""
 
+    # whether the step-doubling error estimate compares the run with its run at twice
+    # the step after every step of the latter (`solvers.lockstep`), not only at the
+    # saved samples: for models whose largest errors are made between the samples
+    # (the planar body's impacts). The estimate then cannot reuse a run's samples
+    # (simulate_batch's `coarse`), so a tolerance's refinements cost 1.5x, not 1x.
+    estimate_every_step: ClassVar[bool] = False
+
     # whether `implicit_flow` is implemented (schemes that need it check this first)
     has_implicit_flow: ClassVar[bool] = False
 

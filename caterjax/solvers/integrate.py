@@ -23,6 +23,7 @@ import jax.numpy as jnp
 from ..errors import InputError
 from ..models.state import State
 from ..models.trajectory import DIVERGED_LIMIT, Trajectory, bounded_states
+from .lockstep import march_with_estimate
 from .march import drive_inputs, march_compensated
 from .run_limits import (
     check_call,
@@ -86,7 +87,12 @@ def _coarse_error(
 def _estimate(fine, coarse, ratio, order: int, axes):
     """SAFETY |fine - coarse| / (ratio^order - 1), the max over samples and coordinates
     (axes), for saved coordinates of runs at steps h and ratio h."""
-    diff = jnp.max(jnp.abs(fine - coarse), axis=axes)
+    return _scaled(jnp.max(jnp.abs(fine - coarse), axis=axes), ratio, order)
+
+
+def _scaled(diff, ratio, order: int):
+    """The estimate SAFETY diff / (ratio^order - 1) from the largest difference diff of
+    runs at steps h and ratio h."""
     return SAFETY * diff / (ratio**order - 1.0)
 
 
@@ -124,14 +130,20 @@ def _integrate(
     def one(y, k, x):
         return scheme.step(model, params, unpack(x), y, h)
 
-    y_end, ys = march_compensated(
-        one, inputs, y0, params, n_saves, save_every, h.dtype, lambda y: y, substeps
-    )
     err = jnp.asarray(jnp.nan, h.dtype)
     estimated = coarse is not None or estimate
+    if estimate and model.estimate_every_step:  # no coarse (`_checked_coarse`)
+        y_end, ys, diff = march_with_estimate(
+            model, params, scheme, y0, h, inputs, unpack, n_saves, save_every, substeps
+        )
+        err = _scaled(diff, 2.0, scheme.order)
+    else:
+        y_end, ys = march_compensated(
+            one, inputs, y0, params, n_saves, save_every, h.dtype, lambda y: y, substeps
+        )
     if coarse is not None:  # the run at 2h is given (simulate_batch's `coarse`)
         err = _estimate(ys.q, jnp.moveaxis(coarse, 0, -1)[1:], 2.0, scheme.order, (0, 1))
-    elif estimate:
+    elif estimate and not model.estimate_every_step:
         err = _coarse_error(
             model, params, scheme, y0, ys.q, y_end, t_end, save_every, batched, h, substeps
         )
@@ -316,7 +328,7 @@ def simulate_batch(
         # with substeps the run at twice the step saves at the same samples
         even = substeps is not None or save_every % 2 == 0
         coarse = _checked_coarse(
-            coarse, estimate_error, even, save_every, t_end, dt, initial
+            model, coarse, estimate_error, even, save_every, t_end, dt, initial
         )
         coarse = jnp.asarray(coarse, dtype)
     _check_substeps(substeps, estimate_error and coarse is None, t_end, dt)
@@ -360,8 +372,14 @@ def _check_substeps(substeps, needs_half: bool, t_end: float, dt: float) -> None
     )
 
 
-def _checked_coarse(coarse, estimate_error, even, save_every, t_end, dt, initial):
+def _checked_coarse(model, coarse, estimate_error, even, save_every, t_end, dt, initial):
     """simulate_batch's `coarse`, checked against the run (InputError naming it)."""
+    if model.estimate_every_step:
+        raise InputError(
+            f"coarse is given for the {model.name!r} model; allowed: coarse = None, as"
+            " its estimate compares the runs at every step, not at the saved samples"
+            " (Model.estimate_every_step)"
+        )
     if not estimate_error or not even:
         raise InputError(
             f"coarse is given with estimate_error = {estimate_error!r} and save_every ="

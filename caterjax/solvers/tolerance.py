@@ -223,7 +223,9 @@ def simulate_batch_to_tol(
             substeps=2**level if level else None,
         )
         traj = jax.tree.map(np.asarray, traj)
-        return traj, traj.err_est, traj.h, traj.q
+        # a model whose estimate compares every step cannot reuse a run's samples
+        reusable = None if model.estimate_every_step else traj.q
+        return traj, traj.err_est, traj.h, reusable
 
     order = (scheme or DEFAULT_SCHEME).order
     traj, err, h, met = refine_to_tol(

@@ -189,6 +189,8 @@ class PlanarModel(PlanarOutputs, Model):
     params_type = PlanarParams
     options = ("n_segments", "programme")
     default_objective = "displacement"
+    # the rolled segment's landing errs most between the samples: docs/planar.md 8
+    estimate_every_step = True
 
     @classmethod
     def presets(cls):
