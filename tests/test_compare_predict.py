@@ -219,6 +219,49 @@ def test_predict_runs_at_the_step_the_fit_used(fitted, tmp_path):
     assert main(["predict", str(tmp_path / "bad.json"), "--out", str(tmp_path / "o")]) == 2
 
 
+def test_predict_notes_the_draws_whose_phase_is_too_short(fitted, tmp_path, capsys):
+    """A planar phase shorter than 5.9 w (docs/planar.md section 4) is noted for the
+    draws in which it is (here the posterior's two, phase_1 = 0.05 s short, 0.2 s
+    not), with how many of them; the lift's fit and prediction have no notes."""
+    (tmp_path / "flick.toml").write_text(
+        "n_segments = 2\n[[block]]\n  [[block.phase]]\n  name = 'flick'\n"
+        "  duration = 0.03\n  expanders = [1]\n  [[block.phase]]\n  duration = 0.5\n"
+        "  magnets = [1, 2]\n"
+    )
+    (tmp_path / "r.toml").write_text(
+        "[free.phase_1]\ninit = 0.1\nlower = 0.01\nupper = 0.5\n"
+        '[[experiment]]\nname = "w"\nmodel = "planar"\nprogramme = "flick.toml"\n'
+        "t_end = 0.02\n"
+        '[[measurement]]\ntype = "point"\ncolumn = "z2"\ntime = 0.02\nvalue = 0.009\n'
+        "sigma = 0.001\n"
+    )
+    result = tmp_path / "result.json"
+    result.write_text(
+        json.dumps(
+            {
+                "recipe": "r.toml",
+                "params": {"phase_1": 0.1},
+                "stderr": {"phase_1": 0.05},
+                "posterior": {"names": ["phase_1"], "draws": [[0.05], [0.2]]},
+            }
+        )
+    )
+    assert (
+        main(["predict", str(result), "--samples", "2", "--out", str(tmp_path / "p")]) == 0
+    )
+    notes = [x for x in capsys.readouterr().out.splitlines() if x.startswith("note: ")]
+    assert notes == [
+        "note: phase 1 ('flick') lasts 0.05 s, less than 5.9 w = 0.118 s (w = 0.02 s,"
+        " the width of the smoothed signals): what it alone switches on or off reaches"
+        " 55 % of full at most; lengthen it (phase_k, t_phase) or give a smaller w"
+        " (1 of 2 draws)"
+    ]
+    assert json.loads(fitted.read_text())["notes"] == []
+    argv = ["predict", str(fitted), "--samples", "2", "--t-end", "0.1"]
+    assert main([*argv, "--out", str(tmp_path / "lift")]) == 0
+    assert "note:" not in capsys.readouterr().out
+
+
 @pytest.mark.parametrize(
     ("content", "extra", "words"),
     [

@@ -309,6 +309,34 @@ def test_a_phase_beyond_the_programme_is_not_a_design_parameter(tmp_path, capsys
     assert not (tmp_path / "out").exists()
 
 
+def test_the_best_design_gets_the_models_notes(tmp_path):
+    """A planar phase shorter than 5.9 w (docs/planar.md section 4) at the best design
+    is among the result's notes (optimize.json `notes`, printed as `note: ...`): here
+    every design in the bounds is, phase_1 at most 0.1 s < 0.118 s."""
+    programme = tmp_path / "flick.toml"
+    programme.write_text(
+        "n_segments = 2\n[[block]]\n  [[block.phase]]\n  name = 'flick'\n"
+        "  duration = 0.03\n  expanders = [1]\n  [[block.phase]]\n  duration = 0.5\n"
+        "  magnets = [1, 2]\n"
+    )
+    spec = parse_optimize_spec(
+        {
+            "sweep": {"model": "planar", "programme": str(programme), "t_end": 0.02},
+            "optimize": {"objective": "displacement", "starts": 1, "max_iter": 1},
+            "design": {"phase_1": {"init": 0.05, "lower": 0.03, "upper": 0.1}},
+        }
+    )
+    result = optimize(spec)
+    best = result.best["phase_1"]
+    noted = [n for n in result.notes if n.startswith("the best design: phase 1")]
+    assert noted == [
+        f"the best design: phase 1 ('flick') lasts {best:.3g} s, less than 5.9 w ="
+        " 0.118 s (w = 0.02 s, the width of the smoothed signals): what it alone"
+        f" switches on or off reaches {100 * np.tanh(best / 0.08):.0f} % of full at"
+        " most; lengthen it (phase_k, t_phase) or give a smaller w"
+    ]
+
+
 def test_two_segment_counts_are_refused_and_the_shipped_spec_loads():
     doc = {"sweep": {**RUN, "n_segments": [2, 3]}, "design": {"b": {"upper": 1.0}}}
     with pytest.raises(InputError, match="optimize takes one value"):

@@ -3,6 +3,7 @@ step's error."""
 
 from __future__ import annotations
 
+import json
 import types
 
 import numpy as np
@@ -89,3 +90,44 @@ def test_a_planar_fit_draws_its_angle_and_height_columns(tmp_path):
     out = tmp_path / "o"
     assert main(["fit", str(recipe), "--out", str(out)]) == 0
     assert (out / "fit.png").read_bytes()[:4] == b"\x89PNG"
+
+
+FLICK = """
+n_segments = 2
+[[block]]
+  [[block.phase]]
+  name = "flick"
+  duration = 0.03
+  expanders = [1]
+  [[block.phase]]
+  duration = 0.5
+  magnets = [1, 2]
+"""
+
+
+def test_a_fit_notes_a_phase_too_short_at_the_fitted_values(tmp_path, capsys):
+    """The model's notes on each experiment's run at the fitted values (a planar phase
+    shorter than 5.9 w, docs/planar.md section 4) are printed as `note: ...` and listed
+    in result.json's `notes`, as `simulate` does."""
+    from caterjax.cli.main import main
+
+    (tmp_path / "flick.toml").write_text(FLICK)
+    recipe = tmp_path / "r.toml"
+    recipe.write_text(
+        "[fit]\nstarts = 1\nprofile = false\nmax_iter = 2\n"
+        "[free.F_mag]\ninit = 17.0\nlower = 1.0\nupper = 50.0\n"
+        '[[experiment]]\nname = "w"\nmodel = "planar"\nprogramme = "flick.toml"\n'
+        "t_end = 0.02\n"
+        '[[measurement]]\ntype = "point"\ncolumn = "z2"\ntime = 0.02\nvalue = 0.009\n'
+        "sigma = 0.001\n"
+    )
+    out = tmp_path / "o"
+    assert main(["fit", str(recipe), "--out", str(out)]) == 0
+    doc = json.loads((out / "result.json").read_text())
+    assert doc["notes"] == [
+        "experiment 'w': phase 1 ('flick') lasts 0.03 s, less than 5.9 w = 0.118 s"
+        " (w = 0.02 s, the width of the smoothed signals): what it alone switches on or"
+        " off reaches 36 % of full at most; lengthen it (phase_k, t_phase) or give a"
+        " smaller w"
+    ]
+    assert f"note: {doc['notes'][0]}" in capsys.readouterr().out.splitlines()

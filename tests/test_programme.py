@@ -9,6 +9,7 @@ import math
 import re
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from caterjax import load_recipe, load_spec
@@ -175,6 +176,37 @@ def test_a_phase_shorter_than_the_smoothing_allows_is_noted(tmp_path):
         in model.run_notes(p.replace(phase_2=0.1), 1.0)[1]
     )
     assert PlanarModel().run_notes(p, 6.0) == []  # the wave gait: 1 s phases
+
+
+def test_the_notes_of_many_designs_are_those_of_each(tmp_path):
+    """PlanarModel.batch_notes (one computation over the designs' arrays, for sweeps
+    and predict's draws) notes a phase for exactly the designs whose run_notes note
+    it: the duration t_phase x phase_k against 5.9 w, and whether the phase starts
+    before t_end (phase 3 after 0.03 + 0.5 s at t_phase 1), with the numbers as ranges
+    over them."""
+    path = tmp_path / "p.toml"
+    path.write_text(SHORT)
+    model = PlanarModel(programme=load_programme(path))
+    rng = np.random.default_rng(1)
+    n = 400
+    p = PlanarParams().replace(
+        phase_1=rng.uniform(0.02, 0.3, n),
+        t_phase=rng.uniform(0.5, 2.0, n),
+        w=rng.uniform(0.01, 0.03, n),
+    )
+    notes = model.batch_notes(p, 0.6)
+    assert [note[: note.index(" lasts")] for note, _ in notes] == [
+        "phase 1 ('flick')",
+        "phase 3 ('late')",
+    ]
+    for i in range(n):
+        one = PlanarParams().replace(
+            phase_1=float(p.phase_1[i]), t_phase=float(p.t_phase[i]), w=float(p.w[i])
+        )
+        single = [note[: note.index(" lasts")] for note in model.run_notes(one, 0.6)]
+        assert single == [note[: note.index(" lasts")] for note, m in notes if m[i]]
+    assert 0 < notes[1][1].sum() < notes[0][1].sum() < n
+    assert " to " in notes[0][0].partition(" lasts ")[2].partition(" s,")[0]
 
 
 def test_simulate_prints_and_lists_the_notes(tmp_path, capsys):

@@ -348,6 +348,56 @@ def test_a_phase_beyond_the_programme_is_refused_as_set_refuses_it(
     assert load_spec(_write(tmp_path, text.replace(name, "phase_6"), "six.toml"))
 
 
+FLICK = """
+n_segments = 2
+[[block]]
+  [[block.phase]]
+  name = "flick"
+  duration = 0.03
+  expanders = [1]
+  [[block.phase]]
+  duration = 0.5
+  magnets = [1, 2]
+"""
+
+
+def test_a_sweep_notes_the_designs_whose_phase_is_too_short(tmp_path, capsys):
+    """A planar phase shorter than 5.9 w (0.118 s at w = 20 ms) is smeared: `simulate`
+    notes it (docs/planar.md section 4), and so does a sweep, once, before its first
+    chunk, with how many designs the note applies to (sweep.json `notes`). The
+    duration is t_phase x phase_1, so 0.05 s at t_phase 1 and 2 (0.1 s) are short,
+    0.2 s at either is not: 2 of the 4 designs, as run_notes says design by design."""
+    (tmp_path / "flick.toml").write_text(FLICK)
+    spec = _write(
+        tmp_path,
+        '[sweep]\nmodel = "planar"\nprogramme = "flick.toml"\nt_end = 0.02\n'
+        "spot_check = 0\n[vary.phase_1]\nvalues = [0.05, 0.2]\n"
+        "[vary.t_phase]\nvalues = [1.0, 2.0]\n",
+    )
+    out = tmp_path / "out"
+    assert main(["sweep", str(spec), "--out", str(out)]) == 0
+    note = (
+        "phase 1 ('flick') lasts 0.05 to 0.1 s, less than 5.9 w = 0.118 s (w = 0.02 s,"
+        " the width of the smoothed signals): what it alone switches on or off reaches"
+        " 55 to 85 % of full at most; lengthen it (phase_k, t_phase) or give a smaller w"
+    )
+    info = json.loads((out / "sweep.json").read_text())
+    assert info["notes"] == [{"note": note, "designs": 2, "n_segments": [2]}]
+    printed = capsys.readouterr().out.splitlines()
+    assert printed[1] == f"note: {note} (2 of 4 designs)"  # after the banner
+    loaded = load_spec(spec)
+    model, base = loaded.setup.model(2), loaded.setup.base_params()
+    points = loaded.points()
+    noted = [
+        bool(model.run_notes(base.replace(phase_1=a, t_phase=b), loaded.setup.t_end))
+        for a, b in zip(points["phase_1"], points["t_phase"], strict=True)
+    ]
+    assert noted == [True, True, False, False]
+    # a model without notes computes none (the protocol's default: [])
+    crawl = parse_spec(tomllib.loads(SMALL_CRAWL))
+    assert sweep_module.design_notes(crawl) == []
+
+
 @pytest.mark.parametrize(
     ("sweep", "expected"),
     [

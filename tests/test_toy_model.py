@@ -123,3 +123,27 @@ def test_a_registered_model_is_swept_and_found_by_name(registered):
     expected = [exact(k, 0.1, 1.0, 1.0, np.array(1.0)) for k in (1.0, 4.0, 9.0)]
     np.testing.assert_allclose(table["x_end"], expected, atol=1e-5)
     assert list(table["ok"]) == [1, 1, 1]
+
+
+@dataclasses.dataclass(frozen=True)
+class NotedOscillator(Oscillator):
+    """The oscillator with a run note and no batch_notes of its own."""
+
+    def run_notes(self, params, t_end):
+        return [f"k = {float(params.k):g} N/m is stiff"] if params.k > 5.0 else []
+
+
+def test_the_protocols_batch_notes_count_a_models_run_notes():
+    """Model.batch_notes, the designs each note applies to: nothing for a model without
+    notes (the base class's run_notes), else run_notes design by design, equal texts
+    merged (the one design of scalar parameters included)."""
+    k = np.array([1.0, 9.0, 4.0, 9.0, 16.0])
+    assert Oscillator().batch_notes(OscParams(k=k), 1.0) == []
+    notes = NotedOscillator().batch_notes(OscParams(k=k, c=0.2), 1.0)
+    assert [n for n, _ in notes] == ["k = 9 N/m is stiff", "k = 16 N/m is stiff"]
+    assert [m.tolist() for _, m in notes] == [
+        [False, True, False, True, False],
+        [False, False, False, False, True],
+    ]
+    one = NotedOscillator().batch_notes(OscParams(k=9.0), 1.0)
+    assert [(n, m.tolist()) for n, m in one] == [("k = 9 N/m is stiff", [True])]

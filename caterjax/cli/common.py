@@ -117,3 +117,10 @@ def remove_created() -> None:
 def report_progress(event) -> None:
     """Progress callback of the library's long runs: one line on stderr."""
     print(event, file=sys.stderr)
+
+
+def show_notes(notes) -> None:
+    """Print each note (what a user should know that is no error: a model's run notes,
+    `Model.run_notes`, a result's notes) as one `note: ...` line on stdout."""
+    for note in notes:
+        print(f"note: {note}")

@@ -1,7 +1,8 @@
 """`caterjax fit RECIPE.toml --out DIR`: fit a recipe, write and print what it found.
 
 Writes DIR/result.json (params, stderr, residuals, converged, and uncertainty,
-identifiability and profile intervals), prints a residual table, and draws DIR/fit.png
+identifiability and profile intervals, and the model's notes at the fitted values),
+prints a residual table and the notes (`note: ...`), and draws DIR/fit.png
 (data against the fitted model), DIR/residuals.png and DIR/correlation.png.
 """
 
@@ -11,7 +12,7 @@ import dataclasses
 import time
 from pathlib import Path
 
-from .common import preload, prepare_out, report_progress
+from .common import preload, prepare_out, report_progress, show_notes
 
 
 def add_parser(sub) -> None:
@@ -70,6 +71,7 @@ def run(args) -> int:
         lines += [""] + posterior_lines(post)
     for line in lines:
         print(line)
+    show_notes(document["notes"])  # at the fitted values (Problem.run_notes)
     kinds = [s["status"].split(":")[0] for s in result.starts]
     counts = ", ".join(f"{kinds.count(k)} {k}" for k in dict.fromkeys(kinds))
     print(f"{len(kinds)} starts: {counts} (result.json lists each)")

@@ -6,7 +6,7 @@ import dataclasses
 import math
 import time
 
-from .common import prepare_out, report_progress
+from .common import prepare_out, report_progress, show_notes
 
 
 def add_parser(sub) -> None:
@@ -97,7 +97,6 @@ def run(args) -> int:
             if x
         )
         print(f"  constraint {h['constraint']}: {h['value']:.6g} ({state}){shadow}")
-    for note in result.notes:
-        print(f"note: {note}")
+    show_notes(result.notes)
     print(f"wrote {out}/optimize.json ({seconds:.1f} s)")
     return 0

@@ -28,7 +28,7 @@ import numpy as np
 
 from ..errors import InputError
 from ..models.protocol import check_used
-from .common import parse_assignments, prepare_out
+from .common import parse_assignments, prepare_out, show_notes
 
 BAND = (2.5, 50.0, 97.5)
 
@@ -209,9 +209,14 @@ def run(args) -> int:
     # what --set changed, so that the figure and the line say which prediction it is
     where = "".join(f", {k} = {float(np.asarray(v)):g}" for k, v in values.items())
     print(f"predicting {name}{where} to {t_end:g} s from {len(draws)} {source}")
-    traj = simulate_batch(
-        exp.model, exp.params.replace(**changes), t_end, dt, scheme=exp.scheme
+    params = exp.params.replace(**changes)
+    # the model's notes on the draws (a planar phase too short for the smoothing), from
+    # their plain values before the run, each with how many draws it applies to
+    show_notes(
+        f"{note} ({int(np.count_nonzero(applies)):,} of {len(draws):,} draws)"
+        for note, applies in exp.model.batch_notes(params, t_end)
     )
+    traj = simulate_batch(exp.model, params, t_end, dt, scheme=exp.scheme)
     # the bands are over the draws that ran ok: a diverged draw's states are not
     # finite, and one would make every percentile NaN
     ok = np.asarray(traj.ok, bool)

@@ -9,7 +9,7 @@ from ..solvers.integrate import simulate
 from ..solvers.run_limits import check_run
 from ..solvers.schemes import SCHEMES, scheme_named
 from ..solvers.tolerance import MAX_REFINEMENTS, check_tol, next_level
-from .common import parse_assignments, prepare_out
+from .common import parse_assignments, prepare_out, show_notes
 
 
 def add_parser(sub) -> None:
@@ -135,8 +135,7 @@ def run(args) -> int:
             written.append("animation.gif")
             animate(model, params, traj, stage / written[-1])
     print(model.headline(summary))
-    for note in notes:
-        print(f"note: {note}")
+    show_notes(notes)
     if not summary["ok"]:
         print(f"warning: the run is not ok: {'; '.join(summary['not_ok'])}")
     for name in written:

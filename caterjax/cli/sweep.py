@@ -11,7 +11,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..errors import InputError
-from .common import prepare_out, report_progress
+from .common import prepare_out, report_progress, show_notes
 
 
 def add_parser(sub) -> None:
@@ -108,6 +108,17 @@ def _reasons(model, table: dict) -> str:
     )
 
 
+def _progress(event) -> None:
+    """The sweep's progress on stderr; its notes on the designs (before the first
+    chunk) as `note: ...` lines on stdout, as `simulate` prints a run's."""
+    from ..design.sweep import SweepNotes
+
+    if isinstance(event, SweepNotes):
+        show_notes(event.lines())
+    else:
+        report_progress(event)
+
+
 def run(args) -> int:
     import jax
 
@@ -156,7 +167,7 @@ def run(args) -> int:
             f" ({spec.dtype}, {spec.scheme})"
         )
     result = run_sweep(
-        spec, out, resume=args.resume, memory_mb=memory_mb, progress=report_progress
+        spec, out, resume=args.resume, memory_mb=memory_mb, progress=_progress
     )
     if not main:
         return 0

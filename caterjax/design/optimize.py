@@ -323,8 +323,13 @@ def _notes(
     """What a user must know about a result: bounds reached, starts or the last refit
     that ran out of iterations, constraints violated (at the best design or at the
     start the improvement is measured from), a tol not met, a step error that is a
-    large part of the improvement."""
-    notes = []
+    large part of the improvement, and the model's notes on a run of the best design
+    (`Model.run_notes`, from its plain values: a planar phase too short for the
+    smoothing)."""
+    setup = spec.setup
+    model = setup.model(setup.n_segments[0])
+    params = setup.with_values(setup.base_params(), best["final"])
+    notes = [f"the best design: {n}" for n in model.run_notes(params, setup.t_end)]
     for c in spec.constraints:
         value = start_metrics[c.metric]
         if not c.holds(value, spec.ctol):

@@ -15,7 +15,8 @@ the devices; with one device this is plain jit.
 
 Output (out = DIR): a part per chunk, then the merged results.csv (results.parquet with
 pyarrow) and sweep.json (the spec, provenance, chunking, devices, timing, best design,
-and the spot check of a few designs against a float64 reference, `design.spot_check`);
+the model's notes on the designs, `design_notes`, and the spot check of a few designs
+against a float64 reference, `design.spot_check`);
 the command line adds DIR/sweep.png. How the folder is written, resumed and replaced:
 `design.output_folder`. Several processes (one machine or many) share the chunks:
 `design.processes`.
@@ -185,15 +186,65 @@ class ChunksSkipped:
         return f"sweep: {where}{self.count} chunk(s) already written, not recomputed"
 
 
+@dataclasses.dataclass(frozen=True)
+class SweepNotes:
+    """Event before the first chunk: the models' notes on the sweep's designs
+    (`design_notes`; only when there are some, and only in process 0)."""
+
+    notes: list  # of {"note", "designs", "n_segments"}
+    n_designs: int  # the sweep's designs, all n_segments together
+    n_segments: tuple = ()  # the sweep's n_segments values
+
+    def lines(self) -> list[str]:
+        """One line per note, with how many of the designs it applies to (and at
+        which n_segments, where the sweep has several)."""
+        several = len(self.n_segments) > 1
+        return [
+            f"{e['note']} ({e['designs']:,} of {self.n_designs:,} designs"
+            + (f", n_segments {', '.join(map(str, e['n_segments']))})" if several else ")")
+            for e in self.notes
+        ]
+
+    def __str__(self) -> str:
+        return "\n".join(f"sweep: note: {line}" for line in self.lines())
+
+
+def design_notes(spec: SweepSpec) -> list[dict]:
+    """The models' notes on the spec's designs, from their plain values before the run
+    (never traced): {note, designs (how many it applies to, all n_segments together),
+    n_segments (those it applies to)}, in the order the model gives them, a text that
+    several n_segments give listed once.
+
+    With `Model.batch_notes` over all the designs at once, not `run_notes` once per
+    design: the planar body's took 0.35 ms a design that way (35 s for 100,000
+    designs), this 15-25 ms for 100,000 (0.4-0.8 s the first time, JAX dispatching its
+    array operations for the first time); a model without notes (crawl, lift) computes
+    nothing. Not on each axis's distinct values either: a note depends on several axes
+    together (a phase's duration is t_phase x phase_k, and whether it is played before
+    t_end on the phases before it), and its numbers on each design's values."""
+    setup = spec.setup
+    params = setup.with_values(setup.base_params(), spec.points())
+    merged: dict[str, dict] = {}
+    for n in setup.n_segments:
+        for note, mask in setup.model(n).batch_notes(params, setup.t_end):
+            entry = merged.setdefault(note, {"note": note, "designs": 0, "n_segments": []})
+            entry["designs"] += int(np.count_nonzero(mask))
+            entry["n_segments"].append(n)
+    return list(merged.values())
+
+
 def run_sweep(
     spec: SweepSpec, out=None, *, resume=False, memory_mb=None, progress=None
 ) -> SweepResult:
     """Run every design of `spec`; with `out`, stream it to disk (module doc).
 
     memory_mb overrides the spec's budget per chunk. `progress`, if given, is called
-    with a `ChunkDone` per chunk (and `ChunksSkipped` on resume). A diverged design is
-    flagged in its row. The figure is drawn by the caller (`report.plot_sweep`). In a
-    multi-process run every process calls it alike (module doc).
+    with the `SweepNotes` on the designs before the first chunk (where the model has
+    notes on some: a planar phase too short for the smoothing; also in sweep.json's
+    `notes`, `design_notes`), a `ChunkDone` per chunk (and `ChunksSkipped` on resume).
+    A diverged design is flagged in its row. The figure is drawn by the caller
+    (`report.plot_sweep`). In a multi-process run every process calls it alike (module
+    doc).
     """
     devices = jax.local_devices()
     if jnp.dtype(jnp.result_type(float)).itemsize < jnp.dtype(spec.dtype).itemsize:
@@ -203,6 +254,7 @@ def run_sweep(
             " command line does); allowed without it: sweep.dtype = 'float32'"
         )
     fingerprint = _fingerprint(spec)
+    notes = design_notes(spec)  # plain values, before anything runs
     out = None if out is None else Path(out)
     if out is None and jax.process_count() > 1:
         raise InputError("a multi-process sweep needs an output folder (out)")
@@ -249,10 +301,13 @@ def run_sweep(
         "complete": False,
         "parquet": None,
         "spot_check": None,
+        "notes": notes,
         "runs": runs,
     }
     if out is not None and main:
         write_json(stage / "sweep.json", info)
+    if progress and main and notes:
+        progress(SweepNotes(notes, info["n_designs"], spec.setup.n_segments))
     run, texts = _run_chunks(spec, stage, chunks, padded, devices, progress)
     run = total_record(group.gather("run", run))  # a barrier too: every part is written
     header = to_csv([columns(spec)])

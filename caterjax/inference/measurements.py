@@ -60,6 +60,12 @@ class Experiment:
         keep = {k: getattr(self.params, k) for k in self.fixed if k not in own}
         return self.model.with_values(self.params, {**keep, **own})
 
+    def run_notes(self, values: dict) -> list[str]:
+        """The model's notes on this experiment's run at `values` (plain numbers, e.g. a
+        fit's result), before the run (`Model.run_notes`: a planar phase too short for
+        the signals' smoothing)."""
+        return self.model.run_notes(self.with_values(values), self.t_end)
+
     def run(self, values: dict, save_every: int = 1) -> Trajectory:
         return simulate(
             self.model,

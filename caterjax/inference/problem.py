@@ -101,6 +101,16 @@ class Problem:
             for e in self.experiments
         }
 
+    def run_notes(self, values: dict) -> list[str]:
+        """The models' notes on the experiments' runs at the free `values` (name ->
+        plain number: a fit's result), each 'experiment NAME: note'
+        (`Experiment.run_notes`); none for models without notes (crawl, lift)."""
+        return [
+            f"experiment {e.name!r}: {note}"
+            for e in self.experiments
+            for note in e.run_notes(values)
+        ]
+
     @property
     def events(self) -> tuple:
         """The EventTime measurements, in order (their `reached` flags follow it)."""

@@ -21,6 +21,7 @@ from collections.abc import Callable
 from typing import Any, ClassVar
 
 import jax
+import numpy as np
 
 from ..errors import InputError, closest
 from .state import State
@@ -233,6 +234,31 @@ class Model(abc.ABC):
         Python). The command line prints them and summary.json lists them. None by
         default."""
         return []
+
+    def batch_notes(self, params, t_end: float) -> list[tuple[str, np.ndarray]]:
+        """`run_notes` of many designs at once, before their run: `params` as
+        `simulate_batch` takes them, plain values (each leaf a number shared by every
+        design, or a numpy (B,) array with one value per design); each note with a
+        (B,) bool array, the designs it applies to. Sweeps, `predict`'s draws and the
+        like count the designs each note applies to with it.
+
+        The default: nothing where `run_notes` is the base class's (no notes: nothing
+        to compute, whatever B); otherwise `run_notes` design by design, equal texts
+        merged. That costs a Python call per design (the planar body's took 0.35 ms:
+        35 s for 100,000 designs), so a model with notes overrides it with one
+        computation over the arrays (the planar body's: 15-25 ms for 100,000, 0.4-0.8 s
+        the first time, JAX dispatching its array operations), its notes' texts then
+        covering every design they apply to (ranges where their values differ)."""
+        if type(self).run_notes is Model.run_notes:
+            return []
+        batched = {k: np.asarray(v) for k, v in params.as_dict().items() if np.ndim(v) == 1}
+        n = len(next(iter(batched.values()))) if batched else 1
+        masks: dict[str, np.ndarray] = {}
+        for i in range(n):
+            one = params.replace(**{k: v[i] for k, v in batched.items()})
+            for note in self.run_notes(one, t_end):
+                masks.setdefault(note, np.zeros(n, bool))[i] = True
+        return list(masks.items())
 
     @classmethod
     @abc.abstractmethod

@@ -48,6 +48,7 @@ def result_document(recipe, title, problem, settings, result: FitResult) -> dict
             for s in result.starts
         ],
         "refits": result.refits,
+        "notes": problem.run_notes(result.params),
         "experiments": {
             e.name: {
                 "model": e.model.name,

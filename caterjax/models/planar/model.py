@@ -26,6 +26,7 @@ import dataclasses
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 
 from .. import thermal
 from ..crawl.stops import stop_force
@@ -42,6 +43,13 @@ from .programme import SHORT_PHASE_WIDTHS, Programme, check_programme, wave_prog
 # last step re-taken with the true inputs; the same 5 steps, now all on values)
 _NEWTON = 5
 _EPS_D = 1e-9  # m, regularises |P - Q| (never near 0 within the stroke limits)
+
+
+def _span(values, spec: str) -> str:
+    """The values' range formatted with `spec`: one value when all show alike, else
+    'lowest to highest' (a note covering several designs, `PlanarModel.batch_notes`)."""
+    low, high = format(float(np.min(values)), spec), format(float(np.max(values)), spec)
+    return low if low == high else f"{low} to {high}"
 
 
 def inertia(params):
@@ -217,17 +225,30 @@ class PlanarModel(PlanarOutputs, Model):
     def run_notes(self, params, t_end: float) -> list[str]:
         """A note for each phase played before t_end (s) that is too short for the
         signals' smoothing width w (`Programme.short_phases`): it is smeared."""
-        w = float(params.w)
+        return [note for note, _ in self.batch_notes(params, t_end)]
+
+    def batch_notes(self, params, t_end: float) -> list[tuple[str, np.ndarray]]:
+        """`run_notes` of B designs in one computation over their arrays: a note per
+        short phase, for the designs in which it is short, its numbers as ranges over
+        them where they differ ("lasts 0.05 to 0.1 s")."""
         short = self.programme.short_phases(
-            float(params.t_phase), w, [float(d) for d in params.phase_durations()], t_end
+            params.t_phase, params.w, params.phase_durations(), t_end
         )
-        return [
-            f"phase {k} ({name!r}) lasts {d:.3g} s, less than {SHORT_PHASE_WIDTHS:.2g} w"
-            f" = {SHORT_PHASE_WIDTHS * w:.3g} s (w = {w:g} s, the width of the smoothed"
-            f" signals): what it alone switches on or off reaches {100 * peak:.0f} % of"
-            " full at most; lengthen it (phase_k, t_phase) or give a smaller w"
-            for k, name, d, peak in short
-        ]
+        notes = []
+        for k, name, d, peak, mask in short:
+            w = np.broadcast_to(np.asarray(params.w, float), mask.shape)[mask]
+            notes.append(
+                (
+                    f"phase {k} ({name!r}) lasts {_span(d[mask], '.3g')} s, less than"
+                    f" {SHORT_PHASE_WIDTHS:.2g} w = {_span(SHORT_PHASE_WIDTHS * w, '.3g')}"
+                    f" s (w = {_span(w, 'g')} s, the width of the smoothed signals): what"
+                    " it alone switches on or off reaches"
+                    f" {_span(100 * peak[mask], '.0f')} % of full at most; lengthen it"
+                    " (phase_k, t_phase) or give a smaller w",
+                    mask,
+                )
+            )
+        return notes
 
     @classmethod
     def column_units(cls) -> dict[str, str]:

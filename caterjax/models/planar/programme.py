@@ -202,22 +202,28 @@ class Programme:
         return tuple(out)
 
     def short_phases(self, t_phase, w, durations=(), t_end=math.inf) -> list[tuple]:
-        """(k, name, duration in s, peak) of each phase played before t_end (s) that
-        lasts less than SHORT_PHASE_WIDTHS signal widths w (s): k counted from 1, as
-        phase_k; peak = tanh(duration / 4w), the most of its full change that what it
-        alone switches reaches. Concrete values of one design (plain Python)."""
+        """(k, name, duration (B,) s, peak (B,), short (B,) bool) of each phase played
+        before t_end (s) that lasts less than SHORT_PHASE_WIDTHS signal widths w (s) in
+        at least one of B designs: k counted from 1, as phase_k; peak = tanh(duration /
+        4w), the most of its full change that what it alone switches reaches; short
+        marks the designs in which it is played before t_end and under the limit.
+        Concrete values (plain numbers, or numpy (B,) arrays with one value per design;
+        B = 1 when all are numbers), not traced: one computation over the arrays, no
+        loop over the designs."""
         dur = np.asarray(self.played_durations(t_phase, durations), float)
-        dur = dur.reshape(dur.shape[0], -1)[:, 0]
-        starts = np.concatenate([[0.0], np.cumsum(dur)[:-1]])
-        played = {}
-        for k, d, start in zip(self.sequence, dur, starts, strict=True):
-            if start < t_end:
-                played.setdefault(k, float(d))
+        dur = dur.reshape(dur.shape[0], -1)  # (n_played, 1 or B)
+        w = np.asarray(w, float).reshape(-1)
+        n = np.broadcast_shapes(dur.shape[1:], w.shape)[0]
+        dur, w = np.broadcast_to(dur, (dur.shape[0], n)), np.broadcast_to(w, (n,))
+        starts = np.concatenate([np.zeros((1, n)), np.cumsum(dur, axis=0)[:-1]])
         out = []
-        for k, d in sorted(played.items()):
-            peak = math.tanh(d / (4 * w))
-            if peak < SHORT_PHASE_PEAK:
-                out.append((k + 1, self.phases[k].name, d, peak))
+        for k in sorted(set(self.sequence)):
+            # its first play starts first, and every repeat lasts as long
+            j = self.sequence.index(k)
+            peak = np.tanh(dur[j] / (4 * w))
+            short = (starts[j] < t_end) & (peak < SHORT_PHASE_PEAK)
+            if short.any():
+                out.append((k + 1, self.phases[k].name, dur[j], peak, short))
         return out
 
     def spans(self, t_phase=1.0, durations=()) -> list[tuple[float, float, str]]:
