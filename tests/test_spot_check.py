@@ -93,6 +93,21 @@ def test_the_command_line_prints_it_and_sweep_json_keeps_it(tmp_path, capsys):
     assert summary(record) == line
 
 
+def test_each_step_of_a_tolerance_is_reported_before_its_run():
+    """With different dt_used (a table whose designs were re-run at dt / 4), a progress
+    event before each group's run: its designs and the reference's steps."""
+    spec = _spec(SPEC.replace('dtype = "float32"', 'dtype = "float64"'))
+    table = dict(run_sweep(_spec(SPEC.replace("spot_check = 4", "spot_check = 0"))).table)
+    table["dt_used"] = np.where(np.arange(12) % 3 == 0, 5e-4, table["dt_used"])
+    events = []
+    record = spot_check(spec, table, 4, events.append)
+    assert [(e.index, e.of) for e in events] == [(1, 2), (2, 2)]
+    assert sum(e.designs for e in events) == len(record.designs) == 4
+    assert [e.dt for e in events] == [5e-4, 2e-3]  # the finest first
+    assert [e.steps for e in events] == [4000 * 16, 1000 * 16]
+    assert str(events[0]).startswith("sweep: spot check 1/2: re-running ")
+
+
 def test_spot_check_zero_turns_it_off():
     spec = _spec(SPEC.replace("spot_check = 4", "spot_check = 0"))
     assert run_sweep(spec).info["spot_check"] is None

@@ -99,11 +99,32 @@ def summary(record: dict) -> str:
     )
 
 
-def spot_check(spec, table: dict, count: int) -> SpotCheck | None:
+@dataclasses.dataclass(frozen=True)
+class SpotCheckRun:
+    """Progress event: a group of the spot check's designs (one n_segments and step)
+    about to be re-run against its reference (str() is a one-line report): a
+    reference at a sixteenth of a refined step can take minutes."""
+
+    index: int  # 1-based, of the groups
+    of: int
+    designs: int
+    dt: float  # s, the group's dt_used
+    steps: int  # the reference run's steps
+
+    def __str__(self) -> str:
+        return (
+            f"sweep: spot check {self.index}/{self.of}: re-running {self.designs}"
+            f" design(s) run at dt_used {self.dt:.3g} s in float64 at dt_used /"
+            f" {REFINEMENT} ({self.steps:,} steps)"
+        )
+
+
+def spot_check(spec, table: dict, count: int, progress=None) -> SpotCheck | None:
     """Re-run `count` random ok designs of a sweep's table (columns by name, as
     `run_sweep` returns) against the float64 reference; None when no design is ok or
     count is 0. The designs are drawn with the spec's seed, so a rerun checks the same
-    ones."""
+    ones. `progress`, if given, is called with a `SpotCheckRun` before each group of
+    designs that share a step."""
     ok = np.flatnonzero(np.asarray(table["ok"]) == 1)
     if count == 0 or ok.size == 0:
         return None
@@ -112,15 +133,24 @@ def spot_check(spec, table: dict, count: int) -> SpotCheck | None:
     dtype = jnp.dtype(spec.dtype)
     designs, errors, estimates = [], [], []
     groups = {(int(table["n_segments"][r]), float(table["dt_used"][r])) for r in rows}
-    for n_segments, dt in sorted(groups):
+    for index, (n_segments, dt) in enumerate(sorted(groups), 1):
         group = [
             r
             for r in rows
             if (table["n_segments"][r], table["dt_used"][r]) == (n_segments, dt)
         ]
-        # every group padded to one size (repeating its last design), so that all
-        # steps of one n_segments run one program (simulate_batch's substeps)
-        padded = group + group[-1:] * (rows.size - len(group))
+        if progress:
+            steps = round(spec.setup.t_end / dt) * REFINEMENT
+            progress(SpotCheckRun(index, len(groups), len(group), dt, steps))
+        # each group padded to a power of two designs (repeating its last), at most
+        # the count checked: the steps of one n_segments run one program per size
+        # (simulate_batch's substeps), and a group of the finest steps, the costly
+        # ones, is not run count times. Measured (2026-12-24, cold compilation cache,
+        # --tol 1e-3 / 1e-5): sweeps/planar_roll_time.toml's 6 designs in 5 groups of
+        # 1-2, every group padded to 6 before: 160.4 -> 46.3 s; crawl_stroke_stiffness's
+        # 8 in groups of 5, 1, 1, 1 (one more size to compile) 8.3-9.1 -> 9.2-11.6 s
+        size = min(1 << (len(group) - 1).bit_length(), rows.size)
+        padded = group + group[-1:] * (size - len(group))
         values = {n: np.asarray(table[n][padded]).astype(dtype) for n in spec.names}
         error = _errors(spec, n_segments, dt, values, dtype)[: len(group)]
         designs += [int(table["design"][r]) for r in group]

@@ -241,7 +241,8 @@ def run_sweep(
     memory_mb overrides the spec's budget per chunk. `progress`, if given, is called
     with the `SweepNotes` on the designs before the first chunk (where the model has
     notes on some: a planar phase too short for the smoothing; also in sweep.json's
-    `notes`, `design_notes`), a `ChunkDone` per chunk (and `ChunksSkipped` on resume).
+    `notes`, `design_notes`), a `ChunkDone` per chunk (and `ChunksSkipped` on resume),
+    and a `SpotCheckRun` before each of the spot check's runs.
     A diverged design is flagged in its row. The figure is drawn by the caller
     (`report.plot_sweep`). In a multi-process run every process calls it alike (module
     doc).
@@ -316,7 +317,7 @@ def run_sweep(
         info.update(complete=True, best=best_design(spec, table), runs=[*runs, run])
         t0 = time.perf_counter()
         try:
-            spot = spot_check(spec, table, spec.spot_check)
+            spot = spot_check(spec, table, spec.spot_check, progress)
             record = None if spot is None else spot.to_json(unit(spec, "err_est"))
         except InputError as err:  # the reference is too long a run: the sweep stands
             record = {"skipped": str(err)}
