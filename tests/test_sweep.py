@@ -208,6 +208,13 @@ def test_a_diverged_design_is_flagged_and_the_sweep_goes_on(tmp_path, capsys):
     table = read_table(tmp_path / "out" / "results.csv")
     assert list(table["ok"]) == [1, 0]
     assert table["status"][0] == "ok" and table["status"][1].startswith("diverged")
+    # its metrics are left empty (they were -6.3e266 m and the like), its estimate kept
+    text = (tmp_path / "out" / "results.csv").read_text().splitlines()
+    header, diverged = text[0].split(","), text[2].split(",")
+    for name in ("displacement_1", "mean_speed", "slip_2"):
+        assert diverged[header.index(name)] == "", name
+        assert np.isnan(table[name][1]) and np.isfinite(table[name][0])
+    assert table["err_est"][1] > 1e6
     # the summary counts the not-ok designs by their reasons, as their rows give them
     summary = capsys.readouterr().out
     assert f"1 ok, 1 not ok (1: {table['status'][1].split('; ')[0]}" in summary

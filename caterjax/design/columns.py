@@ -38,8 +38,14 @@ def chunk_rows(spec, model, chunk: Chunk, points, values, flags) -> list[list]:
     cells = [range(offset + design.start, offset + design.stop)]
     cells += [map(repr, points[name][design].tolist()) for name in spec.names]
     cells.append([chunk.n_segments] * n)
-    for name in [*metric_columns(spec), *ESTIMATES]:
-        cells.append(_float_cells(values[name][rows]) if name in values else [""] * n)
+    # a diverged run's metrics are no numbers of the model (a crawl at 100x its
+    # stability limit "travelled" -6.3e266 m): left empty, the status says why
+    diverged = ~flags["finite"][rows] | ~flags.get("estimate", flags["finite"])[rows]
+    for name in metric_columns(spec):
+        text = _float_cells(values[name][rows]) if name in values else [""] * n
+        cells.append(["" if d else c for c, d in zip(text, diverged, strict=True)])
+    for name in ESTIMATES:
+        cells.append(_float_cells(values[name][rows]))
     cells.append(flags["tol"][rows].astype(int).tolist())
     cells.append(flags["ok"][rows].astype(int).tolist())
     status = metrics.status(model, {k: v[rows] for k, v in flags.items()})
