@@ -43,18 +43,21 @@ def test_optimum_beats_its_start_and_a_dense_sweep_of_the_same_run():
         progress=False,
     ).table
     inits = [s["init"]["t_phase"] for s in result.starts]
-    points = [0.5, result.best["t_phase"], *inits]
-    check = run_sweep(
+    assert inits[0] == 0.5  # the first start is init
+    points = list(dict.fromkeys([result.best["t_phase"], *inits]))  # distinct, as specs ask
+    speeds = run_sweep(
         parse_spec({"sweep": run, "vary": {"t_phase": {"values": points}}}), progress=False
     ).table["mean_speed"]
-    np.testing.assert_allclose(result.start_value, check[0], rtol=1e-10)
-    np.testing.assert_allclose(result.best_value, check[1], rtol=1e-10)
+    check = dict(zip(points, speeds, strict=True))
+    np.testing.assert_allclose(result.start_value, check[0.5], rtol=1e-10)
+    np.testing.assert_allclose(result.best_value, check[result.best["t_phase"]], rtol=1e-10)
     assert result.best_value >= np.max(grid["mean_speed"]) - 1e-3  # m/s, 0.25 % of the peak
     assert result.improvement == pytest.approx(result.best_value - result.start_value)
     assert result.improvement > 0.15  # m/s: 0.235 at the start, about 0.43 at the peak
-    for s, began in zip(result.starts, check[2:], strict=True):
+    for s in result.starts:
         assert s["status"] in ("converged", "max_iter")
-        assert s["objective"] >= began - 1e-12  # L-BFGS never ends below its start
+        # L-BFGS never ends below its start
+        assert s["objective"] >= check[s["init"]["t_phase"]] - 1e-12
         assert 0.25 < s["final"]["t_phase"] < 0.7
     # the step's error of the start's speed, against the run at dt / 64: within 15 %
     # (measured 4 %; at the best design, where the links touch their stroke stops, the

@@ -294,6 +294,11 @@ BAD_SPECS = [
         "unknown parameter 'k_E_hto' (did you mean 'k_E_hot'?)",
     ),
     ("[vary.k_E_hot]\nvalues = []", "vary.k_E_hot.values = [] is an empty range"),
+    (  # a repeated value would run its designs twice
+        "[vary.k_E_hot]\nvalues = [1.0, 2.0, 1.0]",
+        "vary.k_E_hot.values has 1.0 twice; allowed: distinct values",
+    ),
+    ("[vary.k_E_hot]\nvalues = [2, 2.0, 2]", "vary.k_E_hot.values has 2.0 3 times"),
     ("[vary.k_E_hot]\nlower = 5.0\nupper = 5.0\nnum = 3", "are reversed or equal"),
     ("[vary.k_E_hot]\nlower = 9.0\nupper = 5.0\nnum = 3", "lower = 9.0 and upper = 5.0"),
     ("[vary.k_E_hot]\nlower = 1.0\nupper = 5.0\nnum = 0", "vary.k_E_hot.num = 0 is not"),

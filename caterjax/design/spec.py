@@ -14,6 +14,7 @@ what is allowed, before anything is compiled.
 
 from __future__ import annotations
 
+import collections
 import dataclasses
 import math
 
@@ -114,7 +115,13 @@ def _axis(recipe, name: str, table, method: str) -> Axis:
             r.fail(f"{where}.values = [] is an empty range; allowed: a non-empty list")
         for i, v in enumerate(values):
             SpecReader(recipe, f"{where}.values", {str(i): v}, [str(i)]).get(str(i), float)
-        return Axis(name, values=tuple(float(v) for v in values))
+        values = tuple(float(v) for v in values)
+        counts = collections.Counter(values)  # a repeated value repeats its designs
+        repeated = next((v for v in values if counts[v] > 1), None)
+        if repeated is not None:
+            times = "twice" if counts[repeated] == 2 else f"{counts[repeated]} times"
+            r.fail(f"{where}.values has {repeated!r} {times}; allowed: distinct values")
+        return Axis(name, values=values)
     lower, upper = r.get("lower", float), r.get("upper", float)
     if not lower < upper:
         r.fail(
