@@ -274,6 +274,7 @@ BAD = [
         "optimize.objective = 't_90'",
     ),
     ("", "no [design.NAME] parameter given"),
+    ("n_segments = 3.0\n[design.b]\nupper = 1.0", "sweep.n_segments = 3.0 is not"),
     ("tol = -1.0\n[design.b]\nupper = 1.0", "sweep.tol = -1.0 is not allowed"),
     ("[optimize]\nctol = 1.5\n[design.b]\nupper = 1.0", "optimize.ctol = 1.5 is not"),
     (

@@ -419,6 +419,13 @@ def test_a_sweep_notes_the_designs_whose_phase_is_too_short(tmp_path, capsys):
         ),
         ('model = "crawl"\nt_end = 1.0\nn_segments = []', "zero designs"),
         ('model = "crawl"\nt_end = 1.0\nn_segments = 1001', "integers from 2 to 1000"),
+        (  # a count is an integer, as num and n are
+            'model = "crawl"\nt_end = 1.0\nn_segments = 2.0',
+            "sweep.n_segments = 2.0 is not allowed: integers from 2 to 1000",
+        ),
+        ('model = "crawl"\nt_end = 1.0\nn_segments = [2, 3.0]', "[2, 3.0] is not"),
+        ('model = "crawl"\nt_end = 1.0\nn_segments = true', "= True is not allowed"),
+        ('model = "crawl"\nt_end = 1.0\nn_segments = [true, 3]', "[True, 3] is not"),
         ('model = "crawl"\nt_end = 1.0\nmethod = "sobol"', "sweep.method = 'sobol'"),
         ('model = "crawl"\nt_end = 1.0\nmetric = "t_90"', "sweep.metric = 't_90' is not"),
         ('model = "lift"\nt_end = 1.0\nn_segments = 2', "not allowed for lift"),

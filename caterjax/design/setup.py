@@ -120,9 +120,12 @@ def read_setup(r: SpecReader) -> Setup:
         ns = ns if isinstance(ns, list) else [ns]
         if not ns:
             r.fail("sweep.n_segments = [] gives zero designs; allowed: a non-empty list")
+        integers = all(isinstance(n, int) for n in ns)  # not 2.0, as num and n refuse
         try:
             ns = [check_n_segments(n) for n in ns]
         except (InputError, TypeError, ValueError):
+            integers = False
+        if not integers:
             r.fail(
                 f"sweep.n_segments = {r.table['n_segments']!r} is not allowed:"
                 f" integers from 2 to {MAX_SEGMENTS} (or a list of them)"
