@@ -66,7 +66,7 @@ def test_t90_is_null_when_never_reached(tmp_path):
         (["crawl", "--set", "m=0.2,0.3,0.4"], "m has shape (3,)"),
         (["lift", "--set", "I=0"], "I = 0.0 is not allowed"),
         (["lift", "--set", "phi_s=-1"], "phi_s = -1.0 is not allowed"),
-        (["lift", "--set", "n_segments=3"], "n_segments is not allowed for lift"),
+        (["lift", "--set", "n_segments=3"], "n_segments in --set is not allowed for lift"),
         (["lift", "--set", "L_D_o=0.0005"], "L_D_o = 0.0005 m is not allowed"),
         (["lift", "--set", "M_max"], "write NAME=VALUE"),
         (["walk"], "invalid choice"),

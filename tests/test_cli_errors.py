@@ -160,7 +160,7 @@ def test_a_recipe_run_too_long_is_refused_while_loading(tmp_path, capsys):
         ),
         (
             'method = "lhs"\nn = 1000000000000\n[vary.M_max]\nlower = 1.0\nupper = 3.0',
-            "lhs of n = 1000000000000 = 1e+12 designs is not allowed",
+            "lhs of sweep.n = 1000000000000 = 1e+12 designs is not allowed",
         ),
         (
             'method = "grid"\n[vary.M_max]\nlower = 1.0\nupper = 3.0\nnum = 1000000000000',

@@ -261,14 +261,21 @@ def test_a_failed_start_is_not_reported_as_violating_a_constraint(
 BAD = [
     (
         "[design.k_E_hot]\ninit = 10.0\nlower = 20.0\nupper = 5.0",
-        "lower = 20.0 and upper = 5.0",
+        "design.k_E_hot.lower = 20.0 and design.k_E_hot.upper = 5.0 are reversed",
     ),
     (
         "[design.k_E_hot]\ninit = 60.0\nlower = 1.0\nupper = 50.0",
-        "init = 60.0 is not allowed",
+        "design.k_E_hot.init = 60.0 is not allowed: it must lie strictly between"
+        " design.k_E_hot.lower = 1.0 and design.k_E_hot.upper = 50.0",
     ),
     ("[design.k_E_hto]\ninit = 1.0", "unknown parameter 'k_E_hto'"),
-    ("[design.k_E_hot]\nlower = -5.0", "k_E_hot = -5.0 is not allowed"),
+    (
+        "[design.k_E_hot]\nlower = -5.0",
+        "design.k_E_hot.lower = -5.0 is not allowed: it must be >= 0 (finite) in N/m",
+    ),
+    ("[design.delta_C]\ninit = -0.1\nupper = 0.1", "design.delta_C.upper = 0.1 is not"),
+    ('preset = "papr"\n[design.b]\nupper = 1.0', "sweep.preset = 'papr' is not allowed"),
+    ("dt = 2.0\n[design.b]\nupper = 1.0", "sweep.dt = 2.0 s is not allowed: it must"),
     (
         '[optimize]\nobjective = "t_90"\n[design.b]\nupper = 1.0',
         "optimize.objective = 't_90'",
@@ -368,5 +375,5 @@ def test_constraints_are_read_enforced_and_reported():
     assert result.constraints[0]["holds"] == (result.best_metrics["slip_2"] <= 0.02)
     with pytest.raises(InputError, match="constraint.slip_9: 'slip_9' is not a metric"):
         parse_optimize_spec(dict(doc, constraint={"slip_9": {"upper": 1.0}}))
-    with pytest.raises(InputError, match="lower = 1.0 > upper = 0.0"):
+    with pytest.raises(InputError, match="slip_1.lower = 1.0 > constraint.slip_1.upper"):
         parse_optimize_spec(dict(doc, constraint={"slip_1": {"lower": 1.0, "upper": 0.0}}))

@@ -113,13 +113,16 @@ def test_fit_jacobian_is_the_chain_rule_of_the_masked_residuals():
 
 
 def test_bad_free_parameters_are_rejected():
-    with pytest.raises(cj.InputError, match="reversed"):
+    # each field named as the recipe or spec writes it: free.R_s.lower, design.X.init
+    with pytest.raises(cj.InputError, match="^free.R_s.lower = 5.0 and free.R_s.upper"):
         FreeParameter("R_s", 1.0, 5.0, 1.0).check()
-    with pytest.raises(cj.InputError, match="strictly between"):
+    with pytest.raises(cj.InputError, match="strictly between free.R_s.lower = 0.0 and"):
         FreeParameter("R_s", 6.0, 0.0, 5.0).check()
     # init would map onto a bound: the logistic's steps there are 3.8e292
-    with pytest.raises(cj.InputError, match=r"too far apart for init = -0.01.*3.8e\+292"):
-        FreeParameter("delta_C", -0.01, -1.7e308, 0.0).check()
+    with pytest.raises(
+        cj.InputError, match=r"apart for design.delta_C.init = -0.01.*3.8e\+292"
+    ):
+        FreeParameter("delta_C", -0.01, -1.7e308, 0.0).check("design")
     FreeParameter("delta_C", -0.01, -1e6, 0.0).check()  # wide, but init is resolved
     FreeParameter("k", 1e-6, 0.0, 1e4).check()  # near the lower bound: fine steps
 

@@ -300,9 +300,38 @@ BAD_SPECS = [
     ),
     ("[vary.k_E_hot]\nvalues = [2, 2.0, 2]", "vary.k_E_hot.values has 2.0 3 times"),
     ("[vary.k_E_hot]\nlower = 5.0\nupper = 5.0\nnum = 3", "are reversed or equal"),
-    ("[vary.k_E_hot]\nlower = 9.0\nupper = 5.0\nnum = 3", "lower = 9.0 and upper = 5.0"),
+    (
+        "[vary.k_E_hot]\nlower = 9.0\nupper = 5.0\nnum = 3",
+        "vary.k_E_hot.lower = 9.0 and vary.k_E_hot.upper = 5.0 are reversed",
+    ),
     ("[vary.k_E_hot]\nlower = 1.0\nupper = 5.0\nnum = 0", "vary.k_E_hot.num = 0 is not"),
-    ("[vary.k_E_hot]\nlower = -1.0\nupper = 5.0\nnum = 3", "k_E_hot = -1.0 is not allowed"),
+    (
+        "[vary.k_E_hot]\nlower = -1.0\nupper = 5.0\nnum = 3",
+        "vary.k_E_hot.lower = -1.0 is not allowed: it must be >= 0 (finite) in N/m",
+    ),
+    (  # a drawn design out of range is named by the bound that lets it in
+        'method = "lhs"\nn = 4\n[vary.delta_C]\nlower = -0.1\nupper = 0.1',
+        "vary.delta_C.upper = 0.1 is not allowed: it must be <= 0 (finite) in m",
+    ),
+    ("[vary.k_E_hot]\nvalues = [1.0, -3.0]", "vary.k_E_hot.values.1 = -3.0 is not"),
+    (
+        "[vary.k_E_hot]\nlower = 0.0\nupper = 5.0\nnum = 3\nlog = true",
+        "vary.k_E_hot.lower = 0.0 is not allowed with vary.k_E_hot.log = true",
+    ),
+    (
+        "[vary.k_E_hot]\nvalues = [1.0]\nnum = 3",
+        "vary.k_E_hot.values is allowed only alone and with sweep.method = 'grid'",
+    ),
+    ("[sweep.set]\nk_E_hot = -1.0", "sweep.set.k_E_hot = -1.0 is not allowed: it must be"),
+    ('method = "random"\nn = 2', "sweep.method = 'random' needs at least one [vary.NAME]"),
+    (
+        "[sweep.set]\nn_segments = 3",
+        "n_segments in sweep.set is not allowed: it is a static option of crawl",
+    ),
+    (
+        "[constraint.slip_1]\nlower = 2.0\nupper = 1.0",
+        "constraint.slip_1.lower = 2.0 > constraint.slip_1.upper = 1.0",
+    ),
     (
         "[vary.V]\nvalues = [9.0]",
         "vary.V is not allowed: it has no effect on this run (activation = 'instant')",
@@ -429,7 +458,36 @@ def test_a_sweep_notes_the_designs_whose_phase_is_too_short(tmp_path, capsys):
         ('model = "crawl"\nt_end = 1.0\nmethod = "sobol"', "sweep.method = 'sobol'"),
         ('model = "crawl"\nt_end = 1.0\nmetric = "t_90"', "sweep.metric = 't_90' is not"),
         ('model = "lift"\nt_end = 1.0\nn_segments = 2', "not allowed for lift"),
-        ('model = "crawl"\nt_end = 0.0', "t_end = 0.0 s is not allowed"),
+        (
+            f'model = "planar"\nt_end = 1.0\nprogramme = "{PROGRAMME}"\nn_segments = 3',
+            "is for 2 segments; allowed: one for sweep.n_segments = 3",
+        ),
+        ('model = "crawl"\nt_end = 0.0', "sweep.t_end = 0.0 s is not allowed"),
+        (
+            'model = "crawl"\nt_end = 1.0\ndt = 2.0',
+            "sweep.dt = 2.0 s is not allowed: it must be <= sweep.t_end = 1.0 s",
+        ),
+        (
+            'model = "crawl"\nt_end = 1e6\ndt = 1e-6',
+            "sweep.t_end = 1000000.0 s with sweep.dt = 1e-06 s would need 1e+12 steps",
+        ),
+        (
+            'model = "crawl"\nt_end = 1.0\nmetric_dt = 2.0',
+            "sweep.metric_dt = 2.0 s is not allowed: it must be > 0 and <= sweep.t_end",
+        ),
+        ('model = "crawl"\nt_end = 1.0\npreset = "papr"', "sweep.preset = 'papr' is not"),
+        (
+            'model = "crawl"\nt_end = 1.0\nactivation = "hot"',
+            "sweep.activation = 'hot' is not allowed",
+        ),
+        (
+            'model = "crawl"\nt_end = 1.0\nn = 2',
+            "sweep.n is allowed only with sweep.method",
+        ),
+        (
+            'model = "crawl"\nt_end = 1.0\nmethod = "random"\nn = 20000000',
+            "random of sweep.n = 20000000 = 2e+07 designs is not allowed",
+        ),
         ('model = "crawl"', "missing field 'sweep.t_end'"),
         ('model = "crawl"\nt_end = 1.0\ndt = "x"', "sweep.dt = 'x' is not allowed"),
         ('model = "crawl"\nt_end = 1.0\nactivation = 1', "sweep.activation = 1 is not"),

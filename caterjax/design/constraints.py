@@ -87,7 +87,10 @@ def read_constraints(reader_type, source, tables: dict, allowed: tuple[str, ...]
             name, r.get("lower", float, -math.inf), r.get("upper", float, math.inf)
         )
         if not c.lower <= c.upper:
-            r.fail(f"constraint.{name}: lower = {c.lower!r} > upper = {c.upper!r}")
+            r.fail(
+                f"constraint.{name}.lower = {c.lower!r} > constraint.{name}.upper ="
+                f" {c.upper!r}"
+            )
         out.append(c)
     return tuple(out)
 

@@ -88,8 +88,14 @@ def parse_optimize_spec(doc: dict, source: str = "<dict>") -> OptimizeSpec:
             param.check("design")
         except InputError as err:
             d.fail(str(err))
-        ends = [x for x in (param.lower, param.upper) if math.isfinite(x)]
-        setup.check_values(d, f"design.{name}", {name: np.array([param.init, *ends])})
+        given = {  # the design values checked, named as the spec writes them
+            f"design.{name}.{key}": getattr(param, key)
+            for key in ("init", "lower", "upper")
+            if math.isfinite(getattr(param, key))
+        }
+        setup.check_values(
+            d, f"design.{name}", {name: np.array([*given.values()])}, {name: given}
+        )
         free.append(param)
     settings = o.settings(
         SCALAR_OPTIMIZERS, optimizer="lbfgs", max_iter=50, ftol=1e-9, profile=False

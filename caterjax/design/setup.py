@@ -73,12 +73,27 @@ class Setup:
     def params_type(self):
         return self.model_type.params_type
 
-    def check_values(self, r: SpecReader, field: str, values: dict) -> None:
-        """Check design values (name -> (N,) array) against the allowed ranges."""
+    def check_values(
+        self, r: SpecReader, field: str, values: dict, given: dict | None = None
+    ) -> None:
+        """Check design values (name -> (N,) array) against the allowed ranges. One out
+        of its parameter's range is named as the field it came from: `given` maps a name
+        to {field: value} as the spec wrote them (a [vary] table's values or bounds),
+        by default {f"{field}.{name}": its values}."""
         params = self.base_params()
         for name in values:
             check_name(r, f"{field}.{name}", name, self)
-        try:
+        for name, value in values.items():
+            if self.params_type.first_bad(name, value) is None:
+                continue
+            for where, v in (given or {}).get(name, {f"{field}.{name}": value}).items():
+                bad = self.params_type.first_bad(name, v)
+                if bad is not None:
+                    r.fail(
+                        f"{where} = {bad!r} is not allowed: it must be"
+                        f" {self.params_type.allowed_text(name)}"
+                    )
+        try:  # the relations between parameters (a coil's D_o > d)
             self.with_values(params, {k: np.asarray(v) for k, v in values.items()}).check()
         except InputError as err:
             r.fail(f"{field}: {err}")
@@ -105,14 +120,14 @@ def read_setup(r: SpecReader) -> Setup:
     try:
         cls = registry.get(name, "sweep.model")
         preset_name = preset_name or next(iter(cls.presets()))
-        preset_activation = registry.preset(cls, preset_name)[1]
+        preset_activation = registry.preset(cls, preset_name, "sweep.preset")[1]
     except InputError as err:
         r.fail(str(err))
     activation = r.get("activation", str, preset_activation)
     try:
-        activation = check_activation(activation)
+        activation = check_activation(activation, "sweep.activation")
     except InputError as err:
-        r.fail(f"sweep: {err}")
+        r.fail(str(err))
     options = read_programme_option(r, cls, "sweep")
     if "n_segments" in cls.options:
         default_n = options["programme"].n_segments if options else 2
@@ -132,20 +147,28 @@ def read_setup(r: SpecReader) -> Setup:
             )
         if len(set(ns)) != len(ns):
             r.fail(f"sweep.n_segments = {ns} repeats a value; allowed: distinct integers")
+        if options:  # the programme is written for one number of segments
+            written = options["programme"].n_segments
+            for n in ns:
+                if n != written:
+                    r.fail(
+                        f"sweep.programme = {r.table['programme']!r} is for {written}"
+                        f" segments; allowed: one for sweep.n_segments = {n}"
+                    )
     else:
         if "n_segments" in r.table:
             r.fail(f"sweep.n_segments is not allowed for {cls.name}: it has one segment")
         ns = [cls.from_options(activation, **options).n_segments]
     dt, t_end = r.get("dt", float, cls.default_dt), r.get("t_end", float)
     try:  # (r.get's messages already name the spec: not wrapped again)
-        t_end, dt, _ = check_run(t_end, dt, 1)
+        t_end, dt, _ = check_run(t_end, dt, 1, where="sweep.")
     except InputError as err:
-        r.fail(f"sweep: {err}")
+        r.fail(str(err))
     metric_dt = r.get("metric_dt", float, METRIC_DT)
     if not 0 < metric_dt <= t_end:
         r.fail(
             f"sweep.metric_dt = {metric_dt!r} s is not allowed: it must be > 0 and <="
-            f" t_end = {t_end!r} s"
+            f" sweep.t_end = {t_end!r} s"
         )
     sets = r.get("set", dict, {})
     try:
@@ -167,9 +190,10 @@ def read_setup(r: SpecReader) -> Setup:
     k = metrics.save_every(dt, metric_dt)
     for n in ns:  # one design's saved samples must fit in memory
         try:
-            check_run(t_end, dt, k, sample_bytes(setup.model(n), setup.base_params()))
+            bytes_per_sample = sample_bytes(setup.model(n), setup.base_params())
+            check_run(t_end, dt, k, bytes_per_sample, where="sweep.")
         except InputError as err:
-            r.fail(f"sweep: {err}")
+            r.fail(str(err))
     return setup
 
 

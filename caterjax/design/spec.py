@@ -109,7 +109,7 @@ def _axis(recipe, name: str, table, method: str) -> Axis:
     log = r.get("log", bool, False)
     if "values" in table:
         if method != "grid" or any(k in table for k in ("lower", "upper", "num", "log")):
-            r.fail(f"{where}.values is allowed only alone and with method = 'grid'")
+            r.fail(f"{where}.values is allowed only alone and with sweep.method = 'grid'")
         values = r.get("values", list)
         if not values:
             r.fail(f"{where}.values = [] is an empty range; allowed: a non-empty list")
@@ -125,18 +125,21 @@ def _axis(recipe, name: str, table, method: str) -> Axis:
     lower, upper = r.get("lower", float), r.get("upper", float)
     if not lower < upper:
         r.fail(
-            f"{where}: lower = {lower!r} and upper = {upper!r} are reversed or equal"
-            " (an empty range); allowed: lower < upper"
+            f"{where}.lower = {lower!r} and {where}.upper = {upper!r} are reversed or"
+            " equal (an empty range); allowed: lower < upper"
         )
     if log and not lower > 0:
-        r.fail(f"{where}.lower = {lower!r} is not allowed with log = true: it must be > 0")
+        r.fail(
+            f"{where}.lower = {lower!r} is not allowed with {where}.log = true: it must"
+            " be > 0"
+        )
     if method == "grid":
         num = r.get("num", int)
         if num > MAX_DESIGNS:
             r.fail(f"{where}.num = {num!r} is not allowed: at most {MAX_DESIGNS:.0e}")
         return Axis(name, lower=lower, upper=upper, num=num, log=log)
     if "num" in table:
-        r.fail(f"{where}.num is allowed only with method = 'grid'; use sweep.n")
+        r.fail(f"{where}.num is allowed only with sweep.method = 'grid'; use sweep.n")
     return Axis(name, lower=lower, upper=upper, log=log)
 
 
@@ -208,16 +211,21 @@ def parse_spec(doc: dict, source: str = "<dict>") -> SweepSpec:
             r.fail(f"vary.{a.name} is also fixed in sweep.set; allowed: one of the two")
     if method == "grid":
         if "n" in r.table:
-            r.fail("sweep.n is allowed only with method = 'random' or 'lhs'")
+            r.fail("sweep.n is allowed only with sweep.method = 'random' or 'lhs'")
         n = None
     else:
         if not axes:
-            r.fail(f"method = {method!r} needs at least one [vary.NAME] with lower, upper")
+            r.fail(
+                f"sweep.method = {method!r} needs at least one [vary.NAME] with lower,"
+                " upper"
+            )
         n = r.get("n", int)
     designs = math.prod(a.count for a in axes) if method == "grid" else n
     total = designs * len(setup.n_segments)
     if total > MAX_DESIGNS:
-        shown = " x ".join(str(a.count) for a in axes) if method == "grid" else f"n = {n}"
+        shown = (
+            " x ".join(str(a.count) for a in axes) if method == "grid" else f"sweep.n = {n}"
+        )
         per = f" x {len(setup.n_segments)} n_segments" if len(setup.n_segments) > 1 else ""
         r.fail(
             f"{method} of {shown}{per} = {total:.3g} designs is not allowed: at most"
@@ -250,8 +258,18 @@ def parse_spec(doc: dict, source: str = "<dict>") -> SweepSpec:
         r.fail(problem)
     points = spec.points()
     if points:
-        setup.check_values(r, "vary", points)
+        setup.check_values(r, "vary", points, {a.name: _given(a) for a in axes})
     return spec
+
+
+def _given(axis: Axis) -> dict:
+    """An axis's numbers as the spec writes them, {field: value}: what a design value
+    out of the parameter's range is named by (one of them is, the range being an
+    interval)."""
+    where = f"vary.{axis.name}"
+    if axis.values is not None:
+        return {f"{where}.values.{i}": v for i, v in enumerate(axis.values)}
+    return {f"{where}.lower": axis.lower, f"{where}.upper": axis.upper}
 
 
 def check_dtype(field: str, value: str) -> str:

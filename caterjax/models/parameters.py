@@ -93,6 +93,20 @@ class ParamSet:
         field = cls.__dataclass_fields__[name]
         return dict(field.metadata, default=field.default)
 
+    @classmethod
+    def first_bad(cls, name: str, value) -> float | None:
+        """The first of `value` (a number or an array) that parameter `name` does not
+        allow (outside its range or not finite); None when it allows every one."""
+        arr = np.asarray(value, dtype=float)
+        bad = ~np.isfinite(arr) | _BAD[cls.info(name)["allowed"]](np.nan_to_num(arr))
+        return float(arr[bad][0]) if np.any(bad) else None
+
+    @classmethod
+    def allowed_text(cls, name: str) -> str:
+        """What parameter `name` must be, as messages say it: "> 0 (finite) in kg"."""
+        info = cls.info(name)
+        return f"{info['allowed']} (finite){' in ' + info['unit'] if info['unit'] else ''}"
+
     def replace(self, **changes):
         """A copy with some parameters changed; unknown names raise `InputError`."""
         for name in changes:
@@ -149,13 +163,11 @@ class ParamSet:
                     f"{name} has shape {arr.shape}; allowed: a scalar or one value per"
                     f" segment, shape ({n_segments},)"
                 )
-            bad = ~np.isfinite(arr) | _BAD[info["allowed"]](np.nan_to_num(arr))
-            if np.any(bad):
-                shown = arr if arr.ndim == 0 else arr[bad][0]
-                unit = info["unit"]
+            shown = self.first_bad(name, arr)
+            if shown is not None:
                 raise InputError(
-                    f"{name} = {float(shown)!r} is not allowed: it must be"
-                    f" {info['allowed']} (finite){' in ' + unit if unit else ''}"
+                    f"{name} = {shown!r} is not allowed: it must be"
+                    f" {self.allowed_text(name)}"
                 )
         for prefix in self.element_prefixes:
             d, d_o = getattr(self, prefix + "d"), getattr(self, prefix + "D_o")

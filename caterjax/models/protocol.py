@@ -29,11 +29,12 @@ from .state import State
 ACTIVATIONS = ("instant", "thermal")
 
 
-def check_activation(activation: str) -> str:
-    """Return activation; raise `InputError` unless it is one of ACTIVATIONS."""
+def check_activation(activation: str, field: str = "activation") -> str:
+    """Return activation; raise `InputError` (naming `field`) unless it is one of
+    ACTIVATIONS."""
     if activation not in ACTIVATIONS:
         raise InputError(
-            f"activation = {activation!r} is not allowed: choose one of"
+            f"{field} = {activation!r} is not allowed: choose one of"
             f" {', '.join(ACTIVATIONS)}{closest(str(activation), ACTIVATIONS)}"
         )
     return activation

@@ -55,18 +55,23 @@ def parameter_hint(name: str, model: type[Model]) -> str:
 
 def unknown_parameter(name: str, model: type[Model], where: str) -> InputError:
     """The error for a parameter name that `model` does not have, typed in `where`."""
+    if name in model.options:
+        return InputError(
+            f"{name} in {where} is not allowed: it is a static option of {model.name},"
+            " not a parameter"
+        )
     option_of = [m for m, cls in _MODELS.items() if name in cls.options]
     if option_of:
         return InputError(
-            f"{name} is not allowed for {model.name}: it is a static option of"
-            f" {' and '.join(option_of)} only"
+            f"{name} in {where} is not allowed for {model.name}: it is a static option"
+            f" of {' and '.join(option_of)} only"
         )
     return InputError(f"unknown parameter {name!r} in {where}{parameter_hint(name, model)}")
 
 
-def preset(model: type[Model] | str, name: str | None = None):
+def preset(model: type[Model] | str, name: str | None = None, field: str = "preset"):
     """(params, activation) of a named preset of `model` (a class or a registered
-    name; preset None: its first)."""
+    name; preset None: its first); InputError naming `field` for an unknown one."""
     if isinstance(model, str):
         model = get(model)
     presets = model.presets()
@@ -74,7 +79,7 @@ def preset(model: type[Model] | str, name: str | None = None):
         name = next(iter(presets))
     if name not in presets:
         raise InputError(
-            f"preset = {name!r} is not allowed: choose one of {', '.join(presets)}"
+            f"{field} = {name!r} is not allowed: choose one of {', '.join(presets)}"
             f"{closest(str(name), presets)}"
         )
     return presets[name]

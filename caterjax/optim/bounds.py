@@ -36,19 +36,18 @@ class FreeParameter:
 
     def check(self, where: str = "free") -> None:
         lo, hi, x0 = self.lower, self.upper, self.init
+        p = f"{where}.{self.name}"  # its table, as the recipe or spec writes it
         if not math.isfinite(x0):
-            raise InputError(
-                f"{where}.{self.name}.init = {x0!r} is not allowed: finite only"
-            )
+            raise InputError(f"{p}.init = {x0!r} is not allowed: finite only")
         if not lo < hi:
             raise InputError(
-                f"{where}.{self.name}: lower = {lo!r} and upper = {hi!r} are reversed or"
-                " equal; allowed: lower < upper"
+                f"{p}.lower = {lo!r} and {p}.upper = {hi!r} are reversed or equal;"
+                " allowed: lower < upper"
             )
         if not lo < x0 < hi:
             raise InputError(
-                f"{where}.{self.name}.init = {x0!r} is not allowed: it must lie strictly"
-                f" between lower = {lo!r} and upper = {hi!r}"
+                f"{p}.init = {x0!r} is not allowed: it must lie strictly between"
+                f" {p}.lower = {lo!r} and {p}.upper = {hi!r}"
             )
         # between two bounds a value moves in steps of about (upper - lower) eps: from
         # -1.7e308 to 0 they are 4e292, and init = -0.01 maps onto the bound itself
@@ -56,8 +55,8 @@ class FreeParameter:
         if not np.isfinite(z).all():
             step = 2 * half_span(lo, hi) * np.finfo(float).eps
             raise InputError(
-                f"{where}.{self.name}: lower = {lo!r} and upper = {hi!r} are too far"
-                f" apart for init = {x0!r}: between them a value moves in steps of"
+                f"{p}.lower = {lo!r} and {p}.upper = {hi!r} are too far apart for"
+                f" {p}.init = {x0!r}: between them a value moves in steps of"
                 f" {step:.2g}, and init falls on a bound; allowed: bounds closer"
                 " together, or one bound only"
             )

@@ -27,20 +27,24 @@ def _gb(n_bytes: float) -> str:
     return f"{n_bytes / 1e9:.3g} GB"
 
 
-def check_run(t_end, dt, save_every, bytes_per_sample: int = 0) -> tuple[float, float, int]:
+def check_run(
+    t_end, dt, save_every, bytes_per_sample: int = 0, where: str = ""
+) -> tuple[float, float, int]:
     """Check a run's horizon, step and save interval; return them as (float, float, int).
 
     Refuses a run of more than MAX_STEPS steps and, given the bytes of one saved sample
     (`bytes_per_sample`, all designs), one whose saved trajectory exceeds MAX_SAVED_BYTES.
+    Messages name t_end and dt after `where`, the table they are in ("sweep.").
     """
-    t_end = require_finite("t_end", t_end)
-    dt = require_finite("dt", dt)
+    t, d = f"{where}t_end", f"{where}dt"
+    t_end = require_finite(t, t_end)
+    dt = require_finite(d, dt)
     if t_end <= 0:
-        raise InputError(f"t_end = {t_end!r} s is not allowed: it must be > 0")
+        raise InputError(f"{t} = {t_end!r} s is not allowed: it must be > 0")
     if dt <= 0:
-        raise InputError(f"dt = {dt!r} s is not allowed: it must be > 0")
+        raise InputError(f"{d} = {dt!r} s is not allowed: it must be > 0")
     if dt > t_end:
-        raise InputError(f"dt = {dt!r} s is not allowed: it must be <= t_end = {t_end} s")
+        raise InputError(f"{d} = {dt!r} s is not allowed: it must be <= {t} = {t_end} s")
     if isinstance(save_every, bool) or int(save_every) != save_every or save_every < 1:
         raise InputError(
             f"save_every = {save_every!r} is not allowed: it must be an integer >= 1"
@@ -49,13 +53,13 @@ def check_run(t_end, dt, save_every, bytes_per_sample: int = 0) -> tuple[float, 
     # a float: never an overflow, inf at worst
     check_steps(
         t_end / dt,
-        f"t_end = {t_end!r} s with dt = {dt!r} s",
+        f"{t} = {t_end!r} s with {d} = {dt!r} s",
         "a larger dt or a shorter t_end",
     )
     need = (saved_samples(t_end, dt, save_every) + 1) * bytes_per_sample
     if need > MAX_SAVED_BYTES:
         raise InputError(
-            f"t_end = {t_end!r} s with dt = {dt!r} s (saving every {save_every} steps)"
+            f"{t} = {t_end!r} s with {d} = {dt!r} s (saving every {save_every} steps)"
             f" would need {_gb(need)} for the saved trajectory; allowed: at most"
             f" {_gb(MAX_SAVED_BYTES)} (a larger dt or save interval, a shorter t_end,"
             " fewer designs)"
