@@ -7,6 +7,7 @@ import json
 import types
 
 import numpy as np
+import short_phases
 
 from caterjax.inference.numerical_error import ExperimentError, NumericalError
 from caterjax.report.fit_report import numerics_lines, residual_lines
@@ -92,26 +93,13 @@ def test_a_planar_fit_draws_its_angle_and_height_columns(tmp_path):
     assert (out / "fit.png").read_bytes()[:4] == b"\x89PNG"
 
 
-FLICK = """
-n_segments = 2
-[[block]]
-  [[block.phase]]
-  name = "flick"
-  duration = 0.03
-  expanders = [1]
-  [[block.phase]]
-  duration = 0.5
-  magnets = [1, 2]
-"""
-
-
 def test_a_fit_notes_a_phase_too_short_at_the_fitted_values(tmp_path, capsys):
     """The model's notes on each experiment's run at the fitted values (a planar phase
     shorter than 5.9 w, docs/planar.md section 4) are printed as `note: ...` and listed
     in result.json's `notes`, as `simulate` does."""
     from caterjax.cli.main import main
 
-    (tmp_path / "flick.toml").write_text(FLICK)
+    (tmp_path / "flick.toml").write_text(short_phases.PROGRAMME)
     recipe = tmp_path / "r.toml"
     recipe.write_text(
         "[fit]\nstarts = 1\nprofile = false\nmax_iter = 2\n"

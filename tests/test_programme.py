@@ -11,6 +11,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+import short_phases
 
 from caterjax import load_recipe, load_spec
 from caterjax.cli.main import main
@@ -132,29 +133,13 @@ def test_errors_count_phases_from_1_across_blocks_as_phase_k_does(tmp_path):
         Programme((prog.phases[0], phase("x", 1.0, 3)), (0, 1))
 
 
-SHORT = """
-n_segments = 2
-[[block]]
-  [[block.phase]]
-  name = "flick"
-  duration = 0.03
-  expanders = [1]
-  [[block.phase]]
-  duration = 0.5
-  magnets = [1, 2]
-  [[block.phase]]
-  name = "late"
-  duration = 0.03
-"""
-
-
 def test_a_phase_shorter_than_the_smoothing_allows_is_noted(tmp_path):
     """A phase of d < 2 ln 19 w = 5.9 w (0.118 s at w = 20 ms) is smeared: what it alone
     switches peaks at tanh(d / 4w) < 90 % of full. Each such phase played before t_end
     gets a note naming it counted from 1 (as phase_k), its duration and w; phase_k,
     t_phase and w all count; no note is an error."""
     path = tmp_path / "p.toml"
-    path.write_text(SHORT)
+    path.write_text(short_phases.PROGRAMME)
     model = PlanarModel(programme=load_programme(path))
     p = PlanarParams()
     assert math.isclose(SHORT_PHASE_WIDTHS, 2 * math.log(19), rel_tol=1e-15)
@@ -185,7 +170,7 @@ def test_the_notes_of_many_designs_are_those_of_each(tmp_path):
     before t_end (phase 3 after 0.03 + 0.5 s at t_phase 1), with the numbers as ranges
     over them."""
     path = tmp_path / "p.toml"
-    path.write_text(SHORT)
+    path.write_text(short_phases.PROGRAMME)
     model = PlanarModel(programme=load_programme(path))
     rng = np.random.default_rng(1)
     n = 400
@@ -211,7 +196,7 @@ def test_the_notes_of_many_designs_are_those_of_each(tmp_path):
 
 def test_simulate_prints_and_lists_the_notes(tmp_path, capsys):
     path = tmp_path / "p.toml"
-    path.write_text(SHORT)
+    path.write_text(short_phases.PROGRAMME)
     out = tmp_path / "run"
     args = ["simulate", "planar", "--programme", str(path), "--t-end", "0.05"]
     assert main([*args, "--out", str(out)]) == 0

@@ -16,6 +16,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+import short_phases
 
 import caterjax as cj
 from caterjax.cli.main import main
@@ -389,26 +390,13 @@ def test_a_phase_beyond_the_programme_is_refused_as_set_refuses_it(
     assert load_spec(_write(tmp_path, text.replace(name, "phase_6"), "six.toml"))
 
 
-FLICK = """
-n_segments = 2
-[[block]]
-  [[block.phase]]
-  name = "flick"
-  duration = 0.03
-  expanders = [1]
-  [[block.phase]]
-  duration = 0.5
-  magnets = [1, 2]
-"""
-
-
 def test_a_sweep_notes_the_designs_whose_phase_is_too_short(tmp_path, capsys):
     """A planar phase shorter than 5.9 w (0.118 s at w = 20 ms) is smeared: `simulate`
     notes it (docs/planar.md section 4), and so does a sweep, once, before its first
     chunk, with how many designs the note applies to (sweep.json `notes`). The
     duration is t_phase x phase_1, so 0.05 s at t_phase 1 and 2 (0.1 s) are short,
     0.2 s at either is not: 2 of the 4 designs, as run_notes says design by design."""
-    (tmp_path / "flick.toml").write_text(FLICK)
+    (tmp_path / "flick.toml").write_text(short_phases.PROGRAMME)
     spec = _write(
         tmp_path,
         '[sweep]\nmodel = "planar"\nprogramme = "flick.toml"\nt_end = 0.02\n'
