@@ -152,6 +152,24 @@ def test_outer_coil_diameter_must_exceed_wire_diameter(model, changes, fragments
     raises_before_compiling(model, params, *fragments, "must exceed")
 
 
+@pytest.mark.parametrize(
+    ("changes", "fragments"),
+    [  # per-design arrays (a sweep's or an optimisation's values): the first failing
+        # design is named, not the largest values (until 2026-12-24: E_D_o = 0.03 m)
+        (dict(E_D_o=np.array([1e-3, 3e-2])), ("E_D_o = 0.001 m", "E_d = 0.002 m")),
+        (
+            dict(E_D_o=np.array([3e-2, 3e-3]), E_d=np.array([1e-3, 4e-3])),
+            ("E_D_o = 0.003 m", "E_d = 0.004 m"),
+        ),
+    ],
+)
+def test_coil_relation_names_a_failing_design(changes, fragments):
+    with pytest.raises(InputError, match="must exceed") as info:
+        CrawlParams().replace(**changes).check()
+    for fragment in fragments:
+        assert fragment in str(info.value)
+
+
 def test_params_of_the_other_model_are_refused():
     raises_before_compiling(CRAWL, LiftParams(), "LiftParams", "CrawlParams")
     raises_before_compiling(LIFT, CrawlParams(), "CrawlParams", "LiftParams")

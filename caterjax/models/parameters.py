@@ -172,11 +172,17 @@ class ParamSet:
         for prefix in self.element_prefixes:
             d, d_o = getattr(self, prefix + "d"), getattr(self, prefix + "D_o")
             traced = isinstance(d_o, jax.core.Tracer) or isinstance(d, jax.core.Tracer)
-            if not traced and np.any(np.asarray(d_o) <= np.asarray(d)):
+            if traced:
+                continue
+            # per-design arrays: name the first pair that fails, not the largest values
+            d_o, d = np.broadcast_arrays(np.asarray(d_o, float), np.asarray(d, float))
+            bad = d_o <= d
+            if np.any(bad):
+                i = np.flatnonzero(bad)[0]  # the first such design
                 raise InputError(
-                    f"{prefix}D_o = {float(np.max(d_o))!r} m is not allowed: the outer"
-                    f" coil diameter must exceed the wire diameter {prefix}d ="
-                    f" {float(np.max(d))!r} m"
+                    f"{prefix}D_o = {float(d_o.reshape(-1)[i])!r} m is not allowed: the"
+                    " outer coil diameter must exceed the wire diameter"
+                    f" {prefix}d = {float(d.reshape(-1)[i])!r} m"
                 )
         self.check_relations()
 
