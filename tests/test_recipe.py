@@ -133,7 +133,7 @@ def _run(tmp_path, capsys, recipe_text, trace_text=GOOD_TRACE):
         ),
         (('model = "lift"', 'model = "lifts"'), ["model", "crawl, lift"]),
         (('type = "trace"', 'type = "curve"'), ["type", "curve"]),
-        (("t_end = 2.0", "t_end = -2.0"), ["t_end", "> 0"]),
+        (("t_end = 2.0", "t_end = -2.0"), ["experiment[0].t_end = -2.0 s", "> 0"]),
         (("t_end = 2.0", "t_end = nan"), ["experiment[0].t_end = nan", "finite"]),
         (("t_end = 2.0", 't_end = "2"'), ["experiment[0].t_end = '2'", "a number"]),
         (("t_end = 2.0", "t_end = 2.0\ndt = nan"), ["experiment[0].dt = nan", "finite"]),
@@ -141,7 +141,10 @@ def _run(tmp_path, capsys, recipe_text, trace_text=GOOD_TRACE):
             ("t_end = 2.0", 't_end = 2.0\nscheme = "exact"'),
             ["experiment[0].scheme = 'exact'", "did you mean 'exact_flow'"],
         ),
-        (('name = "e"', 'name = "e"\nset = { m = -1.0 }'), ["m = -1.0", "> 0"]),
+        (
+            ('name = "e"', 'name = "e"\nset = { m = -1.0 }'),
+            ["experiment[0].set.m = -1.0 is not allowed: it must be > 0 (finite) in kg"],
+        ),
         (  # the supply voltage of an instant lift: refused, not silently ignored
             ('name = "e"', 'name = "e"\nset = { V = 9.0 }'),
             ["experiment[0].set.V is not allowed: it has no effect", "'instant'"],
@@ -155,11 +158,19 @@ def _run(tmp_path, capsys, recipe_text, trace_text=GOOD_TRACE):
         (("t_end = 2.0", 't_end = 2.0\ntol = "1e-3"'), ["tol", "number"]),
         (  # 6.7e7 steps, 1.3e8 at the half step the step's error runs
             ("t_end = 2.0", "t_end = 2.0\ndt = 3e-8"),
-            ["experiment[0]: a fit also runs it at half its step", "1.33e+08 steps"],
+            [
+                "a fit also runs experiment[0] at half its step",
+                "experiment[0].t_end = 2.0 s with experiment[0].dt / 2 = 1.5e-08 s",
+                "1.33e+08 steps",
+            ],
         ),
         (  # 4e6 steps; a tol may ask for 16x that, the step's error for 32x: 1.28e8
             ("t_end = 2.0", "t_end = 2.0\ndt = 5e-7\ntol = 1e-3"),
-            ["with a tol, a fit may run it at dt / 32", "1.28e+08 steps"],
+            [
+                "with experiment[0].tol, a fit may run experiment[0] at dt / 32",
+                "experiment[0].dt / 32 = 1.5625e-08 s",
+                "1.28e+08 steps",
+            ],
         ),
         (("title", "titel"), ["titel", "did you mean 'title'"]),
         (
@@ -168,7 +179,7 @@ def _run(tmp_path, capsys, recipe_text, trace_text=GOOD_TRACE):
         ),
         (
             ('title = "test"', 'title = "test"\n[fit]\nstarts = 1\nscreen = 9'),
-            ["starts >= 2"],
+            ["with fit.starts >= 2", "max(1, fit.starts - 1)"],
         ),
         (
             ('title = "test"', 'title = "test"\n[fit]\nstarts = 8\nscreen = 3'),
@@ -183,22 +194,179 @@ def test_recipe_errors(tmp_path, capsys, change, expected):
     assert err.count("r.toml") <= 1, err  # the recipe is named once at most
 
 
+# found 2026-12-24: these named the table, then the bare field ("experiment[0]: t_end =
+# -2.0 s ...", "experiment[0]: preset = ...", "measurement[0]: column 'x9' ...") or named
+# a trace's time offset as a free parameter the recipe does not write
+# ("free.time_offset.e.init = ...")
+POINT = '[[measurement]]\ntype = "point"\ncolumn = "phi"\ntime = 1.0\nvalue = 0.5\n'
+
+
+@pytest.mark.parametrize(
+    ("change", "expected"),
+    [
+        (("t_end = 2.0", "t_end = 2.0\ndt = -1.0"), "experiment[0].dt = -1.0 s is not"),
+        (
+            ("t_end = 2.0", "t_end = 2.0\ndt = 5.0"),
+            "experiment[0].dt = 5.0 s is not allowed: it must be <= experiment[0].t_end"
+            " = 2.0 s",
+        ),
+        (
+            ("t_end = 2.0", "t_end = 2.0\ndt = 1e-9"),
+            "experiment[0].t_end = 2.0 s with experiment[0].dt = 1e-09 s would need",
+        ),
+        (
+            ("t_end = 2.0", 't_end = 2.0\npreset = "papr"'),
+            "experiment[0].preset = 'papr' is not allowed: choose one of paper",
+        ),
+        (
+            ("t_end = 2.0", 't_end = 2.0\nactivation = "hot"'),
+            "experiment[0].activation = 'hot' is not allowed: choose one of instant",
+        ),
+        (  # a relation between parameters: named by the table the values are in
+            ("t_end = 2.0", 't_end = 2.0\nactivation = "thermal"\nset = { L_d = 7e-3 }'),
+            "experiment[0].set: L_D_o = 0.0065 m is not allowed: the outer coil diameter",
+        ),
+        (
+            ("t_end = 2.0", "t_end = 2.0\nset = { m = 1e300, R = 1e300 }"),
+            "experiment[0].set: I = m R^2 = inf kg m^2",
+        ),
+        (
+            ("[free.M_max]", "[free.M_maxx]"),
+            "free.M_maxx: 'M_maxx' is not a parameter of any experiment's model",
+        ),
+        (
+            ('columns = ["phi"]', 'columns = ["phi"]\nsigma = -1.0'),
+            "measurement[0].sigma = -1.0 is not allowed: it must be > 0",
+        ),
+        (
+            ('columns = ["phi"]', 'columns = ["phi"]\nsigma = 1e-300'),
+            "measurement[0].sigma = 1e-300 is not allowed with phi = 0.0 at t = 0.0 s in"
+            " trace.csv",
+        ),
+        (
+            ("t_end = 2.0", "t_end = 0.8"),
+            "measurement[0]: trace trace.csv has phi at t = 0.0 to 1.0 s, outside the run"
+            " of experiment[0]; allowed: 0 to experiment[0].t_end = 0.8 s (or a"
+            " measurement[0].time_offset)",
+        ),
+        (
+            ('columns = ["phi"]', 'columns = ["phi"]\ntime_offset = { init = 1.0 }'),
+            "missing field 'measurement[0].time_offset.lower'",
+        ),
+        (
+            (
+                'columns = ["phi"]',
+                'columns = ["phi"]\ntime_offset = {init = 0.9, lower = -0.1, upper = 0.5}',
+            ),
+            "measurement[0].time_offset.init = 0.9 is not allowed: it must lie strictly"
+            " between measurement[0].time_offset.lower = -0.1 and"
+            " measurement[0].time_offset.upper = 0.5",
+        ),
+        (
+            (
+                'columns = ["phi"]',
+                'columns = ["phi"]\ntime_offset = { lower = 0.5, upper = -0.5 }',
+            ),
+            "measurement[0].time_offset.lower = 0.5 and measurement[0].time_offset.upper"
+            " = -0.5 are reversed",
+        ),
+        (
+            (
+                'columns = ["phi"]',
+                'columns = ["phi"]\ntime_offset = { lower = -1.5, upper = 0.5 }',
+            ),
+            "measurement[0].time_offset.lower = -1.5 s puts the last sample t = 1.0 s at"
+            " model time 2.5 s, past experiment[0].t_end = 2.0 s; allowed:"
+            " experiment[0].t_end >= last data time - measurement[0].time_offset.lower",
+        ),
+        (
+            (
+                "[[measurement]]",
+                POINT.replace('"phi"', '"x9"') + "sigma = 0.1\n[[measurement]]",
+            ),
+            "measurement[0].column = 'x9' is not a column of the lift model of"
+            " experiment[0] (instant activation); allowed: phi, omega",
+        ),
+        (
+            (
+                "[[measurement]]",
+                POINT.replace("1.0", "3.0") + "sigma = 0.1\n[[measurement]]",
+            ),
+            "measurement[0].time = 3.0 s is outside the run of experiment[0]; allowed: 0"
+            " to experiment[0].t_end = 2.0 s",
+        ),
+        (
+            (
+                "[[measurement]]",
+                '[[measurement]]\ntype = "event"\ncolumn = "omega"\nlevel = 1.0\n'
+                "value = 1.0\nsigma = 0.1\n[[measurement]]",
+            ),
+            "measurement[0].column = 'omega' is not allowed for an event time; allowed:"
+            " phi",
+        ),
+    ],
+)
+def test_recipe_messages_name_each_field_as_the_recipe_writes_it(
+    tmp_path, capsys, change, expected
+):
+    err = _run(tmp_path, capsys, LIFT_RECIPE.replace(*change))
+    assert expected in err, err
+    assert err.count("r.toml") == 1, err
+
+
+@pytest.mark.parametrize(
+    ("experiment", "expected"),
+    [
+        (
+            "n_segments = 1",
+            "experiment[0].n_segments = 1 is not allowed: it must be an integer >= 2",
+        ),
+        (
+            'programme = "prog.toml"\nn_segments = 3',
+            "experiment[0].programme = 'prog.toml' is for 2 segments; allowed: one for"
+            " experiment[0].n_segments = 3",
+        ),
+    ],
+)
+def test_a_recipes_static_options_are_named_with_their_table(
+    tmp_path, capsys, experiment, expected
+):
+    (tmp_path / "prog.toml").write_text(
+        (ROOT / "programmes" / "crawl_lift_roll.toml").read_text()
+    )
+    text = (
+        '[free.k_E_hot]\ninit = 10.0\n[[experiment]]\nname = "e"\nmodel = "planar"\n'
+        f"t_end = 2.0\n{experiment}\n{POINT.replace('phi', 'x1')}sigma = 0.1\n"
+    )
+    err = _run(tmp_path, capsys, text)
+    assert expected in err, err
+
+
 @pytest.mark.parametrize(
     ("sigma", "expected"),
-    [("0.0", "sigma = 0.0 is not allowed: it must be > 0"), ("1e-300", "would overflow")],
+    [
+        ("0.0", "measurement[0].sigma = 0.0 is not allowed: it must be > 0"),
+        (
+            "1e-300",
+            "measurement[0].sigma = 1e-300 is not allowed with measurement[0].value = 0.5:"
+            " the normalised residual (model - value) / sigma would overflow",
+        ),
+    ],
 )
-def test_a_point_measurement_without_a_label_is_named_once(
-    tmp_path, capsys, sigma, expected
+@pytest.mark.parametrize("label", ["", 'label = "angle"\n'])
+def test_a_point_measurements_sigma_is_named_as_its_field(
+    tmp_path, capsys, sigma, expected, label
 ):
-    """The error names the measurement once (its default label is its table's name)
-    and shows sigma as a number."""
+    """The error names the field as the recipe writes it, with or without a label (until
+    2026-12-24 'measurement[0] (point): sigma = 0.0 ...', or 'measurement[0]: angle:
+    sigma = ...'), and shows sigma as a number."""
     point = (
         '[[measurement]]\ntype = "point"\ncolumn = "phi"\ntime = 1.0\nvalue = 0.5\n'
-        f"sigma = {sigma}\n"
+        f"sigma = {sigma}\n{label}"
     )
     text = LIFT_RECIPE[: LIFT_RECIPE.index("[[measurement]]")] + point
     err = _run(tmp_path, capsys, text)
-    assert expected in err and err.count("measurement[0]") == 1, err
+    assert expected in err and "(point)" not in err and "angle" not in err, err
     assert "np.float64" not in err
 
 
@@ -214,11 +382,19 @@ def test_a_point_measurement_without_a_label_is_named_once(
         # z = -inf and a "converged" fit with chi^2 = inf
         (
             "t [s],phi [rad],sigma_phi [rad]\n0.0,0.0,0.01\n0.5,0.3,1e-300\n",
-            ["sigma = 1e-300", "would overflow", "sigma >= 1e-100"],
+            [
+                "measurement[0]: at t = 0.5 s in trace.csv, sigma_phi = 1e-300 is not"
+                " allowed with phi = 0.3",
+                "would overflow",
+                "sigma >= 1e-100",
+            ],
         ),
         (
             "t [s],phi [rad],sigma_phi [rad]\n0.0,0.0,0.01\n0.5,1e300,0.01\n",
-            ["value 1e+300", "|value| <= 1e+100 sigma"],
+            [
+                "sigma_phi = 0.01 is not allowed with phi = 1e+300",
+                "|value| <= 1e+100 sigma",
+            ],
         ),
     ],
 )

@@ -19,7 +19,8 @@ from ..inference.measurements import (
 )
 from ..inference.problem import Problem
 from ..models import registry
-from ..models.protocol import check_used, unused_problem
+from ..models.gait import check_n_segments
+from ..models.protocol import check_activation, check_used, unused_problem
 from ..optim.bounds import FreeParameter, default_bounds
 from ..optim.engine import OPTIMIZER_KEYS, Settings
 from ..solvers.run_limits import check_run, sample_bytes
@@ -60,31 +61,60 @@ def _experiment(recipe, index, table) -> Experiment:
         if key not in names:
             r.fail(str(registry.unknown_parameter(key, cls, r.path("set"))))
         values[key] = TableReader(recipe, r.path("set"), sets, names).get(key, float)
+        bad = cls.params_type.first_bad(key, values[key])
+        if bad is not None:
+            r.fail(
+                f"{r.path('set')}.{key} = {bad!r} is not allowed: it must be"
+                f" {cls.params_type.allowed_text(key)}"
+            )
     options = {}
     if "n_segments" in table:
         if "n_segments" not in cls.options:
             r.fail(
                 f"{r.path('n_segments')} is not allowed for {cls.name}: it has one segment"
             )
-        options["n_segments"] = r.get("n_segments", int)
+        try:
+            n = check_n_segments(r.get("n_segments", int), r.path("n_segments"))
+        except InputError as err:
+            r.fail(str(err))
+        options["n_segments"] = n
     options.update(read_programme_option(r, cls, r.where))
+    if "programme" in options and "n_segments" in options:  # written for one number
+        written = options["programme"].n_segments
+        if written != options["n_segments"]:
+            r.fail(
+                f"{r.path('programme')} = {table['programme']!r} is for {written}"
+                f" segments; allowed: one for {r.path('n_segments')} ="
+                f" {options['n_segments']}"
+            )
     # read before the try below: their messages name the recipe and the field already
     preset, activation = r.get("preset", str, None), r.get("activation", str, None)
-    t_end, dt = r.get("t_end", float), r.get("dt", float, None)
     try:
+        if preset is not None:
+            registry.preset(cls, preset, r.path("preset"))
+        if activation is not None:
+            check_activation(activation, r.path("activation"))
+    except InputError as err:
+        r.fail(str(err))
+    t_end, dt = r.get("t_end", float), r.get("dt", float, None)
+    try:  # what is left to refuse: a model's own checks of its options
         model, params = registry.build(
-            cls.name,
-            preset_name=preset,
-            activation=activation,
-            options=options,
-            values=values,
-            where=r.path("set"),
+            cls.name, preset_name=preset, activation=activation, options=options
         )
-        dt = model.default_dt if dt is None else dt
-        t_end, dt, _ = check_run(t_end, dt, 1)
-        check_run(t_end, dt, 1, sample_bytes(model, params))  # fits in memory
     except InputError as err:
         r.fail(f"{r.where}: {err}")
+    try:  # the values' ranges are checked above: the relations between them
+        params = cls.with_values(params, values)
+        params.check(model.n_segments)
+    except InputError as err:
+        r.fail(f"{r.path('set')}: {err}")
+    dt = model.default_dt if dt is None else dt
+    try:
+        t_end, dt, _ = check_run(t_end, dt, 1, where=f"{r.where}.")
+        # fits in memory
+        check_run(t_end, dt, 1, sample_bytes(model, params), where=f"{r.where}.")
+    except InputError as err:
+        r.fail(str(err))
     try:
         check_used(values, model, r.path("set") + ".")
     except InputError as err:
@@ -103,17 +133,21 @@ def _experiment(recipe, index, table) -> Experiment:
     # the fit's step error runs the experiment at half its step; a tol may divide it by
     # 2^MAX_REFINEMENTS, and the analysis then saves every step
     halvings = MAX_REFINEMENTS if tol is not None else 0
+    where, dt_field = f"{r.where}.", r.path("dt")
     try:
-        check_run(t_end, dt / 2 ** (halvings + 1), 1)
-        check_run(t_end, dt / 2**halvings, 1, sample_bytes(model, params))
+        finest = 2 ** (halvings + 1)
+        check_run(t_end, dt / finest, 1, where=where, step=f"{dt_field} / {finest}")
+        saved = sample_bytes(model, params)
+        step = f"{dt_field} / {2**halvings}" if halvings else None
+        check_run(t_end, dt / 2**halvings, 1, saved, where=where, step=step)
     except InputError as err:
         why = (
-            f"with a tol, a fit may run it at dt / {2 ** (halvings + 1)} ({halvings}"
-            " halvings, then half that step for the step's error)"
+            f"with {r.path('tol')}, a fit may run {r.where} at dt / {finest}"
+            f" ({halvings} halvings, then half that step for the step's error)"
             if tol is not None
-            else "a fit also runs it at half its step (the step's error)"
+            else f"a fit also runs {r.where} at half its step (the step's error)"
         )
-        r.fail(f"{r.where}: {why}: {err}")
+        r.fail(f"{why}: {err}")
     return Experiment(name, model, params, t_end, dt, scheme, tol, tuple(values))
 
 
@@ -123,9 +157,11 @@ def _screen(f: TableReader, starts: int) -> int:
     low = max(1, starts - 1)
     integer = isinstance(screen, int) and not isinstance(screen, bool)
     if not integer or (screen != 0 and not (starts >= 2 and low <= screen <= MAX_SCREEN)):
+        starts_field = f.path("starts")
         f.fail(
             f"{f.path('screen')} = {screen!r} is not allowed: 0 (no screening) or, with"
-            f" starts >= 2, an integer from max(1, starts - 1) = {low} to {MAX_SCREEN}"
+            f" {starts_field} >= 2, an integer from max(1, {starts_field} - 1) = {low} to"
+            f" {MAX_SCREEN}"
         )
     return screen
 
@@ -195,8 +231,8 @@ def _prior(r: TableReader, name: str, lower: float, upper: float):
         )
     if kind == "lognormal" and lower < 0:
         r.fail(
-            f"{field}: a lognormal prior needs {name} > 0; allowed: lower >= 0 (it is"
-            f" {lower:g})"
+            f"{field}: a lognormal prior needs {name} > 0; allowed: {r.path('lower')} >= 0"
+            f" (it is {lower:g})"
         )
     return (kind, float(pair[0]), float(pair[1]))
 
@@ -231,7 +267,7 @@ def load_recipe(path) -> tuple[Problem, Settings, dict]:
         if not owners:
             names = sorted({n for e in experiments.values() for n in e.params.names()})
             r.fail(
-                f"free parameter {name!r} is not a parameter of any experiment"
+                f"free.{name}: {name!r} is not a parameter of any experiment's model"
                 f"{closest(name, names)}"
             )
         if all(unused_problem(e.model, name, "") for e in owners):

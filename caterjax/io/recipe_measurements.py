@@ -13,6 +13,7 @@ from ..errors import InputError, closest
 from ..inference.measurements import (
     HUBER_K,
     LOSSES,
+    Z_MAX,
     EventTime,
     PointValue,
     TraceMeasurement,
@@ -63,9 +64,9 @@ def _trace_extras(r, where, exp_name, experiments, nuisance) -> dict:
             name, o.get("init", float, 0.0), o.get("lower", float), o.get("upper", float)
         )
         try:
-            param.check()
+            param.check(field=o.where)
         except InputError as err:
-            o.fail(f"{o.where}: {err}")
+            o.fail(str(err))
         if name in nuisance and nuisance[name] != param:
             o.fail(
                 f"{o.where} differs from another trace's time_offset of experiment"
@@ -89,6 +90,66 @@ def _trace_extras(r, where, exp_name, experiments, nuisance) -> dict:
         r.fail(f"{r.path(key)} = {k!r} is not allowed: it must be > 0")
     extras.update(loss=loss, loss_k=k if loss != "l2" else 0.0)
     return extras
+
+
+def _exp_field(experiments: dict, name: str) -> str:
+    """An experiment's table as the recipe writes it: experiment[i]."""
+    return f"experiment[{list(experiments).index(name)}]"
+
+
+def _check_column(r, shown: str, name: str, exp, exp_field: str, event=False) -> None:
+    """A measured column `name` must be one of the experiment's model (an event time's:
+    a coordinate); `shown` names it as the recipe writes it ("measurement[0].column =
+    'x1'")."""
+    cols = exp.model.columns()
+    allowed = cols["q"] if event else cols["q"] + cols["v"] + cols["T"]
+    if name in allowed:
+        return
+    model = f"the {exp.model.name} model of {exp_field}"
+    if event:
+        r.fail(
+            f"{shown} is not allowed for an event time; allowed: {', '.join(allowed)}"
+            f" (the coordinates of {model})"
+        )
+    r.fail(
+        f"{shown} is not a column of {model} ({exp.model.activation} activation)"
+        f"{closest(name, allowed)}; allowed: {', '.join(allowed)}"
+    )
+
+
+OVERFLOW = (
+    "the normalised residual (model - value) / sigma would overflow; allowed: sigma >="
+    f" {1 / Z_MAX:g} and |value| <= {Z_MAX:g} sigma"
+)
+
+
+def _first_bad_sigma(sigma, values) -> tuple[int, bool] | None:
+    """(index, overflows) of the first sigma (broadcast with the data `values`) that is
+    not > 0 (overflows False) or so small beside its value that the normalised
+    residual overflows (True); None when every one is allowed. The recipe's own check
+    of what `validate` checks, so that its messages name the recipe's fields."""
+    sigma, values = np.broadcast_arrays(
+        np.ravel(np.asarray(sigma, dtype=float)), np.ravel(np.asarray(values, float))
+    )
+    with np.errstate(invalid="ignore", over="ignore"):
+        for overflows, bad in (
+            (False, ~(np.isfinite(sigma) & (sigma > 0))),
+            (True, (sigma < 1 / Z_MAX) | (np.abs(values) > Z_MAX * sigma)),
+        ):
+            if np.any(bad):
+                return int(np.flatnonzero(bad)[0]), overflows
+    return None
+
+
+def _check_scalar_sigma(r, sigma: float, value: float) -> None:
+    """An event's or point's sigma beside its value, named as the recipe writes them."""
+    bad = _first_bad_sigma(sigma, value)
+    if bad is not None:
+        why = f" with {r.path('value')} = {value!r}" if bad[1] else ""
+        r.fail(
+            f"{r.path('sigma')} = {sigma!r} is not allowed{why}:"
+            f" {OVERFLOW if bad[1] else 'it must be > 0'}"
+        )
 
 
 def _columns(r: TableReader) -> list[str] | None:
@@ -145,6 +206,7 @@ def read_measurement(recipe, index, table, experiments: dict, nuisance: dict) ->
             f"{r.path('experiment')} = {exp_name!r} is not defined"
             f"{closest(exp_name, experiments)}; allowed: {', '.join(experiments)}"
         )
+    exp, exp_field = experiments[exp_name], _exp_field(experiments, exp_name)
     label = r.get("label", str, f"{where} ({kind})")
     source = r.get("source", str, "")
     if source and kind != "trace":  # a trace's provenance is its file
@@ -157,27 +219,23 @@ def read_measurement(recipe, index, table, experiments: dict, nuisance: dict) ->
             if "level" in table
             else math.radians(r.get("level_deg", float))
         )
-        items = [
-            EventTime(
-                exp_name,
-                r.get("column", str),
-                level,
-                r.get("value", float),
-                r.get("sigma", float),
-                label,
-            )
-        ]
+        col = r.get("column", str)
+        _check_column(r, f"{r.path('column')} = {col!r}", col, exp, exp_field, True)
+        value, sigma = r.get("value", float), r.get("sigma", float)
+        _check_scalar_sigma(r, sigma, value)
+        items = [EventTime(exp_name, col, level, value, sigma, label)]
     elif kind == "point":
-        items = [
-            PointValue(
-                exp_name,
-                r.get("column", str),
-                r.get("time", float),
-                r.get("value", float),
-                r.get("sigma", float),
-                label,
+        col = r.get("column", str)
+        _check_column(r, f"{r.path('column')} = {col!r}", col, exp, exp_field)
+        time = r.get("time", float)
+        if not 0 <= time <= exp.t_end * (1 + 1e-12):
+            r.fail(
+                f"{r.path('time')} = {time!r} s is outside the run of {exp_field};"
+                f" allowed: 0 to {exp_field}.t_end = {exp.t_end} s"
             )
-        ]
+        value, sigma = r.get("value", float), r.get("sigma", float)
+        _check_scalar_sigma(r, sigma, value)
+        items = [PointValue(exp_name, col, time, value, sigma, label)]
     else:
         path = (recipe.parent / r.get("file", str)).resolve()
         columns = _columns(r)
@@ -191,22 +249,28 @@ def read_measurement(recipe, index, table, experiments: dict, nuisance: dict) ->
             )
         sigma = None if fit_sigma else r.get("sigma", float, None)
         extras = _trace_extras(r, where, exp_name, experiments, nuisance)
+        last, t_end = float(trace.t[-1]), f"{exp_field}.t_end"
         if "offset" in extras:
             lowest = nuisance[extras["offset"]].lower
-            exp = experiments[exp_name]
-            if float(trace.t[-1]) - lowest > exp.t_end * (1 + 1e-12):
+            lower = f"{r.path('time_offset')}.lower"
+            if last - lowest > exp.t_end * (1 + 1e-12):
                 r.fail(
-                    f"{r.path('time_offset')}: the last sample t = {float(trace.t[-1])!r}"
-                    f" s at the lowest offset {lowest!r} s is model time"
-                    f" {float(trace.t[-1]) - lowest!r} s, past t_end = {exp.t_end} s;"
-                    " allowed: t_end >= last data time - time_offset.lower"
+                    f"{lower} = {lowest!r} s puts the last sample t = {last!r} s at model"
+                    f" time {last - lowest!r} s, past {t_end} = {exp.t_end} s; allowed:"
+                    f" {t_end} >= last data time - {lower}"
                 )
         items = []
         for col in columns:
+            shown = (
+                f"{r.path('columns')} lists {col!r}, which"
+                if "columns" in table
+                else f"{where}: trace {path.name} has column {col!r}, which"
+            )
+            _check_column(r, shown, col, exp, exp_field)
             if sigma is None and not fit_sigma and col not in trace.sigma:
                 r.fail(
-                    f"{where}: trace {path.name} has no sigma_{col} column; give sigma"
-                    ' (a number, or "fit")'
+                    f"{where}: trace {path.name} has no sigma_{col} column; give"
+                    f' {r.path("sigma")} (a number, or "fit")'
                 )
             keep = ~np.isnan(trace.values[col])
             if keep.sum() < 2:
@@ -215,12 +279,32 @@ def read_measurement(recipe, index, table, experiments: dict, nuisance: dict) ->
                     " (the others are empty); allowed: at least 2"
                 )
             t, y = trace.t[keep], trace.values[col][keep]
+            if "offset" not in extras and not 0 <= t[0] <= t[-1] <= exp.t_end * (1 + 1e-12):
+                r.fail(
+                    f"{where}: trace {path.name} has {col} at t = {float(t[0])!r} to"
+                    f" {float(t[-1])!r} s, outside the run of {exp_field}; allowed: 0 to"
+                    f" {t_end} = {exp.t_end} s (or a {r.path('time_offset')})"
+                )
             if fit_sigma:
                 s = np.full_like(
                     t, trace.sigma[col][keep][0] if col in trace.sigma else _noise_guess(y)
                 )
             else:
                 s = np.full_like(t, sigma) if sigma is not None else trace.sigma[col][keep]
+            bad = _first_bad_sigma(s, y)
+            if bad is not None:
+                j, overflows = bad
+                row = f"t = {float(t[j])!r} s in {path.name}"
+                value = f"{col} = {float(y[j])!r}"
+                if sigma is not None:
+                    shown, value = f"{r.path('sigma')} = {sigma!r}", f"{value} at {row}"
+                elif col in trace.sigma:  # the file's sigma_<col>
+                    shown = f"{where}: at {row}, sigma_{col} = {float(s[j])!r}"
+                else:  # sigma = "fit" without a sigma column: its starting guess
+                    shown = f'{r.path("sigma")} = "fit" starting at {float(s[j])!r}'
+                    value = f"{value} at {row}"
+                why = f" with {value}: {OVERFLOW}" if overflows else ": it must be > 0"
+                r.fail(f"{shown} is not allowed{why}")
             missing = trace.missing(col)
             note = f", {missing} missing" if missing else ""
             items.append(

@@ -137,9 +137,9 @@ def _switched(table, windows):
 MAX_SEGMENTS = 1000  # a chain's state and gait tables grow as n^2: keep them small
 
 
-def check_n_segments(n_segments) -> int:
-    """Return n_segments as an int; raise `InputError` unless it is an integer from 2
-    to MAX_SEGMENTS."""
+def check_n_segments(n_segments, field: str = "n_segments") -> int:
+    """Return n_segments as an int; raise `InputError` (naming `field`) unless it is an
+    integer from 2 to MAX_SEGMENTS."""
     try:
         number = float(n_segments)
     except (TypeError, ValueError):
@@ -147,7 +147,7 @@ def check_n_segments(n_segments) -> int:
     bad = isinstance(n_segments, (bool, str)) or not number.is_integer()
     if bad or not 2 <= number <= MAX_SEGMENTS:
         raise InputError(
-            f"n_segments = {n_segments!r} is not allowed: it must be an integer >= 2"
+            f"{field} = {n_segments!r} is not allowed: it must be an integer >= 2"
             f" and <= {MAX_SEGMENTS}"
         )
     return int(number)

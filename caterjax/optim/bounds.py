@@ -34,9 +34,13 @@ class FreeParameter:
     upper: float = math.inf
     prior: tuple | None = None  # ("normal" | "lognormal", a, b), see inference.posterior
 
-    def check(self, where: str = "free") -> None:
+    def check(self, where: str = "free", field: str | None = None) -> None:
+        """InputError unless init is finite and lies strictly between the bounds; the
+        messages name the fields after `field`, its table as the recipe or spec writes
+        it (default f"{where}.{name}": free.R_s; a trace's time offset, a free parameter
+        named time_offset.EXPERIMENT, is written measurement[0].time_offset)."""
         lo, hi, x0 = self.lower, self.upper, self.init
-        p = f"{where}.{self.name}"  # its table, as the recipe or spec writes it
+        p = field or f"{where}.{self.name}"
         if not math.isfinite(x0):
             raise InputError(f"{p}.init = {x0!r} is not allowed: finite only")
         if not lo < hi:

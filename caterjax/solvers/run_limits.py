@@ -28,15 +28,21 @@ def _gb(n_bytes: float) -> str:
 
 
 def check_run(
-    t_end, dt, save_every, bytes_per_sample: int = 0, where: str = ""
+    t_end,
+    dt,
+    save_every,
+    bytes_per_sample: int = 0,
+    where: str = "",
+    step: str | None = None,
 ) -> tuple[float, float, int]:
     """Check a run's horizon, step and save interval; return them as (float, float, int).
 
     Refuses a run of more than MAX_STEPS steps and, given the bytes of one saved sample
     (`bytes_per_sample`, all designs), one whose saved trajectory exceeds MAX_SAVED_BYTES.
-    Messages name t_end and dt after `where`, the table they are in ("sweep.").
+    Messages name t_end and dt after `where`, the table they are in ("sweep."), and dt
+    as `step` where given (a step derived from the one written: "experiment[0].dt / 2").
     """
-    t, d = f"{where}t_end", f"{where}dt"
+    t, d = f"{where}t_end", step or f"{where}dt"
     t_end = require_finite(t, t_end)
     dt = require_finite(d, dt)
     if t_end <= 0:
