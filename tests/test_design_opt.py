@@ -271,9 +271,30 @@ BAD = [
     ("[design.k_E_hto]\ninit = 1.0", "unknown parameter 'k_E_hto'"),
     (
         "[design.k_E_hot]\nlower = -5.0",
-        "design.k_E_hot.lower = -5.0 is not allowed: it must be >= 0 (finite) in N/m",
+        "design.k_E_hot.lower = -5.0 is not allowed: k_E_hot must be >= 0 (finite) in"
+        " N/m, so its bounds must lie within [0, inf]",
     ),
     ("[design.delta_C]\ninit = -0.1\nupper = 0.1", "design.delta_C.upper = 0.1 is not"),
+    (
+        "[design.m]\nlower = -1.0",
+        "design.m.lower = -1.0 is not allowed: m must be > 0 (finite) in kg, so its"
+        " bounds must lie within [0, inf]",
+    ),
+    (  # a relation at a default bound: names the field to add
+        'activation = "thermal"\n[design.E_D_o]\ninit = 0.01\nupper = 0.03',
+        "design.E_D_o needs a lower bound: at the default design.E_D_o.lower = 0.0,"
+        " E_D_o = 0.0 m is not allowed: the outer coil diameter must exceed the wire"
+        " diameter E_d = 0.002 m",
+    ),
+    (
+        'activation = "thermal"\n[design.E_D_o]\ninit = 0.01\nlower = 0.0',
+        "design.E_D_o: E_D_o = 0.0 m is not allowed: the outer coil diameter",
+    ),
+    (  # the failing value, not the largest (until 2026-12-24: E_D_o = 0.03 m)
+        'activation = "thermal"\n[design.E_D_o]\ninit = 1e-3\nlower = 1e-4\nupper = 3e-2',
+        "design.E_D_o: E_D_o = 0.001 m is not allowed: the outer coil diameter must"
+        " exceed the wire diameter E_d = 0.002 m",
+    ),
     ('preset = "papr"\n[design.b]\nupper = 1.0', "sweep.preset = 'papr' is not allowed"),
     ("dt = 2.0\n[design.b]\nupper = 1.0", "sweep.dt = 2.0 s is not allowed: it must"),
     (
@@ -299,6 +320,25 @@ def test_bad_optimize_specs_exit_2_with_one_line(tmp_path, capsys, tables, expec
     err = capsys.readouterr().err.strip()
     assert expected in err and len(err.splitlines()) == 1, err
     assert not (tmp_path / "out").exists()
+
+
+@pytest.mark.parametrize(
+    ("name", "table", "bounds"),
+    [
+        ("m", {"init": 0.2, "upper": 1.0}, (0.0, 1.0)),  # the default lower bound 0
+        ("m", {"init": 0.2, "lower": 0.0}, (0.0, float("inf"))),  # written, as in fits
+        ("E_d", {"init": 1e-3, "upper": 5e-3}, (0.0, 5e-3)),  # D_o > d holds at d = 0
+    ],
+)
+def test_a_positive_parameters_bound_may_be_zero_as_in_fits(name, table, bounds):
+    """A design never reaches a bound (the transform is open), so a parameter that must
+    be > 0 takes lower = 0, written or by default, as a fit's [free.NAME] does. Until
+    2026-12-24 [design.m] without a lower was refused: 'design.m.lower = 0.0 is not
+    allowed: it must be > 0 (finite) in kg'."""
+    run = dict(RUN, activation="thermal") if name == "E_d" else RUN
+    spec = parse_optimize_spec({"sweep": run, "design": {name: table}})
+    (free,) = spec.free
+    assert (free.lower, free.upper) == bounds
 
 
 def test_a_phase_beyond_the_programme_is_not_a_design_parameter(tmp_path, capsys):

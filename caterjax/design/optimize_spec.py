@@ -88,14 +88,40 @@ def parse_optimize_spec(doc: dict, source: str = "<dict>") -> OptimizeSpec:
             param.check("design")
         except InputError as err:
             d.fail(str(err))
+        # A bound is never reached (the transform is open, as for a fit's [free.NAME]),
+        # so it may be the end of the parameter's range itself: lower = 0, the default,
+        # for m > 0 (until 2026-12-24 refused, "design.m.lower = 0.0 is not allowed").
+        # One beyond it is refused; at it, only the relations between parameters apply.
+        ends = [k for k in ("lower", "upper") if getattr(param, k) in (lo, hi)]
+        for key in ("lower", "upper"):
+            value = getattr(param, key)
+            if not lo <= value <= hi:
+                d.fail(
+                    f"design.{name}.{key} = {value!r} is not allowed: {name} must be"
+                    f" {setup.params_type.allowed_text(name)}, so its bounds must lie"
+                    f" within [{lo:g}, {hi:g}]"
+                )
         given = {  # the design values checked, named as the spec writes them
             f"design.{name}.{key}": getattr(param, key)
             for key in ("init", "lower", "upper")
-            if math.isfinite(getattr(param, key))
+            if math.isfinite(getattr(param, key)) and key not in ends
         }
         setup.check_values(
             d, f"design.{name}", {name: np.array([*given.values()])}, {name: given}
         )
+        for key in ends:
+            value = getattr(param, key)
+            if not math.isfinite(value):
+                continue
+            try:
+                setup.with_values(base, {name: np.asarray(value)}).check_relations()
+            except InputError as err:
+                if key in d.table:  # as check_values names a relation
+                    d.fail(f"design.{name}: {err}")
+                d.fail(
+                    f"design.{name} needs a {key} bound: at the default"
+                    f" design.{name}.{key} = {value!r}, {err}"
+                )
         free.append(param)
     settings = o.settings(
         SCALAR_OPTIMIZERS, optimizer="lbfgs", max_iter=50, ftol=1e-9, profile=False

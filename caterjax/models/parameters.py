@@ -169,6 +169,14 @@ class ParamSet:
                     f"{name} = {shown!r} is not allowed: it must be"
                     f" {self.allowed_text(name)}"
                 )
+        self.check_relations()
+
+    def check_relations(self) -> None:
+        """Constraints between parameters (a coil's D_o > d; a subclass that adds its
+        own calls this one too); InputError if broken. Concrete values only: traced
+        ones pass. `check` makes it after the ranges; alone, it checks a value that is
+        no design, such as an optimisation's bound at the end of a range (m's lower
+        bound 0)."""
         for prefix in self.element_prefixes:
             d, d_o = getattr(self, prefix + "d"), getattr(self, prefix + "D_o")
             traced = isinstance(d_o, jax.core.Tracer) or isinstance(d, jax.core.Tracer)
@@ -184,10 +192,6 @@ class ParamSet:
                     " outer coil diameter must exceed the wire diameter"
                     f" {prefix}d = {float(d.reshape(-1)[i])!r} m"
                 )
-        self.check_relations()
-
-    def check_relations(self) -> None:
-        """Constraints between parameters (subclasses override); InputError if broken."""
 
 
 def parameters(cls):
