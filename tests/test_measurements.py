@@ -79,3 +79,13 @@ def test_residuals_with_the_save_interval_equal_those_saving_every_step():
     np.testing.assert_allclose(fit, every, rtol=0, atol=1e-9)
     # the fit's program (Jacobian and all) reads the same samples
     np.testing.assert_allclose(problem.evaluate(p)[0], fit, rtol=0, atol=1e-9)
+
+
+def test_a_huge_sigma_is_checked_without_a_warning():
+    """Z_MAX * sigma overflows to inf for sigma ~ 1e300: that is no error (the residual
+    cannot overflow), and numpy's 'overflow encountered' warning went to stderr."""
+    import warnings
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        PointValue("c", "v1", 0.3, 0.0, 1e300).validate(EXP)

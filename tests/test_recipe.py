@@ -443,3 +443,54 @@ def test_a_free_mass_of_a_lift_moves_its_inertia_unless_the_recipe_sets_it(
     assert params.m == 0.22
     want = 0.22 * exp.params.R**2 if fixed_I is None else fixed_I
     assert float(params.I) == pytest.approx(want, rel=1e-15)
+
+
+COIL = LIFT_RECIPE.replace(
+    "[free.M_max]\ninit = 1.9\nlower = 1.6\nupper = 5.0", "[free.NAME]\nBOUNDS"
+).replace('model = "lift"', 'model = "lift"\npreset = "prototype"')
+
+
+@pytest.mark.parametrize(
+    ("name", "bounds", "expected"),
+    [
+        (
+            "L_D_o",
+            "init = 5e-4\nlower = 1e-4\nupper = 1e-2",
+            "free.L_D_o.init = 0.0005: L_D_o = 0.0005 m is not allowed: the outer coil"
+            " diameter must exceed the wire diameter L_d = 0.00075 m",
+        ),
+        (
+            "L_D_o",
+            "init = 5e-3\nlower = 5e-4\nupper = 1e-2",
+            "free.L_D_o.lower = 0.0005: L_D_o = 0.0005 m is not allowed",
+        ),
+        (
+            "L_D_o",
+            "init = 5e-3\nupper = 1e-2",
+            "free.L_D_o needs a lower bound: at the default free.L_D_o.lower = 0.0,"
+            " L_D_o = 0.0 m is not allowed",
+        ),
+        (
+            "L_d",
+            "init = 5e-4\nlower = 1e-4",
+            "free.L_d needs an upper bound: at the default free.L_d.upper = inf, L_D_o",
+        ),
+    ],
+)
+def test_a_free_coil_diameter_keeps_the_coil_possible(
+    tmp_path, capsys, name, bounds, expected
+):
+    """The start and both bounds keep D_o > d (a fit searches between the bounds);
+    before 2026-12-24 each of these was fitted."""
+    err = _run(tmp_path, capsys, COIL.replace("NAME", name).replace("BOUNDS", bounds))
+    assert expected in err, err
+
+
+def test_a_free_coil_diameter_within_the_relation_loads(tmp_path):
+    (tmp_path / "trace.csv").write_text(GOOD_TRACE)
+    recipe = tmp_path / "r.toml"
+    recipe.write_text(
+        COIL.replace("NAME", "L_D_o").replace("BOUNDS", "init = 5e-3\nlower = 1e-3")
+    )
+    problem = load_recipe(recipe)[0]
+    assert [p.name for p in problem.free] == ["L_D_o"]

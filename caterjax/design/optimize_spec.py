@@ -119,8 +119,8 @@ def parse_optimize_spec(doc: dict, source: str = "<dict>") -> OptimizeSpec:
                 if key in d.table:  # as check_values names a relation
                     d.fail(f"design.{name}: {err}")
                 d.fail(
-                    f"design.{name} needs a {key} bound: at the default"
-                    f" design.{name}.{key} = {value!r}, {err}"
+                    f"design.{name} needs {'an' if key == 'upper' else 'a'} {key}"
+                    f" bound: at the default design.{name}.{key} = {value!r}, {err}"
                 )
         free.append(param)
     settings = o.settings(

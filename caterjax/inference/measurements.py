@@ -165,7 +165,7 @@ def _check_sigma(label, sigma, values):
             f"{label}: sigma = {float(sigma.ravel()[0])!r} is not allowed: it must be > 0"
         )
     values = np.broadcast_to(np.asarray(values, dtype=float), sigma.shape)
-    with np.errstate(invalid="ignore"):
+    with np.errstate(invalid="ignore", over="ignore"):  # an overflow is what it finds
         bad = (sigma < 1 / Z_MAX) | (np.abs(values) > Z_MAX * sigma)
     if np.any(bad):
         j = np.flatnonzero(bad.ravel())[0]

@@ -237,6 +237,27 @@ def _prior(r: TableReader, name: str, lower: float, upper: float):
     return (kind, float(pair[0]), float(pair[1]))
 
 
+def _check_relations(r: TableReader, name: str, param, ends, owners) -> None:
+    """A free parameter's start and bounds keep the relations between parameters (a
+    coil's D_o > d) in every experiment it belongs to: a fit searches between the
+    bounds, so a bound that breaks one would let it run impossible coils (until
+    2026-12-24 `init = 5e-4` for L_D_o below L_d = 7.5e-4 m was fitted, and a free
+    wire diameter could grow past its coil's). A bound left at the end of the
+    parameter's range (the default: 0 or inf) is named as the field to add."""
+    for key in ("init", "lower", "upper"):
+        value = getattr(param, key)
+        for e in owners:
+            try:
+                e.with_values({name: value}).check_relations()
+            except InputError as err:
+                if key in r.table or value not in ends:
+                    r.fail(f"free.{name}.{key} = {value!r}: {err}")
+                r.fail(
+                    f"free.{name} needs {'an' if key == 'upper' else 'a'} {key}"
+                    f" bound: at the default free.{name}.{key} = {value!r}, {err}"
+                )
+
+
 def load_recipe(path) -> tuple[Problem, Settings, dict]:
     """Read and validate a recipe: (problem, settings, the raw TOML document)."""
     recipe = Path(path)
@@ -301,6 +322,7 @@ def load_recipe(path) -> tuple[Problem, Settings, dict]:
             param.check()
         except InputError as err:
             r.fail(str(err))
+        _check_relations(r, name, param, (lo, hi), owners)
         free.append(param)
     free += nuisance.values()
     f = TableReader(recipe, "fit", top.get("fit", dict, {}), FIT_KEYS)
