@@ -25,6 +25,7 @@ from caterjax.design import sweep as sweep_module
 from caterjax.design.chunks import bytes_per_design, chunk_size
 from caterjax.design.spec import load_spec, parse_spec
 from caterjax.design.sweep import run_sweep
+from caterjax.design.sweep_notes import design_notes
 from caterjax.design.table import best_design, no_best_reason, read_table
 from caterjax.errors import InputError
 from caterjax.models import thermal
@@ -424,7 +425,7 @@ def test_a_sweep_notes_the_designs_whose_phase_is_too_short(tmp_path, capsys):
     assert noted == [True, True, False, False]
     # a model without notes computes none (the protocol's default: [])
     crawl = parse_spec(tomllib.loads(SMALL_CRAWL))
-    assert sweep_module.design_notes(crawl) == []
+    assert design_notes(crawl) == []
 
 
 @pytest.mark.parametrize(

@@ -111,7 +111,7 @@ def _reasons(model, table: dict) -> str:
 def _progress(event) -> None:
     """The sweep's progress on stderr; its notes on the designs (before the first
     chunk) as `note: ...` lines on stdout, as `simulate` prints a run's."""
-    from ..design.sweep import SweepNotes
+    from ..design.sweep_notes import SweepNotes
 
     if isinstance(event, SweepNotes):
         show_notes(event.lines())

@@ -15,8 +15,8 @@ the devices; with one device this is plain jit.
 
 Output (out = DIR): a part per chunk, then the merged results.csv (results.parquet with
 pyarrow) and sweep.json (the spec, provenance, chunking, devices, timing, best design,
-the model's notes on the designs, `design_notes`, and the spot check of a few designs
-against a float64 reference, `design.spot_check`);
+the model's notes on the designs, `design.sweep_notes`, and the spot check of a few
+designs against a float64 reference, `design.spot_check`);
 the command line adds DIR/sweep.png. How the folder is written, resumed and replaced:
 `design.output_folder`. Several processes (one machine or many) share the chunks:
 `design.processes`.
@@ -59,6 +59,7 @@ from .output_folder import (
 from .processes import Processes, process_text, total_record
 from .spec import SweepSpec
 from .spot_check import spot_check
+from .sweep_notes import SweepNotes, design_notes
 from .table import best_design, to_csv
 
 
@@ -184,53 +185,6 @@ class ChunksSkipped:
     def __str__(self) -> str:
         where = process_text(self.process)
         return f"sweep: {where}{self.count} chunk(s) already written, not recomputed"
-
-
-@dataclasses.dataclass(frozen=True)
-class SweepNotes:
-    """Event before the first chunk: the models' notes on the sweep's designs
-    (`design_notes`; only when there are some, and only in process 0)."""
-
-    notes: list  # of {"note", "designs", "n_segments"}
-    n_designs: int  # the sweep's designs, all n_segments together
-    n_segments: tuple = ()  # the sweep's n_segments values
-
-    def lines(self) -> list[str]:
-        """One line per note, with how many of the designs it applies to (and at
-        which n_segments, where the sweep has several)."""
-        several = len(self.n_segments) > 1
-        return [
-            f"{e['note']} ({e['designs']:,} of {self.n_designs:,} designs"
-            + (f", n_segments {', '.join(map(str, e['n_segments']))})" if several else ")")
-            for e in self.notes
-        ]
-
-    def __str__(self) -> str:
-        return "\n".join(f"sweep: note: {line}" for line in self.lines())
-
-
-def design_notes(spec: SweepSpec) -> list[dict]:
-    """The models' notes on the spec's designs, from their plain values before the run
-    (never traced): {note, designs (how many it applies to, all n_segments together),
-    n_segments (those it applies to)}, in the order the model gives them, a text that
-    several n_segments give listed once.
-
-    With `Model.batch_notes` over all the designs at once, not `run_notes` once per
-    design: the planar body's took 0.35 ms a design that way (35 s for 100,000
-    designs), this 15-25 ms for 100,000 (0.4-0.8 s the first time, JAX dispatching its
-    array operations for the first time); a model without notes (crawl, lift) computes
-    nothing. Not on each axis's distinct values either: a note depends on several axes
-    together (a phase's duration is t_phase x phase_k, and whether it is played before
-    t_end on the phases before it), and its numbers on each design's values."""
-    setup = spec.setup
-    params = setup.with_values(setup.base_params(), spec.points())
-    merged: dict[str, dict] = {}
-    for n in setup.n_segments:
-        for note, mask in setup.model(n).batch_notes(params, setup.t_end):
-            entry = merged.setdefault(note, {"note": note, "designs": 0, "n_segments": []})
-            entry["designs"] += int(np.count_nonzero(mask))
-            entry["n_segments"].append(n)
-    return list(merged.values())
 
 
 def run_sweep(
