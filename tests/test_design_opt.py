@@ -290,6 +290,12 @@ BAD = [
         'activation = "thermal"\n[design.E_D_o]\ninit = 0.01\nlower = 0.0',
         "design.E_D_o: E_D_o = 0.0 m is not allowed: the outer coil diameter",
     ),
+    (  # a wire diameter's default upper bound inf breaks D_o > d (was accepted)
+        'activation = "thermal"\n[design.E_d]\ninit = 1e-3\nlower = 1e-4',
+        "design.E_d needs an upper bound: at the default design.E_d.upper = inf,"
+        " E_D_o = 0.0115 m is not allowed: the outer coil diameter must exceed the wire"
+        " diameter E_d = inf m",
+    ),
     (  # the failing value, not the largest (until 2026-12-24: E_D_o = 0.03 m)
         'activation = "thermal"\n[design.E_D_o]\ninit = 1e-3\nlower = 1e-4\nupper = 3e-2',
         "design.E_D_o: E_D_o = 0.001 m is not allowed: the outer coil diameter must"

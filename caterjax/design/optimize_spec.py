@@ -109,10 +109,8 @@ def parse_optimize_spec(doc: dict, source: str = "<dict>") -> OptimizeSpec:
         setup.check_values(
             d, f"design.{name}", {name: np.array([*given.values()])}, {name: given}
         )
-        for key in ends:
+        for key in ends:  # inf too: a wire diameter d's default upper breaks D_o > d
             value = getattr(param, key)
-            if not math.isfinite(value):
-                continue
             try:
                 setup.with_values(base, {name: np.asarray(value)}).check_relations()
             except InputError as err:
