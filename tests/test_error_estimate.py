@@ -178,6 +178,26 @@ def test_error_estimate_bounds_the_true_error(case, scheme, as_floats):
     assert np.all(true <= est), f"not bounded on {np.sum(true > est)} designs: {ratio}"
 
 
+@pytest.mark.parametrize(("thermal", "count", "t_end"), [(False, 14, 3.0), (True, 10, 8.0)])
+def test_the_lift_estimate_holds_past_its_landing(thermal, count, t_end, as_floats):
+    """Past the landing at phi = pi, an impact (the cases above stop before it), the
+    estimate at the samples still bounds the error: the planar body's impacts needed
+    a comparison at every step (docs/planar.md 8), the lift's do not. Measured
+    2026-12-24 (seed 7, float64, the default step): true errors up to 5.8e-2 rad
+    (instant) and 7.8e-3 rad (thermal), true / estimate at most 0.35 and 0.25."""
+    model = LiftModel(activation="thermal" if thermal else "instant")
+    ratio, true, est = bound_ratios(
+        model,
+        LiftParams(),
+        lift_designs(count, 7, thermal),
+        t_end,
+        lift_final(as_floats, t_end, thermal),
+        jnp.float64,
+    )
+    assert true.max() > 1e-3  # the landing's error is in the comparison
+    assert np.all(true <= est), f"not bounded on {np.sum(true > est)} designs: {ratio}"
+
+
 def test_a_tolerance_holds_on_six_second_crawls(as_floats):
     """The benchmark's case: 6 s crawls, 30 random designs, tol = 1e-4 m from a start
     step of 2e-3 s. Every design reported as meeting tol is within it of the reference
