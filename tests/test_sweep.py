@@ -296,6 +296,17 @@ BAD_SPECS = [
         "unknown parameter 'k_E_hto' (did you mean 'k_E_hot'?)",
     ),
     ("[vary.k_E_hot]\nvalues = []", "vary.k_E_hot.values = [] is an empty range"),
+    (  # values that float32 cannot tell apart would repeat their designs
+        "[vary.k_E_hot]\nvalues = [5.0000001, 2.0, 5.0]",
+        "vary.k_E_hot: 5.0 and 5.0000001 are the same number in float32"
+        " (sweep.dtype = 'float32'), so their designs would repeat; allowed: values"
+        " distinct in float32, or float64",
+    ),
+    (  # grid points closer than float64 resolves
+        "[vary.k_E_hot]\nlower = 5.0\nupper = 5.000000000000001\nnum = 20",
+        "are the same number in float64 (sweep.dtype = 'float64'), so their designs"
+        " would repeat; allowed: values distinct in float64",
+    ),
     (  # a repeated value would run its designs twice
         "[vary.k_E_hot]\nvalues = [1.0, 2.0, 1.0]",
         "vary.k_E_hot.values has 1.0 twice; allowed: distinct values",
@@ -344,12 +355,27 @@ BAD_SPECS = [
 
 @pytest.mark.parametrize(("vary", "expected"), BAD_SPECS)
 def test_bad_specs_exit_2_with_one_clear_line(tmp_path, capsys, vary, expected):
-    spec = _write(tmp_path, f'[sweep]\nmodel = "crawl"\nt_end = 1.0\n{vary}\n')
+    dtype = 'dtype = "float32"\n' if "float32" in expected else ""
+    spec = _write(tmp_path, f'[sweep]\nmodel = "crawl"\nt_end = 1.0\n{dtype}{vary}\n')
     out = tmp_path / "out"
     assert main(["sweep", str(spec), "--out", str(out)]) == 2
     err = capsys.readouterr().err.strip()
     assert expected in err and len(err.splitlines()) == 1, err
     assert not out.exists()  # nothing written
+
+
+def test_dtype_option_that_repeats_designs_is_refused(tmp_path, capsys):
+    """--dtype float32 on values distinct only in float64 names --dtype."""
+    spec = _write(
+        tmp_path,
+        '[sweep]\nmodel = "crawl"\nt_end = 1.0\n'
+        "[vary.k_E_hot]\nvalues = [5.0, 5.0000001]\n",
+    )
+    out = tmp_path / "out"
+    assert main(["sweep", str(spec), "--out", str(out), "--dtype", "float32"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert "same number in float32 (--dtype = 'float32')" in err, err
+    assert len(err.splitlines()) == 1 and not out.exists()
 
 
 PROGRAMME = ROOT / "programmes" / "crawl_lift_roll.toml"  # six phases

@@ -155,6 +155,9 @@ def run(args) -> int:
         if args.scheme is not None:
             scheme = check_scheme("--scheme", args.scheme, spec.setup)
         spec = dataclasses.replace(spec, tol=tol, dtype=dtype or spec.dtype, scheme=scheme)
+        problem = None if dtype is None else spec.repeated_point("--dtype")
+        if problem:
+            raise InputError(f"spec {args.spec}: {problem}")
     out = prepare_out(args.out)
     if args.resume:  # a refused resume prints its error only, no banner before it
         check_resume(spec, out)

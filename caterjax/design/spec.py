@@ -186,6 +186,28 @@ class SweepSpec:
             u = (strata + u) / self.n
         return {a.name: a.scale(u[:, j]) for j, a in enumerate(self.axes)}
 
+    def repeated_point(self, field: str) -> str | None:
+        """Why the grid's designs would repeat in this spec's dtype, or None: two
+        values of one axis that are distinct as given but the same number in float32
+        (a sweep run with sweep.dtype = 'float32' or --dtype, the `field` named), or
+        grid points closer than float64 resolves. Random designs never collide in
+        practice and are not checked."""
+        if self.method != "grid":
+            return None
+        for a in self.axes:
+            given = np.sort(a.grid())  # explicit values come in any order
+            run = given.astype(self.dtype)
+            same = np.flatnonzero(run[1:] == run[:-1])
+            if same.size:
+                i = same[0]
+                return (
+                    f"vary.{a.name}: {float(given[i])!r} and {float(given[i + 1])!r} are"
+                    f" the same number in {self.dtype} ({field} = {self.dtype!r}), so"
+                    " their designs would repeat; allowed: values distinct in"
+                    f" {self.dtype}" + (", or float64" if self.dtype != "float64" else "")
+                )
+        return None
+
     @property
     def n_points(self) -> int:
         if self.method == "grid":
@@ -254,6 +276,7 @@ def parse_spec(doc: dict, source: str = "<dict>") -> SweepSpec:
         _spot_check(r),
     )
     problem = check_memory_mb("sweep.memory_mb", spec.memory_mb)
+    problem = problem or spec.repeated_point("sweep.dtype")
     if problem:
         r.fail(problem)
     points = spec.points()
