@@ -1,4 +1,4 @@
-"""The planar body's accuracy and error estimate on random designs, instant activation.
+"""The planar body's accuracy and error estimate on random designs, instant and thermal.
 
 On random designs of tests/planar_space.py's instant box (the one-cycle crawl-lift-roll
 programme; k_E_hot, k_C_hot, delta_E, mu, F_mag, k_L_hot, m, t_phase and the lift's
@@ -11,7 +11,8 @@ In the thermal box the estimate compared at the saved samples only fell short of
 true error on 2 of 78 designs (1.11x and 1.46x, at a sample where the rolled segment
 lands and the runs at h and 2h err alike); compared at every step of the run at twice
 the step (Model.estimate_every_step) it bounds them: the second test checks those two
-(docs/planar.md section 8, `python benchmarks/planar_accuracy.py`).
+among random thermal designs (docs/planar.md section 8, `python
+benchmarks/planar_accuracy.py`).
 """
 
 from __future__ import annotations
@@ -85,17 +86,27 @@ def test_error_estimate_bounds_the_true_error_on_random_instant_designs():
     assert final_x.max() <= 4e-4, final_x.max()  # m, measured 1.54e-4
 
 
-def test_error_estimate_bounds_the_thermal_landings_it_once_missed():
-    """The two thermal designs where the estimate at the saved samples only missed the
-    true error (design 25 of 30 with seed 2: 1.11x, just after the rolled segment
-    lands; design 0 of 8 with seed 2: 1.46x, mid-impact of a segment slammed down at
-    2.3 m/s; docs/planar.md section 8). Measured 2026-12-24: true errors 3.40e-5 and
-    4.98e-4 rad, err_est 8.1e-4 and 1.0e-2 (ratios 0.042 and 0.050; at the samples only
-    3.07e-5 and 3.42e-4: this test fails on that estimate)."""
-    a = planar_space.designs("thermal", 30, 2)
-    b = planar_space.designs("thermal", 8, 2)
-    values = {k: np.array([a[k][25], b[k][0]]) for k in a}
-    true, _, est, checks = _errors("thermal", values, 2)
-    print(f"true {true}, err_est {est}, ratio {true / est}")
+def test_error_estimate_bounds_the_true_error_on_random_thermal_designs():
+    """8 random designs of the thermal box (seed 2) and design 25 of 30 of the same
+    seed: the two where the estimate at the saved samples only missed the true error
+    (design 0 of these 8: 1.46x, mid-impact of a segment slammed down at 2.3 m/s;
+    design 25 of 30: 1.11x, just after the rolled segment lands; docs/planar.md
+    section 8). Measured 2026-12-24 (float64, the default step 5e-4 s, 9.5 s; all 9
+    ok): the worst error along the run 4.98e-4, the worst final position error 1.15e-5
+    m, true / err_est at most 0.146 (median 0.040; the two: 0.050 and 0.042, at the
+    samples only they were 1.46 and 1.11: this test fails on that estimate); the
+    bounds are 2-3.5x those."""
+    values = planar_space.designs("thermal", 8, 2)
+    extra = planar_space.designs("thermal", 30, 2)
+    values = {k: np.append(v, extra[k][25]) for k, v in values.items()}
+    true, final_x, est, checks = _errors("thermal", values, 9)
+    ratio = true / est
+    print(
+        f"true/estimate max {ratio.max():.3f}, median {np.median(ratio):.3f}; true max"
+        f" {true.max():.2e}, final position max {final_x.max():.2e} m; ratios of the"
+        f" two: {ratio[0]:.3f}, {ratio[8]:.3f}"
+    )
     assert all(np.all(v) for v in checks.values()), checks
-    assert np.all(true <= est), f"not bounded: true {true}, err_est {est}"
+    assert np.all(true <= est), f"not bounded on {np.sum(true > est)} designs: {ratio}"
+    assert true.max() <= 1e-3, true.max()  # measured 4.98e-4
+    assert final_x.max() <= 4e-5, final_x.max()  # m
