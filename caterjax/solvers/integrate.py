@@ -132,7 +132,10 @@ def _integrate(
 
     err = jnp.asarray(jnp.nan, h.dtype)
     estimated = coarse is not None or estimate
-    if estimate and model.estimate_every_step:  # no coarse (`_checked_coarse`)
+    # a model compared at every step runs its run at 2h in lockstep (and is given no
+    # coarse run: `_checked_coarse`)
+    lockstep = estimate and model.estimate_every_step
+    if lockstep:
         y_end, ys, diff = march_with_estimate(
             model, params, scheme, y0, h, inputs, unpack, n_saves, save_every, substeps
         )
@@ -143,7 +146,7 @@ def _integrate(
         )
     if coarse is not None:  # the run at 2h is given (simulate_batch's `coarse`)
         err = _estimate(ys.q, jnp.moveaxis(coarse, 0, -1)[1:], 2.0, scheme.order, (0, 1))
-    elif estimate and not model.estimate_every_step:
+    elif estimate and not lockstep:
         err = _coarse_error(
             model, params, scheme, y0, ys.q, y_end, t_end, save_every, batched, h, substeps
         )
