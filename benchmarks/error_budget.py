@@ -120,7 +120,7 @@ class Oracle:
         chosen = mask(self.mask, y.v / params.v_s, coarse.v / params.v_s, switching)
         q = jnp.where(chosen, exact.q, coarse.q)
         v = jnp.where(chosen, exact.v, coarse.v)
-        return State(q, v, coarse.T), q - y.q
+        return State(q, v, coarse.T), (q - y.q, coarse.T - y.T)
 
 
 def main():

@@ -129,7 +129,7 @@ class FrozenLoadMidpoint:
         a2, r2 = model.explicit_rates(d2, mid, params)
         v1 = self.flow(model, params, d2, y.q, y.v, a2, h)
         dq = 0.5 * h * (y.v + v1)
-        return State(y.q + dq, v1, y.T + h * r2), dq
+        return State(y.q + dq, v1, y.T + h * r2), (dq, h * r2)
 
 
 def switch_grid(fine, coarse, before=0.1, after=0.2):

@@ -172,7 +172,7 @@ class Variant:
             dq = dq + jnp.where(u0 * u1 > 9, h * h / 12 * (a1 - a3), 0.0)
         if self.end_load:
             dq = dq + h * h / self.end_load * (a1 - a3)
-        return State(y.q + dq, v1, y.T + h * r2), dq
+        return State(y.q + dq, v1, y.T + h * r2), (dq, h * r2)
 
 
 VARIANTS = {

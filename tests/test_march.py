@@ -1,12 +1,15 @@
 """`solvers.march`: the nested loops visit every step once, in order, whatever the
 split of the step count into loops (and with a run-time count of blocks per sample);
-`split` avoids a remainder loop where it can."""
+`split` avoids a remainder loop where it can; the coordinates and temperatures are
+summed with compensation."""
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
 
+import caterjax
+from caterjax import CrawlModel, CrawlParams
 from caterjax.solvers.march import INNER, LENGTHS, march, split
 
 
@@ -66,3 +69,26 @@ def test_a_run_time_count_of_blocks_takes_every_step_once_in_order(per_save):
         np.testing.assert_allclose(np.stack(saved, axis=1), expected, rtol=1e-14)
         np.testing.assert_allclose(np.array(final), expected[-1], rtol=1e-14)
     assert run._cache_size() == 1
+
+
+def test_temperatures_are_summed_with_compensation_in_float32():
+    """A thermal crawl (the worst of 40 random designs of tests/test_error_estimate.py's
+    thermal box, seed 22) at 2.5e-4 s for 3 s: float32 within 1e-6 m and 1e-3 K of
+    float64 (measured 2026-12-24: 6.1e-8 m and 5.9e-5 K with the temperatures
+    compensated, `march.compensated`; 4.4e-5 m and 1.8e-2 K without: a temperature of
+    ~90 degC has an ulp of 7.6e-6 K in float32, a few hundredths of a kelvin over
+    12,000 steps, which the activation carries into the positions)."""
+    model = CrawlModel(n_segments=3, activation="thermal")
+    params = CrawlParams(
+        V=8.398590758750165, R_s=0.5395668349270597, mu_off=0.09468172717693123,
+        t_phase=1.0940791137004626, E_d=0.0009186298041695632,
+        delta_E=0.026143336158340753, delta_C=-0.04816906666229078,
+    )  # fmt: skip
+    runs = [
+        caterjax.simulate(model, params, 3.0, 2.5e-4, save_every=80, dtype=dtype)
+        for dtype in (jnp.float32, jnp.float64)
+    ]
+    low, high = ((np.asarray(r.q, float), np.asarray(r.T, float)) for r in runs)
+    assert high[1].max() > 85.0  # the contractors are hot (90.5 degC)
+    np.testing.assert_allclose(low[0], high[0], rtol=0, atol=1e-6)
+    np.testing.assert_allclose(low[1], high[1], rtol=0, atol=1e-3)

@@ -44,10 +44,13 @@ class ARS222:
         """The times (s) at which a step from t reads the model's drive."""
         return t, t + GAMMA * h, t + h
 
-    def step(self, model, params, drives, y: State, h) -> tuple[State, jax.Array]:
+    def step(
+        self, model, params, drives, y: State, h
+    ) -> tuple[State, tuple[jax.Array, jax.Array]]:
         """One step of size h (s) from state y; drives: the model's drive at each of
-        `stage_times`. Returns the new state and the coordinates' increment over the
-        step (the integrator sums it with compensation, `march.compensated`)."""
+        `stage_times`. Returns the new state and the increments (dq, dT) of the
+        coordinates and temperatures over the step (the integrator sums them with
+        compensation, `march.compensated`)."""
         d1, d2, d3 = drives
         a1, r1 = model.explicit_rates(d1, y, params)
         q2 = y.q + GAMMA * h * y.v
@@ -62,4 +65,5 @@ class ARS222:
         q3 = y.q + dq
         v_hat = y.v + h * (DELTA * a1 + (1 - DELTA) * a2 + (1 - GAMMA) * g2)
         v3 = model.implicit_solve(d3, q3, v_hat, GAMMA * h, params)
-        return State(q3, v3, y.T + h * (DELTA * r1 + (1 - DELTA) * r2)), dq
+        dT = h * (DELTA * r1 + (1 - DELTA) * r2)
+        return State(q3, v3, y.T + dT), (dq, dT)

@@ -48,9 +48,12 @@ class ExactFlow:
         """The times (s) at which a step from t reads the model's drive."""
         return t, t + 0.5 * h
 
-    def step(self, model, params, drives, y: State, h) -> tuple[State, jax.Array]:
+    def step(
+        self, model, params, drives, y: State, h
+    ) -> tuple[State, tuple[jax.Array, jax.Array]]:
         """One step of size h (s) from state y; drives: the model's drive at each of
-        `stage_times`. Returns the new state and the coordinates' increment."""
+        `stage_times`. Returns the new state and the increments (dq, dT) of the
+        coordinates and temperatures."""
         d1, d2 = drives
         a1, r1 = model.explicit_rates(d1, y, params)
         v_mid = model.implicit_solve(d1, y.q, y.v + 0.5 * h * a1, 0.5 * h, params)
@@ -58,4 +61,5 @@ class ExactFlow:
         a2, r2 = model.explicit_rates(d2, mid, params)
         v1 = model.implicit_flow(d2, mid.q, y.v, a2, h, params)
         dq = 0.5 * h * (y.v + v1)
-        return State(y.q + dq, v1, y.T + h * r2), dq
+        dT = h * r2
+        return State(y.q + dq, v1, y.T + dT), (dq, dT)

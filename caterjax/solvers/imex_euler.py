@@ -33,10 +33,13 @@ class IMEXEuler:
         """The times (s) at which a step from t reads the model's drive."""
         return t, t + h
 
-    def step(self, model, params, drives, y: State, h) -> tuple[State, jax.Array]:
+    def step(
+        self, model, params, drives, y: State, h
+    ) -> tuple[State, tuple[jax.Array, jax.Array]]:
         """One step of size h (s) from state y; drives: the model's drive at each of
-        `stage_times`. Returns the new state and the coordinates' increment."""
+        `stage_times`. Returns the new state and the increments (dq, dT) of the
+        coordinates and temperatures."""
         d1, d2 = drives
         a, r = model.explicit_rates(d1, y, params)
         v = model.implicit_solve(d2, y.q, y.v + h * a, h, params)
-        return State(y.q + h * v, v, y.T + h * r), h * v
+        return State(y.q + h * v, v, y.T + h * r), (h * v, h * r)

@@ -18,7 +18,7 @@ from __future__ import annotations
 import jax
 import jax.numpy as jnp
 
-from .march import compensated, drive_inputs, march, tied_to
+from .march import compensated, drive_inputs, lost_parts, march, tied_to
 
 
 def march_with_estimate(
@@ -60,8 +60,8 @@ def march_with_estimate(
         )
         return f, c, diff
 
-    zeros = jnp.zeros_like(y0.q)
-    start = tied_to(((y0, zeros), (y0, zeros), jnp.zeros(y0.q.shape[1:], dtype)), params)
+    lost = lost_parts(y0)
+    start = tied_to(((y0, lost), (y0, lost), jnp.zeros(y0.q.shape[1:], dtype)), params)
     (f, _, diff), saved = march(
         step, inputs, start, n_saves, save_every, dtype, lambda c: c[0][0], repeats
     )

@@ -30,36 +30,47 @@ TABLE_ELEMENTS = 2**21
 
 
 def compensated(step):
-    """A step on (state, c) from step(y, k, x) -> (state, dq): the coordinates are
-    summed with Kahan's compensation c (the low-order part lost by the last addition,
-    subtracted from the next increment), so their rounding does not grow with the
-    number of steps.
+    """A step on (state, c) from step(y, k, x) -> (state, (dq, dT)): the coordinates
+    and the temperatures are summed with Kahan's compensation c = (c_q, c_T) (the
+    low-order parts lost by the last additions, subtracted from the next increments),
+    so their rounding does not grow with the number of steps.
 
     A creeping segment gains a few ulp of its position per step, and in float32 the
     rounding of those additions grew as the step shrank. Measured (2026-12-17, the 6 s
     crawl on 200 random designs against a float64 run at 2.5e-5 s): at 6.25e-5 s the
     worst and median errors were 3.4e-4 and 5.8e-5 m, and 169 error estimates were
     above 1e-4 m; with the compensation 9.0e-5 and 1.4e-5 m, 38 estimates. At
-    2.5e-4 s the median fell from 1.1e-5 to 3.3e-6 m.
+    2.5e-4 s the median fell from 1.1e-5 to 3.3e-6 m. A temperature of ~100 degC
+    (ulp 7.6e-6 K in float32) gains a few hundredths of a kelvin per step, and through
+    the activation it moved the thermal crawl's positions likewise: on 40 random
+    6 s thermal crawls (3 segments, tests/test_error_estimate.py's box, seed 22),
+    float32 against float64, temperatures 0.010, 0.024 and 0.065 K and positions
+    6.7e-6, 1.5e-5 and 5.6e-5 m apart at 1e-3, 5e-4 and 2.5e-4 s before the
+    temperatures were compensated (2026-12-24).
     """
 
     def run(carry, k, x):
-        y, c = carry
-        new, dq = step(y, k, x)
-        dq = dq - c
-        q = y.q + dq
-        return State(q, new.v, new.T), (q - y.q) - dq
+        y, (c_q, c_T) = carry
+        new, (dq, dT) = step(y, k, x)
+        dq, dT = dq - c_q, dT - c_T
+        q, T = y.q + dq, y.T + dT
+        return State(q, new.v, T), ((q - y.q) - dq, (T - y.T) - dT)
 
     return run
+
+
+def lost_parts(y0: State):
+    """The compensation's initial (c_q, c_T) for a run from state y0: zeros."""
+    return jnp.zeros_like(y0.q), jnp.zeros_like(y0.T)
 
 
 def march_compensated(
     step, inputs, y0, params, n_saves, per_save, dtype, keep, repeats=None
 ):
-    """`march` of a scheme's step(y, k, x) -> (state, dq) from state y0, `compensated`
-    and with its carry `tied_to` params; returns (final state, keep(state) after each
-    block, stacked)."""
-    start = tied_to((y0, jnp.zeros_like(y0.q)), params)
+    """`march` of a scheme's step(y, k, x) -> (state, (dq, dT)) from state y0,
+    `compensated` and with its carry `tied_to` params; returns (final state,
+    keep(state) after each block, stacked)."""
+    start = tied_to((y0, lost_parts(y0)), params)
     (y_end, _), saved = march(
         compensated(step),
         inputs,
