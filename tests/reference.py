@@ -167,6 +167,65 @@ def lift_thermal_rhs(p: dict):
     return rhs
 
 
+def crawl_thermal_rhs(p: dict, n: int):
+    """Right-hand side of the n-segment wave-gait crawl with thermal activation (spec
+    2 and 4), state (x_1..x_n, v_1..v_n, T_E1..T_E(n-1), T_C1..T_C(n-1)), on Python
+    floats as `crawl_rhs_fast`. Each element's temperature follows its heater signal
+    (link k's expander heated in phase k, its contractor in phase k + 1); its
+    activation a = sigmoid((T - T_tr) / w_T) sets both its stiffness, between the coil's
+    cold and hot values, and its stroke a delta."""
+    T, w = p["t_phase"], p["w"]
+    period = n * T
+    m = np.broadcast_to(np.asarray(p["m"], float), (n,)).tolist()
+    elements = {
+        name: (coil(p, name + "_"), p[name + "_T_tr"], p["delta_" + name])
+        for name in ("E", "C")
+    }
+    b, v_s, w_T, T_amb, L_lat = p["b"], p["v_s"], p["w_T"], p["T_amb"], p["L_lat"]
+    k_s, c_s, s_s, e_min, e_max = p["k_s"], p["c_s"], p["s_s"], p["e_min"], p["e_max"]
+    mu_off, mu_on = p["mu_off"], p["mu_on"]
+
+    def box(tau, t_on, t_off):
+        return sum(
+            _expit((tau + k * period - t_on) / w) - _expit((tau + k * period - t_off) / w)
+            for k in (-1, 0, 1)
+        )
+
+    def element(name, temperature, heater, e):
+        """(force pushing the segments apart (N), dT/dt (K/s)) of one element."""
+        c, T_tr, delta = elements[name]
+        a = _expit((temperature - T_tr) / w_T)
+        capacity = c["C"] + c["m_w"] * L_lat * a * (1 - a) / w_T
+        rate = (c["P_el"] * heater - c["G"] * (temperature - T_amb)) / capacity
+        k = c["k_cold"] + a * (c["k_hot"] - c["k_cold"])
+        return -k * (e - a * delta), rate
+
+    def rhs(t, y):
+        y = y.tolist()
+        x, v = y[:n], y[n : 2 * n]
+        T_E, T_C = y[2 * n : 3 * n - 1], y[3 * n - 1 :]
+        win = [box(t % period, k * T, (k + 1) * T) for k in range(n)]
+        total = sum(win)
+        F, rate_E, rate_C = [], [], []
+        for k in range(n - 1):
+            e, de = x[k] - x[k + 1], v[k] - v[k + 1]
+            f_E, r_E = element("E", T_E[k], win[k], e)
+            f_C, r_C = element("C", T_C[k], win[k + 1], e)
+            lo, hi = (e_min - e) / s_s, (e - e_max) / s_s
+            stop = k_s * s_s * (_sp(lo) - _sp(hi)) - c_s * de * (_expit(lo) + _expit(hi))
+            F.append(f_E + f_C - b * de + stop)
+            rate_E.append(r_E)
+            rate_C.append(r_C)
+        acc = []
+        for i in range(n):
+            mu = mu_off + (mu_on - mu_off) * (total - win[i])
+            net = (F[i] if i < n - 1 else 0.0) - (F[i - 1] if i > 0 else 0.0)
+            acc.append((net - mu * m[i] * G * math.tanh(v[i] / v_s)) / m[i])
+        return np.array(v + acc + rate_E + rate_C)
+
+    return rhs
+
+
 def _expit(z):
     if z >= 0:
         return 1.0 / (1.0 + math.exp(-z))

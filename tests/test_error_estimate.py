@@ -33,6 +33,23 @@ def crawl_designs(n, seed):
     }
 
 
+def crawl_thermal_designs(n, seed):
+    """The thermal crawl's box: the supply, friction and phase length, and the
+    expander's wire and both strokes (the prototype's 10 mm up to 5 cm). Hotter
+    supplies (V up to 10 V with R_s 0.25 Ohm) take elements past 400 degC, which the
+    run flags as not physical."""
+    rng = np.random.default_rng(seed)
+    return {
+        "V": rng.uniform(8.0, 10.0, n),
+        "R_s": rng.uniform(0.5, 2.0, n),
+        "mu_off": rng.uniform(0.05, 0.2, n),
+        "t_phase": rng.uniform(1.0, 2.0, n),
+        "E_d": rng.uniform(0.75e-3, 2e-3, n),
+        "delta_E": rng.uniform(0.01, 0.05, n),
+        "delta_C": rng.uniform(-0.05, -0.01, n),
+    }
+
+
 def lift_designs(n, seed, thermal):
     rng = np.random.default_rng(seed)
     if thermal:
@@ -59,15 +76,18 @@ def _key(f: dict, t) -> tuple:
     return tuple((k, np.asarray(v).tobytes()) for k, v in sorted(f.items())), t.tobytes()
 
 
-def crawl_final(as_floats, n_seg, t_end):
+def crawl_final(as_floats, n_seg, t_end, thermal=False):
     """Function: (params, sample times) -> reference positions (samples, n_seg)."""
 
     def final(p, t):
         f = as_floats(p)
-        rhs = reference.crawl_rhs_fast(f, n_seg)
-        y0 = np.zeros(2 * n_seg)
+        if thermal:  # the elements start at ambient temperature
+            rhs = reference.crawl_thermal_rhs(f, n_seg)
+            y0 = np.r_[np.zeros(2 * n_seg), np.full(2 * (n_seg - 1), f["T_amb"])]
+        else:
+            rhs, y0 = reference.crawl_rhs_fast(f, n_seg), np.zeros(2 * n_seg)
         ref = lambda: reference.samples(rhs, y0, t)[:, :n_seg]  # noqa: E731
-        return _memo(("crawl", n_seg, t_end, *_key(f, t)), ref)
+        return _memo(("crawl", thermal, n_seg, t_end, *_key(f, t)), ref)
 
     return final
 
@@ -87,10 +107,14 @@ def lift_final(as_floats, t_end, thermal):
     return final
 
 
-def bound_ratios(model, base, values, t_end, final, dtype, dt=None, scheme=None):
+def bound_ratios(
+    model, base, values, t_end, final, dtype, dt=None, scheme=None, flagged=()
+):
     """(true error / estimate, true error, estimate) per design, one batched run with
     the estimate; the true error is the max over the coordinates and saved samples
-    (every 20 ms) against the reference."""
+    (every 20 ms) against the reference. Every run is ok but for the checks named in
+    flagged (Trajectory.checks), which may flag some; their estimates are compared
+    too."""
     dt = dt or model.default_dt
     traj = caterjax.simulate_batch(
         model,
@@ -102,7 +126,8 @@ def bound_ratios(model, base, values, t_end, final, dtype, dt=None, scheme=None)
         estimate_error=True,
         scheme=scheme,
     )
-    assert np.all(np.asarray(traj.ok))
+    for check, passed in traj.checks.items():
+        assert check in flagged or np.all(np.asarray(passed)), check
     q, t = np.asarray(traj.q, dtype=float), np.asarray(traj.t[0], dtype=float)
     true = []
     for i in range(len(q)):
@@ -131,6 +156,14 @@ CASES = {
         LiftModel(activation="thermal"), lambda n, s: lift_designs(n, s, True), 10, 4.4,
         lambda af: lift_final(af, 4.4, True),
     ),
+    "crawl, thermal, 2 segments": (
+        CrawlModel(activation="thermal"), crawl_thermal_designs, 14, 6.0,
+        lambda af: crawl_final(af, 2, 6.0, thermal=True),
+    ),
+    "crawl, thermal, 3 segments": (
+        CrawlModel(n_segments=3, activation="thermal"), crawl_thermal_designs, 10, 6.0,
+        lambda af: crawl_final(af, 3, 6.0, thermal=True),
+    ),
 }  # fmt: skip
 
 
@@ -157,7 +190,10 @@ def test_error_estimate_bounds_the_true_error(case, scheme, as_floats):
     at its step of 2e-3 s (the lift at its default): measured 2026-12-18, float64,
     true / estimate at most 0.18, 0.14, 0.10 and 0.47 for the four cases (medians
     0.09-0.12); on the 200 designs of the 6 s benchmark crawl (samples every 0.1 s) at
-    most 0.25, 0.33 and 0.67 at 2e-3, 1e-3 and 5e-4 s (docs/model.md 8.6)."""
+    most 0.25, 0.33 and 0.67 at 2e-3, 1e-3 and 5e-4 s (docs/model.md 8.6). The thermal
+    crawl (6 s, measured 2026-12-24, float64): at most 0.22 and 0.21 (ars222) and 0.22
+    and 0.29 (exact_flow), with 2 and 3 segments; on 40 more designs of each, docs/model.md
+    8.5."""
     model, make, count, t_end, ref = CASES[case]
     seed = list(CASES).index(case) + 1
     flow = scheme == "exact_flow" and "crawl" in case
@@ -170,6 +206,10 @@ def test_error_estimate_bounds_the_true_error(case, scheme, as_floats):
         jnp.float64,
         dt=2e-3 if flow else None,
         scheme=SCHEMES[scheme],
+        # The step check (a mode's growth bounded from the stiffest spring) flags the
+        # thermal crawl's stiffer cold expanders (up to 3.5e3 N/m with the 2 mm wire)
+        # over 6 s at these steps; the estimate is reported for them as for any run.
+        flagged=("step",) if "thermal" in case and "crawl" in case else (),
     )
     print(
         f"{case}, {scheme}: true/estimate max {ratio.max():.3f}, median"
