@@ -9,6 +9,7 @@ import pytest
 import reference
 
 import caterjax as cj
+from caterjax.models.crawl.outputs import chain_factor
 from caterjax.models.crawl.stops import stop_force
 
 NO_STOPS = {"e_max": 1e3, "e_min": -1e3}
@@ -99,6 +100,38 @@ def test_a_stiff_expander_at_the_default_step_is_not_ok():
     assert not bool(traj.ok) and not bool(traj.checks["step"])
     fine = cj.simulate(cj.CrawlModel(), cj.CrawlParams(k_E_hot=1e4), 6.0, 1.25e-4)
     assert bool(fine.checks["step"])
+
+
+@pytest.mark.parametrize("n", range(2, 9))
+def test_the_chain_factor_bounds_the_chains_fastest_mode(n):
+    """omega_max^2 <= chain_factor(n) max k / min m, with equality for equal springs
+    and masses (the path Laplacian's largest eigenvalue), on 200 random chains."""
+    laplacian = (
+        np.diag(np.r_[1.0, np.full(n - 2, 2.0), 1.0]) - np.eye(n, k=1) - np.eye(n, k=-1)
+    )
+    assert np.linalg.eigvalsh(laplacian).max() == pytest.approx(chain_factor(n), rel=1e-12)
+    rng = np.random.default_rng(n)
+    for _ in range(200):
+        k, m = rng.uniform(1.0, 1e4, n - 1), rng.uniform(0.05, 1.0, n)
+        d = np.eye(n)[:-1] - np.eye(n)[1:]  # link l's extension, e_l = x_l - x_{l+1}
+        K, inv_sqrt_m = d.T @ np.diag(k) @ d, 1.0 / np.sqrt(m)
+        fastest = np.linalg.eigvalsh(inv_sqrt_m[:, None] * K * inv_sqrt_m).max()
+        assert fastest <= chain_factor(n) * k.max() / m.min() * (1 + 1e-12)
+
+
+def test_the_prototype_crawl_of_three_segments_passes_the_step_check():
+    """The prototype preset (thermal; the cold 2 mm expander is 3.5e3 N/m) with three
+    segments over 6 s at the default step: growth exponent 2.3 (4.1 when the check
+    took the endless chain's factor 4, which flagged it), and its positions within
+    1e-7 m of the run at a quarter of the step (measured 7.5e-9 m)."""
+    model, params = (
+        cj.CrawlModel(n_segments=3, activation="thermal"),
+        cj.CrawlParams(delta_E=0.010, delta_C=-0.010),
+    )
+    traj = cj.simulate(model, params, 6.0)
+    assert bool(traj.ok) and bool(traj.checks["step"])
+    fine = cj.simulate(model, params, 6.0, 2.5e-4, save_every=4)
+    np.testing.assert_allclose(np.asarray(traj.q), np.asarray(fine.q), rtol=0, atol=1e-7)
 
 
 def test_a_link_far_beyond_its_stop_is_not_ok():

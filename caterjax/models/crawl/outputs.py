@@ -16,11 +16,12 @@ when the step was too large for the stiffest explicit term. The springs are expl
 and the explicit half of ARS(2,2,2) has the stability function 1 + z + z^2/2, so an
 undamped oscillation at omega grows by |R(i omega h)| = sqrt(1 + (omega h)^4 / 4) per
 step: by exp(N (omega h)^4 / 8) over N steps. The check asks N (omega h)^4 / 8 <=
-STEP_GROWTH, with omega^2 = c max_t,l (k_E + k_C + engaged stop stiffness) / min m
-(c = 2 for two segments, 4, the chain's bound, for more). Measured on the default 6 s
-crawl with a stiff expander (k_E_hot 1e2..1e4 N/m) against a 16x finer step: exponents
-up to 2.4 agree to mm (stick-slip limits them there); 7.5 and above are wrong by
-decimetres to 1e10 m. Friction damps such modes, so the check is conservative.
+STEP_GROWTH, with omega^2 = c max_t,l (k_E + k_C + engaged stop stiffness) / min m,
+c = 2 (1 + cos(pi / n)) (`chain_factor`: 2 for two segments, 3 for three, towards
+4). Measured on the default 6 s crawl with a stiff expander (k_E_hot 1e2..1e4 N/m)
+against a 16x finer step: exponents up to 2.4 agree to mm (stick-slip limits them
+there); 7.5 and above are wrong by decimetres to 1e10 m. Friction damps such modes,
+so the check is conservative.
 
 The SMA elements do work when their stiffness switches, so some stiff, long-stroke
 gaits pump energy into the link's oscillation (parametric resonance): a property of
@@ -28,6 +29,8 @@ the equations, which the stops bound and design constraints (anchored slip) excl
 """
 
 from __future__ import annotations
+
+import math
 
 import jax.numpy as jnp
 import numpy as np
@@ -43,6 +46,16 @@ STOP_TOLERANCE = 0.02  # m: a link further than this beyond a stop is not physic
 # spring may have over the run's N steps (see the module doc).
 STEP_GROWTH = 3.0
 TEMPERATURE_LIMIT = 400.0  # degC: above it a NiTi spring loses its shape setting
+
+
+def chain_factor(n: int) -> float:
+    """c with omega_max^2 <= c k_max / m_min for a chain of n segments: the largest
+    eigenvalue of the path's Laplacian, 2 (1 + cos(pi / n)). The stiffness matrix is
+    at most k_max times that Laplacian and the mass matrix at least m_min I, so the
+    chain's fastest mode is bounded by it; with equal springs and masses it is that
+    mode. (Until 2026-12-24 the check took 4, the bound of an endless chain, for every
+    n > 2, which flagged runs of 3 segments at 16/9 times their growth.)"""
+    return 2.0 * (1.0 + math.cos(math.pi / n))
 
 
 def crawl_metric(traj):
@@ -112,7 +125,7 @@ class CrawlOutputs:
         low, high = stop_contact(e, params)
         k = k_E + k_C + params.k_s * (low + high)
         m_min = jnp.min(jnp.broadcast_to(jnp.asarray(params.m), (n,)))
-        omega = jnp.sqrt((2.0 if n == 2 else 4.0) * jnp.max(k) / m_min)
+        omega = jnp.sqrt(chain_factor(n) * jnp.max(k) / m_min)
         growth = traj.t[-1] / traj.h * (omega * traj.h) ** 4 / 8
         checks = {"stops": within, "step": growth <= STEP_GROWTH}
         if self.n_T:
