@@ -64,6 +64,25 @@ def test_the_estimated_bias_is_the_shift_of_the_fit_at_a_fine_step(trace):
     assert 0.3 < row.largest_z < 3 and row.worst == "phi"
 
 
+def test_a_parameter_the_data_do_not_see_leaves_the_others_bias_estimated(trace):
+    """t_heat (the heater's end, 10 s) does not touch a 1 s lift: it is not
+    identifiable, and has no bias; M_max and b_r keep theirs, the same as in the fit
+    without it (its NaN covariance column once made every bias NaN, printed as "not
+    identifiable" for all three)."""
+    exp = Experiment("lift", cj.LiftModel(), cj.LiftParams(), T_END, 1e-2)
+    free = (*FREE, FreeParameter("t_heat", 10.0, 5.0, 20.0))
+    result = identify(Problem((exp,), (trace,), free), ONE)
+    assert result.stderr["t_heat"] is None or not np.isfinite(result.stderr["t_heat"])
+    assert np.isnan(result.numerics.bias["t_heat"])
+    assert np.isnan(result.numerics.bias_se["t_heat"])
+    alone = _fit(trace, 1e-2)
+    for name in alone.params:
+        assert abs(result.numerics.bias_se[name]) > 0.3, name
+        assert result.numerics.bias[name] == pytest.approx(
+            alone.numerics.bias[name], rel=1e-3
+        ), name
+
+
 def test_an_experiment_with_a_tol_is_refitted_at_the_step_that_meets_it(trace):
     """tol = 2e-4 rad: err_est at 1e-2 s is 3.8e-3 rad, so the step is divided (16x:
     next_level asks for 8x, whose 2.7e-4 is still above) and the fit redone; the other

@@ -144,9 +144,15 @@ def numerical_error(problem, p_hat, covariance, stderr) -> NumericalError:
         for e, est, dt, bad in zip(problem.experiments, err, h, worst.values(), strict=True)
     ]
     cov = np.asarray(covariance, dtype=float)
+    # the identified parameters' block alone: a parameter that is not identifiable
+    # (NaN row and column) stays where it is and has no bias; its NaN column must not
+    # make every other parameter's bias NaN too
+    known = np.isfinite(np.diag(cov))
+    block = cov[np.ix_(known, known)]
+    bias = np.full(len(p_hat), np.nan)
     with np.errstate(over="ignore", invalid="ignore"):
-        bias = cov @ (J.T @ np.where(np.isfinite(dz), dz, 0.0))
-        bias = np.where(np.all(np.isfinite(cov), axis=1), bias, np.nan)  # not identified
+        shift = block @ (J[:, known].T @ np.where(np.isfinite(dz), dz, 0.0))
+        bias[known] = np.where(np.all(np.isfinite(block), axis=1), shift, np.nan)
         se = np.asarray(stderr, dtype=float)
         ratio = np.where((se > 0) & np.isfinite(se), bias / se, np.nan)
     names = problem.names
