@@ -287,3 +287,45 @@ def test_predict_bad_input_exits_2(fitted, tmp_path, capsys, content, extra, wor
     for word in words:
         assert word in err, err
     assert not out.exists()
+
+
+@pytest.mark.parametrize(
+    ("edit", "words"),
+    [
+        ({"params": {"M_max": "2.1"}}, ["field 'params.M_max' = '2.1'", "a number"]),
+        ({"params": {"M_max": None}}, ["field 'params.M_max' = None", "a number"]),
+        ({"params": {"M_max": [2.1]}}, ["field 'params.M_max' = [2.1]"]),
+        ({"params": {"M_max": -3.0}}, ["'params.M_max' = -3.0", "bounds [1.6, 5.0]"]),
+        ({"stderr": {"M_max": "0.1"}}, ["field 'stderr.M_max' = '0.1'", "or null"]),
+        ({"stderr": {"M_max": -0.1}}, ["field 'stderr.M_max' = -0.1", ">= 0"]),
+        (
+            {"covariance": {"names": ["M_max"], "matrix": [["x"]]}},
+            ["field 'covariance.matrix'", "1 rows of 1 numbers"],
+        ),
+        (
+            {"covariance": {"names": ["M_max"], "matrix": [[1e-4, 0.0]]}},
+            ["field 'covariance.matrix'"],
+        ),
+        (
+            {"posterior": {"draws": {"M_max": [2.0, -1.0]}}},
+            ["'posterior.draws' has M_max = -1.0", "bounds [1.6, 5.0]"],
+        ),
+    ],
+)
+def test_predict_refuses_a_hand_edited_result(fitted, tmp_path, capsys, edit, words):
+    """A result.json edited by hand (or from elsewhere) whose fitted values, standard
+    errors, covariance or draws are not numbers in the recipe's bounds is refused in one
+    line naming the field, before anything is written (they were tracebacks, or draws
+    clipped silently onto a bound that all failed to run)."""
+    doc = json.loads(fitted.read_text())
+    doc.update(edit)
+    path = fitted.parent / "edited.json"
+    path.write_text(json.dumps(doc))
+    out = tmp_path / "out"
+    assert main(["predict", str(path), "--samples", "2", "--out", str(out)]) == 2
+    captured = capsys.readouterr()
+    err = captured.err.strip()
+    assert "\n" not in err and "Traceback" not in err and err.startswith("caterjax: error:")
+    for word in words:
+        assert word in err, err
+    assert not out.exists() and "predicting" not in captured.out

@@ -80,7 +80,11 @@ def _recipe_path(doc: dict, path: Path) -> Path:
     )
 
 
-def _posterior(doc, names, where) -> np.ndarray | None:
+def _posterior(doc, free, where) -> np.ndarray | None:
+    """(draws, p) of the free parameters `free` (FreeParameter) from result.json's
+    posterior, None without one; refused unless every draw is a number within the
+    bounds."""
+    names = [f.name for f in free]
     post = doc.get("posterior")
     if not isinstance(post, dict) or "draws" not in post:
         return None
@@ -100,6 +104,15 @@ def _posterior(doc, names, where) -> np.ndarray | None:
         raise InputError(
             f"{where}: field 'posterior.draws' is not allowed: at least 2 finite draws"
         )
+    for j, f in enumerate(free):
+        outside = np.flatnonzero((table[:, j] < f.lower) | (table[:, j] > f.upper))
+        if outside.size:
+            raise InputError(
+                f"{where}: field 'posterior.draws' has {f.name} ="
+                f" {float(table[outside[0], j])!r}, outside the recipe's bounds"
+                f" [{f.lower!r}, {f.upper!r}]; allowed: draws within the bounds (a"
+                " posterior of the recipe it was fitted with)"
+            )
     return table
 
 
@@ -119,6 +132,40 @@ def _fitted_step(doc, exp, where) -> float:
     return float(dt)
 
 
+def _number(table: dict, key: str, field: str, where, null=False) -> float:
+    """result.json's table[key] as a float (NaN for null where `null` allows it: no
+    standard error, a parameter that is not identifiable); refused otherwise, naming
+    the field."""
+    value = table.get(key)
+    if value is None and null:
+        return math.nan
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        allowed = "a number, or null" if null else "a number"
+        raise InputError(
+            f"{where}: field '{field}.{key}' = {value!r} is not allowed: {allowed}"
+        )
+    return float(value)
+
+
+def _matrix(rows, p: int, where) -> np.ndarray:
+    """result.json's covariance matrix: p rows of p numbers or nulls (NaN)."""
+    if (
+        not isinstance(rows, list)
+        or len(rows) != p
+        or not all(isinstance(row, list) and len(row) == p for row in rows)
+        or not all(
+            x is None or (isinstance(x, (int, float)) and not isinstance(x, bool))
+            for row in rows
+            for x in row
+        )
+    ):
+        raise InputError(
+            f"{where}: field 'covariance.matrix' is not allowed: {p} rows of {p}"
+            " numbers (or null where not identifiable), one per fitted parameter"
+        )
+    return np.array([[np.nan if x is None else x for x in row] for row in rows], float)
+
+
 def gauss_newton_draws(doc, problem, n: int, rng, where) -> np.ndarray:
     """(n, p) draws of the free parameters from N(fitted, covariance), in bounds."""
     names = list(problem.names)
@@ -129,17 +176,26 @@ def gauss_newton_draws(doc, problem, n: int, rng, where) -> np.ndarray:
             f" free parameters are {', '.join(names)}: allowed: the recipe it was fitted"
             " with"
         )
-    mean = np.array([float(doc["params"][k]) for k in names])
-    se = np.array(
-        [np.nan if doc["stderr"].get(k) is None else doc["stderr"][k] for k in names], float
-    )
+    mean = np.array([_number(doc["params"], k, "params", where) for k in names])
+    for f, value in zip(problem.free, mean.tolist(), strict=True):
+        if not (math.isfinite(value) and f.lower <= value <= f.upper):
+            raise InputError(
+                f"{where}: field 'params.{f.name}' = {value!r} is not allowed: the"
+                f" fitted value lies within the recipe's bounds [{f.lower!r},"
+                f" {f.upper!r}]"
+            )
+    se = np.array([_number(doc["stderr"], k, "stderr", where, True) for k in names])
+    for k, value in zip(names, se.tolist(), strict=True):
+        if not (math.isnan(value) or 0 <= value < math.inf):
+            raise InputError(
+                f"{where}: field 'stderr.{k}' = {value!r} is not allowed: a standard"
+                " error >= 0 (finite), or null where the parameter is not identifiable"
+            )
     ok = np.isfinite(se) & (se > 0)
     cov = np.diag(np.where(ok, se, 0.0) ** 2)
     given = doc.get("covariance")
     if isinstance(given, dict) and given.get("names") == names:
-        m = np.array(
-            [[np.nan if x is None else x for x in row] for row in given["matrix"]], float
-        )
+        m = _matrix(given.get("matrix"), len(names), where)
         # result.json's covariance is the unscaled (J^T J)^-1; a misfit scales the
         # stated standard errors by stderr_scale, and the draws follow them
         scale = doc.get("stderr_scale", 1.0)
@@ -191,7 +247,7 @@ def run(args) -> int:
     t_end = exp.t_end if args.t_end is None else args.t_end
     t_end, dt, _ = check_run(t_end, _fitted_step(doc, exp, path), 1)
     rng = np.random.default_rng(args.seed)
-    draws = _posterior(doc, list(problem.names), path)
+    draws = _posterior(doc, problem.free, path)
     source = "draws (posterior)"
     if draws is None:
         draws = gauss_newton_draws(doc, problem, args.samples, rng, path)
