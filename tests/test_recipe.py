@@ -413,6 +413,21 @@ def test_missing_recipe_and_invalid_toml(tmp_path, capsys):
     assert "not valid TOML" in capsys.readouterr().err
 
 
+def test_a_recipe_saved_with_a_byte_order_mark_loads(tmp_path):
+    """Windows editors (Notepad) save UTF-8 with a byte-order mark; the recipe is read
+    as UTF-8 text without it, as a trace file is (it was 'not valid TOML: Invalid
+    statement (at line 1, column 1)'), and a non-ASCII title is read as written."""
+    (tmp_path / "trace.csv").write_text(GOOD_TRACE)
+    recipe = tmp_path / "r.toml"
+    text = LIFT_RECIPE.replace(
+        'title = "test"', 'title = "lift, \u03c3 = 0.01 rad, 20 \u00b0C"'
+    )
+    recipe.write_bytes(b"\xef\xbb\xbf" + text.replace("\n", "\r\n").encode("utf-8"))
+    problem, _, doc = load_recipe(recipe)
+    assert problem.names == ("M_max",)
+    assert doc["title"] == "lift, \u03c3 = 0.01 rad, 20 \u00b0C"
+
+
 @pytest.mark.parametrize(("text", "screen"), [("screen = 0", 0), ("screen = 64", 64)])
 def test_screen_zero_is_off_and_a_count_is_kept(tmp_path, text, screen):
     (tmp_path / "trace.csv").write_text(GOOD_TRACE)

@@ -20,7 +20,9 @@ RUN_KEYS = ("model", "preset", "activation", "n_segments", "programme", "t_end",
 def read_toml(path, what: str) -> dict:
     """Parse a TOML file (a recipe or a spec); InputError if missing or malformed."""
     try:
-        return tomllib.loads(Path(path).read_text())
+        # TOML is UTF-8 whatever the locale; a byte-order mark (a Windows editor's)
+        # is not part of the text
+        return tomllib.loads(Path(path).read_text(encoding="utf-8-sig"))
     except FileNotFoundError:
         raise InputError(f"{what} {path} does not exist") from None
     except (OSError, UnicodeDecodeError) as err:
