@@ -329,3 +329,13 @@ def test_predict_refuses_a_hand_edited_result(fitted, tmp_path, capsys, edit, wo
     for word in words:
         assert word in err, err
     assert not out.exists() and "predicting" not in captured.out
+
+
+def test_predict_reads_a_result_saved_with_a_byte_order_mark(fitted, tmp_path):
+    """A result.json opened and saved in a Windows editor starts with a UTF-8
+    byte-order mark; it is the same JSON (it was refused as 'not JSON')."""
+    path = fitted.parent / "bom.json"
+    path.write_bytes(b"\xef\xbb\xbf" + fitted.read_bytes())
+    out = tmp_path / "out"
+    assert main(["predict", str(path), "--samples", "2", "--out", str(out)]) == 0
+    assert (out / "prediction.csv").is_file()

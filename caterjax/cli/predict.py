@@ -50,7 +50,7 @@ def _read_result(text: str) -> tuple[dict, Path]:
     if not path.is_file():
         raise InputError(f"RESULT.json = {text!r} is not allowed: no such file")
     try:
-        doc = json.loads(path.read_text(encoding="utf-8"))
+        doc = json.loads(path.read_text(encoding="utf-8-sig"))  # a BOM: an editor's
     except (UnicodeDecodeError, json.JSONDecodeError) as err:
         reason = getattr(err, "msg", None) or getattr(err, "reason", "")
         raise InputError(
