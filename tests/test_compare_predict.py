@@ -49,6 +49,9 @@ def test_compare_prefers_the_thermal_model_on_a_thermal_trace(tmp_path, capsys):
     assert b["bic"] == pytest.approx(b["chi2"] + term + 2 * np.log(61))
     assert doc["delta_aic"] == pytest.approx(b["aic"] - a["aic"])
     assert doc["delta_aic"] < -2 and doc["preferred"] == "b"
+    # the file says what D is: the sigma term is in it (the note said it was dropped)
+    assert "D = chi^2 + sum 2 ln sigma_k over the points" in doc["note"]
+    assert "sigmas is dropped" not in doc["note"]
     assert "the data prefer B" in text and "AIC" in text
 
 

@@ -117,9 +117,10 @@ def run(args) -> int:
                 "delta_bic": d_bic,
                 "preferred": None if abs(d_aic) < 2 else ("a" if d_aic > 0 else "b"),
                 "verdict": text,
-                "note": "AIC = D + 2k, BIC = D + k ln n; D = chi^2 (+ n_c ln sigma_c^2"
-                " per fitted sigma); the constant n ln(2 pi) + sum 2 ln sigma_k of known"
-                " sigmas is dropped",
+                "note": "AIC = D + 2k, BIC = D + k ln n; D = chi^2 + sum 2 ln sigma_k"
+                " over the points (a sigma = 'fit' column's fitted sigma), -2 ln L of"
+                " the Gaussian likelihood less the constant n ln(2 pi), which is"
+                " dropped",
             },
         )
         print(f"wrote {out}/compare.json")
