@@ -82,6 +82,23 @@ def test_compare_of_a_recipe_with_itself_is_not_distinguishable(tmp_path, capsys
     assert "not distinguishable" in capsys.readouterr().out
 
 
+def test_compare_says_when_a_fit_did_not_converge(tmp_path, capsys):
+    """B's fit stopped after one iteration, far above its optimum: the verdict on it
+    must say so (it read 'the data prefer A' as if both were fitted)."""
+    thermal, _ = _thermal_recipes(tmp_path)
+    stopped = tmp_path / "stopped.toml"
+    stopped.write_text(
+        thermal.read_text().replace("starts = 1", "starts = 1\nmax_iter = 1")
+    )
+    out = tmp_path / "cmp"
+    assert main(["compare", str(thermal), str(stopped), "--out", str(out)]) == 0
+    text = capsys.readouterr().out
+    doc = json.loads((out / "compare.json").read_text())
+    assert doc["a"]["converged"] and not doc["b"]["converged"]
+    assert "the fit of B did NOT converge" in doc["verdict"]
+    assert "the verdict cannot be trusted" in text
+
+
 def test_compare_refuses_different_data(tmp_path, capsys):
     thermal, _ = _thermal_recipes(tmp_path)
     other = ROOT / "fit" / "prototype_lift.toml"

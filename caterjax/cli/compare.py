@@ -106,6 +106,15 @@ def run(args) -> int:
         )
     d_aic, d_bic = b["aic"] - a["aic"], b["bic"] - a["bic"]
     text = verdict(a, b, "A", "B")
+    # a fit that did not converge may lie anywhere above its optimum: its AIC is no
+    # model's, and a verdict on it says nothing about the models
+    failed = [label for label, s in zip(labels, stats, strict=True) if not s["converged"]]
+    if failed:
+        which = " and ".join(failed)
+        text += (
+            f"; but the fit of {which} did NOT converge, so its chi^2 and AIC are not its"
+            " model's best and the verdict cannot be trusted (raise max_iter or starts)"
+        )
     print(f"dAIC (B - A) = {d_aic:+.4g}, dBIC (B - A) = {d_bic:+.4g}: {text}")
     if out is not None:
         write_json(
