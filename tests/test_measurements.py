@@ -89,3 +89,12 @@ def test_a_huge_sigma_is_checked_without_a_warning():
     with warnings.catch_warnings():
         warnings.simplefilter("error")
         PointValue("c", "v1", 0.3, 0.0, 1e300).validate(EXP)
+
+
+@pytest.mark.parametrize("value", [1.5, -0.1])
+def test_an_event_time_outside_the_run_is_refused(value):
+    """An event measured after t_end cannot be reached in the run: its model value is
+    the never-reached surrogate, and a fit matched that to the data as a real time."""
+    with pytest.raises(cj.InputError, match="outside the experiment's run"):
+        EventTime("c", "x1", 0.05, value, 0.05, "front at 5 cm").validate(EXP)
+    EventTime("c", "x1", 0.05, 1.0, 0.05, "front at 5 cm").validate(EXP)  # at t_end

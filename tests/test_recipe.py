@@ -172,6 +172,18 @@ def _run(tmp_path, capsys, recipe_text, trace_text=GOOD_TRACE):
                 "1.28e+08 steps",
             ],
         ),
+        (  # found 2026-12-24: fitted to the never-reached event's surrogate time,
+            # R_s "well determined" from a run that ends before the event
+            (
+                'columns = ["phi"]',
+                'columns = ["phi"]\n[[measurement]]\ntype = "event"\ncolumn = "phi"\n'
+                "level_deg = 90.0\nvalue = 4.64\nsigma = 0.05",
+            ),
+            [
+                "measurement[1].value = 4.64 s is outside the run of experiment[0]",
+                "0 to experiment[0].t_end = 2.0 s",
+            ],
+        ),
         (("title", "titel"), ["titel", "did you mean 'title'"]),
         (
             ('title = "test"', 'title = "test"\n[fit]\nscreen = -5'),

@@ -290,6 +290,7 @@ class EventTime:
                 f"{_named(self)}: column = {self.column!r} is not allowed for an event"
                 f" time; allowed: {', '.join(cols)} (coordinates)"
             )
+        _check_times(_named(self), [self.value], exp.t_end)  # reachable in the run
         _check_sigma(_named(self), self.sigma, self.value)
 
     def crossing(self, exp, traj):

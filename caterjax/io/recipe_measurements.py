@@ -222,6 +222,14 @@ def read_measurement(recipe, index, table, experiments: dict, nuisance: dict) ->
         col = r.get("column", str)
         _check_column(r, f"{r.path('column')} = {col!r}", col, exp, exp_field, True)
         value, sigma = r.get("value", float), r.get("sigma", float)
+        if not 0 <= value <= exp.t_end * (1 + 1e-12):
+            # the run ends before: the event is never reached, and its surrogate time
+            # past t_end would be fitted to the value as if it were one
+            r.fail(
+                f"{r.path('value')} = {value!r} s is outside the run of {exp_field};"
+                f" allowed: a time from 0 to {exp_field}.t_end = {exp.t_end} s (give a"
+                " t_end past the event)"
+            )
         _check_scalar_sigma(r, sigma, value)
         items = [EventTime(exp_name, col, level, value, sigma, label)]
     elif kind == "point":
