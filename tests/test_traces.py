@@ -124,6 +124,22 @@ def test_empty_cells_are_missing_values_and_jittered_times_are_fine(tmp_path):
     assert trace.missing("phi") == 1 and trace.missing("omega") == 2
 
 
+def test_a_spreadsheets_empty_rows_are_blank_lines(tmp_path):
+    """A spreadsheet saves its empty rows as bare commas (",,", CRLF line ends): they
+    hold no sample and are skipped like blank lines (they were refused as an empty time
+    cell); a row with a value but no time still is."""
+    text = (
+        "t [s],phi [rad],sigma_phi [rad]\r\n0,0.0,0.01\r\n,,\r\n0.1,0.2,0.01\r\n"
+        " , ,\r\n,\r\n,,\r\n"
+    )
+    trace = load_trace(_write(tmp_path, text))
+    np.testing.assert_array_equal(trace.t, [0.0, 0.1])
+    np.testing.assert_array_equal(trace.values["phi"], [0.0, 0.2])
+    bad = _write(tmp_path, text.replace(" , ,", ",0.3,0.01"))
+    with pytest.raises(InputError, match=r"row 3 \(line 5\), column 't'"):
+        load_trace(bad)
+
+
 def test_crawl_columns_and_temperatures(tmp_path):
     path = _write(
         tmp_path,

@@ -292,8 +292,8 @@ def load_trace(path, columns=None) -> MeasuredTrace:
     rows: list[list[float]] = []
     where: list[str] = []  # "row i (line L)" of each data row, for messages
     for line, cells in enumerate(csv.reader(lines[k + 1 :]), start=k + 2):
-        if not cells or (len(cells) == 1 and not cells[0].strip()):
-            continue  # blank line
+        if not any(c.strip() for c in cells):
+            continue  # a blank line, or a spreadsheet's empty row (",,"): no sample
         at = f"row {len(rows) + 1} (line {line})"
         if cells[0].lstrip().startswith("#"):
             raise InputError(
