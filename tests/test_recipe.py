@@ -184,6 +184,14 @@ def _run(tmp_path, capsys, recipe_text, trace_text=GOOD_TRACE):
                 "0 to experiment[0].t_end = 2.0 s",
             ],
         ),
+        (  # the recipe was named twice ("recipe r.toml: recipe r.toml: ...")
+            ('model = "lift"', 'model = "crawl"\nn_segments = 2.5'),
+            ["experiment[0].n_segments = 2.5 is not allowed: an integer"],
+        ),
+        (
+            ('model = "lift"', 'model = "crawl"\nn_segments = 0'),
+            ["experiment[0].n_segments = 0 is not allowed", "an integer >= 2"],
+        ),
         (("title", "titel"), ["titel", "did you mean 'title'"]),
         (
             ('title = "test"', 'title = "test"\n[fit]\nscreen = -5'),

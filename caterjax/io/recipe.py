@@ -73,8 +73,11 @@ def _experiment(recipe, index, table) -> Experiment:
             r.fail(
                 f"{r.path('n_segments')} is not allowed for {cls.name}: it has one segment"
             )
+        n = table["n_segments"]
+        if isinstance(n, bool) or not isinstance(n, int):
+            r.get("n_segments", int)  # refused: "an integer", naming the recipe once
         try:
-            n = check_n_segments(r.get("n_segments", int), r.path("n_segments"))
+            n = check_n_segments(n, r.path("n_segments"))
         except InputError as err:
             r.fail(str(err))
         options["n_segments"] = n
