@@ -192,6 +192,14 @@ def _run(tmp_path, capsys, recipe_text, trace_text=GOOD_TRACE):
             ('model = "lift"', 'model = "crawl"\nn_segments = 0'),
             ["experiment[0].n_segments = 0 is not allowed", "an integer >= 2"],
         ),
+        (  # a default init outside the bounds: the message said init = 1.9, a value
+            # the recipe does not hold, without saying where it came from
+            ("init = 1.9\nlower = 1.6", "lower = 2.0"),
+            [
+                "free.M_max.init = 1.9 is not allowed",
+                "free.M_max.init is not given: its default is M_max of experiment 'e'",
+            ],
+        ),
         (("title", "titel"), ["titel", "did you mean 'title'"]),
         (
             ('title = "test"', 'title = "test"\n[fit]\nscreen = -5'),

@@ -324,7 +324,14 @@ def load_recipe(path) -> tuple[Problem, Settings, dict]:
         try:
             param.check()
         except InputError as err:
-            r.fail(str(err))
+            given = "init" in r.table or not param.lower < param.upper
+            r.fail(
+                str(err)
+                if given or param.lower < init < param.upper
+                else f"{err} (free.{name}.init is not given: its default is"
+                f" {name} of experiment {owners[0].name!r}; give an init between the"
+                " bounds)"
+            )
         _check_relations(r, name, param, (lo, hi), owners)
         free.append(param)
     free += nuisance.values()
