@@ -359,3 +359,18 @@ def test_predict_reads_a_result_saved_with_a_byte_order_mark(fitted, tmp_path):
     out = tmp_path / "out"
     assert main(["predict", str(path), "--samples", "2", "--out", str(out)]) == 0
     assert (out / "prediction.csv").is_file()
+
+
+def test_predict_warns_that_the_fit_did_not_converge(fitted, tmp_path, capsys):
+    """A result whose fit is NOT converged predicts as before, but says so (it said
+    nothing, and its band looked like a fitted model's)."""
+    doc = json.loads(fitted.read_text())
+    assert doc["converged"]
+    argv = ["predict", str(fitted), "--samples", "2", "--out", str(tmp_path / "a")]
+    assert main(argv) == 0
+    assert "did NOT converge" not in capsys.readouterr().out
+    path = fitted.parent / "stopped.json"
+    path.write_text(json.dumps(dict(doc, converged=False)))
+    argv = ["predict", str(path), "--samples", "2", "--out", str(tmp_path / "b")]
+    assert main(argv) == 0
+    assert "warning: the fit in" in capsys.readouterr().out

@@ -265,6 +265,11 @@ def run(args) -> int:
     # what --set changed, so that the figure and the line say which prediction it is
     where = "".join(f", {k} = {float(np.asarray(v)):g}" for k, v in values.items())
     print(f"predicting {name}{where} to {t_end:g} s from {len(draws)} {source}")
+    if doc.get("converged") is False:  # (absent in a hand-made result: not claimed)
+        print(
+            f"warning: the fit in {path} did NOT converge: its values and their"
+            " uncertainty are not the fit's optimum, and neither is this prediction"
+        )
     params = exp.params.replace(**changes)
     # the model's notes on the draws (a planar phase too short for the smoothing), from
     # their plain values before the run, each with how many draws it applies to
