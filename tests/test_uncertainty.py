@@ -88,6 +88,44 @@ def test_profile_of_a_linear_model_is_estimate_plus_minus_1_96_se():
         )
 
 
+def test_a_scaled_profile_is_as_wide_as_the_scaled_standard_errors():
+    """On a misfit the sigmas are taken as too small by a common factor: the profile of
+    chi^2 / factor^2 ends at p_hat +- 1.96 scaled s.e., not at the stated sigmas'."""
+    rng = np.random.default_rng(1)
+    A = rng.normal(size=(15, 2))
+    problem = _linear(A, A @ [1.0, -0.5] + 0.1 * rng.normal(size=15))
+    p_hat = np.linalg.lstsq(A, problem.y, rcond=None)[0]
+    ident = rescaled(analyse(problem, p_hat), problem, 8.0, "misfit")
+    intervals = profile(problem, p_hat, ident, Settings(progress=False), scale=8.0)
+    half = math.sqrt(CHI2_95) * ident.stderr
+    for j, name in enumerate(problem.names):
+        np.testing.assert_allclose(
+            intervals[name], [p_hat[j] - half[j], p_hat[j] + half[j]], rtol=1e-4
+        )
+
+
+def test_a_misfit_fit_reports_profiles_as_wide_as_its_standard_errors():
+    """A lift trace whose stated sigma is 10x too small: chi^2/dof ~ 100, a misfit, the
+    standard errors scaled by ~10. Found 2026-12-24: the profile intervals beside them
+    stayed at the stated sigma, ~10x narrower ('1.614 +- 0.00685, 95% profile [1.614,
+    1.614]'); now both say the same."""
+    from caterjax.inference.identify import identify
+
+    truth = cj.LiftParams(M_max=2.1)
+    ref = cj.simulate(cj.LiftModel(), truth, 1.0, 5e-3, save_every=10)
+    t = np.asarray(ref.t)
+    phi = np.asarray(ref.q[:, 0]) + 0.02 * np.random.default_rng(4).normal(size=t.size)
+    trace = TraceMeasurement("lift", "phi", t, phi, np.full(t.size, 0.002), "phi")
+    exp = Experiment("lift", cj.LiftModel(), cj.LiftParams(), 1.0, 5e-3)
+    free = (FreeParameter("M_max", 1.9, 1.6, 5.0), FreeParameter("b_r", 0.033, 0.0))
+    result = identify(Problem((exp,), (trace,), free), Settings(starts=1, progress=False))
+    assert result.misfit.misfit and 5 < result.misfit.scale < 20
+    for name, se in result.stderr.items():
+        lo, hi = result.profile[name]
+        half = (hi - lo) / 2
+        assert half == pytest.approx(math.sqrt(CHI2_95) * se, rel=0.2), name
+
+
 def test_a_misfit_restates_the_verdicts_from_the_scaled_standard_errors():
     """Found 2026-12-24: the verdict's percentage came from the unscaled s.e. while the
     printed s.e. was the scaled one (8x apart), and could carry the wrong label."""

@@ -297,15 +297,19 @@ def _finish(problem, settings, p_hat, results, transform, refits):
     # the result is the last refit's when there were any (from the best start)
     status = refits[-1]["status"] if refits else best.status
     ident = analyse(problem, p_hat)
-    prof = profile(problem, p_hat, ident, settings) if settings.profile else {}
     rows, trajs = residual_table(problem, p_hat)
     chi2 = float(sum(np.nansum(r["normalized"] ** 2) for r in rows))
     n_res = sum(int(np.sum(np.isfinite(r["normalized"]))) for r in rows)  # not missing
     names = problem.names
     fit_test = misfit_test(chi2, n_res - len(names))
-    notes = profile_notes(problem, p_hat, ident.stderr, prof)
+    scale = 1.0
     if fit_test.misfit:
         ident = rescaled(ident, problem, fit_test.scale, fit_test.note)
+        scale = fit_test.scale
+    # on a misfit the profiles are of chi^2 / scale^2, as the scaled standard errors
+    # are: an interval at the stated sigmas beside them was scale times too narrow
+    prof = profile(problem, p_hat, ident, settings, scale) if settings.profile else {}
+    notes = profile_notes(problem, p_hat, ident.stderr, prof)
     if notes:
         verdicts = {k: v + notes.get(k, "") for k, v in ident.verdicts.items()}
         ident = dataclasses.replace(ident, verdicts=verdicts)

@@ -279,8 +279,15 @@ def profile_batch(problem, settings: Settings) -> int:
     return max(settings.starts, 2 * len(problem.free))
 
 
-def profile(problem, p_hat, ident: Identifiability, settings: Settings) -> dict:
+def profile(
+    problem, p_hat, ident: Identifiability, settings: Settings, scale: float = 1.0
+) -> dict:
     """95 % profile-likelihood interval per free parameter: name -> (lo, hi) or None.
+
+    scale: on a misfit the sigmas are taken as too small by this common factor (the
+    standard errors in `ident` are scaled by it, `rescaled`), so chi^2 is divided by
+    scale^2: an interval ends where chi^2 has risen by 3.84 scale^2, as wide as the
+    scaled standard errors say.
 
     Each identifiable parameter is held at p_hat +- k s.e. (k = 1, 2, 3, 5, inside its
     bounds; `_crossing` interpolates between them) while the others are re-optimised
@@ -318,7 +325,7 @@ def profile(problem, p_hat, ident: Identifiability, settings: Settings) -> dict:
             r = problem.evaluate_rows(np.array([[v] for _, v in inside]))[0]
             for (off, _), ri in zip(inside, r, strict=True):
                 points[0][0].append(off)
-                points[0][1].append(float(np.sum(ri**2)) - chi2_hat)
+                points[0][1].append((float(np.sum(ri**2)) - chi2_hat) / scale**2)
     z_hat = Transform(problem.free).to_unconstrained(p_hat)
     rows = [(j, side) for j in fit for side in (-1.0, 1.0)]
     warm = {row: z_hat for row in rows}
@@ -351,6 +358,7 @@ def profile(problem, p_hat, ident: Identifiability, settings: Settings) -> dict:
         rows = []
         for (j, side, value), r in zip(live, results, strict=True):
             delta = 2 * r.loss - chi2_hat if not r.status.startswith("failed") else np.nan
+            delta /= scale**2
             points[j][0].append(value - p_hat[j])
             points[j][1].append(delta)
             if np.isfinite(delta) and delta < CHI2_95:
