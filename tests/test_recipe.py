@@ -118,7 +118,13 @@ def _run(tmp_path, capsys, recipe_text, trace_text=GOOD_TRACE):
         (("[free.M_max]", "[free.M_maxx]"), ["M_maxx", "did you mean 'M_max'"]),
         (("lower = 1.6\nupper = 5.0", "lower = 5.0\nupper = 1.6"), ["reversed", "lower"]),
         (("init = 1.9", "init = 9.0"), ["init", "strictly between"]),
-        (('columns = ["phi"]', 'columns = ["omega"]'), ["omega", "missing"]),
+        (  # named as the recipe's field (it was the trace file's requirement)
+            ('columns = ["phi"]', 'columns = ["omega"]'),
+            [
+                "measurement[0].columns lists 'omega', which is missing from trace"
+                " trace.csv; allowed: its value columns (phi)"
+            ],
+        ),
         (  # found 2026-12-24: "t" passed the name check and raised KeyError
             ('columns = ["phi"]', 'columns = ["t"]'),
             ["measurement[0].columns lists 't', the time", "value columns"],

@@ -247,7 +247,14 @@ def read_measurement(recipe, index, table, experiments: dict, nuisance: dict) ->
     else:
         path = (recipe.parent / r.get("file", str)).resolve()
         columns = _columns(r)
-        trace = load_trace(path, columns)
+        trace = load_trace(path)
+        for name in columns or ():
+            if name not in trace.values:  # named as the recipe's field, not the file's
+                r.fail(
+                    f"{r.path('columns')} lists {name!r}, which is missing from trace"
+                    f" {path.name}; allowed: its value columns"
+                    f" ({', '.join(trace.values)})"
+                )
         columns = columns or list(trace.values)
         fit_sigma = table.get("sigma") == "fit"
         if isinstance(table.get("sigma"), str) and not fit_sigma:
