@@ -12,6 +12,7 @@ import pytest
 
 import caterjax as cj
 from caterjax.cli.main import main
+from caterjax.models.lift import lift_params
 
 ROOT = Path(__file__).resolve().parents[1]
 TRACE = ROOT / "data" / "traces" / "synthetic_lift_thermal.csv"
@@ -374,3 +375,26 @@ def test_predict_warns_that_the_fit_did_not_converge(fitted, tmp_path, capsys):
     argv = ["predict", str(path), "--samples", "2", "--out", str(tmp_path / "b")]
     assert main(argv) == 0
     assert "warning: the fit in" in capsys.readouterr().out
+
+
+def test_predict_changes_what_depends_on_a_set_value_as_the_fit_does(fitted, tmp_path):
+    """--set m=0.3 on a lift: its inertia I = m R^2 follows, as in a fit's experiment
+    and in simulate (predict replaced m alone and kept the preset's I: t_90 moved the
+    other way). The fitted M_max without a standard error: every draw is the same."""
+    doc = json.loads(fitted.read_text())
+    doc["stderr"] = {"M_max": None}
+    doc.pop("covariance")
+    path = fitted.parent / "exact.json"
+    path.write_text(json.dumps(doc))
+    out = tmp_path / "out"
+    argv = ["predict", str(path), "--samples", "2", "--set", "m=0.3", "--out", str(out)]
+    assert main(argv) == 0
+    header, col = _band(out)
+    params = lift_params(cj.LiftParams(M_max=doc["params"]["M_max"]), m=0.3)
+    inertia = float(params.I)
+    assert inertia == pytest.approx(0.3 * 0.77**2)
+    dt = doc["experiments"]["e"]["dt"]
+    ref = cj.simulate(cj.LiftModel(), params, 1.0, dt)
+    np.testing.assert_allclose(
+        col["phi_median [rad]"], np.asarray(ref.q[:, 0]), rtol=1e-8, atol=1e-8
+    )

@@ -243,7 +243,9 @@ def run(args) -> int:
             " model; allowed: parameters only"
         )
     check_used(values, exp.model)
-    exp.params.replace(**values).check()  # a bad --set: one line, before anything runs
+    # a bad --set: one line, before anything runs; the values change what depends on
+    # them as in the fit (`Experiment.with_values`: the lift's I = m R^2)
+    exp.with_values(values).check()
     t_end = exp.t_end if args.t_end is None else args.t_end
     t_end, dt, _ = check_run(t_end, _fitted_step(doc, exp, path), 1)
     rng = np.random.default_rng(args.seed)
@@ -270,7 +272,7 @@ def run(args) -> int:
             f"warning: the fit in {path} did NOT converge: its values and their"
             " uncertainty are not the fit's optimum, and neither is this prediction"
         )
-    params = exp.params.replace(**changes)
+    params = exp.with_values(changes)  # as the fit ran them: I = m R^2 follows m, R
     # the model's notes on the draws (a planar phase too short for the smoothing), from
     # their plain values before the run, each with how many draws it applies to
     show_notes(
