@@ -398,3 +398,23 @@ def test_predict_changes_what_depends_on_a_set_value_as_the_fit_does(fitted, tmp
     np.testing.assert_allclose(
         col["phi_median [rad]"], np.asarray(ref.q[:, 0]), rtol=1e-8, atol=1e-8
     )
+
+
+def test_predict_refuses_a_per_segment_list_in_one_line(tmp_path, capsys):
+    """--set m=0.2,0.3 (one mass per crawl segment) is allowed by simulate; predict's
+    batched run takes one value per parameter, and the list was a TypeError traceback."""
+    result = tmp_path / "result.json"
+    (tmp_path / "r.toml").write_text(
+        "[free.k_E_hot]\ninit = 10.0\nlower = 0.5\nupper = 100.0\n[[experiment]]\n"
+        'name = "c"\nmodel = "crawl"\nt_end = 1.0\n[[measurement]]\ntype = "point"\n'
+        'column = "x1"\ntime = 1.0\nvalue = 0.05\nsigma = 0.01\n'
+    )
+    result.write_text(
+        json.dumps({"recipe": "r.toml", "params": {"k_E_hot": 8.0}, "stderr": {}})
+    )
+    out = tmp_path / "out"
+    argv = ["predict", str(result), "--set", "m=0.2,0.3", "--out", str(out)]
+    assert main(argv) == 2
+    err = capsys.readouterr().err.strip()
+    assert "\n" not in err and "--set m=... with one value per segment" in err, err
+    assert not out.exists()

@@ -242,6 +242,12 @@ def run(args) -> int:
             f"--set {next(iter(options))} is not allowed in predict: it changes the"
             " model; allowed: parameters only"
         )
+    listed = next((k for k, v in values.items() if np.ndim(v)), None)
+    if listed is not None:  # the draws run batched, one value per parameter and draw
+        raise InputError(
+            f"--set {listed}=... with one value per segment is not allowed in predict;"
+            f" allowed: one number for {listed}, the same for every segment"
+        )
     check_used(values, exp.model)
     # a bad --set: one line, before anything runs; the values change what depends on
     # them as in the fit (`Experiment.with_values`: the lift's I = m R^2)
