@@ -206,6 +206,16 @@ def _run(tmp_path, capsys, recipe_text, trace_text=GOOD_TRACE):
                 "free.M_max.init is not given: its default is M_max of experiment 'e'",
             ],
         ),
+        (  # the default init 0 outside the offset's bounds: said where it came from
+            (
+                'columns = ["phi"]',
+                'columns = ["phi"]\ntime_offset = { lower = 0.1, upper = 0.5 }',
+            ),
+            [
+                "measurement[0].time_offset.init = 0.0 is not allowed",
+                "(measurement[0].time_offset.init is not given: its default is 0;",
+            ],
+        ),
         (("title", "titel"), ["titel", "did you mean 'title'"]),
         (
             ('title = "test"', 'title = "test"\n[fit]\nscreen = -5'),

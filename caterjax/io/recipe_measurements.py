@@ -66,7 +66,13 @@ def _trace_extras(r, where, exp_name, experiments, nuisance) -> dict:
         try:
             param.check(field=o.where)
         except InputError as err:
-            o.fail(str(err))
+            hint = (
+                f" ({o.where}.init is not given: its default is 0; give an init between"
+                " the bounds)"
+                if "init" not in o.table and param.lower < param.upper
+                else ""
+            )
+            o.fail(f"{err}{hint}")
         if name in nuisance and nuisance[name] != param:
             o.fail(
                 f"{o.where} differs from another trace's time_offset of experiment"
