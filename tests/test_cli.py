@@ -33,6 +33,18 @@ def test_simulate_crawl_writes_spec_files_and_figure(tmp_path, capsys):
     assert "displacement" in capsys.readouterr().out
 
 
+def test_a_later_run_into_the_same_folder_leaves_no_earlier_figure(tmp_path):
+    """A run without --plot after one with it: the earlier crawl.png (of other
+    parameters) would sit beside the new trajectory as if it were its figure."""
+    out = str(tmp_path / "run")
+    assert main(["simulate", "crawl", "--t-end", "1", "--plot", "--out", out]) == 0
+    assert (tmp_path / "run" / "crawl.png").exists()
+    assert main(["simulate", "crawl", "--t-end", "1", "--set", "b=0.01", "--out", out]) == 0
+    assert sorted(p.name for p in (tmp_path / "run").iterdir()) == [
+        "summary.json", "trajectory.csv"
+    ]  # fmt: skip
+
+
 def test_simulate_thermal_lift_columns_and_t90(tmp_path):
     out = tmp_path / "lift"
     assert main(["simulate", "lift", "--preset", "prototype", "--out", str(out)]) == 0

@@ -1,4 +1,5 @@
-"""caterjax.io.files: the JSON layout, non-finite values and atomic writes."""
+"""caterjax.io.files: the JSON layout, non-finite values, atomic writes and staged
+outputs."""
 
 from __future__ import annotations
 
@@ -7,7 +8,7 @@ import json
 import numpy as np
 import pytest
 
-from caterjax.io.files import atomic_path, dumps, write_json
+from caterjax.io.files import atomic_path, dumps, staged, write_json
 
 
 def test_write_json_round_trips_and_writes_non_finite_as_null(tmp_path):
@@ -51,3 +52,24 @@ def test_a_failed_write_leaves_the_old_file(tmp_path):
         raise RuntimeError("interrupted")
     assert json.loads(path.read_text()) == {"old": 1}
     assert [p.name for p in tmp_path.iterdir()] == ["out.json"]
+
+
+def test_staged_removes_the_outputs_this_run_did_not_write_and_nothing_else(tmp_path):
+    for name in ("result.json", "posterior.png", "notes.txt"):
+        (tmp_path / name).write_text("earlier run")
+    outputs = ("result.json", "fit.png", "posterior.png")
+    with staged(tmp_path, outputs) as stage:
+        (stage / "result.json").write_text("new")
+        (stage / "fit.png").write_text("new")
+    assert sorted(p.name for p in tmp_path.iterdir()) == [
+        "fit.png", "notes.txt", "result.json"
+    ]  # fmt: skip
+    assert (tmp_path / "result.json").read_text() == "new"
+
+
+def test_a_failed_staged_run_removes_nothing(tmp_path):
+    (tmp_path / "posterior.png").write_text("earlier run")
+    with pytest.raises(RuntimeError), staged(tmp_path, ("posterior.png",)) as stage:
+        (stage / "result.json").write_text("new")
+        raise RuntimeError("interrupted")
+    assert [p.name for p in tmp_path.iterdir()] == ["posterior.png"]

@@ -89,8 +89,12 @@ def test_a_planar_fit_draws_its_angle_and_height_columns(tmp_path):
         "sigma = 0.01\n"
     )
     out = tmp_path / "o"
+    out.mkdir()
+    (out / "posterior.png").write_text("an earlier fit's, with a [posterior] table")
     assert main(["fit", str(recipe), "--out", str(out)]) == 0
     assert (out / "fit.png").read_bytes()[:4] == b"\x89PNG"
+    # this fit samples no posterior, so the earlier figure is not left beside its own
+    assert not (out / "posterior.png").exists()
 
 
 def test_a_fit_notes_a_phase_too_short_at_the_fitted_values(tmp_path, capsys):

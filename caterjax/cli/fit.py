@@ -14,6 +14,16 @@ from pathlib import Path
 
 from .common import preload, prepare_out, report_progress, show_notes
 
+# Every file a fit can write (posterior.png with a [posterior] table only): a fit
+# removes those of them it did not write (io.files.staged).
+FIT_OUTPUTS = (
+    "result.json",
+    "fit.png",
+    "residuals.png",
+    "correlation.png",
+    "posterior.png",
+)
+
 
 def add_parser(sub) -> None:
     fit = sub.add_parser("fit", help="fit parameters to measurements (a TOML recipe)")
@@ -44,7 +54,7 @@ def run(args) -> int:
 
     document = result_document(args.recipe, title, problem, settings, result)
     post, written = None, "fit.png, residuals.png, correlation.png"
-    with staged(out) as stage:
+    with staged(out, FIT_OUTPUTS) as stage:
         if settings.posterior is not None:
             from ..inference.posterior import document as posterior_document
             from ..inference.posterior import sample

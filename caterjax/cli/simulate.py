@@ -121,7 +121,9 @@ def run(args) -> int:
         **model.summary(params, traj),
     }
     written = ["trajectory.csv", "summary.json"]
-    with staged(out) as stage:
+    # an earlier run's figure of any model (or animation) is not left beside this one's
+    outputs = [*written, *(f"{name}.png" for name in registry.names()), "animation.gif"]
+    with staged(out, outputs) as stage:
         write_table(stage / "trajectory.csv", trajectory_table(model, traj))
         write_json(stage / "summary.json", summary)
         if args.plot:

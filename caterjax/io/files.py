@@ -38,18 +38,28 @@ def atomic_path(path):
 
 
 @contextlib.contextmanager
-def staged(folder):
+def staged(folder, outputs=()):
     """Yield a hidden temporary folder inside `folder` for all of one command's output
     files; on success each is renamed into `folder`, on failure (an error, Ctrl-C) the
     temporary folder is removed. Renaming is the only step that replaces anything, and
     it comes last, so a failed command leaves the previous outputs as they were, none
-    mixed with new ones."""
+    mixed with new ones.
+
+    outputs: the names of every file the command can write (its figures with and
+    without their options). Those of them this run did not write are removed from
+    `folder` after the renames: an earlier run's posterior.png or crawl.png would
+    otherwise sit beside the new outputs as if it were theirs."""
     folder = Path(folder)
     stage = Path(tempfile.mkdtemp(dir=folder, prefix=".caterjax-staging-"))
     try:
         yield stage
-        for item in sorted(stage.iterdir()):
+        written = sorted(stage.iterdir())
+        for item in written:
             os.replace(item, folder / item.name)
+        for name in set(outputs) - {item.name for item in written}:
+            stale = folder / name
+            if stale.is_file() or stale.is_symlink():
+                stale.unlink()
     finally:
         shutil.rmtree(stage, ignore_errors=True)
 
