@@ -112,6 +112,12 @@ def _run(tmp_path, capsys, recipe_text, trace_text=GOOD_TRACE):
     return err
 
 
+SHIFTED_TRACE = (
+    '[[measurement]]\ntype = "trace"\nfile = "trace.csv"\ncolumns = ["phi"]\n'
+    "time_offset = { lower = -0.1, upper = 0.1 }\n"
+)
+
+
 @pytest.mark.parametrize(
     ("change", "expected"),
     [
@@ -228,6 +234,20 @@ def _run(tmp_path, capsys, recipe_text, trace_text=GOOD_TRACE):
         (
             ('title = "test"', 'title = "test"\n[fit]\nstarts = 8\nscreen = 3'),
             ["screen", "7"],
+        ),
+        # found 2026-12-24: a trace without time_offset beside one with it, on the same
+        # experiment, was run unshifted, on another clock than its neighbour's
+        (
+            ('columns = ["phi"]', 'columns = ["phi"]\n' + SHIFTED_TRACE),
+            [
+                "measurement[0] has no time_offset, but measurement[1], a trace of the"
+                " same experiment 'e', has one; allowed: the same time_offset table on"
+                " every trace of one experiment (they share its clock)"
+            ],
+        ),
+        (
+            ("[[measurement]]", SHIFTED_TRACE + "[[measurement]]"),
+            ["measurement[1] has no time_offset, but measurement[0], a trace"],
         ),
     ],
 )

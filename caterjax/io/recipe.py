@@ -277,8 +277,24 @@ def load_recipe(path) -> tuple[Problem, Settings, dict]:
         experiments[exp.name] = exp
     measurements = []
     nuisance: dict = {}  # time offsets: name -> FreeParameter, fitted after `free`
+    clocks: dict = {}  # experiment -> {offset name or None: first measurement index}
     for i, table in enumerate(top.get("measurement", list)):
-        measurements += read_measurement(recipe, i, table, experiments, nuisance)
+        items = read_measurement(recipe, i, table, experiments, nuisance)
+        for item in items:
+            if item.kind == "trace":
+                clocks.setdefault(item.experiment, {}).setdefault(item.offset, i)
+        measurements += items
+    for exp_name, offsets in clocks.items():
+        if None in offsets and len(offsets) > 1:
+            # one experiment is one recording: a trace left unshifted beside one with a
+            # fitted offset would be compared on another clock
+            shifted = min(i for name, i in offsets.items() if name is not None)
+            top.fail(
+                f"measurement[{offsets[None]}] has no time_offset, but"
+                f" measurement[{shifted}], a trace of the same experiment {exp_name!r},"
+                " has one; allowed: the same time_offset table on every trace of one"
+                " experiment (they share its clock)"
+            )
     if not measurements:
         top.fail("no [[measurement]] given")
     free = []
