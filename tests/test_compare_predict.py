@@ -109,6 +109,24 @@ def test_compare_refuses_different_data(tmp_path, capsys):
     assert "\n" not in err and "other data" in err and not out.exists()
 
 
+def test_compare_refuses_the_same_values_at_other_times(tmp_path, capsys):
+    """Found 2026-12-24: only the sorted values were compared, so a point of phi at 1 s
+    and one at 2 s, both 0.5 rad, counted as the same data."""
+    recipe = (
+        "[free.M_max]\ninit = 1.9\nlower = 1.6\nupper = 5.0\n"
+        '[[experiment]]\nname = "e"\nmodel = "lift"\nt_end = 2.0\n'
+        '[[measurement]]\ntype = "point"\ncolumn = "phi"\ntime = TIME\nvalue = 0.5\n'
+        "sigma = 0.01\n"
+    )
+    for name, time in (("a", "1.0"), ("b", "2.0")):
+        (tmp_path / f"{name}.toml").write_text(recipe.replace("TIME", time))
+    args = ["compare", str(tmp_path / "a.toml"), str(tmp_path / "b.toml")]
+    assert main(args) == 2
+    err = capsys.readouterr().err.strip()
+    assert "fits other data than RECIPE_A" in err
+    assert "the first that differs: point 'phi' at 2, value 0.5" in err
+
+
 # -------------------------------------------------------------------------- predict
 
 

@@ -1,9 +1,10 @@
 """`caterjax compare RECIPE_A.toml RECIPE_B.toml [--out DIR]`: which model the data prefer.
 
-Fits both recipes (profiles off), which must fit the same data (the same measured
-values), and prints for each: chi^2, the number of data points n, the number of fitted
-parameters k, AIC = D + 2k and BIC = D + k ln n, then dAIC and dBIC (B - A) and the
-verdict: the lower AIC is preferred, "not distinguishable" when |dAIC| < 2.
+Fits both recipes (profiles off), which must fit the same data (the same kinds,
+columns, times and measured values), and prints for each: chi^2, the number of data
+points n, the number of fitted parameters k, AIC = D + 2k and BIC = D + k ln n, then
+dAIC and dBIC (B - A) and the verdict: the lower AIC is preferred, "not
+distinguishable" when |dAIC| < 2.
 
 D is -2 ln L of the Gaussian likelihood minus n ln(2 pi), which both share:
 D = chi^2 + sum 2 ln sigma_k over the points (missing ones left out), so recipes that
@@ -34,10 +35,23 @@ def add_parser(sub) -> None:
     p.set_defaults(func=run)
 
 
-def _data(problem) -> np.ndarray:
+def _data(problem) -> list:
+    """Every measured point as (kind, column, time or level, value), sorted: two
+    recipes fit the same data when these are equal (the experiments' names and the
+    sigmas may differ). Until 2026-12-24 only the sorted values were compared, so a
+    trace of phi and one of omega with the same numbers counted as the same data."""
     from ..inference.measurements import data_values
 
-    return np.sort(np.concatenate([data_values(m) for m in problem.measurements]))
+    points = []
+    for m in problem.measurements:
+        single = m.level if m.kind == "event" else getattr(m, "time", None)
+        where = m.times if m.kind == "trace" else [single]
+        values = data_values(m)
+        points += [
+            (m.kind, m.column, float(t), float(v))
+            for t, v in zip(where, values, strict=True)
+        ]
+    return sorted(points)
 
 
 def _kept(row) -> np.ndarray:
@@ -84,11 +98,19 @@ def run(args) -> int:
         problem, settings, doc = load_recipe(text)
         loaded.append((text, problem, settings, doc))
     da, db = _data(loaded[0][1]), _data(loaded[1][1])
-    if da.shape != db.shape or not np.array_equal(da, db):
+    if da != db:
+        first = next((b for a, b in zip(da, db, strict=False) if a != b), None)
+        differs = (
+            f"; the first that differs: {first[0]} {first[1]!r} at {first[2]:g},"
+            f" value {first[3]:g}"
+            if first
+            else ""
+        )
         raise InputError(
             f"RECIPE_B = {args.recipe_b!r} fits other data than RECIPE_A ="
-            f" {args.recipe_a!r} ({db.size} against {da.size} values); allowed: two"
-            " recipes with the same measurements"
+            f" {args.recipe_a!r} ({len(db)} against {len(da)} points{differs});"
+            " allowed: two recipes with the same measurements (kind, column, time and"
+            " value)"
         )
     out = prepare_out(args.out) if args.out is not None else None
     stats = []
