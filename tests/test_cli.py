@@ -62,6 +62,29 @@ def test_t90_is_null_when_never_reached(tmp_path):
     assert json.loads((out / "summary.json").read_text())["t_90"] is None
 
 
+def test_the_figure_of_a_run_that_is_not_ok_says_so(tmp_path, monkeypatch):
+    # a step of 0.25 s diverges (the crawl "moves" 88 m): summary.json says ok false
+    # with its reasons; until 2026-12-24 the figure showed the numbers as if they held
+    import caterjax.report.figures as figures
+
+    titles, save = [], figures.save
+
+    def keep_title(fig, path, rect=None):
+        titles.append(fig._suptitle.get_text() if fig._suptitle else "")
+        save(fig, path, rect)
+
+    monkeypatch.setattr(figures, "save", keep_title)
+    out = tmp_path / "bad"
+    args = ["simulate", "crawl", "--t-end", "1", "--dt", "0.3", "--plot"]
+    assert main([*args, "--out", str(out)]) == 0
+    summary = json.loads((out / "summary.json").read_text())
+    assert not summary["ok"]
+    assert titles[0].startswith("run not ok: ")
+    assert "step too large" in titles[0] and "stroke stop" in titles[0]
+    assert main([*args[:2], "--t-end", "1", "--plot", "--out", str(tmp_path / "a")]) == 0
+    assert titles[1] == ""  # an ok run's figure has no such line
+
+
 @pytest.mark.parametrize(
     ("args", "expected"),
     [

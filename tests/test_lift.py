@@ -205,6 +205,19 @@ def test_a_featherweight_segment_is_not_ok_and_reports_no_metrics(tmp_path):
     assert LiftModel().headline(never) == "lift, instant: time to 90 deg: never reached"
 
 
+def test_the_figure_of_a_run_that_is_not_ok_marks_no_t90():
+    # M_max = 50 N m flings the segment past pi + 0.25 rad (check `angle`): summary.json
+    # says t_90 null; until 2026-12-24 the figure still marked "t_90 = 0.100 s"
+    params = lift_params(M_max=50.0)
+    traj = cj.simulate(LiftModel(), params, 2.0)
+    assert not bool(traj.ok) and LiftModel().summary(params, traj)["t_90"] is None
+    angle = LiftModel().panels(params, traj)[0]
+    assert angle.points == ()
+    assert "run not ok: t_90 not reported" in angle.title
+    ok = LiftModel().panels(LiftParams(), cj.simulate(LiftModel(), LiftParams(), 2.0))[0]
+    assert len(ok.points) == 1 and "not" not in ok.title
+
+
 @pytest.mark.parametrize("R", [1e200, 1e-300, np.array([0.02, 1e-300])])
 def test_an_inertia_m_R2_that_overflows_or_underflows_is_refused_naming_m_and_R(R):
     """m and R are each allowed, but the derived I = m R^2 is not (inf or 0): one

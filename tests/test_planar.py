@@ -237,6 +237,17 @@ def test_a_diverged_run_is_not_ok_and_reports_no_metrics_read_from_its_states():
     )
 
 
+def test_the_figure_of_a_run_that_is_not_ok_marks_no_time_to_90():
+    """The same diverged run: its summary nulls t_90_per_segment, so its figure marks
+    no segment passing 90 deg (until 2026-12-24 it marked both, as if they had)."""
+    model, p = PlanarModel(2, "thermal"), PlanarParams()
+    traj = caterjax.simulate(model, p, 0.5, 1e-2)
+    assert not bool(traj.ok)
+    angle = next(panel for panel in model.panels(p, traj) if "Angle" in panel.title)
+    assert angle.points == ()
+    assert "run not ok: t_90 not reported" in angle.title
+
+
 # --- 4. batching --------------------------------------------------------
 
 # The derivatives of this case in every parameter (a phase duration's included) are

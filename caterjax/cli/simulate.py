@@ -130,7 +130,7 @@ def run(args) -> int:
             from ..report.figures import plot_run
 
             written.append(f"{model.name}.png")
-            plot_run(model, params, traj, stage / written[-1])
+            plot_run(model, params, traj, stage / written[-1], summary["not_ok"])
         if args.animate:
             from ..report.animation import animate
 

@@ -311,9 +311,14 @@ class LiftModel(Model):
         return f"lift, {self.activation}: time to 90 deg: {shown}"
 
     def panels(self, params, traj) -> list[Panel]:
-        """The paper's Figure 10: angle with 90 deg and t_90 marked; signals; T_L."""
+        """The paper's Figure 10: angle with 90 deg and t_90 marked (not when the run
+        is not ok: summary.json reports no t_90 then); signals; T_L."""
         t90, found = (float(x) for x in time_to_angle(traj, math.pi / 2))
-        title = "Lift: angle of the segment" + ("" if found else " (90° not reached)")
+        if not bool(traj.ok):
+            found, why = False, " (run not ok: t_90 not reported)"
+        else:
+            why = "" if found else " (90° not reached)"
+        title = "Lift: angle of the segment" + why
         panels = [
             Panel(
                 title,

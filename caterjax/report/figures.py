@@ -70,9 +70,14 @@ def _draw(ax, t, panel) -> None:
     ax.set_title(panel.title)
 
 
-def plot_run(model, params, traj, path) -> None:
-    """The model's figure of one run (its `panels`, sharing the time axis) to `path`."""
+def plot_run(model, params, traj, path, not_ok=()) -> None:
+    """The model's figure of one run (its `panels`, sharing the time axis) to `path`;
+    `not_ok`: the reasons the run is not trustworthy (summary.json's), written in red
+    above the panels."""
+    import textwrap
+
     panels = model.panels(params, traj)
+    warning = textwrap.fill("run not ok: " + "; ".join(not_ok), width=110) if not_ok else ""
     t = np.asarray(traj.t)
     spans = next((p.spans for p in panels if p.spans), ())
     colours = span_colours(spans)
@@ -83,10 +88,11 @@ def plot_run(model, params, traj, path) -> None:
         for p in panels
     ]
     legend = (0.25 + 0.2 * rows) if spans else 0.0
+    top = 0.2 * (warning.count("\n") + 1) + 0.1 if warning else 0.0
     fig, axes = plt.subplots(
         len(panels),
         1,
-        figsize=(8, sum(heights) + 0.6 + legend),
+        figsize=(8, sum(heights) + 0.6 + legend + top),
         sharex=True,
         squeeze=False,
         height_ratios=heights,
@@ -95,6 +101,8 @@ def plot_run(model, params, traj, path) -> None:
         _draw(ax, t, panel)
     axes[-1, 0].set_xlabel("time t (s)")
     axes[-1, 0].set_xlim(t[0], t[-1])  # a shaded phase may end after the run
+    if warning:
+        fig.suptitle(warning, color="#b00000", fontsize=9)
     if not spans:
         save(fig, path)
         return

@@ -313,16 +313,18 @@ class PlanarOutputs:
             ),
         ]
         points = []
+        ok = bool(traj.ok)  # not ok: summary.json reports no t_90, nor does the figure
         for i in seg:
             t90, found = (float(v) for v in time_to_tilt(traj, n, i))
-            if found:
+            if found and ok:
                 sign = (
                     -1.0 if th[np.searchsorted(np.asarray(traj.t), t90) - 1, i] < 0 else 1
                 )
                 points.append((t90, 90.0 * sign, f"segment {i + 1}: 90° at {t90:.3f} s"))
         panels.append(
             Panel(
-                "D. Angle of each segment (counter-clockwise)",
+                "D. Angle of each segment (counter-clockwise)"
+                + ("" if ok else " (run not ok: t_90 not reported)"),
                 "θ (deg)",
                 tuple(Line(f"segment {i + 1}", np.degrees(th[:, i])) for i in seg),
                 hlines=((90.0, "±90°"), (-90.0, "")) if points else (),
