@@ -39,6 +39,41 @@ def span_colours(spans) -> dict:
     return colours
 
 
+CORNERS = {"upper right": (1, 1), "upper left": (0, 1), "lower left": (0, 0)}
+CORNERS["lower right"] = (1, 0)
+
+
+def _legend_loc(ax, t, panel) -> str:
+    """Where a panel's legend goes: "best", but for a panel with markers (a t_90) the
+    corner whose quarter of the axes holds none of them and the fewest samples of its
+    curves. matplotlib's "best" counts a marker as one point against a curve's
+    thousands of samples, and covered the planar t_90 with the legend."""
+    if not panel.points:
+        return "best"
+    (y0, y1), t = ax.get_ylim(), np.asarray(t, float)
+    fx = (t - t[0]) / max(t[-1] - t[0], 1e-300)
+
+    def fy(y):
+        return (np.asarray(y, float) - y0) / (y1 - y0)
+
+    def within(x, y, corner):
+        return ((x >= 0.5) == bool(corner[0])) & ((y >= 0.5) == bool(corner[1]))
+
+    marks = [((x - t[0]) / max(t[-1] - t[0], 1e-300), fy(y)) for x, y, _ in panel.points]
+    counts = {}
+    for name, corner in CORNERS.items():
+        if not any(within(x, y, corner) for x, y in marks):
+            samples = sum(
+                np.count_nonzero(within(fx, fy(line.values), corner))
+                for line in panel.lines
+            )
+            # a reference level the legend would cross: within 0.4 of that edge
+            edge = [abs(corner[1] - fy(v)) < 0.4 for v, _ in panel.hlines]
+            levels = sum(edge)
+            counts[name] = samples + levels * len(t) // 2
+    return min(counts, key=counts.get) if counts else "best"
+
+
 def _draw(ax, t, panel) -> None:
     colours = span_colours(panel.spans)
     for t0, t1, label in panel.spans:
@@ -65,7 +100,11 @@ def _draw(ax, t, panel) -> None:
         ax.grid(alpha=0.3)
         entries = len(ax.get_legend_handles_labels()[0])
         # in columns of at most LEGEND_ROWS: a 40-segment body has 40 curves a panel
-        ax.legend(loc="best", fontsize=8, ncol=max(1, -(-entries // LEGEND_ROWS)))
+        ax.legend(
+            loc=_legend_loc(ax, t, panel),
+            fontsize=8,
+            ncol=max(1, -(-entries // LEGEND_ROWS)),
+        )
     ax.set_ylabel(panel.ylabel)
     ax.set_title(panel.title)
 
