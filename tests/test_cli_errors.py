@@ -79,6 +79,23 @@ def test_a_comma_list_for_a_scalar_parameter_exits_2(tmp_path, capsys, setting):
     _refused(capsys, args, out, "takes one number")
 
 
+@pytest.mark.parametrize(
+    ("model", "items"),
+    [
+        ("crawl", ["k_E_hot=5", "k_E_hot=20"]),
+        ("crawl", ["n_segments=3", "n_segments=4"]),  # a static option too
+        ("crawl", ["m=0.2", " m =0.3"]),  # the same name, spaced otherwise
+    ],
+)
+def test_a_parameter_set_twice_exits_2(tmp_path, capsys, model, items):
+    # until 2026-12-24 the last one silently won: a typo ran with a value not meant
+    out = tmp_path / "o"
+    args = ["simulate", model, *(x for item in items for x in ("--set", item))]
+    name = items[0].split("=")[0]
+    err = _refused(capsys, [*args, "--out", str(out)], out, f"--set {name} is given twice")
+    assert all(item.split("=")[1] in err for item in items), err
+
+
 def test_set_programme_points_to_the_option(tmp_path, capsys):
     out = tmp_path / "o"
     args = ["simulate", "planar", "--set", "programme=p.toml", "--out", str(out)]

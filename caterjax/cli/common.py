@@ -43,13 +43,19 @@ def parse_assignments(items, model_type) -> tuple[dict, dict]:
     VALUE is a number; for a per-segment parameter (the mass m of the crawl and the
     planar body) also a comma list, one value per segment.
     """
-    values, options = {}, {}
+    values, options, given = {}, {}, {}
     names = model_type.params_type.names()
     for item in items or []:
         name, sep, text = item.partition("=")
         name = name.strip()
         if not sep or not name:
             raise InputError(f"--set {item!r} is not allowed: write NAME=VALUE")
+        if name in given:  # the last would silently win over a value typed before
+            raise InputError(
+                f"--set {name} is given twice ({given[name]!r} and {text.strip()!r});"
+                " allowed: each name once"
+            )
+        given[name] = text.strip()
         if name == "programme" and name in model_type.options:
             raise InputError(
                 "--set programme is not allowed: it is a file; give it with --programme"
