@@ -96,6 +96,23 @@ def test_a_parameter_set_twice_exits_2(tmp_path, capsys, model, items):
     assert all(item.split("=")[1] in err for item in items), err
 
 
+def test_n_segments_other_than_the_programmes_names_both(tmp_path, capsys):
+    # until 2026-12-24: "programme is for 2 segments; allowed: one for n_segments = 3",
+    # naming neither the file nor --set
+    out = tmp_path / "o"
+    prog = Path(__file__).parent.parent / "programmes" / "crawl_lift_roll.toml"
+    args = ["simulate", "planar", "--programme", str(prog), "--set", "n_segments=3"]
+    _refused(
+        capsys,
+        [*args, "--out", str(out)],
+        out,
+        "--set n_segments = 3 is not allowed with --programme",
+        "crawl_lift_roll.toml",
+        "for 2 segments",
+        "allowed: n_segments = 2",
+    )
+
+
 def test_set_programme_points_to_the_option(tmp_path, capsys):
     out = tmp_path / "o"
     args = ["simulate", "planar", "--set", "programme=p.toml", "--out", str(out)]

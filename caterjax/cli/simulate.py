@@ -76,7 +76,15 @@ def run(args) -> int:
             )
         from ..io.programme import load_programme
 
-        options["programme"] = load_programme(args.programme)
+        options["programme"] = programme = load_programme(args.programme)
+        wanted = options.get("n_segments", programme.n_segments)
+        if isinstance(wanted, int) and wanted != programme.n_segments:
+            raise InputError(
+                f"--set n_segments = {wanted} is not allowed with --programme"
+                f" {args.programme}: that programme is for {programme.n_segments}"
+                f" segments; allowed: n_segments = {programme.n_segments} (the default"
+                " with it) or a programme for that many"
+            )
     model, params = registry.build(
         args.model,
         preset_name=args.preset,
