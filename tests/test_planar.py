@@ -248,6 +248,18 @@ def test_the_figure_of_a_run_that_is_not_ok_marks_no_time_to_90():
     assert "run not ok: t_90 not reported" in angle.title
 
 
+def test_the_figure_says_when_it_shades_only_the_first_phases():
+    """t_phase = 1e-4: 0.1 ms phases, 2,000 of them in 0.2 s; the figure shades the
+    first 1,000 (to 0.1 s) and, since 2026-12-24, says so (it looked as if the
+    programme stopped there)."""
+    model, p = PlanarModel(2), PlanarParams(t_phase=1e-4)
+    traj = caterjax.simulate(model, p, 0.2, 1e-3)
+    notes = {panel.spans_note for panel in model.panels(p, traj) if panel.spans}
+    assert notes == {"the first 1,000 phases, to 0.1 s"}
+    ok = model.panels(PlanarParams(), caterjax.simulate(model, PlanarParams(), 0.2, 1e-3))
+    assert {panel.spans_note for panel in ok if panel.spans} == {""}
+
+
 # --- 4. batching --------------------------------------------------------
 
 # The derivatives of this case in every parameter (a phase duration's included) are

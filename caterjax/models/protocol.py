@@ -126,7 +126,8 @@ class Panel:
     lanes: draw each line in its own lane (on/off signals in [0, 1]);
     hlines: (value, label) reference levels; points: (t, value, label) markers;
     yticks: explicit ticks or None; spans: (t_start, t_end, label) time intervals to
-    shade (e.g. a programme's phases; one colour per distinct label).
+    shade (e.g. a programme's phases; one colour per distinct label); spans_note: what
+    the shading's legend adds, e.g. that only the first phases are shaded.
     """
 
     title: str
@@ -137,6 +138,7 @@ class Panel:
     points: tuple[tuple[float, float, str], ...] = ()
     yticks: tuple[float, ...] | None = None
     spans: tuple[tuple[float, float, str], ...] = ()
+    spans_note: str = ""
 
 
 @dataclasses.dataclass(frozen=True)

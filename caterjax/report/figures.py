@@ -118,7 +118,7 @@ def plot_run(model, params, traj, path, not_ok=()) -> None:
     panels = model.panels(params, traj)
     warning = textwrap.fill("run not ok: " + "; ".join(not_ok), width=110) if not_ok else ""
     t = np.asarray(traj.t)
-    spans = next((p.spans for p in panels if p.spans), ())
+    spans, note = next(((p.spans, p.spans_note) for p in panels if p.spans), ((), ""))
     colours = span_colours(spans)
     rows = -(-len(colours) // 3)  # of the phases' legend
     # a panel of lanes gets LANE_HEIGHT per lane (a 40-segment body has 119 lanes)
@@ -154,7 +154,7 @@ def plot_run(model, params, traj, path, not_ok=()) -> None:
         loc="lower center",
         ncol=3,
         fontsize=7,
-        title="shaded: programme phases",
+        title="shaded: programme phases" + (f" ({note})" if note else ""),
         title_fontsize=8,
         frameon=False,
     )

@@ -284,7 +284,12 @@ class PlanarOutputs:
         temperatures in thermal mode."""
         n = self.n_segments
         sig = {k: np.asarray(v) for k, v in traj.signals.items()}
-        spans = tuple(self._spans(params, float(traj.t[-1]))[0])
+        spans, complete = self._spans(params, float(traj.t[-1]))
+        spans = tuple(spans)
+        # beyond MAX_SPANS phases the shading stops: say where, lest it read as the end
+        shaded = (
+            "" if complete else f"the first {MAX_SPANS:,} phases, to {spans[-1][1]:.3g} s"
+        )
         lanes = [Line(f"magnet {i + 1}", sig["magnets"][:, i]) for i in range(n)]
         for link in range(n - 1):
             for k, what in (("E", "expander"), ("C", "contractor"), ("L", "lift")):
@@ -304,12 +309,14 @@ class PlanarOutputs:
                 "x (m)",
                 tuple(Line(f"segment {i + 1}", x[:, i]) for i in seg),
                 spans=spans,
+                spans_note=shaded,
             ),
             Panel(
                 "C. Height of each segment's centre of mass",
                 "z (m)",
                 tuple(Line(f"segment {i + 1}", z[:, i]) for i in seg),
                 spans=spans,
+                spans_note=shaded,
             ),
         ]
         points = []
@@ -330,6 +337,7 @@ class PlanarOutputs:
                 hlines=((90.0, "±90°"), (-90.0, "")) if points else (),
                 points=tuple(points),
                 spans=spans,
+                spans_note=shaded,
             )
         )
         if self.n_T:
