@@ -241,6 +241,29 @@ def test_simulate_programme_plot_animate(tmp_path, capsys):
     assert "segment 2 passed 90°" in capsys.readouterr().out
 
 
+def test_the_animation_of_a_run_that_is_not_ok_says_so(tmp_path, monkeypatch):
+    # thermal at 1e-2 s diverges within 0.5 s (summary.json: ok false); until
+    # 2026-12-24 its GIF showed the body flying off with no word of it
+    import caterjax.report.animation as animation
+
+    drawn = []
+
+    class Recorded(animation._Drawing):
+        def __init__(self, *args, **kwargs):
+            super().__init__(*args, **kwargs)
+            drawn.append(self)
+
+    monkeypatch.setattr(animation, "_Drawing", Recorded)
+    args = ["simulate", "planar", "--activation", "thermal", "--animate"]
+    out = tmp_path / "bad"
+    assert main([*args, "--t-end", "0.5", "--dt", "1e-2", "--out", str(out)]) == 0
+    assert not json.loads((out / "summary.json").read_text())["ok"]
+    assert "run not ok" in drawn[0].ax.get_title()
+    out = tmp_path / "fine"
+    assert main([*args, "--t-end", "0.2", "--out", str(out)]) == 0
+    assert "not ok" not in drawn[1].ax.get_title()
+
+
 def test_a_tiny_phase_unit_lists_its_first_max_spans_phases(tmp_path):
     """t_phase = 1e-300 s is allowed: the run plays about 2.5e298 phases within t_end,
     and summary.json lists the first MAX_SPANS of them and says so (listing every one

@@ -143,7 +143,7 @@ def run(args) -> int:
             from ..report.animation import animate
 
             written.append("animation.gif")
-            animate(model, params, traj, stage / written[-1])
+            animate(model, params, traj, stage / written[-1], not_ok=summary["not_ok"])
     print(model.headline(summary))
     show_notes(notes)
     if not summary["ok"]:

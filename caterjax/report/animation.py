@@ -31,7 +31,7 @@ def frame_times(t_end: float, fps: float = 10.0, max_frames: int = 200) -> np.nd
 class _Drawing:
     """One figure whose artists are updated frame by frame."""
 
-    def __init__(self, scene, width_in: float = 8.0):
+    def __init__(self, scene, width_in: float = 8.0, not_ok=()):
         self.scene = scene
         pts = np.asarray(scene.bodies)
         xs = np.concatenate(
@@ -52,7 +52,14 @@ class _Drawing:
         ax.axhline(scene.floor, color="#6b5b3e", lw=1, zorder=1)
         ax.set_xlabel("x (m)")
         ax.set_ylabel("z (m)")
-        ax.set_title(scene.title, fontsize=10)
+        if not_ok:  # the reasons are in summary.json's not_ok
+            ax.set_title(
+                f"{scene.title}: run not ok (summary.json not_ok)",
+                fontsize=10,
+                color="#b00000",
+            )
+        else:
+            ax.set_title(scene.title, fontsize=10)
         self.ax = ax
         n = pts.shape[1]
         self.polys = [
@@ -126,12 +133,13 @@ def save_frame(model, params, traj, t: float, path, dpi: int = 120) -> None:
     plt.close(drawing.fig)
 
 
-def animate(model, params, traj, path, fps: float = 10.0, dpi: int = 80) -> None:
-    """Write the model's scene over the run as an animated GIF (atomically)."""
+def animate(model, params, traj, path, fps: float = 10.0, dpi: int = 80, not_ok=()) -> None:
+    """Write the model's scene over the run as an animated GIF (atomically); with
+    `not_ok` (the reasons the run is not trustworthy) its title says so in red."""
     from PIL import Image
 
     times = frame_times(float(traj.t[-1]), fps)
-    drawing = _Drawing(model.scene(params, traj, times))
+    drawing = _Drawing(model.scene(params, traj, times), not_ok=not_ok)
     drawing.fig.set_dpi(dpi)
     canvas = drawing.fig.canvas
     frames = []
