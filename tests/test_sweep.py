@@ -864,3 +864,26 @@ def test_a_heatmap_says_what_its_grey_cells_are(monkeypatch, tmp_path):
     spec = parse_spec(doc)
     _, title = _drawn_points(spec, run_sweep(spec), monkeypatch, tmp_path)
     assert "grey" not in title
+
+
+def test_a_planar_sweeps_figure_shows_the_largest_peak_angle_not_their_sum():
+    """Per-segment families are drawn summed over the segments (slip: the body's
+    slip), but a sum of peak angles is no angle any segment reached: a roll (pi) and a
+    segment that stayed flat drew 3.14 rad, three rolled segments 9.4 rad (until
+    2026-12-24). The peak angle is drawn as the largest over the segments."""
+    from caterjax.report import sweep_figures
+
+    doc = {"sweep": {"model": "planar", "t_end": 1.0}}
+    spec = parse_spec({**doc, "vary": {"k_E_hot": {"values": [5.0, 6.0]}}})
+    labels = dict(sweep_figures._panels(spec))
+    assert labels["peak_angle"] == "peak_angle, largest over the segments (rad)"
+    table = {
+        "peak_angle_1": np.array([3.1, 0.2]),
+        "peak_angle_2": np.array([3.0, np.nan]),
+        "ok": np.array([1, 1]),
+    }
+    np.testing.assert_array_equal(
+        sweep_figures._value(spec, table, "peak_angle"), [3.1, 0.2]
+    )
+    table = {"slip_1": np.array([0.1]), "slip_2": np.array([0.2]), "ok": np.array([1])}
+    np.testing.assert_allclose(sweep_figures._value(spec, table, "slip"), [0.3])

@@ -57,13 +57,22 @@ def _axis_label(spec, name: str) -> str:
     return f"{name} ({unit})" if unit else f"{name} (-)"
 
 
+# per-segment families drawn as their largest value, not summed over the segments
+LARGEST = {"peak_angle"}  # a sum of peak angles is no angle any segment reached
+
+
+def _family_label(name: str) -> str:
+    return "largest over the segments" if name in LARGEST else "all segments summed"
+
+
 def _value(spec, table: dict, name: str) -> np.ndarray:
-    """A metric column (or a per-segment family summed: "slip" = sum of slip_<i>) with
-    designs that are not ok (diverged or outside the envelope) as NaN."""
+    """A metric column (or a per-segment family summed: "slip" = sum of slip_<i>; the
+    largest of them for a peak angle) with designs that are not ok (diverged or outside
+    the envelope) as NaN."""
     if name not in table:
         family = [c for c in table if c.rpartition("_")[0] == name]
-        cols = [table[c] for c in family if c.rpartition("_")[2].isdigit()]
-        values = np.sum(np.nan_to_num(cols), axis=0)
+        cols = np.nan_to_num([table[c] for c in family if c.rpartition("_")[2].isdigit()])
+        values = np.max(cols, axis=0) if name in LARGEST else np.sum(cols, axis=0)
     else:
         values = np.asarray(table[name], dtype=float)
     return np.where((table["ok"] == 1) & np.isfinite(values), values, np.nan)
@@ -77,9 +86,9 @@ def _panels(spec) -> list[tuple[str, str]]:
     for name in dict.fromkeys([spec.metric, *model.sweep_overview()]):
         if name in names:
             panels.append((name, metrics.label(model, name)))
-        elif f"{name}_1" in names:  # a per-segment family, summed
+        elif f"{name}_1" in names:  # a per-segment family, summed (or the largest)
             info = model.metric_info()[f"{name}_1"]
-            panels.append((name, f"{name}, all segments summed ({info.unit})"))
+            panels.append((name, f"{name}, {_family_label(name)} ({info.unit})"))
     return panels
 
 
