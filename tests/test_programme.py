@@ -40,6 +40,15 @@ repeat = 2
   expanders = [1]
 """
 
+TWO_BLOCKS_TAIL = """
+[[block]]
+  [[block.phase]]
+  duration = 0.5
+  [[block.phase]]
+  duration = 0.25
+  lifts = [1]
+"""
+
 
 def test_shipped_programme_is_the_roll_programme():
     prog = load_programme(SHIPPED)
@@ -74,6 +83,13 @@ def test_minimal_programme(tmp_path):
          "phase 1 (block 1): duration = '1' is not allowed: it must be a number"),
         (GOOD.replace("repeat = 2", "repeat = 0"),
          "block 1: repeat = 0 is not allowed: an integer >= 1"),
+        # until 2026-12-24 every played phase was built (and traced) one by one:
+        # repeat = 100000 ran out of memory (23 GB) after 4 minutes, 1e12 sooner
+        (GOOD.replace("repeat = 2", "repeat = 1000000000000"),
+         "block 1: repeat = 1000000000000 is not allowed: the programme would play"
+         " 1,000,000,000,000 phases; allowed: at most 2,000 played phases in all"),
+        (GOOD.replace("repeat = 2", "repeat = 1999") + TWO_BLOCKS_TAIL,
+         "block 2: repeat = 1 is not allowed: the programme would play 2,001 phases"),
         (GOOD.replace("magnets = [2]", "magnet = [2]"),
          "unknown field 'phase 1 (block 1): magnet' (did you mean 'magnets'?)"),
         (GOOD.replace("[[block.phase]]", "[[block.phases]]"),
@@ -92,17 +108,7 @@ def test_bad_programme_is_one_line_exit_2_nothing_written(tmp_path, capsys, text
     assert not out.exists()
 
 
-TWO_BLOCKS = (
-    GOOD
-    + """
-[[block]]
-  [[block.phase]]
-  duration = 0.5
-  [[block.phase]]
-  duration = 0.25
-  lifts = [1]
-"""
-)
+TWO_BLOCKS = GOOD + TWO_BLOCKS_TAIL
 
 
 def test_errors_count_phases_from_1_across_blocks_as_phase_k_does(tmp_path):

@@ -11,7 +11,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from ..errors import InputError
-from ..models.planar.programme import Programme, phase
+from ..models.planar.programme import Programme, check_played, phase
 from .toml import TableReader, read_toml
 
 TOP_KEYS = ("title", "n_segments", "periodic", "block")
@@ -88,6 +88,10 @@ def parse_programme(doc: dict, source: str = "<dict>") -> Programme:
                     _indices(pr, "lifts", n - 1, "link"),
                 )
             )
+        try:  # before any phase is played: a repeat of 1e12 would fill the memory
+            check_played(repeat, sum(len(p) * r for p, r in blocks) + len(phases) * repeat)
+        except InputError as err:
+            br.fail(br.path("repeat") + str(err).removeprefix("repeat"))
         blocks.append((phases, repeat))
     try:
         return Programme.from_blocks(blocks, periodic, title)

@@ -87,6 +87,23 @@ def phase(name, duration, n_segments, magnets=(), expanders=(), contractors=(), 
     )
 
 
+# Every played phase is a window the signals sum at every step (and, traced, a term of
+# their program): 2,000 of them took 62 s and 0.9 GB for a 0.2 s run, 200,000 ran out
+# of 23 GB after 4 minutes. A longer play repeats the table: periodic = true.
+MAX_PLAYED_PHASES = 2000
+
+
+def check_played(repeat, played: int) -> None:
+    """InputError when a block's repeat makes the programme play more than
+    MAX_PLAYED_PHASES phases (counted before any is made)."""
+    if played > MAX_PLAYED_PHASES:
+        raise InputError(
+            f"repeat = {repeat!r} is not allowed: the programme would play {played:,}"
+            f" phases; allowed: at most {MAX_PLAYED_PHASES:,} played phases in all"
+            " (periodic = true repeats the whole table forever)"
+        )
+
+
 @dataclasses.dataclass(frozen=True)
 class Programme:
     """phases: the defined phases (phase k of the table is phases[k-1]);
@@ -121,6 +138,7 @@ class Programme:
         for block_phases, repeat in blocks:
             if int(repeat) != repeat or repeat < 1:
                 raise InputError(f"repeat = {repeat!r} is not allowed: an integer >= 1")
+            check_played(repeat, len(sequence) + len(block_phases) * int(repeat))
             first = len(phases)
             phases.extend(block_phases)
             sequence.extend(list(range(first, len(phases))) * int(repeat))
