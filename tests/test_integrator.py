@@ -210,6 +210,21 @@ def test_bad_arguments_are_refused_before_the_run(change, match):
         caterjax.simulate(CrawlModel(), params, 0.5, **change)
 
 
+def test_float64_without_x64_is_refused_not_run_in_float32():
+    """Found 2026-12-24 (an API pass): dtype=float64 with jax_enable_x64 off ran in
+    float32 (JAX's warnings aside) and returned float32 states; now one clear error,
+    as run_sweep's for sweep.dtype."""
+    needs = pytest.raises(InputError, match="dtype = 'float64' needs float64 enabled")
+    batch = CrawlParams(k_E_hot=np.array([5.0, 9.0]))
+    with jax.enable_x64(False):
+        with needs:
+            caterjax.simulate(CrawlModel(), CrawlParams(), 0.5, dtype=jnp.float64)
+        with needs:
+            caterjax.simulate_batch(CrawlModel(), batch, 0.5, dtype="float64")
+        run = caterjax.simulate(CrawlModel(), CrawlParams(), 0.5, dtype="float32")
+        assert run.q.dtype == jnp.float32
+
+
 def test_a_scheme_by_name_a_list_of_masses_and_a_short_run_are_taken():
     by_name = caterjax.simulate(CrawlModel(), CrawlParams(), 0.5, scheme="exact_flow")
     same = caterjax.simulate(CrawlModel(), CrawlParams(), 0.5, scheme=caterjax.ExactFlow())

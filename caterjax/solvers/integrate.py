@@ -221,7 +221,8 @@ def simulate(
     t_end / N with N the smallest multiple of save_every giving a step <= dt, so t_end
     is hit exactly. States are
     saved every `save_every` steps. `initial` overrides the rest state. `dtype`
-    (float32 or float64) sets the precision; default: JAX's default float.
+    (float32, or float64 with jax_enable_x64) sets the precision; default: JAX's
+    default float.
     Differentiable in `params` and `initial` in forward and reverse mode; vmap over them.
     t_end, dt and save_every are static (they fix the number of steps); so is
     `scheme` (default `ARS222()`). `estimate_error` (static) also fills

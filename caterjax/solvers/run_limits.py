@@ -119,7 +119,8 @@ def check_call(model, params, t_end, dt, save_every):
 
 
 def check_dtype(dtype):
-    """The run's float type: float32 or float64 (None: JAX's default float)."""
+    """The run's float type: float32 or float64 (None: JAX's default float); float64
+    only with jax_enable_x64 (InputError otherwise, not a silent float32 run)."""
     if dtype is None:
         return jnp.dtype(jnp.result_type(float))
     try:
@@ -130,6 +131,13 @@ def check_dtype(dtype):
         raise InputError(
             f"dtype = {dtype!r} is not allowed: float32 or float64 (or None: JAX's"
             " default float)"
+        )
+    if chosen.itemsize > jnp.dtype(jnp.result_type(float)).itemsize:
+        # JAX would compute it in float32, warning deep inside the run
+        raise InputError(
+            f"dtype = {chosen.name!r} needs float64 enabled:"
+            " jax.config.update('jax_enable_x64', True) before any JAX work (the"
+            " command line does); allowed without it: float32 or None"
         )
     return chosen
 
