@@ -98,3 +98,31 @@ def test_an_event_time_outside_the_run_is_refused(value):
     with pytest.raises(cj.InputError, match="outside the experiment's run"):
         EventTime("c", "x1", 0.05, value, 0.05, "front at 5 cm").validate(EXP)
     EventTime("c", "x1", 0.05, 1.0, 0.05, "front at 5 cm").validate(EXP)  # at t_end
+
+
+def test_a_trace_from_python_takes_lists_and_a_scalar_sigma():
+    """Found 2026-12-24 (an API pass): a TraceMeasurement built from Python with a
+    scalar sigma failed in validation ("cannot broadcast a non-scalar to a scalar
+    array") and one with lists failed while tracing (a TypeError); now they are (K,)
+    arrays, and shapes that do not fit are one clear line naming the field."""
+    times = [0.25, 0.5, 1.0]
+    given = TraceMeasurement("c", "x1", times, [0.0, 0.01, 0.02], 1e-3, "x1")
+    same = TraceMeasurement(
+        "c", "x1", np.array(times), np.array([0.0, 0.01, 0.02]), np.full(3, 1e-3), "x1"
+    )
+    given.validate(EXP)
+    assert given.sigma.shape == (3,) and given.values.dtype == float
+    free = (FreeParameter("k_E_hot", 8.0, 1.0, 50.0),)
+    p = jnp.asarray([8.5])
+    np.testing.assert_array_equal(
+        Problem((EXP,), (given,), free).residuals(p),
+        Problem((EXP,), (same,), free).residuals(p),
+    )
+    with pytest.raises(cj.InputError, match=r"^x1: values has shape \(2,\); allowed: the"):
+        TraceMeasurement("c", "x1", times, [0.0, 0.01], 1e-3, "x1")
+    with pytest.raises(cj.InputError, match=r"^x1: sigma has shape \(2,\); allowed: a"):
+        TraceMeasurement("c", "x1", times, [0.0, 0.01, 0.02], [1e-3, 1e-3], "x1")
+    with pytest.raises(cj.InputError, match=r"times has shape \(\); allowed: a non-empty"):
+        TraceMeasurement("c", "x1", 0.5, 0.0, 1e-3)
+    with pytest.raises(cj.InputError, match=r"values = \['a'\] is not allowed: it must"):
+        TraceMeasurement("c", "x1", [0.5], ["a"], 1e-3)

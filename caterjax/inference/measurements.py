@@ -213,7 +213,8 @@ def robust_weight(z, loss: str, k: float) -> np.ndarray:
 
 @dataclasses.dataclass(frozen=True, eq=False)
 class TraceMeasurement:
-    """Column `column` of experiment `experiment` sampled at `times` (K,) s.
+    """Column `column` of experiment `experiment` sampled at `times` (K,) s: data
+    `values` (K,) +- `sigma` (a scalar or (K,); stored as (K,)), in the column's unit.
 
     offset:    None, or the name of a free nuisance parameter, the trace's time offset
                (s): model time = data time - offset (before model time 0 the model is
@@ -237,6 +238,39 @@ class TraceMeasurement:
     missing: int = 0
 
     kind = "trace"
+
+    def __post_init__(self):
+        # times, values and sigma as (K,) float arrays: a list or a scalar sigma given
+        # from Python failed deep inside the fit (a TypeError while tracing, numpy's
+        # "cannot broadcast a non-scalar to a scalar array")
+        arrays = {}
+        for field in ("times", "values", "sigma"):
+            try:
+                arrays[field] = np.asarray(getattr(self, field), dtype=float)
+            except (TypeError, ValueError):
+                raise InputError(
+                    f"{_named(self)}: {field} = {getattr(self, field)!r} is not allowed:"
+                    " it must be numbers"
+                ) from None
+        times, values, sigma = arrays["times"], arrays["values"], arrays["sigma"]
+        if times.ndim != 1 or times.size == 0:
+            raise InputError(
+                f"{_named(self)}: times has shape {times.shape}; allowed: a non-empty"
+                " 1-D array (K,) in s"
+            )
+        if values.shape != times.shape:
+            raise InputError(
+                f"{_named(self)}: values has shape {values.shape}; allowed: the shape of"
+                f" times, {times.shape}"
+            )
+        if sigma.shape not in ((), times.shape):
+            raise InputError(
+                f"{_named(self)}: sigma has shape {sigma.shape}; allowed: a scalar or the"
+                f" shape of times, {times.shape}"
+            )
+        object.__setattr__(self, "times", times)
+        object.__setattr__(self, "values", values)
+        object.__setattr__(self, "sigma", np.broadcast_to(sigma, times.shape).copy())
 
     def sample_times(self):
         """The model times read (s), or None when they move (a fitted time offset)."""
