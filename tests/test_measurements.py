@@ -126,3 +126,16 @@ def test_a_trace_from_python_takes_lists_and_a_scalar_sigma():
         TraceMeasurement("c", "x1", 0.5, 0.0, 1e-3)
     with pytest.raises(cj.InputError, match=r"values = \['a'\] is not allowed: it must"):
         TraceMeasurement("c", "x1", [0.5], ["a"], 1e-3)
+
+
+def test_a_measurement_without_a_label_is_named_by_its_kind_experiment_and_column():
+    """Found 2026-12-24 (an API pass): built from Python without a label, a measurement
+    was '' in messages (': experiment = 'x' is not defined'), the residual table and
+    the fit's statuses ('stalled:  not reached')."""
+    event = EventTime("x", "x1", 0.01, 0.5, 0.01)
+    assert event.label == "EventTime of 'x', column 'x1'"
+    assert PointValue("c", "v1", 0.3, 0.0, 1.0).label == "PointValue of 'c', column 'v1'"
+    assert _trace(GRID).label == "x1"  # a label given stays
+    free = (FreeParameter("k_E_hot", 8.0, 1.0, 50.0),)
+    with pytest.raises(cj.InputError, match="^EventTime of 'x', column 'x1': experiment"):
+        Problem((EXP,), (event,), free).validate()

@@ -156,6 +156,15 @@ def _named(m) -> str:
     return m.label or f"{type(m).__name__} of {m.experiment!r}, column {m.column!r}"
 
 
+def _label_unlabelled(m) -> None:
+    """Give a measurement built without a label (from Python) the name `_named` gives
+    it, so that messages, the fit's residual table and its statuses name it (they read
+    `label`; until 2026-12-24 such a measurement was '' there: ': experiment = ...',
+    'stalled:  not reached')."""
+    if not m.label:
+        object.__setattr__(m, "label", _named(m))
+
+
 def _check_sigma(label, sigma, values):
     """sigma (scalar or (N,)) finite, > 0 and not so small beside the data values
     (same shape; NaN where missing) that the normalised residuals overflow."""
@@ -240,6 +249,7 @@ class TraceMeasurement:
     kind = "trace"
 
     def __post_init__(self):
+        _label_unlabelled(self)
         # times, values and sigma as (K,) float arrays: a list or a scalar sigma given
         # from Python failed deep inside the fit (a TypeError while tracing, numpy's
         # "cannot broadcast a non-scalar to a scalar array")
@@ -313,6 +323,9 @@ class EventTime:
 
     kind = "event"
 
+    def __post_init__(self):
+        _label_unlabelled(self)
+
     def sample_times(self):
         """None: the crossing is located between any two saved samples."""
         return None
@@ -350,6 +363,9 @@ class PointValue:
     label: str = ""
 
     kind = "point"
+
+    def __post_init__(self):
+        _label_unlabelled(self)
 
     def sample_times(self):
         """The one model time read (s)."""
