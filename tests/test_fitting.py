@@ -127,6 +127,27 @@ def test_bad_free_parameters_are_rejected():
     FreeParameter("k", 1e-6, 0.0, 1e4).check()  # near the lower bound: fine steps
 
 
+def test_a_problem_built_in_python_is_checked_before_anything_runs():
+    """Found 2026-12-24 (an API pass): two experiments of one name failed deep inside
+    the fit (ValueError: zip() argument 4 is shorter), a free parameter named twice was
+    fitted as one, and an experiment's params of another model's type was reported as
+    'free parameter 'M_max' belongs to none of the experiments' models'."""
+    lift = Experiment("e", cj.LiftModel(), cj.LiftParams(), 3.0)
+    event = EventTime("e", "phi", math.pi / 2, 0.9, 0.01, "t90")
+    free = FreeParameter("M_max", 1.5, 0.5, 5.0)
+    with pytest.raises(cj.InputError, match="^experiment name 'e' is used twice"):
+        Problem((lift, lift), (event,), (free,)).validate()
+    with pytest.raises(cj.InputError, match="^free parameter name 'M_max' is used twice"):
+        Problem((lift,), (event,), (free, free)).validate()
+    crawl_params = Experiment("e", cj.LiftModel(), cj.CrawlParams(), 3.0)
+    with pytest.raises(
+        cj.InputError,
+        match="^experiment 'e': params is a CrawlParams; allowed: LiftParams for the lift",
+    ):
+        Problem((crawl_params,), (event,), (free,)).validate()
+    Problem((lift,), (event,), (free,)).validate()
+
+
 def _lift_problem(free):
     exp = Experiment("lift", cj.LiftModel(), cj.LiftParams(), 1.5)
     meas = (

@@ -64,6 +64,20 @@ class Problem:
         if not self.measurements:
             raise InputError("no measurements: give at least one to fit to")
         by_name = {e.name: e for e in self.experiments}
+        for kind, names in (
+            ("experiment", [e.name for e in self.experiments]),
+            ("free parameter", self.names),
+        ):
+            twice = next((n for i, n in enumerate(names) if n in names[:i]), None)
+            if twice is not None:  # the second one was ignored, or failed deep inside
+                raise InputError(f"{kind} name {twice!r} is used twice; allowed: once")
+        for e in self.experiments:
+            if not isinstance(e.params, e.model.params_type):
+                raise InputError(
+                    f"experiment {e.name!r}: params is a {type(e.params).__name__};"
+                    f" allowed: {e.model.params_type.__name__} for the {e.model.name}"
+                    " model"
+                )
         for f in self.free:
             f.check()
             if f.name in self.nuisance:
