@@ -4,6 +4,7 @@ The public API, re-exported from the layers (models -> solvers -> optim -> infer
 design -> io, report -> cli; docs/architecture.md).
 """
 
+from . import models  # the subpackage; its registry look-ups: models.get, models.names
 from .design.optimize import optimize
 from .design.optimize_spec import load_optimize_spec
 from .design.spec import load_spec, parse_spec
@@ -32,7 +33,6 @@ from .models import (
     register,
     wave_gait,
 )
-from .models import registry as models
 from .models.registry import preset
 from .models.trajectory import displacement, mean_speed, peak_angle, time_to_angle
 from .optim.bounds import FreeParameter

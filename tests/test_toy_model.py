@@ -147,3 +147,19 @@ def test_the_protocols_batch_notes_count_a_models_run_notes():
     ]
     one = NotedOscillator().batch_notes(OscParams(k=9.0), 1.0)
     assert [(n, m.tolist()) for n, m in one] == [("k = 9 N/m is stiff", [True])]
+
+
+def test_caterjax_models_is_the_models_subpackage_with_the_registry_look_ups():
+    """Found 2026-12-24 (an API pass): `caterjax.models` was the registry module, which
+    hid the subpackage: the documented `caterjax.models.thermal.coil` and
+    `caterjax.models.parameters.param` were AttributeErrors and
+    `import caterjax.models.thermal as thermal` an ImportError."""
+    import importlib
+
+    assert cj.models is importlib.import_module("caterjax.models")
+    assert cj.models.parameters.param is param
+    assert callable(cj.models.thermal.coil) and cj.models.Model is cj.Model
+    assert cj.models.get("planar") is cj.PlanarModel
+    assert cj.models.names()[:3] == ("crawl", "lift", "planar")
+    model, params = cj.models.build("crawl", options={"n_segments": 3})
+    assert model.n_segments == 3 and isinstance(params, cj.CrawlParams)

@@ -1,7 +1,8 @@
 """The models: physics as pure functions behind one protocol, and their registry.
 
 Adding a model: one module (or subpackage) implementing `Model`, and one `register`
-line below (docs/architecture.md).
+line below (docs/architecture.md). The registry's look-ups are here too
+(`caterjax.models.get("planar")`, `names()`, `build(...)`, `unregister(name)`).
 """
 
 from .crawl import CrawlModel, CrawlParams
@@ -9,7 +10,7 @@ from .gait import Gait, wave_gait
 from .lift import LiftModel, LiftParams, lift_params
 from .planar import PlanarModel, PlanarParams, Programme
 from .protocol import ACTIVATIONS, GradCase, Line, MetricInfo, Model, Panel, Scene, Spring
-from .registry import register
+from .registry import build, get, names, register, unregister
 from .state import State
 from .trajectory import Trajectory
 
@@ -36,7 +37,11 @@ __all__ = [
     "Spring",
     "State",
     "Trajectory",
+    "build",
+    "get",
     "lift_params",
+    "names",
     "register",
+    "unregister",
     "wave_gait",
 ]
