@@ -423,3 +423,13 @@ def test_constraints_are_read_enforced_and_reported():
         parse_optimize_spec(dict(doc, constraint={"slip_9": {"upper": 1.0}}))
     with pytest.raises(InputError, match="slip_1.lower = 1.0 > constraint.slip_1.upper"):
         parse_optimize_spec(dict(doc, constraint={"slip_1": {"lower": 1.0, "upper": 0.0}}))
+
+
+def test_every_top_level_export_has_a_docstring():
+    """Found 2026-12-24 (an API pass): help(caterjax.load_optimize_spec) had none."""
+    import inspect
+
+    import caterjax
+
+    missing = [n for n in caterjax.__all__ if not inspect.getdoc(getattr(caterjax, n))]
+    assert missing == []

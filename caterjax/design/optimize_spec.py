@@ -150,4 +150,6 @@ def parse_optimize_spec(doc: dict, source: str = "<dict>") -> OptimizeSpec:
 
 
 def load_optimize_spec(path) -> OptimizeSpec:
+    """Read and validate a design optimisation spec file (TOML: sweeps/README.md,
+    "[optimize] and [design.NAME]"); InputError naming the first bad field."""
     return parse_optimize_spec(read_toml(path, "spec"), str(path))
