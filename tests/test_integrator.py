@@ -210,6 +210,23 @@ def test_bad_arguments_are_refused_before_the_run(change, match):
         caterjax.simulate(CrawlModel(), params, 0.5, **change)
 
 
+@pytest.mark.parametrize(
+    "model, match",
+    [
+        (CrawlModel, "model is the class CrawlModel; allowed: a model instance such as"),
+        ("crawl", "model is the name 'crawl'; allowed: a model instance"),
+        (CrawlParams(), "model is a CrawlParams; allowed: a model instance"),
+    ],
+)
+def test_a_model_that_is_no_model_instance_is_refused(model, match):
+    """Found 2026-12-24 (an API pass): a model class, a model's name or the arguments
+    swapped failed with a TypeError or AttributeError ('CrawlParams' object has no
+    attribute 'default_dt')."""
+    for run in (caterjax.simulate, caterjax.simulate_batch):
+        with pytest.raises(InputError, match=match):
+            run(model, CrawlParams(), 0.5)
+
+
 def test_float64_without_x64_is_refused_not_run_in_float32():
     """Found 2026-12-24 (an API pass): dtype=float64 with jax_enable_x64 off ran in
     float32 (JAX's warnings aside) and returned float32 states; now one clear error,

@@ -11,6 +11,7 @@ import jax
 import jax.numpy as jnp
 
 from ..errors import InputError, require_finite
+from ..models.protocol import Model
 from ..models.state import State
 
 MAX_STEPS = 10**8  # steps per run (a million-step run takes seconds to minutes)
@@ -105,6 +106,16 @@ def check_call(model, params, t_end, dt, save_every):
                 f" allowed: a Python number: {name} fixes the number of steps, so it is"
                 " static (jax.jit(..., static_argnums=...) or a closure)"
             )
+    if not isinstance(model, Model):  # a class, a name or the params: AttributeErrors
+        given = f"a {type(model).__name__}"
+        if isinstance(model, type):
+            given = f"the class {model.__name__}"
+        elif isinstance(model, str):
+            given = f"the name {model!r}"
+        raise InputError(
+            f"model is {given}; allowed: a model instance such as caterjax.CrawlModel()"
+            " (by name: caterjax.models.get(name)(), or caterjax.models.build(name))"
+        )
     default = dt is None
     dt = model.default_dt if default else dt
     if default and isinstance(t_end, (int, float)) and 0 < t_end < dt:
