@@ -227,6 +227,14 @@ def test_a_model_that_is_no_model_instance_is_refused(model, match):
             run(model, CrawlParams(), 0.5)
 
 
+def test_a_numpy_or_jax_t_end_below_the_default_step_takes_one_step():
+    """Found 2026-12-24: a float t_end below the model's default step ran one step, a
+    numpy float32 or JAX scalar one was refused ('dt = 0.005 s ... must be <= t_end')."""
+    for t_end in (0.004, np.float32(0.004), jnp.asarray(0.004)):
+        run = caterjax.simulate(LiftModel(), LiftParams(), t_end)
+        assert len(run.t) == 2
+
+
 def test_float64_without_x64_is_refused_not_run_in_float32():
     """Found 2026-12-24 (an API pass): dtype=float64 with jax_enable_x64 off ran in
     float32 (JAX's warnings aside) and returned float32 states; now one clear error,

@@ -96,6 +96,14 @@ def sample_bytes(model, params, initial: State | None = None, dtype=None, n_desi
     return sum(rows) * n_designs * dtype.itemsize
 
 
+def _number(value) -> float | None:
+    """value as a float where it is one (a Python, numpy or concrete JAX number)."""
+    try:
+        return float(value)
+    except (TypeError, ValueError):
+        return None
+
+
 def check_call(model, params, t_end, dt, save_every):
     """Checks shared by simulate, simulate_batch and simulate_batch_to_tol; returns
     (t_end, dt, save_every)."""
@@ -118,7 +126,7 @@ def check_call(model, params, t_end, dt, save_every):
         )
     default = dt is None
     dt = model.default_dt if default else dt
-    if default and isinstance(t_end, (int, float)) and 0 < t_end < dt:
+    if default and _number(t_end) is not None and 0 < _number(t_end) < dt:
         dt = t_end  # a run shorter than the model's default step takes one step
     t_end, dt, save_every = check_run(t_end, dt, save_every)
     if not isinstance(params, model.params_type):
