@@ -127,6 +127,22 @@ def test_bad_free_parameters_are_rejected():
     FreeParameter("k", 1e-6, 0.0, 1e4).check()  # near the lower bound: fine steps
 
 
+def test_a_free_parameter_that_is_no_number_is_refused_naming_the_field():
+    """Found 2026-12-24 (an API pass): FreeParameter("R_s", "1") failed with TypeError
+    (bad operand type for abs(): 'str'), a bound None with TypeError and a bound NaN
+    was reported as 'reversed or equal'."""
+    cases = [
+        (FreeParameter("R_s", "1"), r"^free.R_s.init = '1' is not allowed: a number$"),
+        (FreeParameter("R_s", 1.0, None, 5.0), r"^free.R_s.lower = None is not allowed"),
+        (FreeParameter("R_s", 1.0, 0.0, math.nan), r"^free.R_s.upper = nan is not allow"),
+        (FreeParameter("R_s", True, 0.0, 5.0), r"^free.R_s.init = True is not allowed"),
+    ]
+    for free, match in cases:
+        with pytest.raises(cj.InputError, match=match):
+            free.check()
+    FreeParameter("R_s", np.float32(1.0), 0, jnp.asarray(5.0)).check()  # numbers
+
+
 def test_a_problem_built_in_python_is_checked_before_anything_runs():
     """Found 2026-12-24 (an API pass): two experiments of one name failed deep inside
     the fit (ValueError: zip() argument 4 is shorter), a free parameter named twice was

@@ -39,8 +39,19 @@ class FreeParameter:
         messages name the fields after `field`, its table as the recipe or spec writes
         it (default f"{where}.{name}": free.R_s; a trace's time offset, a free parameter
         named time_offset.EXPERIMENT, is written measurement[0].time_offset)."""
-        lo, hi, x0 = self.lower, self.upper, self.init
         p = field or f"{where}.{self.name}"
+        for key in ("init", "lower", "upper"):  # from Python: a str failed in math
+            value = getattr(self, key)
+            try:
+                number = None if isinstance(value, (str, bool)) else float(value)
+            except (TypeError, ValueError):
+                number = None
+            if number is None or math.isnan(number):
+                raise InputError(
+                    f"{p}.{key} = {value!r} is not allowed: a number"
+                    + (" (a bound may be -inf or inf)" if key != "init" else "")
+                )
+        lo, hi, x0 = float(self.lower), float(self.upper), float(self.init)
         if not math.isfinite(x0):
             raise InputError(f"{p}.init = {x0!r} is not allowed: finite only")
         if not lo < hi:
