@@ -354,3 +354,17 @@ def test_phase_refuses_an_index_outside_its_segments_or_links(field, indices, ex
     with pytest.raises(InputError, match=re.escape(expected)):
         phase("p", 1.0, 2, **{field: indices})
     assert phase("p", 1.0, 2, magnets=[1, 2], lifts=[1]).magnets == (1, 1)
+
+
+def test_a_programme_that_is_no_programme_is_refused_by_the_model():
+    """Found 2026-12-24 (an API pass): PlanarModel(programme="file.toml") failed with
+    AttributeError ('str' object has no attribute 'n_segments'); the message for one
+    with n_segments given said 'a Programme or file', but a file's name is no
+    programme in Python."""
+    for options in ({}, {"n_segments": 2}):
+        with pytest.raises(
+            InputError,
+            match=r"^programme = 'programmes/x.toml' is not allowed: a Programme \(from a"
+            r" file: caterjax.io.programme.load_programme\(path\)\) or a crawl Gait",
+        ):
+            PlanarModel(programme="programmes/x.toml", **options)

@@ -181,7 +181,8 @@ class PlanarModel(PlanarOutputs, Model):
 
     def __post_init__(self):
         if self.n_segments is None:
-            n = self.programme.n_segments if self.programme is not None else 2
+            # a programme that is none (a file's name) is refused by check_programme
+            n = 2 if self.programme is None else getattr(self.programme, "n_segments", 2)
         else:
             n = check_n_segments(self.n_segments)
         object.__setattr__(self, "n_segments", n)

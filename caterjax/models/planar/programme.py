@@ -305,7 +305,10 @@ def check_programme(programme, n_segments: int) -> Programme:
     if isinstance(programme, Gait):
         programme = Programme.from_gait(programme)
     if not isinstance(programme, Programme):
-        raise InputError(f"programme = {programme!r} is not allowed: a Programme or file")
+        raise InputError(
+            f"programme = {programme!r} is not allowed: a Programme (from a file:"
+            " caterjax.io.programme.load_programme(path)) or a crawl Gait"
+        )
     if programme.n_segments != n_segments:
         raise InputError(
             f"programme is for {programme.n_segments} segments; allowed: one for"
