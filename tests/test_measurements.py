@@ -3,6 +3,8 @@ read) and that it leaves the residuals unchanged."""
 
 from __future__ import annotations
 
+import math
+
 import jax.numpy as jnp
 import numpy as np
 import pytest
@@ -139,3 +141,22 @@ def test_a_measurement_without_a_label_is_named_by_its_kind_experiment_and_colum
     free = (FreeParameter("k_E_hot", 8.0, 1.0, 50.0),)
     with pytest.raises(cj.InputError, match="^EventTime of 'x', column 'x1': experiment"):
         Problem((EXP,), (event,), free).validate()
+
+
+@pytest.mark.parametrize(
+    "build, match",
+    [
+        (lambda: EventTime("c", "x1", math.nan, 0.5, 0.01), "x1'.*: level = nan is not"),
+        (lambda: EventTime("c", "x1", 0.01, math.nan, 0.01), "x1'.*: value = nan is not"),
+        (lambda: EventTime("c", "x1", "a", 0.5, 0.01), "x1'.*: level = 'a' is not a"),
+        (lambda: PointValue("c", "v1", None, 0.0, 1.0), "v1'.*: time = None is not a"),
+        (lambda: PointValue("c", "v1", 0.3, [0.0, 1.0], 1.0), r": value = \[0.0, 1.0\]"),
+        (lambda: PointValue("c", "v1", 0.3, 0.0, "x"), "v1'.*: sigma = 'x' is not a"),
+    ],
+)
+def test_an_event_or_point_that_is_no_finite_number_is_refused(build, match):
+    """Found 2026-12-24 (an API pass): built from Python, a NaN level or value and a
+    time of None passed validation (the fit then met a 1e6-sigma residual), a str or a
+    list failed in numpy (ValueError)."""
+    with pytest.raises(cj.InputError, match=match):
+        build()

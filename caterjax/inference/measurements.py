@@ -20,7 +20,7 @@ import math
 import jax.numpy as jnp
 import numpy as np
 
-from ..errors import InputError, closest
+from ..errors import InputError, closest, require_finite
 from ..models.parameters import ParamSet
 from ..models.protocol import Model
 from ..models.trajectory import Trajectory, first_crossing
@@ -163,6 +163,16 @@ def _label_unlabelled(m) -> None:
     'stalled:  not reached')."""
     if not m.label:
         object.__setattr__(m, "label", _named(m))
+
+
+def _finite_numbers(m, fields: tuple[str, ...]) -> None:
+    """Store the scalar fields of a measurement built from Python as floats; InputError
+    naming the measurement and field for one that is no finite number (a NaN value or
+    level passed validation and was fitted as a 1e6-sigma residual, a str failed in
+    numpy)."""
+    for field in fields:
+        number = require_finite(f"{m.label}: {field}", getattr(m, field))
+        object.__setattr__(m, field, number)
 
 
 def _check_sigma(label, sigma, values):
@@ -325,6 +335,7 @@ class EventTime:
 
     def __post_init__(self):
         _label_unlabelled(self)
+        _finite_numbers(self, ("level", "value", "sigma"))
 
     def sample_times(self):
         """None: the crossing is located between any two saved samples."""
@@ -366,6 +377,7 @@ class PointValue:
 
     def __post_init__(self):
         _label_unlabelled(self)
+        _finite_numbers(self, ("time", "value", "sigma"))
 
     def sample_times(self):
         """The one model time read (s)."""
