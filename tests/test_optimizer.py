@@ -7,7 +7,9 @@ import math
 
 import jax.numpy as jnp
 import numpy as np
+import pytest
 
+from caterjax.errors import InputError
 from caterjax.optim.engine import Settings, best_start, minimize
 
 QUIET = Settings(progress=False, profile=False)
@@ -79,3 +81,24 @@ def test_inactive_starts_stay_put_and_a_repeated_search_reuses_its_program():
     for r in again:
         assert r.status == "converged"
         np.testing.assert_allclose(r.z, [-1.0, -2.0], atol=1e-6)
+
+
+@pytest.mark.parametrize(
+    "change, match",
+    [
+        ({"progress": True}, r"Settings.progress = True is not allowed: None or a func"),
+        ({"seed": 2.5}, r"Settings.seed = 2.5 is not allowed: an integer >= 0"),
+        ({"seed": -1}, r"Settings.seed = -1 is not allowed: an integer >= 0"),
+        ({"learning_rate": -1.0}, r"Settings.learning_rate = -1.0 is not allowed: a nu"),
+        ({"gtol": math.nan}, r"Settings.gtol = nan is not allowed: a number >= 0"),
+        ({"ftol": "1e-9"}, r"Settings.ftol = '1e-9' is not allowed: a number >= 0"),
+    ],
+)
+def test_settings_from_python_are_checked_as_a_recipe_s_are(change, match):
+    """Found 2026-12-24 (an API pass): progress=True failed after compiling ('bool'
+    object is not callable), seed=2.5 in numpy, and a negative learning rate or a NaN
+    gtol were taken (Adam climbed the loss); a recipe's [fit] refuses each."""
+    with pytest.raises(InputError, match=match):
+        Settings(**change)
+    Settings(progress=print, seed=3, learning_rate=0.1, gtol=0.0)
+    Settings(progress=False)  # as the tests pass it

@@ -85,7 +85,14 @@ class Settings:
     screen: int = 0  # fits: screen this many points for the starts (optim.screening)
 
     def __post_init__(self):
-        for name, least in (("starts", 1), ("max_iter", 1), ("chunk", 1), ("screen", 0)):
+        integers = (
+            ("starts", 1),
+            ("seed", 0),
+            ("max_iter", 1),
+            ("chunk", 1),
+            ("screen", 0),
+        )
+        for name, least in integers:
             value = getattr(self, name)
             if (
                 isinstance(value, bool)
@@ -99,6 +106,32 @@ class Settings:
             raise InputError(
                 f"Settings.optimizer = {self.optimizer!r} is not allowed: lm, lbfgs or adam"
             )
+        # until 2026-12-24 these failed after compiling (progress=True: 'bool' object
+        # is not callable) or were taken (learning_rate < 0 climbed the loss)
+        for name, rule, ok in (
+            ("learning_rate", "> 0", lambda x: x > 0),
+            ("gtol", ">= 0", lambda x: x >= 0),
+            ("ftol", ">= 0", lambda x: x >= 0),
+        ):
+            value = getattr(self, name)
+            number = None if isinstance(value, (bool, str)) else _float(value)
+            if number is None or not math.isfinite(number) or not ok(number):
+                raise InputError(
+                    f"Settings.{name} = {value!r} is not allowed: a number {rule}"
+                )
+        if self.progress not in (None, False) and not callable(self.progress):
+            raise InputError(
+                f"Settings.progress = {self.progress!r} is not allowed: None or a"
+                " function, called with an `Iteration` after each chunk (e.g. print)"
+            )
+
+
+def _float(value) -> float | None:
+    """value as a float, or None where it is no number."""
+    try:
+        return float(value)
+    except (TypeError, ValueError):
+        return None
 
 
 @dataclasses.dataclass(frozen=True)
