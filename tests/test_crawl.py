@@ -303,3 +303,13 @@ def test_friction_solve_derivative_is_the_implicit_functions_at_zero_too(v_hat):
         solve_friction(v_hat + step, h, mu, v_s) - solve_friction(v_hat - step, h, mu, v_s)
     ) / (2 * step)
     np.testing.assert_allclose(float(slope), float(central), rtol=1e-5)
+
+
+def test_a_gait_that_is_no_gait_is_refused():
+    """Found 2026-12-24 (an API pass): CrawlModel(gait="wave") failed with
+    AttributeError ('str' object has no attribute 'n_segments')."""
+    with pytest.raises(caterjax.InputError, match=r"^gait = 'wave' is not allowed: a"):
+        CrawlModel(gait="wave")
+    with pytest.raises(caterjax.InputError, match="^gait is for 3 segments; allowed"):
+        CrawlModel(gait=caterjax.wave_gait(3))
+    assert CrawlModel(n_segments=3, gait=caterjax.wave_gait(3)).n_segments == 3

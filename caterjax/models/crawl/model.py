@@ -100,6 +100,11 @@ class CrawlModel(CrawlOutputs, Model):
         check_activation(self.activation)
         if self.gait is None:
             object.__setattr__(self, "gait", wave_gait(n))
+        elif not isinstance(self.gait, Gait):  # an AttributeError until 2026-12-24
+            raise InputError(
+                f"gait = {self.gait!r} is not allowed: a caterjax.Gait (the default:"
+                " caterjax.wave_gait(n_segments)) or None"
+            )
         elif self.gait.n_segments != n:
             raise InputError(
                 f"gait is for {self.gait.n_segments} segments; allowed: a gait for"
