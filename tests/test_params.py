@@ -5,6 +5,8 @@ from __future__ import annotations
 import math
 import re
 
+import jax
+import jax.numpy as jnp
 import numpy as np
 import pytest
 
@@ -290,3 +292,20 @@ def test_info_of_an_unknown_name_and_settings_out_of_range_are_input_errors():
     ):
         with pytest.raises(InputError, match=match):
             caterjax.Settings(**bad)
+
+
+def test_a_traced_per_segment_value_of_the_wrong_shape_is_refused():
+    """Found 2026-12-24 (an API pass): under jit or vmap, m with 3 values for 2
+    segments passed the check (traced) and failed deep inside the run ('div got
+    incompatible shapes for broadcasting'); its shape is known when traced."""
+    model = CrawlModel()
+
+    def run(m):
+        return caterjax.simulate(model, CrawlParams(m=m), 0.1).ok
+
+    match = r"^m has shape \(3,\); allowed: a scalar or one value per segment, shape \(2"
+    with pytest.raises(InputError, match=match):
+        jax.jit(run)(jnp.ones(3))
+    with pytest.raises(InputError, match=match):
+        jax.vmap(run)(jnp.ones((4, 3)))
+    CrawlParams(m=jnp.ones(2)).check(2)  # one value per segment passes

@@ -144,25 +144,28 @@ class ParamSet:
     def check(self, n_segments: int | None = None) -> None:
         """Raise `InputError` naming the first parameter that is out of range.
 
-        Only concrete values are checked; traced values (inside jit/grad) pass through.
-        A per-segment parameter may be a scalar or have shape (n_segments,).
+        Only concrete values are checked; traced values (inside jit/grad) pass through,
+        but for their shape: a per-segment parameter may be a scalar or have shape
+        (n_segments,).
         """
         for name in self.names():
             value = getattr(self, name)
-            if isinstance(value, jax.core.Tracer):
-                continue
-            try:
-                arr = np.asarray(value, dtype=float)
+            info = self.info(name)
+            traced = isinstance(value, jax.core.Tracer)
+            try:  # a traced value's shape is known too (a wrong one failed deep inside)
+                shape = value.shape if traced else np.asarray(value, dtype=float).shape
             except (TypeError, ValueError):
                 raise InputError(
                     f"{name} = {value!r} is not allowed: it must be a number"
                 ) from None
-            info = self.info(name)
-            if info["per_segment"] and n_segments and arr.shape not in ((), (n_segments,)):
+            if info["per_segment"] and n_segments and shape not in ((), (n_segments,)):
                 raise InputError(
-                    f"{name} has shape {arr.shape}; allowed: a scalar or one value per"
+                    f"{name} has shape {shape}; allowed: a scalar or one value per"
                     f" segment, shape ({n_segments},)"
                 )
+            if traced:
+                continue
+            arr = np.asarray(value, dtype=float)
             shown = self.first_bad(name, arr)
             if shown is not None:
                 raise InputError(
