@@ -257,3 +257,19 @@ def test_bad_tolerance_runs_are_refused_before_running(change, match):
     p = CrawlParams().replace(**(change or {"k_E_hot": np.array([5.0, 10.0])}))
     with pytest.raises(InputError, match=match):
         caterjax.simulate_batch_to_tol(CrawlModel(), p, 0.1, 1e-3, tol=1e-4, **kwargs)
+
+
+def test_simulate_batch_to_tol_takes_a_scheme_by_name():
+    """Found 2026-12-24 (an API pass): scheme="exact_flow", which simulate and
+    simulate_batch take, failed with AttributeError ('str' object has no attribute
+    'order'); a name that is no scheme is now refused as theirs are."""
+    params = CrawlParams(k_E_hot=np.array([5.0, 10.0]))
+    by_name = caterjax.simulate_batch_to_tol(
+        CrawlModel(), params, 0.3, tol=1e-4, scheme="exact_flow"
+    )
+    given = caterjax.simulate_batch_to_tol(
+        CrawlModel(), params, 0.3, tol=1e-4, scheme=caterjax.ExactFlow()
+    )
+    np.testing.assert_array_equal(by_name.q, given.q)
+    with pytest.raises(InputError, match="^scheme = 'rk4' is not allowed: choose one"):
+        caterjax.simulate_batch_to_tol(CrawlModel(), params, 0.3, tol=1e-4, scheme="rk4")

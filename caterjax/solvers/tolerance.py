@@ -22,7 +22,7 @@ from ..errors import InputError, require_finite
 from ..models.trajectory import Trajectory
 from .integrate import design_count, simulate_batch
 from .run_limits import check_call, check_steps
-from .schemes import DEFAULT_SCHEME
+from .schemes import DEFAULT_SCHEME, check_scheme
 
 MAX_REFINEMENTS = 4  # halvings of the step a tolerance may ask for (dt / 16 at most)
 # Designs per device a refinement runs at least (padded; at most the first run's): a
@@ -188,6 +188,8 @@ def simulate_batch_to_tol(
     """
     tol = check_tol("tol", tol)
     t_end, dt, save_every = check_call(model, params, t_end, dt, save_every)
+    # by name too, as simulate_batch takes it ("exact_flow" had no .order)
+    scheme = check_scheme(model, scheme)
     n = design_count(params)
     if (
         isinstance(max_refinements, bool)
@@ -227,7 +229,7 @@ def simulate_batch_to_tol(
         reusable = None if model.estimate_every_step else traj.q
         return traj, traj.err_est, traj.h, reusable
 
-    order = (scheme or DEFAULT_SCHEME).order
+    order = scheme.order
     traj, err, h, met = refine_to_tol(
         run,
         n,
