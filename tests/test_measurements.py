@@ -160,3 +160,16 @@ def test_an_event_or_point_that_is_no_finite_number_is_refused(build, match):
     list failed in numpy (ValueError)."""
     with pytest.raises(cj.InputError, match=match):
         build()
+
+
+def test_an_experiment_takes_its_scheme_by_name_as_simulate_does():
+    """Found 2026-12-24 (an API pass): Experiment(..., scheme="imex_euler") ran the fit
+    and then failed in its step-error analysis (AttributeError: 'str' object has no
+    attribute 'order'); the name is now the scheme, a bad one refused up front."""
+    from caterjax.solvers import SCHEMES
+
+    exp = Experiment("c", cj.CrawlModel(), cj.CrawlParams(), 1.0, scheme="imex_euler")
+    assert exp.scheme is SCHEMES["imex_euler"] and exp.scheme.order == 1
+    assert Experiment("c", cj.CrawlModel(), cj.CrawlParams(), 1.0).scheme is None
+    with pytest.raises(cj.InputError, match="^scheme = 'exact_flow' is not allowed for"):
+        Experiment("p", cj.PlanarModel(), cj.PlanarParams(), 1.0, scheme="exact_flow")

@@ -24,11 +24,11 @@ from ..errors import InputError, closest, require_finite
 from ..models.parameters import ParamSet
 from ..models.protocol import Model
 from ..models.trajectory import Trajectory, first_crossing
-
-# A sample time within this fraction of the save interval from a saved sample is read
 from ..solvers.integrate import simulate
 from ..solvers.run_limits import saved_samples
+from ..solvers.schemes import check_scheme
 
+# A sample time within this fraction of the save interval from a saved sample is read
 # off that sample (see `save_interval`)
 ON_GRID_RTOL = 1e-9
 
@@ -36,7 +36,8 @@ ON_GRID_RTOL = 1e-9
 @dataclasses.dataclass(frozen=True, eq=False)
 class Experiment:
     """One simulated run: model (static), params (fixed values), t_end and dt in s, the
-    integration scheme (a member of solvers.SCHEMES; None: the default) and tol: None,
+    integration scheme (a member of solvers.SCHEMES or its name; None: the default) and
+    tol: None,
     or the largest step-doubling error estimate (`Trajectory.err_est`, m or rad) its
     run may have at the fitted values (the fit refines dt until it does,
     `inference.identify`); fixed: the names of the parameters given explicitly (a
@@ -50,6 +51,12 @@ class Experiment:
     scheme: object = None
     tol: float | None = None
     fixed: tuple = ()  # names of the parameters a recipe's `set` gives (kept as given)
+
+    def __post_init__(self):
+        # a name ("exact_flow", as simulate takes it) as its scheme: the fit's step
+        # error read its order and failed after the fit (AttributeError) until 2026-12-24
+        if self.scheme is not None:
+            object.__setattr__(self, "scheme", check_scheme(self.model, self.scheme))
 
     def with_values(self, values: dict):
         """This experiment's params with the free values that belong to its model,
