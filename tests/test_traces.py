@@ -417,3 +417,13 @@ def test_paper_tables_map_to_caterjax_defaults():
     assert table2["mu_2"]["caterjax_name"] == "mu_on"
     assert table2["b_rolling"]["unit"] == "N m s/rad"
     assert table2["b_rolling"]["paper_unit"] == "Ns/m"
+
+
+def test_columns_given_as_one_name_is_refused_not_read_letter_by_letter():
+    """Found 2026-12-24 (an API pass): load_trace(path, columns="x1") took the letters
+    as names ("required column 'x' is not a trace column name (did you mean 'x9'?)")."""
+    with pytest.raises(
+        cj.InputError, match=r"^columns = 'x1' is not allowed: a list of column names"
+    ):
+        cj.load_trace(CRAWL_CSV, columns="x1")
+    assert list(cj.load_trace(CRAWL_CSV, columns=["x1"]).values) == ["x1", "x2"]

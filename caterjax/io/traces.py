@@ -240,6 +240,11 @@ def load_trace(path, columns=None) -> MeasuredTrace:
     columns: names (value or sigma columns) that must be present, or None.
     """
     path = str(path)
+    if isinstance(columns, str):  # its letters were taken as names ('x' of 'x1')
+        raise InputError(
+            f"columns = {columns!r} is not allowed: a list of column names, e.g."
+            f" [{columns!r}], or None"
+        )
     file = Path(path)
     if not file.exists():
         raise InputError(f"{path}: trace file does not exist")
