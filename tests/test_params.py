@@ -309,3 +309,17 @@ def test_a_traced_per_segment_value_of_the_wrong_shape_is_refused():
     with pytest.raises(InputError, match=match):
         jax.vmap(run)(jnp.ones((4, 3)))
     CrawlParams(m=jnp.ones(2)).check(2)  # one value per segment passes
+
+
+def test_a_list_given_to_the_constructor_is_one_array_leaf_as_with_replace():
+    """Found 2026-12-24 (an API pass): CrawlParams(m=[0.2, 0.3]) kept the list, a
+    pytree of two leaves, and simulate failed deep inside the run ('unsupported operand
+    type(s) for /: ... and 'list''); .replace(m=[0.2, 0.3]) made it one array."""
+    given = CrawlParams(m=[0.2, 0.3])
+    replaced = CrawlParams().replace(m=[0.2, 0.3])
+    assert isinstance(given.m, np.ndarray) and given.m.shape == (2,)
+    assert jax.tree.structure(given) == jax.tree.structure(replaced)
+    assert len(jax.tree.leaves(given)) == len(CrawlParams.names())
+    assert LiftParams(m=(0.2,)).m.shape == (1,)
+    with pytest.raises(InputError, match="^m = array"):
+        CrawlParams(m=["a", "b"]).check(2)

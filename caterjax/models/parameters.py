@@ -72,6 +72,15 @@ class ParamSet:
     # coil-element prefixes ("E_", ...) whose D_o must exceed d; set by subclasses
     element_prefixes: tuple[str, ...] = ()
 
+    def __post_init__(self):
+        # a list or tuple (CrawlParams(m=[0.2, 0.3])) would be a pytree of numbers, not
+        # one array leaf: until 2026-12-24 it failed deep inside the run ('unsupported
+        # operand type(s) for /: ... and 'list''), while .replace took it
+        for name in self.__dataclass_fields__:
+            value = getattr(self, name)
+            if isinstance(value, (list, tuple)):
+                object.__setattr__(self, name, np.asarray(value))
+
     @classmethod
     def names(cls) -> tuple[str, ...]:
         """Parameter names, the model's own first, the shared thermal ones last."""
