@@ -164,6 +164,28 @@ def test_a_problem_built_in_python_is_checked_before_anything_runs():
     Problem((lift,), (event,), (free,)).validate()
 
 
+def test_a_problem_or_settings_of_the_wrong_type_is_refused_naming_the_field():
+    """Found 2026-12-24 (an API pass): Problem(exp, ...) with one experiment, not a
+    tuple, failed with TypeError ('Experiment' object is not iterable), free names as
+    strings with AttributeError, and identify(problem, {"starts": 1}) with
+    AttributeError ('dict' object has no attribute 'starts')."""
+    lift = Experiment("e", cj.LiftModel(), cj.LiftParams(), 3.0)
+    event = EventTime("e", "phi", math.pi / 2, 0.9, 0.01, "t90")
+    free = FreeParameter("M_max", 1.5, 0.5, 5.0)
+    for args, match in (
+        ((lift, (event,), (free,)), "^Problem.experiments is of type Experiment; allo"),
+        (((lift,), event, (free,)), "^Problem.measurements is of type EventTime; allo"),
+        (((lift,), (event,), ("M_max",)), "^Problem.free holds an item of type str; al"),
+    ):
+        with pytest.raises(cj.InputError, match=match):
+            Problem(*args).validate()
+    with pytest.raises(cj.InputError, match="^settings is of type dict; allowed: a cate"):
+        identify(Problem((lift,), (event,), (free,)), {"starts": 1})
+    with pytest.raises(cj.InputError, match="^problem is of type tuple; allowed: a cate"):
+        identify((lift, event, free))
+    Problem([lift], [event], [free]).validate()  # lists are taken
+
+
 def _lift_problem(free):
     exp = Experiment("lift", cj.LiftModel(), cj.LiftParams(), 1.5)
     meas = (

@@ -160,6 +160,13 @@ def identify(problem: Problem, settings: Settings | None = None):
     s.e.(sigma_c) = sigma_c / sqrt(2 n_c) (Fisher information of a Gaussian scale).
     """
     settings = settings or Settings()
+    if not isinstance(settings, Settings) or not isinstance(problem, Problem):
+        wrong, name, want = (
+            (settings, "settings", "a caterjax.Settings or None")
+            if isinstance(problem, Problem)
+            else (problem, "problem", "a caterjax.Problem")
+        )
+        raise InputError(f"{name} is of type {type(wrong).__name__}; allowed: {want}")
     problem.validate()
     # the fit, its profiles and the analysis share one compiled program of these rows
     problem = dataclasses.replace(problem, rows=profile_batch(problem, settings))

@@ -17,9 +17,15 @@ import jax.numpy as jnp
 import numpy as np
 
 from ..errors import InputError
-from ..optim.bounds import Transform
+from ..optim.bounds import FreeParameter, Transform
 from .compile_ahead import CompiledAhead
-from .measurements import EventTime, save_interval
+from .measurements import (
+    EventTime,
+    Experiment,
+    PointValue,
+    TraceMeasurement,
+    save_interval,
+)
 
 # A residual that is not finite (a diverged run) is replaced by this many sigmas, with
 # zero sensitivity, so a line search backs off instead of propagating NaN.
@@ -59,6 +65,25 @@ class Problem:
         return tuple(dict.fromkeys(o for o in offsets if o is not None))
 
     def validate(self) -> None:
+        kinds = (
+            ("experiments", self.experiments, (Experiment,), "Experiment"),
+            (
+                "measurements",
+                self.measurements,
+                (TraceMeasurement, EventTime, PointValue),
+                "TraceMeasurement, EventTime or PointValue",
+            ),
+            ("free", self.free, (FreeParameter,), "FreeParameter"),
+        )
+        for field, items, types, names in kinds:  # a TypeError deep inside otherwise
+            ok = isinstance(items, (tuple, list))
+            bad = next((x for x in items if not isinstance(x, types)), None) if ok else 0
+            if not ok or bad is not None:
+                shown = type(items if not ok else bad).__name__
+                what = "holds an item of type" if ok else "is of type"
+                raise InputError(
+                    f"Problem.{field} {what} {shown}; allowed: a tuple of {names}"
+                )
         if not self.free:
             raise InputError("no free parameters: name at least one to fit")
         if not self.measurements:
