@@ -887,3 +887,18 @@ def test_a_planar_sweeps_figure_shows_the_largest_peak_angle_not_their_sum():
     )
     table = {"slip_1": np.array([0.1]), "slip_2": np.array([0.2]), "ok": np.array([1])}
     np.testing.assert_allclose(sweep_figures._value(spec, table, "slip"), [0.3])
+
+
+@pytest.mark.parametrize("memory_mb", [-1.0, 1e9, math.nan, "big"])
+def test_run_sweep_refuses_a_memory_budget_as_the_command_line_does(memory_mb):
+    """Found 2026-12-24 (an API pass): run_sweep(spec, memory_mb=-1) ran one design per
+    chunk, 1e9 MB was taken (one chunk of every design, out of memory at scale) and a
+    str failed in math (TypeError); --memory-mb refuses each."""
+    spec = parse_spec(
+        {
+            "sweep": {"model": "crawl", "t_end": 0.2, "dtype": "float32"},
+            "vary": {"k_E_hot": {"values": [5.0, 10.0]}},
+        }
+    )
+    with pytest.raises(InputError, match=r"^memory_mb = .* is not allowed: it must be"):
+        run_sweep(spec, memory_mb=memory_mb)

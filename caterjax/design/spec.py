@@ -45,7 +45,11 @@ MAX_MEMORY_MB = MAX_SAVED_BYTES // 2**20
 
 def check_memory_mb(field: str, value: float) -> str | None:
     """The problem with a memory budget per chunk (MB), or None if it is allowed."""
-    if not (math.isfinite(value) and 0 < value <= MAX_MEMORY_MB):
+    try:
+        fine = not isinstance(value, bool) and math.isfinite(value)
+    except TypeError:  # no number (run_sweep's memory_mb from Python)
+        fine = False
+    if not (fine and 0 < value <= MAX_MEMORY_MB):
         return (
             f"{field} = {value!r} is not allowed: it must be > 0 and <="
             f" {MAX_MEMORY_MB} (MB)"

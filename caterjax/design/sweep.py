@@ -57,7 +57,7 @@ from .output_folder import (
     write_merged,
 )
 from .processes import Processes, process_text, total_record
-from .spec import SweepSpec
+from .spec import SweepSpec, check_memory_mb
 from .spot_check import spot_check
 from .sweep_notes import SweepNotes, design_notes
 from .table import best_design, to_csv
@@ -202,6 +202,11 @@ def run_sweep(
     doc).
     """
     devices = jax.local_devices()
+    # as --memory-mb is (until 2026-12-24 a budget <= 0 ran one design per chunk and
+    # one beyond MAX_MEMORY_MB was taken)
+    problem = None if memory_mb is None else check_memory_mb("memory_mb", memory_mb)
+    if problem is not None:
+        raise InputError(problem)
     if jnp.dtype(jnp.result_type(float)).itemsize < jnp.dtype(spec.dtype).itemsize:
         raise InputError(
             f"sweep.dtype = {spec.dtype!r} needs float64 enabled:"
