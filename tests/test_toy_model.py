@@ -163,3 +163,18 @@ def test_caterjax_models_is_the_models_subpackage_with_the_registry_look_ups():
     assert cj.models.names()[:3] == ("crawl", "lift", "planar")
     model, params = cj.models.build("crawl", options={"n_segments": 3})
     assert model.n_segments == 3 and isinstance(params, cj.CrawlParams)
+
+
+def test_a_second_class_under_a_registered_name_is_refused(registered):
+    """Found 2026-12-24 (an API pass): registering a subclass of CrawlModel that kept
+    the name "crawl" silently replaced the built-in crawl model for every command,
+    recipe and spec."""
+
+    @dataclasses.dataclass(frozen=True)
+    class MyCrawl(cj.CrawlModel):
+        pass
+
+    with pytest.raises(cj.InputError, match="^model name 'crawl' is registered already"):
+        cj.register(MyCrawl)
+    assert cj.models.get("crawl") is cj.CrawlModel
+    assert cj.register(Oscillator) is Oscillator  # the same class again: no change

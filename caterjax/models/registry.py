@@ -17,6 +17,13 @@ def register(cls: type[Model]) -> type[Model]:
     """Add a model class under `cls.name` (also usable as a class decorator)."""
     if not (isinstance(cls, type) and issubclass(cls, Model)):
         raise TypeError(f"{cls!r} does not implement caterjax.models.Model")
+    held = _MODELS.get(cls.name)
+    if held is not None and held is not cls:  # a subclass that kept its parent's name
+        raise InputError(
+            f"model name {cls.name!r} is registered already (by {held.__qualname__});"
+            f" allowed: a new name (the class's `name`), or unregister({cls.name!r})"
+            " first to replace it"
+        )
     _MODELS[cls.name] = cls
     return cls
 
