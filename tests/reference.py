@@ -185,12 +185,6 @@ def crawl_thermal_rhs(p: dict, n: int):
     k_s, c_s, s_s, e_min, e_max = p["k_s"], p["c_s"], p["s_s"], p["e_min"], p["e_max"]
     mu_off, mu_on = p["mu_off"], p["mu_on"]
 
-    def box(tau, t_on, t_off):
-        return sum(
-            _expit((tau + k * period - t_on) / w) - _expit((tau + k * period - t_off) / w)
-            for k in (-1, 0, 1)
-        )
-
     def element(name, temperature, heater, e):
         """(force pushing the segments apart (N), dT/dt (K/s)) of one element."""
         c, T_tr, delta = elements[name]
@@ -204,7 +198,7 @@ def crawl_thermal_rhs(p: dict, n: int):
         y = y.tolist()
         x, v = y[:n], y[n : 2 * n]
         T_E, T_C = y[2 * n : 3 * n - 1], y[3 * n - 1 :]
-        win = [box(t % period, k * T, (k + 1) * T) for k in range(n)]
+        win = [_box(t % period, k * T, (k + 1) * T, period, w) for k in range(n)]
         total = sum(win)
         F, rate_E, rate_C = [], [], []
         for k in range(n - 1):
@@ -237,6 +231,14 @@ def _sp(z):
     return max(z, 0.0) + math.log1p(math.exp(-abs(z)))
 
 
+def _box(tau, t_on, t_off, period, w):
+    """`box` on Python floats, tau = t mod period."""
+    return sum(
+        _expit((tau + k * period - t_on) / w) - _expit((tau + k * period - t_off) / w)
+        for k in (-1, 0, 1)
+    )
+
+
 def crawl_rhs_fast(p: dict, n: int):
     """crawl_rhs (the same equations) on Python floats: about 5x faster, for the many
     Radau references of tests/test_error_estimate.py and the benchmark; checked equal
@@ -249,16 +251,10 @@ def crawl_rhs_fast(p: dict, n: int):
     k_s, c_s, s_s, e_min, e_max = p["k_s"], p["c_s"], p["s_s"], p["e_min"], p["e_max"]
     mu_off, mu_on = p["mu_off"], p["mu_on"]
 
-    def box(tau, t_on, t_off):
-        return sum(
-            _expit((tau + k * period - t_on) / w) - _expit((tau + k * period - t_off) / w)
-            for k in (-1, 0, 1)
-        )
-
     def rhs(t, y):
         x, v = y[:n].tolist(), y[n:].tolist()
         tau = t % period
-        win = [box(tau, k * T, (k + 1) * T) for k in range(n)]
+        win = [_box(tau, k * T, (k + 1) * T, period, w) for k in range(n)]
         total = sum(win)
         F = []
         for k in range(n - 1):
