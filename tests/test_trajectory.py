@@ -1,5 +1,8 @@
-"""`models.trajectory.integral`: the trapezoidal rule on the saved samples, written as
-weights contracted with the samples, against numpy's own trapezoid (independent code)."""
+"""`models.trajectory`: `integral`, the trapezoidal rule on the saved samples, written as
+weights contracted with the samples, against numpy's own trapezoid (independent code);
+the angle metrics' refusal of runs that are not a lift's."""
+
+import math
 
 import jax
 import jax.numpy as jnp
@@ -50,3 +53,21 @@ def test_time_to_angle_of_a_batch_is_per_design():
     for i, m in enumerate(masses):
         alone = cj.time_to_angle(cj.simulate(lift, cj.LiftParams(M_max=m), 1.5))[0]
         np.testing.assert_allclose(times[i], alone, rtol=1e-12)
+
+
+def test_the_angle_metrics_refuse_a_run_that_is_not_a_lift():
+    """Found 2026-12-24 (an API pass): peak_angle of a planar run returned the front
+    segment's x (0.158 m) as an angle in rad, and time_to_angle a crossing of x1; both
+    read the first coordinate, which only a lift's run has as an angle."""
+    import caterjax as cj
+
+    planar = cj.simulate(cj.PlanarModel(), cj.PlanarParams(), 0.05)
+    crawl = cj.simulate(cj.CrawlModel(), cj.CrawlParams(), 0.05)
+    for traj, count in ((planar, 6), (crawl, 2)):
+        with pytest.raises(cj.InputError, match=f"this one has {count} "):
+            cj.peak_angle(traj)
+        with pytest.raises(cj.InputError, match="time_to_angle reads a lift's angle"):
+            cj.time_to_angle(traj)
+    lift = cj.simulate(cj.LiftModel(), cj.LiftParams(), 1.2)
+    assert float(cj.peak_angle(lift)) > math.pi / 2
+    assert bool(cj.time_to_angle(lift)[1])

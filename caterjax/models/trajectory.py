@@ -13,6 +13,8 @@ import math
 import jax
 import jax.numpy as jnp
 
+from ..errors import InputError
+
 
 @jax.tree_util.register_dataclass
 @dataclasses.dataclass(frozen=True)
@@ -60,8 +62,22 @@ def mean_speed(traj: Trajectory):
     return displacement(traj) / duration[..., None]
 
 
+def _one_angle(traj: Trajectory, name: str) -> None:
+    """The angle metrics read the lift's one coordinate phi: refuse any other run, whose
+    first coordinate is a position (a crawl's x1, a planar body's x1 in m)."""
+    coordinates = traj.q.shape[-1]
+    if coordinates != 1:
+        raise InputError(
+            f"{name} reads a lift's angle phi, a trajectory of one coordinate; this one"
+            f" has {coordinates} (a crawl's positions or a planar body's x, z, theta);"
+            " allowed: a lift's trajectory (for the planar body: model.metrics(params,"
+            " traj), its peak_angle_i and t_roll)"
+        )
+
+
 def peak_angle(traj: Trajectory):
-    """Largest angle reached, rad (lift)."""
+    """Largest angle reached, rad (lift): () for one run, (B,) for a batch."""
+    _one_angle(traj, "peak_angle")
     return jnp.max(traj.q[..., 0], axis=-1)
 
 
@@ -110,8 +126,9 @@ def time_to_angle(traj: Trajectory, theta=math.pi / 2):
     """First time (s) the angle crosses theta (rad) upwards; (+inf, False) if never.
 
     Returns (time, found), each () for one run, (B,) for a batched Trajectory
-    (`simulate_batch`'s, or vmap's: t of shape (B, N+1)).
+    (`simulate_batch`'s, or vmap's: t of shape (B, N+1)). A lift's trajectory only.
     """
+    _one_angle(traj, "time_to_angle")
     if jnp.ndim(traj.t) == 2:  # one run per design
         crossing = jax.vmap(first_crossing, in_axes=(0, 0, 0, None))
         return crossing(traj.t, traj.q[..., 0], traj.v[..., 0], theta)
