@@ -4,6 +4,7 @@
 from __future__ import annotations
 
 import json
+import shutil
 import warnings
 from pathlib import Path
 
@@ -368,6 +369,27 @@ def test_predict_refuses_a_hand_edited_result(fitted, tmp_path, capsys, edit, wo
     for word in words:
         assert word in err, err
     assert not out.exists() and "predicting" not in captured.out
+
+
+def test_predict_refuses_a_recipe_changed_since_the_fit(fitted, tmp_path, capsys):
+    """Found 2026-12-24: predict re-reads the recipe, so one edited after the fit (here
+    its t_end) ran silently under the fitted values; result.json records the recipe's
+    sha256 and predict compares it. The same recipe, copied elsewhere, still runs."""
+    doc = json.loads(fitted.read_text())
+    fitted_recipe = Path(doc["recipe_path"])
+    shutil.copy(fitted_recipe.parent / "trace.csv", tmp_path / "trace.csv")
+    copy = tmp_path / "r.toml"
+    copy.write_text(fitted_recipe.read_text())
+    path = tmp_path / "result.json"
+    path.write_text(json.dumps(dict(doc, recipe=str(copy), recipe_path=str(copy))))
+    argv = ["predict", str(path), "--samples", "2", "--out", str(tmp_path / "a")]
+    assert main(argv) == 0
+    copy.write_text(fitted_recipe.read_text().replace("t_end = 1.0", "t_end = 0.8"))
+    argv = ["predict", str(path), "--samples", "2", "--out", str(tmp_path / "b")]
+    assert main(argv) == 2
+    err = capsys.readouterr().err.strip()
+    assert "\n" not in err and "has changed since this fit" in err
+    assert not (tmp_path / "b").exists()
 
 
 def test_predict_reads_a_result_saved_with_a_byte_order_mark(fitted, tmp_path):

@@ -20,6 +20,7 @@ each draw clipped to the free parameter's bounds. A parameter without a standard
 
 from __future__ import annotations
 
+import hashlib
 import json
 import math
 from pathlib import Path
@@ -69,15 +70,28 @@ def _read_result(text: str) -> tuple[dict, Path]:
 
 
 def _recipe_path(doc: dict, path: Path) -> Path:
+    """The recipe the result was fitted with: found as result.json names it, and (for
+    a result that records it) with the same contents, so that an edit since the fit
+    (another `set`, t_end or trace) does not run under the fitted values unseen."""
     candidates = [doc.get("recipe_path"), doc["recipe"]]
     candidates.append(str(path.parent / doc["recipe"]))
-    for c in candidates:
-        if isinstance(c, str) and Path(c).is_file():
-            return Path(c)
-    raise InputError(
-        f"{path}: field 'recipe' = {doc['recipe']!r}: the recipe file is not found"
-        " (neither as given nor beside the result); allowed: an existing recipe"
+    found = next(
+        (Path(c) for c in candidates if isinstance(c, str) and Path(c).is_file()), None
     )
+    if found is None:
+        raise InputError(
+            f"{path}: field 'recipe' = {doc['recipe']!r}: the recipe file is not found"
+            " (neither as given nor beside the result); allowed: an existing recipe"
+        )
+    fitted = doc.get("recipe_sha256")
+    if fitted is not None and hashlib.sha256(found.read_bytes()).hexdigest() != fitted:
+        raise InputError(
+            f"{path}: the recipe {str(found)!r} has changed since this fit (its sha256"
+            " differs from the result's 'recipe_sha256'); allowed: the recipe as it was"
+            " fitted (restore it, or fit the changed recipe again; --set and --t-end"
+            " change a prediction's conditions)"
+        )
+    return found
 
 
 def _posterior(doc, free, where) -> np.ndarray | None:

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import hashlib
 from pathlib import Path
 
 import numpy as np
@@ -17,6 +18,8 @@ def result_document(recipe, title, problem, settings, result: FitResult) -> dict
     return {
         "recipe": str(recipe),
         "recipe_path": str(Path(recipe).resolve()),
+        # what `caterjax predict` checks: the recipe it re-reads is the one fitted
+        "recipe_sha256": hashlib.sha256(Path(recipe).read_bytes()).hexdigest(),
         "title": title,
         "params": result.params,
         "stderr": result.stderr,
