@@ -902,3 +902,18 @@ def test_run_sweep_refuses_a_memory_budget_as_the_command_line_does(memory_mb):
     )
     with pytest.raises(InputError, match=r"^memory_mb = .* is not allowed: it must be"):
         run_sweep(spec, memory_mb=memory_mb)
+
+
+def test_a_heatmaps_outer_cells_of_values_of_one_sign_stop_at_zero():
+    """Found 2026-12-24: sweeps/planar_roll_time.toml's phase_3 of 0.3 and 1.5 s drew
+    an axis from -0.3 s, a duration no design can have."""
+    from caterjax.report import sweep_figures
+
+    def edges(values, scale="linear"):
+        return sweep_figures._edges(np.array(values), scale).tolist()
+
+    assert edges([0.3, 1.5]) == pytest.approx([0.0, 0.9, 2.1])
+    assert edges([-1.5, -0.3]) == pytest.approx([-2.1, -0.9, 0.0])
+    assert edges([-1.0, 1.0]) == pytest.approx([-2.0, 0.0, 2.0])
+    assert edges([0.0]) == pytest.approx([-0.5, 0.5])
+    assert edges([0.2]) == pytest.approx([0.0, 0.7])

@@ -244,7 +244,8 @@ def _set_axis(ax, which: str, values, log: bool = False, limits: bool = True) ->
 
 def _edges(values: np.ndarray, scale: str) -> np.ndarray:
     """Cell edges around sorted centres: midpoints in the coordinate of the axis'
-    scale, within the DRAWABLE magnitudes."""
+    scale, within the DRAWABLE magnitudes; on a linear axis the outer cells of values
+    of one sign stop at zero (a phase of 0.3 and 1.5 s drew an axis from -0.3 s)."""
     forward, back = _CELL_SPACE[scale]
     v = forward(np.asarray(values, float))
     if len(v) == 1:
@@ -255,7 +256,13 @@ def _edges(values: np.ndarray, scale: str) -> np.ndarray:
     with np.errstate(over="ignore"):
         edges = back(mid)
     low = DRAWABLE[0] if scale == "log" else -DRAWABLE[1]
-    return np.clip(edges, low, DRAWABLE[1])
+    edges = np.clip(edges, low, DRAWABLE[1])
+    values = np.asarray(values, float)
+    if scale == "linear" and np.all(values >= 0) and np.any(values > 0):
+        edges[0] = max(edges[0], 0.0)
+    if scale == "linear" and np.all(values <= 0) and np.any(values < 0):
+        edges[-1] = min(edges[-1], 0.0)
+    return edges
 
 
 def _plot_map(spec, table, best, path) -> None:
