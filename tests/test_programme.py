@@ -368,3 +368,23 @@ def test_a_programme_that_is_no_programme_is_refused_by_the_model():
             r" file: caterjax.io.programme.load_programme\(path\)\) or a crawl Gait",
         ):
             PlanarModel(programme="programmes/x.toml", **options)
+
+
+def test_the_durations_program_does_not_grow_with_the_phases_played():
+    """The played phases' durations are indexed from the table's, so the traced
+    program has as many operations for 2 played phases as for 400 (it had one per
+    played phase: a 1,982-phase programme took 32.8 s and 1.0 GB for a 1 s run of
+    `caterjax simulate planar`, against 12.5 s and 745 MB; docs in programme.py)."""
+    import jax
+
+    table = [phase("push", 1.0, 2, magnets=[2], expanders=[1]), phase("pull", 0.5, 2)]
+
+    def count(repeat):
+        prog = Programme.from_blocks([(table, repeat)])
+        jaxpr = jax.make_jaxpr(lambda d: prog.played_durations(1.0, (d, 0.0)))(0.7)
+        return len(jaxpr.eqns), prog.played_durations(1.0, (0.7, 0.0))
+
+    (few, short), (many, long) = count(1), count(200)
+    assert few == many
+    np.testing.assert_allclose(np.asarray(long), np.tile([0.7, 0.5], 200))
+    np.testing.assert_allclose(np.asarray(short), [0.7, 0.5])

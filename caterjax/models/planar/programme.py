@@ -87,9 +87,13 @@ def phase(name, duration, n_segments, magnets=(), expanders=(), contractors=(), 
     )
 
 
-# Every played phase is a window the signals sum at every step (and, traced, a term of
-# their program): 2,000 of them took 62 s and 0.9 GB for a 0.2 s run, 200,000 ran out
-# of 23 GB after 4 minutes. A longer play repeats the table: periodic = true.
+# Every played phase is a window the signals sum at every step: 1,982 of them take
+# 12.5 s and 745 MB for a 1 s run of `caterjax simulate planar` (the programme of
+# programmes/crawl_lift_roll.toml with both crawl blocks' repeat = 495; its own 14
+# played phases 6-10 s), and when
+# each was also a term of the traced program (until 2026-12-24) 2,000 took 62 s and
+# 0.9 GB for a 0.2 s run and 200,000 ran out of 23 GB after 4 minutes. A longer play
+# repeats the table: periodic = true.
 MAX_PLAYED_PHASES = 2000
 
 
@@ -179,12 +183,18 @@ class Programme:
     def played_durations(self, t_phase, durations=()):
         """(n_played, *b) durations in s of the played phases; durations[k] (s) replaces
         phase k's own where it is > 0 (a phase_k parameter; 0: the programme's)."""
-        out = []
-        for k in self.sequence:
-            own = self.phases[k].duration
+        # per defined phase, then indexed by the played sequence: as many operations
+        # as the table has phases, whatever the number played. With one `where` per
+        # played phase (until 2026-12-24), programmes/crawl_lift_roll.toml with both
+        # crawl blocks' repeat = 200 (802 played phases) took 10.7-17.4 s for a 1 s
+        # run against 6.2-6.8 s now, the time of its own 14; with repeat = 495 (1,982)
+        # 32.8 s and 1.0 GB against 12.5 s and 745 MB (the same trajectory, byte for
+        # byte).
+        per_phase = []
+        for k, p in enumerate(self.phases):
             given = jnp.asarray(durations[k] if k < len(durations) else 0.0)
-            out.append(jnp.where(given > 0, given, own))
-        dur = jnp.stack(jnp.broadcast_arrays(*out))
+            per_phase.append(jnp.where(given > 0, given, p.duration))
+        dur = jnp.stack(jnp.broadcast_arrays(*per_phase))[np.asarray(self.sequence)]
         # the batch axes b of t_phase and of the durations line up behind the phase
         # axis: (n_played, *b). (Until 2026-12-18 a t_phase of shape (B,) met the
         # phase axis instead: simulate_batch with one t_phase per design failed, or,
