@@ -172,6 +172,12 @@ def run(args) -> int:
     result = run_sweep(
         spec, out, resume=args.resume, memory_mb=memory_mb, progress=_progress
     )
+    if cluster is not None or args.distributed:
+        # every process leaves the coordination service together, here, with the
+        # backends still up, as JAX's documentation asks; left to JAX's exit hook
+        # (after it has torn the backends down) process 0 once aborted in its gRPC
+        # server's teardown after a complete sweep (2026-12-24, exit status -6)
+        jax.distributed.shutdown()
     if not main:
         return 0
     from ..report.sweep_figures import plot_sweep
