@@ -37,9 +37,8 @@ ON_GRID_RTOL = 1e-9
 class Experiment:
     """One simulated run: model (static), params (fixed values), t_end and dt in s, the
     integration scheme (a member of solvers.SCHEMES or its name; None: the default) and
-    tol: None,
-    or the largest step-doubling error estimate (`Trajectory.err_est`, m or rad) its
-    run may have at the fitted values (the fit refines dt until it does,
+    tol: None, or the largest step-doubling error estimate (`Trajectory.err_est`, m or
+    rad) its run may have at the fitted values (the fit refines dt until it does,
     `inference.identify`); fixed: the names of the parameters given explicitly (a
     recipe's `set`), which free values never re-derive."""
 

@@ -39,8 +39,12 @@ def span_colours(spans) -> dict:
     return colours
 
 
-CORNERS = {"upper right": (1, 1), "upper left": (0, 1), "lower left": (0, 0)}
-CORNERS["lower right"] = (1, 0)
+CORNERS = {
+    "upper right": (1, 1),
+    "upper left": (0, 1),
+    "lower left": (0, 0),
+    "lower right": (1, 0),
+}
 
 
 def _legend_loc(ax, t, panel) -> str:
@@ -51,7 +55,9 @@ def _legend_loc(ax, t, panel) -> str:
     if not panel.points:
         return "best"
     (y0, y1), t = ax.get_ylim(), np.asarray(t, float)
-    fx = (t - t[0]) / max(t[-1] - t[0], 1e-300)
+
+    def fx(x):  # axes fractions
+        return (np.asarray(x, float) - t[0]) / max(t[-1] - t[0], 1e-300)
 
     def fy(y):
         return (np.asarray(y, float) - y0) / (y1 - y0)
@@ -59,12 +65,12 @@ def _legend_loc(ax, t, panel) -> str:
     def within(x, y, corner):
         return ((x >= 0.5) == bool(corner[0])) & ((y >= 0.5) == bool(corner[1]))
 
-    marks = [((x - t[0]) / max(t[-1] - t[0], 1e-300), fy(y)) for x, y, _ in panel.points]
+    marks = [(fx(x), fy(y)) for x, y, _ in panel.points]
     counts = {}
     for name, corner in CORNERS.items():
         if not any(within(x, y, corner) for x, y in marks):
             samples = sum(
-                np.count_nonzero(within(fx, fy(line.values), corner))
+                np.count_nonzero(within(fx(t), fy(line.values), corner))
                 for line in panel.lines
             )
             # a reference level the legend would cross: within 0.4 of that edge

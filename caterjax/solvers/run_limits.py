@@ -126,7 +126,8 @@ def check_call(model, params, t_end, dt, save_every):
         )
     default = dt is None
     dt = model.default_dt if default else dt
-    if default and _number(t_end) is not None and 0 < _number(t_end) < dt:
+    given = _number(t_end)
+    if default and given is not None and 0 < given < dt:
         dt = t_end  # a run shorter than the model's default step takes one step
     t_end, dt, save_every = check_run(t_end, dt, save_every)
     if not isinstance(params, model.params_type):
