@@ -21,7 +21,7 @@ from caterjax.inference.measurements import (
     TraceMeasurement,
 )
 from caterjax.inference.problem import Problem
-from caterjax.inference.uncertainty import analyse
+from caterjax.inference.uncertainty import analyse, chi2_survival
 from caterjax.optim.bounds import FreeParameter, Transform
 from caterjax.optim.engine import Settings, least_squares_loss
 
@@ -324,6 +324,26 @@ def test_a_fit_to_pure_noise_says_the_model_does_not_fit():
     assert "sqrt(chi^2/dof)" in fit_test.note
     raw = analyse(problem, np.array([plain.params["M_max"]])).stderr[0]
     assert plain.stderr["M_max"] == pytest.approx(raw * fit_test.scale, rel=1e-9)
+
+
+def test_degrees_of_freedom_are_the_residuals_less_the_rank():
+    """Scaling I, M_max, b_r, m, k_f and c_f together leaves a lift unchanged: six free
+    parameters determine at most five combinations, and the chi^2 test counts those."""
+    model, params = cj.LiftModel(), cj.LiftParams()
+    traj = cj.simulate(model, params, 1.5, save_every=20)
+    times, phi = np.asarray(traj.t, float)[:-1], np.asarray(traj.q[:-1, 0], float)
+    data = phi + 0.01 * np.random.default_rng(3).normal(size=times.size)
+    exp = Experiment("lift", model, params, 1.5)
+    meas = (TraceMeasurement("lift", "phi", times, data, np.full(times.size, 0.01), "phi"),)
+    names = ("I", "M_max", "b_r", "m", "k_f", "c_f")
+    free = tuple(FreeParameter(n, float(getattr(params, n)), 0.0) for n in names)
+    result = identify(Problem((exp,), meas, free), QUIET)
+    rank = result.identifiability.rank
+    assert 1 <= rank < len(names)
+    assert result.dof == times.size - rank
+    assert result.misfit.p_value == pytest.approx(
+        chi2_survival(result.chi2, times.size - rank), rel=1e-12
+    )
 
 
 def test_a_fit_whose_every_start_overflows_names_the_measurement():

@@ -253,3 +253,12 @@ def test_a_million_point_trace_is_analysed_without_an_n_by_n_matrix():
 def _lift_phi(model, params):
     traj = cj.simulate(model, params, 1.5)
     return traj.t, traj.q[:, 0]
+
+
+def test_rank_counts_the_determined_combinations():
+    """Full rank for a whole trace of M_max and b_r; one fewer than six for the lift's
+    scale family (I, M_max, b_r, m, k_f, c_f together), one of two for one residual."""
+    assert analyse(*_lift_trace_problem(("M_max", "b_r"))).rank == 2
+    names = ("I", "M_max", "b_r", "m", "k_f", "c_f")
+    assert analyse(*_lift_trace_problem(names)).rank == 5
+    assert analyse(_linear([[1.0, 2.0]], [3.0]), [1.0, 1.0]).rank == 1

@@ -308,7 +308,10 @@ def _finish(problem, settings, p_hat, results, transform, refits):
     chi2 = float(sum(np.nansum(r["normalized"] ** 2) for r in rows))
     n_res = sum(int(np.sum(np.isfinite(r["normalized"]))) for r in rows)  # not missing
     names = problem.names
-    fit_test = misfit_test(chi2, n_res - len(names))
+    # a combination the data leave undetermined (a null direction) is no degree of
+    # freedom used: n - rank, as for a rank-deficient linear least-squares fit
+    dof = n_res - ident.rank
+    fit_test = misfit_test(chi2, dof)
     scale = 1.0
     if fit_test.misfit:
         ident = rescaled(ident, problem, fit_test.scale, fit_test.note)
@@ -332,7 +335,7 @@ def _finish(problem, settings, p_hat, results, transform, refits):
         profile=prof,
         residuals=rows,
         chi2=chi2,
-        dof=n_res - len(names),
+        dof=dof,
         converged=status == "converged",
         starts=[
             {

@@ -42,6 +42,15 @@ class Identifiability:
         None  # (p, p) physical units, NaN where not identifiable
     )
 
+    @property
+    def rank(self) -> int:
+        """How many independent combinations of the parameters the data determine: the
+        singular values above NULL_RATIO times the largest (the fit's degrees of
+        freedom are the residuals less this, not less the parameters' count)."""
+        s = np.asarray(self.singular_values, float)
+        s_max = s.max() if s.size and s.max() > 0 else 1.0
+        return int(np.sum(s > NULL_RATIO * s_max))
+
 
 def _direction_text(names, v, s, status) -> str:
     terms = [(n, x) for n, x in zip(names, v, strict=True) if abs(x) > LOADING]
