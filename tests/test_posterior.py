@@ -63,6 +63,26 @@ def test_credible_intervals_contain_the_truth_and_chains_mix(registered, setting
         assert post.comparison[name]["disagrees"] is False
 
 
+def test_on_a_misfit_the_posterior_is_widened_as_the_fit_intervals_are(registered):
+    """Stated sigmas 10x too small: the fit's chi^2 test finds a misfit and widens its
+    intervals by sqrt(chi^2/dof) ~ 10; the posterior takes the sigmas as too small by
+    that factor too, so the two agree (at the stated sigmas it was ~10x narrower)."""
+    data = exact(6.0, 0.1, 1.0, 1.0, T) + np.random.default_rng(0).normal(
+        0.0, 0.02, T.shape
+    )
+    exp = cj.Experiment("osc", Oscillator(), OscParams(), t_end=3.0, dt=1e-2)
+    trace = cj.TraceMeasurement("osc", "x", T, data, np.full_like(T, 0.002), "x")
+    free = (cj.FreeParameter("k", 5.0, 1.0, 20.0), cj.FreeParameter("c", 0.2, 0.0))
+    problem = cj.Problem((exp,), (trace,), free)
+    result, post = _fit_and_sample(problem, metric="gauss-newton", warmup=100)
+    assert result.misfit.misfit and 5 < result.misfit.scale < 20
+    assert post.sigma_scale == result.misfit.scale
+    for name in ("k", "c"):
+        assert post.comparison[name]["disagrees"] is False, post.comparison[name]
+        width = post.summary[name]["q97.5"] - post.summary[name]["q2.5"]
+        assert width == pytest.approx(2 * 1.96 * result.stderr[name], rel=0.25)
+
+
 @pytest.mark.parametrize("metric", ["adapt", "gauss-newton"])
 def test_the_warmup_reports_progress(registered, monkeypatch, metric):
     monkeypatch.setattr(nuts, "WARMUP_REPORT_S", 0.0)  # a line per NUTS step

@@ -1,9 +1,13 @@
 """The posterior of the free parameters, sampled with NUTS (blackjax, optional extra).
 
-log p(z | data) = -1/2 |r(p(z))|^2 + log prior(z)   in the unconstrained z of
+log p(z | data) = -1/2 |r(p(z))|^2 / s^2 + log prior(z)   in the unconstrained z of
 `optim.bounds.Transform`, with r the problem's weighted residuals. The gradient of the
 first term is J^T r from forward-mode sensitivities (`optim.engine.least_squares_loss`),
-never reverse mode through the simulator's scan.
+never reverse mode through the simulator's scan. s = 1, except when the fit's chi^2 test
+found a misfit: then s = sqrt(chi^2/dof), the factor the fit's standard errors and
+profiles were widened by (`uncertainty.misfit_test`), i.e. the sigmas taken as too small
+by that common factor, so that the posterior and the intervals it is checked against
+rest on the same reading of the data.
 
 Priors (per parameter, recipe `[free.NAME] prior`):
 
@@ -93,15 +97,22 @@ def have_blackjax() -> bool:
     return importlib.util.find_spec("blackjax") is not None
 
 
-def log_density(problem):
-    """z (p,) -> log posterior (up to a constant); its gradient by forward mode."""
+def sigma_scale(result) -> float:
+    """s of the likelihood: sqrt(chi^2/dof) on a misfit (the fit's widening), else 1."""
+    misfit = result.misfit
+    return float(misfit.scale) if misfit is not None and misfit.misfit else 1.0
+
+
+def log_density(problem, scale: float = 1.0):
+    """z (p,) -> log posterior (up to a constant), the sigmas times `scale`; its
+    gradient by forward mode."""
     transform = Transform(problem.free)
     loss = least_squares_loss(problem.fit_residuals)
     aux = jnp.zeros(2 * len(problem.free))
     prior = log_prior(problem.free, transform)
 
     def fn(z):
-        value = -loss(z, aux) + prior(z)
+        value = -loss(z, aux) / scale**2 + prior(z)
         return jnp.where(jnp.isfinite(value), value, -jnp.inf)
 
     return fn
@@ -117,12 +128,13 @@ def whitened(logdensity, z_hat, chol):
     return fn
 
 
-def _z_covariance(problem, transform, z_hat):
-    """Gauss-Newton covariance in z at the optimum (pseudo-inverse where singular)."""
+def _z_covariance(problem, transform, z_hat, scale):
+    """Gauss-Newton covariance in z at the optimum (pseudo-inverse where singular), the
+    sigmas times `scale`."""
     p_hat = transform.to_physical(jnp.asarray(z_hat))
     _, J = problem.jacobian(p_hat)
     dpdz = jnp.exp(log_jacobian(transform, jnp.asarray(z_hat)))
-    Jz = np.asarray(J) * np.asarray(dpdz)[None, :]
+    Jz = np.asarray(J) * np.asarray(dpdz)[None, :] / scale
     hess = Jz.T @ Jz + 1e-8 * np.eye(len(z_hat))
     cov = np.linalg.pinv(hess)
     cov = 0.5 * (cov + cov.T)
@@ -143,6 +155,7 @@ class Posterior:
     step_size: list  # per chain
     mean_tree_steps: float
     comparison: dict  # name -> {reference, interval, posterior_95, disagrees, note}
+    sigma_scale: float = 1.0  # the sigmas' factor in the likelihood (sigma_scale())
 
     def thinned(self, limit: int = MAX_DRAWS_KEPT) -> np.ndarray:
         """(k, p) draws, all chains pooled, thinned evenly to at most `limit`."""
@@ -209,9 +222,10 @@ def sample(problem, result, settings: PosteriorSettings, progress=None) -> Poste
     names = problem.names
     p_hat = np.array([result.params[n] for n in names])
     z_hat = transform.to_unconstrained(p_hat)
-    cov = _z_covariance(problem, transform, z_hat)
+    scale = sigma_scale(result)
+    cov = _z_covariance(problem, transform, z_hat, scale)
     chol = np.linalg.cholesky(cov + 1e-12 * np.eye(len(z_hat)))
-    logdensity = whitened(log_density(problem), z_hat, chol)
+    logdensity = whitened(log_density(problem, scale), z_hat, chol)
 
     chains, dim = settings.chains, len(z_hat)
     key = jax.random.PRNGKey(settings.seed)
@@ -284,6 +298,7 @@ def sample(problem, result, settings: PosteriorSettings, progress=None) -> Poste
         step_size=[float(s) for s in np.asarray(params["step_size"])],
         mean_tree_steps=float(np.mean(n_steps)),
         comparison=compare_intervals(result, summary),
+        sigma_scale=scale,
     )
 
 
@@ -300,6 +315,7 @@ def document(post: Posterior) -> dict:
         "step_size": post.step_size,
         "mean_leapfrog_steps": post.mean_tree_steps,
         "interval_check": post.comparison,
+        "sigma_scale": post.sigma_scale,
         "draws": {n: kept[:, j].tolist() for j, n in enumerate(post.names)},
         "draws_note": (
             f"{len(kept)} of {post.draws.shape[0] * post.draws.shape[1]} draws (all chains"

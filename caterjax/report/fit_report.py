@@ -225,6 +225,12 @@ def posterior_lines(post) -> list[str]:
             f"{name:>10s}   {q['mean']:10.5g} {q['sd']:9.3g} {q['q2.5']:10.5g}"
             f" {q['q50']:10.5g} {q['q97.5']:10.5g} {q['rhat']:6.3f} {q['ess_bulk']:6.0f}"
         )
+    if post.sigma_scale != 1.0:
+        lines.append(
+            f"the model does not fit these data: the posterior's sigmas are the stated"
+            f" ones times sqrt(chi^2/dof) = {post.sigma_scale:.3g}, as the fit's"
+            " intervals are"
+        )
     for name in post.names:
         lines.append(f"{name:>10s}: {post.comparison[name]['note']}")
     bad = [n for n in post.names if post.summary[n]["rhat"] > 1.01]
