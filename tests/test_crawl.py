@@ -311,5 +311,14 @@ def test_a_gait_that_is_no_gait_is_refused():
     with pytest.raises(caterjax.InputError, match=r"^gait = 'wave' is not allowed: a"):
         CrawlModel(gait="wave")
     with pytest.raises(caterjax.InputError, match="^gait is for 3 segments; allowed"):
-        CrawlModel(gait=caterjax.wave_gait(3))
+        CrawlModel(n_segments=2, gait=caterjax.wave_gait(3))
     assert CrawlModel(n_segments=3, gait=caterjax.wave_gait(3)).n_segments == 3
+
+
+def test_the_number_of_segments_follows_the_gait():
+    """As PlanarModel's follows its programme: CrawlModel(gait=wave_gait(3)) was refused
+    ("gait is for 3 segments; allowed: ... n_segments = 2")."""
+    model = CrawlModel(gait=caterjax.wave_gait(3))
+    assert model.n_segments == 3
+    assert model == CrawlModel(n_segments=3) and hash(model) == hash(CrawlModel(3))
+    assert CrawlModel().n_segments == 2 and CrawlModel() == CrawlModel(n_segments=2)

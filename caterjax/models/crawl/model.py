@@ -85,17 +85,23 @@ def _friction_root_jvp(primals, tangents):
 class CrawlModel(CrawlOutputs, Model):
     """Static configuration of a crawl simulation (hashable; fixes the compiled program).
 
-    n_segments: number of segments n >= 2 (segment 1 is the front).
+    n_segments: number of segments n >= 2 (segment 1 is the front); default the gait's,
+        else 2.
     activation: "instant" (heater signal = activation, the paper's model) or "thermal".
     gait: the phase table; default the wave gait for n_segments.
     """
 
-    n_segments: int = 2
+    n_segments: int | None = None
     activation: str = "instant"
     gait: Gait | None = None
 
     def __post_init__(self):
-        n = check_n_segments(self.n_segments)
+        if self.n_segments is None:
+            # as the planar model infers it from its programme (a gait that is no Gait
+            # is refused below)
+            n = self.gait.n_segments if isinstance(self.gait, Gait) else 2
+        else:
+            n = check_n_segments(self.n_segments)
         object.__setattr__(self, "n_segments", n)
         check_activation(self.activation)
         if self.gait is None:
