@@ -392,6 +392,23 @@ def test_predict_refuses_a_recipe_changed_since_the_fit(fitted, tmp_path, capsys
     assert not (tmp_path / "b").exists()
 
 
+def test_predict_needs_the_recipe_not_the_data(fitted, tmp_path):
+    """A result and its recipe shared without the trace file it was fitted to: predict
+    ran load_recipe, which read the trace, and failed on the missing file. It needs
+    neither the data nor their checks, and predicts the same, number for number."""
+    doc = json.loads(fitted.read_text())
+    copy = tmp_path / "r.toml"  # the same recipe, alone in its folder
+    copy.write_text(Path(doc["recipe_path"]).read_text())
+    path = tmp_path / "result.json"
+    path.write_text(json.dumps(dict(doc, recipe=str(copy), recipe_path=str(copy))))
+    assert not (tmp_path / "trace.csv").exists()
+    for result, out in ((path, "alone"), (fitted, "beside")):
+        argv = ["predict", str(result), "--samples", "8", "--out", str(tmp_path / out)]
+        assert main(argv) == 0
+    alone = (tmp_path / "alone" / "prediction.csv").read_text()
+    assert alone == (tmp_path / "beside" / "prediction.csv").read_text()
+
+
 def test_predict_reads_a_result_saved_with_a_byte_order_mark(fitted, tmp_path):
     """A result.json opened and saved in a Windows editor starts with a UTF-8
     byte-order mark; it is the same JSON (it was refused as 'not JSON')."""

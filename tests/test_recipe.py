@@ -66,6 +66,28 @@ def test_measurement_kinds_are_built(tmp_path):
     assert kinds == [TraceMeasurement, PointValue]
 
 
+def test_a_recipe_read_without_its_data_keeps_its_parameters(tmp_path):
+    """data=False (predict's): no trace file is read, not even one that is gone; the
+    free parameters, the trace's time offset among them, and the point are the same as
+    with the data."""
+    (tmp_path / "trace.csv").write_text(GOOD_TRACE)
+    recipe = tmp_path / "r.toml"
+    recipe.write_text(
+        LIFT_RECIPE.replace('columns = ["phi"]\n', "")
+        + 'columns = ["phi"]\ntime_offset = { lower = -0.1, upper = 0.1 }\n'
+        + '[[measurement]]\ntype = "point"\ncolumn = "omega"\ntime = 1.0\nvalue = 1.0\n'
+        + "sigma = 0.1\n"
+    )
+    full, _, _ = load_recipe(recipe)
+    (tmp_path / "trace.csv").unlink()
+    bare, _, _ = load_recipe(recipe, data=False)
+    assert bare.free == full.free and bare.names[-1] == "time_offset.e"
+    assert repr(bare.experiments) == repr(full.experiments)  # (params hold arrays)
+    assert [type(m) for m in bare.measurements] == [PointValue]
+    with pytest.raises(Exception, match="trace.csv"):
+        load_recipe(recipe)
+
+
 def test_an_experiment_runs_with_the_scheme_it_names(tmp_path):
     """`scheme` in [[experiment]] is the integrator of that experiment's runs (fits,
     profiles, figures); without it, the default."""

@@ -4,8 +4,9 @@
                      [--t-end S] [--samples N] [--seed S]
 
 Reads a fit's result.json (the recipe it names, the fitted values and their
-covariance), simulates one experiment of the recipe (the first, or --experiment) with
-changes (--set, --t-end) for N parameter draws, and writes DIR/prediction.csv (`t [s]`,
+covariance; not the recipe's trace files: the data are not needed), simulates one
+experiment of the recipe (the first, or --experiment) with changes (--set, --t-end)
+for N parameter draws, and writes DIR/prediction.csv (`t [s]`,
 then per trajectory column `<name>_median`, `<name>_p2.5`, `<name>_p97.5`, in the
 column's unit) and DIR/prediction.png (median, shaded 95 % band).
 
@@ -241,7 +242,8 @@ def run(args) -> int:
         raise InputError(f"--samples = {args.samples} is not allowed: 2 to 100000")
     if args.seed < 0:
         raise InputError(f"--seed = {args.seed} is not allowed: an integer >= 0")
-    problem, _, _ = load_recipe(_recipe_path(doc, path))
+    # the traces' files are not read: a prediction needs the recipe, not the data
+    problem, _, _ = load_recipe(_recipe_path(doc, path), data=False)
     experiments = {e.name: e for e in problem.experiments}
     name = args.experiment or next(iter(experiments))
     if name not in experiments:

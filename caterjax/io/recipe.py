@@ -261,8 +261,13 @@ def _check_relations(r: TableReader, name: str, param, ends, owners) -> None:
                 )
 
 
-def load_recipe(path) -> tuple[Problem, Settings, dict]:
-    """Read and validate a recipe: (problem, settings, the raw TOML document)."""
+def load_recipe(path, data: bool = True) -> tuple[Problem, Settings, dict]:
+    """Read and validate a recipe: (problem, settings, the raw TOML document).
+
+    data=False reads no trace file: the problem's experiments and free parameters (the
+    traces' time offsets among them) are the recipe's, its measurements only the events
+    and points, and it is not validated as a problem to fit (what `caterjax predict`
+    needs: a fit's result and its recipe, without the data it was fitted to)."""
     recipe = Path(path)
     doc = read_toml(recipe, "recipe")
     top = TableReader(recipe, "", doc, TOP)
@@ -279,7 +284,7 @@ def load_recipe(path) -> tuple[Problem, Settings, dict]:
     nuisance: dict = {}  # time offsets: name -> FreeParameter, fitted after `free`
     clocks: dict = {}  # experiment -> {offset name or None: first measurement index}
     for i, table in enumerate(top.get("measurement", list)):
-        items = read_measurement(recipe, i, table, experiments, nuisance)
+        items = read_measurement(recipe, i, table, experiments, nuisance, data)
         for item in items:
             if item.kind == "trace":
                 clocks.setdefault(item.experiment, {}).setdefault(item.offset, i)
@@ -295,7 +300,7 @@ def load_recipe(path) -> tuple[Problem, Settings, dict]:
                 " has one; allowed: the same time_offset table on every trace of one"
                 " experiment (they share its clock)"
             )
-    if not measurements:
+    if not top.get("measurement", list):  # (each table gives at least one)
         top.fail("no [[measurement]] given")
     free = []
     free_doc = top.get("free", dict)
@@ -360,5 +365,6 @@ def load_recipe(path) -> tuple[Problem, Settings, dict]:
         screen=_screen(f, settings.starts),
     )
     problem = Problem(tuple(experiments.values()), tuple(measurements), tuple(free))
-    problem.validate()
+    if data:
+        problem.validate()
     return problem, settings, doc

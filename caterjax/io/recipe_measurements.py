@@ -193,10 +193,13 @@ def _columns(r: TableReader) -> list[str] | None:
     return columns
 
 
-def read_measurement(recipe, index, table, experiments: dict, nuisance: dict) -> list:
+def read_measurement(
+    recipe, index, table, experiments: dict, nuisance: dict, data: bool = True
+) -> list:
     """The measurements of the recipe's measurement[index] table (a trace gives one per
     column) on `experiments` (by name); a trace's time_offset is added to `nuisance`
-    (free parameters by name)."""
+    (free parameters by name). data=False: a trace's file is not read and it gives no
+    measurement (its table's fields and time_offset are still checked)."""
     where = f"measurement[{index}]"
     kind = table.get("type") if isinstance(table, dict) else None
     if kind not in MEASUREMENT_KEYS:
@@ -253,6 +256,9 @@ def read_measurement(recipe, index, table, experiments: dict, nuisance: dict) ->
     else:
         path = (recipe.parent / r.get("file", str)).resolve()
         columns = _columns(r)
+        if not data:
+            _trace_extras(r, where, exp_name, experiments, nuisance)
+            return []
         trace = load_trace(path)
         for name in columns or ():
             if name not in trace.values:  # named as the recipe's field, not the file's
