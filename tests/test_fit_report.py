@@ -10,7 +10,7 @@ import numpy as np
 import short_phases
 
 from caterjax.inference.numerical_error import ExperimentError, NumericalError
-from caterjax.report.fit_report import numerics_lines, residual_lines
+from caterjax.report.fit_report import numerics_lines, residual_lines, search_hint
 
 
 def _result(*rows):
@@ -123,3 +123,17 @@ def test_a_fit_notes_a_phase_too_short_at_the_fitted_values(tmp_path, capsys):
         " smaller w"
     ]
     assert f"note: {doc['notes'][0]}" in capsys.readouterr().out.splitlines()
+
+
+def test_a_misfit_without_screening_hints_at_a_local_minimum():
+    """A thermal lift with a 1.3 s clock offset fitted from offset 1.0 ended, every start
+    converged, at chi^2 = 8073 (38.6 with screen = 256): the report said only that the
+    model does not fit."""
+    misfit = types.SimpleNamespace(misfit=True)
+    result = types.SimpleNamespace(misfit=misfit, starts=[{}] * 4)
+    (line,) = search_hint(result, types.SimpleNamespace(screen=0))
+    assert "local minimum that all 4 start(s) ended in" in line
+    assert "[fit] screen = 256" in line
+    assert search_hint(result, types.SimpleNamespace(screen=64)) == []
+    fits = types.SimpleNamespace(misfit=types.SimpleNamespace(misfit=False), starts=[{}])
+    assert search_hint(fits, types.SimpleNamespace(screen=0)) == []

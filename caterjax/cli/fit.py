@@ -41,6 +41,7 @@ def run(args) -> int:
         parameter_lines,
         residual_lines,
         result_document,
+        search_hint,
     )
 
     start = time.perf_counter()
@@ -85,6 +86,8 @@ def run(args) -> int:
     kinds = [s["status"].split(":")[0] for s in result.starts]
     counts = ", ".join(f"{kinds.count(k)} {k}" for k in dict.fromkeys(kinds))
     print(f"{len(kinds)} starts: {counts} (result.json lists each)")
+    for line in search_hint(result, settings):
+        print(line)
     if result.refits:
         last = result.refits[-1]
         print(

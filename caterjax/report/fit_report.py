@@ -163,6 +163,21 @@ def parameter_lines(result: FitResult) -> list[str]:
     return lines
 
 
+def search_hint(result: FitResult, settings) -> list[str]:
+    """On a misfit of a fit that did not screen: a line saying that a misfit can also be
+    a local minimum, and how to search the whole box. (A thermal lift trace with a
+    clock offset of 1.3 s, fitted from offset 1.0: 4 of 4 starts converged at chi^2 =
+    8073, the offset at its bound; with screen = 256, chi^2 = 38.6 for 58 degrees of
+    freedom.)"""
+    if not (result.misfit and result.misfit.misfit) or settings.screen:
+        return []
+    return [
+        f"hint: a misfit can also be a local minimum that all {len(result.starts)}"
+        " start(s) ended in: [fit] screen = 256 evaluates the loss at 256 points over"
+        " the whole box of the bounds and starts from the best (fit/README.md)"
+    ]
+
+
 # a step's bias above this many standard errors is warned of: it moves an interval's
 # ends by as much
 BIAS_WARNING = 0.1
