@@ -90,6 +90,29 @@ def test_time_offset_is_fitted_on_jittered_times(tmp_path):
     assert result.identifiability.covariance.shape == (2, 2)
 
 
+def test_the_offsets_jacobian_is_the_models_rate(tmp_path):
+    """d residual / d offset = -omega(t - offset) / sigma. The model was read at the
+    moved times by linear interpolation, whose slope in the offset is the secant of the
+    step around each time, discontinuous at every step: at the 5 ms step up to 0.63 %
+    of the largest value off a run at a tenth of the step; now 0.013 % (central
+    differences would see the same function; the rate is the independent value)."""
+    rng = np.random.default_rng(6)
+    times = _jittered(rng, t_end=1.2)
+    _write(tmp_path, times, _truth(times, offset=0.3), SIGMA)
+    path = _recipe(
+        tmp_path, "time_offset = { init = 0.0, lower = -0.5, upper = 0.5 }", t_end=2.0
+    )
+    problem, _, _ = load_recipe(path)
+    offset = 0.3
+    _, J = problem.jacobian(np.array([TRUE_M, offset]))
+    fine = cj.simulate(cj.LiftModel(), cj.LiftParams(M_max=TRUE_M), 2.0, dt=5e-4)
+    model_t = times - offset
+    omega = np.interp(model_t, np.asarray(fine.t), np.asarray(fine.v[:, 0]))
+    expected = np.where(model_t > 0, -omega / SIGMA, 0.0)
+    scale = np.max(np.abs(expected))
+    np.testing.assert_allclose(np.asarray(J)[:, 1], expected, rtol=0, atol=2e-3 * scale)
+
+
 def test_time_offset_needs_a_long_enough_run(tmp_path):
     times = np.linspace(0, 1.5, 16)
     _write(tmp_path, times, _truth(times), SIGMA)

@@ -9,7 +9,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from caterjax.models.trajectory import integral
+from caterjax.models.trajectory import integral, sample_at
 
 
 @pytest.mark.parametrize("shape", [(), (3,), (2, 5)])
@@ -71,3 +71,44 @@ def test_the_angle_metrics_refuse_a_run_that_is_not_a_lift():
     lift = cj.simulate(cj.LiftModel(), cj.LiftParams(), 1.2)
     assert float(cj.peak_angle(lift)) > math.pi / 2
     assert bool(cj.time_to_angle(lift)[1])
+
+
+def _smooth(t):
+    return np.sin(3.0 * t) + 0.5 * t**2, 3.0 * np.cos(3.0 * t) + t
+
+
+@pytest.mark.parametrize("with_slopes", [True, False], ids=["dy", "samples"])
+def test_sample_at_converges_at_its_order_and_holds_the_ends(with_slopes):
+    """Cubic Hermite of (y, dy): error O(h^4); from the samples' own slopes (central
+    differences) O(h^3) inside, O(h^2) in the end intervals (one-sided slopes; the query
+    keeps 0.1 s away from them here). Outside the samples: the end values."""
+    query = np.linspace(0.113, 1.887, 157)
+    errors = []
+    for n in (20, 40, 80):
+        t = np.linspace(0.0, 2.0, n + 1)
+        y, dy = _smooth(t)
+        got = sample_at(query, jnp.asarray(t), jnp.asarray(y), dy if with_slopes else None)
+        errors.append(np.max(np.abs(np.asarray(got) - _smooth(query)[0])))
+    order = np.log2(np.array(errors[:-1]) / np.array(errors[1:]))
+    assert np.all(order > (3.7 if with_slopes else 2.7)), (errors, order)
+    t = jnp.linspace(0.0, 2.0, 21)
+    y, dy = _smooth(np.asarray(t))
+    ends = sample_at(jnp.array([-1.0, 0.0, 2.0, 5.0]), t, jnp.asarray(y), dy)
+    np.testing.assert_allclose(ends, [y[0], y[0], y[-1], y[-1]], rtol=0, atol=1e-15)
+
+
+def test_sample_at_is_continuously_differentiable_in_the_times():
+    """Its derivative in the query time is continuous across a sample (linear
+    interpolation's jumps from one secant to the next: a fitted time offset's loss had
+    a kink at every step) and close to the signal's own."""
+    t = jnp.linspace(0.0, 2.0, 21)  # samples every 0.1 s
+    y, dy = (jnp.asarray(a) for a in _smooth(np.asarray(t)))
+    slope = jax.vmap(jax.grad(lambda s: sample_at(s, t, y, dy)))
+    node = 1.0  # a sample
+    both = slope(jnp.array([node - 1e-9, node + 1e-9]))
+    assert abs(float(both[1] - both[0])) < 1e-6
+    linear = jax.vmap(jax.grad(lambda s: jnp.interp(s, t, y)))
+    jump = linear(jnp.array([node - 1e-9, node + 1e-9]))
+    assert abs(float(jump[1] - jump[0])) > 0.02  # what it replaced: h y'' = 0.026
+    query = jnp.linspace(0.05, 1.95, 39)
+    np.testing.assert_allclose(slope(query), _smooth(np.asarray(query))[1], atol=2e-3)

@@ -23,7 +23,7 @@ import numpy as np
 from ..errors import InputError, closest, require_finite
 from ..models.parameters import ParamSet
 from ..models.protocol import Model
-from ..models.trajectory import Trajectory, first_crossing
+from ..models.trajectory import Trajectory, first_crossing, sample_at
 from ..solvers.integrate import simulate
 from ..solvers.run_limits import saved_samples
 from ..solvers.schemes import check_scheme
@@ -309,12 +309,13 @@ class TraceMeasurement:
         _check_sigma(_named(self), self.sigma, self.values)
 
     def predict(self, exp: Experiment, traj: Trajectory, values=None):
-        y, _ = column(exp.model, traj, self.column)
+        y, dy = column(exp.model, traj, self.column)
         t = jnp.asarray(self.times)
-        if self.offset is not None:
-            t = t - values[self.offset]
-        # before model time 0 the model is at rest: interp holds the first sample there
-        return jnp.interp(t, traj.t, y)
+        if self.offset is None:
+            return jnp.interp(t, traj.t, y)
+        # the sample times move with the offset: read the model smoothly in them
+        # (`sample_at`); before model time 0 the model is at rest, the first sample
+        return sample_at(t - values[self.offset], traj.t, y, dy)
 
     def residuals(self, exp, traj, values=None):
         z = (self.predict(exp, traj, values) - self.values) / self.sigma

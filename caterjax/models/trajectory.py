@@ -122,6 +122,37 @@ def first_crossing(t, y, dy, level):
     return jnp.where(found, t[k] + s * h, jnp.inf), found
 
 
+def sample_at(times, t, y, dy=None):
+    """A sampled signal read at `times` (M,) s: t (N+1,) increasing sample times (s),
+    y (N+1,) values, dy (N+1,) their time derivatives or None.
+
+    Between the bracketing samples, the cubic Hermite interpolant of (y, dy), error
+    O(h^4); without dy, of (y, the samples' own slopes: central differences, one-sided
+    at the ends), error O(h^3) (O(h^2) in the first and last intervals).
+    Continuously differentiable in `times` (linear interpolation's slope jumps at every
+    sample, so a fitted time offset's loss had a kink at every step: its fits crept
+    for hundreds of iterations). Before t[0] and after t[-1] it holds the end value."""
+    times = jnp.asarray(times)
+    if dy is None:
+        dt = jnp.diff(t)
+        slope = jnp.diff(y) / dt
+        central = (y[2:] - y[:-2]) / (t[2:] - t[:-2])
+        dy = jnp.concatenate([slope[:1], central, slope[-1:]])
+    k = jnp.clip(jnp.searchsorted(t, times, side="right") - 1, 0, t.shape[0] - 2)
+    h = t[k + 1] - t[k]
+    # not clipped: a clip's derivative at a sample time (s = 0 exactly, as a trace on
+    # the step grid has) is halved; outside the samples `where` holds the ends
+    s = (times - t[k]) / h
+    s2, s3 = s * s, s * s * s
+    inside = (
+        (2 * s3 - 3 * s2 + 1) * y[k]
+        + (s3 - 2 * s2 + s) * h * dy[k]
+        + (-2 * s3 + 3 * s2) * y[k + 1]
+        + (s3 - s2) * h * dy[k + 1]
+    )
+    return jnp.where(times < t[0], y[0], jnp.where(times > t[-1], y[-1], inside))
+
+
 def time_to_angle(traj: Trajectory, theta=math.pi / 2):
     """First time (s) the angle crosses theta (rad) upwards; (+inf, False) if never.
 
