@@ -534,3 +534,21 @@ def test_a_run_whose_estimate_companion_diverged_is_not_ok():
     assert "estimate" not in cj.simulate_batch(model, p, 1.0, 2e-3).checks
     one = cj.simulate(model, CrawlParams(), 1.0, 2e-3, estimate_error=True)
     assert bool(one.checks["estimate"]) and failed_checks(model, one) == []
+
+
+def test_a_run_whose_estimate_companion_became_nan_is_not_ok():
+    """A run at twice the step that overflowed to NaN (inf - inf) gave err_est NaN,
+    which passed the "estimate" check (NaN > 1e6 is false), so the run was ok with no
+    error stated (found 2026-12-25: `caterjax simulate planar --dt 4e-3 --t-end 8`
+    reported ok with err_est null and moved 0.559 m, 0.315 m at its default step).
+    Here one design's given run at twice the step is NaN from its second sample on."""
+    p = CrawlParams().replace(k_E_hot=np.linspace(5, 20, 3))
+    model = CrawlModel()
+    coarse = np.asarray(cj.simulate_batch(model, p, 1.0, 4e-3, save_every=5).q).copy()
+    coarse[1, 2:] = np.nan
+    run = cj.simulate_batch(
+        model, p, 1.0, 2e-3, save_every=10, estimate_error=True, coarse=coarse
+    )
+    np.testing.assert_array_equal(run.checks["estimate"], [True, False, True])
+    np.testing.assert_array_equal(run.ok, [True, False, True])
+    assert np.all(np.asarray(run.checks["finite"]))  # the run itself did not diverge

@@ -24,7 +24,7 @@ from ..errors import InputError
 from ..models.state import State
 from ..models.trajectory import DIVERGED_LIMIT, Trajectory, bounded_states
 from .lockstep import march_with_estimate
-from .march import drive_inputs, march_compensated
+from .march import deviation, drive_inputs, march_compensated
 from .run_limits import (
     check_call,
     check_dtype,
@@ -87,7 +87,7 @@ def _coarse_error(
 def _estimate(fine, coarse, ratio, order: int, axes):
     """SAFETY |fine - coarse| / (ratio^order - 1), the max over samples and coordinates
     (axes), for saved coordinates of runs at steps h and ratio h."""
-    return _scaled(jnp.max(jnp.abs(fine - coarse), axis=axes), ratio, order)
+    return _scaled(jnp.max(deviation(fine, coarse), axis=axes), ratio, order)
 
 
 def _scaled(diff, ratio, order: int):
@@ -193,7 +193,9 @@ def _checked(model, params, traj: Trajectory, finite, estimated: bool) -> Trajec
     DIVERGED_LIMIT: the run at twice the step diverged, so this step is near its
     stability limit and its error cannot be stated (measured 2026-12-24: a planar run
     at 4e-3 s moved 6.5 mm less than at its default step, with err_est 1.9e62 m and
-    every other check passed). A NaN estimate (none possible) passes."""
+    every other check passed); a run at twice the step that overflowed gives +inf
+    (`march.deviation`; until 2026-12-25 NaN, which passed). A NaN estimate (none
+    possible: a one-step run, an odd traced substeps) passes."""
     # "params": a value `check` could not see before tracing (inside jit) is in range
     checks = {"finite": finite, "params": params.in_range()}
     if estimated:

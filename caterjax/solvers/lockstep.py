@@ -18,7 +18,7 @@ from __future__ import annotations
 import jax
 import jax.numpy as jnp
 
-from .march import compensated, drive_inputs, lost_parts, march, tied_to
+from .march import compensated, deviation, drive_inputs, lost_parts, march, tied_to
 
 
 def march_with_estimate(
@@ -53,7 +53,7 @@ def march_with_estimate(
         def compare(c_diff):
             c, diff = c_diff
             c = coarse(c, (k - 1) / 2, None)
-            return c, jnp.maximum(diff, jnp.max(jnp.abs(f[0].q - c[0].q), axis=0))
+            return c, jnp.maximum(diff, jnp.max(deviation(f[0].q, c[0].q), axis=0))
 
         c, diff = jax.lax.cond(
             jnp.mod(k, 2) == 1, compare, lambda c_diff: c_diff, (c, diff)

@@ -29,6 +29,14 @@ LENGTHS = (INNER, 5, 3, 6, 2)
 TABLE_ELEMENTS = 2**21
 
 
+def deviation(a, b):
+    """|a - b|, +inf where it is NaN: a run that overflowed (inf, then inf - inf) differs
+    without bound from one that did not, so a step-doubling estimate made from it is
+    beyond every limit instead of a NaN that passes comparisons (NaN > x is false)."""
+    d = jnp.abs(a - b)
+    return jnp.where(jnp.isnan(d), jnp.inf, d)
+
+
 def compensated(step):
     """A step on (state, c) from step(y, k, x) -> (state, (dq, dT)): the coordinates
     and the temperatures are summed with Kahan's compensation c = (c_q, c_T) (the
