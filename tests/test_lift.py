@@ -232,3 +232,19 @@ def test_the_derived_inertia_is_unchecked_when_traced():
     to the run's flags: lift_params must not look at its value."""
     inertia = jax.jit(lambda R: lift_params(R=R).I)(jnp.asarray(0.02))
     np.testing.assert_allclose(float(inertia), LiftParams().m * 0.02**2, rtol=1e-15)
+
+
+def test_a_temperature_below_ambient_is_not_ok():
+    """Heating cannot cool an element below ambient. h_c = 2.25e5 W/(m^2 K) (allowed:
+    > 0) makes the coil's time constant 2.47 ms, just under the explicit heating's
+    stability limit at the default 5 ms step (h G / C = 2.02 > 2): the temperature ran
+    away downwards to -17212 degC in 3 s, which the 400 degC check did not see, and the
+    run was ok (found 2026-12-25). At h_c = 2e5 (h G / C = 1.80, stable) it stays
+    between ambient and its steady state and passes."""
+    model = LiftModel("thermal")
+    bad = cj.simulate(model, LiftParams(h_c=2.25e5), 3.0)
+    assert float(jnp.min(bad.T)) < -1000 and bool(bad.checks["finite"])
+    assert not bool(bad.checks["temperature"]) and not bool(bad.ok)
+    good = cj.simulate(model, LiftParams(h_c=2e5), 3.0)
+    assert float(jnp.min(good.T)) >= 20.0 - 1e-9
+    assert bool(good.checks["temperature"]) and bool(good.ok)

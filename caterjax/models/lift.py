@@ -280,7 +280,9 @@ class LiftModel(Model):
             "step": floor_rate * traj.h <= FLOOR_STEP_LIMIT,
         }
         if self.n_T:
-            checks["temperature"] = jnp.all(traj.T <= TEMPERATURE_LIMIT)
+            checks["temperature"] = thermal.temperatures_physical(
+                params, traj.T, TEMPERATURE_LIMIT
+            )
         return checks
 
     def check_notes(self) -> dict[str, str]:
@@ -289,7 +291,9 @@ class LiftModel(Model):
             "rate": f"|omega| exceeded {RATE_LIMIT:.0f} rad/s",
             "step": "step too large for the floor (sqrt(k_f / I) dt >"
             f" {FLOOR_STEP_LIMIT}); use a smaller dt",
-            "temperature": f"the lift spring exceeded {TEMPERATURE_LIMIT:.0f} degC",
+            "temperature": f"the lift spring exceeded {TEMPERATURE_LIMIT:.0f} degC or"
+            f" fell more than {thermal.BELOW_AMBIENT:.0f} K below ambient (the heating's"
+            " step too large for its time constant C / G; use a smaller dt)",
         }
 
     def summary(self, params, traj) -> dict:

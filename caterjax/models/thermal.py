@@ -18,6 +18,21 @@ import jax.numpy as jnp
 
 from .smoothing import sigmoid
 
+# K: how far below ambient an element's temperature may go. Joule heating and
+# convection to ambient cannot cool it below T_amb; a stable step undershoots by a small
+# fraction of P_el / G where the heater switches (1e-3 K at h G / C = 1.98), and past
+# the explicit heating's stability limit (h G / C > 2 with ARS(2,2,2)) the temperature
+# runs away downwards, which an upper limit alone does not see.
+BELOW_AMBIENT = 1.0
+
+
+def temperatures_physical(params, T, limit: float):
+    """() bool: every temperature T (degC) at most `limit` and at least T_amb -
+    BELOW_AMBIENT (the models' "temperature" check)."""
+    temperatures = jnp.asarray(T)
+    low = params.T_amb - BELOW_AMBIENT
+    return jnp.all((temperatures <= limit) & (temperatures >= low))
+
 
 class Coil(NamedTuple):
     """Derived properties of one coil spring (SI units)."""

@@ -129,7 +129,9 @@ class CrawlOutputs:
         growth = traj.t[-1] / traj.h * (omega * traj.h) ** 4 / 8
         checks = {"stops": within, "step": growth <= STEP_GROWTH}
         if self.n_T:
-            checks["temperature"] = jnp.all(traj.T <= TEMPERATURE_LIMIT)
+            checks["temperature"] = thermal.temperatures_physical(
+                params, traj.T, TEMPERATURE_LIMIT
+            )
         return checks
 
     def check_notes(self) -> dict[str, str]:
@@ -137,7 +139,9 @@ class CrawlOutputs:
             "stops": f"a link went more than {STOP_TOLERANCE} m beyond a stroke stop",
             "step": "step too large for the stiffest spring (an undamped mode could"
             f" grow by more than e^{STEP_GROWTH:.0f}); use a smaller dt",
-            "temperature": f"an element exceeded {TEMPERATURE_LIMIT:.0f} degC",
+            "temperature": f"an element exceeded {TEMPERATURE_LIMIT:.0f} degC or fell"
+            f" more than {thermal.BELOW_AMBIENT:.0f} K below ambient (the heating's step"
+            " too large for its time constant C / G; use a smaller dt)",
         }
 
     def summary(self, params, traj) -> dict:
