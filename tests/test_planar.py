@@ -310,3 +310,23 @@ def test_a_float32_run_stays_float32_and_near_float64():
         model, params.replace(k_L_hot=jnp.array([300.0, 600.0])), 1.0, dtype=jnp.float32
     )
     assert batch.q.dtype == jnp.float32 and bool(jnp.all(batch.ok))
+
+
+def test_an_element_hotter_than_400_degC_or_below_ambient_is_not_ok():
+    """The planar body's coils are the crawl's and the lift's, whose runs fail their
+    "temperature" check above 400 degC (a NiTi spring loses its shape setting) or more
+    than 1 K below ambient; the planar body had no such check, and a 2.5 s wave crawl
+    at V = 40 V was ok with its contractor at 453 degC (found 2026-12-25). At 9 V (43
+    degC) it passes."""
+    model = PlanarModel(activation="thermal")
+    hot = caterjax.simulate(model, PlanarParams(V=40.0), 2.5, save_every=20)
+    assert float(jnp.max(hot.T)) > 400.0 and bool(hot.checks["finite"])
+    assert not bool(hot.checks["temperature"]) and not bool(hot.ok)
+    # h G / C = 2.004 for the contractor, past the explicit heating's limit of 2:
+    # -76435 degC at 2 s (1.9998 at h_c = 2.225e6 stays within 3e-3 K of ambient)
+    cold = caterjax.simulate(model, PlanarParams(h_c=2.23e6), 2.0, save_every=20)
+    assert float(jnp.min(cold.T)) < -1e4 and bool(cold.checks["finite"])
+    assert not bool(cold.checks["temperature"]) and not bool(cold.ok)
+    warm = caterjax.simulate(model, PlanarParams(), 2.5, save_every=20)
+    assert bool(warm.checks["temperature"]) and bool(warm.ok)
+    assert "temperature" not in caterjax.simulate(PlanarModel(), PlanarParams(), 0.1).checks
