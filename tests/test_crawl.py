@@ -328,7 +328,7 @@ def test_a_temperature_below_ambient_is_not_ok():
     """Heating cannot cool an element below ambient. h_c = 1.116e6 W/(m^2 K) (allowed:
     > 0) puts the contractor's h G / C at 2.006 at the default step, just past the
     explicit heating's stability limit of 2: without an error estimate the run was ok
-    with the contractor at -4.7e5 degC (found 2026-12-25). At 1.1e6 (1.98, stable) it
+    with the contractor at -4.7e5 degC (found 2026-12-24). At 1.1e6 (1.98, stable) it
     dips 1e-3 K below ambient (the heater's switching) and passes."""
     model = CrawlModel(activation="thermal")
     bad = caterjax.simulate(model, CrawlParams(h_c=1.116e6), 3.0)

@@ -539,7 +539,7 @@ def test_a_run_whose_estimate_companion_diverged_is_not_ok():
 def test_a_run_whose_estimate_companion_became_nan_is_not_ok():
     """A run at twice the step that overflowed to NaN (inf - inf) gave err_est NaN,
     which passed the "estimate" check (NaN > 1e6 is false), so the run was ok with no
-    error stated (found 2026-12-25: `caterjax simulate planar --dt 4e-3 --t-end 8`
+    error stated (found 2026-12-24: `caterjax simulate planar --dt 4e-3 --t-end 8`
     reported ok with err_est null and moved 0.559 m, 0.315 m at its default step).
     Here one design's given run at twice the step is NaN from its second sample on."""
     p = CrawlParams().replace(k_E_hot=np.linspace(5, 20, 3))

@@ -239,7 +239,7 @@ def test_a_temperature_below_ambient_is_not_ok():
     > 0) makes the coil's time constant 2.47 ms, just under the explicit heating's
     stability limit at the default 5 ms step (h G / C = 2.02 > 2): the temperature ran
     away downwards to -17212 degC in 3 s, which the 400 degC check did not see, and the
-    run was ok (found 2026-12-25). At h_c = 2e5 (h G / C = 1.80, stable) it stays
+    run was ok (found 2026-12-24). At h_c = 2e5 (h G / C = 1.80, stable) it stays
     between ambient and its steady state and passes."""
     model = LiftModel("thermal")
     bad = cj.simulate(model, LiftParams(h_c=2.25e5), 3.0)

@@ -86,7 +86,7 @@ def test_a_run_whose_run_at_twice_the_step_overflowed_is_not_ok():
     """At 4e-3 s the default planar crawl is stable but its run at 8e-3 s overflows
     (inf, then NaN) by 8 s. Its comparison at every step gave NaN, which passed the
     "estimate" check: ok with err_est NaN, and the run moved 0.559 m where the default
-    step's moves 0.315 m (found 2026-12-25)."""
+    step's moves 0.315 m (found 2026-12-24)."""
     traj = caterjax.simulate(MODEL, PARAMS, 8.0, 4e-3, save_every=50, estimate_error=True)
     assert bool(traj.checks["finite"])  # the run itself did not diverge
     assert not bool(traj.checks["estimate"]) and not bool(traj.ok)

@@ -316,7 +316,7 @@ def test_an_element_hotter_than_400_degC_or_below_ambient_is_not_ok():
     """The planar body's coils are the crawl's and the lift's, whose runs fail their
     "temperature" check above 400 degC (a NiTi spring loses its shape setting) or more
     than 1 K below ambient; the planar body had no such check, and a 2.5 s wave crawl
-    at V = 40 V was ok with its contractor at 453 degC (found 2026-12-25). At 9 V (43
+    at V = 40 V was ok with its contractor at 453 degC (found 2026-12-24). At 9 V (43
     degC) it passes."""
     model = PlanarModel(activation="thermal")
     hot = caterjax.simulate(model, PlanarParams(V=40.0), 2.5, save_every=20)

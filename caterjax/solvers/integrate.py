@@ -194,7 +194,7 @@ def _checked(model, params, traj: Trajectory, finite, estimated: bool) -> Trajec
     stability limit and its error cannot be stated (measured 2026-12-24: a planar run
     at 4e-3 s moved 6.5 mm less than at its default step, with err_est 1.9e62 m and
     every other check passed); a run at twice the step that overflowed gives +inf
-    (`march.deviation`; until 2026-12-25 NaN, which passed). A NaN estimate (none
+    (`march.deviation`; until 2026-12-24 NaN, which passed). A NaN estimate (none
     possible: a one-step run, an odd traced substeps) passes."""
     # "params": a value `check` could not see before tracing (inside jit) is in range
     checks = {"finite": finite, "params": params.in_range()}
