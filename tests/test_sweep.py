@@ -454,6 +454,34 @@ def test_a_sweep_notes_the_designs_whose_phase_is_too_short(tmp_path, capsys):
     assert design_notes(crawl) == []
 
 
+def test_a_resume_refuses_a_programme_edited_since_the_run(tmp_path, capsys):
+    """The spec names a programme by its file: one edited between a run and its resume
+    gives other numbers, so the resume is refused, naming it (until 2026-12-24 it was
+    accepted, and the chunks it computed were of the edited programme, beside the
+    others' of the old one)."""
+    programme = tmp_path / "flick.toml"
+    programme.write_text(short_phases.PROGRAMME)
+    spec = _write(
+        tmp_path,
+        '[sweep]\nmodel = "planar"\nprogramme = "flick.toml"\nt_end = 0.02\n'
+        "spot_check = 0\n",
+    )
+    out = tmp_path / "out"
+    assert main(["sweep", str(spec), "--out", str(out)]) == 0
+    info = json.loads((out / "sweep.json").read_text())
+    assert info["options"]["programme"]["phases"][0]["duration"] == 0.03
+    assert main(["sweep", str(spec), "--out", str(out), "--resume"]) == 0  # unchanged
+    before = (out / "results.csv").read_bytes()
+    programme.write_text(short_phases.PROGRAMME.replace("0.03", "0.04", 1))
+    capsys.readouterr()
+    assert main(["sweep", str(spec), "--out", str(out), "--resume"]) == 2
+    captured = capsys.readouterr()
+    err = captured.err.strip()
+    assert len(err.splitlines()) == 1 and "Traceback" not in err, err
+    assert "sweep.json was written with another programme; allowed:" in err, err
+    assert captured.out == "" and (out / "results.csv").read_bytes() == before
+
+
 @pytest.mark.parametrize(
     ("sweep", "expected"),
     [

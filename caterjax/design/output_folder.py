@@ -83,6 +83,21 @@ def comparable_spec(document: dict) -> dict:
     return doc
 
 
+def comparable_options(options: dict) -> dict:
+    """A setup's static options (`Setup.options`: a planar programme) as sweep.json
+    records them, by their content: a programme file edited between a run and its
+    resume changes the numbers though the spec, which names the file, does not."""
+    return json.loads(
+        json.dumps(
+            {
+                k: dataclasses.asdict(v) if dataclasses.is_dataclass(v) else v
+                for k, v in options.items()
+            },
+            default=str,
+        )
+    )
+
+
 def _differences(info: dict, fixing: dict) -> str:
     """What differs between a recorded run (sweep.json) and this one's `fixing`."""
     recorded = {
@@ -91,13 +106,17 @@ def _differences(info: dict, fixing: dict) -> str:
         "scheme": info.get("scheme"),
         "version": info.get("caterjax_version"),
         "tol": info.get("tol"),
+        "options": info.get("options"),
     }
     parts = []
     for key, now in fixing.items():
         if recorded[key] != now:
             name = "caterjax version" if key == "version" else key
             was, now = ("none" if v is None else v for v in (recorded[key], now))
-            parts.append("another spec" if key == "spec" else f"{name} {was} (now {now})")
+            if key in ("spec", "options"):
+                parts.append("another spec" if key == "spec" else "another programme")
+            else:
+                parts.append(f"{name} {was} (now {now})")
     return ", ".join(parts) or "another fingerprint"
 
 
@@ -118,8 +137,8 @@ def resumed_run(out: Path, fingerprint: str, fixing: dict) -> tuple[Path, dict] 
     if seen is not None:
         raise InputError(
             f"--resume: {seen[0]} was written with {_differences(seen[1], fixing)};"
-            " allowed: the spec, dtype, scheme and tol it started with (or run"
-            " without --resume)"
+            " allowed: the spec, programme, dtype, scheme and tol it started with (or"
+            " run without --resume)"
         )
     return None
 

@@ -48,6 +48,7 @@ from .chunks import chunk_size, plan
 from .columns import chunk_rows, columns, unit
 from .output_folder import (
     clear,
+    comparable_options,
     comparable_spec,
     part_done,
     read_table,
@@ -113,14 +114,19 @@ def _program(spec: SweepSpec, model, devices):
 
 def _fixing(spec: SweepSpec) -> dict:
     """What fixes the numbers: the spec (less its memory budget), its dtype, scheme and
-    tol, and caterjax's version (a resume must have them all alike)."""
-    return {
+    tol, caterjax's version and, where the model has any, its static options by their
+    content (a planar programme's phases: the spec names only its file) (a resume must
+    have them all alike)."""
+    fixing = {
         "spec": comparable_spec(spec.document),
         "dtype": spec.dtype,
         "scheme": spec.scheme,
         "version": version(),
         "tol": spec.tol,
     }
+    if spec.setup.options:  # (absent otherwise: the crawl's and lift's fingerprints)
+        fixing["options"] = comparable_options(spec.setup.options)
+    return fixing
 
 
 def _fingerprint(spec: SweepSpec) -> str:
@@ -253,6 +259,7 @@ def run_sweep(
         "chunks": len(chunks),
         "processes": jax.process_count(),
         "tol": spec.tol,
+        "options": comparable_options(spec.setup.options),
         "max_refinements": MAX_REFINEMENTS,
         "save_every": metrics.save_every(spec.setup.dt, spec.setup.metric_dt),
         "columns": [
