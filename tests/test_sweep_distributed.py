@@ -27,8 +27,11 @@ def _free_port() -> int:
         return s.getsockname()[1]
 
 
-def _two_processes(spec: Path, out: Path, *extra: str) -> list[str]:
-    """Run `caterjax sweep` as processes 0 and 1 of 2; their stderr."""
+def _two_processes(
+    spec: Path, out: Path, *extra: str, second=(), status: int = 0
+) -> list[str]:
+    """Run `caterjax sweep` as processes 0 and 1 of 2, `second` given to process 1
+    only; their stderr (each has exited with `status`)."""
     cmd = [sys.executable, "-m", "caterjax.cli", "sweep", str(spec), "--out", str(out)]
     cmd += ["--coordinator", f"127.0.0.1:{_free_port()}", "--num-processes", "2"]
     path = os.pathsep.join([str(ROOT), os.environ.get("PYTHONPATH", "")])
@@ -38,7 +41,7 @@ def _two_processes(spec: Path, out: Path, *extra: str) -> list[str]:
     env = dict(os.environ, PYTHONPATH=path, XLA_FLAGS=flags)
     procs = [
         subprocess.Popen(
-            [*cmd, *extra, "--process-id", str(i)],
+            [*cmd, *extra, *(second if i else ()), "--process-id", str(i)],
             env=env,
             stdout=subprocess.PIPE,
             stderr=subprocess.PIPE,
@@ -50,7 +53,7 @@ def _two_processes(spec: Path, out: Path, *extra: str) -> list[str]:
     try:
         for proc in procs:
             _, err = proc.communicate(timeout=300)  # a hang fails, it does not block
-            assert proc.returncode == 0, err
+            assert proc.returncode == status, err
             errors.append(err)
     finally:
         for proc in procs:
@@ -85,6 +88,33 @@ def test_two_processes_write_the_one_process_table_and_resume_per_process(tmp_pa
     _two_processes(spec, two, "--resume")
     assert (two / "results.csv").read_bytes() == (one / "results.csv").read_bytes()
     assert _records(two) == [([0, 2], 1, 1), ([1, 2], 1, 1)]
+
+
+def test_processes_that_run_other_sweeps_are_refused_and_their_budgets_agree(tmp_path):
+    """Every process must run the same sweep: one given another scheme would write its
+    chunks beside the others', a table of two schemes that sweep.json called one
+    (until 2026-12-24, silently). A memory budget is no part of it (it changes the
+    chunks, not the numbers): process 0's chunk size is taken, where process 1 with
+    its own once failed to find the parts it expected, status 2, leaving stray ones."""
+    spec = tmp_path / "spec.toml"
+    spec.write_text(SMALL_SWEEP)
+    one, two = tmp_path / "one", tmp_path / "two"
+    assert main(["sweep", str(spec), "--out", str(one)]) == 0
+    errors = _two_processes(spec, two, second=("--scheme", "imex_euler"), status=2)
+    expected = (
+        "caterjax: error: process 1 of 2 runs another scheme than process 0; allowed:"
+        " the same spec, programme, --tol, --dtype, --scheme and --resume in every"
+        " process"
+    )
+    for err in errors:
+        assert err.strip().splitlines()[-1] == expected, err
+        assert "Traceback" not in err
+    assert not (two / "parts").exists()
+    _two_processes(spec, two, second=("--memory-mb", "100"))
+    assert (two / "results.csv").read_bytes() == (one / "results.csv").read_bytes()
+    assert sorted(p.name for p in (two / "parts").iterdir()) == [
+        f"chunk_{i:05d}.csv" for i in range(4)
+    ]
 
 
 BAD_FLAGS = [

@@ -225,8 +225,10 @@ def run_sweep(
     if out is None and jax.process_count() > 1:
         raise InputError("a multi-process sweep needs an output folder (out)")
     group = Processes()
+    _check_alike(group, spec, resume)
     counts = group.gather("devices", len(devices))  # local devices of every process
-    chunk = chunk_size(spec, math.lcm(*counts), memory_mb)
+    # process 0's: a memory budget is no part of the fingerprint and may differ
+    chunk = group.gather("chunk", chunk_size(spec, math.lcm(*counts), memory_mb))[0]
     stage, previous = (None, None)
     if out is not None:
         stage, previous = run_folder(out, fingerprint, resume, progress, _fixing(spec))
@@ -302,6 +304,27 @@ def run_sweep(
         best = best_design(spec, table)
         info.update(complete=True, best=best, runs=[*runs, run], parquet=parquet)
     return SweepResult(table, info["best"], info)
+
+
+# what _check_alike names a difference between the processes by
+ALIKE = {"spec": "spec", "options": "programme", "resume": "--resume"}
+
+
+def _check_alike(group: Processes, spec: SweepSpec, resume: bool) -> None:
+    """InputError in every process when the processes do not run the same sweep (what
+    fixes the numbers, `_fixing`, and whether they resume): each would write its own
+    chunks into one table, which process 0 would merge and describe as its own."""
+    runs = group.gather("alike", {**_fixing(spec), "resume": resume})
+    keys = dict.fromkeys(k for r in runs for k in r)
+    differ = [k for k in keys if any(r.get(k) != runs[0].get(k) for r in runs)]
+    if differ:
+        others = [str(p) for p, r in enumerate(runs) if r != runs[0]]
+        named = ", ".join(ALIKE.get(k, k) for k in differ)
+        raise InputError(
+            f"process {', '.join(others)} of {len(runs)} runs another {named} than"
+            " process 0; allowed: the same spec, programme, --tol, --dtype, --scheme"
+            " and --resume in every process"
+        )
 
 
 def _run_chunks(spec, out, chunks, padded, devices, progress) -> tuple[dict, list]:
