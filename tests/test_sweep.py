@@ -945,3 +945,24 @@ def test_a_heatmaps_outer_cells_of_values_of_one_sign_stop_at_zero():
     assert edges([-1.0, 1.0]) == pytest.approx([-2.0, 0.0, 2.0])
     assert edges([0.0]) == pytest.approx([-0.5, 0.5])
     assert edges([0.2]) == pytest.approx([0.0, 0.7])
+
+
+@pytest.mark.parametrize("n_segments", [[2], [2, 3]])
+def test_a_sweep_over_n_segments_alone_ticks_whole_numbers(monkeypatch, n_segments):
+    """With nothing varied the figure's x axis is the number of segments: its ticks
+    are whole numbers, also for one value (until 2026-12-24 1.900, 1.925, ..., 2.100:
+    matplotlib's integer ticks need two integers in view unless told otherwise)."""
+    import caterjax.report.sweep_figures as figures
+
+    doc = {"sweep": {"model": "crawl", "t_end": 0.05, "dt": 1e-2, "spot_check": 0}}
+    doc["sweep"]["n_segments"] = n_segments
+    spec = parse_spec(doc)
+    result = run_sweep(spec)
+    drawn = []
+    monkeypatch.setattr(figures, "save", lambda fig, path, rect=None: drawn.append(fig))
+    figures.plot_sweep(spec, result.table, result.best, "unused.png")
+    for ax in drawn[0].axes:
+        low, high = ax.get_xlim()
+        ticks = [t for t in ax.get_xticks() if low <= t <= high]
+        assert ticks and all(float(t).is_integer() for t in ticks), ticks
+        assert set(n_segments) <= set(ticks)

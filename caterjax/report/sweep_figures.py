@@ -150,7 +150,8 @@ def _plot_lines(spec, table, best, path) -> None:
         if spec.axes:
             _set_axis(ax, "x", table[x_name], spec.axes[0].log)
         else:
-            ax.xaxis.set_major_locator(MaxNLocator(integer=True))
+            # (one n_segments value: integer ticks still, not 1.9, 1.925, ...)
+            ax.xaxis.set_major_locator(MaxNLocator(integer=True, min_n_ticks=1))
         _set_axis(ax, "y", y_all)
         for n in groups:
             mask = np.ones(len(y_all), bool) if n is None else table["n_segments"] == n
