@@ -463,6 +463,19 @@ def test_resume_with_a_corrupt_sweep_json_is_one_line(tmp_path, capsys):
     (out / "sweep.json").write_text('{"fingerprint": "x"}')
     assert _sweep(tmp_path, "--resume") == 2
     assert "is not a sweep record (KeyError)" in _one_line(capsys)
+    # a chunk size a resume cannot plan by (until 2026-12-24 a traceback from range()
+    # when the fingerprint matched, as in a record edited by hand), runs no list
+    assert _sweep(tmp_path) == 0
+    info = json.loads((out / "sweep.json").read_text())
+    capsys.readouterr()
+    for field, value, expected in [
+        ("chunk_size", 0, "(chunk_size = 0, not an integer >= 1)"),
+        ("chunk_size", 1.5, "(chunk_size = 1.5, not an integer >= 1)"),
+        ("runs", "x", "(runs = 'x', not a list)"),
+    ]:
+        (out / "sweep.json").write_text(json.dumps({**info, field: value}))
+        assert _sweep(tmp_path, "--resume") == 2
+        assert f"is not a sweep record {expected}; allowed:" in _one_line(capsys)
 
 
 def test_a_refused_resume_prints_nothing_on_stdout(tmp_path, capsys):

@@ -45,7 +45,13 @@ def read_record(path: Path) -> dict | None:
         return None
     try:
         info = json.loads(path.read_text())
-        int(info["chunk_size"]), str(info["fingerprint"]), list(info.get("runs", []))
+        chunk, runs = info["chunk_size"], info.get("runs", [])
+        str(info["fingerprint"])
+        # a resume plans its chunks by this size (0: no plan) and appends to the runs
+        if isinstance(chunk, bool) or not isinstance(chunk, int) or chunk < 1:
+            raise ValueError(f"chunk_size = {chunk!r}, not an integer >= 1")
+        if not isinstance(runs, list):
+            raise ValueError(f"runs = {runs!r}, not a list")
     except (OSError, ValueError, KeyError, TypeError, IndexError) as err:
         reason = type(err).__name__ if isinstance(err, (KeyError, IndexError)) else err
         raise InputError(
