@@ -81,6 +81,29 @@ def test_a_missed_estimate_is_reported():
     assert "err_est MISSED on 3" in line and "understates" in line
 
 
+def test_a_design_exact_at_both_steps_is_bounded_not_infinitely_off():
+    """A design that does not move (delta_E = 0: error and err_est both 0) is bounded
+    by its estimate: its ratio is 0, where until 2026-12-24 the line said "at most
+    infx its err_est"; an error beside an estimate of 0 is still infinitely off."""
+    record = {
+        "designs": [0, 1],
+        "error": [0.0, 1e-6],
+        "err_est": [0.0, 1e-5],
+        "reference": "float64 at dt_used / 16",
+        "max_error": 1e-6,
+        "missed": [],
+        "unit": "m",
+        "seconds": 1.0,
+    }
+    line = summary(record)
+    assert "error at most 1e-06 m, at most 0.1x its err_est (1.0 s)" in line, line
+    assert line.endswith("err_est bounded every one")
+    record = {**record, "designs": [0], "error": [0.0], "err_est": [0.0], "max_error": 0}
+    assert "error at most 0 m, at most 0x its err_est" in summary(record)
+    missed = {**record, "error": [1e-9], "max_error": 1e-9, "missed": [0]}
+    assert "at most infx its err_est" in summary(missed)
+
+
 def test_the_command_line_prints_it_and_sweep_json_keeps_it(tmp_path, capsys):
     path = tmp_path / "spec.toml"
     path.write_text(SPEC)

@@ -83,7 +83,8 @@ def summary(record: dict) -> str:
     if "skipped" in record:
         return f"spot check skipped: {record['skipped']}"
     pairs = zip(record["error"], record["err_est"], strict=True)
-    ratio = max(e / est if est > 0 else np.inf for e, est in pairs)
+    # a design that did not move (error and err_est 0) is bounded, not infinitely off
+    ratio = max(e / est if est > 0 else (0.0 if e == 0 else np.inf) for e, est in pairs)
     head = (
         f"spot check: {len(record['designs'])} random ok designs re-run in"
         f" {record['reference']}: error at most {record['max_error']:.2g}"
