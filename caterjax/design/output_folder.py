@@ -143,8 +143,8 @@ def resumed_run(out: Path, fingerprint: str, fixing: dict) -> tuple[Path, dict] 
     if seen is not None:
         raise InputError(
             f"--resume: {seen[0]} was written with {_differences(seen[1], fixing)};"
-            " allowed: the spec, programme, dtype, scheme and tol it started with (or"
-            " run without --resume)"
+            " allowed: the spec, dtype, scheme and tol it started with (or run"
+            " without --resume)"
         )
     return None
 
