@@ -127,7 +127,7 @@ def test_a_fit_notes_a_phase_too_short_at_the_fitted_values(tmp_path, capsys):
 
 def test_a_misfit_without_screening_hints_at_a_local_minimum():
     """A thermal lift with a 1.3 s clock offset fitted from offset 1.0 ended, every start
-    converged, at chi^2 = 8073 (38.6 with screen = 256): the report said only that the
+    converged, at chi^2 = 4.4e4 (38.6 with screen = 256): the report said only that the
     model does not fit."""
     misfit = types.SimpleNamespace(misfit=True)
     result = types.SimpleNamespace(misfit=misfit, starts=[{}] * 4)

@@ -167,8 +167,8 @@ def search_hint(result: FitResult, settings) -> list[str]:
     """On a misfit of a fit that did not screen: a line saying that a misfit can also be
     a local minimum, and how to search the whole box. (A thermal lift trace with a
     clock offset of 1.3 s, fitted from offset 1.0: 4 of 4 starts converged at chi^2 =
-    8073, the offset at its bound; with screen = 256, chi^2 = 38.6 for 58 degrees of
-    freedom.)"""
+    4.4e4, the offset at its bound; with screen = 256, chi^2 = 38.6 for 58 degrees of
+    freedom: fit/README.md.)"""
     if not (result.misfit and result.misfit.misfit) or settings.screen:
         return []
     return [
