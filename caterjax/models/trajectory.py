@@ -22,10 +22,12 @@ class Trajectory:
     """Saved samples of one simulation (add a leading batch axis under vmap).
 
     t:       (N+1,) times in s, from 0 to t_end.
-    q, v:    (N+1, n_q) coordinates and rates (m, m/s for crawl; rad, rad/s for lift).
+    q, v:    (N+1, n_q) coordinates and rates (m, m/s for crawl; rad, rad/s for lift;
+             planar: x_i, z_i in m and theta_i in rad, their rates in m/s, rad/s).
     T:       (N+1, n_T) element temperatures in degC (n_T = 0 with instant activation).
     signals: name -> (N+1, k) switching signals and activations in [0, 1]
-             (crawl: magnets, heat_E, heat_C, a_E, a_C; lift: heater, magnet, a_L).
+             (crawl: magnets, heat_E, heat_C, a_E, a_C; lift: heater, magnet, a_L;
+             planar: the crawl's and heat_L, a_L).
     ok:      () bool, True when the run is trustworthy: every check passed.
     checks:  name -> () bool, True when passed: "finite" (no state non-finite or beyond
              DIVERGED_LIMIT), "params" (every parameter in its allowed range, for
@@ -35,9 +37,11 @@ class Trajectory:
     h:       () the step used, s.
     err_est: () estimated error of the saved coordinates q (m for the crawl's
              positions, rad for the lift's angle; the max over the coordinates and the
-             saved samples, every second one when the save interval is odd), by step
-             doubling (`simulate(..., estimate_error=True)`, docs/model.md "Numerics");
-             NaN when not estimated.
+             saved samples, every second one when the save interval is odd; for a model
+             with `Model.estimate_every_step`, the planar body, over every step of the
+             run at twice the step, whatever the save interval), by step doubling
+             (`simulate(..., estimate_error=True)`, docs/model.md "Numerics"); NaN
+             when not estimated.
     """
 
     t: jax.Array
