@@ -56,12 +56,14 @@ class Trajectory:
 
 
 def displacement(traj: Trajectory):
-    """Final displacement of each segment, (n,) in m (crawl)."""
+    """Final minus initial value of each coordinate: a crawl's segments, (n,) in m for
+    one run, (B, n) for a batch (`simulate_batch`'s, or vmap's)."""
     return traj.q[..., -1, :] - traj.q[..., 0, :]
 
 
 def mean_speed(traj: Trajectory):
-    """Mean speed of each segment over the run, (n,) in m/s (crawl)."""
+    """`displacement` over the run's duration: a crawl's segments, (n,) in m/s for one
+    run, (B, n) for a batch."""
     duration = traj.t[..., -1] - traj.t[..., 0]
     return displacement(traj) / duration[..., None]
 
