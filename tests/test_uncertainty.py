@@ -221,6 +221,23 @@ def test_a_value_fitted_to_zero_is_not_called_unidentifiable():
     assert not ident.verdicts["p0"].startswith("not identifiable")
 
 
+def test_a_value_fitted_to_zero_from_a_zero_start_is_not_called_unidentifiable():
+    """A trace's time offset starts at 0 by default (fit/README.md) and fits to about
+    0 on a clock that is right: there is no start's scale, so the bounds' is used.
+    Found 2026-12-24: a recipe fitting a simulate trajectory.csv with a time_offset
+    reported time_offset.e = -2.7e-11 as not identifiable, its stderr null."""
+    A = np.array([[1.0, 0.0], [0.0, 1.0], [1.0, 1.0]])
+    problem = dataclasses.replace(
+        _linear(A, [0.0, 1.0, 1.0]),
+        free=(FreeParameter("p0", 0.0, -0.5, 0.5), FreeParameter("p1", 1.0)),
+    )
+    ident = analyse(problem, [-2.7e-11, 1.0])
+    assert np.all(np.isfinite(ident.stderr))
+    np.testing.assert_allclose(ident.stderr, np.sqrt(np.diag(np.linalg.inv(A.T @ A))) * 0.1)
+    assert not ident.verdicts["p0"].startswith("not identifiable")
+    assert not [d for d in ident.directions if d["status"] == "null"]
+
+
 def test_a_value_at_its_bound_says_so():
     A = np.eye(2)
     free = (FreeParameter("p0", -0.5, upper=0.0), FreeParameter("p1", 1.0))

@@ -3,8 +3,9 @@
 Gauss-Newton: with weighted residuals r (already divided by sigma) and J = dr/dp,
 cov(p) ~ (J^T J)^-1. Identifiability is read off the singular values of the relative
 sensitivity matrix J_s = J diag(|p|) (columns: dr/d ln p; a value near 0 is scaled by
-1e-3 of its starting value instead): a singular value s means that
-an e-fold change along its direction changes chi^2 by s^2. Directions with
+1e-3 of its starting value instead, or of its bounds' where it starts at 0): a
+singular value s means that an e-fold change along its direction changes chi^2 by
+s^2. Directions with
 s <= NULL_RATIO * s_max (or beyond the number of residuals) are not determined at all;
 directions with s < 1 are weak (their one-sigma range exceeds a factor e). Profile
 likelihood intervals re-optimise the other parameters along a grid of each one.
@@ -145,6 +146,15 @@ def misfit_test(chi2: float, dof: int) -> Misfit:
     return Misfit(p, True, scale, note)
 
 
+def _magnitude(free) -> float:
+    """A free parameter's typical magnitude: its start's, or where it starts at 0 (a
+    trace's time offset by default) its bounds', else 1."""
+    if free.init != 0:
+        return abs(free.init)
+    bounds = [abs(b) for b in (free.lower, free.upper) if math.isfinite(b) and b != 0]
+    return max(bounds, default=1.0)
+
+
 def analyse(problem, p_hat) -> Identifiability:
     """Standard errors, correlations, singular values and verdicts at p_hat (p,)."""
     names = problem.names
@@ -154,7 +164,7 @@ def analyse(problem, p_hat) -> Identifiability:
     n_res, n_par = J.shape
     # relative sensitivities; a value fitted to (nearly) 0 is scaled by its start
     # instead, so "relative to 0" does not make it look unidentifiable
-    starts = np.array([abs(f.init) for f in problem.free])
+    starts = np.array([_magnitude(f) for f in problem.free])
     scale = np.maximum(np.abs(p_hat), 1e-3 * starts)
     scale = np.where(scale > 0, scale, 1.0)
     Js = J * scale
