@@ -247,6 +247,19 @@ def test_a_value_at_its_bound_says_so():
     assert "bound" not in ident.verdicts["p1"]
 
 
+def test_a_value_at_its_bound_from_a_zero_start_says_so():
+    """A time offset starts at 0 by default; fitted onto its bound it is within
+    1e-6 of the bounds' magnitude of it, not of its start's 0. Found 2026-12-24: a
+    time_offset.e fitted to -0.2 + 5.6e-12 (bounds -0.2, 0.2) had no bound note."""
+    A = np.eye(2)
+    free = (FreeParameter("p0", 0.0, -0.2, 0.2), FreeParameter("p1", 1.0))
+    problem = dataclasses.replace(_linear(A, [1.0, 1.0]), free=free)
+    ident = analyse(problem, [-0.2 + 5.6e-12, 1.0])
+    assert "at its lower bound -0.2" in ident.verdicts["p0"]
+    ident = analyse(problem, [-0.19, 1.0])
+    assert "bound" not in ident.verdicts["p0"]
+
+
 def test_a_million_point_trace_is_analysed_without_an_n_by_n_matrix():
     """A long trace (10^6 residuals, 2 parameters): the SVD works on the p x p triangle
     of a QR, never on a 10^6 x 10^6 matrix; the standard errors are the exact ones."""

@@ -245,9 +245,7 @@ def _bound_notes(problem, p_hat) -> dict[str, str]:
     notes = {}
     for f, value in zip(problem.free, p_hat, strict=True):
         for side, bound in (("lower", f.lower), ("upper", f.upper)):
-            if math.isfinite(bound) and abs(value - bound) <= 1e-6 * max(
-                abs(f.init), 1e-12
-            ):
+            if math.isfinite(bound) and abs(value - bound) <= 1e-6 * _magnitude(f):
                 notes[f.name] = (
                     f"; at its {side} bound {bound:g}: the data push it past the allowed"
                     " range, so its uncertainty is not a two-sided interval"
