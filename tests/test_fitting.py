@@ -23,7 +23,7 @@ from caterjax.inference.measurements import (
 from caterjax.inference.problem import Problem
 from caterjax.inference.uncertainty import analyse, chi2_survival
 from caterjax.optim.bounds import FreeParameter, Transform
-from caterjax.optim.engine import Settings, least_squares_loss
+from caterjax.optim.engine import Settings, least_squares_loss, start_points
 
 QUIET = Settings(progress=False, profile=False)
 
@@ -45,6 +45,22 @@ def test_transform_round_trip_and_bounds(free):
     for zz in (-30.0, -3.0, 0.0, 3.0, 30.0):
         p = float(tr.to_physical(jnp.asarray([zz]))[0])
         assert free.lower <= p <= free.upper
+
+
+def test_an_unbounded_parameter_started_at_zero_is_scaled_by_one():
+    """An unbounded parameter (T_amb, a transition temperature) may start at 0: its
+    unconstrained z is p / 1 then, not p / 1e-12, whose gradient in z is 1e-12 of the
+    physical one and stops every start at once (found 2026-12-24: `[free.T_amb] init
+    = 0` on the prototype lift "converged" in 0 iterations at chi^2 135; from init 1
+    it reaches 11.8 degC, chi^2 0); its random starts spread as those of init 1."""
+    tr = Transform((FreeParameter("a", 0.0),))
+    _, slope = tr.physical_and_slope(np.array([[0.0], [3.0]]))
+    np.testing.assert_array_equal(slope, 1.0)
+    z = start_points(tr, Settings(starts=3, seed=0))
+    np.testing.assert_array_equal(
+        z, start_points(Transform((FreeParameter("a", 1.0),)), Settings(starts=3)) - 1.0
+    )
+    assert np.ptp(z) > 0.1
 
 
 def test_bounds_spanning_the_whole_float_range_stay_finite():

@@ -19,9 +19,10 @@ from ..models.parameters import NONNEG, NONPOS, POSITIVE
 
 
 def scale_of(init: float) -> float:
-    """The magnitude by which a parameter's unconstrained value is scaled (its init's,
-    at least 1e-12)."""
-    return max(abs(init), 1e-12)
+    """The magnitude by which a parameter's unconstrained value is scaled: its init's,
+    at least 1e-12, or 1 for an init of 0 (a floor of 1e-12 there made an unbounded
+    parameter's gradient in z 1e-12 of its own, and its fit stop at the start)."""
+    return max(abs(init), 1e-12) if init != 0 else 1.0
 
 
 @dataclasses.dataclass(frozen=True)

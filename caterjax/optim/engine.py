@@ -148,7 +148,8 @@ def start_points(transform: Transform, settings: Settings) -> np.ndarray:
     """(S, p) unconstrained starts: the given init first, then seeded random draws.
 
     Two-sided bounds: uniform between them; one-sided: log-uniform within a factor 4 of
-    init; unbounded: init +- 2 |init|. Deterministic for a given seed.
+    init; unbounded: init +- 2 |init| (+- 2 for an init of 0). Deterministic for a
+    given seed.
     """
     rng = np.random.default_rng(settings.seed)
     z0 = transform.to_unconstrained([f.init for f in transform.free])
