@@ -236,6 +236,14 @@ def test_a_value_fitted_to_zero_from_a_zero_start_is_not_called_unidentifiable()
     np.testing.assert_allclose(ident.stderr, np.sqrt(np.diag(np.linalg.inv(A.T @ A))) * 0.1)
     assert not ident.verdicts["p0"].startswith("not identifiable")
     assert not [d for d in ident.directions if d["status"] == "null"]
+    # its precision is stated against its scale, not as a percentage of -2.7e-11
+    # ("poorly determined: the 1 s.e. range (+-3e11 %, about) exceeds it" until now)
+    se = float(ident.stderr[0])
+    assert ident.verdicts["p0"] == (
+        f"weakly determined: +-{se:.3g} (1 s.e.) about -2.7e-11, {se / 0.5:.2%} of its"
+        " scale 0.5"
+    )
+    assert ident.verdicts["p1"] == f"well determined: +-{ident.stderr[1]:.2%} (1 s.e.)"
 
 
 def test_a_value_at_its_bound_says_so():

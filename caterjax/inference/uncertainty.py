@@ -224,15 +224,26 @@ def analyse(problem, p_hat) -> Identifiability:
                 f" changing any residual ({n_res} residual(s) for {n_par} parameter(s))"
             )
             continue
-        verdicts[name] = _precision(stderr[j], p_hat[j])
+        verdicts[name] = _precision(stderr[j], p_hat[j], _magnitude(problem.free[j]))
     for name, note in _bound_notes(problem, p_hat).items():
         verdicts[name] += note
     return Identifiability(names, p_hat, stderr, corr, s, directions, verdicts, cov)
 
 
-def _precision(se: float, value: float) -> str:
-    """The verdict on an identifiable parameter from its standard error."""
-    rel = se / abs(value) if value != 0 else math.inf
+def _precision(se: float, value: float, magnitude: float) -> str:
+    """The verdict on an identifiable parameter from its standard error: relative to
+    its value, or, for a value near 0 (below 1e-3 of its `magnitude`, `_magnitude`: a
+    time offset fitted to 0 s), relative to that magnitude, where a percentage of the
+    value says nothing (a time offset of 1e-11 s known to 3e-5 s read "+-1e8 %")."""
+    if abs(value) < 1e-3 * magnitude:
+        rel = se / magnitude
+        of = f"+-{se:.3g} (1 s.e.) about {value:.3g}, {rel:.2%} of its scale {magnitude:g}"
+        if rel < 0.1:
+            return f"well determined: {of}"
+        if rel < 1.0:
+            return f"weakly determined: {of}"
+        return f"poorly determined: {of}"
+    rel = se / abs(value)
     if rel < 0.1:
         return f"well determined: +-{rel:.2%} (1 s.e.)"
     if rel < 1.0:
@@ -264,7 +275,7 @@ def rescaled(ident: Identifiability, problem, factor: float, note: str) -> Ident
     for j, name in enumerate(ident.names):
         text = ident.verdicts[name]
         if np.isfinite(stderr[j]):
-            text = _precision(stderr[j], ident.values[j])
+            text = _precision(stderr[j], ident.values[j], _magnitude(problem.free[j]))
             text += bounds.get(name, "")
         verdicts[name] = f"{note}; {text}"
     return dataclasses.replace(ident, stderr=stderr, verdicts=verdicts)
