@@ -224,6 +224,29 @@ def test_a_diverged_design_is_flagged_and_the_sweep_goes_on(tmp_path, capsys):
     assert info["best"]["design"] == 0 and info["complete"]
 
 
+def test_the_summary_of_a_one_design_lift_sweep_reads_right(tmp_path, capsys):
+    """Found 2026-12-24: '1 grid designs', '1 random ok designs', and a lift's best
+    line said 'n_segments = 1' (the lift has no such option)."""
+    spec = _write(
+        tmp_path,
+        """
+        [sweep]
+        model = "lift"
+        t_end = 1.5
+        dt = 1e-2
+        spot_check = 1
+        [vary.M_max]
+        values = [2.0]
+        """,
+    )
+    assert main(["sweep", str(spec), "--out", str(tmp_path / "out")]) == 0
+    out = capsys.readouterr().out
+    assert ": 1 grid design over M_max (" in out
+    assert "spot check: 1 random ok design re-run" in out
+    best = next(line for line in out.splitlines() if line.startswith("best ("))
+    assert "design 0: M_max = 2: " in best and "n_segments" not in best
+
+
 def _interrupt_at(monkeypatch, call: int):
     """Make the compiled chunk function raise KeyboardInterrupt on its `call`-th use."""
     real, calls = sweep_module._program, {"n": 0}

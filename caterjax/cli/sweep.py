@@ -166,7 +166,8 @@ def run(args) -> int:
     if main:
         varied = ", ".join(spec.names) or "nothing (n_segments only)"
         print(
-            f"sweep {args.spec}: {n_designs:,} {spec.method} designs over {varied}"
+            f"sweep {args.spec}: {n_designs:,} {spec.method}"
+            f" design{'s' if n_designs != 1 else ''} over {varied}"
             f" ({spec.dtype}, {spec.scheme})"
         )
     result = run_sweep(
@@ -214,7 +215,9 @@ def run(args) -> int:
         print(no_best_reason(spec, table))
     else:
         unit = metrics.unit(model, spec.metric)
-        values = ", ".join(f"{n} = {best[n]:.6g}" for n in (*spec.names, "n_segments"))
+        # n_segments where the model has that option (a lift's best said "= 1")
+        shown = (*spec.names, *(["n_segments"] if "n_segments" in model.options else []))
+        values = ", ".join(f"{n} = {best[n]:.6g}" for n in shown)
         print(
             f"best ({'max' if spec.maximize else 'min'} {spec.metric}): design"
             f" {best['design']}: {values}: {spec.metric} = {best[spec.metric]:.6g} {unit}"

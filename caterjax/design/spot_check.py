@@ -86,7 +86,8 @@ def summary(record: dict) -> str:
     # a design that did not move (error and err_est 0) is bounded, not infinitely off
     ratio = max(e / est if est > 0 else (0.0 if e == 0 else np.inf) for e, est in pairs)
     head = (
-        f"spot check: {len(record['designs'])} random ok designs re-run in"
+        f"spot check: {len(record['designs'])} random ok"
+        f" design{'s' if len(record['designs']) != 1 else ''} re-run in"
         f" {record['reference']}: error at most {record['max_error']:.2g}"
         f" {record['unit']}, at most {ratio:.2g}x its err_est ({record['seconds']:.1f} s)"
     )
