@@ -291,6 +291,33 @@ def test_resume_after_an_interruption_gives_the_same_table(tmp_path, monkeypatch
     assert main(["sweep", str(spec), "--out", str(part), "--resume"]) == 2
 
 
+def test_a_resume_may_change_what_changes_no_row(tmp_path, monkeypatch, capsys):
+    """The title, the ranking metric and its sense, the spot check and the memory
+    budget change no row of results.csv: a resume that changes them continues (found
+    2026-12-24: it was refused as 'another spec') and ranks by the new metric; a
+    changed step is still refused."""
+    spec = _write(tmp_path, SMALL_CRAWL)
+    whole, part = tmp_path / "whole", tmp_path / "part"
+    assert main(["sweep", str(spec), "--out", str(whole)]) == 0
+    _interrupt_at(monkeypatch, 4)
+    assert main(["sweep", str(spec), "--out", str(part)]) == 130
+    changed = SMALL_CRAWL.replace(
+        "[sweep]\n",
+        'title = "renamed"\n[sweep]\nmetric = "slip_1"\nmaximize = false\nspot_check = 1\n',
+    ).replace("memory_mb = 0.03", "memory_mb = 0.05")
+    spec.write_text(changed)
+    calls = _interrupt_at(monkeypatch, 0)
+    capsys.readouterr()
+    assert main(["sweep", str(spec), "--out", str(part), "--resume"]) == 0
+    assert calls["n"] == 3  # only the chunks not written before
+    assert (part / "results.csv").read_bytes() == (whole / "results.csv").read_bytes()
+    assert "best (min slip_1)" in capsys.readouterr().out
+    info = json.loads((part / "sweep.json").read_text())
+    assert info["spec"]["title"] == "renamed" and info["spot_check"] is not None
+    spec.write_text(changed.replace("dt = 1e-2", "dt = 5e-3"))
+    assert main(["sweep", str(spec), "--out", str(part), "--resume"]) == 2
+
+
 def test_a_sharded_run_equals_the_unsharded_one(tmp_path):
     text = SMALL_CRAWL.replace("memory_mb = 0.03", "memory_mb = 512")
     spec = _write(tmp_path, text)

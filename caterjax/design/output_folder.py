@@ -81,11 +81,19 @@ class FreshStart:
         return f"sweep: --resume: no {self.out}/sweep.json to continue; a fresh run starts"
 
 
+# [sweep] fields that change no row of results.csv: the chunks (memory_mb), which
+# column ranks the designs (metric, maximize: every metric is a column), the spot check
+# after the table (spot_check); and the top-level title. A resume may change them.
+NOT_IN_ROWS = ("memory_mb", "metric", "maximize", "spot_check")
+
+
 def comparable_spec(document: dict) -> dict:
-    """A spec's document as sweep.json records it, less its memory budget (which
-    changes the chunks, not the numbers)."""
+    """A spec's document as sweep.json records it, less what changes no row of the
+    table (NOT_IN_ROWS, the title): a resume compares the rest."""
     doc = json.loads(json.dumps(document, default=str))
-    doc.get("sweep", {}).pop("memory_mb", None)
+    doc.pop("title", None)
+    for key in NOT_IN_ROWS:
+        doc.get("sweep", {}).pop(key, None)
     return doc
 
 
