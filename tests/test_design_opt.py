@@ -17,6 +17,7 @@ from caterjax.design.optimize_spec import load_optimize_spec, parse_optimize_spe
 from caterjax.design.spec import parse_spec
 from caterjax.design.sweep import run_sweep
 from caterjax.errors import InputError
+from caterjax.io.recipe import load_recipe
 
 ROOT = Path(__file__).resolve().parents[1]
 RUN = {"model": "crawl", "t_end": 3.0, "dt": 1e-2}
@@ -364,6 +365,33 @@ def test_a_phase_beyond_the_programme_is_not_a_design_parameter(tmp_path, capsys
         " has 6 phase(s): phase_1 .. phase_6)" in err
     ), err
     assert not (tmp_path / "out").exists()
+
+
+def test_a_phase_without_init_starts_at_the_programmes_duration(tmp_path):
+    """phase_k's stored default 0 means "the programme's duration_k": a [design.phase_3]
+    without init starts there (1.5 s in the shipped programme); until 2026-12-24 it was
+    refused as "init = 0.0 is not allowed", an init the spec never gave. A fit's
+    [free.phase_3] alike."""
+    programme = ROOT / "programmes" / "crawl_lift_roll.toml"
+    run = {"model": "planar", "programme": str(programme), "t_end": 0.1}
+    spec = parse_optimize_spec(
+        {"sweep": run, "design": {"phase_3": {"lower": 0.5, "upper": 3.0}}}
+    )
+    (free,) = spec.free
+    assert (free.init, free.lower, free.upper) == (1.5, 0.5, 3.0)
+    given = parse_optimize_spec(
+        {"sweep": run, "design": {"phase_3": {"init": 2.0, "lower": 0.5, "upper": 3.0}}}
+    )
+    assert given.free[0].init == 2.0
+    (tmp_path / "trace.csv").write_text("t [s],x1 [m]\n0.0,0.0\n0.05,0.0\n0.1,0.0\n")
+    recipe = tmp_path / "r.toml"
+    recipe.write_text(
+        "[free.phase_3]\nlower = 0.5\nupper = 3.0\n[[experiment]]\nname = 'e'\n"
+        f"model = 'planar'\nprogramme = '{programme}'\nt_end = 0.1\n"
+        "[[measurement]]\ntype = 'trace'\nfile = 'trace.csv'\nsigma = 0.01\n"
+    )
+    problem, _, _ = load_recipe(recipe)
+    assert problem.free[0].init == 1.5
 
 
 def test_the_best_design_gets_the_models_notes(tmp_path):

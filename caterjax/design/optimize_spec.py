@@ -68,6 +68,10 @@ def parse_optimize_spec(doc: dict, source: str = "<dict>") -> OptimizeSpec:
     objective = o.get("objective", str, setup.model_type.default_objective)
     check_metric(o, "optimize.objective", objective, setup)
     base = setup.base_params()
+    # where no init is given, a parameter starts at the value the run uses (a planar
+    # phase_k = 0 at its programme's duration: "init = 0.0 is not allowed" until
+    # 2026-12-24, an init the spec never gave)
+    effective = setup.model(setup.n_segments[0]).effective_values(base)
     free = []
     designs = top.get("design", dict, {})
     if not designs:
@@ -80,7 +84,9 @@ def parse_optimize_spec(doc: dict, source: str = "<dict>") -> OptimizeSpec:
         lo, hi = default_bounds(setup.params_type, name)
         param = FreeParameter(
             name,
-            d.get("init", float, float(np.asarray(getattr(base, name)))),
+            d.get(
+                "init", float, effective.get(name, float(np.asarray(getattr(base, name))))
+            ),
             d.get("lower", float, lo),
             d.get("upper", float, hi),
         )

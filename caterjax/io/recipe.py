@@ -327,7 +327,13 @@ def load_recipe(path, data: bool = True) -> tuple[Problem, Settings, dict]:
                 )
         params_type = type(owners[0].params)
         lo, hi = default_bounds(params_type, name)
-        init = float(np.asarray(getattr(owners[0].params, name)))
+        # the value its run uses where the stored one stands for another (a planar
+        # phase_k = 0: the programme's duration_k), as optimize's [design] does
+        init = (
+            owners[0]
+            .model.effective_values(owners[0].params)
+            .get(name, float(np.asarray(getattr(owners[0].params, name))))
+        )
         param = FreeParameter(
             name,
             r.get("init", float, init),

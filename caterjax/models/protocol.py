@@ -392,6 +392,13 @@ class Model(abc.ABC):
         no --t-end is given; None (the default): 6 s."""
         return None
 
+    def effective_values(self, params) -> dict[str, float]:
+        """name -> the value a run of `params` uses, for parameters whose stored value
+        stands for another (the planar body's phase_k = 0: its programme's duration_k),
+        from concrete values: where a fit or a design optimisation starts such a
+        parameter when no init is given. None by default."""
+        return {}
+
     @classmethod
     def gradcheck_cases(cls) -> list[GradCase]:
         """Runs that check-grad uses for this model (default: none)."""

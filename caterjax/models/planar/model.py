@@ -266,6 +266,17 @@ class PlanarModel(PlanarOutputs, Model):
         played = self.programme.played_durations(params.t_phase, params.phase_durations())
         return float(jnp.sum(played))
 
+    def effective_values(self, params) -> dict[str, float]:
+        """phase_k = 0 (the default) plays the programme's duration_k (s)."""
+        given = params.phase_durations()
+        return {
+            f"phase_{k}": phase.duration
+            for k, (phase, value) in enumerate(
+                zip(self.programme.phases, given, strict=False), 1
+            )
+            if float(np.asarray(value)) == 0
+        }
+
     @property
     def n_T(self) -> int:
         return 3 * (self.n_segments - 1) if self.activation == "thermal" else 0
