@@ -126,6 +126,9 @@ def test_set_programme_points_to_the_option(tmp_path, capsys):
         ["crawl", "--preset", "prototype", "--set", "k_E_hot=5"],  # thermal stiffness
         ["planar", "--activation", "thermal", "--set", "k_L_hot=1"],
         ["planar", "--set", "phase_12=2"],  # beyond the default programme's phases
+        # a coil an instant crawl has not: refused for that, not for E_D_o > E_d
+        # (until 2026-12-24 its relation was checked first)
+        ["crawl", "--set", "E_d=0.02"],
     ],
 )
 def test_a_parameter_the_run_ignores_exits_2(tmp_path, capsys, args):

@@ -183,6 +183,10 @@ SHIFTED_TRACE = (
             ('name = "e"', 'name = "e"\nset = { V = 9.0 }'),
             ["experiment[0].set.V is not allowed: it has no effect", "'instant'"],
         ),
+        (  # a coil an instant lift has not: refused for that, not for L_D_o > L_d
+            ('name = "e"', 'name = "e"\nset = { L_d = 0.02 }'),
+            ["experiment[0].set.L_d is not allowed: it has no effect", "'instant'"],
+        ),
         (  # found 2026-12-24: fitted, and reported only as "not identifiable"
             ("[free.M_max]\ninit = 1.9\nlower = 1.6\nupper = 5.0", "[free.V]"),
             ["free.V is not allowed: it has no effect on this run", "'instant'"],

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from ..design.metrics import TOL_NOTE
 from ..models import registry
-from ..models.protocol import Model, check_used, failed_checks
+from ..models.protocol import Model, failed_checks
 from ..solvers.integrate import simulate
 from ..solvers.run_limits import check_run
 from ..solvers.schemes import SCHEMES, scheme_named
@@ -92,7 +92,6 @@ def run(args) -> int:
         options=options,
         values=values,
     )
-    check_used(values, model)
     t_end = args.t_end if args.t_end is not None else (model.run_time(params) or 6.0)
     dt = model.default_dt if args.dt is None else args.dt
     check_run(t_end, dt, 1)

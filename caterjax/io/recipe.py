@@ -106,6 +106,10 @@ def _experiment(recipe, index, table) -> Experiment:
         )
     except InputError as err:
         r.fail(f"{r.where}: {err}")
+    try:  # a value the run ignores: refused as such, before the relations
+        check_used(values, model, r.path("set") + ".")
+    except InputError as err:
+        r.fail(str(err))
     try:  # the values' ranges are checked above: the relations between them
         params = cls.with_values(params, values)
         params.check(model.n_segments)
@@ -116,10 +120,6 @@ def _experiment(recipe, index, table) -> Experiment:
         t_end, dt, _ = check_run(t_end, dt, 1, where=f"{r.where}.")
         # fits in memory
         check_run(t_end, dt, 1, sample_bytes(model, params), where=f"{r.where}.")
-    except InputError as err:
-        r.fail(str(err))
-    try:
-        check_used(values, model, r.path("set") + ".")
     except InputError as err:
         r.fail(str(err))
     scheme = r.get("scheme", str, None)

@@ -8,7 +8,7 @@ line in `caterjax/models/__init__.py`.
 from __future__ import annotations
 
 from ..errors import InputError, closest
-from .protocol import Model, check_activation
+from .protocol import Model, check_activation, check_used
 
 _MODELS: dict[str, type[Model]] = {}
 
@@ -120,6 +120,9 @@ def build(
         if key not in cls.params_type.names():
             raise unknown_parameter(key, cls, where)
     model = cls.from_options(check_activation(activation or preset_activation), **options)
+    # a value the run ignores is refused as such before its relations are checked (an
+    # instant crawl's --set E_d=0.02 was refused for its coil, E_D_o > E_d)
+    check_used(values, model, f"{where} ")
     params = cls.with_values(params, values)
     params.check(model.n_segments)
     return model, params
