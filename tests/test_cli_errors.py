@@ -739,3 +739,20 @@ def test_generated_bad_trace_files_raise_one_line_input_errors(tmp_path, content
     with pytest.raises(InputError) as info:
         load_trace(path)
     assert len(str(info.value).splitlines()) == 1, str(info.value)
+
+
+@pytest.mark.parametrize("command", ["sweep", "optimize", "fit"])
+def test_a_title_that_is_no_text_exits_2(tmp_path, capsys, command):
+    """Found 2026-12-24: `title = 3` was taken (a fit printed it as its title)."""
+    (tmp_path / "trace.csv").write_text(GOOD_TRACE)
+    body = {
+        "sweep": '[sweep]\nmodel = "lift"\n[vary.M_max]\nvalues = [2.0]\n',
+        "optimize": '[sweep]\nmodel = "lift"\n[design.M_max]\nlower = 1.6\nupper = 3\n',
+        "fit": LIFT_RECIPE.replace('title = "test"\n', ""),
+    }[command]
+    path = tmp_path / "spec.toml"
+    path.write_text("title = 3\n" + body)
+    out = tmp_path / "o"
+    _refused(
+        capsys, [command, str(path), "--out", str(out)], out, "title = 3 is not allowed"
+    )

@@ -59,6 +59,7 @@ def parse_optimize_spec(doc: dict, source: str = "<dict>") -> OptimizeSpec:
     top = SpecReader(
         source, "", doc, ("title", "sweep", "optimize", "design", "constraint")
     )
+    top.get("title", str, "")  # text, if given
     r = SpecReader(source, "sweep", top.get("sweep", dict), (*SETUP_KEYS, "set", "tol"))
     setup = read_setup(r)
     tol = read_tol(r)

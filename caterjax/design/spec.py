@@ -222,6 +222,7 @@ class SweepSpec:
 def parse_spec(doc: dict, source: str = "<dict>") -> SweepSpec:
     """Validate a sweep spec given as a nested dict (the parsed TOML)."""
     top = SpecReader(source, "", doc, ("title", "sweep", "vary", "constraint"))
+    top.get("title", str, "")  # text, if given (title = 3 was taken)
     r = SpecReader(source, "sweep", top.get("sweep", dict), SWEEP_KEYS)
     setup = read_setup(r)
     method = r.get("method", str, "grid")

@@ -271,6 +271,7 @@ def load_recipe(path, data: bool = True) -> tuple[Problem, Settings, dict]:
     recipe = Path(path)
     doc = read_toml(recipe, "recipe")
     top = TableReader(recipe, "", doc, TOP)
+    top.get("title", str, "")  # text, if given (title = 3 was printed as the title)
     exps = top.get("experiment", list)
     if not exps:
         top.fail("no [[experiment]] given")
