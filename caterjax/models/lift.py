@@ -46,7 +46,6 @@ RATE_LIMIT = 100.0  # rad/s
 # sqrt(k_f / I) h: the floor spring is explicit, its damping c_f implicit (damping
 # ratio ~0.9 at the defaults); the default step gives 0.46 and is accurate to 6e-5 s.
 FLOOR_STEP_LIMIT = 1.0
-TEMPERATURE_LIMIT = 400.0  # degC
 
 
 @parameters
@@ -280,9 +279,7 @@ class LiftModel(Model):
             "step": floor_rate * traj.h <= FLOOR_STEP_LIMIT,
         }
         if self.n_T:
-            checks["temperature"] = thermal.temperatures_physical(
-                params, traj.T, TEMPERATURE_LIMIT
-            )
+            checks["temperature"] = thermal.temperatures_physical(params, traj.T)
         return checks
 
     def check_notes(self) -> dict[str, str]:
@@ -291,9 +288,7 @@ class LiftModel(Model):
             "rate": f"|omega| exceeded {RATE_LIMIT:.0f} rad/s",
             "step": "step too large for the floor (sqrt(k_f / I) dt >"
             f" {FLOOR_STEP_LIMIT}); use a smaller dt",
-            "temperature": f"the lift spring exceeded {TEMPERATURE_LIMIT:.0f} degC or"
-            f" fell more than {thermal.BELOW_AMBIENT:.0f} K below ambient (the heating's"
-            " step too large for its time constant C / G; use a smaller dt)",
+            "temperature": thermal.temperature_note("the lift spring"),
         }
 
     def summary(self, params, traj) -> dict:

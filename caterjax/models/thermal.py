@@ -24,14 +24,24 @@ from .smoothing import sigmoid
 # the explicit heating's stability limit (h G / C > 2 with ARS(2,2,2)) the temperature
 # runs away downwards, which an upper limit alone does not see.
 BELOW_AMBIENT = 1.0
+TEMPERATURE_LIMIT = 400.0  # degC: above it a NiTi spring loses its shape setting
 
 
-def temperatures_physical(params, T, limit: float):
-    """() bool: every temperature T (degC) at most `limit` and at least T_amb -
-    BELOW_AMBIENT (the models' "temperature" check)."""
+def temperatures_physical(params, T):
+    """() bool: every temperature T (degC) at most TEMPERATURE_LIMIT and at least
+    T_amb - BELOW_AMBIENT (the models' "temperature" check)."""
     temperatures = jnp.asarray(T)
     low = params.T_amb - BELOW_AMBIENT
-    return jnp.all((temperatures <= limit) & (temperatures >= low))
+    return jnp.all((temperatures <= TEMPERATURE_LIMIT) & (temperatures >= low))
+
+
+def temperature_note(what: str) -> str:
+    """The "temperature" check's note, `what` naming the elements ("an element")."""
+    return (
+        f"{what} exceeded {TEMPERATURE_LIMIT:.0f} degC or fell more than"
+        f" {BELOW_AMBIENT:.0f} K below ambient (the heating's step too large for its"
+        " time constant C / G; use a smaller dt)"
+    )
 
 
 class Coil(NamedTuple):

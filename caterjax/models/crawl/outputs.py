@@ -11,8 +11,9 @@ Metrics (one sweep column each; integrals by the trapezoidal rule on the saved s
                              NaN (and flagged) when that travel is <= 0
 
 A run is not ok (`envelope`) when it diverged, when a link went further than
-STOP_TOLERANCE beyond a stroke stop, when a temperature exceeded TEMPERATURE_LIMIT, or
-when the step was too large for the stiffest explicit term. The springs are explicit,
+STOP_TOLERANCE beyond a stroke stop, when a temperature left its range
+(`thermal.temperatures_physical`), or when the step was too large for the stiffest
+explicit term. The springs are explicit,
 and the explicit half of ARS(2,2,2) has the stability function 1 + z + z^2/2, so an
 undamped oscillation at omega grows by |R(i omega h)| = sqrt(1 + (omega h)^4 / 4) per
 step: by exp(N (omega h)^4 / 8) over N steps. The check asks N (omega h)^4 / 8 <=
@@ -45,7 +46,6 @@ STOP_TOLERANCE = 0.02  # m: a link further than this beyond a stop is not physic
 # Largest growth exponent N (omega h)^4 / 8 an undamped mode of the stiffest explicit
 # spring may have over the run's N steps (see the module doc).
 STEP_GROWTH = 3.0
-TEMPERATURE_LIMIT = 400.0  # degC: above it a NiTi spring loses its shape setting
 
 
 def chain_factor(n: int) -> float:
@@ -129,9 +129,7 @@ class CrawlOutputs:
         growth = traj.t[-1] / traj.h * (omega * traj.h) ** 4 / 8
         checks = {"stops": within, "step": growth <= STEP_GROWTH}
         if self.n_T:
-            checks["temperature"] = thermal.temperatures_physical(
-                params, traj.T, TEMPERATURE_LIMIT
-            )
+            checks["temperature"] = thermal.temperatures_physical(params, traj.T)
         return checks
 
     def check_notes(self) -> dict[str, str]:
@@ -139,9 +137,7 @@ class CrawlOutputs:
             "stops": f"a link went more than {STOP_TOLERANCE} m beyond a stroke stop",
             "step": "step too large for the stiffest spring (an undamped mode could"
             f" grow by more than e^{STEP_GROWTH:.0f}); use a smaller dt",
-            "temperature": f"an element exceeded {TEMPERATURE_LIMIT:.0f} degC or fell"
-            f" more than {thermal.BELOW_AMBIENT:.0f} K below ambient (the heating's step"
-            " too large for its time constant C / G; use a smaller dt)",
+            "temperature": thermal.temperature_note("an element"),
         }
 
     def summary(self, params, traj) -> dict:

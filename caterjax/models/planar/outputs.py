@@ -21,7 +21,7 @@ Metrics (one sweep column each; integrals by the trapezoidal rule on the saved s
 
 Envelope checks (Trajectory.checks, so `ok` for simulate, sweeps and fits): grounded
 (nothing airborne), floor (no corner more than PENETRATION_LIMIT into the floor) and,
-thermal, temperature (no coil above TEMPERATURE_LIMIT or below ambient).
+thermal, temperature (no coil above thermal.TEMPERATURE_LIMIT or below ambient).
 Metric flags: ok (the metrics are finite), moved (thermal), reached (programmes that heat a
 lift tendon: some segment passed 90 deg). The summary of a run that is not ok nulls what
 is read from its states (`PlanarOutputs.summary`).
@@ -47,8 +47,6 @@ CONTACT_GAP = 1e-3  # m: a corner (or segment) this high above the floor is off 
 # tests/test_cli_errors.py).
 MAX_SPANS = 1000
 PENETRATION_LIMIT = 5e-3  # m: deeper into the floor is not physical (5x a magnet's 1 mm)
-# degC: above it a NiTi spring loses its shape setting (the crawl's and the lift's limit)
-TEMPERATURE_LIMIT = 400.0
 # Corner signs in the body frame: front-bottom, rear-bottom, front-top, rear-top.
 CORNER_X = (1.0, -1.0, 1.0, -1.0)
 CORNER_Z = (-1.0, -1.0, 1.0, 1.0)
@@ -134,15 +132,13 @@ class PlanarOutputs:
     def envelope(self, params, traj) -> dict:
         """Physical: no segment airborne, no corner more than PENETRATION_LIMIT into
         the floor, in thermal mode every coil between ambient (less
-        thermal.BELOW_AMBIENT) and TEMPERATURE_LIMIT (the run's samples)."""
+        thermal.BELOW_AMBIENT) and thermal.TEMPERATURE_LIMIT (the run's samples)."""
         _, z, th = self._split_q(traj)
         gaps = corner_gaps(params, z, th)  # (4, N+1, n)
         airborne = jnp.sum(_rises(jnp.min(gaps, axis=0), CONTACT_GAP))
         checks = {"grounded": airborne == 0, "floor": jnp.min(gaps) > -PENETRATION_LIMIT}
         if self.n_T:
-            checks["temperature"] = thermal.temperatures_physical(
-                params, traj.T, TEMPERATURE_LIMIT
-            )
+            checks["temperature"] = thermal.temperatures_physical(params, traj.T)
         return checks
 
     def check_notes(self) -> dict[str, str]:
@@ -150,9 +146,7 @@ class PlanarOutputs:
             "grounded": "a segment left the floor entirely (airborne)",
             "floor": f"a corner went more than {PENETRATION_LIMIT * 1e3:.0f} mm into the"
             " floor",
-            "temperature": f"a coil exceeded {TEMPERATURE_LIMIT:.0f} degC or fell more"
-            f" than {thermal.BELOW_AMBIENT:.0f} K below ambient (the heating's step too"
-            " large for its time constant C / G; use a smaller dt)",
+            "temperature": thermal.temperature_note("a coil"),
         }
 
     def flag_notes(self) -> dict[str, str]:
