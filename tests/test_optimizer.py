@@ -102,3 +102,23 @@ def test_settings_from_python_are_checked_as_a_recipe_s_are(change, match):
         Settings(**change)
     Settings(progress=print, seed=3, learning_rate=0.1, gtol=0.0)
     Settings(progress=False)  # as the tests pass it
+
+
+def test_an_lbfgs_step_onto_the_penalty_is_not_taken():
+    """Found 2026-12-24 (a planar optimisation of t_roll: every start ended on a design
+    whose run is not ok, "every start of the optimisation failed"): where the optimum
+    lies at the edge of the region whose loss is finite, the zoom line search fails and
+    optax takes its last trial, onto the penalty. The start now stays at its last point
+    (finite loss, below the cliff) with the status EDGE instead of failing there."""
+    from caterjax.optim.engine import EDGE, minimize_loss
+
+    def loss(z, aux):  # the design optimisation's form: a flat penalty past x = 1
+        return jnp.where(z[0] < 1.0, (z[0] - 3.0) ** 2 + z[1] ** 2, 1e6)
+
+    settings = Settings(optimizer="lbfgs", max_iter=20, progress=False)
+    starts = np.array([[0.0, 0.5], [-2.0, 0.1]])
+    results = minimize_loss(loss, starts, settings, np.zeros((2, 0)), penalty=1e6)
+    for r in results:
+        assert r.status == EDGE, r
+        assert r.z[0] < 1.0 and r.z[0] == pytest.approx(1.0, abs=1e-3)
+        assert r.loss == pytest.approx(float(loss(r.z, None))) and r.loss < 4.2

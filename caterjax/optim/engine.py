@@ -168,6 +168,9 @@ def start_points(transform: Transform, settings: Settings) -> np.ndarray:
     return np.stack(rows)
 
 
+# the status of a start whose next L-BFGS step would land on the penalty (`chunk_runner`)
+EDGE = "stopped: its next step lands where the loss is not finite (the penalty)"
+
 OPTIMIZERS = ("lm", "lbfgs", "adam")
 SCALAR_OPTIMIZERS = ("lbfgs", "adam")  # those that minimise any scalar loss
 
@@ -189,19 +192,26 @@ def make_optimizer(settings: Settings):
     )
 
 
-def chunk_runner(loss_with_aux, opt, settings: Settings):
+def chunk_runner(loss_with_aux, opt, settings: Settings, penalty=math.inf):
     """A jitted, vmapped function advancing every start by `steps` iterations, at most
     `settings.chunk` (one compiled length; the iterations past `steps` change nothing).
     A frozen start (converged, failed, inactive) sees a flat loss, so that its L-BFGS
     line search, whose loop vmap runs as long as any start's, ends at its first trial:
     on sweeps/optimize_crawl.toml a multiplier pass with one of its four starts active
-    ran 30 iterations in 4.8 s, against 21.6 s before (2026-12-23)."""
+    ran 30 iterations in 4.8 s, against 21.6 s before (2026-12-23).
+
+    An L-BFGS step whose line search failed and that lands on a loss >= `penalty` from
+    one below it (optax then takes its last trial, "an unsafe step") is not taken: the
+    start stays where it was and is marked `edge` (returned), frozen for the rest of
+    the chunk. Until 2026-12-24 it was taken, and a design optimisation whose optimum
+    lies at the edge of the designs whose run is ok (a planar t_roll) ended every start
+    there as failed."""
     lbfgs = settings.optimizer == "lbfgs"
 
     def iterate(carry, inputs):
-        z, state, frozen = carry
+        z, state, frozen, edge = carry
         aux, active = inputs
-        still = frozen | ~active
+        still = frozen | ~active | edge
 
         def loss(x):
             # a start that stays put sees a flat loss: zero value and gradient (the
@@ -222,15 +232,19 @@ def chunk_runner(loss_with_aux, opt, settings: Settings):
             value, grad = jax.value_and_grad(loss)(z)
             updates, new_state = opt.update(grad, state, z)
         new_z = optax.apply_updates(z, updates)
-        stay = frozen | ~active | ~jnp.all(jnp.isfinite(new_z))
+        if lbfgs:  # a step from below the penalty onto it (module docstring)
+            landed = optax.tree_utils.tree_get(new_state, "value")
+            edge = edge | (~still & (value < penalty) & (landed >= penalty))
+        stay = frozen | ~active | edge | ~jnp.all(jnp.isfinite(new_z))
         z = jnp.where(stay, z, new_z)
         state = jax.tree.map(lambda a, b: jnp.where(stay, a, b), state, new_state)
-        return (z, state, frozen), None
+        return (z, state, frozen, edge), None
 
     def run(z, state, frozen, aux, steps):
         auxs = jnp.broadcast_to(aux, (settings.chunk, *aux.shape))
         active = jnp.arange(settings.chunk) < steps
-        (z, state, _), _ = jax.lax.scan(iterate, (z, state, frozen), (auxs, active))
+        carry = (z, state, frozen, jnp.asarray(False))
+        (z, state, _, edge), _ = jax.lax.scan(iterate, carry, (auxs, active))
         if lbfgs:
             # the line search keeps value and gradient at the accepted point: reusing
             # them keeps one copy fewer of the simulation in the compiled program
@@ -238,17 +252,17 @@ def chunk_runner(loss_with_aux, opt, settings: Settings):
             grad = optax.tree_utils.tree_get(state, "grad")
         else:
             value, grad = jax.value_and_grad(loss_with_aux)(z, aux)
-        return z, state, value, jnp.linalg.norm(grad)
+        return z, state, value, jnp.linalg.norm(grad), edge
 
     return jax.jit(jax.vmap(run)), jax.jit(jax.vmap(opt.init))
 
 
 @functools.lru_cache(maxsize=4)
-def compiled_runner(loss_with_aux, settings: Settings):
+def compiled_runner(loss_with_aux, settings: Settings, penalty=math.inf):
     """`chunk_runner` for this loss and settings, made once: calls that repeat a search
     with other per-start constants (aux) or from other points reuse its compiled
     programs (design optimisation's multiplier passes)."""
-    return chunk_runner(loss_with_aux, make_optimizer(settings), settings)
+    return chunk_runner(loss_with_aux, make_optimizer(settings), settings, penalty)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -313,13 +327,15 @@ def minimize_loss(
     Stopping rules per start, checked every `settings.chunk` iterations: converged when
     |grad| < gtol, the loss changed by <= ftol (relative) over a chunk, or the loss is
     below `perfect`; failed when the loss or z is not finite or the loss >= `penalty`
-    (then frozen, never poisoning the others); "max_iter" when the budget ran out.
+    (then frozen, never poisoning the others); EDGE when its next L-BFGS step would land
+    on the penalty from below it (`chunk_runner`: it stays at its last point, whose loss
+    is finite); "max_iter" when the budget ran out.
     `settings.progress`, if set, is called with an `Iteration` after each chunk.
     active: None, or (S,) bools: the starts that are False stay where they are (status
     "inactive", 0 iterations), in the same compiled program as the others.
     """
     settings = dataclasses.replace(settings, chunk=min(settings.chunk, settings.max_iter))
-    run, init = compiled_runner(loss, settings)
+    run, init = compiled_runner(loss, settings, penalty)
     z = jnp.asarray(z_starts)
     aux = jnp.zeros((len(z), 0)) if aux is None else jnp.asarray(aux)
     state = init(z)
@@ -336,8 +352,8 @@ def minimize_loss(
         steps = min(settings.chunk, settings.max_iter - done_iter)
         done_iter += steps
         frozen = jnp.asarray(status != "")
-        z, state, value, gnorm = run(z, state, frozen, aux, jnp.full(n, steps))
-        value, gnorm = np.asarray(value), np.asarray(gnorm)
+        z, state, value, gnorm, edge = run(z, state, frozen, aux, jnp.full(n, steps))
+        value, gnorm, edge = np.asarray(value), np.asarray(gnorm), np.asarray(edge)
         for s in range(n):
             if status[s]:
                 continue
@@ -345,6 +361,8 @@ def minimize_loss(
             finite = np.isfinite(value[s]) and np.all(np.isfinite(np.asarray(z[s])))
             if not finite or value[s] >= penalty:
                 status[s] = "failed: non-finite loss"
+            elif edge[s]:
+                status[s] = EDGE
             elif (
                 gnorm[s] < settings.gtol
                 or value[s] < perfect
