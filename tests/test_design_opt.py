@@ -461,3 +461,23 @@ def test_every_top_level_export_has_a_docstring():
 
     missing = [n for n in caterjax.__all__ if not inspect.getdoc(getattr(caterjax, n))]
     assert missing == []
+
+
+def test_a_start_whose_run_is_not_ok_is_refused_naming_why(tmp_path, capsys):
+    """Found 2026-12-24 (a thermal crawl optimisation at dt = 2e-3 s): the start's run
+    failed the step check, but the error said "not finite or the run is not ok
+    (diverged, ran away, never reached)", none of which it was. It now names the
+    check, as a sweep row's status does."""
+    spec = tmp_path / "opt.toml"
+    spec.write_text(
+        '[sweep]\nmodel = "crawl"\npreset = "prototype"\nt_end = 4.0\ndt = 2e-3\n'
+        '[optimize]\nobjective = "cost_of_transport"\nstarts = 1\nmax_iter = 1\n'
+        "[design.V]\nlower = 4.0\nupper = 15.0\n"
+    )
+    assert main(["optimize", str(spec), "--out", str(tmp_path / "out")]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1, err
+    assert "at the starting design {'V': 9.0}" in err
+    assert "(step too large for the stiffest spring" in err, err
+    assert "diverged, ran away" not in err
+    assert not (tmp_path / "out").exists()

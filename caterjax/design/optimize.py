@@ -206,10 +206,15 @@ def _start(spec: OptimizeSpec, evaluate) -> tuple[float, dict]:
     start_metrics, start_flags = jax.tree.map(float, evaluate(jnp.asarray(init)))
     f0 = start_metrics[spec.objective]
     if not (math.isfinite(f0) and start_flags["ok"]):
+        # why, as a sweep row's status says it (until 2026-12-24 "diverged, ran away,
+        # never reached" for every cause: a step check that failed was never named)
+        model = spec.setup.model(spec.setup.n_segments[0])
+        why = metrics.status(model, {k: np.array([v]) for k, v in start_flags.items()})
+        why = why[0] if why[0] != "ok" else metrics.UNDEFINED_NOTE
         raise InputError(
-            f"{spec.objective} = {f0!r} at the starting design {spec.named(init)} is not"
-            " finite or the run is not ok (diverged, ran away, never reached); allowed: a"
-            " starting design where it is defined"
+            f"{spec.objective} = {f0!r} at the starting design {spec.named(init)}: the"
+            f" run is not ok or the objective not finite ({why}); allowed: a starting"
+            " design where it is defined"
         )
     return f0, start_metrics
 
