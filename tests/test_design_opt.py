@@ -312,6 +312,11 @@ BAD = [
     ("n_segments = 3.0\n[design.b]\nupper = 1.0", "sweep.n_segments = 3.0 is not"),
     ("tol = -1.0\n[design.b]\nupper = 1.0", "sweep.tol = -1.0 is not allowed"),
     ("[optimize]\nctol = 1.5\n[design.b]\nupper = 1.0", "optimize.ctol = 1.5 is not"),
+    (  # found 2026-12-24: an Adam-only setting L-BFGS ignores was taken silently
+        "[optimize]\nlearning_rate = 0.1\n[design.b]\nupper = 1.0",
+        "optimize.learning_rate = 0.1 is not allowed: optimize.optimizer = 'lbfgs'"
+        " ignores it; allowed: only with optimizer = 'adam'",
+    ),
     (
         "[sweep.set]\nk_E_hot = 5.0\n[design.k_E_hot]\nupper = 50.0",
         "design.k_E_hot is also fixed in sweep.set; allowed: one of the two",

@@ -110,6 +110,13 @@ class TableReader:
                 f"{self.path('learning_rate')} = {learning_rate!r} is not allowed: it must"
                 " be > 0"
             )
+        if "learning_rate" in self.table and optimizer != "adam":
+            # a value the run ignores is refused (until 2026-12-24 taken silently)
+            self.fail(
+                f"{self.path('learning_rate')} = {learning_rate!r} is not allowed:"
+                f" {self.path('optimizer')} = {optimizer!r} ignores it; allowed: only"
+                " with optimizer = 'adam'"
+            )
         starts = self.get("starts", int, base.starts)
         if starts > MAX_STARTS:
             self.fail(
