@@ -486,3 +486,23 @@ def test_a_start_whose_run_is_not_ok_is_refused_naming_why(tmp_path, capsys):
     assert "(step too large for the stiffest spring" in err, err
     assert "diverged, ran away" not in err
     assert not (tmp_path / "out").exists()
+
+
+def test_a_dimensionless_objective_is_printed_without_a_blank_unit(tmp_path, capsys):
+    """Found 2026-12-24 (a thermal crawl's cost_of_transport, unit ''): the summary read
+    "start 592914 , best 61577.5 ; improvement +531336  (+89.6 %)" and the constraint's
+    "d cost_of_transport / d lower bound +2.25e+11  per m/s"."""
+    spec = tmp_path / "opt.toml"
+    spec.write_text(
+        '[sweep]\nmodel = "crawl"\npreset = "prototype"\nt_end = 4.0\ndt = 1e-3\n'
+        '[optimize]\nobjective = "cost_of_transport"\nstarts = 1\nmax_iter = 2\n'
+        "[design.V]\nlower = 4.0\nupper = 15.0\n"
+        "[constraint.mean_speed]\nlower = 0.001\n"
+    )
+    assert main(["optimize", str(spec), "--out", str(tmp_path / "out")]) == 0
+    out = capsys.readouterr().out
+    summary = next(line for line in out.splitlines() if line.startswith("cost_of_"))
+    assert " ," not in summary and " ;" not in summary and "  " not in summary, summary
+    shadow = next(line for line in out.splitlines() if "constraint mean_speed" in line)
+    assert "d cost_of_transport / d lower bound" in shadow and "  per" not in shadow
+    assert "  (its error" not in out

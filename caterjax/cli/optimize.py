@@ -30,7 +30,9 @@ def run(args) -> int:
     t0 = time.perf_counter()
     spec = load_optimize_spec(args.spec)
     model = spec.setup.model(spec.setup.n_segments[0])
-    unit = metrics.unit(model, spec.objective)
+    # " m/s" after a number, nothing for a dimensionless objective (cost_of_transport:
+    # until 2026-12-24 "start 592914 , best ..." with a space before the comma)
+    unit = f" {metrics.unit(model, spec.objective)}".rstrip()
     out = prepare_out(args.out)
     goal = "maximise" if spec.maximize else "minimise"
     print(f"optimize {args.spec}: {goal} {spec.objective} over {', '.join(spec.names)}")
@@ -55,8 +57,8 @@ def run(args) -> int:
     rel = result.relative_improvement
     shown = f" ({100 * rel:+.1f} %)" if rel is not None else ""
     print(
-        f"{spec.objective}: start {result.start_value:.6g} {unit}, best"
-        f" {result.best_value:.6g} {unit}; improvement {result.improvement:+.6g} {unit}"
+        f"{spec.objective}: start {result.start_value:.6g}{unit}, best"
+        f" {result.best_value:.6g}{unit}; improvement {result.improvement:+.6g}{unit}"
         f"{shown}"
     )
     for i, s in enumerate(result.starts):
@@ -84,14 +86,14 @@ def run(args) -> int:
         f"step error (docs/model.md 8.5): dt {best['dt_used']:.4g} s; err_est start"
         f" {start['err_est']:.3g}, best {best['err_est']:.3g} {coordinate}{tol};"
         f" {spec.objective} start {start['metric_error'][spec.objective]:+.3g}, best"
-        f" {best['metric_error'][spec.objective]:+.3g} {unit} (its error at this step)"
+        f" {best['metric_error'][spec.objective]:+.3g}{unit} (its error at this step)"
     )
     for h in result.constraints:
         state = "holds" if h["holds"] else "VIOLATED"
         if h["holds"] and not h["exactly"]:
             state = f"holds within ctol = {spec.ctol:g} of its bound"
         shadow = "".join(
-            f"; d {spec.objective} / d {side} bound {x:+.3g} {unit} per"
+            f"; d {spec.objective} / d {side} bound {x:+.3g}{unit} per"
             f" {metrics.unit(model, h['metric']) or '1'}"
             for side, x in h["sensitivity"].items()
             if x
