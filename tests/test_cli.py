@@ -102,7 +102,11 @@ def test_the_figure_of_a_run_that_is_not_ok_says_so(tmp_path, monkeypatch):
         (["lift", "--set", "I=0"], "I = 0.0 is not allowed"),
         (["lift", "--set", "phi_s=-1"], "phi_s = -1.0 is not allowed"),
         (["lift", "--set", "n_segments=3"], "n_segments in --set is not allowed for lift"),
-        (["lift", "--set", "L_D_o=0.0005"], "L_D_o = 0.0005 m is not allowed"),
+        # the coil of a thermal lift (an instant one has none: "no effect on this run")
+        (
+            ["lift", "--activation", "thermal", "--set", "L_D_o=0.0005"],
+            "L_D_o = 0.0005 m is not allowed",
+        ),
         (["lift", "--set", "M_max"], "write NAME=VALUE"),
         (["walk"], "invalid choice"),
     ],
