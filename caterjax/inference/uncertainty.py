@@ -238,17 +238,16 @@ def _precision(se: float, value: float, magnitude: float) -> str:
     if abs(value) < 1e-3 * magnitude:
         rel = se / magnitude
         of = f"+-{se:.3g} (1 s.e.) about {value:.3g}, {rel:.2%} of its scale {magnitude:g}"
-        if rel < 0.1:
-            return f"well determined: {of}"
-        if rel < 1.0:
-            return f"weakly determined: {of}"
-        return f"poorly determined: {of}"
-    rel = se / abs(value)
+        well, weak, poor = of, of, of
+    else:
+        rel = se / abs(value)
+        well, weak = f"+-{rel:.2%} (1 s.e.)", f"+-{rel:.0%} (1 s.e.)"
+        poor = f"the 1 s.e. range (+-{rel:.0%}) exceeds it"
     if rel < 0.1:
-        return f"well determined: +-{rel:.2%} (1 s.e.)"
+        return f"well determined: {well}"
     if rel < 1.0:
-        return f"weakly determined: +-{rel:.0%} (1 s.e.)"
-    return f"poorly determined: the 1 s.e. range (+-{rel:.0%}) exceeds it"
+        return f"weakly determined: {weak}"
+    return f"poorly determined: {poor}"
 
 
 def _bound_notes(problem, p_hat) -> dict[str, str]:
