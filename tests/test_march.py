@@ -1,7 +1,7 @@
 """`solvers.march`: the nested loops visit every step once, in order, whatever the
 split of the step count into loops (and with a run-time count of blocks per sample);
-`split` avoids a remainder loop where it can; the coordinates and temperatures are
-summed with compensation."""
+`split` avoids a remainder loop where it can; a monitor folds every step's state, not
+only the saved ones; the coordinates and temperatures are summed with compensation."""
 
 import jax
 import jax.numpy as jnp
@@ -10,7 +10,7 @@ import pytest
 
 import caterjax
 from caterjax import CrawlModel, CrawlParams
-from caterjax.solvers.march import INNER, LENGTHS, march, split
+from caterjax.solvers.march import INNER, LENGTHS, march, monitored, split
 
 
 @pytest.mark.parametrize("n", range(1, 40))
@@ -69,6 +69,27 @@ def test_a_run_time_count_of_blocks_takes_every_step_once_in_order(per_save):
         np.testing.assert_allclose(np.stack(saved, axis=1), expected, rtol=1e-14)
         np.testing.assert_allclose(np.array(final), expected[-1], rtol=1e-14)
     assert run._cache_size() == 1
+
+
+@pytest.mark.parametrize("per_save", [1, 5, 7])
+def test_a_monitor_folds_the_state_after_every_step_not_only_the_saved_ones(per_save):
+    """The fold (sum and max of the step counter's hash) over every step's state equals
+    the plain loop's over all n_saves * per_save states, whatever the save interval;
+    the saved states are those without a monitor."""
+
+    def update(acc, y):
+        return acc[0] + y[1], jnp.maximum(acc[1], jnp.sin(y[1]))
+
+    step, start, state_of = monitored(_record, Y0, lambda y: y, ((0.0, -2.0), update))
+    final, saved = march(
+        step, lambda ks: ks**2, start, 4, per_save, jnp.float64, keep=state_of
+    )
+    expected = _expected(4 * per_save, 1)[:, 1]  # the hash after every step
+    np.testing.assert_allclose(
+        np.array(final[1]), [expected.sum(), np.sin(expected).max()], rtol=1e-13
+    )
+    plain = march(_record, lambda ks: ks**2, Y0, 4, per_save, jnp.float64)[1]
+    np.testing.assert_array_equal(np.stack(saved, axis=1), np.stack(plain, axis=1))
 
 
 def test_temperatures_are_summed_with_compensation_in_float32():

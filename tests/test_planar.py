@@ -7,6 +7,7 @@ Compiled programs are shared through module-scoped fixtures and horizons are sho
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from pathlib import Path
 
@@ -23,6 +24,7 @@ from caterjax.io.programme import load_programme
 from caterjax.models import thermal
 from caterjax.models.planar import PlanarModel, PlanarParams, Programme, inertia, phase
 from caterjax.models.planar.outputs import corner_gaps
+from caterjax.models.planar.programme import roll_programme
 from caterjax.models.trajectory import first_crossing
 
 G = 9.81
@@ -265,6 +267,54 @@ def test_the_figure_says_when_it_shades_only_the_first_phases():
 # The derivatives of this case in every parameter (a phase duration's included) are
 # compared with central differences in tests/test_gradcheck.py.
 CASE = PlanarModel.gradcheck_cases()[0]  # a crawl stroke, then lifting: 0.4 s
+
+
+# An instant design of the roll programme (design 6 of 200 of tests/planar_space.py's
+# instant box, seed 7, its values rounded) whose rolled segment, slammed down by its
+# magnet after a short lift phase, goes 5.33 mm into the floor for a few ms, between the
+# saved samples (measured 2026-12-25: the deepest saved corner -4.61 mm at 5 ms
+# samples, -1.92 mm at 20 ms; of the 200, 2 and 4 were missed so).
+SLAM = {
+    "k_E_hot": 5.079, "k_C_hot": 17.025, "delta_E": 0.1075, "mu": 0.0956,
+    "F_mag": 24.88, "k_L_hot": 280.779, "m": 0.1756, "t_phase": 1.059, "phase_3": 0.4038,
+}  # fmt: skip
+
+
+def test_the_contact_checks_see_every_step_not_only_the_saved_samples():
+    """The "floor" check and the contact counts are folded over every step
+    (`PlanarOutputs.monitor_start`): the slam fails "floor" whatever the save interval,
+    and the record equals the fold over the samples of a run that saves every step.
+    Read from the saved samples alone (a trajectory without Trajectory.monitored) the
+    slam passes at 5 and 20 ms."""
+    model = PlanarModel(2, "instant", roll_programme(2, cycles_before=1, cycles_after=0))
+    params = PlanarParams(**SLAM)
+    runs = {
+        k: caterjax.simulate(model, params, 5.4, 1e-3, save_every=k) for k in (1, 5, 20)
+    }
+    every = runs[1].monitored
+    assert float(every["deepest"]) < -5.2e-3
+    sampled = model.contacts(params, dataclasses.replace(runs[1], monitored=None))
+    for key in every:
+        np.testing.assert_array_equal(np.asarray(sampled[key]), np.asarray(every[key]))
+    for k in (5, 20):
+        run = runs[k]
+        assert not bool(run.checks["floor"]) and not bool(run.ok)
+        assert float(run.monitored["deepest"]) == pytest.approx(
+            float(every["deepest"]), rel=1e-12
+        )
+        only_samples = dataclasses.replace(run, monitored=None)
+        assert bool(model.envelope(params, only_samples)["floor"])
+    estimated = caterjax.simulate(
+        model, params, 5.4, 1e-3, save_every=20, estimate_error=True
+    )  # the run in lockstep with its run at twice the step (solvers.lockstep)
+    assert float(estimated.monitored["deepest"]) == float(runs[20].monitored["deepest"])
+    batch = caterjax.simulate_batch(
+        model, params.replace(m=np.array([0.1756, 0.2])), 5.4, 1e-3, save_every=20
+    )
+    assert [bool(f) for f in batch.checks["floor"]] == [False, True]
+    np.testing.assert_allclose(
+        float(batch.monitored["deepest"][0]), float(every["deepest"]), rtol=1e-9
+    )
 
 
 @pytest.mark.parametrize(

@@ -321,6 +321,22 @@ class Model(abc.ABC):
         `has_implicit_flow`; the default has none."""
         raise NotImplementedError(f"model {self.name!r} has no exact stiff flow")
 
+    # -- between the saved samples ------------------------------------------------------
+    def monitor_start(self, params, state: State):
+        """The start of a fold over every state of a run (`monitor_step`), for what
+        happens between the saved samples (the planar body's impacts, over within a few
+        ms): a pytree of arrays, each of shape (..., *batch) for a state in the
+        (channels, designs) layout. None (the default): nothing is folded, and the
+        run's loop carries nothing more."""
+        return None
+
+    def monitor_step(self, params, acc, state: State):
+        """acc after one more state of the run (the initial state is monitor_start's).
+        The integrator applies it after every step (Trajectory.monitored holds the
+        result); applied to the saved samples instead it gives the same fold at their
+        spacing."""
+        return acc
+
     @abc.abstractmethod
     def observe(self, t, state: State, params) -> dict:
         """Switching signals and activations at one time: name -> (k, *batch)."""

@@ -9,6 +9,7 @@ from __future__ import annotations
 import dataclasses
 import functools
 import math
+from typing import Any
 
 import jax
 import jax.numpy as jnp
@@ -42,6 +43,10 @@ class Trajectory:
              run at twice the step, whatever the save interval), by step doubling
              (`simulate(..., estimate_error=True)`, docs/model.md "Numerics"); NaN
              when not estimated.
+    monitored: the model's fold over every state of the run (`Model.monitor_start`,
+             `Model.monitor_step`), a pytree; None for a model that folds nothing, and
+             for a trajectory not made by the integrator (the model then folds its
+             saved samples).
     """
 
     t: jax.Array
@@ -53,6 +58,7 @@ class Trajectory:
     checks: dict = dataclasses.field(default_factory=dict)
     h: jax.Array = 0.0
     err_est: jax.Array = math.nan
+    monitored: Any = None
 
 
 def displacement(traj: Trajectory):

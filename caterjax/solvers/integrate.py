@@ -77,7 +77,7 @@ def _coarse_error(
     def one(y, k, x):
         return scheme.step(model, params, unpack(x), y, big)
 
-    _, coarse = march_compensated(
+    _, coarse, _ = march_compensated(
         one, inputs, y0, params, blocks, per_block, big.dtype, lambda y: y.q, repeats
     )
     err = _estimate(fine, coarse, ratio, scheme.order, axes)
@@ -135,14 +135,36 @@ def _integrate(
     # a model compared at every step runs its run at 2h in lockstep (and is given no
     # coarse run: `_checked_coarse`)
     lockstep = estimate and model.estimate_every_step
+    # the model's fold over every state, between the samples too (None: none)
+    acc = model.monitor_start(params, y0)
+    monitor = None if acc is None else (acc, functools.partial(model.monitor_step, params))
     if lockstep:
-        y_end, ys, diff = march_with_estimate(
-            model, params, scheme, y0, h, inputs, unpack, n_saves, save_every, substeps
+        y_end, ys, diff, monitored = march_with_estimate(
+            model,
+            params,
+            scheme,
+            y0,
+            h,
+            inputs,
+            unpack,
+            n_saves,
+            save_every,
+            substeps,
+            monitor,
         )
         err = _scaled(diff, 2.0, scheme.order)
     else:
-        y_end, ys = march_compensated(
-            one, inputs, y0, params, n_saves, save_every, h.dtype, lambda y: y, substeps
+        y_end, ys, monitored = march_compensated(
+            one,
+            inputs,
+            y0,
+            params,
+            n_saves,
+            save_every,
+            h.dtype,
+            lambda y: y,
+            substeps,
+            monitor,
         )
     if coarse is not None:  # the run at 2h is given (simulate_batch's `coarse`)
         err = _estimate(ys.q, jnp.moveaxis(coarse, 0, -1)[1:], 2.0, scheme.order, (0, 1))
@@ -156,7 +178,9 @@ def _integrate(
     signals = jax.vmap(lambda ti, yi: model.observe(ti, yi, params))(t, states)
     if not batched:
         finite = bounded_states(*states)
-        traj = Trajectory(t, states.q, states.v, states.T, signals, finite, {}, h, err)
+        traj = Trajectory(
+            t, states.q, states.v, states.T, signals, finite, {}, h, err, monitored
+        )
         return _checked(model, params, traj, finite, estimated)
     # Each design's trajectory is read where it lies, (N+1, k, B), and vmap lays the
     # outputs out designs first: a `reduce` (the sweep's metrics) then never copies the
@@ -169,14 +193,14 @@ def _integrate(
     def wide(a):
         return jnp.broadcast_to(a, a.shape[:2] + (n_designs,))
 
-    def per_design(p, q, v, T, sig, finite, err):
-        traj = Trajectory(t, q, v, T, sig, finite, {}, h, err)
+    def per_design(p, q, v, T, sig, finite, err, monitored):
+        traj = Trajectory(t, q, v, T, sig, finite, {}, h, err, monitored)
         traj = _checked(model, p, traj, finite, estimated)
         return traj if reduce is None else reduce(model, p, traj)
 
     q, v, T = (wide(a) for a in states)
     axes = jax.tree.map(lambda x: 0 if jnp.ndim(x) else None, params)
-    return jax.vmap(per_design, in_axes=(axes, -1, -1, -1, -1, 0, 0))(
+    return jax.vmap(per_design, in_axes=(axes, -1, -1, -1, -1, 0, 0, -1))(
         params,
         q,
         v,
@@ -184,6 +208,7 @@ def _integrate(
         {k: wide(s) for k, s in signals.items()},
         bounded_states(q, v, T, axis=(0, 1)),
         jnp.broadcast_to(err, (n_designs,)),
+        monitored,
     )
 
 

@@ -18,13 +18,32 @@ from __future__ import annotations
 import jax
 import jax.numpy as jnp
 
-from .march import compensated, deviation, drive_inputs, lost_parts, march, tied_to
+from .march import (
+    compensated,
+    deviation,
+    drive_inputs,
+    lost_parts,
+    march,
+    monitored,
+    tied_to,
+)
 
 
 def march_with_estimate(
-    model, params, scheme, y0, h, inputs, unpack, n_saves, save_every, repeats=None
+    model,
+    params,
+    scheme,
+    y0,
+    h,
+    inputs,
+    unpack,
+    n_saves,
+    save_every,
+    repeats=None,
+    monitor=None,
 ):
-    """(final state, saved states, max |q_h - q_2h|) of the run at step h (s) from
+    """(final state, saved states, max |q_h - q_2h|, `monitor`'s final acc or None:
+    `march.monitored`, over the run at h) of the run at step h (s) from
     state y0, saved after each of n_saves blocks of save_every steps (each block
     `repeats` times, a run-time value, when given; `march`), run in lockstep with the
     same model at 2h: after every second step of the finer run (step indices k = 1, 3,
@@ -61,9 +80,20 @@ def march_with_estimate(
         return f, c, diff
 
     lost = lost_parts(y0)
-    start = tied_to(((y0, lost), (y0, lost), jnp.zeros(y0.q.shape[1:], dtype)), params)
-    (f, _, diff), saved = march(
-        step, inputs, start, n_saves, save_every, dtype, lambda c: c[0][0], repeats
+    run, start, state_of = monitored(
+        step,
+        ((y0, lost), (y0, lost), jnp.zeros(y0.q.shape[1:], dtype)),
+        lambda c: c[0][0],
+        monitor,
     )
+    end, saved = march(
+        run, inputs, tied_to(start, params), n_saves, save_every, dtype, state_of, repeats
+    )
+    diff = (end if monitor is None else end[0])[2]
     steps = n_saves * save_every * (1 if repeats is None else repeats)
-    return f[0], saved, jnp.where(steps >= 2, diff, jnp.nan)
+    return (
+        state_of(end),
+        saved,
+        jnp.where(steps >= 2, diff, jnp.nan),
+        None if monitor is None else end[1],
+    )

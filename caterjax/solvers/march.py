@@ -73,23 +73,42 @@ def lost_parts(y0: State):
 
 
 def march_compensated(
-    step, inputs, y0, params, n_saves, per_save, dtype, keep, repeats=None
+    step, inputs, y0, params, n_saves, per_save, dtype, keep, repeats=None, monitor=None
 ):
     """`march` of a scheme's step(y, k, x) -> (state, (dq, dT)) from state y0,
-    `compensated` and with its carry `tied_to` params; returns (final state,
-    keep(state) after each block, stacked)."""
-    start = tied_to((y0, lost_parts(y0)), params)
-    (y_end, _), saved = march(
-        compensated(step),
+    `compensated`, `monitored` by `monitor` (None or (acc, update)) and with its carry
+    `tied_to` params; returns (final state, keep(state) after each block, stacked, the
+    monitor's final acc or None)."""
+    run, start, state_of = monitored(
+        compensated(step), (y0, lost_parts(y0)), lambda c: c[0], monitor
+    )
+    end, saved = march(
+        run,
         inputs,
-        start,
+        tied_to(start, params),
         n_saves,
         per_save,
         dtype,
-        lambda c: keep(c[0]),
+        lambda c: keep(state_of(c)),
         repeats,
     )
-    return y_end, saved
+    return state_of(end), saved, None if monitor is None else end[1]
+
+
+def monitored(step, start, state_of, monitor):
+    """(step, start, state_of) of a loop whose carry also folds `monitor` = (acc,
+    update) over its states: update(acc, state) -> acc after every step, acc that of
+    the initial state; the carry is then (carry, acc). state_of(carry) is the state in
+    a carry. With monitor None, the loop as given."""
+    if monitor is None:
+        return step, start, state_of
+    acc, update = monitor
+
+    def run(carry, k, x):
+        inner = step(carry[0], k, x)
+        return inner, update(carry[1], state_of(inner))
+
+    return run, (start, acc), lambda c: state_of(c[0])
 
 
 def split(n: int) -> tuple[int, int, int]:

@@ -10,9 +10,11 @@ Metrics (one sweep column each; integrals by the trapezoidal rule on the saved s
                              samples), +inf if never
     t_roll (s)               the first of the t_90_i: when a segment passed 90 deg
     contact_losses (-)       corner lift-offs: times a corner's gap above the floor rises
-                             through CONTACT_GAP (1 mm), all corners of all segments
+                             through CONTACT_GAP (1 mm), all corners of all segments,
+                             at every step (`PlanarOutputs.contacts`)
     airborne (-)             times a whole segment left the floor (its lowest corner
-                             rising through CONTACT_GAP): a hop, not a roll
+                             rising through CONTACT_GAP, at every step): a hop, not a
+                             roll
     energy_E<l>, energy_C<l>, energy_L<l> (J)   thermal only: Joule energy of each
                              heater, P_el * integral of its signal dt
     energy (J)               thermal only: their sum
@@ -20,7 +22,8 @@ Metrics (one sweep column each; integrals by the trapezoidal rule on the saved s
                              `moved`) when the centre of mass did not move forward
 
 Envelope checks (Trajectory.checks, so `ok` for simulate, sweeps and fits): grounded
-(nothing airborne), floor (no corner more than PENETRATION_LIMIT into the floor) and,
+(nothing airborne), floor (no corner more than PENETRATION_LIMIT into the floor), both
+at every step, and,
 thermal, temperature (no coil above thermal.TEMPERATURE_LIMIT or below ambient).
 Metric flags: ok (the metrics are finite), moved (thermal), reached (programmes that heat a
 lift tendon: some segment passed 90 deg). The summary of a run that is not ok nulls what
@@ -31,6 +34,7 @@ from __future__ import annotations
 
 import math
 
+import jax
 import jax.numpy as jnp
 import numpy as np
 
@@ -81,9 +85,26 @@ def time_to_tilt(traj, n, i, angle=math.pi / 2):
     return first_crossing(traj.t, jnp.abs(th), jnp.sign(th) * om, angle)
 
 
-def _rises(y, level):
-    """Number of upward crossings of `level` by the samples y (axis 0)."""
-    return jnp.sum((y[:-1] < level) & (y[1:] >= level), axis=0)
+def rising(before, after):
+    """1 where a gap rose through CONTACT_GAP from `before` to `after` (m), else 0."""
+    return ((before < CONTACT_GAP) & (after >= CONTACT_GAP)).astype(after.dtype)
+
+
+def contact_fold(params, acc, q):
+    """The contact record (`PlanarOutputs.monitor_start`) after one more state of
+    coordinates q (3n, *batch), from acc (None: q is the first state)."""
+    n = q.shape[0] // 3
+    gaps = corner_gaps(params, q[n : 2 * n], q[2 * n :])  # (4, n, *batch)
+    deepest = jnp.min(gaps, axis=(0, 1))
+    if acc is None:
+        zero = jnp.zeros_like(gaps)
+        return {"gaps": gaps, "lift_offs": zero, "hops": zero[0], "deepest": deepest}
+    return {
+        "gaps": gaps,
+        "lift_offs": acc["lift_offs"] + rising(acc["gaps"], gaps),
+        "hops": acc["hops"] + rising(jnp.min(acc["gaps"], axis=0), jnp.min(gaps, axis=0)),
+        "deepest": jnp.minimum(acc["deepest"], deepest),
+    }
 
 
 class PlanarOutputs:
@@ -129,14 +150,41 @@ class PlanarOutputs:
     def sweep_overview(self) -> tuple[str, ...]:
         return ("displacement", "t_roll", "peak_angle", "energy", "cost_of_transport")
 
+    def monitor_start(self, params, state):
+        """The contact record, folded over every step of a run (an impact is over
+        within about 10 ms, between the saved samples: on 200 random instant designs
+        of the roll programme at 1 ms steps, 2 went more than PENETRATION_LIMIT into
+        the floor between samples 5 ms apart, 4 between samples 20 ms apart; measured
+        2026-12-25): the corners' gaps above the floor (4, n, *batch) m at the last
+        state, the lift-offs of each corner and the hops of each segment so far (its
+        lowest corner rising through CONTACT_GAP), and the deepest gap (*batch) m."""
+        return contact_fold(params, None, state.q)
+
+    def monitor_step(self, params, acc, state):
+        return contact_fold(params, acc, state.q)
+
+    def contacts(self, params, traj) -> dict:
+        """The contact record of a run (`monitor_start`): over every step of the run
+        (Trajectory.monitored), or over the saved samples of a trajectory that was not
+        made by the integrator."""
+        if traj.monitored is not None:
+            return traj.monitored
+
+        def fold(acc, q):
+            return contact_fold(params, acc, q), None
+
+        return jax.lax.scan(fold, contact_fold(params, None, traj.q[0]), traj.q[1:])[0]
+
     def envelope(self, params, traj) -> dict:
         """Physical: no segment airborne, no corner more than PENETRATION_LIMIT into
-        the floor, in thermal mode every coil between ambient (less
-        thermal.BELOW_AMBIENT) and thermal.TEMPERATURE_LIMIT (the run's samples)."""
-        _, z, th = self._split_q(traj)
-        gaps = corner_gaps(params, z, th)  # (4, N+1, n)
-        airborne = jnp.sum(_rises(jnp.min(gaps, axis=0), CONTACT_GAP))
-        checks = {"grounded": airborne == 0, "floor": jnp.min(gaps) > -PENETRATION_LIMIT}
+        the floor (both at every step: `contacts`), in thermal mode every coil between
+        ambient (less thermal.BELOW_AMBIENT) and thermal.TEMPERATURE_LIMIT (the run's
+        samples)."""
+        record = self.contacts(params, traj)
+        checks = {
+            "grounded": jnp.sum(record["hops"]) == 0,
+            "floor": record["deepest"] > -PENETRATION_LIMIT,
+        }
         if self.n_T:
             checks["temperature"] = thermal.temperatures_physical(params, traj.T)
         return checks
@@ -157,7 +205,7 @@ class PlanarOutputs:
 
     def metrics(self, params, traj):
         n = self.n_segments
-        x, z, th = self._split_q(traj)
+        x, _, th = self._split_q(traj)
         duration = traj.t[-1] - traj.t[0]
         mass = jnp.broadcast_to(jnp.asarray(params.m), (n,))
         disp = x[-1] - x[0]
@@ -169,9 +217,9 @@ class PlanarOutputs:
         peak = jnp.max(jnp.abs(th), axis=0)
         values.update({f"peak_angle_{i + 1}": peak[i] for i in range(n)})
         values.update({f"t_90_{i + 1}": t90[i][0] for i in range(n)})
-        gaps = corner_gaps(params, z, th)  # (4, N+1, n)
-        values["contact_losses"] = jnp.sum(_rises(jnp.moveaxis(gaps, 0, -1), CONTACT_GAP))
-        values["airborne"] = jnp.sum(_rises(jnp.min(gaps, axis=0), CONTACT_GAP))
+        record = self.contacts(params, traj)
+        values["contact_losses"] = jnp.sum(record["lift_offs"])
+        values["airborne"] = jnp.sum(record["hops"])
         flags = {}
         if self.n_T:
             total = 0.0
