@@ -9,7 +9,7 @@ import pytest
 import reference
 
 import caterjax as cj
-from caterjax.models.crawl.outputs import chain_factor
+from caterjax.models.crawl.outputs import STEP_EVIDENCE, chain_factor
 from caterjax.models.crawl.stops import stop_force
 
 NO_STOPS = {"e_max": 1e3, "e_min": -1e3}
@@ -95,11 +95,34 @@ def test_resonant_gait_is_bounded_by_the_stops():
 
 def test_a_stiff_expander_at_the_default_step_is_not_ok():
     # k_E_hot = 1e4 N/m: omega h = 0.32, growth exponent 7.5 > 3; the default step gives
-    # a wrong answer (the converged one is [-0.063, -0.110] m)
+    # a wrong answer (the converged one is [-0.063, -0.110] m), and so does its error
+    # estimate (err_est 2.1 m: beyond STEP_EVIDENCE, which would pass the check)
     traj = cj.simulate(cj.CrawlModel(), cj.CrawlParams(k_E_hot=1e4), 6.0)
     assert not bool(traj.ok) and not bool(traj.checks["step"])
+    estimated = cj.simulate(
+        cj.CrawlModel(), cj.CrawlParams(k_E_hot=1e4), 6.0, estimate_error=True
+    )
+    assert float(estimated.err_est) > 1.0 and not bool(estimated.checks["step"])
     fine = cj.simulate(cj.CrawlModel(), cj.CrawlParams(k_E_hot=1e4), 6.0, 1.25e-4)
     assert bool(fine.checks["step"])
+
+
+def test_an_error_estimate_within_step_evidence_passes_the_step_check():
+    """The prototype preset with five segments for 20 s at the default step: growth
+    exponent 3.13 > STEP_GROWTH, so without an error estimate the run is flagged, yet
+    friction damps the mode: its err_est (3.5e-7 m, measured 2026-12-25) is within
+    STEP_EVIDENCE, the run passes, and its positions are within 1e-6 m of the run at a
+    sixteenth of the step (measured 5.9e-8 m; the run at twice the step, which the
+    estimate compares, would have grown an undamped mode e^21 times more)."""
+    params, activation = cj.CrawlModel.presets()["prototype"]
+    model = cj.CrawlModel(n_segments=5, activation=activation)
+    plain = cj.simulate(model, params, 20.0, save_every=5)
+    assert not bool(plain.checks["step"]) and not bool(plain.ok)
+    traj = cj.simulate(model, params, 20.0, save_every=5, estimate_error=True)
+    assert float(traj.err_est) <= STEP_EVIDENCE
+    assert bool(traj.checks["step"]) and bool(traj.ok)
+    fine = cj.simulate(model, params, 20.0, 1e-3 / 16, save_every=80)
+    np.testing.assert_allclose(np.asarray(traj.q), np.asarray(fine.q), rtol=0, atol=1e-6)
 
 
 @pytest.mark.parametrize("n", range(2, 9))

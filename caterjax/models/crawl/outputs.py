@@ -22,7 +22,16 @@ c = 2 (1 + cos(pi / n)) (`chain_factor`: 2 for two segments, 3 for three, toward
 4). Measured on the default 6 s crawl with a stiff expander (k_E_hot 1e2..1e4 N/m)
 against a 16x finer step: exponents up to 2.4 agree to mm (stick-slip limits them
 there); 7.5 and above are wrong by decimetres to 1e10 m. Friction damps such modes,
-so the check is conservative.
+so the check is conservative. A run whose error was estimated (Trajectory.err_est)
+passes it also when err_est <= STEP_EVIDENCE: the run at twice the step that the
+estimate compares it with grows the same undamped mode by e^(8 G) over its N / 2 steps
+where this run grows it by e^G (G = N (omega h)^4 / 8), so with G > STEP_GROWTH a mode
+that grew in this run differs between the two by at least e^(7 G) - 1 > 1e9 times what
+it grew to here; an estimate within STEP_EVIDENCE shows that friction damped it (the
+prototype preset with five or more segments: G = 3.13-3.54 at the default step,
+err_est 5.9e-11 m, positions 1.0e-11 m from a run at a sixteenth of the step;
+stiff expanders that the check catches, k_E_hot 6.4e3-3e4 N/m, have err_est 1.7-4.6 m;
+measured 2026-12-25).
 
 The SMA elements do work when their stiffness switches, so some stiff, long-stroke
 gaits pump energy into the link's oscillation (parametric resonance): a property of
@@ -46,6 +55,9 @@ STOP_TOLERANCE = 0.02  # m: a link further than this beyond a stop is not physic
 # Largest growth exponent N (omega h)^4 / 8 an undamped mode of the stiffest explicit
 # spring may have over the run's N steps (see the module doc).
 STEP_GROWTH = 3.0
+# m: an error estimate within this passes the step check whatever the growth exponent
+# (the module doc)
+STEP_EVIDENCE = 1e-3
 
 
 def chain_factor(n: int) -> float:
@@ -127,7 +139,9 @@ class CrawlOutputs:
         m_min = jnp.min(jnp.broadcast_to(jnp.asarray(params.m), (n,)))
         omega = jnp.sqrt(chain_factor(n) * jnp.max(k) / m_min)
         growth = traj.t[-1] / traj.h * (omega * traj.h) ** 4 / 8
-        checks = {"stops": within, "step": growth <= STEP_GROWTH}
+        # a NaN err_est (not estimated) compares false: the growth bound alone
+        step = (growth <= STEP_GROWTH) | (traj.err_est <= STEP_EVIDENCE)
+        checks = {"stops": within, "step": step}
         if self.n_T:
             checks["temperature"] = thermal.temperatures_physical(params, traj.T)
         return checks
