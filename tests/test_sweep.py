@@ -291,6 +291,45 @@ def test_resume_after_an_interruption_gives_the_same_table(tmp_path, monkeypatch
     assert main(["sweep", str(spec), "--out", str(part), "--resume"]) == 2
 
 
+def test_an_interrupted_sweep_records_what_it_did(tmp_path, monkeypatch, capsys):
+    """Found 2026-12-25: after Ctrl-C sweep.json listed no run (`runs` = []), so DIR
+    did not show what had been done; and a resume said which chunks it skipped only
+    after computing the others. Now the interrupted run is recorded (`interrupted`),
+    stderr says what is written, and a resume says what it skips before it starts."""
+    spec = _write(tmp_path, SMALL_CRAWL)
+    part = tmp_path / "part"
+    _interrupt_at(monkeypatch, 4)
+    assert main(["sweep", str(spec), "--out", str(part)]) == 130
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err[-2] == (
+        f"sweep: stopped with 3 of 6 chunks written (6 of 12 designs) in {part}/parts;"
+        f" {part}/sweep.json records this run"
+    )
+    info = json.loads((part / "sweep.json").read_text())
+    assert not info["complete"] and len(info["runs"]) == 1
+    run = info["runs"][0]
+    assert run["interrupted"] is True
+    assert (run["chunks_computed"], run["chunks_skipped"], run["designs_computed"]) == (
+        3,
+        0,
+        6,
+    )
+    _interrupt_at(monkeypatch, 0)
+    assert main(["sweep", str(spec), "--out", str(part), "--resume"]) == 0
+    err = capsys.readouterr().err.splitlines()
+    assert err[0] == "sweep: 3 chunk(s) already written, not recomputed"
+    assert err[1].startswith("sweep: chunk 4/6 ")
+    info = json.loads((part / "sweep.json").read_text())
+    assert info["complete"] and [r.get("interrupted") for r in info["runs"]] == [
+        True,
+        None,
+    ]
+    assert (info["runs"][1]["chunks_computed"], info["runs"][1]["chunks_skipped"]) == (
+        3,
+        3,
+    )
+
+
 def test_a_resume_may_change_what_changes_no_row(tmp_path, monkeypatch, capsys):
     """The title, the ranking metric and its sense, the spot check and the memory
     budget change no row of results.csv: a resume that changes them continues (found

@@ -193,6 +193,56 @@ class ChunksSkipped:
         return f"sweep: {where}{self.count} chunk(s) already written, not recomputed"
 
 
+@dataclasses.dataclass(frozen=True)
+class SweepInterrupted:
+    """Progress event: the run was interrupted (Ctrl-C, SIGTERM); what DIR now holds.
+    folder: where the parts and sweep.json are (DIR, or DIR/.next beside a previous
+    complete result)."""
+
+    chunks_written: int  # parts in the folder, this run's and earlier runs'
+    chunks: int
+    designs_written: int
+    designs: int
+    folder: str
+
+    def __str__(self) -> str:
+        return (
+            f"sweep: stopped with {self.chunks_written:,} of {self.chunks:,} chunks"
+            f" written ({self.designs_written:,} of {self.designs:,} designs) in"
+            f" {self.folder}/parts; {self.folder}/sweep.json records this run"
+        )
+
+
+class Tally:
+    """What this process's run has done so far, as sweep.json's run record (also of a
+    run that is interrupted: `record(interrupted=True)`)."""
+
+    def __init__(self, devices, process: tuple[int, int]):
+        self.started = time.strftime("%Y-%m-%dT%H:%M:%S%z")
+        self.t0 = time.perf_counter()
+        self.devices, self.process = devices, process
+        self.computed = self.skipped = self.designs = 0
+        self.steady, self.steady_s, self.refined = 0, 0.0, 0
+
+    def record(self, interrupted: bool = False) -> dict:
+        seconds = time.perf_counter() - self.t0
+        run = {
+            "started": self.started,
+            "seconds": seconds,
+            "chunks_computed": self.computed,
+            "chunks_skipped": self.skipped,
+            "designs_computed": self.designs,
+            "designs_per_s": self.designs / seconds if self.designs else None,
+            "designs_per_s_without_compiling": (
+                self.steady / self.steady_s if self.steady else None
+            ),
+            "designs_refined": self.refined,
+            "devices": [str(d) for d in self.devices],
+            "process": list(self.process),
+        }
+        return {**run, "interrupted": True} if interrupted else run
+
+
 def run_sweep(
     spec: SweepSpec, out=None, *, resume=False, memory_mb=None, progress=None
 ) -> SweepResult:
@@ -277,26 +327,33 @@ def run_sweep(
         write_json(stage / "sweep.json", info)
     if progress and main and notes:
         progress(SweepNotes(notes, info["n_designs"], spec.setup.n_segments))
-    run, texts = _run_chunks(spec, stage, chunks, padded, devices, progress)
-    run = total_record(group.gather("run", run))  # a barrier too: every part is written
+    tally = Tally(devices, (jax.process_index(), jax.process_count()))
     header = to_csv([columns(spec)])
-    if main:
-        table = read_table(header, stage, chunks, texts)
-        info.update(complete=True, best=best_design(spec, table), runs=[*runs, run])
-        t0 = time.perf_counter()
-        try:
-            spot = spot_check(spec, table, spec.spot_check, progress)
-            record = None if spot is None else spot.to_json(unit(spec, "err_est"))
-        except InputError as err:  # the reference is too long a run: the sweep stands
-            record = {"skipped": str(err)}
-        if record is not None:
-            record["seconds"] = time.perf_counter() - t0
-        info["spot_check"] = record
-        if out is not None:
-            info["parquet"] = write_merged(stage, header, chunks, table)
-            write_json(stage / "sweep.json", info)
-            if stage != out:
-                swap(stage, out)
+    try:
+        texts = _run_chunks(spec, stage, chunks, padded, devices, progress, tally)
+        # a barrier too: every part is written
+        run = total_record(group.gather("run", tally.record()))
+        if main:
+            table = read_table(header, stage, chunks, texts)
+            info.update(complete=True, best=best_design(spec, table), runs=[*runs, run])
+            t0 = time.perf_counter()
+            try:
+                spot = spot_check(spec, table, spec.spot_check, progress)
+                record = None if spot is None else spot.to_json(unit(spec, "err_est"))
+            except InputError as err:  # the reference is too long a run: it stands
+                record = {"skipped": str(err)}
+            if record is not None:
+                record["seconds"] = time.perf_counter() - t0
+            info["spot_check"] = record
+            if out is not None:
+                info["parquet"] = write_merged(stage, header, chunks, table)
+                write_json(stage / "sweep.json", info)
+    except KeyboardInterrupt:  # Ctrl-C, or SIGTERM as the command line raises it
+        if out is not None and main:
+            _record_interrupted(info, runs, tally, stage, chunks, progress)
+        raise
+    if out is not None and main and stage != out:
+        swap(stage, out)
     # a barrier too: process 0 gives its answer once DIR holds the merged result
     parquet = group.gather("merged", info["parquet"])[0]
     if not main:  # read from the parts, now in DIR
@@ -304,6 +361,20 @@ def run_sweep(
         best = best_design(spec, table)
         info.update(complete=True, best=best, runs=[*runs, run], parquet=parquet)
     return SweepResult(table, info["best"], info)
+
+
+def _record_interrupted(info, runs, tally, stage, chunks, progress) -> None:
+    """After an interrupt (process 0): sweep.json, still incomplete, records this run
+    so far (`interrupted`: true; in a multi-process run process 0's own counts), so
+    that DIR shows what was done; the `SweepInterrupted` event says what is written.
+    The parts are renamed into place whole, so a part that exists is complete."""
+    record = {**info, "complete": False, "best": None, "spot_check": None}
+    write_json(stage / "sweep.json", {**record, "runs": [*runs, tally.record(True)]})
+    if progress:
+        written = [c for c in chunks if (stage / c.path).exists()]
+        designs = sum(c.stop - c.start for c in chunks)
+        done = sum(c.stop - c.start for c in written)
+        progress(SweepInterrupted(len(written), len(chunks), done, designs, str(stage)))
 
 
 # what _check_alike names a difference between the processes by
@@ -327,19 +398,20 @@ def _check_alike(group: Processes, spec: SweepSpec, resume: bool) -> None:
         )
 
 
-def _run_chunks(spec, out, chunks, padded, devices, progress) -> tuple[dict, list]:
-    """Run this process's chunks not yet written; (run record, CSV rows per chunk)."""
+def _run_chunks(spec, out, chunks, padded, devices, progress, tally: Tally) -> list:
+    """Run this process's chunks not yet written, counting them in `tally`; the CSV
+    rows of each chunk (when out is None; else the parts are written to out)."""
     points = spec.points()
     header = to_csv([columns(spec)])
-    process = (jax.process_index(), jax.process_count())
+    process = tally.process
     mine = [c for c in chunks if c.index % process[1] == process[0]]
+    done = {c.index for c in mine if out is not None and part_done(out / c.path, header, c)}
+    tally.skipped = len(done)
+    if progress and done:  # before the first chunk: the user sees what a resume skips
+        progress(ChunksSkipped(len(done), process))
     programs, texts = {}, []
-    started, t0 = time.strftime("%Y-%m-%dT%H:%M:%S%z"), time.perf_counter()
-    computed = skipped = steady = refined = 0
-    steady_s = 0.0
     for k, c in enumerate(mine, 1):
-        if out is not None and part_done(out / c.path, header, c):
-            skipped += 1
+        if c.index in done:
             continue
         tc = time.perf_counter()
         first = c.n_segments not in programs
@@ -364,7 +436,6 @@ def _run_chunks(spec, out, chunks, padded, devices, progress) -> tuple[dict, lis
             multiple=len(devices),
             first=padded,
         )
-        refined += int(np.sum(values["dt_used"] < 0.75 * spec.setup.dt))
         flags = {**flags, "tol": met, "ok": flags["ok"] & met}
         text = to_csv(chunk_rows(spec, model, c, points, values, flags))
         if out is None:
@@ -373,24 +444,11 @@ def _run_chunks(spec, out, chunks, padded, devices, progress) -> tuple[dict, lis
             with atomic_path(out / c.path) as tmp:
                 tmp.write_text(header + text)
         n, seconds = c.stop - c.start, time.perf_counter() - tc
-        computed += n
+        tally.computed += 1
+        tally.designs += n
+        tally.refined += int(np.sum(values["dt_used"] < 0.75 * spec.setup.dt))
         if not first:
-            steady, steady_s = steady + n, steady_s + seconds
+            tally.steady, tally.steady_s = tally.steady + n, tally.steady_s + seconds
         if progress:
             progress(ChunkDone(k, len(mine), c.n_segments, n, seconds, first, process))
-    if progress and skipped:
-        progress(ChunksSkipped(skipped, process))
-    seconds = time.perf_counter() - t0
-    run = {
-        "started": started,
-        "seconds": seconds,
-        "chunks_computed": len(mine) - skipped,
-        "chunks_skipped": skipped,
-        "designs_computed": computed,
-        "designs_per_s": computed / seconds if computed else None,
-        "designs_per_s_without_compiling": steady / steady_s if steady else None,
-        "designs_refined": refined,
-        "devices": [str(d) for d in devices],
-        "process": list(process),
-    }
-    return run, texts
+    return texts
