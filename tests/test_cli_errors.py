@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import json
 import os
+import signal
 import subprocess
 import sys
 import tempfile
@@ -403,6 +404,37 @@ def test_ctrl_c_is_one_line_and_status_130(tmp_path, capsys, monkeypatch):
     monkeypatch.setattr("caterjax.cli.simulate.simulate", interrupted)
     assert main(["simulate", "lift", "--out", str(tmp_path / "o")]) == 130
     assert _one_line(capsys) == "caterjax: interrupted"
+
+
+def test_sigterm_is_one_line_and_status_143_and_leaves_no_partial_files(
+    tmp_path, capsys, monkeypatch
+):
+    """SIGTERM (kill, a batch system's time limit) stops a command as Ctrl-C does: one
+    line, status 143 (until 2026-12-25 the process died at once, status -15, with no
+    message and a temporary file left where it was writing), the previous outputs kept;
+    the handler is the caller's again afterwards."""
+    out = tmp_path / "o"
+    args = ["simulate", "lift", "--t-end", "1", "--plot"]
+    assert main([*args, "--out", str(out)]) == 0
+    before = _snapshot(out)
+
+    def terminated(*args, **kwargs):
+        os.kill(os.getpid(), signal.SIGTERM)
+
+    monkeypatch.setattr("caterjax.report.figures.plot_run", terminated)
+    capsys.readouterr()
+
+    def callers(signum, frame):  # reached only if main did not handle SIGTERM itself
+        raise RuntimeError("SIGTERM reached the caller's handler")
+
+    previous = signal.signal(signal.SIGTERM, callers)
+    try:
+        assert main([*args, "--set", "M_max=2.5", "--out", str(out)]) == 143
+        assert signal.getsignal(signal.SIGTERM) is callers
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+    assert _one_line(capsys) == "caterjax: terminated (SIGTERM)"
+    assert _snapshot(out) == before
 
 
 def test_ctrl_c_while_writing_leaves_no_mix_of_new_and_old_files(

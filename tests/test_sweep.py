@@ -7,6 +7,7 @@ import dataclasses
 import json
 import math
 import os
+import signal
 import subprocess
 import sys
 import tomllib
@@ -328,6 +329,48 @@ def test_an_interrupted_sweep_records_what_it_did(tmp_path, monkeypatch, capsys)
         3,
         3,
     )
+
+
+def test_sigterm_stops_a_sweep_as_ctrl_c_does(tmp_path):
+    """Found 2026-12-25: SIGTERM (kill, a batch system's time limit) ended a sweep at
+    once, silently, with no record of its run; now it stops as Ctrl-C does, with one
+    line, status 143 (128 + 15), the run recorded, and --resume continues it."""
+    spec = _write(
+        tmp_path,
+        """
+        [sweep]
+        model = "crawl"
+        t_end = 2.0
+        dt = 1e-2
+        memory_mb = 0.03
+        spot_check = 0
+        [vary.k_E_hot]
+        lower = 5.0
+        upper = 30.0
+        num = 4000
+        """,
+    )
+    out = tmp_path / "out"
+    cmd = [sys.executable, "-m", "caterjax.cli", "sweep", str(spec), "--out", str(out)]
+    proc = subprocess.Popen(
+        cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True
+    )
+    try:
+        for line in proc.stderr:  # running: a chunk is written
+            if line.startswith("sweep: chunk 2/"):
+                break
+        proc.send_signal(signal.SIGTERM)
+        rest = proc.stderr.read().strip().splitlines()
+        assert proc.wait(timeout=60) == 143
+    finally:
+        proc.kill()
+    assert rest[-1] == "caterjax: terminated (SIGTERM); resume with --resume"
+    assert rest[-2].startswith("sweep: stopped with ")
+    assert not any("Traceback" in line for line in rest)
+    info = json.loads((out / "sweep.json").read_text())
+    assert not info["complete"] and info["runs"][-1]["interrupted"] is True
+    assert info["runs"][-1]["chunks_computed"] >= 2
+    assert not list(out.glob("**/.*.tmp"))
 
 
 def test_a_resume_may_change_what_changes_no_row(tmp_path, monkeypatch, capsys):

@@ -16,15 +16,19 @@
 Bad input prints one line naming the field, the value and what is allowed, and exits
 with status 2 before anything is compiled or written; so does a file that cannot be read
 or written (the error of the operating system, in one line). Ctrl-C prints one line and
-exits with status 130. The model equations and every
+exits with status 130, SIGTERM (kill, a batch system's time limit) likewise with status
+143. The model equations and every
 parameter: docs/model.md ("Smart material actuation of multi-locomotion robot" is the
 source paper).
 """
 
 from __future__ import annotations
 
+import contextlib
 import os
+import signal
 import sys
+import threading
 from pathlib import Path
 
 from ..errors import InputError
@@ -81,6 +85,31 @@ def _os_error(err: OSError) -> str:
     return f"{where}{err.strerror or err}".replace("\n", " ")
 
 
+class Terminated(KeyboardInterrupt):
+    """SIGTERM, raised in the main thread as Ctrl-C's KeyboardInterrupt is, so that a
+    command stopped by `kill` (or a batch system's time limit) cleans up as after
+    Ctrl-C: temporary files removed, an interrupted sweep's run recorded. Until
+    2026-12-25 SIGTERM ended the process at once, silently, with status 143."""
+
+
+def _terminate(signum, frame):
+    raise Terminated
+
+
+@contextlib.contextmanager
+def _sigterm_raises():
+    """SIGTERM raises `Terminated` while the command runs (main thread only: elsewhere
+    Python cannot set a handler); the previous handler is restored after."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    previous = signal.signal(signal.SIGTERM, _terminate)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+
+
 def main(argv=None) -> int:
     CREATED.clear()
     command = None
@@ -88,7 +117,8 @@ def main(argv=None) -> int:
         args = build_parser().parse_args(argv)
         command = args.command
         configure_jax()
-        status = args.func(args)
+        with _sigterm_raises():
+            status = args.func(args)
     except InputError as err:
         message = f"caterjax: error: {err}"
         status = 2
@@ -109,10 +139,11 @@ def main(argv=None) -> int:
             " steps, designs or trace rows)"
         )
         status = 2
-    except KeyboardInterrupt:
+    except KeyboardInterrupt as err:
         resume = "; resume with --resume" if command == "sweep" else ""
-        message = f"caterjax: interrupted{resume}"
-        status = 130
+        what = "terminated (SIGTERM)" if isinstance(err, Terminated) else "interrupted"
+        message = f"caterjax: {what}{resume}"
+        status = 128 + signal.SIGTERM if isinstance(err, Terminated) else 130
     else:
         CREATED.clear()
         return status
@@ -123,11 +154,12 @@ def main(argv=None) -> int:
 
 def cli() -> None:
     """The `caterjax` program: `main` on sys.argv, exiting with its status. After Ctrl-C
-    the process ends at once (os._exit, once the output is flushed): an interrupt can
-    land while XLA compiles on its own threads, and the interpreter's normal shutdown
-    beside them crashed with a segmentation fault (status 139) instead of 130."""
+    or SIGTERM the process ends at once (os._exit, once the output is flushed): an
+    interrupt can land while XLA compiles on its own threads, and the interpreter's
+    normal shutdown beside them crashed with a segmentation fault (status 139) instead
+    of 130."""
     status = main()
-    if status == 130:
+    if status in (130, 128 + signal.SIGTERM):
         sys.stdout.flush()
         sys.stderr.flush()
         os._exit(status)
