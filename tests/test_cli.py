@@ -108,6 +108,13 @@ def test_the_figure_of_a_run_that_is_not_ok_says_so(tmp_path, monkeypatch):
             "L_D_o = 0.0005 m is not allowed",
         ),
         (["lift", "--set", "M_max"], "write NAME=VALUE"),
+        # the lift's moment is M_max a_L: the shear moduli have no effect (until
+        # 2026-12-25 a thermal lift took them and ran unchanged)
+        (
+            ["lift", "--activation", "thermal", "--set", "G_M=1e9"],
+            "--set G_M is not allowed: it has no effect on this run (the lift's moment",
+        ),
+        (["lift", "--set", "G_A=1e9"], "--set G_A is not allowed: it has no effect"),
         (["walk"], "invalid choice"),
     ],
 )
@@ -142,6 +149,16 @@ def test_params_lists_every_parameter_with_unit_and_range(capsys, model):
         info = cls.params_type.info(name)
         assert name in rows, name
         assert info["allowed"] in rows[name] and (info["unit"] or "-") in rows[name]
+
+
+def test_params_marks_what_a_model_never_uses(capsys):
+    """The lift's G_M, G_A (a coil's stiffness: the lift's moment is M_max a_L) are
+    marked [unused], not [thermal only] (until 2026-12-25: a thermal lift took them)."""
+    assert main(["params", "lift"]) == 0
+    lines = capsys.readouterr().out.splitlines()[3:]
+    rows = {line.split()[0]: line for line in lines if line.strip()}
+    assert rows["G_M"].endswith("[unused]") and rows["G_A"].endswith("[unused]")
+    assert rows["R_s"].endswith("[thermal only]")
 
 
 def test_a_parameter_of_another_model_says_whose_it_is(tmp_path, capsys):

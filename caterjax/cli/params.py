@@ -26,6 +26,7 @@ def lines(model_name: str) -> list[str]:
         info = cls.params_type.info(name)
         note = " [thermal only]" if name in thermal else ""
         note = " [instant only]" if name in instant else note
+        note = " [unused]" if name in thermal and name in instant else note
         out.append(
             f"  {name:<10s} {info['unit'] or '-':<10s} {info['default']:>11.5g}"
             f"  {info['allowed']:<8s} {info['doc']}{note}"

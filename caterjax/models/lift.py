@@ -46,6 +46,12 @@ RATE_LIMIT = 100.0  # rad/s
 # sqrt(k_f / I) h: the floor spring is explicit, its damping c_f implicit (damping
 # ratio ~0.9 at the defaults); the default step gives 0.46 and is accurate to 6e-5 s.
 FLOOR_STEP_LIMIT = 1.0
+# shared thermal constants the lift never reads (its moment is M_max a_L), and why
+STIFFNESS_MODULI = ("G_M", "G_A")
+WHY = (
+    "the lift's moment is M_max times the spring's activation; G_M and G_A give a"
+    " coil's stiffness, which the lift does not use"
+)
 
 
 @parameters
@@ -158,9 +164,15 @@ class LiftModel(Model):
 
     @classmethod
     def inert_parameters(cls, activation: str) -> set[str]:
+        # the lift moment is M_max a_L: the shear moduli, which give a coil's stiffness
+        # (thermal.coil), play no part in either activation (until 2026-12-25 a thermal
+        # run took --set G_M=1e9 and ran unchanged)
         if activation == "instant":
             return thermal_only(cls.params_type.names(), LiftParams.element_prefixes)
-        return set()
+        return set(STIFFNESS_MODULI)
+
+    def unused_parameters(self) -> dict[str, str]:
+        return {**super().unused_parameters(), **dict.fromkeys(STIFFNESS_MODULI, WHY)}
 
     @classmethod
     def column_units(cls) -> dict[str, str]:
