@@ -180,7 +180,9 @@ def test_chunk_size_fits_the_memory_budget_and_the_device_count():
             assert size % devices == 0 and size <= most
             assert count == math.ceil(225 / most)  # no more chunks than the budget needs
             assert count * size - 225 < count * devices  # padding: < devices per chunk
-    assert chunk_size(spec, 4, memory_mb=1e6) == 228  # 225 designs, rounded up to 4s
+    # designs that fit in one chunk: one chunk of all 225 (padded to 228 when run on 4
+    # devices; until 2026-12-25 the size was 228 and the summary said "chunks of 228")
+    assert chunk_size(spec, 4, memory_mb=1e6) == 225
 
 
 def test_metric_samples_every_5ms_integrate_slip_to_the_documented_accuracy():
@@ -241,8 +243,12 @@ def test_the_summary_of_a_one_design_lift_sweep_reads_right(tmp_path, capsys):
         """,
     )
     assert main(["sweep", str(spec), "--out", str(tmp_path / "out")]) == 0
-    out = capsys.readouterr().out
+    out, err = capsys.readouterr()
     assert ": 1 grid design over M_max (" in out
+    # not "chunks of 2" on 2 devices, nor "1 designs in" (found 2026-12-25)
+    assert "; 1 chunk of 1 design on " in out
+    assert "sweep: chunk 1/1 (n_segments 1): 1 design in " in err
+    assert json.loads((tmp_path / "out" / "sweep.json").read_text())["chunk_size"] == 1
     assert "spot check: 1 random ok design re-run" in out
     best = next(line for line in out.splitlines() if line.startswith("best ("))
     assert "design 0: M_max = 2: " in best and "n_segments" not in best
@@ -412,7 +418,7 @@ def test_a_sharded_run_equals_the_unsharded_one(tmp_path):
     )
     assert done.returncode == 0, done.stderr
     info = json.loads((tmp_path / "four" / "sweep.json").read_text())
-    assert len(info["runs"][-1]["devices"]) == 4 and info["chunk_size"] == 8  # 6 padded
+    assert len(info["runs"][-1]["devices"]) == 4 and info["chunk_size"] == 6  # one chunk
     one, four = (read_table(tmp_path / d / "results.csv") for d in ("one", "four"))
     assert one.keys() == four.keys() and one["status"] == four["status"]
     for name in one:

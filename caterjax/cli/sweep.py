@@ -108,6 +108,14 @@ def _reasons(model, table: dict) -> str:
     )
 
 
+def chunks_text(info: dict) -> str:
+    """'1 chunk of 225 designs', '19 chunks of up to 212 designs': how sweep.json's run
+    split its designs (the designs of one chunk, not its padding to the devices)."""
+    count, size = info["chunks"], info["chunk_size"]
+    designs = f"{size:,} design{'s' if size != 1 else ''}"
+    return f"1 chunk of {designs}" if count == 1 else f"{count:,} chunks of up to {designs}"
+
+
 def _progress(event) -> None:
     """The sweep's progress on stderr; its notes on the designs (before the first
     chunk) as `note: ...` lines on stdout, as `simulate` prints a run's."""
@@ -199,8 +207,8 @@ def run(args) -> int:
     n_proc = result.info["processes"]
     where = f" in {n_proc} processes" if n_proc > 1 else ""
     print(
-        f"{n_designs - failed:,} ok, {failed:,} not ok{_reasons(model, table)}; chunks of"
-        f" {result.info['chunk_size']:,} on {len(run_info['devices'])} device(s){where},"
+        f"{n_designs - failed:,} ok, {failed:,} not ok{_reasons(model, table)};"
+        f" {chunks_text(result.info)} on {len(run_info['devices'])} device(s){where},"
         f" {run_info['seconds']:.1f} s{shown}"
     )
     if result.info["spot_check"] is not None:

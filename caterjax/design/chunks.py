@@ -1,6 +1,6 @@
 """How a sweep's designs are split into chunks: the memory one design needs, the chunk
 size (as few equal chunks as the memory budget allows, each a multiple of the device
-count) and the plan of chunks in design order."""
+count, or one chunk of all the designs) and the plan of chunks in design order."""
 
 from __future__ import annotations
 
@@ -31,16 +31,20 @@ def bytes_per_design(spec: SweepSpec, model) -> int:
 
 
 def chunk_size(spec: SweepSpec, n_devices: int, memory_mb: float | None = None) -> int:
-    """Designs per chunk, a multiple of n_devices: the design points split into as few
-    chunks as the memory budget (MB) over the largest model's bytes per design allows,
-    of equal size, so the last chunk's padding is under n_devices designs per chunk (a
-    last chunk filled only to the budget's remainder would cost a full one: measured
-    2026-12-17, 40,000 designs in chunks of 5,586, the last 898 took 3.3 s as the
-    others)."""
+    """Designs per chunk: the design points split into as few chunks as the memory
+    budget (MB) over the largest model's bytes per design allows, of equal size, a
+    multiple of n_devices, so the last chunk's padding is under n_devices designs per
+    chunk (a last chunk filled only to the budget's remainder would cost a full one:
+    measured 2026-12-17, 40,000 designs in chunks of 5,586, the last 898 took 3.3 s as
+    the others). Points that fit in one chunk are one chunk of all of them (padded to
+    the multiple when run: until 2026-12-25 a one-design sweep on 2 devices reported
+    "chunks of 2", and 225 designs "chunks of 228" on 4)."""
     budget = (memory_mb or spec.memory_mb) * 2**20
     per = bytes_per_design(spec, spec.setup.model(max(spec.setup.n_segments)))
     most = max(1, int(budget // per) // n_devices) * n_devices
     count = math.ceil(spec.n_points / most)
+    if count == 1:
+        return spec.n_points
     return math.ceil(math.ceil(spec.n_points / count) / n_devices) * n_devices
 
 

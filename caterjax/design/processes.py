@@ -5,8 +5,9 @@ Multi-process (one machine or many): call jax.distributed.initialize() before th
 JAX computation (the CLI does, with --coordinator/--num-processes/--process-id or
 --distributed) and call run_sweep the same way in every process, with DIR on a
 filesystem they all see. The processes agree on the chunk size (a multiple of every
-process's local device count). Process p runs the chunks whose index is congruent to p
-modulo the process count on its own local devices and writes their parts; when every
+process's local device count, or all the designs in one chunk). Process p runs the
+chunks whose index is congruent to p modulo the process count on its own local devices
+and writes their parts; when every
 process has written its parts, process 0 merges results.csv (and results.parquet) and
 writes sweep.json, whose run record sums the processes' records (their own in
 "processes"); every process returns once the merged table is in place (its table read

@@ -9,7 +9,8 @@ parameters carry the design axis; all others are passed once, unbatched, so work
 depends on them only (the gait signals, when t_phase and w are fixed) is done once per
 step. Designs run in chunks of one size: as few as a memory budget allows, of equal
 size, rounded up to a multiple of the device count (the last chunk is padded, so each
-program compiles once). Every chunk's batched inputs are placed with
+program compiles once; designs that fit in one chunk are one chunk, padded to the
+multiple). Every chunk's batched inputs are placed with
 NamedSharding(Mesh(local devices, ('d',)), P('d')), and XLA partitions the program over
 the devices; with one device this is plain jit.
 
@@ -170,7 +171,8 @@ class ChunkDone:
         return (
             f"sweep: {process_text(self.process)}chunk {self.index}/{self.of}"
             f" (n_segments {self.n_segments}):"
-            f" {self.designs:,} designs in {self.seconds:.2f} s,"
+            f" {self.designs:,} design{'s' if self.designs != 1 else ''} in"
+            f" {self.seconds:.2f} s,"
             f" {rate_text(self.designs / self.seconds)}{note}"
         )
 
