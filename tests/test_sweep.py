@@ -247,7 +247,8 @@ def test_the_summary_of_a_one_design_lift_sweep_reads_right(tmp_path, capsys):
     assert ": 1 grid design over M_max (" in out
     # not "chunks of 2" on 2 devices, nor "1 designs in" (found 2026-12-25)
     assert "; 1 chunk of 1 design on " in out
-    assert "sweep: chunk 1/1 (n_segments 1): 1 design in " in err
+    # nor "(n_segments 1)": the lift has no such option (found 2026-12-25)
+    assert "sweep: chunk 1/1: 1 design in " in err
     assert json.loads((tmp_path / "out" / "sweep.json").read_text())["chunk_size"] == 1
     assert "spot check: 1 random ok design re-run" in out
     best = next(line for line in out.splitlines() if line.startswith("best ("))

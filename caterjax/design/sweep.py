@@ -160,7 +160,7 @@ class ChunkDone:
 
     index: int  # 1-based, of this process's chunks
     of: int
-    n_segments: int
+    n_segments: int | None  # None for a model without that option (the lift)
     designs: int
     seconds: float
     compiling: bool  # the time includes compiling the chunk's program
@@ -168,9 +168,10 @@ class ChunkDone:
 
     def __str__(self) -> str:
         note = " (includes compiling)" if self.compiling else ""
+        # a lift's said "(n_segments 1)", an option it does not have (until 2026-12-25)
+        shown = "" if self.n_segments is None else f" (n_segments {self.n_segments})"
         return (
-            f"sweep: {process_text(self.process)}chunk {self.index}/{self.of}"
-            f" (n_segments {self.n_segments}):"
+            f"sweep: {process_text(self.process)}chunk {self.index}/{self.of}{shown}:"
             f" {self.designs:,} design{'s' if self.designs != 1 else ''} in"
             f" {self.seconds:.2f} s,"
             f" {rate_text(self.designs / self.seconds)}{note}"
@@ -452,5 +453,6 @@ def _run_chunks(spec, out, chunks, padded, devices, progress, tally: Tally) -> l
         if not first:
             tally.steady, tally.steady_s = tally.steady + n, tally.steady_s + seconds
         if progress:
-            progress(ChunkDone(k, len(mine), c.n_segments, n, seconds, first, process))
+            n_seg = c.n_segments if "n_segments" in model.options else None
+            progress(ChunkDone(k, len(mine), n_seg, n, seconds, first, process))
     return texts
