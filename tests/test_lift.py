@@ -234,6 +234,18 @@ def test_the_derived_inertia_is_unchecked_when_traced():
     np.testing.assert_allclose(float(inertia), LiftParams().m * 0.02**2, rtol=1e-15)
 
 
+def test_an_overheated_spring_is_not_told_to_take_a_smaller_step():
+    """sweeps/lift_power.toml from 13 V on: the spring passes 400 degC, a physical
+    limit, not the step's; its note said only "(the heating's step too large ...; use
+    a smaller dt)" (found 2026-12-25). It now names each cause with its remedy."""
+    model = LiftModel("thermal")
+    traj = cj.simulate(model, LiftParams(V=13.0), 10.0)
+    assert float(jnp.max(traj.T)) > 400 and not bool(traj.checks["temperature"])
+    note = model.check_notes()["temperature"]
+    assert note.startswith("the lift spring exceeded 400 degC (too much heating for")
+    assert note.index("use a smaller dt") > note.index("below ambient")
+
+
 def test_a_temperature_below_ambient_is_not_ok():
     """Heating cannot cool an element below ambient. h_c = 2.25e5 W/(m^2 K) (allowed:
     > 0) makes the coil's time constant 2.47 ms, just under the explicit heating's

@@ -36,11 +36,14 @@ def temperatures_physical(params, T):
 
 
 def temperature_note(what: str) -> str:
-    """The "temperature" check's note, `what` naming the elements ("an element")."""
+    """The "temperature" check's note, `what` naming the elements ("an element"): each
+    way to fail it with its own cause (until 2026-12-25 "use a smaller dt" followed
+    both, and a spring overheated by 13 V was told to take a smaller step)."""
     return (
-        f"{what} exceeded {TEMPERATURE_LIMIT:.0f} degC or fell more than"
-        f" {BELOW_AMBIENT:.0f} K below ambient (the heating's step too large for its"
-        " time constant C / G; use a smaller dt)"
+        f"{what} exceeded {TEMPERATURE_LIMIT:.0f} degC (too much heating for a NiTi"
+        " spring, which loses its shape setting above it: less power or a shorter"
+        f" heating) or fell more than {BELOW_AMBIENT:.0f} K below ambient (a step too"
+        " large for the heating's time constant C / G: use a smaller dt)"
     )
 
 
