@@ -136,7 +136,15 @@ def test_minimising_t90_drives_the_moment_to_its_bound(tmp_path, capsys):
     assert doc["start_value"] == pytest.approx(0.9508, abs=1e-3)  # s, at M_max = 1.9 N m
     assert doc["improvement"] == pytest.approx(doc["start_value"] - doc["best_value"])
     assert doc["improvement"] > 0.3  # s
-    assert "improvement" in capsys.readouterr().out
+    out, err = capsys.readouterr()
+    assert "improvement" in out
+    # the progress lines' "best loss" is said before them (found 2026-12-25: a bare
+    # "best loss 0.64" for a t_90 of 0.61 s)
+    start = doc["start_value"]
+    assert err.splitlines()[0] == (
+        f"  optimize: loss = t_90 / {start:.6g} s (the start design's |t_90|)"
+    )
+    assert "best loss" in err.splitlines()[1]
 
 
 @pytest.mark.parametrize(

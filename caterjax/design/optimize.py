@@ -54,6 +54,30 @@ MULTIPLIER_PASSES = 8  # the most searches per start, the multipliers updated be
 PROGRESS = 0.5  # ... while each update at least halves the start's largest excess
 
 
+@dataclasses.dataclass(frozen=True)
+class LossScale:
+    """Progress event, before a search: what its progress lines' "best loss" is (the
+    objective divided by its value at the start design, negated when maximising, plus
+    the constraints' terms). Until 2026-12-25 the lines showed "best loss -8.57288"
+    for a best mean_speed of 0.337 m/s with nothing to read it by."""
+
+    label: str
+    objective: str
+    maximize: bool
+    scale: float  # the start design's |objective|, in its unit (1 if it was 0)
+    unit: str
+    constraints: bool
+
+    def __str__(self) -> str:
+        sign = "-" if self.maximize else ""
+        unit = f" {self.unit}" if self.unit else ""
+        terms = ", plus the constraints' terms" if self.constraints else ""
+        return (
+            f"  {self.label}: loss = {sign}{self.objective} / {self.scale:.6g}{unit}"
+            f" (the start design's |{self.objective}|){terms}"
+        )
+
+
 def _evaluator(spec: OptimizeSpec):
     """Physical design values (p,) -> (metrics, flags) of the run."""
     setup = spec.setup
@@ -146,7 +170,14 @@ def _search(
     constraint in turn)."""
     evaluate = jax.jit(_evaluator(spec))
     f0, start_metrics = _start(spec, evaluate)
-    loss, _ = _loss(spec, transform, abs(f0) or 1.0)
+    scale = abs(f0) or 1.0
+    loss, _ = _loss(spec, transform, scale)
+    if spec.settings.progress:
+        unit = metrics.unit(spec.setup.model(spec.setup.n_segments[0]), spec.objective)
+        progress = LossScale(
+            label, spec.objective, spec.maximize, scale, unit, bool(spec.constraints)
+        )
+        spec.settings.progress(progress)
     n = len(z0)
     z, lam = np.array(z0, dtype=float), np.zeros((n, 2 * len(spec.constraints)))
     if multipliers is not None:
