@@ -151,6 +151,25 @@ def test_params_lists_every_parameter_with_unit_and_range(capsys, model):
         assert info["allowed"] in rows[name] and (info["unit"] or "-") in rows[name]
 
 
+def test_help_says_what_the_tool_does_and_the_choices_with_their_defaults(capsys):
+    """Found 2026-12-25: `caterjax --help` opened with "the only place that sets global
+    JAX configuration" (a developer's note), --preset said "(default: its first)"
+    without naming any, and --dt gave no default."""
+    with pytest.raises(SystemExit) as stop:
+        main(["--help"])
+    assert stop.value.code == 0
+    top = " ".join(capsys.readouterr().out.split())
+    assert "caterjax: simulate a caterpillar-inspired SMA soft robot" in top
+    assert "global JAX configuration" not in top
+    with pytest.raises(SystemExit):
+        main(["simulate", "--help"])
+    text = " ".join(capsys.readouterr().out.split())
+    assert (
+        "paper (instant activation), prototype (thermal activation); default: paper" in text
+    )
+    assert "(default: crawl 0.001, lift 0.005, planar 0.0005" in text
+
+
 def test_params_marks_what_a_model_never_uses(capsys):
     """The lift's G_M, G_A (a coil's stiffness: the lift's moment is M_max a_L) are
     marked [unused], not [thermal only] (until 2026-12-25: a thermal lift took them)."""

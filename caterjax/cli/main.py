@@ -1,4 +1,8 @@
-"""The `caterjax` command line: the only place that sets global JAX configuration.
+"""caterjax: simulate a caterpillar-inspired SMA soft robot (models crawl, lift,
+planar), fit its parameters to measurements, sweep and optimise its design; `caterjax
+COMMAND --help` for each command.
+
+The command line is the only place that sets global JAX configuration.
 
     caterjax simulate MODEL [--preset P] [--activation instant|thermal]
                      [--set NAME=VALUE ...] [--t-end S] [--dt S] [--plot] --out DIR

@@ -12,10 +12,21 @@ from ..solvers.tolerance import MAX_REFINEMENTS, check_tol, next_level
 from .common import parse_assignments, prepare_out, show_notes
 
 
+def _presets_text() -> str:
+    """'paper (instant), prototype (thermal); default: paper': the registered models'
+    presets with their activations, the first the default."""
+    named = {}
+    for name in registry.names():
+        for preset, (_, activation) in registry.get(name).presets().items():
+            named.setdefault(preset, activation)
+    shown = ", ".join(f"{k} ({a} activation)" for k, a in named.items())
+    return f"{shown}; default: {next(iter(named))}"
+
+
 def add_parser(sub) -> None:
     sim = sub.add_parser("simulate", help="simulate one model run")
     sim.add_argument("model", choices=registry.names())
-    sim.add_argument("--preset", help="a preset of the model (default: its first)")
+    sim.add_argument("--preset", help=f"a preset of the model: {_presets_text()}")
     sim.add_argument("--activation", help="instant or thermal (default: the preset's)")
     sim.add_argument(
         "--set",
@@ -35,7 +46,10 @@ def add_parser(sub) -> None:
         default=None,
         help="duration in s (default: the programme's length if played once, else 6)",
     )
-    sim.add_argument("--dt", type=float, default=None, help="largest step in s")
+    steps = ", ".join(f"{n} {registry.get(n).default_dt:g}" for n in registry.names())
+    sim.add_argument(
+        "--dt", type=float, default=None, help=f"largest step in s (default: {steps})"
+    )
     sim.add_argument(
         "--tol",
         type=float,
