@@ -11,7 +11,7 @@ import pytest
 import reference
 
 import caterjax
-from caterjax import CrawlModel, CrawlParams, State
+from caterjax import CrawlModel, CrawlParams, PlanarModel, State
 from caterjax.models.crawl import solve_friction
 from caterjax.solvers import SCHEMES
 
@@ -337,3 +337,21 @@ def test_a_temperature_below_ambient_is_not_ok():
     good = caterjax.simulate(model, CrawlParams(h_c=1.1e6), 3.0)
     assert float(jnp.min(good.T)) > 20.0 - 1e-2
     assert bool(good.checks["temperature"]) and bool(good.ok)
+
+
+def test_a_crawl_that_did_not_move_reads_zero_not_minus_zero():
+    """The paper's thermal crawl (its springs never reach their transition within 6 s)
+    moves 1.7e-13 and -2.7e-14 m; the headline read "0.0000, -0.0000" (found
+    2026-12-25), as the planar body's "moved -0.0000 m"."""
+    summary = {"displacement": [1.6592670353463118e-13, -2.6818928458194802e-14]}
+    assert CrawlModel(activation="thermal").headline(summary) == (
+        "crawl, thermal: displacement per segment (m): 0.0000, 0.0000"
+    )
+    assert CrawlModel().headline({"displacement": [-0.00004, -0.23]}) == (
+        "crawl, instant: displacement per segment (m): 0.0000, -0.2300"
+    )
+    planar = PlanarModel(2, "instant")
+    summary = {"displacement": -3e-15, "t_90_per_segment": [None, None]}
+    assert planar.headline(summary).startswith(
+        "planar, instant: centre of mass moved 0.0000 m"
+    )

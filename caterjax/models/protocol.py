@@ -62,6 +62,12 @@ def run_check_notes(model) -> dict[str, str]:
     }
 
 
+def fixed(x: float, decimals: int = 4) -> str:
+    """x with `decimals` decimals, a value that rounds to zero without a sign: a crawl
+    that did not move (-2.7e-14 m) read "-0.0000" in the headline until 2026-12-25."""
+    return f"{round(x, decimals) + 0.0:.{decimals}f}"
+
+
 def coordinate_unit(model) -> str:
     """The unit of `Trajectory.err_est` for `model`: its coordinates' units joined by
     "/" ("m" for the crawl, "rad" for the lift, "m/rad" for the planar body)."""

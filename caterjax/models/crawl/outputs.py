@@ -47,7 +47,7 @@ import numpy as np
 
 from .. import thermal
 from ..parameters import G_GRAVITY
-from ..protocol import GradCase, Line, MetricInfo, Panel, temperature_panel
+from ..protocol import GradCase, Line, MetricInfo, Panel, fixed, temperature_panel
 from ..trajectory import displacement, integral, mean_speed
 from .stops import stop_contact
 
@@ -160,7 +160,7 @@ class CrawlOutputs:
     def headline(self, summary: dict) -> str:
         # a diverged run's 1e300 m in 4 significant digits, not 300 digits and 4 decimals
         disp = ", ".join(
-            f"{x:.4f}" if abs(x) < 1e6 else f"{x:.4g}"
+            fixed(x) if abs(x) < 1e6 else f"{x:.4g}"
             for x in np.asarray(summary["displacement"]).tolist()
         )
         return f"crawl, {self.activation}: displacement per segment (m): {disp}"

@@ -40,7 +40,16 @@ import numpy as np
 
 from .. import thermal
 from ..parameters import G_GRAVITY
-from ..protocol import GradCase, Line, MetricInfo, Panel, Scene, Spring, temperature_panel
+from ..protocol import (
+    GradCase,
+    Line,
+    MetricInfo,
+    Panel,
+    Scene,
+    Spring,
+    fixed,
+    temperature_panel,
+)
 from ..trajectory import first_crossing, integral
 
 CONTACT_GAP = 1e-3  # m: a corner (or segment) this high above the floor is off it
@@ -297,7 +306,7 @@ class PlanarOutputs:
         shown = (
             "no distance reported (the run is not ok)"
             if moved is None
-            else f"centre of mass moved {moved:.4f} m"
+            else f"centre of mass moved {fixed(moved)} m"
         )
         text = f"planar, {self.activation}: {shown}"
         rolled = [
