@@ -5,12 +5,19 @@ from __future__ import annotations
 
 import json
 import types
+from pathlib import Path
 
 import numpy as np
 import short_phases
 
 from caterjax.inference.numerical_error import ExperimentError, NumericalError
-from caterjax.report.fit_report import numerics_lines, residual_lines, search_hint
+from caterjax.io.recipe import load_recipe
+from caterjax.report.fit_report import (
+    numerics_lines,
+    parameter_lines,
+    residual_lines,
+    search_hint,
+)
 
 
 def _result(*rows):
@@ -137,3 +144,26 @@ def test_a_misfit_without_screening_hints_at_a_local_minimum():
     assert search_hint(result, types.SimpleNamespace(screen=64)) == []
     fits = types.SimpleNamespace(misfit=types.SimpleNamespace(misfit=False), starts=[{}])
     assert search_hint(fits, types.SimpleNamespace(screen=0)) == []
+
+
+def test_the_fitted_values_are_shown_in_their_units():
+    """Found 2026-12-25: 'R_s = 1.62118 +- 0.0148  95% profile [1.592, 1.65]' named no
+    unit (the figures' axes did)."""
+    recipe = Path(__file__).resolve().parents[1] / "fit" / "prototype_lift.toml"
+    problem, _, _ = load_recipe(recipe)
+    result = types.SimpleNamespace(
+        misfit=None,
+        trajectories={},
+        problem=problem,
+        names=("R_s",),
+        params={"R_s": 1.62118},
+        stderr={"R_s": 0.0148},
+        profile={"R_s": (1.592, 1.65)},
+        identifiability=types.SimpleNamespace(verdicts={"R_s": "well"}, directions=[]),
+        noise={},
+    )
+    lines = parameter_lines(result)
+    assert lines[0] == "       R_s = 1.62118 +- 0.0148 Ohm  95% profile [1.592, 1.65] Ohm"
+    result.stderr, result.profile = {"R_s": None}, {}
+    assert parameter_lines(result)[0] == "       R_s = 1.62118 Ohm (not identifiable)"
+    assert problem.unit("R_s") == "Ohm" and problem.unit("nope") == ""

@@ -103,6 +103,7 @@ def test_the_offsets_jacobian_is_the_models_rate(tmp_path):
         tmp_path, "time_offset = { init = 0.0, lower = -0.5, upper = 0.5 }", t_end=2.0
     )
     problem, _, _ = load_recipe(path)
+    assert problem.unit("time_offset.e") == "s" and problem.unit("M_max") == "N m"
     offset = 0.3
     _, J = problem.jacobian(np.array([TRUE_M, offset]))
     fine = cj.simulate(cj.LiftModel(), cj.LiftParams(M_max=TRUE_M), 2.0, dt=5e-4)

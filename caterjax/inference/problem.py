@@ -58,6 +58,17 @@ class Problem:
     def names(self) -> tuple[str, ...]:
         return tuple(f.name for f in self.free)
 
+    def unit(self, name: str) -> str:
+        """The unit of free parameter `name` ("" where it has none): a model
+        parameter's from the first experiment that has it, "s" for a time offset."""
+        if name in self.nuisance:
+            return "s"
+        for e in self.experiments:
+            if name in e.params.names():
+                unit = type(e.params).info(name).get("unit", "")
+                return "" if unit == "1" else unit
+        return ""
+
     @property
     def nuisance(self) -> tuple[str, ...]:
         """Free parameters that are no model's: the trace time offsets."""

@@ -176,11 +176,8 @@ def plot_correlation(result, path) -> None:
 
 
 def _unit(problem, name) -> str:
-    for e in problem.experiments:
-        if name in e.params.names():
-            unit = type(e.params).info(name).get("unit", "")
-            return f" ({unit})" if unit and unit != "1" else ""
-    return ""
+    unit = problem.unit(name)
+    return f" ({unit})" if unit else ""
 
 
 def plot_corner(problem, result, post, path, truth=None) -> None:

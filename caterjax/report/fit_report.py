@@ -144,14 +144,17 @@ def parameter_lines(result: FitResult) -> list[str]:
                 " (see docs/model.md, the physical envelope): do not trust this fit"
             )
     for name in result.names:
+        # in the parameter's unit (until 2026-12-25 none was shown: "R_s = 1.62118 +-
+        # 0.0148")
+        unit = f" {result.problem.unit(name)}".rstrip() if result.problem else ""
         se = result.stderr[name]
-        shown = f"+- {se:.3g}" if se is not None else "(not identifiable)"
+        shown = f" +- {se:.3g}{unit}" if se is not None else f"{unit} (not identifiable)"
         interval = result.profile.get(name)
         prof = ""
         if interval:
             lo, hi = (f"{x:.4g}" if x is not None else "open" for x in interval)
-            prof = f"  95% profile [{lo}, {hi}]"
-        lines.append(f"{name:>10s} = {result.params[name]:.6g} {shown}{prof}")
+            prof = f"  95% profile [{lo}, {hi}]{unit}"
+        lines.append(f"{name:>10s} = {result.params[name]:.6g}{shown}{prof}")
         lines.append(f"{'':>12s}{result.identifiability.verdicts[name]}")
     for name, n in result.noise.items():
         lines.append(
