@@ -94,8 +94,9 @@ def test_cli_prints_the_table_and_exits_0(tmp_path, capsys):
     status = main(
         ["check-grad", "--model", "lift", "--activation", "instant", "--out", str(tmp_path)]
     )
-    out = capsys.readouterr().out
+    out, err = capsys.readouterr()
     assert status == 0
+    assert err.splitlines() == ["check-grad: case 1/1: lift instant ..."]  # progress
     assert "lift instant, d/dp of final angle (rad) + time to 60 deg (s)" in out
     assert "M_max" in out and "DISAGREE" not in out
     # a derivative the differences cannot confirm is marked, and counted

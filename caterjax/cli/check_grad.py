@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import sys
+
 from ..models import registry
 from ..models.protocol import ACTIVATIONS
 from .common import prepare_out
@@ -25,7 +27,11 @@ def run(args) -> int:
     chosen = [c for c in cases() if args.model in ("all", c.model.name)]
     chosen = [c for c in chosen if args.activation in ("all", c.model.activation)]
     report, metrics, bad = {}, {}, 0
-    for case in chosen:
+    for k, case in enumerate(chosen, 1):
+        # a case compiles and runs for up to a minute or more (4.6 min for all six
+        # cold): say which, on stderr, as the other long commands do (until 2026-12-25
+        # nothing showed until its table)
+        print(f"check-grad: case {k}/{len(chosen)}: {case.name} ...", file=sys.stderr)
         rows = check(case)
         report[case.name] = rows
         bad += sum(not r["ok"] for r in rows)
