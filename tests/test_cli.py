@@ -194,3 +194,25 @@ def test_version_is_printed():
     )
     assert proc.returncode == 0
     assert proc.stdout.strip() == f"caterjax {caterjax.__version__}"
+
+
+def test_simulate_notes_an_element_that_never_reached_its_transition(tmp_path, capsys):
+    """Found 2026-12-25: the paper preset in thermal mode moved 1.7e-13 m in 6 s, its
+    expander never warming past 23 degC of its 90 degC transition, and `simulate` said
+    nothing (summary.json's notes empty)."""
+    out = tmp_path / "crawl"
+    assert main(["simulate", "crawl", "--activation", "thermal", "--out", str(out)]) == 0
+    printed = capsys.readouterr().out.splitlines()
+    expected = (
+        "note: an expander (E_) was heated but never reached its transition temperature"
+        " E_T_tr (its largest activation 0.000)"
+    )
+    assert [line for line in printed if line.startswith("note: ")] == [
+        next(line for line in printed if line.startswith(expected))
+    ]
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["ok"] and summary["notes"] == [printed[1][len("note: ") :]]
+    # a spring that switches is not noted
+    lift = ["simulate", "lift", "--preset", "prototype", "--out", str(tmp_path / "lift")]
+    assert main(lift) == 0
+    assert "note:" not in capsys.readouterr().out

@@ -230,7 +230,9 @@ def test_a_diverged_run_is_not_ok_and_reports_no_metrics_read_from_its_states():
     assert summary["cost_of_transport"] is None
     for key in ("displacement", "peak_angle", "t_90"):
         assert summary[f"{key}_per_segment"] == [None, None]
-    assert summary["flags"] == {"ok": False, "moved": None}
+    transitions = {f"transition_{k}": None for k in "ECL"}
+    assert summary["flags"] == {"ok": False, "moved": None, **transitions}
+    assert summary["peak_activation"] == {"E": None, "C": None, "L": None}
     assert summary["energy"] == pytest.approx(float(values["energy"]), rel=1e-15)
     assert summary["energy"] > 0 and summary["energy_per_heater"]["E1"] > 0
     assert model.headline(summary) == (
@@ -380,3 +382,15 @@ def test_an_element_hotter_than_400_degC_or_below_ambient_is_not_ok():
     warm = caterjax.simulate(model, PlanarParams(), 2.5, save_every=20)
     assert bool(warm.checks["temperature"]) and bool(warm.ok)
     assert "temperature" not in caterjax.simulate(PlanarModel(), PlanarParams(), 0.1).checks
+
+
+def test_a_heated_coil_that_never_reaches_its_transition_is_flagged():
+    """The wave gait heats the 2 mm expanders for 1 s phases: they stay below E_T_tr
+    (docs/model.md 5), flagged; the lift tendon, never heated, is not."""
+    model, p = PlanarModel(2, "thermal"), PlanarParams()
+    traj = caterjax.simulate(model, p, 6.0, model.default_dt)
+    summary = model.summary(p, traj)
+    assert summary["flags"]["transition_E"] is False
+    assert summary["flags"]["transition_C"] is True
+    assert summary["flags"]["transition_L"] is True
+    assert summary["peak_activation"]["E"] < 0.5 <= summary["peak_activation"]["C"]

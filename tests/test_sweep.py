@@ -1105,3 +1105,25 @@ def test_a_sweep_over_n_segments_alone_ticks_whole_numbers(monkeypatch, n_segmen
         ticks = [t for t in ax.get_xticks() if low <= t <= high]
         assert ticks and all(float(t).is_integer() for t in ticks), ticks
         assert set(n_segments) <= set(ticks)
+
+
+def test_a_row_notes_an_element_that_never_reached_its_transition(tmp_path, capsys):
+    """A thermal lift at 4 V never warms its spring to L_T_tr: the row is ok (a note,
+    not a fault) and its status says why nothing lifted; at 9 V it does not. The
+    peak_activation_L column (unit '') holds the spring's largest activation."""
+    spec = _write(
+        tmp_path,
+        '[sweep]\nmodel = "lift"\npreset = "prototype"\nt_end = 6.0\n'
+        "[vary.V]\nvalues = [4.0, 9.0]\n",
+    )
+    out = tmp_path / "lift"
+    assert (
+        main(["sweep", str(spec), "--out", str(out)]) == 0 and (out / "sweep.json").exists()
+    )
+    table = read_table(out / "results.csv")
+    assert list(table["ok"]) == [1, 1]
+    note = "the lift spring (L_) was heated but never reached its transition temperature"
+    assert note in table["status"][0] and table["status"][1] == "ok"
+    assert table["peak_activation_L"][0] < 0.5 <= table["peak_activation_L"][1]
+    columns = json.loads((out / "sweep.json").read_text())["columns"]
+    assert {"name": "peak_activation_L", "unit": ""} in columns

@@ -177,3 +177,56 @@ def test_cooling_without_power_is_a_pure_exponential():
     # Second-order step error ~ (T0 - T_amb) (dt/tau)^2 (t/tau) / 6 ~ 8e-8 K (measured
     # 6.5e-8 K at the default step): tolerance 2e-7 K.
     np.testing.assert_allclose(T, exact, rtol=0, atol=2e-7)
+
+
+def test_peak_activation_and_transition_take_only_heated_elements():
+    """Three elements over three samples: the first heated and hot, the second heated
+    and cold, the third never heated (a programme's idle lift tendon) and cold."""
+    heat = jnp.array([[0.0, 0.0, 0.0], [1.0, 1.0, 0.0], [1.0, 1.0, 0.0]])
+    act = jnp.array([[0.0, 0.0, 0.0], [0.4, 0.1, 0.0], [0.9, 0.2, 0.0]])
+    assert float(thermal.peak_activation(heat, act)) == pytest.approx(0.2)
+    assert not bool(thermal.transition_reached(heat, act))
+    hot = act.at[:, 1].multiply(4.0)  # the second reaches 0.8
+    assert float(thermal.peak_activation(heat, hot)) == pytest.approx(0.8)
+    assert bool(thermal.transition_reached(heat, hot))
+    idle = jnp.zeros_like(heat)  # nothing heated: the most activated, and no flag
+    assert float(thermal.peak_activation(idle, act)) == pytest.approx(0.9)
+    assert bool(thermal.transition_reached(idle, act))
+
+
+@pytest.mark.parametrize(
+    "model, params, t_end, flag, reached",
+    [
+        # the paper preset's 2 mm expander warms to 23 degC of its 90 (docs/model.md 5)
+        (
+            caterjax.CrawlModel(activation="thermal"),
+            CrawlParams(),
+            6.0,
+            "transition_E",
+            False,
+        ),
+        (
+            caterjax.CrawlModel(activation="thermal"),
+            CrawlParams(),
+            6.0,
+            "transition_C",
+            True,
+        ),
+        (LiftModel("thermal"), LiftParams(V=4.0), 6.0, "transition_L", False),
+        (LiftModel("thermal"), LiftParams(), 6.0, "transition_L", True),
+    ],
+    ids=["crawl-expander", "crawl-contractor", "lift-4V", "lift-9V"],
+)
+def test_a_heated_element_that_never_reaches_its_transition_is_flagged(
+    model, params, t_end, flag, reached
+):
+    traj = caterjax.simulate(model, params, t_end, model.default_dt)
+    values, flags = model.metrics(params, traj)
+    prefix = flag[-1]
+    peak = float(values[f"peak_activation_{prefix}"])
+    assert bool(flags[flag]) is reached and (peak >= 0.5) is reached
+    assert bool(flags["ok"])  # a note, not a fault
+    assert (
+        f"{prefix}_T_tr (its largest activation {peak:.3f})"
+        in model.flag_notes(values)[flag]
+    )

@@ -124,6 +124,10 @@ def run(args) -> int:
             break
         level = int(next_level(level, err_est, tol, scheme.order, MAX_REFINEMENTS))
     tol_met = tol is None or err_est <= tol
+    if traj.ok:  # the metric flags' notes (a sweep row's), read from the states
+        values, flags = model.metrics(params, traj)
+        said = model.flag_notes({k: float(v) for k, v in values.items()})
+        notes += [note for k, note in said.items() if k in flags and not bool(flags[k])]
     summary = {
         "model": model.name,
         "activation": model.activation,

@@ -46,6 +46,8 @@ RATE_LIMIT = 100.0  # rad/s
 # sqrt(k_f / I) h: the floor spring is explicit, its damping c_f implicit (damping
 # ratio ~0.9 at the defaults); the default step gives 0.46 and is accurate to 6e-5 s.
 FLOOR_STEP_LIMIT = 1.0
+# the lift's one SMA element, for thermal.transition_metrics' names and notes
+SPRING = (("L", "the lift spring"),)
 # shared thermal constants the lift never reads (its moment is M_max a_L), and why
 STIFFNESS_MODULI = ("G_M", "G_A")
 WHY = (
@@ -261,24 +263,36 @@ class LiftModel(Model):
         }
         if self.n_T:
             info["heat_input"] = MetricInfo("J", "heat input")
+            info.update(thermal.transition_info(SPRING))
         return info
 
     def sweep_overview(self) -> tuple[str, ...]:
         return ("t_90", "peak_angle", "heat_input")
 
-    def flag_notes(self) -> dict[str, str]:
-        return {"reached": "90 deg not reached (t_90 = inf)"}
+    def flag_notes(self, values: dict | None = None) -> dict[str, str]:
+        notes = {"reached": "90 deg not reached (t_90 = inf)"}
+        if self.n_T:
+            moment = "its lift moment (M_max a_L)"
+            longer = "a longer t_heat"
+            notes.update(thermal.transition_notes(SPRING, longer, values, moment))
+        return notes
 
     def metrics(self, params, traj):
-        """t_90 (s, +inf if never reached), peak_angle (rad), heat_input (J, thermal)."""
+        """t_90 (s, +inf if never reached), peak_angle (rad); thermal: heat_input (J)
+        and peak_activation_L (-), the spring's largest activation, flagged
+        (`transition_L`) when it was heated but never reached its transition."""
         t90, reached = time_to_angle(traj)
         values = {"t_90": t90, "peak_angle": peak_angle(traj)}
+        flags = {"reached": reached}
         if self.n_T:
             power = thermal.coil(params, "L_").P_el
             values["heat_input"] = power * integral(traj.signals["heater"][:, 0], traj.t)
+            peaks, reached = thermal.transition_metrics(traj.signals, SPRING, "heater")
+            values.update(peaks)
+            flags.update(reached)
         finite = [v for k, v in values.items() if k != "t_90"]
         ok = ~jnp.isnan(t90) & jnp.all(jnp.isfinite(jnp.array(finite)))
-        return values, {"ok": ok, "reached": reached}
+        return values, {"ok": ok, **flags}
 
     def envelope(self, params, traj) -> dict:
         phi, omega = traj.q[:, 0], traj.v[:, 0]

@@ -387,8 +387,11 @@ class Model(abc.ABC):
         name ("slip" for slip_1..slip_n) is shown summed."""
         return ()
 
-    def flag_notes(self) -> dict[str, str]:
-        """Flag name -> the note a sweep row gets when that flag is False."""
+    def flag_notes(self, values: dict | None = None) -> dict[str, str]:
+        """Flag name -> the note a sweep row gets when that flag is False (and
+        `simulate` prints, and lists in summary.json's notes, after a run that is ok).
+        values: one run's metrics (`metrics`, concrete), for notes that quote them
+        (simulate's); None: the notes of any design (a sweep's rows)."""
         return {}
 
     @abc.abstractmethod

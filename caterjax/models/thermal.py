@@ -16,6 +16,7 @@ from typing import NamedTuple
 
 import jax.numpy as jnp
 
+from .protocol import MetricInfo
 from .smoothing import sigmoid
 
 # K: how far below ambient an element's temperature may go. Joule heating and
@@ -25,6 +26,10 @@ from .smoothing import sigmoid
 # runs away downwards, which an upper limit alone does not see.
 BELOW_AMBIENT = 1.0
 TEMPERATURE_LIMIT = 400.0  # degC: above it a NiTi spring loses its shape setting
+# The activation at T = T_tr (sigmoid(0)): an element whose activation never reaches it
+# never got to its transition temperature, and a heater signal above it is "on".
+TRANSITION = 0.5
+HOT_SPRING = "its hot stiffness and stroke"  # what a switched spring gives
 
 
 def temperatures_physical(params, T):
@@ -45,6 +50,83 @@ def temperature_note(what: str) -> str:
         f" heating) or fell more than {BELOW_AMBIENT:.0f} K below ambient (a step too"
         " large for the heating's time constant C / G: use a smaller dt)"
     )
+
+
+def peak_activation(heat, act):
+    """() the largest activation (over the saved samples, axis 0) of the least
+    activated element whose heater was on (heat > TRANSITION at a saved sample), or of
+    the most activated element when none was heated (a programme's idle lift tendon);
+    heat and act (N+1, k), signals and activations of k elements. Below TRANSITION, a
+    heated element never reached its transition temperature (`transition_reached`)."""
+    heated = jnp.max(heat, axis=0) > TRANSITION
+    peaks = jnp.max(act, axis=0)
+    coldest = jnp.min(jnp.where(heated, peaks, jnp.inf))
+    return jnp.where(jnp.any(heated), coldest, jnp.max(peaks))
+
+
+def transition_reached(heat, act):
+    """() bool: every element whose heater was on (heat > TRANSITION at a saved sample)
+    reached its transition temperature at a saved sample (act >= TRANSITION); heat and
+    act (N+1, k) as for `peak_activation`. An element never heated is not expected to."""
+    heated = jnp.max(heat, axis=0) > TRANSITION
+    reached = jnp.max(act, axis=0) >= TRANSITION
+    return jnp.all(reached | ~heated)
+
+
+def transition_note(what: str, prefix: str, longer: str, effect: str, peak=None) -> str:
+    """The note of a False `transition_reached` flag: `what` ("an expander (E_)")
+    names the elements, `prefix` their parameters' prefix ("E_"), `longer` how to heat
+    them longer ("a longer t_phase"), `effect` what the element then does not give
+    ("its hot stiffness and stroke"); `peak` (a number, from one run's
+    `peak_activation`) is shown when given. Found 2026-12-25: a thermal crawl of the
+    paper preset moved 1.7e-13 m in 6 s, its expanders never warming past 23 degC
+    (E_T_tr = 90 degC, time constant C / G about 74 s against 1 s phases), and nothing
+    said so."""
+    shown = "" if peak is None else f" (its largest activation {float(peak):.3f})"
+    return (
+        f"{what} was heated but never reached its transition temperature"
+        f" {prefix}T_tr{shown}: it never switched (activation below {TRANSITION}) to"
+        f" {effect}; heat it longer ({longer}), raise V, or lower R_s or {prefix}T_tr"
+    )
+
+
+def transition_metrics(signals: dict, named: tuple, heater: str = "heat_{}"):
+    """(values, flags) of a thermal run's elements: values "peak_activation_<k>"
+    (`peak_activation`), flags "transition_<k>" (`transition_reached`) for each (k,
+    name) of `named` (("E", "an expander"), ...), from the trajectory's signals
+    "a_<k>" (activations) and heater.format(k) (heater signals), each (N+1, n)."""
+    values, flags = {}, {}
+    for k, _ in named:
+        act, heat = signals[f"a_{k}"], signals[heater.format(k)]
+        values[f"peak_activation_{k}"] = peak_activation(heat, act)
+        flags[f"transition_{k}"] = transition_reached(heat, act)
+    return values, flags
+
+
+def transition_info(named: tuple) -> dict:
+    """The `MetricInfo`s of `transition_metrics`' values; named: (prefix, "an
+    expander") pairs."""
+    return {
+        f"peak_activation_{k}": MetricInfo("", f"peak activation, {what.split()[-1]}s")
+        for k, what in named
+    }
+
+
+def transition_notes(
+    named: tuple, longer: str, values: dict | None, effect: str = HOT_SPRING
+) -> dict:
+    """The flag notes of `transition_metrics`' flags (`transition_note`); named:
+    (prefix, "an expander") pairs; values: one run's metrics, or None."""
+    return {
+        f"transition_{k}": transition_note(
+            f"{what} ({k}_)",
+            f"{k}_",
+            longer,
+            effect,
+            None if values is None else values[f"peak_activation_{k}"],
+        )
+        for k, what in named
+    }
 
 
 class Coil(NamedTuple):

@@ -9,6 +9,11 @@ Metrics (one sweep column each; integrals by the trapezoidal rule on the saved s
     heat_input (J)           thermal only: integral of P_el h(t) dt over all elements
     cost_of_transport (-)    thermal only: heat_input / (M g centre-of-mass travel),
                              NaN (and flagged) when that travel is <= 0
+    peak_activation_E, _C (-)  thermal only: the largest activation reached by the
+                             least activated expander, contractor (`thermal.
+                             peak_activation`); below 0.5 one was heated but never
+                             reached its transition temperature (flagged
+                             `transition_E`, `transition_C`)
 
 A run is not ok (`envelope`) when it diverged, when a link went further than
 STOP_TOLERANCE beyond a stroke stop, when a temperature left its range
@@ -51,6 +56,8 @@ from ..protocol import GradCase, Line, MetricInfo, Panel, fixed, temperature_pan
 from ..trajectory import displacement, integral, mean_speed
 from .stops import stop_contact
 
+# the SMA elements of a link: parameter prefix (without "_") and one of them, named
+ELEMENTS = (("E", "an expander"), ("C", "a contractor"))
 STOP_TOLERANCE = 0.02  # m: a link further than this beyond a stop is not physical
 # Largest growth exponent N (omega h)^4 / 8 an undamped mode of the stiffest explicit
 # spring may have over the run's N steps (see the module doc).
@@ -92,13 +99,17 @@ class CrawlOutputs:
         if self.activation == "thermal":
             info["heat_input"] = MetricInfo("J", "heat input")
             info["cost_of_transport"] = MetricInfo("", "cost of transport")
+            info.update(thermal.transition_info(ELEMENTS))
         return info
 
     def sweep_overview(self) -> tuple[str, ...]:
         return ("mean_speed", "mean_speed_1", "slip", "heat_input", "cost_of_transport")
 
-    def flag_notes(self) -> dict[str, str]:
-        return {"moved": "no forward travel (cost_of_transport undefined)"}
+    def flag_notes(self, values: dict | None = None) -> dict[str, str]:
+        notes = {"moved": "no forward travel (cost_of_transport undefined)"}
+        if self.activation == "thermal":
+            notes.update(thermal.transition_notes(ELEMENTS, "a longer t_phase", values))
+        return notes
 
     def metrics(self, params, traj):
         n = self.n_segments
@@ -124,6 +135,9 @@ class CrawlOutputs:
             values["heat_input"] = heat
             values["cost_of_transport"] = jnp.where(moved, heat / weight, jnp.nan)
             flags["moved"] = moved
+            peaks, reached = thermal.transition_metrics(traj.signals, ELEMENTS)
+            values.update(peaks)
+            flags.update(reached)
         finite = [v for k, v in values.items() if k != "cost_of_transport"]
         flags["ok"] = jnp.all(jnp.isfinite(jnp.array(finite)))
         return values, flags

@@ -20,14 +20,20 @@ Metrics (one sweep column each; integrals by the trapezoidal rule on the saved s
     energy (J)               thermal only: their sum
     cost_of_transport (-)    thermal only: energy / (M g displacement); NaN (flagged
                              `moved`) when the centre of mass did not move forward
+    peak_activation_E, _C, _L (-)  thermal only: the largest activation reached by the
+                             least activated heated expander, contractor, lift tendon
+                             (`thermal.peak_activation`); below 0.5 one was heated but
+                             never reached its transition temperature (flagged
+                             `transition_E`, `_C`, `_L`)
 
 Envelope checks (Trajectory.checks, so `ok` for simulate, sweeps and fits): grounded
 (nothing airborne), floor (no corner more than PENETRATION_LIMIT into the floor), both
 at every step, and,
 thermal, temperature (no coil above thermal.TEMPERATURE_LIMIT or below ambient).
 Metric flags: ok (the metrics are finite), moved (thermal), reached (programmes that heat a
-lift tendon: some segment passed 90 deg). The summary of a run that is not ok nulls what
-is read from its states (`PlanarOutputs.summary`).
+lift tendon: some segment passed 90 deg), transition_E, _C, _L (thermal: every heated
+element of the kind reached its transition temperature). The summary of a run that is
+not ok nulls what is read from its states (`PlanarOutputs.summary`).
 """
 
 from __future__ import annotations
@@ -52,6 +58,8 @@ from ..protocol import (
 )
 from ..trajectory import first_crossing, integral
 
+# the SMA elements of a link: parameter prefix (without "_") and one of them, named
+ELEMENTS = (("E", "an expander"), ("C", "a contractor"), ("L", "a lift tendon"))
 CONTACT_GAP = 1e-3  # m: a corner (or segment) this high above the floor is off it
 
 # The summary lists each played phase and the figure shades it, at most this many: a
@@ -154,6 +162,7 @@ class PlanarOutputs:
                     )
             info["energy"] = MetricInfo("J", "Joule energy, all heaters")
             info["cost_of_transport"] = MetricInfo("", "cost of transport")
+            info.update(thermal.transition_info(ELEMENTS))
         return info
 
     def sweep_overview(self) -> tuple[str, ...]:
@@ -206,10 +215,13 @@ class PlanarOutputs:
             "temperature": thermal.temperature_note("a coil"),
         }
 
-    def flag_notes(self) -> dict[str, str]:
+    def flag_notes(self, values: dict | None = None) -> dict[str, str]:
         notes = {"moved": "no forward travel (cost_of_transport undefined)"}
         if self.lifts_something:
             notes["reached"] = "no segment passed 90 deg (t_roll = inf)"
+        if self.n_T:
+            longer = "a longer t_phase or phase_k"
+            notes.update(thermal.transition_notes(ELEMENTS, longer, values))
         return notes
 
     def metrics(self, params, traj):
@@ -243,6 +255,9 @@ class PlanarOutputs:
             weight = jnp.sum(mass) * G_GRAVITY * jnp.where(moved, travel, 1.0)
             values["cost_of_transport"] = jnp.where(moved, total / weight, jnp.nan)
             flags["moved"] = moved
+            peaks, reached = thermal.transition_metrics(traj.signals, ELEMENTS)
+            values.update(peaks)
+            flags.update(reached)
         skip = {"cost_of_transport", "t_roll"} | {f"t_90_{i + 1}" for i in range(n)}
         finite = [v for k, v in values.items() if k not in skip]
         flags["ok"] = jnp.all(jnp.isfinite(jnp.array(finite)))
@@ -290,6 +305,9 @@ class PlanarOutputs:
                 if k.startswith("energy_")
             }
             out["cost_of_transport"] = of_states(values["cost_of_transport"])
+            out["peak_activation"] = {
+                k: of_states(values[f"peak_activation_{k}"]) for k, _ in ELEMENTS
+            }
         out["flags"] = {k: bool(v) if run_ok else None for k, v in flags.items()}
         out["flags"]["ok"] = run_ok and bool(flags["ok"])
         spans, complete = self._spans(params, float(traj.t[-1]))
