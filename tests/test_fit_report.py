@@ -10,6 +10,7 @@ from pathlib import Path
 import numpy as np
 import short_phases
 
+from caterjax.inference.identify import residual_table
 from caterjax.inference.numerical_error import ExperimentError, NumericalError
 from caterjax.io.recipe import load_recipe
 from caterjax.report.fit_report import (
@@ -25,7 +26,14 @@ def _result(*rows):
 
 
 def _point(z):
-    return {"label": "p", "data": [0.5], "model": [0.6], "sigma": [0.01], "normalized": [z]}
+    return {
+        "label": "p",
+        "unit": "m",
+        "data": [0.5],
+        "model": [0.6],
+        "sigma": [0.01],
+        "normalized": [z],
+    }
 
 
 def test_residuals_fixed_point_then_exponent_in_seven_characters():
@@ -36,7 +44,7 @@ def test_residuals_fixed_point_then_exponent_in_seven_characters():
 
 
 def test_trace_rms_skips_missing_cells_and_does_not_overflow():
-    trace = {"label": "trace", "normalized": np.array([3.0, np.nan, -4.0])}
+    trace = {"label": "trace", "unit": "m", "normalized": np.array([3.0, np.nan, -4.0])}
     assert residual_lines(_result(trace))[1].endswith("rms 3.54")  # sqrt(25 / 2)
     trace["normalized"] = np.array([1e200, -1e200])
     assert residual_lines(_result(trace))[1].endswith("rms 1.0e+200")
@@ -167,3 +175,20 @@ def test_the_fitted_values_are_shown_in_their_units():
     result.stderr, result.profile = {"R_s": None}, {}
     assert parameter_lines(result)[0] == "       R_s = 1.62118 Ohm (not identifiable)"
     assert problem.unit("R_s") == "Ohm" and problem.unit("nope") == ""
+
+
+def test_the_residual_table_names_each_measurement_unit():
+    """Found 2026-12-25: the table's data, model and sigma columns named no unit (a
+    time to 90 deg in s beside a trace in rad and one in degC). The rows (result.json's
+    residuals) carry it, and so do the fitted noise levels."""
+    root = Path(__file__).resolve().parents[1] / "fit"
+    problem, _, _ = load_recipe(root / "joint_lift.toml")
+    rows, _ = residual_table(problem, np.array([f.init for f in problem.free]))
+    assert [row["unit"] for row in rows] == ["s", "s"]
+    lines = residual_lines(_result(*rows))
+    assert lines[0].split()[1:] == ["data", "model", "sigma", "unit", "z"]
+    assert all(line.split()[-2] == "s" for line in lines[1:3])
+    problem, _, _ = load_recipe(root / "synthetic_lift_thermal.toml")
+    rows, _ = residual_table(problem, np.array([f.init for f in problem.free]))
+    assert [row["unit"] for row in rows] == ["rad"]
+    assert residual_lines(_result(*rows))[1].split()[-3:-2] == ["rad"]

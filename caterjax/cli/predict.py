@@ -231,8 +231,9 @@ def gauss_newton_draws(doc, problem, n: int, rng, where) -> np.ndarray:
 
 
 def run(args) -> int:
-    from ..io.files import column_unit, staged, write_table
+    from ..io.files import staged, write_table
     from ..io.recipe import load_recipe
+    from ..models.protocol import column_unit
     from ..report.figures import plt, save
     from ..solvers.integrate import simulate_batch
     from ..solvers.run_limits import check_run

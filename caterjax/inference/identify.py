@@ -74,6 +74,7 @@ def residual_table(problem: Problem, p_hat) -> tuple[list, dict]:
     _, _, reached, saved, predictions = problem.evaluate(p_hat)
     trajs = problem.trajectories_every_step(p_hat, saved)
     found = dict(zip(problem.events, np.asarray(reached), strict=True))
+    experiments = {e.name: e for e in problem.experiments}
     rows = []
     for m, prediction in zip(problem.measurements, predictions, strict=True):
         model = np.asarray(prediction, dtype=float)
@@ -83,6 +84,7 @@ def residual_table(problem: Problem, p_hat) -> tuple[list, dict]:
             "experiment": m.experiment,
             "type": m.kind,
             "column": m.column,
+            "unit": m.unit(experiments[m.experiment]),  # of data, model and sigma
             "data": data,
             "model": model,
             "sigma": sigma,
@@ -357,13 +359,15 @@ def _finish(problem, settings, p_hat, results, transform, refits):
                 "n": len(m.values),
                 "column": m.column,
                 "experiment": m.experiment,
+                "unit": row["unit"],  # of value and stderr: the column's
             }
-            for m in problem.measurements
+            for m, row in zip(problem.measurements, rows, strict=True)
             if getattr(m, "sigma_fit", False)
         },
         downweighted=[
             {
                 "label": row["label"],
+                "unit": row["unit"],  # of data and model
                 "time": float(row["times"][i]),
                 "data": float(row["data"][i]),
                 "model": float(row["model"][i]),

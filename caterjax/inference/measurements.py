@@ -22,7 +22,7 @@ import numpy as np
 
 from ..errors import InputError, closest, require_finite
 from ..models.parameters import ParamSet
-from ..models.protocol import Model
+from ..models.protocol import Model, column_unit
 from ..models.trajectory import Trajectory, first_crossing, sample_at
 from ..solvers.integrate import simulate
 from ..solvers.run_limits import saved_samples
@@ -302,6 +302,10 @@ class TraceMeasurement:
         """The model times read (s), or None when they move (a fitted time offset)."""
         return None if self.offset is not None else self.times
 
+    def unit(self, exp: Experiment) -> str:
+        """The unit of the data, values and sigma: the column's ("m", "rad", "degC")."""
+        return column_unit(exp.model, self.column)
+
     def validate(self, exp: Experiment) -> None:
         column(exp.model, _empty(exp.model), self.column)
         if self.offset is None:
@@ -348,6 +352,10 @@ class EventTime:
         """None: the crossing is located between any two saved samples."""
         return None
 
+    def unit(self, exp: Experiment) -> str:
+        """The unit of the value and sigma: a time, s."""
+        return "s"
+
     def validate(self, exp: Experiment) -> None:
         cols = exp.model.columns()["q"]
         if self.column not in cols:
@@ -389,6 +397,10 @@ class PointValue:
     def sample_times(self):
         """The one model time read (s)."""
         return [self.time]
+
+    def unit(self, exp: Experiment) -> str:
+        """The unit of the value and sigma: the column's ("m", "rad", "degC")."""
+        return column_unit(exp.model, self.column)
 
     def validate(self, exp: Experiment) -> None:
         column(exp.model, _empty(exp.model), self.column)

@@ -11,12 +11,13 @@ import contextlib
 import json
 import math
 import os
-import re
 import shutil
 import tempfile
 from pathlib import Path
 
 import numpy as np
+
+from ..models.protocol import column_unit
 
 
 @contextlib.contextmanager
@@ -120,16 +121,6 @@ def trajectory_columns(model, traj) -> dict:
         for i, name in enumerate(names[field]):
             columns[name] = values[:, i]
     return columns
-
-
-def column_unit(model, name: str) -> str:
-    """The unit of trajectory column `name` of `model` (its `column_units()` pattern;
-    '<i>' is a 1-based index); "1" if no pattern matches."""
-    for pattern, unit in model.column_units().items():
-        regex = re.escape(pattern).replace(re.escape("<i>"), "[1-9][0-9]*")
-        if re.fullmatch(regex, name):
-            return unit
-    return "1"
 
 
 def trajectory_table(model, traj) -> dict:

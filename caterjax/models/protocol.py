@@ -75,6 +75,16 @@ def coordinate_unit(model) -> str:
     return "/".join(sorted({model.column_units().get(c, "") for c in units}))
 
 
+def column_unit(model, name: str) -> str:
+    """The unit of trajectory column `name` of `model` (its `column_units()` pattern;
+    '<i>' is a 1-based index); "1" if no pattern matches."""
+    for pattern, unit in model.column_units().items():
+        regex = re.escape(pattern).replace(re.escape("<i>"), "[1-9][0-9]*")
+        if re.fullmatch(regex, name):
+            return unit
+    return "1"
+
+
 def unused_problem(model, name: str, field: str) -> str | None:
     """The one rule for a parameter a run is given (--set, a recipe's `set`, a sweep's
     [vary] and [sweep.set], an optimisation's [design]): the message refusing `name`

@@ -97,15 +97,17 @@ def _z(value: float) -> str:
 
 def residual_lines(result: FitResult) -> list[str]:
     """The residual table printed to the terminal, one line per measurement."""
-    lines = [f"{'measurement':58s} {'data':>11s} {'model':>11s} {'sigma':>9s} {'z':>7s}"]
+    head = f"{'measurement':58s} {'data':>11s} {'model':>11s} {'sigma':>9s} {'unit':6s}"
+    lines = [f"{head} {'z':>7s}"]
     for row in result.residuals:
         z = row["normalized"]
         label = row["label"][:58]
+        unit = row["unit"] or "-"  # of data, model and sigma; z is in sigmas
         if len(z) == 1:
             note = "" if row.get("reached", True) else "  (not reached)"
             lines.append(
                 f"{label:58s} {row['data'][0]:11.5g} {row['model'][0]:11.5g}"
-                f" {row['sigma'][0]:9.3g} {_z(z[0])}{note}"
+                f" {row['sigma'][0]:9.3g} {unit:6s} {_z(z[0])}{note}"
             )
         else:
             # over the values present (a missing cell's z is nan), scaled: z**2 may
@@ -115,7 +117,9 @@ def residual_lines(result: FitResult) -> list[str]:
             rms = big
             if 0 < big < np.inf:
                 rms = big * float(np.sqrt(np.mean((z / big) ** 2)))
-            lines.append(f"{label:58s} {'':>11s} {'':>11s} {'':>9s} rms {_z(rms).strip()}")
+            lines.append(
+                f"{label:58s} {'':>11s} {'':>11s} {'':>9s} {unit:6s} rms {_z(rms).strip()}"
+            )
     missing = sum(row.get("missing", 0) for row in result.residuals)
     if missing:
         lines.append(f"{missing} missing value(s) (empty cells) skipped")
@@ -127,7 +131,8 @@ def residual_lines(result: FitResult) -> list[str]:
         for d in result.downweighted:
             lines.append(
                 f"  {d['label'][:44]:44s} t = {d['time']:9.4g} s data {d['data']:11.5g}"
-                f" model {d['model']:11.5g} z {_z(d['normalized'])} w {d['weight']:.2f}"
+                f" model {d['model']:11.5g} {d['unit'] or '-'} z {_z(d['normalized'])}"
+                f" w {d['weight']:.2f}"
             )
     lines.append(f"chi^2 = {result.chi2:.4g} with {result.dof} degree(s) of freedom")
     return lines
@@ -158,8 +163,8 @@ def parameter_lines(result: FitResult) -> list[str]:
         lines.append(f"{'':>12s}{result.identifiability.verdicts[name]}")
     for name, n in result.noise.items():
         lines.append(
-            f"{name:>10s} = {n['value']:.6g} +- {n['stderr']:.3g} (fitted noise level,"
-            f" {n['n']} points)"
+            f"{name:>10s} = {n['value']:.6g} +- {n['stderr']:.3g} {n['unit']} (fitted"
+            f" noise level, {n['n']} points)"
         )
     for d in result.identifiability.directions:
         lines.append(f"  direction (s = {d['singular_value']:.3g}): {d['text']}")
