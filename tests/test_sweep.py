@@ -338,25 +338,26 @@ def test_an_interrupted_sweep_records_what_it_did(tmp_path, monkeypatch, capsys)
     )
 
 
+# a sweep of 4,000 crawl designs in small chunks: running long enough to be stopped
+LONG_CRAWL = """
+[sweep]
+model = "crawl"
+t_end = 2.0
+dt = 1e-2
+memory_mb = 0.03
+spot_check = 0
+[vary.k_E_hot]
+lower = 5.0
+upper = 30.0
+num = 4000
+"""
+
+
 def test_sigterm_stops_a_sweep_as_ctrl_c_does(tmp_path):
     """Found 2026-12-25: SIGTERM (kill, a batch system's time limit) ended a sweep at
     once, silently, with no record of its run; now it stops as Ctrl-C does, with one
     line, status 143 (128 + 15), the run recorded, and --resume continues it."""
-    spec = _write(
-        tmp_path,
-        """
-        [sweep]
-        model = "crawl"
-        t_end = 2.0
-        dt = 1e-2
-        memory_mb = 0.03
-        spot_check = 0
-        [vary.k_E_hot]
-        lower = 5.0
-        upper = 30.0
-        num = 4000
-        """,
-    )
+    spec = _write(tmp_path, LONG_CRAWL)
     out = tmp_path / "out"
     cmd = [sys.executable, "-m", "caterjax.cli", "sweep", str(spec), "--out", str(out)]
     proc = subprocess.Popen(
@@ -1127,3 +1128,26 @@ def test_a_row_notes_an_element_that_never_reached_its_transition(tmp_path, caps
     assert table["peak_activation_L"][0] < 0.5 <= table["peak_activation_L"][1]
     columns = json.loads((out / "sweep.json").read_text())["columns"]
     assert {"name": "peak_activation_L", "unit": ""} in columns
+
+
+def test_a_broken_pipe_stops_a_sweep_with_its_run_recorded(tmp_path):
+    """Found 2026-12-25: `caterjax sweep SPEC --out DIR 2>&1 | head -1` ended the sweep
+    at its next progress line with status 141 and sweep.json holding no record of the
+    run (`runs` = []), unlike Ctrl-C and SIGTERM. Now the run is recorded as
+    interrupted, no temporary file is left, and --resume continues it."""
+    spec = _write(tmp_path, LONG_CRAWL)
+    out = tmp_path / "out"
+    cmd = [sys.executable, "-m", "caterjax.cli", "sweep", str(spec), "--out", str(out)]
+    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    try:
+        for line in proc.stderr:  # running: a chunk is written
+            if line.startswith(b"sweep: chunk 2/"):
+                break
+        proc.stderr.close()  # the reader goes away: the next progress line breaks
+        assert proc.wait(timeout=120) == 128 + signal.SIGPIPE
+    finally:
+        proc.kill()
+    info = json.loads((out / "sweep.json").read_text())
+    assert not info["complete"] and info["runs"][-1]["interrupted"] is True
+    assert info["runs"][-1]["chunks_computed"] >= 2
+    assert not list(out.glob("**/.*.tmp"))

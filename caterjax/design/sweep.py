@@ -198,9 +198,9 @@ class ChunksSkipped:
 
 @dataclasses.dataclass(frozen=True)
 class SweepInterrupted:
-    """Progress event: the run was interrupted (Ctrl-C, SIGTERM); what DIR now holds.
-    folder: where the parts and sweep.json are (DIR, or DIR/.next beside a previous
-    complete result)."""
+    """Progress event: the run was interrupted (Ctrl-C, SIGTERM, a broken pipe); what
+    DIR now holds. folder: where the parts and sweep.json are (DIR, or DIR/.next beside
+    a previous complete result)."""
 
     chunks_written: int  # parts in the folder, this run's and earlier runs'
     chunks: int
@@ -351,7 +351,10 @@ def run_sweep(
             if out is not None:
                 info["parquet"] = write_merged(stage, header, chunks, table)
                 write_json(stage / "sweep.json", info)
-    except KeyboardInterrupt:  # Ctrl-C, or SIGTERM as the command line raises it
+    # Ctrl-C, SIGTERM as the command line raises it, or a progress callback whose
+    # reader went away (`caterjax sweep ... 2>&1 | head -1`: until 2026-12-25 that
+    # left sweep.json with no record of the run)
+    except (KeyboardInterrupt, BrokenPipeError):
         if out is not None and main:
             _record_interrupted(info, runs, tally, stage, chunks, progress)
         raise
@@ -373,7 +376,7 @@ def _record_interrupted(info, runs, tally, stage, chunks, progress) -> None:
     The parts are renamed into place whole, so a part that exists is complete."""
     record = {**info, "complete": False, "best": None, "spot_check": None}
     write_json(stage / "sweep.json", {**record, "runs": [*runs, tally.record(True)]})
-    if progress:
+    if progress:  # last: after a broken pipe this line may raise one again
         written = [c for c in chunks if (stage / c.path).exists()]
         designs = sum(c.stop - c.start for c in chunks)
         done = sum(c.stop - c.start for c in written)
