@@ -138,6 +138,13 @@ def test_minimising_t90_drives_the_moment_to_its_bound(tmp_path, capsys):
     assert doc["improvement"] > 0.3  # s
     out, err = capsys.readouterr()
     assert "improvement" in out
+    # the design table and the starts in their units (found 2026-12-25: none was shown,
+    # "M_max  1.9  2.5", "start 0: t_90 = 0.61, converged")
+    lines = out.splitlines()
+    assert lines[1].split() == ["parameter", "start", "best", "unit"]
+    assert lines[2].split()[0] == "M_max" and lines[2].split()[-2:] == ["N", "m"]
+    best = doc["starts"][0]["objective"]
+    assert f"  start 0: t_90 = {best:.6g} s, " in out
     # the progress lines' "best loss" is said before them (found 2026-12-25: a bare
     # "best loss 0.64" for a t_90 of 0.61 s)
     start = doc["start_value"]
@@ -216,7 +223,9 @@ def test_an_active_constraint_is_met_on_its_bound_by_the_multipliers(
     assert held["sensitivity"][other] is None  # s per J
     assert held["sensitivity"][side] == pytest.approx(slope * v_star / 200.0, rel=1e-3)
     shown = f"d t_90 / d {side} bound {held['sensitivity'][side]:+.3g} s per J"
-    assert shown in capsys.readouterr().out
+    printed = capsys.readouterr().out
+    assert shown in printed
+    assert f": {held['value']:.6g} J (holds" in printed  # the value in its unit
 
 
 def test_an_infeasible_bound_stops_the_multiplier_passes_and_is_reported():

@@ -51,9 +51,11 @@ def run(args) -> int:
         seconds=seconds,
     )
     write_json(out / "optimize.json", document)
-    print(f"{'parameter':>12s} {'start':>12s} {'best':>12s}")
+    # each parameter in its unit (until 2026-12-25 none: "V  8  9.33716")
+    print(f"{'parameter':>12s} {'start':>12s} {'best':>12s}  unit")
     for name in spec.names:
-        print(f"{name:>12s} {result.start[name]:12.6g} {result.best[name]:12.6g}")
+        shown = spec.setup.params_type.info(name)["unit"]
+        print(f"{name:>12s} {result.start[name]:12.6g} {result.best[name]:12.6g}  {shown}")
     rel = result.relative_improvement
     shown = f" ({100 * rel:+.1f} %)" if rel is not None else ""
     print(
@@ -66,14 +68,15 @@ def run(args) -> int:
         # a failed start (objective NaN) is infeasible too, but violates no constraint
         violates = not s["feasible"] and math.isfinite(s["objective"])
         print(
-            f"  start {i}: {spec.objective} = {s['objective']:.6g}, {s['status']},"
+            f"  start {i}: {spec.objective} = {s['objective']:.6g}"
+            f"{unit if math.isfinite(s['objective']) else ''}, {s['status']},"
             f" {s['iterations']} iterations{passes}"
             f"{', violates a constraint' if violates else ''}"
         )
     for r in result.refits:
         print(
             f"  refit from the best ({r['reason']}): {spec.objective} ="
-            f" {r['objective']:.6g}, {r['status']}, {r['iterations']} iterations"
+            f" {r['objective']:.6g}{unit}, {r['status']}, {r['iterations']} iterations"
         )
     start, best = result.accuracy["start"], result.accuracy["best"]
     coordinate = coordinate_unit(model)
@@ -98,7 +101,8 @@ def run(args) -> int:
             for side, x in h["sensitivity"].items()
             if x
         )
-        print(f"  constraint {h['constraint']}: {h['value']:.6g} ({state}){shadow}")
+        held = f" {metrics.unit(model, h['metric'])}".rstrip()
+        print(f"  constraint {h['constraint']}: {h['value']:.6g}{held} ({state}){shadow}")
     show_notes(result.notes)
     print(f"wrote {out}/optimize.json ({seconds:.1f} s)")
     return 0
