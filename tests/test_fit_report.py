@@ -16,6 +16,7 @@ from caterjax.io.recipe import load_recipe
 from caterjax.report.fit_report import (
     numerics_lines,
     parameter_lines,
+    posterior_lines,
     residual_lines,
     search_hint,
 )
@@ -192,3 +193,22 @@ def test_the_residual_table_names_each_measurement_unit():
     rows, _ = residual_table(problem, np.array([f.init for f in problem.free]))
     assert [row["unit"] for row in rows] == ["rad"]
     assert residual_lines(_result(*rows))[1].split()[-3:-2] == ["rad"]
+
+
+def test_the_posterior_table_names_each_parameter_unit():
+    """Found 2026-12-25: the posterior's mean, sd and quantiles named no unit."""
+    problem, _, _ = load_recipe(
+        Path(__file__).resolve().parents[1] / "fit" / "prototype_lift.toml"
+    )
+    q = {"mean": 1.62, "sd": 0.015, "q2.5": 1.59, "q50": 1.62, "q97.5": 1.65}
+    post = types.SimpleNamespace(
+        settings=types.SimpleNamespace(method="nuts", chains=4, samples=100, warmup=50),
+        divergences=0,
+        seconds=1.0,
+        names=("R_s",),
+        summary={"R_s": {**q, "rhat": 1.0, "ess_bulk": 400.0}},
+        sigma_scale=1.0,
+        comparison={"R_s": {"note": "agree"}},
+    )
+    lines = posterior_lines(post, problem)
+    assert lines[1].split()[-1] == "unit" and lines[2].split()[-1] == "Ohm"

@@ -79,7 +79,7 @@ def run(args) -> int:
     lines = parameter_lines(result) + [""] + residual_lines(result)
     lines += [""] + numerics_lines(result)
     if post is not None:
-        lines += [""] + posterior_lines(post)
+        lines += [""] + posterior_lines(post, result.problem or problem)
     for line in lines:
         print(line)
     show_notes(document["notes"])  # at the fitted values (Problem.run_notes)

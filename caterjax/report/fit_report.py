@@ -233,20 +233,25 @@ def numerics_lines(result: FitResult) -> list[str]:
     return lines
 
 
-def posterior_lines(post) -> list[str]:
-    """The posterior's table: one line per parameter, then the interval checks."""
+def posterior_lines(post, problem=None) -> list[str]:
+    """The posterior's table: one line per parameter, its mean, sd and quantiles in the
+    parameter's unit (`Problem.unit`; the last column, empty without a problem), then
+    the interval checks."""
     s = post.settings
     lines = [
         f"posterior ({s.method}, {s.chains} chains x {s.samples} draws after {s.warmup}"
         f" warmup; {post.divergences} divergent; {post.seconds:.1f} s)",
         f"{'':>10s}   {'mean':>10s} {'sd':>9s} {'2.5%':>10s} {'50%':>10s} {'97.5%':>10s}"
-        f" {'R-hat':>6s} {'ESS':>6s}",
+        f" {'R-hat':>6s} {'ESS':>6s}  unit",
     ]
     for name in post.names:
         q = post.summary[name]
+        # until 2026-12-25 no unit: "delta_E  0.079905  0.000102 ..."
+        unit = problem.unit(name) if problem is not None else ""
         lines.append(
             f"{name:>10s}   {q['mean']:10.5g} {q['sd']:9.3g} {q['q2.5']:10.5g}"
             f" {q['q50']:10.5g} {q['q97.5']:10.5g} {q['rhat']:6.3f} {q['ess_bulk']:6.0f}"
+            f"  {unit}".rstrip()
         )
     if post.sigma_scale != 1.0:
         lines.append(
