@@ -892,15 +892,19 @@ def test_a_random_sweep_figure_projects_every_design(monkeypatch, tmp_path):
     assert "all delta_E" in title
 
 
-def test_a_float32_sweep_that_misses_tol_says_why_and_what_meets_it(tmp_path, capsys):
+def test_a_float32_sweep_that_misses_tol_says_why_and_how_to_tell(tmp_path, capsys):
     """A tolerance below what dt/16 reaches: every design is flagged, the summary counts
-    them under their reason, and in float32 it says float64 is the way to meet tol."""
+    them under their reason, and in float32 it says that its rounding may be why and
+    how to tell, not that float64 meets tol (found 2026-12-25: it said so, here at
+    tol = 1e-12, which float64 misses too)."""
     spec = _write(tmp_path, FLOAT32_CRAWL.replace("t_end = 2.0", "t_end = 0.2\ndt = 1e-2"))
     args = ["sweep", str(spec), "--out", str(tmp_path / "o"), "--tol", "1e-12"]
     assert main([*args, "--dtype", "float32"]) == 0
     out = capsys.readouterr().out
     assert "0 ok, 6 not ok (6: the error estimate exceeds tol at the smallest" in out
     assert "float32's rounding can keep a design's estimate above tol" in out
+    assert "rerun in float64 (--dtype float64) to tell" in out
+    assert "float64 meets it" not in out
     assert "no design is ok (their reasons are in results.csv, column status)" in out
 
 

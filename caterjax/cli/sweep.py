@@ -214,9 +214,13 @@ def run(args) -> int:
     if result.info["spot_check"] is not None:
         print(spot_summary(result.info["spot_check"]))
     if missed and spec.dtype == "float32":
+        # a possible cause, not a finding: until 2026-12-25 this said "float64 meets
+        # it", which crawl_gait_timing.toml --tol 1e-4 refutes (its two resonant
+        # designs miss tol at dt/8 in float64 too, err_est 3.3e-4 m)
         print(
-            "float32's rounding can keep a design's estimate above tol at every step;"
-            " float64 meets it (sweeps/README.md, Throughput)"
+            "float32's rounding can keep a design's estimate above tol at every step"
+            " (sweeps/README.md, Throughput): rerun in float64 (--dtype float64) to"
+            " tell that from a run that the halvings did not resolve"
         )
     best = result.best
     if best is None:
