@@ -275,6 +275,16 @@ SHIFTED_TRACE = (
             ("[[measurement]]", SHIFTED_TRACE + "[[measurement]]"),
             ["measurement[1] has no time_offset, but measurement[0], a trace"],
         ),
+        (  # found 2026-12-25: "missing field 'measurement[0].experiment'", no choices
+            (
+                "[[measurement]]",
+                '[[experiment]]\nname = "f"\nmodel = "lift"\nt_end = 2.0\n[[measurement]]',
+            ),
+            [
+                "missing field 'measurement[0].experiment': a recipe with 2 experiments"
+                " names the measurement's; allowed: e, f"
+            ],
+        ),
     ],
 )
 def test_recipe_errors(tmp_path, capsys, change, expected):

@@ -208,8 +208,14 @@ def read_measurement(
             f" {', '.join(MEASUREMENT_KEYS)}"
         )
     r = TableReader(recipe, where, table, MEASUREMENT_KEYS[kind])
-    default_exp = next(iter(experiments)) if len(experiments) == 1 else ...
-    exp_name = r.get("experiment", str, default_exp)
+    if len(experiments) > 1 and "experiment" not in table:
+        # until 2026-12-25 "missing field 'measurement[0].experiment'", no choices
+        r.fail(
+            f"missing field {r.path('experiment')!r}: a recipe with"
+            f" {len(experiments)} experiments names the measurement's; allowed:"
+            f" {', '.join(experiments)}"
+        )
+    exp_name = r.get("experiment", str, next(iter(experiments), None))
     if exp_name not in experiments:
         r.fail(
             f"{r.path('experiment')} = {exp_name!r} is not defined"
