@@ -388,3 +388,15 @@ def test_the_durations_program_does_not_grow_with_the_phases_played():
     assert few == many
     np.testing.assert_allclose(np.asarray(long), np.tile([0.7, 0.5], 200))
     np.testing.assert_allclose(np.asarray(short), [0.7, 0.5])
+
+
+def test_t_phase_is_a_factor_and_phase_k_a_duration_in_s():
+    """Found 2026-12-25: `caterjax params planar` gave t_phase the unit s, as it gave
+    phase_k, but phase k lasts t_phase * phase_k: with t_phase = 2 and phase_3 = 4.5 s
+    the third phase of crawl_lift_roll.toml lasts 9 s, so t_phase is a factor."""
+    assert PlanarParams.info("t_phase")["unit"] == "-"
+    assert PlanarParams.info("phase_3")["unit"] == "s"
+    path = Path(__file__).resolve().parents[1] / "programmes" / "crawl_lift_roll.toml"
+    durations = [0.0, 0.0, 4.5] + [0.0] * 9
+    played = load_programme(path).played_durations(2.0, durations)
+    assert float(played[6]) == pytest.approx(9.0)  # the lift: block 1 plays phases 1-2 x3

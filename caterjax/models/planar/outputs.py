@@ -63,7 +63,7 @@ ELEMENTS = (("E", "an expander"), ("C", "a contractor"), ("L", "a lift tendon"))
 CONTACT_GAP = 1e-3  # m: a corner (or segment) this high above the floor is off it
 
 # The summary lists each played phase and the figure shades it, at most this many: a
-# periodic programme with a tiny t_phase (1e-300 s is allowed) plays astronomically
+# periodic programme with a tiny t_phase (1e-300 is allowed) plays astronomically
 # many within t_end, and listing them all ran out of memory (found 2026-12-18 by
 # tests/test_cli_errors.py).
 MAX_SPANS = 1000

@@ -70,7 +70,12 @@ class PlanarParams(LinkParams):
     k_n: float = param(1e4, "N/m", POSITIVE, "floor stiffness per corner")
     s_n: float = param(1e-4, "m", POSITIVE, "floor smoothing length")
     c_n: float = param(40.0, "N s/m", NONNEG, "floor damping per corner")
-    t_phase: float = param(1.0, "s", POSITIVE, "programme time unit: scales every phase")
+    # a factor, not a time: phase k lasts t_phase * d_k seconds, d_k (s) its phase_k
+    # or the file's duration (until 2026-12-25 its unit read "s", so that phase_3 = 4.5
+    # s with t_phase = 2 "s" lasted 9 s, no product of the two units)
+    t_phase: float = param(
+        1.0, "-", POSITIVE, "programme time factor: scales every phase's duration"
+    )
     phase_1: float = _phase(1)
     phase_2: float = _phase(2)
     phase_3: float = _phase(3)
