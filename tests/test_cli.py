@@ -168,6 +168,12 @@ def test_help_says_what_the_tool_does_and_the_choices_with_their_defaults(capsys
         "paper (instant activation), prototype (thermal activation); default: paper" in text
     )
     assert "(default: crawl 0.001, lift 0.005, planar 0.0005" in text
+    # each command's --help says what it does (found 2026-12-25: only the top one did)
+    for command, said in (("compare", "compare two recipes' models on the same data"),
+                          ("simulate", "simulate one model run")):  # fmt: skip
+        with pytest.raises(SystemExit):
+            main([command, "--help"])
+        assert said in " ".join(capsys.readouterr().out.split())
 
 
 def test_params_marks_what_a_model_never_uses(capsys):

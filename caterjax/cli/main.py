@@ -43,12 +43,25 @@ from .common import CREATED, Parser, remove_created
 COMMANDS = (simulate, params, fit, compare, predict, sweep, optimize, check_grad)
 
 
+class Described:
+    """The subcommands' `add_parser`, each command's --help opening with its one-line
+    help (until 2026-12-25 only `caterjax --help` said what a command does: `caterjax
+    compare --help` began with its usage and two bare RECIPE arguments)."""
+
+    def __init__(self, sub):
+        self.sub = sub
+
+    def add_parser(self, name, **kwargs):
+        kwargs.setdefault("description", kwargs.get("help"))
+        return self.sub.add_parser(name, **kwargs)
+
+
 def build_parser() -> Parser:
     parser = Parser(prog="caterjax", description=__doc__.split("\n\n")[0])
     parser.add_argument("--version", action="version", version=f"caterjax {version()}")
     sub = parser.add_subparsers(dest="command", required=True, parser_class=Parser)
     for command in COMMANDS:
-        command.add_parser(sub)
+        command.add_parser(Described(sub))
     return parser
 
 
