@@ -230,3 +230,19 @@ def test_a_heated_element_that_never_reaches_its_transition_is_flagged(
         f"{prefix}_T_tr (its largest activation {peak:.3f})"
         in model.flag_notes(values)[flag]
     )
+
+
+@pytest.mark.parametrize(
+    "model, params, levels",
+    [
+        (caterjax.CrawlModel(activation="thermal"), CrawlParams(), {"E": 90.0, "C": 65.0}),
+        (LiftModel("thermal"), LiftParams(L_T_tr=70.0), {"L": 70.0}),
+    ],
+    ids=["crawl", "lift"],
+)
+def test_the_temperature_panel_marks_each_transition_temperature(model, params, levels):
+    """Found 2026-12-25: the figure of a thermal crawl whose expander stayed at 23 degC
+    did not show that its transition lies at 90 degC."""
+    traj = caterjax.simulate(model, params, 0.2, model.default_dt)
+    (panel,) = [p for p in model.panels(params, traj) if p.ylabel == "temperature (°C)"]
+    assert panel.hlines == tuple((T, f"{k}_T_tr = {T:g} °C") for k, T in levels.items())

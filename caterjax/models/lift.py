@@ -365,7 +365,10 @@ class LiftModel(Model):
         ]
         if self.n_T:
             temps = (Line("T_L", np.asarray(traj.T)[:, 0]),)
-            panels.append(Panel("Lift spring temperature", "temperature (°C)", temps))
+            levels = thermal.transition_levels(params, SPRING)
+            panels.append(
+                Panel("Lift spring temperature", "temperature (°C)", temps, hlines=levels)
+            )
         return panels
 
     @classmethod

@@ -188,11 +188,12 @@ class Scene:
     title: str = ""
 
 
-def temperature_panel(model, traj, title: str) -> Panel:
-    """A panel of every element temperature of a thermal run (degC), by column name."""
+def temperature_panel(model, traj, title: str, levels: tuple = ()) -> Panel:
+    """A panel of every element temperature of a thermal run (degC), by column name;
+    levels: (degC, label) reference lines (the elements' transition temperatures)."""
     temps = traj.T
     lines = tuple(Line(name, temps[:, i]) for i, name in enumerate(model.columns()["T"]))
-    return Panel(title, "temperature (°C)", lines)
+    return Panel(title, "temperature (°C)", lines, hlines=tuple(levels))
 
 
 @dataclasses.dataclass(frozen=True)

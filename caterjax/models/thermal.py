@@ -103,6 +103,14 @@ def transition_metrics(signals: dict, named: tuple, heater: str = "heat_{}"):
     return values, flags
 
 
+def transition_levels(params, named: tuple) -> tuple:
+    """((T_tr, label), ...) of the elements `named` ((prefix, name) pairs), degC, for a
+    temperature panel's reference lines: a figure shows how far a spring that never
+    switched stayed below its transition (the paper crawl's expander: 23 of 90 degC)."""
+    levels = {k: float(getattr(params, f"{k}_T_tr")) for k, _ in named}
+    return tuple((T, f"{k}_T_tr = {T:g} °C") for k, T in levels.items())
+
+
 def transition_info(named: tuple) -> dict:
     """The `MetricInfo`s of `transition_metrics`' values; named: (prefix, "an
     expander") pairs."""

@@ -205,7 +205,9 @@ class CrawlOutputs:
             lines = tuple(Line(f"segment {i + 1}", values[:, i]) for i in range(n))
             panels.append(Panel(title, label, lines))
         if self.n_T:
-            panels.append(temperature_panel(self, traj, "E. SMA element temperatures"))
+            levels = thermal.transition_levels(params, ELEMENTS)
+            title = "E. SMA element temperatures"
+            panels.append(temperature_panel(self, traj, title, levels))
         return panels
 
     @classmethod

@@ -422,7 +422,9 @@ class PlanarOutputs:
             )
         )
         if self.n_T:
-            panels.append(temperature_panel(self, traj, "E. SMA element temperatures"))
+            levels = thermal.transition_levels(params, ELEMENTS)
+            title = "E. SMA element temperatures"
+            panels.append(temperature_panel(self, traj, title, levels))
         return panels
 
     def scene(self, params, traj, frame_times) -> Scene:
