@@ -140,18 +140,9 @@ def _integrate(
     monitor = None if acc is None else (acc, functools.partial(model.monitor_step, params))
     if lockstep:
         y_end, ys, diff, monitored = march_with_estimate(
-            model,
-            params,
-            scheme,
-            y0,
-            h,
-            inputs,
-            unpack,
-            n_saves,
-            save_every,
-            substeps,
-            monitor,
-        )
+            model, params, scheme, y0, h, inputs, unpack, n_saves, save_every,
+            repeats=substeps, monitor=monitor,
+        )  # fmt: skip
         err = _scaled(diff, 2.0, scheme.order)
     else:
         y_end, ys, monitored = march_compensated(
