@@ -244,7 +244,10 @@ def assert_hessian_matches_gradient_differences(f, x0):
     """jax.hessian(f)(x0) against central differences of jax.grad(f) at a relative
     step of 1e-6 per coordinate, to rtol 1e-5."""
     grad = jax.jit(jax.grad(f))
-    hessian = np.asarray(jax.hessian(f)(x0))
+    # jitted: one program; called as it is, jax.hessian runs the transform op by op
+    # around simulate's jitted run and compiles about 55 small programs besides (the
+    # planar case 25.8 -> 18.6 s, 2026-12-25; the crawl's unchanged)
+    hessian = np.asarray(jax.jit(jax.hessian(f))(x0))
     steps = 1e-6 * np.abs(np.asarray(x0))
     columns = [
         (grad(x0.at[j].add(s)) - grad(x0.at[j].add(-s))) / (2 * s)
