@@ -7,6 +7,7 @@ default dtype of `simulate` is float64; tests that check float32 ask for it expl
 from __future__ import annotations
 
 import atexit
+import collections
 import itertools
 import math
 import os
@@ -135,6 +136,47 @@ def pytest_configure(config):
         "compiled_as_users: the test runs in a process of its own compiled with the"
         " caller's XLA options alone (see the top of tests/conftest.py)",
     )
+    if hasattr(config.option, "loadscopereorder"):  # xdist: files in our order
+        config.option.loadscopereorder = False
+
+
+# Each file's share of the suite's summed time, in thousandths (about its seconds on a
+# quiet machine), from two whole runs of the README's command on 2026-12-25. With
+# `--dist loadfile` a worker takes the next file when it has 2 tests or fewer left,
+# in the order of the collection; xdist's own order, most tests first, handed out
+# the files of few but slow tests last (tests/test_planar_accuracy.py: 2 tests, 36;
+# tests/test_gradcheck.py: 7 tests, 32), and one worker ran on alone at the end
+# (measured: the workers' summed times 955 and 898 s, the run 978 s). Heaviest first,
+# the last files are short and the workers end together. A file not listed weighs
+# its number of tests (the suite's mean is about 0.9 s a test).
+FILE_WEIGHTS = {
+    "test_gradients.py": 131, "test_design_opt.py": 128, "test_posterior.py": 66,
+    "test_sweep.py": 65, "test_integrator.py": 64, "test_error_estimate.py": 59,
+    "test_planar.py": 51, "test_programme.py": 36, "test_planar_accuracy.py": 36,
+    "test_crawl.py": 35, "test_gradcheck.py": 32, "test_fitting.py": 30,
+    "test_compare_predict.py": 21, "test_sweep_distributed.py": 20,
+    "test_exact_flow.py": 20, "test_numerical_error.py": 19, "test_tolerance.py": 18,
+    "test_lockstep.py": 17, "test_cli.py": 16, "test_cli_errors.py": 15,
+    "test_uncertainty.py": 15, "test_levenberg_marquardt.py": 14,
+    "test_spot_check.py": 14, "test_trace_realities.py": 11, "test_lift.py": 11,
+    "test_fit_report.py": 9, "test_stops.py": 9, "test_measurements.py": 6,
+    "test_trajectory.py": 6, "test_optimizer.py": 5, "test_gait.py": 5,
+    "test_march.py": 4, "test_smoothing.py": 2, "test_thermal.py": 2,
+    "test_traces.py": 1, "test_recipe.py": 1, "test_toy_model.py": 1,
+    "test_figures.py": 1, "test_screening.py": 1, "test_params.py": 0,
+    "test_compile_ahead.py": 0, "test_files.py": 0,
+}  # fmt: skip
+
+
+def pytest_collection_modifyitems(config, items):
+    """Files heaviest first (FILE_WEIGHTS), each file's tests in their own order."""
+    counts = collections.Counter(item.path.name for item in items)
+
+    def heaviest_first(item):
+        name = item.path.name
+        return -FILE_WEIGHTS.get(name, counts[name]), str(item.path)
+
+    items.sort(key=heaviest_first)
 
 
 @pytest.hookimpl(tryfirst=True)
