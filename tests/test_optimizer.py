@@ -5,6 +5,7 @@ from __future__ import annotations
 import dataclasses
 import math
 
+import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
@@ -122,3 +123,28 @@ def test_an_lbfgs_step_onto_the_penalty_is_not_taken():
         assert r.status == EDGE, r
         assert r.z[0] < 1.0 and r.z[0] == pytest.approx(1.0, abs=1e-3)
         assert r.loss == pytest.approx(float(loss(r.z, None))) and r.loss < 4.2
+
+
+@pytest.mark.parametrize("chunk", [10, 3])
+def test_an_adam_step_onto_the_penalty_goes_back(chunk):
+    """Adam has no line search: until 2026-12-25 a start whose step landed past the
+    cliff ended there, "failed: non-finite loss" at the penalty (both starts, at 10 and
+    6 iterations with chunks of 10 and 3). It now goes back to the point where it
+    took that step, with that point's loss and gradient norm, status EDGE, whether the
+    step was inside a chunk or its last (chunk = 3 puts landings at both places)."""
+    from caterjax.optim.engine import EDGE, minimize_loss
+
+    def loss(z, aux):
+        return jnp.where(z[0] < 1.0, (z[0] - 3.0) ** 2 + z[1] ** 2, 1e6)
+
+    settings = Settings(
+        optimizer="adam", learning_rate=0.3, max_iter=60, chunk=chunk, progress=False
+    )
+    starts = np.array([[0.0, 0.5], [-2.0, 0.1]])
+    results = minimize_loss(loss, starts, settings, np.zeros((2, 0)), penalty=1e6)
+    for r in results:
+        assert r.status == EDGE, r
+        assert 0.6 < r.z[0] < 1.0  # the last point below the cliff, one step of 0.3
+        assert r.loss == pytest.approx(float(loss(r.z, None)), rel=1e-12)
+        gnorm = float(jnp.linalg.norm(jax.grad(loss)(jnp.asarray(r.z), None)))
+        assert r.grad_norm == pytest.approx(gnorm, rel=1e-12)

@@ -205,11 +205,15 @@ def chunk_runner(loss_with_aux, opt, settings: Settings, penalty=math.inf):
     start stays where it was and is marked `edge` (returned), frozen for the rest of
     the chunk. Until 2026-12-24 it was taken, and a design optimisation whose optimum
     lies at the edge of the designs whose run is ok (a planar t_roll) ended every start
-    there as failed."""
+    there as failed. Adam has no line search and learns where a step landed only at the
+    next evaluation: a start whose loss went from below the penalty onto it goes back
+    to the point before (its loss and gradient norm kept from that evaluation, no
+    extra one) and is marked `edge` the same way. Until 2026-12-25 such a start ended
+    as failed on the penalty."""
     lbfgs = settings.optimizer == "lbfgs"
 
     def iterate(carry, inputs):
-        z, state, frozen, edge = carry
+        z, state, frozen, edge, before = carry
         aux, active = inputs
         still = frozen | ~active | edge
 
@@ -230,29 +234,48 @@ def chunk_runner(loss_with_aux, opt, settings: Settings, penalty=math.inf):
             )
         else:
             value, grad = jax.value_and_grad(loss)(z)
+            # Adam's last step landed on the penalty (docstring): back to `before`
+            onto = ~still & (value >= penalty) & (before[1] < penalty)
+            edge = edge | onto
+            z = jnp.where(onto, before[0], z)
             updates, new_state = opt.update(grad, state, z)
         new_z = optax.apply_updates(z, updates)
         if lbfgs:  # a step from below the penalty onto it (module docstring)
             landed = optax.tree_utils.tree_get(new_state, "value")
             edge = edge | (~still & (value < penalty) & (landed >= penalty))
         stay = frozen | ~active | edge | ~jnp.all(jnp.isfinite(new_z))
+        before = jax.tree.map(
+            lambda kept, now: jnp.where(stay, kept, now),
+            before,
+            (z, value, jnp.linalg.norm(grad)),
+        )
         z = jnp.where(stay, z, new_z)
         state = jax.tree.map(lambda a, b: jnp.where(stay, a, b), state, new_state)
-        return (z, state, frozen, edge), None
+        return (z, state, frozen, edge, before), None
 
     def run(z, state, frozen, aux, steps):
         auxs = jnp.broadcast_to(aux, (settings.chunk, *aux.shape))
         active = jnp.arange(settings.chunk) < steps
-        carry = (z, state, frozen, jnp.asarray(False))
-        (z, state, _, edge), _ = jax.lax.scan(iterate, carry, (auxs, active))
+        # (z, loss, |grad|) where each start last evaluated below a step it took
+        before = (z, jnp.asarray(math.inf, z.dtype), jnp.asarray(math.nan, z.dtype))
+        carry = (z, state, frozen, jnp.asarray(False), before)
+        (z, state, _, edge, before), _ = jax.lax.scan(iterate, carry, (auxs, active))
         if lbfgs:
             # the line search keeps value and gradient at the accepted point: reusing
             # them keeps one copy fewer of the simulation in the compiled program
             value = optax.tree_utils.tree_get(state, "value")
-            grad = optax.tree_utils.tree_get(state, "grad")
+            gnorm = jnp.linalg.norm(optax.tree_utils.tree_get(state, "grad"))
         else:
             value, grad = jax.value_and_grad(loss_with_aux)(z, aux)
-        return z, state, value, jnp.linalg.norm(grad), edge
+            gnorm = jnp.linalg.norm(grad)
+            # the chunk's last step landed on the penalty: back to where it was taken
+            onto = ~frozen & ~edge & (value >= penalty) & (before[1] < penalty)
+            z, value, gnorm = (
+                jnp.where(onto, kept, now)
+                for kept, now in zip(before, (z, value, gnorm), strict=True)
+            )
+            edge = edge | onto
+        return z, state, value, gnorm, edge
 
     return jax.jit(jax.vmap(run)), jax.jit(jax.vmap(opt.init))
 
@@ -327,9 +350,9 @@ def minimize_loss(
     Stopping rules per start, checked every `settings.chunk` iterations: converged when
     |grad| < gtol, the loss changed by <= ftol (relative) over a chunk, or the loss is
     below `perfect`; failed when the loss or z is not finite or the loss >= `penalty`
-    (then frozen, never poisoning the others); EDGE when its next L-BFGS step would land
-    on the penalty from below it (`chunk_runner`: it stays at its last point, whose loss
-    is finite); "max_iter" when the budget ran out.
+    (then frozen, never poisoning the others); EDGE when its next L-BFGS or Adam step
+    would land on the penalty from below it (`chunk_runner`: it stays at its last point,
+    whose loss is finite); "max_iter" when the budget ran out.
     `settings.progress`, if set, is called with an `Iteration` after each chunk.
     active: None, or (S,) bools: the starts that are False stay where they are (status
     "inactive", 0 iterations), in the same compiled program as the others.
