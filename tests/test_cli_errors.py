@@ -163,6 +163,46 @@ def test_run_sizes_are_checked_before_anything_runs(tmp_path, capsys, args, expe
 @pytest.mark.parametrize(
     ("args", "expected"),
     [
+        (["lift", "--t-end", "0"], "--t-end = 0.0 s is not allowed: it must be > 0"),
+        (["lift", "--dt", "-1"], "--dt = -1.0 s is not allowed: it must be > 0"),
+        (
+            ["lift", "--dt", "2", "--t-end", "1"],
+            "--dt = 2.0 s is not allowed: it must be <= --t-end = 1.0 s",
+        ),
+        (
+            ["lift", "--dt", "7"],
+            "--dt = 7.0 s is not allowed: it must be <= t_end (the default) = 6.0 s",
+        ),
+        (
+            ["lift", "--t-end", "1e-3"],
+            "dt (the lift model's default) = 0.005 s is not"
+            " allowed: it must be <= --t-end = 0.001 s",
+        ),
+        (
+            ["lift", "--t-end", "1e9", "--dt", "1"],
+            "--t-end = 1000000000.0 s with --dt ="
+            " 1.0 s would need 1e+09 steps; allowed: at most 1e+08 steps per run (a larger"
+            " --dt or a shorter --t-end)",
+        ),
+        (
+            ["crawl", "--t-end", "1e5"],
+            "--t-end = 100000.0 s with dt (the crawl model's"
+            " default) = 0.001 s (saving every 1 steps) would need 8 GB for the saved"
+            " trajectory; allowed: at most 4 GB (a larger --dt or a shorter --t-end)",
+        ),
+    ],
+)
+def test_simulate_names_the_options_the_user_wrote(tmp_path, capsys, args, expected):
+    """Found 2026-12-25: `simulate lift --t-end -1` said "t_end = -1.0 s is not
+    allowed", a field the user never wrote; a message names --t-end and --dt where
+    the value came from them, and says whose default it is otherwise."""
+    out = tmp_path / "o"
+    _refused(capsys, ["simulate", *args, "--out", str(out)], out, f"error: {expected}")
+
+
+@pytest.mark.parametrize(
+    ("args", "expected"),
+    [
         (["crawl", "--scheme", "rk45"], "--scheme = 'rk45' is not allowed: choose one of"),
         (["planar", "--scheme", "exact_flow"], "model 'planar' has no exact stiff flow"),
     ],

@@ -311,7 +311,14 @@ def test_predict_notes_the_draws_whose_phase_is_too_short(fitted, tmp_path, caps
         ("USE", ["--samples", "1"], ["--samples", "2 to"]),
         ("USE", ["--experiment", "nope"], ["'nope'", "allowed: e"]),
         ("USE", ["--set", "n_segments=3"], ["n_segments"]),
-        ("USE", ["--t-end", "-1"], ["t_end"]),
+        # the option the user wrote, not the field (until 2026-12-25 "t_end = -1.0 s")
+        ("USE", ["--t-end", "-1"], ["error: --t-end = -1.0 s is not allowed"]),
+        ("USE", ["--t-end", "1e-4"], ["'experiments.e.dt') = 0.005 s", "<= --t-end ="]),
+        (
+            "USE",
+            ["--t-end", "1e9"],
+            ["error: --t-end = 1000000000.0 s with dt", "--t-end)"],
+        ),
     ],
 )
 def test_predict_bad_input_exits_2(fitted, tmp_path, capsys, content, extra, words):

@@ -131,20 +131,23 @@ def _posterior(doc, free, where) -> np.ndarray | None:
     return table
 
 
-def _fitted_step(doc, exp, where) -> float:
-    """The step (s) the fit ran `exp` at: result.json's experiments.NAME.dt (a tol may
-    have refined the recipe's), else the recipe's, else the model's default."""
+def _fitted_step(doc, exp, where) -> tuple[float, str]:
+    """(the step (s) the fit ran `exp` at, what it is for a message): result.json's
+    experiments.NAME.dt (a tol may have refined the recipe's), else the recipe's, else
+    the model's default."""
     experiments = doc.get("experiments")
     entry = experiments.get(exp.name) if isinstance(experiments, dict) else None
     dt = entry.get("dt") if isinstance(entry, dict) else None
     if dt is None:
-        return exp.dt or exp.model.default_dt
+        if exp.dt:
+            return exp.dt, f"dt (the recipe's, experiment {exp.name!r})"
+        return exp.model.default_dt, f"dt (the {exp.model.name} model's default)"
     if isinstance(dt, bool) or not isinstance(dt, (int, float)) or not 0 < dt < math.inf:
         raise InputError(
             f"{where}: field 'experiments.{exp.name}.dt' = {dt!r} is not allowed: it must"
             " be a step > 0 s (or null: the recipe's)"
         )
-    return float(dt)
+    return float(dt), f"dt (the fit's, {where} field 'experiments.{exp.name}.dt')"
 
 
 def _number(table: dict, key: str, field: str, where, null=False) -> float:
@@ -270,7 +273,17 @@ def run(args) -> int:
     # them as in the fit (`Experiment.with_values`: the lift's I = m R^2)
     exp.with_values(values).check()
     t_end = exp.t_end if args.t_end is None else args.t_end
-    t_end, dt, _ = check_run(t_end, _fitted_step(doc, exp, path), 1)
+    dt, step = _fitted_step(doc, exp, path)
+    # a message names what the user wrote: --t-end, or the recipe's t_end
+    given = args.t_end is not None
+    t_end, dt, _ = check_run(
+        t_end,
+        dt,
+        1,
+        horizon="--t-end" if given else f"t_end (the recipe's, experiment {name!r})",
+        step=step,
+        remedy="a shorter --t-end" if given else "a shorter t_end (--t-end)",
+    )
     rng = np.random.default_rng(args.seed)
     draws = _posterior(doc, problem.free, path)
     source = "draws (posterior)"

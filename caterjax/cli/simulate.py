@@ -6,7 +6,7 @@ from ..design.metrics import TOL_NOTE
 from ..models import registry
 from ..models.protocol import Model, failed_checks
 from ..solvers.integrate import simulate
-from ..solvers.run_limits import check_run
+from ..solvers.run_limits import check_run, sample_bytes
 from ..solvers.schemes import SCHEMES, scheme_named
 from ..solvers.tolerance import MAX_REFINEMENTS, check_tol, next_level
 from .common import parse_assignments, prepare_out, show_notes
@@ -106,9 +106,20 @@ def run(args) -> int:
         options=options,
         values=values,
     )
-    t_end = args.t_end if args.t_end is not None else (model.run_time(params) or 6.0)
+    natural = model.run_time(params)
+    t_end = args.t_end if args.t_end is not None else (natural or 6.0)
     dt = model.default_dt if args.dt is None else args.dt
-    check_run(t_end, dt, 1)
+    # a message names what the user wrote (--t-end, --dt), or says whose default it is
+    default_t = "t_end (the programme's length)" if natural else "t_end (the default)"
+    check_run(
+        t_end,
+        dt,
+        1,
+        sample_bytes(model, params),  # the saved trajectory fits in memory
+        horizon="--t-end" if args.t_end is not None else default_t,
+        step="--dt" if args.dt is not None else f"dt (the {model.name} model's default)",
+        remedy="a larger --dt or a shorter --t-end",
+    )
     if args.animate and type(model).scene is Model.scene:  # not overridden
         raise InputError(f"--animate is not allowed for {model.name}: it has no scene")
     scheme = scheme_named("--scheme", args.scheme, model)

@@ -35,15 +35,20 @@ def check_run(
     bytes_per_sample: int = 0,
     where: str = "",
     step: str | None = None,
+    horizon: str | None = None,
+    remedy: str | None = None,
 ) -> tuple[float, float, int]:
     """Check a run's horizon, step and save interval; return them as (float, float, int).
 
     Refuses a run of more than MAX_STEPS steps and, given the bytes of one saved sample
     (`bytes_per_sample`, all designs), one whose saved trajectory exceeds MAX_SAVED_BYTES.
-    Messages name t_end and dt after `where`, the table they are in ("sweep."), and dt
-    as `step` where given (a step derived from the one written: "experiment[0].dt / 2").
-    """
-    t, d = f"{where}t_end", step or f"{where}dt"
+    Messages name t_end and dt after `where`, the table they are in ("sweep."), dt as
+    `step` where given (a step derived from the one written: "experiment[0].dt / 2") and
+    t_end as `horizon` where given: what the user wrote, a command's option ("--t-end",
+    "--dt") where the value came from one. `remedy`, where given, is what a run of too
+    many steps or too large a trajectory is told to change (a command's "a larger --dt
+    or a shorter --t-end"; default: in the library's names)."""
+    t, d = horizon or f"{where}t_end", step or f"{where}dt"
     t_end = require_finite(t, t_end)
     dt = require_finite(d, dt)
     if t_end <= 0:
@@ -61,15 +66,15 @@ def check_run(
     check_steps(
         t_end / dt,
         f"{t} = {t_end!r} s with {d} = {dt!r} s",
-        "a larger dt or a shorter t_end",
+        remedy or "a larger dt or a shorter t_end",
     )
     need = (saved_samples(t_end, dt, save_every) + 1) * bytes_per_sample
     if need > MAX_SAVED_BYTES:
         raise InputError(
             f"{t} = {t_end!r} s with {d} = {dt!r} s (saving every {save_every} steps)"
             f" would need {_gb(need)} for the saved trajectory; allowed: at most"
-            f" {_gb(MAX_SAVED_BYTES)} (a larger dt or save interval, a shorter t_end,"
-            " fewer designs)"
+            f" {_gb(MAX_SAVED_BYTES)}"
+            f" ({remedy or 'a larger dt or save interval, a shorter t_end, fewer designs'})"
         )
     return t_end, dt, save_every
 
