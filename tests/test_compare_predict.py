@@ -55,6 +55,18 @@ def test_compare_prefers_the_thermal_model_on_a_thermal_trace(tmp_path, capsys):
     assert "D = chi^2 + sum 2 ln sigma_k over the points" in doc["note"]
     assert "sigmas is dropped" not in doc["note"]
     assert "the data prefer B" in text and "AIC" in text
+    # the values each fit's numbers are at, in their units (found 2026-12-25: compare
+    # printed none)
+    lines = text.splitlines()
+    shown = lines[lines.index("A fitted:") : lines.index("A fitted:") + 5]
+    assert shown == [
+        "A fitted:",
+        f"    M_max = {a['params']['M_max']:.6g} +- {a['stderr']['M_max']:.3g} N m",
+        "B fitted:",
+        f"    R_s = {b['params']['R_s']:.6g} +- {b['stderr']['R_s']:.3g} Ohm",
+        f"    M_max = {b['params']['M_max']:.6g} +- {b['stderr']['M_max']:.3g} N m",
+    ]
+    assert b["units"] == {"R_s": "Ohm", "M_max": "N m"} and a["units"] == {"M_max": "N m"}
 
 
 def test_compare_counts_the_sigmas_two_recipes_state(tmp_path):

@@ -2,8 +2,9 @@
 
 Fits both recipes (profiles off), which must fit the same data (the same kinds,
 columns, times and measured values), and prints for each: chi^2, the number of data
-points n, the number of fitted parameters k, AIC = D + 2k and BIC = D + k ln n, then
-dAIC and dBIC (B - A) and the verdict: the lower AIC is preferred, "not
+points n, the number of fitted parameters k, AIC = D + 2k and BIC = D + k ln n, its
+fitted values in their units (as `caterjax fit` prints them), then dAIC and dBIC
+(B - A) and the verdict: the lower AIC is preferred, "not
 distinguishable" when |dAIC| < 2.
 
 D is -2 ln L of the Gaussian likelihood minus n ln(2 pi), which both share:
@@ -77,6 +78,9 @@ def statistics(result) -> dict:
         "converged": result.converged,
         "params": result.params,
         "stderr": result.stderr,
+        "units": {
+            n: result.problem.unit(n) if result.problem else "" for n in result.names
+        },
     }
 
 
@@ -92,6 +96,7 @@ def run(args) -> int:
     from ..inference.identify import identify
     from ..io.files import write_json
     from ..io.recipe import load_recipe
+    from ..report.fit_report import value_lines
 
     loaded = []
     for text in (args.recipe_a, args.recipe_b):
@@ -113,11 +118,12 @@ def run(args) -> int:
             " value)"
         )
     out = prepare_out(args.out) if args.out is not None else None
-    stats = []
+    stats, results = [], []
     for text, problem, settings, _ in loaded:
         print(f"fitting {text}: {', '.join(problem.names)}")
         quiet = dataclasses.replace(settings, profile=False, progress=False)
-        stats.append(statistics(identify(problem, quiet)))
+        results.append(identify(problem, quiet))
+        stats.append(statistics(results[-1]))
     a, b = stats
     labels = ["A", "B"]
     print(f"{'':3s} {'chi^2':>12s} {'n':>6s} {'k':>3s} {'AIC':>12s} {'BIC':>12s}  recipe")
@@ -126,6 +132,12 @@ def run(args) -> int:
             f"{label:3s} {s['chi2']:12.5g} {s['n']:6d} {s['k']:3d} {s['aic']:12.5g}"
             f" {s['bic']:12.5g}  {text}"
         )
+    # the values each comparison runs under, in their units (as `caterjax fit` prints
+    # them; until 2026-12-25 compare showed none)
+    for label, result in zip(labels, results, strict=True):
+        print(f"{label} fitted:")
+        for line in value_lines(result, indent="    "):
+            print(line)
     d_aic, d_bic = b["aic"] - a["aic"], b["bic"] - a["bic"]
     text = verdict(a, b, "A", "B")
     # a fit that did not converge may lie anywhere above its optimum: its AIC is no

@@ -138,6 +138,36 @@ def residual_lines(result: FitResult) -> list[str]:
     return lines
 
 
+def unit_of(result: FitResult, name: str) -> str:
+    """' N m': the unit of free parameter `name` with a space before it ('' where it
+    has none, or where the result has no problem to read it from)."""
+    return f" {result.problem.unit(name)}".rstrip() if result.problem else ""
+
+
+def value_text(result: FitResult, name: str) -> str:
+    """'2.10384 +- 0.0153 N m': a fitted parameter's value and standard error in its
+    unit ('... N m (not identifiable)' without a standard error)."""
+    unit, se = unit_of(result, name), result.stderr[name]
+    shown = f" +- {se:.3g}{unit}" if se is not None else f"{unit} (not identifiable)"
+    return f"{result.params[name]:.6g}{shown}"
+
+
+def noise_text(noise: dict) -> str:
+    """'0.0198 +- 0.0018 rad': a fitted noise level (FitResult.noise's entry)."""
+    return f"{noise['value']:.6g} +- {noise['stderr']:.3g} {noise['unit']}"
+
+
+def value_lines(result: FitResult, indent: str = "") -> list[str]:
+    """'NAME = VALUE +- SE UNIT' for every fitted parameter and noise level, one line
+    each (what `caterjax compare` shows of each fit)."""
+    lines = [f"{indent}{name} = {value_text(result, name)}" for name in result.names]
+    lines += [
+        f"{indent}{name} = {noise_text(n)} (fitted noise level)"
+        for name, n in result.noise.items()
+    ]
+    return lines
+
+
 def parameter_lines(result: FitResult) -> list[str]:
     lines = []
     if result.misfit and result.misfit.misfit:
@@ -151,21 +181,15 @@ def parameter_lines(result: FitResult) -> list[str]:
     for name in result.names:
         # in the parameter's unit (until 2026-12-25 none was shown: "R_s = 1.62118 +-
         # 0.0148")
-        unit = f" {result.problem.unit(name)}".rstrip() if result.problem else ""
-        se = result.stderr[name]
-        shown = f" +- {se:.3g}{unit}" if se is not None else f"{unit} (not identifiable)"
         interval = result.profile.get(name)
         prof = ""
         if interval:
             lo, hi = (f"{x:.4g}" if x is not None else "open" for x in interval)
-            prof = f"  95% profile [{lo}, {hi}]{unit}"
-        lines.append(f"{name:>10s} = {result.params[name]:.6g}{shown}{prof}")
+            prof = f"  95% profile [{lo}, {hi}]{unit_of(result, name)}"
+        lines.append(f"{name:>10s} = {value_text(result, name)}{prof}")
         lines.append(f"{'':>12s}{result.identifiability.verdicts[name]}")
     for name, n in result.noise.items():
-        lines.append(
-            f"{name:>10s} = {n['value']:.6g} +- {n['stderr']:.3g} {n['unit']} (fitted"
-            f" noise level, {n['n']} points)"
-        )
+        lines.append(f"{name:>10s} = {noise_text(n)} (fitted noise level, {n['n']} points)")
     for d in result.identifiability.directions:
         lines.append(f"  direction (s = {d['singular_value']:.3g}): {d['text']}")
     return lines
