@@ -220,9 +220,11 @@ def test_a_diverged_design_is_flagged_and_the_sweep_goes_on(tmp_path, capsys):
         assert diverged[header.index(name)] == "", name
         assert np.isnan(table[name][1]) and np.isfinite(table[name][0])
     assert table["err_est"][1] > 1e6
-    # the summary counts the not-ok designs by their reasons, as their rows give them
+    # the summary counts the designs by the notes in their status, as their rows give
     summary = capsys.readouterr().out
-    assert f"1 ok, 1 not ok (1: {table['status'][1].split('; ')[0]}" in summary
+    assert "1 ok, 1 not ok; 1 chunk of 2 designs" in summary
+    reason = table["status"][1].split("; ")[0]
+    assert f"\n  1 design (0 ok, 1 not ok): {reason}" in summary
     info = json.loads((tmp_path / "out" / "sweep.json").read_text())
     assert info["best"]["design"] == 0 and info["complete"]
 
@@ -901,23 +903,31 @@ def test_a_float32_sweep_that_misses_tol_says_why_and_how_to_tell(tmp_path, caps
     args = ["sweep", str(spec), "--out", str(tmp_path / "o"), "--tol", "1e-12"]
     assert main([*args, "--dtype", "float32"]) == 0
     out = capsys.readouterr().out
-    assert "0 ok, 6 not ok (6: the error estimate exceeds tol at the smallest" in out
+    assert "0 ok, 6 not ok; " in out
+    assert (
+        "  6 designs (0 ok, 6 not ok): the error estimate exceeds tol at the smallest"
+        in out
+    )
     assert "float32's rounding can keep a design's estimate above tol" in out
     assert "rerun in float64 (--dtype float64) to tell" in out
     assert "float64 meets it" not in out
     assert "no design is ok (their reasons are in results.csv, column status)" in out
 
 
-def test_not_ok_designs_are_counted_by_whole_notes():
+def test_designs_are_counted_by_whole_notes_ok_or_not():
     """A note may itself contain '; ' (the step check's), so the summary counts the
-    notes a status contains, not the pieces between separators."""
+    notes a status contains, not the pieces between separators; over all the designs,
+    ok or not (until 2026-12-25 the notes of ok designs were not counted)."""
     model = cj.CrawlModel()
     step, stops = model.check_notes()["step"], model.check_notes()["stops"]
     assert "; " in step  # the case this guards
     statuses = ["ok", f"{step}; {stops}", step, "a metric is not finite", stops]
-    counts = sweep_metrics.note_counts(model, [1, 0, 0, 0, 1], statuses)
-    assert counts == {step: 2, stops: 1, "a metric is not finite": 1}
-    assert list(counts)[0] == step  # most frequent first; ok designs not counted
+    counts = sweep_metrics.status_counts(model, [1, 0, 0, 0, 1], statuses)
+    assert counts == [  # most frequent first (a tie: in the model's order)
+        {"note": stops, "designs": 2, "ok": 1, "not_ok": 1},
+        {"note": step, "designs": 2, "ok": 0, "not_ok": 2},
+        {"note": "a metric is not finite", "designs": 1, "ok": 0, "not_ok": 1},
+    ]
 
 
 def test_an_axis_out_to_the_float_limits_stays_finite_and_within_it():
@@ -1130,8 +1140,24 @@ def test_a_row_notes_an_element_that_never_reached_its_transition(tmp_path, caps
     note = "the lift spring (L_) was heated but never reached its transition temperature"
     assert note in table["status"][0] and table["status"][1] == "ok"
     assert table["peak_activation_L"][0] < 0.5 <= table["peak_activation_L"][1]
-    columns = json.loads((out / "sweep.json").read_text())["columns"]
-    assert {"name": "peak_activation_L", "unit": ""} in columns
+    info = json.loads((out / "sweep.json").read_text())
+    assert {"name": "peak_activation_L", "unit": ""} in info["columns"]
+    # the summary counts the notes of ok designs too (found 2026-12-25: it counted those
+    # of designs not ok only, and said nothing of these), in sweep.json as printed
+    reached, full = table["status"][0].split("; ", 1)  # (the note has a '; ' itself)
+    assert reached == "90 deg not reached (t_90 = inf)" and full.startswith(note)
+    counts = [
+        {"note": "90 deg not reached (t_90 = inf)", "designs": 1, "ok": 1, "not_ok": 0},
+        {"note": full, "designs": 1, "ok": 1, "not_ok": 0},
+    ]
+    assert info["status_notes"] == counts
+    lines = capsys.readouterr().out.splitlines()
+    at = lines.index("the notes in the designs' status, over all 2:")
+    assert lines[at - 1].startswith("2 ok, 0 not ok; 1 chunk of 2 designs")
+    assert lines[at + 1 : at + 3] == [
+        "  1 design (1 ok, 0 not ok): 90 deg not reached (t_90 = inf)",
+        f"  1 design (1 ok, 0 not ok): {full}",
+    ]
 
 
 def test_a_broken_pipe_stops_a_sweep_with_its_run_recorded(tmp_path):

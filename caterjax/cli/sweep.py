@@ -98,14 +98,15 @@ def distributed_args(args) -> dict | None:
     return {"coordinator_address": args.coordinator, "num_processes": n, "process_id": i}
 
 
-def _reasons(model, table: dict) -> str:
-    """' (count: note; ...)' over the designs that are not ok, most frequent first."""
-    from ..design import metrics
-
-    counts = metrics.note_counts(model, table["ok"], table["status"])
-    return (
-        f" ({'; '.join(f'{n:,}: {note}' for note, n in counts.items())})" if counts else ""
-    )
+def status_lines(counts: list[dict]) -> list[str]:
+    """'  2 designs (2 ok, 0 not ok): NOTE': one line per note of the designs' statuses
+    (sweep.json's status_notes), over all the designs: a note may apply to designs that
+    are ok (t_90 = inf, a spring that never switched) and to designs that are not."""
+    return [
+        f"  {e['designs']:,} design{'s' if e['designs'] != 1 else ''} ({e['ok']:,} ok,"
+        f" {e['not_ok']:,} not ok): {e['note']}"
+        for e in counts
+    ]
 
 
 def chunks_text(info: dict) -> str:
@@ -207,10 +208,14 @@ def run(args) -> int:
     n_proc = result.info["processes"]
     where = f" in {n_proc} processes" if n_proc > 1 else ""
     print(
-        f"{n_designs - failed:,} ok, {failed:,} not ok{_reasons(model, table)};"
+        f"{n_designs - failed:,} ok, {failed:,} not ok;"
         f" {chunks_text(result.info)} on {len(run_info['devices'])} device(s){where},"
         f" {run_info['seconds']:.1f} s{shown}"
     )
+    if result.info["status_notes"]:  # (until 2026-12-25 of the designs not ok only)
+        print(f"the notes in the designs' status, over all {n_designs:,}:")
+        for line in status_lines(result.info["status_notes"]):
+            print(line)
     if result.info["spot_check"] is not None:
         print(spot_summary(result.info["spot_check"]))
     if missed and spec.dtype == "float32":

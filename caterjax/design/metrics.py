@@ -15,6 +15,8 @@ interpolated (cubic Hermite in phi and omega), so it does not depend on the spac
 
 from __future__ import annotations
 
+from collections import Counter
+
 import numpy as np
 
 from ..models.protocol import run_check_notes
@@ -133,12 +135,24 @@ def notes(model) -> dict[str, str]:
     return {**run_check_notes(model), **model.flag_notes(), "tol": TOL_NOTE}
 
 
-def note_counts(model, ok, statuses) -> dict[str, int]:
-    """How many of the designs that are not ok (ok == 0) give each note in their status
-    (a design may give several), most frequent first, notes no design gives left out."""
-    bad = [s for flag, s in zip(ok, statuses, strict=True) if flag == 0]
-    counts = {n: sum(n in s for s in bad) for n in [*notes(model).values(), UNDEFINED_NOTE]}
-    return dict(sorted(((n, c) for n, c in counts.items() if c), key=lambda x: -x[1]))
+def status_counts(model, ok, statuses) -> list[dict]:
+    """Each note the designs' statuses give (a design may give several), counted over
+    all the designs, ok or not (a thermal spring that never switched, t_90 = inf: notes
+    of designs that stay ok): {"note", "designs", "ok", "not_ok"} (how many give it, of
+    them ok, not ok), most frequent first, notes no design gives left out. A status is
+    searched for whole notes (a note may itself contain '; '), each distinct status
+    once (a million statuses are a few distinct texts)."""
+    distinct = Counter(zip(statuses, (bool(f) for f in ok), strict=True))
+    found = []
+    for note in dict.fromkeys([*notes(model).values(), UNDEFINED_NOTE]):  # ties: so
+        entry = {"note": note, "designs": 0, "ok": 0, "not_ok": 0}
+        for (text, good), n in distinct.items():
+            if note in text:
+                entry["designs"] += n
+                entry["ok" if good else "not_ok"] += n
+        if entry["designs"]:
+            found.append(entry)
+    return sorted(found, key=lambda e: -e["designs"])
 
 
 def status(model, flags: dict) -> list[str]:

@@ -324,6 +324,7 @@ def run_sweep(
         "parquet": None,
         "spot_check": None,
         "notes": notes,
+        "status_notes": None,  # the complete table's (`_status_notes`)
         "runs": runs,
     }
     if out is not None and main:
@@ -339,6 +340,7 @@ def run_sweep(
         if main:
             table = read_table(header, stage, chunks, texts)
             info.update(complete=True, best=best_design(spec, table), runs=[*runs, run])
+            info["status_notes"] = _status_notes(spec, table)
             t0 = time.perf_counter()
             try:
                 spot = spot_check(spec, table, spec.spot_check, progress)
@@ -366,7 +368,15 @@ def run_sweep(
         table = read_table(header, out, chunks, texts)
         best = best_design(spec, table)
         info.update(complete=True, best=best, runs=[*runs, run], parquet=parquet)
+        info["status_notes"] = _status_notes(spec, table)
     return SweepResult(table, info["best"], info)
+
+
+def _status_notes(spec: SweepSpec, table: dict) -> list[dict]:
+    """sweep.json's status_notes: each note of the rows' statuses with how many designs
+    give it, ok and not ok (`metrics.status_counts`)."""
+    model = spec.setup.model(max(spec.setup.n_segments))
+    return metrics.status_counts(model, table["ok"], table["status"])
 
 
 def _record_interrupted(info, runs, tally, stage, chunks, progress) -> None:
