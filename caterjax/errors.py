@@ -10,6 +10,8 @@ from __future__ import annotations
 import difflib
 import math
 
+import numpy as np
+
 
 class InputError(ValueError):
     """Bad user input: names the field, the value and what is allowed."""
@@ -21,8 +23,14 @@ def closest(name: str, choices) -> str:
     return f" (did you mean {match[0]!r}?)" if match else ""
 
 
-def require_finite(field: str, value: float) -> float:
-    """Return `value` as a float; raise `InputError` if it is not a finite number."""
+def require_finite(field: str, value: float, text: bool = False) -> float:
+    """Return `value` as a float; raise `InputError` if it is not a finite number.
+
+    text: `value` may be the number written as text (a command-line argument); else a
+    str or a bool is refused, though float() takes them (until 2026-12-25 simulate(...,
+    t_end="6") ran 6 s)."""
+    if not text and isinstance(value, (str, bytes, bool, np.bool_)):
+        raise InputError(f"{field} = {value!r} is not allowed: it must be a number")
     try:
         x = float(value)
     except (TypeError, ValueError):

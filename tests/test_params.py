@@ -116,6 +116,10 @@ BAD_RUNS = [
     (dict(t_end=1.0, dt=2.0), ("dt = 2.0", "<= t_end")),
     (dict(save_every=0), ("save_every = 0", ">= 1")),
     (dict(save_every=2.5), ("save_every = 2.5", "integer")),
+    # text and booleans are no numbers, though float() takes them (ran until 2026-12-25)
+    (dict(t_end="6"), ("t_end = '6'", "must be a number")),
+    (dict(dt="1e-3"), ("dt = '1e-3'", "must be a number")),
+    (dict(t_end=True), ("t_end = True", "must be a number")),
 ]
 
 
@@ -204,7 +208,8 @@ def test_unknown_name_without_a_close_match_is_still_named():
         caterjax.lift_params(M_mx=1.0)
 
 
-@pytest.mark.parametrize("value", ["abc", None])
+# "8", True: float() takes them, and until 2026-12-25 a run did (k = "8" ran as 8 N/m)
+@pytest.mark.parametrize("value", ["abc", None, "8", True, np.array([True, True])])
 def test_non_numeric_parameter_values_raise_input_error(value):
     # errors.py: InputError is "the one exception type caterjax raises for bad input".
     raises_before_compiling(CRAWL, CrawlParams().replace(m=value), "m")

@@ -62,12 +62,12 @@ def parse_assignments(items, model_type) -> tuple[dict, dict]:
                 " FILE"
             )
         if name in model_type.options:
-            number = require_finite(name, text)
+            number = require_finite(name, text, text=True)
             options[name] = int(number) if number.is_integer() else number
             continue
         if name not in names:
             raise registry.unknown_parameter(name, model_type, "--set")
-        parts = [require_finite(name, p) for p in text.split(",")]
+        parts = [require_finite(name, p, text=True) for p in text.split(",")]
         if len(parts) > 1 and not model_type.params_type.info(name)["per_segment"]:
             raise InputError(
                 f"--set {name}={text} is not allowed: {name} takes one number (only"

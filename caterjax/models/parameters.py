@@ -162,6 +162,10 @@ class ParamSet:
             info = self.info(name)
             traced = isinstance(value, jax.core.Tracer)
             try:  # a traced value's shape is known too (a wrong one failed deep inside)
+                # text and booleans are no numbers, though float() takes them: until
+                # 2026-12-25 replace(k_E_hot="8") ran as 8 N/m and True as 1
+                if not traced and np.asarray(value).dtype.kind not in "iuf":
+                    raise TypeError
                 shape = value.shape if traced else np.asarray(value, dtype=float).shape
             except (TypeError, ValueError):
                 raise InputError(
