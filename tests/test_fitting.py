@@ -180,6 +180,34 @@ def test_a_problem_built_in_python_is_checked_before_anything_runs():
     Problem((lift,), (event,), (free,)).validate()
 
 
+def test_a_problem_built_in_python_checks_bounds_and_runs_as_a_recipe_does():
+    """Found 2026-12-25 (an API pass): FreeParameter("R_s", 1.5, -1.0, 5.0), refused in
+    a recipe, was fitted from Python (negative resistances in its box), and an
+    experiment's t_end = -1 was reported as its event time "outside the experiment's
+    run" instead of as the t_end."""
+    lift = Experiment("e", cj.LiftModel(), cj.LiftParams(), 3.0)
+    event = EventTime("e", "phi", math.pi / 2, 0.9, 0.01, "t90")
+    free = FreeParameter("M_max", 1.5, 0.5, 5.0)
+    below = FreeParameter("R_s", 1.5, -1.0, 5.0)
+    with pytest.raises(
+        cj.InputError,
+        match=re.escape(
+            "free.R_s.lower = -1.0 is not allowed: R_s must be >= 0 (finite) in Ohm, so"
+            " its bounds must lie within [0, inf]"
+        ),
+    ):
+        Problem((lift,), (event,), (below,)).validate()
+    backwards = Experiment("e", cj.LiftModel(), cj.LiftParams(), -1.0)
+    with pytest.raises(
+        cj.InputError, match=r"^experiment 'e': t_end = -1.0 s is not allowed: it must"
+    ):
+        Problem((backwards,), (event,), (free,)).validate()
+    coarse = Experiment("e", cj.LiftModel(), cj.LiftParams(), 3.0, dt=5.0)
+    with pytest.raises(cj.InputError, match=r"^experiment 'e': dt = 5.0 s is not allo"):
+        Problem((coarse,), (event,), (free,)).validate()
+    Problem((lift,), (event,), (FreeParameter("R_s", 1.5, 0.0, 5.0),)).validate()
+
+
 def test_a_problem_or_settings_of_the_wrong_type_is_refused_naming_the_field():
     """Found 2026-12-24 (an API pass): Problem(exp, ...) with one experiment, not a
     tuple, failed with TypeError ('Experiment' object is not iterable), free names as

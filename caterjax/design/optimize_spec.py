@@ -11,7 +11,7 @@ import numpy as np
 
 from ..errors import InputError
 from ..io.toml import read_toml
-from ..optim.bounds import FreeParameter, default_bounds
+from ..optim.bounds import FreeParameter, check_in_range, default_bounds
 from ..optim.engine import OPTIMIZER_KEYS, SCALAR_OPTIMIZERS, Settings
 from . import metrics
 from .constraints import Constraint, read_constraints
@@ -100,14 +100,10 @@ def parse_optimize_spec(doc: dict, source: str = "<dict>") -> OptimizeSpec:
         # for m > 0 (until 2026-12-24 refused, "design.m.lower = 0.0 is not allowed").
         # One beyond it is refused; at it, only the relations between parameters apply.
         ends = [k for k in ("lower", "upper") if getattr(param, k) in (lo, hi)]
-        for key in ("lower", "upper"):
-            value = getattr(param, key)
-            if not lo <= value <= hi:
-                d.fail(
-                    f"design.{name}.{key} = {value!r} is not allowed: {name} must be"
-                    f" {setup.params_type.allowed_text(name)}, so its bounds must lie"
-                    f" within [{lo:g}, {hi:g}]"
-                )
+        try:
+            check_in_range(param, setup.params_type, "design")
+        except InputError as err:
+            d.fail(str(err))
         given = {  # the design values checked, named as the spec writes them
             f"design.{name}.{key}": getattr(param, key)
             for key in ("init", "lower", "upper")

@@ -17,7 +17,8 @@ import jax.numpy as jnp
 import numpy as np
 
 from ..errors import InputError
-from ..optim.bounds import FreeParameter, Transform
+from ..optim.bounds import FreeParameter, Transform, check_in_range
+from ..solvers.run_limits import check_run
 from .compile_ahead import CompiledAhead
 from .measurements import (
     EventTime,
@@ -114,14 +115,21 @@ class Problem:
                     f" allowed: {e.model.params_type.__name__} for the {e.model.name}"
                     " model"
                 )
+            # until 2026-12-25 t_end = -1 was reported as each measurement's time
+            # "outside the experiment's run"
+            dt = e.model.default_dt if e.dt is None else e.dt
+            check_run(e.t_end, dt, 1, where=f"experiment {e.name!r}: ")
         for f in self.free:
             f.check()
             if f.name in self.nuisance:
                 continue
-            if not any(f.name in e.params.names() for e in self.experiments):
+            owners = [e for e in self.experiments if f.name in e.params.names()]
+            if not owners:
                 raise InputError(
                     f"free parameter {f.name!r} belongs to none of the experiments' models"
                 )
+            for e in owners:  # until 2026-12-25 R_s in [-1, 5] was fitted from Python
+                check_in_range(f, type(e.params))
         for m in self.measurements:
             if m.experiment not in by_name:
                 raise InputError(

@@ -21,7 +21,7 @@ from ..inference.problem import Problem
 from ..models import registry
 from ..models.gait import check_n_segments
 from ..models.protocol import check_activation, check_used, unused_problem
-from ..optim.bounds import FreeParameter, default_bounds
+from ..optim.bounds import FreeParameter, check_in_range, default_bounds
 from ..optim.engine import OPTIMIZER_KEYS, Settings
 from ..solvers.run_limits import check_run, sample_bytes
 from ..solvers.schemes import scheme_named
@@ -342,13 +342,10 @@ def load_recipe(path, data: bool = True) -> tuple[Problem, Settings, dict]:
             r.get("upper", float, hi),
         )
         param = dataclasses.replace(param, prior=_prior(r, name, param.lower, param.upper))
-        for side, value in (("lower", param.lower), ("upper", param.upper)):
-            if not lo <= value <= hi:
-                r.fail(
-                    f"free.{name}.{side} = {value!r} is not allowed: {name} must be"
-                    f" {params_type.info(name)['allowed']}, so its bounds must lie"
-                    f" within [{lo:g}, {hi:g}]"
-                )
+        try:
+            check_in_range(param, params_type)
+        except InputError as err:
+            r.fail(str(err))
         try:
             param.check()
         except InputError as err:

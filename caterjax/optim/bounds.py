@@ -88,6 +88,21 @@ def default_bounds(params_type, name: str) -> tuple[float, float]:
     return -math.inf, math.inf
 
 
+def check_in_range(param: FreeParameter, params_type, where: str = "free") -> None:
+    """InputError unless both bounds of `param` lie within its parameter's allowed
+    range (`default_bounds`; a bound may be the range's end: the transform never
+    reaches it). Messages name f"{where}.{name}.lower" as the recipe or spec writes it."""
+    lo, hi = default_bounds(params_type, param.name)
+    for key in ("lower", "upper"):
+        value = getattr(param, key)
+        if not lo <= value <= hi:
+            raise InputError(
+                f"{where}.{param.name}.{key} = {value!r} is not allowed: {param.name}"
+                f" must be {params_type.allowed_text(param.name)}, so its bounds must"
+                f" lie within [{lo:g}, {hi:g}]"
+            )
+
+
 def half_span(lo, hi):
     """(hi - lo) / 2, finite for any finite bounds: hi - lo itself overflows from
     -1.7e308 to 1.7e308. Halving is exact (for normal numbers), so each operation of
