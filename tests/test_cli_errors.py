@@ -332,14 +332,14 @@ def test_an_unreadable_trace_file_is_one_line(tmp_path, capsys, monkeypatch):
     (tmp_path / "trace.csv").write_text(GOOD_TRACE)
     recipe = tmp_path / "r.toml"
     recipe.write_text(LIFT_RECIPE)
-    real = Path.read_text
+    real = Path.read_bytes  # the loader reads bytes (to say where a non-UTF-8 one is)
 
     def denied(self, *args, **kwargs):
         if self.name == "trace.csv":
             raise PermissionError(13, "Permission denied", str(self))
         return real(self, *args, **kwargs)
 
-    monkeypatch.setattr(Path, "read_text", denied)
+    monkeypatch.setattr(Path, "read_bytes", denied)
     out = tmp_path / "o"
     _refused(
         capsys,

@@ -232,7 +232,24 @@ ERRORS = {
     "empty time cell": (GOOD_HEADER + "0,0,0.1\n,1,0.1\n", ["row 2", "'t'", "empty cell"]),
     "python literal": (GOOD_HEADER + "0,0,0.1\n1,1_0,0.1\n", ["'1_0' is not a number"]),
     "expression": (GOOD_HEADER + "0,0,0.1\n1,2*3,0.1\n", ["'2*3' is not a number"]),
-    "nan": (GOOD_HEADER + "0,0,0.1\n1,nan,0.1\n", ["row 2", "'phi'", "NaN", "finite"]),
+    "nan": (
+        GOOD_HEADER + "0,0,0.1\n1,nan,0.1\n",
+        ["row 2", "'phi'", "NaN", "finite", "a missing value is an empty cell"],
+    ),
+    # found 2026-12-25 (a lab's files): 't (s)' was told "has no unit", 'theta' was
+    # pointed to 'theta9'
+    "units in parentheses": (
+        "t (s),phi (rad)\n0,0\n1,1\n",
+        ["column 1", "'t (s)' gives its unit in parentheses; allowed: 't [s]'"],
+    ),
+    "degrees in parentheses": (
+        "t [s],phi (deg)\n0,0\n1,1\n",
+        ["column 2", "'deg' is not its unit", "allowed: 'phi [rad]'"],
+    ),
+    "no index": (
+        "t [s],theta [rad]\n0,0\n1,1\n",
+        ["unknown column name 'theta'", "did you mean 'theta1'?"],
+    ),
     "inf": (GOOD_HEADER + "0,-inf,0.1\n1,0,0.1\n", ["row 1", "'phi'", "inf", "finite"]),
     "overflow": (GOOD_HEADER + "0,1e999,0.1\n1,0,0.1\n", ["row 1", "inf", "finite"]),
     "nan time": (GOOD_HEADER + "0,0,0.1\nNaN,0,0.1\n", ["row 2", "column 't'", "NaN"]),
@@ -312,6 +329,24 @@ def test_not_utf8(tmp_path):
     path = tmp_path / "binary.csv"
     path.write_bytes(b"t [s],phi [rad]\n0,\xff\xfe\n")
     with pytest.raises(InputError, match="UTF-8"):
+        load_trace(path)
+
+
+def test_a_file_in_another_encoding_is_named_with_where_and_how(tmp_path):
+    """Found 2026-12-25 (a lab's files): a Latin-1 comment was "is not UTF-8 text
+    (invalid continuation byte)", no line; Excel's "Unicode Text" (UTF-16) "invalid
+    start byte"."""
+    latin1 = "# op\u00e9rateur\nt [s],phi [rad]\n0,0\n1,1\n".encode("latin-1")
+    path = _write(tmp_path, "")
+    path.write_bytes(b"# bench\n" + latin1)
+    with pytest.raises(InputError) as err:
+        load_trace(path)
+    assert str(err.value) == (
+        f"{path}: byte 0xe9 on line 2 is not UTF-8 (invalid continuation byte; a"
+        " Latin-1 or Windows-1252 file?); allowed: UTF-8 text"
+    )
+    path.write_text(GOOD_HEADER + "0,0,0.1\n1,1,0.1\n", encoding="utf-16")
+    with pytest.raises(InputError, match=r"is UTF-16 text .*allowed: UTF-8 text"):
         load_trace(path)
 
 

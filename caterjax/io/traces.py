@@ -95,6 +95,8 @@ def column_hint(name: str) -> str:
     zero = re.fullmatch(r"(.*\D)0+", name)
     if zero and trace_unit(zero.group(1) + "1") is not None:
         return f" (indices start at 1: did you mean {zero.group(1) + '1'!r}?)"
+    if trace_unit(name + "1") is not None:  # 'theta' was pointed to 'theta9'
+        return f" (one per segment, indices from 1: did you mean {name + '1'!r}?)"
     return closest(name, _examples())
 
 
@@ -157,6 +159,21 @@ def _header(path: str, cells: list[str], line: int) -> list[str]:
                     f"{path}: header column {j} {shown!r} holds {other!r}; allowed:"
                     " commas between the cells (the file is read as comma-separated)"
                 )
+            paren = re.fullmatch(r"([^\s()\[\]]+)\s*\(\s*([^()]*?)\s*\)", shown)
+            if paren:  # a spreadsheet's 't (s)': the unit is read between brackets only
+                name, unit = paren.groups()
+                allowed = trace_unit(name) or unit
+                wrong = (
+                    f", and {unit!r} is not its unit (SI units, angles in rad,"
+                    " temperatures in degC)"
+                    if unit != allowed
+                    else ""
+                )
+                raise InputError(
+                    f"{path}: header column {j} {shown!r} gives its unit in"
+                    f" parentheses{wrong}; allowed: '{name} [{allowed}]', the unit in"
+                    " square brackets"
+                )
             raise InputError(
                 f"{path}: header column {j} {shown!r} has no unit: write every header"
                 " cell as 'name [unit]', e.g. 't [s]' or 'phi [rad]'"
@@ -212,8 +229,15 @@ def _number(path: str, cell: str, at: str, name: str) -> float:
     if not text and name != "t":
         return math.nan
     if text.lower().lstrip("+-") in ("nan", "inf", "infinity"):
+        # a MATLAB or pandas export writes NaN where a frame was dropped
+        missing = (
+            "; a missing value is an empty cell"
+            if text.lower().lstrip("+-") == "nan" and name != "t"
+            else ""
+        )
         raise InputError(
-            f"{where}: {text!r} is not allowed: no NaN or inf, values must be finite"
+            f"{where}: {text!r} is not allowed: no NaN or inf, values must be"
+            f" finite{missing}"
         )
     if not _NUMBER.match(text):
         shown = "an empty cell" if not text else repr(text)
@@ -231,6 +255,21 @@ def _number(path: str, cell: str, at: str, name: str) -> float:
             " allowed: a positive number a float holds (above about 1e-308)"
         )
     return value
+
+
+def _not_utf8(raw: bytes, err: UnicodeDecodeError) -> str:
+    """What is wrong with a file that is no UTF-8, and where: Excel's "Unicode Text"
+    is UTF-16 (with a byte-order mark), a Windows export often Latin-1/cp1252."""
+    if raw.startswith((b"\xff\xfe", b"\xfe\xff")):
+        return (
+            "is UTF-16 text (a spreadsheet's 'Unicode Text'); allowed: UTF-8 text"
+            " (save as 'CSV UTF-8')"
+        )
+    line = raw[: err.start].count(b"\n") + 1
+    return (
+        f"byte 0x{raw[err.start]:02x} on line {line} is not UTF-8 ({err.reason}; a"
+        " Latin-1 or Windows-1252 file?); allowed: UTF-8 text"
+    )
 
 
 def load_trace(path, columns=None) -> MeasuredTrace:
@@ -251,9 +290,10 @@ def load_trace(path, columns=None) -> MeasuredTrace:
     if not file.is_file():
         raise InputError(f"{path}: is not a file; allowed: a trace CSV file")
     try:
-        text = file.read_text(encoding="utf-8-sig")
+        raw = file.read_bytes()
+        text = raw.decode("utf-8-sig")
     except UnicodeDecodeError as err:
-        raise InputError(f"{path}: is not UTF-8 text ({err.reason})") from None
+        raise InputError(f"{path}: {_not_utf8(raw, err)}") from None
     except OSError as err:
         raise InputError(
             f"{path}: trace file cannot be read ({err.strerror or err}); allowed: a"
