@@ -504,6 +504,25 @@ def test_trace_errors_through_the_cli(tmp_path, capsys, trace, expected):
         assert word.lower() in err.lower(), err
 
 
+def test_a_trace_files_error_names_the_recipe_and_its_measurement(tmp_path, capsys):
+    """Found 2026-12-25 (a lab's recipe with two traces): a missing or bad trace file
+    was "/abs/path.csv: trace file does not exist", without the recipe or which
+    measurement's file (relative to the recipe, not the working directory)."""
+    text = LIFT_RECIPE.replace('file = "trace.csv"', 'file = "data/run1.csv"')
+    assert 'file = "data/run1.csv"' in text
+    err = _run(tmp_path, capsys, text)
+    missing = tmp_path / "data" / "run1.csv"
+    assert err == (
+        f"caterjax: error: recipe {tmp_path / 'r.toml'}: measurement[0].file ="
+        f" 'data/run1.csv': {missing}: trace file does not exist"
+    )
+    err = _run(tmp_path, capsys, LIFT_RECIPE, "t (s),phi (rad)\n0,0\n1,1\n")
+    assert err.startswith(
+        f"caterjax: error: recipe {tmp_path / 'r.toml'}: measurement[0].file ="
+        f" 'trace.csv': {tmp_path / 'trace.csv'}: header column 1 't (s)'"
+    ), err
+
+
 def test_missing_recipe_and_invalid_toml(tmp_path, capsys):
     assert main(["fit", str(tmp_path / "none.toml"), "--out", str(tmp_path / "o")]) == 2
     assert "does not exist" in capsys.readouterr().err

@@ -265,7 +265,11 @@ def read_measurement(
         if not data:
             _trace_extras(r, where, exp_name, experiments, nuisance)
             return []
-        trace = load_trace(path)
+        try:  # which measurement's file: a recipe may read several (the path is
+            # resolved against the recipe's folder, not the working directory)
+            trace = load_trace(path)
+        except InputError as err:
+            r.fail(f"{r.path('file')} = {table['file']!r}: {err}")
         for name in columns or ():
             if name not in trace.values:  # named as the recipe's field, not the file's
                 r.fail(
