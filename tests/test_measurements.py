@@ -102,6 +102,21 @@ def test_an_event_time_outside_the_run_is_refused(value):
     EventTime("c", "x1", 0.05, 1.0, 0.05, "front at 5 cm").validate(EXP)  # at t_end
 
 
+def test_an_angle_event_level_in_degrees_is_refused():
+    """Found 2026-12-25 (an API pass): EventTime(..., "phi", level=90.0, ...), degrees
+    for rad, was fitted: the level is never crossed, the start came back as the
+    result. A crawl's level in m is not an angle: 90 m is its own business."""
+    lift = Experiment("l", cj.LiftModel(), cj.LiftParams(), 3.0)
+    with pytest.raises(
+        cj.InputError,
+        match=r"^t90: level = 90.0 rad is more than a full turn .* or level ="
+        r" math.radians\(90.0\) for degrees$",
+    ):
+        EventTime("l", "phi", 90.0, 0.9, 0.01, "t90").validate(lift)
+    EventTime("l", "phi", math.pi / 2, 0.9, 0.01, "t90").validate(lift)
+    EventTime("c", "x1", 90.0, 0.9, 0.01, "far").validate(EXP)
+
+
 def test_a_trace_from_python_takes_lists_and_a_scalar_sigma():
     """Found 2026-12-24 (an API pass): a TraceMeasurement built from Python with a
     scalar sigma failed in validation ("cannot broadcast a non-scalar to a scalar

@@ -222,6 +222,17 @@ SHIFTED_TRACE = (
                 "0 to experiment[0].t_end = 2.0 s",
             ],
         ),
+        (  # found 2026-12-25: level = 90 (meant as degrees) was never crossed
+            (
+                'columns = ["phi"]',
+                'columns = ["phi"]\n[[measurement]]\ntype = "event"\ncolumn = "phi"\n'
+                "level = 90.0\nvalue = 1.5\nsigma = 0.05",
+            ),
+            [
+                "measurement[1].level = 90.0 rad is more than a full turn",
+                "allowed: |measurement[1].level| <= 2 pi, or level_deg = 90.0 for degrees",
+            ],
+        ),
         (  # the recipe was named twice ("recipe r.toml: recipe r.toml: ...")
             ('model = "lift"', 'model = "crawl"\nn_segments = 2.5'),
             ["experiment[0].n_segments = 2.5 is not allowed: an integer"],

@@ -55,6 +55,21 @@ def test_time_to_angle_of_a_batch_is_per_design():
         np.testing.assert_allclose(times[i], alone, rtol=1e-12)
 
 
+def test_time_to_angle_refuses_an_angle_in_degrees():
+    """Found 2026-12-25 (an API pass): time_to_angle(traj, 90), 90 deg meant, returned
+    (inf, False) as if the lift never got there; a traced theta is not checked."""
+    import caterjax as cj
+
+    lift = cj.simulate(cj.LiftModel(), cj.LiftParams(), 1.2)
+    with pytest.raises(
+        cj.InputError,
+        match=r"^theta = 90.0 rad is more than a full turn .*math.radians\(90\)",
+    ):
+        cj.time_to_angle(lift, 90)
+    at = jax.jit(lambda theta: cj.time_to_angle(lift, theta)[0])
+    assert float(at(math.pi / 2)) == float(cj.time_to_angle(lift)[0])
+
+
 def test_the_angle_metrics_refuse_a_run_that_is_not_a_lift():
     """Found 2026-12-24 (an API pass): peak_angle of a planar run returned the front
     segment's x (0.158 m) as an angle in rad, and time_to_angle a crossing of x1; both

@@ -23,7 +23,12 @@ import numpy as np
 from ..errors import InputError, closest, require_finite
 from ..models.parameters import ParamSet
 from ..models.protocol import Model, column_unit
-from ..models.trajectory import Trajectory, first_crossing, sample_at
+from ..models.trajectory import (
+    Trajectory,
+    check_angle_level,
+    first_crossing,
+    sample_at,
+)
 from ..solvers.integrate import simulate
 from ..solvers.run_limits import saved_samples
 from ..solvers.schemes import check_scheme
@@ -362,6 +367,12 @@ class EventTime:
             raise InputError(
                 f"{_named(self)}: column = {self.column!r} is not allowed for an event"
                 f" time; allowed: {', '.join(cols)} (coordinates)"
+            )
+        if column_unit(exp.model, self.column) == "rad":
+            check_angle_level(
+                f"{_named(self)}: level",
+                self.level,
+                f"level = math.radians({self.level!r}) for degrees",
             )
         _check_times(_named(self), [self.value], exp.t_end)  # reachable in the run
         _check_sigma(_named(self), self.sigma, self.value)

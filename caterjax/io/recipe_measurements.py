@@ -18,6 +18,8 @@ from ..inference.measurements import (
     PointValue,
     TraceMeasurement,
 )
+from ..models.protocol import column_unit
+from ..models.trajectory import check_angle_level
 from ..optim.bounds import FreeParameter
 from .toml import TableReader
 from .traces import SIGMA_PREFIX, column_hint, load_trace, trace_unit
@@ -236,6 +238,13 @@ def read_measurement(
         )
         col = r.get("column", str)
         _check_column(r, f"{r.path('column')} = {col!r}", col, exp, exp_field, True)
+        if "level" in table and column_unit(exp.model, col) == "rad":
+            try:  # level = 90 for 90 deg: never crossed, until 2026-12-25 fitted
+                check_angle_level(
+                    r.path("level"), level, f"level_deg = {level!r} for degrees"
+                )
+            except InputError as err:
+                r.fail(str(err))
         value, sigma = r.get("value", float), r.get("sigma", float)
         if not 0 <= value <= exp.t_end * (1 + 1e-12):
             # the run ends before: the event is never reached, and its surrogate time

@@ -165,13 +165,29 @@ def sample_at(times, t, y, dy=None):
     return jnp.where(times < t[0], y[0], jnp.where(times > t[-1], y[-1], inside))
 
 
+def check_angle_level(field: str, level, degrees: str) -> None:
+    """InputError for a concrete angle level (rad) beyond a full turn, |level| > 2 pi:
+    a value in degrees (90 for 90 deg), which a run never crosses, so the time came
+    out +inf, or a fit's event never reached. `degrees` says how to give degrees."""
+    if isinstance(level, jax.core.Tracer) or jnp.ndim(level) != 0:
+        return
+    if abs(float(level)) > 2 * math.pi:
+        raise InputError(
+            f"{field} = {float(level)!r} rad is more than a full turn (2 pi = 6.283"
+            f" rad): an angle is in rad here; allowed: |{field}| <= 2 pi, or {degrees}"
+        )
+
+
 def time_to_angle(traj: Trajectory, theta=math.pi / 2):
     """First time (s) the angle crosses theta (rad) upwards; (+inf, False) if never.
 
     Returns (time, found), each () for one run, (B,) for a batched Trajectory
     (`simulate_batch`'s, or vmap's: t of shape (B, N+1)). A lift's trajectory only.
+    A theta beyond a full turn (|theta| > 2 pi, such as 90 meant as degrees) is refused.
     """
     _one_angle(traj, "time_to_angle")
+    # until 2026-12-25 time_to_angle(traj, 90) returned (inf, False)
+    check_angle_level("theta", theta, f"theta = math.radians({theta!r}) for degrees")
     if jnp.ndim(traj.t) == 2:  # one run per design
         crossing = jax.vmap(first_crossing, in_axes=(0, 0, 0, None))
         return crossing(traj.t, traj.q[..., 0], traj.v[..., 0], theta)
