@@ -399,7 +399,11 @@ def test_simulate_batch_flags_each_diverging_design():
     ("values", "message"),
     [
         ({"k_E_hot": np.ones((2, 2))}, "k_E_hot has shape (2, 2)"),
-        ({"k_E_hot": np.ones(3), "delta_E": np.full(4, 0.1)}, "different design counts"),
+        # found 2026-12-25: the counts "[3, 4]" without the parameters that have them
+        (
+            {"k_E_hot": np.ones(3), "delta_E": np.full(4, 0.1), "k_C_hot": np.ones(3)},
+            "different design counts (k_E_hot, k_C_hot: 3; delta_E: 4)",
+        ),
         ({"k_E_hot": np.array([1.0, -1.0])}, "k_E_hot = -1.0 is not allowed"),
         ({"m": np.array([0.2, np.nan])}, "m = nan is not allowed"),
     ],

@@ -239,7 +239,7 @@ def test_split_over_refuses_what_is_not_a_list_of_devices(devices):
     [
         (
             {"k_E_hot": np.full(3, 5.0), "mu_off": np.full(4, 0.1)},
-            r"2 different design counts \[3, 4\]",
+            r"2 different design counts \(k_E_hot: 3; mu_off: 4\)",
         ),
         ({"max_refinements": -1}, r"max_refinements = -1 is not allowed: an integer >= 0"),
         ({"max_refinements": 100}, r"max_refinements = 100 .* would need 1\.27e\+32 steps"),

@@ -271,7 +271,7 @@ def design_count(params) -> int:
     """The number of designs of a batched run's params: each leaf a scalar (shared) or a
     non-empty 1-D array with one value per design, the same count for all (InputError
     naming the parameter otherwise)."""
-    sizes = set()
+    sizes: dict[int, list[str]] = {}  # count -> the parameters with it
     for name, leaf in params.as_dict().items():
         shape = jnp.shape(leaf)
         if len(shape) > 1 or (len(shape) == 1 and shape[0] == 0):
@@ -279,13 +279,16 @@ def design_count(params) -> int:
                 f"{name} has shape {shape}; allowed in a batched run: a scalar or one"
                 " value per design (a non-empty 1-D array)"
             )
-        sizes.update(shape)
-    if len(sizes) > 1:
+        if shape:
+            sizes.setdefault(shape[0], []).append(name)
+    if len(sizes) > 1:  # which ones: until 2026-12-25 only the counts "[2, 3]"
+        counts = "; ".join(f"{', '.join(n)}: {k}" for k, n in sorted(sizes.items()))
         raise InputError(
-            f"parameters have {len(sizes)} different design counts {sorted(sizes)};"
+            f"parameters have {len(sizes)} different design counts ({counts});"
             " allowed: one value per design for all varied parameters, the same count"
+            " (a per-segment value such as m is not supported here: use jax.vmap)"
         )
-    return sizes.pop() if sizes else 1
+    return next(iter(sizes)) if sizes else 1
 
 
 def simulate_batch(
