@@ -1,7 +1,26 @@
 """caterjax: a differentiable simulator of a caterpillar-inspired SMA soft robot.
 
 The public API, re-exported from the layers (models -> solvers -> optim -> inference,
-design -> io, report -> cli; docs/architecture.md).
+design -> io, report -> cli; docs/architecture.md). SI units throughout (angles in
+rad, temperatures in degC); README "Python" has worked examples.
+
+Simulate:   CrawlModel / LiftModel / PlanarModel (static configuration) with
+            CrawlParams / LiftParams / PlanarParams (pytrees; .replace, .info(name)
+            for unit and range; preset(model, name)); simulate(model, params, t_end)
+            -> Trajectory (t (N+1,) in s, q and v (N+1, n_q), T (N+1, n_T) in degC,
+            ok: the run can be trusted; help(Trajectory)); simulate_batch for many
+            designs at once (a 1-D array per varied parameter), simulate_batch_to_tol.
+            jit, vmap and grad work over params (t_end and dt are static).
+Metrics:    displacement, mean_speed (per segment, m, m/s), time_to_angle,
+            peak_angle (a lift's phi, s and rad).
+Fit:        load_trace (a trace CSV, data/README.md), load_recipe (a TOML recipe,
+            fit/README.md) or Problem(experiments, measurements, free) from
+            Experiment, EventTime / PointValue / TraceMeasurement, FreeParameter;
+            identify(problem, Settings(...)) -> FitResult.
+Design:     load_spec / parse_spec and run_sweep (sweeps/README.md);
+            load_optimize_spec and optimize.
+Bad input raises InputError (a ValueError) naming the argument, the value and what
+is allowed.
 """
 
 from . import models  # the subpackage; its registry look-ups: models.get, models.names
