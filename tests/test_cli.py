@@ -202,6 +202,31 @@ def test_version_is_printed():
     assert proc.stdout.strip() == f"caterjax {caterjax.__version__}"
 
 
+@pytest.mark.parametrize(
+    ("change", "notes"),
+    [
+        (["--activation", "thermal", "--set", "V=2"], ["the lift spring (L_) was heated"]),
+        (["--set", "M_max=1.45"], []),
+    ],
+)
+def test_a_lift_that_never_lifts_says_it_once(tmp_path, capsys, change, notes):
+    """Found 2026-12-25: a lift that never lifted said so in its headline ("time to 90
+    deg: never reached") and again as "note: 90 deg not reached (t_90 = inf)", before
+    the note that says why (a spring at 2 V that never switched). Now the headline
+    says it, with the peak angle, and a note only what it does not."""
+    out = tmp_path / "lift"
+    assert main(["simulate", "lift", *change, "--out", str(out)]) == 0
+    printed = capsys.readouterr().out.splitlines()
+    summary = json.loads((out / "summary.json").read_text())
+    peak = f"{np.degrees(summary['peak_angle']):.1f}"
+    assert printed[0].endswith(f": time to 90 deg: never reached (peak angle {peak} deg)")
+    said = [line[len("note: ") :] for line in printed if line.startswith("note: ")]
+    assert len(said) == len(notes), said
+    assert all(s.startswith(n) for s, n in zip(said, notes, strict=True)), said
+    assert not any("not reached" in line for line in printed), printed
+    assert summary["ok"] and summary["t_90"] is None and summary["notes"] == said
+
+
 def test_simulate_notes_an_element_that_never_reached_its_transition(tmp_path, capsys):
     """Found 2026-12-25: the paper preset in thermal mode moved 1.7e-13 m in 6 s, its
     expander never warming past 23 degC of its 90 degC transition, and `simulate` said

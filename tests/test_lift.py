@@ -202,7 +202,9 @@ def test_a_featherweight_segment_is_not_ok_and_reports_no_metrics(tmp_path):
         "lift, instant: time to 90 deg: not reported (the run is not ok)"
     )
     never = {"t_90": None, "peak_angle": 0.5}  # ok, below 90 deg: t_90 inf, written null
-    assert LiftModel().headline(never) == "lift, instant: time to 90 deg: never reached"
+    assert LiftModel().headline(never) == (
+        "lift, instant: time to 90 deg: never reached (peak angle 28.6 deg)"
+    )
 
 
 def test_the_figure_of_a_run_that_is_not_ok_marks_no_t90():

@@ -138,7 +138,10 @@ def run(args) -> int:
     if traj.ok:  # the metric flags' notes (a sweep row's), read from the states
         values, flags = model.metrics(params, traj)
         said = model.flag_notes({k: float(v) for k, v in values.items()})
-        notes += [note for k, note in said.items() if k in flags and not bool(flags[k])]
+        # not those the headline states (until 2026-12-25 a lift that never lifted
+        # said "never reached" and then "note: 90 deg not reached (t_90 = inf)")
+        shown = [k for k in said if k in flags and k not in model.headline_flags]
+        notes += [said[k] for k in shown if not bool(flags[k])]
     summary = {
         "model": model.name,
         "activation": model.activation,

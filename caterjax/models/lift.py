@@ -154,6 +154,8 @@ class LiftModel(Model):
     params_type = LiftParams
     n_segments = 1
     default_objective = "t_90"
+    # "time to 90 deg: never reached": its note (t_90 = inf) would say it twice
+    headline_flags = ("reached",)
 
     @classmethod
     def presets(cls):
@@ -330,7 +332,10 @@ class LiftModel(Model):
         if summary["peak_angle"] is None:  # both null: the run is not ok
             shown = "not reported (the run is not ok)"
         elif t90 is None or not math.isfinite(t90):
-            shown = "never reached"
+            # said once, here, with how far it got (its flag's note is not repeated)
+            shown = (
+                f"never reached (peak angle {math.degrees(summary['peak_angle']):.1f} deg)"
+            )
         else:
             shown = f"{t90:.4f} s"
         return f"lift, {self.activation}: time to 90 deg: {shown}"

@@ -398,9 +398,14 @@ class Model(abc.ABC):
         name ("slip" for slip_1..slip_n) is shown summed."""
         return ()
 
+    # metric flags whose False the headline already states (the lift's "reached": "time
+    # to 90 deg: never reached"): `simulate` does not say it again as a note
+    headline_flags: ClassVar[tuple[str, ...]] = ()
+
     def flag_notes(self, values: dict | None = None) -> dict[str, str]:
         """Flag name -> the note a sweep row gets when that flag is False (and
-        `simulate` prints, and lists in summary.json's notes, after a run that is ok).
+        `simulate` prints, and lists in summary.json's notes, after a run that is ok,
+        but for the `headline_flags`).
         values: one run's metrics (`metrics`, concrete), for notes that quote them
         (simulate's); None: the notes of any design (a sweep's rows)."""
         return {}
