@@ -28,20 +28,23 @@ def _free_port() -> int:
 
 
 def _two_processes(
-    spec: Path, out: Path, *extra: str, second=(), status: int = 0
+    spec: Path, out: Path, *extra: str, second=(), status=0, first=("-m", "caterjax.cli")
 ) -> list[str]:
     """Run `caterjax sweep` as processes 0 and 1 of 2, `second` given to process 1
-    only; their stderr (each has exited with `status`)."""
-    cmd = [sys.executable, "-m", "caterjax.cli", "sweep", str(spec), "--out", str(out)]
+    only, process 0 as `python FIRST...` (a script's `-c CODE`); their stderr (each
+    has exited with `status`, or status[i]; None: any, stopped after 60 s)."""
+    cmd = ["sweep", str(spec), "--out", str(out)]
     cmd += ["--coordinator", f"127.0.0.1:{_free_port()}", "--num-processes", "2"]
+    status = status if isinstance(status, tuple) else (status, status)
     path = os.pathsep.join([str(ROOT), os.environ.get("PYTHONPATH", "")])
     # CATERJAX_CACHE_DIR: conftest's tmp dir. One CPU device per process (the command
     # line would make one per core), so the 4 designs are 4 chunks of 1
     flags = os.environ.get("XLA_FLAGS", "") + " --xla_force_host_platform_device_count=1"
     env = dict(os.environ, PYTHONPATH=path, XLA_FLAGS=flags)
+    python = [[sys.executable, *first], [sys.executable, "-m", "caterjax.cli"]]
     procs = [
         subprocess.Popen(
-            [*cmd, *extra, *(second if i else ()), "--process-id", str(i)],
+            [*python[i], *cmd, *extra, *(second if i else ()), "--process-id", str(i)],
             env=env,
             stdout=subprocess.PIPE,
             stderr=subprocess.PIPE,
@@ -51,9 +54,16 @@ def _two_processes(
     ]
     errors = []
     try:
-        for proc in procs:
-            _, err = proc.communicate(timeout=300)  # a hang fails, it does not block
-            assert proc.returncode == status, err
+        for proc, expected in zip(procs, status, strict=True):
+            if expected is None:  # any status, and stopped if it is still running
+                try:
+                    _, err = proc.communicate(timeout=60)
+                except subprocess.TimeoutExpired:
+                    proc.kill()
+                    _, err = proc.communicate()
+            else:
+                _, err = proc.communicate(timeout=300)  # a hang fails, not blocks
+                assert proc.returncode == expected, err
             errors.append(err)
     finally:
         for proc in procs:
@@ -88,6 +98,64 @@ def test_two_processes_write_the_one_process_table_and_resume_per_process(tmp_pa
     _two_processes(spec, two, "--resume")
     assert (two / "results.csv").read_bytes() == (one / "results.csv").read_bytes()
     assert _records(two) == [([0, 2], 1, 1), ([1, 2], 1, 1)]
+
+
+# process 0 of 2, interrupted (Ctrl-C) as it starts its second chunk, once process 1
+# has finished both of its own and posted its record (`Processes.post`: the key of the
+# first run_sweep call's "tally" of process 1)
+INTERRUPTED_FIRST = """
+import json, time
+from jax._src import distributed
+from caterjax.cli.main import cli
+from caterjax.design import sweep
+real, calls = sweep._program, []
+
+def counting(*args):
+    fn = real(*args)
+    def wrapped(*a):
+        calls.append(1)
+        if len(calls) == 2:
+            client, key = distributed.global_state.client, "caterjax/sweep/0/tally/1"
+            for _ in range(1200):
+                try:
+                    if json.loads(client.key_value_try_get(key))["chunks_computed"] == 2:
+                        break
+                except Exception:
+                    pass
+                time.sleep(0.1)
+            raise KeyboardInterrupt
+        return fn(*a)
+    return wrapped
+
+sweep._program = counting
+cli()  # (as `caterjax`: after an interrupt it exits at once, os._exit)
+"""
+
+
+def test_an_interrupted_run_records_every_process_s_counts(tmp_path):
+    """Found 2026-12-25: the record of an interrupted multi-process run (`runs`,
+    `interrupted`: true) held process 0's counts only, though the other processes'
+    parts were written; it now sums every process's record as of its last chunk."""
+    spec = tmp_path / "spec.toml"
+    spec.write_text(SMALL_SWEEP)
+    two = tmp_path / "two"
+    # process 1 then waits at the end for process 0, whose service is gone: its status
+    # is no part of this test
+    _two_processes(spec, two, first=("-c", INTERRUPTED_FIRST), status=(130, None))
+    info = json.loads((two / "sweep.json").read_text())
+    assert not info["complete"] and len(info["runs"]) == 1
+    run = info["runs"][0]
+    assert sorted(p.name for p in (two / "parts").glob("chunk_*.csv")) == [
+        f"chunk_{i:05d}.csv" for i in (0, 1, 3)
+    ]
+    assert run["interrupted"] is True and "missing_processes" not in run
+    assert (run["chunks_computed"], run["chunks_skipped"], run["designs_computed"]) == (
+        3,
+        0,
+        3,
+    )
+    assert _records(two) == [([0, 2], 1, 0), ([1, 2], 2, 0)]
+    assert len(run["devices"]) == 2
 
 
 def test_processes_that_run_other_sweeps_are_refused_and_their_budgets_agree(tmp_path):

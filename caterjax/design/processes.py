@@ -1,5 +1,5 @@
-"""The processes of a multi-process sweep: barriers, an all-gather and the summed run
-record.
+"""The processes of a multi-process sweep: barriers, an all-gather, posted records
+and the summed run record.
 
 Multi-process (one machine or many): call jax.distributed.initialize() before the first
 JAX computation (the CLI does, with --coordinator/--num-processes/--process-id or
@@ -10,7 +10,9 @@ chunks whose index is congruent to p modulo the process count on its own local d
 and writes their parts; when every
 process has written its parts, process 0 merges results.csv (and results.parquet) and
 writes sweep.json, whose run record sums the processes' records (their own in
-"processes"); every process returns once the merged table is in place (its table read
+"processes"; after an interrupt, process 0's and the others' as of their last chunk,
+which each posts as it writes a part: `Processes.post`, `interrupted_record`); every
+process returns once the merged table is in place (its table read
 from the parts). With `resume=True` each process skips those of its chunks whose part is
 written, so a run in which some processes were killed continues where each stopped.
 The merged table is a one-process run's, byte for byte where every process has as
@@ -62,6 +64,29 @@ class Processes:
         if self.client is not None:
             self.client.wait_at_barrier(f"{self.prefix}/{name}", WAIT_S * 1000)
 
+    def post(self, name: str, value) -> None:
+        """Publish this process's latest `value` (JSON-serialisable) under `name`,
+        replacing the one before, for `posted` (no waiting: no barrier)."""
+        if self.client is not None:
+            key = f"{self.prefix}/{name}/{jax.process_index()}"
+            self.client.key_value_set(key, json.dumps(value), allow_overwrite=True)
+
+    def posted(self, name: str) -> list:
+        """The latest value every process has posted under `name`, in process order,
+        None for a process that has posted none or where the service cannot be read
+        (without waiting: what an interrupted process 0 can still learn)."""
+        if self.client is None:
+            return [None]
+        values = []
+        for p in range(jax.process_count()):
+            try:
+                values.append(
+                    json.loads(self.client.key_value_try_get(f"{self.prefix}/{name}/{p}"))
+                )
+            except Exception:  # noqa: BLE001 - not posted (NOT_FOUND) or service gone
+                values.append(None)
+        return values
+
     def gather(self, name: str, value) -> list:
         """`value` (JSON-serialisable) of every process, in process order."""
         if self.client is None:
@@ -72,6 +97,19 @@ class Processes:
             json.loads(self.client.blocking_key_value_get(f"{key}/{p}", WAIT_S * 1000))
             for p in range(jax.process_count())
         ]
+
+
+def interrupted_record(own: dict, posted: list) -> dict:
+    """The record of a run interrupted in process 0: with one process its own (`own`);
+    with several the total (`total_record`) of `own` and the others' latest posted
+    records (`Processes.posted`, each as of its last finished chunk), those that could
+    not be read listed in "missing_processes" (their counts are not in the total)."""
+    if len(posted) == 1:
+        return own
+    records = [own, *(r for r in posted[1:] if r is not None)]
+    missing = [p for p, r in enumerate(posted) if p and r is None]
+    total = {**total_record(records), "interrupted": True}
+    return {**total, "missing_processes": missing} if missing else total
 
 
 def total_record(records: list[dict]) -> dict:

@@ -58,7 +58,7 @@ from .output_folder import (
     swap,
     write_merged,
 )
-from .processes import Processes, process_text, total_record
+from .processes import Processes, interrupted_record, process_text, total_record
 from .spec import SweepSpec, check_memory_mb
 from .spot_check import spot_check
 from .sweep_notes import SweepNotes, design_notes
@@ -220,7 +220,8 @@ class Tally:
     """What this process's run has done so far, as sweep.json's run record (also of a
     run that is interrupted: `record(interrupted=True)`)."""
 
-    def __init__(self, devices, process: tuple[int, int]):
+    def __init__(self, devices, process: tuple[int, int], group: Processes | None = None):
+        self.group = group  # where `publish` posts the record (several processes)
         self.started = time.strftime("%Y-%m-%dT%H:%M:%S%z")
         self.t0 = time.perf_counter()
         self.devices, self.process = devices, process
@@ -244,6 +245,12 @@ class Tally:
             "process": list(self.process),
         }
         return {**run, "interrupted": True} if interrupted else run
+
+    def publish(self) -> None:
+        """Post the record so far to the other processes (`Processes.post`): what an
+        interrupted process 0 counts of this one (`interrupted_record`)."""
+        if self.group is not None:
+            self.group.post("tally", self.record())
 
 
 def run_sweep(
@@ -331,7 +338,7 @@ def run_sweep(
         write_json(stage / "sweep.json", info)
     if progress and main and notes:
         progress(SweepNotes(notes, info["n_designs"], spec.setup.n_segments))
-    tally = Tally(devices, (jax.process_index(), jax.process_count()))
+    tally = Tally(devices, (jax.process_index(), jax.process_count()), group)
     header = to_csv([columns(spec)])
     try:
         texts = _run_chunks(spec, stage, chunks, padded, devices, progress, tally)
@@ -358,7 +365,8 @@ def run_sweep(
     # left sweep.json with no record of the run)
     except (KeyboardInterrupt, BrokenPipeError):
         if out is not None and main:
-            _record_interrupted(info, runs, tally, stage, chunks, progress)
+            run = interrupted_record(tally.record(True), group.posted("tally"))
+            _record_interrupted(info, runs, run, stage, chunks, progress)
         raise
     if out is not None and main and stage != out:
         swap(stage, out)
@@ -379,13 +387,14 @@ def _status_notes(spec: SweepSpec, table: dict) -> list[dict]:
     return metrics.status_counts(model, table["ok"], table["status"])
 
 
-def _record_interrupted(info, runs, tally, stage, chunks, progress) -> None:
+def _record_interrupted(info, runs, run: dict, stage, chunks, progress) -> None:
     """After an interrupt (process 0): sweep.json, still incomplete, records this run
-    so far (`interrupted`: true; in a multi-process run process 0's own counts), so
-    that DIR shows what was done; the `SweepInterrupted` event says what is written.
-    The parts are renamed into place whole, so a part that exists is complete."""
+    so far (`run`, `interrupted`: true; in a multi-process run every process's counts
+    as of its last finished chunk, `interrupted_record`), so that DIR shows what was
+    done; the `SweepInterrupted` event says what is written. The parts are renamed into
+    place whole, so a part that exists is complete."""
     record = {**info, "complete": False, "best": None, "spot_check": None}
-    write_json(stage / "sweep.json", {**record, "runs": [*runs, tally.record(True)]})
+    write_json(stage / "sweep.json", {**record, "runs": [*runs, run]})
     if progress:  # last: after a broken pipe this line may raise one again
         written = [c for c in chunks if (stage / c.path).exists()]
         designs = sum(c.stop - c.start for c in chunks)
@@ -423,6 +432,7 @@ def _run_chunks(spec, out, chunks, padded, devices, progress, tally: Tally) -> l
     mine = [c for c in chunks if c.index % process[1] == process[0]]
     done = {c.index for c in mine if out is not None and part_done(out / c.path, header, c)}
     tally.skipped = len(done)
+    tally.publish()
     if progress and done:  # before the first chunk: the user sees what a resume skips
         progress(ChunksSkipped(len(done), process))
     programs, texts = {}, []
@@ -465,6 +475,7 @@ def _run_chunks(spec, out, chunks, padded, devices, progress, tally: Tally) -> l
         tally.refined += int(np.sum(values["dt_used"] < 0.75 * spec.setup.dt))
         if not first:
             tally.steady, tally.steady_s = tally.steady + n, tally.steady_s + seconds
+        tally.publish()  # with its part written: what an interrupted run counts
         if progress:
             n_seg = c.n_segments if "n_segments" in model.options else None
             progress(ChunkDone(k, len(mine), n_seg, n, seconds, first, process))
