@@ -349,3 +349,23 @@ def test_simulate_cli_tol_halves_the_step_and_reports(tmp_path):
     assert tight["dt"] <= 2e-3 and tight["tol"] == tol
     assert tight["tol_met"] == (tight["err_est"] <= tol)
     assert main([*args, "--tol", "-1"]) == 2
+
+
+def test_simulate_cli_tol_past_the_step_limit_is_said_not_refused(tmp_path, monkeypatch):
+    """A halving the estimate asks for beyond the run limits ends the refinement with a
+    note, the run at the last step allowed written and not ok; until 2026-12-25 the
+    command refused it (exit 2) after the run before, naming a dt never given. Here the
+    step limit is lowered to 3,000 so that the lift's 6 s at 5e-3 s (1,200 steps) runs
+    and dt / 16 (19,200 steps) does not."""
+    import json
+
+    from caterjax.cli.main import main
+    from caterjax.solvers import run_limits
+
+    monkeypatch.setattr(run_limits, "MAX_STEPS", 3000)
+    out = tmp_path / "run"
+    assert main(["simulate", "lift", "--tol", "1e-12", "--out", str(out)]) == 0
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["dt"] == 5e-3 and not summary["tol_met"] and not summary["ok"]
+    (note,) = [n for n in summary["notes"] if n.startswith("--tol")]
+    assert "not met" in note and "dt = 0.0003125 s" in note and "3e+03 steps" in note

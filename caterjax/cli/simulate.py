@@ -111,11 +111,12 @@ def run(args) -> int:
     dt = model.default_dt if args.dt is None else args.dt
     # a message names what the user wrote (--t-end, --dt), or says whose default it is
     default_t = "t_end (the programme's length)" if natural else "t_end (the default)"
+    per_sample = sample_bytes(model, params)  # the saved trajectory fits in memory
     check_run(
         t_end,
         dt,
         1,
-        sample_bytes(model, params),  # the saved trajectory fits in memory
+        per_sample,
         horizon="--t-end" if args.t_end is not None else default_t,
         step="--dt" if args.dt is not None else f"dt (the {model.name} model's default)",
         remedy="a larger --dt or a shorter --t-end",
@@ -133,7 +134,17 @@ def run(args) -> int:
         err_est = float(traj.err_est)
         if tol is None or err_est <= tol or level >= MAX_REFINEMENTS:
             break
-        level = int(next_level(level, err_est, tol, scheme.order, MAX_REFINEMENTS))
+        finer = int(next_level(level, err_est, tol, scheme.order, MAX_REFINEMENTS))
+        try:  # a halving past the run limits ends the refinement, said (not refused)
+            check_run(t_end, dt / 2**finer, 1, per_sample)
+        except InputError as err:
+            # until 2026-12-25 refused after the runs before it, naming a dt never given
+            notes.append(
+                f"--tol {tol:g} not met: the estimate asked for dt = {dt / 2**finer:g} s,"
+                f" which is refused: {err}"
+            )
+            break
+        level = finer
     tol_met = tol is None or err_est <= tol
     if traj.ok:  # the metric flags' notes (a sweep row's), read from the states
         values, flags = model.metrics(params, traj)
