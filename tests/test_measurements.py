@@ -145,6 +145,21 @@ def test_a_trace_from_python_takes_lists_and_a_scalar_sigma():
         TraceMeasurement("c", "x1", [0.5], ["a"], 1e-3)
 
 
+def test_a_trace_from_python_with_a_nan_time_or_value_is_refused():
+    """Found 2026-12-25 (an API pass): a NaN time passed the check of the run's bounds
+    and was fitted; a NaN value became a residual of 1e6 sigma inside the loss (the
+    recipe's reader leaves an empty cell out instead, and counts it in `missing`)."""
+    for times, values, field in (
+        ([0.25, math.nan, 1.0], [0.0, 0.01, 0.02], r"times\[1\] = nan"),
+        ([0.25, 0.5, 1.0], [0.0, 0.01, math.nan], r"values\[2\] = nan"),
+        ([0.25, 0.5, math.inf], [0.0, 0.01, 0.02], r"times\[2\] = inf"),
+    ):
+        with pytest.raises(
+            cj.InputError, match=rf"^x1: {field} is not allowed: finite numbers only"
+        ):
+            TraceMeasurement("c", "x1", times, values, 1e-3, "x1")
+
+
 def test_a_measurement_without_a_label_is_named_by_its_kind_experiment_and_column():
     """Found 2026-12-24 (an API pass): built from Python without a label, a measurement
     was '' in messages (': experiment = 'x' is not defined'), the residual table and

@@ -294,6 +294,16 @@ class TraceMeasurement:
                 f"{_named(self)}: values has shape {values.shape}; allowed: the shape of"
                 f" times, {times.shape}"
             )
+        # until 2026-12-25 a NaN time passed the run's bounds and a NaN value became a
+        # residual of 1e6 sigma (problem.NONFINITE_RESIDUAL) inside the loss
+        for field, array in (("times", times), ("values", values)):
+            bad = np.flatnonzero(~np.isfinite(array))
+            if bad.size:
+                raise InputError(
+                    f"{_named(self)}: {field}[{int(bad[0])}] = {float(array[bad[0]])!r}"
+                    " is not allowed: finite numbers only; leave a missing sample out of"
+                    " times and values (`missing` counts them)"
+                )
         if sigma.shape not in ((), times.shape):
             raise InputError(
                 f"{_named(self)}: sigma has shape {sigma.shape}; allowed: a scalar or the"
