@@ -38,3 +38,11 @@ def require_finite(field: str, value: float, text: bool = False) -> float:
     if not math.isfinite(x):
         raise InputError(f"{field} = {x} is not allowed: it must be a finite number")
     return x
+
+
+def require_type(field: str, value, kind: type, allowed: str) -> None:
+    """InputError unless `value` is a `kind`: "spec is of type str; allowed: ..." (an
+    entry point given a path where it takes the loaded object failed with an
+    AttributeError deep inside)."""
+    if not isinstance(value, kind):
+        raise InputError(f"{field} is of type {type(value).__name__}; allowed: {allowed}")

@@ -523,3 +523,13 @@ def test_a_dimensionless_objective_is_printed_without_a_blank_unit(tmp_path, cap
     shadow = next(line for line in out.splitlines() if "constraint mean_speed" in line)
     assert "d cost_of_transport / d lower bound" in shadow and "  per" not in shadow
     assert "  (its error" not in out
+
+
+def test_optimize_given_a_path_is_refused_naming_what_it_takes():
+    """Found 2026-12-25 (an API pass): optimize("sweeps/optimize_crawl.toml") failed
+    with AttributeError ('str' object has no attribute 'free')."""
+    with pytest.raises(
+        InputError,
+        match=r"^spec is of type str; allowed: an OptimizeSpec: load_optimize_spec",
+    ):
+        optimize("sweeps/optimize_crawl.toml")

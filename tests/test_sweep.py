@@ -1086,6 +1086,33 @@ def test_run_sweep_refuses_a_memory_budget_as_the_command_line_does(memory_mb):
         run_sweep(spec, memory_mb=memory_mb)
 
 
+def test_run_sweep_and_parse_spec_refuse_what_is_not_theirs_before_running(tmp_path):
+    """Found 2026-12-25 (an API pass): run_sweep(spec, progress=3) failed with a
+    TypeError once the first chunk was computed, run_sweep(spec, out=FILE) with
+    FileExistsError, run_sweep("sweeps/x.toml") with AttributeError, and
+    parse_spec("sweeps/x.toml") said "spec <dict>:  must be a table, not str"."""
+    spec = parse_spec(
+        {
+            "sweep": {"model": "crawl", "t_end": 0.2, "dtype": "float32"},
+            "vary": {"k_E_hot": {"values": [5.0, 10.0]}},
+        }
+    )
+    with pytest.raises(InputError, match=r"^progress = 3 is not allowed: None \(or"):
+        run_sweep(spec, progress=3)
+    file = tmp_path / "results"
+    file.write_text("")
+    with pytest.raises(InputError, match=r"^out = '.*results' is not allowed: it is a"):
+        run_sweep(spec, out=file)
+    with pytest.raises(
+        InputError,
+        match=r"^spec <dict>: doc is a str; allowed: the parsed TOML as a dict \(a spec"
+        r" file: load_spec\(path\)\)$",
+    ):
+        parse_spec("sweeps/lift_power.toml")
+    with pytest.raises(InputError, match=r"^spec is of type str; allowed: a SweepSpec"):
+        run_sweep("sweeps/lift_power.toml")
+
+
 def test_a_heatmaps_outer_cells_of_values_of_one_sign_stop_at_zero():
     """Found 2026-12-24: sweeps/planar_roll_time.toml's phase_3 of 0.3 and 1.5 s drew
     an axis from -0.3 s, a duration no design can have."""

@@ -32,7 +32,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ..errors import InputError
+from ..errors import InputError, require_type
 from ..optim.bounds import Transform
 from ..optim.engine import minimize_loss, start_points
 from ..solvers.run_limits import saved_samples
@@ -292,8 +292,10 @@ def _meet_tol(spec: OptimizeSpec, transform: Transform, best: dict):
 
 
 def optimize(spec: OptimizeSpec) -> OptimizeResult:
-    """Run the multi-start optimisation of `spec`; with spec.tol, then refine its step
-    until the best design's err_est meets it (`_meet_tol`)."""
+    """Run the multi-start optimisation of `spec` (`load_optimize_spec`); with
+    spec.tol, then refine its step until the best design's err_est meets it."""
+    # until 2026-12-25 optimize("sweeps/x.toml") failed with an AttributeError
+    require_type("spec", spec, OptimizeSpec, "an OptimizeSpec: load_optimize_spec(path)")
     transform = Transform(spec.free)
     init = np.array([f.init for f in spec.free])
     starts, f0, start_metrics = _search(

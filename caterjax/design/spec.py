@@ -221,6 +221,11 @@ class SweepSpec:
 
 def parse_spec(doc: dict, source: str = "<dict>") -> SweepSpec:
     """Validate a sweep spec given as a nested dict (the parsed TOML)."""
+    if not isinstance(doc, dict):  # was "spec <dict>:  must be a table, not str"
+        raise InputError(
+            f"spec {source}: doc is a {type(doc).__name__}; allowed: the parsed TOML as"
+            " a dict (a spec file: load_spec(path))"
+        )
     top = SpecReader(source, "", doc, ("title", "sweep", "vary", "constraint"))
     top.get("title", str, "")  # text, if given (title = 3 was taken)
     r = SpecReader(source, "sweep", top.get("sweep", dict), SWEEP_KEYS)

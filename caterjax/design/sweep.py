@@ -39,7 +39,7 @@ import jax.numpy as jnp
 import numpy as np
 from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
-from ..errors import InputError
+from ..errors import InputError, require_type
 from ..io.files import atomic_path, write_json
 from ..solvers.schemes import SCHEMES
 from ..solvers.tolerance import MAX_REFINEMENTS, refine_to_tol
@@ -267,12 +267,26 @@ def run_sweep(
     (`report.plot_sweep`). In a multi-process run every process calls it alike (module
     doc).
     """
+    # until 2026-12-25 run_sweep("sweeps/x.toml") failed with an AttributeError
+    require_type("spec", spec, SweepSpec, "a SweepSpec: load_spec(path) or parse_spec")
     devices = jax.local_devices()
     # as --memory-mb is (until 2026-12-24 a budget <= 0 ran one design per chunk and
     # one beyond MAX_MEMORY_MB was taken)
     problem = None if memory_mb is None else check_memory_mb("memory_mb", memory_mb)
     if problem is not None:
         raise InputError(problem)
+    # until 2026-12-25 a progress that is no function failed (TypeError) once the first
+    # chunk was computed, and an out that is a file with FileExistsError
+    if progress not in (None, False) and not callable(progress):
+        raise InputError(
+            f"progress = {progress!r} is not allowed: None (or False) or a function of"
+            " one event"
+        )
+    if out is not None and Path(out).exists() and not Path(out).is_dir():
+        raise InputError(
+            f"out = {str(out)!r} is not allowed: it is a file; allowed: None or a"
+            " folder's path (created if missing)"
+        )
     if jnp.dtype(jnp.result_type(float)).itemsize < jnp.dtype(spec.dtype).itemsize:
         raise InputError(
             f"sweep.dtype = {spec.dtype!r} needs float64 enabled:"
