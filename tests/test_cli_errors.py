@@ -828,3 +828,29 @@ def test_a_title_that_is_no_text_exits_2(tmp_path, capsys, command):
     _refused(
         capsys, [command, str(path), "--out", str(out)], out, "title = 3 is not allowed"
     )
+
+
+@pytest.mark.parametrize(
+    ("text", "expected"),
+    [
+        ('title = 3\n[sweep]\nmodel = "lift"\nt_end = 2.0\n[vary.M_max]\nvalues = [1.5]\n',
+         'title = 3 is not allowed: it must be text (in "quotes")'),
+        ('[sweep]\nmodel = "lift"\nt_end = 2.0\n[vary.M_max]\nvalues = 3\n',
+         "vary.M_max.values = 3 is not allowed: it must be an array ([...])"),
+        ('[sweep]\nmodel = "lift"\nt_end = 2.0\n[vary.M_max]\nvalues = [1, 2]\n'
+         'log = "yes"\n',
+         "vary.M_max.log = 'yes' is not allowed: it must be true or false"),
+    ],
+)  # fmt: skip
+def test_a_field_of_the_wrong_kind_is_named_in_tomls_words(
+    tmp_path, capsys, text, expected
+):
+    """Found 2026-12-25: 'title = 3 is not allowed: it must be a str' (Python's name
+    for the type, and 'a bool', 'a list'); a spec's author writes TOML."""
+    _refused(capsys, ["sweep", *_spec(tmp_path, text)], tmp_path / "out", expected)
+
+
+def _spec(tmp_path, text):
+    spec = tmp_path / "s.toml"
+    spec.write_text(text)
+    return [str(spec), "--out", str(tmp_path / "out")]

@@ -14,6 +14,13 @@ from ..optim.engine import OPTIMIZERS, Settings
 MAX_STARTS = 1000  # optimiser starts at most (they run vmapped, all in memory at once)
 
 # the fields that name one model run, in a recipe's [[experiment]] and a spec's [sweep]
+# what a field of each Python type is in a TOML file, for messages
+TOML_KINDS = {
+    str: 'text (in "quotes")',
+    bool: "true or false",
+    dict: "a table",
+    list: "an array ([...])",
+}
 RUN_KEYS = ("model", "preset", "activation", "n_segments", "programme", "t_end", "dt")
 
 
@@ -76,9 +83,9 @@ class TableReader:
                 self.fail(f"{self.path(key)} = {value!r} is not allowed: an integer >= 1")
             return value
         if not isinstance(value, kind):
-            self.fail(
-                f"{self.path(key)} = {value!r} is not allowed: it must be a {kind.__name__}"
-            )
+            # in TOML's words: a "quoted string", a [table], an [array], true/false
+            named = TOML_KINDS.get(kind, kind.__name__)
+            self.fail(f"{self.path(key)} = {value!r} is not allowed: it must be {named}")
         return value
 
     def seed(self) -> int:
