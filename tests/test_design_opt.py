@@ -37,19 +37,18 @@ def test_optimum_beats_its_start_and_a_dense_sweep_of_the_same_run():
         }
     )
     result = optimize(spec)
-    grid = run_sweep(
-        parse_spec(
-            {"sweep": run, "vary": {"t_phase": {"lower": 0.25, "upper": 0.7, "num": 46}}}
-        ),
-        progress=False,
-    ).table
     inits = [s["init"]["t_phase"] for s in result.starts]
     assert inits[0] == 0.5  # the first start is init
-    points = list(dict.fromkeys([result.best["t_phase"], *inits]))  # distinct, as specs ask
-    speeds = run_sweep(
-        parse_spec({"sweep": run, "vary": {"t_phase": {"values": points}}}), progress=False
-    ).table["mean_speed"]
-    check = dict(zip(points, speeds, strict=True))
+    # one sweep (one compiled program; two took 2-3 s more): the dense grid, the
+    # starts and the best design, each value once, as specs ask
+    grid_values = np.linspace(0.25, 0.7, 46).tolist()
+    points = [result.best["t_phase"], *inits]
+    values = list(dict.fromkeys([*grid_values, *points]))
+    table = run_sweep(
+        parse_spec({"sweep": run, "vary": {"t_phase": {"values": values}}}), progress=False
+    ).table
+    check = dict(zip(values, table["mean_speed"], strict=True))
+    grid = {"mean_speed": np.array([check[v] for v in grid_values])}
     np.testing.assert_allclose(result.start_value, check[0.5], rtol=1e-10)
     np.testing.assert_allclose(result.best_value, check[result.best["t_phase"]], rtol=1e-10)
     assert result.best_value >= np.max(grid["mean_speed"]) - 1e-3  # m/s, 0.25 % of the peak
