@@ -428,7 +428,15 @@ def test_the_best_design_gets_the_models_notes(tmp_path):
     spec = parse_optimize_spec(
         {
             "sweep": {"model": "planar", "programme": str(programme), "t_end": 0.02},
-            "optimize": {"objective": "displacement", "starts": 1, "max_iter": 1},
+            # Adam: the notes do not depend on the optimiser, and its loop compiles
+            # one copy of the planar run's loss fewer than L-BFGS's line search
+            # (the test 16.4-20.5 -> 11.2-15.7 s of CPU, 2026-12-25)
+            "optimize": {
+                "objective": "displacement",
+                "optimizer": "adam",
+                "starts": 1,
+                "max_iter": 1,
+            },
             "design": {"phase_1": {"init": 0.05, "lower": 0.03, "upper": 0.1}},
         }
     )
