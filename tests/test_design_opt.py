@@ -519,8 +519,10 @@ def test_a_dimensionless_objective_is_printed_without_a_blank_unit(tmp_path, cap
     spec = tmp_path / "opt.toml"
     spec.write_text(
         '[sweep]\nmodel = "crawl"\npreset = "prototype"\nt_end = 4.0\ndt = 1e-3\n'
-        '[optimize]\nobjective = "cost_of_transport"\nstarts = 1\nmax_iter = 2\n'
-        "[design.V]\nlower = 4.0\nupper = 15.0\n"
+        # Adam: what is printed does not depend on the optimiser, and its loop
+        # compiles fewer copies of the run than L-BFGS's line search
+        '[optimize]\nobjective = "cost_of_transport"\noptimizer = "adam"\nstarts = 1\n'
+        "max_iter = 2\n[design.V]\nlower = 4.0\nupper = 15.0\n"
         "[constraint.mean_speed]\nlower = 0.001\n"
     )
     assert main(["optimize", str(spec), "--out", str(tmp_path / "out")]) == 0
