@@ -12,7 +12,7 @@ in t_phase: the stick-slip dynamics are strongly curved in the switching times.)
 Their rounding error is at most noise * |f| / h, where the metric's relative rounding
 noise after ~1000 steps was measured at 30-100 eps; FLOOR_ULPS = 1e3 covers it.
 The comparison is |AD - FD| <= RTOL * (|FD| + 1e3 eps |f| / h) with RTOL = 1e-5;
-measured worst: 2.7e-6 (b, thermal crawl), 8.7e-7 (v_s, instant crawl), 1e-8 (lift).
+measured worst: 2.7e-6 (b, thermal crawl), 6.7e-7 (v_s, instant crawl, 2 s), 1e-8 (lift).
 """
 
 from __future__ import annotations
@@ -81,12 +81,13 @@ class Case:
 
 
 CASES = {
-    # Default crawl, 1.5 s (phase A and half of phase B) at the default step 1e-3 s.
+    # Default crawl, 2 s (phases A and B) at the default step 1e-3 s: the run of
+    # "crawl-stops", so the two share one compiled program (the persistent cache).
     "crawl-instant": Case(
         model=CrawlModel(),
         params=CrawlParams(),
         metric=crawl_metric,
-        t_end=1.5,
+        t_end=2.0,
         dt=None,
         unused=frozenset(CrawlParams.names()) - CRAWL_MECHANICS - STOPS,
         negligible=frozenset(STOPS),
@@ -141,7 +142,7 @@ CASES = {
 # crawl at its step of 2e-3 s: the friction flow's derivatives come from its final
 # Newton step (implicit function).
 CASES["crawl-exact-flow"] = dataclasses.replace(
-    CASES["crawl-instant"], dt=2e-3, scheme=SCHEMES["exact_flow"]
+    CASES["crawl-instant"], t_end=1.5, dt=2e-3, scheme=SCHEMES["exact_flow"]
 )
 CASES["lift-exact-flow"] = dataclasses.replace(
     CASES["lift-instant"], scheme=SCHEMES["exact_flow"]
