@@ -46,3 +46,33 @@ def test_a_legend_does_not_cover_the_t90_marker(tmp_path, monkeypatch):
     monkeypatch.setattr(figures, "save", check)
     figures.plot_run(model, params, traj, tmp_path / "planar.png")
     assert covered == [False]
+
+
+def test_long_phase_names_stay_inside_the_figure(tmp_path, monkeypatch):
+    """The programme phases' legend under the panels had three columns whatever the
+    names' length: 'block 1, step 1: a rather long and descriptive phase name' ran off
+    both sides of the 8 in figure, cut at its edges (until 2026-12-25). Names are now
+    wrapped to fit a column, and the legend fits the figure's width."""
+    name = "block {}, step {}: a rather long and descriptive phase name"
+    text = "n_segments = 2\n[[block]]\nrepeat = 1\n"
+    for k in range(6):
+        text += f'[[block.phase]]\nname = "{name.format(k // 2 + 1, k % 2 + 1)}"\n'
+        text += f"duration = 0.05\nmagnets = [{k % 2 + 1}]\n"
+    (tmp_path / "long.toml").write_text(text)
+    options = {"programme": load_programme(tmp_path / "long.toml")}
+    model, params = registry.build("planar", options=options)
+    traj = cj.simulate(model, params, 0.3, 1e-3)
+    extents, save = [], figures.save
+
+    def check(fig, path, rect=None):
+        fig.tight_layout(rect=rect)
+        fig.canvas.draw()
+        renderer = fig.canvas.get_renderer()
+        extents.append((fig.legends[0].get_window_extent(renderer), fig.bbox))
+        save(fig, path, rect)
+
+    monkeypatch.setattr(figures, "save", check)
+    figures.plot_run(model, params, traj, tmp_path / "planar.png")
+    ((legend, page),) = extents
+    assert page.x0 <= legend.x0 and legend.x1 <= page.x1, (legend, page)
+    assert page.y0 <= legend.y0, (legend, page)

@@ -7,6 +7,8 @@ Figure 9 (crawl) and Figure 10 (lift) layouts come out of one function.
 
 from __future__ import annotations
 
+import textwrap
+
 import matplotlib
 
 matplotlib.use("Agg")
@@ -29,6 +31,11 @@ SPAN_ALPHA = 0.12
 PANEL_HEIGHT = 2.4  # inches per panel of a run's figure
 LANE_HEIGHT = 0.16  # inches per lane of a signal panel, where that is more
 LEGEND_ROWS = 8  # entries per column of a panel's legend
+PHASE_COLUMNS = 3  # columns of the programme phases' legend under the panels
+# characters of a phase name per line in that legend: a column is a third of the 8 in
+# figure, 192 pt, less the colour patch and padding, at about 3.9 pt a character at
+# fontsize 7 (longer names ran off both sides of the figure until 2026-12-25)
+PHASE_LABEL_WIDTH = 38
 
 
 def span_colours(spans) -> dict:
@@ -115,18 +122,25 @@ def _draw(ax, t, panel) -> None:
     ax.set_title(panel.title)
 
 
+def phase_label(name: str) -> str:
+    """A phase's name for the legend under the panels: wrapped into lines of at most
+    PHASE_LABEL_WIDTH characters (a word longer than that is broken)."""
+    return "\n".join(textwrap.wrap(name, PHASE_LABEL_WIDTH)) or name
+
+
 def plot_run(model, params, traj, path, not_ok=()) -> None:
     """The model's figure of one run (its `panels`, sharing the time axis) to `path`;
     `not_ok`: the reasons the run is not trustworthy (summary.json's), written in red
     above the panels."""
-    import textwrap
-
     panels = model.panels(params, traj)
     warning = textwrap.fill("run not ok: " + "; ".join(not_ok), width=110) if not_ok else ""
     t = np.asarray(traj.t)
     spans, note = next(((p.spans, p.spans_note) for p in panels if p.spans), ((), ""))
     colours = span_colours(spans)
-    rows = -(-len(colours) // 3)  # of the phases' legend
+    labels = [phase_label(name) for name in colours]
+    # the phases' legend: rows of entries, each as tall as the tallest (wrapped) name
+    lines = max((label.count("\n") + 1 for label in labels), default=1)
+    rows = -(-len(colours) // PHASE_COLUMNS) * (1 + 0.6 * (lines - 1))
     # a panel of lanes gets LANE_HEIGHT per lane (a 40-segment body has 119 lanes)
     heights = [
         max(PANEL_HEIGHT, LANE_HEIGHT * len(p.lines)) if p.lanes else PANEL_HEIGHT
@@ -153,12 +167,15 @@ def plot_run(model, params, traj, path, not_ok=()) -> None:
         return
     from matplotlib.patches import Patch
 
-    handles = [Patch(color=c, alpha=3 * SPAN_ALPHA, label=k) for k, c in colours.items()]
+    handles = [
+        Patch(color=c, alpha=3 * SPAN_ALPHA, label=label)
+        for c, label in zip(colours.values(), labels, strict=True)
+    ]
     bottom = legend / fig.get_figheight()
     fig.legend(
         handles=handles,
         loc="lower center",
-        ncol=3,
+        ncol=PHASE_COLUMNS,
         fontsize=7,
         title="shaded: programme phases" + (f" ({note})" if note else ""),
         title_fontsize=8,
