@@ -95,6 +95,19 @@ def test_minimal_programme(tmp_path):
         (GOOD.replace("[[block.phase]]", "[[block.phases]]"),
          "unknown field 'block 1: phases'"),
         ("n_segments = 2\nblock = []", "give at least one [[block]]"),
+        # until 2026-12-25 "n_segments = None is not allowed" (Python's word), and a
+        # missing block or phase table "missing field 'block'", saying not what to give
+        ("[[block]]\n[[block.phase]]\nduration = 1.0",
+         "missing field 'n_segments': it is required, an integer >= 2"),
+        ('n_segments = 2\ntitle = "x"',
+         "missing field 'block': give at least one [[block]] of phases"),
+        ('n_segments = 2\n[[block]]\nname = "a"',
+         "missing field 'block 1: phase': give at least one [[block.phase]]"),
+        # an empty name was taken: the legend, summary.json and notes named phase ''
+        (GOOD.replace("duration = 1.0", 'duration = 1.0\nname = ""'),
+         "phase 1 (block 1): name = '' is not allowed: a non-empty text"),
+        (GOOD.replace("repeat = 2", 'repeat = 2\nname = " "'),
+         "block 1: name = ' ' is not allowed: a non-empty text"),
         ("n_segments = 2\n[[block]", "is not valid TOML"),
     ],
 )  # fmt: skip

@@ -42,22 +42,40 @@ def _indices(r: ProgrammeReader, key: str, top: int, what: str) -> list[int]:
     return values
 
 
+def _name(r: ProgrammeReader, default: str) -> str:
+    """The table's `name`: text with something in it (an empty name was taken, and
+    the figure's legend, summary.json and the notes showed a phase called '')."""
+    name = r.get("name", str, default)
+    if not name.strip():
+        r.fail(f"{r.path('name')} = {name!r} is not allowed: a non-empty text")
+    return name
+
+
 def parse_programme(doc: dict, source: str = "<dict>") -> Programme:
     """Validate a programme given as a nested dict (the parsed TOML)."""
     top = ProgrammeReader(source, "", doc, TOP_KEYS)
     title = top.get("title", str, "")
-    n = top.table.get("n_segments")
+    if "n_segments" not in top.table:  # (said "n_segments = None", Python's word)
+        top.fail("missing field 'n_segments': it is required, an integer >= 2")
+    n = top.table["n_segments"]
     if isinstance(n, bool) or not isinstance(n, int) or n < 2:
         top.fail(f"n_segments = {n!r} is not allowed: an integer >= 2 (required)")
     periodic = top.get("periodic", bool, False)
+    if "block" not in top.table:
+        top.fail("missing field 'block': give at least one [[block]] of phases")
     blocks_doc = top.get("block", list)
     if not blocks_doc:
         top.fail("block = [] is not allowed: give at least one [[block]]")
     blocks, names = [], set()
     for b, table in enumerate(blocks_doc):
         br = ProgrammeReader(source, f"block {b + 1}", table, BLOCK_KEYS)
-        block_name = br.get("name", str, f"block {b + 1}")
+        block_name = _name(br, f"block {b + 1}")
         repeat = br.get("repeat", int, 1)
+        if "phase" not in br.table:
+            br.fail(
+                f"missing field {br.path('phase')!r}: give at least one [[block.phase]]"
+                " (each with its duration)"
+            )
         phases_doc = br.get("phase", list)
         if not phases_doc:
             br.fail(f"{br.path('phase')} = [] is not allowed: give at least one phase")
@@ -66,7 +84,7 @@ def parse_programme(doc: dict, source: str = "<dict>") -> Programme:
             number = sum(len(done) for done, _ in blocks) + k + 1  # phase_<number>
             where = f"phase {number} (block {b + 1})"
             pr = ProgrammeReader(source, where, ptable, PHASE_KEYS)
-            name = pr.get("name", str, f"{block_name} {k + 1}")
+            name = _name(pr, f"{block_name} {k + 1}")
             if name in names:
                 pr.fail(
                     f"{pr.path('name')} = {name!r} is used twice; allowed: unique names"
