@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import difflib
 import math
+import re
 
 import numpy as np
 
@@ -21,6 +22,32 @@ def closest(name: str, choices) -> str:
     """A ' (did you mean X?)' hint for a misspelt name, or ''."""
     match = difflib.get_close_matches(name, list(choices), n=1, cutoff=0.5)
     return f" (did you mean {match[0]!r}?)" if match else ""
+
+
+def numbered(name: str, choices) -> str:
+    """For a parameter name numbered beyond its series in `choices` ('phase_13',
+    'phase_0'): the hint ' (only phase_1 .. phase_12 are parameters)'; '' for any other
+    name. closest() pointed phase_13 to 'phase_3' (until 2026-12-25), not what was
+    meant: a 14-phase programme's phase 13 keeps its file's duration."""
+    match = re.fullmatch(r"(.*\D)(\d+)", name)
+    choices = list(choices)
+    if match is None or name in choices:
+        return ""
+    prefix = match.group(1)
+    numbers = sorted(
+        int(c[len(prefix) :])
+        for c in choices
+        if c.startswith(prefix) and c[len(prefix) :].isdigit()
+    )
+    if len(numbers) < 2:
+        return ""
+    return f" (only {prefix}{numbers[0]} .. {prefix}{numbers[-1]} are parameters)"
+
+
+def suggest(name: str, choices) -> str:
+    """The hint for a name not in `choices`: numbered()'s for a number beyond a
+    series, else closest()'s."""
+    return numbered(name, choices) or closest(name, choices)
 
 
 def require_finite(field: str, value: float, text: bool = False) -> float:

@@ -413,3 +413,59 @@ def test_t_phase_is_a_factor_and_phase_k_a_duration_in_s():
     durations = [0.0, 0.0, 4.5] + [0.0] * 9
     played = load_programme(path).played_durations(2.0, durations)
     assert float(played[6]) == pytest.approx(9.0)  # the lift: block 1 plays phases 1-2 x3
+
+
+def test_a_phase_k_beyond_the_parameters_names_the_series(tmp_path, capsys):
+    """A 14-phase programme's phase 13 has no parameter: --set phase_13 said 'did you
+    mean 'phase_3'?' (until 2026-12-25), in a recipe's [free] and a spec's [vary] too;
+    each now says that phase_1 .. phase_12 are the parameters."""
+    expected = "(only phase_1 .. phase_12 are parameters)"
+    out = tmp_path / "out"
+    args = ["simulate", "planar", "--programme", str(SHIPPED), "--out", str(out)]
+    for name in ("phase_13", "phase_0"):
+        assert main([*args, "--set", f"{name}=2"]) == 2
+        err = capsys.readouterr().err.strip()
+        assert err.endswith(f"unknown parameter {name!r} in --set {expected}"), err
+        assert not out.exists()
+    with pytest.raises(
+        InputError, match=re.escape(f"'phase_13' for PlanarParams {expected}")
+    ):
+        PlanarParams().replace(phase_13=2.0)
+    spec = (ROOT / "sweeps" / "planar_roll_time.toml").read_text()
+    spec = spec.replace("../programmes/crawl_lift_roll.toml", str(SHIPPED))
+    (tmp_path / "s.toml").write_text(spec.replace("vary.phase_3", "vary.phase_13"))
+    with pytest.raises(
+        InputError, match=re.escape(f"unknown parameter 'phase_13' {expected}")
+    ):
+        load_spec(tmp_path / "s.toml")
+    (tmp_path / "r.toml").write_text(
+        f"""[free.phase_13]
+init = 1.5
+[[experiment]]
+name = "roll"
+model = "planar"
+programme = "{SHIPPED}"
+t_end = 7.0
+[[measurement]]
+type = "point"
+column = "x2"
+time = 6.5
+value = 0.1
+sigma = 0.01
+"""
+    )
+    with pytest.raises(InputError, match=re.escape(f"model {expected}")):
+        load_recipe(tmp_path / "r.toml")
+    # a misspelt name still gets its closest
+    assert main([*args, "--set", "phase3=2"]) == 2
+    assert "did you mean 'phase_3'" in capsys.readouterr().err
+
+
+def test_a_factor_s_range_names_no_unit_dash(capsys, tmp_path):
+    """t_phase's unit is '-' (a factor): its range read 'it must be > 0 (finite) in -'
+    (until 2026-12-25)."""
+    out = tmp_path / "out"
+    assert main(["simulate", "planar", "--set", "t_phase=0", "--out", str(out)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.endswith("t_phase = 0.0 is not allowed: it must be > 0 (finite)"), err
+    assert PlanarParams.allowed_text("phase_3") == ">= 0 (finite) in s"

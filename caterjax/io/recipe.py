@@ -13,7 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..errors import InputError, closest
+from ..errors import InputError, suggest
 from ..inference.measurements import (
     Experiment,
 )
@@ -314,7 +314,7 @@ def load_recipe(path, data: bool = True) -> tuple[Problem, Settings, dict]:
             names = sorted({n for e in experiments.values() for n in e.params.names()})
             r.fail(
                 f"free.{name}: {name!r} is not a parameter of any experiment's model"
-                f"{closest(name, names)}"
+                f"{suggest(name, names)}"
             )
         if all(unused_problem(e.model, name, "") for e in owners):
             # none of its experiments runs with it: it would be "fitted" and come out

@@ -17,7 +17,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ..errors import InputError, closest
+from ..errors import InputError, suggest
 
 G_GRAVITY = 9.81  # m/s^2
 
@@ -97,7 +97,7 @@ class ParamSet:
         parameter; `InputError` for an unknown name."""
         if name not in cls.__dataclass_fields__:
             raise InputError(
-                f"unknown parameter {name!r} for {cls.__name__}{closest(name, cls.names())}"
+                f"unknown parameter {name!r} for {cls.__name__}{suggest(name, cls.names())}"
             )
         field = cls.__dataclass_fields__[name]
         return dict(field.metadata, default=field.default)
@@ -114,7 +114,10 @@ class ParamSet:
     def allowed_text(cls, name: str) -> str:
         """What parameter `name` must be, as messages say it: "> 0 (finite) in kg"."""
         info = cls.info(name)
-        return f"{info['allowed']} (finite){' in ' + info['unit'] if info['unit'] else ''}"
+        # "-" is the unit of a pure number (t_phase, a factor): "> 0 (finite) in -"
+        # read as a typo
+        unit = info["unit"] if info["unit"] not in ("", "-") else ""
+        return f"{info['allowed']} (finite){' in ' + unit if unit else ''}"
 
     def replace(self, **changes):
         """A copy with some parameters changed; unknown names raise `InputError`."""
@@ -122,7 +125,7 @@ class ParamSet:
             if name not in self.__dataclass_fields__:
                 raise InputError(
                     f"unknown parameter {name!r} for {type(self).__name__}"
-                    f"{closest(name, self.names())}"
+                    f"{suggest(name, self.names())}"
                 )
         # a list or tuple would be a pytree of numbers, not one array leaf
         changes = {

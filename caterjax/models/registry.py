@@ -7,7 +7,7 @@ line in `caterjax/models/__init__.py`.
 
 from __future__ import annotations
 
-from ..errors import InputError, closest
+from ..errors import InputError, closest, suggest
 from .protocol import Model, check_activation, check_used
 
 _MODELS: dict[str, type[Model]] = {}
@@ -56,7 +56,8 @@ def parameter_hint(name: str, model: type[Model]) -> str:
             f"; {name} is a parameter of the {' and '.join(owners)} model"
             f"{'s' if len(owners) > 1 else ''}, not of {model.name}"
         )
-    near = closest(name, model.params_type.names())
+    names = model.params_type.names()
+    near = suggest(name, names)
     return near or f" (`caterjax params {model.name}` lists them)"
 
 
