@@ -76,3 +76,35 @@ def test_long_phase_names_stay_inside_the_figure(tmp_path, monkeypatch):
     ((legend, page),) = extents
     assert page.x0 <= legend.x0 and legend.x1 <= page.x1, (legend, page)
     assert page.y0 <= legend.y0, (legend, page)
+
+
+def test_eleven_phases_are_shaded_apart(tmp_path, monkeypatch):
+    """The phases were shaded in the ten colours C0..C9, the eleventh as the first:
+    'p11' and 'p1' alike in the panels and the legend (until 2026-12-25). After ten
+    colours the next ten labels are hatched, so each of the first 60 has its own."""
+    text = "n_segments = 2\n[[block]]\n"
+    for k in range(12):
+        text += f'[[block.phase]]\nname = "p{k + 1}"\nduration = 0.03\n'
+    (tmp_path / "twelve.toml").write_text(text)
+    options = {"programme": load_programme(tmp_path / "twelve.toml")}
+    model, params = registry.build("planar", options=options)
+    traj = cj.simulate(model, params, 0.36, 1e-3)
+    seen, save = [], figures.save
+
+    def check(fig, path, rect=None):
+        legend = fig.legends[0]
+        for patch, text in zip(legend.get_patches(), legend.get_texts(), strict=True):
+            seen.append((text.get_text(), tuple(patch.get_facecolor()), patch.get_hatch()))
+        spans = [p for p in fig.axes[1].patches]  # panel B's shaded phases, in order
+        seen.append([(tuple(p.get_facecolor()), p.get_hatch()) for p in spans])
+        save(fig, path, rect)
+
+    monkeypatch.setattr(figures, "save", check)
+    figures.plot_run(model, params, traj, tmp_path / "planar.png")
+    *entries, spans = seen
+    assert [name for name, _, _ in entries] == [f"p{k + 1}" for k in range(12)]
+    styles = [(face[:3], hatch) for _, face, hatch in entries]
+    assert len(set(styles)) == 12, styles
+    assert len(set(spans)) == 12, spans
+    styles = figures.span_styles([(0, 1, f"p{k}") for k in range(60)]).values()
+    assert len({(s["facecolor"], s["hatch"]) for s in styles}) == 60

@@ -38,12 +38,22 @@ PHASE_COLUMNS = 3  # columns of the programme phases' legend under the panels
 PHASE_LABEL_WIDTH = 38
 
 
-def span_colours(spans) -> dict:
-    """Label -> colour of shaded spans, in order of first appearance."""
-    colours = {}
+# after the 10 colours, the next 10 labels hatched, and so on: the 11th phase of a
+# programme was shaded as the 1st, its name the 1st's colour too (until 2026-12-25)
+SPAN_HATCHES = ("", "//", "\\\\", "xx", "..", "++")
+
+
+def span_styles(spans) -> dict:
+    """Label -> matplotlib patch style (facecolor, edgecolor, hatch) of shaded spans,
+    in order of first appearance: distinct for the first 60 labels."""
+    styles = {}
     for _, _, label in spans:
-        colours.setdefault(label, f"C{len(colours) % 10}")
-    return colours
+        if label not in styles:
+            k = len(styles)
+            colour = f"C{k % 10}"
+            hatch = SPAN_HATCHES[(k // 10) % len(SPAN_HATCHES)]
+            styles[label] = dict(facecolor=colour, edgecolor=colour, hatch=hatch or None)
+    return styles
 
 
 CORNERS = {
@@ -88,9 +98,9 @@ def _legend_loc(ax, t, panel) -> str:
 
 
 def _draw(ax, t, panel) -> None:
-    colours = span_colours(panel.spans)
+    styles = span_styles(panel.spans)
     for t0, t1, label in panel.spans:
-        ax.axvspan(t0, t1, color=colours[label], alpha=SPAN_ALPHA, lw=0)
+        ax.axvspan(t0, t1, alpha=SPAN_ALPHA, lw=0, **styles[label])
     if panel.lanes:
         # one lane per channel, 0 at the lane's line and 1 at 0.8 above it
         for lane, line in enumerate(panel.lines):
@@ -136,11 +146,11 @@ def plot_run(model, params, traj, path, not_ok=()) -> None:
     warning = textwrap.fill("run not ok: " + "; ".join(not_ok), width=110) if not_ok else ""
     t = np.asarray(traj.t)
     spans, note = next(((p.spans, p.spans_note) for p in panels if p.spans), ((), ""))
-    colours = span_colours(spans)
-    labels = [phase_label(name) for name in colours]
+    styles = span_styles(spans)
+    labels = [phase_label(name) for name in styles]
     # the phases' legend: rows of entries, each as tall as the tallest (wrapped) name
     lines = max((label.count("\n") + 1 for label in labels), default=1)
-    rows = -(-len(colours) // PHASE_COLUMNS) * (1 + 0.6 * (lines - 1))
+    rows = -(-len(styles) // PHASE_COLUMNS) * (1 + 0.6 * (lines - 1))
     # a panel of lanes gets LANE_HEIGHT per lane (a 40-segment body has 119 lanes)
     heights = [
         max(PANEL_HEIGHT, LANE_HEIGHT * len(p.lines)) if p.lanes else PANEL_HEIGHT
@@ -168,8 +178,8 @@ def plot_run(model, params, traj, path, not_ok=()) -> None:
     from matplotlib.patches import Patch
 
     handles = [
-        Patch(color=c, alpha=3 * SPAN_ALPHA, label=label)
-        for c, label in zip(colours.values(), labels, strict=True)
+        Patch(alpha=3 * SPAN_ALPHA, label=label, **style)
+        for style, label in zip(styles.values(), labels, strict=True)
     ]
     bottom = legend / fig.get_figheight()
     fig.legend(
