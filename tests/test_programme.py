@@ -75,6 +75,13 @@ def test_minimal_programme(tmp_path):
          "n_segments = 1 is not allowed"),
         (GOOD.replace("magnets = [2]", "magnets = [3]"),
          "phase 1 (block 1): magnets = [3] is not allowed: a list of distinct segment"),
+        # a 0-based index, a segment's number for a link: how they count is said
+        (GOOD.replace("magnets = [2]", "magnets = [0, 1]"),
+         "phase 1 (block 1): magnets = [0, 1] is not allowed: a list of distinct segment"
+         " numbers 1..2 (segments counted from 1 at the front)"),
+        (GOOD.replace("= 2\n[[", "= 3\n[[").replace("expanders", "lifts = [3]\n#"),
+         "phase 1 (block 1): lifts = [3] is not allowed: a list of distinct link numbers"
+         " 1..2 (link l joins segments l and l+1)"),
         (GOOD.replace("expanders = [1]", "expanders = [1, 1]"),
          "phase 1 (block 1): expanders = [1, 1] repeats a value"),
         (GOOD.replace("duration = 1.0", "duration = -1.0"),

@@ -31,9 +31,17 @@ class ProgrammeReader(TableReader):
         return f"{self.where}: {key}" if self.where else key
 
 
+# how the numbers count, in messages: a 0-based index or a segment's number given for
+# a link was refused with the range only (until 2026-12-25)
+NUMBERING = {
+    "segment": "segments counted from 1 at the front",
+    "link": "link l joins segments l and l+1",
+}
+
+
 def _indices(r: ProgrammeReader, key: str, top: int, what: str) -> list[int]:
     values = r.get(key, list, [])
-    allowed = f"a list of distinct {what} numbers 1..{top}"
+    allowed = f"a list of distinct {what} numbers 1..{top} ({NUMBERING[what]})"
     for v in values:
         if isinstance(v, bool) or not isinstance(v, int) or not 1 <= v <= top:
             r.fail(f"{r.path(key)} = {values!r} is not allowed: {allowed}")
