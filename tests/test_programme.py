@@ -246,6 +246,15 @@ def test_missing_programme_and_programme_for_crawl(tmp_path, capsys):
     assert main(args) == 2
     assert "--animate is not allowed for crawl" in capsys.readouterr().err
     assert not out.exists()
+    # a folder or '' was "cannot be read: [Errno 21] Is a directory: '.'" (2026-12-25)
+    for given, expected in [
+        (str(tmp_path), f"programme {tmp_path} is a folder; allowed: a TOML file"),
+        ("", "programme '' is not allowed: give a TOML file's path"),
+    ]:
+        args = ["simulate", "planar", "--programme", given, "--out", str(out)]
+        assert main(args) == 2
+        assert capsys.readouterr().err.strip() == f"caterjax: error: {expected}"
+        assert not out.exists()
 
 
 def test_simulate_programme_plot_animate(tmp_path, capsys):

@@ -26,6 +26,12 @@ RUN_KEYS = ("model", "preset", "activation", "n_segments", "programme", "t_end",
 
 def read_toml(path, what: str) -> dict:
     """Parse a TOML file (a recipe or a spec); InputError if missing or malformed."""
+    # a folder, or '' (the current folder), was 'cannot be read: [Errno 21] Is a
+    # directory: '.'' (until 2026-12-25)
+    if str(path) == "":
+        raise InputError(f"{what} '' is not allowed: give a TOML file's path")
+    if Path(path).is_dir():
+        raise InputError(f"{what} {path} is a folder; allowed: a TOML file")
     try:
         # TOML is UTF-8 whatever the locale; a byte-order mark (a Windows editor's)
         # is not part of the text
