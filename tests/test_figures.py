@@ -48,6 +48,24 @@ def test_a_legend_does_not_cover_the_t90_marker(tmp_path, monkeypatch):
     assert covered == [False]
 
 
+def _plot(tmp_path, monkeypatch, programme: str, t_end: float, look) -> None:
+    """Draw the figure of a run of `programme` (TOML text) to t_end (s); look(fig)
+    sees it laid out, just before it is saved."""
+    (tmp_path / "p.toml").write_text(programme)
+    options = {"programme": load_programme(tmp_path / "p.toml")}
+    model, params = registry.build("planar", options=options)
+    traj = cj.simulate(model, params, t_end, 1e-3)
+    save = figures.save
+
+    def check(fig, path, rect=None):
+        fig.tight_layout(rect=rect)
+        look(fig)
+        save(fig, path, rect)
+
+    monkeypatch.setattr(figures, "save", check)
+    figures.plot_run(model, params, traj, tmp_path / "planar.png")
+
+
 def test_long_phase_names_stay_inside_the_figure(tmp_path, monkeypatch):
     """The programme phases' legend under the panels had three columns whatever the
     names' length: 'block 1, step 1: a rather long and descriptive phase name' ran off
@@ -58,21 +76,14 @@ def test_long_phase_names_stay_inside_the_figure(tmp_path, monkeypatch):
     for k in range(6):
         text += f'[[block.phase]]\nname = "{name.format(k // 2 + 1, k % 2 + 1)}"\n'
         text += f"duration = 0.05\nmagnets = [{k % 2 + 1}]\n"
-    (tmp_path / "long.toml").write_text(text)
-    options = {"programme": load_programme(tmp_path / "long.toml")}
-    model, params = registry.build("planar", options=options)
-    traj = cj.simulate(model, params, 0.3, 1e-3)
-    extents, save = [], figures.save
+    extents = []
 
-    def check(fig, path, rect=None):
-        fig.tight_layout(rect=rect)
+    def look(fig):
         fig.canvas.draw()
         renderer = fig.canvas.get_renderer()
         extents.append((fig.legends[0].get_window_extent(renderer), fig.bbox))
-        save(fig, path, rect)
 
-    monkeypatch.setattr(figures, "save", check)
-    figures.plot_run(model, params, traj, tmp_path / "planar.png")
+    _plot(tmp_path, monkeypatch, text, 0.3, look)
     ((legend, page),) = extents
     assert page.x0 <= legend.x0 and legend.x1 <= page.x1, (legend, page)
     assert page.y0 <= legend.y0, (legend, page)
@@ -85,22 +96,16 @@ def test_eleven_phases_are_shaded_apart(tmp_path, monkeypatch):
     text = "n_segments = 2\n[[block]]\n"
     for k in range(12):
         text += f'[[block.phase]]\nname = "p{k + 1}"\nduration = 0.03\n'
-    (tmp_path / "twelve.toml").write_text(text)
-    options = {"programme": load_programme(tmp_path / "twelve.toml")}
-    model, params = registry.build("planar", options=options)
-    traj = cj.simulate(model, params, 0.36, 1e-3)
-    seen, save = [], figures.save
+    seen = []
 
-    def check(fig, path, rect=None):
+    def look(fig):
         legend = fig.legends[0]
         for patch, text in zip(legend.get_patches(), legend.get_texts(), strict=True):
             seen.append((text.get_text(), tuple(patch.get_facecolor()), patch.get_hatch()))
         spans = [p for p in fig.axes[1].patches]  # panel B's shaded phases, in order
         seen.append([(tuple(p.get_facecolor()), p.get_hatch()) for p in spans])
-        save(fig, path, rect)
 
-    monkeypatch.setattr(figures, "save", check)
-    figures.plot_run(model, params, traj, tmp_path / "planar.png")
+    _plot(tmp_path, monkeypatch, text, 0.36, look)
     *entries, spans = seen
     assert [name for name, _, _ in entries] == [f"p{k + 1}" for k in range(12)]
     styles = [(face[:3], hatch) for _, face, hatch in entries]

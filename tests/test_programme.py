@@ -331,29 +331,33 @@ def test_simulate_planar_default_thermal(tmp_path):
     assert summary["params"]["phase_1"] == 1.5
 
 
-def test_sweep_spec_and_recipe_with_a_programme(tmp_path):
-    spec = load_spec(ROOT / "sweeps" / "planar_roll_time.toml")
-    assert spec.setup.options["programme"] == load_programme(SHIPPED)
-    assert spec.n_points == 6 and spec.metric == "t_roll"
-    recipe = tmp_path / "r.toml"
-    recipe.write_text(
-        f"""
-[free.phase_3]
+# a recipe fitting one parameter to x2 at 6.5 s of a run of a programme, to 7 s: an
+# event (with its level) or a point (with its time) to add
+ROLL_RECIPE = """[free.{free}]
 init = 1.5
 lower = 0.5
 upper = 3.0
 [[experiment]]
 name = "roll"
 model = "planar"
-programme = "{SHIPPED}"
+programme = "{programme}"
 t_end = 7.0
 [[measurement]]
-type = "event"
+type = "{kind}"
 column = "x2"
-level = 0.1
 value = 6.5
 sigma = 0.01
 """
+
+
+def test_sweep_spec_and_recipe_with_a_programme(tmp_path):
+    spec = load_spec(ROOT / "sweeps" / "planar_roll_time.toml")
+    assert spec.setup.options["programme"] == load_programme(SHIPPED)
+    assert spec.n_points == 6 and spec.metric == "t_roll"
+    recipe = tmp_path / "r.toml"
+    recipe.write_text(
+        ROLL_RECIPE.format(free="phase_3", programme=SHIPPED, kind="event")
+        + "level = 0.1\n"
     )
     problem, _, _ = load_recipe(recipe)
     assert problem.experiments[0].model.programme == load_programme(SHIPPED)
@@ -454,24 +458,13 @@ def test_a_phase_k_beyond_the_parameters_names_the_series(tmp_path, capsys):
         InputError, match=re.escape(f"unknown parameter 'phase_13' {expected}")
     ):
         load_spec(tmp_path / "s.toml")
-    (tmp_path / "r.toml").write_text(
-        f"""[free.phase_13]
-init = 1.5
-[[experiment]]
-name = "roll"
-model = "planar"
-programme = "{SHIPPED}"
-t_end = 7.0
-[[measurement]]
-type = "point"
-column = "x2"
-time = 6.5
-value = 0.1
-sigma = 0.01
-"""
+    recipe = tmp_path / "r.toml"
+    recipe.write_text(
+        ROLL_RECIPE.format(free="phase_13", programme=SHIPPED, kind="point")
+        + "time = 6.5\n"
     )
     with pytest.raises(InputError, match=re.escape(f"model {expected}")):
-        load_recipe(tmp_path / "r.toml")
+        load_recipe(recipe)
     # a misspelt name still gets its closest
     assert main([*args, "--set", "phase3=2"]) == 2
     assert "did you mean 'phase_3'" in capsys.readouterr().err
