@@ -189,6 +189,20 @@ def test_a_phase_shorter_than_the_smoothing_allows_is_noted(tmp_path):
     assert PlanarModel().run_notes(p, 6.0) == []  # the wave gait: 1 s phases
 
 
+def test_a_short_phase_past_the_twelfth_is_not_pointed_to_phase_k():
+    """Phase 13 has no phase_k parameter: its note said 'lengthen it (phase_k,
+    t_phase)' as the first twelve's do (until 2026-12-25)."""
+    table = [phase(f"p{k + 1}", 0.2, 2, magnets=[1 + k % 2]) for k in range(14)]
+    table[12] = phase("p13", 0.03, 2)
+    model = PlanarModel(programme=Programme.from_blocks([(table, 1)]))
+    notes = model.run_notes(PlanarParams(), 3.0)
+    assert len(notes) == 1 and notes[0].startswith("phase 13 ('p13') lasts 0.03 s")
+    assert notes[0].endswith(
+        "lengthen it (its duration in the programme, or t_phase: no phase_13) or give a"
+        " smaller w"
+    )
+
+
 def test_the_notes_of_many_designs_are_those_of_each(tmp_path):
     """PlanarModel.batch_notes (one computation over the designs' arrays, for sweeps
     and predict's draws) notes a phase for exactly the designs whose run_notes note

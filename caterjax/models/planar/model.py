@@ -238,6 +238,13 @@ class PlanarModel(PlanarOutputs, Model):
         notes = []
         for k, name, d, peak, mask in short:
             w = np.broadcast_to(np.asarray(params.w, float), mask.shape)[mask]
+            # phase_k stop at phase_12: a later phase is lengthened in its file (the
+            # note pointed phase 13 to phase_k too, until 2026-12-25)
+            how = (
+                "(phase_k, t_phase)"
+                if k <= len(PHASE_NAMES)
+                else f"(its duration in the programme, or t_phase: no phase_{k})"
+            )
             notes.append(
                 (
                     f"phase {k} ({name!r}) lasts {_span(d[mask], '.3g')} s, less than"
@@ -245,7 +252,7 @@ class PlanarModel(PlanarOutputs, Model):
                     f" s (w = {_span(w, 'g')} s, the width of the smoothed signals): what"
                     " it alone switches on or off reaches"
                     f" {_span(100 * peak[mask], '.0f')} % of full at most; lengthen it"
-                    " (phase_k, t_phase) or give a smaller w",
+                    f" {how} or give a smaller w",
                     mask,
                 )
             )
