@@ -75,6 +75,10 @@ def test_minimal_programme(tmp_path):
          "n_segments = 1 is not allowed"),
         (GOOD.replace("magnets = [2]", "magnets = [3]"),
          "phase 1 (block 1): magnets = [3] is not allowed: a list of distinct segment"),
+        # a name used twice names the phase that has it first (it did not)
+        (GOOD + TWO_BLOCKS_TAIL.replace("0.25", '0.25\nname = "block 1 1"'),
+         "phase 3 (block 2): name = 'block 1 1' is used twice (phase 1 (block 1) has it"
+         " too); allowed: unique names"),
         # a 0-based index, a segment's number for a link: how they count is said
         (GOOD.replace("magnets = [2]", "magnets = [0, 1]"),
          "phase 1 (block 1): magnets = [0, 1] is not allowed: a list of distinct segment"

@@ -74,7 +74,7 @@ def parse_programme(doc: dict, source: str = "<dict>") -> Programme:
     blocks_doc = top.get("block", list)
     if not blocks_doc:
         top.fail("block = [] is not allowed: give at least one [[block]]")
-    blocks, names = [], set()
+    blocks, names = [], {}  # name -> the phase that has it
     for b, table in enumerate(blocks_doc):
         br = ProgrammeReader(source, f"block {b + 1}", table, BLOCK_KEYS)
         block_name = _name(br, f"block {b + 1}")
@@ -93,11 +93,12 @@ def parse_programme(doc: dict, source: str = "<dict>") -> Programme:
             where = f"phase {number} (block {b + 1})"
             pr = ProgrammeReader(source, where, ptable, PHASE_KEYS)
             name = _name(pr, f"{block_name} {k + 1}")
-            if name in names:
+            if name in names:  # (the first was not named, until 2026-12-25)
                 pr.fail(
-                    f"{pr.path('name')} = {name!r} is used twice; allowed: unique names"
+                    f"{pr.path('name')} = {name!r} is used twice ({names[name]} has it"
+                    " too); allowed: unique names"
                 )
-            names.add(name)
+            names[name] = where
             duration = pr.get("duration", float)
             if not duration > 0:
                 pr.fail(
