@@ -90,6 +90,9 @@ def test_minimal_programme(tmp_path):
          "phase 1 (block 1): expanders = [1, 1] repeats a value"),
         (GOOD.replace("duration = 1.0", "duration = -1.0"),
          "phase 1 (block 1): duration = -1.0 is not allowed: it must be > 0"),
+        # the value as written (it said "duration = 0.0")
+        (GOOD.replace("duration = 1.0", "duration = 0"),
+         "phase 1 (block 1): duration = 0 is not allowed: it must be > 0 s"),
         (GOOD.replace("duration = 1.0", 'duration = "1"'),
          "phase 1 (block 1): duration = '1' is not allowed: it must be a number"),
         (GOOD.replace("repeat = 2", "repeat = 0"),

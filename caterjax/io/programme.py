@@ -100,9 +100,10 @@ def parse_programme(doc: dict, source: str = "<dict>") -> Programme:
                 )
             names[name] = where
             duration = pr.get("duration", float)
-            if not duration > 0:
+            if not duration > 0:  # the value as written: 'duration = 0', not 0.0
+                written = ptable["duration"]
                 pr.fail(
-                    f"{pr.path('duration')} = {duration!r} is not allowed: it must be > 0 s"
+                    f"{pr.path('duration')} = {written!r} is not allowed: it must be > 0 s"
                 )
             phases.append(
                 phase(
