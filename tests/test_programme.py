@@ -499,3 +499,17 @@ def test_a_factor_s_range_names_no_unit_dash(capsys, tmp_path):
     err = capsys.readouterr().err.strip()
     assert err.endswith("t_phase = 0.0 is not allowed: it must be > 0 (finite)"), err
     assert PlanarParams.allowed_text("phase_3") == ">= 0 (finite) in s"
+
+
+def test_the_planar_err_est_unit_reads_m_or_rad():
+    """The planar body's err_est is the largest over positions (m) and angles (rad):
+    its unit read "m/rad" (metres per radian, as k_f's "N m/rad") in a fit's step
+    error lines, result.json, sweep.json and a sweep's spot check (until 2026-12-25)."""
+    from caterjax.design.columns import unit
+    from caterjax.models import CrawlModel, LiftModel
+    from caterjax.models.protocol import coordinate_unit
+
+    assert coordinate_unit(PlanarModel()) == "m or rad"
+    assert coordinate_unit(CrawlModel()) == "m" and coordinate_unit(LiftModel()) == "rad"
+    spec = load_spec(ROOT / "sweeps" / "planar_roll_time.toml")
+    assert unit(spec, "err_est") == "m or rad"

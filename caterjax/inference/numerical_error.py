@@ -41,7 +41,7 @@ class ExperimentError:
     name: str
     dt: float  # the step used, s
     err_est: float  # the run's step-doubling estimate (`unit`)
-    unit: str  # of err_est: "m", "rad", "m/rad"
+    unit: str  # of err_est: "m", "rad", "m or rad"
     tol: float | None  # the experiment's tolerance on err_est, or None
     largest_z: float  # the largest |dz| of its measurements' points, in sigmas
     worst: str  # the label of the measurement that has it

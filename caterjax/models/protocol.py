@@ -70,9 +70,11 @@ def fixed(x: float, decimals: int = 4) -> str:
 
 def coordinate_unit(model) -> str:
     """The unit of `Trajectory.err_est` for `model`: its coordinates' units joined by
-    "/" ("m" for the crawl, "rad" for the lift, "m/rad" for the planar body)."""
+    " or " ("m" for the crawl, "rad" for the lift, "m or rad" for the planar body,
+    whose estimate is the largest over positions and angles). They were joined by "/"
+    until 2026-12-25: "m/rad" read as metres per radian (as "N m/rad" is, k_f's)."""
     units = {re.sub(r"\d+$", "<i>", c): None for c in model.columns()["q"]}
-    return "/".join(sorted({model.column_units().get(c, "") for c in units}))
+    return " or ".join(sorted({model.column_units().get(c, "") for c in units}))
 
 
 def column_unit(model, name: str) -> str:
