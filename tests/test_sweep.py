@@ -1187,6 +1187,32 @@ def test_a_row_notes_an_element_that_never_reached_its_transition(tmp_path, caps
     ]
 
 
+def test_the_summary_counts_the_designs_that_break_a_constraint(tmp_path, capsys):
+    """Found 2026-12-25: a lift sweep under `[constraint.t_90] upper = 8` (t_90 = inf,
+    not finite, below about 5.75 V) marked 3 of its 4 ok designs "violates a
+    constraint" in results.csv, but the summary said "4 ok, 0 not ok" and counted only
+    "90 deg not reached", and sweep.json's status_notes left the note out. Now it is
+    counted with the others, in sweep.json as printed."""
+    spec = _write(
+        tmp_path,
+        '[sweep]\nmodel = "lift"\npreset = "prototype"\nt_end = 10.0\nspot_check = 0\n'
+        'metric = "heat_input"\n[vary.V]\nvalues = [5.0, 5.5, 6.0, 6.5]\n'
+        "[constraint.t_90]\nupper = 8.0\n",
+    )
+    out = tmp_path / "lift"
+    assert main(["sweep", str(spec), "--out", str(out)]) == 0
+    table = read_table(out / "results.csv")
+    assert list(table["ok"]) == [1, 1, 1, 1] and list(table["feasible"]) == [0, 0, 0, 1]
+    assert np.isinf(table["t_90"][:2]).all() and 8.0 < table["t_90"][2] < np.inf
+    counts = json.loads((out / "sweep.json").read_text())["status_notes"]
+    violated = {"note": "violates a constraint", "designs": 3, "ok": 3, "not_ok": 0}
+    reached = {"note": "90 deg not reached (t_90 = inf)", "designs": 2, "ok": 2}
+    assert counts == [violated, {**reached, "not_ok": 0}]
+    out_text = capsys.readouterr().out
+    assert "  3 designs (3 ok, 0 not ok): violates a constraint\n" in out_text
+    assert "best (min heat_input): design 3: V = 6.5: " in out_text
+
+
 def test_a_broken_pipe_stops_a_sweep_with_its_run_recorded(tmp_path):
     """Found 2026-12-25: `caterjax sweep SPEC --out DIR 2>&1 | head -1` ended the sweep
     at its next progress line with status 141 and sweep.json holding no record of the

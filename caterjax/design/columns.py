@@ -8,7 +8,7 @@ import numpy as np
 from ..models.protocol import coordinate_unit
 from . import metrics
 from .chunks import Chunk
-from .constraints import feasible
+from .constraints import VIOLATED_NOTE, feasible
 from .spec import SweepSpec
 
 ESTIMATES = ("err_est", "dt_used")  # per-row columns of the error estimate (m or rad, s)
@@ -54,7 +54,7 @@ def chunk_rows(spec, model, chunk: Chunk, points, values, flags) -> list[list]:
         held = np.asarray(feasible(spec.constraints, here))
         cells.append(held.astype(int).tolist())
         status = [
-            s if ok else ("" if s == "ok" else s + "; ") + "violates a constraint"
+            s if ok else ("" if s == "ok" else s + "; ") + VIOLATED_NOTE
             for s, ok in zip(status, held, strict=True)
         ]
     cells.append(status)

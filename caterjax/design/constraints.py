@@ -32,6 +32,7 @@ import numpy as np
 WEIGHT = 100.0  # the quadratic penalty's weight, the scaled loss of a 100 % excess
 RHO = 2 * WEIGHT  # the augmented Lagrangian's penalty parameter
 KEYS = ("lower", "upper")
+VIOLATED_NOTE = "violates a constraint"  # a sweep row's status note when not feasible
 
 
 @dataclasses.dataclass(frozen=True)

@@ -135,16 +135,17 @@ def notes(model) -> dict[str, str]:
     return {**run_check_notes(model), **model.flag_notes(), "tol": TOL_NOTE}
 
 
-def status_counts(model, ok, statuses) -> list[dict]:
+def status_counts(model, ok, statuses, extra=()) -> list[dict]:
     """Each note the designs' statuses give (a design may give several), counted over
     all the designs, ok or not (a thermal spring that never switched, t_90 = inf: notes
     of designs that stay ok): {"note", "designs", "ok", "not_ok"} (how many give it, of
     them ok, not ok), most frequent first, notes no design gives left out. A status is
     searched for whole notes (a note may itself contain '; '), each distinct status
-    once (a million statuses are a few distinct texts)."""
+    once (a million statuses are a few distinct texts). `extra`: notes a caller adds to
+    the model's (a sweep's "violates a constraint")."""
     distinct = Counter(zip(statuses, (bool(f) for f in ok), strict=True))
     found = []
-    for note in dict.fromkeys([*notes(model).values(), UNDEFINED_NOTE]):  # ties: so
+    for note in dict.fromkeys([*notes(model).values(), UNDEFINED_NOTE, *extra]):  # ties
         entry = {"note": note, "designs": 0, "ok": 0, "not_ok": 0}
         for (text, good), n in distinct.items():
             if note in text:

@@ -47,6 +47,7 @@ from ..version import version
 from . import metrics
 from .chunks import chunk_size, plan
 from .columns import chunk_rows, columns, unit
+from .constraints import VIOLATED_NOTE
 from .output_folder import (
     clear,
     comparable_options,
@@ -396,9 +397,12 @@ def run_sweep(
 
 def _status_notes(spec: SweepSpec, table: dict) -> list[dict]:
     """sweep.json's status_notes: each note of the rows' statuses with how many designs
-    give it, ok and not ok (`metrics.status_counts`)."""
+    give it, ok and not ok (`metrics.status_counts`), "violates a constraint" among
+    them (until 2026-12-25 left out: a sweep whose designs were ok but broke its
+    constraints said "7 ok, 0 not ok" and nothing of them)."""
     model = spec.setup.model(max(spec.setup.n_segments))
-    return metrics.status_counts(model, table["ok"], table["status"])
+    extra = (VIOLATED_NOTE,) if spec.constraints else ()
+    return metrics.status_counts(model, table["ok"], table["status"], extra)
 
 
 def _record_interrupted(info, runs, run: dict, stage, chunks, progress) -> None:
