@@ -565,7 +565,9 @@ def test_a_refused_resume_prints_nothing_on_stdout(tmp_path, capsys):
     assert captured.out == ""
     err = captured.err.strip()
     assert len(err.splitlines()) == 1 and "Traceback" not in err, err
-    assert "sweep.json was written with another spec; allowed:" in err
+    # the fields that differ, named (until 2026-12-25 only "another spec")
+    changed = "vary.M_max.values[3] = 2.4, now 2.6"
+    assert f"sweep.json was written with another spec ({changed}); allowed:" in err
     assert _sweep(tmp_path, "--resume", "--tol", "1e-3") == 2  # the CLI's overrides too
     captured = capsys.readouterr()
     assert captured.out == "" and "written with tol none (now 0.001)" in captured.err

@@ -620,7 +620,8 @@ def test_a_resume_refuses_a_programme_edited_since_the_run(tmp_path, capsys):
     captured = capsys.readouterr()
     err = captured.err.strip()
     assert len(err.splitlines()) == 1 and "Traceback" not in err, err
-    assert "sweep.json was written with another programme; allowed:" in err, err
+    changed = "programme.phases[0].duration = 0.03, now 0.04"
+    assert f"sweep.json was written with another programme ({changed}); allowed:" in err
     assert captured.out == "" and (out / "results.csv").read_bytes() == before
 
 
@@ -1234,3 +1235,20 @@ def test_a_broken_pipe_stops_a_sweep_with_its_run_recorded(tmp_path):
     assert not info["complete"] and info["runs"][-1]["interrupted"] is True
     assert info["runs"][-1]["chunks_computed"] >= 2
     assert not list(out.glob("**/.*.tmp"))
+
+
+def test_a_refused_resume_names_the_fields_that_differ():
+    """A table added, a value changed, a list of another length; past three, a count."""
+    from caterjax.design.output_folder import changed_fields
+
+    was = {"sweep": {"t_end": 6.0, "n_segments": [2, 3]}, "vary": {"V": {"num": 7}}}
+    now = {"sweep": {"t_end": 6.0, "n_segments": 2}, "vary": {"V": {"num": 8}}}
+    now["constraint"] = {"t_90": {"upper": 8.0}}
+    assert changed_fields(was, now) == (
+        "sweep.n_segments = [2, 3], now 2; vary.V.num = 7, now 8;"
+        " constraint.t_90.upper = none, now 8.0"
+    )
+    now["sweep"]["t_end"] = 5.0
+    assert changed_fields(was, now, shown=2) == (
+        "sweep.t_end = 6.0, now 5.0; sweep.n_segments = [2, 3], now 2; and 2 more"
+    )

@@ -128,10 +128,37 @@ def _differences(info: dict, fixing: dict) -> str:
             name = "caterjax version" if key == "version" else key
             was, now = ("none" if v is None else v for v in (recorded[key], now))
             if key in ("spec", "options"):
-                parts.append("another spec" if key == "spec" else "another programme")
+                # which fields: until 2026-12-25 only "another spec", the user left
+                # to diff the spec against sweep.json by hand
+                what = "another spec" if key == "spec" else "another programme"
+                parts.append(f"{what} ({changed_fields(recorded[key], now)})")
             else:
                 parts.append(f"{name} {was} (now {now})")
     return ", ".join(parts) or "another fingerprint"
+
+
+def changed_fields(was, now, at: str = "", shown: int = 3) -> str:
+    """'vary.V.num = 7, now 8; constraint.t_90.upper = none, now 7.0': the fields (dotted
+    paths) whose values differ between two documents (nested dicts and lists, as
+    sweep.json records a spec), the first `shown` of them and how many more."""
+    found = []
+
+    def walk(a, b, path):
+        if isinstance(a, dict) and b is None or a is None and isinstance(b, dict):
+            a, b = a or {}, b or {}  # a table added or removed: name its fields
+        if isinstance(a, dict) and isinstance(b, dict):
+            for k in dict.fromkeys([*a, *b]):
+                walk(a.get(k), b.get(k), f"{path}.{k}" if path else str(k))
+        elif isinstance(a, list) and isinstance(b, list) and len(a) == len(b):
+            for i, (x, y) in enumerate(zip(a, b, strict=True)):
+                walk(x, y, f"{path}[{i}]")
+        elif a != b:
+            text = ("none" if v is None else json.dumps(v) for v in (a, b))
+            found.append("{} = {}, now {}".format(path or "the document", *text))
+
+    walk(was, now, at)
+    more = f"; and {len(found) - shown} more" if len(found) > shown else ""
+    return "; ".join(found[:shown]) + more
 
 
 def resumed_run(out: Path, fingerprint: str, fixing: dict) -> tuple[Path, dict] | None:
