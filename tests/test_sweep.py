@@ -460,6 +460,12 @@ BAD_SPECS = [
         "vary.k_E_hot.lower = 9.0 and vary.k_E_hot.upper = 5.0 are reversed",
     ),
     ("[vary.k_E_hot]\nlower = 1.0\nupper = 5.0\nnum = 0", "vary.k_E_hot.num = 0 is not"),
+    (  # found 2026-12-25: one point ran at lower, upper silently ignored
+        "[vary.k_E_hot]\nlower = 1.0\nupper = 5.0\nnum = 1",
+        "vary.k_E_hot.num = 1 is not allowed with vary.k_E_hot.lower = 1.0 and"
+        " vary.k_E_hot.upper = 5.0: one point cannot be both ends, and upper would be"
+        " ignored; allowed: num >= 2, or values = [1.0] for one value",
+    ),
     (
         "[vary.k_E_hot]\nlower = -1.0\nupper = 5.0\nnum = 3",
         "vary.k_E_hot.lower = -1.0 is not allowed: it must be >= 0 (finite) in N/m",

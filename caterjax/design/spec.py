@@ -141,6 +141,13 @@ def _axis(recipe, name: str, table, method: str) -> Axis:
         num = r.get("num", int)
         if num > MAX_DESIGNS:
             r.fail(f"{where}.num = {num!r} is not allowed: at most {MAX_DESIGNS:.0e}")
+        if num == 1:  # linspace's one point is lower: upper was silently ignored
+            r.fail(
+                f"{where}.num = 1 is not allowed with {where}.lower = {lower!r} and"
+                f" {where}.upper = {upper!r}: one point cannot be both ends, and upper"
+                f" would be ignored; allowed: num >= 2, or values = [{lower!r}] for one"
+                " value"
+            )
         return Axis(name, lower=lower, upper=upper, num=num, log=log)
     if "num" in table:
         r.fail(f"{where}.num is allowed only with sweep.method = 'grid'; use sweep.n")
