@@ -286,6 +286,11 @@ BAD = [
         " design.k_E_hot.lower = 1.0 and design.k_E_hot.upper = 50.0",
     ),
     ("[design.k_E_hto]\ninit = 1.0", "unknown parameter 'k_E_hto'"),
+    (  # found 2026-12-25: "n_segments is a static option of crawl and planar only"
+        "[design.n_segments]\nlower = 2.0\nupper = 4.0",
+        "design.n_segments: 'n_segments' is not allowed: it is a static option of crawl,"
+        " not a parameter; allowed: sweep.n_segments in [sweep]",
+    ),
     (
         "[design.k_E_hot]\nlower = -5.0",
         "design.k_E_hot.lower = -5.0 is not allowed: k_E_hot must be >= 0 (finite) in"

@@ -498,6 +498,13 @@ BAD_SPECS = [
         "vary.V is not allowed: it has no effect on this run (activation = 'instant')",
     ),
     ("[vary.b]\nvalues = [0.1, 'x']", "vary.b.values.1 = 'x' is not allowed"),
+    (  # found 2026-12-25: "n_segments is a static option of crawl and planar only",
+        # of a crawl spec, and no word of where it goes
+        "[vary.n_segments]\nvalues = [2.0, 3.0]",
+        "vary.n_segments: 'n_segments' is not allowed: it is a static option of crawl,"
+        " not a parameter; allowed: sweep.n_segments in [sweep] (a list of values in a"
+        " sweep, each its own block of rows; one value in an optimisation)",
+    ),
 ]
 
 

@@ -104,6 +104,19 @@ def check_name(r: SpecReader, field: str, name: str, setup: Setup) -> None:
     the model's and have an effect on every run of the setup: the rule --set and
     recipes follow (`models.protocol.unused_problem`)."""
     names = setup.params_type.names()
+    if name in setup.model_type.options:  # (until 2026-12-25: "a static option of
+        # crawl and planar only", of a crawl spec, and no word of where it goes)
+        several = (
+            " (a list of values in a sweep, each its own block of rows; one value in"
+            " an optimisation)"
+            if name == "n_segments"
+            else ""
+        )
+        r.fail(
+            f"{field}: {name!r} is not allowed: it is a static option of"
+            f" {setup.model_type.name}, not a parameter; allowed: sweep.{name} in"
+            f" [sweep]{several}"
+        )
     if name not in names:
         hint = registry.parameter_hint(name, setup.model_type)
         r.fail(f"{field}: unknown parameter {name!r}{hint}")
