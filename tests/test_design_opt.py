@@ -547,3 +547,42 @@ def test_optimize_given_a_path_is_refused_naming_what_it_takes():
         match=r"^spec is of type str; allowed: an OptimizeSpec: load_optimize_spec",
     ):
         optimize("sweeps/optimize_crawl.toml")
+
+
+def test_a_start_that_ended_above_a_loss_it_passed_is_noted():
+    """Found 2026-12-25: Adam (learning_rate 0.1) on the crawl printed "best loss
+    -2.32975" after 10 iterations (0.092 m/s) and reported its only start at 0.063 m/s
+    after 30, with no word that it had passed a better design. Now optimize.json's start
+    keeps the lowest loss of its last search and when, and a note says so."""
+    spec = parse_optimize_spec(
+        {
+            "sweep": {"model": "crawl", "t_end": 2.0, "dt": 1e-2},
+            "optimize": {
+                "optimizer": "adam",
+                "learning_rate": 0.1,
+                "starts": 1,
+                "max_iter": 30,
+            },
+            "design": {
+                "delta_E": {"init": 0.1, "lower": 0.02, "upper": 0.3},
+                "mu_off": {"init": 0.1, "lower": 0.0},
+            },
+            "constraint": {"slip_1": {"upper": 0.005}},
+        }
+    )
+    result = optimize(spec)
+    (start,) = result.starts
+    assert start["status"] == "max_iter" and start["lowest_at"] == 10
+    assert start["lowest_loss"] < start["final_loss"] - 0.5, start
+    # the loss is -mean_speed / (the start's mean_speed) at the end, with no
+    # constraint term there (slip_1 holds)
+    assert start["final_loss"] == pytest.approx(
+        -start["objective"] / result.start_value, rel=1e-9
+    )
+    note = (
+        "1 of 1 starts ended at a loss above the lowest they passed (start 0:"
+        f" {start['final_loss']:.6g} at its end, {start['lowest_loss']:.6g} after 10"
+        " iterations): each start reports where it ended, not the best point it"
+        ' passed; try a smaller learning_rate than 0.1, or optimizer = "lbfgs"'
+    )
+    assert note in result.notes

@@ -148,3 +148,30 @@ def test_an_adam_step_onto_the_penalty_goes_back(chunk):
         assert r.loss == pytest.approx(float(loss(r.z, None)), rel=1e-12)
         gnorm = float(jnp.linalg.norm(jax.grad(loss)(jnp.asarray(r.z), None)))
         assert r.grad_norm == pytest.approx(gnorm, rel=1e-12)
+
+
+def test_each_start_keeps_the_lowest_loss_it_passed():
+    """Adam at a large rate on a rippled bowl overshoots: the second start ends at a
+    loss above one it had after 30 iterations, and its result says so (`lowest`,
+    `lowest_at`; found 2026-12-25, when a design optimisation with Adam printed a best
+    loss of -2.33 after 10 iterations and reported its start at -1.61, with no word of
+    it). L-BFGS's line search never goes up: its lowest is where it ended."""
+    from caterjax.optim.engine import minimize_loss
+
+    def loss(z, aux):
+        return jnp.sum((z - 1.0) ** 2) + 0.1 * jnp.sum(jnp.cos(8 * z))
+
+    starts = np.array([[0.0], [3.0]])
+    for optimizer in ("adam", "lbfgs"):
+        settings = Settings(
+            optimizer=optimizer, learning_rate=0.5, max_iter=40, gtol=0.0, ftol=0.0
+        )
+        settings = dataclasses.replace(settings, progress=False)
+        results = minimize_loss(loss, starts, settings, np.zeros((2, 0)))
+        for r in results:
+            assert r.lowest <= r.loss and 10 <= r.lowest_at <= r.iterations
+        if optimizer == "adam":
+            assert results[1].loss > results[1].lowest + 0.01, results[1]
+            assert results[1].lowest_at == 30
+        else:
+            assert all(r.lowest == r.loss for r in results), results

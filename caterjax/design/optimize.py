@@ -183,6 +183,7 @@ def _search(
     if multipliers is not None:
         lam[:] = multipliers
     status, iterations, passes = [""] * n, np.zeros(n, int), np.zeros(n, int)
+    lowest = [(math.nan, 0, math.nan)] * n  # its last search's (lowest, at, end) losses
     outcome, active = [None] * n, np.ones(n, bool)
     worst = np.full(n, np.inf)  # each start's largest excess after its last search
     for k in range(MULTIPLIER_PASSES):
@@ -194,6 +195,8 @@ def _search(
             z[i], status[i] = results[i].z, results[i].status
             iterations[i] += results[i].iterations
             passes[i] += 1
+            r = results[i]
+            lowest[i] = (r.lowest, iterations[i] - r.iterations + r.lowest_at, r.loss)
             final = jnp.asarray(transform.to_physical(z[i]))
             outcome[i] = jax.tree.map(float, evaluate(final))
             excess = np.asarray(excesses(spec.constraints, outcome[i][0]))
@@ -226,9 +229,20 @@ def _search(
                 "iterations": int(iterations[i]),
                 "passes": int(passes[i]),
                 "multipliers": lam[i].tolist(),
+                # the lowest loss its last search passed, after how many iterations (of
+                # all its searches), and its loss at the end: above the lowest when
+                # Adam's steps overshot (found 2026-12-25)
+                "lowest_loss": _float_or_none(lowest[i][0]),
+                "lowest_at": int(lowest[i][1]),
+                "final_loss": _float_or_none(lowest[i][2]),
             }
         )
     return starts, f0, start_metrics
+
+
+def _float_or_none(value: float) -> float | None:
+    """A loss for optimize.json: None where it is not finite (JSON has no nan)."""
+    return float(value) if math.isfinite(value) else None
 
 
 def _start(spec: OptimizeSpec, evaluate) -> tuple[float, dict]:
@@ -355,6 +369,15 @@ def optimize(spec: OptimizeSpec) -> OptimizeResult:
 STEP_ERROR_NOTE = 0.1
 
 
+def _ended_above_lowest(start: dict) -> bool:
+    """Whether a start (as `_search` gives it) ended at a loss above the lowest its last
+    search passed (beyond rounding: 1e-9 of it)."""
+    end, low = start["final_loss"], start["lowest_loss"]
+    if start["status"].startswith("failed") or end is None or low is None:
+        return False  # (a failed start is reported as such)
+    return end - low > 1e-9 * max(abs(low), 1)
+
+
 def _notes(
     spec, best, starts, held, accuracy, improvement, refits, start_metrics
 ) -> list[str]:
@@ -396,6 +419,21 @@ def _notes(
                     f"{f.name} = {value:.6g} sits at its {side} bound {bound:g}: the"
                     " optimum may lie beyond it"
                 )
+    above = [i for i, s in enumerate(starts) if _ended_above_lowest(s)]
+    if above:
+        s = starts[above[0]]
+        tip = (
+            f"a smaller learning_rate than {spec.settings.learning_rate:g}, or"
+            ' optimizer = "lbfgs"'
+            if spec.settings.optimizer == "adam"
+            else "more starts or a sweep first"
+        )
+        notes.append(
+            f"{len(above)} of {len(starts)} starts ended at a loss above the lowest they"
+            f" passed (start {above[0]}: {s['final_loss']:.6g} at its end,"
+            f" {s['lowest_loss']:.6g} after {s['lowest_at']} iterations): each start"
+            f" reports where it ended, not the best point it passed; try {tip}"
+        )
     stopped = sum(s["status"] == "max_iter" for s in starts)
     if stopped:
         notes.append(

@@ -142,6 +142,11 @@ class StartResult:
     grad_norm: float
     status: str  # "converged", "max_iter", "abandoned: ..." (LM) or "failed: ..."
     iterations: int
+    # the lowest finite loss seen after a chunk of iterations, and after how many (L-BFGS
+    # and Adam; nan, 0 where none): above it `loss` says the start ended worse than a
+    # point it passed, as Adam's steps do when they overshoot
+    lowest: float = math.nan
+    lowest_at: int = 0
 
 
 def start_points(transform: Transform, settings: Settings) -> np.ndarray:
@@ -368,6 +373,7 @@ def minimize_loss(
         status[~np.asarray(active, bool)] = "inactive"
     last = np.full(n, np.inf)
     iterations = np.zeros(n, dtype=int)
+    lowest, lowest_at = np.full(n, np.nan), np.zeros(n, dtype=int)
     t0 = time.perf_counter()
     value, gnorm = np.full(n, np.nan), np.full(n, np.nan)
     done_iter = 0
@@ -382,6 +388,8 @@ def minimize_loss(
                 continue
             iterations[s] = done_iter
             finite = np.isfinite(value[s]) and np.all(np.isfinite(np.asarray(z[s])))
+            if finite and value[s] < penalty and not value[s] >= lowest[s]:  # nan: none
+                lowest[s], lowest_at[s] = value[s], done_iter
             if not finite or value[s] >= penalty:
                 status[s] = "failed: non-finite loss"
             elif edge[s]:
@@ -420,6 +428,8 @@ def minimize_loss(
             float(gnorm[s]),
             status[s],
             int(iterations[s]),
+            float(lowest[s]),
+            int(lowest_at[s]),
         )
         for s in range(n)
     ]
