@@ -1265,3 +1265,35 @@ def test_a_refused_resume_names_the_fields_that_differ():
     assert changed_fields(was, now, shown=2) == (
         "sweep.t_end = 6.0, now 5.0; sweep.n_segments = [2, 3], now 2; and 2 more"
     )
+
+
+def test_a_line_figure_shares_its_x_axis_and_draws_the_constraints_bounds(monkeypatch):
+    """Found 2026-12-25: each panel of a 1-D figure fitted its x axis to its own finite
+    values, so the t_90 panel, without the designs that never lift (t_90 = inf), was
+    shifted against the heat-input panel and the best design's dotted line stood
+    elsewhere in each; and a constraint's bound was not drawn. Now every panel has the
+    same x limits and the constrained metric's panel has a dashed line at its bound."""
+    import caterjax.report.sweep_figures as figures
+
+    lift = {"model": "lift", "preset": "prototype", "t_end": 10.0, "spot_check": 0}
+    spec = parse_spec(
+        {
+            "sweep": lift,
+            "vary": {"V": {"values": [5.0, 6.0, 7.0]}},
+            "constraint": {"t_90": {"upper": 8.0}},
+        }
+    )
+    result = run_sweep(spec)
+    assert np.isinf(result.table["t_90"][0])  # the case: a panel with fewer points
+    drawn = []
+    monkeypatch.setattr(figures, "save", lambda fig, path, rect=None: drawn.append(fig))
+    figures.plot_sweep(spec, result.table, result.best, "unused.png")
+    axes = drawn[0].axes
+    assert len({ax.get_xlim() for ax in axes}) == 1, [ax.get_xlim() for ax in axes]
+    assert axes[0].get_ylabel().startswith("time to 90")
+    (bound,) = [ln for ln in axes[0].get_lines() if ln.get_linestyle() == "--"]
+    assert list(bound.get_ydata()) == [8.0, 8.0]
+    assert bound.get_label() == "constraint t_90 <= 8"
+    assert not [
+        ln for ax in axes[1:] for ln in ax.get_lines() if ln.get_linestyle() == "--"
+    ]

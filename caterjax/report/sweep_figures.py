@@ -7,8 +7,9 @@ design's values of the others; random and Latin-hypercube designs, which share n
 values, are all drawn as points: a projection). The best design is marked with a star
 and its values are written in the legend or title.
 Designs that are not ok are left out (grey cells in a heatmap); ok designs that break
-a constraint are drawn with a cross over them, since they cannot be the best. A panel
-with nothing to draw says why.
+a constraint are drawn with a cross over them, since they cannot be the best, and a
+1-D panel of a constrained metric has a dashed line at each bound. A panel with
+nothing to draw says why.
 """
 
 from __future__ import annotations
@@ -115,6 +116,20 @@ def _mark_infeasible(ax, x, y, bad) -> None:
         )
 
 
+def _mark_bounds(ax, spec, name: str) -> None:
+    """A dashed line at each finite bound of the constraints on metric `name` (the
+    panel's), labelled as the constraint (`t_90 <= 8`); none on a log axis at a bound
+    it cannot show."""
+    for c in spec.constraints:
+        if c.metric != name:
+            continue
+        label = f"constraint {c.text()}"
+        for bound in (c.lower, c.upper):
+            if np.isfinite(bound) and (ax.get_yscale() != "log" or bound > 0):
+                ax.axhline(bound, color="0.25", ls="--", lw=1, label=label)
+                label = "_nolegend_"  # one legend entry for both sides
+
+
 def _say_empty(ax, text: str) -> None:
     ax.text(
         0.5,
@@ -141,7 +156,12 @@ def _best_text(spec, best, table) -> str:
 def _plot_lines(spec, table, best, path) -> None:
     panels = _panels(spec)
     x_name = spec.names[0] if spec.names else "n_segments"
-    fig, axes = plt.subplots(len(panels), 1, figsize=(7.5, 2.5 * len(panels) + 0.8))
+    # one x axis for all panels: each had its own, fitted to its finite values, so a
+    # t_90 panel without the designs that never lifted was shifted against the others
+    # and the best design's dotted line stood elsewhere in each (until 2026-12-25)
+    fig, axes = plt.subplots(
+        len(panels), 1, figsize=(7.5, 2.5 * len(panels) + 0.8), sharex=True
+    )
     axes = np.atleast_1d(axes)
     groups = [None] if not spec.names else spec.setup.n_segments
     bad = _infeasible(table)
@@ -165,6 +185,7 @@ def _plot_lines(spec, table, best, path) -> None:
             )
             ax.plot(x[order], y[order], style, ms=3, lw=1.2, label=label)
         _mark_infeasible(ax, table[x_name], y_all, bad & np.isfinite(y_all))
+        _mark_bounds(ax, spec, name)
         if not np.any(np.isfinite(y_all)):
             x = np.asarray(table[x_name], float)
             if np.any(np.isfinite(x)) and ax.get_xscale() == "linear":
