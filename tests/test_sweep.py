@@ -1201,20 +1201,28 @@ def test_a_row_notes_an_element_that_never_reached_its_transition(tmp_path, caps
     ]
 
 
+LIFT_UNDER_T90 = """
+[sweep]
+model = "lift"
+preset = "prototype"
+t_end = 10.0
+spot_check = 0
+metric = "heat_input"
+[vary.V]
+values = [5.0, 5.5, 6.0, 6.5]
+[constraint.t_90]
+upper = 8.0
+"""
+
+
 def test_the_summary_counts_the_designs_that_break_a_constraint(tmp_path, capsys):
     """Found 2026-12-25: a lift sweep under `[constraint.t_90] upper = 8` (t_90 = inf,
     not finite, below about 5.75 V) marked 3 of its 4 ok designs "violates a
     constraint" in results.csv, but the summary said "4 ok, 0 not ok" and counted only
     "90 deg not reached", and sweep.json's status_notes left the note out. Now it is
     counted with the others, in sweep.json as printed."""
-    spec = _write(
-        tmp_path,
-        '[sweep]\nmodel = "lift"\npreset = "prototype"\nt_end = 10.0\nspot_check = 0\n'
-        'metric = "heat_input"\n[vary.V]\nvalues = [5.0, 5.5, 6.0, 6.5]\n'
-        "[constraint.t_90]\nupper = 8.0\n",
-    )
     out = tmp_path / "lift"
-    assert main(["sweep", str(spec), "--out", str(out)]) == 0
+    assert main(["sweep", str(_write(tmp_path, LIFT_UNDER_T90)), "--out", str(out)]) == 0
     table = read_table(out / "results.csv")
     assert list(table["ok"]) == [1, 1, 1, 1] and list(table["feasible"]) == [0, 0, 0, 1]
     assert np.isinf(table["t_90"][:2]).all() and 8.0 < table["t_90"][2] < np.inf
