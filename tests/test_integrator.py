@@ -286,6 +286,36 @@ def test_initial_state_overrides_rest_and_is_the_first_sample():
     np.testing.assert_array_equal(rest.T[0], jnp.full(2, THERMAL_CRAWL.T_amb))
 
 
+@pytest.mark.parametrize(
+    ("model", "params"),
+    [
+        (CrawlModel(activation="thermal"), CrawlParams()),
+        (LiftModel(activation="thermal"), LiftParams()),
+        (cj.PlanarModel(activation="thermal"), cj.PlanarParams()),
+    ],
+    ids=["crawl", "lift", "planar"],
+)
+def test_initial_state_defaults_to_the_simulators_float(model, params):
+    """Found 2026-12-25: model.initial_state(params) without a dtype was a TypeError
+    (dtype had no default) and initial_state(params, "int32") gave int32 zeros. Now its
+    default is simulate's, JAX's default float (float64 here with jax_enable_x64,
+    float32 without), and a type simulate refuses is refused the same way."""
+    for x64, want in ((True, jnp.float64), (False, jnp.float32)):
+        with jax.enable_x64(x64):
+            rest = model.initial_state(params)
+            traj = caterjax.simulate(model, params, 0.01)
+            assert {x.dtype for x in rest} == {traj.q.dtype} == {jnp.dtype(want)}
+            given = model.initial_state(params, want, (3,))
+            assert given.q.shape == (rest.q.shape[0], 3)
+    same = model.initial_state(params, jnp.float64)
+    for got, expected in zip(model.initial_state(params), same, strict=True):
+        np.testing.assert_array_equal(got, expected)
+    with pytest.raises(InputError, match=r"^dtype = 'int32' is not allowed: float32 or"):
+        model.initial_state(params, "int32")
+    with jax.enable_x64(False), pytest.raises(InputError, match="needs float64 enabled"):
+        model.initial_state(params, jnp.float64)
+
+
 def test_trajectory_shapes_and_signals():
     n = 3
     traj = caterjax.simulate(

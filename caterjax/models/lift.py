@@ -33,7 +33,7 @@ from .parameters import (
 )
 from .protocol import GradCase, Line, MetricInfo, Model, Panel, check_activation
 from .smoothing import sigmoid, softplus
-from .state import State, like
+from .state import State, check_dtype, like
 from .trajectory import first_crossing, integral, peak_angle, time_to_angle
 
 _M, _R = 0.2, 0.77  # kg, m (Table 2)
@@ -189,7 +189,8 @@ class LiftModel(Model):
     def columns(self) -> dict[str, list[str]]:
         return {"q": ["phi"], "v": ["omega"], "T": ["T_L"] if self.n_T else []}
 
-    def initial_state(self, params, dtype, batch: tuple = ()) -> State:
+    def initial_state(self, params, dtype=None, batch: tuple = ()) -> State:
+        dtype = check_dtype(dtype)
         zero = jnp.zeros((1, *batch), dtype)
         return State(
             zero, zero, thermal.initial_temperature(params, self.n_T, batch, dtype)

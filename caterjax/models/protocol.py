@@ -298,8 +298,12 @@ class Model(abc.ABC):
         """Column names of q, v and T, in state order."""
 
     @abc.abstractmethod
-    def initial_state(self, params, dtype, batch: tuple = ()) -> State:
-        """The rest state, arrays of shape (n, *batch)."""
+    def initial_state(self, params, dtype=None, batch: tuple = ()) -> State:
+        """The rest state, arrays of shape (n, *batch) and float type dtype: float32 or
+        float64, None (the default) JAX's default float (float64 with jax_enable_x64,
+        else float32), as `simulate` takes it (`state.check_dtype`: another type is
+        refused). Until 2026-12-25 dtype had no default (a TypeError without it) and an
+        integer type was taken (a state of int32 zeros)."""
 
     def drive(self, t, params):
         """The time-only inputs of the dynamics at time t (s): a pytree, for example a

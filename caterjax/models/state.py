@@ -7,6 +7,8 @@ from typing import NamedTuple
 import jax
 import jax.numpy as jnp
 
+from ..errors import InputError
+
 
 def like(x, ref):
     """x with trailing unit axes appended to match ref's rank: per-channel values
@@ -26,3 +28,27 @@ class State(NamedTuple):
     q: jax.Array
     v: jax.Array
     T: jax.Array
+
+
+def check_dtype(dtype):
+    """The run's float type: float32 or float64 (None: JAX's default float); float64
+    only with jax_enable_x64 (InputError otherwise, not a silent float32 run)."""
+    if dtype is None:
+        return jnp.dtype(jnp.result_type(float))
+    try:
+        chosen = jnp.dtype(dtype)
+    except TypeError:
+        chosen = None
+    if chosen not in (jnp.dtype("float32"), jnp.dtype("float64")):
+        raise InputError(
+            f"dtype = {dtype!r} is not allowed: float32 or float64 (or None: JAX's"
+            " default float)"
+        )
+    if chosen.itemsize > jnp.dtype(jnp.result_type(float)).itemsize:
+        # JAX would compute it in float32, warning deep inside the run
+        raise InputError(
+            f"dtype = {chosen.name!r} needs float64 enabled:"
+            " jax.config.update('jax_enable_x64', True) before any JAX work (the"
+            " command line does); allowed without it: float32 or None"
+        )
+    return chosen

@@ -21,13 +21,12 @@ import jax
 import jax.numpy as jnp
 
 from ..errors import InputError
-from ..models.state import State
+from ..models.state import State, check_dtype
 from ..models.trajectory import DIVERGED_LIMIT, Trajectory, bounded_states
 from .lockstep import march_with_estimate
 from .march import deviation, drive_inputs, march_compensated
 from .run_limits import (
     check_call,
-    check_dtype,
     check_initial,
     check_run,
     check_steps,

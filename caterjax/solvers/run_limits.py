@@ -143,30 +143,6 @@ def check_call(model, params, t_end, dt, save_every):
     return t_end, dt, save_every
 
 
-def check_dtype(dtype):
-    """The run's float type: float32 or float64 (None: JAX's default float); float64
-    only with jax_enable_x64 (InputError otherwise, not a silent float32 run)."""
-    if dtype is None:
-        return jnp.dtype(jnp.result_type(float))
-    try:
-        chosen = jnp.dtype(dtype)
-    except TypeError:
-        chosen = None
-    if chosen not in (jnp.dtype("float32"), jnp.dtype("float64")):
-        raise InputError(
-            f"dtype = {dtype!r} is not allowed: float32 or float64 (or None: JAX's"
-            " default float)"
-        )
-    if chosen.itemsize > jnp.dtype(jnp.result_type(float)).itemsize:
-        # JAX would compute it in float32, warning deep inside the run
-        raise InputError(
-            f"dtype = {chosen.name!r} needs float64 enabled:"
-            " jax.config.update('jax_enable_x64', True) before any JAX work (the"
-            " command line does); allowed without it: float32 or None"
-        )
-    return chosen
-
-
 def check_initial(model, params, initial, dtype) -> State:
     """`initial` as a State of `dtype` with the shapes of model.initial_state, finite
     where it is concrete (InputError naming the field otherwise)."""

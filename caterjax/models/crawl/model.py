@@ -24,7 +24,7 @@ from .. import thermal
 from ..gait import Gait, check_n_segments, wave_gait
 from ..parameters import G_GRAVITY, thermal_only
 from ..protocol import Model, check_activation
-from ..state import State, like
+from ..state import State, check_dtype, like
 from .friction_flow import friction_flow
 from .outputs import CrawlOutputs
 from .params import CrawlParams
@@ -162,7 +162,8 @@ class CrawlModel(CrawlOutputs, Model):
             else [],
         }
 
-    def initial_state(self, params, dtype, batch: tuple = ()) -> State:
+    def initial_state(self, params, dtype=None, batch: tuple = ()) -> State:
+        dtype = check_dtype(dtype)
         zeros = jnp.zeros((self.n_segments, *batch), dtype)
         T = thermal.initial_temperature(params, self.n_T, batch, dtype)
         return State(zeros, zeros, T)

@@ -34,7 +34,7 @@ from ..gait import check_n_segments
 from ..parameters import G_GRAVITY, thermal_only
 from ..protocol import Model, check_activation
 from ..smoothing import sigmoid, softplus
-from ..state import State, like
+from ..state import State, check_dtype, like
 from .outputs import PlanarOutputs, corner_offsets
 from .params import PHASE_NAMES, PlanarParams
 from .programme import SHORT_PHASE_WIDTHS, Programme, check_programme, wave_programme
@@ -346,8 +346,9 @@ class PlanarModel(PlanarOutputs, Model):
         idx = idx if ref is None else like(idx, ref)
         return -idx * pitch
 
-    def initial_state(self, params, dtype, batch: tuple = ()) -> State:
+    def initial_state(self, params, dtype=None, batch: tuple = ()) -> State:
         """At rest on the floor, each bottom corner carrying half of m g + F_mag s_i(0)."""
+        dtype = check_dtype(dtype)
         n = self.n_segments
         zeros = jnp.zeros((n, *batch), dtype)
         mag = like(self.drive(jnp.asarray(0.0, dtype), params)[0], zeros)
