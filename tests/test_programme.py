@@ -491,6 +491,39 @@ def test_a_phase_k_beyond_the_parameters_names_the_series(tmp_path, capsys):
     assert "did you mean 'phase_3'" in capsys.readouterr().err
 
 
+def test_a_phase_k_without_a_programme_says_the_wave_gait_plays(tmp_path, capsys):
+    """Found 2026-12-25: `simulate planar --set phase_7=2` without --programme said
+    "the programme has 2 phase(s): phase_1 .. phase_2" of a programme the user never
+    gave. It now says that the default plays, the wave gait (one phase per segment,
+    repeated forever), names its phases, and how to give more; the same in a recipe's
+    set. A programme file's message is unchanged."""
+    out = tmp_path / "out"
+    assert main(["simulate", "planar", "--set", "phase_7=2", "--out", str(out)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err == (
+        "caterjax: error: --set phase_7 is not allowed: it has no effect on this run (no"
+        " programme is given, so the run plays the default, the crawl's wave gait"
+        " repeated forever: 2 phases, phase_1 'wave 1' 1 s, phase_2 'wave 2' 1 s; more"
+        " phases need a programme file: --programme FILE.toml, or programme ="
+        ' "FILE.toml" in a recipe\'s experiment or a sweep spec, as programmes/README.md'
+        " describes); allowed: a parameter the model uses (`caterjax params planar`"
+        " marks the ones an activation ignores)"
+    )
+    assert not out.exists()
+    recipe = tmp_path / "r.toml"
+    text = ROLL_RECIPE.format(free="phase_1", programme="", kind="point")
+    text = text.replace('programme = ""\n', "").replace(
+        "t_end = 7.0\n", "t_end = 7.0\n[experiment.set]\nphase_7 = 2.0\n"
+    )
+    recipe.write_text(text)
+    with pytest.raises(InputError, match=r"set\.phase_7 is not allowed: .* \(no progr"):
+        load_recipe(recipe)
+    three = PlanarModel(n_segments=3).unused_parameters()
+    assert "phase_3" not in three and "3 phases, phase_1 'wave 1'" in three["phase_4"]
+    shipped = PlanarModel(programme=load_programme(SHIPPED)).unused_parameters()
+    assert shipped["phase_7"] == "the programme has 6 phase(s): phase_1 .. phase_6"
+
+
 def test_a_factor_s_range_names_no_unit_dash(capsys, tmp_path):
     """t_phase's unit is '-' (a factor): its range read 'it must be > 0 (finite) in -'
     (until 2026-12-25)."""

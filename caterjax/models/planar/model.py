@@ -221,6 +221,20 @@ class PlanarModel(PlanarOutputs, Model):
         """The inert ones, and phase_k beyond the programme's phases."""
         n = self.programme.n_phases
         why = f"the programme has {n} phase(s): phase_1 .. phase_{n}"
+        if self.programme == wave_programme(self.n_segments):
+            # without a programme the user wrote none: say which one runs and how to
+            # get more phases (until 2026-12-25 "the programme has 2 phase(s)", of a
+            # programme never given)
+            phases = ", ".join(
+                f"phase_{k} {p.name!r} {p.duration:g} s"
+                for k, p in enumerate(self.programme.phases, 1)
+            )
+            why = (
+                "no programme is given, so the run plays the default, the crawl's wave"
+                f" gait repeated forever: {n} phases, {phases}; more phases need a"
+                ' programme file: --programme FILE.toml, or programme = "FILE.toml" in'
+                " a recipe's experiment or a sweep spec, as programmes/README.md describes"
+            )
         return {**super().unused_parameters(), **{k: why for k in PHASE_NAMES[n:]}}
 
     def run_notes(self, params, t_end: float) -> list[str]:
