@@ -102,6 +102,28 @@ def test_an_event_time_outside_the_run_is_refused(value):
     EventTime("c", "x1", 0.05, 1.0, 0.05, "front at 5 cm").validate(EXP)  # at t_end
 
 
+def test_an_event_level_at_or_below_the_start_is_refused():
+    """Found 2026-12-25: an event whose level the coordinate starts above (x1 rising
+    to -5 mm; x1 starts at 0) is never crossed upwards; it was fitted, and the report
+    showed it "not reached" at a model time of -0.279 s. Refused before any run, the
+    start read off the model's rest state at the experiment's values (the planar
+    body's x2 starts at -(length + gap) = -0.4 m)."""
+    with pytest.raises(
+        cj.InputError,
+        match=r"^back at -5 mm: level = -0.005 m is not allowed: x1 starts at 0 m \(at"
+        r" rest, at the experiment's values\), at or above the level, .* allowed: a level"
+        r" above 0 m",
+    ):
+        EventTime("c", "x1", -0.005, 0.5, 0.05, "back at -5 mm").validate(EXP)
+    with pytest.raises(cj.InputError, match="x1 starts at 0 m"):
+        EventTime("c", "x1", 0.0, 0.5, 0.05, "at 0").validate(EXP)
+    EventTime("c", "x1", 1e-4, 0.5, 0.05, "front at 0.1 mm").validate(EXP)
+    planar = Experiment("p", cj.PlanarModel(), cj.PlanarParams(), 1.0)
+    with pytest.raises(cj.InputError, match="x2 starts at -0.4 m"):
+        EventTime("p", "x2", -0.45, 0.5, 0.05, "x2").validate(planar)
+    EventTime("p", "x2", -0.35, 0.5, 0.05, "x2").validate(planar)
+
+
 def test_an_angle_event_level_in_degrees_is_refused():
     """Found 2026-12-25 (an API pass): EventTime(..., "phi", level=90.0, ...), degrees
     for rad, was fitted: the level is never crossed, the start came back as the

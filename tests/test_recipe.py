@@ -233,6 +233,29 @@ SHIFTED_TRACE = (
                 "allowed: |measurement[1].level| <= 2 pi, or level_deg = 90.0 for degrees",
             ],
         ),
+        (  # found 2026-12-25: a level the coordinate starts above was fitted, and
+            # reported "not reached" with a negative model time
+            (
+                'columns = ["phi"]',
+                'columns = ["phi"]\n[[measurement]]\ntype = "event"\ncolumn = "phi"\n'
+                "level_deg = -10.0\nvalue = 1.5\nsigma = 0.05",
+            ),
+            [
+                "measurement[1].level_deg = -10.0 deg (-0.174533 rad) is not allowed: phi"
+                " starts at 0 rad (at rest, at the experiment's values), at or above the"
+                " level, and an event time is the first upward crossing of it; allowed: a"
+                " level above 0 rad (time a falling coordinate by a point or trace"
+                " measurement)"
+            ],
+        ),
+        (
+            (
+                'columns = ["phi"]',
+                'columns = ["phi"]\n[[measurement]]\ntype = "event"\ncolumn = "phi"\n'
+                "level = 0.0\nvalue = 1.5\nsigma = 0.05",
+            ),
+            ["measurement[1].level = 0.0 rad is not allowed: phi starts at 0 rad"],
+        ),
         (  # the recipe was named twice ("recipe r.toml: recipe r.toml: ...")
             ('model = "lift"', 'model = "crawl"\nn_segments = 2.5'),
             ["experiment[0].n_segments = 2.5 is not allowed: an integer"],

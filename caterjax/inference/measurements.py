@@ -155,6 +155,27 @@ def _check_times(label, times, t_end):
         )
 
 
+def check_event_level(field: str, exp: Experiment, name: str, level, shown=None):
+    """InputError when coordinate `name` of experiment `exp` starts (its rest state at
+    the experiment's values) at or above `level` (its unit), given as `field` (shown
+    as `shown`, default the level in that unit): an event time is the first UPWARD
+    crossing, which such a run never makes (unless it first falls below the level).
+    Until 2026-12-25 it was fitted, and reported "not reached" with a negative model
+    time (the never-reached surrogate below t_end: -0.279 s for x1 rising to -5 mm)."""
+    cols = exp.model.columns()["q"]
+    start = float(np.asarray(exp.model.initial_state(exp.params).q)[cols.index(name)])
+    if float(level) > start:
+        return
+    unit = column_unit(exp.model, name)
+    shown = f"{float(level)!r} {unit}" if shown is None else shown
+    raise InputError(
+        f"{field} = {shown} is not allowed: {name} starts at {start:.6g} {unit} (at rest,"
+        " at the experiment's values), at or above the level, and an event time is the"
+        f" first upward crossing of it; allowed: a level above {start:.6g} {unit} (time"
+        " a falling coordinate by a point or trace measurement)"
+    )
+
+
 # A residual (model - value) / sigma must stay far inside float64 (its square is summed
 # into chi^2): sigma >= 1 / Z_MAX (in the measurement's unit) and |value| <= Z_MAX sigma.
 # A sigma of 1e-300 made z = -inf and a "converged" fit with chi^2 = inf.
@@ -347,7 +368,8 @@ class EventTime:
 
     If the level is never reached the model value is a finite surrogate beyond t_end,
     t_end * (1 + (level - peak) / |level|), so a fit is pushed toward reaching it; the
-    fit reports such a measurement as not reached.
+    fit reports such a measurement as not reached. A level at or below the
+    coordinate's start is refused (`check_event_level`).
     """
 
     experiment: str
@@ -384,6 +406,7 @@ class EventTime:
                 self.level,
                 f"level = math.radians({self.level!r}) for degrees",
             )
+        check_event_level(f"{_named(self)}: level", exp, self.column, self.level)
         _check_times(_named(self), [self.value], exp.t_end)  # reachable in the run
         _check_sigma(_named(self), self.sigma, self.value)
 

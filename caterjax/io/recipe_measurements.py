@@ -17,6 +17,7 @@ from ..inference.measurements import (
     EventTime,
     PointValue,
     TraceMeasurement,
+    check_event_level,
 )
 from ..models.protocol import column_unit
 from ..models.trajectory import check_angle_level
@@ -245,6 +246,12 @@ def read_measurement(
                 )
             except InputError as err:
                 r.fail(str(err))
+        given = "level" if "level" in table else "level_deg"
+        shown = None if given == "level" else f"{table[given]!r} deg ({level:.6g} rad)"
+        try:  # a level the coordinate starts above is never crossed upwards
+            check_event_level(r.path(given), exp, col, level, shown)
+        except InputError as err:
+            r.fail(str(err))
         value, sigma = r.get("value", float), r.get("sigma", float)
         if not 0 <= value <= exp.t_end * (1 + 1e-12):
             # the run ends before: the event is never reached, and its surrogate time
