@@ -15,6 +15,7 @@ from caterjax.inference.measurements import (
     Experiment,
     PointValue,
     TraceMeasurement,
+    event_time,
     save_interval,
 )
 from caterjax.inference.problem import Problem
@@ -122,6 +123,24 @@ def test_an_event_level_at_or_below_the_start_is_refused():
     with pytest.raises(cj.InputError, match="x2 starts at -0.4 m"):
         EventTime("p", "x2", -0.45, 0.5, 0.05, "x2").validate(planar)
     EventTime("p", "x2", -0.35, 0.5, 0.05, "x2").validate(planar)
+
+
+def test_a_never_reached_events_surrogate_is_past_the_run():
+    """The model value of an event never reached is a surrogate past t_end (the report
+    marks it "not reached"). A run that starts above its level (a planar x2 whose free
+    gap moves its start past the level during a fit: refused at the recipe's values,
+    not at every value a fit tries) never crosses it upwards either, and the surrogate
+    t_end (1 + (level - max y) / |level|) was then below t_end, -4 s here (until
+    2026-12-25); below the level it is unchanged, and falls as the peak nears it."""
+    t = jnp.linspace(0.0, 1.0, 11)
+    rising = jnp.linspace(0.0, 0.02, 11)
+    slope = jnp.full(11, 0.02)
+    time, found = event_time(t, rising, slope, -0.005)
+    assert not bool(found) and float(time) == pytest.approx(6.0)  # 1 + 0.025 / 0.005
+    below = [float(event_time(t, rising, slope, level)[0]) for level in (0.04, 0.03)]
+    assert below == pytest.approx([1.5, 1 + 1 / 3]) and below[0] > below[1] > 1.0
+    time, found = event_time(t, rising, slope, 0.01)
+    assert bool(found) and float(time) == pytest.approx(0.5)
 
 
 def test_an_angle_event_level_in_degrees_is_refused():

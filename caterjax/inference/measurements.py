@@ -367,7 +367,7 @@ class EventTime:
     """First time (s) coordinate `column` crosses `level` upwards; data `value` +- sigma.
 
     If the level is never reached the model value is a finite surrogate beyond t_end,
-    t_end * (1 + (level - peak) / |level|), so a fit is pushed toward reaching it; the
+    t_end * (1 + |level - peak| / |level|), so a fit is pushed toward reaching it; the
     fit reports such a measurement as not reached. A level at or below the
     coordinate's start is refused (`check_event_level`).
     """
@@ -461,13 +461,16 @@ class PointValue:
 
 def event_time(t, y, dy, level):
     """(time, found) of the first upward crossing of `level` by y (first_crossing);
-    where never reached, a surrogate t_end (1 + (level - max y) / |level|) > t_end that
+    where never reached, a surrogate t_end (1 + |level - max y| / |level|) >= t_end that
     keeps decreasing as the peak nears the level, so a fit is pulled towards reaching
     it. Called inside the fit's compiled programs (the report reads the residual
     table), so it is not jitted on its own."""
     t_cross, found = first_crossing(t, y, dy, level)
     scale = jnp.maximum(jnp.abs(level), 1e-12)
-    surrogate = t[-1] * (1 + (level - jnp.max(y)) / scale)
+    # |.|: a run that starts above the level (its peak above it too) never crosses it
+    # upwards, and (level - max y) made the surrogate less than t_end, negative when
+    # the level is below 0 (-0.279 s until 2026-12-25), reported as a time
+    surrogate = t[-1] * (1 + jnp.abs(level - jnp.max(y)) / scale)
     return jnp.where(found, t_cross, surrogate), found
 
 
