@@ -609,6 +609,25 @@ def test_a_sweep_notes_the_designs_whose_phase_is_too_short(tmp_path, capsys):
     assert design_notes(crawl) == []
 
 
+def test_a_short_phase_shared_by_every_design_is_counted_for_each(tmp_path):
+    """Found 2026-12-25: a sweep over k_E_hot with a short phase in its programme said
+    "(1 of 4 designs)": the note's mask had the shape of the phase durations and w,
+    (1,) when none of them varies. It is now one entry per design, in sweep.json's
+    count and in predict's draws (PlanarModel.batch_notes)."""
+    (tmp_path / "flick.toml").write_text(short_phases.PROGRAMME)
+    spec = _write(
+        tmp_path,
+        '[sweep]\nmodel = "planar"\nprogramme = "flick.toml"\nt_end = 0.02\n'
+        "spot_check = 0\n[vary.k_E_hot]\nvalues = [5.0, 10.0, 15.0, 20.0]\n",
+    )
+    (entry,) = design_notes(load_spec(spec))
+    assert entry["designs"] == 4 and entry["note"].startswith("phase 1 ('flick')")
+    model = load_spec(spec).setup.model(2)
+    params = cj.PlanarParams(k_E_hot=np.array([5.0, 10.0, 15.0]), m=0.3)
+    ((note, mask),) = model.batch_notes(params, 0.02)
+    assert mask.shape == (3,) and mask.all() and " 0.03 s," in note
+
+
 def test_a_resume_refuses_a_programme_edited_since_the_run(tmp_path, capsys):
     """The spec names a programme by its file: one edited between a run and its resume
     gives other numbers, so the resume is refused, naming it (until 2026-12-24 it was

@@ -112,6 +112,14 @@ def check_used(values: dict, model, field: str = "--set ") -> None:
             raise InputError(problem)
 
 
+def batch_size(params) -> int:
+    """B, the designs of plain batched params (`Model.batch_notes`: each leaf a number
+    shared by every design or a (B,) array with one value per design); 1 when none
+    has one."""
+    sizes = [np.shape(v)[0] for v in params.as_dict().values() if np.ndim(v) == 1]
+    return sizes[0] if sizes else 1
+
+
 def failed_checks(model, traj) -> list[str]:
     """The notes of the checks a (single) run failed: [] when it is ok."""
     notes = run_check_notes(model)
@@ -274,7 +282,7 @@ class Model(abc.ABC):
         if type(self).run_notes is Model.run_notes:
             return []
         batched = {k: np.asarray(v) for k, v in params.as_dict().items() if np.ndim(v) == 1}
-        n = len(next(iter(batched.values()))) if batched else 1
+        n = batch_size(params)
         masks: dict[str, np.ndarray] = {}
         for i in range(n):
             one = params.replace(**{k: v[i] for k, v in batched.items()})

@@ -32,7 +32,7 @@ from .. import thermal
 from ..crawl.stops import stop_force
 from ..gait import check_n_segments
 from ..parameters import G_GRAVITY, thermal_only
-from ..protocol import Model, check_activation
+from ..protocol import Model, batch_size, check_activation
 from ..smoothing import sigmoid, softplus
 from ..state import State, check_dtype, like
 from .outputs import PlanarOutputs, corner_offsets
@@ -250,7 +250,12 @@ class PlanarModel(PlanarOutputs, Model):
             params.t_phase, params.w, params.phase_durations(), t_end
         )
         notes = []
-        for k, name, d, peak, mask in short:
+        designs = (batch_size(params),)
+        for k, name, d, peak, short_in in short:
+            # one mask entry per design: the durations and w alone are (1,) when only
+            # other parameters vary, and a sweep over k_E_hot counted "1 of 4 designs"
+            # (until 2026-12-25)
+            d, peak, mask = (np.broadcast_to(a, designs) for a in (d, peak, short_in))
             w = np.broadcast_to(np.asarray(params.w, float), mask.shape)[mask]
             # phase_k stop at phase_12: a later phase is lengthened in its file (the
             # note pointed phase 13 to phase_k too, until 2026-12-25)
