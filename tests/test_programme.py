@@ -182,13 +182,14 @@ def test_a_phase_shorter_than_the_smoothing_allows_is_noted(tmp_path):
         " width of the smoothed signals): what it alone switches on or off reaches 36 %"
         " of full at most; lengthen it (phase_k, t_phase) or give a smaller w"
     ]
-    starts = [note[: note.index(" lasts")] for note in model.run_notes(p, 1.0)]
+    # to its end, 0.56 s (past it, the programme's end is noted too)
+    starts = [note[: note.index(" lasts")] for note in model.run_notes(p, 0.56)]
     assert starts == ["phase 1 ('flick')", "phase 3 ('late')"]
     edge = SHORT_PHASE_WIDTHS * 0.02  # s: the threshold at the default w
     assert model.run_notes(p.replace(phase_1=edge * (1 + 1e-9)), 0.05) == []
     assert len(model.run_notes(p.replace(phase_1=edge * (1 - 1e-9)), 0.05)) == 1
     assert model.run_notes(p.replace(t_phase=4.0), 1.0) == []  # 0.12 s each
-    assert model.run_notes(p.replace(w=0.005), 1.0) == []
+    assert model.run_notes(p.replace(w=0.005), 0.56) == []
     assert (
         "phase 2 ('block 1 2') lasts 0.1 s"
         in model.run_notes(p.replace(phase_2=0.1), 1.0)[1]
@@ -202,7 +203,7 @@ def test_a_short_phase_past_the_twelfth_is_not_pointed_to_phase_k():
     table = [phase(f"p{k + 1}", 0.2, 2, magnets=[1 + k % 2]) for k in range(14)]
     table[12] = phase("p13", 0.03, 2)
     model = PlanarModel(programme=Programme.from_blocks([(table, 1)]))
-    notes = model.run_notes(PlanarParams(), 3.0)
+    notes = model.run_notes(PlanarParams(), 2.6)  # phase 13 from 2.4 to 2.43 s
     assert len(notes) == 1 and notes[0].startswith("phase 13 ('p13') lasts 0.03 s")
     assert notes[0].endswith(
         "lengthen it (its duration in the programme, or t_phase: no phase_13) or give a"
@@ -215,7 +216,8 @@ def test_the_notes_of_many_designs_are_those_of_each(tmp_path):
     and predict's draws) notes a phase for exactly the designs whose run_notes note
     it: the duration t_phase x phase_k against 5.9 w, and whether the phase starts
     before t_end (phase 3 after 0.03 + 0.5 s at t_phase 1), with the numbers as ranges
-    over them."""
+    over them; and the programme's end for the designs whose programme ends before
+    t_end (0.56 s at t_phase 1)."""
     path = tmp_path / "p.toml"
     path.write_text(short_phases.PROGRAMME)
     model = PlanarModel(programme=load_programme(path))
@@ -227,17 +229,23 @@ def test_the_notes_of_many_designs_are_those_of_each(tmp_path):
         w=rng.uniform(0.01, 0.03, n),
     )
     notes = model.batch_notes(p, 0.6)
-    assert [note[: note.index(" lasts")] for note, _ in notes] == [
+
+    def what(note):  # the phase a note names, or the programme's end
+        return note.partition(" lasts")[0].partition(" at ")[0]
+
+    assert [what(note) for note, _ in notes] == [
         "phase 1 ('flick')",
         "phase 3 ('late')",
+        "the programme ends",
     ]
     for i in range(n):
         one = PlanarParams().replace(
             phase_1=float(p.phase_1[i]), t_phase=float(p.t_phase[i]), w=float(p.w[i])
         )
-        single = [note[: note.index(" lasts")] for note in model.run_notes(one, 0.6)]
-        assert single == [note[: note.index(" lasts")] for note, m in notes if m[i]]
+        single = [what(note) for note in model.run_notes(one, 0.6)]
+        assert single == [what(note) for note, m in notes if m[i]]
     assert 0 < notes[1][1].sum() < notes[0][1].sum() < n
+    assert 0 < notes[2][1].sum() < n
     assert " to " in notes[0][0].partition(" lasts ")[2].partition(" s,")[0]
 
 
@@ -252,6 +260,36 @@ def test_simulate_prints_and_lists_the_notes(tmp_path, capsys):
     assert summary["notes"][0].startswith("phase 1 ('flick') lasts 0.03 s")
     printed = capsys.readouterr().out.splitlines()
     assert printed[1] == f"note: {summary['notes'][0]}"
+
+
+def test_a_run_past_the_programmes_end_is_noted(tmp_path, capsys):
+    """Found 2026-12-25: a programme played once that ends before --t-end got no note,
+    though the rest of the run has every magnet and heater off. simulate now prints
+    one and lists it in summary.json's notes; none when t_end is the programme's
+    length (the default) or the programme is periodic (it repeats)."""
+    path = tmp_path / "p.toml"
+    path.write_text(GOOD.replace("duration = 1.0", "duration = 0.15"))  # 0.3 s in all
+    out = tmp_path / "run"
+    args = ["simulate", "planar", "--programme", str(path), "--out", str(out)]
+    assert main([*args, "--t-end", "0.5"]) == 0
+    note = (
+        "the programme ends at 0.3 s, before t_end = 0.5 s: it is played once (periodic"
+        " = false), so from then on every magnet and heater is off (no segment anchored,"
+        " the SMA springs cold); periodic = true repeats it instead"
+    )
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["notes"] == [note]
+    assert capsys.readouterr().out.splitlines()[1] == f"note: {note}"
+    assert main(args) == 0  # t_end: the programme's 0.3 s
+    assert json.loads((out / "summary.json").read_text())["notes"] == []
+    model = PlanarModel(programme=load_programme(path))
+    assert model.run_notes(PlanarParams(t_phase=2.0), 0.5) == []  # ends at 0.6 s
+    thermal = PlanarModel(activation="thermal", programme=model.programme)
+    (said,) = thermal.run_notes(PlanarParams(), 0.5)
+    assert said.endswith("(no segment anchored, the SMA springs cooling); periodic ="
+                         " true repeats it instead")  # fmt: skip
+    periodic = dataclasses.replace(model.programme, periodic=True)
+    assert PlanarModel(programme=periodic).run_notes(PlanarParams(), 0.5) == []
 
 
 def test_missing_programme_and_programme_for_crawl(tmp_path, capsys):

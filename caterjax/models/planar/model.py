@@ -239,13 +239,15 @@ class PlanarModel(PlanarOutputs, Model):
 
     def run_notes(self, params, t_end: float) -> list[str]:
         """A note for each phase played before t_end (s) that is too short for the
-        signals' smoothing width w (`Programme.short_phases`): it is smeared."""
+        signals' smoothing width w (`Programme.short_phases`): it is smeared; and one
+        when a programme played once ends before t_end: what the rest of the run does."""
         return [note for note, _ in self.batch_notes(params, t_end)]
 
     def batch_notes(self, params, t_end: float) -> list[tuple[str, np.ndarray]]:
         """`run_notes` of B designs in one computation over their arrays: a note per
         short phase, for the designs in which it is short, its numbers as ranges over
-        them where they differ ("lasts 0.05 to 0.1 s")."""
+        them where they differ ("lasts 0.05 to 0.1 s"), and one for the designs whose
+        programme, played once, ends before t_end."""
         short = self.programme.short_phases(
             params.t_phase, params.w, params.phase_durations(), t_end
         )
@@ -275,7 +277,32 @@ class PlanarModel(PlanarOutputs, Model):
                     mask,
                 )
             )
-        return notes
+        ended = self._programme_end_note(params, t_end, designs)
+        return notes + ([ended] if ended else [])
+
+    def _programme_end_note(self, params, t_end: float, designs: tuple):
+        """(note, mask (B,)) when a programme played once ends before t_end (s) in some
+        of the designs, else None: what the rest of the run does (no note said so until
+        2026-12-25; the body then sits with every magnet and heater off)."""
+        if self.programme.periodic:
+            return None
+        played = np.asarray(
+            self.programme.played_durations(params.t_phase, params.phase_durations()),
+            float,
+        )
+        ends = np.broadcast_to(played.reshape(played.shape[0], -1).sum(axis=0), designs)
+        # not the run whose t_end is the programme's length (run_time), to rounding
+        mask = ends * (1 + 1e-9) < t_end
+        if not mask.any():
+            return None
+        springs = "cooling" if self.activation == "thermal" else "cold"
+        return (
+            f"the programme ends at {_span(ends[mask], '.4g')} s, before t_end ="
+            f" {t_end:g} s: it is played once (periodic = false), so from then on every"
+            f" magnet and heater is off (no segment anchored, the SMA springs {springs});"
+            " periodic = true repeats it instead",
+            mask,
+        )
 
     @classmethod
     def column_units(cls) -> dict[str, str]:
