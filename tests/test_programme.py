@@ -358,6 +358,34 @@ def test_the_animation_of_a_run_that_is_not_ok_says_so(tmp_path, monkeypatch):
     assert "not ok" not in drawn[1].ax.get_title()
 
 
+def test_a_rolled_segments_number_is_upright_and_above_its_springs():
+    """Found 2026-12-25 (frames of programmes/crawl_lift_roll.toml opened): a segment
+    that has rolled over has its link's springs drawn across its face, and they hid
+    its number (text zorder 4, springs 5). Numbers are now drawn above the springs, and
+    upright (never rotated with the body: the earlier note of an upside-down number
+    was not so)."""
+    from caterjax.models.protocol import Scene, Spring
+    from caterjax.report.animation import _Drawing
+
+    box = np.array([[-0.075, -0.01], [0.075, -0.01], [0.075, 0.01], [-0.075, 0.01]])
+    rolled = box[::-1] * [1, -1] + [0.1, 0.01]  # upside down, theta = -pi
+    bodies = np.stack([box + [0.3, 0.01], rolled])[None]  # (1 frame, 2 bodies, 4, 2)
+    across = np.array([[[0.225, 0.0], [0.03, 0.015]]])  # over body 2's centre
+    scene = Scene(
+        np.zeros(1), bodies, np.ones((1, 2)), (Spring("E1", across, np.zeros(1)),)
+    )
+    drawing = _Drawing(scene)
+    drawn = drawing.draw(0)
+    springs = [a for a in drawn if a in drawing.lines]
+    for label in drawing.labels:
+        assert label.get_rotation() == 0.0
+        assert all(label.get_zorder() > line.get_zorder() for line in springs)
+    assert drawing.labels[1].get_position() == pytest.approx((0.1, 0.01))
+    import matplotlib.pyplot as plt
+
+    plt.close(drawing.fig)
+
+
 def test_a_tiny_phase_unit_lists_its_first_max_spans_phases(tmp_path):
     """t_phase = 1e-300 s is allowed: the run plays about 2.5e298 phases within t_end,
     and summary.json lists the first MAX_SPANS of them and says so (listing every one

@@ -66,9 +66,12 @@ class _Drawing:
             ax.add_patch(Polygon(pts[0, i], closed=True, ec="k", lw=1, zorder=3))
             for i in range(n)
         ]
+        # above the springs (zorder 5): a segment rolled over has its links' springs
+        # across its face, and they hid its number (until 2026-12-25). Never rotated:
+        # upright at every angle of the body.
         self.labels = [
             ax.text(
-                0, 0, str(i + 1), ha="center", va="center", fontsize=8, zorder=4, color="w"
+                0, 0, str(i + 1), ha="center", va="center", fontsize=8, zorder=6, color="w"
             )
             for i in range(n)
         ]
