@@ -80,6 +80,33 @@ def test_a_comma_list_for_a_scalar_parameter_exits_2(tmp_path, capsys, setting):
     _refused(capsys, args, out, "takes one number")
 
 
+# (model, --set item, what is said of the value: the bad part of a comma list)
+NOT_NUMBERS = [
+    ("crawl", "k_E_hot=abc", "it is not a number"),
+    ("crawl", "n_segments=three", "it is not a number"),
+    ("crawl", "m=0.2,", "'' is not a number"),
+    ("planar", "m=0.2,x", "'x' is not a number"),
+]
+
+
+@pytest.mark.parametrize(("model", "item", "said"), NOT_NUMBERS)
+def test_a_set_value_that_is_no_number_names_the_set_and_what_is_allowed(
+    tmp_path, capsys, model, item, said
+):
+    """Found 2026-12-25: `--set k_E_hot=abc` said "k_E_hot = 'abc' is not a number" and
+    `--set m=0.2,` "m = '' is not a number": neither --set nor what is allowed."""
+    out = tmp_path / "o"
+    name, _, text = item.partition("=")
+    allowed = "a finite number" + (
+        ", or a comma list of them, one per segment" if name == "m" else ""
+    )
+    err = _refused(capsys, ["simulate", model, "--set", item, "--out", str(out)], out)
+    assert err == (
+        f"caterjax: error: --set {name} = {text!r} is not allowed: {said}; allowed:"
+        f" {allowed}"
+    )
+
+
 @pytest.mark.parametrize(
     ("model", "items"),
     [

@@ -62,19 +62,38 @@ def parse_assignments(items, model_type) -> tuple[dict, dict]:
                 " FILE"
             )
         if name in model_type.options:
-            number = require_finite(name, text, text=True)
+            number = _set_number(name, text, text, "a finite number")
             options[name] = int(number) if number.is_integer() else number
             continue
         if name not in names:
             raise registry.unknown_parameter(name, model_type, "--set")
-        parts = [require_finite(name, p, text=True) for p in text.split(",")]
-        if len(parts) > 1 and not model_type.params_type.info(name)["per_segment"]:
+        per_segment = model_type.params_type.info(name)["per_segment"]
+        allowed = "a finite number" + (
+            ", or a comma list of them, one per segment" if per_segment else ""
+        )
+        parts = [_set_number(name, text, p, allowed) for p in text.split(",")]
+        if len(parts) > 1 and not per_segment:
             raise InputError(
                 f"--set {name}={text} is not allowed: {name} takes one number (only"
                 " per-segment parameters take a comma list)"
             )
         values[name] = parts[0] if len(parts) == 1 else np.asarray(parts)
     return values, options
+
+
+def _set_number(name: str, text: str, part: str, allowed: str) -> float:
+    """One number, `part`, of --set NAME=TEXT; InputError naming the --set, the value
+    and what is allowed when it is no number (until 2026-12-25 "k_E_hot = 'abc' is not
+    a number", and "m = '' is not a number" for m=0.2,: neither --set nor what was
+    allowed). A non-finite one is require_finite's "NAME = inf is not allowed"."""
+    try:
+        float(part)
+    except ValueError:
+        what = "it is not a number" if part == text else f"{part.strip()!r} is not a number"
+        raise InputError(
+            f"--set {name} = {text.strip()!r} is not allowed: {what}; allowed: {allowed}"
+        ) from None
+    return require_finite(name, part, text=True)
 
 
 # folders prepare_out created in this command: removed again (if still empty) when the
