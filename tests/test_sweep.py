@@ -609,6 +609,43 @@ def test_a_sweep_notes_the_designs_whose_phase_is_too_short(tmp_path, capsys):
     assert design_notes(crawl) == []
 
 
+@pytest.mark.parametrize(
+    ("command", "spec", "table", "what", "other", "allowed"),
+    [
+        (
+            "optimize",
+            "crawl_stroke_stiffness.toml",
+            "vary",
+            "a sweep spec",
+            "caterjax sweep",
+            "an optimisation spec: title, sweep, optimize, design, constraint",
+        ),
+        (
+            "sweep",
+            "optimize_crawl.toml",
+            "optimize",
+            "an optimisation spec",
+            "caterjax optimize",
+            "a sweep spec: title, sweep, vary, constraint",
+        ),
+    ],
+)
+def test_a_spec_given_to_the_other_command_names_the_command_that_runs_it(
+    tmp_path, capsys, command, spec, table, what, other, allowed
+):
+    """Found 2026-12-25: `caterjax optimize sweeps/crawl_stroke_stiffness.toml` said
+    only "unknown field 'vary'; allowed: ...", and `caterjax sweep` of an optimisation
+    spec "unknown field 'optimize'": now each says which command runs it."""
+    path = ROOT / "sweeps" / spec
+    out = tmp_path / "out"
+    assert main([command, str(path), "--out", str(out)]) == 2
+    assert capsys.readouterr().err.strip() == (
+        f"caterjax: error: spec {path}: unknown field {table!r}: it is a table of {what}"
+        f" (run it with `{other} SPEC --out DIR`); allowed in {allowed}"
+    )
+    assert not out.exists()
+
+
 def test_a_short_phase_shared_by_every_design_is_counted_for_each(tmp_path):
     """Found 2026-12-25: a sweep over k_E_hot with a short phase in its programme said
     "(1 of 4 designs)": the note's mask had the shape of the phase durations and w,

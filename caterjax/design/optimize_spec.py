@@ -21,6 +21,7 @@ from .setup import (
     SpecReader,
     check_metric,
     check_name,
+    check_spec_kind,
     read_setup,
     read_tol,
 )
@@ -56,9 +57,9 @@ class OptimizeSpec:
 
 def parse_optimize_spec(doc: dict, source: str = "<dict>") -> OptimizeSpec:
     """Validate an optimisation spec given as a nested dict (the parsed TOML)."""
-    top = SpecReader(
-        source, "", doc, ("title", "sweep", "optimize", "design", "constraint")
-    )
+    tables = ("title", "sweep", "optimize", "design", "constraint")
+    check_spec_kind(source, doc, "optimize", tables)
+    top = SpecReader(source, "", doc, tables)
     top.get("title", str, "")  # text, if given
     r = SpecReader(source, "sweep", top.get("sweep", dict), (*SETUP_KEYS, "set", "tol"))
     setup = read_setup(r)

@@ -26,7 +26,15 @@ from ..solvers.run_limits import MAX_SAVED_BYTES
 from ..solvers.schemes import scheme_named
 from . import metrics
 from .constraints import read_constraints
-from .setup import SETUP_KEYS, Setup, SpecReader, check_metric, read_setup, read_tol
+from .setup import (
+    SETUP_KEYS,
+    Setup,
+    SpecReader,
+    check_metric,
+    check_spec_kind,
+    read_setup,
+    read_tol,
+)
 from .spot_check import SPOT_DESIGNS, check_spot_check
 
 METHODS = ("grid", "random", "lhs")
@@ -233,7 +241,9 @@ def parse_spec(doc: dict, source: str = "<dict>") -> SweepSpec:
             f"spec {source}: doc is a {type(doc).__name__}; allowed: the parsed TOML as"
             " a dict (a spec file: load_spec(path))"
         )
-    top = SpecReader(source, "", doc, ("title", "sweep", "vary", "constraint"))
+    tables = ("title", "sweep", "vary", "constraint")
+    check_spec_kind(source, doc, "sweep", tables)
+    top = SpecReader(source, "", doc, tables)
     top.get("title", str, "")  # text, if given (title = 3 was taken)
     r = SpecReader(source, "sweep", top.get("sweep", dict), SWEEP_KEYS)
     setup = read_setup(r)
