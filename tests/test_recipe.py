@@ -566,6 +566,27 @@ def test_missing_recipe_and_invalid_toml(tmp_path, capsys):
     assert "not valid TOML" in capsys.readouterr().err
 
 
+@pytest.mark.parametrize("command", ["fit", "sweep"])
+def test_an_integer_too_long_to_read_is_one_line(tmp_path, capsys, command):
+    """Found 2026-12-25: tomllib reads an integer with int(), which refuses more than
+    4300 digits with a ValueError (not a TOMLDecodeError): a traceback for a recipe or
+    spec with `init = 111...1`."""
+    (tmp_path / "trace.csv").write_text(GOOD_TRACE)
+    text = LIFT_RECIPE if command == "fit" else '[sweep]\nmodel = "lift"\nt_end = 1.0\n'
+    path = tmp_path / "long.toml"
+    path.write_text(text + "# a digit too many\nx = " + "1" * 4301 + "\n")
+    line = text.count("\n") + 2
+    out = tmp_path / "o"
+    assert main([command, str(path), "--out", str(out)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err == (
+        f"caterjax: error: {'recipe' if command == 'fit' else 'spec'} {path} is not"
+        f" allowed: an integer of more than 4300 digits on line {line}; allowed:"
+        " numbers a float holds, e.g. 1e300"
+    )
+    assert not out.exists()
+
+
 def test_a_recipe_saved_with_a_byte_order_mark_loads(tmp_path):
     """Windows editors (Notepad) save UTF-8 with a byte-order mark; the recipe is read
     as UTF-8 text without it, as a trace file is (it was 'not valid TOML: Invalid

@@ -5,6 +5,8 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import re
+import sys
 import tomllib
 from pathlib import Path
 
@@ -35,13 +37,33 @@ def read_toml(path, what: str) -> dict:
     try:
         # TOML is UTF-8 whatever the locale; a byte-order mark (a Windows editor's)
         # is not part of the text
-        return tomllib.loads(Path(path).read_text(encoding="utf-8-sig"))
+        text = Path(path).read_text(encoding="utf-8-sig")
+        return tomllib.loads(text)
     except FileNotFoundError:
         raise InputError(f"{what} {path} does not exist") from None
     except (OSError, UnicodeDecodeError) as err:
         raise InputError(f"{what} {path} cannot be read: {err}") from None
     except tomllib.TOMLDecodeError as err:
         raise InputError(f"{what} {path} is not valid TOML: {err}") from None
+    except ValueError:
+        # tomllib converts an integer with int(), which refuses more digits than
+        # sys.get_int_max_str_digits() (4300): a ValueError, not a TOMLDecodeError,
+        # and it was a traceback (until 2026-12-25)
+        limit = sys.get_int_max_str_digits()
+        long = re.compile(rf"\d{{{limit + 1},}}")
+        line = next(
+            (
+                i
+                for i, x in enumerate(text.splitlines(), 1)
+                if long.search(x.replace("_", ""))
+            ),
+            None,
+        )
+        at = f" on line {line}" if line else ""
+        raise InputError(
+            f"{what} {path} is not allowed: an integer of more than {limit} digits{at};"
+            " allowed: numbers a float holds, e.g. 1e300"
+        ) from None
 
 
 class TableReader:
