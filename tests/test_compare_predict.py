@@ -319,6 +319,8 @@ def test_predict_notes_the_draws_whose_phase_is_too_short(fitted, tmp_path, caps
     [
         (None, [], ["no such file"]),
         ("{not json", [], ["not JSON"]),
+        # a ValueError of int(), no JSONDecodeError: a traceback until 2026-12-25
+        ('{"recipe": ' + "1" * 4301 + "}", [], ["an integer of more than 4300 digits"]),
         ('{"recipe": "r.toml"}', [], ["'params'"]),
         ("USE", ["--samples", "1"], ["--samples", "2 to"]),
         ("USE", ["--experiment", "nope"], ["'nope'", "allowed: e"]),

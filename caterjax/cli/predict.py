@@ -24,6 +24,7 @@ from __future__ import annotations
 import hashlib
 import json
 import math
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -53,10 +54,16 @@ def _read_result(text: str) -> tuple[dict, Path]:
         raise InputError(f"RESULT.json = {text!r} is not allowed: no such file")
     try:
         doc = json.loads(path.read_text(encoding="utf-8-sig"))  # a BOM: an editor's
-    except (UnicodeDecodeError, json.JSONDecodeError) as err:
-        reason = getattr(err, "msg", None) or getattr(err, "reason", "")
+    except ValueError as err:  # UnicodeDecodeError and JSONDecodeError are ValueErrors
+        # and so is int()'s refusal of an integer of more than 4300 digits (until
+        # 2026-12-25 a traceback)
+        reason = getattr(err, "msg", None) or getattr(err, "reason", None)
+        if reason is None:
+            what = f"an integer of more than {sys.get_int_max_str_digits()} digits"
+        else:
+            what = f"not JSON ({reason})"
         raise InputError(
-            f"RESULT.json = {text!r} is not allowed: not JSON ({reason}); allowed: the"
+            f"RESULT.json = {text!r} is not allowed: {what}; allowed: the"
             " result.json that `caterjax fit` wrote"
         ) from None
     if not isinstance(doc, dict):
