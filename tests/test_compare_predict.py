@@ -371,6 +371,9 @@ def test_predict_bad_input_exits_2(fitted, tmp_path, capsys, content, extra, wor
             {"posterior": {"draws": {"M_max": [2.0, -1.0]}}},
             ["'posterior.draws' has M_max = -1.0", "bounds [1.6, 5.0]"],
         ),
+        # until 2026-12-25 taken as 1, silently
+        ({"stderr_scale": "2"}, ["field 'stderr_scale' = '2' is not allowed"]),
+        ({"stderr_scale": -1.0}, ["field 'stderr_scale' = -1.0 is not allowed"]),
     ],
 )
 def test_predict_refuses_a_hand_edited_result(fitted, tmp_path, capsys, edit, words):
@@ -390,6 +393,21 @@ def test_predict_refuses_a_hand_edited_result(fitted, tmp_path, capsys, edit, wo
     for word in words:
         assert word in err, err
     assert not out.exists() and "predicting" not in captured.out
+
+
+def test_predict_draws_with_a_covariance_too_large_to_scale(fitted, tmp_path):
+    """Found 2026-12-25: a hand-edited stderr_scale of 1e300 overflowed scale**2 (a
+    traceback); the scaled covariance is not finite, and the draws follow the stated
+    standard errors, as they do without a covariance."""
+    doc = json.loads(fitted.read_text())
+    bands = []
+    for edit in ({"stderr_scale": 1e300}, {"covariance": None}):
+        path = tmp_path / "edited.json"
+        path.write_text(json.dumps({**doc, **edit}))
+        out = tmp_path / f"p{len(bands)}"
+        assert main(["predict", str(path), "--samples", "20", "--out", str(out)]) == 0
+        bands.append(_band(out)[1]["phi_p97.5 [rad]"])
+    assert np.all(np.isfinite(bands[0])) and np.array_equal(bands[0], bands[1])
 
 
 def test_predict_refuses_a_recipe_changed_since_the_fit(fitted, tmp_path, capsys):

@@ -218,15 +218,23 @@ def gauss_newton_draws(doc, problem, n: int, rng, where) -> np.ndarray:
             )
     ok = np.isfinite(se) & (se > 0)
     cov = np.diag(np.where(ok, se, 0.0) ** 2)
+    # result.json's covariance is the unscaled (J^T J)^-1; a misfit scales the stated
+    # standard errors by stderr_scale, and the draws follow them. A hand-edited one
+    # was taken as 1 where it was no number, and 1e300 overflowed scale**2 (a
+    # traceback; until 2026-12-25)
+    scale = doc.get("stderr_scale", 1.0)
+    number = isinstance(scale, (int, float)) and not isinstance(scale, bool)
+    if not (number and 0 < scale < math.inf):
+        raise InputError(
+            f"{where}: field 'stderr_scale' = {scale!r} is not allowed: a number > 0"
+            " (finite; 1 where the fit is no misfit)"
+        )
     given = doc.get("covariance")
     if isinstance(given, dict) and given.get("names") == names:
         m = _matrix(given.get("matrix"), len(names), where)
-        # result.json's covariance is the unscaled (J^T J)^-1; a misfit scales the
-        # stated standard errors by stderr_scale, and the draws follow them
-        scale = doc.get("stderr_scale", 1.0)
-        scale = float(scale) if isinstance(scale, (int, float)) and scale > 0 else 1.0
         if m.shape == (len(names), len(names)):
-            sub = m[np.ix_(ok, ok)] * scale**2
+            with np.errstate(over="ignore"):  # not finite: the standard errors alone
+                sub = m[np.ix_(ok, ok)] * scale * scale
             if np.all(np.isfinite(sub)):
                 cov[np.ix_(ok, ok)] = sub
     draws = np.tile(mean, (n, 1))
