@@ -371,6 +371,15 @@ def test_predict_bad_input_exits_2(fitted, tmp_path, capsys, content, extra, wor
             {"posterior": {"draws": {"M_max": [2.0, -1.0]}}},
             ["'posterior.draws' has M_max = -1.0", "bounds [1.6, 5.0]"],
         ),
+        # until 2026-12-25 read as the numbers 2.0, and 1.0 and 0.0
+        (
+            {"posterior": {"draws": {"M_max": ["2.0", 2.1]}}},
+            ["field 'posterior.draws' is not allowed", "as numbers"],
+        ),
+        (
+            {"posterior": {"names": ["M_max"], "draws": [[True], [2.0]]}},
+            ["field 'posterior.draws' is not allowed", "as numbers"],
+        ),
         # until 2026-12-25 taken as 1, silently
         ({"stderr_scale": "2"}, ["field 'stderr_scale' = '2' is not allowed"]),
         ({"stderr_scale": -1.0}, ["field 'stderr_scale' = -1.0 is not allowed"]),

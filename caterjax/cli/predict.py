@@ -113,10 +113,17 @@ def _posterior(doc, free, where) -> np.ndarray | None:
     draws = post["draws"]
     try:
         if isinstance(draws, dict):
-            table = np.column_stack([np.asarray(draws[n], dtype=float) for n in names])
+            columns = [draws[n] for n in names]
+            cells = [x for column in columns for x in column]
+            table = np.column_stack([np.asarray(c, dtype=float) for c in columns])
         else:
             order = [list(post["names"]).index(n) for n in names]
+            cells = [x for row in draws for x in row]
             table = np.asarray(draws, dtype=float)[:, order]
+        # numpy reads "1.6" and true as numbers; JSON numbers only (the fitted values'
+        # check refuses them; until 2026-12-25 the draws took them)
+        if any(isinstance(x, bool) or not isinstance(x, (int, float)) for x in cells):
+            raise TypeError
     except (KeyError, ValueError, TypeError, IndexError):
         raise InputError(
             f"{where}: field 'posterior.draws' is not allowed: draws of every fitted"
