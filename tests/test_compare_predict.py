@@ -371,6 +371,11 @@ def test_predict_bad_input_exits_2(fitted, tmp_path, capsys, content, extra, wor
             {"posterior": {"draws": {"M_max": [2.0, -1.0]}}},
             ["'posterior.draws' has M_max = -1.0", "bounds [1.6, 5.0]"],
         ),
+        # until 2026-12-25 clipped to 0: draws without spread, silently
+        (
+            {"covariance": {"names": ["M_max"], "matrix": [[-1e-4]]}},
+            ["field 'covariance.matrix'", "an eigenvalue -0.0001 < 0"],
+        ),
         # until 2026-12-25 read as the numbers 2.0, and 1.0 and 0.0
         (
             {"posterior": {"draws": {"M_max": ["2.0", 2.1]}}},

@@ -248,6 +248,15 @@ def gauss_newton_draws(doc, problem, n: int, rng, where) -> np.ndarray:
     if ok.any():
         sub = cov[np.ix_(ok, ok)]
         w, v = np.linalg.eigh((sub + sub.T) / 2)
+        # a covariance's eigenvalues are >= 0 but for rounding, which the clip below
+        # removes; a hand-edited negative variance was clipped too (until 2026-12-25:
+        # draws without spread along it, silently)
+        if w[0] < -1e-9 * np.abs(w).max():
+            raise InputError(
+                f"{where}: field 'covariance.matrix' is not allowed: it is no covariance"
+                f" (an eigenvalue {float(w[0]):.3g} < 0); allowed: a symmetric matrix"
+                " with eigenvalues >= 0, as the fit wrote it"
+            )
         factor = v * np.sqrt(np.clip(w, 0, None))
         draws[:, ok] = mean[ok] + rng.standard_normal((n, int(ok.sum()))) @ factor.T
     lower = np.array([f.lower for f in problem.free])
