@@ -371,6 +371,8 @@ def test_predict_bad_input_exits_2(fitted, tmp_path, capsys, content, extra, wor
             {"posterior": {"draws": {"M_max": [2.0, -1.0]}}},
             ["'posterior.draws' has M_max = -1.0", "bounds [1.6, 5.0]"],
         ),
+        # until 2026-12-25 "the recipe ... has changed since this fit"
+        ({"recipe_sha256": 5}, ["field 'recipe_sha256' = 5 is not allowed", "64 hex"]),
         # until 2026-12-25 clipped to 0: draws without spread, silently
         (
             {"covariance": {"names": ["M_max"], "matrix": [[-1e-4]]}},

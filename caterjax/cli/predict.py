@@ -24,6 +24,7 @@ from __future__ import annotations
 import hashlib
 import json
 import math
+import re
 import sys
 from pathlib import Path
 
@@ -92,6 +93,14 @@ def _recipe_path(doc: dict, path: Path) -> Path:
             " (neither as given nor beside the result); allowed: an existing recipe"
         )
     fitted = doc.get("recipe_sha256")
+    # a hash that is none was "the recipe has changed since this fit" (until 2026-12-25)
+    if fitted is not None and not (
+        isinstance(fitted, str) and re.fullmatch(r"[0-9a-f]{64}", fitted)
+    ):
+        raise InputError(
+            f"{path}: field 'recipe_sha256' = {fitted!r} is not allowed: the recipe's"
+            " sha256 as the fit wrote it (64 hexadecimal digits), or no such field"
+        )
     if fitted is not None and hashlib.sha256(found.read_bytes()).hexdigest() != fitted:
         raise InputError(
             f"{path}: the recipe {str(found)!r} has changed since this fit (its sha256"
