@@ -212,3 +212,39 @@ def test_the_posterior_table_names_each_parameter_unit():
     )
     lines = posterior_lines(post, problem)
     assert lines[1].split()[-1] == "unit" and lines[2].split()[-1] == "Ohm"
+
+
+def test_correlation_labels_contrast_with_their_cells(tmp_path, monkeypatch):
+    """Found 2026-12-25: every label of correlation.png was black, so "+1.00" on the
+    diagonal's dark red (and -0.95 on dark blue) had a contrast of 1.6:1; each label
+    now has at least WCAG's 4.5:1 against its cell, grey "n/a" cells included."""
+    import matplotlib.colors
+
+    import caterjax.report.fit_figures as fit_figures
+
+    def level(colour):
+        rgb = np.asarray(matplotlib.colors.to_rgb(colour))
+        lin = np.where(rgb <= 0.04045, rgb / 12.92, ((rgb + 0.055) / 1.055) ** 2.4)
+        return float(lin @ [0.2126, 0.7152, 0.0722])
+
+    ratios = []
+
+    def check(fig, path, rect=None):
+        ax = fig.axes[0]
+        image = ax.images[0]
+        cells = np.ma.filled(image.get_array(), np.nan)
+        for label in ax.texts:
+            j, i = (round(v) for v in label.get_position())
+            cell = image.cmap(image.norm(cells[i, j]))[:3]  # NaN: the "bad" grey
+            pair = sorted([level(cell), level(label.get_color())])
+            ratios.append((pair[1] + 0.05) / (pair[0] + 0.05))
+        fit_figures.plt.close(fig)
+
+    monkeypatch.setattr(fit_figures, "save", check)
+    corr = np.array([[1.0, -0.95, 0.5], [-0.95, 1.0, np.nan], [0.5, np.nan, 1.0]])
+    result = types.SimpleNamespace(
+        names=("a", "b", "c"),
+        identifiability=types.SimpleNamespace(correlation=corr),
+    )
+    fit_figures.plot_correlation(result, tmp_path / "correlation.png")
+    assert len(ratios) == 9 and min(ratios) >= 4.5, ratios

@@ -156,6 +156,18 @@ def plot_residuals(result, path) -> None:
     save(fig, path)
 
 
+def _luminance(rgb) -> float:
+    """Relative luminance (WCAG 2) of an sRGB colour, components in [0, 1]."""
+    linear = [c / 12.92 if c <= 0.04045 else ((c + 0.055) / 1.055) ** 2.4 for c in rgb]
+    return 0.2126 * linear[0] + 0.7152 * linear[1] + 0.0722 * linear[2]
+
+
+def _ink(rgb) -> str:
+    """Black or white, whichever contrasts more with a cell of colour `rgb`."""
+    level = _luminance(rgb[:3])
+    return "white" if 1.05 / (level + 0.05) > (level + 0.05) / 0.05 else "black"
+
+
 def plot_correlation(result, path) -> None:
     """Correlation matrix of the fitted parameters (grey: not identifiable)."""
     names = list(result.names)
@@ -167,7 +179,10 @@ def plot_correlation(result, path) -> None:
     for i in range(len(names)):
         for j in range(len(names)):
             text = "n/a" if not np.isfinite(corr[i, j]) else f"{corr[i, j]:+.2f}"
-            ax.text(j, i, text, ha="center", va="center", fontsize=9)
+            # black on the strong correlations' dark red and blue was hard to read
+            # (until 2026-12-25: "+1.00" on every diagonal cell)
+            ink = _ink(cmap(image.norm(corr[i, j])))  # NaN: the grey of "bad"
+            ax.text(j, i, text, ha="center", va="center", fontsize=9, color=ink)
     ax.set_xticks(range(len(names)), names, rotation=45, ha="right")
     ax.set_yticks(range(len(names)), names)
     ax.set_title("Parameter correlations (Gauss–Newton)")
