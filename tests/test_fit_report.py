@@ -248,3 +248,35 @@ def test_correlation_labels_contrast_with_their_cells(tmp_path, monkeypatch):
     )
     fit_figures.plot_correlation(result, tmp_path / "correlation.png")
     assert len(ratios) == 9 and min(ratios) >= 4.5, ratios
+
+
+def test_the_corner_plot_names_a_truth_only_where_it_draws_one(tmp_path, monkeypatch):
+    """Found 2026-12-25: posterior.png's title read "red: fit optimum, black: truth"
+    for every recipe, also where no trace lists a truth (fit/prototype_lift.toml), and
+    did not say what its dotted lines are (the 95 % interval)."""
+    import caterjax.report.fit_figures as fit_figures
+
+    titles = []
+
+    def check(fig, path, rect=None):
+        titles.append(fig.get_suptitle().splitlines()[1])
+        fit_figures.plt.close(fig)
+
+    monkeypatch.setattr(fit_figures, "save", check)
+    draws = np.random.default_rng(0).normal(1.6, 0.01, size=(200, 1))
+    post = types.SimpleNamespace(
+        names=("R_s",),
+        thinned=lambda n: draws,
+        summary={"R_s": {"q2.5": 1.58, "q97.5": 1.62}},
+        settings=types.SimpleNamespace(chains=2, samples=100),
+        divergences=0,
+    )
+    problem = types.SimpleNamespace(unit=lambda name: "Ohm")
+    result = types.SimpleNamespace(params={"R_s": 1.6})
+    for truth in (None, {"M_max": 1.9}, {"R_s": 1.62}):
+        fit_figures.plot_corner(problem, result, post, tmp_path / "p.png", truth=truth)
+    assert titles == [
+        "red: fit optimum, dotted: 95 % interval",
+        "red: fit optimum, dotted: 95 % interval",
+        "red: fit optimum, black: truth, dotted: 95 % interval",
+    ]

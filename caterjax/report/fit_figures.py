@@ -240,9 +240,14 @@ def plot_corner(problem, result, post, path, truth=None) -> None:
             if j < i:
                 ax.yaxis.set_major_locator(plt.MaxNLocator(4))
     s = post.settings
+    # the key names what is drawn: "black: truth" was on every figure, with a truth
+    # or not (until 2026-12-25), and the dotted interval was not named
+    key = ["red: fit optimum", "dotted: 95 % interval"]
+    if truth and any(name in truth for name in names):
+        key.insert(1, "black: truth")
     fig.suptitle(
         f"Posterior: {s.chains} chains x {s.samples} draws, {post.divergences} divergent\n"
-        "red: fit optimum, black: truth",
+        + ", ".join(key),
         fontsize=9,
     )
     save(fig, path)
