@@ -150,7 +150,9 @@ def test_an_angle_event_level_in_degrees_is_refused():
     lift = Experiment("l", cj.LiftModel(), cj.LiftParams(), 3.0)
     with pytest.raises(
         cj.InputError,
-        match=r"^t90: level = 90.0 rad is more than a full turn .* or level ="
+        # the whole message: the bound read "|t90: level| <= 2 pi" until 2026-12-25
+        match=r"^t90: level = 90.0 rad is more than a full turn \(2 pi = 6.283 rad\): an"
+        r" angle is in rad here; allowed: \|level\| <= 2 pi, or level ="
         r" math.radians\(90.0\) for degrees$",
     ):
         EventTime("l", "phi", 90.0, 0.9, 0.01, "t90").validate(lift)

@@ -402,9 +402,10 @@ class EventTime:
             )
         if column_unit(exp.model, self.column) == "rad":
             check_angle_level(
-                f"{_named(self)}: level",
+                "level",
                 self.level,
                 f"level = math.radians({self.level!r}) for degrees",
+                where=f"{_named(self)}: ",
             )
         check_event_level(f"{_named(self)}: level", exp, self.column, self.level)
         _check_times(_named(self), [self.value], exp.t_end)  # reachable in the run

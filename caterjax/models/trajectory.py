@@ -165,16 +165,19 @@ def sample_at(times, t, y, dy=None):
     return jnp.where(times < t[0], y[0], jnp.where(times > t[-1], y[-1], inside))
 
 
-def check_angle_level(field: str, level, degrees: str) -> None:
+def check_angle_level(field: str, level, degrees: str, where: str = "") -> None:
     """InputError for a concrete angle level (rad) beyond a full turn, |level| > 2 pi:
     a value in degrees (90 for 90 deg), which a run never crosses, so the time came
-    out +inf, or a fit's event never reached. `degrees` says how to give degrees."""
+    out +inf, or a fit's event never reached. `degrees` says how to give degrees;
+    `where` (e.g. "t90: ") opens the message, before the field (inside |...| it
+    garbled the bound: "|EventTime of 'l', column 'phi': level| <= 2 pi")."""
     if isinstance(level, jax.core.Tracer) or jnp.ndim(level) != 0:
         return
     if abs(float(level)) > 2 * math.pi:
         raise InputError(
-            f"{field} = {float(level)!r} rad is more than a full turn (2 pi = 6.283"
-            f" rad): an angle is in rad here; allowed: |{field}| <= 2 pi, or {degrees}"
+            f"{where}{field} = {float(level)!r} rad is more than a full turn (2 pi ="
+            f" 6.283 rad): an angle is in rad here; allowed: |{field}| <= 2 pi, or"
+            f" {degrees}"
         )
 
 
