@@ -280,3 +280,35 @@ def test_the_corner_plot_names_a_truth_only_where_it_draws_one(tmp_path, monkeyp
         "red: fit optimum, dotted: 95 % interval",
         "red: fit optimum, black: truth, dotted: 95 % interval",
     ]
+
+
+def test_the_residual_legends_cover_no_residual(tmp_path, monkeypatch):
+    """Found 2026-12-25: residuals.png's legends were inside their panels ("best"),
+    and a trace fit's residuals fill the panel (fit/synthetic_crawl_instant.toml's 242),
+    so the legend hid some of them; they now stand beside the panels."""
+    import caterjax.report.fit_figures as fit_figures
+
+    covered = []
+
+    def check(fig, path, rect=None):
+        fig.tight_layout(rect=rect)
+        fig.canvas.draw()
+        renderer = fig.canvas.get_renderer()
+        for ax in fig.axes:
+            box = ax.get_legend().get_window_extent(renderer)
+            for line in (ln for ln in ax.lines if ln.get_marker() in (".", "o")):
+                xy = ax.transData.transform(line.get_xydata())
+                covered.append(int(sum(box.contains(*p) for p in xy)))
+        fit_figures.plt.close(fig)
+
+    monkeypatch.setattr(fit_figures, "save", check)
+    rng = np.random.default_rng(1)
+    times = np.linspace(0.0, 6.0, 121)
+    trace = [
+        {"column": c, "label": f"positions: {c}", "times": times, "normalized": z}
+        for c, z in (("x1", rng.normal(size=121)), ("x2", rng.normal(size=121)))
+    ]
+    events = [{"label": f"event {k}", "normalized": [z]} for k, z in enumerate([0.3, -1])]
+    result = types.SimpleNamespace(residuals=trace + events)
+    fit_figures.plot_residuals(result, tmp_path / "residuals.png")
+    assert len(covered) == 3 and sum(covered) == 0, covered

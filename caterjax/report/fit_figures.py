@@ -114,7 +114,9 @@ def plot_fit(problem, result, path, posterior=None) -> None:
         ax.set_xlabel("time t (s)")
         ax.set_ylabel(label)
         ax.grid(alpha=0.3)
-        ax.legend(loc="best", fontsize=7)
+        # beside the panel: inside it, "best" still covered residuals of a trace fit
+        # (fit/synthetic_crawl_instant.toml's 242 fill the panel; until 2026-12-25)
+        ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=7)
     save(fig, path)
 
 
@@ -152,7 +154,9 @@ def plot_residuals(result, path) -> None:
         span(-1, 1, color="g", alpha=0.12, label="±1σ")
         span(-2, 2, color="g", alpha=0.06, label="±2σ")
         ax.grid(alpha=0.3)
-        ax.legend(loc="best", fontsize=7)
+        # beside the panel: inside it, "best" still covered residuals of a trace fit
+        # (fit/synthetic_crawl_instant.toml's 242 fill the panel; until 2026-12-25)
+        ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=7)
     save(fig, path)
 
 
