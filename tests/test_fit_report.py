@@ -312,3 +312,25 @@ def test_the_residual_legends_cover_no_residual(tmp_path, monkeypatch):
     result = types.SimpleNamespace(residuals=trace + events)
     fit_figures.plot_residuals(result, tmp_path / "residuals.png")
     assert len(covered) == 3 and sum(covered) == 0, covered
+
+
+def test_a_label_cut_to_fit_says_so(tmp_path, monkeypatch):
+    """Found 2026-12-25: residuals.png cut fit/joint_lift.toml's label "paper model
+    time to 90 deg [Section 4, Fig. 10]" to 45 characters bare, "... [Section 4, Fig.
+    1", another figure of the paper; the residual table cuts at 58 likewise. A cut
+    label now ends in "…"; one that fits is left whole."""
+    import caterjax.report.fit_figures as fit_figures
+
+    long = "paper model time to 90 deg [Section 4, Fig. 10]"
+    ticks = []
+
+    def check(fig, path, rect=None):
+        ticks.extend(t.get_text() for t in fig.axes[0].get_yticklabels())
+        fit_figures.plt.close(fig)
+
+    monkeypatch.setattr(fit_figures, "save", check)
+    rows = [dict(_point(0.5), label=long), dict(_point(1.0), label="short")]
+    fit_figures.plot_residuals(_result(*rows), tmp_path / "residuals.png")
+    assert ticks == ["paper model time to 90 deg [Section 4, Fig. …", "short"]
+    table = residual_lines(_result(dict(_point(0.5), label=long + " (13 more chars)")))
+    assert table[1].startswith(long + " (13 more … ")

@@ -10,6 +10,7 @@ import numpy as np
 from ..inference.measurements import EventTime, PointValue, TraceMeasurement, column
 from ..io.traces import trace_unit
 from .figures import plt, save
+from .fit_report import shorten
 
 # how a column's unit is shown: angles in degrees (label unit, factor from SI)
 _SHOWN = {
@@ -90,7 +91,7 @@ def plot_fit(problem, result, path, posterior=None) -> None:
                     color="C3",
                     ms=6,
                     capsize=3,
-                    label=f"target {m.label[:40]}",
+                    label=f"target {shorten(m.label, 40)}",
                 )
             elif isinstance(m, EventTime):
                 ax.axhline(factor * m.level, color="k", ls="--", lw=0.8)
@@ -133,7 +134,11 @@ def plot_residuals(result, path) -> None:
             n = len(r["normalized"])
             times = np.linspace(0, 1, n) if "times" not in r else r["times"]
             ax.plot(
-                times, r["normalized"], ".", ms=3, label=f"{r['column']}: {r['label']}"[:50]
+                times,
+                r["normalized"],
+                ".",
+                ms=3,
+                label=shorten(f"{r['column']}: {r['label']}", 50),
             )
         ax.set_xlabel("time t (s)")
         ax.set_ylabel("(model − data)/σ")
@@ -143,7 +148,8 @@ def plot_residuals(result, path) -> None:
         z = [r["normalized"][0] for r in scalars]
         ax.barh(range(len(z)), z, color="C0")
         ax.plot(z, range(len(z)), "o", color="C0", ms=4)  # visible even when z ~ 0
-        ax.set_yticks(range(len(z)), [r["label"][:45] for r in scalars], fontsize=7)
+        labels = [shorten(r["label"], 45) for r in scalars]
+        ax.set_yticks(range(len(z)), labels, fontsize=7)
         ax.set_xlabel("(model − data)/σ")
         ax.set_title("Event and point residuals")
     for ax in fig.axes:

@@ -90,6 +90,13 @@ def _numerics_document(numerics) -> dict | None:
     }
 
 
+def shorten(text: str, width: int) -> str:
+    """`text` in at most `width` characters, a cut one ending in "…": a label cut
+    bare said something else ("[Section 4, Fig. 10]" read "[Section 4, Fig. 1",
+    until 2026-12-25)."""
+    return text if len(text) <= width else text[: width - 1] + "…"
+
+
 def _z(value: float) -> str:
     """A normalised residual in 7 characters: fixed point, exponent from 1e4."""
     return f"{value:7.2f}" if abs(value) < 1e4 else f"{value:7.1e}"
@@ -101,7 +108,7 @@ def residual_lines(result: FitResult) -> list[str]:
     lines = [f"{head} {'z':>7s}"]
     for row in result.residuals:
         z = row["normalized"]
-        label = row["label"][:58]
+        label = shorten(row["label"], 58)
         unit = row["unit"] or "-"  # of data, model and sigma; z is in sigmas
         if len(z) == 1:
             note = "" if row.get("reached", True) else "  (not reached)"
@@ -130,7 +137,8 @@ def residual_lines(result: FitResult) -> list[str]:
         )
         for d in result.downweighted:
             lines.append(
-                f"  {d['label'][:44]:44s} t = {d['time']:9.4g} s data {d['data']:11.5g}"
+                f"  {shorten(d['label'], 44):44s} t = {d['time']:9.4g} s data"
+                f" {d['data']:11.5g}"
                 f" model {d['model']:11.5g} {d['unit'] or '-'} z {_z(d['normalized'])}"
                 f" w {d['weight']:.2f}"
             )
