@@ -366,6 +366,8 @@ class TraceMeasurement:
 class EventTime:
     """First time (s) coordinate `column` crosses `level` upwards; data `value` +- sigma.
 
+    level is in the coordinate's unit: rad for an angle (phi, theta_i; math.radians
+    for degrees), m for a position (x_i, z_i); value and sigma are in s.
     If the level is never reached the model value is a finite surrogate beyond t_end,
     t_end * (1 + |level - peak| / |level|), so a fit is pushed toward reaching it; the
     fit reports such a measurement as not reached. A level at or below the
@@ -424,7 +426,8 @@ class EventTime:
 
 @dataclasses.dataclass(frozen=True, eq=False)
 class PointValue:
-    """Column `column` at time `time` (s); data `value` +- sigma (SI units)."""
+    """Column `column` at time `time` (s); data `value` +- sigma in the column's unit
+    (SI: m, m/s, rad, rad/s, degC; `io.traces.trace_unit`)."""
 
     experiment: str
     column: str

@@ -78,7 +78,9 @@ class Settings:
     max_iter: int = 200
     chunk: int = 10  # iterations between progress reports (L-BFGS, Adam: per call)
     gtol: float = 1e-6  # stop when |grad loss| in z < gtol
-    ftol: float = 1e-10  # ... or when the loss changed by < ftol (relative) over a chunk
+    # ... or when the loss changed by <= ftol (relative): per step for "lm" (taken or
+    # not, actual and predicted: MINPACK's test), over a chunk for the others
+    ftol: float = 1e-10
     progress: Callable | None = None  # called with an `Iteration` after each chunk
     profile: bool = True  # profile-likelihood intervals after the fit
     posterior: object = None  # inference.posterior.PosteriorSettings: sample after the fit
