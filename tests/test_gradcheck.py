@@ -100,7 +100,12 @@ def test_cli_prints_the_table_and_exits_0(tmp_path, capsys):
     assert "lift instant, d/dp of final angle (rad) + time to 60 deg (s)" in out
     assert "M_max" in out and "DISAGREE" not in out
     # a derivative the differences cannot confirm is marked, and counted
-    assert "(below FD noise)" in out and "1 of them are below" in out
+    # ("1 of them are below ... cannot confirm them" until 2026-12-25)
+    assert "(below FD noise)" in out
+    assert out.rstrip().endswith(
+        "; 1 of them is below the central differences' rounding noise, where reverse"
+        " and forward agree and the differences cannot confirm it"
+    )
     doc = json.loads((tmp_path / "check_grad.json").read_text())
     assert doc["metrics"]["lift instant"].startswith("final angle (rad)")
     assert any(r["below_fd_noise"] for r in doc["lift instant"])

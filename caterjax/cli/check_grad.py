@@ -43,7 +43,8 @@ def run(args) -> int:
     noisy = sum(r["ok"] and r["below_fd_noise"] for rows in report.values() for r in rows)
     print(
         f"{n - bad} of {n} derivatives agree (reverse, forward, central differences);"
-        f" {noisy} of them are below the central differences' rounding noise, where"
-        " reverse and forward agree and the differences cannot confirm them"
+        f" {noisy} of them {'is' if noisy == 1 else 'are'} below the central"
+        " differences' rounding noise, where reverse and forward agree and the"
+        f" differences cannot confirm {'it' if noisy == 1 else 'them'}"
     )
     return 1 if bad else 0
