@@ -6,6 +6,7 @@ import dataclasses
 import importlib.util
 import json
 import math
+import re
 from pathlib import Path
 
 import jax
@@ -462,3 +463,26 @@ def test_columns_given_as_one_name_is_refused_not_read_letter_by_letter():
     ):
         cj.load_trace(CRAWL_CSV, columns="x1")
     assert list(cj.load_trace(CRAWL_CSV, columns=["x1"]).values) == ["x1", "x2"]
+
+
+@pytest.mark.parametrize(
+    ("path", "columns", "message"),
+    [
+        (CRAWL_CSV, 5, "columns = 5 is not allowed: a list of column names, or None"),
+        (None, None, "path = None is not allowed: a trace file's path"),
+        ("", None, "path = '' is not allowed: a trace file's path"),
+    ],
+)
+def test_a_path_or_columns_of_the_wrong_type_is_one_message(path, columns, message):
+    """Found 2026-12-25 (an API pass): columns = 5 was a TypeError ("'int' object is
+    not iterable"), a path of None "None: trace file does not exist", and "" ": is
+    not a file"."""
+    with pytest.raises(cj.InputError, match="^" + re.escape(message)):
+        cj.load_trace(path, columns=columns)
+
+
+def test_a_path_given_as_bytes_is_read():
+    """A path of bytes (os.fsencode's) was str()-ed to "b'...'", which "does not
+    exist" (until 2026-12-25)."""
+    trace = cj.load_trace(str(CRAWL_CSV).encode())
+    assert trace.path == str(CRAWL_CSV) and list(trace.values) == ["x1", "x2"]

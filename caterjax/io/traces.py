@@ -25,6 +25,7 @@ from __future__ import annotations
 import csv
 import dataclasses
 import math
+import os
 import re
 from pathlib import Path
 
@@ -275,14 +276,26 @@ def _not_utf8(raw: bytes, err: UnicodeDecodeError) -> str:
 def load_trace(path, columns=None) -> MeasuredTrace:
     """Read and validate a trace CSV; raise `InputError` naming the first problem.
 
-    path:    the CSV file (schema in the module docstring).
+    path:    the CSV file (str, pathlib.Path or bytes; schema in the module docstring).
     columns: names (value or sigma columns) that must be present, or None.
     """
+    # until 2026-12-25 columns = 5 was a TypeError, a path of bytes "does not exist"
+    # though it did, and None "None: trace file does not exist"
+    if isinstance(path, bytes):
+        path = os.fsdecode(path)
+    if not isinstance(path, (str, os.PathLike)) or str(path) == "":
+        raise InputError(
+            f"path = {path!r} is not allowed: a trace file's path (str or pathlib.Path)"
+        )
     path = str(path)
     if isinstance(columns, str):  # its letters were taken as names ('x' of 'x1')
         raise InputError(
             f"columns = {columns!r} is not allowed: a list of column names, e.g."
             f" [{columns!r}], or None"
+        )
+    if columns is not None and not isinstance(columns, (list, tuple, set, frozenset)):
+        raise InputError(
+            f"columns = {columns!r} is not allowed: a list of column names, or None"
         )
     file = Path(path)
     if not file.exists():
