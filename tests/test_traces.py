@@ -284,6 +284,15 @@ ERRORS = {
     ),
     "one row": (GOOD_HEADER + "0,0,0.1\n", ["1 data row", "at least 2"]),
     "no rows": (GOOD_HEADER, ["0 data rows", "at least 2"]),
+    # quoted whole until 2026-12-25: a message of 5,000 characters
+    "long number": (
+        GOOD_HEADER + "0,0,0.1\n1," + "9" * 5000 + ",0.1\n",
+        ["row 2 (line 3)", "'999999999999999999999999999999'... (5000 characters)"],
+    ),
+    "long text": (
+        GOOD_HEADER + "0,0,0.1\n1," + "x" * 5000 + ",0.1\n",
+        ["'xxxxxxxxxxxxxxxxxxxxxxxxxxxxxx'... (5000 characters) is not a number"],
+    ),
     "comment after header": (
         GOOD_HEADER + "0,0,0.1\n# late comment\n1,0,0.1\n",
         ["row 2 (line 3)", "comment", "before the header"],
@@ -298,7 +307,7 @@ def test_bad_trace_is_refused(tmp_path, case):
     with pytest.raises(InputError) as err:
         load_trace(path)
     message = str(err.value)
-    assert str(path) in message
+    assert str(path) in message and len(message) < len(str(path)) + 400, message
     for word in keywords:
         assert word in message, (word, message)
 

@@ -222,6 +222,12 @@ def _header(path: str, cells: list[str], line: int) -> list[str]:
     return names
 
 
+def _cell_text(text: str) -> str:
+    """A cell as a message quotes it: a long one cut, with its length (a 5000-digit
+    number was quoted whole, a 5000-character line; until 2026-12-25)."""
+    return repr(text) if len(text) <= 40 else f"{text[:30]!r}... ({len(text)} characters)"
+
+
 def _number(path: str, cell: str, at: str, name: str) -> float:
     """One data cell as a finite float (NaN for an empty value cell, a missing value);
     `at` is "row i (line L)"."""
@@ -237,23 +243,25 @@ def _number(path: str, cell: str, at: str, name: str) -> float:
             else ""
         )
         raise InputError(
-            f"{where}: {text!r} is not allowed: no NaN or inf, values must be"
+            f"{where}: {_cell_text(text)} is not allowed: no NaN or inf, values must be"
             f" finite{missing}"
         )
     if not _NUMBER.match(text):
-        shown = "an empty cell" if not text else repr(text)
+        shown = "an empty cell" if not text else _cell_text(text)
         raise InputError(f"{where}: {shown} is not a number")
     value = float(text)
     if not math.isfinite(value):
-        raise InputError(f"{where}: {text!r} overflows to inf: values must be finite")
+        raise InputError(
+            f"{where}: {_cell_text(text)} overflows to inf: values must be finite"
+        )
     if (
         value == 0
         and name.startswith(SIGMA_PREFIX)
         and re.search(r"[1-9]", text.split("e")[0].split("E")[0])
     ):
         raise InputError(
-            f"{where}: {text!r} underflows to 0, and a standard deviation must be > 0;"
-            " allowed: a positive number a float holds (above about 1e-308)"
+            f"{where}: {_cell_text(text)} underflows to 0, and a standard deviation must"
+            " be > 0; allowed: a positive number a float holds (above about 1e-308)"
         )
     return value
 
