@@ -250,3 +250,30 @@ def test_chains_split_over_devices_give_the_same_draws(tmp_path):
     # the chain (measured 5.7e-10 after 30 + 20 steps); a chain given another's key
     # or state would differ by O(1)
     assert float(out.stdout.strip().splitlines()[-1]) < 1e-6
+
+
+def test_the_interval_check_says_when_the_chains_did_not_move():
+    """Found 2026-12-25: with a prior of sd 1e-300 every step diverged, the draws were
+    all one value, and the check read "an end differs by 3196072730...% (a number of
+    300 digits) of the posterior width"; a large shift is now in times."""
+    from types import SimpleNamespace
+
+    from caterjax.inference.posterior import compare_intervals
+
+    fit = SimpleNamespace(
+        names=("a", "b", "c"),
+        profile={"a": (1.59, 1.65), "b": (1.59, 1.65), "c": (1.59, 1.65)},
+        stderr={},
+        params={},
+    )
+    summary = {
+        "a": {"q2.5": 1.624, "q97.5": 1.624},
+        "b": {"q2.5": 1.62, "q97.5": 1.6202},
+        "c": {"q2.5": 1.60, "q97.5": 1.63},
+    }
+    notes = {k: v["note"] for k, v in compare_intervals(fit, summary).items()}
+    assert notes["a"].endswith(
+        "DISAGREE (the posterior interval has no width: the chains did not move)"
+    )
+    assert notes["b"].endswith("DISAGREE (an end differs by 150 times the posterior width)")
+    assert notes["c"].endswith("DISAGREE (an end differs by 67% of the posterior width)")

@@ -190,14 +190,18 @@ def compare_intervals(result, summary) -> dict:
         width = max(post[1] - post[0], 1e-300)
         shift = max(abs(ref[0] - post[0]), abs(ref[1] - post[1]))
         disagrees = bool(shift > DISAGREE * width)
+        # chains that never moved have an interval of no width, and the shift in its
+        # percent was a 300-digit number (until 2026-12-25)
+        if post[1] <= post[0]:
+            why = "the posterior interval has no width: the chains did not move"
+        elif shift / width < 100:
+            why = f"an end differs by {shift / width:.0%} of the posterior width"
+        else:
+            why = f"an end differs by {shift / width:.3g} times the posterior width"
         note = (
             f"{kind} 95% [{ref[0]:.4g}, {ref[1]:.4g}] and posterior 95%"
             f" [{post[0]:.4g}, {post[1]:.4g}] "
-            + (
-                f"DISAGREE (an end differs by {shift / width:.0%} of the posterior width)"
-                if disagrees
-                else "agree"
-            )
+            + (f"DISAGREE ({why})" if disagrees else "agree")
         )
         out[name] = {
             "reference": kind,
