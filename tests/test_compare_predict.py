@@ -426,6 +426,29 @@ def test_predict_draws_with_a_covariance_too_large_to_scale(fitted, tmp_path):
     assert np.all(np.isfinite(bands[0])) and np.array_equal(bands[0], bands[1])
 
 
+def test_predict_title_stays_inside_the_figure(fitted, tmp_path, monkeypatch):
+    """Found 2026-12-25: the title is one line that names every --set value, and four
+    of them ran it past both edges of prediction.png; it is wrapped."""
+    import caterjax.report.figures as figures
+
+    inside, save = [], figures.save
+
+    def check(fig, path, rect=None):
+        fig.tight_layout(rect=rect)
+        fig.canvas.draw()
+        box = fig.axes[0].title.get_window_extent(fig.canvas.get_renderer())
+        inside.append(box.x0 >= 0 and box.x1 <= fig.bbox.x1)
+        save(fig, path, rect)
+
+    monkeypatch.setattr(figures, "save", check)
+    sets = ["b_r=0.04", "k_f=900", "c_f=25", "w=0.03", "phi_s=0.002"]
+    argv = ["predict", str(fitted), "--samples", "2", "--t-end", "0.2"]
+    for value in sets:
+        argv += ["--set", value]
+    assert main([*argv, "--out", str(tmp_path / "p")]) == 0
+    assert inside == [True]
+
+
 def test_predict_refuses_a_recipe_changed_since_the_fit(fitted, tmp_path, capsys):
     """Found 2026-12-24: predict re-reads the recipe, so one edited after the fit (here
     its t_end) ran silently under the fitted values; result.json records the recipe's

@@ -26,6 +26,7 @@ import json
 import math
 import re
 import sys
+import textwrap
 from pathlib import Path
 
 import numpy as np
@@ -390,7 +391,10 @@ def run(args) -> int:
         ax.plot(t, mid, "C0", label="median")
         ax.set_ylabel(f"{col} [{unit}]")
         ax.grid(alpha=0.3)
-    axes[0, 0].set_title(f"prediction: {name}{where}, {len(draws)} {source}")
+    # wrapped: a few --set values ran the one line past both edges of the figure
+    # (until 2026-12-25); 80 characters of the title's 12 pt fit its 8 in
+    title = f"prediction: {name}{where}, {len(draws)} {source}"
+    axes[0, 0].set_title(textwrap.fill(title, 80))
     axes[0, 0].legend(loc="best", fontsize=8)
     axes[-1, 0].set_xlabel("t [s]")
     with staged(out) as stage:
