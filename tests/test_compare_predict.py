@@ -333,6 +333,13 @@ def test_predict_notes_the_draws_whose_phase_is_too_short(fitted, tmp_path, caps
             ["--t-end", "1e9"],
             ["error: --t-end = 1000000000.0 s with dt", "--t-end)"],
         ),
+        # the draws' trajectories together: refused by simulate_batch after the
+        # "predicting" line, in the library's words, until 2026-12-25
+        (
+            "USE",
+            ["--samples", "100000", "--t-end", "10"],
+            ["error: --t-end = 10.0 s with dt", "fewer --samples than 100000"],
+        ),
     ],
 )
 def test_predict_bad_input_exits_2(fitted, tmp_path, capsys, content, extra, words):
@@ -343,8 +350,9 @@ def test_predict_bad_input_exits_2(fitted, tmp_path, capsys, content, extra, wor
         path.write_text(content)
     out = tmp_path / "out"
     assert main(["predict", str(path), *extra, "--out", str(out)]) == 2
-    err = capsys.readouterr().err.strip()
-    assert "\n" not in err
+    captured = capsys.readouterr()
+    err = captured.err.strip()
+    assert "\n" not in err and "predicting" not in captured.out
     for word in words:
         assert word in err, err
     assert not out.exists()

@@ -280,7 +280,7 @@ def run(args) -> int:
     from ..models.protocol import column_unit
     from ..report.figures import plt, save
     from ..solvers.integrate import simulate_batch
-    from ..solvers.run_limits import check_run
+    from ..solvers.run_limits import check_run, sample_bytes
 
     doc, path = _read_result(args.result)
     if args.samples < 2 or args.samples > 100_000:
@@ -324,6 +324,19 @@ def run(args) -> int:
         horizon="--t-end" if given else f"t_end (the recipe's, experiment {name!r})",
         step=step,
         remedy="a shorter --t-end" if given else "a shorter t_end (--t-end)",
+    )
+    # the draws' saved trajectories together, before anything is written: until
+    # 2026-12-25 simulate_batch refused them after the "predicting" line, in the
+    # library's words ("fewer designs")
+    per_sample = sample_bytes(exp.model, exp.params, n_designs=args.samples)
+    check_run(
+        t_end,
+        dt,
+        1,
+        per_sample,
+        horizon="--t-end" if given else f"t_end (the recipe's, experiment {name!r})",
+        step=step,
+        remedy=f"fewer --samples than {args.samples} or a shorter --t-end",
     )
     rng = np.random.default_rng(args.seed)
     draws = _posterior(doc, problem.free, path)
