@@ -174,6 +174,12 @@ def test_help_says_what_the_tool_does_and_the_choices_with_their_defaults(capsys
         with pytest.raises(SystemExit):
             main([command, "--help"])
         assert said in " ".join(capsys.readouterr().out.split())
+    # check-grad's --model and --activation were listed bare (until 2026-12-25)
+    with pytest.raises(SystemExit):
+        main(["check-grad", "--help"])
+    text = " ".join(capsys.readouterr().out.split())
+    assert "} the model whose parameters to check (default: all)" in text
+    assert "--activation {all,instant,thermal} the activation to check" in text
 
 
 def test_params_marks_what_a_model_never_uses(capsys):

@@ -13,8 +13,19 @@ def add_parser(sub) -> None:
     grad = sub.add_parser(
         "check-grad", help="reverse vs forward mode vs central differences, per parameter"
     )
-    grad.add_argument("--model", choices=("all", *registry.names()), default="all")
-    grad.add_argument("--activation", choices=("all", *ACTIVATIONS), default="all")
+    # (until 2026-12-25 --help listed these two bare, the only options without a help)
+    grad.add_argument(
+        "--model",
+        choices=("all", *registry.names()),
+        default="all",
+        help="the model whose parameters to check (default: all)",
+    )
+    grad.add_argument(
+        "--activation",
+        choices=("all", *ACTIVATIONS),
+        default="all",
+        help="the activation to check (default: all)",
+    )
     grad.add_argument("--out", help="also write DIR/check_grad.json")
     grad.set_defaults(func=run)
 
