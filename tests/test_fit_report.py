@@ -212,6 +212,9 @@ def test_the_posterior_table_names_each_parameter_unit():
     )
     lines = posterior_lines(post, problem)
     assert lines[1].split()[-1] == "unit" and lines[2].split()[-1] == "Ohm"
+    assert lines[0].startswith("posterior (nuts, 4 chains x 100 draws after 50 warmup")
+    post.settings.chains = 1  # "1 chains x 100 draws" until 2026-12-25
+    assert posterior_lines(post)[0].startswith("posterior (nuts, 1 chain x 100 draws")
 
 
 def test_correlation_labels_contrast_with_their_cells(tmp_path, monkeypatch):

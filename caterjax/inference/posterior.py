@@ -251,7 +251,8 @@ def sample(problem, result, settings: PosteriorSettings, progress=None) -> Poste
         }
 
     if progress:
-        progress(f"posterior: warmup, {chains} chains x {settings.warmup} steps")
+        group = f"{chains} chain{'s' if chains != 1 else ''}"  # "1 chains" until 12-25
+        progress(f"posterior: warmup, {group} x {settings.warmup} steps")
     keys = jax.random.split(k_warm, chains)
     if settings.metric == "gauss-newton":
         # the step-size warmup runs in the draws' own compiled program

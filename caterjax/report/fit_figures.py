@@ -255,8 +255,9 @@ def plot_corner(problem, result, post, path, truth=None) -> None:
     key = ["red: fit optimum", "dotted: 95 % interval"]
     if truth and any(name in truth for name in names):
         key.insert(1, "black: truth")
+    chains = f"{s.chains} chain{'s' if s.chains != 1 else ''}"  # "1 chains" until 12-25
     fig.suptitle(
-        f"Posterior: {s.chains} chains x {s.samples} draws, {post.divergences} divergent\n"
+        f"Posterior: {chains} x {s.samples} draws, {post.divergences} divergent\n"
         + ", ".join(key),
         fontsize=9,
     )

@@ -270,8 +270,9 @@ def posterior_lines(post, problem=None) -> list[str]:
     parameter's unit (`Problem.unit`; the last column, empty without a problem), then
     the interval checks."""
     s = post.settings
+    chains = f"{s.chains} chain{'s' if s.chains != 1 else ''}"  # "1 chains" until 12-25
     lines = [
-        f"posterior ({s.method}, {s.chains} chains x {s.samples} draws after {s.warmup}"
+        f"posterior ({s.method}, {chains} x {s.samples} draws after {s.warmup}"
         f" warmup; {post.divergences} divergent; {post.seconds:.1f} s)",
         f"{'':>10s}   {'mean':>10s} {'sd':>9s} {'2.5%':>10s} {'50%':>10s} {'97.5%':>10s}"
         f" {'R-hat':>6s} {'ESS':>6s}  unit",
