@@ -369,3 +369,24 @@ def test_simulate_cli_tol_past_the_step_limit_is_said_not_refused(tmp_path, monk
     assert summary["dt"] == 5e-3 and not summary["tol_met"] and not summary["ok"]
     (note,) = [n for n in summary["notes"] if n.startswith("--tol")]
     assert "not met" in note and "dt = 0.0003125 s" in note and "3e+03 steps" in note
+
+
+def test_simulate_cli_tol_missed_says_by_how_much(tmp_path, capsys):
+    """Found 2026-12-25: a --tol missed at the smallest step read "the error estimate
+    exceeds tol at the smallest step tried (err_est, dt_used)", a sweep row's columns;
+    summary.json has no dt_used. It now gives the estimate, the tol and the step."""
+    import json
+
+    from caterjax.cli.main import main
+
+    out = tmp_path / "run"
+    args = ["simulate", "lift", "--t-end", "0.5", "--tol", "1e-300", "--out", str(out)]
+    assert main(args) == 0
+    summary = json.loads((out / "summary.json").read_text())
+    assert not summary["ok"] and summary["dt"] == 5e-3 / 16
+    missed = (
+        f"the error estimate {summary['err_est']:.3g} rad exceeds --tol 1e-300 at the"
+        " smallest step tried, dt = 0.0003125 s"
+    )
+    assert summary["not_ok"] == [missed]
+    assert f"warning: the run is not ok: {missed}\n" in capsys.readouterr().out

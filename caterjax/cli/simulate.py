@@ -2,9 +2,8 @@
 
 from __future__ import annotations
 
-from ..design.metrics import TOL_NOTE
 from ..models import registry
-from ..models.protocol import Model, failed_checks
+from ..models.protocol import Model, coordinate_unit, failed_checks
 from ..solvers.integrate import simulate
 from ..solvers.run_limits import check_run, sample_bytes
 from ..solvers.schemes import SCHEMES, scheme_named
@@ -146,6 +145,16 @@ def run(args) -> int:
             break
         level = finer
     tol_met = tol is None or err_est <= tol
+    # with the numbers: the sweep's note named its row's columns, "(err_est, dt_used)",
+    # and summary.json has no dt_used (until 2026-12-25)
+    missed = (
+        []
+        if tol_met
+        else [
+            f"the error estimate {err_est:.3g} {coordinate_unit(model)} exceeds --tol"
+            f" {tol:g} at the smallest step tried, dt = {float(traj.h):g} s"
+        ]
+    )
     if traj.ok:  # the metric flags' notes (a sweep row's), read from the states
         values, flags = model.metrics(params, traj)
         said = model.flag_notes({k: float(v) for k, v in values.items()})
@@ -165,7 +174,7 @@ def run(args) -> int:
         "tol": tol,
         "tol_met": tol_met,
         "ok": bool(traj.ok) and tol_met,
-        "not_ok": failed_checks(model, traj) + ([] if tol_met else [TOL_NOTE]),
+        "not_ok": failed_checks(model, traj) + missed,
         "notes": notes,
         "params": params.as_dict(),
         **model.summary(params, traj),
