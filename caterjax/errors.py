@@ -59,9 +59,16 @@ def require_finite(field: str, value: float, text: bool = False) -> float:
     if not text and isinstance(value, (str, bytes, bool, np.bool_)):
         raise InputError(f"{field} = {value!r} is not allowed: it must be a number")
     try:
+        # float() reads Python's "1_0" as 10: a typo of 1.0 would run ten times over
+        # (until 2026-12-25; a trace file refuses it as well)
+        if isinstance(value, str) and "_" in value:
+            raise ValueError
         x = float(value)
     except (TypeError, ValueError):
-        raise InputError(f"{field} = {value!r} is not a number") from None
+        # what is allowed, too: "V = 'abc' is not a number" said only what was wrong
+        raise InputError(
+            f"{field} = {value!r} is not allowed: it must be a number (e.g. 9, 0.5, 1e-3)"
+        ) from None
     if not math.isfinite(x):
         raise InputError(f"{field} = {x} is not allowed: it must be a finite number")
     return x

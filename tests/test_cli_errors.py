@@ -124,6 +124,19 @@ def test_a_parameter_set_twice_exits_2(tmp_path, capsys, model, items):
     assert all(item.split("=")[1] in err for item in items), err
 
 
+@pytest.mark.parametrize("item", ["V=abc", "V=1_0", "m=0.2,0_3", "n_segments=1_0"])
+def test_a_set_value_that_is_no_number_says_what_is_allowed(tmp_path, capsys, item):
+    """Found 2026-12-25: "V = 'abc' is not a number" said only what was wrong, and
+    float() read Python's "1_0" as 10 (a typo of 1.0 ran at ten times the voltage; a
+    trace file refuses it)."""
+    out = tmp_path / "o"
+    model = "lift" if item.startswith("V") else "crawl"
+    args = ["simulate", model, "--preset", "prototype", "--set", item, "--out", str(out)]
+    value = item.split("=")[1].split(",")[-1]
+    expected = f"= {value!r} is not allowed: it must be a number (e.g. 9, 0.5, 1e-3)"
+    _refused(capsys, args, out, expected)
+
+
 def test_n_segments_other_than_the_programmes_names_both(tmp_path, capsys):
     # until 2026-12-24: "programme is for 2 segments; allowed: one for n_segments = 3",
     # naming neither the file nor --set
