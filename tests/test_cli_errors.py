@@ -137,6 +137,28 @@ def test_a_set_value_that_is_no_number_says_what_is_allowed(tmp_path, capsys, it
     _refused(capsys, args, out, expected)
 
 
+@pytest.mark.parametrize(
+    ("args", "expected"),
+    [
+        (["simulate", "lift", "--t-end", "1_0"], "argument --t-end: '1_0' is not allowed"),
+        (["simulate", "lift", "--dt", "abc"], "argument --dt: 'abc' is not allowed"),
+        (["simulate", "lift", "--tol", "1_0"], "argument --tol: '1_0' is not allowed"),
+        (["sweep", "s.toml", "--memory-mb", "1_0"], "argument --memory-mb: '1_0' is"),
+        (["predict", "r.json", "--samples", "2_0"], "argument --samples: '2_0' is not"),
+        (["predict", "r.json", "--seed", "x"], "argument --seed: 'x' is not allowed"),
+    ],
+)
+def test_a_numeric_option_that_is_no_plain_number_says_what_is_allowed(
+    tmp_path, capsys, args, expected
+):
+    """Found 2026-12-25: float() and int() read Python's "1_0" as 10 (--t-end 1_0 ran
+    ten times a typo of 1.0), and argparse's refusal of 'abc' ("invalid float value")
+    did not say what is allowed."""
+    out = tmp_path / "o"
+    err = _refused(capsys, [*args, "--out", str(out)], out, expected)
+    assert err.endswith(("a number, e.g. 6, 0.5 or 1e-3", "an integer, e.g. 200"))
+
+
 def test_n_segments_other_than_the_programmes_names_both(tmp_path, capsys):
     # until 2026-12-24: "programme is for 2 segments; allowed: one for n_segments = 3",
     # naming neither the file nor --set

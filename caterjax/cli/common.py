@@ -30,6 +30,26 @@ def preload(module: str) -> None:
     threading.Thread(target=load, daemon=True).start()
 
 
+def plain(kind):
+    """An option's type: `kind` (float or int) of its text, but Python's digit
+    separators refused: float("1_0") and int("1_0") are 10, so a typo of 1.0 ran ten
+    times as long (--t-end 1_0; until 2026-12-25). A refusal says what is allowed
+    (argparse's own said "invalid float value: 'abc'")."""
+    allowed = "an integer, e.g. 200" if kind is int else "a number, e.g. 6, 0.5 or 1e-3"
+
+    def parse(text: str):
+        try:
+            if "_" in text:
+                raise ValueError(text)
+            return kind(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(
+                f"{text!r} is not allowed: {allowed}"
+            ) from None
+
+    return parse
+
+
 class Parser(argparse.ArgumentParser):
     """argparse with errors as InputError: one line, status 2, no usage dump."""
 

@@ -33,7 +33,7 @@ import numpy as np
 
 from ..errors import InputError
 from ..models.protocol import check_used
-from .common import parse_assignments, prepare_out, show_notes
+from .common import parse_assignments, plain, prepare_out, show_notes
 
 BAND = (2.5, 50.0, 97.5)
 
@@ -44,9 +44,9 @@ def add_parser(sub) -> None:
     p.add_argument("--out", required=True, help="output folder")
     p.add_argument("--experiment", help="an experiment of the recipe (default: first)")
     p.add_argument("--set", action="append", metavar="NAME=VALUE", help="a parameter")
-    p.add_argument("--t-end", type=float, default=None, help="duration in s")
-    p.add_argument("--samples", type=int, default=200, help="parameter draws (>= 2)")
-    p.add_argument("--seed", type=int, default=0, help="seed of the draws")
+    p.add_argument("--t-end", type=plain(float), default=None, help="duration in s")
+    p.add_argument("--samples", type=plain(int), default=200, help="parameter draws (>= 2)")
+    p.add_argument("--seed", type=plain(int), default=0, help="seed of the draws")
     p.set_defaults(func=run)
 
 

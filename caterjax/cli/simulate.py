@@ -8,7 +8,7 @@ from ..solvers.integrate import simulate
 from ..solvers.run_limits import check_run, sample_bytes
 from ..solvers.schemes import SCHEMES, scheme_named
 from ..solvers.tolerance import MAX_REFINEMENTS, check_tol, next_level
-from .common import parse_assignments, prepare_out, show_notes
+from .common import parse_assignments, plain, prepare_out, show_notes
 
 
 def _presets_text() -> str:
@@ -41,17 +41,20 @@ def add_parser(sub) -> None:
     )
     sim.add_argument(
         "--t-end",
-        type=float,
+        type=plain(float),
         default=None,
         help="duration in s (default: the programme's length if played once, else 6)",
     )
     steps = ", ".join(f"{n} {registry.get(n).default_dt:g}" for n in registry.names())
     sim.add_argument(
-        "--dt", type=float, default=None, help=f"largest step in s (default: {steps})"
+        "--dt",
+        type=plain(float),
+        default=None,
+        help=f"largest step in s (default: {steps})",
     )
     sim.add_argument(
         "--tol",
-        type=float,
+        type=plain(float),
         default=None,
         help="error tolerance of the final coordinates (m or rad): the step is halved"
         " until the error estimate meets it (at most 4 times)",

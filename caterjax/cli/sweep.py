@@ -11,7 +11,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..errors import InputError
-from .common import prepare_out, report_progress, show_notes
+from .common import plain, prepare_out, report_progress, show_notes
 
 
 def add_parser(sub) -> None:
@@ -21,11 +21,13 @@ def add_parser(sub) -> None:
     sweep.add_argument("--resume", action="store_true", help="skip chunks already written")
     sweep.add_argument(
         "--tol",
-        type=float,
+        type=plain(float),
         help="error tolerance of the final coordinates (m or rad; overrides sweep.tol):"
         " designs whose estimate exceeds it are re-run at halved steps",
     )
-    sweep.add_argument("--memory-mb", type=float, help="memory budget per chunk (MB)")
+    sweep.add_argument(
+        "--memory-mb", type=plain(float), help="memory budget per chunk (MB)"
+    )
     sweep.add_argument(
         "--dtype",
         help="float64 (default) or float32 (overrides sweep.dtype): float32 runs about"
