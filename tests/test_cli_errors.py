@@ -132,9 +132,10 @@ def test_a_set_value_that_is_no_number_says_what_is_allowed(tmp_path, capsys, it
     out = tmp_path / "o"
     model = "lift" if item.startswith("V") else "crawl"
     args = ["simulate", model, "--preset", "prototype", "--set", item, "--out", str(out)]
-    value = item.split("=")[1].split(",")[-1]
-    expected = f"= {value!r} is not allowed: it must be a number (e.g. 9, 0.5, 1e-3)"
-    _refused(capsys, args, out, expected)
+    name, text = item.split("=")
+    value = text.split(",")[-1]
+    said = "it is" if value == text else f"{value!r} is"
+    _refused(capsys, args, out, f"--set {name} = {text!r} is not allowed: {said} not a")
 
 
 @pytest.mark.parametrize(

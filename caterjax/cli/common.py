@@ -107,6 +107,8 @@ def _set_number(name: str, text: str, part: str, allowed: str) -> float:
     a number", and "m = '' is not a number" for m=0.2,: neither --set nor what was
     allowed). A non-finite one is require_finite's "NAME = inf is not allowed"."""
     try:
+        if "_" in part:  # float() reads Python's "1_0" as 10 (require_finite's rule)
+            raise ValueError
         float(part)
     except ValueError:
         what = "it is not a number" if part == text else f"{part.strip()!r} is not a number"
