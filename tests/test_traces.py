@@ -15,6 +15,8 @@ jax.config.update("jax_enable_x64", True)
 
 import numpy as np  # noqa: E402
 import pytest  # noqa: E402
+from hypothesis import example, given  # noqa: E402
+from hypothesis import strategies as st  # noqa: E402
 
 import caterjax as cj  # noqa: E402
 from caterjax.errors import InputError  # noqa: E402
@@ -149,6 +151,77 @@ def test_crawl_columns_and_temperatures(tmp_path):
     )
     trace = load_trace(path)
     assert list(trace.values) == ["x1", "x3", "v1", "T_E1", "T_C2"] and not trace.sigma
+
+
+# cells a plain CSV holds: digits, signs, points and exponents in any order (mostly
+# invalid), valid numbers of every magnitude, and empty (missing) value cells
+_CELL_TEXT = st.one_of(
+    st.text(alphabet="0123456789eE.+-", min_size=1, max_size=8),
+    st.floats(allow_nan=False, allow_infinity=False).map(repr),
+    st.floats(allow_nan=False, allow_infinity=False).map(lambda x: f"{x:.25e}"),
+    st.just(""),
+    st.just("1e-400"),
+    st.just("1e999"),
+)
+
+
+def _load_or_error(path):
+    """[t, then each value and sigma column] or the InputError's message without the
+    path."""
+    try:
+        trace = load_trace(path)
+    except InputError as err:
+        return str(err).replace(str(path), "PATH")
+    return [trace.t, *trace.values.values(), *trace.sigma.values()]
+
+
+@given(
+    st.lists(st.tuples(_CELL_TEXT, _CELL_TEXT, _CELL_TEXT), min_size=1, max_size=6),
+    st.booleans(),
+)
+@example([("0", "1e-400", "1"), ("1", "", "")], True)
+@example([("0", "1.5", "0.5"), ("0.25", "2", "1e-400")], False)
+def test_plain_rows_read_as_cell_by_cell(tmp_path, rows, increasing):
+    """A file of plain numbers between commas is read by numpy's parser in one call,
+    any other cell by cell (`io.traces`): both read the same values bitwise, and refuse
+    the same files with the same message. A space before each cell (stripped) sends
+    the same rows the cell-by-cell way."""
+    if increasing:  # most files have valid times: the other cells get checked
+        rows = [(repr(0.5 * i), x, s) for i, (_, x, s) in enumerate(rows)]
+    header = "t [s],x1 [m],sigma_x1 [m]\n"
+    plain = header + "".join(f"{t},{x},{s}\n" for t, x, s in rows)
+    spaced = header + "".join(f" {t}, {x}, {s}\n" for t, x, s in rows)
+    a = _load_or_error(_write(tmp_path, plain, "plain.csv"))
+    b = _load_or_error(_write(tmp_path, spaced, "spaced.csv"))
+    if isinstance(a, str) or isinstance(b, str):
+        # the messages quote the stripped cell: the same text either way
+        assert a == b
+    else:
+        for u, v in zip(a, b, strict=True):
+            assert u.tobytes() == v.tobytes()
+
+
+def test_a_long_plain_trace_reads_as_cell_by_cell(tmp_path):
+    """2,000 rows of repr'd and 17-digit numbers with missing cells: the same bits
+    whichever way the rows are read."""
+    rng = np.random.default_rng(3)
+    n = 2000
+    x = rng.normal(0, 1, n) * 10.0 ** rng.integers(-300, 300, n)
+    sigma = rng.uniform(0.5, 2, n)
+    rows = [
+        f"{0.001 * i!r},{float(x[i])!r},{sigma[i]:.17g}" + (",1.5" if i % 7 else ",")
+        for i in range(n)
+    ]
+    header = "t [s],x1 [m],sigma_x1 [m],x2 [m]\n"
+    a = _load_or_error(_write(tmp_path, header + "\n".join(rows) + "\n", "a.csv"))
+    spaced = "\n".join(" " + r.replace(",", ", ") for r in rows)
+    b = _load_or_error(_write(tmp_path, header + spaced, "b.csv"))
+    assert not isinstance(a, str)
+    for u, v in zip(a, b, strict=True):
+        assert u.tobytes() == v.tobytes()
+    t, x1, x2, sigma_x1 = a
+    assert x1[1] == x[1] and sigma_x1[1] == sigma[1] and x2[1] == 1.5
+    assert np.flatnonzero(np.isnan(x2)).tolist() == list(range(0, n, 7))
 
 
 def test_trace_units():

@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import csv
 import dataclasses
+import io
 import math
 import os
 import re
@@ -266,6 +267,44 @@ def _number(path: str, cell: str, at: str, name: str) -> float:
     return value
 
 
+# what `_plain_rows` reads: digits, signs, points, exponents, commas and line ends
+_NOT_PLAIN = re.compile(r"[^0-9eE.+\-,\n]")
+_EMPTY_CELL = re.compile(r"(?<=,)(?=,|\n|\Z)")
+
+
+def _plain_rows(lines: list[str], names: list[str]) -> np.ndarray | None:
+    """The data rows (N, columns) read by numpy's C parser, when every line after the
+    header is a row of plain decimal numbers between commas (value cells may be empty)
+    and none is blank, a comment or has spaces; else None, and `load_trace` reads the
+    rows cell by cell, naming the first problem. numpy parses a cell as float() does
+    (correctly rounded, the same grammar for these characters: `_NUMBER`), so both
+    paths read the same values; a row of another length, a number that overflows or a
+    sigma of 0 (its cell may have underflowed) gives None too, for the cell-by-cell
+    path's message. load_trace of a 1e6-row trace of 5 columns: 23.7 s cell by cell,
+    4.4 s so (medians of 3, back to back, 2-core machine under load, 2026-12-25)."""
+    block = "\n".join(lines).rstrip("\n")
+    if (
+        not block
+        or _NOT_PLAIN.search(block)
+        or "\n\n" in block
+        or block.startswith(",")
+        or "\n," in block
+    ):
+        return None
+    if ",," in block or ",\n" in block or block.endswith(","):
+        block = _EMPTY_CELL.sub("nan", block)  # a missing value
+    try:
+        data = np.loadtxt(
+            io.StringIO(block), delimiter=",", comments=None, ndmin=2, dtype=float
+        )
+    except ValueError:
+        return None
+    sigma = [j for j, n in enumerate(names) if n.startswith(SIGMA_PREFIX)]
+    if data.shape[1] != len(names) or np.isinf(data).any() or (data[:, sigma] == 0).any():
+        return None
+    return data
+
+
 def _not_utf8(raw: bytes, err: UnicodeDecodeError) -> str:
     """What is wrong with a file that is no UTF-8, and where: Excel's "Unicode Text"
     is UTF-16 (with a byte-order mark), a Windows export often Latin-1/cp1252."""
@@ -355,43 +394,58 @@ def load_trace(path, columns=None) -> MeasuredTrace:
                 f"{path}: required column {name!r} is missing; the file has:"
                 f" {', '.join(names)}"
             )
-    rows: list[list[float]] = []
-    where: list[str] = []  # "row i (line L)" of each data row, for messages
-    for line, cells in enumerate(csv.reader(lines[k + 1 :]), start=k + 2):
-        if not any(c.strip() for c in cells):
-            continue  # a blank line, or a spreadsheet's empty row (",,"): no sample
-        at = f"row {len(rows) + 1} (line {line})"
-        if cells[0].lstrip().startswith("#"):
-            raise InputError(
-                f"{path}: {at} is a comment; '#' lines are allowed only before the header"
+    data = _plain_rows(lines[k + 1 :], names)
+    if data is None:  # cell by cell, naming the first problem
+        rows: list[list[float]] = []
+        where_list: list[str] = []  # "row i (line L)" of each data row, for messages
+        for line, cells in enumerate(csv.reader(lines[k + 1 :]), start=k + 2):
+            if not any(c.strip() for c in cells):
+                continue  # a blank line, or a spreadsheet's empty row (",,"): no sample
+            at = f"row {len(rows) + 1} (line {line})"
+            if cells[0].lstrip().startswith("#"):
+                raise InputError(
+                    f"{path}: {at} is a comment; '#' lines are allowed only before the"
+                    " header"
+                )
+            if len(cells) != len(names):
+                raise InputError(
+                    f"{path}: {at} has {len(cells)} cells; the header has {len(names)}"
+                    f" columns ({', '.join(names)})"
+                )
+            rows.append(
+                [_number(path, c, at, n) for c, n in zip(cells, names, strict=True)]
             )
-        if len(cells) != len(names):
-            raise InputError(
-                f"{path}: {at} has {len(cells)} cells; the header has {len(names)}"
-                f" columns ({', '.join(names)})"
-            )
-        rows.append([_number(path, c, at, n) for c, n in zip(cells, names, strict=True)])
-        where.append(at)
-    if len(rows) < 2:
+            where_list.append(at)
+        data = np.array(rows, dtype=float).reshape(len(rows), len(names))
+        where = where_list.__getitem__
+    else:  # one row per line after the header: no blank lines among them
+
+        def where(i: int) -> str:
+            return f"row {i + 1} (line {k + 2 + i})"
+
+    if len(data) < 2:
         raise InputError(
-            f"{path}: has {len(rows)} data row{'' if len(rows) == 1 else 's'}; at least"
+            f"{path}: has {len(data)} data row{'' if len(data) == 1 else 's'}; at least"
             " 2 are needed"
         )
-    data = np.array(rows, dtype=float)
     data.setflags(write=False)  # the trace is frozen; its columns are read-only views
     t = data[:, 0]
-    times = t.tolist()
-    for i, ti in enumerate(times):
-        if ti < 0:
+    # the first row whose time is negative or not above the one before
+    negative = np.flatnonzero(t < 0)
+    stuck = np.flatnonzero(~(t[1:] > t[:-1])) + 1
+    first = min([*negative[:1], *stuck[:1]], default=None)
+    if first is not None:
+        i = int(first)
+        if t[i] < 0:
             raise InputError(
-                f"{path}: {where[i]}: time t = {ti!r} s is negative; allowed: t >= 0"
+                f"{path}: {where(i)}: time t = {float(t[i])!r} s is negative; allowed:"
+                " t >= 0"
             )
-        if i > 0 and not ti > t[i - 1]:
-            raise InputError(
-                f"{path}: {where[i]}: time t = {ti!r} s is not greater than"
-                f" t = {times[i - 1]!r} s in the row before; time must be strictly"
-                " increasing"
-            )
+        raise InputError(
+            f"{path}: {where(i)}: time t = {float(t[i])!r} s is not greater than"
+            f" t = {float(t[i - 1])!r} s in the row before; time must be strictly"
+            " increasing"
+        )
     sigma = {}
     for j, name in enumerate(names):
         if name.startswith(SIGMA_PREFIX):
@@ -400,7 +454,7 @@ def load_trace(path, columns=None) -> MeasuredTrace:
             if odd.size:
                 i = int(odd[0])
                 raise InputError(
-                    f"{path}: {where[i]}, column {name!r}: the cell is"
+                    f"{path}: {where(i)}, column {name!r}: the cell is"
                     f" {'empty' if np.isnan(data[i, j]) else 'given'} but"
                     f" {names[base]!r} is {'given' if np.isnan(data[i, j]) else 'empty'};"
                     " allowed: a sigma cell is empty exactly where its value is missing"
@@ -409,7 +463,7 @@ def load_trace(path, columns=None) -> MeasuredTrace:
             if bad.size:
                 i = int(bad[0])
                 raise InputError(
-                    f"{path}: {where[i]}, column {name!r}: {float(data[i, j])!r} is not"
+                    f"{path}: {where(i)}, column {name!r}: {float(data[i, j])!r} is not"
                     " allowed: a standard deviation must be > 0"
                 )
             sigma[name.removeprefix(SIGMA_PREFIX)] = data[:, j]
