@@ -44,6 +44,46 @@ def test_a_list_of_numbers_takes_one_line_whatever_its_length():
     assert json.loads(text)["b"] == [{"c": 1}, {"c": 2}]
 
 
+def test_arrays_read_back_bit_for_bit(tmp_path):
+    """result.json's residual arrays are written by json's list writer, once per
+    distinct array: every float reads back as the same double (repr precision), -0.0,
+    subnormals and the largest double too, non-finite ones as null; a constant array
+    keeps its zero's sign."""
+    rng = np.random.default_rng(0)
+    x = rng.normal(0, 1, 5000) * 10.0 ** rng.integers(-320, 308, 5000)
+    x[:6] = [0.0, -0.0, 5e-324, -1.7976931348623157e308, 0.1, 1 / 3]
+    times = np.linspace(0, 6, 1000)
+    with_nan = np.array([1.5, np.nan, -np.inf, 2.5])
+    doc = {
+        "residuals": [
+            {"data": x, "times": times, "sigma": np.full(1000, 0.001)},
+            {"data": x[::-1], "times": times.copy(), "sigma": np.full(1000, -0.0)},
+        ],
+        "missing": with_nan,
+        "ints": np.arange(5),
+        "flags": np.array([True, False]),
+        "matrix": np.eye(2) * 0.3,
+        "single": np.array([7.25]),
+        "zeros": np.array([0.0, 0.0, -0.0]),  # equal, not the same
+        "float32": np.array([0.1], dtype=np.float32),
+    }
+    write_json(tmp_path / "r.json", doc)
+    back = json.loads((tmp_path / "r.json").read_text())
+    for i, row in enumerate(doc["residuals"]):
+        for key, array in row.items():
+            read = np.array(back["residuals"][i][key], dtype=float)
+            assert read.tobytes() == array.tobytes(), key
+    assert back["missing"] == [1.5, None, None, 2.5]
+    assert back["ints"] == [0, 1, 2, 3, 4] and back["flags"] == [True, False]
+    assert back["matrix"] == [[0.3, 0.0], [0.0, 0.3]]
+    assert back["single"] == [7.25] and back["float32"] == [float(np.float32(0.1))]
+    assert np.signbit(back["zeros"]).tolist() == [False, False, True]
+    # the text is json.dumps's, one line per array
+    text = (tmp_path / "r.json").read_text()
+    assert f'"data": {json.dumps(x.tolist())}' in text
+    assert '"sigma": [' + ", ".join(["-0.0"] * 1000) + "]" in text
+
+
 def test_a_failed_write_leaves_the_old_file(tmp_path):
     path = tmp_path / "out.json"
     write_json(path, {"old": 1})

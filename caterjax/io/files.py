@@ -8,6 +8,7 @@ writes several files stages them all and renames them together at its end (`stag
 from __future__ import annotations
 
 import contextlib
+import hashlib
 import json
 import math
 import os
@@ -65,14 +66,49 @@ def staged(folder, outputs=()):
         shutil.rmtree(stage, ignore_errors=True)
 
 
-def _plain(obj):
-    """JSON-ready copy: arrays to lists, non-finite floats to null."""
+class _Text(str):
+    """JSON text already written: a numeric array's (`_array_text`)."""
+
+
+def _array_text(a: np.ndarray, memo: dict) -> str:
+    """A 1-D array of numbers (bool, int or float) as one JSON list, as json.dumps
+    writes the list of its values (floats by repr: they read back exactly), non-finite
+    floats as null. An array equal to one written before in the same document (a
+    trace's times, in each of its columns' residuals) is written once; a constant one
+    (a column's sigma) formats its value once. json.dumps of a list of floats is the
+    fastest writer here: ~1.3 s per 1e6 floats on the 2-core machine, against 1.6-1.8 s
+    for numpy's astype(str) or %.17g (2026-12-25); the recursive copy this replaced
+    took as long again per value."""
+    key = (a.dtype.str, a.shape, hashlib.blake2b(a.tobytes(), digest_size=16).digest())
+    if key in memo:
+        return memo[key]
+    if a.dtype.kind == "f" and not np.isfinite(a).all():
+        values = a.astype(object)
+        values[~np.isfinite(a)] = None
+        text = json.dumps(values.tolist())
+    elif a.size > 1 and (a == a[0]).all() and (np.signbit(a) == np.signbit(a[0])).all():
+        text = "[" + ", ".join([json.dumps(a[:1].tolist())[1:-1]] * a.size) + "]"
+    else:
+        text = json.dumps(a.tolist())
+    memo[key] = _Text(text)
+    return memo[key]
+
+
+def _plain(obj, memo=None):
+    """JSON-ready copy: arrays to lists (1-D numeric ones to their JSON text,
+    `_array_text`), non-finite floats to null."""
+    memo = {} if memo is None else memo
     if isinstance(obj, dict):
-        return {str(k): _plain(v) for k, v in obj.items()}
+        return {str(k): _plain(v, memo) for k, v in obj.items()}
     if isinstance(obj, (list, tuple)):
-        return [_plain(v) for v in obj]
+        return [_plain(v, memo) for v in obj]
     if hasattr(obj, "shape"):
-        return _plain(np.asarray(obj).tolist())
+        a = np.asarray(obj)
+        if a.ndim == 1 and a.dtype.kind in "biuf":
+            return _array_text(a, memo)
+        if a.ndim >= 2 and a.dtype.kind in "biuf":
+            return [_plain(row, memo) for row in a]
+        return _plain(a.tolist(), memo)
     if isinstance(obj, (bool, np.bool_)):
         return bool(obj)
     if isinstance(obj, (int, np.integer)):
@@ -87,10 +123,12 @@ def dumps(obj, level: int = 0) -> str:
     level, a list of numbers, strings or nulls on one line (a trace's residuals are
     one line per array, not one per sample)."""
     pad, inner = "  " * level, "  " * (level + 1)
+    if isinstance(obj, _Text):
+        return obj
     if isinstance(obj, dict) and obj:
         items = (f"{inner}{json.dumps(k)}: {dumps(v, level + 1)}" for k, v in obj.items())
         return "{\n" + ",\n".join(items) + "\n" + pad + "}"
-    if isinstance(obj, list) and any(isinstance(v, (dict, list)) for v in obj):
+    if isinstance(obj, list) and any(isinstance(v, (dict, list, _Text)) for v in obj):
         items = (inner + dumps(v, level + 1) for v in obj)
         return "[\n" + ",\n".join(items) + "\n" + pad + "]"
     return json.dumps(obj)
