@@ -17,13 +17,15 @@ import numpy as np  # noqa: E402
 
 from ..io.files import atomic_path  # noqa: E402
 
+SAVE_DPI = 120  # pixels per inch of every PNG written
+
 
 def save(fig, path, rect=None) -> None:
-    """Lay out (within rect, figure fractions, if given), write as PNG (atomically:
-    temporary file, then rename) and close."""
+    """Lay out (within rect, figure fractions, if given), write as PNG at SAVE_DPI
+    (atomically: temporary file, then rename) and close."""
     fig.tight_layout(rect=rect)
     with atomic_path(path) as tmp:
-        fig.savefig(tmp, dpi=120, format="png")
+        fig.savefig(tmp, dpi=SAVE_DPI, format="png")
     plt.close(fig)
 
 

@@ -9,7 +9,8 @@ import numpy as np
 
 from ..inference.measurements import EventTime, PointValue, TraceMeasurement, column
 from ..io.traces import trace_unit
-from .figures import plt, save
+from .decimate import DECIMATE_ABOVE, bar_runs, line_samples, pixel_grid, point_samples
+from .figures import SAVE_DPI, plt, save
 from .fit_report import shorten
 
 # how a column's unit is shown: angles in degrees (label unit, factor from SI)
@@ -30,6 +31,43 @@ def _axis(name: str):
     unit = trace_unit(name) or "1"
     shown, factor = _SHOWN.get(unit, (unit, 1.0))
     return f"{name} ({shown})", factor
+
+
+def _line(fig, x, y):
+    """(x, y) of a curve to draw: all samples up to DECIMATE_ABOVE, else those that
+    draw it the same at the figure's pixels (`decimate.line_samples`)."""
+    x, y = np.asarray(x, dtype=float), np.asarray(y, dtype=float)
+    if x.size <= DECIMATE_ABOVE:
+        return x, y
+    keep = line_samples(x, y, pixel_grid(fig, SAVE_DPI)[0])
+    return x[keep], y[keep]
+
+
+def _points(fig, x, y, y_range=None):
+    """Indices of the points of a scatter to draw: all up to DECIMATE_ABOVE, else one
+    per pixel cell (`decimate.point_samples`; y_range: of all the axes show)."""
+    if len(x) <= DECIMATE_ABOVE:
+        return np.arange(len(x))
+    return point_samples(x, y, *pixel_grid(fig, SAVE_DPI), y_range)
+
+
+DATA_STYLE = dict(color="C1", ms=3, lw=0.6, label="data ± 1σ")
+
+
+def _data(fig, ax, t, y, sigma) -> None:
+    """A trace's data ± 1σ as error bars; above DECIMATE_ABOVE samples its markers one
+    per pixel cell and its bars their union per pixel column (`decimate.bar_runs`),
+    the legend's entry as before."""
+    if len(t) <= DECIMATE_ABOVE:
+        ax.errorbar(t, y, yerr=sigma, fmt=".", **DATA_STYLE)
+        return
+    at, lo, hi = bar_runs(t, y - sigma, y + sigma, *pixel_grid(fig, SAVE_DPI))
+    style = {k: v for k, v in DATA_STYLE.items() if k != "label"}
+    ax.errorbar(at, (lo + hi) / 2, yerr=(hi - lo) / 2, fmt="none", **style)
+    # the markers' cells over the bars' range, which holds them
+    drawn = _points(fig, t, y, (lo.min(), hi.max()) if lo.size else None)
+    ax.plot(t[drawn], y[drawn], ".", color=style["color"], ms=style["ms"])
+    ax.errorbar([], [], yerr=[], fmt=".", **DATA_STYLE)  # the legend's entry
 
 
 def plot_fit(problem, result, path, posterior=None) -> None:
@@ -63,7 +101,7 @@ def plot_fit(problem, result, path, posterior=None) -> None:
                 lw=0,
                 label="95% posterior band of the model",
             )
-        ax.plot(np.asarray(traj.t), factor * np.asarray(y), "C0", label="fitted model")
+        ax.plot(*_line(fig, traj.t, factor * np.asarray(y)), "C0", label="fitted model")
         # the residual table's rows follow the measurements: an event's model time and
         # whether it was reached come from there, not from a crossing computed again
         for m, row in zip(problem.measurements, result.residuals, strict=True):
@@ -72,16 +110,7 @@ def plot_fit(problem, result, path, posterior=None) -> None:
             if isinstance(m, TraceMeasurement):
                 # data at model time (data time - fitted offset), as the fit saw it
                 shift = result.params[m.offset] if m.offset else 0.0
-                ax.errorbar(
-                    m.times - shift,
-                    factor * m.values,
-                    yerr=factor * m.sigma,
-                    fmt=".",
-                    color="C1",
-                    ms=3,
-                    lw=0.6,
-                    label="data ± 1σ",
-                )
+                _data(fig, ax, m.times - shift, factor * m.values, factor * m.sigma)
             elif isinstance(m, PointValue):
                 ax.errorbar(
                     [m.time],
@@ -130,12 +159,18 @@ def plot_residuals(result, path) -> None:
     axes = list(axes[:, 0])
     if traces:
         ax = axes.pop(0)
+        # one vertical scale for all the traces' points, as the axes has
+        finite = np.concatenate([r["normalized"] for r in traces]).astype(float)
+        finite = finite[np.isfinite(finite)]
+        shown = (finite.min(), finite.max()) if finite.size else None
         for r in traces:
-            n = len(r["normalized"])
-            times = np.linspace(0, 1, n) if "times" not in r else r["times"]
+            z = np.asarray(r["normalized"], dtype=float)
+            times = np.linspace(0, 1, len(z)) if "times" not in r else r["times"]
+            times = np.asarray(times, dtype=float)
+            drawn = _points(fig, times, z, shown)
             ax.plot(
-                times,
-                r["normalized"],
+                times[drawn],
+                z[drawn],
                 ".",
                 ms=3,
                 label=shorten(f"{r['column']}: {r['label']}", 50),
