@@ -246,6 +246,20 @@ def test_a_value_fitted_to_zero_from_a_zero_start_is_not_called_unidentifiable()
     assert ident.verdicts["p1"] == f"well determined: +-{ident.stderr[1]:.2%} (1 s.e.)"
 
 
+def test_a_tiny_standard_error_is_not_stated_as_zero():
+    """A long trace determines a parameter to a few 1e-5 of its value. Found
+    2026-12-25 on a 1e6-sample crawl trace: every verdict read "well determined:
+    +-0.00% (1 s.e.)"; below 0.1 % the percentage now has two significant digits."""
+    problem = _linear([[1.0], [1.0], [1.0]], [2.0, 2.0, 2.0], sigma=1e-4)
+    ident = analyse(problem, [2.0])  # s.e. 1e-4 / sqrt(3) = 5.77e-5: 0.0029 %
+    assert ident.verdicts["p0"] == "well determined: +-0.0029% (1 s.e.)"
+    tiny = analyse(_linear([[1.0], [1.0], [1.0]], [2.0, 2.0, 2.0], sigma=1e-7), [2.0])
+    assert tiny.verdicts["p0"] == "well determined: +-2.9e-06% (1 s.e.)"
+    # and above 0.1 % the two decimals stay
+    edge = analyse(_linear([[1.0]], [2.0], sigma=2.2e-3), [2.0])  # 0.11 %
+    assert edge.verdicts["p0"] == "well determined: +-0.11% (1 s.e.)"
+
+
 def test_a_value_at_its_bound_says_so():
     A = np.eye(2)
     free = (FreeParameter("p0", -0.5, upper=0.0), FreeParameter("p1", 1.0))

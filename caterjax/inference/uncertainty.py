@@ -230,6 +230,13 @@ def analyse(problem, p_hat) -> Identifiability:
     return Identifiability(names, p_hat, stderr, corr, s, directions, verdicts, cov)
 
 
+def _percent(rel: float) -> str:
+    """A small relative error as a percentage: two decimals ('2.89%'), or two
+    significant digits below 0.1 % ('0.004%', '1.2e-05%'), where two decimals read
+    '0.00%' (a 1e6-sample trace's k_E_hot +- 0.004 %, until 2026-12-25)."""
+    return f"{rel:.2%}" if rel >= 1e-3 else f"{100 * rel:.2g}%"
+
+
 def _precision(se: float, value: float, magnitude: float) -> str:
     """The verdict on an identifiable parameter from its standard error: relative to
     its value, or, for a value near 0 (below 1e-3 of its `magnitude`, `_magnitude`: a
@@ -237,11 +244,14 @@ def _precision(se: float, value: float, magnitude: float) -> str:
     value says nothing (a time offset of 1e-11 s known to 3e-5 s read "+-1e8 %")."""
     if abs(value) < 1e-3 * magnitude:
         rel = se / magnitude
-        of = f"+-{se:.3g} (1 s.e.) about {value:.3g}, {rel:.2%} of its scale {magnitude:g}"
+        of = (
+            f"+-{se:.3g} (1 s.e.) about {value:.3g}, {_percent(rel)} of its scale"
+            f" {magnitude:g}"
+        )
         well, weak, poor = of, of, of
     else:
         rel = se / abs(value)
-        well, weak = f"+-{rel:.2%} (1 s.e.)", f"+-{rel:.0%} (1 s.e.)"
+        well, weak = f"+-{_percent(rel)} (1 s.e.)", f"+-{rel:.0%} (1 s.e.)"
         poor = f"the 1 s.e. range (+-{rel:.0%}) exceeds it"
     if rel < 0.1:
         return f"well determined: {well}"
