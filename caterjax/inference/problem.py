@@ -232,12 +232,15 @@ class Problem:
 
         def both(y):
             r, reached, trajs = self._residuals_and_reached(y, every_step=False)
-            return r, (r, reached, trajs)
+            # the predictions beside the residuals, of the same samples: XLA computes
+            # the two once (outside jacfwd they took ~25 % of the program's time for
+            # a 1e5-sample trace, 2026-12-25; the same bits)
+            return r, (r, reached, trajs, self._predictions(trajs, y))
 
         def one(p):
-            J, (r, reached, trajs) = jax.jacfwd(both, has_aux=True)(p)
+            J, (r, reached, trajs, predictions) = jax.jacfwd(both, has_aux=True)(p)
             J = jnp.where(jnp.isfinite(J), J, 0.0)
-            return r, J, reached, trajs, self._predictions(trajs, p)
+            return r, J, reached, trajs, predictions
 
         return jax.jit(jax.vmap(one))
 
@@ -252,6 +255,10 @@ class Problem:
             self.linearized(padded[i * self.rows : (i + 1) * self.rows])
             for i in range(calls)
         ]
+        if calls == 1:
+            # no copy: a 1e6-sample trace's Jacobian of 6 rows is 288 MB, and copying
+            # every output took ~2 s of each optimiser iteration (2026-12-25)
+            return jax.tree.map(lambda a: np.asarray(a)[:k], parts[0])
         return jax.tree.map(
             lambda *a: np.concatenate([np.asarray(x) for x in a])[:k], *parts
         )
