@@ -219,7 +219,16 @@ def chunk_runner(loss_with_aux, opt, settings: Settings, penalty=math.inf):
     as failed on the penalty."""
     lbfgs = settings.optimizer == "lbfgs"
 
+    def back(still, now, before):
+        """Adam's step onto the penalty (docstring). now, before: a start's (z, loss,
+        |grad|) where it is and where it took its last step. Returns (onto: that step
+        landed on the penalty from below it; `before` where onto, else `now`)."""
+        onto = ~still & (now[1] >= penalty) & (before[1] < penalty)
+        return onto, tuple(jnp.where(onto, b, n) for b, n in zip(before, now, strict=True))
+
     def iterate(carry, inputs):
+        # before: Adam's (z, loss, |grad|) where each start last evaluated below a step
+        # it took; () for L-BFGS, which never steps onto the penalty
         z, state, frozen, edge, before = carry
         aux, active = inputs
         still = frozen | ~active | edge
@@ -239,23 +248,19 @@ def chunk_runner(loss_with_aux, opt, settings: Settings, penalty=math.inf):
             updates, new_state = opt.update(
                 grad, state, z, value=value, grad=grad, value_fn=loss
             )
-        else:
-            value, grad = jax.value_and_grad(loss)(z)
-            # Adam's last step landed on the penalty (docstring): back to `before`
-            onto = ~still & (value >= penalty) & (before[1] < penalty)
-            edge = edge | onto
-            z = jnp.where(onto, before[0], z)
-            updates, new_state = opt.update(grad, state, z)
-        new_z = optax.apply_updates(z, updates)
-        if lbfgs:  # a step from below the penalty onto it (module docstring)
+            # a step from below the penalty onto it is not taken (docstring)
             landed = optax.tree_utils.tree_get(new_state, "value")
             edge = edge | (~still & (value < penalty) & (landed >= penalty))
+        else:
+            value, grad = jax.value_and_grad(loss)(z)
+            onto, now = back(still, (z, value, jnp.linalg.norm(grad)), before)
+            z = now[0]
+            edge = edge | onto
+            updates, new_state = opt.update(grad, state, z)
+        new_z = optax.apply_updates(z, updates)
         stay = frozen | ~active | edge | ~jnp.all(jnp.isfinite(new_z))
-        before = jax.tree.map(
-            lambda kept, now: jnp.where(stay, kept, now),
-            before,
-            (z, value, jnp.linalg.norm(grad)),
-        )
+        if not lbfgs:
+            before = tuple(jnp.where(stay, b, n) for b, n in zip(before, now, strict=True))
         z = jnp.where(stay, z, new_z)
         state = jax.tree.map(lambda a, b: jnp.where(stay, a, b), state, new_state)
         return (z, state, frozen, edge, before), None
@@ -263,8 +268,8 @@ def chunk_runner(loss_with_aux, opt, settings: Settings, penalty=math.inf):
     def run(z, state, frozen, aux, steps):
         auxs = jnp.broadcast_to(aux, (settings.chunk, *aux.shape))
         active = jnp.arange(settings.chunk) < steps
-        # (z, loss, |grad|) where each start last evaluated below a step it took
-        before = (z, jnp.asarray(math.inf, z.dtype), jnp.asarray(math.nan, z.dtype))
+        inf, nan = jnp.asarray(math.inf, z.dtype), jnp.asarray(math.nan, z.dtype)
+        before = () if lbfgs else (z, inf, nan)
         carry = (z, state, frozen, jnp.asarray(False), before)
         (z, state, _, edge, before), _ = jax.lax.scan(iterate, carry, (auxs, active))
         if lbfgs:
@@ -274,12 +279,9 @@ def chunk_runner(loss_with_aux, opt, settings: Settings, penalty=math.inf):
             gnorm = jnp.linalg.norm(optax.tree_utils.tree_get(state, "grad"))
         else:
             value, grad = jax.value_and_grad(loss_with_aux)(z, aux)
-            gnorm = jnp.linalg.norm(grad)
             # the chunk's last step landed on the penalty: back to where it was taken
-            onto = ~frozen & ~edge & (value >= penalty) & (before[1] < penalty)
-            z, value, gnorm = (
-                jnp.where(onto, kept, now)
-                for kept, now in zip(before, (z, value, gnorm), strict=True)
+            onto, (z, value, gnorm) = back(
+                frozen | edge, (z, value, jnp.linalg.norm(grad)), before
             )
             edge = edge | onto
         return z, state, value, gnorm, edge
