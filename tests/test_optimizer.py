@@ -155,7 +155,9 @@ def test_each_start_keeps_the_lowest_loss_it_passed():
     loss above one it had after 30 iterations, and its result says so (`lowest`,
     `lowest_at`; found 2026-12-25, when a design optimisation with Adam printed a best
     loss of -2.33 after 10 iterations and reported its start at -1.61, with no word of
-    it). L-BFGS's line search never goes up: its lowest is where it ended."""
+    it). L-BFGS's line search never goes up: its lowest is where it ended. `lowest_at`
+    counts a start's own iterations (steps), as `iterations` does, so it may be below
+    the first chunk's 10 (L-BFGS's first start: 8 on 2026-12-25)."""
     from caterjax.optim.engine import minimize_loss
 
     def loss(z, aux):
@@ -169,9 +171,66 @@ def test_each_start_keeps_the_lowest_loss_it_passed():
         settings = dataclasses.replace(settings, progress=False)
         results = minimize_loss(loss, starts, settings, np.zeros((2, 0)))
         for r in results:
-            assert r.lowest <= r.loss and 10 <= r.lowest_at <= r.iterations
+            assert r.lowest <= r.loss and 1 <= r.lowest_at <= r.iterations
         if optimizer == "adam":
             assert results[1].loss > results[1].lowest + 0.01, results[1]
             assert results[1].lowest_at == 30
         else:
             assert all(r.lowest == r.loss for r in results), results
+
+
+def _adam_steps(loss, z, rate, steps):
+    """z after `steps` plain optax Adam iterations on loss(z, None)."""
+    import optax
+
+    opt = optax.adam(rate)
+    state = opt.init(z)
+    for _ in range(steps):
+        updates, state = opt.update(jax.grad(loss)(z, None), state, z)
+        z = optax.apply_updates(z, updates)
+    return np.asarray(z)
+
+
+@pytest.mark.parametrize("chunk", [10, 3])
+def test_iterations_are_the_steps_from_the_start_to_where_it_ended(chunk):
+    """Found 2026-12-25 (a review): a start that stopped or failed inside a chunk
+    reported the chunk's end as its iterations (10 for an Adam start that stopped after
+    2 steps; 10 for one that started at the optimum and never moved). `iterations` is
+    now the number of steps from z_init to z: Adam at rate 0.4 from 0 takes steps of
+    about 0.4 towards 3, past a cliff at 1; its third step lands past it. On the
+    penalty it goes back to its second point (EDGE, 2); where the loss is NaN instead
+    it fails there (3: the point where it failed, not wherever its momentum carried it
+    afterwards). L-BFGS at the optimum takes none; its EDGE start ends where a search
+    of max_iter = its iterations ends, at max_iter."""
+    from caterjax.optim.engine import EDGE, minimize_loss
+
+    def bowl(z):
+        return (z[0] - 3.0) ** 2 + z[1] ** 2
+
+    def cliff(z, aux):
+        return jnp.where(z[0] < 1.0, bowl(z), 1e6)
+
+    def nan_cliff(z, aux):
+        return jnp.where(z[0] < 1.0, bowl(z), jnp.nan)
+
+    z0 = jnp.array([0.0, 0.5])
+    adam = Settings(optimizer="adam", learning_rate=0.4, max_iter=30, chunk=chunk)
+    adam = dataclasses.replace(adam, progress=False)
+    (edge,) = minimize_loss(cliff, z0[None], adam, np.zeros((1, 0)), penalty=1e6)
+    assert edge.status == EDGE and edge.iterations == 2, edge
+    np.testing.assert_allclose(edge.z, _adam_steps(cliff, z0, 0.4, 2), rtol=1e-12)
+    (failed,) = minimize_loss(nan_cliff, z0[None], adam, np.zeros((1, 0)))
+    assert failed.status.startswith("failed") and failed.iterations == 3, failed
+    np.testing.assert_allclose(failed.z, _adam_steps(cliff, z0, 0.4, 3), rtol=1e-12)
+
+    lbfgs = dataclasses.replace(adam, optimizer="lbfgs")
+    starts = np.array([[3.0, 0.0], [0.0, 0.5]])  # at the optimum of the bowl; below
+    at_optimum, _ = minimize_loss(lambda z, aux: bowl(z), starts, lbfgs, np.zeros((2, 0)))
+    assert at_optimum.status == "converged" and at_optimum.iterations == 0, at_optimum
+    (stopped,) = minimize_loss(cliff, z0[None], lbfgs, np.zeros((1, 0)), penalty=1e6)
+    assert stopped.status == EDGE and 0 < stopped.iterations < chunk, stopped
+    # fewer steps would have stopped it before max_iter, more would end elsewhere
+    steps = dataclasses.replace(lbfgs, max_iter=stopped.iterations, gtol=0.0, ftol=0.0)
+    (r,) = minimize_loss(cliff, z0[None], steps, np.zeros((1, 0)), penalty=1e6)
+    assert r.status == "max_iter" and r.iterations == stopped.iterations, r
+    np.testing.assert_array_equal(r.z, stopped.z)

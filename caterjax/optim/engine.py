@@ -143,10 +143,11 @@ class StartResult:
     loss: float
     grad_norm: float
     status: str  # "converged", "max_iter", "abandoned: ..." (LM) or "failed: ..."
-    iterations: int
-    # the lowest finite loss seen after a chunk of iterations, and after how many (L-BFGS
-    # and Adam; nan, 0 where none): above it `loss` says the start ended worse than a
-    # point it passed, as Adam's steps do when they overshoot
+    iterations: int  # L-BFGS, Adam: the steps from z_init to z (`minimize_loss`)
+    # the lowest finite loss seen after a chunk of iterations, and after how many of the
+    # start's `iterations` (L-BFGS and Adam; nan, 0 where none): above it `loss` says
+    # the start ended worse than a point it passed, as Adam's steps do when they
+    # overshoot
     lowest: float = math.nan
     lowest_at: int = 0
 
@@ -216,20 +217,28 @@ def chunk_runner(loss_with_aux, opt, settings: Settings, penalty=math.inf):
     next evaluation: a start whose loss went from below the penalty onto it goes back
     to the point before (its loss and gradient norm kept from that evaluation, no
     extra one) and is marked `edge` the same way. Until 2026-12-25 such a start ended
-    as failed on the penalty."""
+    as failed on the penalty. An Adam start whose loss is not finite, or on the penalty
+    without stepping onto it from below, stops there (`minimize_loss` marks it failed).
+
+    run(z (S, p), state, frozen (S,), aux (S, k), steps (S,)) returns z, state, the
+    loss and |grad| at z, edge and taken (S,): the steps that moved each start this
+    chunk (an iteration whose step it did not take, took and went back from, or that
+    left z as it was is not one)."""
     lbfgs = settings.optimizer == "lbfgs"
 
     def back(still, now, before):
         """Adam's step onto the penalty (docstring). now, before: a start's (z, loss,
-        |grad|) where it is and where it took its last step. Returns (onto: that step
-        landed on the penalty from below it; `before` where onto, else `now`)."""
+        |grad|, steps taken) where it is and where it took its last step. Returns (onto:
+        that step landed on the penalty from below it; `before` where onto, else
+        `now`)."""
         onto = ~still & (now[1] >= penalty) & (before[1] < penalty)
         return onto, tuple(jnp.where(onto, b, n) for b, n in zip(before, now, strict=True))
 
     def iterate(carry, inputs):
-        # before: Adam's (z, loss, |grad|) where each start last evaluated below a step
-        # it took; () for L-BFGS, which never steps onto the penalty
-        z, state, frozen, edge, before = carry
+        # taken: the steps that moved each start this chunk (`run`); before: Adam's (z,
+        # loss, |grad|, taken) where each start last evaluated below a step it took; ()
+        # for L-BFGS, which never steps onto the penalty
+        z, state, frozen, edge, taken, before = carry
         aux, active = inputs
         still = frozen | ~active | edge
 
@@ -253,25 +262,33 @@ def chunk_runner(loss_with_aux, opt, settings: Settings, penalty=math.inf):
             edge = edge | (~still & (value < penalty) & (landed >= penalty))
         else:
             value, grad = jax.value_and_grad(loss)(z)
-            onto, now = back(still, (z, value, jnp.linalg.norm(grad)), before)
-            z = now[0]
+            onto, now = back(still, (z, value, jnp.linalg.norm(grad), taken), before)
+            z, taken = now[0], now[3]
             edge = edge | onto
+            # a loss not finite (or on the penalty, not stepped onto from below) is a
+            # failed start: it stops where it failed, as L-BFGS's line search, which
+            # takes no step from there, does; Adam's momentum would carry it on
+            frozen = frozen | (~still & ~onto & ~(value < penalty))
             updates, new_state = opt.update(grad, state, z)
         new_z = optax.apply_updates(z, updates)
         stay = frozen | ~active | edge | ~jnp.all(jnp.isfinite(new_z))
         if not lbfgs:
             before = tuple(jnp.where(stay, b, n) for b, n in zip(before, now, strict=True))
+        taken = taken + (~stay & jnp.any(new_z != z))
         z = jnp.where(stay, z, new_z)
         state = jax.tree.map(lambda a, b: jnp.where(stay, a, b), state, new_state)
-        return (z, state, frozen, edge, before), None
+        return (z, state, frozen, edge, taken, before), None
 
     def run(z, state, frozen, aux, steps):
         auxs = jnp.broadcast_to(aux, (settings.chunk, *aux.shape))
         active = jnp.arange(settings.chunk) < steps
         inf, nan = jnp.asarray(math.inf, z.dtype), jnp.asarray(math.nan, z.dtype)
-        before = () if lbfgs else (z, inf, nan)
-        carry = (z, state, frozen, jnp.asarray(False), before)
-        (z, state, _, edge, before), _ = jax.lax.scan(iterate, carry, (auxs, active))
+        taken = jnp.asarray(0)
+        before = () if lbfgs else (z, inf, nan, taken)
+        carry = (z, state, frozen, jnp.asarray(False), taken, before)
+        (z, state, frozen, edge, taken, before), _ = jax.lax.scan(
+            iterate, carry, (auxs, active)
+        )
         if lbfgs:
             # the line search keeps value and gradient at the accepted point: reusing
             # them keeps one copy fewer of the simulation in the compiled program
@@ -280,11 +297,11 @@ def chunk_runner(loss_with_aux, opt, settings: Settings, penalty=math.inf):
         else:
             value, grad = jax.value_and_grad(loss_with_aux)(z, aux)
             # the chunk's last step landed on the penalty: back to where it was taken
-            onto, (z, value, gnorm) = back(
-                frozen | edge, (z, value, jnp.linalg.norm(grad)), before
+            onto, (z, value, gnorm, taken) = back(
+                frozen | edge, (z, value, jnp.linalg.norm(grad), taken), before
             )
             edge = edge | onto
-        return z, state, value, gnorm, edge
+        return z, state, value, gnorm, edge, taken
 
     return jax.jit(jax.vmap(run)), jax.jit(jax.vmap(opt.init))
 
@@ -362,6 +379,13 @@ def minimize_loss(
     (then frozen, never poisoning the others); EDGE when its next L-BFGS or Adam step
     would land on the penalty from below it (`chunk_runner`: it stays at its last point,
     whose loss is finite); "max_iter" when the budget ran out.
+    A result's `iterations` are its steps from z_init to z, whenever in a chunk it
+    stopped: the iterations that moved it (not one whose step it did not take, took and
+    went back from, or that left z as it was, nor any after it failed or stopped). An
+    Adam start stops at the first point where its loss is not finite; until 2026-12-25
+    its momentum carried it on until the chunk's end, and every start not stopped
+    before a chunk reported that chunk's end as its iterations (10 for an EDGE after 2
+    steps).
     `settings.progress`, if set, is called with an `Iteration` after each chunk.
     active: None, or (S,) bools: the starts that are False stay where they are (status
     "inactive", 0 iterations), in the same compiled program as the others.
@@ -385,15 +409,15 @@ def minimize_loss(
         steps = min(settings.chunk, settings.max_iter - done_iter)
         done_iter += steps
         frozen = jnp.asarray(status != "")
-        z, state, value, gnorm, edge = run(z, state, frozen, aux, jnp.full(n, steps))
-        value, gnorm, edge = np.asarray(value), np.asarray(gnorm), np.asarray(edge)
+        z, state, value, gnorm, edge, taken = run(z, state, frozen, aux, jnp.full(n, steps))
+        value, gnorm, edge, taken = (np.asarray(a) for a in (value, gnorm, edge, taken))
         for s in range(n):
             if status[s]:
                 continue
-            iterations[s] = done_iter
+            iterations[s] += int(taken[s])
             finite = np.isfinite(value[s]) and np.all(np.isfinite(np.asarray(z[s])))
             if finite and value[s] < penalty and not value[s] >= lowest[s]:  # nan: none
-                lowest[s], lowest_at[s] = value[s], done_iter
+                lowest[s], lowest_at[s] = value[s], iterations[s]
             if not finite or value[s] >= penalty:
                 status[s] = "failed: non-finite loss"
             elif edge[s]:
