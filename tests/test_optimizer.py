@@ -234,3 +234,32 @@ def test_iterations_are_the_steps_from_the_start_to_where_it_ended(chunk):
     (r,) = minimize_loss(cliff, z0[None], steps, np.zeros((1, 0)), penalty=1e6)
     assert r.status == "max_iter" and r.iterations == stopped.iterations, r
     np.testing.assert_array_equal(r.z, stopped.z)
+
+
+@pytest.mark.parametrize("optimizer", ["lbfgs", "adam"])
+def test_a_search_of_several_chunks_compiles_its_chunk_program_once(optimizer, caplog):
+    """Found 2026-12-25 (timing `caterjax optimize`): optax's zoom line search starts its
+    info with Python numbers (weakly typed) and the chunk program returns them strongly
+    typed, so the second chunk of every L-BFGS search compiled the program again, as
+    long as the first (12-17 s of a 49 s small crawl optimisation). Three chunks here."""
+    import logging
+    import re
+
+    from caterjax.optim.engine import minimize_loss
+
+    def loss(z, aux):  # Rosenbrock's; a new function: no runner made by another test
+        return (1.0 - z[0]) ** 2 + 100.0 * (z[1] - z[0] ** 2) ** 2
+
+    chunks = []
+    settings = Settings(optimizer=optimizer, max_iter=30, progress=chunks.append)
+    settings = dataclasses.replace(settings, learning_rate=1e-3, gtol=0.0, ftol=0.0)
+    # off the suite's persistent cache: a program another test compiled would load
+    jax.config.update("jax_enable_compilation_cache", False)
+    try:
+        with jax.log_compiles(), caplog.at_level(logging.WARNING):
+            minimize_loss(loss, np.array([[-1.2, 1.0], [-1.5, 2.0]]), settings)
+    finally:
+        jax.config.update("jax_enable_compilation_cache", True)
+    assert len(chunks) == 3, chunks
+    names = re.findall(r"Finished XLA compilation of (\S+)", caplog.text)
+    assert names.count("jit(run)") == 1, names

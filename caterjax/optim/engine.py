@@ -303,7 +303,13 @@ def chunk_runner(loss_with_aux, opt, settings: Settings, penalty=math.inf):
             edge = edge | onto
         return z, state, value, gnorm, edge, taken
 
-    return jax.jit(jax.vmap(run)), jax.jit(jax.vmap(opt.init))
+    def init(z):
+        # strongly typed: optax's zoom line search starts its info with Python numbers
+        # (weakly typed), `run` returns them strongly typed, and until 2026-12-25 the
+        # second chunk compiled `run` once more (docs/performance.md)
+        return jax.tree.map(lambda a: jnp.asarray(a, a.dtype), opt.init(z))
+
+    return jax.jit(jax.vmap(run)), jax.jit(jax.vmap(init))
 
 
 @functools.lru_cache(maxsize=4)
