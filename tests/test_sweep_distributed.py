@@ -195,6 +195,9 @@ BAD_FLAGS = [
     (["--num-processes", "two"], "--num-processes = 'two' is not allowed"),
     (["--process-id", "2"], "--process-id = '2' is not allowed; allowed: an integer 0..1"),
     (["--process-id", "-1"], "--process-id = '-1' is not allowed"),
+    # read as 10 and 1234 by int() until 2026-12-25
+    (["--num-processes", "1_0"], "--num-processes = '1_0' is not allowed"),
+    (["--coordinator", "localhost:1_234"], "--coordinator = 'localhost:1_234' is not"),
 ]
 
 

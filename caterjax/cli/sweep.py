@@ -61,8 +61,8 @@ PROCESS_FLAGS = ("--coordinator", "--num-processes", "--process-id")
 
 def _integer(field: str, text: str, lower: int, upper: int, allowed: str) -> int:
     """`text` as an integer in lower..upper; InputError naming the field otherwise."""
-    try:
-        value = int(text)
+    try:  # int() reads Python's "1_0" as 10 (--process-id 1_0 was process 10)
+        value = int(text) if "_" not in text else None
     except ValueError:
         value = None
     if value is None or not lower <= value <= upper:
