@@ -1,4 +1,5 @@
-"""The one exception type caterjax raises for bad input.
+"""The exception types of caterjax: `InputError`, the one it raises for bad input, and
+`Terminated`, SIGTERM as an interrupt.
 
 Errors come in two tiers (see README): plain Python checks raise `InputError` before
 anything is traced or compiled; inside jit, problems are reported as flags in the result
@@ -16,6 +17,16 @@ import numpy as np
 
 class InputError(ValueError):
     """Bad user input: names the field, the value and what is allowed."""
+
+
+class Terminated(KeyboardInterrupt):
+    """SIGTERM, raised in the main thread as Ctrl-C's KeyboardInterrupt is (the command
+    line raises it, `cli.main`), so that a command stopped by `kill` (or a batch
+    system's time limit) cleans up as after Ctrl-C: temporary files removed, an
+    interrupted sweep's run recorded. Until 2026-12-25 SIGTERM ended the process at
+    once, silently, with status 143. Here, not in the command line, so that a
+    multi-process sweep can stop its other processes the same way
+    (`design.processes`)."""
 
 
 def closest(name: str, choices) -> str:

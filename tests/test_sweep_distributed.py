@@ -1,14 +1,17 @@
 """A sweep over two processes on this machine (jax.distributed, --coordinator) writes
-the same results.csv as one process, byte for byte, and resumes per process; the
+the same results.csv as one process, byte for byte, and resumes per process; an
+interrupt (Ctrl-C) or an error in either process stops both cleanly; the
 process flags are checked before any JAX work; results.parquet equals results.csv."""
 
 from __future__ import annotations
 
 import json
 import os
+import signal
 import socket
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import numpy as np
@@ -27,31 +30,45 @@ def _free_port() -> int:
         return s.getsockname()[1]
 
 
-def _two_processes(
-    spec: Path, out: Path, *extra: str, second=(), status=0, first=("-m", "caterjax.cli")
-) -> list[str]:
-    """Run `caterjax sweep` as processes 0 and 1 of 2, `second` given to process 1
-    only, process 0 as `python FIRST...` (a script's `-c CODE`); their stderr (each
-    has exited with `status`, or status[i]; None: any, stopped after 60 s)."""
+CLI = ("-m", "caterjax.cli")
+
+
+def _start_two(
+    spec: Path, out: Path, *extra: str, second=(), programs=(CLI, CLI), between=None
+):
+    """Start `caterjax sweep` as processes 0 and 1 of 2 (`second` given to process 1
+    only, process i as `python PROGRAMS[i]...`, e.g. a script's `-c CODE`), stderr
+    piped; `between(process 0, its port)`, if given, is called before process 1
+    starts."""
+    port = _free_port()
     cmd = ["sweep", str(spec), "--out", str(out)]
-    cmd += ["--coordinator", f"127.0.0.1:{_free_port()}", "--num-processes", "2"]
-    status = status if isinstance(status, tuple) else (status, status)
+    cmd += ["--coordinator", f"127.0.0.1:{port}", "--num-processes", "2"]
     path = os.pathsep.join([str(ROOT), os.environ.get("PYTHONPATH", "")])
     # CATERJAX_CACHE_DIR: conftest's tmp dir. One CPU device per process (the command
     # line would make one per core), so the 4 designs are 4 chunks of 1
     flags = os.environ.get("XLA_FLAGS", "") + " --xla_force_host_platform_device_count=1"
     env = dict(os.environ, PYTHONPATH=path, XLA_FLAGS=flags)
-    python = [[sys.executable, *first], [sys.executable, "-m", "caterjax.cli"]]
-    procs = [
-        subprocess.Popen(
-            [*python[i], *cmd, *extra, *(second if i else ()), "--process-id", str(i)],
-            env=env,
-            stdout=subprocess.PIPE,
-            stderr=subprocess.PIPE,
-            text=True,
+    python = [[sys.executable, *program] for program in programs]
+    procs = []
+    for i in range(2):
+        if i and between is not None:
+            between(procs[0], port)
+        procs.append(
+            subprocess.Popen(
+                [*python[i], *cmd, *extra, *(second if i else ()), "--process-id", str(i)],
+                env=env,
+                stdout=subprocess.DEVNULL,
+                stderr=subprocess.PIPE,
+                text=True,
+            )
         )
-        for i in range(2)
-    ]
+    return procs
+
+
+def _finish(procs, status) -> list[str]:
+    """The stderr of each process once it has exited with `status`, or status[i]
+    (None: any, stopped after 60 s); a process still running after 300 s fails."""
+    status = status if isinstance(status, tuple) else (status, status)
     errors = []
     try:
         for proc, expected in zip(procs, status, strict=True):
@@ -71,6 +88,12 @@ def _two_processes(
                 proc.kill()
                 proc.wait()
     return errors
+
+
+def _two_processes(spec: Path, out: Path, *extra: str, status=0, **how) -> list[str]:
+    """Run `caterjax sweep` as processes 0 and 1 of 2 (`_start_two`); their stderr
+    (each has exited with `status`, `_finish`)."""
+    return _finish(_start_two(spec, out, *extra, **how), status)
 
 
 def _records(out: Path) -> list[tuple]:
@@ -139,9 +162,9 @@ def test_an_interrupted_run_records_every_process_s_counts(tmp_path):
     spec = tmp_path / "spec.toml"
     spec.write_text(SMALL_SWEEP)
     two = tmp_path / "two"
-    # process 1 then waits at the end for process 0, whose service is gone: its status
-    # is no part of this test
-    _two_processes(spec, two, first=("-c", INTERRUPTED_FIRST), status=(130, None))
+    # process 1, waiting at the end for process 0, is stopped too (until 2026-12-25 it
+    # aborted as process 0's service went)
+    _two_processes(spec, two, programs=(("-c", INTERRUPTED_FIRST), CLI), status=130)
     info = json.loads((two / "sweep.json").read_text())
     assert not info["complete"] and len(info["runs"]) == 1
     run = info["runs"][0]
@@ -156,6 +179,126 @@ def test_an_interrupted_run_records_every_process_s_counts(tmp_path):
     )
     assert _records(two) == [([0, 2], 1, 0), ([1, 2], 2, 0)]
     assert len(run["devices"]) == 2
+
+
+# 16 lift designs in 16 chunks of 1, each a 300,000-step run (about 0.2 s here): long
+# enough for a signal to land while both processes still have chunks to run
+SLOW_SWEEP = """
+[sweep]
+model = "lift"
+t_end = 30.0
+dt = 1e-4
+memory_mb = 0.002
+spot_check = 0
+[vary.M_max]
+lower = 1.8
+upper = 2.4
+num = 16
+"""
+
+
+def _wait_for_parts(out: Path, count: int, procs) -> None:
+    """Wait until `count` parts are written in out/parts (both processes running)."""
+    for _ in range(1200):
+        if len(list((out / "parts").glob("chunk_*.csv"))) >= count:
+            return
+        assert all(proc.poll() is None for proc in procs)
+        time.sleep(0.05)
+    raise AssertionError(f"no {count} parts in 60 s")
+
+
+@pytest.fixture(scope="module")
+def slow_one(tmp_path_factory):
+    """SLOW_SWEEP's spec and the results.csv of its one-process run."""
+    folder = tmp_path_factory.mktemp("slow")
+    spec = folder / "spec.toml"
+    spec.write_text(SLOW_SWEEP)
+    assert main(["sweep", str(spec), "--out", str(folder / "one")]) == 0
+    return spec, (folder / "one" / "results.csv").read_bytes()
+
+
+@pytest.mark.parametrize("target", [0, 1])
+def test_an_interrupt_of_either_process_stops_both_and_a_resume_completes(
+    tmp_path, slow_one, target
+):
+    """Found 2026-12-25: Ctrl-C (SIGINT) to process 0 ended process 1 with an abort
+    (status 134, "Terminating process because the JAX distributed service detected
+    fatal errors"): process 0 serves the coordination service, gone at its exit. Now
+    the interrupted process asks the others to stop, each stops after its current
+    chunk, and all leave the service together: both exit 130 with the one-process
+    sweep's line. --resume then completes the table of the one-process run (checked
+    after process 0's interrupt)."""
+    spec, one = slow_one
+    two = tmp_path / "two"
+    procs = _start_two(spec, two)
+    try:
+        _wait_for_parts(two, 2, procs)
+        procs[target].send_signal(signal.SIGINT)
+    finally:
+        errors = _finish(procs, 130)
+    for err in errors:
+        assert err.strip().splitlines()[-1] == "caterjax: interrupted; resume with --resume"
+        assert "Traceback" not in err and "Terminating process" not in err, err
+    stopping = f"sweep: process {1 - target} of 2: stopping, as process {target} was"
+    assert f"{stopping} interrupted\n" in errors[1 - target]
+    info = json.loads((two / "sweep.json").read_text())
+    assert not info["complete"] and info["runs"][-1]["interrupted"] is True
+    written = len(list((two / "parts").glob("chunk_*.csv")))
+    assert 2 <= written < 16  # stopped early: the resume has chunks to compute
+    assert info["runs"][-1]["chunks_computed"] == written  # every process counted
+    if target == 1:  # (the resume is the same after either: checked once)
+        return
+    _two_processes(spec, two, "--resume")
+    assert (two / "results.csv").read_bytes() == one
+    computed = [
+        p["chunks_computed"]
+        for p in json.loads((two / "sweep.json").read_text())["runs"][-1]["processes"]
+    ]
+    assert sum(computed) == 16 - written
+
+
+def _interrupt_as_it_waits(proc, port) -> None:
+    """SIGINT to `proc` once it serves the coordinator at `port` (it is in
+    jax.distributed.initialize(), waiting for the other process to connect)."""
+    for _ in range(1200):
+        assert proc.poll() is None
+        with socket.socket() as s:
+            if s.connect_ex(("127.0.0.1", port)) == 0:
+                break
+        time.sleep(0.05)
+    proc.send_signal(signal.SIGINT)
+
+
+def test_ctrl_c_while_process_0_waits_for_the_others_to_connect_stops_both(tmp_path):
+    """Ctrl-C to process 0 while jax.distributed.initialize() waits for process 1 to
+    connect lands as it returns (Python handles a signal only then): now both stop,
+    before any chunk; until 2026-12-25 process 0 exited there and process 1 aborted."""
+    spec = tmp_path / "spec.toml"
+    spec.write_text(SMALL_SWEEP)
+    two = tmp_path / "two"
+    procs = _start_two(spec, two, between=_interrupt_as_it_waits)
+    errors = _finish(procs, 130)
+    for err in errors:
+        assert err.strip().splitlines()[-1] == "caterjax: interrupted; resume with --resume"
+        assert "Traceback" not in err and "Terminating process" not in err, err
+    assert not list(two.glob("parts/chunk_*.csv"))
+
+
+def test_an_error_in_one_process_stops_the_others_with_one_line(tmp_path):
+    """A process that fails (here its --memory-mb, checked after it has connected)
+    stops the others, each with one line naming it, status 2. Until 2026-12-25
+    process 0 waited for it: 2 min, its JAX backend's start waiting for the failed
+    one's devices, then a traceback, status 1."""
+    spec = tmp_path / "spec.toml"
+    spec.write_text(SMALL_SWEEP)
+    errors = _two_processes(spec, tmp_path / "two", second=("--memory-mb", "-1"), status=2)
+    assert (
+        errors[1].strip().splitlines()[-1].startswith("caterjax: error: --memory-mb = -1")
+    ), errors[1]
+    assert errors[0].strip().splitlines()[-1] == (
+        "caterjax: error: process 1 of 2 failed (its output says why)"
+    ), errors[0]
+    assert not any("Traceback" in err or "Terminating process" in err for err in errors)
 
 
 def test_processes_that_run_other_sweeps_are_refused_and_their_budgets_agree(tmp_path):

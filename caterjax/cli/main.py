@@ -35,7 +35,7 @@ import sys
 import threading
 from pathlib import Path
 
-from ..errors import InputError
+from ..errors import InputError, Terminated
 from ..version import version
 from . import check_grad, compare, fit, optimize, params, predict, simulate, sweep
 from .common import CREATED, Parser, remove_created
@@ -100,13 +100,6 @@ def _os_error(err: OSError) -> str:
     """An OSError in one line: what, on which file."""
     where = f"{err.filename}: " if err.filename else ""
     return f"{where}{err.strerror or err}".replace("\n", " ")
-
-
-class Terminated(KeyboardInterrupt):
-    """SIGTERM, raised in the main thread as Ctrl-C's KeyboardInterrupt is, so that a
-    command stopped by `kill` (or a batch system's time limit) cleans up as after
-    Ctrl-C: temporary files removed, an interrupted sweep's run recorded. Until
-    2026-12-25 SIGTERM ended the process at once, silently, with status 143."""
 
 
 def _terminate(signum, frame):

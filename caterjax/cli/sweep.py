@@ -133,22 +133,43 @@ def _progress(event) -> None:
 def run(args) -> int:
     import jax
 
+    from ..design.processes import stop_connected
+
+    cluster = distributed_args(args)
+    if cluster is None and not args.distributed:
+        return _sweep(args, distributed=False)
+    flag = "--coordinator" if cluster is not None else "--distributed"
+    # Once connected, an interrupt or an error stops every process (until 2026-12-25
+    # process 0's ended the others with an abort): in run_sweep, which stops them
+    # itself, or around it (`stop_connected`), e.g. a Ctrl-C while initialize waited
+    # for the others to connect, raised as it returns
+    try:  # multi-process: see caterjax/design/processes.py and sweeps/README.md
+        jax.distributed.initialize(**(cluster or {}))
+    except (RuntimeError, ValueError) as err:  # not connected: no process to stop
+        message = str(err).replace("\n", " ")
+        raise InputError(
+            f"{flag}: jax.distributed.initialize() failed: {message}"
+        ) from None
+    except KeyboardInterrupt as err:
+        stop_connected(err)
+        raise
+    try:
+        return _sweep(args, distributed=True)
+    except (KeyboardInterrupt, Exception) as err:
+        stop_connected(err)
+        raise
+
+
+def _sweep(args, distributed: bool) -> int:
+    """`run` once jax.distributed is initialized where the flags ask for it."""
+    import jax
+
     from ..design import metrics
     from ..design.spec import check_dtype, check_memory_mb, load_spec
     from ..design.spot_check import summary as spot_summary
     from ..design.sweep import check_resume, rate_text, run_sweep
     from ..design.table import no_best_reason
 
-    cluster = distributed_args(args)
-    if cluster is not None or args.distributed:
-        flag = "--coordinator" if cluster is not None else "--distributed"
-        try:  # multi-process: see caterjax/design/sweep.py and sweeps/README.md
-            jax.distributed.initialize(**(cluster or {}))
-        except (RuntimeError, ValueError) as err:
-            message = str(err).replace("\n", " ")
-            raise InputError(
-                f"{flag}: jax.distributed.initialize() failed: {message}"
-            ) from None
     memory_mb = args.memory_mb
     problem = None if memory_mb is None else check_memory_mb("--memory-mb", memory_mb)
     if problem:
@@ -184,7 +205,7 @@ def run(args) -> int:
     result = run_sweep(
         spec, out, resume=args.resume, memory_mb=memory_mb, progress=_progress
     )
-    if cluster is not None or args.distributed:
+    if distributed:
         # every process leaves the coordination service together, here, with the
         # backends still up, as JAX's documentation asks; left to JAX's exit hook
         # (after it has torn the backends down) process 0 once aborted in its gRPC

@@ -26,6 +26,7 @@ the command line adds DIR/sweep.png. How the folder is written, resumed and repl
 from __future__ import annotations
 
 import dataclasses
+import functools
 import hashlib
 import json
 import math
@@ -59,7 +60,13 @@ from .output_folder import (
     swap,
     write_merged,
 )
-from .processes import Processes, interrupted_record, process_text, total_record
+from .processes import (
+    Processes,
+    ProcessesStopping,
+    interrupted_record,
+    process_text,
+    total_record,
+)
 from .spec import SweepSpec, check_memory_mb
 from .spot_check import spot_check
 from .sweep_notes import SweepNotes, design_notes
@@ -217,12 +224,16 @@ class SweepInterrupted:
         )
 
 
+# the last gather of a run: a process there does no more work (`Processes.wait_stopped`)
+END = "merged"
+
+
 class Tally:
     """What this process's run has done so far, as sweep.json's run record (also of a
     run that is interrupted: `record(interrupted=True)`)."""
 
-    def __init__(self, devices, process: tuple[int, int], group: Processes | None = None):
-        self.group = group  # where `publish` posts the record (several processes)
+    def __init__(self, devices, process: tuple[int, int], group: Processes):
+        self.group = group  # the processes: `publish` posts to them, `check` asks them
         self.started = time.strftime("%Y-%m-%dT%H:%M:%S%z")
         self.t0 = time.perf_counter()
         self.devices, self.process = devices, process
@@ -250,8 +261,7 @@ class Tally:
     def publish(self) -> None:
         """Post the record so far to the other processes (`Processes.post`): what an
         interrupted process 0 counts of this one (`interrupted_record`)."""
-        if self.group is not None:
-            self.group.post("tally", self.record())
+        self.group.post("tally", self.record())
 
 
 def run_sweep(
@@ -300,62 +310,67 @@ def run_sweep(
     if out is None and jax.process_count() > 1:
         raise InputError("a multi-process sweep needs an output folder (out)")
     group = Processes()
-    _check_alike(group, spec, resume)
-    counts = group.gather("devices", len(devices))  # local devices of every process
-    # process 0's: a memory budget is no part of the fingerprint and may differ
-    chunk = group.gather("chunk", chunk_size(spec, math.lcm(*counts), memory_mb))[0]
-    stage, previous = (None, None)
-    if out is not None:
-        stage, previous = run_folder(out, fingerprint, resume, progress, _fixing(spec))
-    chunk, runs = previous or (chunk, [])
-    group.barrier("decided")  # every process has read DIR as it was
-    main = jax.process_index() == 0
-    if out is not None and main:
-        stage.mkdir(parents=True, exist_ok=True)
-        clear(out, stage, previous is None)
-    group.barrier("start")
-    chunks = plan(spec, chunk)
-    padded = math.ceil(chunk / len(devices)) * len(devices)
-    info = {
-        "spec_file": spec.source,
-        "spec": spec.document,
-        "fingerprint": fingerprint,
-        "caterjax_version": version(),
-        "jax_version": jax.__version__,
-        "numpy_version": np.__version__,
-        "python": sys.version.split()[0],
-        "platform": platform.platform(),
-        "dtype": spec.dtype,
-        "scheme": spec.scheme,
-        "method": spec.method,
-        "seed": spec.seed,
-        "n_points": spec.n_points,
-        "n_segments": list(spec.setup.n_segments),
-        "n_designs": spec.n_points * len(spec.setup.n_segments),
-        "chunk_size": chunk,
-        "chunks": len(chunks),
-        "processes": jax.process_count(),
-        "tol": spec.tol,
-        "options": comparable_options(spec.setup.options),
-        "max_refinements": MAX_REFINEMENTS,
-        "save_every": metrics.save_every(spec.setup.dt, spec.setup.metric_dt),
-        "columns": [
-            {"name": c, "unit": unit(spec, c)} for c in columns(spec) if c != "status"
-        ],
-        "complete": False,
-        "parquet": None,
-        "spot_check": None,
-        "notes": notes,
-        "status_notes": None,  # the complete table's (`_status_notes`)
-        "runs": runs,
-    }
-    if out is not None and main:
-        write_json(stage / "sweep.json", info)
-    if progress and main and notes:
-        progress(SweepNotes(notes, info["n_designs"], spec.setup.n_segments))
-    tally = Tally(devices, (jax.process_index(), jax.process_count()), group)
-    header = to_csv([columns(spec)])
+    on_interrupt = None  # how process 0 records an interrupt, once sweep.json is written
     try:
+        _check_alike(group, spec, resume)
+        counts = group.gather("devices", len(devices))  # local devices of every process
+        # process 0's: a memory budget is no part of the fingerprint and may differ
+        chunk = group.gather("chunk", chunk_size(spec, math.lcm(*counts), memory_mb))[0]
+        stage, previous = (None, None)
+        if out is not None:
+            stage, previous = run_folder(out, fingerprint, resume, progress, _fixing(spec))
+        chunk, runs = previous or (chunk, [])
+        group.barrier("decided")  # every process has read DIR as it was
+        main = jax.process_index() == 0
+        if out is not None and main:
+            stage.mkdir(parents=True, exist_ok=True)
+            clear(out, stage, previous is None)
+        group.barrier("start")
+        chunks = plan(spec, chunk)
+        padded = math.ceil(chunk / len(devices)) * len(devices)
+        info = {
+            "spec_file": spec.source,
+            "spec": spec.document,
+            "fingerprint": fingerprint,
+            "caterjax_version": version(),
+            "jax_version": jax.__version__,
+            "numpy_version": np.__version__,
+            "python": sys.version.split()[0],
+            "platform": platform.platform(),
+            "dtype": spec.dtype,
+            "scheme": spec.scheme,
+            "method": spec.method,
+            "seed": spec.seed,
+            "n_points": spec.n_points,
+            "n_segments": list(spec.setup.n_segments),
+            "n_designs": spec.n_points * len(spec.setup.n_segments),
+            "chunk_size": chunk,
+            "chunks": len(chunks),
+            "processes": jax.process_count(),
+            "tol": spec.tol,
+            "options": comparable_options(spec.setup.options),
+            "max_refinements": MAX_REFINEMENTS,
+            "save_every": metrics.save_every(spec.setup.dt, spec.setup.metric_dt),
+            "columns": [
+                {"name": c, "unit": unit(spec, c)} for c in columns(spec) if c != "status"
+            ],
+            "complete": False,
+            "parquet": None,
+            "spot_check": None,
+            "notes": notes,
+            "status_notes": None,  # the complete table's (`_status_notes`)
+            "runs": runs,
+        }
+        if out is not None and main:
+            write_json(stage / "sweep.json", info)
+        if progress and main and notes:
+            progress(SweepNotes(notes, info["n_designs"], spec.setup.n_segments))
+        tally = Tally(devices, (jax.process_index(), jax.process_count()), group)
+        if out is not None and main:  # from here an interrupt is recorded in sweep.json
+            on_interrupt = functools.partial(
+                _record_interrupted, info, runs, tally, group, stage, chunks, progress
+            )
+        header = to_csv([columns(spec)])
         texts = _run_chunks(spec, stage, chunks, padded, devices, progress, tally)
         # a barrier too: every part is written
         run = total_record(group.gather("run", tally.record()))
@@ -375,24 +390,24 @@ def run_sweep(
             if out is not None:
                 info["parquet"] = write_merged(stage, header, chunks, table)
                 write_json(stage / "sweep.json", info)
-    # Ctrl-C, SIGTERM as the command line raises it, or a progress callback whose
-    # reader went away (`caterjax sweep ... 2>&1 | head -1`: until 2026-12-25 that
-    # left sweep.json with no record of the run)
-    except (KeyboardInterrupt, BrokenPipeError):
-        if out is not None and main:
-            run = interrupted_record(tally.record(True), group.posted("tally"))
-            _record_interrupted(info, runs, run, stage, chunks, progress)
+            on_interrupt = None  # complete: an interrupt from here keeps sweep.json
+        if out is not None and main and stage != out:
+            swap(stage, out)
+        # a barrier too: process 0 gives its answer once DIR holds the merged result
+        parquet = group.gather(END, info["parquet"])[0]
+        if not main:  # read from the parts, now in DIR
+            table = read_table(header, out, chunks, texts)
+            best = best_design(spec, table)
+            info.update(complete=True, best=best, runs=[*runs, run], parquet=parquet)
+            info["status_notes"] = _status_notes(spec, table)
+        return SweepResult(table, info["best"], info)
+    # Ctrl-C, SIGTERM as the command line raises it, a progress callback whose reader
+    # went away (`caterjax sweep ... 2>&1 | head -1`: until 2026-12-25 that left
+    # sweep.json with no record of the run), a stop by another process (raised by
+    # `Processes.check`) or an error
+    except (KeyboardInterrupt, Exception) as err:
+        _stop_together(group, err, progress, on_interrupt)
         raise
-    if out is not None and main and stage != out:
-        swap(stage, out)
-    # a barrier too: process 0 gives its answer once DIR holds the merged result
-    parquet = group.gather("merged", info["parquet"])[0]
-    if not main:  # read from the parts, now in DIR
-        table = read_table(header, out, chunks, texts)
-        best = best_design(spec, table)
-        info.update(complete=True, best=best, runs=[*runs, run], parquet=parquet)
-        info["status_notes"] = _status_notes(spec, table)
-    return SweepResult(table, info["best"], info)
 
 
 def _status_notes(spec: SweepSpec, table: dict) -> list[dict]:
@@ -405,12 +420,16 @@ def _status_notes(spec: SweepSpec, table: dict) -> list[dict]:
     return metrics.status_counts(model, table["ok"], table["status"], extra)
 
 
-def _record_interrupted(info, runs, run: dict, stage, chunks, progress) -> None:
+def _record_interrupted(
+    info, runs, tally: Tally, group: Processes, stage, chunks, progress
+):
     """After an interrupt (process 0): sweep.json, still incomplete, records this run
-    so far (`run`, `interrupted`: true; in a multi-process run every process's counts
-    as of its last finished chunk, `interrupted_record`), so that DIR shows what was
-    done; the `SweepInterrupted` event says what is written. The parts are renamed into
-    place whole, so a part that exists is complete."""
+    so far (`interrupted`: true; in a multi-process run every process's counts as of
+    its last finished chunk, `interrupted_record`: once every process has stopped,
+    all it has written), so that DIR shows what was done; the `SweepInterrupted`
+    event says what is written. The parts are renamed into place whole, so a part
+    that exists is complete."""
+    run = interrupted_record(tally.record(True), group.posted("tally"))
     record = {**info, "complete": False, "best": None, "spot_check": None}
     write_json(stage / "sweep.json", {**record, "runs": [*runs, run]})
     if progress:  # last: after a broken pipe this line may raise one again
@@ -418,6 +437,25 @@ def _record_interrupted(info, runs, run: dict, stage, chunks, progress) -> None:
         designs = sum(c.stop - c.start for c in chunks)
         done = sum(c.stop - c.start for c in written)
         progress(SweepInterrupted(len(written), len(chunks), done, designs, str(stage)))
+
+
+def _stop_together(group: Processes, err: BaseException, progress, on_interrupt) -> None:
+    """After `err` in this process (an interrupt, an error, or a stop that another
+    process asked for, raised by `Processes.check`): every process stops, each after
+    (or, where interrupted, within) its current chunk. This one asks the others to
+    stop, waits until all have (each then leaves the service at once: `wait_stopped`;
+    a second Ctrl-C here ends the wait and the process, the others then abort as a
+    killed process 0 makes them), has process 0 record an interrupt
+    (`on_interrupt`, None: nothing to record) and leaves the service. In one process
+    only the record."""
+    group.stop(err)
+    if group.told is not None and progress:  # (not where it was interrupted itself)
+        where = (group.index, group.count)
+        progress(ProcessesStopping(group.told["process"], group.told["reason"], where))
+    group.wait_stopped(END)
+    if on_interrupt is not None and isinstance(err, (KeyboardInterrupt, BrokenPipeError)):
+        on_interrupt()
+    group.leave()
 
 
 # what _check_alike names a difference between the processes by
@@ -457,6 +495,7 @@ def _run_chunks(spec, out, chunks, padded, devices, progress, tally: Tally) -> l
     for k, c in enumerate(mine, 1):
         if c.index in done:
             continue
+        tally.group.check()  # another process stopped: this one too, before the chunk
         tc = time.perf_counter()
         first = c.n_segments not in programs
         model = spec.setup.model(c.n_segments)
@@ -464,6 +503,8 @@ def _run_chunks(spec, out, chunks, padded, devices, progress, tally: Tally) -> l
             programs[c.n_segments] = _program(spec, model, devices)
 
         def run(dt, rows, coarse, c=c, program=programs[c.n_segments]):
+            if dt < spec.setup.dt:  # a refinement: a stop lands within the chunk too
+                tally.group.check()
             level = round(math.log2(spec.setup.dt / dt))
             substeps = 2**level if level else None
             rows = c.start + rows
