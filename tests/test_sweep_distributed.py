@@ -1,6 +1,6 @@
 """A sweep over two processes on this machine (jax.distributed, --coordinator) writes
 the same results.csv as one process, byte for byte, and resumes per process; an
-interrupt (Ctrl-C) or an error in either process stops both cleanly; the
+interrupt (Ctrl-C, SIGTERM) or an error in either process stops both cleanly; the
 process flags are checked before any JAX work; results.parquet equals results.csv."""
 
 from __future__ import annotations
@@ -255,6 +255,28 @@ def test_an_interrupt_of_either_process_stops_both_and_a_resume_completes(
         for p in json.loads((two / "sweep.json").read_text())["runs"][-1]["processes"]
     ]
     assert sum(computed) == 16 - written
+
+
+def test_sigterm_to_process_0_stops_both(tmp_path, slow_one):
+    """Found 2026-12-25: SIGTERM (kill, a batch system's time limit) to a process of a
+    multi-process sweep did nothing, the sweep ran on to its end (status 0): JAX's
+    preemption service had put its own SIGTERM handler in place of the command
+    line's. Now it stops every process as in one process: status 143, one line."""
+    spec, _ = slow_one
+    two = tmp_path / "two"
+    procs = _start_two(spec, two)
+    try:
+        _wait_for_parts(two, 2, procs)
+        procs[0].send_signal(signal.SIGTERM)
+    finally:
+        errors = _finish(procs, 143)
+    expected = "caterjax: terminated (SIGTERM); resume with --resume"
+    for err in errors:
+        assert err.strip().splitlines()[-1] == expected, err
+        assert "Traceback" not in err and "Terminating process" not in err, err
+    stopping = "sweep: process 1 of 2: stopping, as process 0 was terminated (SIGTERM)"
+    assert stopping in errors[1]
+    assert len(list((two / "parts").glob("chunk_*.csv"))) < 16
 
 
 def _interrupt_as_it_waits(proc, port) -> None:

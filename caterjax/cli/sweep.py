@@ -139,6 +139,11 @@ def run(args) -> int:
     if cluster is None and not args.distributed:
         return _sweep(args, distributed=False)
     flag = "--coordinator" if cluster is not None else "--distributed"
+    # JAX's preemption service puts its own SIGTERM handler in place of ours
+    # (`main.Terminated`), one that only marks a sync point that a program polls:
+    # until 2026-12-25 SIGTERM (kill, a batch system's time limit) was ignored and
+    # the sweep ran on to its end. Without it SIGTERM stops every process.
+    jax.config.update("jax_enable_preemption_service", False)
     # Once connected, an interrupt or an error stops every process (until 2026-12-25
     # process 0's ended the others with an abort): in run_sweep, which stops them
     # itself, or around it (`stop_connected`), e.g. a Ctrl-C while initialize waited
