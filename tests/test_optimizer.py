@@ -263,3 +263,46 @@ def test_a_search_of_several_chunks_compiles_its_chunk_program_once(optimizer, c
     assert len(chunks) == 3, chunks
     names = re.findall(r"Finished XLA compilation of (\S+)", caplog.text)
     assert names.count("jit(run)") == 1, names
+
+
+def test_lbfgs_takes_the_steps_of_optax_own_loop_with_two_copies_of_the_loss():
+    """The chunk program evaluates the loss only inside the zoom line search (two call
+    sites: its interval search and its zoom), where until 2026-12-25 it held a third,
+    optax.value_and_grad_from_state's, which vmap ran at every iteration; a fresh
+    start's first value and gradient now come from the line search along a zero
+    direction. The steps are those of optax's documented loop over two chunks, to
+    rounding (the curved valley amplifies the last bits in which the compiled program's
+    arithmetic and the loop's differ: 1.2e-12 relative after 12 iterations with the
+    suite's XLA options); a start whose loss is not finite fails where it is."""
+    import optax
+
+    from caterjax.optim.engine import minimize_loss
+
+    traced = []
+
+    def loss(z, aux):  # Rosenbrock's, NaN past z[0] = 2
+        traced.append(1)
+        value = (1.0 - z[0]) ** 2 + 100.0 * (z[1] - z[0] ** 2) ** 2
+        return jnp.where(z[0] < 2.0, value, jnp.nan)
+
+    settings = Settings(optimizer="lbfgs", max_iter=12, gtol=0.0, ftol=0.0)
+    settings = dataclasses.replace(settings, progress=False)
+    starts = np.array([[-1.2, 1.0], [0.5, -0.5], [3.0, 0.0]])
+    results = minimize_loss(loss, starts, settings)
+    assert len(traced) == 2
+    assert results[2].status.startswith("failed") and results[2].iterations == 0
+    np.testing.assert_array_equal(results[2].z, starts[2])
+
+    opt = optax.lbfgs()
+    value_and_grad = optax.value_and_grad_from_state(lambda z: loss(z, None))
+    for r, z in zip(results[:2], jnp.asarray(starts[:2]), strict=True):
+        state = opt.init(z)
+        for _ in range(12):
+            value, grad = value_and_grad(z, state=state)
+            updates, state = opt.update(
+                grad, state, z, value=value, grad=grad, value_fn=lambda x: loss(x, None)
+            )
+            z = optax.apply_updates(z, updates)
+        assert r.status == "max_iter" and r.iterations == 12, r
+        np.testing.assert_allclose(r.z, z, rtol=1e-10)
+        assert r.loss == pytest.approx(float(loss(z, None)), rel=1e-9)

@@ -218,7 +218,14 @@ def chunk_runner(loss_with_aux, opt, settings: Settings, penalty=math.inf):
     to the point before (its loss and gradient norm kept from that evaluation, no
     extra one) and is marked `edge` the same way. Until 2026-12-25 such a start ended
     as failed on the penalty. An Adam start whose loss is not finite, or on the penalty
-    without stepping onto it from below, stops there (`minimize_loss` marks it failed).
+    without stepping onto it from below, stops there (`minimize_loss` marks it failed);
+    so does an L-BFGS start whose loss at its start is not finite (its loss then reads
+    inf, whatever the loss returned; until 2026-12-25 that value, nan or inf).
+
+    The L-BFGS program evaluates the loss only in the zoom line search (two copies of
+    it in the program: its interval search and its zoom, both run under vmap); a fresh
+    start's value and gradient come from an iteration of its own (`iterate`), not
+    counted in `steps`: the scan runs `settings.chunk` + 1 iterations.
 
     run(z (S, p), state, frozen (S,), aux (S, k), steps (S,)) returns z, state, the
     loss and |grad| at z, edge and taken (S,): the steps that moved each start this
@@ -234,12 +241,12 @@ def chunk_runner(loss_with_aux, opt, settings: Settings, penalty=math.inf):
         onto = ~still & (now[1] >= penalty) & (before[1] < penalty)
         return onto, tuple(jnp.where(onto, b, n) for b, n in zip(before, now, strict=True))
 
-    def iterate(carry, inputs):
+    def iterate(carry, _, aux, steps):
         # taken: the steps that moved each start this chunk (`run`); before: Adam's (z,
         # loss, |grad|, taken) where each start last evaluated below a step it took; ()
         # for L-BFGS, which never steps onto the penalty
-        z, state, frozen, edge, taken, before = carry
-        aux, active = inputs
+        z, state, frozen, edge, taken, ran, before = carry
+        active = ran < steps  # ran: the iterations each start ran, L-BFGS's fill not one
         still = frozen | ~active | edge
 
         def loss(x):
@@ -249,17 +256,36 @@ def chunk_runner(loss_with_aux, opt, settings: Settings, penalty=math.inf):
             value = loss_with_aux(jnp.where(still, jax.lax.stop_gradient(x), x), aux)
             return jnp.where(still, 0.0, value)
 
+        fill = jnp.asarray(False)
         if lbfgs:
-            value_and_grad = optax.value_and_grad_from_state(loss)
-            value, grad = value_and_grad(z, state=state)
+            # value and gradient at z: the line search's, at the point it accepted.
+            # None yet (a fresh state, value inf; or the loss at z is not finite): this
+            # iteration fills them in by the line search's own call of the loss, along
+            # a zero direction, whose first trial is z itself, accepted at once (from a
+            # value of inf any value is a decrease); it takes no step, and of the
+            # optimiser's state only the value and gradient change. The program holds
+            # one copy of the loss fewer than with optax.value_and_grad_from_state,
+            # whose lax.cond vmap turned into an evaluation at every iteration
+            # (docs/performance.md, 2026-12-25)
+            value = optax.tree_utils.tree_get(state, "value")
+            grad = optax.tree_utils.tree_get(state, "grad")
+            fill = ~still & ~jnp.isfinite(value)
             value = jnp.where(still, 0.0, value)  # as loss: the state may hold another
-            grad = jnp.where(still, 0.0, grad)
+            grad = jnp.where(still | fill, 0.0, grad)
             updates, new_state = opt.update(
                 grad, state, z, value=value, grad=grad, value_fn=loss
             )
             # a step from below the penalty onto it is not taken (docstring)
             landed = optax.tree_utils.tree_get(new_state, "value")
             edge = edge | (~still & (value < penalty) & (landed >= penalty))
+            filled = optax.tree_utils.tree_set(
+                state, value=landed, grad=optax.tree_utils.tree_get(new_state, "grad")
+            )
+            new_state = jax.tree.map(lambda a, b: jnp.where(fill, a, b), filled, new_state)
+            updates = jnp.where(fill, 0.0, updates)
+            # the loss at z is not finite: a failed start, which stops here, so that the
+            # line search of every later iteration need not run all its steps for it
+            frozen = frozen | (fill & ~jnp.isfinite(landed))
         else:
             value, grad = jax.value_and_grad(loss)(z)
             onto, now = back(still, (z, value, jnp.linalg.norm(grad), taken), before)
@@ -277,17 +303,19 @@ def chunk_runner(loss_with_aux, opt, settings: Settings, penalty=math.inf):
         taken = taken + (~stay & jnp.any(new_z != z))
         z = jnp.where(stay, z, new_z)
         state = jax.tree.map(lambda a, b: jnp.where(stay, a, b), state, new_state)
-        return (z, state, frozen, edge, taken, before), None
+        ran = ran + ~fill
+        return (z, state, frozen, edge, taken, ran, before), None
 
     def run(z, state, frozen, aux, steps):
-        auxs = jnp.broadcast_to(aux, (settings.chunk, *aux.shape))
-        active = jnp.arange(settings.chunk) < steps
         inf, nan = jnp.asarray(math.inf, z.dtype), jnp.asarray(math.nan, z.dtype)
         taken = jnp.asarray(0)
         before = () if lbfgs else (z, inf, nan, taken)
-        carry = (z, state, frozen, jnp.asarray(False), taken, before)
-        (z, state, frozen, edge, taken, before), _ = jax.lax.scan(
-            iterate, carry, (auxs, active)
+        carry = (z, state, frozen, jnp.asarray(False), taken, taken, before)
+        # L-BFGS: one iteration more, the fill of a start whose state holds no value
+        (z, state, frozen, edge, taken, _, before), _ = jax.lax.scan(
+            functools.partial(iterate, aux=aux, steps=steps),
+            carry,
+            length=settings.chunk + lbfgs,
         )
         if lbfgs:
             # the line search keeps value and gradient at the accepted point: reusing
