@@ -118,12 +118,12 @@ def _step(evaluate, s, max_iter, ftol, gtol):
         rt, Jt = (np.asarray(a, dtype=float) for a in evaluate(zt))
         ft = 0.5 * np.sum(rt * rt, axis=1)
         finite = np.isfinite(ft) & np.all(np.isfinite(rt), axis=1)
-        # J^T r and J^T J by BLAS: einsum's own loop took 1.1-1.3 s of them for 2e6
-        # residuals (a 1e6-sample trace of two columns, 6 rows) against 0.2 s
-        # (2026-12-25)
-        Jt_T = np.swapaxes(Jt, 1, 2)
-        gt = np.matmul(Jt_T, rt[:, :, None])[:, :, 0]
-        At = np.matmul(Jt_T, Jt)
+        # einsum, not BLAS's matmul: for 2e6 residuals (a 1e6-sample trace, 6 rows)
+        # matmul took 0.2 s against 0.6-1.3 s, but its other summation order moved a
+        # far start's path (abandoned after 89 iterations instead of 49) and the fit
+        # took longer (2026-12-25)
+        gt = np.einsum("smp,sm->sp", Jt, rt)
+        At = np.einsum("smp,smq->spq", Jt, Jt)
         # of the quadratic model
         predicted = -np.sum(g * dz, axis=1) - 0.5 * np.einsum("sp,spq,sq->s", dz, A, dz)
         actual = f - ft
