@@ -30,31 +30,43 @@ def pixel_grid(fig, dpi: float) -> tuple[int, int]:
     return max(1, int(np.ceil(width))), max(1, int(np.ceil(height)))
 
 
-def _cells(values, n: int, finite, over=None) -> np.ndarray:
-    """Cell index 0 .. n-1 of each value over the range `over` (lo, hi), by default the
-    finite values' own (0 where that range is a single value; -1 where the value is
-    not finite)."""
-    values = np.asarray(values, dtype=float)
-    cells = np.full(values.shape, -1, dtype=np.int64)
-    if not finite.any():
-        return cells
-    lo, hi = over if over is not None else (values[finite].min(), values[finite].max())
+def _cells(values, n: int, over=None) -> np.ndarray:
+    """Cell index 0 .. n-1 of each of the finite `values` over the range `over` (lo,
+    hi), by default their own (all 0 where that range is a single value)."""
+    lo, hi = over if over is not None else (values.min(), values.max())
     span = hi - lo
-    if span > 0 and np.isfinite(span):
-        scaled = np.floor((values[finite] - lo) / span * n)
-        cells[finite] = np.clip(scaled, 0, n - 1).astype(np.int64)
-    else:
-        cells[finite] = 0
-    return cells
+    if not (span > 0 and np.isfinite(span)):
+        return np.zeros(values.shape, dtype=np.int64)
+    # truncation is floor here (values >= lo); the few below lo (outside `over`) clip
+    cells = ((values - lo) / span * n).astype(np.int64)
+    return np.clip(cells, 0, n - 1, out=cells)
 
 
 def _group_ends(keys, values) -> tuple[np.ndarray, np.ndarray]:
-    """Indices of the smallest and the largest value within each key's group."""
+    """Indices of the smallest and the largest value within each key's group (the
+    first of equal ones). Keys in order (a trace's times: its columns) take one pass;
+    others are sorted (lexsort: ~10x slower for 1e6)."""
+    if keys.size and np.all(keys[1:] >= keys[:-1]):
+        start = np.flatnonzero(np.r_[True, keys[1:] != keys[:-1]])
+        group = np.repeat(np.arange(start.size), np.diff(np.r_[start, keys.size]))
+        ends = []
+        for extreme in (np.minimum, np.maximum):
+            hit = np.flatnonzero(values == extreme.reduceat(values, start)[group])
+            ends.append(hit[np.r_[True, group[hit][1:] != group[hit][:-1]]])
+        return ends[0], ends[1]
     order = np.lexsort((values, keys))
     sorted_keys = keys[order]
     first = np.flatnonzero(np.r_[True, sorted_keys[1:] != sorted_keys[:-1]])
     last = np.r_[first[1:], len(order)] - 1
     return order[first], order[last]
+
+
+def _first_in_cell(cells, n: int) -> np.ndarray:
+    """Index of the first sample in each of the n cells that any falls in (cells (N,)
+    of 0 .. n-1), in cell order; one pass (np.unique sorts)."""
+    first = np.full(n, cells.size, dtype=np.int64)
+    np.minimum.at(first, cells, np.arange(cells.size))
+    return first[first < cells.size]
 
 
 def line_samples(x, y, columns: int) -> np.ndarray:
@@ -67,7 +79,7 @@ def line_samples(x, y, columns: int) -> np.ndarray:
     at = np.flatnonzero(finite)
     if at.size == 0:
         return np.flatnonzero(~finite)
-    col = _cells(x[at], columns, np.ones(at.size, bool))
+    col = _cells(x[at], columns)
     low, high = _group_ends(col, y[at])
     # along the line a column's samples are one run between changes of column, and a
     # line leaving a column and coming back (x not increasing) has several runs
@@ -89,11 +101,11 @@ def point_samples(x, y, columns: int, rows: int, y_range=None) -> np.ndarray:
     at = np.flatnonzero(np.isfinite(x) & np.isfinite(y))
     if at.size == 0:
         return at
-    every = np.ones(at.size, bool)
-    col, row = _cells(x[at], columns, every), _cells(y[at], rows, every, y_range)
-    _, first = np.unique(col * rows + row, return_index=True)
-    ends = [int(np.argmin(x[at])), int(np.argmax(x[at]))]
-    kept = np.concatenate([first, ends, *_group_ends(col, y[at])])
+    x, y = (x, y) if at.size == x.size else (x[at], y[at])
+    col, row = _cells(x, columns), _cells(y, rows, y_range)
+    first = _first_in_cell(col * rows + row, columns * rows)
+    ends = [int(np.argmin(x)), int(np.argmax(x))]
+    kept = np.concatenate([first, ends, *_group_ends(col, y)])
     return at[np.unique(kept)]
 
 
@@ -110,9 +122,8 @@ def bar_runs(x, lo, hi, columns: int, rows: int):
     if at.size == 0:
         return np.empty(0), np.empty(0), np.empty(0)
     x, lo, hi = x[at], np.minimum(lo[at], hi[at]), np.maximum(lo[at], hi[at])
-    every = np.ones(at.size, bool)
-    col = _cells(x, columns, every)
-    ends = np.split(_cells(np.r_[lo, hi], rows, np.ones(2 * at.size, bool)), 2)
+    col = _cells(x, columns)
+    ends = np.split(_cells(np.r_[lo, hi], rows), 2)
     # rows each column's bars cover: +1 where a bar starts, -1 after it ends
     cover = np.zeros((columns, rows + 1), dtype=np.int64)
     np.add.at(cover, (col, ends[0]), 1)
