@@ -305,6 +305,31 @@ def _plain_rows(lines: list[str], names: list[str]) -> np.ndarray | None:
     return data
 
 
+def _cell_rows(path: str, lines: list[str], first_line: int, names: list[str]):
+    """The data rows (N, columns) of `lines` (after the header; the first is line
+    `first_line` of the file) read cell by cell, raising `InputError` at the first
+    problem, and `where(i)`: "row i (line L)" of data row i, for later messages
+    (blank lines are skipped, so rows and lines part)."""
+    rows: list[list[float]] = []
+    where: list[str] = []
+    for line, cells in enumerate(csv.reader(lines), start=first_line):
+        if not any(c.strip() for c in cells):
+            continue  # a blank line, or a spreadsheet's empty row (",,"): no sample
+        at = f"row {len(rows) + 1} (line {line})"
+        if cells[0].lstrip().startswith("#"):
+            raise InputError(
+                f"{path}: {at} is a comment; '#' lines are allowed only before the header"
+            )
+        if len(cells) != len(names):
+            raise InputError(
+                f"{path}: {at} has {len(cells)} cells; the header has {len(names)}"
+                f" columns ({', '.join(names)})"
+            )
+        rows.append([_number(path, c, at, n) for c, n in zip(cells, names, strict=True)])
+        where.append(at)
+    return np.array(rows, dtype=float).reshape(len(rows), len(names)), where.__getitem__
+
+
 def _not_utf8(raw: bytes, err: UnicodeDecodeError) -> str:
     """What is wrong with a file that is no UTF-8, and where: Excel's "Unicode Text"
     is UTF-16 (with a byte-order mark), a Windows export often Latin-1/cp1252."""
@@ -396,28 +421,7 @@ def load_trace(path, columns=None) -> MeasuredTrace:
             )
     data = _plain_rows(lines[k + 1 :], names)
     if data is None:  # cell by cell, naming the first problem
-        rows: list[list[float]] = []
-        where_list: list[str] = []  # "row i (line L)" of each data row, for messages
-        for line, cells in enumerate(csv.reader(lines[k + 1 :]), start=k + 2):
-            if not any(c.strip() for c in cells):
-                continue  # a blank line, or a spreadsheet's empty row (",,"): no sample
-            at = f"row {len(rows) + 1} (line {line})"
-            if cells[0].lstrip().startswith("#"):
-                raise InputError(
-                    f"{path}: {at} is a comment; '#' lines are allowed only before the"
-                    " header"
-                )
-            if len(cells) != len(names):
-                raise InputError(
-                    f"{path}: {at} has {len(cells)} cells; the header has {len(names)}"
-                    f" columns ({', '.join(names)})"
-                )
-            rows.append(
-                [_number(path, c, at, n) for c, n in zip(cells, names, strict=True)]
-            )
-            where_list.append(at)
-        data = np.array(rows, dtype=float).reshape(len(rows), len(names))
-        where = where_list.__getitem__
+        data, where = _cell_rows(path, lines[k + 1 :], k + 2, names)
     else:  # one row per line after the header: no blank lines among them
 
         def where(i: int) -> str:
