@@ -398,6 +398,8 @@ def test_predict_bad_input_exits_2(fitted, tmp_path, capsys, content, extra, wor
         # until 2026-12-25 taken as 1, silently
         ({"stderr_scale": "2"}, ["field 'stderr_scale' = '2' is not allowed"]),
         ({"stderr_scale": -1.0}, ["field 'stderr_scale' = -1.0 is not allowed"]),
+        # until 2026-12-25 "no" passed as not false: no warning that it did not converge
+        ({"converged": "no"}, ["field 'converged' = 'no' is not allowed", "true or false"]),
     ],
 )
 def test_predict_refuses_a_hand_edited_result(fitted, tmp_path, capsys, edit, words):

@@ -76,6 +76,12 @@ def _read_result(text: str) -> tuple[dict, Path]:
                 f"{text}: field {key!r} = {doc.get(key)!r} is not allowed: a fit's"
                 f" result.json has {key} ({kind.__name__})"
             )
+    # a hand-edited "no" or 0 would have passed as not False: no warning, silently
+    if "converged" in doc and not isinstance(doc["converged"], bool):
+        raise InputError(
+            f"{text}: field 'converged' = {doc['converged']!r} is not allowed: true or"
+            " false (as `caterjax fit` wrote it)"
+        )
     return doc, path
 
 
