@@ -188,6 +188,13 @@ def test_diagnostics_flag_chains_that_disagree():
         ("", "prior = { normal = [1.9] }", "prior"),
         ("", "prior = { cauchy = [1.9, 0.1] }", "prior"),
         ("", "prior = { lognormal = [-1.0, 0.1] }", "median"),
+        # until 2026-12-25 run: the posterior was the prior's far tail, on a bound
+        (
+            "",
+            "prior = { normal = [50.0, 0.1] }",
+            "of its mass within M_max's bounds [1.6, 5]",
+        ),
+        ("", "prior = { lognormal = [0.01, 0.1] }", "0 of its mass within"),
     ],
 )
 def test_a_bad_posterior_or_prior_field_is_one_line(tmp_path, capsys, fit, prior, words):
@@ -277,3 +284,31 @@ def test_the_interval_check_says_when_the_chains_did_not_move():
     )
     assert notes["b"].endswith("DISAGREE (an end differs by 150 times the posterior width)")
     assert notes["c"].endswith("DISAGREE (an end differs by 67% of the posterior width)")
+
+
+@pytest.mark.parametrize(
+    "kind, a, b, lower, upper",
+    [
+        ("normal", 1.9, 0.1, 1.6, 5.0),
+        ("normal", 0.0, 1.0, 0.0, math.inf),  # a half-normal
+        ("normal", 6.0, 0.1, 1.6, 5.0),  # far beyond the upper bound (7.6e-24)
+        ("normal", -30.0, 2.0, 1.6, 5.0),  # far below the lower bound
+        ("lognormal", 2.0, 0.5, 0.0, 3.0),
+        ("lognormal", 1e3, 0.2, 1.0, 10.0),
+    ],
+)
+def test_prior_mass_is_scipys(kind, a, b, lower, upper):
+    """The share of a prior within its bounds, against scipy's distributions (far
+    tails included: relative 1e-9, where 1 - cdf would round to 0)."""
+    from scipy import stats
+
+    from caterjax.inference.priors import prior_mass
+
+    dist = stats.norm(a, b) if kind == "normal" else stats.lognorm(b, scale=a)
+    expected = (
+        (dist.sf(lower) - dist.sf(upper))
+        if dist.cdf(lower) > 0.5
+        else (dist.cdf(upper) - dist.cdf(lower))
+    )
+    assert expected > 0
+    assert prior_mass(kind, a, b, lower, upper) == pytest.approx(expected, rel=1e-9)

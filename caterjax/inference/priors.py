@@ -56,6 +56,30 @@ def log_prior(free, transform: Transform):
     return fn
 
 
+# below this share of its mass within the bounds a prior is refused: the posterior
+# would be the truncated tail, piled on a bound (a unit slip: a mean in mm for a
+# parameter in m); a normal centred 4.75 sd beyond a bound has 1e-6
+LEAST_MASS = 1e-6
+
+
+def prior_mass(kind: str, a: float, b: float, lower: float, upper: float) -> float:
+    """The share of a prior's mass within [lower, upper] (bounds may be infinite):
+    "normal" of mean a and sd b, or "lognormal" of median a > 0 and sd of ln b (then
+    lower >= 0). Upper tails by erfc, so that a far one is not rounded to 0 - 0."""
+
+    def below(x: float) -> float:  # P(X < x) of the standard normal
+        return 0.5 * math.erfc(-x / math.sqrt(2))
+
+    if kind == "lognormal":
+        a = math.log(a)
+        lower = math.log(lower) if lower > 0 else -math.inf
+        upper = math.log(upper) if upper > 0 else -math.inf
+    lo, hi = (lower - a) / b, (upper - a) / b
+    if lo > 0:  # both in the upper tail: difference of the small tails
+        return below(-lo) - below(-hi)
+    return below(hi) - below(lo)
+
+
 def prior_text(f) -> str:
     if f.prior is None:
         lo, hi = f.lower, f.upper

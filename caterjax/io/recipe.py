@@ -211,7 +211,7 @@ def _posterior(recipe, f: TableReader):
 
 def _prior(r: TableReader, name: str, lower: float, upper: float):
     """[free.NAME] prior = { normal = [mu, sd] } or { lognormal = [median, sd_log] }."""
-    from ..inference.priors import PRIOR_KINDS
+    from ..inference.priors import LEAST_MASS, PRIOR_KINDS, prior_mass
 
     table = r.get("prior", dict, None)
     if table is None:
@@ -236,6 +236,13 @@ def _prior(r: TableReader, name: str, lower: float, upper: float):
         r.fail(
             f"{field}: a lognormal prior needs {name} > 0; allowed: {r.path('lower')} >= 0"
             f" (it is {lower:g})"
+        )
+    mass = prior_mass(kind, float(pair[0]), float(pair[1]), lower, upper)
+    if mass < LEAST_MASS:
+        r.fail(
+            f"{field}.{kind} = {pair!r} is not allowed: it puts {mass:.2g} of its mass"
+            f" within {name}'s bounds [{lower:g}, {upper:g}] (a unit slip?); allowed: a"
+            f" prior with at least {LEAST_MASS:g} of its mass within the bounds"
         )
     return (kind, float(pair[0]), float(pair[1]))
 
