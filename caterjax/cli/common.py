@@ -15,6 +15,7 @@ import numpy as np
 
 from ..errors import InputError, require_finite
 from ..models import registry
+from .signals import raise_pending
 
 
 def preload(module: str) -> None:
@@ -162,7 +163,9 @@ def remove_created() -> None:
 
 
 def report_progress(event) -> None:
-    """Progress callback of the library's long runs: one line on stderr."""
+    """Progress callback of the library's long runs: one line on stderr; an interrupt
+    Python dropped stops the command here (`signals.raise_pending`)."""
+    raise_pending()
     print(event, file=sys.stderr)
 
 

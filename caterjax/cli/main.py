@@ -28,17 +28,16 @@ source paper).
 
 from __future__ import annotations
 
-import contextlib
 import os
 import signal
 import sys
-import threading
 from pathlib import Path
 
 from ..errors import InputError, Terminated
 from ..version import version
 from . import check_grad, compare, fit, optimize, params, predict, simulate, sweep
 from .common import CREATED, Parser, remove_created
+from .signals import signals_raise
 
 COMMANDS = (simulate, params, fit, compare, predict, sweep, optimize, check_grad)
 
@@ -102,24 +101,6 @@ def _os_error(err: OSError) -> str:
     return f"{where}{err.strerror or err}".replace("\n", " ")
 
 
-def _terminate(signum, frame):
-    raise Terminated
-
-
-@contextlib.contextmanager
-def _sigterm_raises():
-    """SIGTERM raises `Terminated` while the command runs (main thread only: elsewhere
-    Python cannot set a handler); the previous handler is restored after."""
-    if threading.current_thread() is not threading.main_thread():
-        yield
-        return
-    previous = signal.signal(signal.SIGTERM, _terminate)
-    try:
-        yield
-    finally:
-        signal.signal(signal.SIGTERM, previous)
-
-
 def main(argv=None) -> int:
     CREATED.clear()
     command = None
@@ -127,7 +108,7 @@ def main(argv=None) -> int:
         args = build_parser().parse_args(argv)
         command = args.command
         configure_jax()
-        with _sigterm_raises():
+        with signals_raise():
             status = args.func(args)
     except InputError as err:
         message = f"caterjax: error: {err}"
