@@ -23,50 +23,84 @@ Bad input raises InputError (a ValueError) naming the argument, the value and wh
 is allowed.
 """
 
-from . import models  # the subpackage; its registry look-ups: models.get, models.names
-from .design.optimize import optimize
-from .design.optimize_spec import load_optimize_spec
-from .design.spec import load_spec, parse_spec
-from .design.sweep import run_sweep
-from .errors import InputError
-from .inference.identify import FitResult, identify
-from .inference.measurements import EventTime, Experiment, PointValue, TraceMeasurement
-from .inference.problem import Problem
-from .io.recipe import load_recipe
-from .io.traces import MeasuredTrace, load_trace
-from .models import (
-    CrawlModel,
-    CrawlParams,
-    Gait,
-    LiftModel,
-    LiftParams,
-    MetricInfo,
-    Model,
-    Panel,
-    PlanarModel,
-    PlanarParams,
-    Programme,
-    State,
-    Trajectory,
-    lift_params,
-    register,
-    wave_gait,
-)
-from .models.registry import preset
-from .models.trajectory import displacement, mean_speed, peak_angle, time_to_angle
-from .optim.bounds import FreeParameter
-from .optim.engine import Settings
-from .solvers import (
-    ARS222,
-    ExactFlow,
-    IMEXEuler,
-    simulate,
-    simulate_batch,
-    simulate_batch_to_tol,
-)
+from __future__ import annotations
+
+import importlib
+
 from .version import version
 
 __version__ = version()
+
+# each public name and the module it is defined in, relative to the package ("" for a
+# subpackage of its own name). Imported when first used (PEP 562), not by `import
+# caterjax`: the command line's entry point imports the package before it can stop
+# at a Ctrl-C in one line, and jax's import is most of the 1-3 s a command starts in
+_WHERE = {
+    "models": "",
+    "optimize": "design.optimize",
+    "load_optimize_spec": "design.optimize_spec",
+    "load_spec": "design.spec",
+    "parse_spec": "design.spec",
+    "run_sweep": "design.sweep",
+    "InputError": "errors",
+    "FitResult": "inference.identify",
+    "identify": "inference.identify",
+    "EventTime": "inference.measurements",
+    "Experiment": "inference.measurements",
+    "PointValue": "inference.measurements",
+    "TraceMeasurement": "inference.measurements",
+    "Problem": "inference.problem",
+    "load_recipe": "io.recipe",
+    "MeasuredTrace": "io.traces",
+    "load_trace": "io.traces",
+    "CrawlModel": "models",
+    "CrawlParams": "models",
+    "Gait": "models",
+    "LiftModel": "models",
+    "LiftParams": "models",
+    "MetricInfo": "models",
+    "Model": "models",
+    "Panel": "models",
+    "PlanarModel": "models",
+    "PlanarParams": "models",
+    "Programme": "models",
+    "State": "models",
+    "Trajectory": "models",
+    "lift_params": "models",
+    "register": "models",
+    "wave_gait": "models",
+    "preset": "models.registry",
+    "displacement": "models.trajectory",
+    "mean_speed": "models.trajectory",
+    "peak_angle": "models.trajectory",
+    "time_to_angle": "models.trajectory",
+    "FreeParameter": "optim.bounds",
+    "Settings": "optim.engine",
+    "ARS222": "solvers",
+    "ExactFlow": "solvers",
+    "IMEXEuler": "solvers",
+    "simulate": "solvers",
+    "simulate_batch": "solvers",
+    "simulate_batch_to_tol": "solvers",
+}
+
+
+def __getattr__(name: str):
+    if name not in _WHERE:
+        raise AttributeError(f"module 'caterjax' has no attribute {name!r}")
+    where = _WHERE[name]
+    value = (
+        importlib.import_module(f".{name}", __name__)
+        if where == ""
+        else getattr(importlib.import_module(f".{where}", __name__), name)
+    )
+    globals()[name] = value  # looked up once
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted({*globals(), *__all__})
+
 
 __all__ = [
     "ARS222",

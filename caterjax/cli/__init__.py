@@ -1,3 +1,3 @@
-from .main import cli, main
+from .entry import cli
 
-__all__ = ["cli", "main"]
+__all__ = ["cli"]

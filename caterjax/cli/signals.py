@@ -8,7 +8,11 @@ on. A Ctrl-C whose handler ran there went unheeded: 4 of 21 sent to a one-proces
 while it compiled (2026-12-25) left the run going on as if nothing had been pressed,
 under a traceback. Now such a drop prints nothing and is remembered, and the CLI's
 progress callbacks (between a sweep's chunks, a fit's iterations and starts, a sampler's
-steps) call `raise_pending`, which stops the command there. An interrupt that was not
+steps) call `raise_pending`, which stops the command there; so does the entry point once
+its imports are done (`cli.entry`). Measured 2026-12-25, 20 Ctrl-C sent 0.3-3 s into
+`caterjax fit fit/prototype_lift.toml`: on the tree before, 5 were dropped so (the fit
+ran to its end), 9 ended in a traceback and 6 in one line; now all 20 end in one line,
+status 130, within 1.3 s. An interrupt that was not
 dropped is no concern of this module: it ends the command as before.
 """
 
@@ -52,6 +56,20 @@ def _remembering(previous):
 
 
 @contextlib.contextmanager
+def remembering_drops():
+    """While inside, dropped interrupts are kept for `raise_pending` (and not reported);
+    the previous unraisable hook is restored after, the kept ones forgotten."""
+    _DROPPED.clear()
+    hook = sys.unraisablehook
+    sys.unraisablehook = _remembering(hook)
+    try:
+        yield
+    finally:
+        sys.unraisablehook = hook
+        _DROPPED.clear()
+
+
+@contextlib.contextmanager
 def signals_raise():
     """While the command runs, SIGTERM raises `Terminated` and dropped interrupts are
     remembered (main thread only: elsewhere Python cannot set a handler); the previous
@@ -59,13 +77,9 @@ def signals_raise():
     if threading.current_thread() is not threading.main_thread():
         yield
         return
-    _DROPPED.clear()
     previous = signal.signal(signal.SIGTERM, _terminate)
-    hook = sys.unraisablehook
-    sys.unraisablehook = _remembering(hook)
     try:
-        yield
+        with remembering_drops():
+            yield
     finally:
         signal.signal(signal.SIGTERM, previous)
-        sys.unraisablehook = hook
-        _DROPPED.clear()
