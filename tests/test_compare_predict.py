@@ -439,9 +439,9 @@ def test_predict_draws_with_a_covariance_too_large_to_scale(fitted, tmp_path):
 def test_predict_title_stays_inside_the_figure(fitted, tmp_path, monkeypatch):
     """Found 2026-12-25: the title is one line that names every --set value, and four
     of them ran it past both edges of prediction.png; it is wrapped."""
-    import caterjax.report.figures as figures
+    import caterjax.report.fit_figures as fit_figures
 
-    inside, save = [], figures.save
+    inside, save = [], fit_figures.save
 
     def check(fig, path, rect=None):
         fig.tight_layout(rect=rect)
@@ -450,7 +450,7 @@ def test_predict_title_stays_inside_the_figure(fitted, tmp_path, monkeypatch):
         inside.append(box.x0 >= 0 and box.x1 <= fig.bbox.x1)
         save(fig, path, rect)
 
-    monkeypatch.setattr(figures, "save", check)
+    monkeypatch.setattr(fit_figures, "save", check)
     sets = ["b_r=0.04", "k_f=900", "c_f=25", "w=0.03", "phi_s=0.002"]
     argv = ["predict", str(fitted), "--samples", "2", "--t-end", "0.2"]
     for value in sets:

@@ -26,7 +26,6 @@ import json
 import math
 import re
 import sys
-import textwrap
 from pathlib import Path
 
 import numpy as np
@@ -284,7 +283,7 @@ def run(args) -> int:
     from ..io.files import staged, write_table
     from ..io.recipe import load_recipe
     from ..models.protocol import column_unit
-    from ..report.figures import plt, save
+    from ..report.fit_figures import plot_prediction
     from ..solvers.integrate import simulate_batch
     from ..solvers.run_limits import check_run, sample_bytes
 
@@ -403,21 +402,9 @@ def run(args) -> int:
             table[f"{col}_p2.5 [{unit}]"] = lo
             table[f"{col}_p97.5 [{unit}]"] = hi
             panels.append((col, unit, lo, mid, hi))
-    t = table["t [s]"]
-    fig, axes = plt.subplots(len(panels), 1, figsize=(8, 2.6 * len(panels)), squeeze=False)
-    for ax, (col, unit, lo, mid, hi) in zip(axes[:, 0], panels, strict=True):
-        ax.fill_between(t, lo, hi, color="C0", alpha=0.3, lw=0, label="95 % band")
-        ax.plot(t, mid, "C0", label="median")
-        ax.set_ylabel(f"{col} [{unit}]")
-        ax.grid(alpha=0.3)
-    # wrapped: a few --set values ran the one line past both edges of the figure
-    # (until 2026-12-25); 80 characters of the title's 12 pt fit its 8 in
     title = f"prediction: {name}{where}, {len(draws)} {source}"
-    axes[0, 0].set_title(textwrap.fill(title, 80))
-    axes[0, 0].legend(loc="best", fontsize=8)
-    axes[-1, 0].set_xlabel("t [s]")
     with staged(out) as stage:
         write_table(stage / "prediction.csv", table)
-        save(fig, stage / "prediction.png")
+        plot_prediction(table["t [s]"], panels, title, stage / "prediction.png")
     print(f"wrote {out}/prediction.csv, prediction.png")
     return 0
