@@ -459,6 +459,34 @@ def test_predict_title_stays_inside_the_figure(fitted, tmp_path, monkeypatch):
     assert inside == [True]
 
 
+def test_predict_labels_its_axes_as_the_fit_figure_does(fitted, tmp_path, monkeypatch):
+    """Found 2026-12-25: prediction.png labelled its axes `phi [rad]`, `t [s]`, where
+    every other figure writes `angle φ (deg)`, `time t (s)` (fit_figures' labels:
+    units in round brackets, angles in degrees). It now uses the same labels, and the
+    curves are drawn in the unit the label names (prediction.csv stays in rad)."""
+    import caterjax.report.fit_figures as fit_figures
+
+    seen, save = [], fit_figures.save
+
+    def check(fig, path, rect=None):
+        for ax in fig.axes:
+            (median,) = ax.lines
+            seen.append((ax.get_ylabel(), ax.get_xlabel(), median.get_ydata()))
+        save(fig, path, rect)
+
+    monkeypatch.setattr(fit_figures, "save", check)
+    out = tmp_path / "p"
+    argv = ["predict", str(fitted), "--samples", "4", "--t-end", "0.5", "--out", str(out)]
+    assert main(argv) == 0
+    assert [(y, x) for y, x, _ in seen] == [
+        ("angle φ (deg)", ""),
+        ("angular rate ω (deg/s)", "time t (s)"),
+    ]
+    _, col = _band(out)
+    np.testing.assert_allclose(seen[0][2], np.degrees(col["phi_median [rad]"]))
+    np.testing.assert_allclose(seen[1][2], np.degrees(col["omega_median [rad/s]"]))
+
+
 def test_predict_refuses_a_recipe_changed_since_the_fit(fitted, tmp_path, capsys):
     """Found 2026-12-24: predict re-reads the recipe, so one edited after the fit (here
     its t_end) ran silently under the fitted values; result.json records the recipe's

@@ -8,7 +8,8 @@ covariance; not the recipe's trace files: the data are not needed), simulates on
 experiment of the recipe (the first, or --experiment) with changes (--set, --t-end)
 for N parameter draws, and writes DIR/prediction.csv (`t [s]`,
 then per trajectory column `<name>_median`, `<name>_p2.5`, `<name>_p97.5`, in the
-column's unit) and DIR/prediction.png (median, shaded 95 % band).
+column's unit) and DIR/prediction.png (median, shaded 95 % band; axes labelled as
+fit.png's, angles in degrees).
 
 The draws: from result.json's "posterior" section where it has draws (`{"names":
 [...], "draws": [[...], ...]}` or `{"draws": {name: [...]}}`, physical values); else
@@ -401,7 +402,7 @@ def run(args) -> int:
             table[f"{col}_median [{unit}]"] = mid
             table[f"{col}_p2.5 [{unit}]"] = lo
             table[f"{col}_p97.5 [{unit}]"] = hi
-            panels.append((col, unit, lo, mid, hi))
+            panels.append((col, lo, mid, hi))
     title = f"prediction: {name}{where}, {len(draws)} {source}"
     with staged(out) as stage:
         write_table(stage / "prediction.csv", table)

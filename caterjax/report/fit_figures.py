@@ -302,18 +302,22 @@ def plot_corner(problem, result, post, path, truth=None) -> None:
 
 
 def plot_prediction(t, panels, title, path) -> None:
-    """A prediction's figure: per panel (column, unit, lo, median, hi), the median and
-    the shaded band between lo and hi (arrays over the times t, s, in the column's
-    unit), one panel under the other; `title` above them."""
+    """A prediction's figure: per panel (column, lo, median, hi), the median and the
+    shaded band between lo and hi (arrays over the times t, s, in the column's SI
+    unit), one panel under the other; `title` above them. Axes labelled as fit.png's
+    (`_axis`: units in round brackets, angles in degrees)."""
     fig, axes = plt.subplots(len(panels), 1, figsize=(8, 2.6 * len(panels)), squeeze=False)
-    for ax, (col, unit, lo, mid, hi) in zip(axes[:, 0], panels, strict=True):
-        ax.fill_between(t, lo, hi, color="C0", alpha=0.3, lw=0, label="95 % band")
-        ax.plot(t, mid, "C0", label="median")
-        ax.set_ylabel(f"{col} [{unit}]")
+    for ax, (col, lo, mid, hi) in zip(axes[:, 0], panels, strict=True):
+        label, factor = _axis(col)
+        ax.fill_between(
+            t, factor * lo, factor * hi, color="C0", alpha=0.3, lw=0, label="95 % band"
+        )
+        ax.plot(t, factor * mid, "C0", label="median")
+        ax.set_ylabel(label)
         ax.grid(alpha=0.3)
     # wrapped: a few --set values ran the one line past both edges of the figure
     # (until 2026-12-25); 80 characters of the title's 12 pt fit its 8 in
     axes[0, 0].set_title(textwrap.fill(title, 80))
     axes[0, 0].legend(loc="best", fontsize=8)
-    axes[-1, 0].set_xlabel("t [s]")
+    axes[-1, 0].set_xlabel("time t (s)")
     save(fig, path)
