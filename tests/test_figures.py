@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import numpy as np
+
 import caterjax as cj
 import caterjax.report.figures as figures
 from caterjax.io.programme import load_programme
@@ -46,6 +48,32 @@ def test_a_legend_does_not_cover_the_t90_marker(tmp_path, monkeypatch):
     monkeypatch.setattr(figures, "save", check)
     figures.plot_run(model, params, traj, tmp_path / "planar.png")
     assert covered == [False]
+
+
+def test_the_t90_label_names_the_angle_its_marker_is_at(tmp_path, monkeypatch):
+    """Found 2026-12-25: the rear segment tips clockwise (docs/planar.md section 3:
+    theta is counter-clockwise), so it passes theta = -90° and its marker sat at -90°,
+    while the legend said "segment 2: 90° at ..."; the label now names the signed
+    angle, that of the marker and of the curve there."""
+    (tmp_path / "slam.toml").write_text(SLAM)
+    options = {"programme": load_programme(tmp_path / "slam.toml")}
+    model, params = registry.build("planar", options=options, values={"k_L_hot": 600.0})
+    traj = cj.simulate(model, params, 1.3, 1e-3)
+    seen, save = [], figures.save
+
+    def check(fig, path, rect=None):
+        ax = fig.axes[3]  # D. the angles
+        curve = next(ln for ln in ax.lines if ln.get_label() == "segment 2")
+        for mark in (ln for ln in ax.lines if ln.get_marker() == "o"):
+            (x, y), label = mark.get_xydata()[0], mark.get_label()
+            seen.append((label, x, y, np.interp(x, *curve.get_data())))
+        save(fig, path, rect)
+
+    monkeypatch.setattr(figures, "save", check)
+    figures.plot_run(model, params, traj, tmp_path / "planar.png")
+    ((label, x, y, on_curve),) = seen
+    assert y == -90.0 and abs(on_curve - y) < 1.0  # the marker: on the curve
+    assert label == f"segment 2: θ = -90° at {x:.3f} s", label
 
 
 def _plot(tmp_path, monkeypatch, programme: str, t_end: float, look) -> None:

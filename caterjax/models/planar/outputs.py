@@ -408,7 +408,13 @@ class PlanarOutputs:
                 sign = (
                     -1.0 if th[np.searchsorted(np.asarray(traj.t), t90) - 1, i] < 0 else 1
                 )
-                points.append((t90, 90.0 * sign, f"segment {i + 1}: 90° at {t90:.3f} s"))
+                # the label names the angle the marker sits at: theta is counter-
+                # clockwise, so a rear segment rolling forwards passes -90° ("90°"
+                # beside a marker at -90° until 2026-12-25)
+                angle = 90.0 * sign
+                points.append(
+                    (t90, angle, f"segment {i + 1}: θ = {angle:g}° at {t90:.3f} s")
+                )
         panels.append(
             Panel(
                 "D. Angle of each segment (counter-clockwise)"
