@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import itertools
+
 import numpy as np
 
 import caterjax as cj
@@ -141,3 +143,47 @@ def test_eleven_phases_are_shaded_apart(tmp_path, monkeypatch):
     assert len(set(spans)) == 12, spans
     styles = figures.span_styles([(0, 1, f"p{k}") for k in range(60)]).values()
     assert len({(s["facecolor"], s["hatch"]) for s in styles}) == 60
+
+
+def test_the_crawl_legends_stand_beside_the_panels(tmp_path, monkeypatch):
+    """Found 2026-12-25: crawl.png's legends were inside their panels ("best") and
+    covered the peaks of the velocity and acceleration curves; they now stand beside
+    the panels, inside the figure and apart from each other, and the figure is wider
+    by them, so the panels keep their width."""
+    model, params = registry.build("crawl")
+    traj = cj.simulate(model, params, 6.0)
+    seen, save = [], figures.save
+
+    def check(fig, path, rect=None):
+        fig.tight_layout(rect=rect)
+        fig.canvas.draw()
+        renderer = fig.canvas.get_renderer()
+        boxes = []
+        for ax in fig.axes:
+            panel = ax.get_window_extent(renderer)
+            seen.append(("width", panel.width / fig.dpi))
+            if ax.get_legend() is None:
+                continue
+            box = ax.get_legend().get_window_extent(renderer)
+            seen.append(("beside", box.x0 > panel.x1))
+            seen.append(("inside", fig.bbox.x0 <= box.x0 and box.x1 <= fig.bbox.x1))
+            covered = sum(
+                int(box.contains(*p))
+                for line in ax.lines
+                for p in ax.transData.transform(line.get_xydata())
+            )
+            seen.append(("covered", covered))
+            boxes.append(box)
+        apart = not any(a.overlaps(b) for a, b in itertools.combinations(boxes, 2))
+        seen.append(("apart", apart))
+        save(fig, path, rect)
+
+    monkeypatch.setattr(figures, "save", check)
+    figures.plot_run(model, params, traj, tmp_path / "crawl.png")
+    legends = [k for k, _ in seen].count("beside")
+    assert legends == 3, seen  # panels B, C and D
+    # samples of the curves under each legend (old: 0, 85 and 38)
+    assert [v for k, v in seen if k == "covered"] == [0, 0, 0], seen
+    assert all(v for k, v in seen if k in ("beside", "inside", "apart")), seen
+    widths = [v for k, v in seen if k == "width"]
+    assert min(widths) > 0.8 * figures.FIGURE_WIDTH, widths

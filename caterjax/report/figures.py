@@ -30,6 +30,7 @@ def save(fig, path, rect=None) -> None:
 
 
 SPAN_ALPHA = 0.12
+FIGURE_WIDTH = 8.0  # inches of a run's figure, plus its panels' legends beside them
 PANEL_HEIGHT = 2.4  # inches per panel of a run's figure
 LANE_HEIGHT = 0.16  # inches per lane of a signal panel, where that is more
 LEGEND_ROWS = 8  # entries per column of a panel's legend
@@ -58,47 +59,6 @@ def span_styles(spans) -> dict:
     return styles
 
 
-CORNERS = {
-    "upper right": (1, 1),
-    "upper left": (0, 1),
-    "lower left": (0, 0),
-    "lower right": (1, 0),
-}
-
-
-def _legend_loc(ax, t, panel) -> str:
-    """Where a panel's legend goes: "best", but for a panel with markers (a t_90) the
-    corner whose quarter of the axes holds none of them and the fewest samples of its
-    curves. matplotlib's "best" counts a marker as one point against a curve's
-    thousands of samples, and covered the planar t_90 with the legend."""
-    if not panel.points:
-        return "best"
-    (y0, y1), t = ax.get_ylim(), np.asarray(t, float)
-
-    def fx(x):  # axes fractions
-        return (np.asarray(x, float) - t[0]) / max(t[-1] - t[0], 1e-300)
-
-    def fy(y):
-        return (np.asarray(y, float) - y0) / (y1 - y0)
-
-    def within(x, y, corner):
-        return ((x >= 0.5) == bool(corner[0])) & ((y >= 0.5) == bool(corner[1]))
-
-    marks = [(fx(x), fy(y)) for x, y, _ in panel.points]
-    counts = {}
-    for name, corner in CORNERS.items():
-        if not any(within(x, y, corner) for x, y in marks):
-            samples = sum(
-                np.count_nonzero(within(fx(t), fy(line.values), corner))
-                for line in panel.lines
-            )
-            # a reference level the legend would cross: within 0.4 of that edge
-            edge = [abs(corner[1] - fy(v)) < 0.4 for v, _ in panel.hlines]
-            levels = sum(edge)
-            counts[name] = samples + levels * len(t) // 2
-    return min(counts, key=counts.get) if counts else "best"
-
-
 def _draw(ax, t, panel) -> None:
     styles = span_styles(panel.spans)
     for t0, t1, label in panel.spans:
@@ -124,9 +84,13 @@ def _draw(ax, t, panel) -> None:
             ax.set_yticks(panel.yticks)
         ax.grid(alpha=0.3)
         entries = len(ax.get_legend_handles_labels()[0])
-        # in columns of at most LEGEND_ROWS: a 40-segment body has 40 curves a panel
+        # beside the panel, in columns of at most LEGEND_ROWS (a 40-segment body has
+        # 40 curves a panel): inside it, "best" covered crawl.png's velocity and
+        # acceleration peaks, and a corner without a marker still crossed curves
+        # (until 2026-12-25)
         ax.legend(
-            loc=_legend_loc(ax, t, panel),
+            loc="upper left",
+            bbox_to_anchor=(1.01, 1.0),
             fontsize=8,
             ncol=max(1, -(-entries // LEGEND_ROWS)),
         )
@@ -163,13 +127,19 @@ def plot_run(model, params, traj, path, not_ok=()) -> None:
     fig, axes = plt.subplots(
         len(panels),
         1,
-        figsize=(8, sum(heights) + 0.6 + legend + top),
+        figsize=(FIGURE_WIDTH, sum(heights) + 0.6 + legend + top),
         sharex=True,
         squeeze=False,
         height_ratios=heights,
     )
     for ax, panel in zip(axes[:, 0], panels, strict=True):
         _draw(ax, t, panel)
+    # the legends stand beside the panels: the figure is wider by the widest, so that
+    # the panels keep the width they had with the legends inside
+    renderer = fig.canvas.get_renderer()
+    legends = [ax.get_legend() for ax in axes[:, 0] if ax.get_legend() is not None]
+    beside = max((lg.get_window_extent(renderer).width for lg in legends), default=0.0)
+    fig.set_figwidth(FIGURE_WIDTH + beside / fig.dpi)
     axes[-1, 0].set_xlabel("time t (s)")
     axes[-1, 0].set_xlim(t[0], t[-1])  # a shaded phase may end after the run
     if warning:
