@@ -5,6 +5,8 @@ from __future__ import annotations
 import subprocess
 import sys
 
+import pytest
+
 # the command line's import interrupted where jax's would be: a finder that raises
 # KeyboardInterrupt for caterjax.cli.main, as SIGINT does inside an import
 INTERRUPTED_IMPORT = """
@@ -20,19 +22,6 @@ sys.meta_path.insert(0, Interrupt())
 from caterjax.cli import cli
 cli()
 """
-
-
-def test_ctrl_c_while_importing_is_one_line_and_status_130(tmp_path):
-    """Until 2026-12-25 a traceback of the import machinery, status 1."""
-    done = subprocess.run(
-        [sys.executable, "-c", INTERRUPTED_IMPORT],
-        capture_output=True,
-        text=True,
-        timeout=120,
-        cwd=tmp_path,
-    )
-    assert done.returncode == 130, done.stderr
-    assert done.stderr == "caterjax: interrupted\n"
 
 
 # an interrupt dropped while the command line imports: a garbage-collection callback
@@ -57,11 +46,13 @@ cli()
 """
 
 
-def test_ctrl_c_dropped_while_importing_stops_the_command(tmp_path):
-    """Until 2026-12-25 Python reported it ('Exception ignored in ...', a traceback) and
-    the command ran to its end: 5 of 20 Ctrl-C sent 0.3-3 s into `caterjax fit`."""
+@pytest.mark.parametrize("script", [INTERRUPTED_IMPORT, DROPPED_IN_IMPORT])
+def test_ctrl_c_while_importing_is_one_line_and_status_130(tmp_path, script):
+    """Until 2026-12-25 a traceback of the import machinery (status 1), or, where
+    Python dropped the interrupt ('Exception ignored in ...', a traceback), a command
+    that ran to its end: 5 of 20 Ctrl-C sent 0.3-3 s into `caterjax fit`."""
     done = subprocess.run(
-        [sys.executable, "-c", DROPPED_IN_IMPORT],
+        [sys.executable, "-c", script],
         capture_output=True,
         text=True,
         timeout=120,
