@@ -6,6 +6,7 @@ from __future__ import annotations
 import gc
 import signal
 import sys
+from pathlib import Path
 
 import pytest
 
@@ -13,6 +14,8 @@ from caterjax.cli.common import report_progress
 from caterjax.cli.main import main
 from caterjax.cli.signals import raise_pending, signals_raise
 from caterjax.errors import Terminated
+
+ROOT = Path(__file__).resolve().parents[1]
 
 
 def _dropped(kind=KeyboardInterrupt):
@@ -91,6 +94,7 @@ def test_a_fit_interrupted_inside_a_gc_callback_stops_with_status_130(
 
     monkeypatch.setattr("caterjax.inference.identify.identify", identify)
     out = tmp_path / "o"
-    assert main(["fit", "fit/prototype_lift.toml", "--out", str(out)]) == 130
+    recipe = ROOT / "fit" / "prototype_lift.toml"
+    assert main(["fit", str(recipe), "--out", str(out)]) == 130
     err = capsys.readouterr().err
     assert err.strip() == "caterjax: interrupted" and not out.exists()
