@@ -487,6 +487,29 @@ def test_predict_labels_its_axes_as_the_fit_figure_does(fitted, tmp_path, monkey
     np.testing.assert_allclose(seen[1][2], np.degrees(col["omega_median [rad/s]"]))
 
 
+def test_the_prediction_legend_stands_beside_its_panel(fitted, tmp_path, monkeypatch):
+    """Found 2026-12-25: the legend stood inside the first panel ("best"), which weighs
+    the median's vertices but not the band, so it could cover the band; now beside the
+    panel as fit.png's, inside the figure and over no panel."""
+    import caterjax.report.fit_figures as fit_figures
+
+    boxes, save = [], fit_figures.save
+
+    def check(fig, path, rect=None):
+        fig.tight_layout(rect=rect)
+        fig.canvas.draw()
+        (legend,) = [ax.get_legend() for ax in fig.axes if ax.get_legend()]
+        boxes.append((legend.get_window_extent(), [ax.bbox for ax in fig.axes], fig.bbox))
+        save(fig, path, rect)
+
+    monkeypatch.setattr(fit_figures, "save", check)
+    argv = ["predict", str(fitted), "--samples", "4", "--t-end", "0.5"]
+    assert main([*argv, "--out", str(tmp_path / "p")]) == 0
+    ((legend, panels, figure),) = boxes
+    assert not any(legend.overlaps(panel) for panel in panels)
+    assert figure.x0 <= legend.x0 and legend.x1 <= figure.x1
+
+
 def test_predict_refuses_a_recipe_changed_since_the_fit(fitted, tmp_path, capsys):
     """Found 2026-12-24: predict re-reads the recipe, so one edited after the fit (here
     its t_end) ran silently under the fitted values; result.json records the recipe's

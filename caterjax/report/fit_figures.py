@@ -318,6 +318,8 @@ def plot_prediction(t, panels, title, path) -> None:
     # wrapped: a few --set values ran the one line past both edges of the figure
     # (until 2026-12-25); 80 characters of the title's 12 pt fit its 8 in
     axes[0, 0].set_title(textwrap.fill(title, 80))
-    axes[0, 0].legend(loc="best", fontsize=8)
+    # beside the panel, as fit.png's: inside, "best" weighs the median's vertices but
+    # not the band, and could cover it
+    axes[0, 0].legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=7)
     axes[-1, 0].set_xlabel("time t (s)")
     save(fig, path)
