@@ -306,3 +306,41 @@ def test_lbfgs_takes_the_steps_of_optax_own_loop_with_two_copies_of_the_loss():
         assert r.status == "max_iter" and r.iterations == 12, r
         np.testing.assert_allclose(r.z, z, rtol=1e-10)
         assert r.loss == pytest.approx(float(loss(z, None)), rel=1e-9)
+
+
+@pytest.mark.parametrize("chunk", [10, 3])
+@pytest.mark.parametrize("beyond", [jnp.nan, jnp.inf])
+def test_an_lbfgs_start_stuck_at_the_edge_of_a_non_finite_loss_is_not_converged(
+    chunk, beyond
+):
+    """Found 2026-12-25: where the loss is NaN (or inf) past some value, as a simulation
+    that fails there makes it, and its minimum lies past that value, the zoom line
+    search's trials beyond the edge fail, none before them decreased the loss enough,
+    and optax takes a step of size 0. The start then stays where it is, its loss the
+    same chunk after chunk, and the engine's ftol test called it "converged" with a
+    gradient norm of 2.8 (gtol 1e-6). It is now EDGE, where it stopped, with its own
+    loss and gradient norm; a fit from least-squares residuals the same way."""
+    from caterjax.optim.engine import EDGE, minimize_loss
+
+    def bowl(z):  # its minimum at (3, 3), past the edge at z[0] = 2
+        return jnp.sum((z - 3.0) ** 2)
+
+    def loss(z, aux):
+        return jnp.where(z[0] < 2.0, bowl(z), beyond)
+
+    settings = Settings(optimizer="lbfgs", max_iter=40, chunk=chunk, progress=False)
+    starts = np.array([[0.0, 0.0], [1.0, 5.0], [-3.0, 1.0]])
+    results = minimize_loss(loss, starts, settings, np.zeros((3, 0)))
+    for r in results:
+        assert r.status == EDGE, r
+        assert r.z[0] < 2.0 and r.z[0] == pytest.approx(2.0, abs=1e-3), r
+        assert 0 < r.iterations < 40, r
+        assert r.loss == pytest.approx(float(bowl(jnp.asarray(r.z))), rel=1e-12)
+        gnorm = float(jnp.linalg.norm(jax.grad(bowl)(jnp.asarray(r.z))))
+        assert r.grad_norm == pytest.approx(gnorm, rel=1e-9) and r.grad_norm > 2.0
+
+    def residuals(z, aux):
+        return jnp.where(z[0] < 2.0, z - 3.0, beyond)
+
+    for r in minimize(residuals, starts, settings):
+        assert r.status == EDGE and r.z[0] == pytest.approx(2.0, abs=1e-3), r

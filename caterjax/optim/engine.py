@@ -176,7 +176,8 @@ def start_points(transform: Transform, settings: Settings) -> np.ndarray:
     return np.stack(rows)
 
 
-# the status of a start whose next L-BFGS step would land on the penalty (`chunk_runner`)
+# the status of a start whose next step would land on the penalty or a non-finite loss
+# (`chunk_runner`)
 EDGE = "stopped: its next step lands where the loss is not finite (the penalty)"
 
 OPTIMIZERS = ("lm", "lbfgs", "adam")
@@ -213,10 +214,15 @@ def chunk_runner(loss_with_aux, opt, settings: Settings, penalty=math.inf):
     start stays where it was and is marked `edge` (returned), frozen for the rest of
     the chunk. Until 2026-12-24 it was taken, and a design optimisation whose optimum
     lies at the edge of the designs whose run is ok (a planar t_roll) ended every start
-    there as failed. Adam has no line search and learns where a step landed only at the
-    next evaluation: a start whose loss went from below the penalty onto it goes back
-    to the point before (its loss and gradient norm kept from that evaluation, no
-    extra one) and is marked `edge` the same way. Until 2026-12-25 such a start ended
+    there as failed. Where the trials past the edge are not finite (NaN or inf, not the
+    penalty), optax takes a step of size 0 instead, and the start is marked `edge` the
+    same way: until 2026-12-25 it stayed there, its loss unchanged chunk after chunk,
+    and `minimize_loss`'s ftol test called it converged, its gradient far above gtol.
+
+    Adam has no line search and learns where a step landed only at the next
+    evaluation: a start whose loss went from below the penalty onto it goes back to the
+    point before (its loss and gradient norm kept from that evaluation, no extra one)
+    and is marked `edge` the same way. Until 2026-12-25 such a start ended
     as failed on the penalty. An Adam start whose loss is not finite, or on the penalty
     without stepping onto it from below, stops there (`minimize_loss` marks it failed);
     so does an L-BFGS start whose loss at its start is not finite (its loss then reads
@@ -275,9 +281,15 @@ def chunk_runner(loss_with_aux, opt, settings: Settings, penalty=math.inf):
             updates, new_state = opt.update(
                 grad, state, z, value=value, grad=grad, value_fn=loss
             )
-            # a step from below the penalty onto it is not taken (docstring)
+            # a step from below the penalty onto it is not taken; nor is the step of
+            # size 0 that optax takes where its line search failed, its last trial's
+            # loss not finite and no trial's low enough: z would stay as it is, every
+            # later iteration repeating that search (docstring)
             landed = optax.tree_utils.tree_get(new_state, "value")
-            edge = edge | (~still & (value < penalty) & (landed >= penalty))
+            error = optax.tree_utils.tree_get(new_state, "decrease_error")
+            stepsize = optax.tree_utils.tree_get(new_state, "learning_rate")
+            outside = ~fill & jnp.isinf(error) & (stepsize == 0)
+            edge = edge | (~still & (value < penalty) & ((landed >= penalty) | outside))
             filled = optax.tree_utils.tree_set(
                 state, value=landed, grad=optax.tree_utils.tree_get(new_state, "grad")
             )
@@ -411,8 +423,9 @@ def minimize_loss(
     |grad| < gtol, the loss changed by <= ftol (relative) over a chunk, or the loss is
     below `perfect`; failed when the loss or z is not finite or the loss >= `penalty`
     (then frozen, never poisoning the others); EDGE when its next L-BFGS or Adam step
-    would land on the penalty from below it (`chunk_runner`: it stays at its last point,
-    whose loss is finite); "max_iter" when the budget ran out.
+    would land on the penalty from below it, or L-BFGS's line search finds no step
+    whose loss is both finite and lower enough (`chunk_runner`: it stays at its last
+    point, whose loss is finite); "max_iter" when the budget ran out.
     A result's `iterations` are its steps from z_init to z, whenever in a chunk it
     stopped: the iterations that moved it (not one whose step it did not take, took and
     went back from, or that left z as it was, nor any after it failed or stopped). An
