@@ -344,3 +344,32 @@ def test_an_lbfgs_start_stuck_at_the_edge_of_a_non_finite_loss_is_not_converged(
 
     for r in minimize(residuals, starts, settings):
         assert r.status == EDGE and r.z[0] == pytest.approx(2.0, abs=1e-3), r
+
+
+def test_lbfgs_evaluates_the_loss_as_often_in_chunks_as_in_one():
+    """A fresh L-BFGS start spends one iteration of the chunk's loop on its first value
+    and gradient (a line search along a zero direction). Until 2026-12-25 every chunk
+    ran that iteration, in a later chunk evaluating every start (twice: the line
+    search's step runs both branches under vmap) and changing nothing: the same 30
+    iterations in three chunks evaluated the loss 86 times, in one 82. Now only the
+    first chunk runs it: the same steps, the same evaluations."""
+    from caterjax.optim.engine import minimize_loss
+
+    evaluations = []
+
+    def loss(z, aux):  # Rosenbrock's: 38 steps from (-1.2, 1) to its minimum
+        jax.debug.callback(lambda: evaluations.append(1))
+        return (1.0 - z[0]) ** 2 + 100.0 * (z[1] - z[0] ** 2) ** 2
+
+    results = {}
+    for chunk in (30, 10):
+        settings = Settings(optimizer="lbfgs", max_iter=30, chunk=chunk, gtol=0.0, ftol=0.0)
+        settings = dataclasses.replace(settings, progress=False)
+        evaluations.clear()
+        (r,) = minimize_loss(loss, np.array([[-1.2, 1.0]]), settings)
+        jax.effects_barrier()
+        results[chunk] = r, len(evaluations)
+    (one, n_one), (three, n_three) = results[30], results[10]
+    assert one.iterations == three.iterations == 30, (one, three)
+    np.testing.assert_array_equal(three.z, one.z)
+    assert n_one > 30 and n_three == n_one, (n_one, n_three)

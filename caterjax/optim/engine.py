@@ -231,12 +231,13 @@ def chunk_runner(loss_with_aux, opt, settings: Settings, penalty=math.inf):
     The L-BFGS program evaluates the loss only in the zoom line search (two copies of
     it in the program: its interval search and its zoom, both run under vmap); a fresh
     start's value and gradient come from an iteration of its own (`iterate`), not
-    counted in `steps`: the scan runs `settings.chunk` + 1 iterations.
+    counted in `steps`: the loop runs `settings.chunk` + 1 iterations where `fresh`
+    (the first chunk, its states from `init`), `settings.chunk` in a later one.
 
-    run(z (S, p), state, frozen (S,), aux (S, k), steps (S,)) returns z, state, the
-    loss and |grad| at z, edge and taken (S,): the steps that moved each start this
-    chunk (an iteration whose step it did not take, took and went back from, or that
-    left z as it was is not one)."""
+    run(z (S, p), state, frozen (S,), aux (S, k), steps (S,), fresh (a bool, one for
+    all starts)) returns z, state, the loss and |grad| at z, edge and taken (S,): the
+    steps that moved each start this chunk (an iteration whose step it did not take,
+    took and went back from, or that left z as it was is not one)."""
     lbfgs = settings.optimizer == "lbfgs"
 
     def back(still, now, before):
@@ -247,7 +248,7 @@ def chunk_runner(loss_with_aux, opt, settings: Settings, penalty=math.inf):
         onto = ~still & (now[1] >= penalty) & (before[1] < penalty)
         return onto, tuple(jnp.where(onto, b, n) for b, n in zip(before, now, strict=True))
 
-    def iterate(carry, _, aux, steps):
+    def iterate(aux, steps, _, carry):
         # taken: the steps that moved each start this chunk (`run`); before: Adam's (z,
         # loss, |grad|, taken) where each start last evaluated below a step it took; ()
         # for L-BFGS, which never steps onto the penalty
@@ -316,18 +317,23 @@ def chunk_runner(loss_with_aux, opt, settings: Settings, penalty=math.inf):
         z = jnp.where(stay, z, new_z)
         state = jax.tree.map(lambda a, b: jnp.where(stay, a, b), state, new_state)
         ran = ran + ~fill
-        return (z, state, frozen, edge, taken, ran, before), None
+        return z, state, frozen, edge, taken, ran, before
 
-    def run(z, state, frozen, aux, steps):
+    def run(z, state, frozen, aux, steps, fresh):
         inf, nan = jnp.asarray(math.inf, z.dtype), jnp.asarray(math.nan, z.dtype)
         taken = jnp.asarray(0)
         before = () if lbfgs else (z, inf, nan, taken)
         carry = (z, state, frozen, jnp.asarray(False), taken, taken, before)
-        # L-BFGS: one iteration more, the fill of a start whose state holds no value
-        (z, state, frozen, edge, taken, _, before), _ = jax.lax.scan(
-            functools.partial(iterate, aux=aux, steps=steps),
+        # L-BFGS: one iteration more where `fresh`, the fill of the starts whose state
+        # holds no value; one number for all starts (not vmapped), so that the loop
+        # is a while loop whose count it sets, in the same compiled program: in a
+        # later chunk the fill's iteration, which evaluated the loss of every start
+        # and changed nothing, is not run (docs/performance.md, 2026-12-25)
+        (z, state, frozen, edge, taken, _, before) = jax.lax.fori_loop(
+            0,
+            settings.chunk + (fresh if lbfgs else 0),
+            functools.partial(iterate, aux, steps),
             carry,
-            length=settings.chunk + lbfgs,
         )
         if lbfgs:
             # the line search keeps value and gradient at the accepted point: reusing
@@ -349,7 +355,7 @@ def chunk_runner(loss_with_aux, opt, settings: Settings, penalty=math.inf):
         # second chunk compiled `run` once more (docs/performance.md)
         return jax.tree.map(lambda a: jnp.asarray(a, a.dtype), opt.init(z))
 
-    return jax.jit(jax.vmap(run)), jax.jit(jax.vmap(init))
+    return jax.jit(jax.vmap(run, in_axes=(0, 0, 0, 0, 0, None))), jax.jit(jax.vmap(init))
 
 
 @functools.lru_cache(maxsize=4)
@@ -454,9 +460,12 @@ def minimize_loss(
     done_iter = 0
     while done_iter < settings.max_iter:  # the last chunk may be shorter: never more
         steps = min(settings.chunk, settings.max_iter - done_iter)
+        fresh = jnp.asarray(done_iter == 0)  # the first chunk: from init's state
         done_iter += steps
         frozen = jnp.asarray(status != "")
-        z, state, value, gnorm, edge, taken = run(z, state, frozen, aux, jnp.full(n, steps))
+        z, state, value, gnorm, edge, taken = run(
+            z, state, frozen, aux, jnp.full(n, steps), fresh
+        )
         value, gnorm, edge, taken = (np.asarray(a) for a in (value, gnorm, edge, taken))
         for s in range(n):
             if status[s]:
