@@ -183,6 +183,58 @@ def test_set_programme_points_to_the_option(tmp_path, capsys):
     _refused(capsys, args, out, "--set programme is not allowed", "--programme FILE")
 
 
+SHIPPED = Path(__file__).parent.parent
+RUNS_WITH = {
+    "fit/paper_lift.toml": ("'fit'", "a fit recipe", "caterjax fit RECIPE --out DIR"),
+    "sweeps/lift_power.toml": ("'vary'", "a sweep spec", "caterjax sweep SPEC"),
+    "sweeps/optimize_crawl.toml": (
+        "'optimize'",
+        "an optimisation spec",
+        "caterjax optimize SPEC",
+    ),
+    "programmes/crawl_lift_roll.toml": (
+        "'block'",
+        "a programme",
+        "caterjax simulate planar --programme FILE",
+    ),
+}
+
+
+@pytest.mark.parametrize(
+    ("command", "given", "reads"),
+    [
+        (["optimize", "{f}"], "fit/paper_lift.toml", "spec"),
+        (["sweep", "{f}"], "programmes/crawl_lift_roll.toml", "spec"),
+        (["fit", "{f}"], "sweeps/lift_power.toml", "recipe"),
+        (["fit", "{f}"], "programmes/crawl_lift_roll.toml", "recipe"),
+        (["compare", "{f}", "{f}"], "sweeps/optimize_crawl.toml", "recipe"),
+        (["simulate", "planar", "--programme", "{f}"], "fit/paper_lift.toml", "programme"),
+    ],
+)
+def test_a_file_given_to_the_wrong_command_names_the_command_that_runs_it(
+    tmp_path, capsys, command, given, reads
+):
+    """Found 2026-12-25: `caterjax optimize fit/paper_lift.toml` said "unknown field
+    'fit' (did you mean 'title'?)", `caterjax fit` of a sweep spec "unknown field
+    'vary'", a recipe given as a programme "unknown field 'fit'": only a sweep and an
+    optimisation spec given to each other's command said what they were. Now every
+    kind of input file does."""
+    out = tmp_path / "o"
+    path = str(SHIPPED / given)
+    args = [a.format(f=path) for a in command]
+    if command[0] != "compare":
+        args += ["--out", str(out)]
+    table, what, runs = RUNS_WITH[given]
+    err = _refused(
+        capsys,
+        args,
+        out,
+        f"{reads} {path}: unknown field {table}: it is a table of {what}",
+        f"(run it with `{runs}",
+    )
+    assert "did you mean" not in err
+
+
 @pytest.mark.parametrize(
     "args",
     [

@@ -10,7 +10,7 @@ import math
 import numpy as np
 
 from ..errors import InputError
-from ..io.toml import read_toml
+from ..io.toml import check_file_kind, read_toml
 from ..optim.bounds import FreeParameter, check_in_range, default_bounds
 from ..optim.engine import OPTIMIZER_KEYS, SCALAR_OPTIMIZERS, Settings
 from . import metrics
@@ -21,7 +21,6 @@ from .setup import (
     SpecReader,
     check_metric,
     check_name,
-    check_spec_kind,
     read_setup,
     read_tol,
 )
@@ -58,7 +57,7 @@ class OptimizeSpec:
 def parse_optimize_spec(doc: dict, source: str = "<dict>") -> OptimizeSpec:
     """Validate an optimisation spec given as a nested dict (the parsed TOML)."""
     tables = ("title", "sweep", "optimize", "design", "constraint")
-    check_spec_kind(source, doc, "optimize", tables)
+    check_file_kind(SpecReader.what, source, doc, "optimize", tables)
     top = SpecReader(source, "", doc, tables)
     top.get("title", str, "")  # text, if given
     r = SpecReader(source, "sweep", top.get("sweep", dict), (*SETUP_KEYS, "set", "tol"))

@@ -30,34 +30,6 @@ class SpecReader(TableReader):
     what = "spec"
 
 
-# the top-level tables that make a spec of each kind, and the command that runs it
-SPEC_KINDS = {
-    "sweep": (("vary",), "a sweep spec", "caterjax sweep SPEC --out DIR"),
-    "optimize": (
-        ("optimize", "design"),
-        "an optimisation spec",
-        "caterjax optimize SPEC --out DIR",
-    ),
-}
-
-
-def check_spec_kind(source, doc: dict, kind: str, allowed: tuple) -> None:
-    """InputError when the spec `doc` read as `kind` ("sweep" or "optimize") has a
-    table of the other kind: a sweep spec given to `optimize` said only "unknown field
-    'vary'", and an optimisation spec given to `sweep` "unknown field 'optimize'"
-    (until 2026-12-25), not which command runs it."""
-    if not isinstance(doc, dict):  # the reader says what it must be
-        return
-    for other, (tables, what, command) in SPEC_KINDS.items():
-        given = [t for t in tables if other != kind and t in doc]
-        if given:
-            raise InputError(
-                f"{SpecReader.what} {source}: unknown field {given[0]!r}: it is a table"
-                f" of {what} (run it with `{command}`); allowed in"
-                f" {SPEC_KINDS[kind][1]}: {', '.join(allowed)}"
-            )
-
-
 @dataclasses.dataclass(frozen=True, eq=False)
 class Setup:
     """The run every design shares: model name, activation, preset, fixed values

@@ -21,7 +21,7 @@ import math
 import numpy as np
 
 from ..errors import InputError, closest
-from ..io.toml import read_toml
+from ..io.toml import check_file_kind, read_toml
 from ..solvers.run_limits import MAX_SAVED_BYTES
 from ..solvers.schemes import scheme_named
 from . import metrics
@@ -31,7 +31,6 @@ from .setup import (
     Setup,
     SpecReader,
     check_metric,
-    check_spec_kind,
     read_setup,
     read_tol,
 )
@@ -242,7 +241,7 @@ def parse_spec(doc: dict, source: str = "<dict>") -> SweepSpec:
             " a dict (a spec file: load_spec(path))"
         )
     tables = ("title", "sweep", "vary", "constraint")
-    check_spec_kind(source, doc, "sweep", tables)
+    check_file_kind(SpecReader.what, source, doc, "sweep", tables)
     top = SpecReader(source, "", doc, tables)
     top.get("title", str, "")  # text, if given (title = 3 was taken)
     r = SpecReader(source, "sweep", top.get("sweep", dict), SWEEP_KEYS)

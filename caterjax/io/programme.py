@@ -12,7 +12,7 @@ from pathlib import Path
 
 from ..errors import InputError
 from ..models.planar.programme import Programme, check_played, phase
-from .toml import TableReader, read_toml
+from .toml import TableReader, check_file_kind, read_toml
 
 TOP_KEYS = ("title", "n_segments", "periodic", "block")
 BLOCK_KEYS = ("name", "repeat", "phase")
@@ -61,6 +61,7 @@ def _name(r: ProgrammeReader, default: str) -> str:
 
 def parse_programme(doc: dict, source: str = "<dict>") -> Programme:
     """Validate a programme given as a nested dict (the parsed TOML)."""
+    check_file_kind(ProgrammeReader.what, source, doc, "programme", TOP_KEYS)
     top = ProgrammeReader(source, "", doc, TOP_KEYS)
     title = top.get("title", str, "")
     if "n_segments" not in top.table:  # (said "n_segments = None", Python's word)

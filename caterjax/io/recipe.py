@@ -28,7 +28,7 @@ from ..solvers.schemes import scheme_named
 from ..solvers.tolerance import MAX_REFINEMENTS, check_tol
 from .programme import read_programme_option
 from .recipe_measurements import read_measurement
-from .toml import RUN_KEYS, TableReader, read_toml
+from .toml import RUN_KEYS, TableReader, check_file_kind, read_toml
 
 TOP = ("title", "fit", "free", "experiment", "measurement")
 FIT_KEYS = (*OPTIMIZER_KEYS, "profile", "posterior", "screen")
@@ -277,6 +277,7 @@ def load_recipe(path, data: bool = True) -> tuple[Problem, Settings, dict]:
     needs: a fit's result and its recipe, without the data it was fitted to)."""
     recipe = Path(path)
     doc = read_toml(recipe, "recipe")
+    check_file_kind("recipe", recipe, doc, "recipe", TOP)
     top = TableReader(recipe, "", doc, TOP)
     top.get("title", str, "")  # text, if given (title = 3 was printed as the title)
     exps = top.get("experiment", list)

@@ -66,6 +66,45 @@ def read_toml(path, what: str) -> dict:
         ) from None
 
 
+# the top-level tables that make each kind of input file, what it is called in
+# messages and the command that reads it, most specific first (an optimisation spec
+# has a [sweep] table too)
+FILE_KINDS = {
+    "recipe": (
+        ("fit", "free", "experiment", "measurement"),
+        "a fit recipe",
+        "caterjax fit RECIPE --out DIR",
+    ),
+    "programme": (("block",), "a programme", "caterjax simulate planar --programme FILE"),
+    "optimize": (
+        ("optimize", "design"),
+        "an optimisation spec",
+        "caterjax optimize SPEC --out DIR",
+    ),
+    "sweep": (("vary", "sweep"), "a sweep spec", "caterjax sweep SPEC --out DIR"),
+}
+
+
+def check_file_kind(what: str, source, doc, kind: str, allowed: tuple) -> None:
+    """InputError when `doc`, read as a file of `kind` (a FILE_KINDS key; `what`, its
+    word in messages: "recipe", "programme", "spec"), has a top-level table of another
+    kind that `allowed` lacks: the message says which kind of file it is and which
+    command runs it. Until 2026-12-25 only a sweep and an optimisation spec given to
+    each other's command said so; a recipe given to `optimize` said "unknown field
+    'fit' (did you mean 'title'?)", a sweep spec given to `fit` or `compare` "unknown
+    field 'sweep'", a recipe given as a programme "unknown field 'fit'"."""
+    if not isinstance(doc, dict):  # the reader says what it must be
+        return
+    for other, (tables, called, command) in FILE_KINDS.items():
+        given = [t for t in tables if other != kind and t in doc and t not in allowed]
+        if given:
+            raise InputError(
+                f"{what} {source}: unknown field {given[0]!r}: it is a table of"
+                f" {called} (run it with `{command}`); allowed in"
+                f" {FILE_KINDS[kind][1]}: {', '.join(allowed)}"
+            )
+
+
 class TableReader:
     """Typed access to one TOML table, with errors that name the recipe and field."""
 
