@@ -73,6 +73,9 @@ def test_minimal_programme(tmp_path):
     [
         ("n_segments = 1\n[[block]]\n[[block.phase]]\nduration = 1.0",
          "n_segments = 1 is not allowed"),
+        # until 2026-12-25 the model refused one above 1000, without the file's name
+        ("n_segments = 1001\n[[block]]\n[[block.phase]]\nduration = 1.0",
+         "n_segments = 1001 is not allowed: an integer from 2 to 1000"),
         (GOOD.replace("magnets = [2]", "magnets = [3]"),
          "phase 1 (block 1): magnets = [3] is not allowed: a list of distinct segment"),
         # a name used twice names the phase that has it first (it did not)

@@ -11,6 +11,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from ..errors import InputError
+from ..models.gait import MAX_SEGMENTS
 from ..models.planar.programme import Programme, check_played, phase
 from .toml import TableReader, check_file_kind, read_toml
 
@@ -67,8 +68,13 @@ def parse_programme(doc: dict, source: str = "<dict>") -> Programme:
     if "n_segments" not in top.table:  # (said "n_segments = None", Python's word)
         top.fail("missing field 'n_segments': it is required, an integer >= 2")
     n = top.table["n_segments"]
-    if isinstance(n, bool) or not isinstance(n, int) or n < 2:
-        top.fail(f"n_segments = {n!r} is not allowed: an integer >= 2 (required)")
+    # at most MAX_SEGMENTS, here: a larger one was refused by the model, without the
+    # file's name ("n_segments = 100000 is not allowed: ...", until 2026-12-25)
+    if isinstance(n, bool) or not isinstance(n, int) or not 2 <= n <= MAX_SEGMENTS:
+        top.fail(
+            f"n_segments = {n!r} is not allowed: an integer from 2 to {MAX_SEGMENTS}"
+            " (required)"
+        )
     periodic = top.get("periodic", bool, False)
     if "block" not in top.table:
         top.fail("missing field 'block': give at least one [[block]] of phases")
