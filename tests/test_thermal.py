@@ -232,17 +232,28 @@ def test_a_heated_element_that_never_reaches_its_transition_is_flagged(
     )
 
 
+THERMAL_CRAWL = caterjax.CrawlModel(activation="thermal")
+
+
 @pytest.mark.parametrize(
     "model, params, levels",
     [
-        (caterjax.CrawlModel(activation="thermal"), CrawlParams(), {"E": 90.0, "C": 65.0}),
-        (LiftModel("thermal"), LiftParams(L_T_tr=70.0), {"L": 70.0}),
+        (
+            THERMAL_CRAWL,
+            CrawlParams(),
+            ((90.0, "E_T_tr = 90 °C"), (65.0, "C_T_tr = 65 °C")),
+        ),
+        (LiftModel("thermal"), LiftParams(L_T_tr=70.0), ((70.0, "L_T_tr = 70 °C"),)),
+        # found 2026-12-25: two elements at one temperature (the planar body's
+        # contractor and lift spring, 65 degC) were two legend entries, the same black
+        # dashes, for one line
+        (THERMAL_CRAWL, CrawlParams(C_T_tr=90.0), ((90.0, "E_T_tr = C_T_tr = 90 °C"),)),
     ],
-    ids=["crawl", "lift"],
+    ids=["crawl", "lift", "crawl-equal"],
 )
 def test_the_temperature_panel_marks_each_transition_temperature(model, params, levels):
     """Found 2026-12-25: the figure of a thermal crawl whose expander stayed at 23 degC
     did not show that its transition lies at 90 degC."""
     traj = caterjax.simulate(model, params, 0.2, model.default_dt)
     (panel,) = [p for p in model.panels(params, traj) if p.ylabel == "temperature (°C)"]
-    assert panel.hlines == tuple((T, f"{k}_T_tr = {T:g} °C") for k, T in levels.items())
+    assert panel.hlines == levels

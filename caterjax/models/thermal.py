@@ -104,11 +104,17 @@ def transition_metrics(signals: dict, named: tuple, heater: str = "heat_{}"):
 
 
 def transition_levels(params, named: tuple) -> tuple:
-    """((T_tr, label), ...) of the elements `named` ((prefix, name) pairs), degC, for a
-    temperature panel's reference lines: a figure shows how far a spring that never
+    """((T_tr, label), ...) of the elements `named` ((prefix, name) pairs), degC, one
+    per distinct temperature ("C_T_tr = L_T_tr = 65 °C"), for a temperature panel's
+    reference lines: a figure shows how far a spring that never
     switched stayed below its transition (the paper crawl's expander: 23 of 90 degC)."""
-    levels = {k: float(getattr(params, f"{k}_T_tr")) for k, _ in named}
-    return tuple((T, f"{k}_T_tr = {T:g} °C") for k, T in levels.items())
+    # elements at the same temperature share one line and one legend entry: the
+    # planar body's contractor and lift spring (65 degC each) were two entries, the
+    # same black dashes, for one line (until 2026-12-25)
+    levels: dict[float, list[str]] = {}
+    for k, _ in named:
+        levels.setdefault(float(getattr(params, f"{k}_T_tr")), []).append(f"{k}_T_tr")
+    return tuple((T, f"{' = '.join(names)} = {T:g} °C") for T, names in levels.items())
 
 
 def transition_info(named: tuple) -> dict:
