@@ -137,7 +137,46 @@ def test_compare_refuses_the_same_values_at_other_times(tmp_path, capsys):
     assert main(args) == 2
     err = capsys.readouterr().err.strip()
     assert "fits other data than RECIPE_A" in err
-    assert "the first that differs: point 'phi' at 2, value 0.5" in err
+    assert (
+        "the first that differs: B's point 'phi' at t = 2 s, value 0.5 where A has"
+        " point 'phi' at t = 1 s, value 0.5" in err
+    )
+
+
+def test_compare_names_whose_point_differs_and_an_event_by_its_level(tmp_path, capsys):
+    """Found 2026-12-25: the message named B's point alone, an event's level as if a
+    time ("event 'phi' at 1.5708"), and nothing where B's points were A's first ones."""
+    head = (
+        "[free.M_max]\ninit = 1.9\nlower = 1.6\nupper = 5.0\n"
+        '[[experiment]]\nname = "e"\nmodel = "lift"\nt_end = 2.0\n'
+    )
+    point = (
+        '[[measurement]]\ntype = "point"\ncolumn = "phi"\ntime = 1.0\nvalue = 0.5\n'
+        "sigma = 0.01\n"
+    )
+    event = (
+        '[[measurement]]\ntype = "event"\ncolumn = "phi"\nlevel = 1.5\nvalue = 0.9\n'
+        "sigma = 0.05\n"
+    )
+    for name, text in (("a", head + event + point), ("b", head + event)):
+        (tmp_path / f"{name}.toml").write_text(text)
+    for first, second, said in (
+        ("a", "b", "A's point 'phi' at t = 1 s, value 0.5, which B lacks"),
+        ("b", "a", "B's point 'phi' at t = 1 s, value 0.5, which A lacks"),
+    ):
+        args = [
+            "compare",
+            str(tmp_path / f"{first}.toml"),
+            str(tmp_path / f"{second}.toml"),
+        ]
+        assert main(args) == 2
+        assert f"the first that differs: {said})" in capsys.readouterr().err
+    (tmp_path / "c.toml").write_text(head + event.replace("1.5", "1.2"))
+    assert main(["compare", str(tmp_path / "b.toml"), str(tmp_path / "c.toml")]) == 2
+    assert (
+        "B's event 'phi' at level 1.2, value 0.9 where A has event 'phi' at level 1.5"
+        in capsys.readouterr().err
+    )
 
 
 # -------------------------------------------------------------------------- predict

@@ -55,6 +55,25 @@ def _data(problem) -> list:
     return sorted(points)
 
 
+def _point(point) -> str:
+    """One point of `_data` in words: an event's level, a trace's or point's time (s).
+    (Until 2026-12-25 both read "at 1.5708", an event's level as if a time.)"""
+    kind, column, where, value = point
+    at = f"level {where:g}" if kind == "event" else f"t = {where:g} s"
+    return f"{kind} {column!r} at {at}, value {value:g}"
+
+
+def _first_difference(da: list, db: list) -> str:
+    """The first point where the sorted data of A and B differ, named with each
+    recipe's side (until 2026-12-25 B's point alone, not saying whose, and nothing
+    where one recipe's points were the other's first ones)."""
+    for a, b in zip(da, db, strict=False):
+        if a != b:
+            return f"B's {_point(b)} where A has {_point(a)}"
+    longer, name, other = (da, "A", "B") if len(da) > len(db) else (db, "B", "A")
+    return f"{name}'s {_point(longer[min(len(da), len(db))])}, which {other} lacks"
+
+
 def _kept(row) -> np.ndarray:
     """The points of a residual row that count (not missing)."""
     return np.isfinite(np.asarray(row["normalized"], float))
@@ -104,13 +123,7 @@ def run(args) -> int:
         loaded.append((text, problem, settings, doc))
     da, db = _data(loaded[0][1]), _data(loaded[1][1])
     if da != db:
-        first = next((b for a, b in zip(da, db, strict=False) if a != b), None)
-        differs = (
-            f"; the first that differs: {first[0]} {first[1]!r} at {first[2]:g},"
-            f" value {first[3]:g}"
-            if first
-            else ""
-        )
+        differs = f"; the first that differs: {_first_difference(da, db)}"
         raise InputError(
             f"RECIPE_B = {args.recipe_b!r} fits other data than RECIPE_A ="
             f" {args.recipe_a!r} ({len(db)} against {len(da)} points{differs});"
