@@ -90,6 +90,36 @@ def test_compare_counts_the_sigmas_two_recipes_state(tmp_path):
     )
 
 
+def _compare_with(tmp_path, recipe_a, text_b) -> dict:
+    """compare.json of `caterjax compare recipe_a B --out`, B a recipe of text_b."""
+    recipe_b = tmp_path / "b_variant.toml"
+    recipe_b.write_text(text_b)
+    out = tmp_path / "cmp"
+    assert main(["compare", str(recipe_a), str(recipe_b), "--out", str(out)]) == 0
+    return json.loads((out / "compare.json").read_text())
+
+
+def test_compare_json_has_the_fitted_sigma_its_k_and_deviance_count(tmp_path):
+    """Found 2026-12-25: with sigma = "fit", compare.json's k counted the fitted sigma
+    and its deviance used it, but the file did not hold it (k = 2 beside 1 param)."""
+    _, instant = _thermal_recipes(tmp_path)
+    fitted = instant.read_text().replace(
+        'columns = ["phi"]', 'columns = ["phi"]\nsigma = "fit"'
+    )
+    doc = _compare_with(tmp_path, instant, fitted)
+    a, b = doc["a"], doc["b"]
+    assert a["noise_sigma"] == {}
+    (name,) = b["noise_sigma"]
+    sigma = b["noise_sigma"][name]
+    assert name.startswith("sigma_phi.") and sigma["unit"] == "rad"
+    assert b["k"] == len(b["params"]) + 1
+    # the maximum-likelihood sigma makes chi^2 = n, and D = n + 2 n ln sigma
+    assert b["chi2"] == pytest.approx(b["n"], rel=1e-9)
+    assert b["deviance"] == pytest.approx(
+        b["n"] * (1 + 2 * np.log(sigma["value"])), rel=1e-9
+    )
+
+
 def test_compare_of_a_recipe_with_itself_is_not_distinguishable(tmp_path, capsys):
     _, instant = _thermal_recipes(tmp_path)
     assert main(["compare", str(instant), str(instant)]) == 0
@@ -100,14 +130,9 @@ def test_compare_says_when_a_fit_did_not_converge(tmp_path, capsys):
     """B's fit stopped after one iteration, far above its optimum: the verdict on it
     must say so (it read 'the data prefer A' as if both were fitted)."""
     thermal, _ = _thermal_recipes(tmp_path)
-    stopped = tmp_path / "stopped.toml"
-    stopped.write_text(
-        thermal.read_text().replace("starts = 1", "starts = 1\nmax_iter = 1")
-    )
-    out = tmp_path / "cmp"
-    assert main(["compare", str(thermal), str(stopped), "--out", str(out)]) == 0
+    stopped = thermal.read_text().replace("starts = 1", "starts = 1\nmax_iter = 1")
+    doc = _compare_with(tmp_path, thermal, stopped)
     text = capsys.readouterr().out
-    doc = json.loads((out / "compare.json").read_text())
     assert doc["a"]["converged"] and not doc["b"]["converged"]
     assert "the fit of B did NOT converge" in doc["verdict"]
     assert "the verdict cannot be trusted" in text

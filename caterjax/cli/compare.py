@@ -80,7 +80,7 @@ def _kept(row) -> np.ndarray:
 
 
 def statistics(result) -> dict:
-    """chi2, n, k, D, AIC, BIC of a FitResult."""
+    """chi2, n, k, D, AIC, BIC of a FitResult, with its fitted values."""
     n = int(sum(len(r["data"]) for r in result.residuals))
     k = len(result.names) + len(result.noise)
     deviance = result.chi2 + sum(
@@ -100,6 +100,10 @@ def statistics(result) -> dict:
         "units": {
             n: result.problem.unit(n) if result.problem else "" for n in result.names
         },
+        # the fitted sigma's (value, stderr, n, unit, ...: result.json's), counted in k
+        # and in D (until 2026-12-25 compare.json had k = 4 beside 3 params, and D
+        # without the sigma it was computed with)
+        "noise_sigma": result.noise,
     }
 
 
