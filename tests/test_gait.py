@@ -206,3 +206,18 @@ def test_a_large_gait_is_one_product_the_sums_give_to_rounding(monkeypatch):
     monkeypatch.undo()
     large = jax.make_jaxpr(lambda t: wave_gait(100).signals(t, 1.0, 0.02))(0.5)
     assert len(large.eqns) < 200, len(large.eqns)
+
+
+@pytest.mark.parametrize("t_phase", [1e-3, 0.01, 0.02, 0.05])
+def test_a_channel_on_in_every_phase_is_on_however_short_the_period(t_phase):
+    """Found 2026-12-25: with a whole period of a few signal widths w (20 ms) or less,
+    a magnet on in every phase was driven at 0.89 (P = 2w) down to 0.04 (P = w/20):
+    the boxes' three images left out the rest of the sum. Now it is 1, and the others
+    stay within [0, 1]."""
+    gait = Gait.from_tables([1.0, 2.0], [[1, 0], [1, 1]], [[1], [0]], [[0], [1]])
+    t = jnp.linspace(0.0, 10 * t_phase, 1001)
+    magnets, expanders, contractors = gait.signals(t, t_phase, 0.02)
+    np.testing.assert_allclose(magnets[:, 0], 1.0, rtol=0, atol=1e-12)
+    for signal in (magnets[:, 1], expanders, contractors):
+        assert float(jnp.min(signal)) >= -1e-12 and float(jnp.max(signal)) <= 1 + 1e-12
+    np.testing.assert_allclose(expanders + contractors, 1.0, rtol=0, atol=1e-12)

@@ -9,6 +9,7 @@ import math
 import re
 from pathlib import Path
 
+import jax.numpy as jnp
 import numpy as np
 import pytest
 import short_phases
@@ -615,3 +616,16 @@ def test_the_planar_err_est_unit_reads_m_or_rad():
     assert coordinate_unit(CrawlModel()) == "m" and coordinate_unit(LiftModel()) == "rad"
     spec = load_spec(ROOT / "sweeps" / "planar_roll_time.toml")
     assert unit(spec, "err_est") == "m or rad"
+
+
+def test_a_periodic_programme_of_a_short_period_drives_an_always_on_lift_fully():
+    """Found 2026-12-25: a periodic programme whose one phase heats the lift drove it at
+    0.0375 for a 1 ms period (0.89 at 40 ms): the segment never lifted. Now 1."""
+    lifting = phase("lift", 1.0, 2, magnets=[1], lifts=[1])
+    for t_phase in (1e-3, 0.04):
+        prog = Programme((lifting,), (0,), periodic=True)
+        t = jnp.linspace(0.0, 5 * t_phase, 501)
+        magnets, _, _, lifts = prog.channels(t, t_phase, 0.02)
+        np.testing.assert_allclose(lifts[0], 1.0, rtol=0, atol=1e-12)
+        np.testing.assert_allclose(magnets[0], 1.0, rtol=0, atol=1e-12)
+        np.testing.assert_allclose(magnets[1], 0.0, rtol=0, atol=1e-12)

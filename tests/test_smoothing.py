@@ -9,7 +9,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from caterjax.models.smoothing import box, sigmoid, smooth_sign, softplus
+from caterjax.models.smoothing import box, phase_windows, sigmoid, smooth_sign, softplus
 
 # (t_on, t_off, period): windows inside, at the start and at the end of the period.
 WINDOWS = [(0.0, 1.0, 3.0), (1.0, 2.0, 2.0), (0.25, 0.75, 1.0), (2.0, 5.5, 6.0)]
@@ -129,3 +129,33 @@ def test_logistic_and_softplus_are_numerically_safe(dtype):
     assert 0.0 <= sp[0] < 1e-30
     assert np.all(np.isfinite(np.asarray(jax.vmap(jax.grad(softplus))(z))))
     assert np.all(np.isfinite(np.asarray(jax.vmap(jax.grad(sigmoid))(z))))
+
+
+@pytest.mark.parametrize("period_widths", [0.05, 0.5, 2.0, 5.0, 20.0])
+def test_phase_windows_add_up_to_one_whatever_the_period(period_widths):
+    """Found 2026-12-25: the boxes of a periodic table added up to
+    sig((tau + P)/w) - sig((tau - 2P)/w), 0.89 at P = 2w and 0.04 at P = w/20, so a
+    channel on in every phase was not on. The windows now add up to 1 (float64
+    rounding), and each is its box's share of that sum."""
+    w = 0.02
+    period = period_widths * w
+    edges = jnp.array([0.0, 0.3 * period, 0.5 * period, period])[:, None]
+    t = jnp.linspace(0.0, 4 * period, 2001)
+    windows = phase_windows(t, edges, w)
+    boxes = box(t, edges[:-1], edges[1:], period, w)
+    np.testing.assert_allclose(jnp.sum(windows, axis=0), 1.0, rtol=0, atol=1e-14)
+    shares = boxes / jnp.sum(boxes, axis=0)
+    np.testing.assert_allclose(windows, shares, rtol=1e-13, atol=1e-15)
+
+
+@pytest.mark.parametrize("dtype, widths", [("float64", 39.0), ("float32", 18.0)])
+def test_phase_windows_are_box_bitwise_for_periods_of_many_widths(dtype, widths):
+    """Beyond 38 widths (float64; 17 in float32) the sum is 1 in floating point: the
+    gaits and programmes of such periods run exactly as before the normalisation."""
+    w = jnp.asarray(0.02, dtype)
+    period = widths * 0.02
+    edges = jnp.asarray([0.0, 0.5 * period, period], dtype)[:, None]
+    t = jnp.linspace(0.0, 3 * period, 3001, dtype=dtype)
+    windows = phase_windows(t, edges, w)
+    assert windows.dtype == jnp.dtype(dtype)
+    assert bool(jnp.all(windows == box(t, edges[:-1], edges[1:], edges[-1], w)))

@@ -18,7 +18,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from ..errors import InputError
-from .smoothing import box
+from .smoothing import phase_windows
 
 
 def _table(name: str, rows, n_phases: int, width: int) -> tuple:
@@ -96,7 +96,7 @@ class Gait:
         dur = jnp.asarray(self.durations, jnp.result_type(t_phase))[lead] * t_phase
         edges = jnp.concatenate([jnp.zeros_like(dur[:1]), jnp.cumsum(dur, axis=0)])
         # (n_phases, *b): the window of each phase, then weighted by the 0/1 tables
-        windows = box(t, edges[:-1], edges[1:], edges[-1], w)
+        windows = phase_windows(t, edges, w)
         return tuple(
             _switched(table, windows)
             for table in (self.magnets, self.expanders, self.contractors)

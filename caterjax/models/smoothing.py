@@ -69,6 +69,25 @@ def box(t, t_on, t_off, period, w):
     return total
 
 
+def phase_windows(t, edges, w):
+    """The windows (n, *b) of the n phases of a periodic table at time(s) t (s): phase j
+    on from edges[j] to edges[j + 1] (edges (n + 1, *b) in s, edges[0] = 0, edges[n] the
+    period P), each its `box` divided by the boxes' sum, so that they add up to 1 (a
+    channel on in every phase is on, 1, whatever P and w).
+
+    The boxes telescope to S = sig((tau + P)/w) - sig((tau - 2P)/w), their images at
+    k = -1, 0, 1 leaving out the others'. S falls short of 1 where the period is a few
+    widths or less: 0.89 at P = 2w, 0.04 at P = w/20 (a lift heated in every phase of
+    a 1 ms period never lifted; until 2026-12-25). Computed so, S is 1 in floating point
+    once P > 38 w in float64 (17 w in float32; 0.76 s at the default w = 20 ms), where
+    the windows stay bitwise box's.
+    """
+    period = edges[-1]
+    tau = jnp.mod(t, period)
+    total = sigmoid((tau + period) / w) - sigmoid((tau - 2 * period) / w)
+    return box(t, edges[:-1], edges[1:], period, w) / total
+
+
 def smooth_sign(v, v_s):
     """Smoothed Coulomb sign tanh(v / v_s); v and v_s in m/s."""
     return jnp.tanh(v / v_s)

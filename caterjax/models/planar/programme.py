@@ -28,7 +28,7 @@ import numpy as np
 
 from ...errors import InputError
 from ..gait import Gait, check_n_segments, wave_gait
-from ..smoothing import box, sigmoid
+from ..smoothing import phase_windows, sigmoid
 
 CHANNELS = ("magnets", "expanders", "contractors", "lifts")
 
@@ -218,7 +218,7 @@ class Programme:
         )
         edges = jnp.concatenate([jnp.zeros_like(dur[:1]), jnp.cumsum(dur, axis=0)])
         if self.periodic:
-            windows = box(t, edges[:-1], edges[1:], edges[-1], w)
+            windows = phase_windows(t, edges, w)
         else:
             windows = sigmoid((t - edges[:-1]) / w) - sigmoid((t - edges[1:]) / w)
         out = []
