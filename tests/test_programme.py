@@ -307,7 +307,10 @@ def test_missing_programme_and_programme_for_crawl(tmp_path, capsys):
     assert "\n" not in err and "--programme is not allowed for crawl" in err
     args = ["simulate", "crawl", "--animate", "--t-end", "1", "--out", str(out)]
     assert main(args) == 2
-    assert "--animate is not allowed for crawl" in capsys.readouterr().err
+    # until 2026-12-25 without what is allowed
+    err = capsys.readouterr().err
+    assert "--animate is not allowed for crawl" in err
+    assert "allowed: a model that draws one (planar)" in err
     assert not out.exists()
     # a folder or '' was "cannot be read: [Errno 21] Is a directory: '.'" (2026-12-25)
     for given, expected in [

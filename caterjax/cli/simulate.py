@@ -124,7 +124,11 @@ def run(args) -> int:
         remedy="a larger --dt or a shorter --t-end",
     )
     if args.animate and type(model).scene is Model.scene:  # not overridden
-        raise InputError(f"--animate is not allowed for {model.name}: it has no scene")
+        drawn = [n for n in registry.names() if registry.get(n).scene is not Model.scene]
+        raise InputError(
+            f"--animate is not allowed for {model.name}: it has no scene; allowed: a"
+            f" model that draws one ({', '.join(drawn) or 'none registered'})"
+        )
     scheme = scheme_named("--scheme", args.scheme, model)
     tol = check_tol("--tol", args.tol)
     out = prepare_out(args.out)
