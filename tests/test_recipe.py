@@ -145,6 +145,10 @@ SHIFTED_TRACE = (
     [
         (("[free.M_max]", "[free.M_maxx]"), ["M_maxx", "did you mean 'M_max'"]),
         (("lower = 1.6\nupper = 5.0", "lower = 5.0\nupper = 1.6"), ["reversed", "lower"]),
+        (  # until 2026-12-25 without what to do for no bound
+            ("lower = 1.6\nupper = 5.0", "lower = 1.6\nupper = inf"),
+            ["free.M_max.upper = inf", "finite; leave the field out for its default"],
+        ),
         (("init = 1.9", "init = 9.0"), ["init", "strictly between"]),
         (  # named as the recipe's field (it was the trace file's requirement)
             ('columns = ["phi"]', 'columns = ["omega"]'),

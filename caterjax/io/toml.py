@@ -140,7 +140,12 @@ class TableReader:
                     f"{self.path(key)} = {value!r} is not allowed: it must be a number"
                 )
             if not math.isfinite(value):
-                self.fail(f"{self.path(key)} = {value!r} is not allowed: it must be finite")
+                # an optional bound left out is often the infinite one that was meant
+                # (until 2026-12-25 the message did not say so)
+                hint = "" if default is ... else "; leave the field out for its default"
+                self.fail(
+                    f"{self.path(key)} = {value!r} is not allowed: it must be finite{hint}"
+                )
             return float(value)
         if kind is int:
             if isinstance(value, bool) or not isinstance(value, int):
