@@ -246,3 +246,93 @@ def test_an_experiment_takes_its_scheme_by_name_as_simulate_does():
     assert Experiment("c", cj.CrawlModel(), cj.CrawlParams(), 1.0).scheme is None
     with pytest.raises(cj.InputError, match="^scheme = 'exact_flow' is not allowed for"):
         Experiment("p", cj.PlanarModel(), cj.PlanarParams(), 1.0, scheme="exact_flow")
+
+
+@pytest.mark.parametrize("dtype", ["float64", "float32"])
+@pytest.mark.parametrize(
+    ("t_end", "dt", "save_every"),
+    [(1.0, 1e-3, 1), (1.0, 1e-3, 50), (1.7, 3e-4, 1), (0.3, 1e-3, 3)],
+)
+def test_the_hosts_save_times_are_the_runs_bit_for_bit(t_end, dt, save_every, dtype):
+    """A trace's read finds its intervals and weights on the host, on `save_times`:
+    those must be the times the run's Trajectory holds, to the bit (XLA evaluates
+    the program's (k / n) t_end in float64 as k ((1 / n) t_end): the exact quotient's
+    grid differs in the last bit at about a quarter of the samples)."""
+    from caterjax.solvers.run_limits import save_times
+
+    traj = cj.simulate(
+        cj.CrawlModel(), cj.CrawlParams(), t_end, dt, save_every=save_every, dtype=dtype
+    )
+    t = np.asarray(traj.t)
+    host = save_times(t_end, t.shape[0] - 1, t.dtype)
+    assert host.dtype == t.dtype
+    np.testing.assert_array_equal(host, t)
+
+
+def _interp_cases():
+    """A grid of 41 samples over 0-2 s (XLA's grid, `save_times`), a smooth signal on
+    it and read times: off the grid, on its samples, at both ends, one just past the
+    end (validation allows t_end (1 + 1e-12)), one before the start, unsorted."""
+    from caterjax.solvers.run_limits import save_times
+
+    grid = save_times(2.0, 40)
+    y = np.sin(3.0 * grid) + 0.1 * grid
+    rng = np.random.default_rng(0)
+    times = np.concatenate(
+        [rng.uniform(0.0, 2.0, 200), grid, [0.0, 2.0, 2.0 * (1 + 1e-12), -1e-3]]
+    )
+    return grid, y, times[rng.permutation(times.size)]
+
+
+def test_a_linear_read_is_jnp_interp_bit_for_bit_values_and_tangents():
+    """`LinearRead` (intervals and weights on the host, a gather and a multiply-add
+    in the program) gives jnp.interp's values and forward-mode tangents to the bit,
+    compiled as a fit compiles it, and the ends outside the grid."""
+    import jax
+
+    from caterjax.models.trajectory import LinearRead
+
+    grid, y, times = _interp_cases()
+    read = LinearRead.on_grid(times, grid)
+    tangent = np.cos(5.0 * grid)
+
+    def both(f):
+        return jax.jit(lambda y, dy: jax.jvp(f, (y,), (dy,)))(y, tangent)
+
+    new = both(read)
+    old = both(lambda y: jnp.interp(jnp.asarray(times), jnp.asarray(grid), y))
+    for a, b in zip(new, old, strict=True):
+        np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
+    assert float(new[0][times.argmin()]) == y[0]  # before the grid: the first sample
+    assert float(new[0][times.argmax()]) == y[-1]  # past its end: the last
+
+
+def test_a_traces_read_is_a_gather_not_a_search():
+    """The read of a trace at fixed times on the run's fixed grid does no search of
+    the grid in the program (jnp.interp searched it on every call: ~1 s of each
+    Levenberg-Marquardt iteration at 1e6 samples, 2026-12-25), and reads what
+    jnp.interp read, to the bit, off a real run saving every step and one saving
+    less often."""
+    import jax
+
+    times = np.linspace(0.0, 1.0, 333)
+    meas = _trace(times)
+    for every in (1, 50):
+        traj = cj.simulate(cj.CrawlModel(), cj.CrawlParams(), 1.0, 1e-3, save_every=every)
+        expected = jnp.interp(jnp.asarray(times), traj.t, traj.q[:, 0])
+        got = jax.jit(lambda traj: meas.predict(EXP, traj))(traj)
+        np.testing.assert_array_equal(np.asarray(got), np.asarray(expected))
+        text = jax.jit(lambda traj: meas.predict(EXP, traj)).lower(traj).as_text()
+        assert "stablehlo.while" not in text and "stablehlo.sort" not in text
+        assert "stablehlo.gather" in text
+
+
+def test_a_trace_is_read_off_any_trajectory_outside_a_program():
+    """Outside a compiled program the read takes the trajectory's own times, so a
+    Trajectory built by hand on an uneven grid is read as jnp.interp reads it."""
+    times = np.array([0.0, 0.1, 0.25, 0.5, 0.9, 1.0])
+    t = np.array([0.0, 0.05, 0.3, 0.31, 0.8, 1.0])
+    q = np.sin(3 * t)[:, None] * np.ones((1, 2))
+    traj = cj.Trajectory(t, q, q, np.zeros((6, 0)), {}, True)
+    got = np.asarray(_trace(times).predict(EXP, traj))
+    np.testing.assert_array_equal(got, np.asarray(jnp.interp(times, t, q[:, 0])))

@@ -17,6 +17,7 @@ from __future__ import annotations
 import dataclasses
 import math
 
+import jax
 import jax.numpy as jnp
 import numpy as np
 
@@ -24,13 +25,14 @@ from ..errors import InputError, closest, require_finite
 from ..models.parameters import ParamSet
 from ..models.protocol import Model, column_unit
 from ..models.trajectory import (
+    LinearRead,
     Trajectory,
     check_angle_level,
     first_crossing,
     sample_at,
 )
 from ..solvers.integrate import simulate
-from ..solvers.run_limits import saved_samples
+from ..solvers.run_limits import save_times, saved_samples
 from ..solvers.schemes import check_scheme
 
 # A sample time within this fraction of the save interval from a saved sample is read
@@ -126,6 +128,16 @@ def save_interval(exp: Experiment, measurements) -> int:
         if np.all(np.abs(k - np.round(k)) <= ON_GRID_RTOL * np.maximum(1.0, k)):
             return s
     return 1
+
+
+def linear_read(times, exp: Experiment, traj: Trajectory) -> LinearRead:
+    """The linear read at `times` (K,) s of `traj`, a run of `exp`, found on the host:
+    inside a compiled program on the run's save grid, which t_end and the number of
+    samples fix before tracing (`run_limits.save_times`), outside one on traj.t."""
+    t = traj.t
+    if isinstance(t, jax.core.Tracer):
+        t = save_times(exp.t_end, t.shape[-1] - 1, t.dtype)
+    return LinearRead.on_grid(times, np.asarray(t))
 
 
 def column(model, traj: Trajectory, name: str):
@@ -333,6 +345,8 @@ class TraceMeasurement:
         object.__setattr__(self, "times", times)
         object.__setattr__(self, "values", values)
         object.__setattr__(self, "sigma", np.broadcast_to(sigma, times.shape).copy())
+        # (t_end, samples, float) of a run traced in a program -> its `LinearRead`
+        object.__setattr__(self, "_reads", {})
 
     def sample_times(self):
         """The model times read (s), or None when they move (a fitted time offset)."""
@@ -350,12 +364,22 @@ class TraceMeasurement:
 
     def predict(self, exp: Experiment, traj: Trajectory, values=None):
         y, dy = column(exp.model, traj, self.column)
-        t = jnp.asarray(self.times)
         if self.offset is None:
-            return jnp.interp(t, traj.t, y)
+            return self._read(exp, traj)(y)
         # the sample times move with the offset: read the model smoothly in them
         # (`sample_at`); before model time 0 the model is at rest, the first sample
-        return sample_at(t - values[self.offset], traj.t, y, dy)
+        return sample_at(jnp.asarray(self.times) - values[self.offset], traj.t, y, dy)
+
+    def _read(self, exp: Experiment, traj: Trajectory) -> LinearRead:
+        """The `linear_read` of the times on traj, once per save grid in a program.
+        jnp.interp's search of the grid on every call was most of a long trace's fit
+        (1e6 samples: ~1 s of each iteration's ~2 s, 2026-12-25)."""
+        if not isinstance(traj.t, jax.core.Tracer):  # any grid: not kept
+            return linear_read(self.times, exp, traj)
+        key = (exp.t_end, traj.t.shape[-1], traj.t.dtype)
+        if key not in self._reads:
+            self._reads[key] = linear_read(self.times, exp, traj)
+        return self._reads[key]
 
     def residuals(self, exp, traj, values=None):
         z = (self.predict(exp, traj, values) - self.values) / self.sigma
@@ -457,7 +481,7 @@ class PointValue:
 
     def predict(self, exp, traj, values=None):
         y, _ = column(exp.model, traj, self.column)
-        return jnp.interp(self.time, traj.t, y)[None]
+        return linear_read([self.time], exp, traj)(y)
 
     def residuals(self, exp, traj, values=None):
         return (self.predict(exp, traj) - self.value) / self.sigma

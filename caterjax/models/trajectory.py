@@ -13,6 +13,7 @@ from typing import Any
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 
 from ..errors import InputError
 
@@ -163,6 +164,56 @@ def sample_at(times, t, y, dy=None):
         + (s3 - s2) * h * dy[k + 1]
     )
     return jnp.where(times < t[0], y[0], jnp.where(times > t[-1], y[-1], inside))
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class LinearRead:
+    """Linear interpolation of signals sampled on a fixed grid, read at fixed times:
+    the interval and weight of each time found once on the host (`on_grid`), so that
+    a read inside a compiled program (`__call__`) is a gather and a multiply-add per
+    time, not a search of the grid on every call (and jnp.interp's search and
+    divisions again under forward mode).
+
+    index:  (K,) int32, the first sample of each time's interval (0 before the grid,
+            its last sample N after it);
+    weight: (K,) the fraction of the interval before the time (0 outside the grid),
+            in the grid's float.
+
+    The same interval, weight and y[i] + w (y[i+1] - y[i]) as jnp.interp(times, grid,
+    y), so the same values (a time at the grid's last sample is read in the last
+    interval at weight 1, as jnp.interp reads it); the ends held outside the grid."""
+
+    index: np.ndarray
+    weight: np.ndarray
+
+    @classmethod
+    def on_grid(cls, times, grid) -> LinearRead:
+        """The read at `times` (K,) s of signals sampled at `grid` (N+1,) s, increasing
+        (numpy, on the host; the grid's float)."""
+        grid = np.asarray(grid)
+        times = np.asarray(times, dtype=grid.dtype)
+        last = grid.shape[0] - 1
+        upper = np.clip(np.searchsorted(grid, times, side="right"), 1, last)
+        lower = upper - 1
+        width = grid[upper] - grid[lower]
+        # jnp.interp's guard: an interval narrower than this is read at its start
+        tiny = width <= np.spacing(np.finfo(grid.dtype).eps)
+        weight = (times - grid[lower]) / np.where(tiny, 1.0, width)
+        weight = np.where(tiny, 0.0, weight)
+        before, after = times < grid[0], times > grid[-1]
+        index = np.where(after, last, np.where(before, 0, lower)).astype(np.int32)
+        weight = np.where(before | after, 0.0, weight).astype(grid.dtype)
+        return cls(index, weight)
+
+    def __call__(self, y):
+        """y (N+1,) sampled on the grid -> (K,) at the times."""
+        # each sample beside the step to the next (0 after the last), gathered as
+        # pairs: one gather, not two (1e6 times, 6 rows under vmap, 3 tangents:
+        # 0.6-1.5 s against 1.6-5.2 s for two, a noisy machine, 2026-12-25)
+        step = jnp.concatenate([y[1:] - y[:-1], jnp.zeros_like(y[:1])])
+        pairs = jnp.stack([y, step], axis=-1).at[self.index]
+        pairs = pairs.get(mode="promise_in_bounds", indices_are_sorted=False)
+        return pairs[:, 0] + self.weight * pairs[:, 1]
 
 
 def check_angle_level(field: str, level, degrees: str, where: str = "") -> None:

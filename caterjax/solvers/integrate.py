@@ -163,7 +163,8 @@ def _integrate(
             model, params, scheme, y0, ys.q, y_end, t_end, save_every, batched, h, substeps
         )
     states = jax.tree.map(lambda a, b: jnp.concatenate([a[None], b]), y0, ys)
-    # fractions of t_end, so the last sample is t_end exactly
+    # fractions of t_end, so the last sample is t_end (to rounding); `run_limits.
+    # save_times` is the same grid on the host, bitwise (keep the two together)
     t = (jnp.arange(n_saves + 1) / n_saves).astype(h.dtype) * t_end
     signals = jax.vmap(lambda ti, yi: model.observe(ti, yi, params))(t, states)
     if not batched:

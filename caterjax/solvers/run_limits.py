@@ -9,6 +9,7 @@ import math
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 
 from ..errors import InputError, require_finite
 from ..models.protocol import Model
@@ -22,6 +23,24 @@ def saved_samples(t_end: float, dt: float, save_every: int) -> int:
     """Saved samples after the initial state: the smallest N with t_end / (N save_every)
     <= dt (checked sizes only: see check_run)."""
     return math.ceil(t_end / (dt * save_every) * (1 - 1e-12))
+
+
+def save_times(t_end: float, n_saves: int, dtype=np.float64) -> np.ndarray:
+    """The saved sample times (n_saves + 1,) s of a run to t_end (s) saving n_saves
+    samples after the initial state, in `dtype` (the run's float), computed on the
+    host: bitwise the `Trajectory.t` that `simulate` makes (`integrate._integrate`:
+    (k / n_saves) t_end), so that a read at fixed times can find its intervals and
+    weights before tracing (`models.trajectory.LinearRead`)."""
+    k = np.arange(n_saves + 1)
+    dtype = np.dtype(dtype)
+    if dtype == np.float64:
+        # XLA evaluates the program's (k / n) t_end in float64 as k ((1 / n) t_end):
+        # a division by a constant becomes a product, and the two scalar factors are
+        # multiplied first (tests/test_measurements.py checks the bits against runs)
+        return k * ((1.0 / n_saves) * t_end)
+    # in float32 the fractions are rounded to it before the product (a conversion
+    # between them, which XLA does not reassociate)
+    return (k / n_saves).astype(dtype) * dtype.type(t_end)
 
 
 def _gb(n_bytes: float) -> str:
