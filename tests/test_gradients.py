@@ -242,17 +242,28 @@ def test_unused_parameters_have_exactly_zero_derivative(derivatives):
 
 
 def assert_hessian_matches_gradient_differences(f, x0):
-    """jax.hessian(f)(x0) against central differences of jax.grad(f) at a relative
-    step of 1e-6 per coordinate, to rtol 1e-5."""
+    """jax.hessian(f)(x0) against 4-point central differences of jax.grad(f),
+    (-g(x + 2h) + 8 g(x + h) - 8 g(x - h) + g(x - 2h)) / 12h, at a relative step h of
+    1e-5 per coordinate, to rtol 1e-5. Until 2026-12-25 2-point differences at 1e-6:
+    their rounding error (the gradient's own, over 2000 steps and their solves,
+    divided by h) was 6e-6 to 1.1e-5 of exact_flow's d2/dmu_off2 at every step from
+    1e-6 to 1e-5, and the test passed or failed with the last bits of the run. Measured
+    2026-12-25 with this stencil, the suite's options and XLA's defaults: worst 2.6e-8
+    and 9.7e-8 (ARS(2,2,2) crawl), 9.7e-7 and 6.1e-7 (exact_flow crawl), 5.5e-7 and
+    4.2e-7 (planar)."""
     grad = jax.jit(jax.grad(f))
     # jitted: one program; called as it is, jax.hessian runs the transform op by op
     # around simulate's jitted run and compiles about 55 small programs besides (the
     # planar case 25.8 -> 18.6 s, 2026-12-25; the crawl's unchanged)
     hessian = np.asarray(jax.jit(jax.hessian(f))(x0))
-    steps = 1e-6 * np.abs(np.asarray(x0))
+    steps = 1e-5 * np.abs(np.asarray(x0))
+
+    def g(j, k):  # the gradient at x0 moved by k steps along coordinate j
+        return np.asarray(grad(x0.at[j].add(k * steps[j])))
+
     columns = [
-        (grad(x0.at[j].add(s)) - grad(x0.at[j].add(-s))) / (2 * s)
-        for j, s in enumerate(steps)
+        (-g(j, 2) + 8 * g(j, 1) - 8 * g(j, -1) + g(j, -2)) / (12 * steps[j])
+        for j in range(len(steps))
     ]
     np.testing.assert_allclose(hessian, np.array(columns).T, rtol=1e-5, atol=0)
 
@@ -264,8 +275,7 @@ def test_second_derivatives_of_a_crawl_match_differences_of_its_gradient(scheme)
     implicit function's at the root, so it can be differentiated again (until
     2026-12-24 they held the iterate constant, and the Hessian was 33 % low, with a
     sign error in mu_off, for ARS(2,2,2), and up to 3e5 times off for exact_flow).
-    Against central differences of jax.grad at a relative step of 1e-6 (measured
-    agreement 6.5e-8 to 9.2e-7 for ARS(2,2,2), 2.3e-7 to 1.5e-6 for exact_flow)."""
+    Against 4-point central differences of jax.grad (the helper above says how close)."""
 
     def travel(x):
         p = CrawlParams(k_E_hot=x[0], mu_off=x[1])
@@ -280,11 +290,9 @@ def test_second_derivatives_of_a_planar_run_match_differences_of_its_gradient():
     and floor damping, ARS(2,2,2)): its derivative is the implicit function's at the
     root, so it can be differentiated again (until 2026-12-24 the iterate and the
     Jacobian were held constant in a final Newton step, and this Hessian was 35-68 %
-    off). Against central differences of jax.grad at a relative step of 1e-6 (measured
-    agreement 8.6e-8 to 2.3e-6 as the suite compiles it, 6.0e-9 to 9.6e-7 with XLA's
-    default options; the largest, d2/dmu2, is the differences' own error: at relative
-    steps 3e-5, 1e-5, 3e-6, 1e-6, 1e-7 they differ from it by 2.1e-6, 6.3e-7, 3.7e-7,
-    8.4e-7, 3.0e-5, truncation and then rounding)."""
+    off). Against 4-point central differences of jax.grad (the helper above says how
+    close; with 2-point ones at relative steps 3e-5, 1e-5, 3e-6, 1e-6, 1e-7 d2/dmu2
+    differed by 2.1e-6, 6.3e-7, 3.7e-7, 8.4e-7, 3.0e-5: truncation, then rounding)."""
 
     def travel(x):
         p = PlanarParams(mu=x[0], k_E_hot=x[1])
