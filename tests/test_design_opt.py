@@ -586,3 +586,38 @@ def test_a_start_that_ended_above_a_loss_it_passed_is_noted():
         ' passed; try a smaller learning_rate than 0.1, or optimizer = "lbfgs"'
     )
     assert note in result.notes
+
+
+def test_sensitivities_of_a_search_stopped_at_max_iter_are_said_to_be_unconverged(
+    tmp_path, capsys
+):
+    """Found 2026-12-25: a search stopped at max_iter printed a bound's sensitivity for
+    a constraint inside its bound (heat_input 99.99 J of 100: the multipliers of where it
+    stopped, not of the optimum's active bound) with nothing said. Now a note says so."""
+    path = tmp_path / "opt.toml"
+    path.write_text(
+        """
+        [sweep]
+        model = "lift"
+        preset = "prototype"
+        t_end = 6.0
+        [optimize]
+        objective = "t_90"
+        starts = 1
+        max_iter = 2
+        [design.V]
+        init = 9.0
+        lower = 8.0
+        upper = 14.0
+        [constraint.heat_input]
+        upper = 100.0
+        """
+    )
+    assert main(["optimize", str(path), "--out", str(tmp_path / "out")]) == 0
+    doc = json.loads((tmp_path / "out" / "optimize.json").read_text())
+    (start,) = doc["starts"]
+    (held,) = doc["constraints"]
+    assert start["status"] == "max_iter" and held["sensitivity"]["upper"]
+    said = [n for n in doc["notes"] if "bound sensitivities printed (heat_input" in n]
+    assert len(said) == 1 and "only as far as the search converged" in said[0]
+    assert said[0] in capsys.readouterr().out

@@ -441,6 +441,15 @@ def _notes(
             f" {spec.settings.max_iter} before converging (a larger max_iter in the"
             " spec's [optimize] lets them go on)"
         )
+    # the sensitivities are the multipliers of a converged search: one stopped short
+    # gave a constraint 1.1 % inside its bound a sensitivity (found 2026-12-25)
+    shadows = [h["constraint"] for h in held if any(h["sensitivity"].values())]
+    if best["status"] == "max_iter" and shadows:
+        notes.append(
+            f"the best start stopped at max_iter, so the bound sensitivities printed"
+            f" ({', '.join(shadows)}) are its multipliers' where it stopped, not yet"
+            " the optimum's: they hold only as far as the search converged"
+        )
     if refits and refits[-1]["status"] != "converged":
         notes.append(
             f"the search redone at the refined step ({refits[-1]['reason']}) ended"
