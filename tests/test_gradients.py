@@ -245,9 +245,10 @@ def assert_hessian_matches_gradient_differences(f, x0):
     """jax.hessian(f)(x0) against 4-point central differences of jax.grad(f),
     (-g(x + 2h) + 8 g(x + h) - 8 g(x - h) + g(x - 2h)) / 12h, at a relative step h of
     1e-5 per coordinate, to rtol 1e-5. Until 2026-12-25 2-point differences at 1e-6:
-    their rounding error (the gradient's own, over 2000 steps and their solves,
-    divided by h) was 6e-6 to 1.1e-5 of exact_flow's d2/dmu_off2 at every step from
-    1e-6 to 1e-5, and the test passed or failed with the last bits of the run. Measured
+    their error in exact_flow's d2/dmu_off2 (rounding, the gradient's own over 2000
+    steps and their solves, divided by h; truncation above) was 5.7e-6 to 7.8e-6 at
+    relative steps 1e-6, 3e-6, 1e-5 on one tree and 6.7e-7 to 1.1e-5 one commit later,
+    so the test passed or failed with the last bits of the run. Measured
     2026-12-25 with this stencil, the suite's options and XLA's defaults: worst 2.6e-8
     and 9.7e-8 (ARS(2,2,2) crawl), 9.7e-7 and 6.1e-7 (exact_flow crawl), 5.5e-7 and
     4.2e-7 (planar)."""
