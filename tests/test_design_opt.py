@@ -153,6 +153,26 @@ def test_minimising_t90_drives_the_moment_to_its_bound(tmp_path, capsys):
     assert "best loss" in err.splitlines()[1]
 
 
+# the prototype lift's t_90 with its heat input bounded on one side (`side`)
+HEAT_LIMITED_LIFT = """
+[sweep]
+model = "lift"
+preset = "prototype"
+t_end = 6.0
+[optimize]
+objective = "t_90"
+maximize = {maximize}
+starts = 1
+max_iter = {max_iter}
+[design.V]
+init = {init}
+lower = 8.0
+upper = 14.0
+[constraint.heat_input]
+{side} = 100.0
+"""
+
+
 @pytest.mark.parametrize(
     ("maximize", "side", "init"), [(False, "upper", 9.0), (True, "lower", 12.0)]
 )
@@ -170,23 +190,9 @@ def test_an_active_constraint_is_met_on_its_bound_by_the_multipliers(
 
     path = tmp_path / "opt.toml"
     path.write_text(
-        f"""
-        [sweep]
-        model = "lift"
-        preset = "prototype"
-        t_end = 6.0
-        [optimize]
-        objective = "t_90"
-        maximize = {str(maximize).lower()}
-        starts = 1
-        max_iter = 40
-        [design.V]
-        init = {init}
-        lower = 8.0
-        upper = 14.0
-        [constraint.heat_input]
-        {side} = 100.0
-        """
+        HEAT_LIMITED_LIFT.format(
+            maximize=str(maximize).lower(), max_iter=40, init=init, side=side
+        )
     )
     spec = load_optimize_spec(path)
     assert spec.ctol == CTOL == 1e-3
@@ -596,22 +602,7 @@ def test_sensitivities_of_a_search_stopped_at_max_iter_are_said_to_be_unconverge
     stopped, not of the optimum's active bound) with nothing said. Now a note says so."""
     path = tmp_path / "opt.toml"
     path.write_text(
-        """
-        [sweep]
-        model = "lift"
-        preset = "prototype"
-        t_end = 6.0
-        [optimize]
-        objective = "t_90"
-        starts = 1
-        max_iter = 2
-        [design.V]
-        init = 9.0
-        lower = 8.0
-        upper = 14.0
-        [constraint.heat_input]
-        upper = 100.0
-        """
+        HEAT_LIMITED_LIFT.format(maximize="false", max_iter=2, init=9.0, side="upper")
     )
     assert main(["optimize", str(path), "--out", str(tmp_path / "out")]) == 0
     doc = json.loads((tmp_path / "out" / "optimize.json").read_text())
