@@ -355,3 +355,50 @@ def test_a_crawl_that_did_not_move_reads_zero_not_minus_zero():
     assert planar.headline(summary).startswith(
         "planar, instant: centre of mass moved 0.0000 m"
     )
+
+
+def test_a_gait_phase_too_short_for_the_smoothing_is_noted():
+    """Until 2026-12-25 only the planar body noted a phase shorter than 2 ln 19 w
+    (0.118 s at w = 20 ms); a crawl at t_phase = 0.05 s ran unnoted, its elements
+    switched to 60 % at most. The note's peak is what the signals reach: expander 1,
+    heated in phase 1 only, on a grid of 20,001 times over the period (0.1 s = 5 w,
+    where the windows' normalisation lifts it above tanh(d / 4w) = 55 %)."""
+    model, p = CrawlModel(), CrawlParams(t_phase=0.05)
+    (note,) = model.run_notes(p, 6.0)
+    assert note == (
+        "each of the gait's 2 phases lasts 0.05 s, less than 5.9 w = 0.118 s (w = 0.02 s,"
+        " the width of the smoothed signals): what it alone switches on or off reaches"
+        " 60 % of full at most; lengthen them (t_phase) or give a smaller w"
+    )
+    t = np.linspace(0.0, 0.1, 20_001)
+    _, heat_E, _ = model.gait.signals(t, 0.05, 0.02)
+    assert f"{100 * float(heat_E[:, 0].max()):.0f} %" == "60 %"
+    assert model.run_notes(CrawlParams(), 6.0) == []  # 1 s phases
+    assert model.run_notes(p.replace(w=0.005), 6.0) == []  # 0.05 s = 10 w
+
+
+def test_the_gaits_short_phases_are_named_and_counted_per_design():
+    """Phases of one length share a note; batch_notes marks the designs (one t_phase
+    each) in which they are short, the note's numbers as ranges over those."""
+    magnets = [[0, 1], [1, 0], [1, 1]]
+    gait = caterjax.Gait.from_tables(
+        [1.0, 0.1, 0.05], magnets, [[1], [0], [0]], [[0], [1], [0]]
+    )
+    model = CrawlModel(gait=gait)
+    notes = model.run_notes(CrawlParams(t_phase=1.0), 6.0)
+    assert [n[: n.index(" s,")] for n in notes] == [
+        "phase 2 of the gait lasts 0.1",
+        "phase 3 of the gait lasts 0.05",
+    ]
+    even = caterjax.Gait.from_tables(
+        [1.0, 0.1, 0.1], magnets, [[1], [0], [0]], [[0], [1], [0]]
+    )
+    (note,) = CrawlModel(gait=even).run_notes(CrawlParams(t_phase=1.0), 6.0)
+    assert note.startswith("each of the gait's phases 2 and 3 lasts 0.1 s")
+    assert note.endswith("lengthen them (t_phase) or give a smaller w")
+    batch = model.batch_notes(CrawlParams(t_phase=np.array([1.0, 4.0, 0.5, 2.0])), 6.0)
+    assert [mask.tolist() for _, mask in batch] == [
+        [True, False, True, False],  # 0.1, 0.4, 0.05, 0.2 s
+        [True, False, True, True],  # 0.05, 0.2, 0.025, 0.1 s
+    ]
+    assert "lasts 0.025 to 0.1 s" in batch[1][0]

@@ -262,3 +262,23 @@ def test_a_temperature_below_ambient_is_not_ok():
     good = cj.simulate(model, LiftParams(h_c=2e5), 3.0)
     assert float(jnp.min(good.T)) >= 20.0 - 1e-9
     assert bool(good.checks["temperature"]) and bool(good.ok)
+
+
+def test_a_heating_too_short_for_the_smoothing_is_noted():
+    """Until 2026-12-25 nothing said that a heating shorter than 2 ln 19 w (0.118 s
+    at w = 20 ms) never reaches full: at t_heat = 0.05 s the heater peaks at 55 %
+    (tanh(t_heat / 4w), checked against the model's heater signal); per design in a
+    batch."""
+    model = LiftModel()
+    (note,) = model.run_notes(LiftParams(t_heat=0.05), 3.0)
+    assert note == (
+        "the heating (from 0 to t_heat) lasts 0.05 s, less than 5.9 w = 0.118 s (w ="
+        " 0.02 s, the width of the smoothed signals): what it alone switches on or off"
+        " reaches 55 % of full at most; lengthen it (t_heat) or give a smaller w"
+    )
+    t = jnp.linspace(0.0, 0.05, 5_001)
+    heater = model.drive(t, LiftParams(t_heat=0.05))[0]
+    assert math.isclose(float(jnp.max(heater)), math.tanh(0.05 / 0.08), rel_tol=1e-6)
+    assert model.run_notes(LiftParams(), 3.0) == []
+    ((_, mask),) = model.batch_notes(LiftParams(t_heat=np.array([0.05, 1.0, 0.1])), 3.0)
+    assert mask.tolist() == [True, False, True]

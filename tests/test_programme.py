@@ -18,6 +18,7 @@ from caterjax import load_recipe, load_spec
 from caterjax.cli.main import main
 from caterjax.errors import InputError
 from caterjax.io.programme import load_programme
+from caterjax.models.phase_notes import SHORT_PHASE_WIDTHS
 from caterjax.models.planar import (
     PlanarModel,
     PlanarParams,
@@ -26,7 +27,6 @@ from caterjax.models.planar import (
     roll_programme,
 )
 from caterjax.models.planar.outputs import MAX_SPANS
-from caterjax.models.planar.programme import SHORT_PHASE_WIDTHS
 
 ROOT = Path(__file__).resolve().parents[1]
 SHIPPED = ROOT / "programmes" / "crawl_lift_roll.toml"

@@ -162,7 +162,8 @@ class Problem:
     def run_notes(self, values: dict) -> list[str]:
         """The models' notes on the experiments' runs at the free `values` (name ->
         plain number: a fit's result), each 'experiment NAME: note'
-        (`Experiment.run_notes`); none for models without notes (crawl, lift)."""
+        (`Experiment.run_notes`: a phase, or the lift's heating, too short for the
+        signals' width w)."""
         return [
             f"experiment {e.name!r}: {note}"
             for e in self.experiments

@@ -31,7 +31,16 @@ from .parameters import (
     parameters,
     thermal_only,
 )
-from .protocol import GradCase, Line, MetricInfo, Model, Panel, check_activation
+from .phase_notes import SHORT_PHASE_PEAK, phase_peak, short_phase_note
+from .protocol import (
+    GradCase,
+    Line,
+    MetricInfo,
+    Model,
+    Panel,
+    batch_size,
+    check_activation,
+)
 from .smoothing import sigmoid, softplus
 from .state import State, check_dtype, like
 from .trajectory import first_crossing, integral, peak_angle, time_to_angle
@@ -199,6 +208,21 @@ class LiftModel(Model):
     def drive(self, t, params):
         """(heater signal, magnet signal) at t (s)."""
         return heater_signal(t, params), magnet_signal(t, params)
+
+    def batch_notes(self, params, t_end: float) -> list[tuple[str, np.ndarray]]:
+        """A note for the designs whose heating (0 to t_heat) is too short for the
+        signals' smoothing width w (`phase_notes`): the heater never reaches full
+        (until 2026-12-25 nothing said so; at t_heat = 0.05 s it peaks at 55 %)."""
+        n = (batch_size(params),)
+        t_heat = np.broadcast_to(np.asarray(params.t_heat, float), n)
+        w = np.broadcast_to(np.asarray(params.w, float), n)
+        peak = phase_peak(t_heat, w)
+        mask = peak < SHORT_PHASE_PEAK
+        if not mask.any():
+            return []
+        remedy = "lengthen it (t_heat) or give a smaller w"
+        what = "the heating (from 0 to t_heat)"
+        return [(short_phase_note(what, t_heat[mask], peak[mask], w[mask], remedy), mask)]
 
     def _activation(self, d, T, params, ref):
         """(heater signal, activation), each (1, ...) like the state ref."""

@@ -261,9 +261,13 @@ class Model(abc.ABC):
     def run_notes(self, params, t_end: float) -> list[str]:
         """What a user should know about a run of `params` to t_end (s) that is no
         error: notes, from concrete values of one design before the run (plain
-        Python). The command line prints them and summary.json lists them. None by
-        default."""
-        return []
+        Python). The command line prints them and summary.json lists them. A model
+        overrides this or `batch_notes` (faster over many designs); by default the
+        texts of `batch_notes` for this one design, and none where neither is
+        overridden."""
+        if type(self).batch_notes is Model.batch_notes:
+            return []
+        return [note for note, _ in self.batch_notes(params, t_end)]
 
     def batch_notes(self, params, t_end: float) -> list[tuple[str, np.ndarray]]:
         """`run_notes` of many designs at once, before their run: `params` as
@@ -278,7 +282,8 @@ class Model(abc.ABC):
         35 s for 100,000 designs), so a model with notes overrides it with one
         computation over the arrays (the planar body's: 15-25 ms for 100,000, 0.4-0.8 s
         the first time, JAX dispatching its array operations), its notes' texts then
-        covering every design they apply to (ranges where their values differ)."""
+        covering every design they apply to (ranges where their values differ), and
+        `run_notes` then comes from it."""
         if type(self).run_notes is Model.run_notes:
             return []
         batched = {k: np.asarray(v) for k, v in params.as_dict().items() if np.ndim(v) == 1}

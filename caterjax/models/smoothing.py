@@ -69,11 +69,12 @@ def box(t, t_on, t_off, period, w):
     return total
 
 
-def phase_windows(t, edges, w):
+def phase_windows(t, edges, w, phases=slice(None)):
     """The windows (n, *b) of the n phases of a periodic table at time(s) t (s): phase j
     on from edges[j] to edges[j + 1] (edges (n + 1, *b) in s, edges[0] = 0, edges[n] the
     period P), each its `box` divided by the boxes' sum, so that they add up to 1 (a
-    channel on in every phase is on, 1, whatever P and w).
+    channel on in every phase is on, 1, whatever P and w). `phases` (an index or a
+    slice of the n) computes those windows only.
 
     The boxes telescope to S = sig((tau + P)/w) - sig((tau - 2P)/w), their images at
     k = -1, 0, 1 leaving out the others'. S falls short of 1 where the period is a few
@@ -85,7 +86,7 @@ def phase_windows(t, edges, w):
     period = edges[-1]
     tau = jnp.mod(t, period)
     total = sigmoid((tau + period) / w) - sigmoid((tau - 2 * period) / w)
-    return box(t, edges[:-1], edges[1:], period, w) / total
+    return box(t, edges[:-1][phases], edges[1:][phases], period, w) / total
 
 
 def smooth_sign(v, v_s):

@@ -18,12 +18,14 @@ import dataclasses
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 
 from ...errors import InputError
 from .. import thermal
 from ..gait import Gait, check_n_segments, wave_gait
 from ..parameters import G_GRAVITY, thermal_only
-from ..protocol import Model, check_activation
+from ..phase_notes import short_phase_note, short_played
+from ..protocol import Model, batch_size, check_activation
 from ..state import State, check_dtype, like
 from .friction_flow import friction_flow
 from .outputs import CrawlOutputs
@@ -179,6 +181,36 @@ class CrawlModel(CrawlOutputs, Model):
     def drive(self, t, params):
         """The gait's signals at t (s): (magnets (n,), heat_E (n-1,), heat_C (n-1,))."""
         return self.gait.channels(t, params.t_phase, params.w)
+
+    def batch_notes(self, params, t_end: float) -> list[tuple[str, np.ndarray]]:
+        """A note for the gait's phases played before t_end (s) that are too short for
+        the signals' smoothing width w (`phase_notes`): what they switch is smeared
+        (until 2026-12-25 only the planar body said so; a crawl at t_phase = 0.05 s
+        ran unnoted). Phases of one length (every phase of the wave gait) that are
+        short in the same designs share one note."""
+        n = batch_size(params)
+        relative = np.asarray(self.gait.durations, float)
+        dur = relative[:, None] * np.reshape(np.asarray(params.t_phase, float), (1, -1))
+        groups: dict = {}
+        for k, *values, mask in short_played(
+            dur, range(len(relative)), params.w, t_end, n, True
+        ):
+            groups.setdefault((relative[k], mask.tobytes()), []).append((k, values, mask))
+        notes = []
+        for phases in groups.values():
+            _, (d, peak, w), mask = phases[0]
+            numbers = [str(k + 1) for k, _, _ in phases]
+            if len(phases) == 1:
+                what, them = f"phase {numbers[0]} of the gait", "it"
+            elif len(phases) == len(relative):
+                what, them = f"each of the gait's {len(phases)} phases", "them"
+            else:
+                listed = f"{', '.join(numbers[:-1])} and {numbers[-1]}"
+                what, them = f"each of the gait's phases {listed}", "them"
+            remedy = f"lengthen {them} (t_phase) or give a smaller w"
+            note = short_phase_note(what, d[mask], peak[mask], w[mask], remedy)
+            notes.append((note, mask))
+        return notes
 
     def _elements(self, d, T, params, ref):
         """Signals, activations and stiffnesses of the elements, shape (n-1, ...)."""

@@ -32,24 +32,18 @@ from .. import thermal
 from ..crawl.stops import stop_force
 from ..gait import check_n_segments
 from ..parameters import G_GRAVITY, thermal_only
+from ..phase_notes import short_phase_note, span
 from ..protocol import Model, batch_size, check_activation
 from ..smoothing import sigmoid, softplus
 from ..state import State, check_dtype, like
 from .outputs import PlanarOutputs, corner_offsets
 from .params import PHASE_NAMES, PlanarParams
-from .programme import SHORT_PHASE_WIDTHS, Programme, check_programme, wave_programme
+from .programme import Programme, check_programme, wave_programme
 
 # Newton iterations of the per-segment 3x3 implicit solve (until 2026-12-24: 4, then the
 # last step re-taken with the true inputs; the same 5 steps, now all on values)
 _NEWTON = 5
 _EPS_D = 1e-9  # m, regularises |P - Q| (never near 0 within the stroke limits)
-
-
-def _span(values, spec: str) -> str:
-    """The values' range formatted with `spec`: one value when all show alike, else
-    'lowest to highest' (a note covering several designs, `PlanarModel.batch_notes`)."""
-    low, high = format(float(np.min(values)), spec), format(float(np.max(values)), spec)
-    return low if low == high else f"{low} to {high}"
 
 
 def inertia(params):
@@ -237,28 +231,21 @@ class PlanarModel(PlanarOutputs, Model):
             )
         return {**super().unused_parameters(), **{k: why for k in PHASE_NAMES[n:]}}
 
-    def run_notes(self, params, t_end: float) -> list[str]:
+    def batch_notes(self, params, t_end: float) -> list[tuple[str, np.ndarray]]:
         """A note for each phase played before t_end (s) that is too short for the
         signals' smoothing width w (`Programme.short_phases`): it is smeared; and one
-        when a programme played once ends before t_end: what the rest of the run does."""
-        return [note for note, _ in self.batch_notes(params, t_end)]
-
-    def batch_notes(self, params, t_end: float) -> list[tuple[str, np.ndarray]]:
-        """`run_notes` of B designs in one computation over their arrays: a note per
-        short phase, for the designs in which it is short, its numbers as ranges over
-        them where they differ ("lasts 0.05 to 0.1 s"), and one for the designs whose
-        programme, played once, ends before t_end."""
+        when a programme played once ends before t_end: what the rest of the run does.
+        One computation over the B designs' arrays, each note's numbers as ranges over
+        the designs it applies to ("lasts 0.05 to 0.1 s")."""
+        designs = (batch_size(params),)
+        # one mask entry per design: the durations and w alone are (1,) when only other
+        # parameters vary, and a sweep over k_E_hot counted "1 of 4 designs" (until
+        # 2026-12-25)
         short = self.programme.short_phases(
-            params.t_phase, params.w, params.phase_durations(), t_end
+            params.t_phase, params.w, params.phase_durations(), t_end, designs[0]
         )
         notes = []
-        designs = (batch_size(params),)
-        for k, name, d, peak, short_in in short:
-            # one mask entry per design: the durations and w alone are (1,) when only
-            # other parameters vary, and a sweep over k_E_hot counted "1 of 4 designs"
-            # (until 2026-12-25)
-            d, peak, mask = (np.broadcast_to(a, designs) for a in (d, peak, short_in))
-            w = np.broadcast_to(np.asarray(params.w, float), mask.shape)[mask]
+        for k, name, d, peak, w, mask in short:
             # phase_k stop at phase_12: a later phase is lengthened in its file (the
             # note pointed phase 13 to phase_k too, until 2026-12-25)
             how = (
@@ -266,17 +253,9 @@ class PlanarModel(PlanarOutputs, Model):
                 if k <= len(PHASE_NAMES)
                 else f"(its duration in the programme, or t_phase: no phase_{k})"
             )
-            notes.append(
-                (
-                    f"phase {k} ({name!r}) lasts {_span(d[mask], '.3g')} s, less than"
-                    f" {SHORT_PHASE_WIDTHS:.2g} w = {_span(SHORT_PHASE_WIDTHS * w, '.3g')}"
-                    f" s (w = {_span(w, 'g')} s, the width of the smoothed signals): what"
-                    " it alone switches on or off reaches"
-                    f" {_span(100 * peak[mask], '.0f')} % of full at most; lengthen it"
-                    f" {how} or give a smaller w",
-                    mask,
-                )
-            )
+            what, remedy = f"phase {k} ({name!r})", f"lengthen it {how} or give a smaller w"
+            note = short_phase_note(what, d[mask], peak[mask], w[mask], remedy)
+            notes.append((note, mask))
         ended = self._programme_end_note(params, t_end, designs)
         return notes + ([ended] if ended else [])
 
@@ -297,7 +276,7 @@ class PlanarModel(PlanarOutputs, Model):
             return None
         springs = "cooling" if self.activation == "thermal" else "cold"
         return (
-            f"the programme ends at {_span(ends[mask], '.4g')} s, before t_end ="
+            f"the programme ends at {span(ends[mask], '.4g')} s, before t_end ="
             f" {t_end:g} s: it is played once (periodic = false), so from then on every"
             f" magnet and heater is off (no segment anchored, the SMA springs {springs});"
             " periodic = true repeats it instead",

@@ -28,20 +28,10 @@ import numpy as np
 
 from ...errors import InputError
 from ..gait import Gait, check_n_segments, wave_gait
+from ..phase_notes import short_played
 from ..smoothing import phase_windows, sigmoid
 
 CHANNELS = ("magnets", "expanders", "contractors", "lifts")
-
-# A phase of duration d has the window sig((t - t_j)/w) - sig((t - t_j - d)/w), which
-# peaks mid-phase at tanh(d / 4w): what the phase alone switches on (or off) reaches
-# that fraction of its full change, and no more. Below SHORT_PHASE_PEAK = 90 %, i.e.
-# d < 4 artanh(0.9) w = 2 ln 19 w (5.9 w, 0.118 s at the default w = 20 ms), the phase
-# is noted as smeared (under 1/2, never across the switching level, below 2 ln 3 w =
-# 2.2 w). A phase whose neighbours switch the same channels is not smeared (the edges
-# telescope), but which channels that is depends on the table, so every short phase is
-# noted.
-SHORT_PHASE_PEAK = 0.9
-SHORT_PHASE_WIDTHS = 4 * math.atanh(SHORT_PHASE_PEAK)  # d / w below which it is noted
 
 
 @dataclasses.dataclass(frozen=True)
@@ -229,30 +219,20 @@ class Programme:
             out.append(jnp.tensordot(jnp.asarray(table.T, windows.dtype), windows, axes=1))
         return tuple(out)
 
-    def short_phases(self, t_phase, w, durations=(), t_end=math.inf) -> list[tuple]:
-        """(k, name, duration (B,) s, peak (B,), short (B,) bool) of each phase played
-        before t_end (s) that lasts less than SHORT_PHASE_WIDTHS signal widths w (s) in
-        at least one of B designs: k counted from 1, as phase_k; peak = tanh(duration /
-        4w), the most of its full change that what it alone switches reaches; short
-        marks the designs in which it is played before t_end and under the limit.
-        Concrete values (plain numbers, or numpy (B,) arrays with one value per design;
-        B = 1 when all are numbers), not traced: one computation over the arrays, no
-        loop over the designs."""
+    def short_phases(self, t_phase, w, durations=(), t_end=math.inf, n_designs=1):
+        """[(k, name, duration s, peak, w s, short bool), ...], each value an
+        (n_designs,) array, of each phase played before t_end (s) that lasts less than
+        SHORT_PHASE_WIDTHS signal widths w (s) in at least one design
+        (`phase_notes.short_played`), k counted from 1, as phase_k. Concrete values
+        (plain numbers, or numpy (n_designs,) arrays with one value per design), not
+        traced."""
         dur = np.asarray(self.played_durations(t_phase, durations), float)
-        dur = dur.reshape(dur.shape[0], -1)  # (n_played, 1 or B)
-        w = np.asarray(w, float).reshape(-1)
-        n = np.broadcast_shapes(dur.shape[1:], w.shape)[0]
-        dur, w = np.broadcast_to(dur, (dur.shape[0], n)), np.broadcast_to(w, (n,))
-        starts = np.concatenate([np.zeros((1, n)), np.cumsum(dur, axis=0)[:-1]])
-        out = []
-        for k in sorted(set(self.sequence)):
-            # its first play starts first, and every repeat lasts as long
-            j = self.sequence.index(k)
-            peak = np.tanh(dur[j] / (4 * w))
-            short = (starts[j] < t_end) & (peak < SHORT_PHASE_PEAK)
-            if short.any():
-                out.append((k + 1, self.phases[k].name, dur[j], peak, short))
-        return out
+        return [
+            (k + 1, self.phases[k].name, *values)
+            for k, *values in short_played(
+                dur, self.sequence, w, t_end, n_designs, self.periodic
+            )
+        ]
 
     def spans(self, t_phase=1.0, durations=()) -> list[tuple[float, float, str]]:
         """(start, end, phase name) of each played phase, s (concrete values)."""
