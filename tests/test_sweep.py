@@ -362,18 +362,20 @@ def test_sigterm_stops_a_sweep_as_ctrl_c_does(tmp_path):
     spec = _write(tmp_path, LONG_CRAWL)
     out = tmp_path / "out"
     cmd = [sys.executable, "-m", "caterjax.cli", "sweep", str(spec), "--out", str(out)]
-    proc = subprocess.Popen(
+    # (as a context manager: its stderr pipe is closed after, not left to gc, which
+    # warned of an unclosed file)
+    with subprocess.Popen(
         cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True
-    )
-    try:
-        for line in proc.stderr:  # running: a chunk is written
-            if line.startswith("sweep: chunk 2/"):
-                break
-        proc.send_signal(signal.SIGTERM)
-        rest = proc.stderr.read().strip().splitlines()
-        assert proc.wait(timeout=60) == 143
-    finally:
-        proc.kill()
+    ) as proc:
+        try:
+            for line in proc.stderr:  # running: a chunk is written
+                if line.startswith("sweep: chunk 2/"):
+                    break
+            proc.send_signal(signal.SIGTERM)
+            rest = proc.stderr.read().strip().splitlines()
+            assert proc.wait(timeout=60) == 143
+        finally:
+            proc.kill()
     assert rest[-1] == "caterjax: terminated (SIGTERM); resume with --resume"
     assert rest[-2].startswith("sweep: stopped with ")
     assert not any("Traceback" in line for line in rest)
