@@ -5,6 +5,7 @@ nothing written, no previous result destroyed."""
 from __future__ import annotations
 
 import json
+import math
 import os
 import signal
 import subprocess
@@ -289,11 +290,6 @@ def test_run_sizes_are_checked_before_anything_runs(tmp_path, capsys, args, expe
             "--dt = 7.0 s is not allowed: it must be <= t_end (the default) = 6.0 s",
         ),
         (
-            ["lift", "--t-end", "1e-3"],
-            "dt (the lift model's default) = 0.005 s is not"
-            " allowed: it must be <= --t-end = 0.001 s",
-        ),
-        (
             ["lift", "--t-end", "1e9", "--dt", "1"],
             "--t-end = 1000000000.0 s with --dt ="
             " 1.0 s would need 1e+09 steps; allowed: at most 1e+08 steps per run (a larger"
@@ -313,6 +309,26 @@ def test_simulate_names_the_options_the_user_wrote(tmp_path, capsys, args, expec
     the value came from them, and says whose default it is otherwise."""
     out = tmp_path / "o"
     _refused(capsys, ["simulate", *args, "--out", str(out)], out, f"error: {expected}")
+
+
+def test_a_run_shorter_than_the_default_step_takes_two_steps_as_in_python(tmp_path):
+    """Found 2026-12-25: `simulate lift --t-end 1e-3` was refused, blaming "dt (the lift
+    model's default) = 0.005 s", and so was a programme played once at t_phase = 1e-7
+    (1.4e-6 s long), where `caterjax.simulate` ran it; now the command line does as the
+    library does: two steps, whose error is estimated (a given step: still refused)."""
+    out = tmp_path / "o"
+    assert main(["simulate", "lift", "--t-end", "1e-3", "--out", str(out)]) == 0
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["dt"] == 5e-4 and math.isfinite(summary["err_est"])
+    assert len((out / "trajectory.csv").read_text().splitlines()) == 4  # header, 3
+    programme = Path(__file__).parent.parent / "programmes" / "crawl_lift_roll.toml"
+    args = ["simulate", "planar", "--programme", str(programme), "--set", "t_phase=1e-7"]
+    assert main([*args, "--out", str(out)]) == 0
+    assert json.loads((out / "summary.json").read_text())["t_end"] < 0.0005
+    assert (
+        main(["simulate", "lift", "--t-end", "1e-3", "--dt", "0.005", "--out", str(out)])
+        == 2
+    )
 
 
 @pytest.mark.parametrize(

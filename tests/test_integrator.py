@@ -227,12 +227,14 @@ def test_a_model_that_is_no_model_instance_is_refused(model, match):
             run(model, CrawlParams(), 0.5)
 
 
-def test_a_numpy_or_jax_t_end_below_the_default_step_takes_one_step():
+def test_a_numpy_or_jax_t_end_below_the_default_step_takes_two_steps():
     """Found 2026-12-24: a float t_end below the model's default step ran one step, a
-    numpy float32 or JAX scalar one was refused ('dt = 0.005 s ... must be <= t_end')."""
+    numpy float32 or JAX scalar one was refused ('dt = 0.005 s ... must be <= t_end').
+    Since 2026-12-25 two steps, the fewest whose error is estimated (one step's
+    err_est is NaN)."""
     for t_end in (0.004, np.float32(0.004), jnp.asarray(0.004)):
-        run = caterjax.simulate(LiftModel(), LiftParams(), t_end)
-        assert len(run.t) == 2
+        run = caterjax.simulate(LiftModel(), LiftParams(), t_end, estimate_error=True)
+        assert len(run.t) == 3 and np.isfinite(run.err_est)
 
 
 def test_float64_without_x64_is_refused_not_run_in_float32():
@@ -257,7 +259,7 @@ def test_a_scheme_by_name_a_list_of_masses_and_a_short_run_are_taken():
     masses = caterjax.simulate(CrawlModel(), CrawlParams().replace(m=[0.2, 0.3]), 0.5)
     assert bool(masses.ok)
     short = caterjax.simulate(LiftModel(), LiftParams(), 0.004)  # below the default dt
-    assert float(short.h) == pytest.approx(0.004) and len(short.t) == 2
+    assert float(short.h) == pytest.approx(0.002) and len(short.t) == 3  # two steps
 
 
 def test_a_traced_parameter_out_of_range_is_flagged():

@@ -687,3 +687,14 @@ def test_a_free_coil_diameter_within_the_relation_loads(tmp_path):
     )
     problem = load_recipe(recipe)[0]
     assert [p.name for p in problem.free] == ["L_D_o"]
+
+
+def test_an_experiment_shorter_than_the_default_step_runs_two_steps(tmp_path):
+    """Found 2026-12-25: an experiment with t_end below its model's default step and no
+    dt was refused ('dt = 0.005 s ... must be <= t_end'), where `caterjax.simulate`
+    ran it; now its step is t_end / 2 (`run_limits.default_step`)."""
+    trace = "t [s],phi [rad],sigma_phi [rad]\n0.0,0.0,0.01\n0.001,0.0,0.01\n"
+    (tmp_path / "trace.csv").write_text(trace)
+    recipe = tmp_path / "r.toml"
+    recipe.write_text(LIFT_RECIPE.replace("t_end = 2.0", "t_end = 0.002"))
+    assert load_recipe(recipe)[0].experiments[0].dt == 0.001

@@ -11,6 +11,7 @@ import signal
 import subprocess
 import sys
 import tomllib
+import warnings
 from pathlib import Path
 
 import jax
@@ -1363,3 +1364,37 @@ def test_a_line_figure_shares_its_x_axis_and_draws_the_constraints_bounds(monkey
     assert not [
         ln for ax in axes[1:] for ln in ax.get_lines() if ln.get_linestyle() == "--"
     ]
+
+
+def test_a_sweep_shorter_than_the_default_step_runs_two_steps(tmp_path):
+    """Found 2026-12-25: a spec with t_end below its model's default step and no dt
+    was refused ('sweep.dt = 0.005 s ... must be <= sweep.t_end'), where
+    `caterjax.simulate` ran it; now its step is t_end / 2, whose error is estimated."""
+    spec = _write(
+        tmp_path,
+        '[sweep]\nmodel = "lift"\nt_end = 0.002\n[vary.M_max]\nvalues = [2.0, 2.5]\n',
+    )
+    out = tmp_path / "out"
+    assert main(["sweep", str(spec), "--out", str(out)]) == 0
+    rows = (out / "results.csv").read_text().splitlines()
+    header = rows[0].split(",")
+    assert [float(r.split(",")[header.index("dt_used")]) for r in rows[1:]] == [0.001] * 2
+    assert all(
+        math.isfinite(float(r.split(",")[header.index("err_est")])) for r in rows[1:]
+    )
+
+
+def test_a_sweep_of_one_step_runs_says_it_has_no_estimate(tmp_path, capsys):
+    """One step has no step-doubling estimate (err_est NaN): the summary line said
+    "largest err_est nan" under numpy's all-NaN warning (until 2026-12-25)."""
+    text = (
+        '[sweep]\nmodel = "lift"\nt_end = 0.002\ndt = 0.002\n[vary.M_max]\nvalues = [2.0]\n'
+    )
+    spec = _write(tmp_path, text)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", RuntimeWarning)
+        assert main(["sweep", str(spec), "--out", str(tmp_path / "out")]) == 0
+    assert (
+        "error estimate: largest err_est none (all NaN), step used"
+        in capsys.readouterr().out
+    )

@@ -33,6 +33,7 @@ import numpy as np
 
 from ..errors import InputError
 from ..models.protocol import check_used
+from ..solvers.run_limits import default_step
 from .common import parse_assignments, plain, prepare_out, show_notes
 
 BAND = (2.5, 50.0, 97.5)
@@ -171,7 +172,8 @@ def _fitted_step(doc, exp, where) -> tuple[float, str]:
     if dt is None:
         if exp.dt:
             return exp.dt, f"dt (the recipe's, experiment {exp.name!r})"
-        return exp.model.default_dt, f"dt (the {exp.model.name} model's default)"
+        step = default_step(exp.model, exp.t_end)
+        return step, f"dt (the {exp.model.name} model's default)"
     if isinstance(dt, bool) or not isinstance(dt, (int, float)) or not 0 < dt < math.inf:
         raise InputError(
             f"{where}: field 'experiments.{exp.name}.dt' = {dt!r} is not allowed: it must"

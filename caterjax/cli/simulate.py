@@ -5,7 +5,7 @@ from __future__ import annotations
 from ..models import registry
 from ..models.protocol import Model, coordinate_unit, failed_checks
 from ..solvers.integrate import simulate
-from ..solvers.run_limits import check_run, sample_bytes
+from ..solvers.run_limits import check_run, default_step, sample_bytes
 from ..solvers.schemes import SCHEMES, scheme_named
 from ..solvers.tolerance import MAX_REFINEMENTS, check_tol, next_level
 from .common import parse_assignments, plain, prepare_out, show_notes
@@ -50,7 +50,7 @@ def add_parser(sub) -> None:
         "--dt",
         type=plain(float),
         default=None,
-        help=f"largest step in s (default: {steps})",
+        help=f"largest step in s (default: {steps}; half --t-end for a shorter run)",
     )
     sim.add_argument(
         "--tol",
@@ -110,7 +110,7 @@ def run(args) -> int:
     )
     natural = model.run_time(params)
     t_end = args.t_end if args.t_end is not None else (natural or 6.0)
-    dt = model.default_dt if args.dt is None else args.dt
+    dt = default_step(model, t_end) if args.dt is None else args.dt
     # a message names what the user wrote (--t-end, --dt), or says whose default it is
     default_t = "t_end (the programme's length)" if natural else "t_end (the default)"
     per_sample = sample_bytes(model, params)  # the saved trajectory fits in memory

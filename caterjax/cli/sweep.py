@@ -225,10 +225,13 @@ def _sweep(args, distributed: bool) -> int:
     model = spec.setup.model(max(spec.setup.n_segments))
     failed = int(np.sum(table["ok"] == 0))
     missed = int(np.sum(table["tol_met"] == 0))
-    worst = np.nanmax(table["err_est"]) if len(table["err_est"]) else np.nan
+    # NaN: a one-step run has no estimate (numpy warned of an all-NaN slice and the
+    # line said "nan", until 2026-12-25)
+    estimated = table["err_est"][~np.isnan(table["err_est"])]
+    worst = f"{np.max(estimated):.2g}" if len(estimated) else "none (all NaN)"
     tol_text = f"tol {spec.tol:g}: {missed:,} missed it; " if spec.tol else ""
     print(
-        f"error estimate: {tol_text}largest err_est {worst:.2g}, step used"
+        f"error estimate: {tol_text}largest err_est {worst}, step used"
         f" {np.nanmin(table['dt_used']):g}..{np.nanmax(table['dt_used']):g} s"
     )
     rate = run_info["designs_per_s"]

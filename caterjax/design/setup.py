@@ -16,7 +16,7 @@ from ..io.toml import RUN_KEYS, TableReader
 from ..models import registry
 from ..models.gait import MAX_SEGMENTS, check_n_segments
 from ..models.protocol import check_activation, unused_problem
-from ..solvers.run_limits import check_run, sample_bytes
+from ..solvers.run_limits import check_run, default_step, sample_bytes
 from ..solvers.tolerance import check_tol
 from . import metrics
 
@@ -172,12 +172,15 @@ def read_setup(r: SpecReader) -> Setup:
         if "n_segments" in r.table:
             r.fail(f"sweep.n_segments is not allowed for {cls.name}: it has one segment")
         ns = [cls.from_options(activation, **options).n_segments]
-    dt, t_end = r.get("dt", float, cls.default_dt), r.get("t_end", float)
+    t_end = r.get("t_end", float)
+    dt = r.get("dt", float, None)
+    dt = default_step(cls, t_end) if dt is None else dt
     try:  # (r.get's messages already name the spec: not wrapped again)
         t_end, dt, _ = check_run(t_end, dt, 1, where="sweep.")
     except InputError as err:
         r.fail(str(err))
-    metric_dt = r.get("metric_dt", float, METRIC_DT)
+    # a sweep shorter than the default spacing samples its start and end
+    metric_dt = r.get("metric_dt", float, min(METRIC_DT, t_end))
     if not 0 < metric_dt <= t_end:
         r.fail(
             f"sweep.metric_dt = {metric_dt!r} s is not allowed: it must be > 0 and <="

@@ -32,7 +32,7 @@ from ..models.trajectory import (
     sample_at,
 )
 from ..solvers.integrate import simulate
-from ..solvers.run_limits import save_times, saved_samples
+from ..solvers.run_limits import default_step, save_times, saved_samples
 from ..solvers.schemes import check_scheme
 
 # A sample time within this fraction of the save interval from a saved sample is read
@@ -92,7 +92,7 @@ class Experiment:
     @property
     def steps(self) -> int:
         """The number of steps of a run saving every step."""
-        dt = self.model.default_dt if self.dt is None else self.dt
+        dt = default_step(self.model, self.t_end) if self.dt is None else self.dt
         return saved_samples(self.t_end, dt, 1)
 
 

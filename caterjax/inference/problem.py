@@ -18,7 +18,7 @@ import numpy as np
 
 from ..errors import InputError
 from ..optim.bounds import FreeParameter, Transform, check_in_range
-from ..solvers.run_limits import check_run
+from ..solvers.run_limits import check_run, default_step
 from .compile_ahead import CompiledAhead
 from .measurements import (
     EventTime,
@@ -117,7 +117,7 @@ class Problem:
                 )
             # until 2026-12-25 t_end = -1 was reported as each measurement's time
             # "outside the experiment's run"
-            dt = e.model.default_dt if e.dt is None else e.dt
+            dt = default_step(e.model, e.t_end) if e.dt is None else e.dt
             check_run(e.t_end, dt, 1, where=f"experiment {e.name!r}: ")
         for f in self.free:
             f.check()

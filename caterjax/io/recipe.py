@@ -23,7 +23,7 @@ from ..models.gait import check_n_segments
 from ..models.protocol import check_activation, check_used, unused_problem
 from ..optim.bounds import FreeParameter, check_in_range, default_bounds
 from ..optim.engine import OPTIMIZER_KEYS, Settings
-from ..solvers.run_limits import check_run, sample_bytes
+from ..solvers.run_limits import check_run, default_step, sample_bytes
 from ..solvers.schemes import scheme_named
 from ..solvers.tolerance import MAX_REFINEMENTS, check_tol
 from .programme import read_programme_option
@@ -115,7 +115,7 @@ def _experiment(recipe, index, table) -> Experiment:
         params.check(model.n_segments)
     except InputError as err:
         r.fail(f"{r.path('set')}: {err}")
-    dt = model.default_dt if dt is None else dt
+    dt = default_step(model, t_end) if dt is None else dt
     try:
         t_end, dt, _ = check_run(t_end, dt, 1, where=f"{r.where}.")
         # fits in memory

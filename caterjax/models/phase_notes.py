@@ -42,8 +42,10 @@ def span(values, spec: str) -> str:
 def phase_peak(duration, w):
     """tanh(duration / 4w): the most of its full change that what a phase of
     `duration` (s) alone switches reaches, w (s) the signals' width; broadcasts."""
-    # (d / w) / 4, not d / (4 w): 4 w overflows for w near the largest float
-    return np.tanh(np.asarray(duration, float) / np.asarray(w, float) / 4)
+    # (d / w) / 4, not d / (4 w): 4 w overflows for w near the largest float; d / w
+    # overflowing for a tiny w is inf, whose tanh is 1, rightly
+    with np.errstate(over="ignore"):
+        return np.tanh(np.asarray(duration, float) / np.asarray(w, float) / 4)
 
 
 # times across a phase at which a periodic window's peak is sought: the peak is flat,
@@ -106,7 +108,8 @@ def short_played(
         # the normalised window is at least the box (their sum is <= 1), so only the
         # designs in which the box peaks below the limit can be short; over periods of
         # FAR_PERIOD widths or more it is the box, whose other images add < 1e-16
-        some = (peak < SHORT_PHASE_PEAK) & (dur.sum(axis=0) < FAR_PERIOD * w)
+        with np.errstate(over="ignore"):  # a tiny w: inf periods, far, rightly
+            some = (peak < SHORT_PHASE_PEAK) & (dur.sum(axis=0) / w < FAR_PERIOD)
         if periodic and some.any():
             peak = peak.copy()
             peak[some] = periodic_peak(dur[:, some], j, w[some])

@@ -235,7 +235,8 @@ def simulate(
 ) -> Trajectory:
     """Integrate `model` (any registered model) with `params` from 0 to t_end (s).
 
-    dt is the largest step allowed (s), default `model.default_dt`; the step used is
+    dt is the largest step allowed (s), default `model.default_dt` (t_end / 2 for a run
+    shorter than that: `run_limits.default_step`); the step used is
     t_end / N with N the smallest multiple of save_every giving a step <= dt, so t_end
     is hit exactly. States are
     saved every `save_every` steps. `initial` overrides the rest state. `dtype`

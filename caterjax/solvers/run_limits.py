@@ -128,6 +128,18 @@ def _number(value) -> float | None:
         return None
 
 
+def default_step(model, t_end) -> float:
+    """The largest step (s) of a run of `model` to t_end (s) given no dt: the model's
+    default, or t_end / 2 where the run is shorter than that: two steps, the fewest
+    whose error step doubling estimates (one step's err_est is NaN). Until 2026-12-25
+    the command line refused such a run, blaming the default step (a programme played
+    once at t_phase = 1e-7 lasts 1.4e-6 s), while `simulate` ran it in one step."""
+    given = _number(t_end)
+    if given is not None and 0 < given < model.default_dt:
+        return given / 2
+    return model.default_dt
+
+
 def check_call(model, params, t_end, dt, save_every):
     """Checks shared by simulate, simulate_batch and simulate_batch_to_tol; returns
     (t_end, dt, save_every)."""
@@ -148,11 +160,8 @@ def check_call(model, params, t_end, dt, save_every):
             f"model is {given}; allowed: a model instance such as caterjax.CrawlModel()"
             " (by name: caterjax.models.get(name)(), or caterjax.models.build(name))"
         )
-    default = dt is None
-    dt = model.default_dt if default else dt
-    given = _number(t_end)
-    if default and given is not None and 0 < given < dt:
-        dt = t_end  # a run shorter than the model's default step takes one step
+    if dt is None:
+        dt = default_step(model, t_end)
     t_end, dt, save_every = check_run(t_end, dt, save_every)
     if not isinstance(params, model.params_type):
         raise InputError(
