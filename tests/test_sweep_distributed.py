@@ -16,10 +16,13 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from jax.errors import JaxRuntimeError
 from recipes import SMALL_SWEEP  # 4 chunks: process 0 runs 0 and 2, 1 runs 1 and 3
 
 from caterjax.cli.main import main
+from caterjax.design import processes
 from caterjax.design.table import read_table
+from caterjax.errors import InputError
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -427,3 +430,43 @@ def test_without_pyarrow_there_is_no_parquet_and_sweep_json_says_so(tmp_path, mo
     assert main(["sweep", str(spec), "--out", str(out)]) == 0
     assert json.loads((out / "sweep.json").read_text())["parquet"] is None
     assert (out / "results.csv").exists() and not (out / "results.parquet").exists()
+
+
+class _Service:
+    """The key-value store of a coordination service, in this process: a stop asked
+    by process 0 while this process waits in a gather whose last value comes in at
+    the same moment (`arrive_with_stop`)."""
+
+    def __init__(self):
+        self.store, self.arrive_with_stop = {}, None
+
+    def key_value_set(self, key, value, allow_overwrite=False):
+        self.store[key] = value
+
+    def key_value_dir_get(self, directory):
+        return [(k, v) for k, v in self.store.items() if k.startswith(directory + "/")]
+
+    def key_value_try_get(self, key):
+        if key == processes.STOP and self.arrive_with_stop:
+            # between this process's look at the gather and at the stop, the other
+            # process came in, gathered, and stopped on what it gathered
+            self.store.update(self.arrive_with_stop)
+            self.store[key] = json.dumps({"process": 0, "reason": processes.FAILED})
+            self.arrive_with_stop = None
+        if key not in self.store:
+            raise JaxRuntimeError("NOT_FOUND: no such key")
+        return self.store[key]
+
+
+def test_a_gather_completed_as_another_process_stops_gives_its_values():
+    """Found 2026-12-25 (a loaded machine): processes running other sweeps each refuse
+    it with one line, but process 1, descheduled between its look at the gather and
+    its look for a stop, found process 0's stop first and said "process 0 of 2 failed"
+    instead. Now the gather's values stand (the stop lands at the next check)."""
+    group = processes.Processes("test")
+    group.client, group.index, group.count = _Service(), 1, 2
+    group.client.arrive_with_stop = {"test/alike/0": json.dumps("zero")}
+    assert group.gather("alike", "one") == ["zero", "one"]
+    assert group.told is None
+    with pytest.raises(InputError, match="process 0 of 2 failed"):
+        group.check()

@@ -147,7 +147,14 @@ class Processes:
         (`check`; with check=False not). TimeoutError after WAIT_S."""
         deadline, pause = time.monotonic() + WAIT_S, POLL_S[0]
         while (answer := ready()) is None:
-            if check:
+            if check and self.stop_asked():
+                # the others may have come in since ready() asked, and one of them then
+                # stopped on what they gathered (processes that run other sweeps each
+                # refuse it): the answer stands, and the stop lands at the next check.
+                # (Until 2026-12-25 a process slow between the two calls said "process
+                # 0 failed" instead of the refusal every process gives.)
+                if (answer := ready()) is not None:
+                    return answer
                 self.check()
             if time.monotonic() > deadline:
                 raise TimeoutError(f"sweep: the other processes did not come in {WAIT_S} s")
@@ -199,19 +206,25 @@ class Processes:
                 values.append(None)
         return values
 
+    def stop_asked(self) -> dict | None:
+        """The stop a process has asked for ({"process": p, "reason": r}), or None (one
+        request to the service)."""
+        if self.client is None:
+            return None
+        try:
+            return json.loads(self.client.key_value_try_get(STOP))
+        except JaxRuntimeError as err:
+            if str(err).startswith("NOT_FOUND"):
+                return None
+            raise
+
     def check(self) -> None:
         """Raise what a stop by another process raises here (`stop_error`), if one
         has asked; else nothing (one request to the service)."""
-        if self.client is None:
-            return
-        try:
-            first = json.loads(self.client.key_value_try_get(STOP))
-        except JaxRuntimeError as err:
-            if str(err).startswith("NOT_FOUND"):
-                return
-            raise
-        self.told = first
-        raise stop_error(first["process"], self.count, first["reason"])
+        first = self.stop_asked()
+        if first is not None:
+            self.told = first
+            raise stop_error(first["process"], self.count, first["reason"])
 
     def stop(self, err: BaseException) -> None:
         """Ask every process to stop (`check` raises in each), `err` being what stops
