@@ -192,6 +192,9 @@ def test_a_non_finite_initial_state_is_refused_or_flagged_when_traced():
     "change, match",
     [
         ({"dtype": "bfloat16"}, r"dtype = 'bfloat16' is not allowed: float32 or float64"),
+        # found 2026-12-25: a name numpy does not know was an AttributeError deep in
+        # the run ('NoneType' object has no attribute 'itemsize')
+        ({"dtype": "float99"}, r"dtype = 'float99' is not allowed: float32 or float64"),
         ({"scheme": caterjax.ExactFlow}, r"scheme = .* is a class; allowed: None, a name"),
         ({"initial": (jnp.zeros(2), jnp.zeros(2))}, r"initial is a tuple; allowed"),
         (

@@ -37,9 +37,10 @@ def check_dtype(dtype):
         return jnp.dtype(jnp.result_type(float))
     try:
         chosen = jnp.dtype(dtype)
-    except TypeError:
+    except TypeError:  # a name numpy does not know, e.g. "float99"
         chosen = None
-    if chosen not in (jnp.dtype("float32"), jnp.dtype("float64")):
+    # `is None` first: a numpy dtype compares equal to None (np.dtype(None) is float64)
+    if chosen is None or chosen not in (jnp.dtype("float32"), jnp.dtype("float64")):
         raise InputError(
             f"dtype = {dtype!r} is not allowed: float32 or float64 (or None: JAX's"
             " default float)"
