@@ -226,12 +226,22 @@ def test_designs_split_over_two_devices_give_the_one_device_result():
     np.testing.assert_allclose(two["q"], one["q"], rtol=0, atol=1e-12)
 
 
-@pytest.mark.parametrize("devices", [[], ["cpu:0"]])
+@pytest.mark.parametrize("devices", [[], ["cpu:0"], 2, "cpu", "one device"])
 def test_split_over_refuses_what_is_not_a_list_of_devices(devices):
+    """Found 2026-12-25 (an API pass): devices=2 or one Device (not in a list) was a
+    TypeError ('int' object is not iterable), and devices="cpu" was named as its
+    letters (devices = ['c', 'p', 'u'])."""
+    import jax
+
     from caterjax.solvers import split_over
 
+    if devices == "one device":
+        devices = jax.local_devices()[0]
     with pytest.raises(InputError, match=r"devices = .* is not allowed: give a non-empty"):
         split_over(devices)
+    if isinstance(devices, str):
+        with pytest.raises(InputError, match=r"^devices = 'cpu' is not allowed"):
+            split_over(devices)
 
 
 @pytest.mark.parametrize(

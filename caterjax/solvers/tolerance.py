@@ -146,11 +146,15 @@ def split_over(devices):
     simulation as one program partitioned over them, as the sweep does."""
     if devices is None:
         return lambda x: x
-    devices = list(devices)
+    given = devices
+    # a str is iterable (its letters) and one Device or an int is not: each is refused
+    # as given, not as a TypeError or a list of letters
+    iterable = not isinstance(given, str) and hasattr(given, "__iter__")
+    devices = list(given) if iterable else []
     if not devices or not all(isinstance(d, jax.Device) for d in devices):
         raise InputError(
-            f"devices = {devices!r} is not allowed: give a non-empty list of JAX devices"
-            " (e.g. jax.local_devices())"
+            f"devices = {given!r} is not allowed: give a non-empty list of JAX devices"
+            " (e.g. jax.local_devices(), or [device] for one)"
         )
     mesh = Mesh(np.array(devices), ("d",))
     return lambda x: jax.device_put(x, NamedSharding(mesh, PartitionSpec("d")))
