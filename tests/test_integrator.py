@@ -422,6 +422,14 @@ def test_simulate_batch_reduce_equals_the_reduction_of_each_trajectory():
         )
 
 
+def test_a_reduce_that_is_no_function_is_refused_before_the_run():
+    """Found 2026-12-25 (an API pass): reduce=3 was a TypeError ('int' object is not
+    callable) from inside the traced run."""
+    params = cj.CrawlParams().replace(k_E_hot=[5.0, 6.0])
+    with pytest.raises(InputError, match=r"^reduce = 3 is not allowed: None or a func"):
+        cj.simulate_batch(cj.CrawlModel(), params, 0.5, reduce=3)
+
+
 def test_simulate_batch_flags_each_diverging_design():
     """A design that blows up is flagged in its own `ok` entry; the others are fine."""
     params = cj.CrawlParams()

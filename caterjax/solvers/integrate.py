@@ -345,6 +345,12 @@ def simulate_batch(
     the same times.
     """
     t_end, dt, save_every = check_call(model, params, t_end, dt, save_every)
+    if reduce is not None and not callable(reduce):
+        # else a TypeError ('int' object is not callable) from inside the traced run
+        raise InputError(
+            f"reduce = {reduce!r} is not allowed: None or a function (model, params,"
+            " traj) -> one design's values"
+        )
     n_designs = design_count(params)
     params.check()
     dtype = check_dtype(dtype)
