@@ -180,6 +180,20 @@ def test_a_problem_built_in_python_is_checked_before_anything_runs():
     Problem((lift,), (event,), (free,)).validate()
 
 
+def test_an_experiment_of_a_model_class_is_refused_before_anything_runs():
+    """Found 2026-12-25 (an API pass): Experiment("e", cj.LiftModel, ...) (the class,
+    not an instance) passed the params check and failed deep inside: TypeError
+    LiftModel.columns() missing 1 required positional argument: 'self'."""
+    event = EventTime("e", "phi", math.pi / 2, 0.9, 0.01, "t90")
+    free = FreeParameter("M_max", 1.5, 0.5, 5.0)
+    for model, given in ((cj.LiftModel, "the class LiftModel"), ("lift", "the name")):
+        experiment = Experiment("e", model, cj.LiftParams(), 3.0)
+        with pytest.raises(
+            cj.InputError, match=f"^experiment 'e': model is {given}.*; allowed: a model"
+        ):
+            Problem((experiment,), (event,), (free,)).validate()
+
+
 def test_a_problem_built_in_python_checks_bounds_and_runs_as_a_recipe_does():
     """Found 2026-12-25 (an API pass): FreeParameter("R_s", 1.5, -1.0, 5.0), refused in
     a recipe, was fitted from Python (negative resistances in its box), and an

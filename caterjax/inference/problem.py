@@ -18,7 +18,7 @@ import numpy as np
 
 from ..errors import InputError
 from ..optim.bounds import FreeParameter, Transform, check_in_range
-from ..solvers.run_limits import check_run, default_step
+from ..solvers.run_limits import check_model, check_run, default_step
 from .compile_ahead import CompiledAhead
 from .measurements import (
     EventTime,
@@ -109,6 +109,9 @@ class Problem:
             if twice is not None:  # the second one was ignored, or failed deep inside
                 raise InputError(f"{kind} name {twice!r} is used twice; allowed: once")
         for e in self.experiments:
+            # a model class passed the check below (params_type is a class attribute)
+            # and failed deep inside: LiftModel.columns() missing 'self', 2026-12-25
+            check_model(e.model, where=f"experiment {e.name!r}: ")
             if not isinstance(e.params, e.model.params_type):
                 raise InputError(
                     f"experiment {e.name!r}: params is a {type(e.params).__name__};"

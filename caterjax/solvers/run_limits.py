@@ -128,6 +128,22 @@ def _number(value) -> float | None:
         return None
 
 
+def check_model(model, where: str = "") -> None:
+    """InputError unless `model` is a model instance (`where` prefixes the message,
+    e.g. "experiment 'proto': ")."""
+    if not isinstance(model, Model):  # a class, a name or the params: AttributeErrors
+        given = f"a {type(model).__name__}"
+        if isinstance(model, type):
+            given = f"the class {model.__name__}"
+        elif isinstance(model, str):
+            given = f"the name {model!r}"
+        raise InputError(
+            f"{where}model is {given}; allowed: a model instance such as"
+            " caterjax.CrawlModel() (by name: caterjax.models.get(name)(), or"
+            " caterjax.models.build(name))"
+        )
+
+
 def default_step(model, t_end) -> float:
     """The largest step (s) of a run of `model` to t_end (s) given no dt: the model's
     default, or t_end / 2 where the run is shorter than that: two steps, the fewest
@@ -150,16 +166,7 @@ def check_call(model, params, t_end, dt, save_every):
                 f" allowed: a Python number: {name} fixes the number of steps, so it is"
                 " static (jax.jit(..., static_argnums=...) or a closure)"
             )
-    if not isinstance(model, Model):  # a class, a name or the params: AttributeErrors
-        given = f"a {type(model).__name__}"
-        if isinstance(model, type):
-            given = f"the class {model.__name__}"
-        elif isinstance(model, str):
-            given = f"the name {model!r}"
-        raise InputError(
-            f"model is {given}; allowed: a model instance such as caterjax.CrawlModel()"
-            " (by name: caterjax.models.get(name)(), or caterjax.models.build(name))"
-        )
+    check_model(model)
     if dt is None:
         dt = default_step(model, t_end)
     t_end, dt, save_every = check_run(t_end, dt, save_every)
