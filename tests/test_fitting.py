@@ -180,6 +180,24 @@ def test_a_problem_built_in_python_is_checked_before_anything_runs():
     Problem((lift,), (event,), (free,)).validate()
 
 
+@pytest.mark.parametrize("posterior", [True, {"chains": 2}])
+def test_a_posterior_that_is_no_posterior_settings_is_refused(posterior):
+    """Found 2026-12-25 (an API pass): Settings(posterior=True) or a dict was taken by
+    identify, which samples no posterior (the command line samples after it), and
+    nothing said so; now one error naming the field and what samples it."""
+    lift = Experiment("e", cj.LiftModel(), cj.LiftParams(), 3.0)
+    event = EventTime("e", "phi", math.pi / 2, 0.9, 0.01, "t90")
+    problem = Problem((lift,), (event,), (FreeParameter("M_max", 1.5, 0.5, 5.0),))
+    settings = dataclasses.replace(QUIET, posterior=posterior)
+    with pytest.raises(
+        cj.InputError,
+        match=r"^Settings.posterior = .* is not allowed: None or a caterjax.inference"
+        r".posterior.PosteriorSettings \(identify does not sample it: caterjax.inference"
+        r".posterior.sample\(problem, result, settings.posterior\) does",
+    ):
+        identify(problem, settings)
+
+
 def test_an_experiment_of_a_model_class_is_refused_before_anything_runs():
     """Found 2026-12-25 (an API pass): Experiment("e", cj.LiftModel, ...) (the class,
     not an instance) passed the params check and failed deep inside: TypeError

@@ -93,6 +93,8 @@ def test_inactive_starts_stay_put_and_a_repeated_search_reuses_its_program():
         ({"learning_rate": -1.0}, r"Settings.learning_rate = -1.0 is not allowed: a nu"),
         ({"gtol": math.nan}, r"Settings.gtol = nan is not allowed: a number >= 0"),
         ({"ftol": "1e-9"}, r"Settings.ftol = '1e-9' is not allowed: a number >= 0"),
+        # found 2026-12-25: profile="no" ran the profiles (a truthy string)
+        ({"profile": "no"}, r"^Settings.profile = 'no' is not allowed: True or False$"),
     ],
 )
 def test_settings_from_python_are_checked_as_a_recipe_s_are(change, match):

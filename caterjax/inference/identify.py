@@ -150,6 +150,20 @@ SIGMA_PASSES = 8  # sigma = "fit": refits at most
 SIGMA_RTOL = 1e-3  # ... until no fitted sigma changes by more than this (relative)
 
 
+def _check_posterior(posterior) -> None:
+    """Settings.posterior: None or a PosteriorSettings (InputError otherwise: True or
+    a dict was taken and then nothing sampled, nor said)."""
+    from .posterior import PosteriorSettings
+
+    if posterior is not None and not isinstance(posterior, PosteriorSettings):
+        raise InputError(
+            f"Settings.posterior = {posterior!r} is not allowed: None or a"
+            " caterjax.inference.posterior.PosteriorSettings (identify does not sample"
+            " it: caterjax.inference.posterior.sample(problem, result, settings.posterior)"
+            " does, as `caterjax fit` does after the fit)"
+        )
+
+
 def identify(problem: Problem, settings: Settings | None = None):
     """Fit the free parameters of `problem`; return a FitResult.
 
@@ -160,6 +174,8 @@ def identify(problem: Problem, settings: Settings | None = None):
     residual belongs to one fitted column, the parameters do not depend on its sigma
     and one fit suffices. Standard errors are then Gauss-Newton at the final sigmas;
     s.e.(sigma_c) = sigma_c / sqrt(2 n_c) (Fisher information of a Gaussian scale).
+    A `settings.posterior` is not sampled here: `inference.posterior.sample(problem,
+    result, settings.posterior)` does that after it (as `caterjax fit` does).
     """
     settings = settings or Settings()
     if not isinstance(settings, Settings) or not isinstance(problem, Problem):
@@ -169,6 +185,7 @@ def identify(problem: Problem, settings: Settings | None = None):
             else (problem, "problem", "a caterjax.Problem")
         )
         raise InputError(f"{name} is of type {type(wrong).__name__}; allowed: {want}")
+    _check_posterior(settings.posterior)
     problem.validate()
     # the fit, its profiles and the analysis share one compiled program of these rows
     problem = dataclasses.replace(problem, rows=profile_batch(problem, settings))

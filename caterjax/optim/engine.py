@@ -83,7 +83,9 @@ class Settings:
     ftol: float = 1e-10
     progress: Callable | None = None  # called with an `Iteration` after each chunk
     profile: bool = True  # profile-likelihood intervals after the fit
-    posterior: object = None  # inference.posterior.PosteriorSettings: sample after the fit
+    # inference.posterior.PosteriorSettings: the command line's fit samples after the
+    # fit with it; identify does not (from Python: inference.posterior.sample)
+    posterior: object = None
     screen: int = 0  # fits: screen this many points for the starts (optim.screening)
 
     def __post_init__(self):
@@ -121,6 +123,10 @@ class Settings:
                 raise InputError(
                     f"Settings.{name} = {value!r} is not allowed: a number {rule}"
                 )
+        if not isinstance(self.profile, (bool, np.bool_)):  # "no" ran the profiles
+            raise InputError(
+                f"Settings.profile = {self.profile!r} is not allowed: True or False"
+            )
         if self.progress not in (None, False) and not callable(self.progress):
             raise InputError(
                 f"Settings.progress = {self.progress!r} is not allowed: None or a"
