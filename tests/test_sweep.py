@@ -1398,3 +1398,29 @@ def test_a_sweep_of_one_step_runs_says_it_has_no_estimate(tmp_path, capsys):
         "error estimate: largest err_est none (all NaN), step used"
         in capsys.readouterr().out
     )
+
+
+def test_a_spec_dict_built_with_numpy_or_jax_reads_as_its_toml_does():
+    """Found 2026-12-25 (an API pass): parse_spec from Python refused num = np.int64(3)
+    ("is not allowed: an integer"), values = np.linspace(...), a tuple or a JAX array
+    ("it must be an array ([...])") and t_end = np.float32(0.5) ("a number")."""
+
+    def doc(t_end, axis):
+        return {
+            "sweep": {"model": "crawl", "t_end": t_end, "dt": 5e-3},
+            "vary": {"k_E_hot": axis},
+        }
+
+    plain = parse_spec(doc(0.5, {"values": [5.0, 12.5, 20.0]}))
+    ranged = parse_spec(doc(0.5, {"lower": 5.0, "upper": 20.0, "num": 3}))
+    for t_end, axis, same in (
+        (np.float32(0.5), {"values": np.linspace(5.0, 20.0, 3)}, plain),
+        (0.5, {"values": (5.0, 12.5, 20.0)}, plain),
+        (jnp.asarray(0.5), {"values": jnp.array([5.0, 12.5, 20.0])}, plain),
+        (0.5, {"lower": np.float32(5.0), "upper": 20, "num": np.int64(3)}, ranged),
+    ):
+        spec = parse_spec(doc(t_end, axis))  # (its document is the dict as given)
+        assert spec.axes == same.axes and vars(spec.setup) == vars(same.setup)
+        assert type(spec.setup.t_end) is float
+    with pytest.raises(InputError, match=r"vary.k_E_hot.num = 3.0 is not allowed: an int"):
+        parse_spec(doc(0.5, {"lower": 5.0, "upper": 20.0, "num": np.float64(3.0)}))

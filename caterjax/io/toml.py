@@ -105,6 +105,18 @@ def check_file_kind(what: str, source, doc, kind: str, allowed: tuple) -> None:
             )
 
 
+def python_value(value):
+    """A numpy or JAX number as the Python number, an array or a tuple as a list of
+    them: a spec or recipe given from Python as a dict (parse_spec), with num =
+    np.int64(3) or values = np.linspace(...), reads as its TOML would; until
+    2026-12-25 those were refused as "not an integer" or "not an array"."""
+    if isinstance(value, tuple):
+        return [python_value(v) for v in value]
+    if not isinstance(value, (str, bytes, dict, list)) and hasattr(value, "tolist"):
+        return value.tolist()  # numpy scalars and arrays, JAX arrays (nested lists)
+    return value
+
+
 class TableReader:
     """Typed access to one TOML table, with errors that name the recipe and field."""
 
@@ -133,7 +145,7 @@ class TableReader:
             if default is ...:
                 self.fail(f"missing field {self.path(key)!r}")
             return default
-        value = self.table[key]
+        value = python_value(self.table[key])
         if kind is float:
             if isinstance(value, bool) or not isinstance(value, (int, float)):
                 self.fail(
