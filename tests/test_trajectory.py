@@ -88,6 +88,29 @@ def test_the_angle_metrics_refuse_a_run_that_is_not_a_lift():
     assert bool(cj.time_to_angle(lift)[1])
 
 
+@pytest.mark.parametrize("theta", ["1.5", None, [1.0, 1.5], math.nan])
+def test_time_to_angle_refuses_a_theta_that_is_no_finite_number(theta):
+    """Found 2026-12-25 (an API pass): theta="1.5" and None failed with a TypeError
+    inside the jitted crossing, a list with one about broadcasting, and NaN returned
+    (inf, False) as if the lift never got there."""
+    import caterjax as cj
+
+    lift = cj.simulate(cj.LiftModel(), cj.LiftParams(), 0.1)
+    with pytest.raises(cj.InputError, match=r"^theta = .* is not allowed: a finite num"):
+        cj.time_to_angle(lift, theta)
+    assert not bool(cj.time_to_angle(lift, np.float32(1.5))[1])  # numpy numbers: fine
+
+
+@pytest.mark.parametrize("metric", ["displacement", "mean_speed", "peak_angle"])
+def test_a_metric_of_what_is_no_trajectory_is_refused(metric):
+    """Found 2026-12-25 (an API pass): displacement(np.zeros(3)) or of a tuple of runs
+    was an AttributeError ('numpy.ndarray' object has no attribute 'q')."""
+    import caterjax as cj
+
+    with pytest.raises(cj.InputError, match=f"^{metric} reads a Trajectory; traj is a"):
+        getattr(cj, metric)(np.zeros(3))
+
+
 def _smooth(t):
     return np.sin(3.0 * t) + 0.5 * t**2, 3.0 * np.cos(3.0 * t) + t
 

@@ -62,15 +62,27 @@ class Trajectory:
     monitored: Any = None
 
 
+def _a_trajectory(traj, name: str) -> None:
+    """The metrics read a Trajectory: anything else is refused (it was an
+    AttributeError: 'numpy.ndarray' object has no attribute 'q', until 2026-12-25)."""
+    if not isinstance(traj, Trajectory):
+        raise InputError(
+            f"{name} reads a Trajectory; traj is a {type(traj).__name__}; allowed:"
+            " what caterjax.simulate or simulate_batch returns"
+        )
+
+
 def displacement(traj: Trajectory):
     """Final minus initial value of each coordinate: a crawl's segments, (n,) in m for
     one run, (B, n) for a batch (`simulate_batch`'s, or vmap's)."""
+    _a_trajectory(traj, "displacement")
     return traj.q[..., -1, :] - traj.q[..., 0, :]
 
 
 def mean_speed(traj: Trajectory):
     """`displacement` over the run's duration: a crawl's segments, (n,) in m/s for one
     run, (B, n) for a batch."""
+    _a_trajectory(traj, "mean_speed")
     duration = traj.t[..., -1] - traj.t[..., 0]
     return displacement(traj) / duration[..., None]
 
@@ -78,6 +90,7 @@ def mean_speed(traj: Trajectory):
 def _one_angle(traj: Trajectory, name: str) -> None:
     """The angle metrics read the lift's one coordinate phi: refuse any other run, whose
     first coordinate is a position (a crawl's x1, a planar body's x1 in m)."""
+    _a_trajectory(traj, name)
     coordinates = traj.q.shape[-1]
     if coordinates != 1:
         raise InputError(
@@ -232,6 +245,13 @@ def check_angle_level(field: str, level, degrees: str, where: str = "") -> None:
         )
 
 
+def _finite_number(x) -> bool:
+    """x is one real, finite number (Python, numpy or a concrete JAX 0-d array)."""
+    kind = getattr(np.asarray(x) if not isinstance(x, (str, bytes)) else x, "dtype", None)
+    ok = kind is not None and kind.kind in "iuf" and np.ndim(x) == 0
+    return ok and math.isfinite(float(x))
+
+
 def time_to_angle(traj: Trajectory, theta=math.pi / 2):
     """First time (s) the angle crosses theta (rad) upwards; (+inf, False) if never.
 
@@ -240,6 +260,11 @@ def time_to_angle(traj: Trajectory, theta=math.pi / 2):
     A theta beyond a full turn (|theta| > 2 pi, such as 90 meant as degrees) is refused.
     """
     _one_angle(traj, "time_to_angle")
+    if not isinstance(theta, jax.core.Tracer) and not _finite_number(theta):
+        # "1.5" and None failed inside the jitted crossing, NaN gave (inf, False)
+        raise InputError(
+            f"theta = {theta!r} is not allowed: a finite number (rad), e.g. math.pi / 2"
+        )
     # until 2026-12-25 time_to_angle(traj, 90) returned (inf, False)
     check_angle_level("theta", theta, f"theta = math.radians({theta!r}) for degrees")
     if jnp.ndim(traj.t) == 2:  # one run per design
