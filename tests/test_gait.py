@@ -156,6 +156,27 @@ def test_bad_gait_tables_raise_input_error_naming_field_and_value(changes, field
     assert field in message and shown in message, message
 
 
+@pytest.mark.parametrize(("changes", "field", "shown"), BAD_TABLES)
+def test_the_gait_constructor_checks_its_tables_as_from_tables_does(changes, field, shown):
+    """Found 2026-12-25 (an API pass): Gait(...) itself took a magnet entry 2 or a
+    duration -1 unchecked (only from_tables checked them)."""
+    with pytest.raises(InputError) as info:
+        Gait(**{**GOOD, **changes})
+    message = str(info.value)
+    assert field in message and shown in message, message
+
+
+def test_a_gait_of_lists_or_numpy_arrays_runs_as_its_tuples_do():
+    """Found 2026-12-25 (an API pass): Gait(durations=[1.0, 1.0], magnets=[[0, 1], ...])
+    or of numpy arrays failed deep in simulate: "Non-hashable static arguments are not
+    supported"; Gait stores its tables as tuples."""
+    lists = Gait(**GOOD)
+    arrays = Gait(**{k: np.asarray(v) for k, v in GOOD.items()})
+    assert lists == arrays == wave_gait(2) and hash(lists) == hash(wave_gait(2))
+    run = caterjax.simulate(caterjax.CrawlModel(gait=arrays), caterjax.CrawlParams(), 0.2)
+    assert bool(run.ok)
+
+
 def test_good_table_is_accepted():
     gait = Gait.from_tables(**GOOD)
     assert gait == wave_gait(2)

@@ -33,6 +33,34 @@ def _table(name: str, rows, n_phases: int, width: int) -> tuple:
     return tuple(tuple(int(v) for v in row) for row in arr)
 
 
+_TABLES = ("magnets", "expanders", "contractors")
+
+
+def _checked_tables(durations, magnets, expanders, contractors) -> tuple:
+    """The gait's tables validated (shapes, 0/1 entries, positive durations), as
+    tuples: (durations, magnets, expanders, contractors)."""
+    dur = np.atleast_1d(np.asarray(durations, dtype=float))
+    if dur.ndim != 1 or dur.size == 0:
+        raise InputError(f"gait durations has shape {dur.shape}; allowed: a non-empty list")
+    if not np.all(np.isfinite(dur) & (dur > 0)):
+        raise InputError(
+            f"gait durations = {dur.tolist()} is not allowed: each must be > 0"
+        )
+    mag = np.asarray(magnets, dtype=float)
+    if mag.ndim != 2 or mag.shape[1] < 2:
+        raise InputError(
+            f"gait magnets has shape {mag.shape}; allowed: (n_phases, n_segments)"
+            " with n_segments >= 2"
+        )
+    n_phases, n = len(dur), mag.shape[1]
+    return (
+        tuple(float(d) for d in dur),
+        _table("magnets", mag, n_phases, n),
+        _table("expanders", expanders, n_phases, n - 1),
+        _table("contractors", contractors, n_phases, n - 1),
+    )
+
+
 @dataclasses.dataclass(frozen=True)
 class Gait:
     """A static gait table for a chain of `n_segments`.
@@ -49,31 +77,21 @@ class Gait:
     expanders: tuple
     contractors: tuple
 
+    def __post_init__(self):
+        # Gait(...) itself validates and stores tuples, as from_tables did alone: until
+        # 2026-12-25 Gait(lists or numpy arrays) failed deep in the run ("Non-hashable
+        # static arguments"), and a magnet entry 2 or a duration -1 were taken
+        tables = _checked_tables(
+            self.durations, self.magnets, self.expanders, self.contractors
+        )
+        for field, value in zip(("durations", *_TABLES), tables, strict=True):
+            object.__setattr__(self, field, value)
+
     @staticmethod
     def from_tables(durations, magnets, expanders, contractors) -> Gait:
-        """Validate the tables (shapes, 0/1 entries, positive durations) and build."""
-        dur = np.atleast_1d(np.asarray(durations, dtype=float))
-        if dur.ndim != 1 or dur.size == 0:
-            raise InputError(
-                f"gait durations has shape {dur.shape}; allowed: a non-empty list"
-            )
-        if not np.all(np.isfinite(dur) & (dur > 0)):
-            raise InputError(
-                f"gait durations = {dur.tolist()} is not allowed: each must be > 0"
-            )
-        mag = np.asarray(magnets, dtype=float)
-        if mag.ndim != 2 or mag.shape[1] < 2:
-            raise InputError(
-                f"gait magnets has shape {mag.shape}; allowed: (n_phases, n_segments)"
-                " with n_segments >= 2"
-            )
-        n_phases, n = len(dur), mag.shape[1]
-        return Gait(
-            durations=tuple(float(d) for d in dur),
-            magnets=_table("magnets", mag, n_phases, n),
-            expanders=_table("expanders", expanders, n_phases, n - 1),
-            contractors=_table("contractors", contractors, n_phases, n - 1),
-        )
+        """Validate the tables (shapes, 0/1 entries, positive durations) and build (as
+        Gait(...) does)."""
+        return Gait(durations, magnets, expanders, contractors)
 
     @property
     def n_segments(self) -> int:
