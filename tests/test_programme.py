@@ -497,6 +497,35 @@ def test_a_programme_that_is_no_programme_is_refused_by_the_model():
             PlanarModel(programme="programmes/x.toml", **options)
 
 
+def test_a_programme_built_of_lists_runs_and_a_bad_one_is_refused():
+    """Found 2026-12-25 (an API pass): Programme([a, b], [0, 1]) or a Phase of lists
+    failed deep in simulate ("Non-hashable static arguments are not supported"), a
+    played index 5 of 2 phases was an IndexError inside the run and -1 played the
+    last phase, and a Phase magnet entry 2 was taken."""
+    import caterjax as cj
+    from caterjax.models.planar.programme import Phase
+
+    a = phase("a", 1.0, 2, magnets=[2], expanders=[1])
+    b = phase("b", 1.0, 2, magnets=[1], contractors=[1])
+    tuples = Programme((a, b), (0, 1), True)
+    lists = Programme([a, b], [0, 1], True)
+    plain = Phase("c", 1.0, [0, 1], np.array([1]), [0], [0])
+    assert lists == tuples and plain == Phase("c", 1.0, (0, 1), (1,), (0,), (0,))
+    run = cj.simulate(PlanarModel(programme=lists), PlanarParams(), 0.1)
+    assert bool(run.ok)
+    for sequence in ((0, 5), (0, -1), (0, 1.0)):
+        with pytest.raises(InputError, match=r"^programme sequence = .* 0-based indices"):
+            Programme((a, b), sequence)
+    with pytest.raises(InputError, match=r"^programme phases holds a dict; allowed"):
+        Programme(({},), (0,))
+    with pytest.raises(
+        InputError, match=r"^phase 'c': magnets = \(0, 2\) is not allowed: one 0 or 1"
+    ):
+        Phase("c", 1.0, (0, 2), (1,), (0,), (0,))
+    with pytest.raises(InputError, match=r"^phase 'c': lifts = \(\) is not allowed"):
+        Phase("c", 1.0, (0, 1), (1,), (0,), ())
+
+
 def test_the_durations_program_does_not_grow_with_the_phases_played():
     """The played phases' durations are indexed from the table's, so the traced
     program has as many operations for 2 played phases as for 400 (it had one per

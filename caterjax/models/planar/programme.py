@@ -45,6 +45,30 @@ class Phase:
     contractors: tuple
     lifts: tuple
 
+    def __post_init__(self):
+        # Phase(...) from Python stores its tables as tuples of 0/1: lists failed deep
+        # in the run ("Non-hashable static arguments") and an entry 2 was taken, until
+        # 2026-12-25; magnets one per segment (n >= 2), the others one per link
+        n = np.size(self.magnets)
+        for field in CHANNELS:
+            width, what = (n, "segment") if field == "magnets" else (n - 1, "link")
+            given = getattr(self, field)
+            try:
+                arr = np.asarray(given, dtype=float)
+            except (TypeError, ValueError):
+                arr = None
+            if (
+                arr is None
+                or n < 2
+                or arr.shape != (width,)
+                or not np.all((arr == 0) | (arr == 1))
+            ):
+                raise InputError(
+                    f"phase {self.name!r}: {field} = {given!r} is not allowed: one 0 or 1"
+                    f" per {what}" + (f", {width} of them" if n >= 2 else ", at least 2")
+                )
+            object.__setattr__(self, field, tuple(int(v) for v in arr))
+
     @property
     def n_segments(self) -> int:
         return len(self.magnets)
@@ -110,8 +134,27 @@ class Programme:
     title: str = ""
 
     def __post_init__(self):
+        # lists are stored as tuples (a list failed deep in the run: "Non-hashable
+        # static arguments"), and a played index outside the table is refused (it was
+        # an IndexError, or -1 played the last phase), until 2026-12-25
+        object.__setattr__(self, "phases", tuple(self.phases))
+        object.__setattr__(self, "sequence", tuple(self.sequence))
         if not self.phases or not self.sequence:
             raise InputError("a programme needs at least one phase")
+        bad = next((p for p in self.phases if not isinstance(p, Phase)), None)
+        if bad is not None:
+            raise InputError(
+                f"programme phases holds a {type(bad).__name__}; allowed: Phase items"
+                " (caterjax.models.planar.programme.phase(...))"
+            )
+        count = len(self.phases)
+        for i in self.sequence:
+            whole = isinstance(i, (int, np.integer)) and not isinstance(i, bool)
+            if not whole or not 0 <= i < count:
+                raise InputError(
+                    f"programme sequence = {list(self.sequence)!r} is not allowed: the"
+                    f" 0-based indices of its phases, 0..{count - 1}"
+                )
         n = self.phases[0].n_segments
         for k, p in enumerate(self.phases, 1):  # counted from 1, as phase_k
             if p.n_segments != n:
