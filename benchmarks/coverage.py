@@ -4,7 +4,7 @@
     python benchmarks/coverage.py --from-json PATH     (the summary of a saved run)
 
 (default: fit/synthetic_lift_thermal.toml:100 fit/synthetic_crawl_instant.toml:40,
-seeds 1000, 1001, ...; about 20 min on the 2-core machine; needs scipy, the `bench`
+seeds 1000, 1001, ...; 15-20 min on the 2-core machine; needs scipy, the `bench`
 or `test` extra.)
 
 For each recipe, whose measurements are traces with a JSON sidecar naming the truth
