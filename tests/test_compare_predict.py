@@ -24,6 +24,7 @@ def _thermal_recipes(tmp_path):
     text = (ROOT / "fit" / "synthetic_lift_thermal.toml").read_text()
     text = text.replace("../data/traces/synthetic_lift_thermal.csv", str(TRACE))
     text = text.replace("starts = 4", "starts = 1\nprofile = false")
+    text = text.replace("screen = 256\n", "")  # (screening needs >= 2 starts)
     thermal = tmp_path / "thermal.toml"
     thermal.write_text(text)
     head, rest = text.split("[free.R_s]")
