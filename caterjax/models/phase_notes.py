@@ -1,6 +1,6 @@
 """Notes on phases too short for the smoothed signals' width w: a gait's or a
 programme's phase, or the lift's heating, switched on and off again within a few w is
-smeared, and what it switches never reaches its full value (docs/model.md section 2).
+smeared, and what it switches never reaches its full value (docs/model.md section 3.5).
 
 Plain numpy on concrete values (numbers, or (B,) arrays with one value per design), for
 the models' `batch_notes`: one computation over the designs, not a loop.
