@@ -599,3 +599,11 @@ def test_a_run_whose_estimate_companion_became_nan_is_not_ok():
     np.testing.assert_array_equal(run.checks["estimate"], [True, False, True])
     np.testing.assert_array_equal(run.ok, [True, False, True])
     assert np.all(np.asarray(run.checks["finite"]))  # the run itself did not diverge
+
+
+@pytest.mark.parametrize("run", [caterjax.simulate, caterjax.simulate_batch])
+def test_estimate_error_that_is_no_bool_is_refused(run):
+    """Found 2026-12-25 (an API pass): estimate_error = "no" ran with the estimate,
+    a string being true; now one InputError naming it."""
+    with pytest.raises(InputError, match="estimate_error = 'no' is not allowed: True"):
+        run(LiftModel(), LiftParams(), 0.5, estimate_error="no")

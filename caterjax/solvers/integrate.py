@@ -19,6 +19,7 @@ import functools
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 
 from ..errors import InputError
 from ..models.state import State, check_dtype
@@ -249,6 +250,7 @@ def simulate(
     the steps, no saved samples), about 1.5x the cost (docs/model.md "Numerics").
     """
     t_end, dt, save_every = check_call(model, params, t_end, dt, save_every)
+    check_flag("estimate_error", estimate_error)
     params.check(model.n_segments)
     for name, leaf in params.as_dict().items():
         if jnp.ndim(leaf) and not params.info(name)["per_segment"]:
@@ -266,6 +268,13 @@ def simulate(
     return _run(
         model, params, initial, t_end, dt, save_every, dtype, scheme, False, estimate_error
     )
+
+
+def check_flag(name: str, value) -> None:
+    """InputError unless `value` is True or False: a static switch of the run, where a
+    string such as "no" was taken as true (until 2026-12-25, estimate_error="no")."""
+    if not isinstance(value, (bool, np.bool_)):
+        raise InputError(f"{name} = {value!r} is not allowed: True or False")
 
 
 def design_count(params) -> int:
@@ -351,6 +360,7 @@ def simulate_batch(
             f"reduce = {reduce!r} is not allowed: None or a function (model, params,"
             " traj) -> one design's values"
         )
+    check_flag("estimate_error", estimate_error)
     n_designs = design_count(params)
     params.check()
     dtype = check_dtype(dtype)
