@@ -31,7 +31,7 @@ from .parameters import (
     parameters,
     thermal_only,
 )
-from .phase_notes import SHORT_PHASE_PEAK, phase_peak, short_phase_note
+from .phase_notes import short_phase_note, short_played
 from .protocol import (
     GradCase,
     Line,
@@ -213,16 +213,15 @@ class LiftModel(Model):
         """A note for the designs whose heating (0 to t_heat) is too short for the
         signals' smoothing width w (`phase_notes`): the heater never reaches full
         (until 2026-12-25 nothing said so; at t_heat = 0.05 s it peaks at 55 %)."""
-        n = (batch_size(params),)
-        t_heat = np.broadcast_to(np.asarray(params.t_heat, float), n)
-        w = np.broadcast_to(np.asarray(params.w, float), n)
-        peak = phase_peak(t_heat, w)
-        mask = peak < SHORT_PHASE_PEAK
-        if not mask.any():
-            return []
+        # one phase, played once from t = 0
+        heating = np.reshape(np.asarray(params.t_heat, float), (1, -1))
+        short = short_played(heating, [0], params.w, t_end, batch_size(params))
         remedy = "lengthen it (t_heat) or give a smaller w"
         what = "the heating (from 0 to t_heat)"
-        return [(short_phase_note(what, t_heat[mask], peak[mask], w[mask], remedy), mask)]
+        return [
+            (short_phase_note(what, d[mask], peak[mask], w[mask], remedy), mask)
+            for _, d, peak, w, mask in short
+        ]
 
     def _activation(self, d, T, params, ref):
         """(heater signal, activation), each (1, ...) like the state ref."""
